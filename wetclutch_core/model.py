@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters
+from wetclutch_core.physics.actuator import lagged_pressure
 from wetclutch_core.physics.contact import (
     asperity_pressure,
     contact_pressure_coefficient,
@@ -41,6 +42,9 @@ from wetclutch_core.physics.friction import (
     friction_coefficient,
     friction_coefficient_slopes,
 )
+from wetclutch_core.physics.friction_shape import pressure_factor
+from wetclutch_core.physics.lift import lift_force
+from wetclutch_core.physics.separation import waviness_spring_force
 from wetclutch_core.physics.smooth import smooth_sign
 from wetclutch_core.physics.spline import spline_friction
 from wetclutch_core.physics.springs import (
@@ -58,11 +62,17 @@ from wetclutch_core.physics.viscosity import roelands_viscosity
  P_SHEAR, P_TORQUE_FLOOR, P_SIGMA, P_PC_COEF, P_C_COEF, P_A_RED, P_A_N, P_I_F, P_T_R,
  P_SLIP_EPS, P_SHAFT_EPS, P_FILM_GEOM, P_POLAR, P_MOMENT, P_R_M, P_STOP_SMOOTH, P_SPRING_SMOOTH,
  P_FRICTION) = range(40)
-N_PACKED = P_FRICTION + N_COEFFICIENTS
+# --- sub-models of MODEL.md 11 (fidelity extensions; every default reproduces MODEL.md 1-8) ---
+(P_TAU_P, P_FRICTION_EXPONENT, P_FRICTION_P_REF, P_LIFT_K, P_LIFT_DEPTH, P_WAVY_K,
+ P_WAVY_HEIGHT, P_WAVE_PRELOAD) = range(P_FRICTION + N_COEFFICIENTS,
+                                        P_FRICTION + N_COEFFICIENTS + 8)
+N_PACKED = P_WAVE_PRELOAD + 1
 
-# Inputs held over a call of the integrator: p(t) = max(0, p0 + slope (t - t_ref)).
-(U_P0, U_P_SLOPE, U_T_REF, U_OMEGA_IN, U_T_OIL, U_OMEGA_OUT_EXT, U_EXTERNAL) = range(7)
-N_INPUTS = 7
+# Inputs held over a call of the integrator: p(t) = max(0, p0 + slope (t - t_ref)); the
+# actuator lag (MODEL.md 11b) starts from the piston pressure p_lag0 at t_lag.
+(U_P0, U_P_SLOPE, U_T_REF, U_OMEGA_IN, U_T_OIL, U_OMEGA_OUT_EXT, U_EXTERNAL, U_P_LAG0,
+ U_T_LAG) = range(9)
+N_INPUTS = 9
 
 N_QUADRATURES = 4
 Q_IN, Q_RES, Q_FRIC, Q_VISC = range(N_QUADRATURES)
@@ -154,6 +164,15 @@ def pack_parameters(params: ClutchParameters) -> np.ndarray:
     P[P_FRICTION + 3] = params.friction_dynamic
     P[P_FRICTION + 4] = params.stribeck_velocity
     P[P_FRICTION + 5] = params.friction_scale
+    # MODEL.md 11 sub-models (physics/actuator, friction_shape, lift, separation)
+    P[P_TAU_P] = params.pressure_lag
+    P[P_FRICTION_EXPONENT] = params.friction_pressure_exponent
+    P[P_FRICTION_P_REF] = params.friction_pressure_reference
+    P[P_LIFT_K] = params.lift_coefficient
+    P[P_LIFT_DEPTH] = params.lift_taper_depth
+    P[P_WAVY_K] = params.waviness_stiffness
+    P[P_WAVY_HEIGHT] = params.waviness_free_height
+    P[P_WAVE_PRELOAD] = params.wave_spring_preload_length
     return P
 
 
@@ -173,8 +192,12 @@ def initial_state(params: ClutchParameters) -> np.ndarray:
 
 def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: float = 0.0,
                 external_shaft: bool = False, p_slope: float = 0.0,
-                t_ref: float = 0.0) -> np.ndarray:
-    """The input array held over an integrator call (SI units)."""
+                t_ref: float = 0.0, p_lag0: float = 0.0, t_lag: float = 0.0) -> np.ndarray:
+    """The input array held over an integrator call (SI units).
+
+    ``p_lag0`` is the piston pressure at ``t_lag`` (the start of the call) for the actuator lag
+    of MODEL.md 11b; unused when the lag is off.
+    """
     U = np.zeros(N_INPUTS)
     U[U_P0] = p_control
     U[U_P_SLOPE] = p_slope
@@ -183,6 +206,8 @@ def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: 
     U[U_T_OIL] = T_oil
     U[U_OMEGA_OUT_EXT] = omega_out_ext
     U[U_EXTERNAL] = 1.0 if external_shaft else 0.0
+    U[U_P_LAG0] = p_lag0
+    U[U_T_LAG] = t_lag
     return U
 
 
@@ -199,6 +224,18 @@ def control_pressure(t, U):
 
 
 @njit(cache=True)
+def piston_pressure(t, U, P):
+    """The pressure acting on the piston and its time derivative (MODEL.md 2, 11b).
+
+    Without the actuator lag (tau_p = 0) it is the control pressure itself.
+    """
+    if P[P_TAU_P] <= 0.0:
+        return control_pressure(t, U)
+    return lagged_pressure(t, U[U_P0], U[U_P_SLOPE], U[U_T_REF], U[U_P_LAG0], U[U_T_LAG],
+                           P[P_TAU_P])
+
+
+@njit(cache=True)
 def element_mass(i, P):
     """m_p for the piston, m_s for odd (steel), m_f for even (friction) elements."""
     if i == 0:
@@ -212,9 +249,10 @@ def element_mass(i, P):
 def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     """Everything gap g contributes (MODEL.md 3-5); derivatives only if ``want_slopes``.
 
-    Returns (h, hdot, F, dF/dh, dF/dhdot, T_c, T_v, dT/dh, dT/d(dw), s, P_asp) where F is the
-    gap force (asperity + film, positive pushes the two elements apart), T = T_c + T_v the torque
-    it transmits (0 for gap 0), s = A_red C the asperity load share, P_asp = A_red C p_c.
+    Returns (h, hdot, F, dF/dh, dF/dhdot, T_c, T_v, dT/dh, dT/d(dw), s, P_asp, dF/d(dw)) where F
+    is the gap force (asperity + film [+ lift, waviness spring: MODEL.md 11a, 11h], positive
+    pushes the two elements apart), T = T_c + T_v the torque it transmits (0 for gap 0),
+    s = A_red C the asperity load share, P_asp = A_red C p_c.
     """
     ne = n + 1
     x_next = y[g + 1] if g < n else 0.0
@@ -230,12 +268,25 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     dF_dh = dP_asp * P[P_A_N] - dc * hdot
     dF_dhdot = -c
     if g == 0:
-        return h, hdot, F, dF_dh, dF_dhdot, 0.0, 0.0, 0.0, 0.0, s, P_asp
+        return h, hdot, F, dF_dh, dF_dhdot, 0.0, 0.0, 0.0, 0.0, s, P_asp, 0.0
+    # MODEL.md 11a: hydrodynamic lift, |v| smoothed as dw sgn(dw); 11h: waviness spring
+    speed = dw * sgn_dw * P[P_R_M]
+    F_h, dFh_dh, dFh_dspeed = lift_force(h, s, ds, eta, speed, P[P_LIFT_K], P[P_LIFT_DEPTH],
+                                         P[P_FILM_FLOOR])
+    F_w, dFw_dh = waviness_spring_force(h, P[P_WAVY_K], P[P_WAVY_HEIGHT], P[P_SPRING_SMOOTH])
+    F += F_h + F_w
+    dF_dh += dFh_dh + dFw_dh
+    dF_ddw = dFh_dspeed * (sgn_dw + dw * dsgn_dw) * P[P_R_M]
     v_slide = abs(dw) * P[P_R_M]
     if want_slopes:
         f, f_v, f_p = friction_coefficient_slopes(P[P_FRICTION:], T_oil, v_slide, P_asp)
     else:
         f, f_v, f_p = friction_coefficient(P[P_FRICTION:], T_oil, v_slide, P_asp), 0.0, 0.0
+    if P[P_FRICTION_EXPONENT] != 0.0:  # MODEL.md 11c: pressure factor on any law
+        g_p, dg_p = pressure_factor(P_asp, P[P_FRICTION_EXPONENT], P[P_FRICTION_P_REF])
+        f_p = f_p * g_p + f * dg_p
+        f *= g_p
+        f_v *= g_p
     moment = P[P_MOMENT]
     T_c = asperity_friction_torque(P_asp, f, sgn_dw, moment)
     k_v, dk_v = shear_torque_coefficient(h, s, ds, eta, P[P_SHEAR], P[P_POLAR],
@@ -244,7 +295,7 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     dT_dh = moment * sgn_dw * dP_asp * (f + P_asp * f_p) + dk_v * dw
     sign_dw = 1.0 if dw >= 0.0 else -1.0
     dT_ddw = P_asp * moment * (f * dsgn_dw + sgn_dw * f_v * P[P_R_M] * sign_dw) + k_v
-    return h, hdot, F, dF_dh, dF_dhdot, T_c, T_v, dT_dh, dT_ddw, s, P_asp
+    return h, hdot, F, dF_dh, dF_dhdot, T_c, T_v, dT_dh, dT_ddw, s, P_asp, dF_ddw
 
 
 @njit(cache=True)
@@ -256,7 +307,7 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     """
     n = int(P[P_N])
     ne = n + 1
-    p, dp_dt = control_pressure(t, U)
+    p, dp_dt = piston_pressure(t, U, P)
     w1 = U[U_OMEGA_IN]
     T_oil = U[U_T_OIL]
     external = U[U_EXTERNAL] > 0.5
@@ -281,7 +332,7 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     T_c_total = 0.0
     T_v_total = 0.0
     for g in range(ne):
-        (_, _, F, dF_dh, dF_dhdot, T_c, T_v, dTh, dTw, _, _) = gap_terms(
+        (_, _, F, dF_dh, dF_dhdot, T_c, T_v, dTh, dTw, _, _, dF_ddw) = gap_terms(
             g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_jacobian)
         # gap g pushes element g back and element g+1 forward (MODEL.md 2)
         force[g] -= F
@@ -305,6 +356,10 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
                 Jvv[g + 1, g] -= dF_dhdot / mg1
                 Jvx[g + 1, g + 1] += dF_dh / mg1
                 Jvv[g + 1, g + 1] += dF_dhdot / mg1
+            if dF_ddw != 0.0:  # lift (MODEL.md 11a): dw = w1 - w2
+                Jvw[g] += dF_ddw / mg
+                if g < n:
+                    Jvw[g + 1] -= dF_ddw / element_mass(g + 1, P)
 
     # piston: pressure, return spring, stop, damping (MODEL.md 2)
     x0 = y[0]
@@ -321,7 +376,8 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     for a in range(1, ne, 2):
         b = a + 2
         x_b = y[b] if b <= n else 0.0
-        F_ws, dF_ws = wave_spring_force(y[a] - x_b, P[P_K_S], P[P_SPRING_SMOOTH])
+        F_ws, dF_ws = wave_spring_force(y[a] - x_b + P[P_WAVE_PRELOAD], P[P_K_S],
+                                        P[P_SPRING_SMOOTH])  # preload: MODEL.md 11h
         force[a] -= F_ws + P[P_C_S] * y[ne + a]
         if b <= n:
             force[b] += F_ws
@@ -383,6 +439,12 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     return J_ww, P[P_A_P] * dp_dt / P[P_M_P]
 
 
+def piston_pressure_at(t: float, U: np.ndarray, P: np.ndarray) -> float:
+    """The piston pressure at ``t`` under the inputs ``U`` (to carry the actuator lag of
+    MODEL.md 11b from one integrator call to the next)."""
+    return float(piston_pressure(t, U, P)[0])
+
+
 #: output columns of :func:`output_row` after the per-element blocks
 SCALAR_OUTPUTS = (
     "p_control", "omega_in", "omega_out", "slip", "torque_friction", "torque_viscous", "torque",
@@ -410,12 +472,13 @@ def output_row(t, y, U, P, out):
     n = int(P[P_N])
     ne = n + 1
     p, _ = control_pressure(t, U)
+    p_pist, _ = piston_pressure(t, U, P)
     w1 = U[U_OMEGA_IN]
     T_oil = U[U_T_OIL]
     w2 = U[U_OMEGA_OUT_EXT] if U[U_EXTERNAL] > 0.5 else y[2 * ne]
     dw = w1 - w2
     sgn_dw, dsgn_dw = smooth_sign(dw, P[P_SLIP_EPS])
-    eta = roelands_viscosity(T_oil, p, P[P_ETA_0], P[P_T_0])
+    eta = roelands_viscosity(T_oil, p_pist, P[P_ETA_0], P[P_T_0])
     ns = N_SCALAR_OUTPUTS  # out[0:ns] in the order of SCALAR_OUTPUTS
     T_c_total = 0.0
     T_v_total = 0.0
@@ -423,7 +486,7 @@ def output_row(t, y, U, P, out):
     clamp = 0.0
     h_o = P[P_H_O]
     for g in range(ne):
-        (h, _, F, _, _, T_c, T_v, _, _, s, _) = gap_terms(g, y, n, eta, T_oil, dw, sgn_dw,
+        (h, _, F, _, _, T_c, T_v, _, _, s, _, _) = gap_terms(g, y, n, eta, T_oil, dw, sgn_dw,
                                                            dsgn_dw, P, n < 0)  # False, as a
         # runtime value: a literal would make numba compile gap_terms a second time
         out[ns + g] = h

@@ -48,14 +48,20 @@ def _p(
     strict: bool = True,
     integer: bool = False,
     tunable: bool = True,
+    off: float | None = None,
 ) -> Any:
     """Field factory: required (no default; defaults live in the TOML sets) with metadata.
 
     ``strict`` makes the lower bound exclusive.  ``tunable`` says whether the value may
     change during a simulation (FMI causality parameter, variability tunable) -- geometry and
     the number of pairs change the state layout or the initial state, so they are fixed.
+    ``off`` (sub-models of MODEL.md 11 only): the value that switches the sub-model off and
+    reproduces MODEL.md 1-8 exactly; it is the field's default, so that a set written before
+    the sub-model existed still loads.
     """
+    extra = {} if off is None else {"default": off}
     return field(
+        **extra,
         metadata={
             "unit": unit,
             "description": description,
@@ -64,6 +70,7 @@ def _p(
             "strict": strict,
             "integer": integer,
             "tunable": tunable,
+            "off": off,
         }
     )
 
@@ -179,6 +186,35 @@ class ClutchParameters:
                               strict=False)
     T_oil_nominal: float = _p("K", "base oil temperature", "MODEL.md 6 [assumed]: 40 degC")
 
+    # --- sub-models of MODEL.md 11 (each off by default: MODEL.md 1-8 exactly) -----------
+    # Bounds are the physically plausible ranges of the cited sources (physics/ module docs).
+    pressure_lag: float = _p(
+        "s", "actuator lag tau_p: tau_p dp_pist/dt = p_control - p_pist (0 = off)",
+        "MODEL.md 11b [assumed]: physics/actuator.py", 0.0, 0.3, strict=False, off=0.0)
+    friction_pressure_exponent: float = _p(
+        "1", "friction pressure exponent a: f = f_law (1 + p_e/p_ref)^-a (0 = off)",
+        "MODEL.md 11c [assumed]: physics/friction_shape.py", 0.0, 0.8, strict=False, off=0.0)
+    friction_pressure_reference: float = _p(
+        "Pa", "reference pressure p_ref of the friction pressure factor",
+        "MODEL.md 11c [assumed]: physics/friction_shape.py", 1.0e4, 2.0e6, strict=False,
+        off=1.0e6)
+    lift_coefficient: float = _p(
+        "m3", "hydrodynamic lift k_h of a grooved pair (tapered-land Reynolds; 0 = off)",
+        "MODEL.md 11a [assumed]: physics/lift.py", 0.0, 1.0e-4, strict=False, off=0.0)
+    lift_taper_depth: float = _p(
+        "m", "wedge height d of the lift's tapered land (fades as the gap exceeds it)",
+        "MODEL.md 11a [assumed]: physics/lift.py", 1.0e-6, 1.0e-4, strict=False, off=1.0e-5)
+    waviness_stiffness: float = _p(
+        "N/m", "waviness spring k_w across each friction pair (0 = off)",
+        "MODEL.md 11h [assumed]: physics/separation.py", 0.0, 2.0e5, strict=False, off=0.0)
+    waviness_free_height: float = _p(
+        "m", "free wave height h_w of the waviness spring (acts while the gap is below it)",
+        "MODEL.md 11h [assumed]: physics/separation.py", 0.0, 1.0e-3, strict=False,
+        off=5.0e-4)
+    wave_spring_preload_length: float = _p(
+        "m", "installed compression l_0 of the wave springs (preload k_s l_0; 0 = off)",
+        "MODEL.md 11h [assumed]: physics/separation.py", 0.0, 1.0e-3, strict=False, off=0.0)
+
     # -- derived quantities (MODEL.md sections cited) -------------------------------------
     @property
     def friction_area(self) -> float:
@@ -266,8 +302,11 @@ def parameters_from_dict(data: dict[str, Any], origin: str = "parameters") -> Cl
     names = field_names()
     problems = [f"unknown parameter {k!r} (known: see `wetclutch params`)"
                 for k in data if k not in names]
-    problems += [f"missing parameter {k!r}" for k in names if k not in data]
     by_name = {f.name: f for f in fields_info()}
+    # a MODEL.md 11 sub-model missing from an older set is off
+    data = {**{k: by_name[k].metadata["off"] for k in names
+               if k not in data and by_name[k].metadata.get("off") is not None}, **data}
+    problems += [f"missing parameter {k!r}" for k in names if k not in data]
     for k, v in data.items():
         if k in by_name:
             problems += check_value(by_name[k], v)

@@ -42,6 +42,8 @@ from wetclutch_core.model import (
     N_INPUTS,
     U_EXTERNAL,
     U_OMEGA_OUT_EXT,
+    U_P_LAG0,
+    U_T_LAG,
     StateLayout,
     evaluate,
     initial_state,
@@ -50,6 +52,7 @@ from wetclutch_core.model import (
     output_row,
     output_table,
     pack_parameters,
+    piston_pressure_at,
 )
 from wetclutch_core.parameters import ClutchParameters
 
@@ -398,9 +401,11 @@ class StepperState:
     y: np.ndarray
     h: float
     counters: np.ndarray
+    #: piston pressure at t (the memory of the actuator lag, MODEL.md 11b); NaN: not recorded
+    p_piston: float = math.nan
 
     def copy(self) -> StepperState:
-        return StepperState(self.t, self.y.copy(), self.h, self.counters.copy())
+        return StepperState(self.t, self.y.copy(), self.h, self.counters.copy(), self.p_piston)
 
 
 class Stepper:
@@ -425,7 +430,7 @@ class Stepper:
         self.state = StepperState(t0, initial_state(params), self.options.h_initial,
                                   np.zeros(N_COUNTERS, dtype=np.int64))
         self.inputs = make_inputs(params.p_max_nominal, params.omega_in_nominal,
-                                  params.T_oil_nominal)
+                                  params.T_oil_nominal, t_lag=t0)
         self._out = np.empty(len(output_names(params.n_pairs)))
 
     @property
@@ -440,7 +445,10 @@ class Stepper:
                    omega_out_ext: float = 0.0, external_shaft: bool = False) -> None:
         """Hold these inputs from now on (validated: finite, p >= 0, w1 >= 0, T > 138 K)."""
         check_operating_point(p_control, omega_in, T_oil, omega_out_ext)
-        self.inputs = make_inputs(p_control, omega_in, T_oil, omega_out_ext, external_shaft)
+        # the actuator lag (MODEL.md 11b) continues from the piston pressure reached so far
+        p_lag = piston_pressure_at(self.state.t, self.inputs, self._P)
+        self.inputs = make_inputs(p_control, omega_in, T_oil, omega_out_ext, external_shaft,
+                                  p_lag0=p_lag, t_lag=self.state.t)
 
     def advance(self, t_next: float) -> None:
         """Integrate to ``t_next`` with the held inputs; raise SolverError on failure.
@@ -472,7 +480,9 @@ class Stepper:
         return self._out
 
     def get_state(self) -> StepperState:
-        return self.state.copy()
+        state = self.state.copy()
+        state.p_piston = piston_pressure_at(state.t, self.inputs, self._P)
+        return state
 
     def set_state(self, state: StepperState) -> None:
         if state.y.shape != (self.layout.size,):
@@ -481,6 +491,10 @@ class Stepper:
                 and math.isfinite(state.h) and state.h > 0):
             raise ValueError("state has a non-finite time, step size or state vector")
         self.state = state.copy()
+        if math.isfinite(state.p_piston):  # re-anchor the actuator lag at the restored time
+            self.inputs = self.inputs.copy()
+            self.inputs[U_P_LAG0] = state.p_piston
+            self.inputs[U_T_LAG] = state.t
 
     def reset(self) -> None:
         """Back to the initial state and nominal inputs."""
@@ -599,8 +613,10 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     output_table(rec_t[:0], rec_y[:0], rec_u[:0], P, np.empty((0, len(output_names(1)))))
     startup = time.perf_counter() - startup0
     wall0 = time.perf_counter()
+    p_lag = 0.0  # piston pressure at the start of each segment (actuator lag, MODEL.md 11b)
     for t0, t1, p0, slope in scenario.segments():
-        U = make_inputs(p0, scenario.omega_in, scenario.T_oil, p_slope=slope, t_ref=t0)
+        U = make_inputs(p0, scenario.omega_in, scenario.T_oil, p_slope=slope, t_ref=t0,
+                        p_lag0=p_lag, t_lag=t0)
         if n_rec == 1:
             rec_u[0] = U
         start = n_rec
@@ -619,6 +635,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
             if status != STATUS_DONE:
                 raise SolverError(STATUS_MESSAGES[status], t)
             break
+        p_lag = piston_pressure_at(t1, U, P)
         if progress is not None:
             progress(t)
     wall = time.perf_counter() - wall0
