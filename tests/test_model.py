@@ -58,10 +58,19 @@ def test_initial_state_has_the_papers_gaps(table1_params):
     assert np.all(y[layout.v] == 0.0) and y[layout.omega_out] == 0.0
 
 
+#: every sub-model of MODEL.md 11 switched on (their terms enter the analytic Jacobian too)
+SUBMODELS_ON = dict(pressure_lag=0.08, friction_law="stribeck", friction_static=0.15,
+                    friction_dynamic=0.07, stribeck_velocity=0.5,
+                    friction_pressure_exponent=0.5, friction_pressure_reference=2e5,
+                    lift_coefficient=2e-6, lift_taper_depth=2e-5, waviness_stiffness=2e4,
+                    waviness_free_height=4e-4, wave_spring_preload_length=2e-4)
+
+
+@pytest.mark.parametrize("submodels", [False, True], ids=["MODEL.md 1-8", "MODEL.md 11 on"])
 @pytest.mark.parametrize("when", [0.30, 0.36, 2.2, 2.35])
-def test_analytic_jacobian_matches_finite_differences(table1_params, when):
+def test_analytic_jacobian_matches_finite_differences(table1_params, when, submodels):
     """Every block the Rosenbrock solver uses agrees with central differences of f."""
-    p = table1_params
+    p = table1_params.replace(**SUBMODELS_ON) if submodels else table1_params
     result = simulate(p, paper_scenario(rpm=2488, t_end=when))
     y = result.states[-1].copy()
     layout = StateLayout(p.n_pairs)

@@ -19,6 +19,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("wetclutch_core.cli", "run the paper's scenario at one operating point"),
     "params": ("wetclutch_core.cli", "list the parameters of a set with units and sources"),
     "calibrate": ("wetclutch_core.calibration", "fit the assumed parameters to Table 2"),
+    "discriminate": ("wetclutch_core.discrimination_study",
+                     "fit and compare the MODEL.md 11 sub-model variants (Table 2 only)"),
     "reproduce": ("wetclutch_core.reproduce", "reproduce the paper's sweeps and figures"),
     "sweep": ("wetclutch_core.sweep", "operating-condition / parameter sweeps (local or Dask)"),
     "sensitivity": ("wetclutch_core.sensitivity", "Sobol sensitivity indices of the metrics"),

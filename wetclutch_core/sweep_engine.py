@@ -183,8 +183,17 @@ class InProcessBackend:
         for task in tasks:
             yield evaluate_point(task)
 
+    def map(self, fn, items: Iterable[Any]) -> list[Any]:
+        """[fn(item) for item in items] (the generic map of :meth:`LocalProcessBackend.map`)."""
+        return [fn(item) for item in items]
+
     def close(self) -> None:
         pass
+
+
+def apply_batch(fn, items: list[Any]) -> list[Any]:
+    """[fn(item) for item in items] in a worker (one message for several items)."""
+    return [fn(item) for item in items]
 
 
 def evaluate_batch(tasks: list[PointTask]) -> list[dict[str, Any]]:
@@ -314,6 +323,20 @@ class LocalProcessBackend(FutureBackend):
             return
         self._isolating = True
         self.retry[:0] = lost
+
+    def map(self, fn, items: Iterable[Any]) -> list[Any]:
+        """[fn(item) for item in items] on the warmed-up workers, in order.
+
+        For studies that evaluate their own picklable, module-level function (e.g. the model
+        discrimination's members, ``wetclutch discriminate``); batches of about a quarter of
+        a worker's share, like :meth:`batch_size`.  A worker death raises BrokenProcessPool.
+        """
+        assert self._pool is not None, "start() first"
+        items = list(items)
+        size = max(1, len(items) // (4 * self.workers))
+        futures = [self._pool.submit(apply_batch, fn, items[i:i + size])
+                   for i in range(0, len(items), size)]
+        return [row for f in futures for row in f.result()]
 
     def close(self) -> None:
         if self._pool is not None:

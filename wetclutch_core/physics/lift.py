@@ -8,7 +8,7 @@ fixed-incline slider (Hamrock, Schmid & Jacobson, "Fundamentals of Machine Eleme
 infinitely wide pad with outlet film h and inlet film h + d::
 
     W = 6 eta U B L^2 K(m) / h^2,   m = d / h,
-    K(m) = [ln(1 + m) - 2 m / (2 + m)] / m^2          (max K = 0.0267 at m = 1.2)
+    K(m) = [ln(1 + m) - 2 m / (2 + m)] / m^2          (max K = 0.0267 at m = 1.19)
 
 This module uses it per friction pair with the pad geometry lumped into k_h = 6 K_max B L^2
 (the bound of MODEL.md 11a) and the lubricated share 1 - s of the gap (s = A_red C)::
@@ -29,8 +29,8 @@ import math
 
 from numba import njit
 
-#: maximum of K(m), at m ~ 1.2 (the optimum fixed-incline pad)
-K_MAX = 0.026748
+#: maximum of K(m), at m = 1.1887 (the optimum fixed-incline pad)
+K_MAX = 0.0267072
 #: below this m the series of K(m) is used (the closed form cancels)
 SERIES_M = 1e-2
 

@@ -1,0 +1,139 @@
+"""The sub-models of MODEL.md 11: each kernel against its closed form or limit, each off by
+default, and the actuator lag carried across integrator calls."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad, solve_ivp
+
+from wetclutch_core import Stepper, load_parameters, paper_scenario, simulate
+from wetclutch_core.parameters import fields_info
+from wetclutch_core.physics.actuator import lagged_pressure
+from wetclutch_core.physics.friction_shape import pressure_factor
+from wetclutch_core.physics.lift import K_MAX, lift_force, taper_load_factor
+from wetclutch_core.physics.separation import waviness_spring_force
+
+
+def _fd(fun, x, dx):
+    return (fun(x + dx) - fun(x - dx)) / (2 * dx)
+
+
+# --- actuator lag (MODEL.md 11b) ------------------------------------------------------------
+def test_pressure_lag_off_is_the_control_pressure():
+    assert lagged_pressure(0.3, 1e5, 1e7, 0.2, 123.0, 0.2, 0.0) == (1e5 + 1e7 * (0.3 - 0.2), 1e7)
+    assert lagged_pressure(0.1, -1e5, 0.0, 0.0, 0.0, 0.0, 0.0) == (0.0, 0.0)
+
+
+def test_pressure_lag_closed_form_solves_the_first_order_lag():
+    p0, slope, t_ref, q0, tau = 2e5, 1.0e7, 0.2, 5e4, 0.12
+    sol = solve_ivp(lambda t, q: [(p0 + slope * (t - t_ref) - q[0]) / tau], (t_ref, 0.5), [q0],
+                    rtol=1e-11, atol=1e-6, dense_output=True)
+    for t in (0.21, 0.3, 0.45):
+        p, dp = lagged_pressure(t, p0, slope, t_ref, q0, t_ref, tau)
+        assert p == pytest.approx(sol.sol(t)[0], rel=1e-8)
+        assert dp == pytest.approx((p0 + slope * (t - t_ref) - p) / tau, rel=1e-12)
+
+
+def test_stepper_carries_the_lag_across_calls():
+    """Re-holding the same inputs every 10 ms must not restart the lag (MODEL.md 11b)."""
+    params = load_parameters("paper_table1").replace(pressure_lag=0.1)
+    one, many = Stepper(params), Stepper(params)
+    for s in (one, many):
+        s.set_inputs(1.6e6, 250.0, 313.15)
+    one.advance(0.3)
+    for k in range(1, 31):
+        many.set_inputs(1.6e6, 250.0, 313.15)
+        many.advance(0.01 * k)
+    assert many.y[0] == pytest.approx(one.y[0], rel=1e-3)
+    saved = many.get_state()
+    assert saved.p_piston == pytest.approx(1.6e6 * (1 - math.exp(-3.0)), rel=1e-9)
+
+
+def test_pressure_lag_delays_engagement_and_release():
+    base = load_parameters("paper_table1")
+    from wetclutch_core import compute_metrics
+    fast = compute_metrics(simulate(base, paper_scenario(rpm=888)))
+    slow = compute_metrics(simulate(base.replace(pressure_lag=0.1), paper_scenario(rpm=888)))
+    assert slow.engagement_time_s > fast.engagement_time_s + 0.05
+
+
+# --- friction pressure factor (MODEL.md 11c) ---------------------------------------------
+def test_friction_pressure_factor_limits_and_slope():
+    assert pressure_factor(1e6, 0.0, 1e5) == (1.0, 0.0)
+    g, _ = pressure_factor(0.0, 0.5, 1e5)
+    assert g == 1.0  # finite at p_e = 0: the clutch can lock
+    # power law for p_e >> p_ref: torque ~ p_e^(1 - a)
+    a, p_ref = 0.6, 1e3
+    ratio = (2e6 * pressure_factor(2e6, a, p_ref)[0]) / (1e6 * pressure_factor(1e6, a, p_ref)[0])
+    assert ratio == pytest.approx(2 ** (1 - a), rel=1e-3)
+    dg = _fd(lambda p: pressure_factor(p, a, 1e5)[0], 7e5, 10.0)
+    assert pressure_factor(7e5, a, 1e5)[1] == pytest.approx(dg, rel=1e-6)
+
+
+# --- tapered-land lift (MODEL.md 11a) ---------------------------------------------------
+def _reynolds_slider_load(m):
+    """Load factor of a fixed-incline slider from the 1-D Reynolds equation by quadrature.
+
+    Unit length, outlet film 1, inlet 1 + m, U = 1, eta = 1: dp/dx = 6 (h - h*) / h^3 with
+    p(0) = p(1) = 0 fixing h*; W / (6 eta U L^2 / h^2) is K(m).
+    """
+    def h(x):
+        return 1.0 + m * (1.0 - x)
+
+    i2 = quad(lambda x: h(x) ** -2, 0, 1)[0]
+    i3 = quad(lambda x: h(x) ** -3, 0, 1)[0]
+    h_star = i2 / i3
+
+    def p(x):
+        return quad(lambda s: 6.0 * (h(s) - h_star) / h(s) ** 3, 0, x)[0]
+
+    return quad(p, 0, 1)[0] / 6.0
+
+
+@pytest.mark.parametrize("m", [0.05, 0.5, 1.2, 3.0])
+def test_taper_load_factor_matches_reynolds_quadrature(m):
+    assert taper_load_factor(m)[0] == pytest.approx(_reynolds_slider_load(m), rel=1e-6)
+
+
+def test_taper_load_factor_optimum_series_and_slope():
+    ms = np.linspace(0.2, 4.0, 2000)
+    K = np.array([taper_load_factor(m)[0] for m in ms])
+    assert K.max() == pytest.approx(K_MAX, rel=1e-3)
+    assert ms[K.argmax()] == pytest.approx(1.19, abs=0.01)
+    # the series below m = 0.01 joins the closed form
+    lo, hi = taper_load_factor(0.00999999)[0], taper_load_factor(0.01000001)[0]
+    assert lo == pytest.approx(hi, rel=1e-6)
+    for m in (0.005, 0.3, 2.0):
+        assert taper_load_factor(m)[1] == pytest.approx(
+            _fd(lambda x: taper_load_factor(x)[0], m, 1e-6), rel=1e-5)
+
+
+def test_lift_fades_as_h_cubed_and_its_slopes():
+    k_h, d, eta, v = 1e-6, 1e-5, 0.02, 10.0
+    f1 = lift_force(2e-4, 0.0, 0.0, eta, v, k_h, d, 1e-7)[0]
+    f2 = lift_force(4e-4, 0.0, 0.0, eta, v, k_h, d, 1e-7)[0]
+    assert f1 / f2 == pytest.approx(8.0, rel=0.05)  # h >> d: ~ 1/h^3
+    assert lift_force(1e-5, 0.0, 0.0, eta, v, 0.0, d, 1e-7) == (0.0, 0.0, 0.0)
+    h, s, ds = 1.5e-5, 0.2, -3e3
+    F, dF_dh, dF_dv = lift_force(h, s, ds, eta, v, k_h, d, 1e-7)
+    num = _fd(lambda x: lift_force(x, s + ds * (x - h), ds, eta, v, k_h, d, 1e-7)[0], h, 1e-10)
+    assert dF_dh == pytest.approx(num, rel=1e-5)
+    assert dF_dv == pytest.approx(F / v, rel=1e-12)
+
+
+# --- waviness spring (MODEL.md 11h) -------------------------------------------------------
+def test_waviness_spring_is_one_sided_and_off_by_default():
+    assert waviness_spring_force(1e-4, 0.0, 5e-4, 1e-6) == (0.0, 0.0)
+    F, dF = waviness_spring_force(1e-4, 1e4, 5e-4, 1e-6)
+    assert F == pytest.approx(1e4 * 4e-4, rel=1e-6) and dF == pytest.approx(-1e4)
+    assert waviness_spring_force(6e-4, 1e4, 5e-4, 1e-6)[0] < 1e-30
+
+
+def test_every_submodel_field_is_off_in_the_shipped_table1_set():
+    p = load_parameters("paper_table1")
+    for f in fields_info():
+        if f.metadata.get("off") is not None:
+            assert getattr(p, f.name) == f.metadata["off"], f.name

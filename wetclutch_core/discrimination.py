@@ -1,0 +1,288 @@
+"""Model discrimination over the sub-models of MODEL.md 11 (issue 10).
+
+Each :class:`Variant` is a combination of mechanisms (letters of MODEL.md 11) with its free
+parameters (<= 10, each inside the bounds of its ``parameters.py`` field, which cite their
+source) and fixed switches.  :func:`fit_variant` fits the free parameters to the paper's Table 2
+ONLY by a global search (scipy's differential evolution over the unit box, the whole population
+of a generation evaluated in parallel on the sweep engine's workers); :func:`assess` then runs
+Table 2, Table 3 (validation, never fitted), the temperature sweep (predicted), the five
+behaviours of MODEL.md 8 and the disengagement order, and :func:`identifiability` profiles the
+cost around the optimum and estimates the parameter correlations from the Gauss-Newton matrix
+J^T J of the Table 2 residuals.
+
+Objective (residuals over the acceptance tolerances of issue 10, as ``calibration``): engagement
+time (relative / 10 %), disengagement time (relative / 5 %), U_gd,sep (absolute / 0.05, the
+U_gd variant chosen), at 888 / 1688 / 2488 rpm; plus penalties that use no published number:
+a run that never engages, plates still moving at 4 s, a static capacity at 1.3 MPa below
+1.1 T_r (the paper's clutch engages there), and each behaviour of MODEL.md 8 that fails at
+2488 rpm (a variant that breaks one is rejected, MODEL.md 11).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from wetclutch_core.calibration import FreeParameter
+from wetclutch_core.parameters import ClutchParameters, ParameterError
+from wetclutch_core.validation_paper import (
+    CALIBRATION_TOLERANCE,
+    TABLE2,
+    PaperPoint,
+)
+
+LOWEST_STUDY_PRESSURE = 1.3e6
+HOLDING_MARGIN = 1.10
+NOT_ENGAGED_RESIDUAL = 20.0
+NOT_SETTLED_RESIDUAL = 5.0
+HOLDING_WEIGHT = 50.0
+BEHAVIOUR_RESIDUAL = 3.0
+
+
+def _fp(name: str, lower: float, upper: float, log: bool, reason: str) -> FreeParameter:
+    return FreeParameter(name, lower, upper, log, reason)
+
+
+# free parameters shared by variants (bounds: the fields' cited bounds, or a sub-range of them)
+TAU_P = _fp("pressure_lag", 0.0, 0.3, False, "actuator lag (11b)")
+F_S = _fp("friction_static", 0.08, 0.25, False, "static friction coefficient (11c)")
+F_D = _fp("friction_dynamic", 0.02, 0.15, False, "sliding friction coefficient (11c)")
+V_S = _fp("stribeck_velocity", 0.05, 5.0, True, "Stribeck velocity (11c)")
+P_EXP = _fp("friction_pressure_exponent", 0.0, 0.8, False, "pressure exponent a (11c)")
+P_REF = _fp("friction_pressure_reference", 1.0e4, 2.0e6, True, "reference pressure (11c)")
+K_H = _fp("lift_coefficient", 1.0e-8, 1.0e-4, True, "lift coefficient k_h (11a)")
+D_W = _fp("lift_taper_depth", 1.0e-6, 1.0e-4, True, "wedge height d (11a)")
+K_W = _fp("waviness_stiffness", 1.0e2, 2.0e5, True, "waviness spring k_w (11h)")
+H_W = _fp("waviness_free_height", 5.0e-5, 1.0e-3, False, "free wave height h_w (11h)")
+L_0 = _fp("wave_spring_preload_length", 0.0, 1.0e-3, False, "wave-spring preload (11h)")
+K_S = _fp("k_s", 1.0e5, 3.0e6, True, "wave-spring stiffness (MODEL.md 2)")
+A_P = _fp("A_p", 0.010, 0.035, False, "piston area (MODEL.md 2)")
+SCALE = _fp("friction_scale", 0.5, 1.5, False, "level of the paper-fit law (MODEL.md 5)")
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A combination of MODEL.md 11 mechanisms: fixed switches and free parameters."""
+
+    name: str
+    mechanisms: str  # letters of MODEL.md 11 ('-' = sections 1-8 only)
+    description: str
+    free: tuple[FreeParameter, ...]
+    fixed: tuple[tuple[str, Any], ...] = ()
+
+    def parameters(self, base: ClutchParameters, values: dict[str, float]) -> ClutchParameters:
+        return base.replace(**dict(self.fixed), **values)
+
+
+STRIBECK = (("friction_law", "stribeck"),)
+VARIANTS: dict[str, Variant] = {v.name: v for v in (
+    Variant("specified", "-", "MODEL.md 1-8 as specified (the paper_calibrated fit)",
+            (SCALE, A_P, K_S)),
+    Variant("lag", "b", "actuator pressure lag", (TAU_P, SCALE, A_P, K_S)),
+    Variant("lag_friction", "bc", "pressure lag + Stribeck f_s -> f_d + pressure exponent",
+            (TAU_P, F_S, F_D, V_S, P_EXP, P_REF, A_P, K_S), STRIBECK),
+    Variant("lift_separation", "ah", "tapered-land lift + waviness spring (paper-fit friction)",
+            (K_H, D_W, K_W, H_W, SCALE, A_P, K_S)),
+    Variant("lift_lag_friction", "abc", "lift + pressure lag + Stribeck + pressure exponent",
+            (K_H, D_W, TAU_P, F_S, F_D, V_S, P_EXP, A_P, K_S),
+            STRIBECK + (("friction_pressure_reference", 1.0e5),)),
+    Variant("all", "abch", "lift + lag + Stribeck + pressure exponent + waviness + preload",
+            (K_H, D_W, TAU_P, F_S, F_D, V_S, P_EXP, K_W, L_0, K_S),
+            STRIBECK + (("friction_pressure_reference", 1.0e5),
+                        ("waviness_free_height", 5.0e-4))),
+)}
+
+
+# ---------------------------------------------------------------------------------------
+# one member: the Table 2 runs (worker side)
+# ---------------------------------------------------------------------------------------
+def holding_ratio(params: ClutchParameters, result, pressure: float = LOWEST_STUDY_PRESSURE
+                  ) -> float:
+    """Static torque capacity at control pressure ``pressure`` over T_r (MODEL.md 4-5, 11c).
+
+    The engaged clamp force at 1.9 s scaled to ``pressure`` by the piston area, all of it on
+    the asperities: n (2 pi/3)(R_o^3 - R_i^3) f(T, v = 0, P) g(P) P, P = F / A_n.
+    """
+    from wetclutch_core.model import P_FRICTION, pack_parameters
+    from wetclutch_core.physics.friction import friction_coefficient
+    from wetclutch_core.physics.friction_shape import pressure_factor
+
+    k = min(int(np.searchsorted(result.times, 1.9)), result.times.size - 1)
+    clamp = float(result["clamp_force"][k]) - (float(result["p_control"][k]) - pressure) * \
+        params.A_p
+    if clamp <= 0.0 or params.T_r <= 0.0:
+        return 0.0 if clamp <= 0.0 else math.inf
+    P_asp = clamp / params.friction_area
+    f0 = friction_coefficient(pack_parameters(params)[P_FRICTION:], float(result.scenario.T_oil),
+                              0.0, P_asp)
+    f0 *= pressure_factor(P_asp, params.friction_pressure_exponent,
+                          params.friction_pressure_reference)[0]
+    moment = 2.0 * math.pi / 3.0 * (params.R_o**3 - params.R_i**3)
+    return params.n_pairs * moment * f0 * P_asp / params.T_r
+
+
+def run_point(params: ClutchParameters, point: PaperPoint, with_checks: bool) -> dict[str, Any]:
+    """Metrics of the paper scenario at ``point``; optionally behaviours, order and holding."""
+    from wetclutch_core.behaviours import behaviour_checks
+    from wetclutch_core.metrics import response_order
+    from wetclutch_core.solver import SolverError
+    from wetclutch_core.validation_paper import simulate_point
+
+    row: dict[str, Any] = {"rpm": point.rotation_speed_rpm, "pressure_MPa": point.oil_pressure_MPa,
+                           "oil_temp_C": point.oil_temperature_C}
+    try:
+        result, m = simulate_point(params, point)
+    except SolverError as exc:
+        row.update(error=str(exc), t_e=math.nan, t_d=math.nan, U_gd=math.nan,
+                   U_gd_pairs=math.nan, settled=False)
+        return row
+    row.update(error="", t_e=m.engagement_time_s, t_d=m.disengagement_time_s,
+               U_gd=m.gap_deviation_coefficient, U_gd_pairs=m.gap_deviation_coefficient_pairs,
+               settled=m.settled, wall_time_s=result.wall_time_s)
+    if with_checks:
+        checks = behaviour_checks(result)
+        row["behaviours"] = {k: v[0] for k, v in checks.items()}
+        row["behaviour_notes"] = {k: v[1] for k, v in checks.items() if not v[0]}
+        row["holding_ratio_1p3MPa"] = holding_ratio(params, result) if math.isfinite(
+            m.engagement_time_s) else 0.0
+        if math.isfinite(m.engagement_time_s):
+            order = response_order(result)
+            row["disengagement_order"] = order.describe(order.disengagement_times)
+            row["engagement_order"] = order.describe(order.engagement_times)
+    return row
+
+
+def evaluate_member(task: tuple) -> dict[str, Any]:
+    """Worker function: (variant, base, values, points, check_index) -> member record."""
+    variant, base, values, points, check_index = task
+    try:
+        params = variant.parameters(base, values)
+    except ParameterError as exc:
+        return {"values": values, "error": "; ".join(exc.problems), "points": []}
+    rows = [run_point(params, pt, i == check_index) for i, pt in enumerate(points)]
+    return {"values": values, "error": "", "points": rows}
+
+
+# ---------------------------------------------------------------------------------------
+# residuals and cost (parent side)
+# ---------------------------------------------------------------------------------------
+def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_variant: str
+                     ) -> np.ndarray:
+    """Table 2 residuals of a member plus its penalties (see the module docstring)."""
+    tol_e, tol_d, tol_u = CALIBRATION_TOLERANCE
+    if record["error"]:
+        return np.full(4 * len(points) + 2, NOT_ENGAGED_RESIDUAL)
+    res: list[float] = []
+    checks_seen = False
+    for pt, row in zip(points, record["points"], strict=True):
+        model_u = row["U_gd"] if u_gd_variant == "printed" else row["U_gd_pairs"]
+        for model, paper, tol, rel in ((row["t_e"], pt.engagement_time_s, tol_e, True),
+                                       (row["t_d"], pt.disengagement_time_s, tol_d, True),
+                                       (model_u, pt.gap_deviation_coefficient, tol_u, False)):
+            if not math.isfinite(model):
+                res.append(NOT_ENGAGED_RESIDUAL)
+            else:
+                res.append(((model - paper) / paper if rel else model - paper) / tol)
+        res.append(0.0 if row["settled"] else NOT_SETTLED_RESIDUAL)
+        if "behaviours" in row:
+            checks_seen = True
+            res.append(HOLDING_WEIGHT * max(0.0, HOLDING_MARGIN - row["holding_ratio_1p3MPa"]))
+            res.append(BEHAVIOUR_RESIDUAL * sum(not ok for ok in row["behaviours"].values()))
+    if not checks_seen:
+        res += [HOLDING_WEIGHT * HOLDING_MARGIN, BEHAVIOUR_RESIDUAL * 5]
+    return np.asarray(res)
+
+
+def cost_of(residuals: np.ndarray) -> float:
+    return float(0.5 * np.sum(residuals**2))
+
+
+@dataclass
+class FitSettings:
+    """Knobs of one variant's global fit."""
+
+    u_gd_variant: str = "printed"
+    maxiter: int = 25
+    popsize: int = 8
+    seed: int = 20261215
+    tol: float = 1e-3
+    points: tuple[PaperPoint, ...] = field(default=TABLE2)
+
+    @property
+    def check_index(self) -> int:
+        return len(self.points) - 1  # behaviours and holding at the highest speed (2488 rpm)
+
+
+@dataclass
+class FitResult:
+    """The best member of a variant's fit and what it cost."""
+
+    variant: Variant
+    values: dict[str, float]
+    cost: float
+    residuals: list[float]
+    evaluations: int
+    wall_time_s: float
+    history: list[float]  # best cost after each generation
+
+
+class _Search:
+    """The vectorised objective: one generation at a time through ``map_fn``."""
+
+    def __init__(self, variant: Variant, base: ClutchParameters, settings: FitSettings,
+                 map_fn: Callable, progress: Callable[[int, float], None] | None) -> None:
+        self.variant, self.base, self.settings = variant, base, settings
+        self.map_fn, self.progress = map_fn, progress
+        self.evaluations = 0
+        self.best: tuple[float, dict[str, float], list[float]] = (math.inf, {}, [])
+        self.history: list[float] = []
+
+    def values_of(self, u: Sequence[float]) -> dict[str, float]:
+        return {fp.name: fp.from_unit(float(x)) for fp, x in zip(self.variant.free, u,
+                                                                   strict=True)}
+
+    def records(self, members: Sequence[dict[str, float]]) -> list[dict[str, Any]]:
+        s = self.settings
+        tasks = [(self.variant, self.base, vals, s.points, s.check_index) for vals in members]
+        return list(self.map_fn(evaluate_member, tasks))
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        members = [self.values_of(x[:, j]) for j in range(x.shape[1])]
+        costs = np.empty(len(members))
+        for j, rec in enumerate(self.records(members)):
+            r = member_residuals(rec, self.settings.points, self.settings.u_gd_variant)
+            costs[j] = cost_of(r)
+            if costs[j] < self.best[0]:
+                self.best = (costs[j], members[j], [float(v) for v in r])
+        self.evaluations += len(members)
+        self.history.append(self.best[0])
+        if self.progress is not None:
+            self.progress(len(members), self.best[0])
+        return costs
+
+
+def fit_variant(variant: Variant, base: ClutchParameters, settings: FitSettings,
+                map_fn: Callable = map,
+                progress: Callable[[int, float], None] | None = None) -> FitResult:
+    """Differential evolution of ``variant.free`` over the unit box, generation-parallel."""
+    from scipy.optimize import differential_evolution
+
+    search = _Search(variant, base, settings, map_fn, progress)
+    t0 = time.perf_counter()
+    differential_evolution(search, [(0.0, 1.0)] * len(variant.free), maxiter=settings.maxiter,
+                           popsize=settings.popsize, seed=settings.seed, polish=False,
+                           init="latinhypercube", tol=settings.tol, vectorized=True,
+                           updating="deferred")
+    cost, values, residuals = search.best
+    return FitResult(variant, values, cost, residuals, search.evaluations,
+                     time.perf_counter() - t0, search.history)
+
+
+def expected_evaluations(variant: Variant, settings: FitSettings) -> int:
+    """Upper bound of member evaluations of :func:`fit_variant` (for a progress bar)."""
+    return settings.popsize * len(variant.free) * (settings.maxiter + 1)
