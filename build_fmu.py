@@ -412,7 +412,7 @@ def validate_drivetrain_fmu(fmu: Path) -> list[str]:
 
 def build_ssp(out_dir: Path) -> Path:
     """Pack ``WetClutchDrivetrain.ssp`` from ssp/ and the two FMUs already built in out_dir."""
-    from wetclutch_core.ssp_package import CLUTCH_FMU, DRIVETRAIN_FMU, SSP_FILE, pack_ssp
+    from wetclutch_core.cosim.ssp_package import CLUTCH_FMU, DRIVETRAIN_FMU, SSP_FILE, pack_ssp
 
     return pack_ssp(out_dir / SSP_FILE, out_dir / CLUTCH_FMU, out_dir / DRIVETRAIN_FMU,
                     ROOT / "ssp" / "inputs" / "paper_scenario.csv")
@@ -420,7 +420,7 @@ def build_ssp(out_dir: Path) -> Path:
 
 def validate_ssp(ssp: Path) -> list[str]:
     """SSP 1.0 schemas, read back by fmpy.ssp, connectors/parameters against the FMUs."""
-    from wetclutch_core.ssp_package import validate_ssp as validate_package
+    from wetclutch_core.cosim.ssp_package import validate_ssp as validate_package
 
     return validate_package(ssp)
 

@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 
 def main(argv: list[str] | None = None) -> int:
-    from wetclutch_core import cosim
+    from wetclutch_core.cosim import study as cosim
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--ssp", type=Path, default=ROOT / cosim.DEFAULT_SSP)

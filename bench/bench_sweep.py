@@ -16,7 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from wetclutch_core.sweep import grid, run_sweep
+from wetclutch_core.studies.sweep.run import grid, run_sweep
 
 
 def sixteen_points() -> list[dict]:

@@ -5,7 +5,8 @@ import tomllib
 
 import pytest
 
-from wetclutch_core.calibration import (
+from wetclutch_core.parameters import fields_info, load_parameters
+from wetclutch_core.studies.calibration import (
     FREE_PARAMETERS,
     NOT_ENGAGED_RESIDUAL,
     CalibrationSettings,
@@ -15,8 +16,7 @@ from wetclutch_core.calibration import (
     point_residuals,
     write_calibrated_set,
 )
-from wetclutch_core.parameters import fields_info, load_parameters
-from wetclutch_core.validation_paper import TABLE2
+from wetclutch_core.studies.paper_targets import TABLE2
 
 
 def test_at_most_four_free_parameters_within_their_field_bounds():

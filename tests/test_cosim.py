@@ -18,7 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import build_fmu  # noqa: E402
-from wetclutch_core import cli, cosim  # noqa: E402
+from wetclutch_core import cli  # noqa: E402
+from wetclutch_core.cosim import study as cosim  # noqa: E402
 from wetclutch_core.parameters import load_parameters  # noqa: E402
 
 fmpy = pytest.importorskip("fmpy")

@@ -6,8 +6,8 @@ import math
 import pytest
 
 from wetclutch_core.cli import main
-from wetclutch_core.reproduce import RESULT_COLUMNS, study_points
-from wetclutch_core.validation_paper import DISENGAGEMENT_SPREAD_TOLERANCE
+from wetclutch_core.studies.paper_targets import DISENGAGEMENT_SPREAD_TOLERANCE
+from wetclutch_core.studies.reproduce import RESULT_COLUMNS, study_points
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,7 @@ import pytest
 
 from wetclutch_core.cli import main
 from wetclutch_core.parameters import ParameterError
-from wetclutch_core.sensitivity import analyse, saltelli_points, sobol_indices
+from wetclutch_core.studies.sensitivity import analyse, saltelli_points, sobol_indices
 
 
 def test_indices_of_a_linear_function_match_their_closed_form():

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import build_fmu  # noqa: E402
-from wetclutch_core import ssp_package  # noqa: E402
+from wetclutch_core.cosim import ssp_package  # noqa: E402
 from wetclutch_core.parameters import load_parameters  # noqa: E402
 
 fmpy = pytest.importorskip("fmpy")
@@ -48,7 +48,7 @@ def rewritten(ssp: Path, target: Path, member: str, pattern: str, replacement: s
 
 def test_committed_ssp_sources_are_generated_from_the_parameter_sets():
     assert ssp_package.stale_sources(ROOT / "ssp") == [], \
-        "run: python -m wetclutch_core.ssp_package generate"
+        "run: python -m wetclutch_core.cosim.ssp_package generate"
     for name in ssp_package.parameter_set_names():
         params = load_parameters(name)
         pset = read_ssv(str(ROOT / "ssp" / f"{name}.ssv"))

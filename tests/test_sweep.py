@@ -16,10 +16,10 @@ from wetclutch_core import compute_metrics, paper_scenario, simulate
 from wetclutch_core.cli import main
 from wetclutch_core.parameters import ParameterError
 from wetclutch_core.solver import SolverOptions
-from wetclutch_core.sweep import grid, latin_hypercube, run_sweep
-from wetclutch_core.sweep_design import parse_axis_spec
-from wetclutch_core.sweep_engine import METRIC_COLUMNS, PointTask, evaluate_point
-from wetclutch_core.sweep_store import (
+from wetclutch_core.studies.sweep.design import parse_axis_spec
+from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS, PointTask, evaluate_point
+from wetclutch_core.studies.sweep.run import grid, latin_hypercube, run_sweep
+from wetclutch_core.studies.sweep.store import (
     ResultFileError,
     journal_path,
     read_rows,
@@ -165,7 +165,7 @@ class KillsItsWorker:
 
 
 def test_a_point_that_kills_its_worker_is_recorded_and_the_others_complete(params):
-    from wetclutch_core.sweep_engine import LocalProcessBackend
+    from wetclutch_core.studies.sweep.engine import LocalProcessBackend
 
     tasks = [PointTask(i, {"rpm": rpm}, params, 0.3) for i, rpm in enumerate((888.0, 2488.0))]
     tasks.insert(1, PointTask(9, {"rpm": 1688.0}, KillsItsWorker(), 0.3))
@@ -211,7 +211,7 @@ def test_resume_computes_only_the_missing_points(tmp_path):
 
 
 def test_an_interrupted_sweep_keeps_its_finished_points_and_resumes(tmp_path, monkeypatch):
-    from wetclutch_core import sweep_store
+    from wetclutch_core.studies.sweep import store as sweep_store
 
     out = tmp_path / "sweep.parquet"
     pts = grid(rpm=[888.0, 1688.0, 2488.0])

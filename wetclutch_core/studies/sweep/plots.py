@@ -13,9 +13,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from wetclutch_core.plotting import pyplot, save_figure_atomic
-from wetclutch_core.sweep_design import OPERATING_CONDITIONS, clean_float, parameter_fields
-from wetclutch_core.sweep_engine import STATUS_OK
+from wetclutch_core.studies.plotting import pyplot, save_figure_atomic
+from wetclutch_core.studies.sweep.design import OPERATING_CONDITIONS, clean_float, parameter_fields
+from wetclutch_core.studies.sweep.engine import STATUS_OK
 
 #: metric column -> (label, display scale, display unit)
 METRIC_LABELS: dict[str, tuple[str, float, str]] = {

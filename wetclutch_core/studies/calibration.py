@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from wetclutch_core.parameters import PARAMETER_SET_DIR, ClutchParameters
-from wetclutch_core.validation_paper import (  # noqa: F401 (PointResult: re-exported)
+from wetclutch_core.studies.paper_targets import (  # noqa: F401 (PointResult: re-exported)
     CALIBRATION_TOLERANCE,
     TABLE2,
     PaperPoint,
@@ -300,7 +300,7 @@ def write_calibrated_set(params: ClutchParameters, ev: Evaluation, settings: Cal
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch calibrate``."""
-    from wetclutch_core.cli import nonnegative_float
+    from wetclutch_core.commands.args import nonnegative_float
 
     parser.add_argument("--base", metavar="NAME_OR_FILE", default=BASE_SET_NAME,
                         help=f"parameter set to start from (default: {BASE_SET_NAME}; never the "
@@ -336,7 +336,7 @@ def run(args: argparse.Namespace) -> int:
     """
     from tqdm import tqdm
 
-    from wetclutch_core.cli import CliError
+    from wetclutch_core.commands.args import CliError
     from wetclutch_core.parameters import ParameterError, load_parameters
 
     if args.maxiter < 1 or args.popsize < 1:

@@ -7,7 +7,7 @@ row of the result file.
 
 Python API::
 
-    from wetclutch_core.sweep import grid, latin_hypercube, run_sweep
+    from wetclutch_core.studies.sweep.run import grid, latin_hypercube, run_sweep
     points = grid(rpm=[888, 1688, 2488], pressure_mpa=[1.3, 1.5, 1.7], k_s=[1e4, 2e4])
     result = run_sweep(points, workers=2, out="sweep.parquet")       # local processes
     result = run_sweep(points, scheduler="tcp://10.0.0.5:8786")       # a Dask cluster
@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from wetclutch_core.sweep_design import (
+from wetclutch_core.studies.sweep.design import (
     OPERATING_CONDITIONS,
     check_points,
     clean_float,
@@ -134,8 +134,8 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
     """
     from wetclutch_core.parameters import load_parameters
     from wetclutch_core.solver import SolverOptions
-    from wetclutch_core.sweep_engine import PointTask, make_backend
-    from wetclutch_core.sweep_store import ResultStore
+    from wetclutch_core.studies.sweep.engine import PointTask, make_backend
+    from wetclutch_core.studies.sweep.store import ResultStore
 
     base = params if params is not None else load_parameters()
     options = options or SolverOptions()
@@ -224,7 +224,7 @@ def add_axis_arguments(parser: argparse.ArgumentParser, hypercube_only: bool = F
 
 def add_execution_arguments(parser: argparse.ArgumentParser) -> None:
     """--t-end, --rtol, --max-steps, --workers, --scheduler, --no-progress."""
-    from wetclutch_core.cli import positive_float
+    from wetclutch_core.commands.args import positive_float
 
     parser.add_argument("--t-end", type=positive_float, default=4.0,
                         help="simulated time of every point [s] (default 4: the paper's)")
@@ -269,7 +269,7 @@ _FLAG_OF = {"rpm": "--rpm", "pressure_mpa": "--pressure-mpa", "oil_temp_c": "--o
 
 def collect_axis_specs(args: argparse.Namespace) -> tuple[dict, list[str]]:
     """{axis name: AxisSpec} from the flags, and every problem found (nothing raised)."""
-    from wetclutch_core.sweep_design import parse_axis_spec
+    from wetclutch_core.studies.sweep.design import parse_axis_spec
 
     specs: dict = {}
     problems: list[str] = []
@@ -339,9 +339,9 @@ def show_progress(args: argparse.Namespace) -> bool:
 
 def execute(points, args, params, out, resume=False, retry_failed=False) -> SweepResult:
     """run_sweep for a CLI command: user errors become CliError, Ctrl-C says how to resume."""
-    from wetclutch_core.cli import CliError
+    from wetclutch_core.commands.args import CliError
     from wetclutch_core.parameters import ParameterError
-    from wetclutch_core.sweep_store import ResultFileError
+    from wetclutch_core.studies.sweep.store import ResultFileError
 
     try:
         return run_sweep(points, workers=args.workers, scheduler=args.scheduler, out=out,
@@ -448,9 +448,9 @@ def _figure_problems(args: argparse.Namespace, axes: Sequence[str]) -> list[str]
 def run(args: argparse.Namespace) -> int:
     """``wetclutch sweep``: the paper's scenario over a grid or a Latin hypercube of operating
     conditions and parameters, metrics per point to CSV / Parquet, locally or on Dask."""
-    from wetclutch_core.cli import CliError, _json_safe
+    from wetclutch_core.commands.args import CliError, json_safe
     from wetclutch_core.parameters import ParameterError
-    from wetclutch_core.sweep_store import ResultFileError, output_format
+    from wetclutch_core.studies.sweep.store import ResultFileError, output_format
 
     points, params, problems = build_design(args)
     if args.out is not None:
@@ -477,14 +477,14 @@ def run(args: argparse.Namespace) -> int:
     figures = draw_figures(args, result)
     summary = sweep_summary(result, figures)
     if args.json:
-        print(json.dumps(_json_safe(summary)))
+        print(json.dumps(json_safe(summary)))
     else:
         print_summary(summary)
     return 0
 
 
 def draw_figures(args: argparse.Namespace, result: SweepResult) -> list[str]:
-    from wetclutch_core.sweep_plots import plot_figure7, plot_metric_maps
+    from wetclutch_core.studies.sweep.plots import plot_figure7, plot_metric_maps
 
     if not (args.map or args.figure7):
         return []
@@ -511,7 +511,7 @@ def draw_figures(args: argparse.Namespace, result: SweepResult) -> list[str]:
 
 def sweep_summary(result: SweepResult, figures: Sequence[str] = ()) -> dict:
     """Counts, timing and the range of each metric over the successful points."""
-    from wetclutch_core.sweep_engine import METRIC_COLUMNS
+    from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS
 
     ok = [r for r in result.rows if r["status"] == "ok"]
     ranges = {}
@@ -537,7 +537,7 @@ def sweep_summary(result: SweepResult, figures: Sequence[str] = ()) -> dict:
 
 
 def print_summary(summary: dict) -> None:
-    from wetclutch_core.sweep_plots import METRIC_LABELS
+    from wetclutch_core.studies.sweep.plots import METRIC_LABELS
 
     print(f"wetclutch sweep: {summary['points']} point(s) over {', '.join(summary['axes'])}; "
           f"{summary['computed']} computed, {summary['skipped_existing']} already in the file")

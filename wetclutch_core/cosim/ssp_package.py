@@ -1,8 +1,8 @@
 """The SSP 1.0 description of the coupled system: clutch FMU + drivetrain-inertia FMU.
 
-    python -m wetclutch_core.ssp_package generate [--dir ssp]   # write ssp/ from the TOML sets
-    python -m wetclutch_core.ssp_package check [--dir ssp]      # exit 1 if ssp/ is stale
-    python -m wetclutch_core.ssp_package validate FILE.ssp      # exit status = problems
+    python -m wetclutch_core.cosim.ssp_package generate [--dir ssp]  # write ssp/ from TOML
+    python -m wetclutch_core.cosim.ssp_package check [--dir ssp]     # exit 1 if stale
+    python -m wetclutch_core.cosim.ssp_package validate FILE.ssp     # exit = problems
 
 Sources (``ssp/``, generated here, committed):
 
@@ -45,7 +45,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters, fields_info, load_parameters
+from wetclutch_core.parameters import (
+    FRICTION_LAWS,
+    PARAMETER_SET_DIR,
+    ClutchParameters,
+    fields_info,
+    load_parameters,
+)
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -65,7 +71,7 @@ INPUT_FILE = "paper_scenario.csv"
 def _repo_ssp_dir() -> Path:
     """The checkout's ssp/ folder: beside the package in a source tree (editable install),
     else ./ssp (a non-editable install has no sources of its own to regenerate)."""
-    beside = Path(__file__).resolve().parents[1] / "ssp"
+    beside = Path(__file__).resolve().parents[2] / "ssp"
     return beside if beside.is_dir() else Path.cwd() / "ssp"
 
 
@@ -175,7 +181,7 @@ def _units_element(etree, parent_tag: str, units: Iterable[str]):
 def _tool() -> str:
     from wetclutch_core import __version__
 
-    return f"wetclutch_core.ssp_package (wetclutch {__version__})"
+    return f"wetclutch_core.cosim.ssp_package (wetclutch {__version__})"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -301,8 +307,7 @@ def system_structure_xml(parameter_set: str, stop_time: float = STOP_TIME_S,
 
 def parameter_set_names() -> list[str]:
     """The shipped TOML parameter sets (one .ssv each)."""
-    folder = Path(__file__).resolve().parent / "parameter_sets"
-    return sorted(p.stem for p in folder.glob("*.toml"))
+    return sorted(p.stem for p in PARAMETER_SET_DIR.glob("*.toml"))
 
 
 def default_parameter_set() -> str:
@@ -521,7 +526,7 @@ def _parameter_problems(pset, variables: dict, source: str) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m wetclutch_core.ssp_package",
+    parser = argparse.ArgumentParser(prog="python -m wetclutch_core.cosim.ssp_package",
                                      description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="action", required=True)
     for action in ("generate", "check"):
@@ -537,7 +542,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.action == "check":
         stale = stale_sources(args.dir)
         for name in stale:
-            print(f"{args.dir / name} is stale: run python -m wetclutch_core.ssp_package "
+            print(f"{args.dir / name} is stale: run python -m wetclutch_core.cosim.ssp_package "
                   "generate")
         return 1 if stale else 0
     problems = validate_ssp(args.ssp)

@@ -100,7 +100,7 @@ def evaluate_point(task: PointTask) -> dict[str, Any]:
     from wetclutch_core.parameters import ParameterError
     from wetclutch_core.scenarios import paper_scenario
     from wetclutch_core.solver import SolverError, simulate
-    from wetclutch_core.sweep_design import OPERATING_CONDITIONS
+    from wetclutch_core.studies.sweep.design import OPERATING_CONDITIONS
 
     wall0 = time.perf_counter()
     row: dict[str, Any] = {"point": task.index, **task.values}
@@ -325,7 +325,7 @@ def make_backend(workers: int | None = None, scheduler: Any = None):
     """The backend for ``workers`` / ``scheduler``: Dask if a scheduler is given, else local
     processes (``workers`` default: the machine's cores; ``0`` = in this process)."""
     if scheduler is not None:
-        from wetclutch_core.sweep_dask import DaskBackend
+        from wetclutch_core.studies.sweep.dask_backend import DaskBackend
 
         return DaskBackend(scheduler)
     if workers is None:

@@ -27,7 +27,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from wetclutch_core.sweep import (
+from wetclutch_core.studies.sweep.design import PAPER_RANGES, clean_float, value_problems
+from wetclutch_core.studies.sweep.run import (
     SweepResult,
     add_axis_arguments,
     add_execution_arguments,
@@ -37,7 +38,6 @@ from wetclutch_core.sweep import (
     execute,
     run_sweep,
 )
-from wetclutch_core.sweep_design import PAPER_RANGES, clean_float, value_problems
 
 #: metrics analysed unless --metrics says otherwise
 DEFAULT_METRICS = ("engagement_time_s", "disengagement_time_s", "gap_deviation_coefficient",
@@ -79,7 +79,7 @@ def _problem(factors: Mapping[str, tuple[float, float]]) -> dict:
 
 def check_factors(factors: Mapping[str, tuple[float, float]], samples: int) -> list[str]:
     """Every problem of a factor set and a base sample size (nothing raised)."""
-    from wetclutch_core.sweep_design import axis_kind, axis_names
+    from wetclutch_core.studies.sweep.design import axis_kind, axis_names
 
     problems = []
     if not factors:
@@ -180,8 +180,8 @@ def plot_indices(result: SensitivityResult, path) -> None:
     """Bar chart: S1 and ST (with their confidence intervals) of every factor, per metric."""
     import numpy as np
 
-    from wetclutch_core.plotting import pyplot, save_figure_atomic
-    from wetclutch_core.sweep_plots import METRIC_LABELS
+    from wetclutch_core.studies.plotting import pyplot, save_figure_atomic
+    from wetclutch_core.studies.sweep.plots import METRIC_LABELS
 
     plt = pyplot()
     metrics = list(result.indices)
@@ -263,7 +263,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def factors_from_args(args: argparse.Namespace) -> tuple[dict, dict, dict, list[str]]:
     """(factors, fixed axes, fixed parameters, problems) from the flags."""
-    from wetclutch_core.sweep_design import OPERATING_CONDITIONS
+    from wetclutch_core.studies.sweep.design import OPERATING_CONDITIONS
 
     specs, problems = collect_axis_specs(args)
     factors: dict[str, tuple[float, float]] = {}
@@ -287,10 +287,10 @@ def factors_from_args(args: argparse.Namespace) -> tuple[dict, dict, dict, list[
 def run(args: argparse.Namespace) -> int:
     """``wetclutch sensitivity``: Sobol indices (SALib) of the metrics with respect to the
     operating conditions and chosen parameters, from a Saltelli design run as a sweep."""
-    from wetclutch_core.cli import CliError, _json_safe
+    from wetclutch_core.commands.args import CliError, json_safe
     from wetclutch_core.parameters import ParameterError
-    from wetclutch_core.sweep_engine import METRIC_COLUMNS
-    from wetclutch_core.sweep_store import ResultFileError, output_format
+    from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS
+    from wetclutch_core.studies.sweep.store import ResultFileError, output_format
 
     factors, fixed_axes, fixed_params, problems = factors_from_args(args)
     problems += check_factors(factors, args.samples)
@@ -332,14 +332,14 @@ def run(args: argparse.Namespace) -> int:
         "points_out": args.points_out,
     }
     if args.json:
-        print(json.dumps(_json_safe(summary)))
+        print(json.dumps(json_safe(summary)))
     else:
         print_summary(summary)
     return 0 if indices else 1
 
 
 def print_summary(summary: dict) -> None:
-    from wetclutch_core.sweep_plots import METRIC_LABELS
+    from wetclutch_core.studies.sweep.plots import METRIC_LABELS
 
     names = list(summary["factors"])
     print(f"wetclutch sensitivity: {len(names)} factor(s), N = {summary['samples']}, "

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from wetclutch_core.metrics import response_order
-from wetclutch_core.validation_paper import (
+from wetclutch_core.studies.paper_targets import (
     ABSTRACT_U_GD_CHANGE,
     CALIBRATION_TOLERANCE,
     DISENGAGEMENT_SPREAD_TOLERANCE,
@@ -175,7 +175,7 @@ def _mark(ok: bool) -> str:
 
 def engaged_diagnostics(params, result) -> dict[str, float]:
     """Clamp force, torque capacity and the paper's implied accelerating torque (2488 rpm)."""
-    from wetclutch_core.calibration import holding_capacity_ratio
+    from wetclutch_core.studies.calibration import holding_capacity_ratio
 
     t = result.times
     k = min(int(np.searchsorted(t, 1.9)), t.size - 1)

@@ -20,7 +20,7 @@ from typing import Any
 from distributed import Client, wait
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from wetclutch_core.sweep_engine import (
+from wetclutch_core.studies.sweep.engine import (
     FutureBackend,
     PointTask,
     evaluate_batch,

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wetclutch_core.validation_paper import (
+from wetclutch_core.studies.paper_targets import (
     SWEEP_VARIABLE,
     SWEEPS,
     PaperPoint,
@@ -120,7 +120,7 @@ def _shade_phases(ax, scenario) -> None:
 def plot_sweep_figure(sweep: str, rows: list[PointResult], results: dict, path: Path,
                       figure_number: int) -> None:
     """Figures 4-6: gap responses h_0..h_n per condition, and U_gd of every condition."""
-    from wetclutch_core.plotting import pyplot, save_figure_atomic
+    from wetclutch_core.studies.plotting import pyplot, save_figure_atomic
 
     plt = pyplot()
     mine = [r for r in rows if r.sweep == sweep and r.point.key in results]
@@ -187,7 +187,7 @@ def plot_sweep_figure(sweep: str, rows: list[PointResult], results: dict, path: 
 
 def plot_summary_figure(rows: list[PointResult], path: Path) -> None:
     """Figure 7: engagement time, disengagement time and U_gd,sep against each condition."""
-    from wetclutch_core.plotting import pyplot, save_figure_atomic
+    from wetclutch_core.studies.plotting import pyplot, save_figure_atomic
 
     plt = pyplot()
     sweeps = [s for s in SWEEPS if any(r.sweep == s for r in rows)]
@@ -246,7 +246,7 @@ def _fmt(x: float) -> str:
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch reproduce``."""
-    from wetclutch_core.cli import add_parameter_arguments, positive_float
+    from wetclutch_core.commands.args import add_parameter_arguments, positive_float
 
     parser.add_argument("--out", metavar="DIR", required=True,
                         help="output folder for results.csv and the figures (created)")
@@ -270,7 +270,7 @@ def run(args: argparse.Namespace) -> int:
     Writes DIR/results.csv (model, paper and relative errors), the paper's Figures 4-7 as PNGs and,
     with --report, the validation report.
     """
-    from wetclutch_core.cli import CliError, load_parameters_from_args, params_label
+    from wetclutch_core.commands.args import CliError, load_parameters_from_args, params_label
     from wetclutch_core.io import write_text_atomic
 
     params = load_parameters_from_args(args)
@@ -307,7 +307,7 @@ def run(args: argparse.Namespace) -> int:
     for path in figures.values():
         print(f"  figure  -> {path}")
     if args.report:
-        from wetclutch_core.validation_report import build_report
+        from wetclutch_core.studies.validation_report import build_report
 
         report_path = Path(args.report)
         text = build_report(rows, results, params, label, figures, report_path.parent)

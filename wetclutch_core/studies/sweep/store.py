@@ -35,8 +35,8 @@ from pathlib import Path
 from typing import Any
 
 from wetclutch_core.io import write_atomic
-from wetclutch_core.sweep_design import axis_kind, point_key
-from wetclutch_core.sweep_engine import METRIC_COLUMNS, STATUS_OK
+from wetclutch_core.studies.sweep.design import axis_kind, point_key
+from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS, STATUS_OK
 
 FORMATS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
 

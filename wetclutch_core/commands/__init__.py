@@ -1,0 +1,2 @@
+"""The ``wetclutch`` commands that are not studies: ``simulate`` and ``params``, and the
+argument helpers every command shares (:mod:`.args`)."""
