@@ -271,6 +271,65 @@ def smoke_simulate(fmu: Path, stop_time: float = 0.05) -> list[str]:
     return []
 
 
+#: The clutch FMU's reference result on the paper scenario (as the Modelica Reference-FMUs keep
+#: ``<Model>_ref.csv``): every build is compared with it through a tolerance band.
+REFERENCE_RESULT = FMU_SRC / "wetclutch_ref.csv"
+REFERENCE_INPUT = ROOT / "ssp" / "inputs" / "paper_scenario.csv"
+REFERENCE_OUTPUTS = ("p_control", "omega_out", "slip", "torque", "torque_friction",
+                     "torque_viscous", "clamp_force", "U_gd", "U_gd_pairs",
+                     *(f"gap[{g}]" for g in range(9)))
+REFERENCE_INTERVAL_S = 5e-3
+#: Band of :func:`fmpy.util.validate_signal`, resampled on the reference's own 5 ms grid: half-width
+#: ``dy`` of the signal's range, widened over ``dx`` samples (25 ms) to absorb small time shifts.
+REFERENCE_BAND = {"dx": 5, "dy": 0.01}
+
+
+def simulate_reference(fmu: Path):
+    """The FMU on the paper scenario (fmpy, inputs from ``REFERENCE_INPUT``, 5 ms output)."""
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    inputs = np.genfromtxt(REFERENCE_INPUT, delimiter=",", names=True)
+    return simulate_fmu(str(fmu), input=inputs, output_interval=REFERENCE_INTERVAL_S,
+                        output=list(REFERENCE_OUTPUTS))
+
+
+def write_reference(fmu: Path, path: Path = REFERENCE_RESULT) -> Path:
+    """Regenerate the committed reference result from ``fmu`` (``--update-reference``)."""
+    from fmpy.util import write_csv
+
+    write_csv(str(path), simulate_reference(fmu))
+    return path
+
+
+def reference_problems(fmu: Path, path: Path = REFERENCE_RESULT) -> list[str]:
+    """Outputs of ``fmu`` on the paper scenario that leave the reference's tolerance band."""
+    import numpy as np
+    from fmpy.util import read_csv, validate_signal
+
+    if not path.is_file():
+        return [f"no reference result {path} (python build_fmu.py --update-reference)"]
+    reference = read_csv(str(path))
+    try:
+        result = simulate_reference(fmu)
+    except Exception as exc:  # report, do not crash the build
+        return [f"reference simulation failed: {exc!r}"]
+    problems = []
+    for name in REFERENCE_OUTPUTS:
+        if name not in reference.dtype.names:
+            problems.append(f"reference {path.name} has no column {name!r} "
+                            "(python build_fmu.py --update-reference)")
+            continue
+        *_, outside = validate_signal(result["time"], result[name], reference["time"].copy(),
+                                      reference[name], num=reference.size,
+                                      **REFERENCE_BAND)
+        if np.any(outside):
+            worst = result["time"][outside][0]
+            problems.append(f"{name} leaves the reference band at {int(outside.sum())} of "
+                            f"{outside.size} samples (first at t = {worst:.3f} s)")
+    return problems
+
+
 def validate_clutch_fmu(fmu: Path) -> list[str]:
     """fmpy's validation (it includes its own XSD check), the XSD explicitly, a smoke run."""
     from fmpy.validation import validate_fmu
@@ -279,6 +338,8 @@ def validate_clutch_fmu(fmu: Path) -> list[str]:
     problems += validate_xsd(fmu)
     if not problems:
         problems += smoke_simulate(fmu)
+    if not problems:
+        problems += reference_problems(fmu)
     return problems
 
 
@@ -307,7 +368,13 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help="output folder (default: dist/)")
+    parser.add_argument("--update-reference", action="store_true",
+                        help=f"rewrite {REFERENCE_RESULT.relative_to(ROOT)} from the new "
+                             "wetclutch.fmu (after a deliberate change of the model)")
     args = parser.parse_args(argv)
+    if args.update_reference:
+        fmu = build_clutch_fmu(args.out)
+        print(f"reference result -> {write_reference(fmu)}")
     _, problems = build_all(args.out)
     return min(len(problems), 125)
 
