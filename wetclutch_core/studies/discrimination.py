@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from wetclutch_core.calibration import FreeParameter
 from wetclutch_core.parameters import ClutchParameters, ParameterError
-from wetclutch_core.validation_paper import (
+from wetclutch_core.studies.calibration import FreeParameter
+from wetclutch_core.studies.paper_targets import (
     CALIBRATION_TOLERANCE,
     TABLE2,
     PaperPoint,
@@ -128,10 +128,10 @@ def holding_ratio(params: ClutchParameters, result, pressure: float = LOWEST_STU
 
 def run_point(params: ClutchParameters, point: PaperPoint, with_checks: bool) -> dict[str, Any]:
     """Metrics of the paper scenario at ``point``; optionally behaviours, order and holding."""
-    from wetclutch_core.behaviours import behaviour_checks
     from wetclutch_core.metrics import response_order
     from wetclutch_core.solver import SolverError
-    from wetclutch_core.validation_paper import simulate_point
+    from wetclutch_core.studies.behaviours import behaviour_checks
+    from wetclutch_core.studies.paper_targets import simulate_point
 
     row: dict[str, Any] = {"rpm": point.rotation_speed_rpm, "pressure_MPa": point.oil_pressure_MPa,
                            "oil_temp_C": point.oil_temperature_C}

@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from wetclutch_core.discrimination import (
+from wetclutch_core.parameters import ClutchParameters
+from wetclutch_core.studies.discrimination import (
     VARIANTS,
     FitResult,
     FitSettings,
@@ -32,8 +33,7 @@ from wetclutch_core.discrimination import (
     member_residuals,
     run_point,
 )
-from wetclutch_core.parameters import ClutchParameters
-from wetclutch_core.validation_paper import (
+from wetclutch_core.studies.paper_targets import (
     CALIBRATION_TOLERANCE,
     TABLE2,
     TABLE3,
@@ -318,7 +318,7 @@ def run(args: argparse.Namespace) -> int:
 
     from wetclutch_core.cli import CliError
     from wetclutch_core.parameters import ParameterError, load_parameters
-    from wetclutch_core.sweep_engine import make_backend
+    from wetclutch_core.studies.sweep.engine import make_backend
 
     if args.maxiter < 1 or args.popsize < 1 or args.workers < 0:
         raise CliError("--maxiter and --popsize must be >= 1, --workers >= 0")
