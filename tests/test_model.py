@@ -63,7 +63,9 @@ SUBMODELS_ON = dict(pressure_lag=0.08, friction_law="stribeck", friction_static=
                     friction_dynamic=0.07, stribeck_velocity=0.5,
                     friction_pressure_exponent=0.5, friction_pressure_reference=2e5,
                     lift_coefficient=2e-6, lift_taper_depth=2e-5, waviness_stiffness=2e4,
-                    waviness_free_height=4e-4, wave_spring_preload_length=2e-4)
+                    waviness_free_height=4e-4, wave_spring_preload_length=2e-4,
+                    thermal_capacity=500.0, cooling_time=5.0,
+                    friction_temperature_coefficient=0.004)
 
 
 @pytest.mark.parametrize("submodels", [False, True], ids=["MODEL.md 1-8", "MODEL.md 11 on"])
@@ -80,7 +82,7 @@ def test_analytic_jacobian_matches_finite_differences(table1_params, when, submo
     scales = np.ones(y.size)
     scales[layout.x] = 1e-6
     scales[layout.v] = 1e-5
-    scales[layout.omega_out] = 1e-3
+    scales[layout.omega_out] = 1.0  # 1e-6 rad/s: J_vw is small, keep round-off below it
     J, _ = _fd_jacobian(y, U, P, scales)
     Jvx, Jvv, Jvw, Jwx, J_ww = _jacobian_blocks(y, U, P)
     ix, iv, iw = layout.x, layout.v, layout.omega_out
@@ -94,9 +96,13 @@ def test_analytic_jacobian_matches_finite_differences(table1_params, when, submo
     assert close(Jvw, J[iv, iw]) < 1e-3
     assert close(Jwx, J[iw, ix]) < 1e-3
     assert J_ww == pytest.approx(J[iw, iw], rel=1e-3, abs=1e-6 * abs(J[iw, iw]) + 1e-9)
-    # x' = v exactly, and nothing depends on the energy quadratures
+    # x' = v exactly, and nothing depends on the energy quadratures; the pack temperature
+    # (MODEL.md 11i, last quadrature) feeds back explicitly, outside the analytic blocks
     assert np.allclose(J[ix, iv], np.eye(p.n_pairs + 1))
-    assert np.allclose(J[:, layout.quadratures], 0.0)
+    energy = slice(layout.quadratures.start, layout.quadratures.stop - 1)
+    assert np.allclose(J[:, energy], 0.0)
+    if not submodels:
+        assert np.allclose(J[:, layout.quadratures], 0.0)
 
 
 @pytest.mark.parametrize("n_pairs", [1, 3, 16])

@@ -15,6 +15,7 @@ from wetclutch_core.physics.actuator import lagged_pressure
 from wetclutch_core.physics.friction_shape import pressure_factor
 from wetclutch_core.physics.lift import K_MAX, lift_force, taper_load_factor
 from wetclutch_core.physics.separation import waviness_spring_force
+from wetclutch_core.physics.thermal import heating_rate, temperature_factor
 
 
 def _fd(fun, x, dx):
@@ -137,3 +138,25 @@ def test_every_submodel_field_is_off_in_the_shipped_table1_set():
     for f in fields_info():
         if f.metadata.get("off") is not None:
             assert getattr(p, f.name) == f.metadata["off"], f.name
+
+
+# --- pack temperature (MODEL.md 11i) ------------------------------------------------------
+def test_heating_rate_off_and_its_steady_state():
+    assert heating_rate(1e5, 3.0, 0.0, 10.0) == 0.0
+    C, tau, power = 800.0, 4.0, 2.0e4
+    sol = solve_ivp(lambda t, th: [heating_rate(power, th[0], C, tau)], (0, 2.0), [0.0],
+                    rtol=1e-10, atol=1e-10)
+    assert sol.y[0, -1] == pytest.approx(power * tau / C * (1 - math.exp(-2.0 / tau)),
+                                         rel=1e-7)
+    assert temperature_factor(20.0, 0.0) == 1.0
+    assert temperature_factor(20.0, 0.005) == pytest.approx(math.exp(-0.1))
+
+
+def test_pack_heats_during_slip_and_lowers_the_drag():
+    base = load_parameters("paper_table1")
+    hot = simulate(base.replace(thermal_capacity=400.0, cooling_time=5.0),
+                   paper_scenario(rpm=2488, t_end=1.0))
+    theta = hot.states[:, -1]
+    assert theta.max() > 5.0  # kelvin: tens of kJ into 400 J/K
+    cold = simulate(base, paper_scenario(rpm=2488, t_end=1.0))
+    assert np.all(cold.states[:, -1] == 0.0)

@@ -2,12 +2,15 @@
 
 State vector (MODEL.md 1-2, 5), for n friction pairs and elements i = 0..n::
 
-    y = [ x_0 .. x_n | v_0 .. v_n | w2 | W_in  W_res  E_fric  E_visc ]
+    y = [ x_0 .. x_n | v_0 .. v_n | w2 | W_in  W_res  E_fric  E_visc  theta ]
 
 x_i axial displacement of element i (0 = piston, odd = steel, even >= 2 = friction plate),
 v_i its velocity, w2 the output shaft speed, then four energy quadratures: work taken from the
 input (int T w1 dt), work of the resistance torque (int T_r sgn(w2) w2 dt), and the energy
-dissipated by asperity friction and by film shear (int T_c (w1 - w2) dt, int T_v (w1 - w2) dt).
+dissipated by asperity friction and by film shear (int T_c (w1 - w2) dt, int T_v (w1 - w2) dt),
+and the temperature rise theta of the pack (MODEL.md 11i; stays 0 when that sub-model is off).
+theta is the one quadrature that feeds back (viscosity and friction at T_oil + theta): that
+coupling is slow (seconds) and taken explicitly, it is not in the analytic Jacobian.
 
 Gap g = 0..n lies between element g and g+1 (element n+1 is the fixed end plate, x = 0):
 h_g = h_o + x_{g+1} - x_g (MODEL.md 1).  Gap 0 has no relative rotation and no lining.
@@ -47,6 +50,7 @@ from wetclutch_core.physics.lift import lift_force
 from wetclutch_core.physics.separation import waviness_spring_force
 from wetclutch_core.physics.smooth import smooth_sign
 from wetclutch_core.physics.spline import spline_friction
+from wetclutch_core.physics.thermal import heating_rate, temperature_factor
 from wetclutch_core.physics.springs import (
     piston_stop_force,
     return_spring_force,
@@ -64,9 +68,9 @@ from wetclutch_core.physics.viscosity import roelands_viscosity
  P_FRICTION) = range(40)
 # --- sub-models of MODEL.md 11 (fidelity extensions; every default reproduces MODEL.md 1-8) ---
 (P_TAU_P, P_FRICTION_EXPONENT, P_FRICTION_P_REF, P_LIFT_K, P_LIFT_DEPTH, P_WAVY_K,
- P_WAVY_HEIGHT, P_WAVE_PRELOAD) = range(P_FRICTION + N_COEFFICIENTS,
-                                        P_FRICTION + N_COEFFICIENTS + 8)
-N_PACKED = P_WAVE_PRELOAD + 1
+ P_WAVY_HEIGHT, P_WAVE_PRELOAD, P_HEAT_CAPACITY, P_COOLING_TAU,
+ P_FRICTION_TEMPERATURE) = range(P_FRICTION + N_COEFFICIENTS, P_FRICTION + N_COEFFICIENTS + 11)
+N_PACKED = P_FRICTION_TEMPERATURE + 1
 
 # Inputs held over a call of the integrator: p(t) = max(0, p0 + slope (t - t_ref)); the
 # actuator lag (MODEL.md 11b) starts from the piston pressure p_lag0 at t_lag.
@@ -74,8 +78,8 @@ N_PACKED = P_WAVE_PRELOAD + 1
  U_T_LAG) = range(9)
 N_INPUTS = 9
 
-N_QUADRATURES = 4
-Q_IN, Q_RES, Q_FRIC, Q_VISC = range(N_QUADRATURES)
+N_QUADRATURES = 5
+Q_IN, Q_RES, Q_FRIC, Q_VISC, Q_HEAT = range(N_QUADRATURES)
 
 
 @dataclass(frozen=True)
@@ -111,7 +115,7 @@ class StateLayout:
     def names(self) -> list[str]:
         ne = self.n_elements
         return ([f"x_{i}" for i in range(ne)] + [f"v_{i}" for i in range(ne)] + ["omega_out"]
-                + ["W_in", "W_res", "E_fric", "E_visc"])
+                + ["W_in", "W_res", "E_fric", "E_visc", "theta"])
 
 
 def pack_parameters(params: ClutchParameters) -> np.ndarray:
@@ -173,6 +177,9 @@ def pack_parameters(params: ClutchParameters) -> np.ndarray:
     P[P_WAVY_K] = params.waviness_stiffness
     P[P_WAVY_HEIGHT] = params.waviness_free_height
     P[P_WAVE_PRELOAD] = params.wave_spring_preload_length
+    P[P_HEAT_CAPACITY] = params.thermal_capacity
+    P[P_COOLING_TAU] = params.cooling_time
+    P[P_FRICTION_TEMPERATURE] = params.friction_temperature_coefficient
     return P
 
 
@@ -246,6 +253,14 @@ def element_mass(i, P):
 
 
 @njit(cache=True)
+def temperature_rise(y, ne, P):
+    """theta, the pack's temperature rise (MODEL.md 11i); exactly 0 when the sub-model is off."""
+    if P[P_HEAT_CAPACITY] <= 0.0:
+        return 0.0
+    return y[2 * ne + 1 + Q_HEAT]
+
+
+@njit(cache=True)
 def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     """Everything gap g contributes (MODEL.md 3-5); derivatives only if ``want_slopes``.
 
@@ -282,6 +297,11 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
         f, f_v, f_p = friction_coefficient_slopes(P[P_FRICTION:], T_oil, v_slide, P_asp)
     else:
         f, f_v, f_p = friction_coefficient(P[P_FRICTION:], T_oil, v_slide, P_asp), 0.0, 0.0
+    if P[P_FRICTION_TEMPERATURE] != 0.0:  # MODEL.md 11c, 11i: temperature factor
+        g_t = temperature_factor(temperature_rise(y, ne, P), P[P_FRICTION_TEMPERATURE])
+        f *= g_t
+        f_v *= g_t
+        f_p *= g_t
     if P[P_FRICTION_EXPONENT] != 0.0:  # MODEL.md 11c: pressure factor on any law
         g_p, dg_p = pressure_factor(P_asp, P[P_FRICTION_EXPONENT], P[P_FRICTION_P_REF])
         f_p = f_p * g_p + f * dg_p
@@ -309,7 +329,8 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     ne = n + 1
     p, dp_dt = piston_pressure(t, U, P)
     w1 = U[U_OMEGA_IN]
-    T_oil = U[U_T_OIL]
+    # film / interface temperature: the oil's, plus the pack's rise (MODEL.md 11i; 0 if off)
+    T_oil = U[U_T_OIL] + temperature_rise(y, ne, P)
     external = U[U_EXTERNAL] > 0.5
     w2 = U[U_OMEGA_OUT_EXT] if external else y[2 * ne]
     dw = w1 - w2
@@ -436,6 +457,8 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     dydt[q + Q_RES] = T_res * w2
     dydt[q + Q_FRIC] = T_c_total * dw
     dydt[q + Q_VISC] = T_v_total * dw
+    dydt[q + Q_HEAT] = heating_rate((T_c_total + T_v_total) * dw, y[q + Q_HEAT],
+                                    P[P_HEAT_CAPACITY], P[P_COOLING_TAU])
     return J_ww, P[P_A_P] * dp_dt / P[P_M_P]
 
 
@@ -474,7 +497,7 @@ def output_row(t, y, U, P, out):
     p, _ = control_pressure(t, U)
     p_pist, _ = piston_pressure(t, U, P)
     w1 = U[U_OMEGA_IN]
-    T_oil = U[U_T_OIL]
+    T_oil = U[U_T_OIL] + temperature_rise(y, ne, P)  # MODEL.md 11i
     w2 = U[U_OMEGA_OUT_EXT] if U[U_EXTERNAL] > 0.5 else y[2 * ne]
     dw = w1 - w2
     sgn_dw, dsgn_dw = smooth_sign(dw, P[P_SLIP_EPS])

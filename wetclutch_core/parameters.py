@@ -214,6 +214,15 @@ class ClutchParameters:
     wave_spring_preload_length: float = _p(
         "m", "installed compression l_0 of the wave springs (preload k_s l_0; 0 = off)",
         "MODEL.md 11h [assumed]: physics/separation.py", 0.0, 1.0e-3, strict=False, off=0.0)
+    thermal_capacity: float = _p(
+        "J/K", "heat capacity C_th of the pack's interface temperature (0 = off)",
+        "MODEL.md 11i [assumed]: physics/thermal.py", 0.0, 1930.0, strict=False, off=0.0)
+    cooling_time: float = _p(
+        "s", "cooling time constant tau_th of the pack by the oil flow",
+        "MODEL.md 11i [assumed]: physics/thermal.py", 0.5, 60.0, strict=False, off=10.0)
+    friction_temperature_coefficient: float = _p(
+        "1/K", "friction temperature factor b: f = f_law exp(-b theta) (0 = off)",
+        "MODEL.md 11c/11i [assumed]: physics/thermal.py", 0.0, 0.01, strict=False, off=0.0)
 
     # -- derived quantities (MODEL.md sections cited) -------------------------------------
     @property

@@ -14,8 +14,9 @@ Objective (residuals over the acceptance tolerances of issue 10, as ``calibratio
 time (relative / 10 %), disengagement time (relative / 5 %), U_gd,sep (absolute / 0.05, the
 U_gd variant chosen), at 888 / 1688 / 2488 rpm; plus penalties that use no published number:
 a run that never engages, plates still moving at 4 s, a static capacity at 1.3 MPa below
-1.1 T_r (the paper's clutch engages there), and each behaviour of MODEL.md 8 that fails at
-2488 rpm (a variant that breaks one is rejected, MODEL.md 11).
+1.1 T_r, a clutch that does not engage at 1.3 MPa and 2488 rpm (the paper's does: only that
+fact is used, never Table 3's times), and each behaviour of MODEL.md 8 that fails at 2488 rpm
+(a variant that breaks one is rejected, MODEL.md 11).
 """
 
 from __future__ import annotations
@@ -37,6 +38,10 @@ from wetclutch_core.studies.paper_targets import (
 )
 
 LOWEST_STUDY_PRESSURE = 1.3e6
+#: the lowest pressure of the paper's study at its highest speed: the clutch must engage there
+#: (the paper's does; behaviour 2 of MODEL.md 8).  Only that it engages is used, never its
+#: published time (Table 3 stays validation).
+LOWEST_PRESSURE_POINT = PaperPoint("engagement_check", None, 2488.0, 1.3, 40.0)
 HOLDING_MARGIN = 1.10
 NOT_ENGAGED_RESIDUAL = 20.0
 NOT_SETTLED_RESIDUAL = 5.0
@@ -57,8 +62,8 @@ P_EXP = _fp("friction_pressure_exponent", 0.0, 0.8, False, "pressure exponent a 
 P_REF = _fp("friction_pressure_reference", 1.0e4, 2.0e6, True, "reference pressure (11c)")
 K_H = _fp("lift_coefficient", 1.0e-8, 1.0e-4, True, "lift coefficient k_h (11a)")
 D_W = _fp("lift_taper_depth", 1.0e-6, 1.0e-4, True, "wedge height d (11a)")
-K_W = _fp("waviness_stiffness", 1.0e2, 2.0e5, True, "waviness spring k_w (11h)")
-H_W = _fp("waviness_free_height", 5.0e-5, 1.0e-3, False, "free wave height h_w (11h)")
+K_W = _fp("waviness_stiffness", 1.0e3, 2.0e5, True, "waviness spring k_w (11h)")
+H_W = _fp("waviness_free_height", 1.0e-4, 1.0e-3, False, "free wave height h_w (11h)")
 L_0 = _fp("wave_spring_preload_length", 0.0, 1.0e-3, False, "wave-spring preload (11h)")
 K_S = _fp("k_s", 1.0e5, 3.0e6, True, "wave-spring stiffness (MODEL.md 2)")
 A_P = _fp("A_p", 0.010, 0.035, False, "piston area (MODEL.md 2)")
@@ -91,10 +96,13 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("lift_lag_friction", "abc", "lift + pressure lag + Stribeck + pressure exponent",
             (K_H, D_W, TAU_P, F_S, F_D, V_S, P_EXP, A_P, K_S),
             STRIBECK + (("friction_pressure_reference", 1.0e5),)),
-    Variant("all", "abch", "lift + lag + Stribeck + pressure exponent + waviness + preload",
-            (K_H, D_W, TAU_P, F_S, F_D, V_S, P_EXP, K_W, L_0, K_S),
-            STRIBECK + (("friction_pressure_reference", 1.0e5),
-                        ("waviness_free_height", 5.0e-4))),
+    Variant("wavy_lag_friction", "bch",
+            "waviness spring + pressure lag + Stribeck + pressure exponent",
+            (TAU_P, F_S, F_D, V_S, P_EXP, K_W, H_W, A_P, K_S),
+            STRIBECK + (("friction_pressure_reference", 1.0e5),)),
+    Variant("all", "abch", "lift + lag + Stribeck + pressure exponent + waviness spring",
+            (K_H, TAU_P, F_S, F_D, V_S, P_EXP, K_W, H_W, A_P, K_S),
+            STRIBECK + (("friction_pressure_reference", 1.0e5), ("lift_taper_depth", 5.0e-5))),
 )}
 
 
@@ -165,7 +173,9 @@ def evaluate_member(task: tuple) -> dict[str, Any]:
     except ParameterError as exc:
         return {"values": values, "error": "; ".join(exc.problems), "points": []}
     rows = [run_point(params, pt, i == check_index) for i, pt in enumerate(points)]
-    return {"values": values, "error": "", "points": rows}
+    low = run_point(params, LOWEST_PRESSURE_POINT, False)
+    return {"values": values, "error": "", "points": rows,
+            "engages_at_lowest_pressure": bool(math.isfinite(low["t_e"]))}
 
 
 # ---------------------------------------------------------------------------------------
@@ -176,7 +186,7 @@ def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_
     """Table 2 residuals of a member plus its penalties (see the module docstring)."""
     tol_e, tol_d, tol_u = CALIBRATION_TOLERANCE
     if record["error"]:
-        return np.full(4 * len(points) + 2, NOT_ENGAGED_RESIDUAL)
+        return np.full(4 * len(points) + 3, NOT_ENGAGED_RESIDUAL)
     res: list[float] = []
     checks_seen = False
     for pt, row in zip(points, record["points"], strict=True):
@@ -195,11 +205,42 @@ def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_
             res.append(BEHAVIOUR_RESIDUAL * sum(not ok for ok in row["behaviours"].values()))
     if not checks_seen:
         res += [HOLDING_WEIGHT * HOLDING_MARGIN, BEHAVIOUR_RESIDUAL * 5]
+    res.append(0.0 if record.get("engages_at_lowest_pressure", True) else NOT_ENGAGED_RESIDUAL)
     return np.asarray(res)
 
 
 def cost_of(residuals: np.ndarray) -> float:
     return float(0.5 * np.sum(residuals**2))
+
+
+#: target groups of Table 2 (indices into the 4 residuals per point of member_residuals)
+GROUPS = ("engagement", "disengagement", "U_gd")
+
+
+def group_summary(residuals: np.ndarray, n_points: int) -> dict[str, Any]:
+    """Per target group: 0.5 sum r^2 and whether every point is within its tolerance
+    (|r| <= 1); ``admissible`` when no penalty (never engaged, not settled, holding,
+    behaviours) is active."""
+    per_point = residuals[:4 * n_points].reshape(n_points, 4)
+    out: dict[str, Any] = {}
+    for j, name in enumerate(GROUPS):
+        out[f"{name}_cost"] = float(0.5 * np.sum(per_point[:, j] ** 2))
+        out[f"{name}_met"] = bool(np.all(np.abs(per_point[:, j]) <= 1.0))
+    penalties = np.concatenate([per_point[:, 3], residuals[4 * n_points:]])
+    out["admissible"] = bool(np.all(penalties == 0.0)
+                             and np.all(np.abs(per_point[:, :3]) < NOT_ENGAGED_RESIDUAL))
+    return out
+
+
+def pareto_front(members: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The admissible members not dominated in (engagement, disengagement, U_gd) cost."""
+    pts = [m for m in members if m["admissible"]]
+    if not pts:
+        return []
+    costs = np.array([[m[f"{g}_cost"] for g in GROUPS] for m in pts])
+    front = [m for m, c in zip(pts, costs, strict=True)
+             if not np.any(np.all(costs <= c, axis=1) & np.any(costs < c, axis=1))]
+    return sorted(front, key=lambda m: m["engagement_cost"])
 
 
 @dataclass
@@ -229,6 +270,8 @@ class FitResult:
     evaluations: int
     wall_time_s: float
     history: list[float]  # best cost after each generation
+    front: list[dict[str, Any]] = field(default_factory=list)  # Pareto set of the members
+    combinations: dict[str, int] = field(default_factory=dict)  # members meeting groups
 
 
 class _Search:
@@ -241,6 +284,8 @@ class _Search:
         self.evaluations = 0
         self.best: tuple[float, dict[str, float], list[float]] = (math.inf, {}, [])
         self.history: list[float] = []
+        self.members: list[dict[str, Any]] = []
+        self.combinations: dict[str, int] = {}
 
     def values_of(self, u: Sequence[float]) -> dict[str, float]:
         return {fp.name: fp.from_unit(float(x)) for fp, x in zip(self.variant.free, u,
@@ -257,6 +302,11 @@ class _Search:
         for j, rec in enumerate(self.records(members)):
             r = member_residuals(rec, self.settings.points, self.settings.u_gd_variant)
             costs[j] = cost_of(r)
+            summary = group_summary(r, len(self.settings.points))
+            if summary["admissible"]:
+                self.members.append({**summary, "values": members[j]})
+                met = "+".join(g for g in GROUPS if summary[f"{g}_met"]) or "none"
+                self.combinations[met] = self.combinations.get(met, 0) + 1
             if costs[j] < self.best[0]:
                 self.best = (costs[j], members[j], [float(v) for v in r])
         self.evaluations += len(members)
@@ -280,7 +330,8 @@ def fit_variant(variant: Variant, base: ClutchParameters, settings: FitSettings,
                            updating="deferred")
     cost, values, residuals = search.best
     return FitResult(variant, values, cost, residuals, search.evaluations,
-                     time.perf_counter() - t0, search.history)
+                     time.perf_counter() - t0, search.history, pareto_front(search.members),
+                     search.combinations)
 
 
 def expected_evaluations(variant: Variant, settings: FitSettings) -> int:
