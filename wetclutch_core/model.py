@@ -50,12 +50,12 @@ from wetclutch_core.physics.lift import lift_force
 from wetclutch_core.physics.separation import waviness_spring_force
 from wetclutch_core.physics.smooth import smooth_sign
 from wetclutch_core.physics.spline import spline_friction
-from wetclutch_core.physics.thermal import heating_rate, temperature_factor
 from wetclutch_core.physics.springs import (
     piston_stop_force,
     return_spring_force,
     wave_spring_force,
 )
+from wetclutch_core.physics.thermal import heating_rate, temperature_factor
 from wetclutch_core.physics.viscosity import roelands_viscosity
 
 # ---------------------------------------------------------------------------------------
