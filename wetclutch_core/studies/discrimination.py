@@ -66,6 +66,8 @@ K_W = _fp("waviness_stiffness", 1.0e3, 2.0e5, True, "waviness spring k_w (11h)")
 H_W = _fp("waviness_free_height", 1.0e-4, 1.0e-3, False, "free wave height h_w (11h)")
 L_0 = _fp("wave_spring_preload_length", 0.0, 1.0e-3, False, "wave-spring preload (11h)")
 K_S = _fp("k_s", 1.0e5, 3.0e6, True, "wave-spring stiffness (MODEL.md 2)")
+C_TH = _fp("thermal_capacity", 190.0, 1930.0, True, "pack heat capacity C_th (11i)")
+TAU_TH = _fp("cooling_time", 0.5, 60.0, True, "cooling time tau_th (11i)")
 A_P = _fp("A_p", 0.010, 0.035, False, "piston area (MODEL.md 2)")
 SCALE = _fp("friction_scale", 0.5, 1.5, False, "level of the paper-fit law (MODEL.md 5)")
 
@@ -99,6 +101,14 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("wavy_lag_friction", "bch",
             "waviness spring + pressure lag + Stribeck + pressure exponent",
             (TAU_P, F_S, F_D, V_S, P_EXP, K_W, H_W, A_P, K_S),
+            STRIBECK + (("friction_pressure_reference", 1.0e5),)),
+    Variant("thermal_lag_friction", "bci",
+            "pack temperature + pressure lag + Stribeck + pressure exponent",
+            (TAU_P, F_S, F_D, V_S, P_EXP, C_TH, TAU_TH, A_P, K_S),
+            STRIBECK + (("friction_pressure_reference", 1.0e5),)),
+    Variant("thermal_wavy", "bchi",
+            "pack temperature + waviness spring + pressure lag + Stribeck + pressure exponent",
+            (TAU_P, F_S, F_D, V_S, P_EXP, C_TH, K_W, H_W, A_P, K_S),
             STRIBECK + (("friction_pressure_reference", 1.0e5),)),
     Variant("all", "abch", "lift + lag + Stribeck + pressure exponent + waviness spring",
             (K_H, TAU_P, F_S, F_D, V_S, P_EXP, K_W, H_W, A_P, K_S),

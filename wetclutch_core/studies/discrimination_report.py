@@ -1,0 +1,177 @@
+"""The model-discrimination section of docs/VALIDATION.md, generated from the study's data.
+
+Reads the records ``wetclutch discriminate`` writes (docs/discrimination/*.json) and returns
+markdown: the discrimination table, the identifiability of each fitted parameter, the Pareto
+front between the Table 2 target groups and which groups no admissible member of any variant
+met together.  Every number quoted comes from those records.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from wetclutch_core.studies.discrimination import GROUPS
+
+
+def _pct(x: Any) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{100 * x:+.1f} %"
+
+
+def _abs(x: Any) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else f"{x:+.3f}"
+
+
+def _g(x: Any) -> str:
+    return "n/a" if x is None else f"{x:.4g}"
+
+
+def behaviours_kept(rec: dict[str, Any]) -> int:
+    return sum(bool(v) for v in rec["assessment"]["behaviours_nominal"].values())
+
+
+def best_variant(records: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The variant that keeps all five behaviours and meets the most acceptance items
+    (ties: the lower fit cost); None if no variant keeps all five."""
+    keep = [r for r in records if behaviours_kept(r) == 5]
+    if not keep:
+        return None
+    return min(keep, key=lambda r: (-r["assessment"]["targets_met"], r["fit"]["cost"]))
+
+
+def _errors(rows: list[dict[str, Any]], key: str, fmt) -> str:
+    return " / ".join(fmt(r["errors"][key]) for r in rows)
+
+
+def discrimination_table(records: list[dict[str, Any]], u_key: str) -> list[str]:
+    """Markdown lines: fits, then targets, per variant."""
+    lines = ["| variant | MODEL.md 11 | free parameters (fitted) | fit cost | members / wall |",
+             "|---|---|---|---|---|"]
+    for rec in records:
+        free = ", ".join(f"`{p['name']}` = {p['value']:.4g}" for p in rec["free"])
+        fixed = ", ".join(f"`{k}` = {v}" for k, v in rec["fixed"].items())
+        f = rec["fit"]
+        lines.append(f"| {rec['variant']} | {rec['mechanisms']} | {free}"
+                     + (f"; fixed {fixed}" if fixed else "")
+                     + f" | {f['cost']:.4g} | {f['evaluations']} / {f['wall_time_s']:.0f} s |")
+    lines += ["", "| variant | T2 t_e (888/1688/2488) | T2 t_d | T2 U_gd | T3 t_e (1.3/1.5/1.7 MPa)"
+              " | T3 t_d | behaviours | disengagement | items met |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for rec in records:
+        a = rec["assessment"]
+        lines.append(
+            f"| {rec['variant']} | {_errors(a['table2'], 't_e', _pct)} | "
+            f"{_errors(a['table2'], 't_d', _pct)} | {_errors(a['table2'], u_key, _abs)} | "
+            f"{_errors(a['table3'], 't_e', _pct)} | {_errors(a['table3'], 't_d', _pct)} | "
+            f"{behaviours_kept(rec)} of 5 | {a['disengagement_order']} | "
+            f"{a['targets_met']} of {a['targets']} |")
+    lines += ["", "| variant | speed: t_e | speed: U_gd | pressure: t_e | pressure: U_gd | "
+              "temperature: U_gd | holding at 1.3 MPa / T_r |", "|---|---|---|---|---|---|---|"]
+    for rec in records:
+        t = rec["assessment"]["trends"]
+        lines.append(f"| {rec['variant']} | {_pct(t['speed_engagement_change'])} | "
+                     f"{_pct(t['speed_U_gd_change'])} | {_pct(t['pressure_engagement_change'])} | "
+                     f"{_pct(t['pressure_U_gd_change'])} | {_pct(t['temperature_U_gd_change'])} | "
+                     f"{_g(rec['assessment']['holding_ratio_1p3MPa'])} |")
+    return lines
+
+
+def identifiability_table(records: list[dict[str, Any]]) -> list[str]:
+    """Markdown lines: per fitted parameter its curvature sigma, strongest correlation and the
+    cost change at +-0.1 of its search box."""
+    lines = ["| variant | parameter | fitted | sigma (unit box) | max abs correlation (with) | "
+             "cost at -0.1 / 0 / +0.1 of the box |", "|---|---|---|---|---|---|"]
+    for rec in records:
+        ident = rec["identifiability"]["parameters"]
+        for p in rec["free"]:
+            d = ident[p["name"]]
+            prof = {round(du, 3): c for du, c in d["profile"]}
+            lines.append(f"| {rec['variant']} | `{p['name']}` | {p['value']:.4g} | "
+                         f"{_g(d['sigma_unit'])} | {_g(d['max_abs_correlation'])} "
+                         f"({d['most_correlated_with']}) | {_g(prof.get(-0.1))} / "
+                         f"{_g(prof.get(0.0))} / {_g(prof.get(0.1))} |")
+    return lines
+
+
+def pareto_lines(records: list[dict[str, Any]]) -> list[str]:
+    """The Pareto front between the Table 2 target groups and the groups never met together."""
+    lines = ["Members of the fits without any penalty (engaged, settled, holding, engaging at "
+             "1.3 MPa, all five behaviours at 2488 rpm) are *admissible*. Their cost per Table 2 "
+             "target group (0.5 sum r^2, residuals in tolerance units; a group is met when every "
+             "speed is within its tolerance):", "",
+             "| variant | admissible members | Pareto members | best engagement cost "
+             "(its disengagement / U_gd cost) | best U_gd cost (its engagement / "
+             "disengagement cost) | groups met together (members) |",
+             "|---|---|---|---|---|---|"]
+    seen: dict[str, int] = {}
+    for rec in records:
+        f = rec["fit"]
+        front = f.get("pareto_front", [])
+        combos = f.get("admissible_members_meeting", {})
+        for k, v in combos.items():
+            seen[k] = seen.get(k, 0) + v
+        n_adm = sum(combos.values())
+        if front:
+            be = min(front, key=lambda m: m["engagement_cost"])
+            bu = min(front, key=lambda m: m["U_gd_cost"])
+            e_txt = (f"{be['engagement_cost']:.3g} ({be['disengagement_cost']:.3g} / "
+                     f"{be['U_gd_cost']:.3g})")
+            u_txt = (f"{bu['U_gd_cost']:.3g} ({bu['engagement_cost']:.3g} / "
+                     f"{bu['disengagement_cost']:.3g})")
+        else:
+            e_txt = u_txt = "none admissible"
+        combo_txt = ", ".join(f"{k} ({v})" for k, v in sorted(combos.items())) or "none"
+        lines.append(f"| {rec['variant']} | {n_adm} | {len(front)} | {e_txt} | {u_txt} | "
+                     f"{combo_txt} |")
+    lines.append("")
+    pairs = [(a, b) for i, a in enumerate(GROUPS) for b in GROUPS[i + 1:]]
+    for a, b in pairs:
+        together = sum(v for k, v in seen.items() if a in k.split("+") and b in k.split("+"))
+        lines.append(f"- {a} and {b} targets of Table 2 met together: by {together} admissible "
+                     "member(s) of all variants" + ("" if together else
+                                                    " -- **no variant satisfies them together**"))
+    all3 = seen.get("+".join(GROUPS), 0)
+    lines.append(f"- all three groups together: {all3} admissible member(s)")
+    return lines
+
+
+def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[str]:
+    """The whole section (markdown lines); empty study -> a note how to run it."""
+    if not records:
+        return [heading, "", "No study data found: run `wetclutch discriminate` (it writes "
+                "docs/discrimination/), then `wetclutch reproduce --report`.", ""]
+    u_variant = records[0]["fit"]["u_gd_variant"]
+    u_key = "U_gd" if u_variant == "printed" else "U_gd_pairs"
+    dates = sorted({r["date"] for r in records})
+    best = best_variant(records)
+    lines = [heading, "",
+             f"Generated from docs/discrimination/*.json (`wetclutch discriminate`, "
+             f"{', '.join(dates)}). Every variant is a set of sub-models of MODEL.md 11, each "
+             "off by default (MODEL.md 1-8 bit for bit), fitted by differential evolution "
+             "to Table 2 only (U_gd variant: "
+             f"{u_variant}, Eq. 18 {'as printed, gaps 0..n' if u_key == 'U_gd' else 'pairs 1..n'}"
+             "); Table 3 is validation, the temperature sweep a prediction. Errors: model minus "
+             "paper, relative for times, absolute for U_gd.", ""]
+    lines += discrimination_table(records, u_key)
+    lines += ["", "Behaviours: the five of MODEL.md 8 at 2488 rpm, 1.6 MPa (the checks of "
+              "tests/test_behaviour.py). Failed behaviours per variant: "
+              + "; ".join(f"{r['variant']}: "
+                          + (", ".join(f"{k} ({v})" for k, v in
+                                       r["assessment"]["behaviour_notes_nominal"].items())
+                             or "none") for r in records) + "."]
+    if best is not None:
+        lines += ["", f"Best variant keeping all five behaviours: **{best['variant']}** "
+                  f"({best['assessment']['targets_met']} of {best['assessment']['targets']} "
+                  "acceptance items)."]
+    else:
+        lines += ["", "No variant keeps all five behaviours."]
+    lines += ["", "### Identifiability", "",
+              "sigma: the move in the unit search box (0..1 between the bounds) that raises the "
+              "cost by 0.5, from the Gauss-Newton matrix J^T J of the residuals; a sigma "
+              "above ~0.3 or a correlation near 1 means Table 2 does not determine the "
+              "parameter.", ""]
+    lines += identifiability_table(records)
+    lines += ["", "### Conflicting targets: the Pareto front", ""]
+    lines += pareto_lines(records)
+    lines.append("")
+    return lines
