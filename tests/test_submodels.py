@@ -12,7 +12,7 @@ from scipy.integrate import quad, solve_ivp
 from wetclutch_core import Stepper, load_parameters, paper_scenario, simulate
 from wetclutch_core.parameters import fields_info
 from wetclutch_core.physics.actuator import lagged_pressure
-from wetclutch_core.physics.friction_shape import pressure_factor
+from wetclutch_core.physics.friction_shape import P_N, pressure_factor
 from wetclutch_core.physics.lift import K_MAX, lift_force, taper_load_factor
 from wetclutch_core.physics.separation import waviness_spring_force
 from wetclutch_core.physics.thermal import heating_rate, temperature_factor
@@ -64,9 +64,9 @@ def test_pressure_lag_delays_engagement_and_release():
 # --- friction pressure factor (MODEL.md 11c) ---------------------------------------------
 def test_friction_pressure_factor_limits_and_slope():
     assert pressure_factor(1e6, 0.0, 1e5) == (1.0, 0.0)
-    g, _ = pressure_factor(0.0, 0.5, 1e5)
-    assert g == 1.0  # finite at p_e = 0: the clutch can lock
-    # power law for p_e >> p_ref: torque ~ p_e^(1 - a)
+    assert pressure_factor(P_N, 0.7, 1e5)[0] == pytest.approx(1.0)  # the law's own pressure
+    assert math.isfinite(pressure_factor(0.0, 0.8, 1e4)[0])  # finite at p_e = 0
+    # power law for p_e >> p_ref: torque ~ p_e^(1 - a), and it still rises with p_e
     a, p_ref = 0.6, 1e3
     ratio = (2e6 * pressure_factor(2e6, a, p_ref)[0]) / (1e6 * pressure_factor(1e6, a, p_ref)[0])
     assert ratio == pytest.approx(2 ** (1 - a), rel=1e-3)

@@ -1,12 +1,14 @@
 """Pressure dependence of the friction coefficient (MODEL.md 11c): a factor on any law of 5.
 
-    f_c = f_law(T, v, p_e) * g(p_e),   g(p_e) = (1 + p_e / p_ref)^(-a)
+    f_c = f_law(T, v, p_e) * g(p_e),   g(p_e) = ((p_e + p_ref) / (P_N + p_ref))^(-a)
 
-p_e the mean asperity pressure A_red C p_c [Pa].  a = 0 (the default) gives g = 1: MODEL.md 5
-exactly.  For p_e >> p_ref the asperity friction torque T_c ~ p_e f_c ~ p_e^(1 - a): a clamp
-force that grows by 30 % raises the slipping torque by only 30 (1 - a) %, which is what the
-paper's Table 3 implies (slipping torque ~436 + 87 p[MPa] N m).  g(0) = 1 keeps f_c(p_e -> 0)
-finite and > 0 (the clutch can lock).
+p_e the mean asperity pressure A_red C p_c [Pa]; P_N = 1 MPa the contact pressure at which the
+law's coefficients are meant (the clamp pressures of the paper's study are 0.5-1.5 MPa), so
+g(P_N) = 1 whatever a: f_s and f_d keep their meaning.  a = 0 (the default) gives g = 1:
+MODEL.md 5 exactly.  For p_e >> p_ref the asperity friction torque T_c ~ p_e f_c ~ p_e^(1 - a):
+a clamp force 30 % higher raises the slipping torque by only about 30 (1 - a) %, which is what
+the paper's Table 3 implies (slipping torque ~436 + 87 p[MPa] N m).  g stays finite at p_e = 0
+(f_c(v -> 0) > 0, the clutch can lock) and p_e g(p_e) rises with p_e for a < 1.
 
 Bounds: a in 0..0.8 (MODEL.md 11c: the paper's own pin-on-disc fit, Eq. 16, carries the load
 power (28.3 p_e)^-0.4 in its first term; 0.8 is twice that); p_ref in 1e4..2e6 Pa (below the
@@ -15,14 +17,16 @@ power (28.3 p_e)^-0.4 in its first term; 0.8 is twice that); p_ref in 1e4..2e6 P
 
 from numba import njit
 
+#: contact pressure at which the friction law's coefficients hold, g(P_N) = 1 [Pa]
+P_N = 1.0e6
+
 
 @njit(cache=True)
 def pressure_factor(p_e: float, exponent: float, p_ref: float) -> tuple:
-    """(g, dg/dp_e) with g = (1 + max(p_e, 0)/p_ref)^(-exponent); g = 1 when exponent = 0."""
+    """(g, dg/dp_e) with g = ((max(p_e, 0) + p_ref) / (P_N + p_ref))^(-exponent)."""
     if exponent == 0.0:
         return 1.0, 0.0
-    if p_e <= 0.0:
-        return 1.0, -exponent / p_ref
-    base = 1.0 + p_e / p_ref
+    p = max(p_e, 0.0)
+    base = (p + p_ref) / (P_N + p_ref)
     g = base ** (-exponent)
-    return g, -exponent * g / (base * p_ref)
+    return g, -exponent * g / (p + p_ref)

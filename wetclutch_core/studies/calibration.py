@@ -129,7 +129,7 @@ class CalibrationSettings:
 
 def holding_capacity_ratio(params: ClutchParameters, engaged_result,
                            pressure: float = LOWEST_STUDY_PRESSURE) -> float:
-    """Static torque capacity at control pressure ``pressure`` over T_r (MODEL.md 4-5).
+    """Static torque capacity at control pressure ``pressure`` over T_r (MODEL.md 4-5, 11c).
 
     From the engaged state of ``engaged_result`` (at 1.9 s, before the release), the clamp
     force the end plate takes is scaled to ``pressure`` by the piston area:
@@ -138,6 +138,7 @@ def holding_capacity_ratio(params: ClutchParameters, engaged_result,
     """
     from wetclutch_core.model import P_FRICTION, pack_parameters
     from wetclutch_core.physics.friction import friction_coefficient
+    from wetclutch_core.physics.friction_shape import pressure_factor
 
     t = engaged_result.times
     k = int(np.searchsorted(t, 1.9))
@@ -150,6 +151,9 @@ def holding_capacity_ratio(params: ClutchParameters, engaged_result,
     packed = pack_parameters(params)
     f0 = friction_coefficient(packed[P_FRICTION:], float(engaged_result.scenario.T_oil), 0.0,
                               P_asp)
+    # MODEL.md 11c: the pressure factor of the friction coefficient (1 when off)
+    f0 *= pressure_factor(P_asp, params.friction_pressure_exponent,
+                          params.friction_pressure_reference)[0]
     moment = 2.0 * math.pi / 3.0 * (params.R_o**3 - params.R_i**3)
     return params.n_pairs * moment * f0 * P_asp / params.T_r if params.T_r > 0 else math.inf
 

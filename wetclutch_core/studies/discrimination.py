@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from wetclutch_core.parameters import ClutchParameters, ParameterError
-from wetclutch_core.studies.calibration import FreeParameter
+from wetclutch_core.studies.calibration import FreeParameter, holding_capacity_ratio
 from wetclutch_core.studies.paper_targets import (
     CALIBRATION_TOLERANCE,
     TABLE2,
@@ -119,31 +119,6 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
 # ---------------------------------------------------------------------------------------
 # one member: the Table 2 runs (worker side)
 # ---------------------------------------------------------------------------------------
-def holding_ratio(params: ClutchParameters, result, pressure: float = LOWEST_STUDY_PRESSURE
-                  ) -> float:
-    """Static torque capacity at control pressure ``pressure`` over T_r (MODEL.md 4-5, 11c).
-
-    The engaged clamp force at 1.9 s scaled to ``pressure`` by the piston area, all of it on
-    the asperities: n (2 pi/3)(R_o^3 - R_i^3) f(T, v = 0, P) g(P) P, P = F / A_n.
-    """
-    from wetclutch_core.model import P_FRICTION, pack_parameters
-    from wetclutch_core.physics.friction import friction_coefficient
-    from wetclutch_core.physics.friction_shape import pressure_factor
-
-    k = min(int(np.searchsorted(result.times, 1.9)), result.times.size - 1)
-    clamp = float(result["clamp_force"][k]) - (float(result["p_control"][k]) - pressure) * \
-        params.A_p
-    if clamp <= 0.0 or params.T_r <= 0.0:
-        return 0.0 if clamp <= 0.0 else math.inf
-    P_asp = clamp / params.friction_area
-    f0 = friction_coefficient(pack_parameters(params)[P_FRICTION:], float(result.scenario.T_oil),
-                              0.0, P_asp)
-    f0 *= pressure_factor(P_asp, params.friction_pressure_exponent,
-                          params.friction_pressure_reference)[0]
-    moment = 2.0 * math.pi / 3.0 * (params.R_o**3 - params.R_i**3)
-    return params.n_pairs * moment * f0 * P_asp / params.T_r
-
-
 def run_point(params: ClutchParameters, point: PaperPoint, with_checks: bool) -> dict[str, Any]:
     """Metrics of the paper scenario at ``point``; optionally behaviours, order and holding."""
     from wetclutch_core.metrics import response_order
@@ -166,7 +141,7 @@ def run_point(params: ClutchParameters, point: PaperPoint, with_checks: bool) ->
         checks = behaviour_checks(result)
         row["behaviours"] = {k: v[0] for k, v in checks.items()}
         row["behaviour_notes"] = {k: v[1] for k, v in checks.items() if not v[0]}
-        row["holding_ratio_1p3MPa"] = holding_ratio(params, result) if math.isfinite(
+        row["holding_ratio_1p3MPa"] = holding_capacity_ratio(params, result) if math.isfinite(
             m.engagement_time_s) else 0.0
         if math.isfinite(m.engagement_time_s):
             order = response_order(result)

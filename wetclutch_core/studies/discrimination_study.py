@@ -42,6 +42,7 @@ from wetclutch_core.studies.paper_targets import (
 )
 
 DEFAULT_OUT = Path("docs") / "discrimination"
+REPRODUCTION_SET_NAME = "paper_reproduction"
 PROFILE_STEPS = (-0.1, -0.05, 0.05, 0.1)  # in the unit box of each free parameter
 
 
@@ -282,6 +283,40 @@ def write_summary(records: list[dict[str, Any]], out_dir: Path) -> Path:
     return path
 
 
+def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_name: str,
+                           path: Path) -> Path:
+    """The variant of ``record`` at its fitted values as the parameter set paper_reproduction
+    (TOML; the study's numbers in its header and [meta])."""
+    from wetclutch_core.io import write_text_atomic
+    from wetclutch_core.parameters import to_toml
+
+    variant = VARIANTS[record["variant"]]
+    values = {p["name"]: p["value"] for p in record["free"]}
+    params = variant.parameters(base, values)
+    a = record["assessment"]
+    header = [
+        f'Parameter set "{REPRODUCTION_SET_NAME}": written by `wetclutch discriminate '
+        f'--write-set` on {_dt.date.today().isoformat()}.',
+        f"Variant {variant.name} (MODEL.md 11 {variant.mechanisms}: {variant.description}) on "
+        f"{base_name}, fitted to Table 2 only; Table 3 is validation.",
+        f"Acceptance items of issue 10 met: {a['targets_met']} of {a['targets']}; behaviours "
+        f"of MODEL.md 8 at 2488 rpm: {sum(a['behaviours_nominal'].values())} of 5.",
+        "", "Fitted values (bounds):"]
+    header += [f"  {p['name']} = {p['value']:.6g}  [{p['lower']:g}, {p['upper']:g}]"
+               for p in record["free"]]
+    header += [f"  fixed: {k} = {v}" for k, v in variant.fixed]
+    header += ["", "See docs/VALIDATION.md (model discrimination) for every number."]
+    meta = {"name": REPRODUCTION_SET_NAME, "source": f"{base_name} + MODEL.md 11 variant "
+            f"{variant.name}, `wetclutch discriminate`", "date": record["date"],
+            "variant": variant.name, "free_parameters": [p["name"] for p in record["free"]],
+            "bounds_lower": [p["lower"] for p in record["free"]],
+            "bounds_upper": [p["upper"] for p in record["free"]],
+            "u_gd_variant": record["fit"]["u_gd_variant"], "cost": record["fit"]["cost"],
+            "targets_met": a["targets_met"], "targets": a["targets"]}
+    write_text_atomic(path, to_toml(params, meta, "\n".join(header)))
+    return path
+
+
 # ---------------------------------------------------------------------------------------
 # command line
 # ---------------------------------------------------------------------------------------
@@ -306,6 +341,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where the study's JSON/CSV go (default %(default)s)")
     parser.add_argument("--assess-only", action="store_true",
                         help="re-assess the fitted values already in --out, fit nothing")
+    parser.add_argument("--write-set", action="store_true",
+                        help="write the best variant keeping all five behaviours of MODEL.md 8 "
+                             f"as the parameter set {REPRODUCTION_SET_NAME} (package "
+                             "parameter_sets/)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -364,7 +403,19 @@ def run(args: argparse.Namespace) -> int:
                   f"acceptance items met -> {path}", flush=True)
     finally:
         backend.close()
-    print(f"  summary -> {write_summary(load_records(out_dir), out_dir)}")
+    records = load_records(out_dir)
+    print(f"  summary -> {write_summary(records, out_dir)}")
+    if args.write_set:
+        from wetclutch_core.parameters import PARAMETER_SET_DIR
+        from wetclutch_core.studies.discrimination_report import best_variant
+
+        best = best_variant(records)
+        if best is None:
+            raise CliError("no variant keeps all five behaviours of MODEL.md 8: "
+                           f"{REPRODUCTION_SET_NAME} not written")
+        path = write_reproduction_set(best, base, args.base,
+                                      PARAMETER_SET_DIR / f"{REPRODUCTION_SET_NAME}.toml")
+        print(f"  best variant {best['variant']} -> {path}")
     return 0
 
 

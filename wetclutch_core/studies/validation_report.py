@@ -2,8 +2,10 @@
 
 Paper vs model for Tables 2 and 3 with errors, every trend of MODEL.md section 10 marked
 reproduced or not, the oil-temperature predictions, the calibrated values against their assumed
-defaults, which U_gd variant the paper's numbers fit, the acceptance targets of issue 3 met or
-not, and what limits the numbers that are not reached.
+defaults, which U_gd variant the paper's numbers fit, the acceptance of issue 10 (points, trends,
+behaviours of MODEL.md 8, disengagement order, speed of the run) and the model-discrimination
+study of MODEL.md 11 (``discrimination_report``, from the data of ``wetclutch discriminate``).
+Every number in the text is computed from the run or from the study's data.
 """
 
 from __future__ import annotations
@@ -190,6 +192,51 @@ def engaged_diagnostics(params, result) -> dict[str, float]:
     }
 
 
+def issue10_items(rows, results) -> list[tuple[str, str, str, bool]]:
+    """The acceptance items of issue 10 beyond the point targets: U_gd trends, behaviours of
+    MODEL.md 8, disengagement order, real-time factor of the 2488 rpm / 1.6 MPa run."""
+    from wetclutch_core.studies.behaviours import behaviour_checks
+
+    out = []
+    u3 = [r.gap_deviation_coefficient for r in _sweep_rows(rows, "oil_pressure")]
+    if len(u3) >= 2:
+        rises = bool(np.all(np.isfinite(u3)) and np.all(np.diff(u3) > 0))
+        out.append(("Table 3: U_gd rises from 1.3 to 1.7 MPa", "strictly rising",
+                    " -> ".join(_num(u, 3) for u in u3), rises))
+    ch = end_to_end_change(rows, "rotation_speed", "gap_deviation_coefficient")
+    out.append(("Table 2: U_gd falls slightly with speed", "-10 % .. 0 %", _pct(ch),
+                math.isfinite(ch) and -0.1 <= ch < 0.0))
+    key = next((r.point.key for r in rows if r.point.table == 2
+                and r.point.rotation_speed_rpm == 2488.0 and r.point.key in results), None)
+    if key is not None:
+        res = results[key]
+        for name, (ok, why) in behaviour_checks(res).items():
+            out.append((f"behaviour of MODEL.md 8: {name.replace('_', ' ')} (2488 rpm)",
+                        "holds", "holds" if ok else why, ok))
+        order = response_order(res)
+        direction = order.describe(order.disengagement_times)
+        out.append(("disengagement order", "right to left (the paper)", direction,
+                    direction.startswith("right to left")))
+        rtf = res.scenario.t_end / res.wall_time_s if res.wall_time_s > 0 else math.inf
+        out.append(("real-time factor of this run (bench/bench_core.py measures it "
+                    "properly)", ">= 100", f"{rtf:.0f}", rtf >= 100))
+    return out
+
+
+def submodel_sentence(params, base) -> str:
+    """Which sub-models of MODEL.md 11 the set switches on (fields away from their off value)."""
+    from wetclutch_core.parameters import fields_info
+
+    on = [f"`{f.name}` = {getattr(params, f.name):.4g}" for f in fields_info()
+          if f.metadata.get("off") is not None and getattr(params, f.name) != f.metadata["off"]]
+    changed = [f"`{f.name}`" for f in fields_info() if f.metadata.get("off") is None
+               and getattr(params, f.name) != getattr(base, f.name)]
+    text = ("Sub-models of MODEL.md 11 switched on: " + ", ".join(on) + "." if on else
+            "No sub-model of MODEL.md 11 is switched on (MODEL.md 1-8 as specified).")
+    return text + (" Parameters of MODEL.md 1-9 that differ from paper_table1: "
+                   + ", ".join(changed) + "." if changed else "")
+
+
 def build_report(rows, results, params, parameter_label: str, figures: dict[str, Path],
                  report_dir: Path) -> str:
     """The markdown text of docs/VALIDATION.md for this run."""
@@ -215,15 +262,17 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     # --- acceptance -------------------------------------------------------------------
     acc = acceptance_rows(rows)
     trends = evaluate_trends(rows)
-    add("## 1. Acceptance targets of issue 3")
+    add("## 1. Acceptance of issue 10")
     add("")
-    n_met = sum(1 for a in acc if a[3])
-    add(f"{n_met} of {len(acc)} point targets met; "
-        f"{sum(t.reproduced for t in trends)} of {len(trends)} trends reproduced.")
+    extra = issue10_items(rows, results)
+    n_met = sum(1 for a in acc if a[3]) + sum(1 for a in extra if a[3])
+    add(f"{n_met} of {len(acc) + len(extra)} items met (U_gd: Eq. 18 as printed, gaps 0..n "
+        f"over n); {sum(t.reproduced for t in trends)} of {len(trends)} trends of MODEL.md 10 "
+        "reproduced (section 6).")
     add("")
-    add("| criterion | target | model error | |")
+    add("| criterion | target | model | |")
     add("|---|---|---|---|")
-    for crit, target, model, ok in acc:
+    for crit, target, model, ok in acc + extra:
         add(f"| {crit} | {target} | {model} | {_mark(ok)} |")
     add("")
 
@@ -237,10 +286,8 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     base = load_parameters("paper_table1")
     free = meta.get("free_parameters", [])
     if free:
-        add(f"Fitted by `wetclutch calibrate` on {meta.get('date', '?')} to Table 2 only "
-            f"(U_gd variant {meta.get('u_gd_variant', '?')}, weight "
-            f"{meta.get('u_gd_weight', '?')}; holding margin at 1.3 MPa "
-            f"{meta.get('holding_margin', '?')} x T_r). Final cost 0.5 sum r^2 = "
+        add(f"Fitted on {meta.get('date', '?')} to Table 2 only ({meta.get('source', '?')}; "
+            f"U_gd variant {meta.get('u_gd_variant', '?')}). Final cost 0.5 sum r^2 = "
             f"{meta.get('cost', math.nan):.4g} (residuals in units of the acceptance "
             "tolerances).")
         add("")
@@ -254,9 +301,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
             add(f"| `{name}` | {getattr(params, name):.5g} | {getattr(base, name):.5g} | "
                 f"[{lo:g}, {hi:g}] | {units.get(name, '')} |")
         add("")
-        add("Every other parameter keeps its paper_table1 value; no sub-model of MODEL.md 8 was "
-            "revised (the friction law is the paper-fit reading of `physics/friction.py`, "
-            "scaled by `friction_scale`).")
+        add(submodel_sentence(params, base))
     else:
         add("The run used a set without calibration metadata (no free parameters recorded).")
     add("")
@@ -369,7 +414,12 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
             "opening travels towards the end plate as each steel plate's wave spring pushes it "
             "back in turn.")
     add("")
-    add(LIMITS_TEXT)
+    from wetclutch_core.studies.discrimination_report import discrimination_section
+    from wetclutch_core.studies.discrimination_study import load_records
+
+    study_dir = Path(report_dir) / "discrimination"
+    records = load_records(study_dir) if study_dir.is_dir() else []
+    lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
 
     # --- figures ----------------------------------------------------------------------------
     add("## 10. Figures")
@@ -391,65 +441,3 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     return "\n".join(lines) + "\n"
 
 
-#: what limits the numbers that are not reached, and what was tried (issue 3: show why)
-LIMITS_TEXT = """## 9. What limits the fit, and what was tried
-
-**Engagement time (Table 2 not reached, Table 3 follows).** In this model the clamp force is
-established within ~0.15 s of the pressure onset (the films drain to the asperity-contact gap of
-~10 um in ~0.1 s, see Figure 4), so after ~0.35 s the engagement is governed by the net
-accelerating torque T - T_r alone, and T is Coulomb-like: friction coefficient x clamp force, plus
-a film-shear torque that vanishes as the slip does. The paper's times need a small mean
-accelerating torque, I_f w1 / (t_e - 0.2 s) = 41 N m at 888 rpm and 70 N m at 2488 rpm, i.e. a
-slipping torque only ~10-15 % above T_r = 460 N m, while the locked clutch must still hold T_r.
-Such a small margin makes the model sit on a cliff: the clamp force at 1.3 MPa is 25-35 % lower
-than at 1.6 MPa (the return spring takes k_r x 4.4 mm = 6.7 kN of the piston force), so a set
-whose 1.6 MPa margin is 10-15 % cannot lock at all at 1.3 MPa (the paper's own clutch does), and
-small changes of the friction level flip the 1.6 MPa runs between "locks in 0.6 s" and "never
-locks". What was tried:
-
-- friction_scale alone (paper-fit law, default piston area): t_e at 2488 rpm moves from 0.49 s
-  (scale 1) to 0.67 s (scale 0.68); at 0.66 the clutch no longer locks at 2488 rpm, and at 1.3 MPa
-  it stops locking below scale ~0.75.
-- a larger or smaller piston area with the friction level adjusted to the same holding margin:
-  the cliff moves, it does not widen (the ratio of clamp forces at 1.6 and 1.3 MPa is at least
-  1.23 for any area).
-- a friction law with a strong pressure exponent, f ~ (p_e)^-0.4 and ^-0.8 (the fit's printed
-  (28.3 p_e)^-0.4 applied to the whole coefficient), to weaken the clamp dependence: Table 2
-  times of 0.9-1.05 s become reachable, but only on the same cliff (1.3 MPa never locks), and the
-  speed dependence stays far weaker than the paper's +49 % (the film-shear torque, ~1.9 N m s x
-  slip when the films are at contact thickness, grows with the input speed and shortens the
-  high-speed engagement).
-- the calibration without the holding constraint (`wetclutch calibrate --holding-margin 0`) finds
-  exactly such a cliff set (friction_scale 1.42, A_p 0.0106 m^2, k_s 6.7e5 N/m: t_e = 0.77 /
-  0.74 / 0.74 s at 888 / 1688 / 2488 rpm, i.e. no speed trend, and a static capacity of only
-  0.65 T_r at 1.3 MPa); it was rejected because it cannot engage at 1.3 MPa and because the
-  default set of every command must lock robustly (behaviour 2).
-
-The paper's numbers are consistent instead with a net torque that *ramps* up over ~1 s after
-the onset at a rate proportional to the clamp force (t_e - 0.23 s ~ sqrt(2 I_f w1 / R) with
-R ~ 125 N m/s at 1.6 MPa fits all three speeds within 3 %, and R scales across Table 3 like
-p A_p - k_r x_0): a slow build-up the model as specified does not contain (its film drainage
-time constant c(h) / (dF_c/dh) at the contact gap is ~10 ms). A slow torque build-up (e.g. a
-thermal or lining-compliance lag, or a film drainage two orders of magnitude slower) would be a
-new sub-model, not a recalibration; it is left as a question for the model owner.
-
-**U_gd after separation (not reached: ~0.9-1.0 vs 0.62).** With the piston on its stop the sum of
-all gaps is conserved (= (n+1) h_o), and the first steel plate stays on the piston (gap 0 ~ 18 um,
-behaviour 4), so the other gaps share 9 h_o. On release the pack opens from the piston side: each
-steel plate is pushed back by its wave spring, and each floating friction plate is held by the
-thin, heavily damped film on one side (squeeze damping ~ 1/h^3) while the other, wider film
-opens. The result alternates ~0.1 mm / ~0.9 mm gaps (Figures 4-6), U_gd ~ 1.0 printed and ~0.9
-for the pairs. The wave-spring stiffness moves this only between 1.03 and 0.95 over 5e5 - 4e6 N/m;
-nothing in the specified model centres the friction plates between their neighbours (the paper's
-0.62 would need each friction plate ~0.25 mm off centre instead of ~0.4 mm). This is why the U_gd
-residual carries a reduced weight in the calibration: at full weight it pushes k_s to its bound
-and makes the times worse without reaching U_gd.
-
-**Disengagement time (~9 % short).** The pack separates when the wave springs have pushed
-the steel plates back against the squeeze-film suction; k_s sets the pace. A softer spring
-(k_s ~ 7e5 N/m) gives t_d = 2.75 s at 2488 rpm, close to the paper's 2.71 s, but then the plates
-still creep at 4 s (the springs' force fades as they relax while the film suction at ~0.1 mm
-gaps stays), so U_gd never becomes constant and behaviour 5 of MODEL.md 8 fails; the calibration
-therefore requires every Table 2 run to have settled, which puts k_s at ~1e6 N/m and t_d at
-~2.45 s. The spread across each sweep is small, as in the paper.
-"""

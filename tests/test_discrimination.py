@@ -1,0 +1,115 @@
+"""The model-discrimination machinery (MODEL.md 11, issue 10): variants, residuals, Pareto
+front, a tiny end-to-end study through the CLI, the report section and the written set."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from wetclutch_core.cli import main
+from wetclutch_core.parameters import fields_info, load_parameters
+from wetclutch_core.studies.discrimination import (
+    GROUPS,
+    NOT_ENGAGED_RESIDUAL,
+    NOT_SETTLED_RESIDUAL,
+    VARIANTS,
+    group_summary,
+    member_residuals,
+    pareto_front,
+)
+from wetclutch_core.studies.discrimination_report import discrimination_section
+from wetclutch_core.studies.discrimination_study import load_records, write_reproduction_set
+from wetclutch_core.studies.paper_targets import TABLE2
+
+
+def test_every_variant_has_at_most_ten_free_parameters_inside_their_field_bounds():
+    by_name = {f.name: f for f in fields_info()}
+    for v in VARIANTS.values():
+        assert 1 <= len(v.free) <= 10, v.name
+        for fp in v.free:
+            lower, upper = by_name[fp.name].metadata["bounds"]
+            assert lower <= fp.lower < fp.upper <= upper, (v.name, fp.name)
+        v.parameters(load_parameters("paper_table1"),
+                     {fp.name: 0.5 * (fp.lower + fp.upper) for fp in v.free})  # validates
+
+
+def _record(te_scale=1.0, settled=True, engages=True, behaviours=True):
+    rows = []
+    for p in TABLE2:
+        rows.append({"t_e": te_scale * p.engagement_time_s, "t_d": p.disengagement_time_s,
+                     "U_gd": p.gap_deviation_coefficient, "U_gd_pairs": 0.0,
+                     "settled": settled})
+    rows[-1].update(behaviours={k: behaviours for k in range(5)}, holding_ratio_1p3MPa=2.0)
+    return {"error": "", "points": rows, "engages_at_lowest_pressure": engages}
+
+
+def test_residuals_vanish_at_the_papers_numbers_and_penalties_apply():
+    exact = member_residuals(_record(), TABLE2, "printed")
+    assert np.all(exact == 0.0)
+    off = member_residuals(_record(te_scale=1.1), TABLE2, "printed")
+    assert off[0::4][:3] == pytest.approx([1.0, 1.0, 1.0])
+    assert NOT_SETTLED_RESIDUAL in member_residuals(_record(settled=False), TABLE2, "printed")
+    assert member_residuals(_record(engages=False), TABLE2, "printed")[-1] == \
+        NOT_ENGAGED_RESIDUAL
+    summary = group_summary(member_residuals(_record(behaviours=False), TABLE2, "printed"), 3)
+    assert not summary["admissible"] and summary["engagement_met"]
+
+
+def test_pareto_front_keeps_only_non_dominated_admissible_members():
+    def m(e, d, u, ok=True):
+        return {"engagement_cost": e, "disengagement_cost": d, "U_gd_cost": u,
+                "admissible": ok}
+    members = [m(1, 5, 5), m(5, 1, 5), m(2, 6, 6), m(0, 0, 0, ok=False), m(1, 5, 4)]
+    front = pareto_front(members)
+    assert [(f["engagement_cost"], f["U_gd_cost"]) for f in front] == [(1, 4), (5, 5)]
+    assert set(GROUPS) == {"engagement", "disengagement", "U_gd"}
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("discrimination")
+    status = main(["discriminate", "--variant", "specified", "--maxiter", "1", "--popsize", "1",
+                   "--workers", "0", "--out", str(out)])
+    assert status == 0
+    return out
+
+
+def test_discriminate_writes_a_record_with_fit_assessment_and_identifiability(tiny_study):
+    records = load_records(tiny_study)
+    assert [r["variant"] for r in records] == ["specified"]
+    rec = records[0]
+    assert rec["fit"]["evaluations"] >= 3 and math.isfinite(rec["fit"]["cost"])
+    a = rec["assessment"]
+    assert len(a["table2"]) == 3 and len(a["table3"]) == 3 and len(a["temperature"]) == 3
+    assert set(a["behaviours_nominal"]) >= {"four_phases", "gap_deviation_profile"}
+    assert a["targets"] == len(a["acceptance"])
+    ident = rec["identifiability"]["parameters"]
+    assert set(ident) == {p["name"] for p in rec["free"]}
+    assert all(len(d["profile"]) == 5 for d in ident.values())
+    assert (tiny_study / "summary.csv").read_text(encoding="utf-8").startswith("variant,")
+    json.dumps(rec)  # plain data
+
+
+def test_report_section_quotes_the_study(tiny_study):
+    records = load_records(tiny_study)
+    text = "\n".join(discrimination_section(records, "## Model discrimination"))
+    assert "specified" in text and "Identifiability" in text and "Pareto" in text
+    cost = records[0]["fit"]["cost"]
+    assert f"{cost:.4g}" in text
+
+
+def test_the_best_variant_is_written_as_a_loadable_parameter_set(tiny_study, tmp_path):
+    rec = load_records(tiny_study)[0]
+    base = load_parameters("paper_table1")
+    path = write_reproduction_set(rec, base, "paper_table1", tmp_path / "repro.toml")
+    loaded = load_parameters(path)
+    for p in rec["free"]:
+        assert getattr(loaded, p["name"]) == pytest.approx(p["value"])
+
+
+def test_discriminate_refuses_bad_options(capsys):
+    assert main(["discriminate", "--maxiter", "0", "--workers", "0"]) == 2
+    assert "maxiter" in capsys.readouterr().err
