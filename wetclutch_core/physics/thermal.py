@@ -9,7 +9,8 @@ friction and film-shear power and cooled by the oil flow::
 Wet-clutch engagement models carry this heating as a matter of course: the viscosity falls with
 the frictional heat (Natsumeda & Miyoshi, "Numerical simulation of engagement of paper based wet
 clutch facing", ASME J. Tribol. 116(2) 232, 1994; the interface temperature in the modified
-Berger model, Yang et al., SAE 981097, 1998).  C_th = 0 (the default) switches it off (theta stays 0: MODEL.md 5-6 exactly).  The friction
+Berger model, Yang et al., SAE 981097, 1998).  C_th = 0 (the default) switches it off
+(theta stays 0: MODEL.md 5-6 exactly).  The friction
 coefficient may carry a temperature factor exp(-b theta) (MODEL.md 11c: the fit's e^{-0.005 T}).
 
 Bounds: C_th in 190..1930 J/K: the pack's steel (4 steel plates 0.45 kg and 4 friction-plate
