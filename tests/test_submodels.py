@@ -12,6 +12,7 @@ from scipy.integrate import quad, solve_ivp
 from wetclutch_core import Stepper, load_parameters, paper_scenario, simulate
 from wetclutch_core.parameters import fields_info
 from wetclutch_core.physics.actuator import lagged_pressure
+from wetclutch_core.physics.contact_exact import asperity_pressure_blend, gt_moment_exact
 from wetclutch_core.physics.friction_shape import P_N, pressure_factor
 from wetclutch_core.physics.lift import K_MAX, lift_force, taper_load_factor
 from wetclutch_core.physics.separation import waviness_spring_force
@@ -160,3 +161,34 @@ def test_pack_heats_during_slip_and_lowers_the_drag():
     assert theta.max() > 5.0  # kelvin: tens of kJ into 400 J/K
     cold = simulate(base, paper_scenario(rpm=2488, t_end=1.0))
     assert np.all(cold.states[:, -1] == 0.0)
+
+
+# --- exact Greenwood-Tripp (MODEL.md 11e) -------------------------------------------------
+@pytest.mark.parametrize("H", [-2.0, 0.0, 1.0, 2.5, 3.0, 4.0, 6.0])
+def test_exact_gt_moment_matches_quadrature_and_its_slope(H):
+    ref = quad(lambda s: (s - H) ** 2.5 * math.exp(-0.5 * s * s), H, math.inf,
+               epsabs=0, epsrel=1e-12)[0] / math.sqrt(2 * math.pi)
+    F, dF = gt_moment_exact(H)
+    assert F == pytest.approx(ref, rel=1e-6)
+    ref32 = quad(lambda s: (s - H) ** 1.5 * math.exp(-0.5 * s * s), H, math.inf,
+                 epsabs=0, epsrel=1e-12)[0] / math.sqrt(2 * math.pi)
+    assert dF == pytest.approx(-2.5 * ref32, rel=1e-5)
+
+
+def test_blend_weight_zero_is_the_fit_and_one_is_exact():
+    from wetclutch_core.physics.contact import GT_COEFFICIENT, asperity_pressure
+
+    sigma, coef, ratio, a_red = 8.41e-6, 1.0e6, 0.5, 0.78
+    for H in (0.5, 2.0, 3.5):
+        h = H * sigma
+        assert asperity_pressure_blend(h, sigma, coef, ratio, a_red, 0.0) == pytest.approx(
+            asperity_pressure(h, sigma, coef, ratio, a_red), rel=1e-12)
+        P1, dP1, s, _ = asperity_pressure_blend(h, sigma, coef, ratio, a_red, 1.0)
+        assert P1 == pytest.approx(s * coef / GT_COEFFICIENT * gt_moment_exact(H)[0])
+        num = _fd(lambda x: asperity_pressure_blend(x, sigma, coef, ratio, a_red, 1.0)[0], h,
+                  1e-11)
+        assert dP1 == pytest.approx(num, rel=1e-5)
+    # the fit is 4x low at H = 3 and zero beyond H = 4 (MODEL.md 11e)
+    assert gt_moment_exact(3.0)[0] / (GT_COEFFICIENT * 1.0**6.804) == pytest.approx(3.88,
+                                                                                     rel=0.01)
+    assert asperity_pressure_blend(4.5 * sigma, sigma, coef, ratio, a_red, 1.0)[0] > 0.0

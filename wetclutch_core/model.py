@@ -34,6 +34,7 @@ from wetclutch_core.physics.contact import (
     contact_pressure_coefficient,
     contact_ratio_coefficient,
 )
+from wetclutch_core.physics.contact_exact import asperity_pressure_blend
 from wetclutch_core.physics.film import (
     annulus_factor,
     shear_torque_coefficient,
@@ -68,9 +69,9 @@ from wetclutch_core.physics.viscosity import roelands_viscosity
  P_FRICTION) = range(40)
 # --- sub-models of MODEL.md 11 (fidelity extensions; every default reproduces MODEL.md 1-8) ---
 (P_TAU_P, P_FRICTION_EXPONENT, P_FRICTION_P_REF, P_LIFT_K, P_LIFT_DEPTH, P_WAVY_K,
- P_WAVY_HEIGHT, P_WAVE_PRELOAD, P_HEAT_CAPACITY, P_COOLING_TAU,
- P_FRICTION_TEMPERATURE) = range(P_FRICTION + N_COEFFICIENTS, P_FRICTION + N_COEFFICIENTS + 11)
-N_PACKED = P_FRICTION_TEMPERATURE + 1
+ P_WAVY_HEIGHT, P_WAVE_PRELOAD, P_HEAT_CAPACITY, P_COOLING_TAU, P_FRICTION_TEMPERATURE,
+ P_CONTACT_EXACT) = range(P_FRICTION + N_COEFFICIENTS, P_FRICTION + N_COEFFICIENTS + 12)
+N_PACKED = P_CONTACT_EXACT + 1
 
 # Inputs held over a call of the integrator: p(t) = max(0, p0 + slope (t - t_ref)); the
 # actuator lag (MODEL.md 11b) starts from the piston pressure p_lag0 at t_lag.
@@ -180,6 +181,7 @@ def pack_parameters(params: ClutchParameters) -> np.ndarray:
     P[P_HEAT_CAPACITY] = params.thermal_capacity
     P[P_COOLING_TAU] = params.cooling_time
     P[P_FRICTION_TEMPERATURE] = params.friction_temperature_coefficient
+    P[P_CONTACT_EXACT] = params.contact_exact_weight
     return P
 
 
@@ -274,8 +276,13 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     v_next = y[ne + g + 1] if g < n else 0.0
     h = P[P_H_O] + x_next - y[g]
     hdot = v_next - y[ne + g]
-    P_asp, dP_asp, s, ds = asperity_pressure(h, P[P_SIGMA], P[P_PC_COEF], P[P_C_COEF],
-                                             P[P_A_RED])
+    if P[P_CONTACT_EXACT] == 0.0:
+        P_asp, dP_asp, s, ds = asperity_pressure(h, P[P_SIGMA], P[P_PC_COEF], P[P_C_COEF],
+                                                 P[P_A_RED])
+    else:  # MODEL.md 11e: exact Greenwood-Tripp F_5/2
+        P_asp, dP_asp, s, ds = asperity_pressure_blend(h, P[P_SIGMA], P[P_PC_COEF],
+                                                       P[P_C_COEF], P[P_A_RED],
+                                                       P[P_CONTACT_EXACT])
     permeability = P[P_PERM] if g >= 1 else 0.0  # gap 0: steel on steel, no lining (MODEL.md 3)
     c, dc = squeeze_damping(h, s, ds, eta, P[P_SIGMA], permeability, P[P_FILM_GEOM],
                             P[P_PHI_H_MIN], P[P_FILM_FLOOR])

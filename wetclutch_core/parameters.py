@@ -223,6 +223,9 @@ class ClutchParameters:
     friction_temperature_coefficient: float = _p(
         "1/K", "friction temperature factor b: f = f_law exp(-b theta) (0 = off)",
         "MODEL.md 11c/11i [assumed]: physics/thermal.py", 0.0, 0.01, strict=False, off=0.0)
+    contact_exact_weight: float = _p(
+        "1", "weight w of the exact Greenwood-Tripp F_5/2 in p_c (0 = the paper's fit)",
+        "MODEL.md 11e [assumed]: physics/contact_exact.py", 0.0, 1.0, strict=False, off=0.0)
 
     # -- derived quantities (MODEL.md sections cited) -------------------------------------
     @property
