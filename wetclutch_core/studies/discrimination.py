@@ -110,9 +110,19 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "pack temperature + waviness spring + pressure lag + Stribeck + pressure exponent",
             (TAU_P, F_S, F_D, V_S, P_EXP, C_TH, K_W, H_W, A_P, K_S),
             STRIBECK + (("friction_pressure_reference", 1.0e5),)),
-    Variant("all", "abch", "lift + lag + Stribeck + pressure exponent + waviness spring",
-            (K_H, TAU_P, F_S, F_D, V_S, P_EXP, K_W, H_W, A_P, K_S),
-            STRIBECK + (("friction_pressure_reference", 1.0e5), ("lift_taper_depth", 5.0e-5))),
+    Variant("thermal_exact_contact", "bcei",
+            "pack temperature + exact Greenwood-Tripp + pressure lag + Stribeck + pressure "
+            "exponent",
+            (TAU_P, F_S, F_D, V_S, P_EXP, C_TH, TAU_TH, A_P, K_S),
+            STRIBECK + (("friction_pressure_reference", 1.0e5),
+                        ("contact_exact_weight", 1.0))),
+    Variant("all", "abcehi",
+            "lift + lag + Stribeck + pressure exponent + exact contact + waviness + pack "
+            "temperature",
+            (K_H, TAU_P, F_S, F_D, P_EXP, C_TH, K_W, H_W, A_P, K_S),
+            STRIBECK + (("friction_pressure_reference", 1.0e5), ("stribeck_velocity", 0.4),
+                        ("lift_taper_depth", 5.0e-5), ("cooling_time", 30.0),
+                        ("contact_exact_weight", 1.0))),
 )}
 
 
@@ -257,6 +267,7 @@ class FitResult:
     history: list[float]  # best cost after each generation
     front: list[dict[str, Any]] = field(default_factory=list)  # Pareto set of the members
     combinations: dict[str, int] = field(default_factory=dict)  # members meeting groups
+    locking: dict[str, int] = field(default_factory=dict)  # engagement met vs 1.3 MPa lock
 
 
 class _Search:
@@ -271,6 +282,7 @@ class _Search:
         self.history: list[float] = []
         self.members: list[dict[str, Any]] = []
         self.combinations: dict[str, int] = {}
+        self.locking: dict[str, int] = {}
 
     def values_of(self, u: Sequence[float]) -> dict[str, float]:
         return {fp.name: fp.from_unit(float(x)) for fp, x in zip(self.variant.free, u,
@@ -292,6 +304,11 @@ class _Search:
                 self.members.append({**summary, "values": members[j]})
                 met = "+".join(g for g in GROUPS if summary[f"{g}_met"]) or "none"
                 self.combinations[met] = self.combinations.get(met, 0) + 1
+            if summary["engagement_met"]:  # the conflict with locking at 1.3 MPa
+                key = ("engagement met, locks at 1.3 MPa"
+                       if rec.get("engages_at_lowest_pressure", False)
+                       else "engagement met, does not lock at 1.3 MPa")
+                self.locking[key] = self.locking.get(key, 0) + 1
             if costs[j] < self.best[0]:
                 self.best = (costs[j], members[j], [float(v) for v in r])
         self.evaluations += len(members)
@@ -316,7 +333,7 @@ def fit_variant(variant: Variant, base: ClutchParameters, settings: FitSettings,
     cost, values, residuals = search.best
     return FitResult(variant, values, cost, residuals, search.evaluations,
                      time.perf_counter() - t0, search.history, pareto_front(search.members),
-                     search.combinations)
+                     search.combinations, search.locking)
 
 
 def expected_evaluations(variant: Variant, settings: FitSettings) -> int:

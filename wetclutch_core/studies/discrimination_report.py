@@ -132,6 +132,14 @@ def pareto_lines(records: list[dict[str, Any]]) -> list[str]:
                                                     " -- **no variant satisfies them together**"))
     all3 = seen.get("+".join(GROUPS), 0)
     lines.append(f"- all three groups together: {all3} admissible member(s)")
+    lock: dict[str, int] = {}
+    for rec in records:
+        for k, v in rec["fit"].get("engagement_vs_locking", {}).items():
+            lock[k] = lock.get(k, 0) + v
+    yes = lock.get("engagement met, locks at 1.3 MPa", 0)
+    no = lock.get("engagement met, does not lock at 1.3 MPa", 0)
+    lines.append(f"- Table 2 engagement times all within 10 % against locking at 1.3 MPa (any "
+                 f"member, penalties aside): {yes} member(s) also lock at 1.3 MPa, {no} do not")
     return lines
 
 

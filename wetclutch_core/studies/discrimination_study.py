@@ -204,7 +204,8 @@ def study_record(fit: FitResult, settings: FitSettings, assessment: dict, ident:
                 "wall_time_s": fit.wall_time_s, "history": fit.history,
                 "maxiter": settings.maxiter, "popsize": settings.popsize,
                 "seed": settings.seed, "u_gd_variant": settings.u_gd_variant,
-                "pareto_front": fit.front, "admissible_members_meeting": fit.combinations},
+                "pareto_front": fit.front, "admissible_members_meeting": fit.combinations,
+                "engagement_vs_locking": fit.locking},
         "assessment": assessment, "identifiability": ident,
     }
 
@@ -423,4 +424,5 @@ def _fit_from_record(variant: Variant, record: dict[str, Any]) -> FitResult:
     f = record["fit"]
     return FitResult(variant, {p["name"]: p["value"] for p in record["free"]}, f["cost"],
                      f["residuals"], f["evaluations"], f["wall_time_s"], f["history"],
-                     f.get("pareto_front", []), f.get("admissible_members_meeting", {}))
+                     f.get("pareto_front", []), f.get("admissible_members_meeting", {}),
+                     f.get("engagement_vs_locking", {}))
