@@ -2,7 +2,9 @@
 
 Targets (issue: core): after warm-up the 4 s scenario at n = 8 runs >= 40x faster than real
 time (<= 0.1 s); a cold process (import, cache load, one run) within 3 s; n = 32 costs at most
-5x n = 8.  Run: ``python bench/bench_core.py [--repeat 5]``.
+5x n = 8.  Issue 10: the default set >= 100x real time, every variant of the model
+discrimination (MODEL.md 11, at its fitted values in docs/discrimination) >= 30x.
+Run: ``python bench/bench_core.py [--repeat 5] [--variants docs/discrimination]``.
 """
 
 from __future__ import annotations
@@ -38,7 +40,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--skip-compile", action="store_true",
                         help="skip the from-scratch compilation measurement (~10 s)")
+    parser.add_argument("--variants", metavar="FOLDER", default=None,
+                        help="also time every MODEL.md 11 variant of a discrimination study "
+                             "(its JSON records) at its fitted values, 2488 rpm")
     args = parser.parse_args()
+    if args.variants:
+        variant_speeds(args.variants, args.repeat)
     base = load_parameters()
     scenario = paper_scenario(rpm=2488)
     print(f"paper scenario, {scenario.t_end:g} s simulated, 2488 rpm, 1.6 MPa, "
@@ -73,6 +80,25 @@ def main() -> None:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache)
             print(f"cold process compiling from scratch (empty NUMBA_CACHE_DIR): "
                   f"{cold_process_seconds(env):.2f} s (once per install)")
+
+
+def variant_speeds(folder: str, repeat: int) -> None:
+    """Real-time factor of each variant of the study in ``folder`` (target >= 30x)."""
+    from wetclutch_core.studies.discrimination import VARIANTS
+    from wetclutch_core.studies.discrimination_study import load_records
+
+    scenario = paper_scenario(rpm=2488)
+    base = load_parameters("paper_table1")
+    print(f"{'variant':>24} {'wall [s]':>10} {'x real time':>12} {'steps':>7}  (target >= 30x)")
+    for rec in load_records(folder):
+        params = VARIANTS[rec["variant"]].parameters(
+            load_parameters(rec.get("base", "paper_table1")) if rec.get("base") else base,
+            {p["name"]: p["value"] for p in rec["free"]})
+        simulate(params, scenario)
+        runs = [simulate(params, scenario) for _ in range(repeat)]
+        wall = min(r.wall_time_s for r in runs)
+        print(f"{rec['variant']:>24} {wall:>10.4f} {scenario.t_end / wall:>12.1f} "
+              f"{runs[0].counters['accepted_steps']:>7}")
 
 
 if __name__ == "__main__":

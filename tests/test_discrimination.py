@@ -113,3 +113,16 @@ def test_the_best_variant_is_written_as_a_loadable_parameter_set(tiny_study, tmp
 def test_discriminate_refuses_bad_options(capsys):
     assert main(["discriminate", "--maxiter", "0", "--workers", "0"]) == 2
     assert "maxiter" in capsys.readouterr().err
+
+
+def test_reproduction_set_is_the_default_only_when_it_meets_the_acceptance(tmp_path,
+                                                                          monkeypatch):
+    from wetclutch_core import parameters
+
+    monkeypatch.setattr(parameters, "PARAMETER_SET_DIR", tmp_path)
+    (tmp_path / "paper_calibrated.toml").write_text("[parameters]\n", encoding="utf-8")
+    repro = tmp_path / "paper_reproduction.toml"
+    repro.write_text("[meta]\nmeets_acceptance = false\n[parameters]\n", encoding="utf-8")
+    assert parameters.default_parameter_set_name() == "paper_calibrated"
+    repro.write_text("[meta]\nmeets_acceptance = true\n[parameters]\n", encoding="utf-8")
+    assert parameters.default_parameter_set_name() == "paper_reproduction"

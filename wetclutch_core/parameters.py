@@ -357,7 +357,20 @@ def resolve_parameter_set(name_or_path: str | Path | None) -> Path:
 
 
 def default_parameter_set_name() -> str:
-    """The calibrated set when it exists (issue: reproduce the paper), else Table 1."""
+    """The default set of every command (issue 10).
+
+    ``paper_reproduction`` (written by ``wetclutch discriminate --write-set``) when its
+    ``[meta]`` records that it meets issue 10's acceptance with all five behaviours of
+    MODEL.md 8; else the calibrated set when it exists (issue 3); else Table 1.
+    """
+    reproduction = PARAMETER_SET_DIR / "paper_reproduction.toml"
+    if reproduction.is_file():
+        try:
+            meta = tomllib.loads(reproduction.read_text(encoding="utf-8")).get("meta", {})
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+            meta = {}
+        if meta.get("meets_acceptance") is True:
+            return "paper_reproduction"
     if (PARAMETER_SET_DIR / "paper_calibrated.toml").is_file():
         return "paper_calibrated"
     return DEFAULT_PARAMETER_SET

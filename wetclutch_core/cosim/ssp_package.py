@@ -312,8 +312,9 @@ def parameter_set_names() -> list[str]:
 
 def default_parameter_set() -> str:
     """Name of the set ``load_parameters()`` uses: the one the ssd binds."""
-    names = parameter_set_names()
-    return "paper_calibrated" if "paper_calibrated" in names else "paper_table1"
+    from wetclutch_core.parameters import default_parameter_set_name
+
+    return default_parameter_set_name()
 
 
 def source_documents() -> dict[str, bytes]:

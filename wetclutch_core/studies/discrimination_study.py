@@ -313,7 +313,12 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
             "bounds_lower": [p["lower"] for p in record["free"]],
             "bounds_upper": [p["upper"] for p in record["free"]],
             "u_gd_variant": record["fit"]["u_gd_variant"], "cost": record["fit"]["cost"],
-            "targets_met": a["targets_met"], "targets": a["targets"]}
+            "targets_met": a["targets_met"], "targets": a["targets"],
+            "behaviours_kept": sum(bool(v) for v in a["behaviours_nominal"].values()),
+            # the default of every command only if it meets issue 10 (parameters.py)
+            "meets_acceptance": bool(a["targets_met"] == a["targets"]
+                                     and all(a["behaviours_nominal"].values())
+                                     and a["behaviours_all_points"])}
     write_text_atomic(path, to_toml(params, meta, "\n".join(header)))
     return path
 

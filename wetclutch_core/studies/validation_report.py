@@ -382,6 +382,13 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     # --- diagnostics and limits ----------------------------------------------------------
     key = next((r.point.key for r in rows if r.point.table == 2
                 and r.point.rotation_speed_rpm == 2488.0 and r.point.key in results), None)
+    from wetclutch_core.studies.discrimination_report import discrimination_section
+    from wetclutch_core.studies.discrimination_study import load_records
+
+    study_dir = Path(report_dir) / "discrimination"
+    records = load_records(study_dir) if study_dir.is_dir() else []
+    reversing = [r["variant"] for r in records
+                 if r["assessment"]["disengagement_order"].startswith("right")]
     add("## 8. Engaged state at 2488 rpm, 1.6 MPa (diagnostics of this run)")
     add("")
     if key is not None:
@@ -404,21 +411,19 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
         order = response_order(results[key])
         add("- response order (MODEL.md 8, behaviour 4): on engagement the elements reach half "
             "their travel at " + ", ".join(f"{t:.4f}" for t in order.engagement_times)
-            + f" s (elements 0..n): {order.describe(order.engagement_times)}, as the paper "
-            "says; on disengagement the gaps 1..n open (3x their engaged value) at "
+            + f" s (elements 0..n): {order.describe(order.engagement_times)} (the paper: "
+            "left to right); on disengagement the gaps 1..n open (3x their engaged value) at "
             + ", ".join(f"{t:.4f}" for t in order.disengagement_times)
-            + f" s: {order.describe(order.disengagement_times)}. The paper reports right to "
-            "left on disengagement. Here the release is driven from the piston side: the "
-            "return spring pulls the piston back, the unlined gap-0 film (no permeability, "
-            "MODEL.md 3) holds the first steel plate on it, so gap 1 opens first and the "
-            "opening travels towards the end plate as each steel plate's wave spring pushes it "
-            "back in turn.")
+            + f" s: {order.describe(order.disengagement_times)} (the paper: right to left)."
+            + ("" if order.describe(order.disengagement_times).startswith("right") else
+               " Here the release is driven from the piston side: the return spring pulls the "
+               "piston back, the unlined gap-0 film (no permeability, MODEL.md 3) holds the "
+               "first steel plate on it, so gap 1 opens first and the opening travels towards "
+               "the end plate as each steel plate's wave spring pushes it back in turn. "
+               + (f"Variants of section 9 that give right to left: {', '.join(reversing)}."
+                  if reversing else f"None of the {len(records)} variants of section 9 "
+                  "reverses it.")))
     add("")
-    from wetclutch_core.studies.discrimination_report import discrimination_section
-    from wetclutch_core.studies.discrimination_study import load_records
-
-    study_dir = Path(report_dir) / "discrimination"
-    records = load_records(study_dir) if study_dir.is_dir() else []
     lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
 
     # --- figures ----------------------------------------------------------------------------
