@@ -27,6 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from wetclutch_core.units import fmi_display_units, unit_definitions
+
 ROOT = Path(__file__).resolve().parent
 FMU_SRC = ROOT / "fmu_src"
 CLUTCH_SLAVE = FMU_SRC / "wetclutch_fmu_slave.py"
@@ -38,37 +40,13 @@ FMU_COMMON = FMU_SRC / "wetclutch_fmu_common.py"
 SHARED_FMU_MODULES = [EXIT_GUARD, FMU_COMMON]
 DEFAULT_OUT = ROOT / "dist"
 
-BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-#: SI base-unit exponents of every unit string used by the FMU's variables (FMI 2.0 sec. 2.2.2).
-UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
-    "1": {},
-    "m": {"m": 1},
-    "m2": {"m": 2},
-    "1/m2": {"m": -2},
-    "kg": {"kg": 1},
-    "kg/m3": {"kg": 1, "m": -3},
-    "kg*m2": {"kg": 1, "m": 2},
-    "s": {"s": 1},
-    "m/s": {"m": 1, "s": -1},
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "K": {"K": 1},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N/m": {"kg": 1, "s": -2},
-    "N*s/m": {"kg": 1, "s": -1},
-    "N*m": {"kg": 1, "m": 2, "s": -2},
-    "Pa": {"kg": 1, "m": -1, "s": -2},
-    "Pa*s": {"kg": 1, "m": -1, "s": -1},
-    "W": {"kg": 1, "m": 2, "s": -3},
-    "J": {"kg": 1, "m": 2, "s": -2},
-}
-#: Display units (FMI 2.0: display = factor * value + offset).
-DISPLAY_UNITS: dict[str, dict[str, tuple[float, float]]] = {
-    "m": {"mm": (1e3, 0.0)},
-    "rad/s": {"rpm": (60.0 / (2.0 * math.pi), 0.0)},
-    "K": {"degC": (1.0, -273.15)},
-    "Pa": {"MPa": (1e-6, 0.0)},
-}
+#: SI base-unit exponents of every unit string used by the FMU's variables (FMI 2.0 sec. 2.2.2),
+#: read by wetclutch_core.units (the one parser, shared with the SSP package).
+UNIT_DEFINITIONS: dict[str, dict[str, int]] = unit_definitions((
+    "1", "m", "m2", "1/m2", "kg", "kg/m3", "kg*m2", "s", "m/s", "rad", "rad/s", "K", "N", "N/m",
+    "N*s/m", "N*m", "Pa", "Pa*s", "W", "J"))
+#: Display units (FMI 2.0: display = factor * value + offset), from wetclutch_core.units.
+DISPLAY_UNITS: dict[str, dict[str, tuple[float, float]]] = fmi_display_units()
 
 
 @dataclass(frozen=True)
@@ -317,9 +295,7 @@ def main(argv: list[str] | None = None) -> int:
 # ---------------------------------------------------------------------------------------------
 DRIVETRAIN_SLAVE = FMU_SRC / "drivetrain_inertia_slave.py"
 #: Unit of the drivetrain's viscous damping, torque per speed (the clutch FMU does not use it).
-DRIVETRAIN_UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
-    "N*m*s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
-}
+DRIVETRAIN_UNIT_DEFINITIONS: dict[str, dict[str, int]] = unit_definitions(("N*m*s/rad",))
 
 
 def _import_drivetrain_module():

@@ -15,7 +15,9 @@ import warnings
 from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
-KERNEL_SOURCES = ("physics/*.py", "model.py", "solver.py")
+#: files whose module globals the compiled kernels read (numba freezes them at compile time)
+KERNEL_SOURCES = ("physics/*.py", "model.py", "solver.py", "parameters.py", "interface.py",
+                  "units.py")
 
 
 def kernel_sources_hash() -> str:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from wetclutch_core.interface import INPUT_NAMES, ShaftMode
 from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters
 from wetclutch_core.physics.contact import (
     asperity_pressure,
@@ -60,9 +61,18 @@ from wetclutch_core.physics.viscosity import roelands_viscosity
  P_FRICTION) = range(40)
 N_PACKED = P_FRICTION + N_COEFFICIENTS
 
-# Inputs held over a call of the integrator: p(t) = max(0, p0 + slope (t - t_ref)).
-(U_P0, U_P_SLOPE, U_T_REF, U_OMEGA_IN, U_T_OIL, U_OMEGA_OUT_EXT, U_EXTERNAL) = range(7)
-N_INPUTS = 7
+# Inputs held over a call of the integrator: the interface's inputs in its order, then the
+# pressure ramp p(t) = max(0, p0 + slope (t - t_ref)) and the shaft mode (interface.ShaftMode).
+U_P0 = INPUT_NAMES.index("p_control")
+U_OMEGA_IN = INPUT_NAMES.index("omega_in")
+U_T_OIL = INPUT_NAMES.index("T_oil")
+U_OMEGA_OUT_EXT = INPUT_NAMES.index("omega_out_ext")
+U_T_LOAD = INPUT_NAMES.index("T_load")
+U_P_SLOPE, U_T_REF, U_SHAFT_MODE = range(len(INPUT_NAMES), len(INPUT_NAMES) + 3)
+N_INPUTS = U_SHAFT_MODE + 1
+SHAFT_OWN = int(ShaftMode.OWN)
+SHAFT_IMPOSED_SPEED = int(ShaftMode.IMPOSED_SPEED)
+SHAFT_LOAD_TORQUE = int(ShaftMode.LOAD_TORQUE)
 
 N_QUADRATURES = 4
 Q_IN, Q_RES, Q_FRIC, Q_VISC = range(N_QUADRATURES)
@@ -172,18 +182,37 @@ def initial_state(params: ClutchParameters) -> np.ndarray:
 
 
 def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: float = 0.0,
-                external_shaft: bool = False, p_slope: float = 0.0,
-                t_ref: float = 0.0) -> np.ndarray:
-    """The input array held over an integrator call (SI units)."""
+                external_shaft: bool = False, p_slope: float = 0.0, t_ref: float = 0.0,
+                T_load: float = 0.0, shaft_mode: ShaftMode | None = None) -> np.ndarray:
+    """The input array held over an integrator call (SI units).
+
+    ``shaft_mode`` (:class:`~wetclutch_core.interface.ShaftMode`) defaults to ``OWN``, or to
+    ``IMPOSED_SPEED`` when ``external_shaft`` is true (the older spelling of that mode).
+    Inputs the mode does not use are stored as 0.
+    """
+    mode = resolve_shaft_mode(shaft_mode, external_shaft)
     U = np.zeros(N_INPUTS)
     U[U_P0] = p_control
     U[U_P_SLOPE] = p_slope
     U[U_T_REF] = t_ref
     U[U_OMEGA_IN] = omega_in
     U[U_T_OIL] = T_oil
-    U[U_OMEGA_OUT_EXT] = omega_out_ext
-    U[U_EXTERNAL] = 1.0 if external_shaft else 0.0
+    if mode == ShaftMode.IMPOSED_SPEED:
+        U[U_OMEGA_OUT_EXT] = omega_out_ext
+    if mode == ShaftMode.LOAD_TORQUE:
+        U[U_T_LOAD] = T_load
+    U[U_SHAFT_MODE] = float(mode)
     return U
+
+
+def resolve_shaft_mode(shaft_mode: ShaftMode | int | None, external_shaft: bool) -> ShaftMode:
+    """The shaft mode from the new ``shaft_mode`` or the older ``external_shaft`` flag."""
+    if shaft_mode is None:
+        return ShaftMode.IMPOSED_SPEED if external_shaft else ShaftMode.OWN
+    mode = ShaftMode(shaft_mode)
+    if external_shaft and mode != ShaftMode.IMPOSED_SPEED:
+        raise ValueError(f"external_shaft = true contradicts shaft_mode = {mode.name}")
+    return mode
 
 
 # ---------------------------------------------------------------------------------------
@@ -259,8 +288,8 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     p, dp_dt = control_pressure(t, U)
     w1 = U[U_OMEGA_IN]
     T_oil = U[U_T_OIL]
-    external = U[U_EXTERNAL] > 0.5
-    w2 = U[U_OMEGA_OUT_EXT] if external else y[2 * ne]
+    shaft_mode = int(U[U_SHAFT_MODE])
+    w2 = U[U_OMEGA_OUT_EXT] if shaft_mode == SHAFT_IMPOSED_SPEED else y[2 * ne]
     dw = w1 - w2
     sgn_dw, dsgn_dw = smooth_sign(dw, P[P_SLIP_EPS])
     # Roelands at the control pressure: the film pressure level (MODEL.md 6) [assumed].
@@ -358,12 +387,18 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
         dydt[i] = y[ne + i]
         dydt[ne + i] = force[i] / element_mass(i, P)
 
-    # output shaft (paper Eq. 17); resistance torque vanishes at standstill (MODEL.md 5)
+    # output shaft (paper Eq. 17); resistance torque vanishes at standstill (MODEL.md 5);
+    # in load-torque mode a driveline's torque replaces it (interface.ShaftMode)
     sgn_w2, dsgn_w2 = smooth_sign(w2, P[P_SHAFT_EPS])
-    T_res = P[P_T_R] * sgn_w2
+    if shaft_mode == SHAFT_LOAD_TORQUE:
+        T_res = U[U_T_LOAD]
+        dT_res_dw2 = 0.0
+    else:
+        T_res = P[P_T_R] * sgn_w2
+        dT_res_dw2 = P[P_T_R] * dsgn_w2
     T_total = T_c_total + T_v_total
     J_ww = 0.0
-    if external:
+    if shaft_mode == SHAFT_IMPOSED_SPEED:
         dydt[2 * ne] = 0.0
     else:
         dydt[2 * ne] = (T_total - T_res) / P[P_I_F]
@@ -374,7 +409,7 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
                 if g < n:
                     Jwx[g + 1] += dT_dh[g] / P[P_I_F]
                 acc -= dT_ddw[g]
-            J_ww = (acc - P[P_T_R] * dsgn_w2) / P[P_I_F]
+            J_ww = (acc - dT_res_dw2) / P[P_I_F]
     q = 2 * ne + 1
     dydt[q + Q_IN] = T_total * w1
     dydt[q + Q_RES] = T_res * w2
@@ -412,7 +447,7 @@ def output_row(t, y, U, P, out):
     p, _ = control_pressure(t, U)
     w1 = U[U_OMEGA_IN]
     T_oil = U[U_T_OIL]
-    w2 = U[U_OMEGA_OUT_EXT] if U[U_EXTERNAL] > 0.5 else y[2 * ne]
+    w2 = U[U_OMEGA_OUT_EXT] if int(U[U_SHAFT_MODE]) == SHAFT_IMPOSED_SPEED else y[2 * ne]
     dw = w1 - w2
     sgn_dw, dsgn_dw = smooth_sign(dw, P[P_SLIP_EPS])
     eta = roelands_viscosity(T_oil, p, P[P_ETA_0], P[P_T_0])

@@ -1,4 +1,8 @@
-"""Operating points and control-pressure schedules (MODEL.md 8, paper Sec. 3.1)."""
+"""Operating points and control-pressure schedules (MODEL.md 8, paper Sec. 3.1).
+
+Everything here is SI; :func:`paper_scenario` takes the display units of the CLI (rpm, MPa,
+degC) and converts them once, with :mod:`wetclutch_core.units`, as the interface table says.
+"""
 
 from __future__ import annotations
 
@@ -8,16 +12,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
-KELVIN = 273.15
+from wetclutch_core.interface import check_operating_point, operating_point_inputs
+from wetclutch_core.units import celsius_to_kelvin, mpa_to_pa, rpm_to_rad_s
 
-
-def rpm_to_rad_s(rpm: float) -> float:
-    return rpm * RPM
-
-
-def celsius_to_kelvin(t_c: float) -> float:
-    return t_c + KELVIN
+#: MODEL.md 8: the paper's scenario is simulated to 4 s (the plates settle).
+PAPER_T_END = 4.0
 
 
 @dataclass
@@ -39,14 +38,23 @@ class Scenario:
     label: str = ""
     meta: dict = field(default_factory=dict)
 
+    def operating_point(self) -> dict[str, float]:
+        """The scenario's inputs by interface name (SI): peak pressure, speed, temperature."""
+        return {"p_control": float(np.max(self.pressure_values, initial=0.0)),
+                "omega_in": self.omega_in, "T_oil": self.T_oil}
+
+    def envelope_warnings(self) -> list[str]:
+        """Inputs inside the hard envelope but where a law is used beyond its stated range."""
+        try:
+            return check_operating_point(self.operating_point())
+        except ValueError:
+            return []  # validate() reports those
+
     def validate(self) -> None:
         """Raise ValueError naming every non-finite or non-physical value."""
-        from wetclutch_core.solver import check_operating_point
-
         problems = []
         try:
-            check_operating_point(float(np.max(self.pressure_values, initial=0.0)),
-                                  self.omega_in, self.T_oil)
+            check_operating_point(self.operating_point())
         except ValueError as exc:
             problems.append(str(exc))
         t = np.asarray(self.pressure_times, float)
@@ -66,7 +74,7 @@ class Scenario:
             raise ValueError("scenario: " + "; ".join(problems))
 
     def pressure(self, t: float | np.ndarray) -> float | np.ndarray:
-        """p_app(t) [Pa] by linear interpolation, held after the last breakpoint."""
+        """p_control(t) [Pa] by linear interpolation, held after the last breakpoint."""
         return np.interp(t, self.pressure_times, self.pressure_values)
 
     def segments(self) -> Iterator[tuple[float, float, float, float]]:
@@ -87,17 +95,34 @@ class Scenario:
 
 
 def paper_scenario(rpm: float = 2388.0, pressure_mpa: float = 1.6, oil_temp_c: float = 40.0,
-                   t_end: float = 4.0) -> Scenario:
-    """MODEL.md 8: 0 until 0.2 s, ramp to p_max at 0.35 s, hold to 2.0 s, ramp to 0 at 2.3 s."""
-    p_max = pressure_mpa * 1e6
+                   t_end: float = PAPER_T_END) -> Scenario:
+    """MODEL.md 8 at an operating point in display units (the CLI's: rpm, MPa, degC)."""
+    return paper_scenario_si(rpm_to_rad_s(rpm), mpa_to_pa(pressure_mpa),
+                             celsius_to_kelvin(oil_temp_c), t_end,
+                             display={"rpm": rpm, "pressure_mpa": pressure_mpa,
+                                      "oil_temp_c": oil_temp_c})
+
+
+def paper_scenario_si(omega_in: float, p_max: float, T_oil: float, t_end: float = PAPER_T_END,
+                      display: dict[str, float] | None = None) -> Scenario:
+    """MODEL.md 8: 0 until 0.2 s, ramp to p_max at 0.35 s, hold to 2.0 s, ramp to 0 at 2.3 s.
+
+    SI inputs (rad/s, Pa, K).  ``display``: the operating point in display units by the
+    interface's display names (``rpm``, ``pressure_mpa``, ``oil_temp_c``), for the label and
+    ``meta``; computed from the SI values when not given.
+    """
+    if display is None:
+        si = {"p_control": p_max, "omega_in": omega_in, "T_oil": T_oil}
+        display = {v.display_name: v.to_display(si[v.name]) for v in operating_point_inputs()}
     return Scenario(
-        omega_in=rpm_to_rad_s(rpm),
-        T_oil=celsius_to_kelvin(oil_temp_c),
+        omega_in=omega_in,
+        T_oil=T_oil,
         t_end=t_end,
         pressure_times=np.array([0.0, 0.2, 0.35, 2.0, 2.3]),
         pressure_values=np.array([0.0, 0.0, p_max, p_max, 0.0]),
         onset_time=0.2,
         release_time=2.0,
-        label=f"{rpm:g} rpm, {pressure_mpa:g} MPa, {oil_temp_c:g} degC",
-        meta={"rpm": rpm, "pressure_mpa": pressure_mpa, "oil_temp_c": oil_temp_c},
+        label=(f"{display['rpm']:g} rpm, {display['pressure_mpa']:g} MPa, "
+               f"{display['oil_temp_c']:g} degC"),
+        meta=dict(display),
     )

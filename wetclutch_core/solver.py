@@ -38,10 +38,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
+from wetclutch_core.interface import ShaftMode, check_operating_point
 from wetclutch_core.model import (
     N_INPUTS,
-    U_EXTERNAL,
     U_OMEGA_OUT_EXT,
+    U_SHAFT_MODE,
     StateLayout,
     evaluate,
     initial_state,
@@ -50,6 +51,7 @@ from wetclutch_core.model import (
     output_row,
     output_table,
     pack_parameters,
+    resolve_shaft_mode,
 )
 from wetclutch_core.parameters import ClutchParameters
 
@@ -406,8 +408,9 @@ class StepperState:
 class Stepper:
     """Persistent integrator: ``advance(t_next)`` with inputs held over the step.
 
-    Inputs (SI): control pressure [Pa], input speed [rad/s], oil temperature [K], and,
-    when ``external_shaft`` is true, the output speed imposed by another model [rad/s].
+    Inputs (SI, ``interface.INPUTS``): control pressure [Pa], input speed [rad/s], oil
+    temperature [K], and by the shaft mode (``interface.ShaftMode``) the output speed imposed
+    by another model [rad/s] or the load torque on the output shaft [N m].
     :meth:`get_state` / :meth:`set_state` copy and restore the full solver state (time, state
     vector, next step size, counters) so that a restored stepper replays bit-identically.
     """
@@ -437,10 +440,28 @@ class Stepper:
         return self.state.y
 
     def set_inputs(self, p_control: float, omega_in: float, T_oil: float,
-                   omega_out_ext: float = 0.0, external_shaft: bool = False) -> None:
-        """Hold these inputs from now on (validated: finite, p >= 0, w1 >= 0, T > 138 K)."""
-        check_operating_point(p_control, omega_in, T_oil, omega_out_ext)
-        self.inputs = make_inputs(p_control, omega_in, T_oil, omega_out_ext, external_shaft)
+                   omega_out_ext: float = 0.0, external_shaft: bool = False, *,
+                   T_load: float = 0.0, shaft_mode: ShaftMode | None = None) -> list[str]:
+        """Hold these inputs (SI, names of ``interface.INPUTS``) from now on.
+
+        ``shaft_mode`` (default ``OWN``, or ``IMPOSED_SPEED`` when ``external_shaft``) says
+        which of ``omega_out_ext`` / ``T_load`` is used; an unused one is ignored, whatever its
+        value.  Raises :class:`~wetclutch_core.interface.OperatingPointError` (a ValueError)
+        naming every input outside the envelope, and keeps the previous inputs then; returns
+        the envelope's warnings.
+        """
+        mode = resolve_shaft_mode(shaft_mode, external_shaft)
+        warnings = check_operating_point(
+            {"p_control": p_control, "omega_in": omega_in, "T_oil": T_oil,
+             "omega_out_ext": omega_out_ext, "T_load": T_load}, mode)
+        self.inputs = make_inputs(p_control, omega_in, T_oil, omega_out_ext, p_slope=0.0,
+                                  t_ref=0.0, T_load=T_load, shaft_mode=mode)
+        return warnings
+
+    @property
+    def shaft_mode(self) -> ShaftMode:
+        """The shaft mode of the held inputs."""
+        return ShaftMode(int(self.inputs[U_SHAFT_MODE]))
 
     def advance(self, t_next: float) -> None:
         """Integrate to ``t_next`` with the held inputs; raise SolverError on failure.
@@ -450,7 +471,7 @@ class Stepper:
         st = self.state
         if not math.isfinite(t_next) or t_next < st.t:
             raise ValueError(f"advance: t_next = {t_next!r} must be finite and >= t = {st.t!r}")
-        if self.inputs[U_EXTERNAL] > 0.5:  # the output speed is imposed from outside
+        if self.shaft_mode == ShaftMode.IMPOSED_SPEED:  # the output speed comes from outside
             st.y[self.layout.omega_out] = self.inputs[U_OMEGA_OUT_EXT]
         o = self.options
         status, t, h, _ = integrate(st.t, t_next, st.y, st.h, self.inputs, self._P, o.rtol,
@@ -492,40 +513,6 @@ class Stepper:
         return {"rhs_evaluations": int(c[C_RHS]), "jacobian_evaluations": int(c[C_JAC]),
                 "lu_factorizations": int(c[C_LU]), "accepted_steps": int(c[C_ACCEPTED]),
                 "rejected_steps": int(c[C_REJECTED])}
-
-
-#: Operating envelope accepted by the model: generous physical limits (the paper runs
-#: 888-2488 rpm and <= 1.7 MPa); beyond them the inputs are taken as a host's error.
-MAX_CONTROL_PRESSURE = 20e6  # Pa
-MAX_SPEED = 3000.0  # rad/s (~28,600 rpm), input and external output speed
-
-
-def check_operating_point(p_control: float, omega_in: float, T_oil: float,
-                          omega_out_ext: float = 0.0) -> None:
-    """Raise ValueError naming every input that is not finite or not physical, or that is
-    outside the envelope: 0 <= p <= 20 MPa, 0 <= speeds <= 3000 rad/s, 200 K < T <= 600 K."""
-    problems = []
-    for name, value, unit in (("control pressure", p_control, "Pa"),
-                              ("input speed", omega_in, "rad/s"),
-                              ("oil temperature", T_oil, "K"),
-                              ("external output speed", omega_out_ext, "rad/s")):
-        if not isinstance(value, int | float) or not math.isfinite(value):
-            problems.append(f"{name} = {value!r} {unit}: must be a finite number")
-    if not problems:
-        if not 0 <= p_control <= MAX_CONTROL_PRESSURE:
-            problems.append(f"control pressure = {p_control!r} Pa: must be within "
-                            f"0..{MAX_CONTROL_PRESSURE:g} Pa")
-        if not 0 <= omega_in <= MAX_SPEED:
-            problems.append(f"input speed = {omega_in!r} rad/s: must be within "
-                            f"0..{MAX_SPEED:g} rad/s")
-        if not 0 <= omega_out_ext <= MAX_SPEED:
-            problems.append(f"external output speed = {omega_out_ext!r} rad/s: must be within "
-                            f"0..{MAX_SPEED:g} rad/s")
-        if T_oil <= 200.0 or T_oil > 600.0:
-            problems.append(f"oil temperature = {T_oil!r} K: must be within 200..600 K "
-                            "(Roelands' law needs T > 138 K)")
-    if problems:
-        raise ValueError("; ".join(problems))
 
 
 @dataclass

@@ -34,9 +34,27 @@ def _float_type(check, requirement: str):
 positive_float = _float_type(lambda v: v > 0, "a finite number > 0")
 #: argparse type: a finite number >= 0
 nonnegative_float = _float_type(lambda v: v >= 0, "a finite number >= 0")
-#: argparse type: an oil temperature in degC within -73..326 (200..600 K)
-celsius = _float_type(lambda v: -73.15 < v <= 326.85,
-                      "within -73..326 degC (200..600 K, Roelands' range)")
+
+
+def input_type(var):
+    """An argparse type for an interface input given in its display unit: a finite number
+    whose SI value is inside the input's envelope (the message gives the range and why)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        problems = var.problems(var.to_si(value)) if math.isfinite(value) else ["not finite"]
+        if problems:
+            e = var.envelope
+            raise argparse.ArgumentTypeError(
+                f"{text!r} must be within {var.to_display(e.lower.value):.6g}.."
+                f"{var.to_display(e.upper.value):.6g} {var.display_unit} "
+                f"(lower: {e.lower.source}; upper: {e.upper.source})")
+        return value
+
+    return parse
 
 
 def add_parameter_arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,14 +89,18 @@ def load_parameters_from_args(args: argparse.Namespace):
 
 
 def add_operating_point_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--rpm", type=nonnegative_float, default=None,
-                        help="input speed [rpm] (default: the set's nominal, 2388 rpm)")
-    parser.add_argument("--pressure-mpa", type=nonnegative_float, default=None,
-                        help="maximum control pressure [MPa] (default: the set's, 1.6 MPa)")
-    parser.add_argument("--oil-temp-c", type=celsius, default=None,
-                        help="oil temperature [degC] (default: the set's, 40 degC)")
-    parser.add_argument("--t-end", type=positive_float, default=4.0,
-                        help="simulated time [s] (default: 4)")
+    """One flag per operating-point input of ``interface.INPUTS`` (display units), and
+    --t-end."""
+    from wetclutch_core.interface import operating_point_inputs
+    from wetclutch_core.scenarios import PAPER_T_END
+
+    for var in operating_point_inputs():
+        parser.add_argument("--" + var.display_name.replace("_", "-"), type=input_type(var),
+                            default=None, dest=var.display_name,
+                            help=f"{var.display_help} (default: the set's "
+                                 f"{var.nominal_field})")
+    parser.add_argument("--t-end", type=positive_float, default=PAPER_T_END,
+                        help=f"simulated time [s] (default: {PAPER_T_END:g})")
 
 
 def check_output_file(path: str, flag: str, suffixes: Iterable[str] | None = None) -> None:
@@ -108,12 +130,23 @@ def figure_formats() -> list[str]:
 
 
 def scenario_from_args(args: argparse.Namespace, params):
-    from wetclutch_core.scenarios import KELVIN, RPM, paper_scenario
+    """The paper's scenario at the flags' operating point (each converted to SI once, here;
+    an absent flag takes the set's nominal SI value).  Envelope warnings go to stderr."""
+    import sys
 
-    rpm = args.rpm if args.rpm is not None else params.omega_in_nominal / RPM
-    p_mpa = args.pressure_mpa if args.pressure_mpa is not None else params.p_max_nominal / 1e6
-    t_c = args.oil_temp_c if args.oil_temp_c is not None else params.T_oil_nominal - KELVIN
-    return paper_scenario(rpm=rpm, pressure_mpa=p_mpa, oil_temp_c=t_c, t_end=args.t_end)
+    from wetclutch_core.interface import operating_point_inputs
+    from wetclutch_core.scenarios import paper_scenario_si
+
+    si, display = {}, {}
+    for var in operating_point_inputs():
+        given = getattr(args, var.display_name, None)
+        si[var.name] = var.nominal(params) if given is None else var.to_si(given)
+        display[var.display_name] = var.to_display(si[var.name]) if given is None else given
+    scenario = paper_scenario_si(si["omega_in"], si["p_control"], si["T_oil"], args.t_end,
+                                 display=display)
+    for text in scenario.envelope_warnings():
+        print(f"wetclutch: warning: {text}", file=sys.stderr)
+    return scenario
 
 
 def params_label(args: argparse.Namespace) -> str:

@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import sys
 import tempfile
 import zipfile
@@ -45,6 +44,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from wetclutch_core import units
+from wetclutch_core.interface import SHAFT_FIELDS, nominal_fields
 from wetclutch_core.parameters import (
     FRICTION_LAWS,
     PARAMETER_SET_DIR,
@@ -52,6 +53,7 @@ from wetclutch_core.parameters import (
     fields_info,
     load_parameters,
 )
+from wetclutch_core.scenarios import PAPER_T_END
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -79,12 +81,12 @@ REPO_SSP_DIR = _repo_ssp_dir()
 #: The master's defaults written into the ssd annotation (docs/COSIMULATION.md says why).
 DEFAULT_METHOD = "implicit"
 DEFAULT_STEP_S = 1e-3
-STOP_TIME_S = 4.0  # MODEL.md 8: long enough for the plates to settle
+STOP_TIME_S = PAPER_T_END  # MODEL.md 8: long enough for the plates to settle
 
-#: ClutchParameters fields the drivetrain FMU takes over under the same name.
-SHAFT_FIELDS = ("I_f", "T_r", "shaft_speed_eps")
-#: Start values of clutch inputs taken from the parameter set (the operating point).
-OPERATING_POINT_INPUTS = {"omega_in": "omega_in_nominal", "T_oil": "T_oil_nominal"}
+#: Start values of clutch inputs taken from the parameter set (the operating point; the
+#: control pressure is the system's input), from the interface table.
+OPERATING_POINT_INPUTS = {name: field for name, field in nominal_fields().items()
+                          if name in ("omega_in", "T_oil")}
 
 
 @dataclass(frozen=True)
@@ -128,41 +130,17 @@ CONNECTIONS = (
     (CLUTCH, "U_gd", "", "U_gd"),
 )
 
-# SI facts for the unit strings of the FMUs (FMI 2.0 / SSP base units kg m s A K mol cd rad).
-_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-_DERIVED = {"N": {"kg": 1, "m": 1, "s": -2}, "Pa": {"kg": 1, "m": -1, "s": -2},
-            "J": {"kg": 1, "m": 2, "s": -2}, "W": {"kg": 1, "m": 2, "s": -3}}
-
-
 class SspError(ValueError):
     """An SSP file or source that cannot be used (the message says what and where)."""
 
 
 def base_unit_exponents(unit: str) -> dict[str, int]:
-    """SI base-unit exponents of a unit string such as ``N*m*s/rad``, ``kg*m2``, ``1/m2``.
-
-    Grammar: factors joined by ``*``, at most one ``/`` (everything after it is divided);
-    a factor is ``1``, a base unit or N, Pa, J, W, followed by an optional integer exponent.
-    """
-    exponents: dict[str, int] = {}
-    num, _, den = unit.partition("/")
-    for sign, part in ((1, num), (-1, den)):
-        if not part:
-            continue
-        for factor in part.split("*"):
-            match = re.fullmatch(r"([A-Za-z]+)(-?\d+)?|1", factor.strip())
-            if match is None:
-                raise SspError(f"unit {unit!r}: cannot read the factor {factor!r}")
-            if factor.strip() == "1":
-                continue
-            symbol, power = match.group(1), int(match.group(2) or 1)
-            parts = {symbol: 1} if symbol in _BASE else _DERIVED.get(symbol)
-            if parts is None:
-                raise SspError(f"unit {unit!r}: unknown symbol {symbol!r} (known: "
-                               f"{', '.join(_BASE + tuple(_DERIVED))})")
-            for base, e in parts.items():
-                exponents[base] = exponents.get(base, 0) + sign * power * e
-    return {k: v for k, v in exponents.items() if v}
+    """SI base-unit exponents of a unit string (:func:`wetclutch_core.units.base_unit_exponents`);
+    an unreadable unit is an :class:`SspError`."""
+    try:
+        return units.base_unit_exponents(unit)
+    except units.UnitError as exc:
+        raise SspError(str(exc)) from None
 
 
 def _fmt(value: float) -> str:

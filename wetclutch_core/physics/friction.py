@@ -29,6 +29,8 @@ import math
 
 from numba import njit
 
+from wetclutch_core.units import ZERO_CELSIUS_K
+
 LAW_CONSTANT = 0
 LAW_STRIBECK = 1
 LAW_PAPER_FIT = 2
@@ -38,13 +40,12 @@ C_LAW, C_CONSTANT, C_STATIC, C_DYNAMIC, C_STRIBECK_V, C_SCALE = range(6)
 N_COEFFICIENTS = 6
 
 PIN_AREA_MM2 = 28.3  # pin face of the pin-on-disc fit (MODEL.md 5)
-KELVIN = 273.15
 
 
 @njit(cache=True)
 def paper_fit_coefficient(T: float, v: float, p_e: float) -> float:
     """The paper-fit reading above; T in K, v in m/s, p_e in Pa. Unscaled."""
-    T_C = max(T - KELVIN, 1.0)
+    T_C = max(T - ZERO_CELSIUS_K, 1.0)
     load = PIN_AREA_MM2 * max(p_e, 0.0) * 1e-6
     v = max(v, 0.0)
     hump = 0.023 * math.exp(-2.67 * (math.log(T_C) - 3.2) ** 2) * (1.0 + load) ** -0.4

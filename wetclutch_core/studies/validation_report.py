@@ -199,6 +199,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
         parameter_set_meta,
     )
     from wetclutch_core.physics.viscosity import roelands_viscosity
+    from wetclutch_core.units import celsius_to_kelvin
 
     today = _dt.date.today().isoformat()
     lines: list[str] = []
@@ -299,7 +300,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
             "U_gd pairs | settled |")
         add("|---|---|---|---|---|---|---|")
         for r in mine:
-            T = r.point.oil_temperature_C + 273.15
+            T = celsius_to_kelvin(r.point.oil_temperature_C)
             eta = roelands_viscosity(T, 0.0, params.eta_0, params.T_0)
             add(f"| {r.point.oil_temperature_C:g} | {1e3 * eta:.2f} | "
                 f"{_num(r.engagement_time_s)} | {_num(r.disengagement_time_s)} | "

@@ -80,11 +80,12 @@ def _worker_name() -> str:
 def operating_point(params: ClutchParameters, values: dict[str, Any]) -> tuple[float, float,
                                                                               float]:
     """(rpm, pressure_mpa, oil_temp_c) of a point: its axes, else the set's nominal values."""
-    from wetclutch_core.scenarios import KELVIN, RPM
+    from wetclutch_core.interface import nominal_display_values
 
-    rpm = float(values.get("rpm", params.omega_in_nominal / RPM))
-    pressure_mpa = float(values.get("pressure_mpa", params.p_max_nominal / 1e6))
-    oil_temp_c = float(values.get("oil_temp_c", params.T_oil_nominal - KELVIN))
+    nominal = nominal_display_values(params)
+    rpm = float(values.get("rpm", nominal["rpm"]))
+    pressure_mpa = float(values.get("pressure_mpa", nominal["pressure_mpa"]))
+    oil_temp_c = float(values.get("oil_temp_c", nominal["oil_temp_c"]))
     return rpm, pressure_mpa, oil_temp_c
 
 

@@ -102,12 +102,11 @@ def complete_points(points: Sequence[Mapping[str, Any]], params) -> tuple[list[d
 
     Axes order: rpm, pressure_mpa, oil_temp_c, then the parameters in the design's order.
     """
-    from wetclutch_core.scenarios import KELVIN, RPM
+    from wetclutch_core.interface import nominal_display_values
 
     axes = check_points(points)
-    nominal = {"rpm": params.omega_in_nominal / RPM,
-               "pressure_mpa": params.p_max_nominal / 1e6,
-               "oil_temp_c": params.T_oil_nominal - KELVIN}
+    shown = nominal_display_values(params)
+    nominal = {name: shown[name] for name in OPERATING_CONDITIONS}
     order = list(OPERATING_CONDITIONS) + [a for a in axes if a not in OPERATING_CONDITIONS]
     full = []
     for p in points:
