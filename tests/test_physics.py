@@ -9,7 +9,7 @@ import pytest
 from scipy.integrate import quad, solve_bvp
 
 from wetclutch_core import load_parameters
-from wetclutch_core.model import P_FRICTION, pack_parameters
+from wetclutch_core.model import Slot, pack_parameters
 from wetclutch_core.parameters import FRICTION_LAWS
 from wetclutch_core.physics.contact import (
     asperity_pressure,
@@ -171,7 +171,7 @@ def test_roelands_gives_eta0_at_reference_and_5cst_at_100c():
 @pytest.mark.parametrize("law", list(FRICTION_LAWS))
 def test_friction_laws_stay_in_the_envelope_and_can_lock(law):
     P = pack_parameters(P1.replace(friction_law=law))
-    coeffs = P[P_FRICTION:]
+    coeffs = P[Slot.friction_coefficients:]
     grid = [(T, v, pe) for T in np.linspace(293.15, 393.15, 11) for v in np.linspace(0, 30, 31)
             for pe in np.linspace(0, 5e6, 11)]
     values = np.array([friction_coefficient(coeffs, T, v, pe) for T, v, pe in grid])

@@ -19,13 +19,16 @@ quadratures feed nothing back): J_vx, J_vv (banded, (n+1)^2), J_vw (column), J_w
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 from numba import njit
 
-from wetclutch_core.interface import INPUT_NAMES, ShaftMode
-from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters
+from wetclutch_core.interface import BLOCK_OUTPUTS, INPUT_NAMES, SCALAR_OUTPUT_NAMES, ShaftMode
+from wetclutch_core.interface import output_names as interface_output_names
+from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters, fields_info
 from wetclutch_core.physics.contact import (
     asperity_pressure,
     contact_pressure_coefficient,
@@ -37,6 +40,12 @@ from wetclutch_core.physics.film import (
     squeeze_damping,
 )
 from wetclutch_core.physics.friction import (
+    C_CONSTANT,
+    C_DYNAMIC,
+    C_LAW,
+    C_SCALE,
+    C_STATIC,
+    C_STRIBECK_V,
     N_COEFFICIENTS,
     asperity_friction_torque,
     friction_coefficient,
@@ -52,14 +61,53 @@ from wetclutch_core.physics.springs import (
 from wetclutch_core.physics.viscosity import roelands_viscosity
 
 # ---------------------------------------------------------------------------------------
-# Packed parameter array: the compiled kernels read parameters by these indices.
+# Packed parameter array: one ordered table (parameters.py fields, derived slots, friction
+# block); the compiled kernels read P[Slot.<name>].  numba freezes Slot's values at compile
+# time, so this file and parameters.py are part of _jit's cache key.
 # ---------------------------------------------------------------------------------------
-(P_N, P_H_O, P_M_P, P_M_S, P_M_F, P_A_P, P_K_R, P_PRELOAD, P_STOP_K, P_STOP_C, P_K_S, P_C_S,
- P_MU_S, P_R_S, P_R_F, P_COS_ALPHA, P_V_EPS, P_PERM, P_ETA_0, P_T_0, P_PHI_H_MIN, P_FILM_FLOOR,
- P_SHEAR, P_TORQUE_FLOOR, P_SIGMA, P_PC_COEF, P_C_COEF, P_A_RED, P_A_N, P_I_F, P_T_R,
- P_SLIP_EPS, P_SHAFT_EPS, P_FILM_GEOM, P_POLAR, P_MOMENT, P_R_M, P_STOP_SMOOTH, P_SPRING_SMOOTH,
- P_FRICTION) = range(40)
-N_PACKED = P_FRICTION + N_COEFFICIENTS
+#: Slots computed from several fields (MODEL.md sections in the docstrings of the functions).
+DERIVED_SLOTS: tuple[tuple[str, Callable[[ClutchParameters], float]], ...] = (
+    ("cos_alpha", lambda p: math.cos(p.spline_pressure_angle)),
+    ("permeability_term", lambda p: 12.0 * p.psi * p.d_m),
+    ("contact_pressure_coefficient", lambda p: contact_pressure_coefficient(
+        p.E_eq, p.asperity_density, p.asperity_radius, p.sigma)),
+    ("contact_ratio_coefficient", lambda p: contact_ratio_coefficient(
+        p.gamma_deform, p.asperity_density, p.asperity_radius, p.sigma)),
+    ("friction_area", lambda p: p.friction_area),
+    ("annulus_factor", lambda p: annulus_factor(p.R_o, p.R_i)),
+    ("polar_factor", lambda p: p.R_o**4 - p.R_i**4),
+    ("moment_factor", lambda p: 2.0 * math.pi / 3.0 * (p.R_o**3 - p.R_i**3)),
+    ("mean_radius", lambda p: p.mean_radius),
+)
+#: The friction law's coefficient block, in the order of physics.friction's C_* indices.
+FRICTION_BLOCK: dict[int, Callable[[ClutchParameters], float]] = {
+    C_LAW: lambda p: FRICTION_LAWS[p.friction_law],
+    C_CONSTANT: lambda p: p.friction_constant,
+    C_STATIC: lambda p: p.friction_static,
+    C_DYNAMIC: lambda p: p.friction_dynamic,
+    C_STRIBECK_V: lambda p: p.stribeck_velocity,
+    C_SCALE: lambda p: p.friction_scale,
+}
+#: Fields the kernels read directly: every field without a ``not_packed`` reason.
+DIRECT_SLOTS = tuple(f.name for f in fields_info() if not f.metadata.get("not_packed"))
+#: Slot names in packing order; the friction block starts at ``friction_coefficients``.
+PACKED_SLOTS = DIRECT_SLOTS + tuple(name for name, _ in DERIVED_SLOTS) + (
+    "friction_coefficients",)
+Slot = IntEnum("Slot", [(name, i) for i, name in enumerate(PACKED_SLOTS)], module=__name__)
+N_PACKED = len(PACKED_SLOTS) - 1 + N_COEFFICIENTS
+
+
+def pack_parameters(params: ClutchParameters) -> np.ndarray:
+    """The float64 array the compiled model reads, laid out by :data:`PACKED_SLOTS`."""
+    P = np.zeros(N_PACKED)
+    for name in DIRECT_SLOTS:
+        P[Slot[name]] = getattr(params, name)
+    for name, derive in DERIVED_SLOTS:
+        P[Slot[name]] = derive(params)
+    for index, value in FRICTION_BLOCK.items():
+        P[Slot.friction_coefficients + index] = value(params)
+    return P
+
 
 # Inputs held over a call of the integrator: the interface's inputs in its order, then the
 # pressure ramp p(t) = max(0, p0 + slope (t - t_ref)) and the shaft mode (interface.ShaftMode).
@@ -98,73 +146,21 @@ class StateLayout:
 
     @property
     def omega_out(self) -> int:
-        return 2 * self.n_elements
+        return 2 * self.n_elements  # = omega_out_index(n_elements), the kernels' form
 
     @property
     def quadratures(self) -> slice:
-        return slice(2 * self.n_elements + 1, 2 * self.n_elements + 1 + N_QUADRATURES)
+        start = self.omega_out + 1  # = quadrature_index(n_elements)
+        return slice(start, start + N_QUADRATURES)
 
     @property
     def size(self) -> int:
-        return 2 * self.n_elements + 1 + N_QUADRATURES
+        return self.quadratures.stop
 
     def names(self) -> list[str]:
         ne = self.n_elements
         return ([f"x_{i}" for i in range(ne)] + [f"v_{i}" for i in range(ne)] + ["omega_out"]
                 + ["W_in", "W_res", "E_fric", "E_visc"])
-
-
-def pack_parameters(params: ClutchParameters) -> np.ndarray:
-    """The float64 array the compiled model reads (derived quantities precomputed)."""
-    P = np.zeros(N_PACKED)
-    P[P_N] = params.n_pairs
-    P[P_H_O] = params.h_o
-    P[P_M_P] = params.m_p
-    P[P_M_S] = params.m_s
-    P[P_M_F] = params.m_f
-    P[P_A_P] = params.A_p
-    P[P_K_R] = params.k_r
-    P[P_PRELOAD] = params.return_spring_preload
-    P[P_STOP_K] = params.piston_stop_stiffness
-    P[P_STOP_C] = params.piston_stop_damping
-    P[P_K_S] = params.k_s
-    P[P_C_S] = params.c_s
-    P[P_MU_S] = params.mu_s
-    P[P_R_S] = params.R_s
-    P[P_R_F] = params.R_f
-    P[P_COS_ALPHA] = math.cos(params.spline_pressure_angle)
-    P[P_V_EPS] = params.spline_velocity_eps
-    P[P_PERM] = 12.0 * params.psi * params.d_m
-    P[P_ETA_0] = params.eta_0
-    P[P_T_0] = params.T_0
-    P[P_PHI_H_MIN] = params.phi_r_H_min
-    P[P_FILM_FLOOR] = params.film_gap_floor
-    P[P_SHEAR] = params.shear_flow_factor
-    P[P_TORQUE_FLOOR] = params.torque_gap_floor
-    P[P_SIGMA] = params.sigma
-    P[P_PC_COEF] = contact_pressure_coefficient(params.E_eq, params.asperity_density,
-                                                params.asperity_radius, params.sigma)
-    P[P_C_COEF] = contact_ratio_coefficient(params.gamma_deform, params.asperity_density,
-                                            params.asperity_radius, params.sigma)
-    P[P_A_RED] = params.A_red
-    P[P_A_N] = params.friction_area
-    P[P_I_F] = params.I_f
-    P[P_T_R] = params.T_r
-    P[P_SLIP_EPS] = params.slip_eps
-    P[P_SHAFT_EPS] = params.shaft_speed_eps
-    P[P_FILM_GEOM] = annulus_factor(params.R_o, params.R_i)
-    P[P_POLAR] = params.R_o**4 - params.R_i**4
-    P[P_MOMENT] = 2.0 * math.pi / 3.0 * (params.R_o**3 - params.R_i**3)
-    P[P_R_M] = params.mean_radius
-    P[P_STOP_SMOOTH] = params.piston_stop_smoothing
-    P[P_SPRING_SMOOTH] = params.wave_spring_smoothing
-    P[P_FRICTION + 0] = FRICTION_LAWS[params.friction_law]
-    P[P_FRICTION + 1] = params.friction_constant
-    P[P_FRICTION + 2] = params.friction_static
-    P[P_FRICTION + 3] = params.friction_dynamic
-    P[P_FRICTION + 4] = params.stribeck_velocity
-    P[P_FRICTION + 5] = params.friction_scale
-    return P
 
 
 def initial_state(params: ClutchParameters) -> np.ndarray:
@@ -231,10 +227,42 @@ def control_pressure(t, U):
 def element_mass(i, P):
     """m_p for the piston, m_s for odd (steel), m_f for even (friction) elements."""
     if i == 0:
-        return P[P_M_P]
+        return P[Slot.m_p]
     if i % 2 == 1:
-        return P[P_M_S]
-    return P[P_M_F]
+        return P[Slot.m_s]
+    return P[Slot.m_f]
+
+
+@njit(cache=True)
+def omega_out_index(n_elements):
+    """Index of w2 in the state vector (see :class:`StateLayout`)."""
+    return 2 * n_elements
+
+
+@njit(cache=True)
+def quadrature_index(n_elements):
+    """Index of the first energy quadrature in the state vector."""
+    return 2 * n_elements + 1
+
+
+@njit(cache=True)
+def prologue(t, y, U, P):
+    """What every kernel evaluation starts from (shared by :func:`evaluate`, :func:`output_row`).
+
+    Returns (n, p, dp/dt, w1, w2, dw, sgn(dw), dsgn/d(dw), eta, shaft mode): the pressure ramp,
+    the speeds (w2 imposed or the state, interface.ShaftMode), the regularised slip sign
+    (MODEL.md 5) and Roelands' viscosity at the control pressure, the film pressure level
+    (MODEL.md 6) [assumed].
+    """
+    n = int(P[Slot.n_pairs])
+    p, dp_dt = control_pressure(t, U)
+    w1 = U[U_OMEGA_IN]
+    shaft_mode = int(U[U_SHAFT_MODE])
+    w2 = U[U_OMEGA_OUT_EXT] if shaft_mode == SHAFT_IMPOSED_SPEED else y[omega_out_index(n + 1)]
+    dw = w1 - w2
+    sgn_dw, dsgn_dw = smooth_sign(dw, P[Slot.slip_eps])
+    eta = roelands_viscosity(U[U_T_OIL], p, P[Slot.eta_0], P[Slot.T_0])
+    return n, p, dp_dt, w1, w2, dw, sgn_dw, dsgn_dw, eta, shaft_mode
 
 
 @njit(cache=True)
@@ -248,68 +276,46 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     ne = n + 1
     x_next = y[g + 1] if g < n else 0.0
     v_next = y[ne + g + 1] if g < n else 0.0
-    h = P[P_H_O] + x_next - y[g]
+    h = P[Slot.h_o] + x_next - y[g]
     hdot = v_next - y[ne + g]
-    P_asp, dP_asp, s, ds = asperity_pressure(h, P[P_SIGMA], P[P_PC_COEF], P[P_C_COEF],
-                                             P[P_A_RED])
-    permeability = P[P_PERM] if g >= 1 else 0.0  # gap 0: steel on steel, no lining (MODEL.md 3)
-    c, dc = squeeze_damping(h, s, ds, eta, P[P_SIGMA], permeability, P[P_FILM_GEOM],
-                            P[P_PHI_H_MIN], P[P_FILM_FLOOR])
-    F = P_asp * P[P_A_N] - c * hdot
-    dF_dh = dP_asp * P[P_A_N] - dc * hdot
+    P_asp, dP_asp, s, ds = asperity_pressure(h, P[Slot.sigma],
+                                             P[Slot.contact_pressure_coefficient],
+                                             P[Slot.contact_ratio_coefficient], P[Slot.A_red])
+    # gap 0: steel on steel, no lining (MODEL.md 3)
+    permeability = P[Slot.permeability_term] if g >= 1 else 0.0
+    c, dc = squeeze_damping(h, s, ds, eta, P[Slot.sigma], permeability, P[Slot.annulus_factor],
+                            P[Slot.phi_r_H_min], P[Slot.film_gap_floor])
+    F = P_asp * P[Slot.friction_area] - c * hdot
+    dF_dh = dP_asp * P[Slot.friction_area] - dc * hdot
     dF_dhdot = -c
     if g == 0:
         return h, hdot, F, dF_dh, dF_dhdot, 0.0, 0.0, 0.0, 0.0, s, P_asp
-    v_slide = abs(dw) * P[P_R_M]
+    r_m = P[Slot.mean_radius]
+    v_slide = abs(dw) * r_m
+    coefficients = P[Slot.friction_coefficients:]
     if want_slopes:
-        f, f_v, f_p = friction_coefficient_slopes(P[P_FRICTION:], T_oil, v_slide, P_asp)
+        f, f_v, f_p = friction_coefficient_slopes(coefficients, T_oil, v_slide, P_asp)
     else:
-        f, f_v, f_p = friction_coefficient(P[P_FRICTION:], T_oil, v_slide, P_asp), 0.0, 0.0
-    moment = P[P_MOMENT]
+        f, f_v, f_p = friction_coefficient(coefficients, T_oil, v_slide, P_asp), 0.0, 0.0
+    moment = P[Slot.moment_factor]
     T_c = asperity_friction_torque(P_asp, f, sgn_dw, moment)
-    k_v, dk_v = shear_torque_coefficient(h, s, ds, eta, P[P_SHEAR], P[P_POLAR],
-                                         P[P_TORQUE_FLOOR])
+    k_v, dk_v = shear_torque_coefficient(h, s, ds, eta, P[Slot.shear_flow_factor],
+                                         P[Slot.polar_factor], P[Slot.torque_gap_floor])
     T_v = k_v * dw
     dT_dh = moment * sgn_dw * dP_asp * (f + P_asp * f_p) + dk_v * dw
     sign_dw = 1.0 if dw >= 0.0 else -1.0
-    dT_ddw = P_asp * moment * (f * dsgn_dw + sgn_dw * f_v * P[P_R_M] * sign_dw) + k_v
+    dT_ddw = P_asp * moment * (f * dsgn_dw + sgn_dw * f_v * r_m * sign_dw) + k_v
     return h, hdot, F, dF_dh, dF_dhdot, T_c, T_v, dT_dh, dT_ddw, s, P_asp
 
 
 @njit(cache=True)
-def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
-    """Right-hand side dy/dt (MODEL.md 2, 5; paper Eqs. 2, 17) and, optionally, the Jacobian.
-
-    ``ws`` is a work array of at least 4 (n+1) floats.  Returns (J_ww, df_v0/dt) where the second
-    is the explicit time dependence of the piston's acceleration through the pressure ramp.
-    """
-    n = int(P[P_N])
-    ne = n + 1
-    p, dp_dt = control_pressure(t, U)
-    w1 = U[U_OMEGA_IN]
-    T_oil = U[U_T_OIL]
-    shaft_mode = int(U[U_SHAFT_MODE])
-    w2 = U[U_OMEGA_OUT_EXT] if shaft_mode == SHAFT_IMPOSED_SPEED else y[2 * ne]
-    dw = w1 - w2
-    sgn_dw, dsgn_dw = smooth_sign(dw, P[P_SLIP_EPS])
-    # Roelands at the control pressure: the film pressure level (MODEL.md 6) [assumed].
-    eta = roelands_viscosity(T_oil, p, P[P_ETA_0], P[P_T_0])
-
-    force = ws[0:ne]       # net axial force on each element
-    torque = ws[ne:2 * ne]  # torque transmitted by gap g (0 for gap 0)
-    dT_dh = ws[2 * ne:3 * ne]
-    dT_ddw = ws[3 * ne:4 * ne]
-    for i in range(ne):
-        force[i] = 0.0
-    if want_jacobian:
-        Jvx[:, :] = 0.0
-        Jvv[:, :] = 0.0
-        Jvw[:] = 0.0
-        Jwx[:] = 0.0
-
+def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, force, torque, dT_dh, dT_ddw,
+               want_jacobian, Jvx, Jvv):
+    """Film and asperity forces of every gap on its two elements, the torque each pair
+    transmits (MODEL.md 2-5).  Returns (sum T_c, sum T_v)."""
     T_c_total = 0.0
     T_v_total = 0.0
-    for g in range(ne):
+    for g in range(n + 1):
         (_, _, F, dF_dh, dF_dhdot, T_c, T_v, dTh, dTw, _, _) = gap_terms(
             g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_jacobian)
         # gap g pushes element g back and element g+1 forward (MODEL.md 2)
@@ -334,41 +340,55 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
                 Jvv[g + 1, g] -= dF_dhdot / mg1
                 Jvx[g + 1, g + 1] += dF_dh / mg1
                 Jvv[g + 1, g + 1] += dF_dhdot / mg1
+    return T_c_total, T_v_total
 
-    # piston: pressure, return spring, stop, damping (MODEL.md 2)
+
+@njit(cache=True)
+def piston_block(y, n, p, P, force, want_jacobian, Jvx, Jvv):
+    """Pressure, return spring, stop and damping on the piston (MODEL.md 2)."""
     x0 = y[0]
-    v0 = y[ne]
-    F_rs, dF_rs = return_spring_force(x0, P[P_K_R], P[P_PRELOAD])
-    F_stop, dstop_dx, dstop_dv = piston_stop_force(x0, v0, P[P_STOP_K], P[P_STOP_C],
-                                                   P[P_STOP_SMOOTH])
-    force[0] += p * P[P_A_P] + F_rs + F_stop - P[P_C_S] * v0
+    v0 = y[n + 1]
+    F_rs, dF_rs = return_spring_force(x0, P[Slot.k_r], P[Slot.return_spring_preload])
+    F_stop, dstop_dx, dstop_dv = piston_stop_force(x0, v0, P[Slot.piston_stop_stiffness],
+                                                   P[Slot.piston_stop_damping],
+                                                   P[Slot.piston_stop_smoothing])
+    force[0] += p * P[Slot.A_p] + F_rs + F_stop - P[Slot.c_s] * v0
     if want_jacobian:
-        Jvx[0, 0] += (dF_rs + dstop_dx) / P[P_M_P]
-        Jvv[0, 0] += (dstop_dv - P[P_C_S]) / P[P_M_P]
+        Jvx[0, 0] += (dF_rs + dstop_dx) / P[Slot.m_p]
+        Jvv[0, 0] += (dstop_dv - P[Slot.c_s]) / P[Slot.m_p]
 
-    # wave springs between consecutive steel plates and from the last one to the end plate
+
+@njit(cache=True)
+def springs_block(y, n, P, force, want_jacobian, Jvx, Jvv):
+    """Wave springs between consecutive steel plates and from the last one to the end plate,
+    with the steel plates' damping (MODEL.md 2, Eqs. 3-4)."""
+    ne = n + 1
     for a in range(1, ne, 2):
         b = a + 2
         x_b = y[b] if b <= n else 0.0
-        F_ws, dF_ws = wave_spring_force(y[a] - x_b, P[P_K_S], P[P_SPRING_SMOOTH])
-        force[a] -= F_ws + P[P_C_S] * y[ne + a]
+        F_ws, dF_ws = wave_spring_force(y[a] - x_b, P[Slot.k_s], P[Slot.wave_spring_smoothing])
+        force[a] -= F_ws + P[Slot.c_s] * y[ne + a]
         if b <= n:
             force[b] += F_ws
         if want_jacobian:
-            ma = P[P_M_S]
+            ma = P[Slot.m_s]
             Jvx[a, a] -= dF_ws / ma
-            Jvv[a, a] -= P[P_C_S] / ma
+            Jvv[a, a] -= P[Slot.c_s] / ma
             if b <= n:
                 Jvx[a, b] += dF_ws / ma
                 Jvx[b, a] += dF_ws / ma
                 Jvx[b, b] -= dF_ws / ma
 
-    # spline friction on every plate (MODEL.md 2, Eqs. 5-6)
+
+@njit(cache=True)
+def splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw):
+    """Spline friction on every plate from the torque it passes on (MODEL.md 2, Eqs. 5-6)."""
+    ne = n + 1
     for i in range(1, ne):
         tau = torque[i] + (torque[i - 1] if i >= 2 else 0.0)
-        radius = P[P_R_S] if i % 2 == 1 else P[P_R_F]
-        S, dS_dv, dS_dtau = spline_friction(y[ne + i], tau, P[P_MU_S], radius,
-                                            P[P_COS_ALPHA], P[P_V_EPS])
+        radius = P[Slot.R_s] if i % 2 == 1 else P[Slot.R_f]
+        S, dS_dv, dS_dtau = spline_friction(y[ne + i], tau, P[Slot.mu_s], radius,
+                                            P[Slot.cos_alpha], P[Slot.spline_velocity_eps])
         force[i] -= S
         if want_jacobian:
             mi = element_mass(i, P)
@@ -383,116 +403,161 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
                 dtau_dw2 -= dT_ddw[g]
             Jvw[i] -= dS_dtau * dtau_dw2 / mi
 
-    for i in range(ne):
-        dydt[i] = y[ne + i]
-        dydt[ne + i] = force[i] / element_mass(i, P)
 
-    # output shaft (paper Eq. 17); resistance torque vanishes at standstill (MODEL.md 5);
-    # in load-torque mode a driveline's torque replaces it (interface.ShaftMode)
-    sgn_w2, dsgn_w2 = smooth_sign(w2, P[P_SHAFT_EPS])
+@njit(cache=True)
+def shaft_block(n, U, P, w2, T_total, dT_dh, dT_ddw, shaft_mode, dydt, want_jacobian, Jwx):
+    """Output shaft (paper Eq. 17): I_f w2' = sum T - T_r sgn(w2), the resistance vanishing at
+    standstill (MODEL.md 5); T_load replaces T_r sgn(w2) in load-torque mode, and w2 is not a
+    state when imposed (interface.ShaftMode).  Returns (J_ww, resisting torque)."""
+    ne = n + 1
+    sgn_w2, dsgn_w2 = smooth_sign(w2, P[Slot.shaft_speed_eps])
     if shaft_mode == SHAFT_LOAD_TORQUE:
         T_res = U[U_T_LOAD]
         dT_res_dw2 = 0.0
     else:
-        T_res = P[P_T_R] * sgn_w2
-        dT_res_dw2 = P[P_T_R] * dsgn_w2
-    T_total = T_c_total + T_v_total
+        T_res = P[Slot.T_r] * sgn_w2
+        dT_res_dw2 = P[Slot.T_r] * dsgn_w2
     J_ww = 0.0
+    k = omega_out_index(ne)
     if shaft_mode == SHAFT_IMPOSED_SPEED:
-        dydt[2 * ne] = 0.0
+        dydt[k] = 0.0
     else:
-        dydt[2 * ne] = (T_total - T_res) / P[P_I_F]
+        dydt[k] = (T_total - T_res) / P[Slot.I_f]
         if want_jacobian:
             acc = 0.0
             for g in range(1, ne):
-                Jwx[g] -= dT_dh[g] / P[P_I_F]
+                Jwx[g] -= dT_dh[g] / P[Slot.I_f]
                 if g < n:
-                    Jwx[g + 1] += dT_dh[g] / P[P_I_F]
+                    Jwx[g + 1] += dT_dh[g] / P[Slot.I_f]
                 acc -= dT_ddw[g]
-            J_ww = (acc - dT_res_dw2) / P[P_I_F]
-    q = 2 * ne + 1
+            J_ww = (acc - dT_res_dw2) / P[Slot.I_f]
+    return J_ww, T_res
+
+
+@njit(cache=True)
+def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
+    """Right-hand side dy/dt (MODEL.md 2, 5; paper Eqs. 2, 17) and, optionally, the Jacobian.
+
+    ``ws`` is a work array of at least 4 (n+1) floats.  Returns (J_ww, df_v0/dt) where the second
+    is the explicit time dependence of the piston's acceleration through the pressure ramp.
+    """
+    n, p, dp_dt, w1, w2, dw, sgn_dw, dsgn_dw, eta, shaft_mode = prologue(t, y, U, P)
+    ne = n + 1
+    force = ws[0:ne]       # net axial force on each element
+    torque = ws[ne:2 * ne]  # torque transmitted by gap g (0 for gap 0)
+    dT_dh = ws[2 * ne:3 * ne]
+    dT_ddw = ws[3 * ne:4 * ne]
+    for i in range(ne):
+        force[i] = 0.0
+    if want_jacobian:
+        Jvx[:, :] = 0.0
+        Jvv[:, :] = 0.0
+        Jvw[:] = 0.0
+        Jwx[:] = 0.0
+    T_c_total, T_v_total = gaps_block(y, n, eta, U[U_T_OIL], dw, sgn_dw, dsgn_dw, P, force,
+                                      torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv)
+    piston_block(y, n, p, P, force, want_jacobian, Jvx, Jvv)
+    springs_block(y, n, P, force, want_jacobian, Jvx, Jvv)
+    splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw)
+    for i in range(ne):
+        dydt[i] = y[ne + i]
+        dydt[ne + i] = force[i] / element_mass(i, P)
+    T_total = T_c_total + T_v_total
+    J_ww, T_res = shaft_block(n, U, P, w2, T_total, dT_dh, dT_ddw, shaft_mode, dydt,
+                              want_jacobian, Jwx)
+    q = quadrature_index(ne)
     dydt[q + Q_IN] = T_total * w1
     dydt[q + Q_RES] = T_res * w2
     dydt[q + Q_FRIC] = T_c_total * dw
     dydt[q + Q_VISC] = T_v_total * dw
-    return J_ww, P[P_A_P] * dp_dt / P[P_M_P]
+    return J_ww, P[Slot.A_p] * dp_dt / P[Slot.m_p]
 
 
-#: output columns of :func:`output_row` after the per-element blocks
-SCALAR_OUTPUTS = (
-    "p_control", "omega_in", "omega_out", "slip", "torque_friction", "torque_viscous", "torque",
-    "clamp_force", "friction_power", "viscous_power", "U_gd", "U_gd_pairs",
-    "W_in", "W_res", "E_fric", "E_visc", "energy_dissipated",
-)
-
-
+# ---------------------------------------------------------------------------------------
+# Outputs: columns and offsets from interface.OUTPUTS
+# ---------------------------------------------------------------------------------------
+SCALAR_OUTPUTS = SCALAR_OUTPUT_NAMES
 N_SCALAR_OUTPUTS = len(SCALAR_OUTPUTS)
+(O_P_CONTROL, O_OMEGA_IN, O_OMEGA_OUT, O_SLIP, O_TORQUE_FRICTION, O_TORQUE_VISCOUS, O_TORQUE,
+ O_CLAMP_FORCE, O_FRICTION_POWER, O_VISCOUS_POWER, O_U_GD, O_U_GD_PAIRS, O_W_IN, O_W_RES,
+ O_E_FRIC, O_E_VISC, O_ENERGY_DISSIPATED) = (SCALAR_OUTPUTS.index(name) for name in (
+     "p_control", "omega_in", "omega_out", "slip", "torque_friction", "torque_viscous", "torque",
+     "clamp_force", "friction_power", "viscous_power", "U_gd", "U_gd_pairs", "W_in", "W_res",
+     "E_fric", "E_visc", "energy_dissipated"))
+#: the per-index blocks after the scalars, in table order, and their kind (0: gaps and
+#: elements 0..n, 1: pairs 1..n)
+BLOCK_KINDS = tuple(0 if o.block in ("gap", "element") else 1 for o in BLOCK_OUTPUTS)
+(B_GAP, B_X, B_V, B_TORQUE_FRICTION, B_TORQUE_VISCOUS, B_CONTACT_RATIO) = (
+    [o.name for o in BLOCK_OUTPUTS].index(name) for name in (
+        "gap", "x", "v", "torque_friction", "torque_viscous", "contact_ratio"))
 
 
 def output_names(n_pairs: int) -> list[str]:
-    """Column names of :func:`output_row` (scalars, then per-gap and per-pair blocks)."""
-    ne = n_pairs + 1
-    return (list(SCALAR_OUTPUTS) + [f"gap_{g}" for g in range(ne)]
-            + [f"x_{i}" for i in range(ne)] + [f"v_{i}" for i in range(ne)]
-            + [f"torque_friction_{g}" for g in range(1, ne)]
-            + [f"torque_viscous_{g}" for g in range(1, ne)]
-            + [f"contact_ratio_{g}" for g in range(1, ne)])
+    """Column names of :func:`output_row` (``interface.OUTPUTS``: scalars, then the blocks)."""
+    return interface_output_names(n_pairs)
+
+
+@njit(cache=True)
+def block_start(block, n):
+    """Offset in the output row of the first value of block ``block`` (B_*) for n pairs."""
+    start = N_SCALAR_OUTPUTS
+    for b in range(block):
+        start += n + 1 if BLOCK_KINDS[b] == 0 else n
+    return start
 
 
 @njit(cache=True)
 def output_row(t, y, U, P, out):
     """Fill ``out`` with the quantities of :func:`output_names` at (t, y) (MODEL.md 5, 7)."""
-    n = int(P[P_N])
+    n, p, _, w1, w2, dw, sgn_dw, dsgn_dw, eta, _ = prologue(t, y, U, P)
     ne = n + 1
-    p, _ = control_pressure(t, U)
-    w1 = U[U_OMEGA_IN]
-    T_oil = U[U_T_OIL]
-    w2 = U[U_OMEGA_OUT_EXT] if int(U[U_SHAFT_MODE]) == SHAFT_IMPOSED_SPEED else y[2 * ne]
-    dw = w1 - w2
-    sgn_dw, dsgn_dw = smooth_sign(dw, P[P_SLIP_EPS])
-    eta = roelands_viscosity(T_oil, p, P[P_ETA_0], P[P_T_0])
-    ns = N_SCALAR_OUTPUTS  # out[0:ns] in the order of SCALAR_OUTPUTS
+    o_gap = block_start(B_GAP, n)
+    o_x = block_start(B_X, n)
+    o_v = block_start(B_V, n)
+    o_tf = block_start(B_TORQUE_FRICTION, n) - 1  # pair blocks are indexed by g = 1..n
+    o_tv = block_start(B_TORQUE_VISCOUS, n) - 1
+    o_cr = block_start(B_CONTACT_RATIO, n) - 1
     T_c_total = 0.0
     T_v_total = 0.0
     u_all = 0.0
     clamp = 0.0
-    h_o = P[P_H_O]
+    h_o = P[Slot.h_o]
     for g in range(ne):
-        (h, _, F, _, _, T_c, T_v, _, _, s, _) = gap_terms(g, y, n, eta, T_oil, dw, sgn_dw,
+        (h, _, F, _, _, T_c, T_v, _, _, s, _) = gap_terms(g, y, n, eta, U[U_T_OIL], dw, sgn_dw,
                                                            dsgn_dw, P, n < 0)  # False, as a
         # runtime value: a literal would make numba compile gap_terms a second time
-        out[ns + g] = h
+        out[o_gap + g] = h
         u_all += abs(h - h_o) / h_o
         if g >= 1:
             T_c_total += T_c
             T_v_total += T_v
-            out[ns + 3 * ne + g - 1] = T_c
-            out[ns + 3 * ne + n + g - 1] = T_v
-            out[ns + 3 * ne + 2 * n + g - 1] = s / P[P_A_RED]
+            out[o_tf + g] = T_c
+            out[o_tv + g] = T_v
+            out[o_cr + g] = s / P[Slot.A_red]
         if g == n:
             clamp = F  # axial load the fixed end plate takes from the pack
     for i in range(ne):
-        out[ns + ne + i] = y[i]
-        out[ns + 2 * ne + i] = y[ne + i]
-    u_pairs = u_all - abs(out[ns] - h_o) / h_o
-    q = 2 * ne + 1
-    out[0] = p
-    out[1] = w1
-    out[2] = w2
-    out[3] = dw
-    out[4] = T_c_total
-    out[5] = T_v_total
-    out[6] = T_c_total + T_v_total
-    out[7] = clamp
-    out[8] = T_c_total * dw
-    out[9] = T_v_total * dw
-    out[10] = u_all / n  # paper Eq. 18 as printed: n+1 gaps over n (MODEL.md 7)
-    out[11] = u_pairs / n  # the n friction pairs only
-    out[12] = y[q + Q_IN]
-    out[13] = y[q + Q_RES]
-    out[14] = y[q + Q_FRIC]
-    out[15] = y[q + Q_VISC]
-    out[16] = y[q + Q_FRIC] + y[q + Q_VISC]
+        out[o_x + i] = y[i]
+        out[o_v + i] = y[ne + i]
+    u_pairs = u_all - abs(out[o_gap] - h_o) / h_o
+    q = quadrature_index(ne)
+    out[O_P_CONTROL] = p
+    out[O_OMEGA_IN] = w1
+    out[O_OMEGA_OUT] = w2
+    out[O_SLIP] = dw
+    out[O_TORQUE_FRICTION] = T_c_total
+    out[O_TORQUE_VISCOUS] = T_v_total
+    out[O_TORQUE] = T_c_total + T_v_total
+    out[O_CLAMP_FORCE] = clamp
+    out[O_FRICTION_POWER] = T_c_total * dw
+    out[O_VISCOUS_POWER] = T_v_total * dw
+    out[O_U_GD] = u_all / n  # paper Eq. 18 as printed: n+1 gaps over n (MODEL.md 7)
+    out[O_U_GD_PAIRS] = u_pairs / n  # the n friction pairs only
+    out[O_W_IN] = y[q + Q_IN]
+    out[O_W_RES] = y[q + Q_RES]
+    out[O_E_FRIC] = y[q + Q_FRIC]
+    out[O_E_VISC] = y[q + Q_VISC]
+    out[O_ENERGY_DISSIPATED] = y[q + Q_FRIC] + y[q + Q_VISC]
 
 
 @njit(cache=True)

@@ -48,12 +48,15 @@ def _p(
     strict: bool = True,
     integer: bool = False,
     tunable: bool = True,
+    not_packed: str = "",
 ) -> Any:
     """Field factory: required (no default; defaults live in the TOML sets) with metadata.
 
     ``strict`` makes the lower bound exclusive.  ``tunable`` says whether the value may
     change during a simulation (FMI causality parameter, variability tunable) -- geometry and
     the number of pairs change the state layout or the initial state, so they are fixed.
+    ``not_packed``: why the compiled kernels do not read this field directly (empty: they do,
+    as ``P[Slot.<name>]``, see ``model.pack_parameters``).
     """
     return field(
         metadata={
@@ -64,12 +67,21 @@ def _p(
             "strict": strict,
             "integer": integer,
             "tunable": tunable,
+            "not_packed": not_packed,
         }
     )
 
 
 T1 = "paper Table 1"
-ASSUMED = "[assumed]"
+#: reasons for ``not_packed`` (the kernels read these fields through derived slots)
+GEOMETRY = "enters through the derived slots friction_area, annulus_factor, polar_factor, " \
+    "moment_factor, mean_radius"
+INITIAL = "initial state only (model.initial_state)"
+CANCELS = "cancels out of the gap relation (MODEL.md 1)"
+PERMEABILITY = "packed as permeability_term = 12 psi d_m"
+CONTACT = "packed as contact_pressure_coefficient / contact_ratio_coefficient"
+FRICTION = "packed in the friction coefficient block (physics.friction.C_*)"
+NOMINAL = "start value of an input (interface.INPUTS), not read by the kernels"
 
 
 @dataclass(frozen=True)
@@ -79,22 +91,23 @@ class ClutchParameters:
     # --- geometry and masses (MODEL.md 1, 9) -------------------------------------------
     n_pairs: int = _p("1", "number of friction pairs n", T1, 1, 256, strict=False,
                       integer=True, tunable=False)
-    R_o: float = _p("m", "outer radius of the friction annulus", T1, tunable=False)
+    R_o: float = _p("m", "outer radius of the friction annulus", T1, tunable=False,
+                    not_packed=GEOMETRY)
     R_i: float = _p("m", "inner radius of the friction annulus (printed as 'outer' in the paper)",
-                    T1, tunable=False)
+                    T1, tunable=False, not_packed=GEOMETRY)
     h_o: float = _p("m", "nominal gap of every film (all gaps equal at x = 0)", T1,
                     tunable=False)
     h0_initial: float = _p("m", "initial gap 0 (piston / first steel plate)",
-                           "paper Sec. 3.1 (MODEL.md 1)", tunable=False)
+                           "paper Sec. 3.1 (MODEL.md 1)", tunable=False, not_packed=INITIAL)
     h1_initial: float = _p("m", "initial gap 1 (first steel plate / first friction plate)",
-                           "paper Sec. 3.1 (MODEL.md 1)", tunable=False)
+                           "paper Sec. 3.1 (MODEL.md 1)", tunable=False, not_packed=INITIAL)
     m_p: float = _p("kg", "piston mass", T1, tunable=False)
     m_s: float = _p("kg", "steel plate mass", T1, tunable=False)
     m_f: float = _p("kg", "friction plate mass", T1, tunable=False)
     H_sd: float = _p("m", "steel plate thickness (cancels out of the gap relation, MODEL.md 1)",
-                     T1, tunable=False)
+                     T1, tunable=False, not_packed=CANCELS)
     H_fd: float = _p("m", "friction plate thickness (cancels out of the gap relation, MODEL.md 1)",
-                     T1, tunable=False)
+                     T1, tunable=False, not_packed=CANCELS)
 
     # --- piston, springs, damping (MODEL.md 2) -----------------------------------------
     A_p: float = _p("m2", "piston area", "MODEL.md 2 [assumed]: friction annulus pi(R_o^2-R_i^2)")
@@ -122,14 +135,17 @@ class ClutchParameters:
     R_f: float = _p("m", "spline pitch radius of the friction plates (hub, inside)",
                     "MODEL.md 2 [assumed]")
     spline_pressure_angle: float = _p("rad", "spline pressure angle alpha",
-                                      "MODEL.md 2 [assumed]", 0.0, math.pi / 2, strict=False)
+                                      "MODEL.md 2 [assumed]", 0.0, math.pi / 2, strict=False,
+                                      not_packed="packed as cos_alpha")
     spline_velocity_eps: float = _p("m/s", "velocity scale of tanh(v/v_eps) replacing sign(v)",
                                     "MODEL.md 2 [assumed]")
 
     # --- film and lubricant (MODEL.md 3, 6) --------------------------------------------
-    psi: float = _p("m2", "permeability of the friction material", T1, strict=False)
-    d_m: float = _p("m", "friction material thickness", T1, strict=False)
-    rho: float = _p("kg/m3", "lubricant density", T1)
+    psi: float = _p("m2", "permeability of the friction material", T1, strict=False,
+                    not_packed=PERMEABILITY)
+    d_m: float = _p("m", "friction material thickness", T1, strict=False, not_packed=PERMEABILITY)
+    rho: float = _p("kg/m3", "lubricant density", T1,
+                    not_packed="enters through eta_0 = 27.6 cSt * rho (MODEL.md 6)")
     eta_0: float = _p("Pa*s", "dynamic viscosity at T_0 (27.6 cSt * rho)",
                       "MODEL.md 6 [assumed]: MIL-PRF-23699-class oil")
     T_0: float = _p("K", "reference temperature of eta_0", "MODEL.md 6 [assumed]", 138.0)
@@ -143,13 +159,13 @@ class ClutchParameters:
                                  "MODEL.md 5 [assumed]: sigma")
 
     # --- asperity contact (MODEL.md 4) --------------------------------------------------
-    asperity_density: float = _p("1/m2", "asperity density lambda", T1)
-    asperity_radius: float = _p("m", "asperity radius R", T1)
+    asperity_density: float = _p("1/m2", "asperity density lambda", T1, not_packed=CONTACT)
+    asperity_radius: float = _p("m", "asperity radius R", T1, not_packed=CONTACT)
     sigma: float = _p("m", "combined RMS roughness", T1)
-    E_eq: float = _p("Pa", "equivalent Young's modulus E'", T1)
+    E_eq: float = _p("Pa", "equivalent Young's modulus E'", T1, not_packed=CONTACT)
     A_red: float = _p("1", "non-groove area coefficient", T1, 0.0, 1.0)
     gamma_deform: float = _p("1", "deformation coefficient gamma of the contact ratio",
-                             "MODEL.md 4 [assumed]: 1")
+                             "MODEL.md 4 [assumed]: 1", not_packed=CONTACT)
 
     # --- torques and output shaft (MODEL.md 5) -----------------------------------------
     I_f: float = _p("kg*m2", "output shaft inertia", T1)
@@ -162,22 +178,26 @@ class ClutchParameters:
     # --- friction coefficient laws (MODEL.md 5) -----------------------------------------
     friction_law: str = field(metadata={
         "unit": "", "description": "friction law: constant | stribeck | paper_fit",
-        "source": "MODEL.md 5", "choices": tuple(FRICTION_LAWS), "tunable": False})
+        "source": "MODEL.md 5", "choices": tuple(FRICTION_LAWS), "tunable": False,
+        "not_packed": FRICTION})
     friction_constant: float = _p("1", "coefficient of the constant law", "MODEL.md 5 [assumed]",
-                                  0.0, 1.0)
+                                  0.0, 1.0, not_packed=FRICTION)
     friction_static: float = _p("1", "Stribeck law: coefficient at zero sliding speed",
-                                "MODEL.md 5 [assumed]", 0.0, 1.0)
+                                "MODEL.md 5 [assumed]", 0.0, 1.0, not_packed=FRICTION)
     friction_dynamic: float = _p("1", "Stribeck law: coefficient at high sliding speed",
-                                 "MODEL.md 5 [assumed]", 0.0, 1.0)
-    stribeck_velocity: float = _p("m/s", "Stribeck law: velocity scale", "MODEL.md 5 [assumed]")
+                                 "MODEL.md 5 [assumed]", 0.0, 1.0, not_packed=FRICTION)
+    stribeck_velocity: float = _p("m/s", "Stribeck law: velocity scale", "MODEL.md 5 [assumed]",
+                                  not_packed=FRICTION)
     friction_scale: float = _p("1", "multiplier on the paper-fit law (calibration handle)",
-                               "MODEL.md 5 [assumed]: 1")
+                               "MODEL.md 5 [assumed]: 1", not_packed=FRICTION)
 
     # --- nominal operating point (paper Table 1, MODEL.md 6, 8) -------------------------
-    omega_in_nominal: float = _p("rad/s", "nominal input speed (2388 rpm)", T1, strict=False)
+    omega_in_nominal: float = _p("rad/s", "nominal input speed (2388 rpm)", T1, strict=False,
+                                 not_packed=NOMINAL)
     p_max_nominal: float = _p("Pa", "maximum control pressure of the paper's profile", T1,
-                              strict=False)
-    T_oil_nominal: float = _p("K", "base oil temperature", "MODEL.md 6 [assumed]: 40 degC")
+                              strict=False, not_packed=NOMINAL)
+    T_oil_nominal: float = _p("K", "base oil temperature", "MODEL.md 6 [assumed]: 40 degC",
+                              not_packed=NOMINAL)
 
     # -- derived quantities (MODEL.md sections cited) -------------------------------------
     @property

@@ -33,16 +33,17 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from numba import njit
 
-from wetclutch_core.interface import ShaftMode, check_operating_point
+from wetclutch_core.interface import ShaftMode, check_operating_point, nominal_inputs
 from wetclutch_core.model import (
     N_INPUTS,
     U_OMEGA_OUT_EXT,
     U_SHAFT_MODE,
+    Slot,
     StateLayout,
     evaluate,
     initial_state,
@@ -72,9 +73,28 @@ STATUS_MESSAGES = {
     STATUS_NON_FINITE: "state became non-finite",
 }
 
-# counter indices
-C_RHS, C_JAC, C_LU, C_ACCEPTED, C_REJECTED = range(5)
-N_COUNTERS = 5
+# Step-size control (Hairer-Wanner II, IV.2; scipy's rk.py names): h_new = h * factor with
+# factor = SAFETY err^ERROR_EXPONENT, the embedded estimate being O(h^3).
+SAFETY = 0.9
+MIN_FACTOR = 0.2  # smallest cut after one rejection
+MAX_FACTOR = 5.0  # largest growth after an accepted step
+ERROR_EXPONENT = -1.0 / 3.0
+#: cap on the cut after a repeated rejection: the h^3 model of the estimate has failed (a
+#: stiff transient after an input step)
+REPEATED_REJECTION_FACTOR = 0.1
+#: cut when the error is not finite (the trial step left the domain of the laws)
+NON_FINITE_FACTOR = 0.25
+
+# counter indices (one place: COUNTER_NAMES and counters_dict)
+COUNT_RHS, COUNT_JACOBIAN, COUNT_LU, COUNT_ACCEPTED, COUNT_REJECTED = range(5)
+COUNTER_NAMES = ("rhs_evaluations", "jacobian_evaluations", "lu_factorizations",
+                 "accepted_steps", "rejected_steps")
+N_COUNTERS = len(COUNTER_NAMES)
+
+
+def counters_dict(counters: np.ndarray) -> dict[str, int]:
+    """The solver counters by name."""
+    return {name: int(counters[k]) for k, name in enumerate(COUNTER_NAMES)}
 
 
 class SolverError(RuntimeError):
@@ -253,6 +273,92 @@ def _solve_w(hd, Jvx, Jwx, M, piv, z, r, schur, b, out, rhs):
 
 
 @njit(cache=True)
+def next_step_factor(err, accepted, rejected_before):
+    """Factor on h after a step with error norm ``err`` (accepted when err <= 1).
+
+    Accepted: min(MAX_FACTOR, SAFETY err^(-1/3)), no growth right after a rejection
+    (Hairer-Wanner).  Rejected: max(MIN_FACTOR, SAFETY err^(-1/3)), at most
+    REPEATED_REJECTION_FACTOR when the previous step was rejected too, NON_FINITE_FACTOR for a
+    non-finite error.  Plain floats in and out: the drivetrain FMU's integrator can use it.
+    """
+    if accepted:
+        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+        if rejected_before:
+            factor = min(factor, 1.0)
+        return factor
+    if not math.isfinite(err):
+        return NON_FINITE_FACTOR
+    factor = max(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+    if rejected_before:
+        factor = min(factor, REPEATED_REJECTION_FACTOR)
+    return factor
+
+
+@njit(cache=True)
+def error_norm(h, y, y_new, k1, k2, k3, rtol, atol):
+    """max_i |err_i| / (atol_i + rtol max(|y_i|, |y_new,i|)), err = h (k1 - 2 k2 + k3) / 6;
+    infinity if any term is not finite."""
+    err = 0.0
+    for i in range(y.shape[0]):
+        e = h / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i])
+        scale = atol[i] + rtol * max(abs(y[i]), abs(y_new[i]))
+        r = abs(e) / scale
+        if not (r <= err):  # also catches NaN
+            err = r if math.isfinite(r) else math.inf
+    return err
+
+
+@njit(cache=True)
+def allocate_workspace(N, ne):
+    """Arrays of one integrator call: Jacobian blocks, LU of W, stages (see rosenbrock_stages)."""
+    jac = (np.empty((ne, ne)), np.empty((ne, ne)), np.empty(ne), np.empty(ne))
+    lu = (np.zeros((ne, ne)), np.empty(ne, dtype=np.int64), np.empty(ne), np.empty(ne),
+          np.empty(1), np.empty(ne))
+    stages = (np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N),
+              np.empty(N), np.empty(N))
+    return jac, lu, stages, np.empty(4 * ne)
+
+
+@njit(cache=True)
+def rosenbrock_stages(t, h, y, U, P, F0, dfdt, J_ww, jac, lu, stages, ws, counters):
+    """One trial step of ode23s from (t, y) with the Jacobian at y (module docstring).
+
+    Leaves the 2nd-order solution in ``stages``' y_new and returns the stages (k1, k2, k3,
+    y_new) for the error estimate; ``ok`` is False when W cannot be factored.
+    """
+    Jvx, Jvv, Jvw, Jwx = jac
+    M, piv, z, border, schur, rhs = lu
+    F1, F2, k1, k2, k3, ys, b, _ = stages
+    N = y.shape[0]
+    ne = Jvx.shape[0]
+    hd = h * D_GAMMA
+    counters[COUNT_LU] += 1
+    if not _factor_w(hd, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur):
+        return False
+    without_jacobian = ne < 0  # a runtime False: one specialisation of evaluate
+    for i in range(N):
+        b[i] = F0[i]
+    b[ne] += hd * dfdt  # explicit time dependence: the piston row only
+    _solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k1, rhs)
+    for i in range(N):
+        ys[i] = y[i] + 0.5 * h * k1[i]
+    evaluate(t + 0.5 * h, ys, U, P, F1, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
+    for i in range(N):
+        b[i] = F1[i] - k1[i]
+    _solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k2, rhs)
+    for i in range(N):
+        k2[i] += k1[i]
+        ys[i] = y[i] + h * k2[i]
+    evaluate(t + h, ys, U, P, F2, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
+    for i in range(N):
+        b[i] = F2[i] - E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i])
+    b[ne] += hd * dfdt
+    _solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k3, rhs)
+    counters[COUNT_RHS] += 2
+    return True
+
+
+@njit(cache=True)
 def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counters,
               rec_t, rec_y, n_rec):
     """Advance y (in place) from t to t_end with inputs U held; optionally record steps.
@@ -261,39 +367,21 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
     the last accepted step, so the caller may resume or report.
     """
     N = y.shape[0]
-    n = int(P[0])
-    ne = n + 1
-    Jvx = np.empty((ne, ne))
-    Jvv = np.empty((ne, ne))
-    Jvw = np.empty(ne)
-    Jwx = np.empty(ne)
-    M = np.zeros((ne, ne))
-    piv = np.empty(ne, dtype=np.int64)
-    z = np.empty(ne)
-    border = np.empty(ne)
-    schur = np.empty(1)
-    ws = np.empty(4 * ne)
-    F0 = np.empty(N)
-    F1 = np.empty(N)
-    F2 = np.empty(N)
-    k1 = np.empty(N)
-    k2 = np.empty(N)
-    k3 = np.empty(N)
-    ys = np.empty(N)
-    b = np.empty(N)
-    rhs = np.empty(ne)
+    ne = int(P[Slot.n_pairs]) + 1
+    jac, lu, stages, ws = allocate_workspace(N, ne)
+    Jvx, Jvv, Jvw, Jwx = jac
+    F0 = stages[7]
+    _, _, k1, k2, k3, ys, _, _ = stages
     capacity = rec_t.shape[0]
     steps = 0
     if h > h_max:
         h = h_max
     if t_end - t <= 0.0:
         return STATUS_DONE, t, h, n_rec
-    # runtime booleans, not literals: numba compiles one specialisation of evaluate, not two
-    with_jacobian = ne > 0
-    without_jacobian = not with_jacobian
+    with_jacobian = ne > 0  # a runtime True: one specialisation of evaluate, not two
     J_ww, dfdt = evaluate(t, y, U, P, F0, with_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
-    counters[C_RHS] += 1
-    counters[C_JAC] += 1
+    counters[COUNT_RHS] += 1
+    counters[COUNT_JACOBIAN] += 1
     need_jac = False
     rejected_before = False
     while True:
@@ -313,56 +401,27 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
             h_try = 0.5 * remaining  # two equal steps rather than a step and a sliver
         if need_jac:
             J_ww, dfdt = evaluate(t, y, U, P, F0, with_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
-            counters[C_RHS] += 1
-            counters[C_JAC] += 1
+            counters[COUNT_RHS] += 1
+            counters[COUNT_JACOBIAN] += 1
             need_jac = False
-        hd = h_try * D_GAMMA
-        counters[C_LU] += 1
-        ok = _factor_w(hd, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur)
         err = math.inf
-        if ok:
-            for i in range(N):
-                b[i] = F0[i]
-            b[ne] += hd * dfdt  # explicit time dependence: the piston row only
-            _solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k1, rhs)
-            for i in range(N):
-                ys[i] = y[i] + 0.5 * h_try * k1[i]
-            evaluate(t + 0.5 * h_try, ys, U, P, F1, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
-            for i in range(N):
-                b[i] = F1[i] - k1[i]
-            _solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k2, rhs)
-            for i in range(N):
-                k2[i] += k1[i]
-                ys[i] = y[i] + h_try * k2[i]
-            evaluate(t + h_try, ys, U, P, F2, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
-            for i in range(N):
-                b[i] = F2[i] - E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i])
-            b[ne] += hd * dfdt
-            _solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k3, rhs)
-            counters[C_RHS] += 2
-            err = 0.0
-            for i in range(N):
-                e = h_try / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i])
-                scale = atol[i] + rtol * max(abs(y[i]), abs(ys[i]))
-                r = abs(e) / scale
-                if not (r <= err):  # also catches NaN
-                    err = r if math.isfinite(r) else math.inf
+        if rosenbrock_stages(t, h_try, y, U, P, F0, dfdt, J_ww, jac, lu, stages, ws, counters):
+            err = error_norm(h_try, y, ys, k1, k2, k3, rtol, atol)
         steps += 1
-        if err <= 1.0:
+        accepted = err <= 1.0
+        factor = next_step_factor(err, accepted, rejected_before)
+        rejected_before = not accepted
+        if accepted:
             t = t_end if last else t + h_try
             for i in range(N):
                 y[i] = ys[i]
-            counters[C_ACCEPTED] += 1
+            counters[COUNT_ACCEPTED] += 1
             need_jac = True
             if capacity > 0:
                 rec_t[n_rec] = t
                 for i in range(N):
                     rec_y[n_rec, i] = y[i]
                 n_rec += 1
-            factor = 5.0 if err == 0.0 else min(5.0, 0.9 * err ** (-1.0 / 3.0))
-            if rejected_before:
-                factor = min(factor, 1.0)  # no growth right after a rejection (Hairer-Wanner)
-            rejected_before = False
             h_new = h_try * factor
             if not last or h_new < h:
                 h = h_new
@@ -371,18 +430,8 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
             if last:
                 return STATUS_DONE, t, h, n_rec
         else:
-            counters[C_REJECTED] += 1
-            repeated = rejected_before
-            rejected_before = True
-            if math.isfinite(err):
-                factor = max(0.2, 0.9 * err ** (-1.0 / 3.0))
-                if repeated:
-                    # repeated rejection: the h^3 model of the estimate has failed (a stiff
-                    # transient after an input step); cut harder
-                    factor = min(factor, 0.1)
-                h = h_try * factor
-            else:
-                h = h_try * 0.25
+            counters[COUNT_REJECTED] += 1
+            h = h_try * factor
             if h < h_min:
                 if not math.isfinite(err):
                     return STATUS_NON_FINITE, t, h, n_rec
@@ -392,6 +441,35 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
 # ---------------------------------------------------------------------------------------
 # Python-level API
 # ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class KernelSetup:
+    """What both entry points (:class:`Stepper`, :func:`simulate`) hand to the kernels: the
+    validated options, the state layout, the packed parameters and the tolerance vector."""
+
+    params: ClutchParameters
+    options: SolverOptions
+    layout: StateLayout
+    P: np.ndarray
+    atol: np.ndarray
+
+    @classmethod
+    def build(cls, params: ClutchParameters, options: SolverOptions | None = None
+              ) -> KernelSetup:
+        options = options or SolverOptions()
+        options.validate()
+        layout = StateLayout(params.n_pairs)
+        return cls(params, options, layout, pack_parameters(params), options.atol_vector(layout))
+
+    def integrate(self, t: float, t_end: float, y: np.ndarray, h: float, U: np.ndarray,
+                  counters: np.ndarray, rec_t: np.ndarray, rec_y: np.ndarray, n_rec: int,
+                  max_steps: int | None = None) -> tuple[int, float, float, int]:
+        """:func:`integrate` with this setup's parameters and options."""
+        o = self.options
+        return integrate(t, t_end, y, h, U, self.P, o.rtol, self.atol, o.h_min, o.h_max,
+                         o.max_steps if max_steps is None else max_steps, counters, rec_t,
+                         rec_y, n_rec)
+
+
 @dataclass
 class StepperState:
     """Everything that determines the stepper's future: copy it to replay bit-identically."""
@@ -418,17 +496,16 @@ class Stepper:
     def __init__(self, params: ClutchParameters, options: SolverOptions | None = None,
                  t0: float = 0.0) -> None:
         self.params = params
-        self.options = options or SolverOptions()
-        self.options.validate()
-        self.layout = StateLayout(params.n_pairs)
-        self._P = pack_parameters(params)
-        self._atol = self.options.atol_vector(self.layout)
+        self._setup = KernelSetup.build(params, options)
+        self.options = self._setup.options
+        self.layout = self._setup.layout
+        self._P = self._setup.P
         self._no_rec_t = np.empty(0)
         self._no_rec_y = np.empty((0, self.layout.size))
         self.state = StepperState(t0, initial_state(params), self.options.h_initial,
                                   np.zeros(N_COUNTERS, dtype=np.int64))
-        self.inputs = make_inputs(params.p_max_nominal, params.omega_in_nominal,
-                                  params.T_oil_nominal)
+        nominal = nominal_inputs(params)
+        self.inputs = make_inputs(nominal["p_control"], nominal["omega_in"], nominal["T_oil"])
         self._out = np.empty(len(output_names(params.n_pairs)))
 
     @property
@@ -473,10 +550,8 @@ class Stepper:
             raise ValueError(f"advance: t_next = {t_next!r} must be finite and >= t = {st.t!r}")
         if self.shaft_mode == ShaftMode.IMPOSED_SPEED:  # the output speed comes from outside
             st.y[self.layout.omega_out] = self.inputs[U_OMEGA_OUT_EXT]
-        o = self.options
-        status, t, h, _ = integrate(st.t, t_next, st.y, st.h, self.inputs, self._P, o.rtol,
-                                    self._atol, o.h_min, o.h_max, o.max_steps, st.counters,
-                                    self._no_rec_t, self._no_rec_y, 0)
+        status, t, h, _ = self._setup.integrate(st.t, t_next, st.y, st.h, self.inputs,
+                                                st.counters, self._no_rec_t, self._no_rec_y, 0)
         st.t = t
         st.h = h
         if status != STATUS_DONE:
@@ -509,10 +584,7 @@ class Stepper:
 
     @property
     def counters(self) -> dict[str, int]:
-        c = self.state.counters
-        return {"rhs_evaluations": int(c[C_RHS]), "jacobian_evaluations": int(c[C_JAC]),
-                "lu_factorizations": int(c[C_LU]), "accepted_steps": int(c[C_ACCEPTED]),
-                "rejected_steps": int(c[C_REJECTED])}
+        return counters_dict(self.state.counters)
 
 
 @dataclass
@@ -528,6 +600,8 @@ class SimulationResult:
     counters: dict[str, int]
     wall_time_s: float  # solver only (integration), without compilation / cache load
     startup_time_s: float = 0.0  # JIT compilation or cache load in this call (first call only)
+    #: where the scenario's inputs lie outside the range of a law (interface envelope)
+    warnings: list[str] = field(default_factory=list)
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -560,12 +634,9 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     breakpoint so that no step straddles a kink.  Every accepted step is recorded.
     ``progress`` (optional callable) receives the simulated time after each segment.
     """
-    options = options or SolverOptions()
-    options.validate()
+    setup = KernelSetup.build(params, options)
     scenario.validate()
-    layout = StateLayout(params.n_pairs)
-    P = pack_parameters(params)
-    atol = options.atol_vector(layout)
+    layout = setup.layout
     y = initial_state(params)
     counters = np.zeros(N_COUNTERS, dtype=np.int64)
     capacity = 4096
@@ -576,14 +647,13 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     rec_y[0] = y
     n_rec = 1
     t = 0.0
-    h = options.h_initial
+    h = setup.options.h_initial
     startup0 = time.perf_counter()
     # a zero-length call compiles (or loads from the cache) every kernel before the clock
     # starts, so that wall_time_s measures the integration alone
-    integrate(0.0, 0.0, y.copy(), h, make_inputs(0.0, 0.0, 300.0), P, options.rtol, atol,
-              options.h_min, options.h_max, 1, np.zeros(N_COUNTERS, dtype=np.int64),
-              rec_t, rec_y, 0)
-    output_table(rec_t[:0], rec_y[:0], rec_u[:0], P, np.empty((0, len(output_names(1)))))
+    setup.integrate(0.0, 0.0, y.copy(), h, make_inputs(0.0, 0.0, 300.0),
+                    np.zeros(N_COUNTERS, dtype=np.int64), rec_t, rec_y, 0, max_steps=1)
+    output_table(rec_t[:0], rec_y[:0], rec_u[:0], setup.P, np.empty((0, len(output_names(1)))))
     startup = time.perf_counter() - startup0
     wall0 = time.perf_counter()
     for t0, t1, p0, slope in scenario.segments():
@@ -592,9 +662,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
             rec_u[0] = U
         start = n_rec
         while True:
-            status, t, h, n_rec = integrate(t, t1, y, h, U, P, options.rtol, atol,
-                                            options.h_min, options.h_max, options.max_steps,
-                                            counters, rec_t, rec_y, n_rec)
+            status, t, h, n_rec = setup.integrate(t, t1, y, h, U, counters, rec_t, rec_y, n_rec)
             rec_u[start:n_rec] = U
             start = n_rec
             if status == STATUS_BUFFER_FULL:
@@ -613,10 +681,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     states = rec_y[:n_rec].copy()
     names = output_names(params.n_pairs)
     out = np.empty((n_rec, len(names)))
-    output_table(times, states, rec_u[:n_rec], P, out)
-    c = counters
-    stats = {"rhs_evaluations": int(c[C_RHS]), "jacobian_evaluations": int(c[C_JAC]),
-             "lu_factorizations": int(c[C_LU]), "accepted_steps": int(c[C_ACCEPTED]),
-             "rejected_steps": int(c[C_REJECTED])}
-    return SimulationResult(params, copy.copy(scenario), times, states, out, names, stats, wall,
-                            startup)
+    output_table(times, states, rec_u[:n_rec], setup.P, out)
+    return SimulationResult(params, copy.copy(scenario), times, states, out, names,
+                            counters_dict(counters), wall, startup,
+                            warnings=scenario.envelope_warnings())
