@@ -257,6 +257,18 @@ def nominal_display_values(params: Any) -> dict[str, float]:
     return {v.display_name: v.to_display(v.nominal(params)) for v in operating_point_inputs()}
 
 
+def _check_spec(var: InputVariable) -> tuple:
+    e = var.envelope
+    return (e.lower.value, e.lower.inclusive, e.upper.value, e.upper.inclusive,
+            -math.inf if e.warn_below is None else e.warn_below.value,
+            math.inf if e.warn_above is None else e.warn_above.value,
+            frozenset(int(m) for m in var.used_in))
+
+
+#: the envelope as plain numbers, for the per-step fast path of check_operating_point
+_CHECK_SPECS = {v.name: _check_spec(v) for v in INPUTS}
+
+
 def check_operating_point(values: Mapping[str, Any],
                           shaft_mode: ShaftMode = ShaftMode.OWN) -> list[str]:
     """Check the inputs ``values`` (SI, by name) used in ``shaft_mode`` against the envelope.
@@ -264,18 +276,37 @@ def check_operating_point(values: Mapping[str, Any],
     Raises :class:`OperatingPointError` naming every input that is not finite or outside its
     hard limits (each with the limit's source); returns the warnings of the acceptable ones.
     Inputs the mode does not use are ignored, whatever their value; unknown names are errors.
+    (Called at every FMU step: the common case is decided on plain numbers.)
     """
-    problems = [f"unknown input {k!r}; inputs: {', '.join(INPUT_NAMES)}"
-                for k in values if k not in _BY_NAME]
-    warnings: list[str] = []
+    mode = int(shaft_mode)
+    flagged = []
     for name, value in values.items():
-        var = _BY_NAME.get(name)
-        if var is None or shaft_mode not in var.used_in:
+        spec = _CHECK_SPECS.get(name)
+        if spec is None:
+            flagged.append(name)
             continue
-        found = var.problems(value)
+        lo, lo_incl, hi, hi_incl, warn_lo, warn_hi, modes = spec
+        if mode not in modes:
+            continue
+        if (type(value) is float or type(value) is int) \
+                and (lo <= value if lo_incl else lo < value) \
+                and (value <= hi if hi_incl else value < hi) \
+                and warn_lo <= value <= warn_hi:
+            continue  # finite (NaN fails every comparison), inside, no warning
+        flagged.append(name)
+    if not flagged:
+        return []
+    problems = [f"unknown input {k!r}; inputs: {', '.join(INPUT_NAMES)}"
+                for k in flagged if k not in _BY_NAME]
+    warnings: list[str] = []
+    for name in flagged:
+        var = _BY_NAME.get(name)
+        if var is None:
+            continue
+        found = var.problems(values[name])
         problems += found
         if not found:
-            warnings += var.warnings(float(value))
+            warnings += var.warnings(float(values[name]))
     if problems:
         raise OperatingPointError(problems)
     return warnings

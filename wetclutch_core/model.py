@@ -119,6 +119,8 @@ U_T_LOAD = INPUT_NAMES.index("T_load")
 U_P_SLOPE, U_T_REF, U_SHAFT_MODE = range(len(INPUT_NAMES), len(INPUT_NAMES) + 3)
 N_INPUTS = U_SHAFT_MODE + 1
 SHAFT_OWN = int(ShaftMode.OWN)
+#: numba option of kernels that pass arrays through without allocating (see "Compiled kernels")
+NO_REFCOUNT = {"_nrt": False}
 SHAFT_IMPOSED_SPEED = int(ShaftMode.IMPOSED_SPEED)
 SHAFT_LOAD_TORQUE = int(ShaftMode.LOAD_TORQUE)
 
@@ -197,7 +199,7 @@ def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: 
         U[U_OMEGA_OUT_EXT] = omega_out_ext
     if mode == ShaftMode.LOAD_TORQUE:
         U[U_T_LOAD] = T_load
-    U[U_SHAFT_MODE] = float(mode)
+    U[U_SHAFT_MODE] = mode.value
     return U
 
 
@@ -205,14 +207,16 @@ def resolve_shaft_mode(shaft_mode: ShaftMode | int | None, external_shaft: bool)
     """The shaft mode from the new ``shaft_mode`` or the older ``external_shaft`` flag."""
     if shaft_mode is None:
         return ShaftMode.IMPOSED_SPEED if external_shaft else ShaftMode.OWN
-    mode = ShaftMode(shaft_mode)
+    mode = shaft_mode if type(shaft_mode) is ShaftMode else ShaftMode(shaft_mode)
     if external_shaft and mode != ShaftMode.IMPOSED_SPEED:
         raise ValueError(f"external_shaft = true contradicts shaft_mode = {mode.name}")
     return mode
 
 
 # ---------------------------------------------------------------------------------------
-# Compiled kernels
+# Compiled kernels.  The per-block helpers take arrays they neither allocate nor keep, and are
+# compiled without numba's reference counting (NO_REFCOUNT): the incref/decref pairs around
+# each call cost 10-15 % of a step at n = 4 (measured with bench/bench_core.py).
 # ---------------------------------------------------------------------------------------
 @njit(cache=True)
 def control_pressure(t, U):
@@ -233,19 +237,19 @@ def element_mass(i, P):
     return P[Slot.m_f]
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def omega_out_index(n_elements):
     """Index of w2 in the state vector (see :class:`StateLayout`)."""
     return 2 * n_elements
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def quadrature_index(n_elements):
     """Index of the first energy quadrature in the state vector."""
     return 2 * n_elements + 1
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def prologue(t, y, U, P):
     """What every kernel evaluation starts from (shared by :func:`evaluate`, :func:`output_row`).
 
@@ -308,7 +312,7 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     return h, hdot, F, dF_dh, dF_dhdot, T_c, T_v, dT_dh, dT_ddw, s, P_asp
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, force, torque, dT_dh, dT_ddw,
                want_jacobian, Jvx, Jvv):
     """Film and asperity forces of every gap on its two elements, the torque each pair
@@ -343,7 +347,7 @@ def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, force, torque, dT_dh, d
     return T_c_total, T_v_total
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def piston_block(y, n, p, P, force, want_jacobian, Jvx, Jvv):
     """Pressure, return spring, stop and damping on the piston (MODEL.md 2)."""
     x0 = y[0]
@@ -358,7 +362,7 @@ def piston_block(y, n, p, P, force, want_jacobian, Jvx, Jvv):
         Jvv[0, 0] += (dstop_dv - P[Slot.c_s]) / P[Slot.m_p]
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def springs_block(y, n, P, force, want_jacobian, Jvx, Jvv):
     """Wave springs between consecutive steel plates and from the last one to the end plate,
     with the steel plates' damping (MODEL.md 2, Eqs. 3-4)."""
@@ -380,7 +384,7 @@ def springs_block(y, n, P, force, want_jacobian, Jvx, Jvv):
                 Jvx[b, b] -= dF_ws / ma
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw):
     """Spline friction on every plate from the torque it passes on (MODEL.md 2, Eqs. 5-6)."""
     ne = n + 1
@@ -404,7 +408,7 @@ def splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv
             Jvw[i] -= dS_dtau * dtau_dw2 / mi
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def shaft_block(n, U, P, w2, T_total, dT_dh, dT_ddw, shaft_mode, dydt, want_jacobian, Jwx):
     """Output shaft (paper Eq. 17): I_f w2' = sum T - T_r sgn(w2), the resistance vanishing at
     standstill (MODEL.md 5); T_load replaces T_r sgn(w2) in load-torque mode, and w2 is not a
@@ -497,7 +501,7 @@ def output_names(n_pairs: int) -> list[str]:
     return interface_output_names(n_pairs)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def block_start(block, n):
     """Offset in the output row of the first value of block ``block`` (B_*) for n pairs."""
     start = N_SCALAR_OUTPUTS

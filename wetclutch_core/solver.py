@@ -41,6 +41,7 @@ from numba import njit
 from wetclutch_core.interface import ShaftMode, check_operating_point, nominal_inputs
 from wetclutch_core.model import (
     N_INPUTS,
+    NO_REFCOUNT,
     U_OMEGA_OUT_EXT,
     U_SHAFT_MODE,
     Slot,
@@ -272,7 +273,7 @@ def _solve_w(hd, Jvx, Jwx, M, piv, z, r, schur, b, out, rhs):
         out[i] = b[i]
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def next_step_factor(err, accepted, rejected_before):
     """Factor on h after a step with error norm ``err`` (accepted when err <= 1).
 
@@ -294,7 +295,7 @@ def next_step_factor(err, accepted, rejected_before):
     return factor
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def error_norm(h, y, y_new, k1, k2, k3, rtol, atol):
     """max_i |err_i| / (atol_i + rtol max(|y_i|, |y_new,i|)), err = h (k1 - 2 k2 + k3) / 6;
     infinity if any term is not finite."""
@@ -308,7 +309,7 @@ def error_norm(h, y, y_new, k1, k2, k3, rtol, atol):
     return err
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def allocate_workspace(N, ne):
     """Arrays of one integrator call: Jacobian blocks, LU of W, stages (see rosenbrock_stages)."""
     jac = (np.empty((ne, ne)), np.empty((ne, ne)), np.empty(ne), np.empty(ne))
@@ -319,7 +320,7 @@ def allocate_workspace(N, ne):
     return jac, lu, stages, np.empty(4 * ne)
 
 
-@njit(cache=True)
+@njit(cache=True, **NO_REFCOUNT)
 def rosenbrock_stages(t, h, y, U, P, F0, dfdt, J_ww, jac, lu, stages, ws, counters):
     """One trial step of ode23s from (t, y) with the Jacobian at y (module docstring).
 
@@ -460,13 +461,17 @@ class KernelSetup:
         layout = StateLayout(params.n_pairs)
         return cls(params, options, layout, pack_parameters(params), options.atol_vector(layout))
 
+    def kernel_arguments(self, max_steps: int | None = None) -> tuple:
+        """The arguments of :func:`integrate` after U: P, rtol, atol, h_min, h_max, max_steps."""
+        o = self.options
+        return (self.P, o.rtol, self.atol, o.h_min, o.h_max,
+                o.max_steps if max_steps is None else max_steps)
+
     def integrate(self, t: float, t_end: float, y: np.ndarray, h: float, U: np.ndarray,
                   counters: np.ndarray, rec_t: np.ndarray, rec_y: np.ndarray, n_rec: int,
                   max_steps: int | None = None) -> tuple[int, float, float, int]:
         """:func:`integrate` with this setup's parameters and options."""
-        o = self.options
-        return integrate(t, t_end, y, h, U, self.P, o.rtol, self.atol, o.h_min, o.h_max,
-                         o.max_steps if max_steps is None else max_steps, counters, rec_t,
+        return integrate(t, t_end, y, h, U, *self.kernel_arguments(max_steps), counters, rec_t,
                          rec_y, n_rec)
 
 
@@ -500,12 +505,15 @@ class Stepper:
         self.options = self._setup.options
         self.layout = self._setup.layout
         self._P = self._setup.P
+        self._kernel_arguments = self._setup.kernel_arguments()
         self._no_rec_t = np.empty(0)
         self._no_rec_y = np.empty((0, self.layout.size))
         self.state = StepperState(t0, initial_state(params), self.options.h_initial,
                                   np.zeros(N_COUNTERS, dtype=np.int64))
         nominal = nominal_inputs(params)
         self.inputs = make_inputs(nominal["p_control"], nominal["omega_in"], nominal["T_oil"])
+        #: (arguments of the last set_inputs, its warnings, whether the speed is imposed)
+        self._held: tuple = (None, (), False)
         self._out = np.empty(len(output_names(params.n_pairs)))
 
     @property
@@ -527,12 +535,16 @@ class Stepper:
         naming every input outside the envelope, and keeps the previous inputs then; returns
         the envelope's warnings.
         """
+        given = (p_control, omega_in, T_oil, omega_out_ext, external_shaft, T_load, shaft_mode)
+        if given == self._held[0]:  # a host holding its inputs: nothing to check again
+            return list(self._held[1])
         mode = resolve_shaft_mode(shaft_mode, external_shaft)
         warnings = check_operating_point(
             {"p_control": p_control, "omega_in": omega_in, "T_oil": T_oil,
              "omega_out_ext": omega_out_ext, "T_load": T_load}, mode)
         self.inputs = make_inputs(p_control, omega_in, T_oil, omega_out_ext, p_slope=0.0,
                                   t_ref=0.0, T_load=T_load, shaft_mode=mode)
+        self._held = (given, tuple(warnings), mode == ShaftMode.IMPOSED_SPEED)
         return warnings
 
     @property
@@ -548,10 +560,11 @@ class Stepper:
         st = self.state
         if not math.isfinite(t_next) or t_next < st.t:
             raise ValueError(f"advance: t_next = {t_next!r} must be finite and >= t = {st.t!r}")
-        if self.shaft_mode == ShaftMode.IMPOSED_SPEED:  # the output speed comes from outside
+        if self._held[2]:  # imposed speed: the output speed comes from outside
             st.y[self.layout.omega_out] = self.inputs[U_OMEGA_OUT_EXT]
-        status, t, h, _ = self._setup.integrate(st.t, t_next, st.y, st.h, self.inputs,
-                                                st.counters, self._no_rec_t, self._no_rec_y, 0)
+        status, t, h, _ = integrate(st.t, t_next, st.y, st.h, self.inputs,
+                                    *self._kernel_arguments, st.counters, self._no_rec_t,
+                                    self._no_rec_y, 0)
         st.t = t
         st.h = h
         if status != STATUS_DONE:

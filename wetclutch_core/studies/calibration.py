@@ -136,7 +136,7 @@ def holding_capacity_ratio(params: ClutchParameters, engaged_result,
     F = F_end - (p_max - p) A_p.  With all of it carried by the asperities, P = F / A_n and
     the capacity is n (2 pi/3)(R_o^3 - R_i^3) f_c(T, v=0, P) P.
     """
-    from wetclutch_core.model import P_FRICTION, pack_parameters
+    from wetclutch_core.model import Slot, pack_parameters
     from wetclutch_core.physics.friction import friction_coefficient
 
     t = engaged_result.times
@@ -148,8 +148,8 @@ def holding_capacity_ratio(params: ClutchParameters, engaged_result,
         return 0.0
     P_asp = clamp / params.friction_area
     packed = pack_parameters(params)
-    f0 = friction_coefficient(packed[P_FRICTION:], float(engaged_result.scenario.T_oil), 0.0,
-                              P_asp)
+    f0 = friction_coefficient(packed[Slot.friction_coefficients:],
+                              float(engaged_result.scenario.T_oil), 0.0, P_asp)
     moment = 2.0 * math.pi / 3.0 * (params.R_o**3 - params.R_i**3)
     return params.n_pairs * moment * f0 * P_asp / params.T_r if params.T_r > 0 else math.inf
 
