@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from wetclutch_core import ParameterError, available_parameter_sets, load_parameters
@@ -85,3 +86,17 @@ def test_parse_assignment():
         with pytest.raises(ParameterError):
             parse_assignment(bad)
     assert len(field_names()) == len(set(field_names()))
+
+
+def test_every_field_is_packed_or_says_why_the_kernels_do_not_read_it(params):
+    from wetclutch_core.model import DIRECT_SLOTS, PACKED_SLOTS, Slot, pack_parameters
+    from wetclutch_core.parameters import fields_info
+
+    packed = pack_parameters(params)
+    for f in fields_info():
+        reason = f.metadata.get("not_packed", "")
+        assert (f.name in DIRECT_SLOTS) != bool(reason), f.name
+        if not reason:
+            assert packed[Slot[f.name]] == getattr(params, f.name), f.name
+    assert len(set(PACKED_SLOTS)) == len(PACKED_SLOTS)
+    assert list(Slot) == sorted(Slot) and np.all(np.isfinite(packed))

@@ -15,6 +15,7 @@ from wetclutch_core import (
     paper_scenario,
     simulate,
 )
+from wetclutch_core.interface import ShaftMode
 from wetclutch_core.model import output_names
 
 
@@ -136,3 +137,30 @@ def test_loose_tolerances_and_non_finite_states_are_refused(params):
 def test_a_clutch_that_never_engages_has_no_disengagement_time(params):
     m = compute_metrics(simulate(params, paper_scenario(rpm=2488, pressure_mpa=0.0)))
     assert math.isnan(m.engagement_time_s) and math.isnan(m.disengagement_time_s)
+
+
+def test_accuracy_against_the_exact_solution_of_a_linear_stiff_problem(params):
+    """As scipy's test_ivp: a problem with a known solution.  With the plates made immovable
+    (masses 1e30 kg), no pressure and the gaps open (no contact), the shaft in load-torque mode
+    obeys I_f w2' = k_v (w1 - w2) - T_load with constant k_v: w2 = w_inf (1 - e^{-lambda t}),
+    lambda = k_v / I_f = 4e6 1/s, stiff over 10 ms (lambda t = 4e4).  The error stays within a
+    small multiple of the tolerance, at a cost far below an explicit method's lambda t / 2."""
+    frozen = params.replace(m_p=1e30, m_s=1e30, m_f=1e30, I_f=1e-8)
+    w1 = 250.0
+    st = Stepper(frozen)
+    st.set_inputs(0.0, w1, 313.15, shaft_mode=ShaftMode.LOAD_TORQUE)
+    k_v = st.outputs()["torque_viscous"] / w1  # N m s, at the frozen gaps
+    T_load = 0.5 * k_v * w1
+    st.set_inputs(0.0, w1, 313.15, T_load=T_load, shaft_mode=ShaftMode.LOAD_TORQUE)
+    lam = k_v / frozen.I_f
+    assert 1e6 < lam < 1e8
+    w_inf = w1 - T_load / k_v
+    worst = 0.0
+    for t in np.concatenate([np.geomspace(0.1 / lam, 10.0 / lam, 12), [1e-3, 1e-2]]):
+        st.advance(t)
+        exact = w_inf * (1.0 - math.exp(-lam * t))
+        scale = st.options.atol_omega + st.options.rtol * abs(exact)
+        worst = max(worst, abs(st.outputs()["omega_out"] - exact) / scale)
+    assert worst < 10.0, worst
+    steps = st.counters["accepted_steps"] + st.counters["rejected_steps"]
+    assert steps < 500 < lam * 1e-2 / 2

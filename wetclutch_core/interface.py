@@ -13,9 +13,10 @@ How a value travels: a CLI flag in its display unit (``--oil-temp-c 40``) is con
 here (:meth:`InputVariable.to_si`), to SI (313.15 K); the scenario and the kernel see only SI;
 outputs leave in SI (CSV, FMU) and are converted back only for display.
 
-Envelope (issue 12 item 7: outside the laws' range results are meaningless, not merely
-inaccurate): each input has hard limits, each with the physical reason for it; inside them a
-warning band marks where a law is used beyond its stated range.  Inputs the shaft mode does
+Envelope (outside the laws' range the results are meaningless, not merely inaccurate: at
+-73 degC the drag locked the shaft before any pressure): each input has hard limits, each
+with the physical reason for it; inside them a warning band marks where a law is used beyond
+its stated range.  Inputs the shaft mode does
 not use are neither checked nor passed to the kernel.
 
 Shaft modes (:class:`ShaftMode`) say how the output shaft is modelled:

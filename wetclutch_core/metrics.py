@@ -7,6 +7,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from wetclutch_core.model import StateLayout
+
 
 @dataclass(frozen=True)
 class MetricDefinitions:
@@ -82,7 +84,7 @@ def compute_metrics(result, definitions: MetricDefinitions | None = None) -> Met
     # a clutch that never engaged cannot disengage: "not reached", not the release time
     t_d = settle_time(t, u, u_sep, d.band, sc.release_time) if (
         math.isfinite(sc.release_time) and math.isfinite(t_e)) else math.nan
-    v = result.states[-1, result.params.n_pairs + 1: 2 * result.params.n_pairs + 2]
+    v = result.states[-1, StateLayout(result.params.n_pairs).v]
     settled = bool(np.max(np.abs(v)) < 1e-6)
     return Metrics(
         engagement_time_s=t_e,
@@ -101,19 +103,11 @@ class ResponseOrder:
 
     ``engagement_times[i]``: element i first covers half of its engaged displacement after the
     pressure onset.  ``disengagement_times[g]``: gap g (1..n, index g-1) first exceeds three times
-    its engaged value after the release begins.  ``*_order``: indices sorted by those times.
+    its engaged value after the release begins.
     """
 
     engagement_times: list[float]
     disengagement_times: list[float]
-
-    @property
-    def engagement_order(self) -> list[int]:
-        return [int(i) for i in np.argsort(self.engagement_times, kind="stable")]
-
-    @property
-    def disengagement_order(self) -> list[int]:
-        return [int(g) + 1 for g in np.argsort(self.disengagement_times, kind="stable")]
 
     @staticmethod
     def describe(times: list[float]) -> str:

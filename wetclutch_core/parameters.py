@@ -7,8 +7,23 @@ physical ``bounds`` used by :func:`validate`.  Parameter sets are TOML files in
 and reports *every* problem of a bad file in one :class:`ParameterError`.
 
 This module is the single source of truth for the parameter list: the packed array the
-compiled model reads (``model.pack_parameters``), the FMU's parameter variables and the
-CLI's ``--set`` all derive from :func:`fields_info`.
+compiled model reads (``model.pack_parameters``, laid out by ``model.PACKED_SLOTS``), the
+FMU's parameter variables, the SSP parameter sets and the CLI's ``--set`` all derive from
+:func:`fields_info`.
+
+Adding a parameter:
+
+1. one field here, in its section, with ``_p(unit, description, source, bounds...)``;
+2. its value in every TOML set of ``parameter_sets/`` (a set missing it is refused, naming it);
+3. read it in a kernel as ``P[Slot.<name>]`` (``model.Slot``: every field without a
+   ``not_packed`` reason is packed under its own name, in field order).  A value the kernels
+   need only in a combined form is marked ``not_packed="why"`` and its combination added to
+   ``model.DERIVED_SLOTS``.
+
+Nothing else is typed by hand: the indices, the packing, the FMU variable, the SSP ``.ssv``
+entries and ``wetclutch params`` follow (``_jit.py`` recompiles the kernels, as this file is
+part of their cache key); ``tests/test_parameters.py`` checks that every field is packed or
+says why not.
 """
 
 from __future__ import annotations
@@ -21,7 +36,10 @@ from pathlib import Path
 from typing import Any
 
 PARAMETER_SET_DIR = Path(__file__).with_name("parameter_sets")
-DEFAULT_PARAMETER_SET = "paper_table1"
+#: the default set: fitted to the paper's Table 2 (``wetclutch calibrate``) ...
+DEFAULT_PARAMETER_SET = "paper_calibrated"
+#: ... and the set used while no calibrated file exists
+FALLBACK_PARAMETER_SET = "paper_table1"
 
 #: Friction laws of MODEL.md section 5, by name -> integer code used by the compiled model.
 FRICTION_LAWS = {"constant": 0, "stribeck": 1, "paper_fit": 2}
@@ -326,10 +344,10 @@ def resolve_parameter_set(name_or_path: str | Path | None) -> Path:
 
 
 def default_parameter_set_name() -> str:
-    """The calibrated set when it exists (issue: reproduce the paper), else Table 1."""
-    if (PARAMETER_SET_DIR / "paper_calibrated.toml").is_file():
-        return "paper_calibrated"
-    return DEFAULT_PARAMETER_SET
+    """The calibrated set when it exists (MODEL.md 10: calibrated on Table 2), else Table 1."""
+    if (PARAMETER_SET_DIR / f"{DEFAULT_PARAMETER_SET}.toml").is_file():
+        return DEFAULT_PARAMETER_SET
+    return FALLBACK_PARAMETER_SET
 
 
 def load_parameters(name_or_path: str | Path | None = None) -> ClutchParameters:

@@ -29,11 +29,13 @@ import math
 
 from numba import njit
 
+from wetclutch_core.parameters import FRICTION_LAWS
 from wetclutch_core.units import ZERO_CELSIUS_K
 
-LAW_CONSTANT = 0
-LAW_STRIBECK = 1
-LAW_PAPER_FIT = 2
+#: law codes, from the one table of them (parameters.FRICTION_LAWS); anything else is the
+#: paper fit
+LAW_CONSTANT = FRICTION_LAWS["constant"]
+LAW_STRIBECK = FRICTION_LAWS["stribeck"]
 
 #: indices in the coefficient array passed to friction_coefficient
 C_LAW, C_CONSTANT, C_STATIC, C_DYNAMIC, C_STRIBECK_V, C_SCALE = range(6)
@@ -66,7 +68,7 @@ def friction_coefficient(coefficients, T: float, v: float, p_e: float) -> float:
         f_d = coefficients[C_DYNAMIC]
         x = v / coefficients[C_STRIBECK_V]
         return f_d + (f_s - f_d) * math.exp(-x * x)
-    return coefficients[C_SCALE] * paper_fit_coefficient(T, v, p_e)
+    return coefficients[C_SCALE] * paper_fit_coefficient(T, v, p_e)  # FRICTION_LAWS["paper_fit"]
 
 
 @njit(cache=True)

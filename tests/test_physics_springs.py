@@ -1,0 +1,44 @@
+"""Wave springs, return spring, piston stop (physics/springs.py, MODEL.md 2)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from wetclutch_core import load_parameters
+from wetclutch_core.physics.springs import (
+    piston_stop_force,
+    wave_spring_force,
+    wave_spring_stiffness,
+)
+
+P1 = load_parameters("paper_table1")
+
+
+def test_wave_spring_default_is_eq3_with_the_documented_spring():
+    """paper_table1 documents k=1, E=206 GPa, b=8 mm, delta=1.5 mm, N=6, D_M=0.19 m."""
+    assert P1.k_s == pytest.approx(wave_spring_stiffness(1.0, 206e9, 8e-3, 1.5e-3, 6, 0.19))
+
+
+def test_wave_spring_cannot_pull_and_stop_cannot_pull():
+    delta = 1e-6
+    assert wave_spring_force(-1e-4, 1e5, delta)[0] < 1e-30  # extended: no pull
+    assert wave_spring_force(1e-4, 1e5, delta)[0] == pytest.approx(10.0, rel=1e-6)
+    assert wave_spring_force(0.0, 1e5, delta)[0] == pytest.approx(1e5 * delta * math.log(2))
+    assert piston_stop_force(1e-5, 0.0, 1e9, 1e5, 1e-7)[0] < 1e-30  # off the stop
+    assert piston_stop_force(-1e-5, 0.0, 1e9, 1e5, 1e-7)[0] == pytest.approx(1e4, rel=1e-6)
+    assert piston_stop_force(-1e-6, 1.0, 1e9, 1e5, 1e-7)[0] == 0.0  # leaving fast: no pull
+
+
+@pytest.mark.parametrize("x", [-3e-6, -1e-7, 0.0, 2e-7, 5e-6])
+def test_smoothed_one_sided_laws_have_consistent_slopes(x):
+    F, dF = wave_spring_force(x, 1e5, 1e-6)
+    dx = 1e-10
+    num = (wave_spring_force(x + dx, 1e5, 1e-6)[0] - wave_spring_force(x - dx, 1e5, 1e-6)[0])
+    assert dF == pytest.approx(num / (2 * dx), rel=1e-5, abs=1e-6)
+    F, dFx, dFv = piston_stop_force(x, -1e-3, 1e9, 1e5, 1e-7)
+    fx = [piston_stop_force(x + s * dx, -1e-3, 1e9, 1e5, 1e-7)[0] for s in (1, -1)]
+    fv = [piston_stop_force(x, -1e-3 + s * 1e-7, 1e9, 1e5, 1e-7)[0] for s in (1, -1)]
+    assert dFx == pytest.approx((fx[0] - fx[1]) / (2 * dx), rel=1e-4, abs=1e-3)
+    assert dFv == pytest.approx((fv[0] - fv[1]) / 2e-7, rel=1e-4, abs=1e-3)

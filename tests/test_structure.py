@@ -1,0 +1,43 @@
+"""The kernel's shape: light import, short modules and functions, no dependency on the studies
+or the FMI layer (issue criteria: 700 lines a module, 120 a function)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+CORE = Path(__file__).resolve().parents[1] / "wetclutch_core"
+KERNEL_FILES = sorted(list(CORE.glob("*.py")) + list((CORE / "physics").glob("*.py")))
+HEAVY = ("dask", "distributed", "SALib", "lxml", "fmpy", "matplotlib", "pyarrow")
+
+
+def test_importing_the_kernel_loads_no_study_or_fmi_dependency():
+    code = ("import sys, wetclutch_core; "
+            f"print(','.join(m for m in {HEAVY!r} if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip() == ""
+
+
+def test_kernel_modules_and_functions_are_short():
+    for path in KERNEL_FILES:
+        text = path.read_text(encoding="utf-8")
+        assert text.count("\n") <= 700, path.name
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef):
+                length = node.end_lineno - node.lineno + 1
+                assert length <= 120, f"{path.name}:{node.name} has {length} lines"
+
+
+def test_kernel_imports_nothing_from_studies_commands_cosim_or_the_solver_in_scenarios():
+    for path in KERNEL_FILES:
+        if path.name == "cli.py":
+            continue  # the dispatcher, not the kernel
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                for part in ("studies", "commands", "cosim", "fmu"):
+                    assert part not in node.module.split("."), f"{path.name}: {node.module}"
+                if path.name in ("scenarios.py", "interface.py", "units.py"):
+                    assert node.module != "wetclutch_core.solver", path.name
