@@ -122,7 +122,7 @@ class DaskBackend(FutureBackend):
         future.release()
         yield from rows
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         if self._client is not None and self._own_client:
             self._client.close()
         self._client = None

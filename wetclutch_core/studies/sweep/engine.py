@@ -9,13 +9,13 @@ same pickled inputs, so their metrics are bit-identical (tests/test_sweep.py pin
 Backends (``start()`` warms the workers up, ``submit``/``wait_any`` run tasks):
 
 - :class:`InProcessBackend`: a plain loop (``workers=0``; debugging, profiling).
-- :class:`LocalProcessBackend`: ``concurrent.futures.ProcessPoolExecutor``, ``spawn``
-  context.  Chosen over a Dask ``LocalCluster`` for the default because it starts in about
-  the time of the workers' imports, opens no ports and needs no extra package; ``spawn``
-  because the parent may hold threads (tqdm, Dask client) that ``fork`` would copy in an
-  undefined state.  A worker that dies (segfault, OOM kill) breaks the pool: the pool is
-  rebuilt and the points that were in flight are retried one at a time; the point whose run
-  kills a worker while alone in flight is recorded as ``worker_lost``.
+- :class:`LocalProcessBackend`: worker processes of the ``spawn`` context, each with its
+  own pipe; rows come back one per point as each finishes (journaled at once).  Chosen over
+  a Dask ``LocalCluster`` for the default because it starts in about the time of the
+  workers' imports, opens no ports and needs no extra package; ``spawn`` because the parent
+  may hold threads (tqdm, Dask client) that ``fork`` would copy in an undefined state.  A
+  worker that dies (segfault, OOM kill) is replaced; the point it was computing is recorded
+  as ``worker_lost`` and its other points are computed by the others.
 - ``sweep_dask.DaskBackend``: a ``distributed.Client`` on a scheduler address (or a given
   client).  Workers must have this package installed; start them with one thread each
   (``dask worker ADDRESS --nthreads 1 --nworkers N``): the compiled solver holds the GIL.
@@ -34,9 +34,6 @@ import socket
 import time
 import traceback
 from collections.abc import Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
-from concurrent.futures import wait as futures_wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -183,7 +180,7 @@ class InProcessBackend:
         for task in tasks:
             yield evaluate_point(task)
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         pass
 
 
@@ -239,8 +236,19 @@ class FutureBackend:
                     yield row
 
 
-class LocalProcessBackend(FutureBackend):
-    """``workers`` local processes (ProcessPoolExecutor, spawn), warmed up before the sweep."""
+class LocalProcessBackend:
+    """``workers`` local processes (spawn), warmed up before the sweep; one row per message.
+
+    Each worker owns a duplex pipe.  The parent sends it small batches of points (at most
+    two batches in flight per worker) and the worker sends back one row per point *as it
+    finishes*, so every finished point reaches the journal at once whatever the batch size.
+    The parameter set, ``t_end`` and the solver options are sent once per worker (a
+    *context*), not with every point.  A worker works through its points in the order they
+    were sent, so when one dies the first of its unfinished points is the one that killed it:
+    that point becomes a ``worker_lost`` row, its other points go back to the queue and a new
+    worker replaces it.  Workers ignore SIGINT (Ctrl-C reaches the whole process group):
+    the parent alone decides, and :meth:`close` with ``abort=True`` ends them at once.
+    """
 
     name = "local processes"
 
@@ -248,88 +256,203 @@ class LocalProcessBackend(FutureBackend):
         if workers < 1:
             raise ValueError(f"workers = {workers}: must be >= 1")
         self.workers = workers
-        self._pool: ProcessPoolExecutor | None = None
-        self._isolating = False
+        self._slots: list[_WorkerSlot] = []
+        self._contexts: dict[tuple, int] = {}
 
-    def _new_pool(self) -> ProcessPoolExecutor:
+    def _spawn(self) -> _WorkerSlot:
         import multiprocessing
+        import signal
 
-        return ProcessPoolExecutor(max_workers=self.workers,
-                                   mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=warm_up)
+        context = multiprocessing.get_context("spawn")
+        parent_end, child_end = context.Pipe(duplex=True)
+        process = context.Process(target=_worker_main, args=(child_end,), daemon=True)
+        # an ignored SIGINT is inherited across exec and Python then installs no
+        # KeyboardInterrupt handler: a Ctrl-C never prints a worker traceback
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            process.start()
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        child_end.close()
+        return _WorkerSlot(process, parent_end)
 
     def start(self, timeout_s: float = 120.0) -> None:
-        """Spawn every worker and wait until each has run :func:`warm_up`.
+        """Spawn every worker and wait until each has run :func:`warm_up`."""
+        from multiprocessing.connection import wait
 
-        Probes are submitted until ``workers`` distinct processes have answered (a worker
-        answers only after its initializer, i.e. its warm-up, has finished).
-        """
-        self._pool = self._new_pool()
-        seen: set[str] = set()
+        self._slots = [self._spawn() for _ in range(self.workers)]
         deadline = time.monotonic() + timeout_s
-        while len(seen) < self.workers and time.monotonic() < deadline:
-            probes = [self._pool.submit(_probe, 0.02) for _ in range(self.workers)]
-            seen.update(f.result() for f in probes)
+        while not all(s.ready for s in self._slots) and time.monotonic() < deadline:
+            for conn in wait([s.conn for s in self._slots if not s.ready], timeout=0.5):
+                slot = next(s for s in self._slots if s.conn is conn)
+                try:
+                    slot.conn.recv()
+                    slot.ready = True
+                except (EOFError, OSError):
+                    raise RuntimeError("a sweep worker process died while starting") from None
 
-    def _submit(self, batch: list[PointTask]):
-        assert self._pool is not None, "start() first"
-        return self._pool.submit(evaluate_batch, batch)
+    def _context_key(self, task: PointTask) -> int:
+        key = (id(task.base), task.t_end, task.options)
+        if key not in self._contexts:
+            self._contexts[key] = len(self._contexts)
+        return self._contexts[key]
 
-    def _wait_any(self, futures):
-        done, _ = futures_wait(futures, return_when=FIRST_COMPLETED)
-        return done
-
-    def window(self) -> int:
-        # while points suspected of killing a worker are retried, one point in flight at a
-        # time: a death then names its point, and no other point is lost with it
-        if self.retry or self._isolating:
-            return 1
-        return super().window()
-
-    def batch_size(self, remaining: int) -> int:
-        # about four batches per worker: few enough messages that the parent stays idle
-        # (it shares the cores with the workers), enough to balance the load at the end
-        return max(1, remaining // (4 * self.workers))
-
-    def _collect(self, future, batch: list[PointTask], pending: dict):
-        try:
-            rows = future.result()
-        except BrokenProcessPool:
-            rows = None
-        if rows is not None:
-            self._isolating = bool(self.retry)
-            yield from rows
+    def _feed(self, slot: _WorkerSlot, queue: list[PointTask], workers: int) -> None:
+        """Send ``slot`` its next batch: consecutive points of one context."""
+        if not queue or not slot.ready:
             return
-        # a worker died: every future of this pool fails with it; rebuild the pool.  A point
-        # that was alone in flight is the culprit; otherwise all become suspects, retried
-        # one at a time.
-        lost = batch + [t for b in pending.values() for t in b]
-        pending.clear()
-        self._pool.shutdown(wait=False, cancel_futures=True)
-        self._pool = self._new_pool()
-        if self._isolating and len(lost) == 1:
-            self._isolating = bool(self.retry)
+        size = max(1, min(MAX_BATCH, len(queue) // (4 * workers)))
+        key = self._context_key(queue[0])
+        batch = [queue.pop(0)]
+        while len(batch) < size and queue and self._context_key(queue[0]) == key:
+            batch.append(queue.pop(0))
+        if key not in slot.contexts:
+            t = batch[0]
+            slot.conn.send(("context", key, t.base, t.t_end, t.options))
+            slot.contexts.add(key)
+        slot.conn.send(("points", key, [(t.index, t.values) for t in batch]))
+        slot.assigned += batch
+        slot.last_batch = len(batch)
+
+    def run(self, tasks: Sequence[PointTask]):
+        """Yield one row per task as each finishes (order of completion)."""
+        from multiprocessing.connection import wait
+
+        queue = list(tasks)
+        while True:
+            for slot in self._slots:
+                # refill when half of the last batch is done: a worker never waits for work
+                while slot.ready and queue and len(slot.assigned) <= max(1, slot.last_batch // 2):
+                    self._feed(slot, queue, len(self._slots))
+            if not queue and not any(s.assigned for s in self._slots):
+                return
+            waitables = [s.conn for s in self._slots] + [s.process.sentinel
+                                                         for s in self._slots]
+            for ready in wait(waitables, timeout=1.0):
+                slot = next((s for s in self._slots
+                             if s.conn is ready or s.process.sentinel == ready), None)
+                if slot is None:
+                    continue
+                yield from self._receive(slot, queue)
+
+    def _receive(self, slot: _WorkerSlot, queue: list[PointTask]):
+        """Rows waiting on ``slot``'s pipe; a dead worker is replaced (see the class doc)."""
+        try:
+            while slot.conn.poll():
+                message = slot.conn.recv()
+                if message == "ready":
+                    slot.ready = True
+                    continue
+                slot.assigned.pop(0)
+                yield message
+            if slot.process.is_alive():
+                return
+        except (EOFError, OSError):
+            pass
+        if not slot.ready:
+            raise RuntimeError("a sweep worker process died while starting (exit code "
+                               f"{slot.process.exitcode})")
+        lost = slot.assigned
+        slot.assigned = []
+        slot.conn.close()
+        index = self._slots.index(slot)
+        self._slots[index] = self._spawn()  # warms up in the background, fed once ready
+        if lost:
+            queue[:0] = lost[1:]
             yield lost_point_row(lost[0], "the worker process died while computing this "
                                           "point (segfault, out of memory or killed)")
+
+    def close(self, abort: bool = False) -> None:
+        """Stop the workers: ask them to exit (``abort``: terminate them at once)."""
+        for slot in self._slots:
+            if not abort:
+                try:
+                    slot.conn.send(None)
+                except (OSError, ValueError):
+                    pass
+            else:
+                slot.process.terminate()
+        deadline = time.monotonic() + (0.5 if abort else 5.0)
+        for slot in self._slots:
+            slot.process.join(max(0.0, deadline - time.monotonic()))
+            if slot.process.is_alive():
+                slot.process.kill()
+                slot.process.join(1.0)
+            slot.conn.close()
+        self._slots = []
+
+
+#: points per batch sent to a worker at most (rows come back one by one regardless)
+MAX_BATCH = 16
+
+
+@dataclass
+class _WorkerSlot:
+    """A worker process, its pipe and the points sent to it but not yet returned."""
+
+    process: Any
+    conn: Any
+    ready: bool = False
+    assigned: list = field(default_factory=list)
+    contexts: set = field(default_factory=set)
+    last_batch: int = 0
+
+
+def _worker_main(conn) -> None:
+    """Body of a local worker: warm up, then evaluate the points sent, one row per point."""
+    warm_up()
+    conn.send("ready")
+    contexts: dict[int, tuple] = {}
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
             return
-        self._isolating = True
-        self.retry[:0] = lost
+        if message is None:
+            return
+        if message[0] == "context":
+            _, key, base, t_end, options = message
+            contexts[key] = (base, t_end, options)
+            continue
+        _, key, points = message
+        base, t_end, options = contexts[key]
+        for index, values in points:
+            conn.send(evaluate_point(PointTask(index, values, base, t_end, options)))
 
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask, else the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
-def make_backend(workers: int | None = None, scheduler: Any = None):
+def worker_count(requested: int | None, points: int) -> tuple[int, str]:
+    """Local workers to start for ``points`` points, and a note when the request was capped.
+
+    Default and maximum: the usable CPUs (the compiled solver keeps a core busy; more
+    processes only share the cores and each costs ~150 MB), and never more than the points.
+    """
+    cpus = usable_cpus()
+    wanted = cpus if requested is None else requested
+    count = max(1, min(wanted, cpus, points))
+    note = ""
+    if requested is not None and requested > cpus:
+        note = (f"--workers {requested}: capped at {cpus}, the CPUs this process may use "
+                "(more processes would only share them)")
+    return (0 if requested == 0 else count), note
+
+
+def make_backend(workers: int | None = None, scheduler: Any = None, points: int | None = None):
     """The backend for ``workers`` / ``scheduler``: Dask if a scheduler is given, else local
-    processes (``workers`` default: the machine's cores; ``0`` = in this process)."""
+    processes (``workers``: default and at most the usable CPUs, and at most ``points``;
+    ``0`` = in this process)."""
     if scheduler is not None:
         from wetclutch_core.studies.sweep.dask_backend import DaskBackend
 
         return DaskBackend(scheduler)
-    if workers is None:
-        workers = os.cpu_count() or 1
-    if workers == 0:
+    count, _ = worker_count(workers, points if points is not None else usable_cpus())
+    if count == 0:
         return InProcessBackend()
-    return LocalProcessBackend(workers)
+    return LocalProcessBackend(count)

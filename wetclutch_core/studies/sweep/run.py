@@ -20,6 +20,7 @@ file, its journal and ``--resume``: ``sweep_store``; figures: ``sweep_plots``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -155,9 +156,10 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
         queued.add(key)
         todo.append(PointTask(index, point, base, float(t_end), options))
     n_skipped = len(full) - len(todo)
-    backend = make_backend(workers, scheduler) if todo else None
+    backend = make_backend(workers, scheduler, points=len(todo)) if todo else None
     startup = compute = 0.0
     bar = None
+    interrupted = False
     try:
         if backend is not None:
             t0 = time.perf_counter()
@@ -175,19 +177,48 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
                     if n_failed:
                         bar.set_postfix(failed=n_failed, refresh=False)
             compute = time.perf_counter() - t1
-    finally:  # also on Ctrl-C: every finished row reaches the result file
-        if bar is not None:
-            bar.close()
-        if backend is not None:
-            backend.close()
-        store.close()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:  # also on Ctrl-C or an error: every finished row reaches the result file
+        with _sigint_ignored():  # a second Ctrl-C must not cut the final write short
+            if bar is not None:
+                bar.close()
+            if backend is not None:
+                backend.close(abort=sys.exc_info()[0] is not None or interrupted)
+            store.close()
     rows = store.rows()
+    if interrupted:
+        raise SweepInterrupted(len(rows), len(full), out)
     return SweepResult(rows=rows, axes=axes, points=full, n_computed=len(todo),
                        n_skipped=n_skipped, startup_time_s=startup, compute_time_s=compute,
                        backend=backend.name if backend else "none",
                        workers=backend.workers if backend else 0, config_id=cid,
                        out=Path(out) if out is not None else None,
                        by_key={point_key(r, axes): r for r in rows})
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a sweep, after every finished row was saved: ``kept`` of ``total``."""
+
+    def __init__(self, kept: int, total: int, out) -> None:
+        super().__init__(f"{kept} of {total} point(s) kept")
+        self.kept, self.total, self.out = kept, total, out
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored inside the block (main thread only; elsewhere a no-op)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _progress_bar(total: int, enabled: bool, backend):
@@ -350,10 +381,14 @@ def execute(points, args, params, out, resume=False, retry_failed=False) -> Swee
                          retry_failed=retry_failed)
     except (ResultFileError, ParameterError) as exc:
         raise CliError(str(exc)) from None
-    except KeyboardInterrupt:
+    except SweepInterrupted as exc:
         if out is not None:
-            print(f"wetclutch: finished points are saved in {out}; run the same command with "
-                  "--resume to compute the rest", file=sys.stderr)
+            print(f"wetclutch: interrupted; {exc.kept} of {exc.total} point(s) are saved in "
+                  f"{out}; run the same command with --resume to compute the other "
+                  f"{exc.total - exc.kept}", file=sys.stderr)
+        else:
+            print(f"wetclutch: interrupted after {exc.kept} of {exc.total} point(s); nothing "
+                  "was saved (no --out)", file=sys.stderr)
         raise
     except OSError as exc:  # no scheduler at that address, or an unwritable --out
         if args.scheduler is not None and "connect" in str(exc).lower():
