@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import re
 import sys
 
 from wetclutch_core.commands.args import CliError
@@ -58,23 +60,86 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: a token that argparse would take for an option although it is a value: -inf, -nan, -1e9,
+#: -.5 ... (argparse only recognises plain negative numbers such as -3 or -0.5)
+_NEGATIVE_VALUE = re.compile(r"^-(inf|infinity|nan|\d|\.\d)", re.IGNORECASE)
+
+
+def join_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """``--rpm -inf`` -> ``--rpm=-inf`` for every option that takes a value, so that a
+    negative or non-finite value is refused by the value's own check with a clear message
+    instead of argparse's "expected one argument"."""
+    takes_value = set()
+    for action in _all_actions(parser):
+        if action.option_strings and action.nargs != 0:
+            takes_value.update(action.option_strings)
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        if (token in takes_value and i + 1 < len(argv)
+                and _NEGATIVE_VALUE.match(argv[i + 1])):
+            out.append(f"{token}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(token)
+        i += 1
+    return out
+
+
+def _all_actions(parser: argparse.ArgumentParser):
+    for action in parser._actions:
+        yield action
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                yield from _all_actions(sub)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Parse, validate and run one command; user errors exit 2 with every problem named,
+    Ctrl-C exits 130 without a traceback, a closed stdout (``| head``) ends quietly."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("wetclutch: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # the reader of stdout went away (`wetclutch params | head -1`): not an error;
+        # stdout is pointed at /dev/null so that the interpreter's final flush stays quiet
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+
+
+def _main(argv: list[str] | None) -> int:
+    from wetclutch_core.commands.args import argument_problems, raise_problems
+
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = join_negative_values(parser, list(sys.argv[1:] if argv is None else argv))
+    args, unknown = parser.parse_known_args(argv)
     if not getattr(args, "handler", None):
+        if unknown:
+            parser.error(f"unrecognized arguments: {' '.join(unknown)}")
         parser.print_help()
         return 2
+    if unknown:
+        args.unrecognized_arguments_problems = [
+            f"unrecognized argument(s): {' '.join(unknown)} (see `wetclutch {args.command} "
+            "--help`)"]
     try:
+        module = sys.modules[args.handler.__module__]
+        if not getattr(module, "VALIDATES_ALL_ARGUMENTS", False):
+            # a command without its own validation pass: refuse the bad flags here
+            raise_problems(argument_problems(args), f"wetclutch {args.command}")
         return int(args.handler(args) or 0)
     except CliError as exc:
         print(f"wetclutch: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # a result file or folder that cannot be written or read
+        if isinstance(exc, BrokenPipeError):
+            raise
         print(f"wetclutch: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("wetclutch: interrupted", file=sys.stderr)
-        return 130
 
 
 if __name__ == "__main__":

@@ -45,7 +45,13 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
 
 
 def write_csv_atomic(path: str | os.PathLike, header: Sequence[str], data: np.ndarray) -> None:
-    """CSV with a header row; full float precision (repr)."""
-    lines = [",".join(header)]
-    lines += [",".join(repr(float(v)) for v in row) for row in np.asarray(data)]
-    write_text_atomic(path, "\n".join(lines) + "\n")
+    """CSV with a header row; full float precision (repr).  Rows are streamed to the
+    temporary file (a long run's text never sits in memory at once)."""
+
+    def write(tmp: str) -> None:
+        with open(tmp, "w", encoding="utf-8", newline="") as fh:
+            fh.write(",".join(header) + "\n")
+            for row in np.asarray(data):
+                fh.write(",".join(repr(float(v)) for v in row) + "\n")
+
+    write_atomic(path, write)

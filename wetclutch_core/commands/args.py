@@ -7,27 +7,63 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import re
+import tempfile
 from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
 
 
 class CliError(Exception):
     """A user error: printed as ``wetclutch: error: ...`` with exit status 2."""
 
 
-def _float_type(check, requirement: str):
-    """An argparse type: a finite float for which ``check(value)`` holds, else the error
-    "'TEXT' must be REQUIREMENT"."""
+@dataclass(frozen=True)
+class InvalidValue:
+    """What an argument type returns for a bad value instead of raising, so that one
+    validation pass (:func:`argument_problems`) names every bad flag, not only the first."""
 
-    def parse(text: str) -> float:
+    text: str
+    problem: str
+
+
+def _float_type(check, requirement: str):
+    """An argparse type: a finite float for which ``check(value)`` holds, else an
+    :class:`InvalidValue` saying "must be REQUIREMENT"."""
+
+    def parse(text: str) -> float | InvalidValue:
         try:
             value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+            return InvalidValue(text, "is not a number")
         if not math.isfinite(value) or not check(value):
-            raise argparse.ArgumentTypeError(f"{text!r} must be {requirement}")
+            return InvalidValue(text, f"must be {requirement}")
         return value
 
     return parse
+
+
+def count_type(minimum: int):
+    """An argparse type: a count written in digits (``400``, not ``4e2`` or ``400.0``)."""
+
+    def parse(text: str) -> int | InvalidValue:
+        if not re.fullmatch(r"\s*\+?\d+\s*", text):
+            return InvalidValue(text, f"must be a whole number >= {minimum} written in digits "
+                                      "(no decimal point or exponent)")
+        value = int(text)
+        if value < minimum:
+            return InvalidValue(text, f"must be >= {minimum}")
+        return value
+
+    return parse
+
+
+def integer_type(text: str) -> int | InvalidValue:
+    """An argparse type: any integer written in digits (a seed)."""
+    if not re.fullmatch(r"\s*[+-]?\d+\s*", text):
+        return InvalidValue(text, "must be an integer written in digits")
+    return int(text)
 
 
 #: argparse type: a finite number > 0
@@ -39,6 +75,27 @@ celsius = _float_type(lambda v: -73.15 < v <= 326.85,
                       "within -73..326 degC (200..600 K, Roelands' range)")
 
 
+def argument_problems(args: argparse.Namespace) -> list[str]:
+    """Every flag whose value an argument type refused (see :class:`InvalidValue`), and the
+    arguments argparse did not recognise (``cli.main`` stores them on ``args``)."""
+    problems = list(getattr(args, "unrecognized_arguments_problems", []))
+    for dest, value in vars(args).items():
+        values = value if isinstance(value, list) else [value]
+        for v in values:
+            if isinstance(v, InvalidValue):
+                problems.append(f"--{dest.replace('_', '-')} {v.text!r}: {v.problem}")
+    return problems
+
+
+def raise_problems(problems: list[str], command: str) -> None:
+    """Raise one CliError naming every problem (nothing raised when there is none)."""
+    if not problems:
+        return
+    unique = list(dict.fromkeys(problems))
+    lines = "\n".join(f"  - {p}" for p in unique)
+    raise CliError(f"{command}: {len(unique)} problem(s):\n{lines}")
+
+
 def add_parameter_arguments(parser: argparse.ArgumentParser) -> None:
     """--params and --set, shared by every command that builds a model."""
     parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
@@ -46,11 +103,13 @@ def add_parameter_arguments(parser: argparse.ArgumentParser) -> None:
                              "a TOML file; default: the calibrated set if present, else "
                              "paper_table1")
     parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
-                        help="override one parameter (SI units), repeatable, e.g. --set k_s=2e4")
+                        help="override one parameter (SI units, within its bounds: see "
+                             "`wetclutch params`), "
+                             "repeatable, e.g. --set k_s=2e5")
 
 
-def load_parameters_from_args(args: argparse.Namespace):
-    """Parameters from --params and --set (raises CliError with every problem)."""
+def parameters_and_problems(args: argparse.Namespace):
+    """Parameters from --params and --set, and every problem of both (nothing raised)."""
     from wetclutch_core.parameters import ParameterError, load_parameters, parse_assignment
 
     problems: list[str] = []
@@ -60,14 +119,24 @@ def load_parameters_from_args(args: argparse.Namespace):
             name, value = parse_assignment(text)
             changes[name] = value
         except ParameterError as exc:
-            problems += exc.problems
-    if problems:
-        raise CliError(str(ParameterError(problems, "--set")))
+            problems += [f"--set {p}" for p in exc.problems]
     try:
         params = load_parameters(args.params)
-        return params.replace(**changes) if changes else params
     except ParameterError as exc:
-        raise CliError(str(exc)) from None
+        return None, problems + [f"--params {p}" for p in exc.problems]
+    if problems:
+        return None, problems
+    try:
+        return (params.replace(**changes) if changes else params), []
+    except ParameterError as exc:
+        return None, [f"--set: {p}" for p in exc.problems]
+
+
+def load_parameters_from_args(args: argparse.Namespace):
+    """Parameters from --params and --set (raises CliError with every problem)."""
+    params, problems = parameters_and_problems(args)
+    raise_problems(problems, "parameters")
+    return params
 
 
 def add_operating_point_arguments(parser: argparse.ArgumentParser) -> None:
@@ -81,23 +150,152 @@ def add_operating_point_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated time [s] (default: 4)")
 
 
-def check_output_file(path: str, flag: str, suffixes: Iterable[str] | None = None) -> None:
-    """Refuse an output path that cannot become a file before any work is done: an existing
-    folder, a parent that is a file, or (with ``suffixes``) an extension not in the list."""
-    from pathlib import Path
+def _first_existing(path: Path) -> Path:
+    for candidate in [path, *path.parents]:
+        if candidate.exists():
+            return candidate
+    return Path(".")
 
+
+def _cannot_write_in(folder: Path) -> str | None:
+    """Why no file can be created in ``folder`` (a probe file is made and removed), or None."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        return exc.strerror or type(exc).__name__
+    return None
+
+
+def output_file_problems(path: str | None, flag: str,
+                         suffixes: Iterable[str] | None = None) -> list[str]:
+    """Why ``path`` cannot become the result file of ``flag`` (empty list: it can), checked
+    before any work: an empty name, an existing folder, a missing or unwritable folder, or
+    (with ``suffixes``) an extension not in the list.  Missing folders are not created: a
+    typo in a path should not silently make a tree of folders."""
+    if path is None:
+        return []
+    if not path.strip():
+        return [f"{flag} {path!r}: empty file name"]
     target = Path(path)
-    if target.is_dir():
-        raise CliError(f"{flag} {path!r} is a folder; give a file name")
-    parent = next((p for p in target.parents if p.exists()), None)
-    if parent is not None and not parent.is_dir():
-        raise CliError(f"{flag} {path!r}: {str(parent)!r} is a file, not a folder")
-    if suffixes is not None:
+    problems = []
+    if suffixes is not None and not target.is_dir():
         allowed = sorted(suffixes)
         if target.suffix.lower().lstrip(".") not in allowed:
-            raise CliError(f"{flag} {path!r}: unsupported format "
-                           f"{target.suffix or '(no extension)'!r}; use one of "
-                           + ", ".join("." + s for s in allowed))
+            problems.append(f"{flag} {path!r}: unsupported format "
+                            f"{target.suffix or '(no extension)'!r}; use one of "
+                            + ", ".join("." + s for s in allowed))
+    if target.is_dir():
+        return problems + [f"{flag} {path!r} is a folder; give a file name"]
+    folder = target.parent
+    existing = _first_existing(folder)
+    if existing != folder and existing.resolve() != folder.resolve():
+        if existing.is_dir():
+            problems.append(f"{flag} {path!r}: folder {str(folder)!r} does not exist (create "
+                            "it first)")
+        else:
+            problems.append(f"{flag} {path!r}: {str(existing)!r} is a file, not a folder")
+        return problems
+    if not folder.is_dir():
+        return problems + [f"{flag} {path!r}: {str(folder)!r} is not a folder"]
+    why = _cannot_write_in(folder)
+    if why:
+        problems.append(f"{flag} {path!r}: cannot create a file in {str(folder) or '.'!r} "
+                        f"({why})")
+    elif target.exists() and not os.access(target, os.W_OK):
+        problems.append(f"{flag} {path!r}: the existing file is not writable")
+    return problems
+
+
+def output_folder_problems(path: str | None, flag: str) -> list[str]:
+    """Why ``path`` cannot be (or be created as) an output folder; empty list if it can."""
+    if path is None:
+        return []
+    if not path.strip():
+        return [f"{flag} {path!r}: empty folder name"]
+    target = Path(path)
+    existing = _first_existing(target)
+    if not existing.is_dir():
+        what = "is a file" if existing == target else f"is inside {str(existing)!r}, a file"
+        return [f"{flag} {path!r} {what}, not a folder"]
+    why = _cannot_write_in(existing)
+    if why:
+        return [f"{flag} {path!r}: cannot write in {str(existing)!r} ({why})"]
+    return []
+
+
+def same_path_problems(**paths: str | None) -> list[str]:
+    """Two flags naming the same output file (``same_path_problems(out=a, plot=b)``)."""
+    problems = []
+    seen: dict[Path, str] = {}
+    for flag, path in paths.items():
+        if not path or not path.strip():
+            continue
+        key = Path(path).resolve()
+        name = "--" + flag.replace("_", "-")
+        if key in seen:
+            problems.append(f"{seen[key]} and {name} name the same file {path!r}")
+        else:
+            seen[key] = name
+    return problems
+
+
+def check_output_file(path: str, flag: str, suffixes: Iterable[str] | None = None) -> None:
+    """Raise CliError with every problem of :func:`output_file_problems`."""
+    problems = output_file_problems(path, flag, suffixes)
+    if problems:
+        raise CliError("; ".join(problems))
+
+
+#: bytes recorded per solver step beyond the state and outputs' own 8 bytes per value: the
+#: recording buffers grow by doubling (up to 2x), then are copied once (solver.simulate)
+RECORD_COPIES = 3
+
+
+def available_memory_bytes() -> float:
+    """MemAvailable of /proc/meminfo (Linux), else 8 GiB."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 8 * 2**30
+
+
+def run_budget_problems(params, t_end: float, options, processes: int = 1,
+                        flag: str = "--t-end") -> list[str]:
+    """Refuse, before it starts, a run that cannot fit its step or memory budget.
+
+    The solver never steps further than ``h_max`` (solver.SolverOptions) and records every
+    step, so a run of ``t_end`` takes at least ``t_end / h_max`` steps and keeps each step's
+    time, state, inputs and outputs (about ``RECORD_COPIES`` copies, 8 bytes per value).
+    The budget: ``options.max_steps`` steps, and half of the available memory over all
+    ``processes`` running at once.
+    """
+    from wetclutch_core.model import StateLayout, output_names
+    from wetclutch_core.solver import N_INPUTS
+
+    if params is None or not isinstance(t_end, float) or not math.isfinite(t_end):
+        return []
+    steps = t_end / options.h_max
+    width = 1 + StateLayout(params.n_pairs).size + N_INPUTS
+    per_step = 8.0 * (RECORD_COPIES * width + len(output_names(params.n_pairs)))
+    need = steps * per_step * processes
+    budget = 0.5 * available_memory_bytes()
+    problems = []
+    if steps > options.max_steps:
+        problems.append(f"{flag} {t_end:g}: needs at least {steps:.3g} solver steps (one per "
+                        f"h_max = {options.h_max:g} s at most), more than the step budget "
+                        f"{options.max_steps:g} (--max-steps)")
+    if need > budget:
+        problems.append(f"{flag} {t_end:g}: recording every step needs at least "
+                        f"{need / 1e9:.3g} GB" + (f" ({processes} processes)" if processes > 1
+                                                  else "")
+                        + f", more than half of the available memory ({budget / 1e9:.3g} GB); "
+                        "use a shorter --t-end")
+    return problems
 
 
 def figure_formats() -> list[str]:

@@ -32,13 +32,14 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from wetclutch_core.parameters import PARAMETER_SET_DIR, ClutchParameters
+from wetclutch_core.parameters import ClutchParameters
 from wetclutch_core.studies.paper_targets import (  # noqa: F401 (PointResult: re-exported)
     CALIBRATION_TOLERANCE,
     TABLE2,
@@ -200,11 +201,14 @@ def evaluate(base: ClutchParameters, values: dict[str, float],
 
 def calibrate(base: ClutchParameters, settings: CalibrationSettings,
               progress: Callable[[Evaluation], None] | None = None) -> Evaluation:
-    """Differential evolution over the unit box of ``settings.free``; the best evaluation."""
+    """Differential evolution over the unit box of ``settings.free``: the best evaluation
+    whose holding ratio meets ``settings.holding_margin``, else the best one (check
+    ``holding_ratio`` of the result)."""
     from scipy.optimize import differential_evolution
 
     free = settings.free
     best: list[Evaluation] = []
+    feasible: list[Evaluation] = []  # best that meets the holding margin (a hard constraint)
 
     def values_of(u: Sequence[float]) -> dict[str, float]:
         return {fp.name: fp.from_unit(float(x)) for fp, x in zip(free, u, strict=True)}
@@ -213,6 +217,9 @@ def calibrate(base: ClutchParameters, settings: CalibrationSettings,
         ev = evaluate(base, values_of(u), settings)
         if not best or ev.cost < best[0].cost:
             best[:] = [ev]
+        if ev.holding_ratio >= settings.holding_margin and (
+                not feasible or ev.cost < feasible[0].cost):
+            feasible[:] = [ev]
         if progress is not None:
             progress(ev)
         return ev.cost
@@ -222,7 +229,9 @@ def calibrate(base: ClutchParameters, settings: CalibrationSettings,
     differential_evolution(objective, [(0.0, 1.0)] * len(free), maxiter=settings.maxiter,
                            popsize=settings.popsize, seed=settings.seed, polish=False,
                            init="latinhypercube", x0=x0, tol=1e-3, updating="immediate")
-    return best[0]
+    # the holding margin is a requirement, not a preference: the best evaluation that meets
+    # it, if any did; else the best of all, which the caller reports as failing it
+    return (feasible or best)[0]
 
 
 def expected_evaluations(settings: CalibrationSettings) -> int:
@@ -277,6 +286,9 @@ def write_calibrated_set(params: ClutchParameters, ev: Evaluation, settings: Cal
                             f"  (was {getattr(base, fp.name):.6g}): {fp.reason}")
     header_lines += ["", "Fit residuals (paper vs model):"]
     header_lines += [f"  {line}" for line in residual_table(ev, settings.u_gd_variant)]
+    if ev.holding_ratio < settings.holding_margin:
+        header_lines += ["", f"WARNING: the holding constraint is not met ({ev.holding_ratio:.3f} "
+                         f"< {settings.holding_margin:g} x T_r at 1.3 MPa)."]
     header_lines += ["", "See docs/VALIDATION.md for what the fit reaches and what it cannot."]
     meta = {
         "name": CALIBRATED_SET_NAME,
@@ -291,6 +303,7 @@ def write_calibrated_set(params: ClutchParameters, ev: Evaluation, settings: Cal
         "cost": ev.cost,
         "residuals": [float(r) for r in ev.residuals],
         "holding_ratio_1p3MPa": ev.holding_ratio,
+        "holding_constraint_met": bool(ev.holding_ratio >= settings.holding_margin),
     }
     write_text_atomic(path, to_toml(params, meta, "\n".join(header_lines)))
 
@@ -300,20 +313,20 @@ def write_calibrated_set(params: ClutchParameters, ev: Evaluation, settings: Cal
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch calibrate``."""
-    from wetclutch_core.commands.args import nonnegative_float
+    from wetclutch_core.commands.args import count_type, integer_type, nonnegative_float
 
     parser.add_argument("--base", metavar="NAME_OR_FILE", default=BASE_SET_NAME,
                         help=f"parameter set to start from (default: {BASE_SET_NAME}; never the "
                              "calibrated set itself)")
-    parser.add_argument("--out", metavar="FILE.toml", default=None,
-                        help="where to write the calibrated set (default: the package's "
-                             f"parameter_sets/{CALIBRATED_SET_NAME}.toml, which then becomes the "
-                             "default set of every command)")
-    parser.add_argument("--maxiter", type=int, default=CalibrationSettings.maxiter,
+    parser.add_argument("--out", metavar="FILE.toml", default=f"{CALIBRATED_SET_NAME}.toml",
+                        help="where to write the calibrated set (default: %(default)s in the "
+                             "working directory; use it with --params FILE in any command)")
+    parser.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    parser.add_argument("--maxiter", type=count_type(1), default=CalibrationSettings.maxiter,
                         help="differential-evolution generations (default %(default)s)")
-    parser.add_argument("--popsize", type=int, default=CalibrationSettings.popsize,
+    parser.add_argument("--popsize", type=count_type(1), default=CalibrationSettings.popsize,
                         help="population per free parameter (default %(default)s)")
-    parser.add_argument("--seed", type=int, default=CalibrationSettings.seed,
+    parser.add_argument("--seed", type=integer_type, default=CalibrationSettings.seed,
                         help="random seed (default %(default)s)")
     parser.add_argument("--u-gd-variant", choices=U_GD_VARIANTS, default="printed",
                         help="U_gd fitted: printed Eq. 18 (gaps 0..n over n) or the n pairs")
@@ -331,20 +344,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """``wetclutch calibrate``: fit friction_scale, A_p and k_s to Table 2 (MODEL.md 10).
 
-    Writes the parameter set paper_calibrated (TOML with the residuals and date in its header);
-    once it exists it is the default set of every command and of the FMU.
+    Writes the calibrated set (TOML with the residuals and date in its header) to --out,
+    paper_calibrated.toml in the working directory by default; use it with --params FILE.
+    Exit status 1 when no evaluation met the holding margin (the set is still written, and
+    its header says so).
     """
     from tqdm import tqdm
 
-    from wetclutch_core.commands.args import CliError
-    from wetclutch_core.parameters import ParameterError, load_parameters
-
-    if args.maxiter < 1 or args.popsize < 1:
-        raise CliError("--maxiter and --popsize must be >= 1")
-    try:
-        base = load_parameters(args.base)
-    except ParameterError as exc:
-        raise CliError(str(exc)) from None
+    base, path = validate(args)
     settings = CalibrationSettings(u_gd_variant=args.u_gd_variant, u_gd_weight=args.u_gd_weight,
                                    holding_margin=args.holding_margin, maxiter=args.maxiter,
                                    popsize=args.popsize, seed=args.seed)
@@ -375,12 +382,46 @@ def run(args: argparse.Namespace) -> int:
     if initial.cost < best.cost:
         best = initial
     params = base.replace(**best.values)
-    path = Path(args.out) if args.out else PARAMETER_SET_DIR / f"{CALIBRATED_SET_NAME}.toml"
+    met = best.holding_ratio >= settings.holding_margin
     write_calibrated_set(params, best, settings, path, base, args.base)
     print("  calibrated:")
     for fp in settings.free:
         print(f"    {fp.name:16s} = {best.values[fp.name]:.6g}  (was {start[fp.name]:.6g})")
     for line in residual_table(best, settings.u_gd_variant):
         print(f"    {line}")
-    print(f"  parameter set -> {path}")
+    print(f"  parameter set -> {path}  (use it: wetclutch simulate --params {path})")
+    if not met:
+        print(f"wetclutch calibrate: the holding constraint is NOT met: capacity at 1.3 MPa is "
+              f"{best.holding_ratio:.3f} x T_r, the margin asks for "
+              f"{settings.holding_margin:g} (no evaluation met it; try more --maxiter or "
+              "--popsize, or a lower --holding-margin)", file=sys.stderr)
+        return 1
     return 0
+
+
+#: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
+VALIDATES_ALL_ARGUMENTS = True
+
+
+def validate(args: argparse.Namespace) -> tuple[ClutchParameters, Path]:
+    """(base set, output path) after checking every argument (CliError naming every one)."""
+    from wetclutch_core.commands.args import (
+        argument_problems,
+        output_file_problems,
+        raise_problems,
+    )
+    from wetclutch_core.parameters import ParameterError, load_parameters
+
+    problems = argument_problems(args)
+    base = None
+    try:
+        base = load_parameters(args.base)
+    except ParameterError as exc:
+        problems += [f"--base {p}" for p in exc.problems]
+    if not args.dry_run:
+        problems += output_file_problems(args.out, "--out", ["toml"])
+        if args.out.strip() and Path(args.out).is_file() and not args.force:
+            problems.append(f"--out {args.out!r} exists; add --force to overwrite it or "
+                            "choose another file")
+    raise_problems(problems, "wetclutch calibrate")
+    return base, Path(args.out)

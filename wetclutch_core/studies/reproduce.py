@@ -246,22 +246,65 @@ def _fmt(x: float) -> str:
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch reproduce``."""
-    from wetclutch_core.commands.args import add_parameter_arguments, positive_float
+    from wetclutch_core.commands.args import add_parameter_arguments, count_type, positive_float
 
     parser.add_argument("--out", metavar="DIR", required=True,
                         help="output folder for results.csv and the figures (created)")
     add_parameter_arguments(parser)
     parser.add_argument("--sweeps", nargs="+", choices=tuple(SWEEPS), default=None,
                         help="sweeps to run (default: all three)")
-    parser.add_argument("--points-per-sweep", type=int, default=None,
+    parser.add_argument("--points-per-sweep", type=count_type(2), default=None,
                         help="reduced grid: this many points per sweep, end points kept "
                              "(default: all)")
     parser.add_argument("--t-end", type=positive_float, default=4.0,
                         help="simulated time of each run [s] (default 4, the paper's)")
     parser.add_argument("--no-figures", action="store_true", help="write results.csv only")
     parser.add_argument("--report", metavar="VALIDATION.md", default=None,
-                        help="also write the validation report (markdown) from this run")
+                        help="also write the validation report (markdown) from this run "
+                             "(its folder must exist)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+#: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
+VALIDATES_ALL_ARGUMENTS = True
+
+
+def validate(args: argparse.Namespace):
+    """(params, points, output folder) after checking every argument and output path (one
+    CliError naming every problem); the folder is created only when all is well."""
+    from wetclutch_core.commands.args import (
+        CliError,
+        InvalidValue,
+        argument_problems,
+        output_file_problems,
+        output_folder_problems,
+        parameters_and_problems,
+        raise_problems,
+        run_budget_problems,
+    )
+    from wetclutch_core.solver import SolverOptions
+
+    problems = argument_problems(args)
+    params, bad = parameters_and_problems(args)
+    problems += bad
+    points = []
+    if not isinstance(args.points_per_sweep, InvalidValue):
+        try:
+            points = study_points(tuple(args.sweeps) if args.sweeps else None,
+                                  args.points_per_sweep)
+        except ValueError as exc:
+            problems.append(str(exc))
+    problems += output_folder_problems(args.out, "--out")
+    problems += output_file_problems(args.report, "--report", ["md", "markdown", "txt"])
+    if params is not None and isinstance(args.t_end, float):
+        problems += run_budget_problems(params, args.t_end, SolverOptions())
+    raise_problems(problems, "wetclutch reproduce")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create output folder {str(out)!r}: {exc.strerror}") from None
+    return params, points, out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -270,20 +313,10 @@ def run(args: argparse.Namespace) -> int:
     Writes DIR/results.csv (model, paper and relative errors), the paper's Figures 4-7 as PNGs and,
     with --report, the validation report.
     """
-    from wetclutch_core.commands.args import CliError, load_parameters_from_args, params_label
+    from wetclutch_core.commands.args import params_label
     from wetclutch_core.io import write_text_atomic
 
-    params = load_parameters_from_args(args)
-    try:
-        points = study_points(tuple(args.sweeps) if args.sweeps else None,
-                              args.points_per_sweep)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"cannot create output folder {out}: {exc}") from None
+    params, points, out = validate(args)
     label = params_label(args)
     print(f"wetclutch reproduce: {len(points)} runs, parameters {label}")
     rows, results = run_study(params, points, t_end=args.t_end, progress=not args.no_progress)

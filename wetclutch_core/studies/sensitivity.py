@@ -30,6 +30,7 @@ from typing import Any
 from wetclutch_core.studies.sweep.design import PAPER_RANGES, clean_float, value_problems
 from wetclutch_core.studies.sweep.run import (
     SweepResult,
+    _max_points,
     add_axis_arguments,
     add_execution_arguments,
     base_parameters,
@@ -236,15 +237,18 @@ def write_indices_csv(result: SensitivityResult, path) -> None:
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch sensitivity``."""
+    from wetclutch_core.commands.args import count_type, integer_type
+
     add_axis_arguments(parser, hypercube_only=True)
-    parser.add_argument("--samples", type=int, default=64,
+    parser.add_argument("--samples", type=count_type(2), default=64,
                         help="base sample size N of Saltelli's design, a power of 2; the "
                              "study runs N (D + 2) points for D factors (default 64)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the scrambled Sobol' "
-                        "sequence and of the bootstrap (default 0)")
+    parser.add_argument("--seed", type=integer_type, default=0,
+                        help="seed of the scrambled Sobol' sequence and of the bootstrap "
+                             "(default 0)")
     parser.add_argument("--second-order", action="store_true",
                         help="also second-order indices S2 (N (2D + 2) runs)")
-    parser.add_argument("--resamples", type=int, default=200,
+    parser.add_argument("--resamples", type=count_type(1), default=200,
                         help="bootstrap resamples of the confidence intervals (default 200)")
     parser.add_argument("--metrics", default=",".join(DEFAULT_METRICS),
                         help="comma list of metrics (default: %(default)s)")
@@ -254,10 +258,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "--resume: compute only the runs missing from it)")
     parser.add_argument("--resume", action="store_true",
                         help="reuse the runs in --points-out")
+    parser.add_argument("--force", action="store_true",
+                        help="overwrite an existing --points-out")
     parser.add_argument("--out", metavar="indices.csv", default=None,
-                        help="write the indices to CSV")
+                        help="write the indices to CSV (the folder must exist)")
     parser.add_argument("--plot", metavar="bars.png", default=None,
-                        help="bar chart of S1 and ST per factor and metric")
+                        help="bar chart of S1 and ST per factor and metric (.png, .pdf, .svg "
+                             "...)")
     parser.add_argument("--json", action="store_true", help="print the indices as JSON")
 
 
@@ -284,34 +291,66 @@ def factors_from_args(args: argparse.Namespace) -> tuple[dict, dict, dict, list[
     return factors, fixed_axes, fixed_params, problems
 
 
-def run(args: argparse.Namespace) -> int:
-    """``wetclutch sensitivity``: Sobol indices (SALib) of the metrics with respect to the
-    operating conditions and chosen parameters, from a Saltelli design run as a sweep."""
-    from wetclutch_core.commands.args import CliError, json_safe
-    from wetclutch_core.parameters import ParameterError
-    from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS
-    from wetclutch_core.studies.sweep.store import ResultFileError, output_format
+#: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
+VALIDATES_ALL_ARGUMENTS = True
 
-    factors, fixed_axes, fixed_params, problems = factors_from_args(args)
-    problems += check_factors(factors, args.samples)
+
+def validate(args: argparse.Namespace):
+    """(factors, fixed axes, params, metrics) after checking every argument and output path
+    (CliError naming every problem); nothing has run yet."""
+    import importlib.util
+
+    from wetclutch_core.commands.args import (
+        InvalidValue,
+        argument_problems,
+        figure_formats,
+        output_file_problems,
+        raise_problems,
+        same_path_problems,
+    )
+    from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS
+    from wetclutch_core.studies.sweep.run import output_problems
+
+    problems = argument_problems(args)
+    if importlib.util.find_spec("SALib") is None:
+        problems.append("wetclutch sensitivity needs SALib, which is not installed: pip "
+                        "install 'wetclutch[sensitivity]'")
+    factors, fixed_axes, fixed_params, bad = factors_from_args(args)
+    problems += bad
+    if not isinstance(args.samples, InvalidValue):
+        problems += check_factors(factors, args.samples)
     metrics = [m.strip() for m in args.metrics.split(",") if m.strip()]
-    bad = [m for m in metrics if m not in METRIC_COLUMNS or m == "settled"]
-    if bad or not metrics:
-        problems.append(f"--metrics: unknown {', '.join(bad) or '(none given)'}; choose from "
-                        + ", ".join(m for m in METRIC_COLUMNS if m != "settled"))
-    if args.resamples < 1:
-        problems.append(f"--resamples {args.resamples}: must be >= 1")
+    unknown = [m for m in metrics if m not in METRIC_COLUMNS or m == "settled"]
+    if unknown or not metrics:
+        problems.append(f"--metrics: unknown {', '.join(unknown) or '(none given)'}; choose "
+                        "from " + ", ".join(m for m in METRIC_COLUMNS if m != "settled"))
     params, bad_params = base_parameters(args, fixed_params)
-    problems += bad_params + check_execution_args(args)
-    if args.points_out is not None:
-        try:
-            output_format(args.points_out)
-        except ResultFileError as exc:
-            problems.append(str(exc))
+    problems += bad_params
+    runs = (args.samples * (2 * len(factors) + 2 if args.second_order else len(factors) + 2)
+            if isinstance(args.samples, int) else 1)
+    problems += check_execution_args(args, params, runs)
+    if runs > _max_points(args):
+        problems.append(f"the design has {runs} runs, more than --max-points "
+                        f"{_max_points(args)}; raise --max-points deliberately")
+    problems += output_problems(args, "--points-out", args.points_out, args.resume)
     if args.resume and args.points_out is None:
         problems.append("--resume needs --points-out (the runs to reuse)")
-    if problems:
-        raise CliError(str(ParameterError(problems, "wetclutch sensitivity")))
+    problems += output_file_problems(args.out, "--out", ["csv"])
+    problems += output_file_problems(args.plot, "--plot", figure_formats())
+    problems += same_path_problems(out=args.out, plot=args.plot, points_out=args.points_out)
+    raise_problems(problems, "wetclutch sensitivity")
+    return factors, fixed_axes, fixed_params, params, metrics
+
+
+def run(args: argparse.Namespace) -> int:
+    """``wetclutch sensitivity``: Sobol indices (SALib) of the metrics with respect to the
+    operating conditions and chosen parameters, from a Saltelli design run as a sweep.
+
+    The operating conditions not given are factors over the paper's ranges (888..2488 rpm,
+    1.3..1.7 MPa, 25..85 degC); give one value to hold one fixed."""
+    from wetclutch_core.commands.args import json_safe
+
+    factors, fixed_axes, fixed_params, params, metrics = validate(args)
     points = saltelli_points(factors, args.samples, args.seed, args.second_order, fixed_axes)
     sweep = execute(points, args, params, args.points_out, resume=args.resume)
     indices, skipped = analyse(factors, sweep.design_rows(), metrics, args.samples,

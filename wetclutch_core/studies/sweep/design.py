@@ -74,6 +74,24 @@ PAPER_RANGES: dict[str, tuple[float, float]] = {
 }
 
 
+def envelope_problems(name: str, value: float) -> list[str]:
+    """An operating-condition value (display units) outside the model's input envelope, as
+    the solver checks it (``solver.check_operating_point``, SI), said in the flag's unit."""
+    from wetclutch_core.scenarios import KELVIN, RPM
+    from wetclutch_core.solver import check_operating_point
+
+    inputs = {"p_control": 0.0, "omega_in": 0.0, "T_oil": 313.15}
+    key, si = {"rpm": ("omega_in", value * RPM), "pressure_mpa": ("p_control", value * 1e6),
+               "oil_temp_c": ("T_oil", value + KELVIN)}[name]
+    inputs[key] = si
+    try:
+        check_operating_point(**inputs)
+    except ValueError as exc:
+        unit = OPERATING_CONDITIONS[name].unit
+        return [f"{name} = {value:g} {unit}: outside the model's envelope ({exc})"]
+    return []
+
+
 def axis_names() -> list[str]:
     """Every name an axis may have: the operating conditions, then the parameter fields."""
     return list(OPERATING_CONDITIONS) + [f.name for f in fields_info()]
@@ -96,7 +114,7 @@ def axis_kind(name: str) -> str:
 def value_problems(name: str, value: Any) -> list[str]:
     """Problems of one axis value against its metadata (empty if it is allowed)."""
     if name in OPERATING_CONDITIONS:
-        return OPERATING_CONDITIONS[name].problems(value)
+        return OPERATING_CONDITIONS[name].problems(value) or envelope_problems(name, value)
     f = parameter_fields().get(name)
     if f is None:
         return [f"unknown axis {name!r}: use rpm, pressure_mpa, oil_temp_c or a parameter "
@@ -150,11 +168,14 @@ def _parse_number(name: str, text: str, kind: str) -> tuple[Any, list[str]]:
     return value, []
 
 
-def parse_axis_spec(name: str, text: str) -> tuple[AxisSpec | None, list[str]]:
+def parse_axis_spec(name: str, text: str,
+                    max_values: int = 100_000) -> tuple[AxisSpec | None, list[str]]:
     """Parse ``888,1688,2488`` / ``1.3:1.7:5`` / ``888:2488`` for axis ``name``.
 
     Returns the spec and a list of problems (spec is None when there are problems).  Values
-    are checked against the axis' metadata; duplicates are dropped (first kept).
+    are checked against the axis' metadata and, for operating conditions, the model's input
+    envelope (``solver.check_operating_point``); duplicates are dropped (first kept).  A
+    count above ``max_values`` is refused before any value is generated.
     """
     kind = axis_kind(name) if name in axis_names() else None
     if kind is None:
@@ -187,6 +208,10 @@ def parse_axis_spec(name: str, text: str) -> tuple[AxisSpec | None, list[str]]:
         problems += bad1 + bad2
         if bad1 or bad2:
             continue
+        ends = value_problems(name, start) + value_problems(name, stop)
+        if ends:  # nan or out of range: say so rather than "start must be smaller than stop"
+            problems += [f"{name}={item!r}: {p}" for p in ends]
+            continue
         if len(parts) == 2:
             if span is not None or len(items) > 1:
                 problems.append(f"{name}={text!r}: a start:stop range (hypercube) must stand "
@@ -197,9 +222,14 @@ def parse_axis_spec(name: str, text: str) -> tuple[AxisSpec | None, list[str]]:
                 continue
             span = (start, stop)
             continue
-        count, bad = _parse_number(name, parts[2], "int")
-        if bad or count < 1:
-            problems.append(f"{name}={item!r}: count {parts[2]!r} must be an integer >= 1")
+        if not parts[2].isdigit() or int(parts[2]) < 1:
+            problems.append(f"{name}={item!r}: count {parts[2]!r} must be a whole number >= 1 "
+                            "written in digits")
+            continue
+        count = int(parts[2])
+        if count > max_values:  # refused before np.linspace would allocate it
+            problems.append(f"{name}={item!r}: {count} values is more than the design "
+                            f"allows ({max_values}; raise it with --max-points)")
             continue
         values += [clean_float(v) for v in np.linspace(start, stop, count)]
     checked = list(values) + (list(span) if span else [])

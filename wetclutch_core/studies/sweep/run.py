@@ -25,6 +25,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -146,7 +147,8 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
     full, axes = complete_points(points, base)
     cid = config_id(base, t_end, options)
     store = ResultStore(out, axes, cid, resume=resume, retry_failed=retry_failed,
-                        checkpoint_s=checkpoint_s)
+                        checkpoint_s=checkpoint_s,
+                        design_keys={point_key(p, axes) for p in full})
     done = store.done_keys
     todo, queued = [], set()
     for index, point in enumerate(full):
@@ -236,63 +238,59 @@ def _progress_bar(total: int, enabled: bool, backend):
 # ---------------------------------------------------------------------------------------
 def add_axis_arguments(parser: argparse.ArgumentParser, hypercube_only: bool = False) -> None:
     """--rpm, --pressure-mpa, --oil-temp-c and --set NAME=SPEC (value syntax in the help)."""
-    syntax = ("start:stop (a range), or one fixed value" if hypercube_only else
+    syntax = ("start:stop (a factor), or one value (held fixed)" if hypercube_only else
               "a,b,c or start:stop:count (a grid), start:stop with --samples (a Latin "
               "hypercube), or one value")
+    if hypercube_only:  # wetclutch sensitivity: an operating condition not given is a factor
+        default = {"rpm": "888:2488", "pressure_mpa": "1.3:1.7", "oil_temp_c": "25:85"}
+        tail = {n: f"default: a factor over the paper's range {r}" for n, r in default.items()}
+    else:
+        tail = {n: "default: the set's nominal" for n in ("rpm", "pressure_mpa", "oil_temp_c")}
     parser.add_argument("--rpm", metavar="SPEC", default=None,
-                        help=f"input speed [rpm]: {syntax} (default: the set's nominal)")
+                        help=f"input speed [rpm]: {syntax} ({tail['rpm']})")
     parser.add_argument("--pressure-mpa", metavar="SPEC", default=None,
-                        help="maximum control pressure [MPa] (same syntax; default: the set's)")
+                        help=f"maximum control pressure [MPa] (same syntax; "
+                             f"{tail['pressure_mpa']})")
     parser.add_argument("--oil-temp-c", metavar="SPEC", default=None,
-                        help="oil temperature [degC] (same syntax; default: the set's)")
+                        help=f"oil temperature [degC] (same syntax; {tail['oil_temp_c']})")
     parser.add_argument("--set", metavar="NAME=SPEC", action="append", default=[],
-                        help="a parameter of the set by name (SI units, see `wetclutch params`)"
-                             ", same syntax, repeatable: --set k_s=1e4,2e4")
+                        help="a parameter of the set by name (SI units, see `wetclutch params` "
+                             "for its bounds), same syntax, repeatable: --set k_s=2e5,8e5")
     parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
                         help="parameter set: a shipped name or a TOML file (default: the "
                              "calibrated set if present, else paper_table1)")
 
 
 def add_execution_arguments(parser: argparse.ArgumentParser) -> None:
-    """--t-end, --rtol, --max-steps, --workers, --scheduler, --no-progress."""
-    from wetclutch_core.commands.args import positive_float
+    """--t-end, --rtol, --max-steps, --workers, --scheduler, --max-points, --no-progress."""
+    from wetclutch_core.commands.args import count_type, positive_float
 
     parser.add_argument("--t-end", type=positive_float, default=4.0,
                         help="simulated time of every point [s] (default 4: the paper's)")
     parser.add_argument("--rtol", type=positive_float, default=None,
-                        help="relative tolerance of the solver (default 1e-4)")
-    parser.add_argument("--max-steps", type=_positive_int, default=None,
-                        help="step budget of one point; a point that needs more is recorded "
-                             "as failed (default 5e6)")
-    parser.add_argument("--workers", type=_nonnegative_int, default=None,
-                        help="local worker processes (default: the cores; 0 = run in this "
-                             "process)")
+                        help="relative tolerance of the solver (default 1e-4, at most 1e-2)")
+    parser.add_argument("--max-steps", type=count_type(1), default=None,
+                        help="step budget of one point; a --t-end that needs more is refused "
+                             "before the sweep, a point that needs more is recorded as failed "
+                             "(default 5000000)")
+    parser.add_argument("--workers", type=count_type(0), default=None,
+                        help="local worker processes (default and at most: the CPUs this "
+                             "process may use; 0 = run in this process)")
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="run on a dask.distributed cluster, e.g. tcp://host:8786 "
-                             "(workers: `dask worker ADDRESS --nthreads 1`)")
+                             "(workers: `dask worker ADDRESS --nthreads 1`; needs the "
+                             "[cluster] extra)")
+    parser.add_argument("--max-points", type=count_type(1), default=DEFAULT_MAX_POINTS,
+                        help="largest design accepted (default %(default)s), checked before "
+                             "any point is generated; raise it deliberately for a bigger one")
     parser.add_argument("--no-progress", action="store_true",
                         help="no progress bar (it is also off with --json or when stderr is "
                              "not a terminal)")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(float(text))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1 or value != float(text):
-        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 1")
-    return value
-
-
-def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be an integer >= 0")
-    return value
+#: designs larger than this are refused unless --max-points says otherwise (a 4 s point takes
+#: ~10 ms of a core and its row ~1 kB: 1e5 points are ~10 min on 2 cores and ~100 MB)
+DEFAULT_MAX_POINTS = 100_000
 
 
 _FLAG_OF = {"rpm": "--rpm", "pressure_mpa": "--pressure-mpa", "oil_temp_c": "--oil-temp-c"}
@@ -308,13 +306,13 @@ def collect_axis_specs(args: argparse.Namespace) -> tuple[dict, list[str]]:
         text = getattr(args, name)
         if text is None:
             continue
-        spec, bad = parse_axis_spec(name, text)
+        spec, bad = parse_axis_spec(name, text, _max_points(args))
         problems += [f"{flag}: {p}" for p in bad]
         if spec is not None:
             specs[name] = spec
     for text in args.set:
         if "=" not in text:
-            problems.append(f"--set {text!r}: expected NAME=SPEC, e.g. k_s=1e4,2e4")
+            problems.append(f"--set {text!r}: expected NAME=SPEC, e.g. k_s=2e5,8e5")
             continue
         name, spec_text = (s.strip() for s in text.split("=", 1))
         if name in OPERATING_CONDITIONS:
@@ -324,11 +322,16 @@ def collect_axis_specs(args: argparse.Namespace) -> tuple[dict, list[str]]:
         if name in specs:
             problems.append(f"--set {name}: given twice")
             continue
-        spec, bad = parse_axis_spec(name, spec_text)
+        spec, bad = parse_axis_spec(name, spec_text, _max_points(args))
         problems += [f"--set {p}" for p in bad]
         if spec is not None:
             specs[name] = spec
     return specs, problems
+
+
+def _max_points(args: argparse.Namespace) -> int:
+    value = getattr(args, "max_points", DEFAULT_MAX_POINTS)
+    return value if isinstance(value, int) else DEFAULT_MAX_POINTS
 
 
 def base_parameters(args: argparse.Namespace, fixed: Mapping[str, Any]) -> tuple[Any, list[str]]:
@@ -349,18 +352,48 @@ def solver_options_from_args(args: argparse.Namespace):
     from wetclutch_core.solver import SolverOptions
 
     changes = {}
-    if args.rtol is not None:
+    if isinstance(args.rtol, float):
         changes["rtol"] = args.rtol
-    if args.max_steps is not None:
+    if isinstance(args.max_steps, int):
         changes["max_steps"] = args.max_steps
     return SolverOptions(**changes)
 
 
-def check_execution_args(args: argparse.Namespace) -> list[str]:
+#: a dask.distributed address: [protocol://]host:port
+_ADDRESS = re.compile(r"^([a-z]+://)?[\w.\-]+:\d{1,5}$|^([a-z]+://)?\[[0-9a-fA-F:]+\]:\d{1,5}$")
+
+
+def check_execution_args(args: argparse.Namespace, params=None, n_points: int = 1) -> list[str]:
+    """Problems of --workers, --scheduler, --rtol and of the run budget of one point."""
+    from wetclutch_core.commands.args import InvalidValue, run_budget_problems
+
     problems = []
     if args.scheduler is not None and args.workers is not None:
         problems.append("--workers and --scheduler exclude each other (a cluster has its own "
                         "workers)")
+    if args.scheduler is not None:
+        if not _ADDRESS.match(args.scheduler):
+            problems.append(f"--scheduler {args.scheduler!r}: not a scheduler address; expected "
+                            "[tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786")
+        import importlib.util
+
+        if importlib.util.find_spec("distributed") is None:
+            problems.append("--scheduler needs dask.distributed, which is not installed: pip "
+                            "install 'wetclutch[cluster]'")
+    if isinstance(args.rtol, InvalidValue) or isinstance(args.max_steps, InvalidValue):
+        return problems
+    options = solver_options_from_args(args)
+    try:
+        options.validate()
+    except ValueError as exc:
+        problems.append(f"--rtol {args.rtol:g}: {exc}" if args.rtol is not None else str(exc))
+        return problems
+    if params is not None and isinstance(args.t_end, float):
+        from wetclutch_core.studies.sweep.engine import worker_count
+
+        processes = 1 if args.scheduler else max(1, worker_count(
+            args.workers if isinstance(args.workers, int) else None, n_points)[0])
+        problems += run_budget_problems(params, args.t_end, options, processes)
     return problems
 
 
@@ -372,8 +405,13 @@ def execute(points, args, params, out, resume=False, retry_failed=False) -> Swee
     """run_sweep for a CLI command: user errors become CliError, Ctrl-C says how to resume."""
     from wetclutch_core.commands.args import CliError
     from wetclutch_core.parameters import ParameterError
+    from wetclutch_core.studies.sweep.engine import worker_count
     from wetclutch_core.studies.sweep.store import ResultFileError
 
+    if args.scheduler is None and args.workers:
+        note = worker_count(args.workers, len(points))[1]
+        if note:
+            print(f"wetclutch: {note}", file=sys.stderr)
     try:
         return run_sweep(points, workers=args.workers, scheduler=args.scheduler, out=out,
                          resume=resume, progress=show_progress(args), params=params,
@@ -390,10 +428,12 @@ def execute(points, args, params, out, resume=False, retry_failed=False) -> Swee
             print(f"wetclutch: interrupted after {exc.kept} of {exc.total} point(s); nothing "
                   "was saved (no --out)", file=sys.stderr)
         raise
-    except OSError as exc:  # no scheduler at that address, or an unwritable --out
-        if args.scheduler is not None and "connect" in str(exc).lower():
+    except (OSError, ValueError, TimeoutError) as exc:  # no scheduler there, unwritable --out
+        if args.scheduler is not None:
             raise CliError(f"cannot use the Dask scheduler at {args.scheduler!r}: "
                            f"{type(exc).__name__}: {exc}") from None
+        if not isinstance(exc, OSError):
+            raise
         where = f"cannot write {out}: " if out is not None else ""
         raise CliError(f"{where}{type(exc).__name__}: {exc}") from None
 
@@ -401,20 +441,30 @@ def execute(points, args, params, out, resume=False, retry_failed=False) -> Swee
 # ---------------------------------------------------------------------------------------
 # wetclutch sweep
 # ---------------------------------------------------------------------------------------
+#: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
+VALIDATES_ALL_ARGUMENTS = True
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch sweep``."""
     add_axis_arguments(parser)
-    parser.add_argument("--samples", type=_positive_int, default=None,
+    from wetclutch_core.commands.args import count_type, integer_type
+
+    parser.add_argument("--samples", type=count_type(1), default=None,
                         help="Latin hypercube of N points over the start:stop ranges "
                              "(instead of a grid)")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=integer_type, default=0,
                         help="seed of the Latin hypercube (default 0; same seed, same points)")
     add_execution_arguments(parser)
     parser.add_argument("--out", metavar="FILE", default=None,
                         help="result file, .csv or .parquet, one row per point, written as "
                              "points finish")
     parser.add_argument("--resume", action="store_true",
-                        help="keep the points already in --out and compute only the missing")
+                        help="keep the points already in --out and compute only the missing "
+                             "(refused if --out holds points of another design)")
+    parser.add_argument("--force", action="store_true",
+                        help="overwrite an existing --out (without it, or --resume, an "
+                             "existing file is refused)")
     parser.add_argument("--retry-failed", action="store_true",
                         help="with --resume: also recompute the points that failed")
     parser.add_argument("--map", metavar="X,Y", action="append", default=[],
@@ -430,8 +480,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
 
 
+def design_size(args: argparse.Namespace, swept: Mapping[str, Any]) -> float:
+    """Number of points of the design, computed without generating it."""
+    if isinstance(args.samples, int):
+        return float(args.samples)
+    return float(math.prod(len(s.values) for s in swept.values()))
+
+
 def build_design(args: argparse.Namespace) -> tuple[list[dict], Any, list[str]]:
     """Points, base parameters and every problem of the sweep's arguments."""
+    from wetclutch_core.commands.args import InvalidValue
+
     specs, problems = collect_axis_specs(args)
     fixed = {n: s.values[0] for n, s in specs.items()
              if n not in OPERATING_CONDITIONS and s.span is None and len(s.values) == 1}
@@ -443,7 +502,7 @@ def build_design(args: argparse.Namespace) -> tuple[list[dict], Any, list[str]]:
                 problems.append(f"{name}={spec.span[0]:g}:{spec.span[1]:g}: a range without "
                                 "a count needs --samples (Latin hypercube); for a grid give "
                                 "start:stop:count")
-    else:
+    elif isinstance(args.samples, int):
         for name, spec in swept.items():
             if spec.span is None and len(spec.values) > 1:
                 problems.append(f"{name}: a Latin hypercube takes a range start:stop or one "
@@ -453,8 +512,13 @@ def build_design(args: argparse.Namespace) -> tuple[list[dict], Any, list[str]]:
                             "--rpm 888:2488")
     params, bad = base_parameters(args, fixed)
     problems += bad
-    problems += check_execution_args(args)
-    if problems:
+    size = design_size(args, swept)
+    if size > _max_points(args):
+        problems.append(f"the design has {size:g} points, more than --max-points "
+                        f"{_max_points(args)}; raise --max-points deliberately for a bigger "
+                        "sweep")
+    problems += check_execution_args(args, params, int(min(size, 1e9)))
+    if problems or isinstance(args.samples, InvalidValue) or isinstance(args.seed, InvalidValue):
         return [], params, problems
     if args.samples is None:
         points = grid(**{n: list(s.values) for n, s in swept.items()}) if swept else [{}]
@@ -480,29 +544,66 @@ def _figure_problems(args: argparse.Namespace, axes: Sequence[str]) -> list[str]
     return problems
 
 
-def run(args: argparse.Namespace) -> int:
-    """``wetclutch sweep``: the paper's scenario over a grid or a Latin hypercube of operating
-    conditions and parameters, metrics per point to CSV / Parquet, locally or on Dask."""
-    from wetclutch_core.commands.args import CliError, json_safe
-    from wetclutch_core.parameters import ParameterError
-    from wetclutch_core.studies.sweep.store import ResultFileError, output_format
+def output_problems(args: argparse.Namespace, flag: str, path: str | None,
+                    resume: bool) -> list[str]:
+    """Problems of a sweep's result file: path, format, and an existing file that neither
+    --resume nor --force allows to touch."""
+    from wetclutch_core.commands.args import output_file_problems
+    from wetclutch_core.studies.sweep.store import ResultFileError, journal_path, output_format
 
-    points, params, problems = build_design(args)
-    if args.out is not None:
-        try:
-            output_format(args.out)
-        except ResultFileError as exc:
-            problems.append(str(exc))
+    if path is None:
+        return []
+    problems = output_file_problems(path, flag)
+    if problems:
+        return problems
+    try:
+        output_format(path)
+    except ResultFileError as exc:
+        return [str(exc).replace("--out", flag)]
+    exists = Path(path).exists() or journal_path(path).exists()
+    if exists and not resume and not getattr(args, "force", False):
+        problems.append(f"{flag} {path!r} exists; add --resume to complete it, --force to "
+                        "overwrite it, or choose another file")
+    if resume and getattr(args, "force", False):
+        problems.append("--resume and --force exclude each other")
+    return problems
+
+
+def validate(args: argparse.Namespace) -> tuple[list[dict], Any, list[str]]:
+    """The design, its parameters and axes after checking every argument (CliError naming
+    every problem); nothing has run yet."""
+    from wetclutch_core.commands.args import (
+        argument_problems,
+        output_folder_problems,
+        raise_problems,
+    )
+
+    problems = argument_problems(args)
+    points, params, bad = build_design(args)
+    problems += bad
+    problems += output_problems(args, "--out", args.out, args.resume)
     if args.resume and args.out is None:
         problems.append("--resume needs --out (the file to resume)")
     if args.retry_failed and not args.resume:
         problems.append("--retry-failed only makes sense with --resume")
-    axes = []
+    if args.figures is not None and (args.map or args.figure7):
+        problems += output_folder_problems(args.figures, "--figures")
+    axes: list[str] = []
     if not problems:
         axes = complete_points(points[:1], params)[1]
         problems += _figure_problems(args, axes)
-    if problems:
-        raise CliError(str(ParameterError(problems, "wetclutch sweep")))
+    raise_problems(problems, "wetclutch sweep")
+    return points, params, axes
+
+
+def run(args: argparse.Namespace) -> int:
+    """``wetclutch sweep``: the paper's scenario over a grid or a Latin hypercube of operating
+    conditions and parameters, metrics per point to CSV / Parquet, locally or on Dask.
+
+    Exit status: 0, 1 when every computed point failed, 2 for a user error."""
+    from wetclutch_core.commands.args import json_safe
+
+    points, params, axes = validate(args)
     if args.dry_run:
         print(f"wetclutch sweep: {len(points)} point(s) over {', '.join(axes)}; "
               "nothing run (--dry-run)")
@@ -515,6 +616,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(json_safe(summary)))
     else:
         print_summary(summary)
+    if summary["computed"] and not summary["ok"]:
+        print(f"wetclutch sweep: every point failed ({summary['failed']})", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -192,7 +192,7 @@ class ResultStore:
 
     def __init__(self, path: str | os.PathLike | None, axes: Sequence[str], config_id: str,
                  resume: bool = False, retry_failed: bool = False,
-                 checkpoint_s: float = 10.0) -> None:
+                 checkpoint_s: float = 10.0, design_keys: set | None = None) -> None:
         self.path = Path(path) if path is not None else None
         self.axes = list(axes)
         self.config_id = config_id
@@ -206,11 +206,11 @@ class ResultStore:
             return
         output_format(self.path)
         if resume:
-            self._load_previous(retry_failed)
+            self._load_previous(retry_failed, design_keys)
         self._start_journal()
 
     # -- resume ------------------------------------------------------------------------
-    def _load_previous(self, retry_failed: bool) -> None:
+    def _load_previous(self, retry_failed: bool, design_keys: set | None) -> None:
         rows: list[dict] = []
         if self.path.exists():
             rows, file_axes = read_rows(self.path)
@@ -232,6 +232,15 @@ class ResultStore:
                 f"--resume: {len(foreign)} row(s) of {str(self.path)!r} were computed with "
                 "other fixed settings (parameter set, fixed --set values, --t-end or solver "
                 "options); use another --out, or the settings of that run")
+        if design_keys is not None:
+            strangers = [r for r in rows if point_key(r, self.axes) not in design_keys]
+            if strangers:
+                example = ", ".join(f"{a}={strangers[0][a]}" for a in self.axes)
+                raise ResultFileError(
+                    f"--resume: {len(strangers)} of the {len(rows)} row(s) in "
+                    f"{str(self.path)!r} are not points of this design (e.g. {example}): "
+                    "it was written by a sweep with other values, ranges, --samples or "
+                    "--seed; give that sweep's arguments, or another --out")
         for row in rows:
             if retry_failed and row.get("status") != STATUS_OK:
                 continue
