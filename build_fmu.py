@@ -308,6 +308,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help="output folder (default: dist/)")
     args = parser.parse_args(argv)
+    from wetclutch_core.commands.args import output_folder_problems
+
+    bad = output_folder_problems(str(args.out), "--out")
+    if bad:  # before any build: an existing file, or a folder nothing can be written in
+        parser.error("; ".join(bad))
     _, problems = build_all(args.out)
     return min(len(problems), 125)
 

@@ -46,9 +46,7 @@ def test_simulate_writes_csv_and_figure(tmp_path, capsys):
     (["--t-end", "0"], "--t-end"), (["--rtol", "abc"], "--rtol"),
 ])
 def test_bad_flags_are_refused_with_a_reason(argv, needle, capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["simulate", *argv])
-    assert info.value.code == 2
+    assert main(["simulate", *argv]) == 2
     assert needle in capsys.readouterr().err
 
 
@@ -76,13 +74,13 @@ def test_unwritable_result_paths_are_refused_before_simulating(flag, target, nee
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]  # nothing written
 
 
-def test_a_figure_folder_that_is_a_file_is_a_user_error(tmp_path, capsys):
+def test_a_figure_folder_that_is_a_file_is_refused_before_the_sweep(tmp_path, capsys):
     blocker = tmp_path / "figures"
     blocker.write_text("not a folder")
     assert main(["sweep", "--rpm", "888,2488", "--t-end", "0.3", "--workers", "0", "--no-progress",
                  "--out", str(tmp_path / "s.csv"), "--figure7", "--figures", str(blocker)]) == 2
-    assert "wetclutch: error:" in capsys.readouterr().err
-    assert (tmp_path / "s.csv").is_file()  # the results were saved before the figures
+    assert "is a file, not a folder" in capsys.readouterr().err
+    assert not (tmp_path / "s.csv").exists()  # refused before any point ran
 
 
 def test_params_lists_values_units_and_sources(capsys):
@@ -106,3 +104,146 @@ def test_messages_name_the_problem_plainly(tmp_path, capsys):
     assert "rtol" in capsys.readouterr().err
     assert main(["simulate", "--t-end", "0.5"]) == 0
     assert "no release yet" in capsys.readouterr().out
+
+
+def test_every_bad_flag_is_named_in_one_message(tmp_path, capsys):
+    assert main(["simulate", "--set", "k_s=nan", "--rpm", "1e9", "--out", str(tmp_path),
+                 "--plot", "fig.xyz", "--rtol", "abc", "--t-end", "1e6"]) == 2
+    err = capsys.readouterr().err
+    for needle in ("k_s", "input speed", "is a folder", ".xyz", "--rtol", "--t-end"):
+        assert needle in err, needle
+    assert not list(tmp_path.iterdir())
+
+
+def test_simulate_writes_parquet_by_extension_and_refuses_others(tmp_path, capsys):
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = tmp_path / "run.parquet"
+    assert main(["simulate", "--t-end", "0.3", "--out", str(out)]) == 0
+    table = pq.read_table(out)
+    assert table.num_rows > 10 and "gap_0" in table.column_names
+    assert main(["simulate", "--t-end", "0.3", "--out", str(tmp_path / "run.txt")]) == 2
+    assert "use one of .csv, .parquet" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--out", ""], "empty file name"),
+    (["--out", "{tmp}/same.png", "--plot", "{tmp}/same.png"], "name the same file"),
+    (["--out", "{tmp}/a/b/c.csv"], "does not exist (create it first)"),
+    (["--t-end", "1e6"], "step budget"),
+])
+def test_simulate_refuses_outputs_and_budgets_before_the_run(argv, needle, tmp_path, capsys):
+    assert main(["simulate", *[a.format(tmp=tmp_path) for a in argv]]) == 2
+    assert needle in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_simulate_json_reports_the_real_time_factor(capsys):
+    assert main(["simulate", "--t-end", "0.5", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["real_time_factor"] == pytest.approx(data["simulated_time_s"]
+                                                     / data["wall_time_s"])
+
+
+def test_params_names_the_set_marks_overrides_and_credits_the_calibration(capsys):
+    assert main(["params", "--params", "paper_calibrated", "--set", "T_r=700"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("# parameter set paper_calibrated with T_r=700")
+    by_name = {line[2:].split()[0]: line for line in lines[1:]}
+    assert by_name["T_r"].startswith("*") and "[--set T_r=700.0]" in by_name["T_r"]
+    assert by_name["A_p"].startswith("*") and "fitted by" in by_name["A_p"]
+    assert by_name["R_o"].startswith(" ") and "paper Table 1" in by_name["R_o"]
+
+
+def test_a_parameter_file_inherits_and_export_writes_a_complete_set(tmp_path, capsys):
+    from wetclutch_core.parameters import load_parameters
+
+    mine = tmp_path / "mine.toml"
+    mine.write_text('base = "paper_table1"\n[parameters]\nk_s = 3e5\n')
+    table1 = load_parameters("paper_table1")
+    assert load_parameters(mine) == table1.replace(k_s=3e5)
+    assert main(["params", "--params", str(mine)]) == 0
+    assert f"set in {mine}" in capsys.readouterr().out
+    full = tmp_path / "full.toml"
+    assert main(["params", "--params", str(mine), "--set", "T_r=700", "--export",
+                 str(full)]) == 0
+    assert load_parameters(full) == table1.replace(k_s=3e5, T_r=700.0)
+    assert main(["params", "--export", str(full)]) == 2  # exists, no --force
+    assert "exists" in capsys.readouterr().err
+
+
+def test_params_into_a_closed_pipe_ends_quietly():
+    proc = subprocess.run(f"{sys.executable} -m wetclutch_core.cli params | head -1",
+                          shell=True, capture_output=True, text=True, timeout=60)
+    assert proc.stdout.startswith("# parameter set")
+    assert proc.stderr == ""
+
+
+# ---------------------------------------------------------------------------------------
+# every command with bad arguments: exit 2, a message, never a traceback, fast
+# ---------------------------------------------------------------------------------------
+BAD_INVOCATIONS = [
+    ["simulate", "--set", "k_s=nan", "--rpm", "1e9", "--out", "{dir}", "--plot", "fig.xyz"],
+    ["simulate", "--params", "nosuch", "--set", "k_s=nan", "--rpm", "-inf"],
+    ["simulate", "--out", "/proc/run.csv"],
+    ["simulate", "--t-end", "1e6"],
+    ["simulate", "--bogus", "3", "--rtol", "0.5"],
+    ["params", "--params", "{file}", "--export", "/proc/x.toml"],
+    ["calibrate", "--out", "{dir}", "--maxiter", "1e3", "--base", "nosuch"],
+    ["reproduce", "--out", "{file}", "--report", "{dir}", "--points-per-sweep", "1.5"],
+    ["reproduce", "--out", "/proc/docs"],
+    ["sweep", "--workers", "-1", "--rpm", "888:2488:1e9"],
+    ["sweep", "--samples", "1e9", "--rpm", "888:2488"],
+    ["sweep", "--samples", "1000000", "--rpm", "888:2488"],
+    ["sweep", "--rtol", "0.5", "--scheduler", "bogus", "--rpm", "888,1e9"],
+    ["sweep", "--rpm", "888,2488", "--out", "{file}.xyz", "--figures", "/proc/figs",
+     "--figure7"],
+    ["sweep", "--rpm", "-inf", "--pressure-mpa", "nan", "--oil-temp-c", "-80"],
+    ["sensitivity", "--samples", "4", "--plot", "bars.xyz", "--out", "/proc/x.csv"],
+    ["sensitivity", "--samples", "3", "--plot", "{dir}", "--rpm", "nan:1000"],
+    ["cosim", "--step", "-1", "--t-end", "nan", "--bogus"],
+    ["nosuchcommand"],
+]
+
+
+def _run_bad(argv: list[str], folder) -> tuple[list[str], subprocess.CompletedProcess, float]:
+    import time
+
+    file = folder / "a_file"
+    file.write_text("x")
+    argv = [a.format(dir=folder, file=file) for a in argv]
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "wetclutch_core.cli", *argv],
+                          capture_output=True, text=True, timeout=60, cwd=folder)
+    return argv, proc, time.monotonic() - t0
+
+
+def test_every_command_refuses_bad_arguments_without_a_traceback(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    folders = []
+    for i in range(len(BAD_INVOCATIONS)):
+        folders.append(tmp_path / f"case{i}")
+        folders[-1].mkdir()
+    with ThreadPoolExecutor(2) as pool:
+        runs = list(pool.map(_run_bad, BAD_INVOCATIONS, folders))
+    for argv, proc, seconds in runs:
+        text = proc.stdout + proc.stderr
+        assert "Traceback" not in text, (argv, text)
+        assert proc.returncode == 2, (argv, proc.returncode, text)
+        assert "error" in proc.stderr, (argv, text)
+        assert seconds < 10, (argv, seconds)
+    for folder in folders:  # refused before any work: nothing written
+        assert sorted(p.name for p in folder.iterdir()) == ["a_file"], folder
+
+
+def test_build_fmu_refuses_an_output_that_cannot_be_a_folder(tmp_path):
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "build_fmu.py"
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    for out in (str(blocker), "/proc/x"):
+        proc = subprocess.run([sys.executable, str(script), "--out", out],
+                              capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr
+        assert "--out" in proc.stderr

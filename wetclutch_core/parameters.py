@@ -312,26 +312,88 @@ def default_parameter_set_name() -> str:
     return DEFAULT_PARAMETER_SET
 
 
+#: how deep ``base = ...`` chains may go (a loop is refused long before)
+MAX_BASE_DEPTH = 8
+
+
+def _read_set(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ParameterError([f"not valid TOML: {exc}"], str(path)) from None
+    except OSError as exc:
+        raise ParameterError([f"cannot read it: {exc.strerror}"], str(path)) from None
+
+
+def parameter_layers(name_or_path: str | Path | None = None) -> list[dict[str, Any]]:
+    """The files that make a parameter set, base first: each ``{"path", "label", "values",
+    "meta", "inherits"}``.
+
+    A file may start with ``base = "paper_table1"`` (a shipped name, or a path relative to
+    the file) and then list only the values it changes in ``[parameters]``; a file without
+    ``base`` lists every field.
+    """
+    layers: list[dict[str, Any]] = []
+    seen: set[Path] = set()
+    current: str | Path | None = name_or_path
+    origin = Path.cwd()
+    while True:
+        if isinstance(current, str) and layers and not (PARAMETER_SET_DIR / f"{current}.toml"
+                                                        ).is_file():
+            current = origin / current  # a relative base is relative to the inheriting file
+        path = resolve_parameter_set(current)
+        if path.resolve() in seen or len(layers) >= MAX_BASE_DEPTH:
+            raise ParameterError([f"base = {str(current)!r}: the chain of bases loops or is "
+                                  f"deeper than {MAX_BASE_DEPTH}"], str(layers[-1]["path"]))
+        seen.add(path.resolve())
+        doc = _read_set(path)
+        base = doc.get("base")
+        table = doc.get("parameters", {} if base is not None else None)
+        if not isinstance(table, dict):
+            raise ParameterError(["no [parameters] table"], str(path))
+        if base is not None and not isinstance(base, str):
+            raise ParameterError([f"base = {base!r}: must be a set name or a file path (a "
+                                  "string)"], str(path))
+        label = path.stem if path.parent == PARAMETER_SET_DIR else str(path)
+        layers.append({"path": path, "label": label, "values": table,
+                       "meta": doc.get("meta", {}), "inherits": base})
+        if base is None:
+            return layers[::-1]
+        current, origin = base, path.parent
+
+
 def load_parameters(name_or_path: str | Path | None = None) -> ClutchParameters:
     """Load a parameter set by name (``paper_table1``) or path; ``None`` = the default set.
 
     The file holds a ``[parameters]`` table with every field of :class:`ClutchParameters`
-    (SI units); anything else at top level (``[meta]``) is informational.
+    (SI units), or ``base = "NAME_OR_FILE"`` at the top and only the values it changes
+    (:func:`parameter_layers`); anything else at top level (``[meta]``) is informational.
     """
-    path = resolve_parameter_set(name_or_path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ParameterError([f"not valid TOML: {exc}"], str(path)) from None
-    if "parameters" not in doc or not isinstance(doc["parameters"], dict):
-        raise ParameterError(["no [parameters] table"], str(path))
-    return parameters_from_dict(doc["parameters"], str(path))
+    layers = parameter_layers(name_or_path)
+    merged: dict[str, Any] = {}
+    for layer in layers:
+        merged.update(layer["values"])
+    return parameters_from_dict(merged, str(layers[-1]["path"]))
+
+
+def parameter_sources(name_or_path: str | Path | None = None) -> dict[str, str]:
+    """Where each value of a set comes from: the field's documented source, the calibration
+    that fitted it (a set's ``meta.free_parameters``), or the inheriting file that set it."""
+    sources = {f.name: f.metadata["source"] for f in fields_info()}
+    for position, layer in enumerate(parameter_layers(name_or_path)):
+        fitted = set(layer["meta"].get("free_parameters", []))
+        for name in layer["values"]:
+            if name in fitted:
+                sources[name] = (f"fitted by {layer['meta'].get('source', 'a calibration')}"
+                                 f" ({layer['label']}, {layer['meta'].get('date', 'undated')})")
+            elif position > 0:
+                sources[name] = f"set in {layer['label']} (base {layer['inherits']})"
+    return sources
 
 
 def parameter_set_meta(name_or_path: str | Path | None = None) -> dict[str, Any]:
     """The ``[meta]`` table of a parameter set (name, source, notes)."""
-    path = resolve_parameter_set(name_or_path)
-    return tomllib.loads(path.read_text(encoding="utf-8")).get("meta", {})
+    return parameter_layers(name_or_path)[-1]["meta"]
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:

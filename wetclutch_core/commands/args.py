@@ -197,7 +197,7 @@ def output_file_problems(path: str | None, flag: str,
             problems.append(f"{flag} {path!r}: {str(existing)!r} is a file, not a folder")
         return problems
     if not folder.is_dir():
-        return problems + [f"{flag} {path!r}: {str(folder)!r} is not a folder"]
+        return problems + [f"{flag} {path!r}: {str(folder)!r} is a file, not a folder"]
     why = _cannot_write_in(folder)
     if why:
         problems.append(f"{flag} {path!r}: cannot create a file in {str(folder) or '.'!r} "

@@ -75,8 +75,11 @@ def validate(args: argparse.Namespace):
             scenario.validate()
         except ValueError as exc:
             problems.append(str(exc))
-    if options is not None and isinstance(args.t_end, float):
-        problems += run_budget_problems(reference, args.t_end, options)
+    if isinstance(args.t_end, float):
+        from wetclutch_core.solver import SolverOptions
+
+        steps = {"max_steps": args.max_steps} if isinstance(args.max_steps, int) else {}
+        problems += run_budget_problems(reference, args.t_end, options or SolverOptions(**steps))
     raise_problems(problems, "wetclutch simulate")
     return params, scenario, options
 
