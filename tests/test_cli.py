@@ -110,7 +110,7 @@ def test_every_bad_flag_is_named_in_one_message(tmp_path, capsys):
     assert main(["simulate", "--set", "k_s=nan", "--rpm", "1e9", "--out", str(tmp_path),
                  "--plot", "fig.xyz", "--rtol", "abc", "--t-end", "1e6"]) == 2
     err = capsys.readouterr().err
-    for needle in ("k_s", "input speed", "is a folder", ".xyz", "--rtol", "--t-end"):
+    for needle in ("k_s", "--rpm", "is a folder", ".xyz", "--rtol", "--t-end"):
         assert needle in err, needle
     assert not list(tmp_path.iterdir())
 

@@ -76,20 +76,13 @@ PAPER_RANGES: dict[str, tuple[float, float]] = {
 
 def envelope_problems(name: str, value: float) -> list[str]:
     """An operating-condition value (display units) outside the model's input envelope, as
-    the solver checks it (``solver.check_operating_point``, SI), said in the flag's unit."""
-    from wetclutch_core.scenarios import KELVIN, RPM
-    from wetclutch_core.solver import check_operating_point
+    the interface table states it (``interface.operating_point_inputs``: hard limits and
+    their sources), said with the flag's value."""
+    from wetclutch_core.interface import operating_point_inputs
 
-    inputs = {"p_control": 0.0, "omega_in": 0.0, "T_oil": 313.15}
-    key, si = {"rpm": ("omega_in", value * RPM), "pressure_mpa": ("p_control", value * 1e6),
-               "oil_temp_c": ("T_oil", value + KELVIN)}[name]
-    inputs[key] = si
-    try:
-        check_operating_point(**inputs)
-    except ValueError as exc:
-        unit = OPERATING_CONDITIONS[name].unit
-        return [f"{name} = {value:g} {unit}: outside the model's envelope ({exc})"]
-    return []
+    var = next(v for v in operating_point_inputs() if v.display_name == name)
+    found = var.problems(var.to_si(value))
+    return [f"{name} = {value:g} {var.display_unit}: {p}" for p in found]
 
 
 def axis_names() -> list[str]:
@@ -114,7 +107,10 @@ def axis_kind(name: str) -> str:
 def value_problems(name: str, value: Any) -> list[str]:
     """Problems of one axis value against its metadata (empty if it is allowed)."""
     if name in OPERATING_CONDITIONS:
-        return OPERATING_CONDITIONS[name].problems(value) or envelope_problems(name, value)
+        if isinstance(value, bool) or not isinstance(value, int | float) \
+                or not math.isfinite(value):
+            return OPERATING_CONDITIONS[name].problems(value)
+        return envelope_problems(name, float(value))
     f = parameter_fields().get(name)
     if f is None:
         return [f"unknown axis {name!r}: use rpm, pressure_mpa, oil_temp_c or a parameter "
@@ -174,7 +170,7 @@ def parse_axis_spec(name: str, text: str,
 
     Returns the spec and a list of problems (spec is None when there are problems).  Values
     are checked against the axis' metadata and, for operating conditions, the model's input
-    envelope (``solver.check_operating_point``); duplicates are dropped (first kept).  A
+    envelope (``interface``); duplicates are dropped (first kept).  A
     count above ``max_values`` is refused before any value is generated.
     """
     kind = axis_kind(name) if name in axis_names() else None
