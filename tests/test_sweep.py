@@ -303,3 +303,66 @@ def test_cli_hypercube_on_the_dask_cluster(capsys, tmp_path, dask_cluster):
     rows, axes = read_rows(out)
     assert axes == ["rpm", "pressure_mpa", "oil_temp_c", "k_s"]
     assert all(2e5 <= r["k_s"] <= 8e5 for r in rows)
+
+
+# ---------------------------------------------------------------------------------------
+# per-point journaling, limits and refusals
+# ---------------------------------------------------------------------------------------
+def test_local_workers_return_each_row_as_its_point_finishes(params):
+    import time
+
+    from wetclutch_core.studies.sweep.engine import LocalProcessBackend
+
+    tasks = [PointTask(i, {"rpm": 888.0 + 100 * i}, params, 1.0) for i in range(16)]
+    backend = LocalProcessBackend(1)  # batches of 4 points go to the one worker
+    backend.start()
+    try:
+        arrivals, rows = [], []
+        for row in backend.run(tasks):
+            arrivals.append(time.monotonic())
+            rows.append(row)
+    finally:
+        backend.close()
+    assert sorted(r["point"] for r in rows) == list(range(16))
+    # rows of one batch arrive one point's work apart, not all at once when the batch ends
+    gaps = [b - a for a, b in zip(arrivals[:4], arrivals[1:5], strict=True)]
+    work = [r["wall_time_s"] for r in rows[1:5]]
+    assert min(g / w for g, w in zip(gaps, work, strict=True)) > 0.5
+
+
+def test_workers_are_capped_at_the_usable_cpus():
+    from wetclutch_core.studies.sweep.engine import usable_cpus, worker_count
+
+    count, note = worker_count(1000, points=50)
+    assert count == min(usable_cpus(), 50) and "capped" in note
+    assert worker_count(None, points=1) == (1, "")
+    assert worker_count(0, points=5)[0] == 0
+
+
+def test_sweep_refuses_an_existing_file_and_a_resume_of_another_design(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    base = ["sweep", "--t-end", str(T_END), "--workers", "0", "--no-progress", "--out", str(out)]
+    assert main([*base, "--rpm", "888,2488"]) == 0
+    assert main([*base, "--rpm", "888,2488"]) == 2
+    assert "add --resume" in capsys.readouterr().err
+    assert main([*base, "--rpm", "900,1700", "--resume"]) == 2
+    assert "not points of this design" in capsys.readouterr().err
+    assert len(read_rows(out)[0]) == 2  # untouched
+    assert main([*base, "--rpm", "900", "--force"]) == 0
+    assert [r["rpm"] for r in read_rows(out)[0]] == [900.0]
+
+
+def test_sweep_exits_1_when_every_point_fails(tmp_path, capsys):
+    # R_i above R_o passes each value's bounds but fails the set's relations, per point
+    assert main(["sweep", "--t-end", str(T_END), "--workers", "0", "--no-progress",
+                 "--set", "R_i=0.2,0.3"]) == 1
+    assert "every point failed" in capsys.readouterr().err
+
+
+def test_sweep_refuses_out_of_envelope_values_and_huge_designs_up_front(capsys):
+    assert main(["sweep", "--rpm", "888,1e9", "--dry-run"]) == 2
+    assert "rpm = 1e+09" in capsys.readouterr().err
+    assert main(["sweep", "--rpm", "888:2488:1000000000", "--dry-run"]) == 2
+    assert "--max-points" in capsys.readouterr().err
+    assert main(["sweep", "--samples", "1e3", "--rpm", "888:2488", "--dry-run"]) == 2
+    assert "written in digits" in capsys.readouterr().err

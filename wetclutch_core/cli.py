@@ -31,6 +31,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+#: importable name -> the extra of pyproject.toml that installs it
+OPTIONAL_MODULES = {"distributed": "cluster", "dask": "cluster", "SALib": "sensitivity",
+                    "pyarrow": "parquet", "fmpy": "fmu", "lxml": "fmu"}
+
+
 # ---------------------------------------------------------------------------------------
 def _description(func) -> str:
     """A command's description: its ``run`` docstring without reST markup."""
@@ -134,6 +139,13 @@ def _main(argv: list[str] | None) -> int:
         return int(args.handler(args) or 0)
     except CliError as exc:
         print(f"wetclutch: error: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        extra = OPTIONAL_MODULES.get((exc.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"wetclutch: error: `wetclutch {args.command}` needs {exc.name}, which is not "
+              f"installed: pip install 'wetclutch[{extra}]'", file=sys.stderr)
         return 2
     except OSError as exc:  # a result file or folder that cannot be written or read
         if isinstance(exc, BrokenPipeError):

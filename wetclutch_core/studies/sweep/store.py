@@ -64,8 +64,8 @@ def output_format(path: str | os.PathLike) -> str:
         try:
             import pyarrow  # noqa: F401
         except ImportError:
-            raise ResultFileError("Parquet output needs pyarrow (pip install pyarrow); "
-                                  "or use a .csv file") from None
+            raise ResultFileError("Parquet output needs pyarrow (pip install "
+                                  "'wetclutch[parquet]'); or use a .csv file") from None
     return FORMATS[suffix]
 
 
