@@ -117,6 +117,11 @@ def _shade_phases(ax, scenario) -> None:
     ax.axvspan(t[3], t[4], color="0.85", alpha=0.5, lw=0)
 
 
+#: the inset of panel (d) starts this long after the release ramp ends (the plates have
+#: separated; the gap-opening spike would otherwise set its scale)
+SETTLE_AFTER_RELEASE_S = 0.3
+
+
 def plot_sweep_figure(sweep: str, rows: list[PointResult], results: dict, path: Path,
                       figure_number: int) -> None:
     """Figures 4-6: gap responses h_0..h_n per condition, and U_gd of every condition."""
@@ -157,17 +162,31 @@ def plot_sweep_figure(sweep: str, rows: list[PointResult], results: dict, path: 
             ax.legend(fontsize=7, ncol=3, loc="upper center", title="gap", title_fontsize=8)
     for j in range(n_cond, 3):
         gap_axes[j].set_visible(False)
+    # the conditions' curves nearly coincide at full scale: the final values go into the
+    # legend and an inset magnifies the separated phase, where they differ
+    inset = u_ax.inset_axes([0.30, 0.08, 0.40, 0.40])
+    release_end = float(results[mine[0].point.key].scenario.pressure_times[4])
     for j, r in enumerate(mine):
         res = results[r.point.key]
         c = cond_colors(j)
-        u_ax.plot(res.times, res["U_gd"], color=c, lw=1.5,
-                  label=f"{_condition_label(r.point, sweep)}, Eq. 18 as printed")
+        style = {"color": c, "ls": ("-", "-.", ":")[j % 3]}
+        u_ax.plot(res.times, res["U_gd"], lw=1.5, **style,
+                  label=f"{_condition_label(r.point, sweep)}, Eq. 18 as printed "
+                        f"(end {_fmt(r.gap_deviation_coefficient)})")
         u_ax.plot(res.times, res["U_gd_pairs"], color=c, lw=1.0, ls="--",
-                  label=f"{_condition_label(r.point, sweep)}, pairs 1..n")
+                  label=f"{_condition_label(r.point, sweep)}, pairs 1..n "
+                        f"(end {_fmt(r.gap_deviation_coefficient_pairs)})")
+        late = res.times >= release_end + SETTLE_AFTER_RELEASE_S
+        inset.plot(res.times[late], res["U_gd"][late], lw=1.5, **style)
         if r.point.gap_deviation_coefficient is not None:
             u_ax.plot([res.times[-1]], [r.point.gap_deviation_coefficient], marker="*", ms=11,
                       color=c, ls="none", clip_on=False)
-    u_ax.plot([], [], marker="*", ms=11, color="k", ls="none", label="paper U_gd,sep")
+    inset.set_title("Eq. 18 once separated (zoom)", fontsize=7)
+    inset.tick_params(labelsize=6)
+    inset.grid(alpha=0.3)
+    if any(r.point.gap_deviation_coefficient is not None for r in mine):
+        # only where the paper gives a value for this sweep
+        u_ax.plot([], [], marker="*", ms=11, color="k", ls="none", label="paper U_gd,sep")
     u_ax.set_xlabel("time [s]")
     u_ax.set_ylabel("gap deviation coefficient U_gd [-]")
     u_ax.set_title("(d) gap deviation coefficient", fontsize=10)
