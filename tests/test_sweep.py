@@ -313,8 +313,11 @@ def test_local_workers_return_each_row_as_its_point_finishes(params):
 
     from wetclutch_core.studies.sweep.engine import LocalProcessBackend
 
-    tasks = [PointTask(i, {"rpm": 888.0 + 100 * i}, params, 1.0) for i in range(16)]
-    backend = LocalProcessBackend(1)  # batches of 4 points go to the one worker
+    # one worker, 8 points: batches of 2; the first batch is a quick point, then a slow one
+    # (2000 s simulated, ~1e5 steps): the quick row must not wait for the slow one
+    tasks = [PointTask(i, {"rpm": 888.0 + i}, params, 2000.0 if i == 1 else 0.3)
+             for i in range(8)]
+    backend = LocalProcessBackend(1)
     backend.start()
     try:
         arrivals, rows = [], []
@@ -323,11 +326,9 @@ def test_local_workers_return_each_row_as_its_point_finishes(params):
             rows.append(row)
     finally:
         backend.close()
-    assert sorted(r["point"] for r in rows) == list(range(16))
-    # rows of one batch arrive one point's work apart, not all at once when the batch ends
-    gaps = [b - a for a, b in zip(arrivals[:4], arrivals[1:5], strict=True)]
-    work = [r["wall_time_s"] for r in rows[1:5]]
-    assert min(g / w for g, w in zip(gaps, work, strict=True)) > 0.5
+    assert [r["point"] for r in rows[:2]] == [0, 1]
+    assert sorted(r["point"] for r in rows) == list(range(8))
+    assert arrivals[1] - arrivals[0] > 0.5 * rows[1]["wall_time_s"]
 
 
 def test_workers_are_capped_at_the_usable_cpus():
