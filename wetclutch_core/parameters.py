@@ -21,9 +21,9 @@ Adding a parameter:
    ``model.DERIVED_SLOTS``.
 
 Nothing else is typed by hand: the indices, the packing, the FMU variable, the SSP ``.ssv``
-entries (when ``cosim/ssp_package.py`` regenerates them) and ``wetclutch params`` follow (``_jit.py`` recompiles the kernels, as this file is
-part of their cache key); ``tests/test_parameters.py`` checks that every field is packed or
-says why not.
+entries (when ``cosim/ssp_package.py`` regenerates them) and ``wetclutch params`` follow
+(``_jit.py`` recompiles the kernels, as this file is part of their cache key);
+``tests/test_parameters.py`` checks that every field is packed or says why not.
 """
 
 from __future__ import annotations
