@@ -347,10 +347,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where the study's JSON/CSV go (default %(default)s)")
     parser.add_argument("--assess-only", action="store_true",
                         help="re-assess the fitted values already in --out, fit nothing")
-    parser.add_argument("--write-set", action="store_true",
+    parser.add_argument("--write-set", metavar="FILE.toml", nargs="?", default=None,
+                        const=f"{REPRODUCTION_SET_NAME}.toml",
                         help="write the best variant keeping all five behaviours of MODEL.md 8 "
-                             f"as the parameter set {REPRODUCTION_SET_NAME} (package "
-                             "parameter_sets/)")
+                             f"as the parameter set {REPRODUCTION_SET_NAME} (default file: "
+                             "%(const)s in the working directory; the shipped copy lives in "
+                             "wetclutch_core/parameter_sets/)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -362,7 +364,7 @@ def run(args: argparse.Namespace) -> int:
     """
     from tqdm import tqdm
 
-    from wetclutch_core.cli import CliError
+    from wetclutch_core.commands.args import CliError
     from wetclutch_core.parameters import ParameterError, load_parameters
     from wetclutch_core.studies.sweep.engine import make_backend
 
@@ -412,15 +414,13 @@ def run(args: argparse.Namespace) -> int:
     records = load_records(out_dir)
     print(f"  summary -> {write_summary(records, out_dir)}")
     if args.write_set:
-        from wetclutch_core.parameters import PARAMETER_SET_DIR
         from wetclutch_core.studies.discrimination_report import best_variant
 
         best = best_variant(records)
         if best is None:
             raise CliError("no variant keeps all five behaviours of MODEL.md 8: "
                            f"{REPRODUCTION_SET_NAME} not written")
-        path = write_reproduction_set(best, base, args.base,
-                                      PARAMETER_SET_DIR / f"{REPRODUCTION_SET_NAME}.toml")
+        path = write_reproduction_set(best, base, args.base, Path(args.write_set))
         print(f"  best variant {best['variant']} -> {path}")
     return 0
 
