@@ -44,7 +44,7 @@ DEFAULT_OUT = ROOT / "dist"
 #: read by wetclutch_core.units (the one parser, shared with the SSP package).
 UNIT_DEFINITIONS: dict[str, dict[str, int]] = unit_definitions((
     "1", "m", "m2", "1/m2", "kg", "kg/m3", "kg*m2", "s", "m/s", "rad", "rad/s", "K", "N", "N/m",
-    "N*s/m", "N*m", "Pa", "Pa*s", "W", "J"))
+    "N*s/m", "N*m", "Pa", "Pa*s", "W", "J", "m3", "J/K", "1/K"))
 #: Display units (FMI 2.0: display = factor * value + offset), from wetclutch_core.units.
 DISPLAY_UNITS: dict[str, dict[str, tuple[float, float]]] = fmi_display_units()
 
