@@ -20,7 +20,10 @@ sys.path.insert(0, str(ROOT))
 import build_fmu  # noqa: E402
 from wetclutch_core import cli  # noqa: E402
 from wetclutch_core.cosim import study as cosim  # noqa: E402
-from wetclutch_core.parameters import load_parameters  # noqa: E402
+from wetclutch_core.parameters import (
+    available_parameter_sets,  # noqa: E402
+    load_parameters,  # noqa: E402
+)
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
@@ -103,7 +106,8 @@ def test_parameter_set_from_the_package_is_applied_to_both_fmus(built):
         finally:
             clutch.close()
             shaft.close()
-        with pytest.raises(cosim.CosimError, match="available: paper_calibrated, paper_table1"):
+        with pytest.raises(cosim.CosimError,
+                           match="available: " + ", ".join(available_parameter_sets())):
             cosim.read_system(built["WetClutchDrivetrain.ssp"], "paper_table9")
 
 
