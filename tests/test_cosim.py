@@ -20,10 +20,7 @@ sys.path.insert(0, str(ROOT))
 import build_fmu  # noqa: E402
 from wetclutch_core import cli  # noqa: E402
 from wetclutch_core.cosim import study as cosim  # noqa: E402
-from wetclutch_core.parameters import (
-    available_parameter_sets,  # noqa: E402
-    load_parameters,  # noqa: E402
-)
+from wetclutch_core.parameters import available_parameter_sets, load_parameters  # noqa: E402
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
