@@ -126,3 +126,11 @@ def test_reproduction_set_is_the_default_only_when_it_meets_the_acceptance(tmp_p
     assert parameters.default_parameter_set_name() == "paper_calibrated"
     repro.write_text("[meta]\nmeets_acceptance = true\n[parameters]\n", encoding="utf-8")
     assert parameters.default_parameter_set_name() == "paper_reproduction"
+
+
+def test_records_only_rebuilds_the_summary_and_writes_the_best_set(tiny_study, tmp_path):
+    target = tmp_path / "paper_reproduction.toml"
+    assert main(["discriminate", "--records-only", "--out", str(tiny_study),
+                 "--write-set", str(target)]) == 0
+    assert load_parameters(target).friction_law == load_parameters("paper_table1").friction_law
+    assert main(["discriminate", "--records-only", "--out", str(tmp_path / "empty")]) == 2

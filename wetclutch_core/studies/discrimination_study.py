@@ -347,6 +347,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where the study's JSON/CSV go (default %(default)s)")
     parser.add_argument("--assess-only", action="store_true",
                         help="re-assess the fitted values already in --out, fit nothing")
+    parser.add_argument("--records-only", action="store_true",
+                        help="neither fit nor assess: rebuild summary.csv (and --write-set) from "
+                             "the records already in --out")
     parser.add_argument("--write-set", metavar="FILE.toml", nargs="?", default=None,
                         const=f"{REPRODUCTION_SET_NAME}.toml",
                         help="write the best variant keeping all five behaviours of MODEL.md 8 "
@@ -379,11 +382,14 @@ def run(args: argparse.Namespace) -> int:
     settings = FitSettings(u_gd_variant=args.u_gd_variant, maxiter=args.maxiter,
                            popsize=args.popsize, seed=args.seed)
     previous = {r["variant"]: r for r in load_records(out_dir)} if args.assess_only else {}
-    if args.assess_only and not all(n in previous for n in names):
+    if args.records_only:
+        names = []
+    elif args.assess_only and not all(n in previous for n in names):
         raise CliError(f"--assess-only: no fitted record in {out_dir} for "
                        + ", ".join(n for n in names if n not in previous))
-    backend = make_backend(args.workers)
-    backend.start()
+    backend = make_backend(args.workers) if names else None
+    if backend is not None:
+        backend.start()
     try:
         for name in names:
             variant = VARIANTS[name]
@@ -410,8 +416,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {name}: {assessment['targets_met']} of {assessment['targets']} "
                   f"acceptance items met -> {path}", flush=True)
     finally:
-        backend.close()
+        if backend is not None:
+            backend.close()
     records = load_records(out_dir)
+    if not records:
+        raise CliError(f"no study records in {out_dir}: run `wetclutch discriminate` first")
     print(f"  summary -> {write_summary(records, out_dir)}")
     if args.write_set:
         from wetclutch_core.studies.discrimination_report import best_variant
