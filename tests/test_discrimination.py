@@ -16,6 +16,7 @@ from wetclutch_core.studies.discrimination import (
     NOT_ENGAGED_RESIDUAL,
     NOT_SETTLED_RESIDUAL,
     VARIANTS,
+    friction_range,
     group_summary,
     member_residuals,
     pareto_front,
@@ -52,10 +53,21 @@ def test_residuals_vanish_at_the_papers_numbers_and_penalties_apply():
     off = member_residuals(_record(te_scale=1.1), TABLE2, "printed")
     assert off[0::4][:3] == pytest.approx([1.0, 1.0, 1.0])
     assert NOT_SETTLED_RESIDUAL in member_residuals(_record(settled=False), TABLE2, "printed")
-    assert member_residuals(_record(engages=False), TABLE2, "printed")[-1] == \
+    assert member_residuals(_record(engages=False), TABLE2, "printed")[-2] == \
         NOT_ENGAGED_RESIDUAL
+    too_high = {**_record(), "friction_range": (0.02, 0.6)}  # MODEL.md 5: 0.01..0.3
+    assert member_residuals(too_high, TABLE2, "printed")[-1] > 0.0
     summary = group_summary(member_residuals(_record(behaviours=False), TABLE2, "printed"), 3)
     assert not summary["admissible"] and summary["engagement_met"]
+
+
+def test_friction_range_covers_the_factors_of_the_sub_models():
+    base = load_parameters("paper_table1")
+    low, high = friction_range(base)
+    assert 0.01 <= low < high <= 0.3  # the paper-fit reading (MODEL.md 5)
+    strong = base.replace(friction_law="stribeck", friction_static=0.12,
+                          friction_pressure_exponent=0.8, friction_pressure_reference=2e4)
+    assert friction_range(strong)[1] > 0.3  # light contact: the factor runs away
 
 
 def test_pareto_front_keeps_only_non_dominated_admissible_members():

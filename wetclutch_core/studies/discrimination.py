@@ -15,8 +15,9 @@ time (relative / 10 %), disengagement time (relative / 5 %), U_gd,sep (absolute 
 U_gd variant chosen), at 888 / 1688 / 2488 rpm; plus penalties that use no published number:
 a run that never engages, plates still moving at 4 s, a static capacity at 1.3 MPa below
 1.1 T_r, a clutch that does not engage at 1.3 MPa and 2488 rpm (the paper's does: only that
-fact is used, never Table 3's times), and each behaviour of MODEL.md 8 that fails at 2488 rpm
-(a variant that breaks one is rejected, MODEL.md 11).
+fact is used, never Table 3's times), a friction coefficient (with its MODEL.md 11 factors)
+leaving 0.01..0.3 anywhere over T, v, p_e (MODEL.md 5), and each behaviour of MODEL.md 8 that
+fails at 2488 rpm (a variant that breaks one is rejected, MODEL.md 11).
 """
 
 from __future__ import annotations
@@ -46,6 +47,9 @@ HOLDING_MARGIN = 1.10
 NOT_ENGAGED_RESIDUAL = 20.0
 NOT_SETTLED_RESIDUAL = 5.0
 HOLDING_WEIGHT = 50.0
+#: MODEL.md 5: the friction coefficient must stay within 0.01..0.3 (any law, any factor)
+FRICTION_RANGE = (0.01, 0.3)
+FRICTION_WEIGHT = 50.0
 BEHAVIOUR_RESIDUAL = 3.0
 
 
@@ -59,6 +63,9 @@ F_S = _fp("friction_static", 0.08, 0.25, False, "static friction coefficient (11
 F_D = _fp("friction_dynamic", 0.02, 0.15, False, "sliding friction coefficient (11c)")
 V_S = _fp("stribeck_velocity", 0.05, 5.0, True, "Stribeck velocity (11c)")
 P_EXP = _fp("friction_pressure_exponent", 0.0, 0.8, False, "pressure exponent a (11c)")
+#: the hypothesis of Table 3 (slipping torque nearly independent of the clamp force): a >= 0.4
+P_EXP_STRONG = _fp("friction_pressure_exponent", 0.4, 0.8, False,
+                   "strong pressure exponent a (11c, Table 3's hypothesis)")
 P_REF = _fp("friction_pressure_reference", 1.0e4, 2.0e6, True, "reference pressure (11c)")
 K_H = _fp("lift_coefficient", 1.0e-8, 1.0e-4, True, "lift coefficient k_h (11a)")
 D_W = _fp("lift_taper_depth", 1.0e-6, 1.0e-4, True, "wedge height d (11a)")
@@ -106,6 +113,9 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "pack temperature + pressure lag + Stribeck + pressure exponent",
             (TAU_P, F_S, F_D, V_S, P_EXP, C_TH, TAU_TH, A_P, K_S),
             STRIBECK + (("friction_pressure_reference", 1.0e5),)),
+    Variant("thermal_pressure", "bci",
+            "pack temperature + pressure lag + Stribeck + strong pressure exponent (a >= 0.4)",
+            (TAU_P, F_S, F_D, V_S, P_EXP_STRONG, P_REF, C_TH, TAU_TH, A_P, K_S), STRIBECK),
     Variant("thermal_wavy", "bchi",
             "pack temperature + waviness spring + pressure lag + Stribeck + pressure exponent",
             (TAU_P, F_S, F_D, V_S, P_EXP, C_TH, K_W, H_W, A_P, K_S),
@@ -129,6 +139,27 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
 # ---------------------------------------------------------------------------------------
 # one member: the Table 2 runs (worker side)
 # ---------------------------------------------------------------------------------------
+def friction_range(params: ClutchParameters) -> tuple[float, float]:
+    """(min, max) of the friction coefficient with its MODEL.md 11 factors over T_oil .. T_oil +
+    100 K, v 0..30 m/s, p_e 0..5 MPa (MODEL.md 5 asks 0.01..0.3 of every reading)."""
+    from wetclutch_core.model import Slot, pack_parameters
+    from wetclutch_core.physics.friction import friction_coefficient
+    from wetclutch_core.physics.friction_shape import pressure_factor
+    from wetclutch_core.physics.thermal import temperature_factor
+
+    coefficients = pack_parameters(params)[Slot.friction_coefficients:]
+    values = []
+    for theta in (0.0, 100.0 if params.thermal_capacity > 0.0 else 0.0):
+        T = params.T_oil_nominal + theta
+        g_t = temperature_factor(theta, params.friction_temperature_coefficient)
+        for v in (0.0, 0.1, 0.5, 2.0, 10.0, 30.0):
+            for p_e in (0.0, 1.0e4, 1.0e5, 1.0e6, 5.0e6):
+                g_p = pressure_factor(p_e, params.friction_pressure_exponent,
+                                      params.friction_pressure_reference)[0]
+                values.append(friction_coefficient(coefficients, T, v, p_e) * g_p * g_t)
+    return float(min(values)), float(max(values))
+
+
 def run_point(params: ClutchParameters, point: PaperPoint, with_checks: bool) -> dict[str, Any]:
     """Metrics of the paper scenario at ``point``; optionally behaviours, order and holding."""
     from wetclutch_core.metrics import response_order
@@ -170,7 +201,8 @@ def evaluate_member(task: tuple) -> dict[str, Any]:
     rows = [run_point(params, pt, i == check_index) for i, pt in enumerate(points)]
     low = run_point(params, LOWEST_PRESSURE_POINT, False)
     return {"values": values, "error": "", "points": rows,
-            "engages_at_lowest_pressure": bool(math.isfinite(low["t_e"]))}
+            "engages_at_lowest_pressure": bool(math.isfinite(low["t_e"])),
+            "friction_range": friction_range(params)}
 
 
 # ---------------------------------------------------------------------------------------
@@ -181,7 +213,7 @@ def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_
     """Table 2 residuals of a member plus its penalties (see the module docstring)."""
     tol_e, tol_d, tol_u = CALIBRATION_TOLERANCE
     if record["error"]:
-        return np.full(4 * len(points) + 3, NOT_ENGAGED_RESIDUAL)
+        return np.full(4 * len(points) + 4, NOT_ENGAGED_RESIDUAL)
     res: list[float] = []
     checks_seen = False
     for pt, row in zip(points, record["points"], strict=True):
@@ -201,6 +233,9 @@ def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_
     if not checks_seen:
         res += [HOLDING_WEIGHT * HOLDING_MARGIN, BEHAVIOUR_RESIDUAL * 5]
     res.append(0.0 if record.get("engages_at_lowest_pressure", True) else NOT_ENGAGED_RESIDUAL)
+    f_min, f_max = record.get("friction_range", FRICTION_RANGE)
+    res.append(FRICTION_WEIGHT * (max(0.0, f_max / FRICTION_RANGE[1] - 1.0)
+                                  + max(0.0, 1.0 - f_min / FRICTION_RANGE[0])))
     return np.asarray(res)
 
 

@@ -66,13 +66,16 @@ def discrimination_table(records: list[dict[str, Any]], u_key: str) -> list[str]
             f"{behaviours_kept(rec)} of 5 | {a['disengagement_order']} | "
             f"{a['targets_met']} of {a['targets']} |")
     lines += ["", "| variant | speed: t_e | speed: U_gd | pressure: t_e | pressure: U_gd | "
-              "temperature: U_gd | holding at 1.3 MPa / T_r |", "|---|---|---|---|---|---|---|"]
+              "temperature: U_gd | holding at 1.3 MPa / T_r | f_c range |",
+              "|---|---|---|---|---|---|---|---|"]
     for rec in records:
         t = rec["assessment"]["trends"]
         lines.append(f"| {rec['variant']} | {_pct(t['speed_engagement_change'])} | "
                      f"{_pct(t['speed_U_gd_change'])} | {_pct(t['pressure_engagement_change'])} | "
                      f"{_pct(t['pressure_U_gd_change'])} | {_pct(t['temperature_U_gd_change'])} | "
-                     f"{_g(rec['assessment']['holding_ratio_1p3MPa'])} |")
+                     f"{_g(rec['assessment']['holding_ratio_1p3MPa'])} | "
+                     + " .. ".join(f"{f:.3g}" for f in rec["assessment"].get(
+                         "friction_range", [math.nan, math.nan])) + " |")
     return lines
 
 
@@ -96,8 +99,8 @@ def identifiability_table(records: list[dict[str, Any]]) -> list[str]:
 def pareto_lines(records: list[dict[str, Any]]) -> list[str]:
     """The Pareto front between the Table 2 target groups and the groups never met together."""
     lines = ["Members of the fits without any penalty (engaged, settled, holding, engaging at "
-             "1.3 MPa, all five behaviours at 2488 rpm) are *admissible*. Their cost per Table 2 "
-             "target group (0.5 sum r^2, residuals in tolerance units; a group is met when every "
+             "1.3 MPa, f_c within 0.01..0.3, all five behaviours at 2488 rpm) are "
+             "*admissible*. Their cost per Table 2 target group (0.5 sum r^2, residuals in tolerance units; a group is met when every "
              "speed is within its tolerance):", "",
              "| variant | admissible members | Pareto members | best engagement cost "
              "(its disengagement / U_gd cost) | best U_gd cost (its engagement / "

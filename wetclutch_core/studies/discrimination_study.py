@@ -30,6 +30,7 @@ from wetclutch_core.studies.discrimination import (
     evaluate_member,
     expected_evaluations,
     fit_variant,
+    friction_range,
     member_residuals,
     run_point,
 )
@@ -135,6 +136,7 @@ def assess(variant: Variant, base: ClutchParameters, values: dict[str, float], m
             "disengagement_order": nominal.get("disengagement_order", "n/a"),
             "engagement_order": nominal.get("engagement_order", "n/a"),
             "holding_ratio_1p3MPa": nominal.get("holding_ratio_1p3MPa", math.nan),
+            "friction_range": list(friction_range(params)),
             "targets_met": sum(v["met"] for v in acc.values()), "targets": len(acc)}
 
 
