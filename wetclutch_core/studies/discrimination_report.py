@@ -100,8 +100,8 @@ def pareto_lines(records: list[dict[str, Any]]) -> list[str]:
     """The Pareto front between the Table 2 target groups and the groups never met together."""
     lines = ["Members of the fits without any penalty (engaged, settled, holding, engaging at "
              "1.3 MPa, f_c within 0.01..0.3, all five behaviours at 2488 rpm) are "
-             "*admissible*. Their cost per Table 2 target group (0.5 sum r^2, residuals in tolerance units; a group is met when every "
-             "speed is within its tolerance):", "",
+             "*admissible*. Their cost per Table 2 target group (0.5 sum r^2, residuals in "
+             "tolerance units; a group is met when every speed is within its tolerance):", "",
              "| variant | admissible members | Pareto members | best engagement cost "
              "(its disengagement / U_gd cost) | best U_gd cost (its engagement / "
              "disengagement cost) | groups met together (members) |",
