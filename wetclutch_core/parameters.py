@@ -230,42 +230,53 @@ class ClutchParameters:
     # Bounds are the physically plausible ranges of the cited sources (physics/ module docs).
     pressure_lag: float = _p(
         "s", "actuator lag tau_p: tau_p dp_pist/dt = p_control - p_pist (0 = off)",
-        "MODEL.md 11b [assumed]: physics/actuator.py", 0.0, 0.3, strict=False, off=0.0)
+        "MODEL.md 11b [assumed]; bounds: clutch fill / pressure-rise times (Shock Vib. 2021, "
+        "5522998), physics/actuator.py", 0.0, 0.3, strict=False, off=0.0)
     friction_pressure_exponent: float = _p(
         "1", "friction pressure exponent a: f = f_law ((p_e + p_ref)/(1 MPa + p_ref))^-a",
-        "MODEL.md 11c [assumed]: physics/friction_shape.py", 0.0, 0.8, strict=False, off=0.0)
+        "MODEL.md 11c [assumed]; bounds: 2x the fit's (28.3 p_e)^-0.4 (paper Eq. 16), "
+        "physics/friction_shape.py", 0.0, 0.8, strict=False, off=0.0)
     friction_pressure_reference: float = _p(
         "Pa", "reference pressure p_ref of the friction pressure factor",
-        "MODEL.md 11c [assumed]: physics/friction_shape.py", 1.0e4, 2.0e6, strict=False,
+        "MODEL.md 11c [assumed]; bounds: drag-level to clamp-level contact pressure, "
+        "physics/friction_shape.py", 1.0e4, 2.0e6, strict=False,
         off=1.0e6)
     lift_coefficient: float = _p(
         "m3", "hydrodynamic lift k_h of a grooved pair (tapered-land Reynolds; 0 = off)",
-        "MODEL.md 11a [assumed]: physics/lift.py", 0.0, 1.0e-4, strict=False, off=0.0)
+        "MODEL.md 11a [assumed]; bounds: thrust pad 6 K B L^2 (Hamrock), physics/lift.py",
+        0.0, 1.0e-4, strict=False, off=0.0)
     lift_taper_depth: float = _p(
         "m", "wedge height d of the lift's tapered land (fades as the gap exceeds it)",
-        "MODEL.md 11a [assumed]: physics/lift.py", 1.0e-6, 1.0e-4, strict=False, off=1.0e-5)
+        "MODEL.md 11a [assumed]; bounds: roughness (Table 1) to micro-groove depth (Yagi et al. "
+        "2015), physics/lift.py", 1.0e-6, 1.0e-4, strict=False, off=1.0e-5)
     waviness_stiffness: float = _p(
         "N/m", "waviness spring k_w across each friction pair (0 = off)",
-        "MODEL.md 11h [assumed]: physics/separation.py", 0.0, 2.0e5, strict=False, off=0.0)
+        "MODEL.md 11h [assumed]; bounds: paper Eq. 3 for a waved core <= 1 mm, "
+        "physics/separation.py", 0.0, 2.0e5, strict=False, off=0.0)
     waviness_free_height: float = _p(
         "m", "free wave height h_w of the waviness spring (acts while the gap is below it)",
-        "MODEL.md 11h [assumed]: physics/separation.py", 0.0, 1.0e-3, strict=False,
-        off=5.0e-4)
+        "MODEL.md 11h [assumed]; bounds: up to 2 h_o, physics/separation.py", 0.0, 1.0e-3,
+        strict=False, off=5.0e-4)
     wave_spring_preload_length: float = _p(
         "m", "installed compression l_0 of the wave springs (preload k_s l_0; 0 = off)",
-        "MODEL.md 11h [assumed]: physics/separation.py", 0.0, 1.0e-3, strict=False, off=0.0)
+        "MODEL.md 11h [assumed]; bounds: up to 2 h_o, physics/separation.py", 0.0, 1.0e-3,
+        strict=False, off=0.0)
     thermal_capacity: float = _p(
         "J/K", "heat capacity C_th of the pack's interface temperature (0 = off)",
-        "MODEL.md 11i [assumed]: physics/thermal.py", 0.0, 1930.0, strict=False, off=0.0)
+        "MODEL.md 11i [assumed]; bounds: the pack's steel, 460 J/(kg K) (Table 1 masses), "
+        "physics/thermal.py", 0.0, 1930.0, strict=False, off=0.0)
     cooling_time: float = _p(
         "s", "cooling time constant tau_th of the pack by the oil flow",
-        "MODEL.md 11i [assumed]: physics/thermal.py", 0.5, 60.0, strict=False, off=10.0)
+        "MODEL.md 11i [assumed]; bounds: oil-flow cooling, physics/thermal.py", 0.5, 60.0,
+        strict=False, off=10.0)
     friction_temperature_coefficient: float = _p(
         "1/K", "friction temperature factor b: f = f_law exp(-b theta) (0 = off)",
-        "MODEL.md 11c/11i [assumed]: physics/thermal.py", 0.0, 0.01, strict=False, off=0.0)
+        "MODEL.md 11c/11i [assumed]; bounds: 2x the fit's e^-0.005T (paper Eq. 16), "
+        "physics/thermal.py", 0.0, 0.01, strict=False, off=0.0)
     contact_exact_weight: float = _p(
         "1", "weight w of the exact Greenwood-Tripp F_5/2 in p_c (0 = the paper's fit)",
-        "MODEL.md 11e [assumed]: physics/contact_exact.py", 0.0, 1.0, strict=False, off=0.0)
+        "MODEL.md 11e [assumed]: Greenwood & Tripp 1970, physics/contact_exact.py", 0.0, 1.0,
+        strict=False, off=0.0)
 
     # -- derived quantities (MODEL.md sections cited) -------------------------------------
     @property
