@@ -257,8 +257,22 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
         f"`{parameter_label}` (the default set is `{default_parameter_set_name()}`). "
         "Paper: Li et al., Appl. Sci. 2024, 14, 7751 (Tables 2 and 3); scenario and metric "
         "definitions: MODEL.md 8. Do not edit by hand: rerun "
-        "`wetclutch reproduce --out docs/figures --report docs/VALIDATION.md`.")
+        f"`wetclutch reproduce --params {parameter_label.split()[0]} --out docs/figures "
+        "--report docs/VALIDATION.md`.")
     add("")
+    try:
+        label_meta = parameter_set_meta(parameter_label.split()[0])
+    except Exception:  # noqa: BLE001 - a file path or a set without meta
+        label_meta = {}
+    if "meets_acceptance" in label_meta:
+        add(f"`{parameter_label}` is the best variant of the model discrimination (section 9, "
+            f"variant {label_meta.get('variant', '?')}); its [meta] records that it "
+            + ("meets issue 10's acceptance, so it is the default of every command."
+               if label_meta["meets_acceptance"] else
+               f"meets {label_meta.get('targets_met', '?')} of {label_meta.get('targets', '?')} "
+               "acceptance items of issue 10, not all, so it is *not* the default; "
+               f"`{default_parameter_set_name()}` stays the default."))
+        add("")
 
     # --- acceptance -------------------------------------------------------------------
     acc = acceptance_rows(rows)
