@@ -171,9 +171,13 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
                                        r["assessment"]["behaviour_notes_nominal"].items())
                              or "none") for r in records) + "."]
     if best is not None:
+        acc = best["assessment"]["acceptance"]
+        # point U_gd items are absolute errors, every other item a relative one
+        unmet = [f"{k} ({_abs(v['value']) if k.endswith(' U_gd') else _pct(v['value'])})"
+                 for k, v in acc.items() if not v["met"]]
         lines += ["", f"Best variant keeping all five behaviours: **{best['variant']}** "
                   f"({best['assessment']['targets_met']} of {best['assessment']['targets']} "
-                  "acceptance items)."]
+                  "acceptance items). Not met: " + ("; ".join(unmet) or "none") + "."]
     else:
         lines += ["", "No variant keeps all five behaviours."]
     lines += ["", "### Identifiability", "",
