@@ -209,6 +209,17 @@ def _rewrite_zip_member(fmu: Path, member: str, data: bytes) -> None:
     tmp.replace(fmu)
 
 
+def _install_binary(fmu: Path, model_identifier: str) -> str:
+    """Replace pythonfmu's prebuilt Linux binary by the project's (fmu_src/c, compiled with the
+    system C compiler) and record the build's Python environment in the resources; where no
+    compiler exists pythonfmu's binary stays (reported).  Returns the note for generationTool."""
+    if str(FMU_SRC) not in sys.path:
+        sys.path.insert(0, str(FMU_SRC))
+    import fmu_binary
+
+    return fmu_binary.install_binary(fmu, model_identifier, exclude=[ROOT, FMU_SRC])
+
+
 def build_clutch_fmu(out_dir: Path) -> Path:
     """Build ``wetclutch.fmu`` into ``out_dir`` (atomically: staged, then moved)."""
     from pythonfmu import FmuBuilder
@@ -224,16 +235,17 @@ def build_clutch_fmu(out_dir: Path) -> Path:
             CLUTCH_SLAVE, dest=Path(tmp) / "out", project_files=project_files,
             canHandleVariableCommunicationStepSize=True, canGetAndSetFMUstate=True,
             canSerializeFMUstate=True, canBeInstantiatedOnlyOncePerProcess=False,
-            canInterpolateInputs=False, needsExecutionTool=True)
+            canInterpolateInputs=False, needsExecutionTool=False)
         built = Path(built)
         if built.name != f"{slave_module.MODEL_IDENTIFIER}.fmu":
             raise RuntimeError(f"pythonfmu built {built.name}, expected the model identifier "
                                f"{slave_module.MODEL_IDENTIFIER!r}")
+        binary = _install_binary(built, slave_module.MODEL_IDENTIFIER)
         slave = slave_module.WetClutchSlave(instance_name="build")
         import wetclutch_core
 
         tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
-                f"PythonFMU {pythonfmu_version})")
+                f"PythonFMU {pythonfmu_version}, {binary})")
         with zipfile.ZipFile(built) as zf:
             xml = zf.read("modelDescription.xml")
         _rewrite_zip_member(built, "modelDescription.xml",
@@ -355,13 +367,14 @@ def build_drivetrain_fmu(out_dir: Path) -> Path:
             project_files=[defaults, *SHARED_FMU_MODULES],
             canHandleVariableCommunicationStepSize=True, canGetAndSetFMUstate=True,
             canSerializeFMUstate=True, canBeInstantiatedOnlyOncePerProcess=False,
-            canInterpolateInputs=False, needsExecutionTool=True))
+            canInterpolateInputs=False, needsExecutionTool=False))
         if built.name != f"{module.MODEL_IDENTIFIER}.fmu":
             raise RuntimeError(f"pythonfmu built {built.name}, expected "
                                f"{module.MODEL_IDENTIFIER}.fmu")
+        binary = _install_binary(built, module.MODEL_IDENTIFIER)
         slave = module.DrivetrainInertiaSlave(instance_name="build")
         tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
-                f"PythonFMU {pythonfmu_version})")
+                f"PythonFMU {pythonfmu_version}, {binary})")
         with zipfile.ZipFile(built) as zf:
             xml = complete_model_description(zf.read("modelDescription.xml"), slave.catalogue,
                                              tool)

@@ -10,7 +10,7 @@ What lives here is the part of the contract of docs/FMU.md that does not depend 
   pythonfmu, value references in catalogue order;
 - the FMI 2.0 state machine (instantiated -> initializationMode -> stepMode -> terminated,
   FMI 2.0 sec. 4.2.4): every call made in a mode that does not allow it is logged with status
-  fmi2Error (a ``doStep``: fmi2Discard) and has no effect;
+  fmi2Error and has no effect;
 - the communication-point checks of ``fmi2DoStep`` (step size > 0, currentCommunicationPoint
   equal to the FMU's time within :data:`TIME_MATCH_RTOL`);
 - get/set dispatch by value reference and type, with wrong references logged and answered
@@ -18,6 +18,9 @@ What lives here is the part of the contract of docs/FMU.md that does not depend 
 - the JSON framing of a serialized FMU state (floats as ``float.hex``: exact, never pickle).
 
 No method lets an exception escape: pythonfmu 0.7's C wrapper would turn it into fmi2Fatal.
+The status a call returns is carried by what it logs: the project's C binary (fmu_src/c/)
+answers a call during which the slave logged a message with status fmi2Error (fmi2Discard)
+with fmi2Error (fmi2Discard); pythonfmu's prebuilt binary, the fallback, cannot.
 A model plugs in through the hooks documented on :class:`ProjectSlave`.
 """
 
@@ -322,15 +325,31 @@ class ProjectSlave(Fmi2Slave):
         return ""
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        """Advance to current_time + step_size with the inputs held; False = fmi2Discard."""
+        """Advance to current_time + step_size with the inputs held; False = not taken.
+
+        A call the FMI 2.0 state machine forbids (wrong mode, step size <= 0, a communication
+        point that is not the FMU's time) is logged with status fmi2Error, a step the model
+        cannot take (invalid input, solver failure) with fmi2Discard; the project's C binary
+        returns that status, pythonfmu 0.7's returns fmi2Discard for both.
+        """
         try:
             problem = self._step_problem(current_time, step_size)
             if problem:
-                return self._discard(problem)
+                self._error(problem)
+                return False
             return self._advance(current_time, step_size)
         except Exception as exc:
             self.log(f"fmi2DoStep failed: {exc!r}\n{traceback.format_exc()}", Fmi2Status.error)
             return False
+
+    def get_last_successful_time(self) -> float:
+        """fmi2GetRealStatus(fmi2LastSuccessfulTime) (called by the project's C binary): the
+        time the model's state is at; after a discarded or refused doStep that is the start
+        of that step.  Before initialization: the start time."""
+        try:
+            return float(self._fmu_time())
+        except Exception:  # no model state yet
+            return float(self._start_time)
 
     def terminate(self) -> None:
         try:

@@ -177,7 +177,13 @@ from wetclutch_core.parameters import (  # noqa: E402
     fields_info,
     load_parameters,
 )
-from wetclutch_core.solver import SolverError, SolverOptions, Stepper, StepperState  # noqa: E402
+from wetclutch_core.solver import (  # noqa: E402
+    SolverError,
+    SolverOptions,
+    Stepper,
+    StepperState,
+    check_operating_point,
+)
 
 
 def default_parameters() -> ClutchParameters:
@@ -342,6 +348,7 @@ class WetClutchSlave(ProjectSlave):
         self._open_instance(MODEL_IDENTIFIER, _core_version(),
                             build_catalogue(self._params, SolverOptions().rtol))
         self._ne = self._params.n_pairs + 1
+        self._input_starts = {v.name: v.start for v in self._catalogue if v.causality == "input"}
         self._stepper: Stepper | None = None
         self._outputs: list[float] | None = None  # cache of the core output vector
         self._real_out_index = {vr: v.output_index for vr, v in self._by_vr.items()
@@ -407,7 +414,10 @@ class WetClutchSlave(ProjectSlave):
             value = int(value)
         if var.causality == "input":
             self._outputs = None
-            return self._store_input(var, value)
+            self._store_input(var, value)
+            if math.isfinite(value):
+                self._check_input(var, value)
+            return None
         if var.field is not None:
             return self._set_parameter(var, value)
         if var.name == "solver_rtol" and not (math.isfinite(value) and 0.0 < value < 1.0):
@@ -419,6 +429,18 @@ class WetClutchSlave(ProjectSlave):
         if var.name == "solver_rtol":
             self._stepper = None
         return None
+
+    def _check_input(self, var: Variable, value: float) -> None:
+        """Log (status fmi2Error) an input outside the core's envelope at once, judged alone
+        (the other inputs at their valid start values); it is held, and every doStep is
+        discarded until a valid value is set."""
+        trial = dict(self._input_starts)
+        trial[var.name] = value
+        try:
+            check_operating_point(*trial.values())
+        except ValueError as exc:
+            self._error(f"{var.name} = {value!r} {var.unit} refused: {exc}; every fmi2DoStep "
+                        "is discarded until a valid value is set")
 
     def _set_parameter(self, var: Variable, value: Any) -> None:
         """Validate a ClutchParameters field through ``params.replace`` and apply it."""

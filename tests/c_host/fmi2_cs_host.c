@@ -1,22 +1,42 @@
 /*
- * A minimal FMI 2.0 Co-Simulation master in C, used by tests/test_fmu_compliance.py to show
- * that wetclutch.fmu runs in a non-Python host (the FMU's binary embeds Python: the process
- * needs LD_PRELOAD of libpython and PYTHONHOME/PYTHONPATH, see docs/FMU.md).
+ * A plain FMI 2.0 Co-Simulation master in C (no Python in the process until the FMU brings
+ * it), compiled and run by tests/test_fmu_binary.py for both project FMUs, and by
+ * bench/bench_fmu.py for the lean host loop.
  *
- * usage: fmi2_cs_host BINARY RESOURCE_URI GUID STEP_SIZE N_STEPS VR_TORQUE VR_OMEGA_OUT VR_GAP1
+ * usage: fmi2_cs_host [options] BINARY RESOURCE_URI GUID
+ *   -h STEP          communication step size [s] (default 1e-3)
+ *   -n N             number of doSteps (default 100)
+ *   -o VR            Real output to report (repeatable, at most 16)
+ *   -s VR=VALUE      fmi2SetReal in initialization mode (repeatable, at most 16)
+ *   -i FILE:COL:VR   input table (CSV, header line, time in column 0): column COL,
+ *                    interpolated linearly at the start of each step, set into VR
+ *   -e VR=VALUE      after the run: a setReal that must be refused (fmi2Error, logged)
+ *   -d VR            after the run: set VR to NaN; the next doStep must be discarded, with
+ *                    fmi2LastSuccessfulTime the time before it and fmi2Terminated true
+ *   -r               replay: save (fmi2GetFMUstate + serialize) at step n/2, run to n,
+ *                    deserialize and restore, run again; outputs must be bit-identical
+ *   -l               debug logging on (default off: only warnings and errors are logged)
+ *   -b               time the step loop (setReal of inputs + doStep + getReal of outputs)
  *
- * It dlopens the FMU binary, instantiates, initializes with the start values (the paper's
- * operating point), takes N_STEPS doSteps of STEP_SIZE, checks that an illegal call
- * (doStep with a negative step size) is answered with a status, not a crash, and prints
- *     RESULT time=<t> torque=<T> omega_out=<w2> gap1=<h1> bad_step_status=<s>
- * Exit status 0 on success, 1 on any FMI call that failed.
+ * Prints RESULT/CHECK/BENCH lines on stdout, the FMU's messages on stderr.  Exit status 0 when
+ * every FMI call answered as expected, 1 otherwise.
  */
+#define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
+
+#define MAX_VARS 16
+#define MAX_ROWS 4096
+
+static int n_logged_problems = 0; /* messages with a status other than fmi2OK */
+static int last_logged_status = -1;
 
 static void host_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                         fmi2String category, fmi2String message, ...)
@@ -29,14 +49,159 @@ static void host_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     vfprintf(stderr, message, args);
     fputc('\n', stderr);
     va_end(args);
+    if (status != fmi2OK) ++n_logged_problems;
+    last_logged_status = (int)status;
 }
 
-#define LOAD(name)                                                                          \
-    name##TYPE* name = (name##TYPE*)dlsym(lib, #name);                                      \
-    if (!name) {                                                                            \
-        fprintf(stderr, "missing symbol %s\n", #name);                                      \
-        return 1;                                                                           \
+typedef struct {
+    fmi2InstantiateTYPE* instantiate;
+    fmi2FreeInstanceTYPE* free_instance;
+    fmi2SetupExperimentTYPE* setup;
+    fmi2EnterInitializationModeTYPE* enter_init;
+    fmi2ExitInitializationModeTYPE* exit_init;
+    fmi2DoStepTYPE* do_step;
+    fmi2GetRealTYPE* get_real;
+    fmi2SetRealTYPE* set_real;
+    fmi2TerminateTYPE* terminate;
+    fmi2GetFMUstateTYPE* get_state;
+    fmi2SetFMUstateTYPE* set_state;
+    fmi2FreeFMUstateTYPE* free_state;
+    fmi2SerializedFMUstateSizeTYPE* state_size;
+    fmi2SerializeFMUstateTYPE* serialize;
+    fmi2DeSerializeFMUstateTYPE* deserialize;
+    fmi2GetRealStatusTYPE* get_real_status;
+    fmi2GetBooleanStatusTYPE* get_boolean_status;
+} Api;
+
+typedef struct {
+    double step;
+    long n_steps;
+    int n_out, n_start, debug, replay, bench;
+    fmi2ValueReference out[MAX_VARS], start_vr[MAX_VARS];
+    double start_value[MAX_VARS];
+    const char* input_file;
+    int input_column;
+    fmi2ValueReference input_vr;
+    int has_refused, has_discard;
+    fmi2ValueReference refused_vr, discard_vr;
+    double refused_value;
+    int n_rows;
+    double rows_t[MAX_ROWS], rows_v[MAX_ROWS];
+} Options;
+
+static void* symbol(void* lib, const char* name)
+{
+    void* f = dlsym(lib, name);
+    if (!f) {
+        fprintf(stderr, "missing symbol %s\n", name);
+        exit(1);
     }
+    return f;
+}
+
+static void load_api(void* lib, Api* api)
+{
+    api->instantiate = symbol(lib, "fmi2Instantiate");
+    api->free_instance = symbol(lib, "fmi2FreeInstance");
+    api->setup = symbol(lib, "fmi2SetupExperiment");
+    api->enter_init = symbol(lib, "fmi2EnterInitializationMode");
+    api->exit_init = symbol(lib, "fmi2ExitInitializationMode");
+    api->do_step = symbol(lib, "fmi2DoStep");
+    api->get_real = symbol(lib, "fmi2GetReal");
+    api->set_real = symbol(lib, "fmi2SetReal");
+    api->terminate = symbol(lib, "fmi2Terminate");
+    api->get_state = symbol(lib, "fmi2GetFMUstate");
+    api->set_state = symbol(lib, "fmi2SetFMUstate");
+    api->free_state = symbol(lib, "fmi2FreeFMUstate");
+    api->state_size = symbol(lib, "fmi2SerializedFMUstateSize");
+    api->serialize = symbol(lib, "fmi2SerializeFMUstate");
+    api->deserialize = symbol(lib, "fmi2DeSerializeFMUstate");
+    api->get_real_status = symbol(lib, "fmi2GetRealStatus");
+    api->get_boolean_status = symbol(lib, "fmi2GetBooleanStatus");
+}
+
+static int parse_assignment(const char* text, fmi2ValueReference* vr, double* value)
+{
+    const char* eq = strchr(text, '=');
+    if (!eq) return 0;
+    *vr = (fmi2ValueReference)strtoul(text, NULL, 10);
+    *value = strtod(eq + 1, NULL);
+    return 1;
+}
+
+static int read_table(Options* o, const char* spec)
+{
+    static char file[1024];
+    int column = 0;
+    unsigned vr = 0;
+    const char* c1 = strchr(spec, ':');
+    if (!c1 || sscanf(c1 + 1, "%d:%u", &column, &vr) != 2) return 0;
+    snprintf(file, sizeof(file), "%.*s", (int)(c1 - spec), spec);
+    FILE* f = fopen(file, "r");
+    if (!f) return 0;
+    char line[1024];
+    if (!fgets(line, sizeof(line), f)) { fclose(f); return 0; } /* header */
+    while (o->n_rows < MAX_ROWS && fgets(line, sizeof(line), f)) {
+        char* p = line;
+        double t = strtod(p, &p), v = NAN;
+        for (int k = 1; k <= column && *p; ++k) v = strtod(p + 1, &p);
+        o->rows_t[o->n_rows] = t;
+        o->rows_v[o->n_rows++] = v;
+    }
+    fclose(f);
+    o->input_file = file;
+    o->input_column = column;
+    o->input_vr = vr;
+    return o->n_rows > 0;
+}
+
+static double table_value(const Options* o, double t)
+{
+    if (t <= o->rows_t[0]) return o->rows_v[0];
+    for (int i = 1; i < o->n_rows; ++i)
+        if (t <= o->rows_t[i]) {
+            double w = (t - o->rows_t[i - 1]) / (o->rows_t[i] - o->rows_t[i - 1]);
+            return o->rows_v[i - 1] + w * (o->rows_v[i] - o->rows_v[i - 1]);
+        }
+    return o->rows_v[o->n_rows - 1];
+}
+
+static int parse_options(int argc, char** argv, Options* o, int* first)
+{
+    memset(o, 0, sizeof(*o));
+    o->step = 1e-3;
+    o->n_steps = 100;
+    int i = 1;
+    for (; i < argc && argv[i][0] == '-' && argv[i][1]; ++i) {
+        const char flag = argv[i][1];
+        const char* arg = (i + 1 < argc) ? argv[i + 1] : NULL;
+        int takes = strchr("hnoseid", flag) != NULL;
+        if (takes && !arg) return 0;
+        if (flag == 'h') o->step = strtod(arg, NULL);
+        else if (flag == 'n') o->n_steps = strtol(arg, NULL, 10);
+        else if (flag == 'o' && o->n_out < MAX_VARS)
+            o->out[o->n_out++] = (fmi2ValueReference)strtoul(arg, NULL, 10);
+        else if (flag == 's' && o->n_start < MAX_VARS) {
+            if (!parse_assignment(arg, &o->start_vr[o->n_start], &o->start_value[o->n_start]))
+                return 0;
+            ++o->n_start;
+        } else if (flag == 'i') {
+            if (!read_table(o, arg)) return 0;
+        } else if (flag == 'e') {
+            if (!parse_assignment(arg, &o->refused_vr, &o->refused_value)) return 0;
+            o->has_refused = 1;
+        } else if (flag == 'd') {
+            o->discard_vr = (fmi2ValueReference)strtoul(arg, NULL, 10);
+            o->has_discard = 1;
+        } else if (flag == 'r') o->replay = 1;
+        else if (flag == 'l') o->debug = 1;
+        else if (flag == 'b') o->bench = 1;
+        else return 0;
+        i += takes;
+    }
+    *first = i;
+    return argc - i == 3;
+}
 
 #define CHECK(call)                                                                         \
     do {                                                                                    \
@@ -47,56 +212,128 @@ static void host_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
         }                                                                                   \
     } while (0)
 
+/* Steps k0..k1-1 from time k0*h; the outputs after the last one into values[]. */
+static int run_steps(const Api* api, fmi2Component c, const Options* o, long k0, long k1,
+                     double values[])
+{
+    for (long k = k0; k < k1; ++k) {
+        const double t = (double)k * o->step;
+        if (o->n_rows) {
+            const double u = table_value(o, t);
+            CHECK(api->set_real(c, &o->input_vr, 1, &u));
+        }
+        CHECK(api->do_step(c, t, o->step, fmi2True));
+        if (o->n_out) CHECK(api->get_real(c, o->out, (size_t)o->n_out, values));
+    }
+    return 0;
+}
+
+static double seconds(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Save at n/2, run to n, restore a deserialized copy, run again: identical outputs? */
+static int replay_check(const Api* api, fmi2Component c, const Options* o, double first[])
+{
+    fmi2FMUstate saved = NULL, restored = NULL;
+    const long half = o->n_steps / 2;
+    double again[MAX_VARS];
+    if (run_steps(api, c, o, 0, half, first)) return 1;
+    CHECK(api->get_state(c, &saved));
+    size_t size = 0;
+    CHECK(api->state_size(c, saved, &size));
+    fmi2Byte* bytes = malloc(size);
+    CHECK(api->serialize(c, saved, bytes, size));
+    CHECK(api->free_state(c, &saved));
+    if (run_steps(api, c, o, half, o->n_steps, first)) return 1;
+    CHECK(api->deserialize(c, bytes, size, &restored));
+    free(bytes);
+    CHECK(api->set_state(c, restored));
+    CHECK(api->free_state(c, &restored));
+    if (run_steps(api, c, o, half, o->n_steps, again)) return 1;
+    printf("CHECK replay_identical=%d state_bytes=%zu\n",
+           memcmp(first, again, sizeof(double) * (size_t)o->n_out) == 0, size);
+    return 0;
+}
+
+/* The refusals a master must see with debug logging off: status and a logged message. */
+static int refusal_checks(const Api* api, fmi2Component c, const Options* o, double t)
+{
+    int before = n_logged_problems;
+    fmi2Status wrong_point = api->do_step(c, t + 1.0, o->step, fmi2True);
+    double last = NAN;
+    CHECK(api->get_real_status(c, fmi2LastSuccessfulTime, &last));
+    printf("CHECK wrong_point_status=%d wrong_point_logged=%d last_time_after_wrong_point=%.17g\n",
+           (int)wrong_point, n_logged_problems > before, last);
+    if (o->has_refused) {
+        before = n_logged_problems;
+        fmi2Status s = api->set_real(c, &o->refused_vr, 1, &o->refused_value);
+        printf("CHECK refused_status=%d refused_logged=%d refused_log_status=%d\n", (int)s,
+               n_logged_problems > before, last_logged_status);
+    }
+    if (o->has_discard) {
+        const double nan_value = NAN;
+        fmi2Status set = api->set_real(c, &o->discard_vr, 1, &nan_value);
+        before = n_logged_problems;
+        fmi2Status s = api->do_step(c, t, o->step, fmi2True);
+        fmi2Boolean terminated = fmi2False;
+        CHECK(api->get_real_status(c, fmi2LastSuccessfulTime, &last));
+        CHECK(api->get_boolean_status(c, fmi2Terminated, &terminated));
+        printf("CHECK nan_set_status=%d discard_status=%d discard_logged=%d "
+               "last_time_after_discard=%.17g terminated=%d\n", (int)set, (int)s,
+               n_logged_problems > before, last, (int)terminated);
+    }
+    return 0;
+}
+
 int main(int argc, char** argv)
 {
-    if (argc != 9) {
-        fprintf(stderr, "usage: %s BINARY RESOURCE_URI GUID STEP_SIZE N_STEPS VR_TORQUE "
-                        "VR_OMEGA_OUT VR_GAP1\n", argv[0]);
+    Options o;
+    int first = 0;
+    if (!parse_options(argc, argv, &o, &first)) {
+        fprintf(stderr, "usage: %s [-h STEP] [-n N] [-o VR]... [-s VR=VALUE]... "
+                "[-i FILE:COL:VR] [-e VR=VALUE] [-d VR] [-r] [-l] [-b] BINARY RESOURCE_URI "
+                "GUID\n", argv[0]);
         return 2;
     }
-    const double step = atof(argv[4]);
-    const long n_steps = atol(argv[5]);
-    const fmi2ValueReference vrs[3] = {(fmi2ValueReference)atol(argv[6]),
-                                       (fmi2ValueReference)atol(argv[7]),
-                                       (fmi2ValueReference)atol(argv[8])};
-
-    void* lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    void* lib = dlopen(argv[first], RTLD_NOW | RTLD_LOCAL);
     if (!lib) {
         fprintf(stderr, "dlopen failed: %s\n", dlerror());
         return 1;
     }
-    LOAD(fmi2GetVersion)
-    LOAD(fmi2Instantiate)
-    LOAD(fmi2SetupExperiment)
-    LOAD(fmi2EnterInitializationMode)
-    LOAD(fmi2ExitInitializationMode)
-    LOAD(fmi2DoStep)
-    LOAD(fmi2GetReal)
-    LOAD(fmi2Terminate)
-    LOAD(fmi2FreeInstance)
-
-    fprintf(stderr, "FMI version %s\n", fmi2GetVersion());
+    Api api;
+    load_api(lib, &api);
     fmi2CallbackFunctions callbacks = {host_logger, calloc, free, NULL, NULL};
-    fmi2Component c = fmi2Instantiate("c_host", fmi2CoSimulation, argv[3], argv[2], &callbacks,
-                                      fmi2False, fmi2False);
+    fmi2Component c = api.instantiate("c_host", fmi2CoSimulation, argv[first + 2],
+                                      argv[first + 1], &callbacks, fmi2False,
+                                      o.debug ? fmi2True : fmi2False);
     if (!c) {
         fprintf(stderr, "fmi2Instantiate returned NULL\n");
         return 1;
     }
-    CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
-    CHECK(fmi2EnterInitializationMode(c));
-    CHECK(fmi2ExitInitializationMode(c));
-    double t = 0.0;
-    for (long k = 0; k < n_steps; ++k) {
-        CHECK(fmi2DoStep(c, t, step, fmi2True));
-        t += step;
-    }
-    fmi2Real values[3];
-    CHECK(fmi2GetReal(c, vrs, 3, values));
-    const fmi2Status bad = fmi2DoStep(c, t, -step, fmi2True);
-    CHECK(fmi2Terminate(c));
-    fmi2FreeInstance(c);
-    printf("RESULT time=%.17g torque=%.17g omega_out=%.17g gap1=%.17g bad_step_status=%d\n", t,
-           values[0], values[1], values[2], (int)bad);
-    return 0;
+    CHECK(api.setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
+    CHECK(api.enter_init(c));
+    for (int i = 0; i < o.n_start; ++i) CHECK(api.set_real(c, &o.start_vr[i], 1, &o.start_value[i]));
+    CHECK(api.exit_init(c));
+    double values[MAX_VARS] = {0};
+    const double t0 = seconds();
+    if (o.replay ? replay_check(&api, c, &o, values) : run_steps(&api, c, &o, 0, o.n_steps, values))
+        return 1;
+    const double elapsed = seconds() - t0;
+    const double t = (double)o.n_steps * o.step;
+    printf("RESULT time=%.17g", t);
+    for (int i = 0; i < o.n_out; ++i) printf(" vr%u=%.17g", o.out[i], values[i]);
+    printf("\n");
+    if (o.bench)
+        printf("BENCH steps=%ld seconds=%.6f us_per_step=%.3f\n", o.n_steps, elapsed,
+               1e6 * elapsed / (double)o.n_steps);
+    if (!o.bench && refusal_checks(&api, c, &o, t)) return 1;
+    CHECK(api.terminate(c));
+    api.free_instance(c);
+    printf("CHECK logged_problems=%d\n", n_logged_problems);
+    fflush(stdout);
+    return 0; /* exit() with the FMU library still loaded, as most masters do */
 }

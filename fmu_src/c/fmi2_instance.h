@@ -1,0 +1,73 @@
+/*
+ * One FMU instance of the project's FMI 2.0 Co-Simulation binary: the C side of a pythonfmu
+ * slave object (the fmu_src slave modules).  Shared by fmi2_cosim.c (lifecycle, values, doStep) and
+ * fmi2_state.c (FMU state, status inquiries, the functions this FMU does not provide).
+ *
+ * Status contract (docs/FMU.md): the status of a call is the worst of
+ *   - the call itself: a Python exception -> fmi2Error (the traceback is logged), a do_step
+ *     answering False -> fmi2Discard;
+ *   - every message the slave logged during the call (LogMsg.status): a slave that logs an
+ *     error (a refused value, a call in the wrong mode) makes the call return fmi2Error.
+ * Messages with a status other than fmi2OK always reach the master's logger; fmi2OK messages
+ * only with debug logging on and their category enabled (fmi2SetDebugLogging).
+ */
+#ifndef WETCLUTCH_FMI2_INSTANCE_H
+#define WETCLUTCH_FMI2_INSTANCE_H
+
+#include "fmi2Functions.h"
+#include "python_runtime.h"
+
+#define INSTANCE_MAGIC 0x57434c55u /* "WCLU": guards against foreign pointers */
+#define STATE_MAGIC 0x57435354u    /* "WCST" */
+
+typedef struct {
+    unsigned magic;
+    const PyApi* py;
+    char* instance_name;
+    char* resources;                /* the resources folder, a path */
+    fmi2CallbackFunctions callbacks;
+    int visible;
+    int logging_on;
+    int n_categories;               /* 0: every category enabled */
+    char** categories;
+    PyObject* slave_class;
+    PyObject* slave;
+    PyObject* log_queue;            /* slave.log_queue, drained after every call */
+    PyObject* do_step;              /* bound methods used on every step */
+    PyObject* get_real;
+    PyObject* set_real;
+    PyObject* last_time_method;     /* slave.get_last_successful_time, if it has one */
+    PyObject* strings;              /* keeps the texts of the last fmi2GetString alive */
+    double start_time;
+    double tracked_time;            /* end of the last successful step (fallback) */
+    fmi2Status last_step_status;
+} Instance;
+
+typedef struct {
+    unsigned magic;
+    PyObject* state;                /* what slave._get_fmu_state() returned */
+    PyObject* serialized;           /* bytes, cached by fmi2SerializedFMUstateSize */
+} FmuState;
+
+/* The instance behind c, or NULL (nothing can be logged without one). */
+Instance* instance_of(fmi2Component c);
+
+/* Send one message to the master's logger, subject to the filter above. */
+void instance_log(Instance* inst, fmi2Status status, const char* category, const char* format,
+                  ...) __attribute__((format(printf, 4, 5)));
+
+/* Forward what the slave logged; the worst of `status` and the statuses logged.  GIL held. */
+fmi2Status instance_drain_log(Instance* inst, fmi2Status status);
+
+/* Log the pending Python exception as the failure of `function`; fmi2Error.  GIL held. */
+fmi2Status instance_python_failed(Instance* inst, const char* function);
+
+/* obj.name(*args) (args: a tuple, reference stolen; NULL = no arguments); new reference or
+   NULL with the exception pending.  GIL held. */
+PyObject* instance_call(Instance* inst, PyObject* obj, const char* name, PyObject* args);
+
+/* Check that every pointer an FMI function received is usable; logs and returns 0 if not. */
+int instance_arguments_ok(Instance* inst, const char* function, size_t nvr, const void* vr,
+                          const void* value);
+
+#endif

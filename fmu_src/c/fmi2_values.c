@@ -1,0 +1,192 @@
+/*
+ * fmi2Get/fmi2Set of Real, Integer, Boolean and String over the slave's get_real/set_real,
+ * get_integer/... (pythonfmu's method names: a list of value references in, a list of values
+ * out).  Statuses follow fmi2_instance.h: a refused value the slave logs is fmi2Error.
+ */
+#include "fmi2_instance.h"
+
+#include <stdio.h>
+
+typedef enum { KIND_REAL, KIND_INTEGER, KIND_BOOLEAN, KIND_STRING } Kind;
+
+static const char* const GET_METHOD[] = {"get_real", "get_integer", "get_boolean", "get_string"};
+static const char* const SET_METHOD[] = {"set_real", "set_integer", "set_boolean", "set_string"};
+static const char* const GET_FUNCTION[] = {"fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean",
+                                           "fmi2GetString"};
+static const char* const SET_FUNCTION[] = {"fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean",
+                                           "fmi2SetString"};
+
+static PyObject* reference_list(const PyApi* py, const fmi2ValueReference vr[], size_t nvr)
+{
+    PyObject* list = py->PyList_New((Py_ssize_t)nvr);
+    for (size_t i = 0; list && i < nvr; ++i)
+        py->PyList_SetItem(list, (Py_ssize_t)i, py->PyLong_FromLong((long)vr[i]));
+    return list;
+}
+
+/* One value of `result` into out[i]; 0 when it has the wrong type (exception pending). */
+static int store_value(Instance* inst, Kind kind, PyObject* item, void* out, size_t i)
+{
+    const PyApi* py = inst->py;
+    switch (kind) {
+    case KIND_REAL:
+        ((fmi2Real*)out)[i] = py->PyFloat_AsDouble(item);
+        break;
+    case KIND_INTEGER:
+        ((fmi2Integer*)out)[i] = (fmi2Integer)py->PyLong_AsLong(item);
+        break;
+    case KIND_BOOLEAN: {
+        int truth = py->PyObject_IsTrue(item);
+        ((fmi2Boolean*)out)[i] = truth == 1 ? fmi2True : fmi2False;
+        break;
+    }
+    case KIND_STRING: {
+        const char* text = py->PyUnicode_AsUTF8AndSize(item, NULL);
+        ((fmi2String*)out)[i] = text ? text : "";
+        break;
+    }
+    }
+    return py->PyErr_Occurred() == NULL;
+}
+
+static fmi2Status get_values(fmi2Component c, Kind kind, const fmi2ValueReference vr[],
+                             size_t nvr, void* out)
+{
+    Instance* inst = instance_of(c);
+    if (!inst) return fmi2Error;
+    if (!instance_arguments_ok(inst, GET_FUNCTION[kind], nvr, vr, out)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    const PyApi* py = inst->py;
+    int gil = py->PyGILState_Ensure();
+    PyObject* vrs = reference_list(py, vr, nvr);
+    PyObject* args = vrs ? py->Py_BuildValue("(O)", vrs) : NULL;
+    if (vrs) py->Py_DecRef(vrs);
+    PyObject* result;
+    if (kind == KIND_REAL) {
+        result = args ? py->PyObject_CallObject(inst->get_real, args) : NULL;
+        if (args) py->Py_DecRef(args);
+    } else {
+        result = instance_call(inst, inst->slave, GET_METHOD[kind], args);
+    }
+    fmi2Status status = fmi2OK;
+    /* Strings: the texts stay valid until the next fmi2GetString (FMI 2.0 sec. 2.1.7) */
+    PyObject* keep = kind == KIND_STRING ? py->PyList_New((Py_ssize_t)nvr) : NULL;
+    if (!result) {
+        status = instance_python_failed(inst, GET_FUNCTION[kind]);
+    } else if (py->PySequence_Size(result) != (Py_ssize_t)nvr) {
+        py->PyErr_Clear();
+        instance_log(inst, fmi2Error, "logStatusError", "%s: the slave's %s returned %zd "
+                     "values for %zu value references", GET_FUNCTION[kind], GET_METHOD[kind],
+                     py->PySequence_Size(result), nvr);
+        py->PyErr_Clear();
+        status = fmi2Error;
+    } else {
+        for (size_t i = 0; i < nvr && status == fmi2OK; ++i) {
+            PyObject* item = py->PySequence_GetItem(result, (Py_ssize_t)i);
+            if (!item || !store_value(inst, kind, item, out, i))
+                status = instance_python_failed(inst, GET_FUNCTION[kind]);
+            if (item && keep) py->PyList_SetItem(keep, (Py_ssize_t)i, item); /* steals */
+            else if (item) py->Py_DecRef(item);
+        }
+    }
+    if (result) py->Py_DecRef(result);
+    if (keep) {
+        if (inst->strings) py->Py_DecRef(inst->strings);
+        inst->strings = keep;
+    }
+    status = instance_drain_log(inst, status);
+    py->PyGILState_Release(gil);
+    return status;
+}
+
+static PyObject* value_object(const PyApi* py, Kind kind, const void* values, size_t i)
+{
+    switch (kind) {
+    case KIND_REAL: return py->PyFloat_FromDouble(((const fmi2Real*)values)[i]);
+    case KIND_INTEGER: return py->PyLong_FromLong(((const fmi2Integer*)values)[i]);
+    case KIND_BOOLEAN: return py->PyBool_FromLong(((const fmi2Boolean*)values)[i] != fmi2False);
+    case KIND_STRING: {
+        fmi2String text = ((const fmi2String*)values)[i];
+        return text ? py->PyUnicode_FromString(text) : py->Py_BuildValue("");
+    }
+    }
+    return NULL;
+}
+
+static fmi2Status set_values(fmi2Component c, Kind kind, const fmi2ValueReference vr[],
+                             size_t nvr, const void* values)
+{
+    Instance* inst = instance_of(c);
+    if (!inst) return fmi2Error;
+    if (!instance_arguments_ok(inst, SET_FUNCTION[kind], nvr, vr, values)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    const PyApi* py = inst->py;
+    int gil = py->PyGILState_Ensure();
+    PyObject* vrs = reference_list(py, vr, nvr);
+    PyObject* list = py->PyList_New((Py_ssize_t)nvr);
+    for (size_t i = 0; list && i < nvr; ++i)
+        py->PyList_SetItem(list, (Py_ssize_t)i, value_object(py, kind, values, i));
+    PyObject* args = (vrs && list) ? py->Py_BuildValue("(OO)", vrs, list) : NULL;
+    if (vrs) py->Py_DecRef(vrs);
+    if (list) py->Py_DecRef(list);
+    PyObject* result;
+    if (kind == KIND_REAL) {
+        result = args ? py->PyObject_CallObject(inst->set_real, args) : NULL;
+        if (args) py->Py_DecRef(args);
+    } else {
+        result = instance_call(inst, inst->slave, SET_METHOD[kind], args);
+    }
+    fmi2Status status = result ? fmi2OK : instance_python_failed(inst, SET_FUNCTION[kind]);
+    if (result) py->Py_DecRef(result);
+    status = instance_drain_log(inst, status);
+    py->PyGILState_Release(gil);
+    return status;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[])
+{
+    return get_values(c, KIND_REAL, vr, nvr, value);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[])
+{
+    return get_values(c, KIND_INTEGER, vr, nvr, value);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[])
+{
+    return get_values(c, KIND_BOOLEAN, vr, nvr, value);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[])
+{
+    return get_values(c, KIND_STRING, vr, nvr, value);
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[])
+{
+    return set_values(c, KIND_REAL, vr, nvr, value);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[])
+{
+    return set_values(c, KIND_INTEGER, vr, nvr, value);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[])
+{
+    return set_values(c, KIND_BOOLEAN, vr, nvr, value);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[])
+{
+    return set_values(c, KIND_STRING, vr, nvr, value);
+}

@@ -1,0 +1,104 @@
+/*
+ * The embedded CPython of the project's FMU binary: the part of the C API it uses, resolved
+ * at run time with dlsym, and how the interpreter is found, started and shared.
+ *
+ * Contract (docs/FMU.md, "The FMU binary"):
+ * - No link-time dependency on a libpython: if the process already has Python's symbols in
+ *   its global scope (a Python host, or another FMU that started it), they are used; else the
+ *   libpython recorded at build time in resources/python_environment.txt (or
+ *   $WETCLUTCH_PYTHON_LIBRARY) is opened with RTLD_NOW | RTLD_GLOBAL, so that extension
+ *   modules (numpy, numba, llvmlite) find its symbols.
+ * - An interpreter that is already initialised is never initialised again and never
+ *   finalised: every call takes the GIL with PyGILState_Ensure/Release.
+ * - An interpreter this binary starts is configured like the recorded executable
+ *   (program name, hence its venv and site-packages), with the recorded sys.path entries
+ *   added, and is never finalised: the process exit tears it down with the process, which
+ *   cannot race the static destructors of libstdc++ or LLVM (libllvmlite.so).
+ * Only types, no Python.h: objects are opaque pointers, the GIL state an int.
+ */
+#ifndef WETCLUTCH_PYTHON_RUNTIME_H
+#define WETCLUTCH_PYTHON_RUNTIME_H
+
+#include <stddef.h>
+#include <sys/types.h>
+#include <wchar.h>
+
+typedef struct PyObjectOpaque PyObject;
+typedef ssize_t Py_ssize_t;
+
+/* The C API functions used, in the order of the symbol table in python_runtime.c. */
+typedef struct {
+    int (*Py_IsInitialized)(void);
+    void (*Py_InitializeEx)(int);
+    void* (*PyEval_SaveThread)(void);
+    int (*PyGILState_Ensure)(void);
+    void (*PyGILState_Release)(int);
+    const char* (*Py_GetVersion)(void);
+    wchar_t* (*Py_DecodeLocale)(const char*, size_t*);
+    PyObject* (*PyImport_ImportModule)(const char*);
+    PyObject* (*PyObject_GetAttrString)(PyObject*, const char*);
+    int (*PyObject_HasAttrString)(PyObject*, const char*);
+    PyObject* (*PyObject_CallObject)(PyObject*, PyObject*);
+    PyObject* (*PyObject_Call)(PyObject*, PyObject*, PyObject*);
+    PyObject* (*Py_BuildValue)(const char*, ...);
+    int (*PyObject_IsTrue)(PyObject*);
+    int (*PyObject_IsSubclass)(PyObject*, PyObject*);
+    int (*PyObject_IsInstance)(PyObject*, PyObject*);
+    PyObject* (*PyObject_Str)(PyObject*);
+    void (*Py_IncRef)(PyObject*);
+    void (*Py_DecRef)(PyObject*);
+    PyObject* (*PyList_New)(Py_ssize_t);
+    int (*PyList_SetItem)(PyObject*, Py_ssize_t, PyObject*);
+    PyObject* (*PyList_GetItem)(PyObject*, Py_ssize_t);
+    Py_ssize_t (*PyList_Size)(PyObject*);
+    int (*PyList_Insert)(PyObject*, Py_ssize_t, PyObject*);
+    int (*PyList_SetSlice)(PyObject*, Py_ssize_t, Py_ssize_t, PyObject*);
+    PyObject* (*PySequence_GetItem)(PyObject*, Py_ssize_t);
+    Py_ssize_t (*PySequence_Size)(PyObject*);
+    int (*PySequence_Contains)(PyObject*, PyObject*);
+    PyObject* (*PyDict_Values)(PyObject*);
+    PyObject* (*PyModule_GetDict)(PyObject*);
+    PyObject* (*PyLong_FromLong)(long);
+    long (*PyLong_AsLong)(PyObject*);
+    PyObject* (*PyFloat_FromDouble)(double);
+    double (*PyFloat_AsDouble)(PyObject*);
+    PyObject* (*PyBool_FromLong)(long);
+    PyObject* (*PyUnicode_FromString)(const char*);
+    const char* (*PyUnicode_AsUTF8AndSize)(PyObject*, Py_ssize_t*);
+    PyObject* (*PyBytes_FromStringAndSize)(const char*, Py_ssize_t);
+    int (*PyBytes_AsStringAndSize)(PyObject*, char**, Py_ssize_t*);
+    PyObject* (*PyErr_Occurred)(void);
+    void (*PyErr_Fetch)(PyObject**, PyObject**, PyObject**);
+    void (*PyErr_NormalizeException)(PyObject**, PyObject**, PyObject**);
+    void (*PyErr_Clear)(void);
+    /* legacy pre-initialisation configuration (present up to at least CPython 3.12) */
+    void (*Py_SetProgramName)(const wchar_t*);
+    void (*Py_SetPythonHome)(const wchar_t*);
+} PyApi;
+
+/* Where the interpreter came from (reported in the log at instantiation). */
+typedef enum {
+    PY_ORIGIN_NONE = 0,
+    PY_ORIGIN_HOST,     /* already initialised in this process: the host's (or another FMU's) */
+    PY_ORIGIN_STARTED   /* started by this binary from the recorded environment */
+} PyOrigin;
+
+/*
+ * Make the interpreter usable; idempotent and thread-safe.  resources_dir is the FMU's
+ * resources folder (holds python_environment.txt).  Returns the API table, or NULL with a
+ * message naming what was tried in error[0..error_size).  *origin and info (a line for the
+ * log: version, library, program name) describe the interpreter.
+ */
+const PyApi* python_runtime_acquire(const char* resources_dir, char* error, size_t error_size,
+                                    PyOrigin* origin, const char** info);
+
+/*
+ * The pending Python exception as text (type, message and traceback), cleared; the caller
+ * holds the GIL and frees the result with free().  Never NULL.
+ */
+char* python_exception_text(const PyApi* py);
+
+/* The UTF-8 text of str(obj) copied into buf (truncated); the caller holds the GIL. */
+void python_str(const PyApi* py, PyObject* obj, char* buf, size_t size);
+
+#endif

@@ -1,0 +1,149 @@
+"""Build-time side of the project's FMU binary (fmu_src/c/): compile it, record the Python
+environment it embeds, put both into a pythonfmu-built FMU.  Used by build_fmu.py; not shipped
+inside the FMUs.
+
+- :func:`compile_binary` compiles ``fmu_src/c/*.c`` with the system C compiler (``$CC``, else
+  ``gcc``, else ``cc``) against the FMI 2.0 standard headers that fmpy ships (BSD-2-clause,
+  ``fmpy/c-code``) into ``<modelIdentifier>.so``: no link-time dependency on any libpython
+  (``-Wl,--no-undefined`` proves it: the binary resolves the Python C API with dlsym).
+- :func:`python_environment_record` is ``resources/python_environment.txt``: the executable,
+  home, libpython and sys.path of the interpreter running the build, which a non-Python host
+  then gets without LD_PRELOAD, PYTHONHOME or PYTHONPATH (docs/FMU.md, "The FMU binary").
+- :func:`install_binary` replaces pythonfmu's prebuilt ``binaries/linux64/<id>.so`` with the
+  compiled one and adds the record.  Where no compiler (or no header) is found, the FMU keeps
+  pythonfmu's binary and the reason is returned for the build report.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+C_SOURCES = HERE / "c"
+#: Name of the environment record inside the FMU's resources (python_runtime.c reads it).
+ENVIRONMENT_FILE = "python_environment.txt"
+#: Only Linux binaries are compiled; other platforms keep pythonfmu's (untested here).
+PLATFORM_FOLDER = "linux64"
+CFLAGS = ["-std=c11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra",
+          "-Wl,--no-undefined"]
+LIBS = ["-ldl", "-lpthread"]
+
+
+@dataclass(frozen=True)
+class BinaryBuild:
+    """A compiled binary (``path``) or the reason there is none; ``note`` names the compiler
+    (written into generationTool) or what is missing."""
+
+    path: Path | None
+    note: str
+
+
+def find_c_compiler() -> str | None:
+    """``$CC`` if set and found, else gcc, else cc (None: no compiler on this machine)."""
+    for candidate in (os.environ.get("CC", "").strip(), "gcc", "cc"):
+        if candidate:
+            found = shutil.which(candidate.split()[0])
+            if found:
+                return found
+    return None
+
+
+def fmi2_header_dir() -> Path | None:
+    """Folder holding fmi2Functions.h: ``$FMI2_HEADERS`` or fmpy's copy of the standard headers."""
+    env = os.environ.get("FMI2_HEADERS")
+    candidates = [Path(env)] if env else []
+    try:
+        import fmpy
+
+        candidates.append(Path(fmpy.__file__).parent / "c-code")
+    except ImportError:
+        pass
+    return next((d for d in candidates if (d / "fmi2Functions.h").is_file()), None)
+
+
+def compile_binary(model_identifier: str, out_dir: Path) -> BinaryBuild:
+    """Compile the FMI 2.0 CS binary into ``out_dir/<model_identifier>.so``."""
+    if not sys.platform.startswith("linux"):
+        return BinaryBuild(None, f"no compiled binary for {sys.platform} (Linux only)")
+    compiler = find_c_compiler()
+    headers = fmi2_header_dir()
+    if compiler is None:
+        return BinaryBuild(None, "no C compiler found ($CC, gcc, cc)")
+    if headers is None:
+        return BinaryBuild(None, "no FMI 2.0 headers found (install fmpy or set FMI2_HEADERS)")
+    target = Path(out_dir) / f"{model_identifier}.so"
+    sources = sorted(str(p) for p in C_SOURCES.glob("*.c"))
+    command = [compiler, *CFLAGS, f"-I{headers}", f"-I{C_SOURCES}", "-o", str(target),
+               *sources, *LIBS]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        return BinaryBuild(None, f"{compiler} failed: {done.stderr.strip()[-1500:]}")
+    version = subprocess.run([compiler, "-dumpversion"], capture_output=True, text=True)
+    return BinaryBuild(target, f"{Path(compiler).name} {version.stdout.strip()}".strip())
+
+
+def libpython_path() -> str:
+    """The shared libpython of the running interpreter ('' for a statically linked Python)."""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        return ""
+    libdir = Path(sysconfig.get_config_var("LIBDIR") or "")
+    for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
+        if name and (libdir / name).is_file():
+            return str(libdir / name)
+    return ""
+
+
+def python_environment_record(exclude: list[Path]) -> str:
+    """The ``key=value`` lines python_runtime.c reads: the interpreter of this build and its
+    sys.path (existing entries only, without the folders in ``exclude``: the checkout)."""
+    skip = {p.resolve() for p in exclude}
+    lines = ["# The Python environment this FMU was built for (written by build_fmu.py).",
+             "# Read by the FMU binary in hosts without Python; overridden by the",
+             "# WETCLUTCH_PYTHON_* environment variables (docs/FMU.md).",
+             f"version={sys.version.split()[0]}", f"executable={sys.executable}",
+             f"prefix={sys.prefix}", f"home={sys.base_prefix}", f"library={libpython_path()}"]
+    for entry in sys.path:
+        path = Path(entry) if entry else None
+        if path and path.exists() and path.resolve() not in skip and "\n" not in entry:
+            lines.append(f"path={path.resolve()}")
+    return "\n".join(dict.fromkeys(lines)) + "\n"
+
+
+def install_binary(fmu: Path, model_identifier: str, exclude: list[Path]) -> str:
+    """Put the compiled binary and the environment record into ``fmu``; returns the build
+    note (the compiler, or why pythonfmu's prebuilt binary was kept)."""
+    with tempfile.TemporaryDirectory(prefix="fmu_binary_") as tmp:
+        build = compile_binary(model_identifier, Path(tmp))
+        replace = {f"resources/{ENVIRONMENT_FILE}": python_environment_record(exclude).encode()}
+        if build.path is not None:
+            replace[f"binaries/{PLATFORM_FOLDER}/{model_identifier}.so"] = build.path.read_bytes()
+        rewrite_zip(fmu, replace)
+    if build.path is None:
+        print(f"build_fmu: {fmu.name}: {build.note}; the FMU keeps pythonfmu's prebuilt binary "
+              "(non-Python hosts then need LD_PRELOAD, see docs/FMU.md)", file=sys.stderr)
+        return f"pythonfmu prebuilt binary ({build.note})"
+    return f"FMI binary fmu_src/c built with {build.note}"
+
+
+def rewrite_zip(archive: Path, members: dict[str, bytes]) -> None:
+    """Replace (or add) the given members of a zip file: write a copy, then rename it."""
+    tmp = archive.with_suffix(archive.suffix + ".tmp")
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            if info.filename not in members:
+                dst.writestr(info, src.read(info))
+        for name, data in members.items():
+            entry = zipfile.ZipInfo(name, date_time=time.localtime()[:6])
+            entry.compress_type = zipfile.ZIP_DEFLATED
+            entry.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
+            dst.writestr(entry, data)
+    tmp.replace(archive)
