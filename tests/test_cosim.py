@@ -163,7 +163,8 @@ def test_drivetrain_fmu_replays_a_restored_state_and_discards_a_nan_torque(built
             shaft.do_step(k * 1e-3, 1e-3)
             replay.append(shaft.fmu.getReal([vr_w])[0])
         assert replay == ahead
-        shaft.fmu.setReal([vr_t], [math.nan])
+        with pytest.raises(FMICallException):  # refused at once: fmi2Error (held, logged)
+            shaft.fmu.setReal([vr_t], [math.nan])
         with pytest.raises(FMICallException):
             shaft.fmu.doStep(currentCommunicationPoint=0.08, communicationStepSize=1e-3)
         assert "torque = nan" in shaft.messages[-1][1]

@@ -9,10 +9,8 @@ from __future__ import annotations
 import ctypes
 import math
 import os
-import shutil
 import subprocess
 import sys
-import sysconfig
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +39,7 @@ from fmpy.fmi2 import (  # noqa: E402
 )
 
 DISCARD, ERROR, FATAL = 2, 3, 4
-LAST_SUCCESSFUL_TIME = 2  # fmi2StatusKind fmi2LastSuccessfulTime
+LAST_SUCCESSFUL_TIME, TERMINATED = 2, 3  # fmi2StatusKind fmi2LastSuccessfulTime, fmi2Terminated
 
 
 @pytest.fixture(scope="session")
@@ -73,7 +71,7 @@ def call_status(function, *args) -> int:
 class Instance:
     """An fmpy FMU2Slave whose log messages are collected in ``messages`` (status, text)."""
 
-    def __init__(self, md, unzipped: Path, name: str = "clutch") -> None:
+    def __init__(self, md, unzipped: Path, name: str = "clutch", logging_on: bool = True) -> None:
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.messages: list[tuple[int, str]] = []
 
@@ -86,7 +84,7 @@ class Instance:
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
         self.t = 0.0
 
     def initialize(self, **reals) -> Instance:
@@ -99,6 +97,14 @@ class Instance:
 
     def set(self, name: str, value: float) -> None:
         self.fmu.setReal([self.vr[name]], [value])
+
+    def set_status(self, name: str, value: float) -> int:
+        """setReal; the FMI status (fmpy raises for an error)."""
+        try:
+            self.set(name, value)
+        except FMICallException as exc:
+            return exc.status
+        return 0
 
     def get(self, *names: str) -> list[float]:
         return self.fmu.getReal([self.vr[n] for n in names])
@@ -204,7 +210,7 @@ def test_paper_scenario_through_fmpy_matches_the_core(fmu_path):
 def test_state_machine_by_hand_with_every_variable_type(md, unzipped):
     inst = Instance(md, unzipped)
     fmu, vr = inst.fmu, inst.vr
-    assert inst.step(1e-3) == DISCARD  # before initialization: refused, not a crash
+    assert inst.step(1e-3) == ERROR  # before initialization: refused (FMI 2.0 4.2.4)
     assert "not allowed in instantiated" in inst.messages[-1][1]
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
@@ -219,28 +225,32 @@ def test_state_machine_by_hand_with_every_variable_type(md, unzipped):
         assert inst.step(2e-3) == 0
     torque, = inst.get("torque")
     assert torque > 0.0
-    # illegal calls: logged with a reason, answered without fmi2Fatal, nothing changed
-    fmu.setReal([vr["torque"]], [1.0])
+    # illegal calls: fmi2Error with a reason logged, nothing changed, never fmi2Fatal
+    assert inst.set_status("torque", 1.0) == ERROR
     assert "is an output" in inst.messages[-1][1]
-    fmu.setReal([vr["R_o"]], [0.2])
+    assert inst.set_status("R_o", 0.2) == ERROR
     assert "fixed parameter" in inst.messages[-1][1] and inst.get("R_o") != [0.2]
-    fmu.setInteger([vr["n_pairs"]], [9])
+    n_pairs = (ctypes.c_uint * 1)(vr["n_pairs"])
+    assert call_status(fmu.fmi2SetInteger, fmu.component, n_pairs, 1,
+                       (ctypes.c_int * 1)(9)) == ERROR
     assert fmu.getInteger([vr["n_pairs"]]) == [8]
-    assert inst.step(0.0) == DISCARD and "must be > 0" in inst.messages[-1][1]
-    assert inst.step(-1e-3) == DISCARD
-    assert call_status(fmu.fmi2DoStep, fmu.component, inst.t + 0.5, 1e-3, 1) == DISCARD
+    assert inst.step(0.0) == ERROR and "must be > 0" in inst.messages[-1][1]
+    assert inst.step(-1e-3) == ERROR
+    assert call_status(fmu.fmi2DoStep, fmu.component, inst.t + 0.5, 1e-3, 1) == ERROR
     assert "does not match" in inst.messages[-1][1]
-    inst.set("p_control", math.nan)
+    assert inst.set_status("p_control", math.nan) == ERROR
     assert inst.messages[-1][0] == ERROR and "not a finite number" in inst.messages[-1][1]
     assert inst.step(1e-3) == DISCARD and "control pressure" in inst.messages[-1][1]
     inst.set("p_control", 1.6e6)
-    inst.set("T_oil", -5.0)
+    assert inst.set_status("T_oil", -5.0) == ERROR and "refused" in inst.messages[-1][1]
     assert inst.step(1e-3) == DISCARD and "oil temperature" in inst.messages[-1][1]
     t_status = ctypes.c_double()
     fmu.fmi2GetRealStatus(fmu.component, LAST_SUCCESSFUL_TIME, ctypes.byref(t_status))
     assert t_status.value == pytest.approx(inst.t)
+    assert fmu.getBooleanStatus(TERMINATED)  # after a discard: cannot go on by itself
     inst.set("T_oil", 313.15)
     assert inst.step(1e-3) == 0  # valid again
+    assert not fmu.getBooleanStatus(TERMINATED)
     fmu.setReal([vr["T_r"]], [300.0])  # tunable: accepted in step mode
     assert inst.get("T_r") == [300.0]
     assert inst.get("torque") != [torque]
@@ -251,10 +261,27 @@ def test_state_machine_by_hand_with_every_variable_type(md, unzipped):
     inst.initialize()
     assert inst.step(1e-3) == 0 and inst.get("x[0]")[0] != 0.0
     fmu.terminate()
-    assert inst.step(1e-3) == DISCARD  # after terminate
+    assert inst.step(1e-3) == ERROR  # after terminate
     assert "call fmi2Reset first" in inst.messages[-1][1]  # not "ExitInitializationMode"
     fmu.freeInstance()
     assert FATAL not in inst.statuses()
+
+
+def test_errors_reach_the_logger_with_debug_logging_off(md, unzipped):
+    inst = Instance(md, unzipped, "quiet", logging_on=False).initialize()
+    assert inst.step(1e-3) == 0
+    assert inst.messages == []  # fmi2OK messages (logEvents) only with debug logging on
+    assert inst.set_status("k_s", -1.0) == ERROR
+    assert inst.messages[-1] == (ERROR, inst.messages[-1][1]) and "k_s" in inst.messages[-1][1]
+    assert inst.set_status("p_control", math.nan) == ERROR
+    assert inst.step(1e-3) == DISCARD and inst.messages[-1][0] == DISCARD
+    inst.fmu.setDebugLogging(True, ["logEvents"])
+    inst.set("p_control", 1.0e6)
+    assert inst.step(1e-3) == 0
+    inst.close()
+    assert any(s == 0 and "terminated at t" in m for s, m in inst.messages)  # logEvents on
+    with pytest.raises(FMICallException):
+        Instance(md, unzipped, "bad_category").fmu.setDebugLogging(True, ["noSuchCategory"])
 
 
 def md_start(md, name: str) -> str:
@@ -282,7 +309,8 @@ def test_saved_state_replays_bit_identically(md, unzipped):
     other.fmu.freeFMUstate(restored)
     other.t = t_saved
     assert np.array_equal(other.run(0.3, 1e-3, NAMES), reference)
-    other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(b"not a state"))
+    garbage = other.fmu.deSerializeFMUstate(b"not a state")
+    assert call_status(other.fmu.fmi2SetFMUstate, other.fmu.component, garbage) == ERROR
     assert "not a state of this FMU" in other.messages[-1][1]
     for i in (inst, other):
         assert FATAL not in i.statuses()
@@ -334,54 +362,16 @@ def test_external_output_shaft_follows_omega_out_ext(md, unzipped):
     inst.close()
 
 
-def _libpython() -> Path | None:
-    name = sysconfig.get_config_var("INSTSONAME") or ""
-    path = Path(sysconfig.get_config_var("LIBDIR") or "") / name
-    return path if name.endswith(tuple(f".so{s}" for s in ("", ".1.0"))) and path.is_file() \
-        else None
-
-
-def test_c_host_runs_the_fmu_through_the_fmi2_c_api(md, unzipped, tmp_path):
-    compiler = shutil.which("gcc") or shutil.which("cc")
-    libpython = _libpython()
-    if compiler is None or libpython is None or sys.platform != "linux":
-        pytest.skip("needs Linux, a C compiler and a shared libpython")
-    import llvmlite
-
-    libllvmlite = next((Path(llvmlite.__file__).parent / "binding").glob("libllvmlite*.so"))
-    host = tmp_path / "fmi2_cs_host"
-    subprocess.run([compiler, "-std=c99", "-Wall", "-Wextra", "-Werror",
-                    f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", str(host),
-                    str(ROOT / "tests" / "c_host" / "fmi2_cs_host.c"), "-ldl"], check=True)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    env = dict(os.environ, LD_PRELOAD=f"{libpython} {libllvmlite}", PYTHONHOME=sys.base_prefix,
-               PYTHONPATH=os.pathsep.join([sysconfig.get_paths()["purelib"], str(ROOT)]))
-    binary = unzipped / "binaries" / "linux64" / "wetclutch.so"
-    done = subprocess.run([str(host), str(binary), (unzipped / "resources").as_uri(), md.guid,
-                           "1e-3", "200", str(vr["torque"]), str(vr["omega_out"]),
-                           str(vr["gap[1]"])], env=env, capture_output=True, text=True,
-                          timeout=120)
-    assert done.returncode == 0, done.stderr[-2000:]
-    line = next(s for s in done.stdout.splitlines() if s.startswith("RESULT"))
-    got = {k: float(v) for k, v in (item.split("=") for item in line.split()[1:])}
-    assert got["bad_step_status"] == DISCARD
-    same = Instance(md, unzipped, "python_host").initialize()
-    expected = same.run(0.2, 1e-3, ("torque", "omega_out", "gap[1]"))[-1]
-    same.close()
-    np.testing.assert_allclose([got["torque"], got["omega_out"], got["gap1"]], expected,
-                               rtol=1e-12)
-
-
-def test_instance_registers_the_exit_reset_of_its_binary(md, unzipped):
-    """pythonfmu 0.7 resets a freed shared_ptr at exit (use-after-free in
-    finalizePythonInterpreter, seen by valgrind); a Python host then aborted now and then
-    (`fmpy simulate ... --output-file`: "corrupted double-linked list", status 134).  The
-    slave resets it itself from an atexit handler, for the binary that loaded it."""
+def test_the_project_binary_needs_no_exit_guard(md, unzipped):
+    """pythonfmu 0.7's binary resets a freed shared_ptr at exit (use-after-free in
+    finalizePythonInterpreter); the slave then registers an atexit reset for it
+    (pythonfmu_exit_guard.py).  The project's binary never finalises Python and has no such
+    function, so nothing is registered for it."""
     inst = Instance(md, unzipped, "exit_guard")
     inst.fmu.freeInstance()
     guard = sys.modules["pythonfmu_exit_guard"]
     binary = (unzipped / "binaries" / "linux64" / "wetclutch.so").resolve()
-    assert str(binary) in guard._GUARDED
+    assert str(binary) not in guard._GUARDED
 
 
 def test_fmi_call_exception_is_what_fmpy_raises_for_discard(md, unzipped):

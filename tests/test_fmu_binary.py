@@ -1,0 +1,186 @@
+"""The project's FMU binary (fmu_src/c) in a plain C master and from fmpy's command line.
+
+Both FMUs are built once; ``tests/c_host/fmi2_cs_host.c`` is compiled and runs each of them
+20 times with stdout/stderr going to files and LD_PRELOAD, PYTHONHOME and PYTHONPATH removed
+from its environment: every exit must be clean and every run give the fmpy (Python host)
+results, a bit-identical replay of a restored state, fmi2Error for a refused value and a wrong
+communication point, fmi2Discard for a NaN input with fmi2LastSuccessfulTime at the step's
+start, and every refusal logged although debug logging is off.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "fmu_src"))
+
+import build_fmu  # noqa: E402
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
+
+OK, DISCARD, ERROR = 0, 2, 3
+RUNS = 20
+#: Variables that a caller of a drop-in FMU must not need (issue 11).
+SCRUBBED = ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH", "WETCLUTCH_PYTHON_LIBRARY",
+            "WETCLUTCH_PYTHON_EXECUTABLE", "WETCLUTCH_PYTHON_HOME", "WETCLUTCH_PYTHON_PATH")
+#: Per FMU: steps, reported outputs, start values, a refused set, the input set to NaN.
+CASES = {
+    "wetclutch": {"steps": 60, "outputs": ("torque", "omega_out", "gap[1]"), "start": {},
+                  "refused": ("k_s", -1.0), "nan_input": "p_control"},
+    "drivetrain_inertia": {"steps": 100, "outputs": ("omega", "angle", "W_drive"),
+                           "start": {"torque": 600.0}, "refused": ("I_f", -1.0),
+                           "nan_input": "torque"},
+}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> dict[str, tuple[Path, object]]:
+    out = tmp_path_factory.mktemp("binary_dist")
+    steps = [s for s in build_fmu.BUILD_STEPS if s.name.endswith(".fmu")]
+    artefacts, problems = build_fmu.build_all(out, steps=steps, report=lambda _: None)
+    assert problems == []
+    result = {}
+    for fmu in artefacts:
+        unzipped = Path(extract(str(fmu), str(tmp_path_factory.mktemp(fmu.stem))))
+        result[fmu.stem] = (unzipped, read_model_description(str(fmu)))
+    return result
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory) -> Path:
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None or sys.platform != "linux":
+        pytest.skip("needs Linux and a C compiler")
+    exe = tmp_path_factory.mktemp("host") / "fmi2_cs_host"
+    subprocess.run([compiler, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
+                    f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", str(exe),
+                    str(ROOT / "tests" / "c_host" / "fmi2_cs_host.c"), "-ldl", "-lm"],
+                   check=True)
+    return exe
+
+
+def scrubbed_environment() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k not in SCRUBBED}
+
+
+def host_command(host: Path, unzipped: Path, md, case: dict) -> list[str]:
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    command = [str(host), "-n", str(case["steps"]), "-r"]
+    for name in case["outputs"]:
+        command += ["-o", str(vr[name])]
+    for name, value in case["start"].items():
+        command += ["-s", f"{vr[name]}={value!r}"]
+    name, value = case["refused"]
+    command += ["-e", f"{vr[name]}={value!r}", "-d", str(vr[case["nan_input"]])]
+    binary = unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    return command + [str(binary), (unzipped / "resources").as_uri(), md.guid]
+
+
+def run_to_files(command: list[str], folder: Path, k: int) -> tuple[int, str, str]:
+    out, err = folder / f"run{k}.out", folder / f"run{k}.err"
+    with out.open("w") as stdout, err.open("w") as stderr:
+        code = subprocess.run(command, stdout=stdout, stderr=stderr, env=scrubbed_environment(),
+                              timeout=300).returncode
+    return code, out.read_text(), err.read_text()
+
+
+def fields(text: str, tag: str) -> dict[str, float]:
+    found = {}
+    for line in text.splitlines():
+        if line.startswith(tag + " "):
+            found.update((k, float(v)) for k, v in re.findall(r"(\w+)=(\S+)", line))
+    return found
+
+
+def python_host_outputs(unzipped: Path, md, case: dict) -> list[float]:
+    """The same steps through fmpy in this (Python) process."""
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="python_host")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    for name, value in case["start"].items():
+        fmu.setReal([vr[name]], [value])
+    fmu.exitInitializationMode()
+    for k in range(case["steps"]):
+        fmu.doStep(currentCommunicationPoint=k * 1e-3, communicationStepSize=1e-3)
+    values = fmu.getReal([vr[n] for n in case["outputs"]])
+    fmu.terminate()
+    fmu.freeInstance()
+    return values
+
+
+def test_both_fmus_carry_the_project_binary_and_their_environment(fmus):
+    for unzipped, md in fmus.values():
+        assert "fmu_src/c built with" in md.generationTool
+        assert md.coSimulation.needsExecutionTool is False
+        record = (unzipped / "resources" / "python_environment.txt").read_text()
+        assert f"executable={sys.executable}" in record and "library=" in record
+        readelf = shutil.which("readelf")
+        if readelf:
+            binary = unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+            dynamic = subprocess.run([readelf, "-d", str(binary)], capture_output=True,
+                                     text=True, check=True).stdout
+            assert "libpython" not in dynamic  # loaded at run time, never linked
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_c_host_runs_the_fmu_20_times_with_clean_exits(fmus, host, tmp_path, name):
+    unzipped, md = fmus[name]
+    case = CASES[name]
+    command = host_command(host, unzipped, md, case)
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        runs = list(pool.map(lambda k: run_to_files(command, tmp_path, k), range(RUNS)))
+    codes = [code for code, _, _ in runs]
+    assert codes == [0] * RUNS, runs[next(i for i, c in enumerate(codes) if c)][2][-2000:]
+    results = {out.split("CHECK logged")[0] for _, out, _ in runs}
+    assert len(results) == 1  # every run the same numbers
+    _, out, err = runs[0]
+    got = fields(out, "RESULT")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    values = [got[f"vr{vr[n]}"] for n in case["outputs"]]
+    np.testing.assert_allclose(values, python_host_outputs(unzipped, md, case), rtol=1e-12)
+    check = fields(out, "CHECK")
+    t_end = case["steps"] * 1e-3
+    assert check["replay_identical"] == 1
+    assert check["wrong_point_status"] == ERROR and check["wrong_point_logged"] == 1
+    assert check["last_time_after_wrong_point"] == pytest.approx(t_end, rel=1e-12)
+    assert check["refused_status"] == ERROR and check["refused_logged"] == 1
+    assert check["nan_set_status"] == ERROR
+    assert check["discard_status"] == DISCARD and check["discard_logged"] == 1
+    assert check["last_time_after_discard"] == pytest.approx(t_end, rel=1e-12)
+    assert check["terminated"] == 1
+    refused_name = case["refused"][0]
+    assert f"|{ERROR}|logStatusError] {refused_name} " in err  # debug logging was off
+    assert f"|{DISCARD}|logStatusDiscard] step at t = " in err
+    assert f"|{OK}|" not in err  # fmi2OK messages only with debug logging on
+
+
+def test_fmpy_simulate_reports_an_invalid_parameter_and_a_nan_input(fmus, tmp_path):
+    """`fmpy simulate ... --start-values k_s -1` (no --debug-logging) must fail visibly."""
+    unzipped, _ = fmus["wetclutch"]
+    fmu = tmp_path / "wetclutch.fmu"
+    shutil.make_archive(str(fmu.with_suffix("")), "zip", unzipped)
+    fmu.with_suffix(".zip").rename(fmu)
+    for name, value, text in (("k_s", "-1", "k_s = -1.0 rejected"),
+                              ("T_oil", "nan", "T_oil = nan K: not a finite number"),
+                              ("T_oil", "100", "T_oil = 100.0 K refused")):
+        done = subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(fmu),
+                               "--stop-time", "0.01", "--start-values", name, value],
+                              capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert done.returncode != 0, (name, value)
+        assert text in done.stdout + done.stderr
