@@ -7,8 +7,10 @@ Figures (medians over --repeat runs, the machine is shared: compare ratios, not 
   in 1 ms steps with the pressure held per step (what the FMU does inside);
 - the FMU through ``fmpy.simulate_fmu`` at 1 ms (4000 doSteps, all outputs recorded), and a
   hand-written fmpy loop of doStep + getReal (no fmpy recording overhead);
-- where the time goes per doStep: the slave's Python ``do_step``, the pythonfmu C wrapper +
+- where the time goes per doStep: the slave's Python ``do_step``, the FMU binary (fmu_src/c) +
   ctypes round trip, ``getReal`` of every output, fmpy's own loop;
+- the lean host loop (setReal + doStep + getReal of 3 outputs at 1 ms) in the C host of
+  tests/c_host and in a Python host, against ``Stepper.advance`` at the same steps;
 - instantiate time: warm (in-process, core already imported), and cold in a fresh process
   with the installed core, with the bundled core and an empty cache (numba compiles), and with
   the bundled core once cached.
@@ -152,6 +154,75 @@ def fmu_figures(fmu: Path, repeat: int) -> dict[str, float]:
     return fig
 
 
+LEAN_OUTPUTS = ("torque", "omega_out", "gap[1]")
+
+
+def lean_loop_figures(fmu: Path, repeat: int) -> dict[str, float]:
+    """Per-doStep cost of a lean host loop at 1 ms over the paper scenario: setReal of
+    p_control (the input table at the step's start), doStep, getReal of 3 outputs; in the
+    C host of tests/c_host (compiled here; first step, which loads the compiled model, not
+    timed) and in a Python host (fmpy's FMU2Slave over ctypes)."""
+    import shutil
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzipped = Path(extract(str(fmu)))
+    table = ROOT / "ssp" / "inputs" / "paper_scenario.csv"
+    n = int(round(4.0 / STEP))
+    fig: dict[str, float] = {}
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler and sys.platform.startswith("linux"):
+        import fmpy
+
+        with tempfile.TemporaryDirectory() as tmp:
+            host = Path(tmp) / "fmi2_cs_host"
+            subprocess.run([compiler, "-std=c99", "-O2", f"-I{Path(fmpy.__file__).parent}/c-code",
+                            "-o", str(host), str(ROOT / "tests" / "c_host" / "fmi2_cs_host.c"),
+                            "-ldl", "-lm"], check=True)
+            command = [str(host), "-b", "-n", str(n), "-i", f"{table}:1:{vr['p_control']}"]
+            for name in LEAN_OUTPUTS:
+                command += ["-o", str(vr[name])]
+            command += [str(unzipped / "binaries" / "linux64" / "wetclutch.so"),
+                        (unzipped / "resources").as_uri(), md.guid]
+            per_step = []
+            for _ in range(repeat):
+                out = subprocess.run(command, capture_output=True, text=True, check=True).stdout
+                line = next(s for s in out.splitlines() if s.startswith("BENCH"))
+                per_step.append(float(line.split("us_per_step=")[1].split()[0]) * 1e-6)
+            fig["c_host"] = statistics.median(per_step)
+    inputs = np.genfromtxt(table, delimiter=",", names=True)
+    pressures = [float(np.interp(k * STEP, inputs["time"], inputs["p_control"]))
+                 for k in range(n)]
+    outputs, p_vr = [vr[name] for name in LEAN_OUTPUTS], [vr["p_control"]]
+
+    def python_host_loop() -> float:
+        fmu_ = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped),
+                         modelIdentifier="wetclutch", instanceName="lean")
+        fmu_.instantiate()
+        fmu_.setupExperiment(startTime=0.0)
+        fmu_.enterInitializationMode()
+        fmu_.exitInitializationMode()
+        do_step, set_real, get_real, c = (fmu_.fmi2DoStep, fmu_.setReal, fmu_.getReal,
+                                          fmu_.component)
+        set_real(p_vr, [pressures[0]])
+        do_step(c, 0.0, STEP, 1)  # loads the compiled model: not timed
+        t0 = time.perf_counter()
+        for k in range(1, n):
+            set_real(p_vr, [pressures[k]])
+            do_step(c, k * STEP, STEP, 1)
+            get_real(outputs)
+        elapsed = time.perf_counter() - t0
+        fmu_.terminate()
+        fmu_.freeInstance()
+        return elapsed / (n - 1)
+
+    fig["python_host"] = statistics.median(python_host_loop() for _ in range(repeat))
+    return fig
+
+
 COLD_SCRIPT = """
 import sys, time
 t0 = time.perf_counter()
@@ -191,6 +262,8 @@ def main() -> int:
     n = int(round(4.0 / STEP))
     core_simulate, core_stepper, core_advance = core_figures(args.repeat)
     fig = fmu_figures(args.fmu, args.repeat)
+    lean = lean_loop_figures(args.fmu, args.repeat)
+    core_advance_again = core_figures(args.repeat)[2]  # the machine is shared: bracket it
     with tempfile.TemporaryDirectory() as cache:
         cold_installed = cold_instantiate(args.fmu, "installed", None)
         cold_bundled_empty = cold_instantiate(args.fmu, "bundled", cache)
@@ -219,7 +292,7 @@ def main() -> int:
           f"{(core_stepper - core_advance) * us:8.1f}")
     print(f"  overhead of the slave's Python (set+do_step)   "
           f"{(fig['slave_python_only'] - core_advance) * us:8.1f}")
-    print(f"  overhead of pythonfmu C wrapper + ctypes       "
+    print(f"  overhead of the FMU binary + fmpy ctypes       "
           f"{(fig['loop_without_outputs'] - fig['slave_python_only']) * us:8.1f}")
     print(f"  getReal of all {len_outputs(args.fmu)} Real outputs (incl. outputs) "
           f"{(fig['loop_with_outputs'] - fig['loop_without_outputs']) * us:8.1f}")
@@ -228,6 +301,15 @@ def main() -> int:
     print(f"  total FMU overhead over the core Stepper       "
           f"{(fig['fmpy_simulate'] - core_stepper) * us:8.1f}")
     print(f"  (one getReal of a single value: {fig['getReal_one_value'] * 1e6:.1f} us)")
+    stepper_us = 0.5 * (core_advance + core_advance_again) * us
+    print("lean host loop at 1 ms, paper scenario (setReal p_control + doStep + getReal of "
+          f"{len(LEAN_OUTPUTS)} outputs), per doStep")
+    print(f"  core Stepper: set_inputs + advance             {stepper_us:8.1f} us")
+    for key, label in (("c_host", "FMU in the C host (tests/c_host)        "),
+                       ("python_host", "FMU in a Python host (fmpy, ctypes)     ")):
+        if key in lean:
+            print(f"  {label}       {lean[key] * 1e6:8.1f} us   ratio "
+                  f"{lean[key] * 1e6 / stepper_us:5.2f}  (target <= 1.5)")
     print("instantiate (load binary .. first doStep)")
     print(f"  warm, in-process (core imported)               {fig['instantiate_warm']:8.3f} s")
     print(f"  cold process, installed core (numba cache)     {cold_installed:8.3f} s")

@@ -19,9 +19,10 @@ the equation stiff (T_r = 460 N m, eps = 0.01 rad/s, I_f = 0.3 kg m^2: lambda ~ 
 While the shaft spins (|w| >> eps, c_v = 0) the equation has constant slope and ROS2 is exact.
 
 Contract like the clutch FMU (docs/FMU.md): no Python exception escapes (pythonfmu would turn
-it into fmi2Fatal); a doStep that cannot be taken (bad step size, wrong communication point,
-non-finite torque, called in the wrong mode) is logged and answered with fmi2Discard, the state
-staying at the step's start; invalid sets are logged with status fmi2Error and ignored.  FMU
+it into fmi2Fatal); a doStep the FMI state machine forbids (bad step size, wrong communication
+point, wrong mode) is logged with status fmi2Error, one that cannot be taken (non-finite torque,
+integration failure) with fmi2Discard, the state staying at the step's start; invalid sets are
+logged with status fmi2Error and ignored (the project's binary returns these statuses).  FMU
 state (get/set/serialize) is every value plus the integrator state; restoring replays
 bit-identically.  Serialization is JSON with ``float.hex`` numbers.  The FMI layer (mode checks,
 get/set dispatch, communication-point checks, state framing) is

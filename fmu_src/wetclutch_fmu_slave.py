@@ -9,13 +9,12 @@ Contract (docs/FMU.md has the user-facing version):
   per field of ``ClutchParameters`` (from ``parameters.fields_info()``), two FMU parameters and
   the outputs from ``model.output_names(n)``.  ``build_fmu.py`` reads the same catalogue to add
   units, display units, the enumeration type and the ModelStructure to modelDescription.xml.
-- Robustness under pythonfmu 0.7: its C wrapper turns *any* Python exception into fmi2Fatal
-  (and then the instance is unusable for most masters), and a ``False`` from ``do_step`` into
-  fmi2Discard.  So no method of this class lets an exception escape: a bad ``set`` is logged
-  with status fmi2Error and ignored (or, for an out-of-range input, held and reported again by
-  the next ``doStep``), and every failing ``doStep`` is logged and answered with fmi2Discard
-  after rolling the solver back to the step's start, which is the time pythonfmu reports as
-  ``fmi2LastSuccessfulTime``.
+- Robustness: no method lets an exception escape (pythonfmu 0.7's prebuilt binary, the
+  fallback, would turn it into fmi2Fatal).  A refused ``set`` (a parameter the core rejects, an
+  input outside the core's envelope, a call the mode forbids) is logged with status fmi2Error,
+  which the project's binary (fmu_src/c) returns; an invalid input is held and every ``doStep``
+  is answered with fmi2Discard until it is valid; a solver failure is a discard after rolling
+  the solver back to the step's start, the time reported as ``fmi2LastSuccessfulTime``.
 - FMU state (get/set/serialize) is the full stepper state (t, y, next step size, counters) plus
   every variable value and the mode, so a restored instance replays bit-identically.  The
   serialized form is JSON with floats written as ``float.hex`` (exact, and never pickle).
@@ -350,6 +349,7 @@ class WetClutchSlave(ProjectSlave):
         self._ne = self._params.n_pairs + 1
         self._input_starts = {v.name: v.start for v in self._catalogue if v.causality == "input"}
         self._stepper: Stepper | None = None
+        self._applied: tuple[Stepper, tuple] | None = None  # (stepper, inputs it holds)
         self._outputs: list[float] | None = None  # cache of the core output vector
         self._real_out_index = {vr: v.output_index for vr, v in self._by_vr.items()
                                 if v.output_index is not None}
@@ -378,12 +378,21 @@ class WetClutchSlave(ProjectSlave):
         return (v["p_control"], v["omega_in"], v["T_oil"], v["omega_out_ext"],
                 bool(v["external_output_shaft"]))
 
+    def _apply_inputs(self, stepper: Stepper) -> None:
+        """Give ``stepper`` the held inputs unless it has them already (the core validates
+        them: ValueError); skipping the repeat keeps the per-step cost of the FMU low."""
+        held = self._held_inputs()
+        applied = self._applied
+        if applied is None or applied[0] is not stepper or applied[1] != held:
+            stepper.set_inputs(*held)
+            self._applied = (stepper, held)
+
     def _current_outputs(self) -> list[float]:
         """The core's output vector at the current time with the current inputs (cached)."""
         if self._outputs is None:
             stepper = self._ensure_stepper()
             try:
-                stepper.set_inputs(*self._held_inputs())
+                self._apply_inputs(stepper)
             except ValueError:
                 pass  # invalid input: outputs keep the last valid inputs; doStep reports it
             self._outputs = stepper.output_vector().tolist()
@@ -415,7 +424,7 @@ class WetClutchSlave(ProjectSlave):
         if var.causality == "input":
             self._outputs = None
             self._store_input(var, value)
-            if math.isfinite(value):
+            if math.isfinite(value) and not self._inputs_applied():
                 self._check_input(var, value)
             return None
         if var.field is not None:
@@ -429,6 +438,17 @@ class WetClutchSlave(ProjectSlave):
         if var.name == "solver_rtol":
             self._stepper = None
         return None
+
+    def _inputs_applied(self) -> bool:
+        """In step mode: hand the held inputs to the stepper now (validated once per set);
+        False when they are refused or there is no stepper yet."""
+        if self._stepper is None or self._mode != MODE_STEP:
+            return False
+        try:
+            self._apply_inputs(self._stepper)
+        except ValueError:
+            return False
+        return True
 
     def _check_input(self, var: Variable, value: float) -> None:
         """Log (status fmi2Error) an input outside the core's envelope at once, judged alone
@@ -517,7 +537,7 @@ class WetClutchSlave(ProjectSlave):
         stepper = self._stepper
         t = stepper.t
         try:
-            stepper.set_inputs(*self._held_inputs())
+            self._apply_inputs(stepper)
         except ValueError as exc:
             return self._discard(f"step at t = {t!r} s not taken, invalid input: {exc}")
         before = stepper.get_state()

@@ -16,7 +16,8 @@
  *   -r               replay: save (fmi2GetFMUstate + serialize) at step n/2, run to n,
  *                    deserialize and restore, run again; outputs must be bit-identical
  *   -l               debug logging on (default off: only warnings and errors are logged)
- *   -b               time the step loop (setReal of inputs + doStep + getReal of outputs)
+ *   -b               time the step loop (setReal of inputs + doStep + getReal of outputs),
+ *                    from the second step on (the first loads the model's compiled code)
  *
  * Prints RESULT/CHECK/BENCH lines on stdout, the FMU's messages on stderr.  Exit status 0 when
  * every FMI call answered as expected, 1 otherwise.
@@ -319,8 +320,11 @@ int main(int argc, char** argv)
     for (int i = 0; i < o.n_start; ++i) CHECK(api.set_real(c, &o.start_vr[i], 1, &o.start_value[i]));
     CHECK(api.exit_init(c));
     double values[MAX_VARS] = {0};
+    /* the first step loads the model's compiled code: timed apart (BENCH first_step_s) */
+    const double t_first = seconds();
+    if (!o.replay && run_steps(&api, c, &o, 0, 1, values)) return 1;
     const double t0 = seconds();
-    if (o.replay ? replay_check(&api, c, &o, values) : run_steps(&api, c, &o, 0, o.n_steps, values))
+    if (o.replay ? replay_check(&api, c, &o, values) : run_steps(&api, c, &o, 1, o.n_steps, values))
         return 1;
     const double elapsed = seconds() - t0;
     const double t = (double)o.n_steps * o.step;
@@ -328,8 +332,8 @@ int main(int argc, char** argv)
     for (int i = 0; i < o.n_out; ++i) printf(" vr%u=%.17g", o.out[i], values[i]);
     printf("\n");
     if (o.bench)
-        printf("BENCH steps=%ld seconds=%.6f us_per_step=%.3f\n", o.n_steps, elapsed,
-               1e6 * elapsed / (double)o.n_steps);
+        printf("BENCH steps=%ld seconds=%.6f us_per_step=%.3f first_step_s=%.6f\n",
+               o.n_steps - 1, elapsed, 1e6 * elapsed / (double)(o.n_steps - 1), t0 - t_first);
     if (!o.bench && refusal_checks(&api, c, &o, t)) return 1;
     CHECK(api.terminate(c));
     api.free_instance(c);
