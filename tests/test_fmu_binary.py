@@ -184,3 +184,23 @@ def test_fmpy_simulate_reports_an_invalid_parameter_and_a_nan_input(fmus, tmp_pa
                               capture_output=True, text=True, timeout=300, cwd=tmp_path)
         assert done.returncode != 0, (name, value)
         assert text in done.stdout + done.stderr
+
+
+def test_without_a_compiler_the_build_keeps_pythonfmus_binary(tmp_path, monkeypatch, capsys):
+    import zipfile
+
+    import fmu_binary
+
+    fmu = tmp_path / "model.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.writestr("binaries/linux64/model.so", b"pythonfmu prebuilt")
+        zf.writestr("resources/slavemodule.txt", "model_slave")
+    monkeypatch.setattr(fmu_binary, "find_c_compiler", lambda: None)
+    note = fmu_binary.install_binary(fmu, "model", exclude=[ROOT])
+    assert note.startswith("pythonfmu prebuilt binary") and "no C compiler" in note
+    assert "no C compiler found" in capsys.readouterr().err
+    with zipfile.ZipFile(fmu) as zf:
+        assert zf.read("binaries/linux64/model.so") == b"pythonfmu prebuilt"
+        record = zf.read("resources/python_environment.txt").decode()
+    assert f"executable={sys.executable}" in record
+    assert f"path={ROOT}" not in record.splitlines()  # the checkout is not recorded
