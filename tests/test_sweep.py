@@ -16,10 +16,10 @@ from wetclutch_core import compute_metrics, paper_scenario, simulate
 from wetclutch_core.cli import main
 from wetclutch_core.parameters import ParameterError
 from wetclutch_core.solver import SolverOptions
-from wetclutch_core.sweep import grid, latin_hypercube, run_sweep
-from wetclutch_core.sweep_design import parse_axis_spec
-from wetclutch_core.sweep_engine import METRIC_COLUMNS, PointTask, evaluate_point
-from wetclutch_core.sweep_store import (
+from wetclutch_core.studies.sweep.design import parse_axis_spec
+from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS, PointTask, evaluate_point
+from wetclutch_core.studies.sweep.run import grid, latin_hypercube, run_sweep
+from wetclutch_core.studies.sweep.store import (
     ResultFileError,
     journal_path,
     read_rows,
@@ -165,7 +165,7 @@ class KillsItsWorker:
 
 
 def test_a_point_that_kills_its_worker_is_recorded_and_the_others_complete(params):
-    from wetclutch_core.sweep_engine import LocalProcessBackend
+    from wetclutch_core.studies.sweep.engine import LocalProcessBackend
 
     tasks = [PointTask(i, {"rpm": rpm}, params, 0.3) for i, rpm in enumerate((888.0, 2488.0))]
     tasks.insert(1, PointTask(9, {"rpm": 1688.0}, KillsItsWorker(), 0.3))
@@ -211,7 +211,7 @@ def test_resume_computes_only_the_missing_points(tmp_path):
 
 
 def test_an_interrupted_sweep_keeps_its_finished_points_and_resumes(tmp_path, monkeypatch):
-    from wetclutch_core import sweep_store
+    from wetclutch_core.studies.sweep import store as sweep_store
 
     out = tmp_path / "sweep.parquet"
     pts = grid(rpm=[888.0, 1688.0, 2488.0])
@@ -303,3 +303,67 @@ def test_cli_hypercube_on_the_dask_cluster(capsys, tmp_path, dask_cluster):
     rows, axes = read_rows(out)
     assert axes == ["rpm", "pressure_mpa", "oil_temp_c", "k_s"]
     assert all(2e5 <= r["k_s"] <= 8e5 for r in rows)
+
+
+# ---------------------------------------------------------------------------------------
+# per-point journaling, limits and refusals
+# ---------------------------------------------------------------------------------------
+def test_local_workers_return_each_row_as_its_point_finishes(params):
+    import time
+
+    from wetclutch_core.studies.sweep.engine import LocalProcessBackend
+
+    # one worker, 8 points: batches of 2; the first batch is a quick point, then a slow one
+    # (2000 s simulated, ~1e5 steps): the quick row must not wait for the slow one
+    tasks = [PointTask(i, {"rpm": 888.0 + i}, params, 2000.0 if i == 1 else 0.3)
+             for i in range(8)]
+    backend = LocalProcessBackend(1)
+    backend.start()
+    try:
+        arrivals, rows = [], []
+        for row in backend.run(tasks):
+            arrivals.append(time.monotonic())
+            rows.append(row)
+    finally:
+        backend.close()
+    assert [r["point"] for r in rows[:2]] == [0, 1]
+    assert sorted(r["point"] for r in rows) == list(range(8))
+    assert arrivals[1] - arrivals[0] > 0.5 * rows[1]["wall_time_s"]
+
+
+def test_workers_are_capped_at_the_usable_cpus():
+    from wetclutch_core.studies.sweep.engine import usable_cpus, worker_count
+
+    count, note = worker_count(1000, points=50)
+    assert count == min(usable_cpus(), 50) and "capped" in note
+    assert worker_count(None, points=1) == (1, "")
+    assert worker_count(0, points=5)[0] == 0
+
+
+def test_sweep_refuses_an_existing_file_and_a_resume_of_another_design(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    base = ["sweep", "--t-end", str(T_END), "--workers", "0", "--no-progress", "--out", str(out)]
+    assert main([*base, "--rpm", "888,2488"]) == 0
+    assert main([*base, "--rpm", "888,2488"]) == 2
+    assert "add --resume" in capsys.readouterr().err
+    assert main([*base, "--rpm", "900,1700", "--resume"]) == 2
+    assert "not points of this design" in capsys.readouterr().err
+    assert len(read_rows(out)[0]) == 2  # untouched
+    assert main([*base, "--rpm", "900", "--force"]) == 0
+    assert [r["rpm"] for r in read_rows(out)[0]] == [900.0]
+
+
+def test_sweep_exits_1_when_every_point_fails(tmp_path, capsys):
+    # R_i above R_o passes each value's bounds but fails the set's relations, per point
+    assert main(["sweep", "--t-end", str(T_END), "--workers", "0", "--no-progress",
+                 "--set", "R_i=0.2,0.3"]) == 1
+    assert "every point failed" in capsys.readouterr().err
+
+
+def test_sweep_refuses_out_of_envelope_values_and_huge_designs_up_front(capsys):
+    assert main(["sweep", "--rpm", "888,1e9", "--dry-run"]) == 2
+    assert "rpm = 1e+09" in capsys.readouterr().err
+    assert main(["sweep", "--rpm", "888:2488:1000000000", "--dry-run"]) == 2
+    assert "--max-points" in capsys.readouterr().err
+    assert main(["sweep", "--samples", "1e3", "--rpm", "888:2488", "--dry-run"]) == 2
+    assert "written in digits" in capsys.readouterr().err

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wetclutch_core.validation_paper import (
+from wetclutch_core.studies.paper_targets import (
     SWEEP_VARIABLE,
     SWEEPS,
     PaperPoint,
@@ -117,10 +117,15 @@ def _shade_phases(ax, scenario) -> None:
     ax.axvspan(t[3], t[4], color="0.85", alpha=0.5, lw=0)
 
 
+#: the inset of panel (d) starts this long after the release ramp ends (the plates have
+#: separated; the gap-opening spike would otherwise set its scale)
+SETTLE_AFTER_RELEASE_S = 0.3
+
+
 def plot_sweep_figure(sweep: str, rows: list[PointResult], results: dict, path: Path,
                       figure_number: int) -> None:
     """Figures 4-6: gap responses h_0..h_n per condition, and U_gd of every condition."""
-    from wetclutch_core.plotting import pyplot, save_figure_atomic
+    from wetclutch_core.studies.plotting import pyplot, save_figure_atomic
 
     plt = pyplot()
     mine = [r for r in rows if r.sweep == sweep and r.point.key in results]
@@ -157,17 +162,31 @@ def plot_sweep_figure(sweep: str, rows: list[PointResult], results: dict, path: 
             ax.legend(fontsize=7, ncol=3, loc="upper center", title="gap", title_fontsize=8)
     for j in range(n_cond, 3):
         gap_axes[j].set_visible(False)
+    # the conditions' curves nearly coincide at full scale: the final values go into the
+    # legend and an inset magnifies the separated phase, where they differ
+    inset = u_ax.inset_axes([0.30, 0.08, 0.40, 0.40])
+    release_end = float(results[mine[0].point.key].scenario.pressure_times[4])
     for j, r in enumerate(mine):
         res = results[r.point.key]
         c = cond_colors(j)
-        u_ax.plot(res.times, res["U_gd"], color=c, lw=1.5,
-                  label=f"{_condition_label(r.point, sweep)}, Eq. 18 as printed")
+        style = {"color": c, "ls": ("-", "-.", ":")[j % 3]}
+        u_ax.plot(res.times, res["U_gd"], lw=1.5, **style,
+                  label=f"{_condition_label(r.point, sweep)}, Eq. 18 as printed "
+                        f"(end {_fmt(r.gap_deviation_coefficient)})")
         u_ax.plot(res.times, res["U_gd_pairs"], color=c, lw=1.0, ls="--",
-                  label=f"{_condition_label(r.point, sweep)}, pairs 1..n")
+                  label=f"{_condition_label(r.point, sweep)}, pairs 1..n "
+                        f"(end {_fmt(r.gap_deviation_coefficient_pairs)})")
+        late = res.times >= release_end + SETTLE_AFTER_RELEASE_S
+        inset.plot(res.times[late], res["U_gd"][late], lw=1.5, **style)
         if r.point.gap_deviation_coefficient is not None:
             u_ax.plot([res.times[-1]], [r.point.gap_deviation_coefficient], marker="*", ms=11,
                       color=c, ls="none", clip_on=False)
-    u_ax.plot([], [], marker="*", ms=11, color="k", ls="none", label="paper U_gd,sep")
+    inset.set_title("Eq. 18 once separated (zoom)", fontsize=7)
+    inset.tick_params(labelsize=6)
+    inset.grid(alpha=0.3)
+    if any(r.point.gap_deviation_coefficient is not None for r in mine):
+        # only where the paper gives a value for this sweep
+        u_ax.plot([], [], marker="*", ms=11, color="k", ls="none", label="paper U_gd,sep")
     u_ax.set_xlabel("time [s]")
     u_ax.set_ylabel("gap deviation coefficient U_gd [-]")
     u_ax.set_title("(d) gap deviation coefficient", fontsize=10)
@@ -187,7 +206,7 @@ def plot_sweep_figure(sweep: str, rows: list[PointResult], results: dict, path: 
 
 def plot_summary_figure(rows: list[PointResult], path: Path) -> None:
     """Figure 7: engagement time, disengagement time and U_gd,sep against each condition."""
-    from wetclutch_core.plotting import pyplot, save_figure_atomic
+    from wetclutch_core.studies.plotting import pyplot, save_figure_atomic
 
     plt = pyplot()
     sweeps = [s for s in SWEEPS if any(r.sweep == s for r in rows)]
@@ -246,22 +265,65 @@ def _fmt(x: float) -> str:
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch reproduce``."""
-    from wetclutch_core.cli import add_parameter_arguments, positive_float
+    from wetclutch_core.commands.args import add_parameter_arguments, count_type, positive_float
 
     parser.add_argument("--out", metavar="DIR", required=True,
                         help="output folder for results.csv and the figures (created)")
     add_parameter_arguments(parser)
     parser.add_argument("--sweeps", nargs="+", choices=tuple(SWEEPS), default=None,
                         help="sweeps to run (default: all three)")
-    parser.add_argument("--points-per-sweep", type=int, default=None,
+    parser.add_argument("--points-per-sweep", type=count_type(2), default=None,
                         help="reduced grid: this many points per sweep, end points kept "
                              "(default: all)")
     parser.add_argument("--t-end", type=positive_float, default=4.0,
                         help="simulated time of each run [s] (default 4, the paper's)")
     parser.add_argument("--no-figures", action="store_true", help="write results.csv only")
     parser.add_argument("--report", metavar="VALIDATION.md", default=None,
-                        help="also write the validation report (markdown) from this run")
+                        help="also write the validation report (markdown) from this run "
+                             "(its folder must exist)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+#: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
+VALIDATES_ALL_ARGUMENTS = True
+
+
+def validate(args: argparse.Namespace):
+    """(params, points, output folder) after checking every argument and output path (one
+    CliError naming every problem); the folder is created only when all is well."""
+    from wetclutch_core.commands.args import (
+        CliError,
+        InvalidValue,
+        argument_problems,
+        output_file_problems,
+        output_folder_problems,
+        parameters_and_problems,
+        raise_problems,
+        run_budget_problems,
+    )
+    from wetclutch_core.solver import SolverOptions
+
+    problems = argument_problems(args)
+    params, bad = parameters_and_problems(args)
+    problems += bad
+    points = []
+    if not isinstance(args.points_per_sweep, InvalidValue):
+        try:
+            points = study_points(tuple(args.sweeps) if args.sweeps else None,
+                                  args.points_per_sweep)
+        except ValueError as exc:
+            problems.append(str(exc))
+    problems += output_folder_problems(args.out, "--out")
+    problems += output_file_problems(args.report, "--report", ["md", "markdown", "txt"])
+    if params is not None and isinstance(args.t_end, float):
+        problems += run_budget_problems(params, args.t_end, SolverOptions())
+    raise_problems(problems, "wetclutch reproduce")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create output folder {str(out)!r}: {exc.strerror}") from None
+    return params, points, out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -270,20 +332,10 @@ def run(args: argparse.Namespace) -> int:
     Writes DIR/results.csv (model, paper and relative errors), the paper's Figures 4-7 as PNGs and,
     with --report, the validation report.
     """
-    from wetclutch_core.cli import CliError, load_parameters_from_args, params_label
+    from wetclutch_core.commands.args import params_label
     from wetclutch_core.io import write_text_atomic
 
-    params = load_parameters_from_args(args)
-    try:
-        points = study_points(tuple(args.sweeps) if args.sweeps else None,
-                              args.points_per_sweep)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"cannot create output folder {out}: {exc}") from None
+    params, points, out = validate(args)
     label = params_label(args)
     print(f"wetclutch reproduce: {len(points)} runs, parameters {label}")
     rows, results = run_study(params, points, t_end=args.t_end, progress=not args.no_progress)
@@ -307,7 +359,7 @@ def run(args: argparse.Namespace) -> int:
     for path in figures.values():
         print(f"  figure  -> {path}")
     if args.report:
-        from wetclutch_core.validation_report import build_report
+        from wetclutch_core.studies.validation_report import build_report
 
         report_path = Path(args.report)
         text = build_report(rows, results, params, label, figures, report_path.parent)

@@ -20,7 +20,7 @@ from typing import Any
 from distributed import Client, wait
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from wetclutch_core.sweep_engine import (
+from wetclutch_core.studies.sweep.engine import (
     FutureBackend,
     PointTask,
     evaluate_batch,
@@ -122,7 +122,7 @@ class DaskBackend(FutureBackend):
         future.release()
         yield from rows
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
         if self._client is not None and self._own_client:
             self._client.close()
         self._client = None

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from wetclutch_core.metrics import response_order
-from wetclutch_core.validation_paper import (
+from wetclutch_core.studies.paper_targets import (
     ABSTRACT_U_GD_CHANGE,
     CALIBRATION_TOLERANCE,
     DISENGAGEMENT_SPREAD_TOLERANCE,
@@ -175,7 +175,7 @@ def _mark(ok: bool) -> str:
 
 def engaged_diagnostics(params, result) -> dict[str, float]:
     """Clamp force, torque capacity and the paper's implied accelerating torque (2488 rpm)."""
-    from wetclutch_core.calibration import holding_capacity_ratio
+    from wetclutch_core.studies.calibration import holding_capacity_ratio
 
     t = result.times
     k = min(int(np.searchsorted(t, 1.9)), t.size - 1)
@@ -199,6 +199,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
         parameter_set_meta,
     )
     from wetclutch_core.physics.viscosity import roelands_viscosity
+    from wetclutch_core.units import celsius_to_kelvin
 
     today = _dt.date.today().isoformat()
     lines: list[str] = []
@@ -299,7 +300,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
             "U_gd pairs | settled |")
         add("|---|---|---|---|---|---|---|")
         for r in mine:
-            T = r.point.oil_temperature_C + 273.15
+            T = celsius_to_kelvin(r.point.oil_temperature_C)
             eta = roelands_viscosity(T, 0.0, params.eta_0, params.T_0)
             add(f"| {r.point.oil_temperature_C:g} | {1e3 * eta:.2f} | "
                 f"{_num(r.engagement_time_s)} | {_num(r.disengagement_time_s)} | "
