@@ -167,6 +167,7 @@ def load_core() -> dict[str, str]:
 
 CORE_ORIGIN = load_core()
 
+from wetclutch_core.interface import ShaftMode, check_operating_point  # noqa: E402
 from wetclutch_core.metrics import MetricDefinitions  # noqa: E402
 from wetclutch_core.model import output_names  # noqa: E402
 from wetclutch_core.parameters import (  # noqa: E402
@@ -176,13 +177,7 @@ from wetclutch_core.parameters import (  # noqa: E402
     fields_info,
     load_parameters,
 )
-from wetclutch_core.solver import (  # noqa: E402
-    SolverError,
-    SolverOptions,
-    Stepper,
-    StepperState,
-    check_operating_point,
-)
+from wetclutch_core.solver import SolverError, SolverOptions, Stepper, StepperState  # noqa: E402
 
 
 def default_parameters() -> ClutchParameters:
@@ -347,7 +342,6 @@ class WetClutchSlave(ProjectSlave):
         self._open_instance(MODEL_IDENTIFIER, _core_version(),
                             build_catalogue(self._params, SolverOptions().rtol))
         self._ne = self._params.n_pairs + 1
-        self._input_starts = {v.name: v.start for v in self._catalogue if v.causality == "input"}
         self._stepper: Stepper | None = None
         self._applied: tuple[Stepper, tuple] | None = None  # (stepper, inputs it holds)
         self._outputs: list[float] | None = None  # cache of the core output vector
@@ -452,12 +446,11 @@ class WetClutchSlave(ProjectSlave):
 
     def _check_input(self, var: Variable, value: float) -> None:
         """Log (status fmi2Error) an input outside the core's envelope at once, judged alone
-        (the other inputs at their valid start values); it is held, and every doStep is
-        discarded until a valid value is set."""
-        trial = dict(self._input_starts)
-        trial[var.name] = value
+        (``interface.check_operating_point``, in the shaft mode of the FMU); it is held, and
+        every doStep is discarded until a valid value is set."""
+        mode = ShaftMode.IMPOSED_SPEED if self._values["external_output_shaft"] else ShaftMode.OWN
         try:
-            check_operating_point(*trial.values())
+            check_operating_point({var.name: value}, mode)
         except ValueError as exc:
             self._error(f"{var.name} = {value!r} {var.unit} refused: {exc}; every fmi2DoStep "
                         "is discarded until a valid value is set")
