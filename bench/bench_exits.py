@@ -1,0 +1,126 @@
+"""Exit robustness of the FMUs in non-Python hosts (prints counts, asserts nothing).
+
+    python bench/bench_exits.py [--dist dist] [--runs 50] [--fmucheck PATH]
+
+Runs each FMU ``--runs`` times in the C host of tests/c_host (compiled here; 60 resp. 100
+steps of 1 ms with a state replay, a refused value and a NaN input) and, if ``--fmucheck``
+names an FMU Compliance Checker binary, as many ``fmuCheck -h 1e-3 -s 0.1`` runs; every run's
+stdout/stderr go to files, with LD_PRELOAD, PYTHONHOME and PYTHONPATH removed from the
+environment.  Prints per FMU and host the number of clean exits (status 0), the distinct exit
+statuses, and for the C host how many runs gave the same result line as the first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRUBBED = ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH")
+#: Per FMU: steps, outputs, start values, refused set, NaN input (as in tests/test_fmu_binary).
+CASES = {
+    "wetclutch": (60, ("torque", "omega_out", "gap[1]"), {}, ("k_s", -1.0), "p_control"),
+    "drivetrain_inertia": (100, ("omega", "angle"), {"torque": 600.0}, ("I_f", -1.0), "torque"),
+}
+
+
+def compile_host(folder: Path) -> Path:
+    import fmpy
+
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        raise SystemExit("no C compiler")
+    exe = folder / "fmi2_cs_host"
+    subprocess.run([compiler, "-std=c99", "-O2", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+                    "-o", str(exe), str(ROOT / "tests" / "c_host" / "fmi2_cs_host.c"), "-ldl",
+                    "-lm"], check=True)
+    return exe
+
+
+def host_command(host: Path, fmu: Path, folder: Path) -> list[str]:
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    unzipped = folder / fmu.stem
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(unzipped)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    steps, outputs, start, (refused, bad), nan_input = CASES[fmu.stem]
+    command = [str(host), "-n", str(steps), "-r", "-e", f"{vr[refused]}={bad!r}", "-d",
+               str(vr[nan_input])]
+    for name in outputs:
+        command += ["-o", str(vr[name])]
+    for name, value in start.items():
+        command += ["-s", f"{vr[name]}={value!r}"]
+    binary = unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    return command + [str(binary), (unzipped / "resources").as_uri(), md.guid]
+
+
+def run_all(commands: list[list[str]], folder: Path) -> list[tuple[int, str]]:
+    env = {k: v for k, v in os.environ.items() if k not in SCRUBBED}
+
+    def one(k: int) -> tuple[int, str]:
+        out, err = folder / f"run{k}.out", folder / f"run{k}.err"
+        with out.open("w") as stdout, err.open("w") as stderr:
+            code = subprocess.run(commands[k], stdout=stdout, stderr=stderr, env=env,
+                                  cwd=folder).returncode
+        result = next((s for s in out.read_text().splitlines() if s.startswith("RESULT")), "")
+        return code, result
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return list(pool.map(one, range(len(commands))))
+
+
+def report(label: str, runs: list[tuple[int, str]]) -> None:
+    codes = Counter(code for code, _ in runs)
+    same = sum(result == runs[0][1] for _, result in runs)
+    print(f"  {label:40s} clean exits {codes.get(0, 0):3d}/{len(runs)}   statuses "
+          f"{dict(sorted(codes.items()))}   same result as run 1: {same}/{len(runs)}")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--dist", type=Path, default=ROOT / "dist")
+    parser.add_argument("--runs", type=int, default=50)
+    parser.add_argument("--fmucheck", type=Path, default=None)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="bench_exits_") as tmp:
+        folder = Path(tmp)
+        host = compile_host(folder)
+        print(f"{args.runs} runs per FMU and host, output to files, {', '.join(SCRUBBED)} unset")
+        for name in CASES:
+            fmu = args.dist / f"{name}.fmu"
+            if not fmu.is_file():
+                print(f"{fmu} not found: run `python build_fmu.py` first", file=sys.stderr)
+                return 2
+            work = folder / f"{name}_host"
+            work.mkdir()
+            command = host_command(host, fmu, folder)
+            report(f"{name}.fmu in tests/c_host", run_all([command] * args.runs, work))
+            if args.fmucheck:
+                check = folder / f"{name}_fmucheck"
+                check.mkdir()
+                commands = []
+                for k in range(args.runs):
+                    (check / f"tmp{k}").mkdir()
+                    commands.append([str(args.fmucheck), "-h", "1e-3", "-s", "0.1", "-o",
+                                     f"out{k}.csv", "-e", f"log{k}.txt", "-t", f"tmp{k}",
+                                     str(fmu.resolve())])
+                runs = run_all(commands, check)
+                report(f"{name}.fmu in fmuCheck", runs)
+                clean_logs = sum("0 Error(s)" in (check / f"log{k}.txt").read_text()
+                                 for k in range(args.runs))
+                print(f"  {'':40s} fmuCheck logs with 0 errors: {clean_logs}/{args.runs}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
