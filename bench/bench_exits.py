@@ -82,8 +82,9 @@ def run_all(commands: list[list[str]], folder: Path) -> list[tuple[int, str]]:
 def report(label: str, runs: list[tuple[int, str]]) -> None:
     codes = Counter(code for code, _ in runs)
     same = sum(result == runs[0][1] for _, result in runs)
+    agreement = f"   same result as run 1: {same}/{len(runs)}" if runs[0][1] else ""
     print(f"  {label:40s} clean exits {codes.get(0, 0):3d}/{len(runs)}   statuses "
-          f"{dict(sorted(codes.items()))}   same result as run 1: {same}/{len(runs)}")
+          f"{dict(sorted(codes.items()))}{agreement}")
 
 
 def main() -> int:

@@ -204,3 +204,16 @@ def test_without_a_compiler_the_build_keeps_pythonfmus_binary(tmp_path, monkeypa
         record = zf.read("resources/python_environment.txt").decode()
     assert f"executable={sys.executable}" in record
     assert f"path={ROOT}" not in record.splitlines()  # the checkout is not recorded
+
+
+def test_an_unloadable_python_is_reported_by_instantiate(fmus, host, tmp_path):
+    """fmi2Instantiate returns NULL and logs what it tried: the file, dlerror, the variable."""
+    unzipped, md = fmus["drivetrain_inertia"]
+    env = dict(scrubbed_environment(), WETCLUTCH_PYTHON_LIBRARY="/nonexistent/libpython3.so")
+    binary = unzipped / "binaries" / "linux64" / "drivetrain_inertia.so"
+    done = subprocess.run([str(host), "-n", "1", str(binary), (unzipped / "resources").as_uri(),
+                           md.guid], capture_output=True, text=True, env=env, timeout=60)
+    assert done.returncode == 1
+    assert "cannot load libpython /nonexistent/libpython3.so" in done.stderr
+    assert "WETCLUTCH_PYTHON_LIBRARY" in done.stderr
+    assert "fmi2Instantiate returned NULL" in done.stderr

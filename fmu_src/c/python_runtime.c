@@ -170,7 +170,8 @@ static void extend_sys_path(const RecordedEnvironment* env)
 
 /* Start the interpreter like the recorded executable would; caller holds runtime_lock.
    On return the GIL is released (the main thread state is saved and kept forever). */
-static int start_interpreter(const RecordedEnvironment* env, char* error, size_t size)
+static int start_interpreter(const RecordedEnvironment* env, const char* source, char* error,
+                             size_t size)
 {
     const char* executable = choose(ENV_EXECUTABLE, env->executable);
     const char* home = getenv(ENV_HOME);
@@ -202,7 +203,7 @@ static int start_interpreter(const RecordedEnvironment* env, char* error, size_t
     extend_sys_path(env);
     snprintf(runtime_info, sizeof(runtime_info),
              "started Python %.40s from %.1000s (program name %.1000s%s%.1000s)", api.Py_GetVersion(),
-             choose(ENV_LIBRARY, env->library), executable[0] ? executable : "(none)",
+             source, executable[0] ? executable : "(none)",
              home && *home ? ", home " : "", home && *home ? home : "");
     api.PyEval_SaveThread();
     return 1;
@@ -248,7 +249,7 @@ static int acquire_locked(const char* resources_dir, char* error, size_t size)
                  "using the Python already running in this process (%.40s; symbols from %s)",
                  api.Py_GetVersion(), source);
     } else if (ok) {
-        ok = start_interpreter(&env, error, size);
+        ok = start_interpreter(&env, source, error, size);
         runtime_origin = ok ? PY_ORIGIN_STARTED : PY_ORIGIN_NONE;
     }
     free_environment(&env);
