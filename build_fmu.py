@@ -313,58 +313,62 @@ def main(argv: list[str] | None = None) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
-# drivetrain_inertia.fmu and WetClutchDrivetrain.ssp (docs/COSIMULATION.md)
+# drivetrain_inertia.fmu, pressure_profile.fmu and WetClutchDrivetrain.ssp (docs/COSIMULATION.md)
 # ---------------------------------------------------------------------------------------------
 DRIVETRAIN_SLAVE = FMU_SRC / "drivetrain_inertia_slave.py"
-#: Unit of the drivetrain's viscous damping, torque per speed (the clutch FMU does not use it).
+PROFILE_SLAVE = FMU_SRC / "pressure_profile_slave.py"
+#: Units of the drivetrain's stiffness and damping (the clutch FMU does not use them).
 DRIVETRAIN_UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "N*m*s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N*m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
 }
 
 
-def _import_drivetrain_module():
+def _import_fmu_module(name: str):
     if str(FMU_SRC) not in sys.path:
         sys.path.insert(0, str(FMU_SRC))
-    import drivetrain_inertia_slave
+    import importlib
 
-    return drivetrain_inertia_slave
+    return importlib.import_module(name)
 
 
-def build_drivetrain_fmu(out_dir: Path) -> Path:
-    """Build ``drivetrain_inertia.fmu`` into ``out_dir``: start values of I_f, T_r and
-    shaft_speed_eps from the default clutch parameter set, completed modelDescription."""
+def _build_python_fmu(out_dir: Path, slave_file: Path, module, slave_class: str,
+                      defaults: dict[str, float]) -> Path:
+    """Build a pure-Python project FMU whose start values come from ``defaults`` (written
+    into its resources as ``module.DEFAULTS_FILE``), modelDescription completed."""
     from lxml import etree
     from pythonfmu import FmuBuilder
     from pythonfmu import __version__ as pythonfmu_version
 
     import wetclutch_core
-    from wetclutch_core.parameters import load_parameters
 
-    module = _import_drivetrain_module()
-    for unit, exponents in DRIVETRAIN_UNIT_DEFINITIONS.items():
-        UNIT_DEFINITIONS.setdefault(unit, exponents)
-    params = load_parameters()
+    units = dict(UNIT_DEFINITIONS)
+    units.update(DRIVETRAIN_UNIT_DEFINITIONS)
     out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="drivetrain_fmu_build_") as tmp:
-        defaults = Path(tmp) / module.DEFAULTS_FILE
-        defaults.write_text(json.dumps({name: float(getattr(params, name))
-                                        for name in module.SHAFT_FIELDS}, indent=2) + "\n",
-                            encoding="utf-8")
+    with tempfile.TemporaryDirectory(prefix=f"{module.MODEL_IDENTIFIER}_build_") as tmp:
+        defaults_path = Path(tmp) / module.DEFAULTS_FILE
+        defaults_path.write_text(json.dumps(defaults, indent=2) + "\n", encoding="utf-8")
         built = Path(FmuBuilder.build_FMU(
-            DRIVETRAIN_SLAVE, dest=Path(tmp) / "out",
-            project_files=[defaults, *SHARED_FMU_MODULES],
+            slave_file, dest=Path(tmp) / "out",
+            project_files=[defaults_path, *SHARED_FMU_MODULES],
             canHandleVariableCommunicationStepSize=True, canGetAndSetFMUstate=True,
             canSerializeFMUstate=True, canBeInstantiatedOnlyOncePerProcess=False,
             canInterpolateInputs=False, needsExecutionTool=True))
         if built.name != f"{module.MODEL_IDENTIFIER}.fmu":
             raise RuntimeError(f"pythonfmu built {built.name}, expected "
                                f"{module.MODEL_IDENTIFIER}.fmu")
-        slave = module.DrivetrainInertiaSlave(instance_name="build")
+        slave = getattr(module, slave_class)(instance_name="build")
         tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
                 f"PythonFMU {pythonfmu_version})")
-        with zipfile.ZipFile(built) as zf:
-            xml = complete_model_description(zf.read("modelDescription.xml"), slave.catalogue,
-                                             tool)
+        saved = dict(UNIT_DEFINITIONS)
+        UNIT_DEFINITIONS.update(units)
+        try:
+            with zipfile.ZipFile(built) as zf:
+                xml = complete_model_description(zf.read("modelDescription.xml"),
+                                                 slave.catalogue, tool)
+        finally:
+            UNIT_DEFINITIONS.clear()
+            UNIT_DEFINITIONS.update(saved)
         root = etree.fromstring(xml)
         for types in root.findall("TypeDefinitions"):  # the clutch's FrictionLaw: unused here
             root.remove(types)
@@ -372,50 +376,98 @@ def build_drivetrain_fmu(out_dir: Path) -> Path:
             root, xml_declaration=True, encoding="UTF-8", pretty_print=True))
         target = out_dir / built.name
         shutil.move(str(built), target)
+        target.chmod(0o644)
     return target
 
 
+def build_drivetrain_fmu(out_dir: Path) -> Path:
+    """Build ``drivetrain_inertia.fmu`` (compliant shaft + load) into ``out_dir``: start values
+    from the default clutch set and driveline (wetclutch_core.cosim.driveline)."""
+    from wetclutch_core.cosim.driveline import drivetrain_values
+    from wetclutch_core.parameters import load_parameters
+
+    module = _import_fmu_module("drivetrain_inertia_slave")
+    return _build_python_fmu(out_dir, DRIVETRAIN_SLAVE, module, "DrivetrainInertiaSlave",
+                             drivetrain_values(load_parameters()))
+
+
+def build_profile_fmu(out_dir: Path) -> Path:
+    """Build ``pressure_profile.fmu`` (the paper's control-pressure trapezoid)."""
+    from wetclutch_core.cosim.driveline import paper_profile
+
+    module = _import_fmu_module("pressure_profile_slave")
+    return _build_python_fmu(out_dir, PROFILE_SLAVE, module, "PressureProfileSlave",
+                             paper_profile())
+
+
 def smoke_simulate_drivetrain(fmu: Path) -> list[str]:
-    """0.2 s at the default torque 0 must keep the shaft at rest; with T_r + 30 N m it must
-    accelerate at 30 N m / I_f (checks the sign and the units of the physics)."""
+    """0.2 s at hub speed 0 must keep the load at rest; at a constant hub speed of 50 rad/s
+    for 2 s the shaft must carry T_r (steady state: k theta = T_r, w = 50 rad/s)."""
     from fmpy import read_model_description, simulate_fmu
 
     try:
         md = read_model_description(str(fmu))
-        inertia = next(float(v.start) for v in md.modelVariables if v.name == "I_f")
         t_r = next(float(v.start) for v in md.modelVariables if v.name == "T_r")
-        rest = simulate_fmu(str(fmu), stop_time=0.2, output_interval=1e-3, output=["omega"])
-        drive = simulate_fmu(str(fmu), stop_time=0.2, output_interval=1e-3, output=["omega"],
-                             start_values={"torque": t_r + 30.0})
+        rest = simulate_fmu(str(fmu), stop_time=0.2, output_interval=1e-3,
+                            output=["omega", "torque"])
+        drive = simulate_fmu(str(fmu), stop_time=2.0, output_interval=1e-3,
+                             output=["omega", "torque"], start_values={"omega_hub": 50.0})
     except Exception as exc:
         return [f"smoke simulation failed: {exc!r}"]
     problems = []
-    if abs(rest["omega"][-1]) > 1e-9:
-        problems.append(f"at zero torque the shaft moved: omega = {rest['omega'][-1]!r} rad/s")
-    expected = 30.0 / inertia * 0.2
-    if not math.isclose(drive["omega"][-1], expected, rel_tol=2e-3):
-        problems.append(f"with T_r + 30 N m for 0.2 s omega = {drive['omega'][-1]!r} rad/s, "
-                        f"expected ~{expected!r}")
+    if abs(rest["omega"][-1]) > 1e-9 or abs(rest["torque"][-1]) > 1e-9:
+        problems.append(f"at hub speed 0 the load moved: omega = {rest['omega'][-1]!r} rad/s")
+    if not (math.isclose(drive["omega"][-1], 50.0, rel_tol=1e-3)
+            and math.isclose(drive["torque"][-1], t_r, rel_tol=1e-3)):
+        problems.append(f"at hub speed 50 rad/s for 2 s: omega = {drive['omega'][-1]!r} rad/s, "
+                        f"torque = {drive['torque'][-1]!r} N m, expected 50 and T_r = {t_r!r}")
     return problems
 
 
-def validate_drivetrain_fmu(fmu: Path) -> list[str]:
-    """fmpy's validation, the FMI 2.0 XSD, then a smoke run (like the clutch)."""
+def smoke_simulate_profile(fmu: Path) -> list[str]:
+    """The output must follow the trapezoid: 0 at 0.1 s, p_max at 1 s, 0 at 3 s."""
+    from fmpy import read_model_description, simulate_fmu
+
+    try:
+        md = read_model_description(str(fmu))
+        p_max = next(float(v.start) for v in md.modelVariables if v.name == "p_max")
+        run = simulate_fmu(str(fmu), stop_time=3.0, output_interval=1e-3, output=["p_control"])
+    except Exception as exc:
+        return [f"smoke simulation failed: {exc!r}"]
+    p = {round(float(t), 6): float(v) for t, v in zip(run["time"], run["p_control"],
+                                                       strict=True)}
+    if (p.get(0.1), p.get(1.0), p.get(3.0)) != (0.0, p_max, 0.0):
+        return [f"p_control at 0.1 / 1 / 3 s = {p.get(0.1)!r} / {p.get(1.0)!r} / {p.get(3.0)!r} "
+                f"Pa, expected 0 / {p_max!r} / 0"]
+    return []
+
+
+def _validate_python_fmu(fmu: Path, smoke: Callable[[Path], list[str]]) -> list[str]:
     from fmpy.validation import validate_fmu
 
     problems = [f"fmpy: {p}" for p in validate_fmu(str(fmu))]
     problems += validate_xsd(fmu)
     if not problems:
-        problems += smoke_simulate_drivetrain(fmu)
+        problems += smoke(fmu)
     return problems
 
 
-def build_ssp(out_dir: Path) -> Path:
-    """Pack ``WetClutchDrivetrain.ssp`` from ssp/ and the two FMUs already built in out_dir."""
-    from wetclutch_core.cosim.ssp_package import CLUTCH_FMU, DRIVETRAIN_FMU, SSP_FILE, pack_ssp
+def validate_drivetrain_fmu(fmu: Path) -> list[str]:
+    """fmpy's validation, the FMI 2.0 XSD, then a smoke run (like the clutch)."""
+    return _validate_python_fmu(fmu, smoke_simulate_drivetrain)
 
-    return pack_ssp(out_dir / SSP_FILE, out_dir / CLUTCH_FMU, out_dir / DRIVETRAIN_FMU,
-                    ROOT / "ssp" / "inputs" / "paper_scenario.csv")
+
+def validate_profile_fmu(fmu: Path) -> list[str]:
+    """fmpy's validation, the FMI 2.0 XSD, then a smoke run."""
+    return _validate_python_fmu(fmu, smoke_simulate_profile)
+
+
+def build_ssp(out_dir: Path) -> Path:
+    """Pack ``WetClutchDrivetrain.ssp`` from the three FMUs already built in out_dir."""
+    from wetclutch_core.cosim.ssp_package import COMPONENT_FMUS, SSP_FILE, pack_ssp
+
+    return pack_ssp(out_dir / SSP_FILE, {name: out_dir / fmu
+                                         for name, fmu in COMPONENT_FMUS.items()})
 
 
 def validate_ssp(ssp: Path) -> list[str]:
@@ -427,6 +479,7 @@ def validate_ssp(ssp: Path) -> list[str]:
 
 BUILD_STEPS.append(BuildStep("drivetrain_inertia.fmu", build_drivetrain_fmu,
                              validate_drivetrain_fmu))
+BUILD_STEPS.append(BuildStep("pressure_profile.fmu", build_profile_fmu, validate_profile_fmu))
 BUILD_STEPS.append(BuildStep("WetClutchDrivetrain.ssp", build_ssp, validate_ssp))
 
 

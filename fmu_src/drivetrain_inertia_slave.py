@@ -1,26 +1,28 @@
-"""The drivetrain's output shaft as an FMI 2.0 Co-Simulation slave (pythonfmu), pure Python.
+"""The driveline beyond the clutch as an FMI 2.0 Co-Simulation slave (pythonfmu), pure Python:
+a torsionally compliant shaft from the clutch hub to the load inertia.
 
-Physics (MODEL.md 5, the output-shaft equation of paper Eq. 17, cut free from the clutch):
+Physics (docs/COSIMULATION.md; the paper's output shaft, MODEL.md 5, split at a real shaft):
 
-    I_f w' = T - T_r sgn(w) - c_v w,      sgn(w) = tanh(w / shaft_speed_eps),      phi' = w
+    theta' = w_h - w,     T_shaft = k theta + c (w_h - w)
+    I_load w' = T_shaft - T_r sgn(w) - c_v w,     sgn(w) = tanh(w / shaft_speed_eps),   phi' = w
 
-``T`` is the input ``torque`` (the clutch's transmitted torque), held over each communication
-step (canInterpolateInputs = false).  The resistance torque opposes rotation and vanishes at
-standstill, exactly like the clutch's internal shaft, so a clutch FMU with
-``external_output_shaft = true`` coupled to this FMU is the clutch's monolithic model when
-``viscous_damping = 0`` (the default) and I_f, T_r, shaft_speed_eps are the clutch set's.
-Energy bookkeeping: ``W_drive`` = int T w dt (work received), ``W_res`` = int (T_r sgn(w) +
-c_v w) w dt (work lost); ``kinetic_energy`` = I_f w^2 / 2 = W_drive - W_res + E_kin(0).
+``w_h`` is the input ``omega_hub`` (the clutch FMU's output-shaft speed ``omega_out``), held over
+each communication step (canInterpolateInputs = false); the output ``torque`` = T_shaft is the
+load torque the clutch hub feels (the clutch's input ``T_load``).  With I_hub + I_load = I_f the
+rigid limit k -> inf is the clutch's monolithic shaft.  Energy bookkeeping: ``W_drive`` =
+int T_shaft w_h dt (work received from the hub), ``W_res`` = int (T_r sgn(w) + c_v w) w dt,
+``W_damp`` = int c (w_h - w)^2 dt; ``kinetic_energy`` + ``spring_energy`` = I_load w^2/2 +
+k theta^2/2 = W_drive - W_res - W_damp + its start value.
 
 Integration: the L-stable two-stage Rosenbrock method ROS2 (Verwer et al., SIAM J. Sci.
 Comput. 20, 1999; gamma = 1 + 1/sqrt 2) with its embedded first-order solution for step-size
-control.  L-stability matters at standstill, where d(T_r sgn)/dw = T_r / shaft_speed_eps makes
-the equation stiff (T_r = 460 N m, eps = 0.01 rad/s, I_f = 0.3 kg m^2: lambda ~ -1.5e5 1/s).
-While the shaft spins (|w| >> eps, c_v = 0) the equation has constant slope and ROS2 is exact.
+control, on (theta, w) with the exact 2x2 Jacobian; the angle and the work integrals are
+quadratures (the lower-triangular rows of the Jacobian).  L-stability matters at standstill,
+where d(T_r sgn)/dw = T_r / shaft_speed_eps makes the load equation stiff (lambda ~ -2e5 1/s).
 
 Contract like the clutch FMU (docs/FMU.md): no Python exception escapes (pythonfmu would turn
 it into fmi2Fatal); a doStep that cannot be taken (bad step size, wrong communication point,
-non-finite torque, called in the wrong mode) is logged and answered with fmi2Discard, the state
+non-finite input, called in the wrong mode) is logged and answered with fmi2Discard, the state
 staying at the step's start; invalid sets are logged with status fmi2Error and ignored.  FMU
 state (get/set/serialize) is every value plus the integrator state; restoring replays
 bit-identically.  Serialization is JSON with ``float.hex`` numbers.  The FMI layer (mode checks,
@@ -46,20 +48,22 @@ from wetclutch_fmu_common import (
 MODEL_IDENTIFIER = "drivetrain_inertia"
 HERE = Path(__file__).resolve().parent
 #: Written by build_fmu.py into the FMU's resources: the start values of the shaft parameters
-#: (I_f, T_r, shaft_speed_eps of the project's default clutch parameter set).
+#: (wetclutch_core.cosim.driveline.drivetrain_values of the project's default clutch set).
 DEFAULTS_FILE = "drivetrain_inertia_defaults.json"
-#: ClutchParameters fields that this FMU takes over (same name, same meaning, same unit).
-SHAFT_FIELDS = ("I_f", "T_r", "shaft_speed_eps")
-STATE_FORMAT = "drivetrain-inertia-fmu-state"
-STATE_VERSION = 1
+#: Parameters whose start values come from DEFAULTS_FILE (same names as the FMU variables).
+SHAFT_FIELDS = ("I_load", "T_r", "shaft_speed_eps", "k_shaft", "c_shaft")
+STATE_FORMAT = "drivetrain-shaft-fmu-state"
+STATE_VERSION = 2
 #: ROS2 coefficient gamma = 1 + 1/sqrt(2) (L-stable choice).
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 #: Largest number of substeps in one communication step before the step is discarded.
 MAX_SUBSTEPS = 100_000
+#: Step-size control of the substeps (as scipy's rk.py): safety factor and growth bounds.
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 5.0
 
 
 def default_shaft_values() -> dict[str, float]:
-    """Start values of I_f, T_r, shaft_speed_eps: the build-time file, else the core's default set.
+    """Start values of SHAFT_FIELDS: the build-time file, else the core's default driveline.
 
     The FMU carries the file, so at run time it needs nothing from ``wetclutch_core``.
     """
@@ -67,10 +71,10 @@ def default_shaft_values() -> dict[str, float]:
     if path.is_file():
         data = json.loads(path.read_text(encoding="utf-8"))
         return {name: float(data[name]) for name in SHAFT_FIELDS}
+    from wetclutch_core.cosim.driveline import drivetrain_values
     from wetclutch_core.parameters import load_parameters
 
-    params = load_parameters()
-    return {name: float(getattr(params, name)) for name in SHAFT_FIELDS}
+    return drivetrain_values(load_parameters())
 
 
 class Variable(CatalogueVariable):
@@ -87,114 +91,160 @@ def build_catalogue(defaults: dict[str, float]) -> list[Variable]:
     """Input, parameters and outputs in value-reference order (the one declaration)."""
     eps = 1e-12  # strictly positive lower bounds are written as a tiny min (FMI has no open bound)
     return [
-        Variable("torque", "input", "continuous",
-                 "drive torque on the shaft (the clutch's transmitted torque T_c + T_v)", "N*m",
-                 0.0),
-        Variable("I_f", "parameter", "fixed",
-                 "output shaft inertia (paper Table 1; MODEL.md 5)", "kg*m2", defaults["I_f"],
-                 eps),
+        Variable("omega_hub", "input", "continuous",
+                 "speed of the clutch hub, the shaft's driving end (the clutch's omega_out)",
+                 "rad/s", 0.0, display_unit="rpm"),
+        Variable("I_load", "parameter", "fixed",
+                 "load inertia beyond the shaft (paper Table 1's I_f minus the clutch hub's)",
+                 "kg*m2", defaults["I_load"], eps),
         Variable("T_r", "parameter", "tunable",
-                 "resistance torque of the output shaft, opposing rotation, vanishing at "
-                 "standstill (paper Table 1; MODEL.md 5)", "N*m", defaults["T_r"], 0.0),
+                 "resistance torque of the load, opposing rotation, vanishing at standstill "
+                 "(paper Table 1; MODEL.md 5)", "N*m", defaults["T_r"], 0.0),
         Variable("shaft_speed_eps", "parameter", "fixed",
                  "speed scale of tanh(w/eps) replacing sgn(w) in the resistance torque "
                  "(MODEL.md 5 [assumed])", "rad/s", defaults["shaft_speed_eps"], eps),
+        Variable("k_shaft", "parameter", "fixed",
+                 "torsional stiffness of the shaft (docs/COSIMULATION.md)", "N*m/rad",
+                 defaults["k_shaft"], eps),
+        Variable("c_shaft", "parameter", "fixed",
+                 "torsional damping of the shaft (docs/COSIMULATION.md)", "N*m*s/rad",
+                 defaults["c_shaft"], 0.0),
         Variable("viscous_damping", "parameter", "tunable",
-                 "viscous bearing damping c_v of the shaft (0 = the paper's shaft)",
+                 "viscous bearing damping c_v of the load (0 = the paper's shaft)",
                  "N*m*s/rad", 0.0, 0.0),
-        Variable("omega_start", "parameter", "fixed", "shaft speed at the start time",
+        Variable("omega_start", "parameter", "fixed", "load speed at the start time",
                  "rad/s", 0.0, display_unit="rpm"),
-        Variable("angle_start", "parameter", "fixed", "shaft angle at the start time", "rad",
+        Variable("twist_start", "parameter", "fixed", "shaft twist at the start time", "rad",
+                 0.0),
+        Variable("angle_start", "parameter", "fixed", "load angle at the start time", "rad",
                  0.0),
         Variable("solver_rtol", "parameter", "fixed",
                  "relative tolerance of the ROS2 integrator (absolute: solver_rtol * "
                  "shaft_speed_eps for the speed)", "1", 1e-6, eps, 0.1),
-        Variable("omega", "output", "continuous", "shaft speed w", "rad/s",
+        Variable("torque", "output", "continuous",
+                 "shaft torque k theta + c (omega_hub - omega), the load torque on the hub",
+                 "N*m"),
+        Variable("omega", "output", "continuous", "load speed w", "rad/s",
                  display_unit="rpm"),
-        Variable("angle", "output", "continuous", "shaft angle phi = int w dt", "rad"),
+        Variable("angle", "output", "continuous", "load angle phi = int w dt", "rad"),
+        Variable("twist", "output", "continuous", "shaft twist theta = int (w_h - w) dt",
+                 "rad"),
         Variable("resistance_torque", "output", "continuous",
-                 "T_r tanh(w/eps) + c_v w, the torque the shaft loses", "N*m"),
-        Variable("kinetic_energy", "output", "continuous", "I_f w^2 / 2", "J"),
-        Variable("W_drive", "output", "continuous", "work received, int torque * w dt", "J"),
-        Variable("W_res", "output", "continuous", "work lost to resistance and damping", "J"),
+                 "T_r tanh(w/eps) + c_v w, the torque the load loses", "N*m"),
+        Variable("kinetic_energy", "output", "continuous", "I_load w^2 / 2", "J"),
+        Variable("spring_energy", "output", "continuous", "k theta^2 / 2", "J"),
+        Variable("W_drive", "output", "continuous", "work received, int torque * omega_hub dt",
+                 "J"),
+        Variable("W_res", "output", "continuous", "work lost to resistance and bearing damping",
+                 "J"),
+        Variable("W_damp", "output", "continuous", "work lost in the shaft's damping", "J"),
     ]
 
 
 class ShaftState:
-    """Integrator state: time, speed, angle, the two work integrals, the next substep size."""
+    """Integrator state: time, twist, load speed, angle, the work integrals, next substep."""
 
-    __slots__ = ("t", "omega", "angle", "W_drive", "W_res", "h")
+    __slots__ = ("t", "twist", "omega", "angle", "W_drive", "W_res", "W_damp", "h")
 
-    def __init__(self, t: float, omega: float, angle: float, W_drive: float = 0.0,
-                 W_res: float = 0.0, h: float = 0.0) -> None:
-        self.t, self.omega, self.angle = t, omega, angle
-        self.W_drive, self.W_res, self.h = W_drive, W_res, h
+    def __init__(self, t: float, twist: float, omega: float, angle: float,
+                 W_drive: float = 0.0, W_res: float = 0.0, W_damp: float = 0.0,
+                 h: float = 0.0) -> None:
+        self.t, self.twist, self.omega, self.angle = t, twist, omega, angle
+        self.W_drive, self.W_res, self.W_damp, self.h = W_drive, W_res, W_damp, h
 
     def as_tuple(self) -> tuple[float, ...]:
-        return (self.t, self.omega, self.angle, self.W_drive, self.W_res, self.h)
+        return (self.t, self.twist, self.omega, self.angle, self.W_drive, self.W_res,
+                self.W_damp, self.h)
 
 
-def shaft_rhs(omega: float, torque: float, inertia: float, T_r: float, eps: float,
-              damping: float) -> tuple[float, float, float, float, float]:
-    """Right-hand side and its speed derivatives (MODEL.md 5).
+class ShaftModel:
+    """The parameters of one step and the right-hand side with its Jacobian."""
 
-    Returns (w', phi', W_drive', W_res', dw'/dw) with w' = (T - T_r tanh(w/eps) - c_v w)/I_f,
-    phi' = w, W_drive' = T w, W_res' = (T_r tanh(w/eps) + c_v w) w.
-    """
-    sgn = math.tanh(omega / eps)
-    loss = T_r * sgn + damping * omega
-    dloss = T_r * (1.0 - sgn * sgn) / eps + damping
-    return ((torque - loss) / inertia, omega, torque * omega, loss * omega, -dloss / inertia)
+    __slots__ = ("hub", "inertia", "T_r", "eps", "k", "c", "damping")
+
+    def __init__(self, hub: float, inertia: float, T_r: float, eps: float, k: float, c: float,
+                 damping: float) -> None:
+        self.hub, self.inertia, self.T_r, self.eps = hub, inertia, T_r, eps
+        self.k, self.c, self.damping = k, c, damping
+
+    def shaft_torque(self, twist: float, omega: float) -> float:
+        """T_shaft = k theta + c (w_h - w)."""
+        return self.k * twist + self.c * (self.hub - omega)
+
+    def rhs(self, twist: float, omega: float) -> tuple[float, ...]:
+        """(theta', w', phi', W_drive', W_res', W_damp') at (theta, w)."""
+        sgn = math.tanh(omega / self.eps)
+        loss = self.T_r * sgn + self.damping * omega
+        torque = self.shaft_torque(twist, omega)
+        rel = self.hub - omega
+        return (rel, (torque - loss) / self.inertia, omega, torque * self.hub, loss * omega,
+                self.c * rel * rel)
+
+    def jacobian(self, twist: float, omega: float) -> tuple[float, ...]:
+        """d(w')/d theta, d(w')/dw and the quadratures' rows (d/d theta, d/dw) at (theta, w)."""
+        sgn = math.tanh(omega / self.eps)
+        dloss = self.T_r * (1.0 - sgn * sgn) / self.eps + self.damping
+        loss = self.T_r * sgn + self.damping * omega
+        return (self.k / self.inertia, -(self.c + dloss) / self.inertia,
+                self.k * self.hub, -self.c * self.hub, loss + omega * dloss,
+                -2.0 * self.c * (self.hub - omega))
 
 
-def ros2_advance(state: ShaftState, t_end: float, torque: float, inertia: float, T_r: float,
-                 eps: float, damping: float, rtol: float) -> ShaftState:
-    """Integrate from ``state.t`` to ``t_end`` with the torque held; return the new state.
+def _stage(rows: tuple[float, ...], r_th: float, r_w: float,
+           r_q) -> tuple[float, float, list[float]]:
+    """One ROS2 stage: solve (I - gh J) k = r for (theta, w), then the quadrature rows."""
+    gh, det, a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w = rows
+    k_th = ((1.0 - gh * a22) * r_th - gh * r_w) / det
+    k_w = (gh * a21 * r_th + r_w) / det
+    dq = (gh * k_w, gh * (g_wd_th * k_th + g_wd_w * k_w), gh * g_wr_w * k_w, gh * g_wc_w * k_w)
+    return k_th, k_w, [r + d for r, d in zip(r_q, dq, strict=True)]
+
+
+def ros2_advance(state: ShaftState, t_end: float, model: ShaftModel, rtol: float) -> ShaftState:
+    """Integrate from ``state.t`` to ``t_end`` with the hub speed held; return the new state.
 
     ROS2: (1 - g h J) k1 = f(y), (1 - g h J) k2 = f(y + h k1) - 2 k1, y+ = y + h (3 k1 + k2)/2,
-    error = h (k1 + k2) / 2 (difference to the embedded Euler solution y + h k1).  J is the
-    exact Jacobian; the angle and work rows are quadratures of w (lower-triangular J), so each
-    stage needs one scalar division.  Raises ArithmeticError on a non-finite result or when
-    the substep budget is exhausted.
+    error = h (k1 + k2) / 2 (difference to the embedded Euler solution y + h k1), on
+    (theta, w) with the exact 2x2 Jacobian J = [[0, -1], [k/I, -(c + dloss/dw)/I]]; the
+    quadratures use their Jacobian rows (block lower-triangular system).  Raises
+    ArithmeticError on a non-finite result or when the substep budget is exhausted.
     """
-    t, w, phi, wd, wr = state.t, state.omega, state.angle, state.W_drive, state.W_res
+    t, th, w = state.t, state.twist, state.omega
+    q = [state.angle, state.W_drive, state.W_res, state.W_damp]
     span = t_end - t
     h = state.h if state.h > 0.0 else span
-    atol_w = rtol * eps
-    atol_phi = rtol * max(eps * span, 1e-12)
+    atol_w = rtol * model.eps
+    atol_th = rtol * max(model.T_r, 1.0) / model.k
+    atol_phi = rtol * max(model.eps * span, 1e-12)
     g = ROS2_GAMMA
     for _ in range(MAX_SUBSTEPS):
         remaining = t_end - t
         if remaining <= 1e-14 * max(1.0, abs(t_end)):
-            return ShaftState(t_end, w, phi, wd, wr, h)
+            return ShaftState(t_end, th, w, *q, h)
         step = min(h, remaining)
-        f_w, f_phi, f_wd, f_wr, j_ww = shaft_rhs(w, torque, inertia, T_r, eps, damping)
-        # derivatives of the quadrature rows with respect to w (lower-triangular Jacobian)
-        sgn = math.tanh(w / eps)
-        j_wr = (T_r * sgn + damping * w) + w * (T_r * (1.0 - sgn * sgn) / eps + damping)
-        den = 1.0 - g * step * j_ww
-        k1_w = f_w / den
-        k1_phi = f_phi + g * step * k1_w
-        k1_wd = f_wd + g * step * torque * k1_w
-        k1_wr = f_wr + g * step * j_wr * k1_w
-        f2_w, f2_phi, f2_wd, f2_wr, _ = shaft_rhs(w + step * k1_w, torque, inertia, T_r, eps,
-                                                  damping)
-        k2_w = (f2_w - 2.0 * k1_w) / den
-        k2_phi = f2_phi - 2.0 * k1_phi + g * step * k2_w
-        k2_wd = f2_wd - 2.0 * k1_wd + g * step * torque * k2_w
-        k2_wr = f2_wr - 2.0 * k1_wr + g * step * j_wr * k2_w
+        f = model.rhs(th, w)
+        a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w = model.jacobian(th, w)
+        gh = g * step
+        # M = I - gh J = [[1, gh], [-gh a21, 1 - gh a22]]; quadrature rows: k_q = r_q + gh G k
+        det = 1.0 - gh * a22 + gh * gh * a21
+        rows = (gh, det, a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w)
+        k1_th, k1_w, k1_q = _stage(rows, f[0], f[1], f[2:])
+        f2 = model.rhs(th + step * k1_th, w + step * k1_w)
+        k2_th, k2_w, k2_q = _stage(rows, f2[0] - 2.0 * k1_th, f2[1] - 2.0 * k1_w,
+                                   [fq - 2.0 * k1 for fq, k1 in zip(f2[2:], k1_q, strict=True)])
+        err_th = 0.5 * step * (k1_th + k2_th) / (atol_th + rtol * abs(th))
         err_w = 0.5 * step * (k1_w + k2_w) / (atol_w + rtol * abs(w))
-        err_phi = 0.5 * step * (k1_phi + k2_phi) / (atol_phi + rtol * abs(phi))
-        err = math.sqrt(0.5 * (err_w * err_w + err_phi * err_phi))
+        err_phi = 0.5 * step * (k1_q[0] + k2_q[0]) / (atol_phi + rtol * abs(q[0]))
+        err = math.sqrt((err_th * err_th + err_w * err_w + err_phi * err_phi) / 3.0)
         if not math.isfinite(err):
             raise ArithmeticError(f"non-finite shaft state at t = {t!r} s")
         if err <= 1.0:
             t += step
+            th += 0.5 * step * (3.0 * k1_th + k2_th)
             w += 0.5 * step * (3.0 * k1_w + k2_w)
-            phi += 0.5 * step * (3.0 * k1_phi + k2_phi)
-            wd += 0.5 * step * (3.0 * k1_wd + k2_wd)
-            wr += 0.5 * step * (3.0 * k1_wr + k2_wr)
-        factor = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 / math.sqrt(err)))
+            q = [v + 0.5 * step * (3.0 * a + b) for v, a, b in zip(q, k1_q, k2_q, strict=True)]
+        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR,
+                                                    max(MIN_FACTOR, SAFETY / math.sqrt(err)))
         # an accepted step clipped to t_end says nothing against the unclipped size h
         h = max(h, step * factor) if (err <= 1.0 and step < h) else step * factor
     raise ArithmeticError(f"more than {MAX_SUBSTEPS} substeps between {state.t!r} and "
@@ -202,12 +252,13 @@ def ros2_advance(state: ShaftState, t_end: float, torque: float, inertia: float,
 
 
 class DrivetrainInertiaSlave(ProjectSlave):
-    """FMI 2.0 CS slave of the output shaft: inertia, resistance torque, viscous damping."""
+    """FMI 2.0 CS slave of the driveline: compliant shaft (k, c) driving the load inertia."""
 
     author = "wetclutch project"
-    description = ("Drivetrain output shaft of the wet clutch (Li et al., Appl. Sci. 2024, 14, "
-                   "7751, Eq. 17): inertia with a resistance torque vanishing at standstill and "
-                   "optional viscous damping; input torque, outputs speed and angle")
+    description = ("Driveline beyond the wet clutch (Li et al., Appl. Sci. 2024, 14, 7751, "
+                   "Eq. 17 split at a compliant shaft): torsional shaft stiffness and damping "
+                   "driving the load inertia with a resistance torque vanishing at standstill; "
+                   "input hub speed, output shaft torque")
     license = "MIT"
     log_categories = standard_log_categories(
         "Mode changes, integrator statistics at termination")
@@ -223,25 +274,28 @@ class DrivetrainInertiaSlave(ProjectSlave):
 
     # -- values -------------------------------------------------------------------------------
     def _initial_state(self) -> ShaftState:
-        return ShaftState(self._start_time, self._values["omega_start"],
-                          self._values["angle_start"])
+        v = self._values
+        return ShaftState(self._start_time, v["twist_start"], v["omega_start"], v["angle_start"])
+
+    def _model(self) -> ShaftModel:
+        v = self._values
+        return ShaftModel(v["omega_hub"], v["I_load"], v["T_r"], v["shaft_speed_eps"],
+                          v["k_shaft"], v["c_shaft"], v["viscous_damping"])
 
     def _value_of(self, var: Variable) -> float:
         if var.causality != "output":
             return self._values[var.name]
         s, v = self._state, self._values
-        if var.name == "omega":
-            return s.omega
-        if var.name == "angle":
-            return s.angle
+        if var.name in ("omega", "angle", "twist", "W_drive", "W_res", "W_damp"):
+            return getattr(s, var.name)
+        if var.name == "torque":
+            return self._model().shaft_torque(s.twist, s.omega)
         if var.name == "resistance_torque":
             return v["T_r"] * math.tanh(s.omega / v["shaft_speed_eps"]) \
                 + v["viscous_damping"] * s.omega
         if var.name == "kinetic_energy":
-            return 0.5 * v["I_f"] * s.omega * s.omega
-        if var.name == "W_drive":
-            return s.W_drive
-        return s.W_res
+            return 0.5 * v["I_load"] * s.omega * s.omega
+        return 0.5 * v["k_shaft"] * s.twist * s.twist
 
     def _set_one(self, var: Variable, value: Any) -> None:
         """Apply one set; log and ignore it when the FMI rules or the physics forbid it."""
@@ -296,18 +350,17 @@ class DrivetrainInertiaSlave(ProjectSlave):
         return self._state.t
 
     def _advance(self, current_time: float, step_size: float) -> bool:
-        """ROS2 from current_time to current_time + step_size with the torque held."""
+        """ROS2 from current_time to current_time + step_size with the hub speed held."""
         t = self._state.t
         v = self._values
-        if not math.isfinite(v["torque"]):
-            return self._discard(f"step at t = {t!r} s not taken: torque = "
-                                 f"{v['torque']!r} N*m is not finite")
+        if not math.isfinite(v["omega_hub"]):
+            return self._discard(f"step at t = {t!r} s not taken: omega_hub = "
+                                 f"{v['omega_hub']!r} rad/s is not finite")
         start = ShaftState(*self._state.as_tuple())
         start.t = current_time  # absorb the master's round-off
         try:
-            self._state = ros2_advance(start, current_time + step_size, v["torque"],
-                                       v["I_f"], v["T_r"], v["shaft_speed_eps"],
-                                       v["viscous_damping"], v["solver_rtol"])
+            self._state = ros2_advance(start, current_time + step_size, self._model(),
+                                       v["solver_rtol"])
         except ArithmeticError as exc:
             return self._discard(f"integration failed ({exc}); state kept at {t!r} s")
         return True

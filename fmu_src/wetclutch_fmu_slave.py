@@ -233,6 +233,9 @@ INPUTS = (
     ("T_oil", "T_oil_nominal", "K", "oil temperature (viscosity, MODEL.md 6)"),
     ("omega_out_ext", None, "rad/s", "output shaft speed imposed by another model; used only "
                                      "when external_output_shaft = true"),
+    ("T_load", None, "N*m", "load torque on the own output shaft from the driveline beyond it "
+                            "(a compliant shaft FMU): I_f w2' = T - T_r sgn(w2) - T_load; "
+                            "used only when external_output_shaft = false"),
 )
 
 
@@ -366,10 +369,10 @@ class WetClutchSlave(ProjectSlave):
             self._outputs = None
         return self._stepper
 
-    def _held_inputs(self) -> tuple[float, float, float, float, bool]:
+    def _held_inputs(self) -> tuple[float, float, float, float, bool, float]:
         v = self._values
         return (v["p_control"], v["omega_in"], v["T_oil"], v["omega_out_ext"],
-                bool(v["external_output_shaft"]))
+                bool(v["external_output_shaft"]), v["T_load"])
 
     def _current_outputs(self) -> list[float]:
         """The core's output vector at the current time with the current inputs (cached)."""

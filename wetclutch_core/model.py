@@ -61,8 +61,11 @@ from wetclutch_core.physics.viscosity import roelands_viscosity
 N_PACKED = P_FRICTION + N_COEFFICIENTS
 
 # Inputs held over a call of the integrator: p(t) = max(0, p0 + slope (t - t_ref)).
-(U_P0, U_P_SLOPE, U_T_REF, U_OMEGA_IN, U_T_OIL, U_OMEGA_OUT_EXT, U_EXTERNAL) = range(7)
-N_INPUTS = 7
+# U_T_LOAD: load torque on the output shaft from the driveline beyond it (a compliant shaft
+# in another FMU); 0 is the paper's shaft (MODEL.md 5), bit-identical to the model without it.
+(U_P0, U_P_SLOPE, U_T_REF, U_OMEGA_IN, U_T_OIL, U_OMEGA_OUT_EXT, U_EXTERNAL,
+ U_T_LOAD) = range(8)
+N_INPUTS = 8
 
 N_QUADRATURES = 4
 Q_IN, Q_RES, Q_FRIC, Q_VISC = range(N_QUADRATURES)
@@ -173,8 +176,9 @@ def initial_state(params: ClutchParameters) -> np.ndarray:
 
 def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: float = 0.0,
                 external_shaft: bool = False, p_slope: float = 0.0,
-                t_ref: float = 0.0) -> np.ndarray:
-    """The input array held over an integrator call (SI units)."""
+                t_ref: float = 0.0, T_load: float = 0.0) -> np.ndarray:
+    """The input array held over an integrator call (SI units); ``T_load`` [N m] is a load
+    torque on the output shaft (own-shaft mode only): I_f w2' = T_c + T_v - T_r sgn(w2) - T_load."""
     U = np.zeros(N_INPUTS)
     U[U_P0] = p_control
     U[U_P_SLOPE] = p_slope
@@ -183,6 +187,7 @@ def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: 
     U[U_T_OIL] = T_oil
     U[U_OMEGA_OUT_EXT] = omega_out_ext
     U[U_EXTERNAL] = 1.0 if external_shaft else 0.0
+    U[U_T_LOAD] = T_load
     return U
 
 
@@ -366,7 +371,8 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     if external:
         dydt[2 * ne] = 0.0
     else:
-        dydt[2 * ne] = (T_total - T_res) / P[P_I_F]
+        # T_load: torque taken by the driveline beyond the shaft (0: the paper's shaft)
+        dydt[2 * ne] = (T_total - T_res - U[U_T_LOAD]) / P[P_I_F]
         if want_jacobian:
             acc = 0.0
             for g in range(1, ne):

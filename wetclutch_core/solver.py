@@ -437,10 +437,15 @@ class Stepper:
         return self.state.y
 
     def set_inputs(self, p_control: float, omega_in: float, T_oil: float,
-                   omega_out_ext: float = 0.0, external_shaft: bool = False) -> None:
-        """Hold these inputs from now on (validated: finite, p >= 0, w1 >= 0, T > 138 K)."""
+                   omega_out_ext: float = 0.0, external_shaft: bool = False,
+                   T_load: float = 0.0) -> None:
+        """Hold these inputs from now on (validated: finite, p >= 0, w1 >= 0, T > 138 K);
+        ``T_load`` [N m] loads the own output shaft (a compliant shaft beyond it)."""
         check_operating_point(p_control, omega_in, T_oil, omega_out_ext)
-        self.inputs = make_inputs(p_control, omega_in, T_oil, omega_out_ext, external_shaft)
+        if not (isinstance(T_load, int | float) and math.isfinite(T_load)):
+            raise ValueError(f"load torque = {T_load!r} N*m: must be a finite number")
+        self.inputs = make_inputs(p_control, omega_in, T_oil, omega_out_ext, external_shaft,
+                                  T_load=T_load)
 
     def advance(self, t_next: float) -> None:
         """Integrate to ``t_next`` with the held inputs; raise SolverError on failure.

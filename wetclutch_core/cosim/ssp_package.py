@@ -1,4 +1,4 @@
-"""The SSP 1.0 description of the coupled system: clutch FMU + drivetrain-inertia FMU.
+"""The SSP 1.0 description of the coupled system: pressure profile, clutch, compliant driveline.
 
     python -m wetclutch_core.cosim.ssp_package generate [--dir ssp]  # write ssp/ from TOML
     python -m wetclutch_core.cosim.ssp_package check [--dir ssp]     # exit 1 if stale
@@ -6,31 +6,30 @@
 
 Sources (``ssp/``, generated here, committed):
 
-- ``SystemStructure.ssd``: system ``WetClutchDrivetrain`` with the components ``clutch``
-  (``resources/wetclutch.fmu``) and ``drivetrain`` (``resources/drivetrain_inertia.fmu``), the
-  connectors with units, the connections (``clutch.torque -> drivetrain.torque``,
-  ``drivetrain.omega -> clutch.omega_out_ext``, the system input ``p_control`` and the system
-  outputs), a system-level ParameterBinding to ``resources/<default set>.ssv``, the
-  DefaultExperiment of the paper's scenario and an annotation for this project's master
-  (coupling method, communication step, input file, the tear variable
-  ``clutch.omega_out_ext`` of the implicit coupling and its admissible minimum 0: the clutch
-  accepts no negative external speed, the shaft never reverses, MODEL.md 5).
-- ``<set>.ssv`` for every TOML in ``wetclutch_core/parameter_sets`` (the paper's Table 1 and the
-  calibrated set): every ClutchParameters field as ``clutch.<field>``, the clutch's
-  ``external_output_shaft = true``, the operating point as start values of the clutch inputs
-  ``omega_in`` and ``T_oil``, and ``drivetrain.I_f``, ``drivetrain.T_r``,
-  ``drivetrain.shaft_speed_eps`` from the same fields, so the coupled system is the monolithic
-  one.  Values are written with ``repr`` (exact round trip), units as SSP Unit definitions.
+- ``SystemStructure.ssd``: system ``WetClutchDrivetrain`` with the components ``pressure``
+  (``resources/pressure_profile.fmu``, the paper's control-pressure trapezoid), ``clutch``
+  (``resources/wetclutch.fmu``, its own output shaft = the hub) and ``drivetrain``
+  (``resources/drivetrain_inertia.fmu``: compliant shaft + load, wetclutch_core.cosim.driveline);
+  the connections ``pressure.p_control -> clutch.p_control``, ``clutch.omega_out ->
+  drivetrain.omega_hub``, ``drivetrain.torque -> clutch.T_load``; one ParameterBinding on each
+  component to ``resources/<default set>/<component>.ssv``; the DefaultExperiment of the paper's
+  scenario with libcosim's FixedStepAlgorithm annotation (1 ms); an annotation for this project's
+  master (coupling method, step, the implicit method's tear variable ``clutch.T_load``).
+- ``<set>/<component>.ssv`` for every TOML in ``wetclutch_core/parameter_sets``, names without
+  the component prefix; ``<set>.ssv`` the same values with ``component.`` prefixes (not bound;
+  the form ``fmpy.ssp.simulation.simulate_ssp(parameter_set=...)`` takes).
 
-Why omega_in and T_oil are start values and not system inputs: fmpy 0.3's ``simulate_ssp``
-sets every connector to 0 before the first step, so a connected ``T_oil`` would reach the
-clutch as 0 K and the first doStep would be discarded.  The paper's scenario keeps both
-constant; only ``p_control`` varies, and its value 0 is right for the first step.
+What the common masters' SSP readers need, and this layout gives (docs/COSIMULATION.md):
+libcosim (``ssp_parser.cpp``) and ecos (``ssp.cpp``) accept only connections with both ends on
+components and read ParameterBindings only on components; both abort on an ``ssv:Enumeration``
+value, so ``friction_law`` is not written (every set must use the FMU's built-in law, checked
+here); libcosim reads the step from ``osp:FixedStepAlgorithm``.  No system inputs: the profile is
+a component, so every master drives the clutch with the same pressure.
 
-The packed ``dist/WetClutchDrivetrain.ssp`` (``build_fmu.py``) holds the ssd, both FMUs, the
-``.ssv`` files and ``resources/paper_scenario.csv``.  :func:`validate_ssp` checks it against the
-SSP 1.0 schemas shipped with fmpy, reads it back with ``fmpy.ssp.ssd.read_ssd`` and checks
-every connector, connection and parameter against the FMUs' model descriptions.
+The packed ``dist/WetClutchDrivetrain.ssp`` (``build_fmu.py``) holds the ssd, the three FMUs and
+the ``.ssv`` files.  :func:`validate_ssp` checks it against the SSP 1.0 schemas shipped with
+fmpy, reads it back with ``fmpy.ssp.ssd.read_ssd`` and checks every connector, connection and
+parameter against the FMUs' model descriptions.
 """
 
 from __future__ import annotations
@@ -46,7 +45,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from wetclutch_core.parameters import (
-    FRICTION_LAWS,
     PARAMETER_SET_DIR,
     ClutchParameters,
     fields_info,
@@ -63,11 +61,17 @@ COSIM_NS = "urn:wetclutch:cosimulation:1"
 COSIM_ANNOTATION_TYPE = "org.wetclutch.cosimulation"
 
 SYSTEM_NAME = "WetClutchDrivetrain"
-CLUTCH, DRIVETRAIN = "clutch", "drivetrain"
-CLUTCH_FMU, DRIVETRAIN_FMU = "wetclutch.fmu", "drivetrain_inertia.fmu"
+PRESSURE, CLUTCH, DRIVETRAIN = "pressure", "clutch", "drivetrain"
+#: Components in Gauss-Seidel order, with their FMU file names.
+COMPONENT_FMUS = {PRESSURE: "pressure_profile.fmu", CLUTCH: "wetclutch.fmu",
+                  DRIVETRAIN: "drivetrain_inertia.fmu"}
+CLUTCH_FMU = COMPONENT_FMUS[CLUTCH]
 SSP_FILE = f"{SYSTEM_NAME}.ssp"
 SSD_FILE = "SystemStructure.ssd"
-INPUT_FILE = "paper_scenario.csv"
+#: libcosim's annotation namespace (OSPAnnotations.xsd) for its default algorithm and step.
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+
+
 def _repo_ssp_dir() -> Path:
     """The checkout's ssp/ folder: beside the package in a source tree (editable install),
     else ./ssp (a non-editable install has no sources of its own to regenerate)."""
@@ -77,19 +81,21 @@ def _repo_ssp_dir() -> Path:
 
 REPO_SSP_DIR = _repo_ssp_dir()
 #: The master's defaults written into the ssd annotation (docs/COSIMULATION.md says why).
-DEFAULT_METHOD = "implicit"
+DEFAULT_METHOD = "gauss-seidel"
 DEFAULT_STEP_S = 1e-3
 STOP_TIME_S = 4.0  # MODEL.md 8: long enough for the plates to settle
+#: The implicit method's tear input (its source is drivetrain.torque).
+TEAR_VARIABLE = f"{CLUTCH}.T_load"
 
-#: ClutchParameters fields the drivetrain FMU takes over under the same name.
-SHAFT_FIELDS = ("I_f", "T_r", "shaft_speed_eps")
 #: Start values of clutch inputs taken from the parameter set (the operating point).
 OPERATING_POINT_INPUTS = {"omega_in": "omega_in_nominal", "T_oil": "T_oil_nominal"}
+#: Enumeration fields: not written (libcosim and ecos abort on ssv:Enumeration).
+ENUMERATION_FIELDS = ("friction_law",)
 
 
 @dataclass(frozen=True)
 class Port:
-    """A connector: element ('' = the system), name, kind, SI unit."""
+    """A connector: element, name, kind, SI unit."""
 
     element: str
     name: str
@@ -98,34 +104,24 @@ class Port:
 
 
 #: The interface used by the ssd (checked against the FMUs by validate_ssp).
-SYSTEM_PORTS = (
-    Port("", "p_control", "input", "Pa"),
-    Port("", "torque", "output", "N*m"),
-    Port("", "omega_out", "output", "rad/s"),
-    Port("", "slip", "output", "rad/s"),
-    Port("", "angle", "output", "rad"),
-    Port("", "U_gd", "output", "1"),
-)
 COMPONENT_PORTS = (
+    Port(PRESSURE, "p_control", "output", "Pa"),
     Port(CLUTCH, "p_control", "input", "Pa"),
-    Port(CLUTCH, "omega_out_ext", "input", "rad/s"),
+    Port(CLUTCH, "T_load", "input", "N*m"),
+    Port(CLUTCH, "omega_out", "output", "rad/s"),
     Port(CLUTCH, "torque", "output", "N*m"),
     Port(CLUTCH, "slip", "output", "rad/s"),
     Port(CLUTCH, "U_gd", "output", "1"),
-    Port(DRIVETRAIN, "torque", "input", "N*m"),
+    Port(DRIVETRAIN, "omega_hub", "input", "rad/s"),
+    Port(DRIVETRAIN, "torque", "output", "N*m"),
     Port(DRIVETRAIN, "omega", "output", "rad/s"),
     Port(DRIVETRAIN, "angle", "output", "rad"),
 )
-#: (start element, start connector, end element, end connector); '' = the system.
+#: (start element, start connector, end element, end connector): components only.
 CONNECTIONS = (
-    ("", "p_control", CLUTCH, "p_control"),
-    (CLUTCH, "torque", DRIVETRAIN, "torque"),
-    (DRIVETRAIN, "omega", CLUTCH, "omega_out_ext"),
-    (CLUTCH, "torque", "", "torque"),
-    (DRIVETRAIN, "omega", "", "omega_out"),
-    (CLUTCH, "slip", "", "slip"),
-    (DRIVETRAIN, "angle", "", "angle"),
-    (CLUTCH, "U_gd", "", "U_gd"),
+    (PRESSURE, "p_control", CLUTCH, "p_control"),
+    (CLUTCH, "omega_out", DRIVETRAIN, "omega_hub"),
+    (DRIVETRAIN, "torque", CLUTCH, "T_load"),
 )
 
 # SI facts for the unit strings of the FMUs (FMI 2.0 / SSP base units kg m s A K mol cd rad).
@@ -187,32 +183,59 @@ def _tool() -> str:
 # ---------------------------------------------------------------------------------------------
 # Parameter values (.ssv)
 # ---------------------------------------------------------------------------------------------
-def parameter_entries(params: ClutchParameters) -> list[tuple[str, str, object, str, str]]:
-    """(name, SSP type, value, unit, description) of every parameter of the coupled system."""
-    entries: list[tuple[str, str, object, str, str]] = [
-        (f"{CLUTCH}.external_output_shaft", "Boolean", True, "",
-         "the output shaft is the drivetrain FMU (its speed is the input omega_out_ext)")]
+Entry = tuple[str, str, object, str, str]  # (name, SSP type, value, unit, description)
+
+
+def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
+    """Component -> (name, SSP type, value, unit, description) of every parameter it gets.
+
+    The clutch gets every ClutchParameters field but the enumerations (checked to be the
+    FMU's start value, the default set's), with its shaft replaced by the hub
+    (:func:`~wetclutch_core.cosim.driveline.clutch_hub_values`) and the operating point as
+    start values of its inputs; the drivetrain the shaft and load of
+    :func:`~wetclutch_core.cosim.driveline.drivetrain_values`; the profile p_max of the set.
+    """
+    from wetclutch_core.cosim.driveline import (
+        DRIVETRAIN_FIELDS,
+        clutch_hub_values,
+        drivetrain_values,
+        paper_profile,
+    )
+
+    default = load_parameters()
+    hub = clutch_hub_values()
+    clutch: list[Entry] = []
     for f in fields_info():
         md = f.metadata
         value = getattr(params, f.name)
         text = f"{md['description']} [{md['source']}]"
-        if "choices" in md:
-            entries.append((f"{CLUTCH}.{f.name}", "Enumeration", value, "", text))
-        elif md.get("integer"):
-            entries.append((f"{CLUTCH}.{f.name}", "Integer", int(value), "", text))
+        if f.name in ENUMERATION_FIELDS:
+            if value != getattr(default, f.name):
+                raise SspError(f"{f.name} = {value!r} differs from the FMU's start value "
+                               f"{getattr(default, f.name)!r}: an SSP for libcosim/ecos "
+                               "cannot carry an enumeration value")
+            continue
+        if md.get("integer"):
+            clutch.append((f.name, "Integer", int(value), "", text))
+        elif f.name in hub:
+            clutch.append((f.name, "Real", float(hub[f.name]), md["unit"],
+                           f"{text}; coupled: the clutch's shaft is the hub only "
+                           "(wetclutch_core.cosim.driveline)"))
         else:
-            entries.append((f"{CLUTCH}.{f.name}", "Real", float(value), md["unit"], text))
+            clutch.append((f.name, "Real", float(value), md["unit"], text))
     units = {f.name: f.metadata.get("unit", "") for f in fields_info()}
     for inp, field in OPERATING_POINT_INPUTS.items():
-        entries.append((f"{CLUTCH}.{inp}", "Real", float(getattr(params, field)), units[field],
-                        f"start value of the input {inp}: the set's {field} (operating point)"))
-    for field in SHAFT_FIELDS:
-        entries.append((f"{DRIVETRAIN}.{field}", "Real", float(getattr(params, field)),
-                        units[field], f"the clutch set's {field}: coupled = monolithic"))
-    return entries
+        clutch.append((inp, "Real", float(getattr(params, field)), units[field],
+                       f"start value of the input {inp}: the set's {field} (operating point)"))
+    drivetrain = [(name, "Real", value, DRIVETRAIN_FIELDS[name][0], DRIVETRAIN_FIELDS[name][1])
+                  for name, value in drivetrain_values(params).items()]
+    profile = dict(paper_profile(), p_max=float(params.p_max_nominal))
+    pressure = [(name, "Real", value, "Pa" if name == "p_max" else "s",
+                 f"pressure profile {name} (MODEL.md 8)") for name, value in profile.items()]
+    return {PRESSURE: pressure, CLUTCH: clutch, DRIVETRAIN: drivetrain}
 
 
-def parameter_set_xml(name: str, params: ClutchParameters, description: str) -> bytes:
+def parameter_set_xml(name: str, entries: list[Entry], description: str) -> bytes:
     """The .ssv document of one parameter set (SSP 1.0 SystemStructureParameterValues)."""
     from lxml import etree
 
@@ -222,7 +245,7 @@ def parameter_set_xml(name: str, params: ClutchParameters, description: str) -> 
                          generationTool=_tool())
     parameters = etree.SubElement(root, f"{{{ssv}}}Parameters")
     units = []
-    for pname, kind, value, unit, text in parameter_entries(params):
+    for pname, kind, value, unit, text in entries:
         p = etree.SubElement(parameters, f"{{{ssv}}}Parameter", name=pname, description=text)
         if kind == "Real":
             attrs = {"value": _fmt(value)}
@@ -232,13 +255,16 @@ def parameter_set_xml(name: str, params: ClutchParameters, description: str) -> 
             etree.SubElement(p, f"{{{ssv}}}Real", attrs)
         elif kind == "Integer":
             etree.SubElement(p, f"{{{ssv}}}Integer", value=str(value))
-        elif kind == "Boolean":
-            etree.SubElement(p, f"{{{ssv}}}Boolean", value="true" if value else "false")
         else:
-            etree.SubElement(p, f"{{{ssv}}}Enumeration", value=str(value), name="FrictionLaw")
+            etree.SubElement(p, f"{{{ssv}}}Boolean", value="true" if value else "false")
     root.append(_units_element(etree, f"{{{ssv}}}Units", units))
     etree.indent(root, space="  ")
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def binding_source(parameter_set: str, component: str) -> str:
+    """Package member of a component's parameter set."""
+    return f"resources/{parameter_set}/{component}.ssv"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -246,67 +272,59 @@ def parameter_set_xml(name: str, params: ClutchParameters, description: str) -> 
 # ---------------------------------------------------------------------------------------------
 def system_structure_xml(parameter_set: str, stop_time: float = STOP_TIME_S,
                          method: str = DEFAULT_METHOD, step: float = DEFAULT_STEP_S) -> bytes:
-    """The SystemStructure.ssd document (SSP 1.0), binding ``resources/<parameter_set>.ssv``."""
+    """The SystemStructure.ssd document (SSP 1.0), each component bound to its
+    ``resources/<parameter_set>/<component>.ssv``."""
     from lxml import etree
 
     ssd, ssc = NS["ssd"], NS["ssc"]
-
-    def connectors(parent, ports):
-        box = etree.SubElement(parent, f"{{{ssd}}}Connectors")
-        for port in ports:
-            c = etree.SubElement(box, f"{{{ssd}}}Connector", name=port.name, kind=port.kind)
-            etree.SubElement(c, f"{{{ssc}}}Real", unit=port.unit)
-
     root = etree.Element(f"{{{ssd}}}SystemStructureDescription",
-                         nsmap={"ssd": ssd, "ssc": ssc, "ssv": NS["ssv"]}, version="1.0",
-                         name=SYSTEM_NAME, generationTool=_tool(),
-                         description="wet multi-disc clutch FMU driving the drivetrain output "
-                                     "shaft FMU (Li et al., Appl. Sci. 2024, 14, 7751)")
+                         nsmap={"ssd": ssd, "ssc": ssc, "ssv": NS["ssv"], "osp": OSP_NS},
+                         version="1.0", name=SYSTEM_NAME, generationTool=_tool(),
+                         description="wet multi-disc clutch FMU driving a compliant driveline "
+                                     "FMU (Li et al., Appl. Sci. 2024, 14, 7751)")
     system = etree.SubElement(root, f"{{{ssd}}}System", name=SYSTEM_NAME,
-                              description="clutch torque drives the shaft inertia; the shaft "
-                                          "speed is the clutch's output speed")
-    connectors(system, SYSTEM_PORTS)
-    bindings = etree.SubElement(system, f"{{{ssd}}}ParameterBindings")
-    etree.SubElement(bindings, f"{{{ssd}}}ParameterBinding",
-                     source=f"resources/{parameter_set}.ssv",
-                     description=f"parameter set {parameter_set} (wetclutch_core/"
-                                 "parameter_sets); names are clutch.* and drivetrain.*")
+                              description="the pressure profile drives the clutch; the clutch "
+                                          "hub drives the shaft, whose torque loads the hub")
     elements = etree.SubElement(system, f"{{{ssd}}}Elements")
-    for name, fmu, text in ((CLUTCH, CLUTCH_FMU, "wet clutch, external output shaft"),
-                            (DRIVETRAIN, DRIVETRAIN_FMU, "output shaft inertia")):
+    texts = {PRESSURE: "control-pressure profile (MODEL.md 8)",
+             CLUTCH: "wet clutch; its own output shaft is the hub",
+             DRIVETRAIN: "compliant shaft and load inertia"}
+    for name, fmu in COMPONENT_FMUS.items():
         comp = etree.SubElement(elements, f"{{{ssd}}}Component", name=name,
                                 type="application/x-fmu-sharedlibrary",
-                                source=f"resources/{fmu}", description=text)
-        connectors(comp, [p for p in COMPONENT_PORTS if p.element == name])
+                                source=f"resources/{fmu}", description=texts[name])
+        box = etree.SubElement(comp, f"{{{ssd}}}Connectors")
+        for port in (p for p in COMPONENT_PORTS if p.element == name):
+            c = etree.SubElement(box, f"{{{ssd}}}Connector", name=port.name, kind=port.kind)
+            etree.SubElement(c, f"{{{ssc}}}Real", unit=port.unit)
+        bindings = etree.SubElement(comp, f"{{{ssd}}}ParameterBindings")
+        etree.SubElement(bindings, f"{{{ssd}}}ParameterBinding",
+                         source=binding_source(parameter_set, name),
+                         description=f"parameter set {parameter_set}")
     links = etree.SubElement(system, f"{{{ssd}}}Connections")
     for start_el, start_c, end_el, end_c in CONNECTIONS:
-        attrs = {}
-        if start_el:
-            attrs["startElement"] = start_el
-        attrs["startConnector"] = start_c
-        if end_el:
-            attrs["endElement"] = end_el
-        attrs["endConnector"] = end_c
-        etree.SubElement(links, f"{{{ssd}}}Connection", attrs)
+        etree.SubElement(links, f"{{{ssd}}}Connection", startElement=start_el,
+                         startConnector=start_c, endElement=end_el, endConnector=end_c)
     notes = etree.SubElement(system, f"{{{ssd}}}Annotations")
     note = etree.SubElement(notes, f"{{{ssc}}}Annotation", type=COSIM_ANNOTATION_TYPE)
     etree.SubElement(note, f"{{{COSIM_NS}}}CoSimulation", nsmap={"wc": COSIM_NS},
-                     method=method, stepSize=_fmt(step), inputs=f"resources/{INPUT_FILE}",
-                     tearVariable=f"{CLUTCH}.omega_out_ext", tearMinimum="0.0")
-    enums = etree.SubElement(root, f"{{{ssd}}}Enumerations")
-    enum = etree.SubElement(enums, f"{{{ssc}}}Enumeration", name="FrictionLaw")
-    for item, code in FRICTION_LAWS.items():
-        etree.SubElement(enum, f"{{{ssc}}}Item", name=item, value=str(code))
-    root.append(_units_element(etree, f"{{{ssd}}}Units",
-                               [p.unit for p in SYSTEM_PORTS + COMPONENT_PORTS]))
-    etree.SubElement(root, f"{{{ssd}}}DefaultExperiment", startTime="0.0",
-                     stopTime=_fmt(stop_time))
+                     method=method, stepSize=_fmt(step), tearVariable=TEAR_VARIABLE)
+    root.append(_units_element(etree, f"{{{ssd}}}Units", [p.unit for p in COMPONENT_PORTS]))
+    experiment = etree.SubElement(root, f"{{{ssd}}}DefaultExperiment", startTime="0.0",
+                                  stopTime=_fmt(stop_time))
+    osp_notes = etree.SubElement(experiment, f"{{{ssd}}}Annotations")
+    osp_note = etree.SubElement(osp_notes, f"{{{ssc}}}Annotation",
+                                type="com.opensimulationplatform")
+    # libcosim walks every child of osp:Algorithm as an algorithm: no attribute on it (the
+    # namespace is declared on the root)
+    algorithm = etree.SubElement(osp_note, f"{{{OSP_NS}}}Algorithm")
+    etree.SubElement(algorithm, f"{{{OSP_NS}}}FixedStepAlgorithm", baseStepSize=_fmt(step))
     etree.indent(root, space="  ")
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
 def parameter_set_names() -> list[str]:
-    """The shipped TOML parameter sets (one .ssv each)."""
+    """The shipped TOML parameter sets (one .ssv per component each)."""
     return sorted(p.stem for p in PARAMETER_SET_DIR.glob("*.toml"))
 
 
@@ -317,13 +335,18 @@ def default_parameter_set() -> str:
 
 
 def source_documents() -> dict[str, bytes]:
-    """File name -> content of every generated SSP source (ssd + one .ssv per set)."""
+    """Path (relative to ssp/) -> content of every generated SSP source."""
     docs = {SSD_FILE: system_structure_xml(default_parameter_set())}
     for name in parameter_set_names():
-        params = load_parameters(name)
+        per_component = component_parameters(load_parameters(name))
+        origin = f"wetclutch_core/parameter_sets/{name}.toml (generated, do not edit)"
+        for component, entries in per_component.items():
+            docs[f"{name}/{component}.ssv"] = parameter_set_xml(
+                name, entries, f"{component} of parameter set {name}: {origin}")
+        prefixed = [(f"{component}.{n}", *rest) for component, entries in per_component.items()
+                    for n, *rest in entries]
         docs[f"{name}.ssv"] = parameter_set_xml(
-            name, params, f"parameter set {name} of wetclutch_core/parameter_sets/{name}.toml "
-                          "(generated, do not edit)")
+            name, prefixed, f"parameter set {name}, every component (fmpy.ssp form): {origin}")
     return docs
 
 
@@ -334,6 +357,7 @@ def generate_sources(ssp_dir: Path = REPO_SSP_DIR) -> list[Path]:
     written = []
     for name, data in source_documents().items():
         path = Path(ssp_dir) / name
+        path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, data.decode("utf-8"))
         written.append(path)
     return written
@@ -352,18 +376,18 @@ def stale_sources(ssp_dir: Path = REPO_SSP_DIR) -> list[str]:
 # ---------------------------------------------------------------------------------------------
 # Packing and validation
 # ---------------------------------------------------------------------------------------------
-def pack_ssp(out_path: Path, clutch_fmu: Path, drivetrain_fmu: Path,
-             input_file: Path = REPO_SSP_DIR / "inputs" / INPUT_FILE) -> Path:
-    """Write the .ssp (zip): the ssd, both FMUs, every .ssv, the input profile (atomically).
+def pack_ssp(out_path: Path, fmus: dict[str, Path]) -> Path:
+    """Write the .ssp (zip, mode 0644): the ssd, the FMUs of :data:`COMPONENT_FMUS` (``fmus``:
+    component -> built file), every .ssv (atomically).
 
     The ssd and .ssv are generated from the TOML sets at packing time, so the package always
     carries the current parameter values (the committed ssp/ copies are checked by the tests).
     """
     out_path = Path(out_path)
-    for path in (clutch_fmu, drivetrain_fmu, input_file):
-        if not Path(path).is_file():
-            raise SspError(f"cannot pack {out_path.name}: {path} does not exist (build the FMUs "
-                           "first: python build_fmu.py)")
+    missing = [c for c in COMPONENT_FMUS if c not in fmus or not Path(fmus[c]).is_file()]
+    if missing:
+        raise SspError(f"cannot pack {out_path.name}: no built FMU for {', '.join(missing)} "
+                       "(build the FMUs first: python build_fmu.py)")
     out_path.parent.mkdir(parents=True, exist_ok=True)
     docs = source_documents()
     with tempfile.NamedTemporaryFile(dir=out_path.parent, suffix=".ssp.tmp",
@@ -372,11 +396,11 @@ def pack_ssp(out_path: Path, clutch_fmu: Path, drivetrain_fmu: Path,
     try:
         with zipfile.ZipFile(tmp_path, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr(SSD_FILE, docs.pop(SSD_FILE))
-            zf.write(clutch_fmu, f"resources/{CLUTCH_FMU}")
-            zf.write(drivetrain_fmu, f"resources/{DRIVETRAIN_FMU}")
+            for component, fmu in COMPONENT_FMUS.items():
+                zf.write(fmus[component], f"resources/{fmu}")
             for name, data in docs.items():
                 zf.writestr(f"resources/{name}", data)
-            zf.write(input_file, f"resources/{INPUT_FILE}")
+        tmp_path.chmod(0o644)  # NamedTemporaryFile creates 0600
         tmp_path.replace(out_path)
     finally:
         tmp_path.unlink(missing_ok=True)
@@ -454,9 +478,33 @@ def validate_ssp(path: Path) -> list[str]:
                                     f"the FMU variable's causality is {var.causality}")
         problems += _unit_problems(zf.read(SSD_FILE), variables)
         problems += _connection_problems(ssd)
-        for binding in ssd.system.parameterBindings:
-            for pset in binding.parameterValues:
-                problems += _parameter_problems(pset, variables, binding.source)
+        problems += _master_problems(ssd)
+        for comp in ssd.system.elements:
+            for binding in comp.parameterBindings:
+                if binding.source and binding.source not in names:
+                    problems.append(f"component {comp.name}: binding {binding.source} not in "
+                                    "the package")
+                for pset in binding.parameterValues:
+                    problems += _parameter_problems(pset, variables, binding.source, comp.name)
+        for name in sorted(n for n in names if n.endswith(".ssv") and n.count("/") == 1):
+            from fmpy.ssp.ssd import read_ssv
+
+            problems += _parameter_problems(read_ssv(str(path), resource=name), variables, name)
+    return problems
+
+
+def _master_problems(ssd) -> list[str]:
+    """What libcosim and ecos refuse (docs/COSIMULATION.md): a connection with an end on the
+    system, a ParameterBinding on the system."""
+    problems = []
+    for c in ssd.system.connections:
+        if not (c.startElement and c.endElement):
+            problems.append(f"connection {c.startElement or ''}.{c.startConnector} -> "
+                            f"{c.endElement or ''}.{c.endConnector}: libcosim and ecos need "
+                            "both ends on components")
+    if ssd.system.parameterBindings:
+        problems.append("system-level ParameterBindings: libcosim and ecos read bindings only "
+                        "on components")
     return problems
 
 
@@ -495,17 +543,19 @@ def _connection_problems(ssd) -> list[str]:
                 problems.append(f"connector {end} is fed by more than one connection")
             fed.add(end)
     for point, kind in ports.items():
-        needs = (kind == "input" and point[0]) or (kind == "output" and not point[0])
+        needs = kind == "input" and point[0]
         if needs and point not in fed:
             problems.append(f"connector {'.'.join(p for p in point if p)} is not connected "
                             "(fmpy.ssp needs every input connected)")
     return problems
 
 
-def _parameter_problems(pset, variables: dict, source: str) -> list[str]:
+def _parameter_problems(pset, variables: dict, source: str,
+                        component: str | None = None) -> list[str]:
+    """Problems of a parameter set; names are ``component.variable`` unless ``component``."""
     problems = []
     for p in pset.parameters:
-        comp, _, var_name = p.name.partition(".")
+        comp, var_name = (component, p.name) if component else p.name.partition(".")[::2]
         var = variables.get(comp, {}).get(var_name)
         where = f"{source}: {p.name}"
         if var is None:
@@ -513,8 +563,9 @@ def _parameter_problems(pset, variables: dict, source: str) -> list[str]:
             continue
         if var.causality not in ("parameter", "input") or var.variability == "constant":
             problems.append(f"{where}: causality {var.causality} cannot be parameterized")
-        expected = "Integer" if var.type == "Enumeration" and p.type == "Integer" else var.type
-        if p.type != expected:
+        if p.type == "Enumeration":
+            problems.append(f"{where}: ssv:Enumeration aborts libcosim and ecos")
+        elif p.type != var.type:
             problems.append(f"{where}: type {p.type} but the FMU variable is {var.type}")
         if p.type == "Real":
             if (p.unit or None) != (var.unit or None):

@@ -1,0 +1,173 @@
+"""The paper's control-pressure profile as an FMI 2.0 Co-Simulation slave (pythonfmu), pure
+Python: a source component so that every SSP master (libcosim, ecos, fmpy.ssp) drives the clutch
+with the same profile without system-level inputs (MODEL.md 8, paper Sec. 3.1).
+
+    p(t) = 0 before t_onset, linear to p_max at t_full, held to t_release, linear to 0 at t_off
+
+Output ``p_control`` [Pa] at the current time.  No inputs, no state but the time.  Contract
+like the other project FMUs (docs/FMU.md; ``wetclutch_fmu_common.ProjectSlave``): no exception
+escapes, refused sets are logged with status fmi2Error, a doStep that cannot be taken is
+answered with fmi2Discard; FMU state (get/set/serialize) is the time and the parameters.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from wetclutch_fmu_common import (
+    CatalogueVariable,
+    ProjectSlave,
+    standard_log_categories,
+)
+
+MODEL_IDENTIFIER = "pressure_profile"
+HERE = Path(__file__).resolve().parent
+#: Written by build_fmu.py into the FMU's resources: the paper scenario's profile.
+DEFAULTS_FILE = "pressure_profile_defaults.json"
+PROFILE_FIELDS = ("p_max", "t_onset", "t_full", "t_release", "t_off")
+STATE_FORMAT = "pressure-profile-fmu-state"
+STATE_VERSION = 1
+
+
+def default_profile() -> dict[str, float]:
+    """The build-time profile, else the paper scenario of ``wetclutch_core``."""
+    path = HERE / DEFAULTS_FILE
+    if path.is_file():
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return {name: float(data[name]) for name in PROFILE_FIELDS}
+    from wetclutch_core.cosim.driveline import paper_profile
+
+    return paper_profile()
+
+
+def pressure_at(t: float, v: dict[str, float]) -> float:
+    """The trapezoid p(t) of MODEL.md 8 (0 outside [t_onset, t_off])."""
+    if t <= v["t_onset"] or t >= v["t_off"]:
+        return 0.0
+    if t < v["t_full"]:
+        return v["p_max"] * (t - v["t_onset"]) / (v["t_full"] - v["t_onset"])
+    if t <= v["t_release"]:
+        return v["p_max"]
+    return v["p_max"] * (v["t_off"] - t) / (v["t_off"] - v["t_release"])
+
+
+def build_catalogue(defaults: dict[str, float]) -> list[CatalogueVariable]:
+    """Parameters and the output in value-reference order (the one declaration)."""
+    def real(name, causality, variability, description, unit, start=None, lower=None):
+        return CatalogueVariable(name, "Real", causality, variability, description, unit,
+                                 start, lower, None)
+
+    return [
+        real("p_max", "parameter", "fixed", "held control pressure (paper: 1.6 MPa)", "Pa",
+             defaults["p_max"], 0.0),
+        real("t_onset", "parameter", "fixed", "start of the pressure rise", "s",
+             defaults["t_onset"], 0.0),
+        real("t_full", "parameter", "fixed", "end of the rise (p = p_max)", "s",
+             defaults["t_full"], 0.0),
+        real("t_release", "parameter", "fixed", "start of the release ramp", "s",
+             defaults["t_release"], 0.0),
+        real("t_off", "parameter", "fixed", "end of the release (p = 0)", "s",
+             defaults["t_off"], 0.0),
+        real("p_control", "output", "continuous", "control pressure p(t) of the profile", "Pa"),
+    ]
+
+
+class PressureProfileSlave(ProjectSlave):
+    """FMI 2.0 CS slave of the paper's control-pressure trapezoid."""
+
+    author = "wetclutch project"
+    description = ("Control-pressure profile of the wet clutch scenario (Li et al., Appl. Sci. "
+                   "2024, 14, 7751, Sec. 3.1): rise, hold, release")
+    license = "MIT"
+    log_categories = standard_log_categories("Mode changes")
+    STATE_FORMAT = STATE_FORMAT
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._open_instance(MODEL_IDENTIFIER, "1.0", build_catalogue(default_profile()),
+                            start_value=float)
+        self._t = 0.0
+
+    def _value_of(self, var: CatalogueVariable) -> float:
+        if var.causality != "output":
+            return self._values[var.name]
+        return pressure_at(self._t, self._values)
+
+    def _set_one(self, var: CatalogueVariable, value: Any) -> None:
+        if self._set_refused(var):
+            return None
+        value = float(value)
+        if not (math.isfinite(value) and value >= 0.0):
+            return self._error(f"{var.name} = {value!r} {var.unit} rejected: must be a finite "
+                               "number >= 0")
+        trial = dict(self._values, **{var.name: value})
+        times = [trial[n] for n in PROFILE_FIELDS[1:]]
+        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            return self._error(f"{var.name} = {value!r} s rejected: the profile needs "
+                               "t_onset < t_full < t_release < t_off")
+        self._values[var.name] = value
+        return None
+
+    def _no_such_type(self, kind: str, vrs) -> None:
+        self._error(f"{kind}: this FMU has only Real variables (value references {list(vrs)})")
+
+    def get_integer(self, vrs):
+        self._no_such_type("get Integer", vrs)
+        return [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        self._no_such_type("get Boolean", vrs)
+        return [False] * len(vrs)
+
+    def get_string(self, vrs):
+        self._no_such_type("get String", vrs)
+        return [""] * len(vrs)
+
+    def set_integer(self, vrs, values):
+        self._no_such_type("set Integer", vrs)
+
+    def set_boolean(self, vrs, values):
+        self._no_such_type("set Boolean", vrs)
+
+    def set_string(self, vrs, values):
+        self._no_such_type("set String", vrs)
+
+    def _experiment_set_up(self, tolerance: float | None) -> None:
+        self._t = self._start_time
+
+    def _fmu_time(self) -> float:
+        return self._t
+
+    def _advance(self, current_time: float, step_size: float) -> bool:
+        self._t = current_time + step_size
+        return True
+
+    def _get_fmu_state(self) -> dict[str, Any]:
+        return {"format": STATE_FORMAT, "version": STATE_VERSION, "mode": self._mode,
+                "start_time": self._start_time, "t": self._t, "values": dict(self._values)}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+            return self._error("fmi2SetFMUstate: not a state of this FMU; state not changed")
+        self._values = dict(state["values"])
+        self._mode, self._start_time, self._t = state["mode"], state["start_time"], state["t"]
+        return None
+
+    @classmethod
+    def _state_document(cls, state: dict[str, Any]) -> dict[str, Any]:
+        """JSON form with every float as float.hex (exact round trip)."""
+        return {"format": state["format"], "version": state["version"], "mode": state["mode"],
+                "start_time": float(state["start_time"]).hex(), "t": float(state["t"]).hex(),
+                "values": {k: float(v).hex() for k, v in state["values"].items()}}
+
+    @classmethod
+    def _state_from_document(cls, doc: dict[str, Any]) -> dict[str, Any]:
+        """Inverse of :meth:`_state_document`."""
+        doc["start_time"] = float.fromhex(doc["start_time"])
+        doc["t"] = float.fromhex(doc["t"])
+        doc["values"] = {k: float.fromhex(v) for k, v in doc["values"].items()}
+        return doc
+

@@ -1,0 +1,138 @@
+"""The shipped .ssp run by third-party masters: libcosim (libcosimpy), ecos (ecospy), fmpy.ssp.
+
+Each runner loads the package as the master's own SSP reader does (no help from this project:
+no hand-set parameters, no extra connections), steps it at a fixed communication step and
+returns the communication-point series of :data:`RECORDED` plus the parameter values it read
+back (proof that the ParameterBindings were applied).  What each master needs:
+
+- libcosim: ``CosimExecution.from_ssp_file(path, step)``; the first ParameterBinding of each
+  component is the default parameter set and is applied at initialisation.
+- ecos: ``EcosSimulation(step, ssp_path=...)`` then ``init(parameter_set=NAME)``: ecos groups the
+  components' bindings by the ParameterSet's ``name`` and applies only the one named.  ecospy
+  0.7 links ``libtbb.so.12`` without shipping it (pip ``tbb`` provides it; loaded here).
+- fmpy.ssp (``simulate_ssp``): applies no binding by itself; it takes one ParameterSet whose
+  names carry the component prefix (``resources/<set>.ssv``); it starts every connector at 0
+  and records every step (memory ~ steps x connectors).
+All three are Jacobi masters (every FMU steps from t_n with the others' outputs at t_n).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+#: Variables recorded at every communication point (component.variable).
+RECORDED = ("pressure.p_control", "clutch.torque", "clutch.omega_out", "clutch.slip",
+            "drivetrain.torque", "drivetrain.omega")
+#: Parameter values read back after the run (bound by the .ssv, different from the FMUs'
+#: start values only where the coupled system needs it: the hub inertia).
+CHECKED_PARAMETERS = ("clutch.I_f", "clutch.T_r", "drivetrain.k_shaft", "drivetrain.I_load")
+MASTERS = ("libcosim", "ecos", "fmpy.ssp")
+
+
+@dataclass
+class MasterRun:
+    """Series at the communication points t_0..t_n of a third-party master."""
+
+    master: str
+    step: float
+    times: np.ndarray
+    series: dict[str, np.ndarray]
+    parameters: dict[str, float]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.series[name]
+
+
+def load_tbb() -> None:
+    """Make ``libtbb.so.12`` (pip ``tbb``, in the environment's lib/) visible to ecospy."""
+    for folder in (Path(sys.prefix) / "lib", Path(sys.base_prefix) / "lib"):
+        candidate = folder / "libtbb.so.12"
+        if candidate.is_file():
+            ctypes.CDLL(str(candidate), mode=ctypes.RTLD_GLOBAL)
+            return
+
+
+def run_libcosim(ssp: Path, step: float, t_end: float) -> MasterRun:
+    """libcosim's fixed-step (Jacobi) algorithm on the package."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+
+    execution = CosimExecution.from_ssp_file(str(ssp), step_size=int(round(step * 1e9)))  # ns
+    n = int(round(t_end / step))
+    series_obs = CosimObserver.create_time_series(buffer_size=n + 2)
+    last = CosimObserver.create_last_value()
+    execution.add_observer(series_obs)
+    execution.add_observer(last)
+    refs = {}
+    for name in RECORDED + CHECKED_PARAMETERS:
+        component, variable = name.split(".", 1)
+        index = execution.slave_index_from_instance_name(component)
+        vr = next(v.reference for v in execution.slave_variables(index)
+                  if v.name.decode() == variable)
+        refs[name] = (index, vr)
+        if name in RECORDED:
+            series_obs.start_time_series(index, vr, CosimVariableType.REAL)
+    execution.simulate_until(int(round(n * step * 1e9)))  # libcosimpy times are ns
+    series, times = {}, None
+    for name in RECORDED:
+        index, vr = refs[name]
+        # libcosimpy 0.0.6 trims a read by the count of step numbers equal to 0, which
+        # drops one sample of a read that starts at step 0: read the last sample apart
+        t_ns, _, values = series_obs.time_series_real_samples(index, vr, 0, n + 1)
+        t_last, _, last_value = series_obs.time_series_real_samples(index, vr, n, 1)
+        series[name] = np.asarray(list(values) + list(last_value), dtype=float)
+        times = np.asarray(list(t_ns) + list(t_last), dtype=float) * 1e-9
+    parameters = {name: float(last.last_real_values(*refs[name][:1], [refs[name][1]])[0])
+                  for name in CHECKED_PARAMETERS}
+    return MasterRun("libcosim", step, times, series, parameters)
+
+
+def run_ecos(ssp: Path, step: float, t_end: float, parameter_set: str) -> MasterRun:
+    """ecos's fixed-step (Jacobi) simulation of the package with ``parameter_set`` applied."""
+    load_tbb()
+    from ecospy import EcosSimulation
+
+    sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
+    try:
+        sim.init(parameter_set=parameter_set)
+        n = int(round(t_end / step))
+        data = np.empty((n + 1, len(RECORDED)))
+        data[0] = [sim.get_real(name.replace(".", "::", 1)) for name in RECORDED]
+        for k in range(n):
+            sim.step()
+            data[k + 1] = [sim.get_real(name.replace(".", "::", 1)) for name in RECORDED]
+        parameters = {name: float(sim.get_real(name.replace(".", "::", 1)))
+                      for name in CHECKED_PARAMETERS}
+        sim.terminate()
+    finally:
+        sim.free()
+    return MasterRun("ecos", step, np.arange(n + 1) * step,
+                     {name: data[:, i] for i, name in enumerate(RECORDED)}, parameters)
+
+
+def run_fmpy_ssp(ssp: Path, step: float, t_end: float, parameter_set: str) -> MasterRun:
+    """fmpy.ssp's ``simulate_ssp`` (Jacobi) with the prefixed ``resources/<set>.ssv``."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssv
+
+    pset = read_ssv(str(ssp), resource=f"resources/{parameter_set}.ssv")
+    result = simulate_ssp(str(ssp), stop_time=t_end - 0.5 * step, step_size=step,
+                          parameter_set=pset)
+    # simulate_ssp records the outputs after each step against the step's *start* time
+    times = np.concatenate([[0.0], result["time"] + step])
+    series = {}
+    for name in RECORDED:
+        values = result[name]
+        series[name] = np.concatenate([[np.nan], values])
+    values = {p.name: float(p.value) for p in pset.parameters}
+    return MasterRun("fmpy.ssp", step, times, series,
+                     {name: values[name] for name in CHECKED_PARAMETERS if name in values})
