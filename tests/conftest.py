@@ -22,3 +22,18 @@ def table1_params():
 def paper_run(params):
     """The paper's scenario at 2488 rpm, 1.6 MPa, 40 degC, 4 s, default parameters."""
     return simulate(params, paper_scenario(rpm=2488.0, pressure_mpa=1.6, oil_temp_c=40.0))
+
+
+@pytest.fixture(scope="session")
+def cosim_dist(tmp_path_factory):
+    """Every build_fmu.py artefact (FMUs and the .ssp), built once per session; name -> path."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    import build_fmu
+
+    artefacts, problems = build_fmu.build_all(tmp_path_factory.mktemp("dist"),
+                                              report=lambda _: None)
+    assert problems == []
+    return {a.name: a for a in artefacts}

@@ -1,7 +1,6 @@
-"""The co-simulation master and the drivetrain inertia FMU: coupled runs against the monolithic
-clutch FMU, the instability of naive coupling at lock-up, the interface solver, the CLI.
-
-The FMUs and the .ssp are built once per session into a temporary folder.
+"""The project's co-simulation master on the shipped .ssp: the compliant-driveline coupling at
+1 ms against the monolithic clutch FMU, the linear stability analysis against the runs, the
+memory and time budget, the interface solver, the drivetrain FMU, the kernel's load torque.
 """
 
 from __future__ import annotations
@@ -14,178 +13,179 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wetclutch_core import cli
+from wetclutch_core.cosim import coupling, stability
+from wetclutch_core.cosim.compare import compare
+from wetclutch_core.cosim.instance import FmuInstance
+from wetclutch_core.cosim.system import CosimError, ParameterValue, read_system
+from wetclutch_core.parameters import load_parameters
+from wetclutch_core.solver import Stepper
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-import build_fmu  # noqa: E402
-from wetclutch_core import cli  # noqa: E402
-from wetclutch_core.cosim import study as cosim  # noqa: E402
-from wetclutch_core.parameters import load_parameters  # noqa: E402
-
-fmpy = pytest.importorskip("fmpy")
-from fmpy import read_model_description  # noqa: E402
+pytest.importorskip("fmpy")
 
 
 @pytest.fixture(scope="session")
-def built(tmp_path_factory) -> dict[str, Path]:
-    artefacts, problems = build_fmu.build_all(tmp_path_factory.mktemp("cosim_dist"),
-                                              report=lambda _: None)
-    assert problems == []
-    return {a.name: a for a in artefacts}
-
-
-@pytest.fixture(scope="session")
-def system(built):
-    with cosim.read_system(built["WetClutchDrivetrain.ssp"]) as description:
+def system(cosim_dist):
+    with read_system(cosim_dist["WetClutchDrivetrain.ssp"]) as description:
         yield description
 
 
 @pytest.fixture(scope="session")
-def implicit_1ms(system):
-    """The paper scenario (4 s) coupled implicitly at 1 ms, and the monolithic run."""
-    coupled = cosim.run_coupled(system, cosim.CouplingOptions(method="implicit", step=1e-3))
-    mono = cosim.run_monolithic(system, 1e-3)
-    return coupled, mono, cosim.compare(coupled, mono, system)
-
-
-def test_implicit_coupling_at_1ms_meets_the_acceptance_against_the_monolithic_run(implicit_1ms):
-    coupled, _, report = implicit_1ms
-    assert report["acceptance"] == {"engagement_time_within_1pct": True,
-                                    "disengagement_time_within_2pct": True,
-                                    "locked_ripple_below_2pct_of_T_r": True}, report["difference"]
-    assert coupled.counters["unconverged_steps"] == 0
-    assert abs(report["difference"]["gap_deviation_coefficient_rel"]) < 0.01
-    assert report["coupled"]["engagement_time_s"] > 0.2  # it did engage, after the onset
-
-
-def test_coupled_shaft_follows_the_monolithic_shaft_and_conserves_energy(implicit_1ms):
-    coupled, mono, _ = implicit_1ms
-    w1 = float(mono["clutch.omega_in"][0])
-    assert np.max(np.abs(coupled.shaft_speed - mono.shaft_speed)) < 0.02 * w1
-    # the drivetrain's energy balance: work received - work lost = kinetic energy (starts at 0)
-    balance = coupled["drivetrain.W_drive"] - coupled["drivetrain.W_res"]
-    np.testing.assert_allclose(balance, coupled["drivetrain.kinetic_energy"],
-                               atol=1e-6 * np.max(coupled["drivetrain.W_drive"]))
-    assert coupled.shaft_speed[-1] < 1e-3 * w1  # coasted down to rest, never reversed
-    assert np.min(coupled.shaft_speed) >= 0.0
+def mono_1ms(system):
+    return coupling.run_monolithic(system, 1e-3)
 
 
 @pytest.mark.parametrize("method", ["jacobi", "gauss-seidel"])
-def test_naive_coupling_chatters_at_lock_up_where_implicit_coupling_does_not(system, method):
-    h, t_end = 1e-2, 1.0  # the locked window ends at t_end: no release needed for this check
-    mono = cosim.run_monolithic(system, h, t_end)
-    naive = cosim.compare(cosim.run_coupled(system, cosim.CouplingOptions(method, h, t_end)),
-                          mono, system)
-    implicit = cosim.compare(cosim.run_coupled(system, cosim.CouplingOptions("implicit", h,
-                                                                             t_end)),
-                             mono, system)
-    window = naive["locked_window_s"]
-    assert window[0] < window[1] <= t_end
-    # limit cycle: the torque reverses (negative) inside the locked phase, p-p several T_r
-    assert naive["difference"]["locked_torque_peak_to_peak_per_T_r"] > 2.0
-    assert implicit["difference"]["locked_torque_peak_to_peak_per_T_r"] < 0.02
-    assert abs(implicit["difference"]["engagement_time_rel"]) < \
-        abs(naive["difference"]["engagement_time_rel"])
+def test_plain_masters_at_1ms_engage_and_hold_like_the_monolithic_clutch(system, mono_1ms,
+                                                                         method):
+    run = coupling.run_coupled(system, coupling.CouplingOptions(method, 1e-3))
+    report = compare(run, mono_1ms, system)
+    assert all(report["acceptance"].values()), report["difference"]
+    assert run.counters["rollbacks"] == 0
+    assert report["coupled"]["engagement_time_s"] > 0.35  # engaged after the pressure rise
+    # the hub follows the input drum while locked: the clutch holds
+    locked = (run.times > report["locked_window_s"][0]) & (run.times < 2.0)
+    w1 = float(run["clutch.omega_in"][0])
+    assert np.all(np.abs(run["clutch.slip"][locked]) < 1e-3 * w1)
+    torque = run["clutch.torque"][locked]
+    assert abs(np.mean(torque) - report["T_r_Nm"]) < 0.01 * report["T_r_Nm"]
 
 
-def test_parameter_set_from_the_package_is_applied_to_both_fmus(built):
+def test_implicit_reference_agrees_with_gauss_seidel_and_the_driveline_conserves_energy(
+        system, mono_1ms):
+    implicit = coupling.run_coupled(system, coupling.CouplingOptions("implicit", 1e-3, 1.0))
+    gs = coupling.run_coupled(system, coupling.CouplingOptions("gauss-seidel", 1e-3, 1.0))
+    assert implicit.counters["rollbacks"] > 0
+    assert np.max(np.abs(implicit.shaft_speed - gs.shaft_speed)) < 0.02 * 250.0
+    d = implicit.series
+    stored = d["drivetrain.kinetic_energy"] + d["drivetrain.spring_energy"]
+    balance = d["drivetrain.W_drive"] - d["drivetrain.W_res"] - d["drivetrain.W_damp"]
+    np.testing.assert_allclose(balance, stored, atol=1e-4 * np.max(d["drivetrain.W_drive"]))
+
+
+def test_stability_analysis_predicts_where_jacobi_chatters(system):
+    lin = stability.linearisation_of(system)
+    assert lin.hub_inertia + lin.load_inertia == pytest.approx(load_parameters().I_f)
+    assert stability.worst_radius("jacobi", lin, 1e-3) <= 1.0 + 1e-9
+    assert stability.worst_radius("jacobi", lin, 5e-3) > 1.5
+    assert stability.worst_radius("gauss-seidel", lin, 5e-3) <= 1.0 + 1e-9
+    assert 1e-3 < stability.largest_stable_step("jacobi", lin) < 5e-3
+    # the old interface (the whole shaft behind a speed input) needed h below ~15 us
+    assert stability.rigid_coupling_bound(0.3, 4e4) < 2e-5
+    # the analysis holds for the nonlinear FMUs: Gauss-Seidel at 5 ms engages and holds,
+    # Jacobi at 5 ms oscillates until the clutch's solver gives up (or chatters)
+    t_end = 1.0
+    mono = coupling.run_monolithic(system, 5e-3, t_end)
+    gs = coupling.run_coupled(system, coupling.CouplingOptions("gauss-seidel", 5e-3, t_end))
+    assert compare(gs, mono, system)["difference"]["locked_torque_peak_to_peak_per_T_r"] < 0.02
+    try:
+        jacobi = coupling.run_coupled(system, coupling.CouplingOptions("jacobi", 5e-3, t_end))
+    except CosimError as exc:
+        assert "doStep" in str(exc)
+    else:
+        assert compare(jacobi, mono, system)["difference"][
+            "locked_torque_peak_to_peak_per_T_r"] > 0.2
+
+
+def test_absurd_stop_time_is_refused_before_work_and_long_runs_are_decimated(system,
+                                                                              monkeypatch):
+    with pytest.raises(CosimError, match="budget is 2e\\+06"):
+        coupling.run_coupled(system, coupling.CouplingOptions("jacobi", 1e-3, 1e5))
+    monkeypatch.setattr(coupling, "MAX_SAMPLES", 50)
+    run = coupling.run_coupled(system, coupling.CouplingOptions("jacobi", 1e-3, 0.3))
+    assert run.counters["record_stride"] == 7 and run.times.size <= 50
+    assert run.times[-1] == pytest.approx(0.294) and np.all(np.diff(run.times) > 0)
+
+
+def test_interface_solver_finds_the_root_of_a_steep_decreasing_residual():
+    calls = []
+
+    def shaft_torque_after_step(x: float) -> float:  # steep near the locked state
+        calls.append(x)
+        return 460.0 + 300.0 * math.tanh((500.0 - x) / 2.0)
+
+    x, iterations, converged, slope = coupling.solve_interface(shaft_torque_after_step, 0.0,
+                                                               -1.0, 1e-9, 60)
+    assert converged and calls[-1] == x
+    assert abs(shaft_torque_after_step(x) - x) <= 1e-9
+    assert slope <= -1.0 and iterations <= 40
+
+
+def test_parameter_sets_of_the_package_reach_every_fmu(cosim_dist):
     table1 = load_parameters("paper_table1")
-    with cosim.read_system(built["WetClutchDrivetrain.ssp"], "paper_table1") as description:
+    ssp = cosim_dist["WetClutchDrivetrain.ssp"]
+    with read_system(ssp, "paper_table1") as description:
         assert description.parameter_set == "paper_table1"
-        clutch = cosim._instantiate(description, "clutch")
-        shaft = cosim._instantiate(description, "drivetrain")
+        clutch = coupling._instantiate(description, "clutch")
+        shaft = coupling._instantiate(description, "drivetrain")
         try:
-            assert clutch.fmu.getReal([clutch.vr("k_s"), clutch.vr("A_p")]) == \
-                [table1.k_s, table1.A_p]
-            assert clutch.fmu.getBoolean([clutch.vr("external_output_shaft")]) == [True]
-            assert shaft.fmu.getReal([shaft.vr("I_f"), shaft.vr("T_r")]) == \
-                [table1.I_f, table1.T_r]
+            assert clutch.fmu.getReal([clutch.vr("k_s"), clutch.vr("A_p"), clutch.vr("I_f")]) \
+                == [table1.k_s, table1.A_p, 0.1]
+            assert shaft.fmu.getReal([shaft.vr("I_load"), shaft.vr("T_r")]) == \
+                [table1.I_f - 0.1, table1.T_r]
         finally:
             clutch.close()
             shaft.close()
-        with pytest.raises(cosim.CosimError, match="available: paper_calibrated, paper_table1"):
-            cosim.read_system(built["WetClutchDrivetrain.ssp"], "paper_table9")
+    with pytest.raises(CosimError, match="available: paper_calibrated, paper_table1"):
+        read_system(ssp, "paper_table9")
 
 
-def test_interface_solver_finds_the_locked_speed_on_a_smoothed_torque_step():
-    # shaft after one backward-Euler step, driven by a tanh clutch (the lock-up situation)
-    w_n, w1, h, inertia, t_max, t_r, eps = 249.95, 250.0, 1e-3, 0.3, 730.0, 460.0, 0.01
-    calls = []
-
-    def shaft_speed_after_step(x: float) -> float:
-        calls.append(x)
-        return w_n + h / inertia * (t_max * math.tanh((w1 - x) / eps) - t_r)
-
-    x, iterations, converged, slope = cosim.solve_interface(shaft_speed_after_step, w_n, -1.0,
-                                                            1e-9, 60, 0.0)
-    assert converged and calls[-1] == x
-    assert abs(shaft_speed_after_step(x) - x) <= 1e-9
-    assert 0.0 < w1 - x < 5 * eps  # locked: slip of the order of slip_eps
-    assert slope < -100.0  # the interface Jacobian 1 + h/I dT/dslip, learnt by secants
-    assert iterations <= 40
-
-
-def test_drivetrain_fmu_declares_units_and_the_clutch_sets_shaft_values(built):
-    md = read_model_description(str(built["drivetrain_inertia.fmu"]))
-    variables = {v.name: v for v in md.modelVariables}
-    params = load_parameters()
-    assert float(variables["I_f"].start) == params.I_f
-    assert float(variables["T_r"].start) == params.T_r
-    assert float(variables["shaft_speed_eps"].start) == params.shaft_speed_eps
-    assert float(variables["viscous_damping"].start) == 0.0
-    assert {n: variables[n].unit for n in ("torque", "omega", "angle", "I_f",
-                                           "viscous_damping")} == {
-        "torque": "N*m", "omega": "rad/s", "angle": "rad", "I_f": "kg*m2",
-        "viscous_damping": "N*m*s/rad"}
-    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
-    assert fmpy.validation.validate_fmu(str(built["drivetrain_inertia.fmu"])) == []
-
-
-def test_drivetrain_fmu_replays_a_restored_state_and_discards_a_nan_torque(built, tmp_path):
+def test_drivetrain_fmu_replays_a_restored_state_and_discards_a_nan_hub_speed(cosim_dist,
+                                                                             tmp_path):
     from fmpy.fmi1 import FMICallException
 
-    values = {"viscous_damping": cosim.ParameterValue("Real", "2.0")}
-    shaft = cosim.FmuInstance("shaft", built["drivetrain_inertia.fmu"], tmp_path, values)
-    vr_t, vr_w = shaft.vr("torque"), shaft.vr("omega")
+    values = {"viscous_damping": ParameterValue("Real", "2.0")}
+    shaft = FmuInstance("shaft", cosim_dist["drivetrain_inertia.fmu"], tmp_path, values)
+    vr_u, vr_t = shaft.vr("omega_hub"), shaft.vr("torque")
     try:
-        shaft.fmu.setReal([vr_t], [600.0])
-        for k in range(50):
-            shaft.do_step(k * 1e-3, 1e-3)
+        def steps(k0, k1):
+            out = []
+            for k in range(k0, k1):
+                shaft.fmu.setReal([vr_u], [0.5 * k])
+                shaft.do_step(k * 1e-3, 1e-3)
+                out.append(shaft.fmu.getReal([vr_t])[0])
+            return out
+
+        steps(0, 50)
         saved = shaft.fmu.serializeFMUstate(shaft.fmu.getFMUstate())
-        ahead = []
-        for k in range(50, 80):
-            shaft.fmu.setReal([vr_t], [600.0 - 10.0 * k])
-            shaft.do_step(k * 1e-3, 1e-3)
-            ahead.append(shaft.fmu.getReal([vr_w])[0])
+        ahead = steps(50, 80)
         shaft.fmu.setFMUstate(shaft.fmu.deSerializeFMUstate(saved))
-        replay = []
-        for k in range(50, 80):
-            shaft.fmu.setReal([vr_t], [600.0 - 10.0 * k])
-            shaft.do_step(k * 1e-3, 1e-3)
-            replay.append(shaft.fmu.getReal([vr_w])[0])
-        assert replay == ahead
-        shaft.fmu.setReal([vr_t], [math.nan])
+        assert steps(50, 80) == ahead and ahead[-1] > 0.0
+        shaft.fmu.setReal([vr_u], [math.nan])
         with pytest.raises(FMICallException):
             shaft.fmu.doStep(currentCommunicationPoint=0.08, communicationStepSize=1e-3)
-        assert "torque = nan" in shaft.messages[-1][1]
-        assert shaft.fmu.getReal([vr_w])[0] == replay[-1]  # state kept at the step's start
+        assert "omega_hub = nan" in shaft.messages[-1][1]
     finally:
         shaft.close()
 
 
-def test_cosim_command_prints_json_metrics_and_differences(built, capsys):
-    ssp = str(built["WetClutchDrivetrain.ssp"])
+def test_kernel_load_torque_defaults_to_the_unchanged_model_and_decelerates_the_shaft():
+    params = load_parameters()
+    plain, zero, loaded = Stepper(params), Stepper(params), Stepper(params)
+    plain.set_inputs(1.6e6, 250.0, 313.15)
+    zero.set_inputs(1.6e6, 250.0, 313.15, T_load=0.0)
+    loaded.set_inputs(1.6e6, 250.0, 313.15, T_load=100.0)
+    for s in (plain, zero, loaded):
+        s.advance(0.3)
+    assert np.array_equal(plain.y, zero.y)  # bit-identical
+    assert loaded.outputs()["omega_out"] < plain.outputs()["omega_out"]
+    with pytest.raises(ValueError, match="load torque = nan"):
+        zero.set_inputs(1.6e6, 250.0, 313.15, T_load=math.nan)
+
+
+def test_cosim_command_prints_json_and_refuses_bad_runs(cosim_dist, capsys):
+    ssp = str(cosim_dist["WetClutchDrivetrain.ssp"])
     assert cli.main(["cosim", "--ssp", ssp, "--t-end", "0.7", "--step", "2e-3", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["method"] == "implicit" and report["step_s"] == 2e-3
-    assert set(report["coupled"]) >= {"engagement_time_s", "disengagement_time_s",
-                                      "gap_deviation_coefficient",
-                                      "locked_torque_peak_to_peak_Nm"}
-    assert report["acceptance"]["engagement_time_within_1pct"]
+    assert report["method"] == "gauss-seidel" and report["step_s"] == 2e-3
+    assert report["acceptance"]["engagement_time_within_2pct"]
     assert cli.main(["cosim", "--ssp", str(Path(ssp).with_name("missing.ssp"))]) == 2
     assert "no SSP file" in capsys.readouterr().err
     assert cli.main(["cosim", "--ssp", ssp, "--t-end", "0.0105", "--step", "1e-3"]) == 2
     assert "not a whole number of steps" in capsys.readouterr().err
+    assert cli.main(["cosim", "--ssp", ssp, "--t-end", "1e5"]) == 2
+    assert "budget" in capsys.readouterr().err
 
 
 def test_drivetrain_step_after_terminate_is_discarded_with_the_reset_hint():

@@ -25,7 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
               "operating-condition / parameter sweeps (local or Dask)"),
     "sensitivity": ("wetclutch_core.studies.sensitivity",
                     "Sobol sensitivity indices of the metrics"),
-    "cosim": ("wetclutch_core.cosim.study", "co-simulate the clutch FMU with the drivetrain FMU"),
+    "cosim": ("wetclutch_core.cosim.study",
+              "co-simulate the SSP (clutch FMU + compliant driveline FMU)"),
 }
 
 

@@ -1,0 +1,163 @@
+"""Metrics of a co-simulation run against the monolithic run (MODEL.md 8), and the acceptance.
+
+The monolithic reference is the clutch FMU with its own rigid shaft (I_f, T_r of the set),
+driven by the same pressure source at the same communication step, so the differences measure
+the coupling and the driveline's compliance together.  Metrics come from
+:func:`wetclutch_core.metrics.compute_metrics` on a
+:class:`~wetclutch_core.solver.SimulationResult` built from the recorded series.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wetclutch_core.cosim.coupling import CoupledRun
+from wetclutch_core.cosim.system import CosimError, SystemDescription
+
+#: The locked phase for the torque ripple starts at the monolithic engagement time + this many
+#: decay times 2 I_load / c_shaft of the driveline's locked torsional mode: its lock-up
+#: transient (a real shaft rings) is physics, the ripple measures chatter of the coupling.
+LOCK_SETTLE_DECAY_TIMES = 5.0
+#: Settling margin when the system has no compliant driveline [s].
+LOCK_SETTLE_S = 0.1
+#: Acceptance at 1 ms (relative differences; ripple relative to T_r).
+ACCEPTANCE = {"engagement_time": 0.02, "disengagement_time": 0.02, "locked_ripple": 0.02}
+
+
+def scenario_of(system: SystemDescription, params, t_end: float):
+    """The Scenario of the system's pressure source (its bound trapezoid) at the clutch's
+    bound operating point."""
+    from wetclutch_core.cosim.driveline import paper_profile
+    from wetclutch_core.scenarios import Scenario
+
+    profile = paper_profile()
+    v = {name: system.real("pressure", name, profile[name]) for name in profile}
+    times = np.array([0.0, v["t_onset"], v["t_full"], v["t_release"], v["t_off"]])
+    pressures = np.array([0.0, 0.0, v["p_max"], v["p_max"], 0.0])
+    return Scenario(omega_in=system.real("clutch", "omega_in", params.omega_in_nominal),
+                    T_oil=system.real("clutch", "T_oil", params.T_oil_nominal), t_end=t_end,
+                    pressure_times=times, pressure_values=pressures,
+                    onset_time=v["t_onset"], release_time=v["t_release"],
+                    label=f"{system.path.name} pressure source")
+
+
+def as_simulation_result(run: CoupledRun, params, scenario):
+    """A SimulationResult of the recorded series (for metrics.compute_metrics).
+
+    slip = omega_in - the clutch's output-shaft speed (the hub when coupled); states hold that
+    speed only (the plates' axial velocities are not FMU outputs), so ``settled`` is dropped.
+    """
+    from wetclutch_core.solver import SimulationResult
+
+    names = ("p_control", "omega_in", "omega_out", "slip", "torque", "torque_friction",
+             "torque_viscous", "U_gd", "U_gd_pairs", "energy_dissipated", "W_in")
+    cols = {name: run.series[f"clutch.{name}"] for name in names}
+    outputs = np.column_stack([cols[n] for n in names])
+    states = np.zeros((run.times.size, 2 * params.n_pairs + 3))
+    states[:, -1] = cols["omega_out"]
+    return SimulationResult(params, scenario, run.times, states, outputs, list(names),
+                            dict(run.counters), run.wall_time_s)
+
+
+def lock_settle_time(system: SystemDescription) -> float:
+    """LOCK_SETTLE_DECAY_TIMES x 2 I_load / c_shaft [s] (LOCK_SETTLE_S without a shaft)."""
+    inertia = system.real("drivetrain", "I_load")
+    damping = system.real("drivetrain", "c_shaft")
+    if math.isfinite(inertia) and math.isfinite(damping) and damping > 0:
+        return LOCK_SETTLE_DECAY_TIMES * 2.0 * inertia / damping
+    return LOCK_SETTLE_S
+
+
+def locked_ripple(run: CoupledRun, window: tuple[float, float]) -> float:
+    """Peak-to-peak of the transmitted torque within the locked-phase window [N m]."""
+    torque = run.series["clutch.torque"]
+    mask = (run.times >= window[0]) & (run.times <= window[1])
+    return float(np.ptp(torque[mask])) if mask.any() else math.nan
+
+
+def _rel(a: float, b: float) -> float:
+    return (a - b) / b if (math.isfinite(a) and math.isfinite(b) and b != 0) else math.nan
+
+
+def compare(coupled: CoupledRun, mono: CoupledRun, system: SystemDescription) -> dict:
+    """Metrics of both runs, their differences and the acceptance checks."""
+    from wetclutch_core.metrics import compute_metrics
+    from wetclutch_core.parameters import ParameterError, load_parameters
+
+    try:
+        params = load_parameters(system.parameter_set)
+    except (ParameterError, OSError) as exc:
+        raise CosimError(f"parameter set {system.parameter_set!r}: {exc}") from None
+    t_end = float(coupled.times[-1])
+    scenario = scenario_of(system, params, t_end)
+    m_c = compute_metrics(as_simulation_result(coupled, params, scenario)).as_dict()
+    m_m = compute_metrics(as_simulation_result(mono, params, scenario)).as_dict()
+    for m in (m_c, m_m):
+        m.pop("settled")  # needs the plates' velocities, not recorded (see as_simulation_result)
+    window = (m_m["engagement_time_s"] + lock_settle_time(system),
+              min(scenario.release_time, t_end))
+    T_r = float(params.T_r)
+    m_c["locked_torque_peak_to_peak_Nm"] = locked_ripple(coupled, window)
+    m_m["locked_torque_peak_to_peak_Nm"] = locked_ripple(mono, window)
+    n = min(coupled.times.size, mono.times.size)
+    speed_error = np.abs(coupled.shaft_speed[:n] - mono.shaft_speed[:n])
+    diff = {
+        "engagement_time_rel": _rel(m_c["engagement_time_s"], m_m["engagement_time_s"]),
+        "disengagement_time_rel": _rel(m_c["disengagement_time_s"],
+                                       m_m["disengagement_time_s"]),
+        "gap_deviation_coefficient_rel": _rel(m_c["gap_deviation_coefficient"],
+                                              m_m["gap_deviation_coefficient"]),
+        "peak_torque_rel": _rel(m_c["peak_torque_Nm"], m_m["peak_torque_Nm"]),
+        "energy_dissipated_rel": _rel(m_c["energy_dissipated_J"], m_m["energy_dissipated_J"]),
+        "locked_torque_peak_to_peak_per_T_r": m_c["locked_torque_peak_to_peak_Nm"] / T_r,
+        "max_shaft_speed_error_rad_s": float(np.max(speed_error)),
+    }
+    acceptance = {
+        "engagement_time_within_2pct": bool(abs(diff["engagement_time_rel"])
+                                            <= ACCEPTANCE["engagement_time"]),
+        "disengagement_time_within_2pct": bool(abs(diff["disengagement_time_rel"])
+                                               <= ACCEPTANCE["disengagement_time"]),
+        "locked_ripple_within_2pct_of_T_r": bool(diff["locked_torque_peak_to_peak_per_T_r"]
+                                                 <= ACCEPTANCE["locked_ripple"]),
+    }
+    return {"ssp": str(system.path), "parameter_set": system.parameter_set,
+            "method": coupled.method, "step_s": coupled.step, "t_end_s": t_end,
+            "locked_window_s": list(window), "T_r_Nm": T_r, "coupled": m_c, "monolithic": m_m,
+            "difference": diff, "acceptance": acceptance, "counters": coupled.counters,
+            "wall_time_s": {"coupled": coupled.wall_time_s, "monolithic": mono.wall_time_s}}
+
+
+def master_metrics(run, mono: CoupledRun, mono_report: dict, system: SystemDescription) -> dict:
+    """Engagement time and locked ripple of a third-party master's run (a
+    :class:`~wetclutch_core.cosim.masters.MasterRun`) against the monolithic run.
+
+    Engagement: the first recorded time after the pressure onset with |slip| <= 1 % of
+    omega_in (MODEL.md 8, as :func:`wetclutch_core.metrics.compute_metrics`)."""
+    from wetclutch_core.metrics import MetricDefinitions
+
+    onset = system.real("pressure", "t_onset")
+    w1 = system.real("clutch", "omega_in")
+    slip = np.abs(run["clutch.slip"])
+    fraction = MetricDefinitions().slip_fraction
+    hits = np.nonzero((run.times > onset) & (slip <= fraction * w1))[0]
+    t_e = float(run.times[hits[0]]) if hits.size else math.nan
+    t_e_mono = mono_report["monolithic"]["engagement_time_s"]
+    window = mono_report["locked_window_s"]
+    mask = (run.times >= window[0]) & (run.times <= window[1])
+    ripple = float(np.ptp(run["clutch.torque"][mask])) if mask.any() else math.nan
+    T_r = mono_report["T_r_Nm"]
+    return {"master": run.master, "step_s": run.step, "engagement_time_s": t_e,
+            "monolithic_engagement_time_s": t_e_mono,
+            "engagement_time_rel": _rel(t_e, t_e_mono),
+            "locked_torque_peak_to_peak_Nm": ripple,
+            "locked_torque_peak_to_peak_per_T_r": ripple / T_r,
+            "locked_torque_range_Nm": [float(np.min(run["clutch.torque"][mask])),
+                                       float(np.max(run["clutch.torque"][mask]))]
+            if mask.any() else [math.nan, math.nan],
+            "parameters_read_back": run.parameters,
+            "acceptance": {"engagement_time_within_2pct": bool(
+                abs(_rel(t_e, t_e_mono)) <= ACCEPTANCE["engagement_time"]),
+                "locked_ripple_within_2pct_of_T_r": bool(
+                    ripple / T_r <= ACCEPTANCE["locked_ripple"])}}
