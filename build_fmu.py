@@ -27,6 +27,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from wetclutch_core.units import fmi_display_units, unit_definitions
+
 ROOT = Path(__file__).resolve().parent
 FMU_SRC = ROOT / "fmu_src"
 CLUTCH_SLAVE = FMU_SRC / "wetclutch_fmu_slave.py"
@@ -38,37 +40,13 @@ FMU_COMMON = FMU_SRC / "wetclutch_fmu_common.py"
 SHARED_FMU_MODULES = [EXIT_GUARD, FMU_COMMON]
 DEFAULT_OUT = ROOT / "dist"
 
-BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-#: SI base-unit exponents of every unit string used by the FMU's variables (FMI 2.0 sec. 2.2.2).
-UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
-    "1": {},
-    "m": {"m": 1},
-    "m2": {"m": 2},
-    "1/m2": {"m": -2},
-    "kg": {"kg": 1},
-    "kg/m3": {"kg": 1, "m": -3},
-    "kg*m2": {"kg": 1, "m": 2},
-    "s": {"s": 1},
-    "m/s": {"m": 1, "s": -1},
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "K": {"K": 1},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N/m": {"kg": 1, "s": -2},
-    "N*s/m": {"kg": 1, "s": -1},
-    "N*m": {"kg": 1, "m": 2, "s": -2},
-    "Pa": {"kg": 1, "m": -1, "s": -2},
-    "Pa*s": {"kg": 1, "m": -1, "s": -1},
-    "W": {"kg": 1, "m": 2, "s": -3},
-    "J": {"kg": 1, "m": 2, "s": -2},
-}
-#: Display units (FMI 2.0: display = factor * value + offset).
-DISPLAY_UNITS: dict[str, dict[str, tuple[float, float]]] = {
-    "m": {"mm": (1e3, 0.0)},
-    "rad/s": {"rpm": (60.0 / (2.0 * math.pi), 0.0)},
-    "K": {"degC": (1.0, -273.15)},
-    "Pa": {"MPa": (1e-6, 0.0)},
-}
+#: SI base-unit exponents of every unit string used by the FMU's variables (FMI 2.0 sec. 2.2.2),
+#: read by wetclutch_core.units (the one parser, shared with the SSP package).
+UNIT_DEFINITIONS: dict[str, dict[str, int]] = unit_definitions((
+    "1", "m", "m2", "1/m2", "kg", "kg/m3", "kg*m2", "s", "m/s", "rad", "rad/s", "K", "N", "N/m",
+    "N*s/m", "N*m", "Pa", "Pa*s", "W", "J"))
+#: Display units (FMI 2.0: display = factor * value + offset), from wetclutch_core.units.
+DISPLAY_UNITS: dict[str, dict[str, tuple[float, float]]] = fmi_display_units()
 
 
 @dataclass(frozen=True)
@@ -271,6 +249,65 @@ def smoke_simulate(fmu: Path, stop_time: float = 0.05) -> list[str]:
     return []
 
 
+#: The clutch FMU's reference result on the paper scenario (as the Modelica Reference-FMUs keep
+#: ``<Model>_ref.csv``): every build is compared with it through a tolerance band.
+REFERENCE_RESULT = FMU_SRC / "wetclutch_ref.csv"
+REFERENCE_INPUT = ROOT / "ssp" / "inputs" / "paper_scenario.csv"
+REFERENCE_OUTPUTS = ("p_control", "omega_out", "slip", "torque", "torque_friction",
+                     "torque_viscous", "clamp_force", "U_gd", "U_gd_pairs",
+                     *(f"gap[{g}]" for g in range(9)))
+REFERENCE_INTERVAL_S = 5e-3
+#: Band of :func:`fmpy.util.validate_signal`, resampled on the reference's own 5 ms grid: half-width
+#: ``dy`` of the signal's range, widened over ``dx`` samples (25 ms) to absorb small time shifts.
+REFERENCE_BAND = {"dx": 5, "dy": 0.01}
+
+
+def simulate_reference(fmu: Path):
+    """The FMU on the paper scenario (fmpy, inputs from ``REFERENCE_INPUT``, 5 ms output)."""
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    inputs = np.genfromtxt(REFERENCE_INPUT, delimiter=",", names=True)
+    return simulate_fmu(str(fmu), input=inputs, output_interval=REFERENCE_INTERVAL_S,
+                        output=list(REFERENCE_OUTPUTS))
+
+
+def write_reference(fmu: Path, path: Path = REFERENCE_RESULT) -> Path:
+    """Regenerate the committed reference result from ``fmu`` (``--update-reference``)."""
+    from fmpy.util import write_csv
+
+    write_csv(str(path), simulate_reference(fmu))
+    return path
+
+
+def reference_problems(fmu: Path, path: Path = REFERENCE_RESULT) -> list[str]:
+    """Outputs of ``fmu`` on the paper scenario that leave the reference's tolerance band."""
+    import numpy as np
+    from fmpy.util import read_csv, validate_signal
+
+    if not path.is_file():
+        return [f"no reference result {path} (python build_fmu.py --update-reference)"]
+    reference = read_csv(str(path))
+    try:
+        result = simulate_reference(fmu)
+    except Exception as exc:  # report, do not crash the build
+        return [f"reference simulation failed: {exc!r}"]
+    problems = []
+    for name in REFERENCE_OUTPUTS:
+        if name not in reference.dtype.names:
+            problems.append(f"reference {path.name} has no column {name!r} "
+                            "(python build_fmu.py --update-reference)")
+            continue
+        *_, outside = validate_signal(result["time"], result[name], reference["time"].copy(),
+                                      reference[name], num=reference.size,
+                                      **REFERENCE_BAND)
+        if np.any(outside):
+            worst = result["time"][outside][0]
+            problems.append(f"{name} leaves the reference band at {int(outside.sum())} of "
+                            f"{outside.size} samples (first at t = {worst:.3f} s)")
+    return problems
+
+
 def validate_clutch_fmu(fmu: Path) -> list[str]:
     """fmpy's validation (it includes its own XSD check), the XSD explicitly, a smoke run."""
     from fmpy.validation import validate_fmu
@@ -279,6 +316,8 @@ def validate_clutch_fmu(fmu: Path) -> list[str]:
     problems += validate_xsd(fmu)
     if not problems:
         problems += smoke_simulate(fmu)
+    if not problems:
+        problems += reference_problems(fmu)
     return problems
 
 
@@ -307,7 +346,13 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help="output folder (default: dist/)")
+    parser.add_argument("--update-reference", action="store_true",
+                        help=f"rewrite {REFERENCE_RESULT.relative_to(ROOT)} from the new "
+                             "wetclutch.fmu (after a deliberate change of the model)")
     args = parser.parse_args(argv)
+    if args.update_reference:
+        fmu = build_clutch_fmu(args.out)
+        print(f"reference result -> {write_reference(fmu)}")
     _, problems = build_all(args.out)
     return min(len(problems), 125)
 
@@ -318,10 +363,8 @@ def main(argv: list[str] | None = None) -> int:
 DRIVETRAIN_SLAVE = FMU_SRC / "drivetrain_inertia_slave.py"
 PROFILE_SLAVE = FMU_SRC / "pressure_profile_slave.py"
 #: Units of the drivetrain's stiffness and damping (the clutch FMU does not use them).
-DRIVETRAIN_UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
-    "N*m*s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
-    "N*m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
-}
+DRIVETRAIN_UNIT_DEFINITIONS: dict[str, dict[str, int]] = unit_definitions(("N*m*s/rad",
+                                                                           "N*m/rad"))
 
 
 def _import_fmu_module(name: str):

@@ -2,9 +2,11 @@
 
     python bench/bench_cosim.py [--ssp dist/WetClutchDrivetrain.ssp] [--step 1e-3] [--repeat 3]
 
-For each coupling method and for the monolithic clutch FMU: best-of wall time of the stepping
-loop (instantiation excluded), FMU doSteps per communication step, time per communication
-step, and the ratio to the monolithic run (the machine is shared: compare ratios).
+For each coupling method of the project's master and for the monolithic clutch FMU: best-of
+wall time of the stepping loop (instantiation excluded), FMU doSteps per communication step,
+time per communication step, the ratio to the monolithic run (the machine is shared: compare
+ratios); then one run of each installed third-party master (libcosim, ecos, fmpy.ssp) on the
+package, whole run including loading.
 """
 
 from __future__ import annotations
@@ -18,14 +20,19 @@ sys.path.insert(0, str(ROOT))
 
 
 def main(argv: list[str] | None = None) -> int:
-    from wetclutch_core.cosim import study as cosim
+    import time
+
+    from wetclutch_core.cosim import coupling as cosim
+    from wetclutch_core.cosim import masters
+    from wetclutch_core.cosim.study import DEFAULT_SSP
+    from wetclutch_core.cosim.system import read_system
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--ssp", type=Path, default=ROOT / cosim.DEFAULT_SSP)
+    parser.add_argument("--ssp", type=Path, default=ROOT / DEFAULT_SSP)
     parser.add_argument("--step", type=float, default=1e-3)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args(argv)
-    with cosim.read_system(args.ssp) as system:
+    with read_system(args.ssp) as system:
         cosim.run_monolithic(system, args.step, 0.05)  # warm-up: numba cache, FMU loading
         best = {}
         for _ in range(args.repeat):
@@ -43,6 +50,17 @@ def main(argv: list[str] | None = None) -> int:
         steps = run.counters["steps"]
         print(f"{name:14s} {run.wall_time_s:9.3f} {run.counters['fmu_steps'] / steps:13.2f} "
               f"{1e6 * run.wall_time_s / steps:9.1f} {run.wall_time_s / base:7.2f}")
+    runners = {"libcosim": lambda: masters.run_libcosim(args.ssp, args.step, 4.0),
+               "ecos": lambda: masters.run_ecos(args.ssp, args.step, 4.0, "paper_calibrated"),
+               "fmpy.ssp": lambda: masters.run_fmpy_ssp(args.ssp, args.step, 4.0,
+                                                        "paper_calibrated")}
+    for name, runner in runners.items():
+        try:
+            t0 = time.perf_counter()
+            runner()
+            print(f"{name:14s} {time.perf_counter() - t0:9.3f} s whole run (loading included)")
+        except ImportError as exc:
+            print(f"{name:14s} not installed ({exc})")
     return 0
 
 

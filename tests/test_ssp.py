@@ -27,9 +27,9 @@ from wetclutch_core.parameters import load_parameters  # noqa: E402
 fmpy = pytest.importorskip("fmpy")
 from fmpy.ssp.ssd import read_ssd, read_ssv  # noqa: E402
 
-#: Parameter values every master must have applied (bound by the .ssv; the FMUs' own start
-#: values differ for the hub: I_f = 0.3 and T_r = 460 in wetclutch.fmu).
-BOUND = {"clutch.I_f": 0.1, "clutch.T_r": 0.0, "drivetrain.k_shaft": 5e3}
+#: Parameter values every master must have applied (bound by the .ssv; the FMU's own start
+#: value of the hub's inertia is the whole shaft's, I_f = 0.3 in wetclutch.fmu).
+BOUND = {"clutch.I_f": 0.1, "drivetrain.k_shaft": 5e3}
 
 
 @pytest.fixture(scope="session")
@@ -71,7 +71,8 @@ def test_committed_ssp_sources_are_generated_from_the_parameter_sets():
         assert "friction_law" not in clutch  # libcosim and ecos abort on ssv:Enumeration
         assert float(clutch["I_f"].value) + float(shaft["I_load"].value) == \
             pytest.approx(params.I_f)
-        assert float(shaft["T_r"].value) == params.T_r and float(clutch["T_r"].value) == 0.0
+        assert float(shaft["T_r"].value) == params.T_r
+        assert clutch["load_torque_input"].value in ("true", True)  # the kernel's LOAD_TORQUE
         assert float(clutch["omega_in"].value) == params.omega_in_nominal
         prefixed = {p.name for p in read_ssv(str(ROOT / "ssp" / f"{name}.ssv")).parameters}
         assert {"clutch.k_s", "drivetrain.k_shaft", "pressure.p_max"} <= prefixed

@@ -4,7 +4,7 @@ The paper's output shaft (MODEL.md 5) is one rigid inertia ``I_f`` with the resi
 ``T_r``.  For co-simulation it is split at a physically real element, a torsionally compliant
 shaft (stiffness ``k``, damping ``c``):
 
-    clutch FMU   I_hub w_h' = T_c + T_v - T_load                  (hub: I_f := I_hub, T_r := 0)
+    clutch FMU   I_hub w_h' = T_c + T_v - T_load       (hub: I_f := I_hub, shaft mode LOAD_TORQUE)
     drivetrain   theta' = w_h - w_L,   T_load = k theta + c (w_h - w_L)
                  I_load w_L' = T_load - T_r tanh(w_L / eps) - c_v w_L
 
@@ -83,10 +83,10 @@ def drivetrain_values(clutch: ClutchParameters,
 
 
 def clutch_hub_values(driveline: DrivelineParameters | None = None) -> dict[str, float]:
-    """Clutch FMU parameters overridden in the coupled system: the hub is the clutch's shaft,
-    without the load's resistance (it lives on the load side)."""
+    """Clutch FMU parameters overridden in the coupled system: its shaft is the hub only (in
+    the kernel's LOAD_TORQUE shaft mode the load's resistance T_r lives on the load side)."""
     driveline = driveline or DrivelineParameters()
-    return {"I_f": driveline.hub_inertia, "T_r": 0.0}
+    return {"I_f": driveline.hub_inertia}
 
 
 def paper_profile() -> dict[str, float]:

@@ -30,7 +30,7 @@ RECORDED = ("pressure.p_control", "clutch.torque", "clutch.omega_out", "clutch.s
             "drivetrain.torque", "drivetrain.omega")
 #: Parameter values read back after the run (bound by the .ssv, different from the FMUs'
 #: start values only where the coupled system needs it: the hub inertia).
-CHECKED_PARAMETERS = ("clutch.I_f", "clutch.T_r", "drivetrain.k_shaft", "drivetrain.I_load")
+CHECKED_PARAMETERS = ("clutch.I_f", "drivetrain.k_shaft", "drivetrain.I_load")
 MASTERS = ("libcosim", "ecos", "fmpy.ssp")
 
 

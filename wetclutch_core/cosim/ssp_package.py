@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import sys
 import tempfile
 import zipfile
@@ -44,12 +43,15 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from wetclutch_core import units
+from wetclutch_core.interface import nominal_fields
 from wetclutch_core.parameters import (
     PARAMETER_SET_DIR,
     ClutchParameters,
     fields_info,
     load_parameters,
 )
+from wetclutch_core.scenarios import PAPER_T_END
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -83,12 +85,14 @@ REPO_SSP_DIR = _repo_ssp_dir()
 #: The master's defaults written into the ssd annotation (docs/COSIMULATION.md says why).
 DEFAULT_METHOD = "gauss-seidel"
 DEFAULT_STEP_S = 1e-3
-STOP_TIME_S = 4.0  # MODEL.md 8: long enough for the plates to settle
+STOP_TIME_S = PAPER_T_END  # MODEL.md 8: long enough for the plates to settle
 #: The implicit method's tear input (its source is drivetrain.torque).
 TEAR_VARIABLE = f"{CLUTCH}.T_load"
 
-#: Start values of clutch inputs taken from the parameter set (the operating point).
-OPERATING_POINT_INPUTS = {"omega_in": "omega_in_nominal", "T_oil": "T_oil_nominal"}
+#: Start values of clutch inputs taken from the parameter set (the operating point), from the
+#: interface table.
+OPERATING_POINT_INPUTS = {name: field for name, field in nominal_fields().items()
+                          if name in ("omega_in", "T_oil")}
 #: Enumeration fields: not written (libcosim and ecos abort on ssv:Enumeration).
 ENUMERATION_FIELDS = ("friction_law",)
 
@@ -124,41 +128,17 @@ CONNECTIONS = (
     (DRIVETRAIN, "torque", CLUTCH, "T_load"),
 )
 
-# SI facts for the unit strings of the FMUs (FMI 2.0 / SSP base units kg m s A K mol cd rad).
-_BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-_DERIVED = {"N": {"kg": 1, "m": 1, "s": -2}, "Pa": {"kg": 1, "m": -1, "s": -2},
-            "J": {"kg": 1, "m": 2, "s": -2}, "W": {"kg": 1, "m": 2, "s": -3}}
-
-
 class SspError(ValueError):
     """An SSP file or source that cannot be used (the message says what and where)."""
 
 
 def base_unit_exponents(unit: str) -> dict[str, int]:
-    """SI base-unit exponents of a unit string such as ``N*m*s/rad``, ``kg*m2``, ``1/m2``.
-
-    Grammar: factors joined by ``*``, at most one ``/`` (everything after it is divided);
-    a factor is ``1``, a base unit or N, Pa, J, W, followed by an optional integer exponent.
-    """
-    exponents: dict[str, int] = {}
-    num, _, den = unit.partition("/")
-    for sign, part in ((1, num), (-1, den)):
-        if not part:
-            continue
-        for factor in part.split("*"):
-            match = re.fullmatch(r"([A-Za-z]+)(-?\d+)?|1", factor.strip())
-            if match is None:
-                raise SspError(f"unit {unit!r}: cannot read the factor {factor!r}")
-            if factor.strip() == "1":
-                continue
-            symbol, power = match.group(1), int(match.group(2) or 1)
-            parts = {symbol: 1} if symbol in _BASE else _DERIVED.get(symbol)
-            if parts is None:
-                raise SspError(f"unit {unit!r}: unknown symbol {symbol!r} (known: "
-                               f"{', '.join(_BASE + tuple(_DERIVED))})")
-            for base, e in parts.items():
-                exponents[base] = exponents.get(base, 0) + sign * power * e
-    return {k: v for k, v in exponents.items() if v}
+    """SI base-unit exponents of a unit string (:func:`wetclutch_core.units.base_unit_exponents`);
+    an unreadable unit is an :class:`SspError`."""
+    try:
+        return units.base_unit_exponents(unit)
+    except units.UnitError as exc:
+        raise SspError(str(exc)) from None
 
 
 def _fmt(value: float) -> str:
@@ -191,8 +171,9 @@ def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
 
     The clutch gets every ClutchParameters field but the enumerations (checked to be the
     FMU's start value, the default set's), with its shaft replaced by the hub
-    (:func:`~wetclutch_core.cosim.driveline.clutch_hub_values`) and the operating point as
-    start values of its inputs; the drivetrain the shaft and load of
+    (:func:`~wetclutch_core.cosim.driveline.clutch_hub_values`, ``load_torque_input = true``:
+    the kernel's LOAD_TORQUE shaft mode) and the operating point as start values of its
+    inputs; the drivetrain the shaft and load of
     :func:`~wetclutch_core.cosim.driveline.drivetrain_values`; the profile p_max of the set.
     """
     from wetclutch_core.cosim.driveline import (
@@ -227,6 +208,8 @@ def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
     for inp, field in OPERATING_POINT_INPUTS.items():
         clutch.append((inp, "Real", float(getattr(params, field)), units[field],
                        f"start value of the input {inp}: the set's {field} (operating point)"))
+    clutch.append(("load_torque_input", "Boolean", True, "",
+                   "the own output shaft is the hub, loaded by T_load from the drivetrain"))
     drivetrain = [(name, "Real", value, DRIVETRAIN_FIELDS[name][0], DRIVETRAIN_FIELDS[name][1])
                   for name, value in drivetrain_values(params).items()]
     profile = dict(paper_profile(), p_max=float(params.p_max_nominal))
@@ -244,20 +227,20 @@ def parameter_set_xml(name: str, entries: list[Entry], description: str) -> byte
                          version="1.0", name=name, description=description,
                          generationTool=_tool())
     parameters = etree.SubElement(root, f"{{{ssv}}}Parameters")
-    units = []
+    used_units = []
     for pname, kind, value, unit, text in entries:
         p = etree.SubElement(parameters, f"{{{ssv}}}Parameter", name=pname, description=text)
         if kind == "Real":
             attrs = {"value": _fmt(value)}
             if unit:
                 attrs["unit"] = unit
-                units.append(unit)
+                used_units.append(unit)
             etree.SubElement(p, f"{{{ssv}}}Real", attrs)
         elif kind == "Integer":
             etree.SubElement(p, f"{{{ssv}}}Integer", value=str(value))
         else:
             etree.SubElement(p, f"{{{ssv}}}Boolean", value="true" if value else "false")
-    root.append(_units_element(etree, f"{{{ssv}}}Units", units))
+    root.append(_units_element(etree, f"{{{ssv}}}Units", used_units))
     etree.indent(root, space="  ")
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
