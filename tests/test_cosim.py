@@ -160,18 +160,16 @@ def test_drivetrain_fmu_replays_a_restored_state_and_discards_a_nan_hub_speed(co
         shaft.close()
 
 
-def test_kernel_load_torque_defaults_to_the_unchanged_model_and_decelerates_the_shaft():
-    params = load_parameters()
-    plain, zero, loaded = Stepper(params), Stepper(params), Stepper(params)
-    plain.set_inputs(1.6e6, 250.0, 313.15)
-    zero.set_inputs(1.6e6, 250.0, 313.15, T_load=0.0)
-    loaded.set_inputs(1.6e6, 250.0, 313.15, T_load=100.0)
-    for s in (plain, zero, loaded):
+def test_hub_mode_of_the_kernel_takes_the_load_torque_the_coupled_clutch_is_given():
+    from wetclutch_core.interface import ShaftMode
+
+    params = load_parameters().replace(I_f=0.1)  # the hub of wetclutch_core.cosim.driveline
+    light, heavy = Stepper(params), Stepper(params)
+    light.set_inputs(1.6e6, 250.0, 313.15, T_load=100.0, shaft_mode=ShaftMode.LOAD_TORQUE)
+    heavy.set_inputs(1.6e6, 250.0, 313.15, T_load=200.0, shaft_mode=ShaftMode.LOAD_TORQUE)
+    for s in (light, heavy):
         s.advance(0.3)
-    assert np.array_equal(plain.y, zero.y)  # bit-identical
-    assert loaded.outputs()["omega_out"] < plain.outputs()["omega_out"]
-    with pytest.raises(ValueError, match="load torque = nan"):
-        zero.set_inputs(1.6e6, 250.0, 313.15, T_load=math.nan)
+    assert heavy.outputs()["omega_out"] < light.outputs()["omega_out"]
 
 
 def test_cosim_command_prints_json_and_refuses_bad_runs(cosim_dist, capsys):

@@ -133,6 +133,6 @@ def run_fmpy_ssp(ssp: Path, step: float, t_end: float, parameter_set: str) -> Ma
     for name in RECORDED:
         values = result[name]
         series[name] = np.concatenate([[np.nan], values])
-    values = {p.name: float(p.value) for p in pset.parameters}
+    values = {p.name: float(p.value) for p in pset.parameters if p.type == "Real"}
     return MasterRun("fmpy.ssp", step, times, series,
                      {name: values[name] for name in CHECKED_PARAMETERS if name in values})
