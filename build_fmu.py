@@ -350,6 +350,11 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"rewrite {REFERENCE_RESULT.relative_to(ROOT)} from the new "
                              "wetclutch.fmu (after a deliberate change of the model)")
     args = parser.parse_args(argv)
+    from wetclutch_core.commands.args import output_folder_problems
+
+    bad = output_folder_problems(str(args.out), "--out")
+    if bad:  # before any build: an existing file, or a folder nothing can be written in
+        parser.error("; ".join(bad))
     if args.update_reference:
         fmu = build_clutch_fmu(args.out)
         print(f"reference result -> {write_reference(fmu)}")
