@@ -93,6 +93,7 @@ def run_libcosim(ssp: Path, step: float, t_end: float) -> MasterRun:
         times = np.asarray(list(t_ns) + list(t_last), dtype=float) * 1e-9
     parameters = {name: float(last.last_real_values(*refs[name][:1], [refs[name][1]])[0])
                   for name in CHECKED_PARAMETERS}
+    del series_obs, last, execution  # free the execution (its FMUs and worker threads) now
     return MasterRun("libcosim", step, times, series, parameters)
 
 
