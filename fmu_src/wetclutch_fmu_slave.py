@@ -233,6 +233,9 @@ INPUTS = (
     ("T_oil", "T_oil_nominal", "K", "oil temperature (viscosity, MODEL.md 6)"),
     ("omega_out_ext", None, "rad/s", "output shaft speed imposed by another model; used only "
                                      "when external_output_shaft = true"),
+    ("T_load", None, "N*m", "load torque on the own output shaft (the hub) from the driveline "
+                            "beyond it (a compliant shaft FMU): I_f w2' = T_c + T_v - T_load; "
+                            "used only when load_torque_input = true"),
 )
 
 
@@ -271,6 +274,11 @@ def build_catalogue(params: ClutchParameters, rtol: float) -> list[Variable]:
         "false: the clutch's own output shaft (inertia I_f, resistance torque T_r, MODEL.md 5); "
         "true: the output speed is the input omega_out_ext (shaft modelled by another FMU)",
         start=False))
+    out.append(Variable(
+        "load_torque_input", "Boolean", "parameter", "fixed",
+        "true: the own output shaft is the hub only, loaded by the input T_load of a compliant "
+        "driveline (I_f w2' = T_c + T_v - T_load, no T_r; docs/COSIMULATION.md); "
+        "excludes external_output_shaft", start=False))
     out.append(Variable(
         "solver_rtol", "Real", "parameter", "fixed",
         "relative tolerance of the Rosenbrock solver; every absolute tolerance scales with it "
@@ -366,17 +374,26 @@ class WetClutchSlave(ProjectSlave):
             self._outputs = None
         return self._stepper
 
-    def _held_inputs(self) -> tuple[float, float, float, float, bool]:
+    def _held_inputs(self) -> dict[str, Any]:
+        """Keyword arguments of Stepper.set_inputs (raises ValueError on a contradictory
+        shaft configuration)."""
+        from wetclutch_core.interface import ShaftMode
+
         v = self._values
-        return (v["p_control"], v["omega_in"], v["T_oil"], v["omega_out_ext"],
-                bool(v["external_output_shaft"]))
+        if v["external_output_shaft"] and v["load_torque_input"]:
+            raise ValueError("external_output_shaft and load_torque_input are both true: "
+                             "choose one shaft mode")
+        mode = (ShaftMode.LOAD_TORQUE if v["load_torque_input"] else
+                ShaftMode.IMPOSED_SPEED if v["external_output_shaft"] else ShaftMode.OWN)
+        return {"p_control": v["p_control"], "omega_in": v["omega_in"], "T_oil": v["T_oil"],
+                "omega_out_ext": v["omega_out_ext"], "T_load": v["T_load"], "shaft_mode": mode}
 
     def _current_outputs(self) -> list[float]:
         """The core's output vector at the current time with the current inputs (cached)."""
         if self._outputs is None:
             stepper = self._ensure_stepper()
             try:
-                stepper.set_inputs(*self._held_inputs())
+                stepper.set_inputs(**self._held_inputs())
             except ValueError:
                 pass  # invalid input: outputs keep the last valid inputs; doStep reports it
             self._outputs = stepper.output_vector().tolist()
@@ -495,7 +512,7 @@ class WetClutchSlave(ProjectSlave):
         stepper = self._stepper
         t = stepper.t
         try:
-            stepper.set_inputs(*self._held_inputs())
+            stepper.set_inputs(**self._held_inputs())
         except ValueError as exc:
             return self._discard(f"step at t = {t!r} s not taken, invalid input: {exc}")
         before = stepper.get_state()
