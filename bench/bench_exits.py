@@ -28,7 +28,8 @@ SCRUBBED = ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH")
 #: Per FMU: steps, outputs, start values, refused set, NaN input (as in tests/test_fmu_binary).
 CASES = {
     "wetclutch": (60, ("torque", "omega_out", "gap[1]"), {}, ("k_s", -1.0), "p_control"),
-    "drivetrain_inertia": (100, ("omega", "angle"), {"torque": 600.0}, ("I_f", -1.0), "torque"),
+    "drivetrain_inertia": (100, ("torque", "omega", "twist"), {"omega_hub": 50.0},
+                           ("I_load", -1.0), "omega_hub"),
 }
 
 

@@ -159,6 +159,10 @@ class ProjectSlave(Fmi2Slave):
         """Log with status fmi2Error (the call it answers returns fmi2Error, nothing changed)."""
         self.log(message, Fmi2Status.error)
 
+    def _warning(self, message: str) -> None:
+        """Log with status fmi2Warning (the call it answers did what it could)."""
+        self.log(message, Fmi2Status.warning)
+
     def _discard(self, message: str) -> bool:
         """Log with status fmi2Discard; returns False, do_step's answer for fmi2Discard."""
         self.log(message, Fmi2Status.discard)
@@ -210,11 +214,14 @@ class ProjectSlave(Fmi2Slave):
         return False
 
     def _store_input(self, var: CatalogueVariable, value: float) -> None:
-        """Hold an input value; a non-finite one is held too (the next doStep discards)."""
+        """Hold an input value; a non-finite one is held too, with a warning (the next doStep
+        discards).  Inputs come from other models and may be out of range for a while (a
+        diverging coupling partner): the instance stays usable and refuses the step, so that a
+        master can roll back and retry; a wrong parameter is an error instead."""
         self._values[var.name] = value
         if not math.isfinite(value):
-            self._error(f"{var.name} = {value!r} {var.unit}: not a finite number; the next "
-                        "fmi2DoStep will be discarded until a valid value is set")
+            self._warning(f"{var.name} = {value!r} {var.unit}: not a finite number; every "
+                          "fmi2DoStep is discarded until a valid value is set")
 
     @staticmethod
     def _is_of_type(var: CatalogueVariable | None, kind: str) -> bool:

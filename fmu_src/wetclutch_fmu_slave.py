@@ -10,11 +10,12 @@ Contract (docs/FMU.md has the user-facing version):
   the outputs from ``model.output_names(n)``.  ``build_fmu.py`` reads the same catalogue to add
   units, display units, the enumeration type and the ModelStructure to modelDescription.xml.
 - Robustness: no method lets an exception escape (pythonfmu 0.7's prebuilt binary, the
-  fallback, would turn it into fmi2Fatal).  A refused ``set`` (a parameter the core rejects, an
-  input outside the core's envelope, a call the mode forbids) is logged with status fmi2Error,
-  which the project's binary (fmu_src/c) returns; an invalid input is held and every ``doStep``
-  is answered with fmi2Discard until it is valid; a solver failure is a discard after rolling
-  the solver back to the step's start, the time reported as ``fmi2LastSuccessfulTime``.
+  fallback, would turn it into fmi2Fatal).  A refused ``set`` (a parameter the core rejects, a
+  call the mode forbids) is logged with status fmi2Error, which the project's binary
+  (fmu_src/c) returns; an input that is not finite or outside the core's envelope is held with
+  a warning (fmi2Warning) and every ``doStep`` is answered with fmi2Discard until it is valid;
+  a solver failure is a discard after rolling the solver back to the step's start, the time
+  reported as ``fmi2LastSuccessfulTime``.
 - FMU state (get/set/serialize) is the full stepper state (t, y, next step size, counters) plus
   every variable value and the mode, so a restored instance replays bit-identically.  The
   serialized form is JSON with floats written as ``float.hex`` (exact, and never pickle).
@@ -233,6 +234,9 @@ INPUTS = (
     ("T_oil", "T_oil_nominal", "K", "oil temperature (viscosity, MODEL.md 6)"),
     ("omega_out_ext", None, "rad/s", "output shaft speed imposed by another model; used only "
                                      "when external_output_shaft = true"),
+    ("T_load", None, "N*m", "load torque on the own output shaft (the hub) from the driveline "
+                            "beyond it (a compliant shaft FMU): I_f w2' = T_c + T_v - T_load; "
+                            "used only when load_torque_input = true"),
 )
 
 
@@ -271,6 +275,11 @@ def build_catalogue(params: ClutchParameters, rtol: float) -> list[Variable]:
         "false: the clutch's own output shaft (inertia I_f, resistance torque T_r, MODEL.md 5); "
         "true: the output speed is the input omega_out_ext (shaft modelled by another FMU)",
         start=False))
+    out.append(Variable(
+        "load_torque_input", "Boolean", "parameter", "fixed",
+        "true: the own output shaft is the hub only, loaded by the input T_load of a compliant "
+        "driveline (I_f w2' = T_c + T_v - T_load, no T_r; docs/COSIMULATION.md); "
+        "excludes external_output_shaft", start=False))
     out.append(Variable(
         "solver_rtol", "Real", "parameter", "fixed",
         "relative tolerance of the Rosenbrock solver; every absolute tolerance scales with it "
@@ -367,10 +376,19 @@ class WetClutchSlave(ProjectSlave):
             self._outputs = None
         return self._stepper
 
-    def _held_inputs(self) -> tuple[float, float, float, float, bool]:
+    def _held_inputs(self) -> dict[str, Any]:
+        """Keyword arguments of Stepper.set_inputs (raises ValueError on a contradictory
+        shaft configuration)."""
+        from wetclutch_core.interface import ShaftMode
+
         v = self._values
-        return (v["p_control"], v["omega_in"], v["T_oil"], v["omega_out_ext"],
-                bool(v["external_output_shaft"]))
+        if v["external_output_shaft"] and v["load_torque_input"]:
+            raise ValueError("external_output_shaft and load_torque_input are both true: "
+                             "choose one shaft mode")
+        mode = (ShaftMode.LOAD_TORQUE if v["load_torque_input"] else
+                ShaftMode.IMPOSED_SPEED if v["external_output_shaft"] else ShaftMode.OWN)
+        return {"p_control": v["p_control"], "omega_in": v["omega_in"], "T_oil": v["T_oil"],
+                "omega_out_ext": v["omega_out_ext"], "T_load": v["T_load"], "shaft_mode": mode}
 
     def _apply_inputs(self, stepper: Stepper) -> None:
         """Give ``stepper`` the held inputs unless it has them already (the core validates
@@ -378,7 +396,7 @@ class WetClutchSlave(ProjectSlave):
         held = self._held_inputs()
         applied = self._applied
         if applied is None or applied[0] is not stepper or applied[1] != held:
-            stepper.set_inputs(*held)
+            stepper.set_inputs(**held)
             self._applied = (stepper, held)
 
     def _current_outputs(self) -> list[float]:
@@ -445,15 +463,18 @@ class WetClutchSlave(ProjectSlave):
         return True
 
     def _check_input(self, var: Variable, value: float) -> None:
-        """Log (status fmi2Error) an input outside the core's envelope at once, judged alone
+        """Log (status fmi2Warning) an input outside the core's envelope at once, judged alone
         (``interface.check_operating_point``, in the shaft mode of the FMU); it is held, and
-        every doStep is discarded until a valid value is set."""
-        mode = ShaftMode.IMPOSED_SPEED if self._values["external_output_shaft"] else ShaftMode.OWN
+        every doStep is discarded until a valid value is set (see ``_store_input``)."""
+        try:
+            mode = self._held_inputs()["shaft_mode"]
+        except ValueError:  # contradictory shaft flags: reported by the next doStep
+            mode = ShaftMode.OWN
         try:
             check_operating_point({var.name: value}, mode)
         except ValueError as exc:
-            self._error(f"{var.name} = {value!r} {var.unit} refused: {exc}; every fmi2DoStep "
-                        "is discarded until a valid value is set")
+            self._warning(f"{var.name} = {value!r} {var.unit} is outside the envelope: {exc}; "
+                          "every fmi2DoStep is discarded until a valid value is set")
 
     def _set_parameter(self, var: Variable, value: Any) -> None:
         """Validate a ClutchParameters field through ``params.replace`` and apply it."""

@@ -5,7 +5,8 @@ Both FMUs are built once; ``tests/c_host/fmi2_cs_host.c`` is compiled and runs e
 from its environment: every exit must be clean and every run give the fmpy (Python host)
 results, a bit-identical replay of a restored state, fmi2Error for a refused value and a wrong
 communication point, fmi2Discard for a NaN input with fmi2LastSuccessfulTime at the step's
-start, and every refusal logged although debug logging is off.
+start (the NaN set itself: fmi2Warning, the value held), and every refusal logged although
+debug logging is off.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ fmpy = pytest.importorskip("fmpy")
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-OK, DISCARD, ERROR = 0, 2, 3
+OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 RUNS = 20
 #: Variables that a caller of a drop-in FMU must not need (issue 11).
 SCRUBBED = ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH", "WETCLUTCH_PYTHON_LIBRARY",
@@ -40,9 +41,9 @@ SCRUBBED = ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH", "WETCLUTCH_PYTHON_LIBRARY"
 CASES = {
     "wetclutch": {"steps": 60, "outputs": ("torque", "omega_out", "gap[1]"), "start": {},
                   "refused": ("k_s", -1.0), "nan_input": "p_control"},
-    "drivetrain_inertia": {"steps": 100, "outputs": ("omega", "angle", "W_drive"),
-                           "start": {"torque": 600.0}, "refused": ("I_f", -1.0),
-                           "nan_input": "torque"},
+    "drivetrain_inertia": {"steps": 100, "outputs": ("torque", "omega", "twist"),
+                           "start": {"omega_hub": 50.0}, "refused": ("I_load", -1.0),
+                           "nan_input": "omega_hub"},
 }
 
 
@@ -160,7 +161,7 @@ def test_c_host_runs_the_fmu_20_times_with_clean_exits(fmus, host, tmp_path, nam
     assert check["wrong_point_status"] == ERROR and check["wrong_point_logged"] == 1
     assert check["last_time_after_wrong_point"] == pytest.approx(t_end, rel=1e-12)
     assert check["refused_status"] == ERROR and check["refused_logged"] == 1
-    assert check["nan_set_status"] == ERROR
+    assert check["nan_set_status"] == WARNING  # held: the next doStep is discarded
     assert check["discard_status"] == DISCARD and check["discard_logged"] == 1
     assert check["last_time_after_discard"] == pytest.approx(t_end, rel=1e-12)
     assert check["terminated"] == 1
@@ -171,19 +172,31 @@ def test_c_host_runs_the_fmu_20_times_with_clean_exits(fmus, host, tmp_path, nam
 
 
 def test_fmpy_simulate_reports_an_invalid_parameter_and_a_nan_input(fmus, tmp_path):
-    """`fmpy simulate ... --start-values k_s -1` (no --debug-logging) must fail visibly."""
+    """`fmpy simulate ... --start-values k_s -1` (no --debug-logging) must fail visibly; a NaN
+    or out-of-envelope input start value is printed as a warning, the first step is discarded
+    and the run ends at t = 0 (fmi2Terminated), with the reason printed."""
     unzipped, _ = fmus["wetclutch"]
     fmu = tmp_path / "wetclutch.fmu"
     shutil.make_archive(str(fmu.with_suffix("")), "zip", unzipped)
     fmu.with_suffix(".zip").rename(fmu)
-    for name, value, text in (("k_s", "-1", "k_s = -1.0 rejected"),
-                              ("T_oil", "nan", "T_oil = nan K: not a finite number"),
-                              ("T_oil", "100", "T_oil = 100.0 K refused")):
-        done = subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(fmu),
-                               "--stop-time", "0.01", "--start-values", name, value],
+
+    def simulate(name: str, value: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(fmu),
+                               "--stop-time", "0.01", "--start-values", name, value,
+                               "--output-file", str(tmp_path / "out.csv")],
                               capture_output=True, text=True, timeout=300, cwd=tmp_path)
-        assert done.returncode != 0, (name, value)
-        assert text in done.stdout + done.stderr
+
+    done = simulate("k_s", "-1")
+    assert done.returncode != 0
+    assert "[ERROR] k_s = -1.0 rejected" in done.stdout + done.stderr
+    for value, text in (("nan", "T_oil = nan K: not a finite number"),
+                        ("100", "T_oil = 100.0 K is outside the envelope")):
+        done = simulate("T_oil", value)
+        printed = done.stdout + done.stderr
+        assert f"[WARNING] {text}" in printed
+        assert "[DISCARD] step at t = 0.0 s not taken, invalid input" in printed
+        rows = (tmp_path / "out.csv").read_text().splitlines()
+        assert len(rows) <= 3  # header and t = 0: nothing was simulated
 
 
 def test_without_a_compiler_the_build_keeps_pythonfmus_binary(tmp_path, monkeypatch, capsys):

@@ -38,7 +38,7 @@ from fmpy.fmi2 import (  # noqa: E402
     fmi2CallbackLoggerTYPE,
 )
 
-DISCARD, ERROR, FATAL = 2, 3, 4
+WARNING, DISCARD, ERROR, FATAL = 1, 2, 3, 4
 LAST_SUCCESSFUL_TIME, TERMINATED = 2, 3  # fmi2StatusKind fmi2LastSuccessfulTime, fmi2Terminated
 
 
@@ -99,12 +99,9 @@ class Instance:
         self.fmu.setReal([self.vr[name]], [value])
 
     def set_status(self, name: str, value: float) -> int:
-        """setReal; the FMI status (fmpy raises for an error)."""
-        try:
-            self.set(name, value)
-        except FMICallException as exc:
-            return exc.status
-        return 0
+        """fmi2SetReal of one value; the FMI status it returned."""
+        return call_status(self.fmu.fmi2SetReal, self.fmu.component,
+                           (ctypes.c_uint * 1)(self.vr[name]), 1, (ctypes.c_double * 1)(value))
 
     def get(self, *names: str) -> list[float]:
         return self.fmu.getReal([self.vr[n] for n in names])
@@ -238,11 +235,13 @@ def test_state_machine_by_hand_with_every_variable_type(md, unzipped):
     assert inst.step(-1e-3) == ERROR
     assert call_status(fmu.fmi2DoStep, fmu.component, inst.t + 0.5, 1e-3, 1) == ERROR
     assert "does not match" in inst.messages[-1][1]
-    assert inst.set_status("p_control", math.nan) == ERROR
-    assert inst.messages[-1][0] == ERROR and "not a finite number" in inst.messages[-1][1]
+    # an invalid input is held with a warning; every doStep is discarded until it is valid
+    assert inst.set_status("p_control", math.nan) == WARNING
+    assert inst.messages[-1][0] == WARNING and "not a finite number" in inst.messages[-1][1]
     assert inst.step(1e-3) == DISCARD and "control pressure" in inst.messages[-1][1]
     inst.set("p_control", 1.6e6)
-    assert inst.set_status("T_oil", -5.0) == ERROR and "refused" in inst.messages[-1][1]
+    assert inst.set_status("T_oil", -5.0) == WARNING
+    assert "outside the envelope" in inst.messages[-1][1]
     assert inst.step(1e-3) == DISCARD and "oil temperature" in inst.messages[-1][1]
     t_status = ctypes.c_double()
     fmu.fmi2GetRealStatus(fmu.component, LAST_SUCCESSFUL_TIME, ctypes.byref(t_status))
@@ -273,7 +272,8 @@ def test_errors_reach_the_logger_with_debug_logging_off(md, unzipped):
     assert inst.messages == []  # fmi2OK messages (logEvents) only with debug logging on
     assert inst.set_status("k_s", -1.0) == ERROR
     assert inst.messages[-1] == (ERROR, inst.messages[-1][1]) and "k_s" in inst.messages[-1][1]
-    assert inst.set_status("p_control", math.nan) == ERROR
+    assert inst.set_status("p_control", math.nan) == WARNING
+    assert inst.messages[-1][0] == WARNING
     assert inst.step(1e-3) == DISCARD and inst.messages[-1][0] == DISCARD
     inst.fmu.setDebugLogging(True, ["logEvents"])
     inst.set("p_control", 1.0e6)

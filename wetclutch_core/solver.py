@@ -33,16 +33,19 @@ from __future__ import annotations
 import copy
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from numba import njit
 
-from wetclutch_core.interface import ShaftMode, check_operating_point
+from wetclutch_core.interface import ShaftMode, check_operating_point, nominal_inputs
+from wetclutch_core.linalg import factor_w, solve_w
 from wetclutch_core.model import (
     N_INPUTS,
+    NO_REFCOUNT,
     U_OMEGA_OUT_EXT,
     U_SHAFT_MODE,
+    Slot,
     StateLayout,
     evaluate,
     initial_state,
@@ -72,9 +75,28 @@ STATUS_MESSAGES = {
     STATUS_NON_FINITE: "state became non-finite",
 }
 
-# counter indices
-C_RHS, C_JAC, C_LU, C_ACCEPTED, C_REJECTED = range(5)
-N_COUNTERS = 5
+# Step-size control (Hairer-Wanner II, IV.2; scipy's rk.py names): h_new = h * factor with
+# factor = SAFETY err^ERROR_EXPONENT, the embedded estimate being O(h^3).
+SAFETY = 0.9
+MIN_FACTOR = 0.2  # smallest cut after one rejection
+MAX_FACTOR = 5.0  # largest growth after an accepted step
+ERROR_EXPONENT = -1.0 / 3.0
+#: cap on the cut after a repeated rejection: the h^3 model of the estimate has failed (a
+#: stiff transient after an input step)
+REPEATED_REJECTION_FACTOR = 0.1
+#: cut when the error is not finite (the trial step left the domain of the laws)
+NON_FINITE_FACTOR = 0.25
+
+# counter indices (one place: COUNTER_NAMES and counters_dict)
+COUNT_RHS, COUNT_JACOBIAN, COUNT_LU, COUNT_ACCEPTED, COUNT_REJECTED = range(5)
+COUNTER_NAMES = ("rhs_evaluations", "jacobian_evaluations", "lu_factorizations",
+                 "accepted_steps", "rejected_steps")
+N_COUNTERS = len(COUNTER_NAMES)
+
+
+def counters_dict(counters: np.ndarray) -> dict[str, int]:
+    """The solver counters by name."""
+    return {name: int(counters[k]) for k, name in enumerate(COUNTER_NAMES)}
 
 
 class SolverError(RuntimeError):
@@ -136,120 +158,92 @@ class SolverOptions:
 
 
 # ---------------------------------------------------------------------------------------
-# compiled linear algebra and the stepping loop
+# the stepping loop (the linear algebra of W is in linalg.py)
 # ---------------------------------------------------------------------------------------
-#: half-bandwidth of the reduced matrix: wave springs couple element i to i +- 2
-BAND = 2
+@njit(cache=True, **NO_REFCOUNT)
+def next_step_factor(err, accepted, rejected_before):
+    """Factor on h after a step with error norm ``err`` (accepted when err <= 1).
 
-
-@njit(cache=True)
-def band_lu_factor(A, piv, kl, ku):
-    """In-place LU with partial pivoting of a banded matrix held in dense storage.
-
-    A has kl sub- and ku super-diagonals; row interchanges fill in up to kl + ku above the
-    diagonal, which the caller must have zeroed.  Multipliers of step k stay in column k
-    (applied progressively by :func:`band_lu_solve`, as LAPACK's gbtrf/gbtrs).  O(m kl (kl+ku)).
-    Returns False if a pivot is zero or not finite.
+    Accepted: min(MAX_FACTOR, SAFETY err^(-1/3)), no growth right after a rejection
+    (Hairer-Wanner).  Rejected: max(MIN_FACTOR, SAFETY err^(-1/3)), at most
+    REPEATED_REJECTION_FACTOR when the previous step was rejected too, NON_FINITE_FACTOR for a
+    non-finite error.  Plain floats in and out: the drivetrain FMU's integrator can use it.
     """
-    m = A.shape[0]
-    for k in range(m):
-        i_max = min(k + kl, m - 1)
-        p = k
-        best = abs(A[k, k])
-        for i in range(k + 1, i_max + 1):
-            a = abs(A[i, k])
-            if a > best:
-                best = a
-                p = i
-        piv[k] = p
-        if best == 0.0 or not np.isfinite(best):
-            return False
-        j_max = min(k + kl + ku, m - 1)
-        if p != k:
-            for j in range(k, j_max + 1):
-                tmp = A[k, j]
-                A[k, j] = A[p, j]
-                A[p, j] = tmp
-        inv = 1.0 / A[k, k]
-        for i in range(k + 1, i_max + 1):
-            A[i, k] *= inv
-            lik = A[i, k]
-            if lik != 0.0:
-                for j in range(k + 1, j_max + 1):
-                    A[i, j] -= lik * A[k, j]
-    return True
+    if accepted:
+        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+        if rejected_before:
+            factor = min(factor, 1.0)
+        return factor
+    if not math.isfinite(err):
+        return NON_FINITE_FACTOR
+    factor = max(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+    if rejected_before:
+        factor = min(factor, REPEATED_REJECTION_FACTOR)
+    return factor
 
 
-@njit(cache=True)
-def band_lu_solve(A, piv, b, kl, ku):
-    """Solve A x = b in place with the factors of :func:`band_lu_factor`."""
-    m = A.shape[0]
-    for k in range(m):
-        p = piv[k]
-        if p != k:
-            tmp = b[k]
-            b[k] = b[p]
-            b[p] = tmp
-        for i in range(k + 1, min(k + kl, m - 1) + 1):
-            b[i] -= A[i, k] * b[k]
-    for i in range(m - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, min(i + kl + ku, m - 1) + 1):
-            s -= A[i, j] * b[j]
-        b[i] = s / A[i, i]
+@njit(cache=True, **NO_REFCOUNT)
+def error_norm(h, y, y_new, k1, k2, k3, rtol, atol):
+    """max_i |err_i| / (atol_i + rtol max(|y_i|, |y_new,i|)), err = h (k1 - 2 k2 + k3) / 6;
+    infinity if any term is not finite."""
+    err = 0.0
+    for i in range(y.shape[0]):
+        e = h / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i])
+        scale = atol[i] + rtol * max(abs(y[i]), abs(y_new[i]))
+        r = abs(e) / scale
+        if not (r <= err):  # also catches NaN
+            err = r if math.isfinite(r) else math.inf
+    return err
 
 
-@njit(cache=True)
-def _factor_w(hd, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, r, schur):
-    """Factor the reduced W = I - h d J on (k_v, k_w) (see module docstring)::
+@njit(cache=True, inline="always")
+def allocate_workspace(N, ne):
+    """Arrays of one integrator call: Jacobian blocks, LU of W, stages (see rosenbrock_stages)."""
+    jac = (np.empty((ne, ne)), np.empty((ne, ne)), np.empty(ne), np.empty(ne))
+    lu = (np.zeros((ne, ne)), np.empty(ne, dtype=np.int64), np.empty(ne), np.empty(ne),
+          np.empty(1), np.empty(ne))
+    stages = (np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N),
+              np.empty(N), np.empty(N))
+    return jac, lu, stages, np.empty(4 * ne)
 
-        [[A, u], [r, d]],  A = I - hd Jvv - hd^2 Jvx (banded),  u = -hd Jvw,
-        r = -hd^2 Jwx,  d = 1 - hd J_ww,
 
-    by a banded LU of A and the bordering: z = A^-1 u, schur = d - r z.
+@njit(cache=True, **NO_REFCOUNT)
+def rosenbrock_stages(t, h, y, U, P, F0, dfdt, J_ww, jac, lu, stages, ws, counters):
+    """One trial step of ode23s from (t, y) with the Jacobian at y (module docstring).
+
+    Leaves the 2nd-order solution in ``stages``' y_new and returns the stages (k1, k2, k3,
+    y_new) for the error estimate; ``ok`` is False when W cannot be factored.
     """
+    Jvx, Jvv, Jvw, Jwx = jac
+    M, piv, z, border, schur, rhs = lu
+    F1, F2, k1, k2, k3, ys, b, _ = stages
+    N = y.shape[0]
     ne = Jvx.shape[0]
-    hd2 = hd * hd
-    for i in range(ne):
-        for j in range(max(0, i - BAND), min(ne, i + 3 * BAND + 1)):
-            M[i, j] = 0.0  # band plus the fill-in of pivoting
-        for j in range(max(0, i - BAND), min(ne, i + BAND + 1)):
-            M[i, j] = -hd * Jvv[i, j] - hd2 * Jvx[i, j]
-        M[i, i] += 1.0
-        z[i] = -hd * Jvw[i]
-        r[i] = -hd2 * Jwx[i]
-    if not band_lu_factor(M, piv, BAND, BAND):
+    hd = h * D_GAMMA
+    counters[COUNT_LU] += 1
+    if not factor_w(hd, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur):
         return False
-    band_lu_solve(M, piv, z, BAND, BAND)
-    s = 1.0 - hd * J_ww
-    for i in range(ne):
-        s -= r[i] * z[i]
-    schur[0] = s
-    return s != 0.0 and np.isfinite(s)
-
-
-@njit(cache=True)
-def _solve_w(hd, Jvx, Jwx, M, piv, z, r, schur, b, out, rhs):
-    """out = W^-1 b using the factors of :func:`_factor_w`; x and quadrature rows explicit."""
-    ne = Jvx.shape[0]
-    e = b[2 * ne]
-    for i in range(ne):
-        s = b[ne + i]
-        for j in range(max(0, i - BAND), min(ne, i + BAND + 1)):
-            s += hd * Jvx[i, j] * b[j]
-        rhs[i] = s
-        e += hd * Jwx[i] * b[i]
-    band_lu_solve(M, piv, rhs, BAND, BAND)
-    for i in range(ne):
-        e -= r[i] * rhs[i]
-    k_w = e / schur[0]
-    for i in range(ne):
-        k_v = rhs[i] - z[i] * k_w
-        out[ne + i] = k_v
-        out[i] = b[i] + hd * k_v
-    out[2 * ne] = k_w
-    for i in range(2 * ne + 1, b.shape[0]):
-        out[i] = b[i]
+    without_jacobian = ne < 0  # a runtime False: one specialisation of evaluate
+    for i in range(N):
+        b[i] = F0[i]
+    b[ne] += hd * dfdt  # explicit time dependence: the piston row only
+    solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k1, rhs)
+    for i in range(N):
+        ys[i] = y[i] + 0.5 * h * k1[i]
+    evaluate(t + 0.5 * h, ys, U, P, F1, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
+    for i in range(N):
+        b[i] = F1[i] - k1[i]
+    solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k2, rhs)
+    for i in range(N):
+        k2[i] += k1[i]
+        ys[i] = y[i] + h * k2[i]
+    evaluate(t + h, ys, U, P, F2, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
+    for i in range(N):
+        b[i] = F2[i] - E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i])
+    b[ne] += hd * dfdt
+    solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k3, rhs)
+    counters[COUNT_RHS] += 2
+    return True
 
 
 @njit(cache=True)
@@ -261,39 +255,21 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
     the last accepted step, so the caller may resume or report.
     """
     N = y.shape[0]
-    n = int(P[0])
-    ne = n + 1
-    Jvx = np.empty((ne, ne))
-    Jvv = np.empty((ne, ne))
-    Jvw = np.empty(ne)
-    Jwx = np.empty(ne)
-    M = np.zeros((ne, ne))
-    piv = np.empty(ne, dtype=np.int64)
-    z = np.empty(ne)
-    border = np.empty(ne)
-    schur = np.empty(1)
-    ws = np.empty(4 * ne)
-    F0 = np.empty(N)
-    F1 = np.empty(N)
-    F2 = np.empty(N)
-    k1 = np.empty(N)
-    k2 = np.empty(N)
-    k3 = np.empty(N)
-    ys = np.empty(N)
-    b = np.empty(N)
-    rhs = np.empty(ne)
+    ne = int(P[Slot.n_pairs]) + 1
+    jac, lu, stages, ws = allocate_workspace(N, ne)
+    Jvx, Jvv, Jvw, Jwx = jac
+    F0 = stages[7]
+    _, _, k1, k2, k3, ys, _, _ = stages
     capacity = rec_t.shape[0]
     steps = 0
     if h > h_max:
         h = h_max
     if t_end - t <= 0.0:
         return STATUS_DONE, t, h, n_rec
-    # runtime booleans, not literals: numba compiles one specialisation of evaluate, not two
-    with_jacobian = ne > 0
-    without_jacobian = not with_jacobian
+    with_jacobian = ne > 0  # a runtime True: one specialisation of evaluate, not two
     J_ww, dfdt = evaluate(t, y, U, P, F0, with_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
-    counters[C_RHS] += 1
-    counters[C_JAC] += 1
+    counters[COUNT_RHS] += 1
+    counters[COUNT_JACOBIAN] += 1
     need_jac = False
     rejected_before = False
     while True:
@@ -313,56 +289,27 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
             h_try = 0.5 * remaining  # two equal steps rather than a step and a sliver
         if need_jac:
             J_ww, dfdt = evaluate(t, y, U, P, F0, with_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
-            counters[C_RHS] += 1
-            counters[C_JAC] += 1
+            counters[COUNT_RHS] += 1
+            counters[COUNT_JACOBIAN] += 1
             need_jac = False
-        hd = h_try * D_GAMMA
-        counters[C_LU] += 1
-        ok = _factor_w(hd, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur)
         err = math.inf
-        if ok:
-            for i in range(N):
-                b[i] = F0[i]
-            b[ne] += hd * dfdt  # explicit time dependence: the piston row only
-            _solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k1, rhs)
-            for i in range(N):
-                ys[i] = y[i] + 0.5 * h_try * k1[i]
-            evaluate(t + 0.5 * h_try, ys, U, P, F1, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
-            for i in range(N):
-                b[i] = F1[i] - k1[i]
-            _solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k2, rhs)
-            for i in range(N):
-                k2[i] += k1[i]
-                ys[i] = y[i] + h_try * k2[i]
-            evaluate(t + h_try, ys, U, P, F2, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
-            for i in range(N):
-                b[i] = F2[i] - E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i])
-            b[ne] += hd * dfdt
-            _solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k3, rhs)
-            counters[C_RHS] += 2
-            err = 0.0
-            for i in range(N):
-                e = h_try / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i])
-                scale = atol[i] + rtol * max(abs(y[i]), abs(ys[i]))
-                r = abs(e) / scale
-                if not (r <= err):  # also catches NaN
-                    err = r if math.isfinite(r) else math.inf
+        if rosenbrock_stages(t, h_try, y, U, P, F0, dfdt, J_ww, jac, lu, stages, ws, counters):
+            err = error_norm(h_try, y, ys, k1, k2, k3, rtol, atol)
         steps += 1
-        if err <= 1.0:
+        accepted = err <= 1.0
+        factor = next_step_factor(err, accepted, rejected_before)
+        rejected_before = not accepted
+        if accepted:
             t = t_end if last else t + h_try
             for i in range(N):
                 y[i] = ys[i]
-            counters[C_ACCEPTED] += 1
+            counters[COUNT_ACCEPTED] += 1
             need_jac = True
             if capacity > 0:
                 rec_t[n_rec] = t
                 for i in range(N):
                     rec_y[n_rec, i] = y[i]
                 n_rec += 1
-            factor = 5.0 if err == 0.0 else min(5.0, 0.9 * err ** (-1.0 / 3.0))
-            if rejected_before:
-                factor = min(factor, 1.0)  # no growth right after a rejection (Hairer-Wanner)
-            rejected_before = False
             h_new = h_try * factor
             if not last or h_new < h:
                 h = h_new
@@ -371,18 +318,8 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
             if last:
                 return STATUS_DONE, t, h, n_rec
         else:
-            counters[C_REJECTED] += 1
-            repeated = rejected_before
-            rejected_before = True
-            if math.isfinite(err):
-                factor = max(0.2, 0.9 * err ** (-1.0 / 3.0))
-                if repeated:
-                    # repeated rejection: the h^3 model of the estimate has failed (a stiff
-                    # transient after an input step); cut harder
-                    factor = min(factor, 0.1)
-                h = h_try * factor
-            else:
-                h = h_try * 0.25
+            counters[COUNT_REJECTED] += 1
+            h = h_try * factor
             if h < h_min:
                 if not math.isfinite(err):
                     return STATUS_NON_FINITE, t, h, n_rec
@@ -392,6 +329,39 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
 # ---------------------------------------------------------------------------------------
 # Python-level API
 # ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class KernelSetup:
+    """What both entry points (:class:`Stepper`, :func:`simulate`) hand to the kernels: the
+    validated options, the state layout, the packed parameters and the tolerance vector."""
+
+    params: ClutchParameters
+    options: SolverOptions
+    layout: StateLayout
+    P: np.ndarray
+    atol: np.ndarray
+
+    @classmethod
+    def build(cls, params: ClutchParameters, options: SolverOptions | None = None
+              ) -> KernelSetup:
+        options = options or SolverOptions()
+        options.validate()
+        layout = StateLayout(params.n_pairs)
+        return cls(params, options, layout, pack_parameters(params), options.atol_vector(layout))
+
+    def kernel_arguments(self, max_steps: int | None = None) -> tuple:
+        """The arguments of :func:`integrate` after U: P, rtol, atol, h_min, h_max, max_steps."""
+        o = self.options
+        return (self.P, o.rtol, self.atol, o.h_min, o.h_max,
+                o.max_steps if max_steps is None else max_steps)
+
+    def integrate(self, t: float, t_end: float, y: np.ndarray, h: float, U: np.ndarray,
+                  counters: np.ndarray, rec_t: np.ndarray, rec_y: np.ndarray, n_rec: int,
+                  max_steps: int | None = None) -> tuple[int, float, float, int]:
+        """:func:`integrate` with this setup's parameters and options."""
+        return integrate(t, t_end, y, h, U, *self.kernel_arguments(max_steps), counters, rec_t,
+                         rec_y, n_rec)
+
+
 @dataclass
 class StepperState:
     """Everything that determines the stepper's future: copy it to replay bit-identically."""
@@ -418,17 +388,19 @@ class Stepper:
     def __init__(self, params: ClutchParameters, options: SolverOptions | None = None,
                  t0: float = 0.0) -> None:
         self.params = params
-        self.options = options or SolverOptions()
-        self.options.validate()
-        self.layout = StateLayout(params.n_pairs)
-        self._P = pack_parameters(params)
-        self._atol = self.options.atol_vector(self.layout)
+        self._setup = KernelSetup.build(params, options)
+        self.options = self._setup.options
+        self.layout = self._setup.layout
+        self._P = self._setup.P
+        self._kernel_arguments = self._setup.kernel_arguments()
         self._no_rec_t = np.empty(0)
         self._no_rec_y = np.empty((0, self.layout.size))
         self.state = StepperState(t0, initial_state(params), self.options.h_initial,
                                   np.zeros(N_COUNTERS, dtype=np.int64))
-        self.inputs = make_inputs(params.p_max_nominal, params.omega_in_nominal,
-                                  params.T_oil_nominal)
+        nominal = nominal_inputs(params)
+        self.inputs = make_inputs(nominal["p_control"], nominal["omega_in"], nominal["T_oil"])
+        #: (arguments of the last set_inputs, its warnings, whether the speed is imposed)
+        self._held: tuple = (None, (), False)
         self._out = np.empty(len(output_names(params.n_pairs)))
 
     @property
@@ -450,12 +422,16 @@ class Stepper:
         naming every input outside the envelope, and keeps the previous inputs then; returns
         the envelope's warnings.
         """
+        given = (p_control, omega_in, T_oil, omega_out_ext, external_shaft, T_load, shaft_mode)
+        if given == self._held[0]:  # a host holding its inputs: nothing to check again
+            return list(self._held[1])
         mode = resolve_shaft_mode(shaft_mode, external_shaft)
         warnings = check_operating_point(
             {"p_control": p_control, "omega_in": omega_in, "T_oil": T_oil,
              "omega_out_ext": omega_out_ext, "T_load": T_load}, mode)
         self.inputs = make_inputs(p_control, omega_in, T_oil, omega_out_ext, p_slope=0.0,
                                   t_ref=0.0, T_load=T_load, shaft_mode=mode)
+        self._held = (given, tuple(warnings), mode == ShaftMode.IMPOSED_SPEED)
         return warnings
 
     @property
@@ -471,12 +447,11 @@ class Stepper:
         st = self.state
         if not math.isfinite(t_next) or t_next < st.t:
             raise ValueError(f"advance: t_next = {t_next!r} must be finite and >= t = {st.t!r}")
-        if self.shaft_mode == ShaftMode.IMPOSED_SPEED:  # the output speed comes from outside
+        if self._held[2]:  # imposed speed: the output speed comes from outside
             st.y[self.layout.omega_out] = self.inputs[U_OMEGA_OUT_EXT]
-        o = self.options
-        status, t, h, _ = integrate(st.t, t_next, st.y, st.h, self.inputs, self._P, o.rtol,
-                                    self._atol, o.h_min, o.h_max, o.max_steps, st.counters,
-                                    self._no_rec_t, self._no_rec_y, 0)
+        status, t, h, _ = integrate(st.t, t_next, st.y, st.h, self.inputs,
+                                    *self._kernel_arguments, st.counters, self._no_rec_t,
+                                    self._no_rec_y, 0)
         st.t = t
         st.h = h
         if status != STATUS_DONE:
@@ -509,10 +484,7 @@ class Stepper:
 
     @property
     def counters(self) -> dict[str, int]:
-        c = self.state.counters
-        return {"rhs_evaluations": int(c[C_RHS]), "jacobian_evaluations": int(c[C_JAC]),
-                "lu_factorizations": int(c[C_LU]), "accepted_steps": int(c[C_ACCEPTED]),
-                "rejected_steps": int(c[C_REJECTED])}
+        return counters_dict(self.state.counters)
 
 
 @dataclass
@@ -528,6 +500,8 @@ class SimulationResult:
     counters: dict[str, int]
     wall_time_s: float  # solver only (integration), without compilation / cache load
     startup_time_s: float = 0.0  # JIT compilation or cache load in this call (first call only)
+    #: where the scenario's inputs lie outside the range of a law (interface envelope)
+    warnings: list[str] = field(default_factory=list)
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -560,12 +534,9 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     breakpoint so that no step straddles a kink.  Every accepted step is recorded.
     ``progress`` (optional callable) receives the simulated time after each segment.
     """
-    options = options or SolverOptions()
-    options.validate()
+    setup = KernelSetup.build(params, options)
     scenario.validate()
-    layout = StateLayout(params.n_pairs)
-    P = pack_parameters(params)
-    atol = options.atol_vector(layout)
+    layout = setup.layout
     y = initial_state(params)
     counters = np.zeros(N_COUNTERS, dtype=np.int64)
     capacity = 4096
@@ -576,14 +547,13 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     rec_y[0] = y
     n_rec = 1
     t = 0.0
-    h = options.h_initial
+    h = setup.options.h_initial
     startup0 = time.perf_counter()
     # a zero-length call compiles (or loads from the cache) every kernel before the clock
     # starts, so that wall_time_s measures the integration alone
-    integrate(0.0, 0.0, y.copy(), h, make_inputs(0.0, 0.0, 300.0), P, options.rtol, atol,
-              options.h_min, options.h_max, 1, np.zeros(N_COUNTERS, dtype=np.int64),
-              rec_t, rec_y, 0)
-    output_table(rec_t[:0], rec_y[:0], rec_u[:0], P, np.empty((0, len(output_names(1)))))
+    setup.integrate(0.0, 0.0, y.copy(), h, make_inputs(0.0, 0.0, 300.0),
+                    np.zeros(N_COUNTERS, dtype=np.int64), rec_t, rec_y, 0, max_steps=1)
+    output_table(rec_t[:0], rec_y[:0], rec_u[:0], setup.P, np.empty((0, len(output_names(1)))))
     startup = time.perf_counter() - startup0
     wall0 = time.perf_counter()
     for t0, t1, p0, slope in scenario.segments():
@@ -592,9 +562,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
             rec_u[0] = U
         start = n_rec
         while True:
-            status, t, h, n_rec = integrate(t, t1, y, h, U, P, options.rtol, atol,
-                                            options.h_min, options.h_max, options.max_steps,
-                                            counters, rec_t, rec_y, n_rec)
+            status, t, h, n_rec = setup.integrate(t, t1, y, h, U, counters, rec_t, rec_y, n_rec)
             rec_u[start:n_rec] = U
             start = n_rec
             if status == STATUS_BUFFER_FULL:
@@ -613,10 +581,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     states = rec_y[:n_rec].copy()
     names = output_names(params.n_pairs)
     out = np.empty((n_rec, len(names)))
-    output_table(times, states, rec_u[:n_rec], P, out)
-    c = counters
-    stats = {"rhs_evaluations": int(c[C_RHS]), "jacobian_evaluations": int(c[C_JAC]),
-             "lu_factorizations": int(c[C_LU]), "accepted_steps": int(c[C_ACCEPTED]),
-             "rejected_steps": int(c[C_REJECTED])}
-    return SimulationResult(params, copy.copy(scenario), times, states, out, names, stats, wall,
-                            startup)
+    output_table(times, states, rec_u[:n_rec], setup.P, out)
+    return SimulationResult(params, copy.copy(scenario), times, states, out, names,
+                            counters_dict(counters), wall, startup,
+                            warnings=scenario.envelope_warnings())
