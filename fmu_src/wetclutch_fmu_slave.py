@@ -352,7 +352,8 @@ class WetClutchSlave(ProjectSlave):
                             build_catalogue(self._params, SolverOptions().rtol))
         self._ne = self._params.n_pairs + 1
         self._stepper: Stepper | None = None
-        self._applied: tuple[Stepper, tuple] | None = None  # (stepper, inputs it holds)
+        self._applied_to: Stepper | None = None  # the stepper that holds the held inputs
+        self._inputs_changed = True
         self._outputs: list[float] | None = None  # cache of the core output vector
         self._real_out_index = {vr: v.output_index for vr, v in self._by_vr.items()
                                 if v.output_index is not None}
@@ -392,12 +393,14 @@ class WetClutchSlave(ProjectSlave):
 
     def _apply_inputs(self, stepper: Stepper) -> None:
         """Give ``stepper`` the held inputs unless it has them already (the core validates
-        them: ValueError); skipping the repeat keeps the per-step cost of the FMU low."""
-        held = self._held_inputs()
-        applied = self._applied
-        if applied is None or applied[0] is not stepper or applied[1] != held:
-            stepper.set_inputs(**held)
-            self._applied = (stepper, held)
+        them: ValueError).  Once per change instead of at every setReal, doStep and getReal:
+        that is most of what the FMU layer costs per step.  ``_inputs_changed`` is set by every
+        set of an input or an FMU parameter and by a restored state."""
+        if self._applied_to is stepper and not self._inputs_changed:
+            return
+        stepper.set_inputs(**self._held_inputs())
+        self._applied_to = stepper
+        self._inputs_changed = False
 
     def _current_outputs(self) -> list[float]:
         """The core's output vector at the current time with the current inputs (cached)."""
@@ -434,7 +437,10 @@ class WetClutchSlave(ProjectSlave):
         else:
             value = int(value)
         if var.causality == "input":
+            if value == self._values[var.name] and not self._inputs_changed:
+                return None  # the same valid value again (most steps of a master)
             self._outputs = None
+            self._inputs_changed = True
             self._store_input(var, value)
             if math.isfinite(value) and not self._inputs_applied():
                 self._check_input(var, value)
@@ -447,6 +453,7 @@ class WetClutchSlave(ProjectSlave):
             return self._error(f"engaged_slip_fraction = {value!r}: must be a number >= 0")
         self._values[var.name] = value
         self._outputs = None
+        self._inputs_changed = True  # external_output_shaft, load_torque_input: the shaft mode
         if var.name == "solver_rtol":
             self._stepper = None
         return None
@@ -504,6 +511,15 @@ class WetClutchSlave(ProjectSlave):
             else:
                 self._stepper = None
         return None
+
+    def set_real(self, vrs, values):
+        # fast path: one input set again to the valid value it holds (most steps of a master)
+        if len(vrs) == 1 and not self._inputs_changed and self._mode == MODE_STEP:
+            var = self._by_vr.get(vrs[0])
+            if (var is not None and var.causality == "input"
+                    and values[0] == self._values[var.name]):
+                return None
+        return super().set_real(vrs, values)
 
     def get_real(self, vrs):
         # fast path for the common case (outputs after a doStep): one cached vector, no dispatch
@@ -603,6 +619,7 @@ class WetClutchSlave(ProjectSlave):
                         if getattr(params, var.field) != value else params
             self._params = params
             self._values = dict(state["values"])
+            self._inputs_changed = True
             self._mode = state["mode"]
             self._start_time = state["start_time"]
             self._master_rtol = state["master_rtol"]
