@@ -43,6 +43,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from wetclutch_fmu_common import (
     MODE_STEP,
     CatalogueVariable,
@@ -352,9 +353,10 @@ class WetClutchSlave(ProjectSlave):
                             build_catalogue(self._params, SolverOptions().rtol))
         self._ne = self._params.n_pairs + 1
         self._stepper: Stepper | None = None
+        self._rollback: StepperState | None = None  # buffers of _snapshot
         self._applied_to: Stepper | None = None  # the stepper that holds the held inputs
         self._inputs_changed = True
-        self._outputs: list[float] | None = None  # cache of the core output vector
+        self._outputs: np.ndarray | None = None  # cache of the core output vector
         self._real_out_index = {vr: v.output_index for vr, v in self._by_vr.items()
                                 if v.output_index is not None}
         self._power_loss_vr = next(vr for vr, v in self._by_vr.items() if v.name == "power_loss")
@@ -402,7 +404,7 @@ class WetClutchSlave(ProjectSlave):
         self._applied_to = stepper
         self._inputs_changed = False
 
-    def _current_outputs(self) -> list[float]:
+    def _current_outputs(self) -> np.ndarray:
         """The core's output vector at the current time with the current inputs (cached)."""
         if self._outputs is None:
             stepper = self._ensure_stepper()
@@ -410,8 +412,8 @@ class WetClutchSlave(ProjectSlave):
                 self._apply_inputs(stepper)
             except ValueError:
                 pass  # invalid input: outputs keep the last valid inputs; doStep reports it
-            self._outputs = stepper.output_vector().tolist()
-        return self._outputs
+            self._outputs = stepper.output_vector()  # the stepper's buffer: valid until the
+        return self._outputs                           # next step or set, which clear the cache
 
     # -- values -------------------------------------------------------------------------------
     def _value_of(self, var: Variable) -> Any:
@@ -525,6 +527,8 @@ class WetClutchSlave(ProjectSlave):
         # fast path for the common case (outputs after a doStep): one cached vector, no dispatch
         try:
             out = self._current_outputs()
+            if len(vrs) > 8:  # many values: one conversion of the vector beats item access
+                out = out.tolist()
             index = self._real_out_index
             return [out[index[vr]] if vr in index else self._value_of_real(vr) for vr in vrs]
         except Exception:
@@ -562,6 +566,20 @@ class WetClutchSlave(ProjectSlave):
     def _fmu_time(self) -> float:
         return self._stepper.t
 
+    def _snapshot(self, stepper: Stepper) -> StepperState:
+        """The stepper's state at the step's start, for the rollback of a failed step, in
+        buffers kept between steps (a fresh copy per step costs more than the FMU layer
+        should); the caller restores it with ``set_state``, which copies."""
+        st = stepper.state
+        snap = self._rollback
+        if snap is None or snap.y.shape != st.y.shape or snap.counters.shape != st.counters.shape:
+            snap = self._rollback = st.copy()
+        else:
+            snap.y[:] = st.y
+            snap.counters[:] = st.counters
+            snap.t, snap.h = st.t, st.h
+        return snap
+
     def _advance(self, current_time: float, step_size: float) -> bool:
         """Integrate to current_time + step_size; a failure restores the step's start state."""
         stepper = self._stepper
@@ -570,7 +588,7 @@ class WetClutchSlave(ProjectSlave):
             self._apply_inputs(stepper)
         except ValueError as exc:
             return self._discard(f"step at t = {t!r} s not taken, invalid input: {exc}")
-        before = stepper.get_state()
+        before = self._snapshot(stepper)
         try:
             stepper.state.t = current_time  # absorb the master's round-off
             try:
@@ -663,8 +681,6 @@ class WetClutchSlave(ProjectSlave):
     @classmethod
     def _state_from_document(cls, doc: dict[str, Any]) -> dict[str, Any]:
         """Inverse of :meth:`_state_document`."""
-        import numpy as np
-
         doc["values"] = {k: (float.fromhex(v["hex"]) if isinstance(v, dict) else v)
                          for k, v in doc["values"].items()}
         doc["start_time"] = float.fromhex(doc["start_time"])

@@ -396,6 +396,10 @@ void fmi2FreeInstance(fmi2Component c)
     instance_drain_log(inst, fmi2OK);
     drop_slave(inst);
     if (inst->strings) py->Py_DecRef(inst->strings);
+    for (int k = 0; k < 2; ++k) {
+        if (inst->vr_cache_list[k]) py->Py_DecRef(inst->vr_cache_list[k]);
+        free(inst->vr_cache[k]);
+    }
     if (inst->slave_class) py->Py_DecRef(inst->slave_class);
     py->PyGILState_Release(gil);
     free_instance_memory(inst); /* the interpreter stays: it is never finalised */

@@ -38,6 +38,11 @@ typedef struct {
     PyObject* set_real;
     PyObject* last_time_method;     /* slave.get_last_successful_time, if it has one */
     PyObject* strings;              /* keeps the texts of the last fmi2GetString alive */
+    /* the value-reference list of the last fmi2GetReal [0] / fmi2SetReal [1], reused while a
+       master asks for the same variables (it does at every step) */
+    fmi2ValueReference* vr_cache[2];
+    size_t vr_cache_n[2];
+    PyObject* vr_cache_list[2];
     double start_time;
     double tracked_time;            /* end of the last successful step (fallback) */
     fmi2Status last_step_status;

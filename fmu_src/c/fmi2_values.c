@@ -6,6 +6,8 @@
 #include "fmi2_instance.h"
 
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 
 typedef enum { KIND_REAL, KIND_INTEGER, KIND_BOOLEAN, KIND_STRING } Kind;
 
@@ -21,6 +23,32 @@ static PyObject* reference_list(const PyApi* py, const fmi2ValueReference vr[], 
     PyObject* list = py->PyList_New((Py_ssize_t)nvr);
     for (size_t i = 0; list && i < nvr; ++i)
         py->PyList_SetItem(list, (Py_ssize_t)i, py->PyLong_FromLong((long)vr[i]));
+    return list;
+}
+
+/* The Python list of vr[0..nvr): for Real (slot 0 get, 1 set) the last one is reused when the
+   references are the same; a new reference either way.  GIL held. */
+static PyObject* references(Instance* inst, Kind kind, int slot, const fmi2ValueReference vr[],
+                            size_t nvr)
+{
+    const PyApi* py = inst->py;
+    if (kind != KIND_REAL) return reference_list(py, vr, nvr);
+    if (inst->vr_cache_list[slot] && inst->vr_cache_n[slot] == nvr
+        && memcmp(inst->vr_cache[slot], vr, nvr * sizeof(fmi2ValueReference)) == 0) {
+        py->Py_IncRef(inst->vr_cache_list[slot]);
+        return inst->vr_cache_list[slot];
+    }
+    PyObject* list = reference_list(py, vr, nvr);
+    fmi2ValueReference* copy = list ? malloc(nvr * sizeof(fmi2ValueReference)) : NULL;
+    if (copy) {
+        memcpy(copy, vr, nvr * sizeof(fmi2ValueReference));
+        if (inst->vr_cache_list[slot]) py->Py_DecRef(inst->vr_cache_list[slot]);
+        free(inst->vr_cache[slot]);
+        inst->vr_cache[slot] = copy;
+        inst->vr_cache_n[slot] = nvr;
+        inst->vr_cache_list[slot] = list;
+        py->Py_IncRef(list);
+    }
     return list;
 }
 
@@ -58,7 +86,7 @@ static fmi2Status get_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     if (nvr == 0) return fmi2OK;
     const PyApi* py = inst->py;
     int gil = py->PyGILState_Ensure();
-    PyObject* vrs = reference_list(py, vr, nvr);
+    PyObject* vrs = references(inst, kind, 0, vr, nvr);
     PyObject* args = vrs ? py->Py_BuildValue("(O)", vrs) : NULL;
     if (vrs) py->Py_DecRef(vrs);
     PyObject* result;
@@ -122,7 +150,7 @@ static fmi2Status set_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     if (nvr == 0) return fmi2OK;
     const PyApi* py = inst->py;
     int gil = py->PyGILState_Ensure();
-    PyObject* vrs = reference_list(py, vr, nvr);
+    PyObject* vrs = references(inst, kind, 1, vr, nvr);
     PyObject* list = py->PyList_New((Py_ssize_t)nvr);
     for (size_t i = 0; list && i < nvr; ++i)
         py->PyList_SetItem(list, (Py_ssize_t)i, value_object(py, kind, values, i));
