@@ -23,7 +23,7 @@ def test_simulate_json_has_the_promised_keys(capsys):
     data = json.loads(capsys.readouterr().out)
     assert REQUIRED_JSON_KEYS <= set(data)
     assert data["simulated_time_s"] == pytest.approx(2.5)
-    assert data["rotation_speed_rpm"] == 888 and data["oil_pressure_MPa"] == 1.3
+    assert data["rpm"] == 888 and data["pressure_mpa"] == 1.3 and data["oil_temp_c"] == 40
     assert data["rhs_evaluations"] > 0
 
 

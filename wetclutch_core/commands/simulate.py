@@ -142,9 +142,8 @@ def run(args: argparse.Namespace) -> int:
         plot_figure3(result, args.plot)
     summary = {
         **metrics.as_dict(),
-        "rotation_speed_rpm": scenario.meta["rpm"],
-        "oil_pressure_MPa": scenario.meta["pressure_mpa"],
-        "oil_temperature_C": scenario.meta["oil_temp_c"],
+        # the operating point under the names of its flags (interface.INPUTS' display names)
+        **scenario.meta,
         "simulated_time_s": float(result.times[-1]),
         "wall_time_s": result.wall_time_s,
         # simulated seconds per wall-clock second of the integration (> 1: faster than real time)
