@@ -9,13 +9,13 @@ Contract (docs/FMU.md has the user-facing version):
   per field of ``ClutchParameters`` (from ``parameters.fields_info()``), two FMU parameters and
   the outputs from ``model.output_names(n)``.  ``build_fmu.py`` reads the same catalogue to add
   units, display units, the enumeration type and the ModelStructure to modelDescription.xml.
-- Robustness under pythonfmu 0.7: its C wrapper turns *any* Python exception into fmi2Fatal
-  (and then the instance is unusable for most masters), and a ``False`` from ``do_step`` into
-  fmi2Discard.  So no method of this class lets an exception escape: a bad ``set`` is logged
-  with status fmi2Error and ignored (or, for an out-of-range input, held and reported again by
-  the next ``doStep``), and every failing ``doStep`` is logged and answered with fmi2Discard
-  after rolling the solver back to the step's start, which is the time pythonfmu reports as
-  ``fmi2LastSuccessfulTime``.
+- Robustness: no method lets an exception escape (pythonfmu 0.7's prebuilt binary, the
+  fallback, would turn it into fmi2Fatal).  A refused ``set`` (a parameter the core rejects, a
+  call the mode forbids) is logged with status fmi2Error, which the project's binary
+  (fmu_src/c) returns; an input that is not finite or outside the core's envelope is held with
+  a warning (fmi2Warning) and every ``doStep`` is answered with fmi2Discard until it is valid;
+  a solver failure is a discard after rolling the solver back to the step's start, the time
+  reported as ``fmi2LastSuccessfulTime``.
 - FMU state (get/set/serialize) is the full stepper state (t, y, next step size, counters) plus
   every variable value and the mode, so a restored instance replays bit-identically.  The
   serialized form is JSON with floats written as ``float.hex`` (exact, and never pickle).
@@ -43,6 +43,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from wetclutch_fmu_common import (
     MODE_STEP,
     CatalogueVariable,
@@ -168,6 +169,7 @@ def load_core() -> dict[str, str]:
 
 CORE_ORIGIN = load_core()
 
+from wetclutch_core.interface import ShaftMode, check_operating_point  # noqa: E402
 from wetclutch_core.metrics import MetricDefinitions  # noqa: E402
 from wetclutch_core.model import output_names  # noqa: E402
 from wetclutch_core.parameters import (  # noqa: E402
@@ -233,6 +235,9 @@ INPUTS = (
     ("T_oil", "T_oil_nominal", "K", "oil temperature (viscosity, MODEL.md 6)"),
     ("omega_out_ext", None, "rad/s", "output shaft speed imposed by another model; used only "
                                      "when external_output_shaft = true"),
+    ("T_load", None, "N*m", "load torque on the own output shaft (the hub) from the driveline "
+                            "beyond it (a compliant shaft FMU): I_f w2' = T_c + T_v - T_load; "
+                            "used only when load_torque_input = true"),
 )
 
 
@@ -271,6 +276,11 @@ def build_catalogue(params: ClutchParameters, rtol: float) -> list[Variable]:
         "false: the clutch's own output shaft (inertia I_f, resistance torque T_r, MODEL.md 5); "
         "true: the output speed is the input omega_out_ext (shaft modelled by another FMU)",
         start=False))
+    out.append(Variable(
+        "load_torque_input", "Boolean", "parameter", "fixed",
+        "true: the own output shaft is the hub only, loaded by the input T_load of a compliant "
+        "driveline (I_f w2' = T_c + T_v - T_load, no T_r; docs/COSIMULATION.md); "
+        "excludes external_output_shaft", start=False))
     out.append(Variable(
         "solver_rtol", "Real", "parameter", "fixed",
         "relative tolerance of the Rosenbrock solver; every absolute tolerance scales with it "
@@ -343,7 +353,10 @@ class WetClutchSlave(ProjectSlave):
                             build_catalogue(self._params, SolverOptions().rtol))
         self._ne = self._params.n_pairs + 1
         self._stepper: Stepper | None = None
-        self._outputs: list[float] | None = None  # cache of the core output vector
+        self._rollback: StepperState | None = None  # buffers of _snapshot
+        self._applied_to: Stepper | None = None  # the stepper that holds the held inputs
+        self._inputs_changed = True
+        self._outputs: np.ndarray | None = None  # cache of the core output vector
         self._real_out_index = {vr: v.output_index for vr, v in self._by_vr.items()
                                 if v.output_index is not None}
         self._power_loss_vr = next(vr for vr, v in self._by_vr.items() if v.name == "power_loss")
@@ -366,21 +379,41 @@ class WetClutchSlave(ProjectSlave):
             self._outputs = None
         return self._stepper
 
-    def _held_inputs(self) -> tuple[float, float, float, float, bool]:
-        v = self._values
-        return (v["p_control"], v["omega_in"], v["T_oil"], v["omega_out_ext"],
-                bool(v["external_output_shaft"]))
+    def _held_inputs(self) -> dict[str, Any]:
+        """Keyword arguments of Stepper.set_inputs (raises ValueError on a contradictory
+        shaft configuration)."""
+        from wetclutch_core.interface import ShaftMode
 
-    def _current_outputs(self) -> list[float]:
+        v = self._values
+        if v["external_output_shaft"] and v["load_torque_input"]:
+            raise ValueError("external_output_shaft and load_torque_input are both true: "
+                             "choose one shaft mode")
+        mode = (ShaftMode.LOAD_TORQUE if v["load_torque_input"] else
+                ShaftMode.IMPOSED_SPEED if v["external_output_shaft"] else ShaftMode.OWN)
+        return {"p_control": v["p_control"], "omega_in": v["omega_in"], "T_oil": v["T_oil"],
+                "omega_out_ext": v["omega_out_ext"], "T_load": v["T_load"], "shaft_mode": mode}
+
+    def _apply_inputs(self, stepper: Stepper) -> None:
+        """Give ``stepper`` the held inputs unless it has them already (the core validates
+        them: ValueError).  Once per change instead of at every setReal, doStep and getReal:
+        that is most of what the FMU layer costs per step.  ``_inputs_changed`` is set by every
+        set of an input or an FMU parameter and by a restored state."""
+        if self._applied_to is stepper and not self._inputs_changed:
+            return
+        stepper.set_inputs(**self._held_inputs())
+        self._applied_to = stepper
+        self._inputs_changed = False
+
+    def _current_outputs(self) -> np.ndarray:
         """The core's output vector at the current time with the current inputs (cached)."""
         if self._outputs is None:
             stepper = self._ensure_stepper()
             try:
-                stepper.set_inputs(*self._held_inputs())
+                self._apply_inputs(stepper)
             except ValueError:
                 pass  # invalid input: outputs keep the last valid inputs; doStep reports it
-            self._outputs = stepper.output_vector().tolist()
-        return self._outputs
+            self._outputs = stepper.output_vector()  # the stepper's buffer: valid until the
+        return self._outputs                           # next step or set, which clear the cache
 
     # -- values -------------------------------------------------------------------------------
     def _value_of(self, var: Variable) -> Any:
@@ -406,8 +439,14 @@ class WetClutchSlave(ProjectSlave):
         else:
             value = int(value)
         if var.causality == "input":
+            if value == self._values[var.name] and not self._inputs_changed:
+                return None  # the same valid value again (most steps of a master)
             self._outputs = None
-            return self._store_input(var, value)
+            self._inputs_changed = True
+            self._store_input(var, value)
+            if math.isfinite(value) and not self._inputs_applied():
+                self._check_input(var, value)
+            return None
         if var.field is not None:
             return self._set_parameter(var, value)
         if var.name == "solver_rtol" and not (math.isfinite(value) and 0.0 < value < 1.0):
@@ -416,9 +455,35 @@ class WetClutchSlave(ProjectSlave):
             return self._error(f"engaged_slip_fraction = {value!r}: must be a number >= 0")
         self._values[var.name] = value
         self._outputs = None
+        self._inputs_changed = True  # external_output_shaft, load_torque_input: the shaft mode
         if var.name == "solver_rtol":
             self._stepper = None
         return None
+
+    def _inputs_applied(self) -> bool:
+        """In step mode: hand the held inputs to the stepper now (validated once per set);
+        False when they are refused or there is no stepper yet."""
+        if self._stepper is None or self._mode != MODE_STEP:
+            return False
+        try:
+            self._apply_inputs(self._stepper)
+        except ValueError:
+            return False
+        return True
+
+    def _check_input(self, var: Variable, value: float) -> None:
+        """Log (status fmi2Warning) an input outside the core's envelope at once, judged alone
+        (``interface.check_operating_point``, in the shaft mode of the FMU); it is held, and
+        every doStep is discarded until a valid value is set (see ``_store_input``)."""
+        try:
+            mode = self._held_inputs()["shaft_mode"]
+        except ValueError:  # contradictory shaft flags: reported by the next doStep
+            mode = ShaftMode.OWN
+        try:
+            check_operating_point({var.name: value}, mode)
+        except ValueError as exc:
+            self._warning(f"{var.name} = {value!r} {var.unit} is outside the envelope: {exc}; "
+                          "every fmi2DoStep is discarded until a valid value is set")
 
     def _set_parameter(self, var: Variable, value: Any) -> None:
         """Validate a ClutchParameters field through ``params.replace`` and apply it."""
@@ -449,10 +514,21 @@ class WetClutchSlave(ProjectSlave):
                 self._stepper = None
         return None
 
+    def set_real(self, vrs, values):
+        # fast path: one input set again to the valid value it holds (most steps of a master)
+        if len(vrs) == 1 and not self._inputs_changed and self._mode == MODE_STEP:
+            var = self._by_vr.get(vrs[0])
+            if (var is not None and var.causality == "input"
+                    and values[0] == self._values[var.name]):
+                return None
+        return super().set_real(vrs, values)
+
     def get_real(self, vrs):
         # fast path for the common case (outputs after a doStep): one cached vector, no dispatch
         try:
             out = self._current_outputs()
+            if len(vrs) > 8:  # many values: one conversion of the vector beats item access
+                out = out.tolist()
             index = self._real_out_index
             return [out[index[vr]] if vr in index else self._value_of_real(vr) for vr in vrs]
         except Exception:
@@ -490,15 +566,29 @@ class WetClutchSlave(ProjectSlave):
     def _fmu_time(self) -> float:
         return self._stepper.t
 
+    def _snapshot(self, stepper: Stepper) -> StepperState:
+        """The stepper's state at the step's start, for the rollback of a failed step, in
+        buffers kept between steps (a fresh copy per step costs more than the FMU layer
+        should); the caller restores it with ``set_state``, which copies."""
+        st = stepper.state
+        snap = self._rollback
+        if snap is None or snap.y.shape != st.y.shape or snap.counters.shape != st.counters.shape:
+            snap = self._rollback = st.copy()
+        else:
+            snap.y[:] = st.y
+            snap.counters[:] = st.counters
+            snap.t, snap.h = st.t, st.h
+        return snap
+
     def _advance(self, current_time: float, step_size: float) -> bool:
         """Integrate to current_time + step_size; a failure restores the step's start state."""
         stepper = self._stepper
         t = stepper.t
         try:
-            stepper.set_inputs(*self._held_inputs())
+            self._apply_inputs(stepper)
         except ValueError as exc:
             return self._discard(f"step at t = {t!r} s not taken, invalid input: {exc}")
-        before = stepper.get_state()
+        before = self._snapshot(stepper)
         try:
             stepper.state.t = current_time  # absorb the master's round-off
             try:
@@ -547,6 +637,7 @@ class WetClutchSlave(ProjectSlave):
                         if getattr(params, var.field) != value else params
             self._params = params
             self._values = dict(state["values"])
+            self._inputs_changed = True
             self._mode = state["mode"]
             self._start_time = state["start_time"]
             self._master_rtol = state["master_rtol"]
@@ -590,8 +681,6 @@ class WetClutchSlave(ProjectSlave):
     @classmethod
     def _state_from_document(cls, doc: dict[str, Any]) -> dict[str, Any]:
         """Inverse of :meth:`_state_document`."""
-        import numpy as np
-
         doc["values"] = {k: (float.fromhex(v["hex"]) if isinstance(v, dict) else v)
                          for k, v in doc["values"].items()}
         doc["start_time"] = float.fromhex(doc["start_time"])
