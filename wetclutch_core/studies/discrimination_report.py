@@ -190,3 +190,24 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
     lines += pareto_lines(records)
     lines.append("")
     return lines
+
+
+def u_gd_variant_lines(records: list[dict[str, Any]]) -> list[str]:
+    """The same variants fitted to the other U_gd variant (pairs 1..n, the paper's "0 to 1"):
+    their table, from docs/discrimination_pairs (``wetclutch discriminate --u-gd-variant
+    pairs``)."""
+    if not records:
+        return []
+    u_variant = records[0]["fit"]["u_gd_variant"]
+    u_key = "U_gd" if u_variant == "printed" else "U_gd_pairs"
+    lines = ["### The same variants fitted to the pairs-only U_gd", "",
+             "MODEL.md 7 asks which U_gd the paper's numbers fit; these fits (docs/"
+             f"discrimination_pairs, U_gd variant {u_variant}) judge U_gd over the n friction "
+             "pairs (gaps 1..n over n), the form compatible with the paper's \"0 to 1\".", ""]
+    lines += discrimination_table(records, u_key)
+    best = best_variant(records)
+    if best is not None:
+        lines += ["", f"Best: **{best['variant']}** ({best['assessment']['targets_met']} of "
+                  f"{best['assessment']['targets']} acceptance items with the pairs-only U_gd)."]
+    lines.append("")
+    return lines

@@ -194,7 +194,8 @@ def engaged_diagnostics(params, result) -> dict[str, float]:
 
 def issue10_items(rows, results) -> list[tuple[str, str, str, bool]]:
     """The acceptance items of issue 10 beyond the point targets: U_gd trends, behaviours of
-    MODEL.md 8, disengagement order, real-time factor of the 2488 rpm / 1.6 MPa run."""
+    MODEL.md 8, disengagement order (the speed target, RTF >= 100, is measured by
+    bench/bench_core.py, not in this deterministic report)."""
     from wetclutch_core.studies.behaviours import behaviour_checks
 
     out = []
@@ -217,9 +218,6 @@ def issue10_items(rows, results) -> list[tuple[str, str, str, bool]]:
         direction = order.describe(order.disengagement_times)
         out.append(("disengagement order", "right to left (the paper)", direction,
                     direction.startswith("right to left")))
-        rtf = res.scenario.t_end / res.wall_time_s if res.wall_time_s > 0 else math.inf
-        out.append(("real-time factor of this run (bench/bench_core.py measures it "
-                    "properly)", ">= 100", f"{rtf:.0f}", rtf >= 100))
     return out
 
 
@@ -245,8 +243,6 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
         load_parameters,
         parameter_set_meta,
     )
-    from wetclutch_core.physics.viscosity import roelands_viscosity
-    from wetclutch_core.units import celsius_to_kelvin
 
     today = _dt.date.today().isoformat()
     lines: list[str] = []
@@ -283,7 +279,9 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     n_met = sum(1 for a in acc if a[3]) + sum(1 for a in extra if a[3])
     add(f"{n_met} of {len(acc) + len(extra)} items met (U_gd: Eq. 18 as printed, gaps 0..n "
         f"over n); {sum(t.reproduced for t in trends)} of {len(trends)} trends of MODEL.md 10 "
-        "reproduced (section 6).")
+        "reproduced (section 6). The speed target (real-time factor >= 100 on the default "
+        "set, >= 30 on every variant) is measured by `python bench/bench_core.py --variants "
+        "docs/discrimination`, not here.")
     add("")
     add("| criterion | target | model | |")
     add("|---|---|---|---|")
@@ -321,6 +319,131 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
         add("The run used a set without calibration metadata (no free parameters recorded).")
     add("")
 
+    lines += sweep_tables_section(rows, params)
+
+    # --- trends --------------------------------------------------------------------------
+    add("## 6. Trends the paper states (MODEL.md 10)")
+    add("")
+    add("| sweep | trend | paper | model | |")
+    add("|---|---|---|---|---|")
+    for t in trends:
+        add(f"| {t.sweep} | {t.statement} | {t.paper} | {t.model} | "
+            f"{'reproduced' if t.reproduced else '**not reproduced**'} |")
+    add("")
+    add("(\"nearly unchanged\" is judged as a spread (max - min)/mean of at most 6 %, i.e. "
+        "within +-3 % of the mean; \"longer\"/\"shorter\" as strictly monotonic.)")
+    add("")
+
+    # --- U_gd variant ------------------------------------------------------------------------
+    add("## 7. Which U_gd variant the paper's numbers fit")
+    add("")
+    errs = u_gd_variant_errors(rows)
+    for name, e in errs.items():
+        add(f"- {name}: mean absolute error against the published U_gd,sep = {e:.3f}")
+    add("")
+    add("Neither variant reaches the published values; the pairs-only sum is the closer one and "
+        "is also the one compatible with the paper's statement that U_gd \"ranges from 0 to "
+        "1\": with the first steel plate held on the piston (behaviour 4), gap 0 alone adds "
+        "|h_0 - h_o|/h_o / n ~ 1/8 = 0.12 to the printed form. Section 9 explains why the "
+        "model's separated gap pattern is more uneven than the paper's in either form.")
+    add("")
+
+    # --- diagnostics and limits ----------------------------------------------------------
+    from wetclutch_core.studies.discrimination_report import discrimination_section
+    from wetclutch_core.studies.discrimination_study import load_records
+
+    study_dir = Path(report_dir) / "discrimination"
+    records = load_records(study_dir) if study_dir.is_dir() else []
+    lines += diagnostics_section(rows, results, params, records)
+    lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
+    pairs_dir = Path(report_dir) / "discrimination_pairs"
+    if pairs_dir.is_dir():
+        from wetclutch_core.studies.discrimination_report import u_gd_variant_lines
+
+        lines += u_gd_variant_lines(load_records(pairs_dir))
+
+    lines += figures_section(figures, report_dir)
+    return "\n".join(lines) + "\n"
+
+
+def diagnostics_section(rows, results, params, records: list) -> list[str]:
+    """Section 8: the engaged state and the response order at 2488 rpm, 1.6 MPa (this run),
+    the order explained from the model-discrimination ``records`` when it is not the paper's."""
+    lines: list[str] = []
+    add = lines.append
+    key = next((r.point.key for r in rows if r.point.table == 2
+                and r.point.rotation_speed_rpm == 2488.0 and r.point.key in results), None)
+    reversing = [r["variant"] for r in records
+                 if r["assessment"]["disengagement_order"].startswith("right")]
+    add("## 8. Engaged state at 2488 rpm, 1.6 MPa (diagnostics of this run)")
+    add("")
+    if key is not None:
+        d = engaged_diagnostics(params, results[key])
+        pr = next(r for r in rows if r.point.key == key)
+        w1 = 2488 * 2 * math.pi / 60
+        add(f"- clamp force on the end plate when engaged: {d['clamp_force_N'] / 1e3:.2f} kN; "
+            f"static torque capacity / T_r: {d['holding_ratio_1p6']:.3f} at 1.6 MPa, "
+            f"{d['holding_ratio_1p3']:.3f} at 1.3 MPa")
+        add(f"- peak transmitted torque: {d['peak_torque_Nm']:.0f} N m (T_r = "
+            f"{params.T_r:g} N m)")
+        add(f"- mean accelerating torque I_f w1 / (t_e - 0.2 s): model "
+            f"{params.I_f * w1 / (pr.engagement_time_s - 0.2):.0f} N m, paper "
+            f"{params.I_f * w1 / (pr.point.engagement_time_s - 0.2):.0f} N m")
+        add(f"- gap 0 at the end of the run: {d['h0_final_mm'] * 1e3:.1f} um (the first steel "
+            "plate follows the piston, behaviour 4)")
+        gaps = results[key].gaps()[-1] * 1e3
+        add("- separated gaps h_0..h_n at the end [mm]: "
+            + ", ".join(f"{g:.3f}" for g in gaps))
+        order = response_order(results[key])
+        add("- response order (MODEL.md 8, behaviour 4): on engagement the elements reach half "
+            "their travel at " + ", ".join(f"{t:.4f}" for t in order.engagement_times)
+            + f" s (elements 0..n): {order.describe(order.engagement_times)} (the paper: "
+            "left to right); on disengagement the gaps 1..n open (3x their engaged value) at "
+            + ", ".join(f"{t:.4f}" for t in order.disengagement_times)
+            + f" s: {order.describe(order.disengagement_times)} (the paper: right to left)."
+            + ("" if order.describe(order.disengagement_times).startswith("right") else
+               " Here the release is driven from the piston side: the return spring pulls the "
+               "piston back, the unlined gap-0 film (no permeability, MODEL.md 3) holds the "
+               "first steel plate on it, so gap 1 opens first and the opening travels towards "
+               "the end plate as each steel plate's wave spring pushes it back in turn. "
+               + (f"Variants of section 9 that give right to left: {', '.join(reversing)}."
+                  if reversing else f"None of the {len(records)} variants of section 9 "
+                  "reverses it.")))
+    add("")
+    return lines
+
+
+def figures_section(figures: dict[str, Path], report_dir: Path) -> list[str]:
+    """Section 10: the figures of this run, linked relative to the report."""
+    lines: list[str] = []
+    add = lines.append
+    add("## 10. Figures")
+    add("")
+    captions = {
+        "rotation_speed": "Figure 4: gap responses and U_gd, rotation-speed sweep (1.6 MPa).",
+        "oil_pressure": "Figure 5: gap responses and U_gd, oil-pressure sweep (2488 rpm).",
+        "oil_temperature": "Figure 6: gap responses and U_gd, oil-temperature sweep "
+                           "(2488 rpm, 1.6 MPa), predicted.",
+        "summary": "Figure 7: engagement time, disengagement time and U_gd,sep against each "
+                   "operating condition; stars: the paper.",
+    }
+    for name, path in figures.items():
+        rel = os.path.relpath(path, report_dir).replace(os.sep, "/")
+        add(f"![{captions.get(name, name)}]({rel})")
+        add("")
+        add(f"*{captions.get(name, name)}*")
+        add("")
+    return lines
+
+
+def sweep_tables_section(rows, params) -> list[str]:
+    """Sections 3-5: Table 2 and Table 3 against the model, and the predicted temperature
+    sweep (MODEL.md 6, 10)."""
+    from wetclutch_core.physics.viscosity import roelands_viscosity
+    from wetclutch_core.units import celsius_to_kelvin
+
+    lines: list[str] = []
+    add = lines.append
     # --- tables ----------------------------------------------------------------------------
     for table, title, sweep in ((2, "Table 2 (calibration set): rotation speed, 1.6 MPa",
                                  "rotation_speed"),
@@ -367,97 +490,4 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
                 f"{_num(r.gap_deviation_coefficient_pairs)} | {'yes' if r.settled else 'no'} |")
         add("")
 
-    # --- trends --------------------------------------------------------------------------
-    add("## 6. Trends the paper states (MODEL.md 10)")
-    add("")
-    add("| sweep | trend | paper | model | |")
-    add("|---|---|---|---|---|")
-    for t in trends:
-        add(f"| {t.sweep} | {t.statement} | {t.paper} | {t.model} | "
-            f"{'reproduced' if t.reproduced else '**not reproduced**'} |")
-    add("")
-    add("(\"nearly unchanged\" is judged as a spread (max - min)/mean of at most 6 %, i.e. "
-        "within +-3 % of the mean; \"longer\"/\"shorter\" as strictly monotonic.)")
-    add("")
-
-    # --- U_gd variant ------------------------------------------------------------------------
-    add("## 7. Which U_gd variant the paper's numbers fit")
-    add("")
-    errs = u_gd_variant_errors(rows)
-    for name, e in errs.items():
-        add(f"- {name}: mean absolute error against the published U_gd,sep = {e:.3f}")
-    add("")
-    add("Neither variant reaches the published values; the pairs-only sum is the closer one and "
-        "is also the one compatible with the paper's statement that U_gd \"ranges from 0 to "
-        "1\": with the first steel plate held on the piston (behaviour 4), gap 0 alone adds "
-        "|h_0 - h_o|/h_o / n ~ 1/8 = 0.12 to the printed form. Section 9 explains why the "
-        "model's separated gap pattern is more uneven than the paper's in either form.")
-    add("")
-
-    # --- diagnostics and limits ----------------------------------------------------------
-    key = next((r.point.key for r in rows if r.point.table == 2
-                and r.point.rotation_speed_rpm == 2488.0 and r.point.key in results), None)
-    from wetclutch_core.studies.discrimination_report import discrimination_section
-    from wetclutch_core.studies.discrimination_study import load_records
-
-    study_dir = Path(report_dir) / "discrimination"
-    records = load_records(study_dir) if study_dir.is_dir() else []
-    reversing = [r["variant"] for r in records
-                 if r["assessment"]["disengagement_order"].startswith("right")]
-    add("## 8. Engaged state at 2488 rpm, 1.6 MPa (diagnostics of this run)")
-    add("")
-    if key is not None:
-        d = engaged_diagnostics(params, results[key])
-        pr = next(r for r in rows if r.point.key == key)
-        w1 = 2488 * 2 * math.pi / 60
-        add(f"- clamp force on the end plate when engaged: {d['clamp_force_N'] / 1e3:.2f} kN; "
-            f"static torque capacity / T_r: {d['holding_ratio_1p6']:.3f} at 1.6 MPa, "
-            f"{d['holding_ratio_1p3']:.3f} at 1.3 MPa")
-        add(f"- peak transmitted torque: {d['peak_torque_Nm']:.0f} N m (T_r = "
-            f"{params.T_r:g} N m)")
-        add(f"- mean accelerating torque I_f w1 / (t_e - 0.2 s): model "
-            f"{params.I_f * w1 / (pr.engagement_time_s - 0.2):.0f} N m, paper "
-            f"{params.I_f * w1 / (pr.point.engagement_time_s - 0.2):.0f} N m")
-        add(f"- gap 0 at the end of the run: {d['h0_final_mm'] * 1e3:.1f} um (the first steel "
-            "plate follows the piston, behaviour 4)")
-        gaps = results[key].gaps()[-1] * 1e3
-        add("- separated gaps h_0..h_n at the end [mm]: "
-            + ", ".join(f"{g:.3f}" for g in gaps))
-        order = response_order(results[key])
-        add("- response order (MODEL.md 8, behaviour 4): on engagement the elements reach half "
-            "their travel at " + ", ".join(f"{t:.4f}" for t in order.engagement_times)
-            + f" s (elements 0..n): {order.describe(order.engagement_times)} (the paper: "
-            "left to right); on disengagement the gaps 1..n open (3x their engaged value) at "
-            + ", ".join(f"{t:.4f}" for t in order.disengagement_times)
-            + f" s: {order.describe(order.disengagement_times)} (the paper: right to left)."
-            + ("" if order.describe(order.disengagement_times).startswith("right") else
-               " Here the release is driven from the piston side: the return spring pulls the "
-               "piston back, the unlined gap-0 film (no permeability, MODEL.md 3) holds the "
-               "first steel plate on it, so gap 1 opens first and the opening travels towards "
-               "the end plate as each steel plate's wave spring pushes it back in turn. "
-               + (f"Variants of section 9 that give right to left: {', '.join(reversing)}."
-                  if reversing else f"None of the {len(records)} variants of section 9 "
-                  "reverses it.")))
-    add("")
-    lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
-
-    # --- figures ----------------------------------------------------------------------------
-    add("## 10. Figures")
-    add("")
-    captions = {
-        "rotation_speed": "Figure 4: gap responses and U_gd, rotation-speed sweep (1.6 MPa).",
-        "oil_pressure": "Figure 5: gap responses and U_gd, oil-pressure sweep (2488 rpm).",
-        "oil_temperature": "Figure 6: gap responses and U_gd, oil-temperature sweep "
-                           "(2488 rpm, 1.6 MPa), predicted.",
-        "summary": "Figure 7: engagement time, disengagement time and U_gd,sep against each "
-                   "operating condition; stars: the paper.",
-    }
-    for name, path in figures.items():
-        rel = os.path.relpath(path, report_dir).replace(os.sep, "/")
-        add(f"![{captions.get(name, name)}]({rel})")
-        add("")
-        add(f"*{captions.get(name, name)}*")
-        add("")
-    return "\n".join(lines) + "\n"
-
-
+    return lines
