@@ -146,3 +146,16 @@ def test_records_only_rebuilds_the_summary_and_writes_the_best_set(tiny_study, t
                  "--write-set", str(target)]) == 0
     assert load_parameters(target).friction_law == load_parameters("paper_table1").friction_law
     assert main(["discriminate", "--records-only", "--out", str(tmp_path / "empty")]) == 2
+
+
+def test_report_judges_the_u_gd_variant_the_set_was_fitted_to():
+    from wetclutch_core.studies.paper_targets import PointResult
+    from wetclutch_core.studies.validation_report import acceptance_rows
+
+    p = TABLE2[0]
+    row = PointResult(p, p.engagement_time_s, p.disengagement_time_s,
+                      p.gap_deviation_coefficient + 0.2, p.gap_deviation_coefficient, True)
+    u_item = {variant: next(a for a in acceptance_rows([row], variant) if "U_gd" in a[0])
+              for variant in ("printed", "pairs")}
+    assert not u_item["printed"][3] and u_item["pairs"][3]
+    assert "pairs" in u_item["pairs"][0]

@@ -126,8 +126,15 @@ def evaluate_trends(rows) -> list[Trend]:
     return trends
 
 
-def acceptance_rows(rows) -> list[tuple[str, str, str, bool]]:
-    """(criterion, target, model, met) for every point of Tables 2 and 3 (issue 3)."""
+#: the attribute of PointResult and the label of each U_gd variant (MODEL.md 7)
+U_GD_ATTRIBUTES = {"printed": ("gap_deviation_coefficient", "printed Eq. 18, gaps 0..n"),
+                   "pairs": ("gap_deviation_coefficient_pairs", "pairs 1..n")}
+
+
+def acceptance_rows(rows, u_gd_variant: str = "printed") -> list[tuple[str, str, str, bool]]:
+    """(criterion, target, model, met) for every point of Tables 2 and 3 (issues 3, 10);
+    U_gd judged in ``u_gd_variant`` (the one the reported set was fitted to)."""
+    attr, label = U_GD_ATTRIBUTES[u_gd_variant]
     out = []
     tol_e, tol_d, tol_u = CALIBRATION_TOLERANCE
     vtol_e, vtol_d, _ = VALIDATION_TOLERANCE
@@ -144,8 +151,8 @@ def acceptance_rows(rows) -> list[tuple[str, str, str, bool]]:
         out.append((f"{where}: disengagement time", f"within {100 * td_tol:.0f} %",
                     _pct(d), math.isfinite(d) and abs(d) <= td_tol))
         if p.table == 2:
-            u = r.gap_deviation_coefficient - p.gap_deviation_coefficient
-            out.append((f"{where}: U_gd (printed Eq. 18)", f"within {tol_u:g} absolute",
+            u = getattr(r, attr) - p.gap_deviation_coefficient
+            out.append((f"{where}: U_gd ({label})", f"within {tol_u:g} absolute",
                         f"{u:+.3f}", math.isfinite(u) and abs(u) <= tol_u))
     return out
 
@@ -192,19 +199,21 @@ def engaged_diagnostics(params, result) -> dict[str, float]:
     }
 
 
-def issue10_items(rows, results) -> list[tuple[str, str, str, bool]]:
+def issue10_items(rows, results, u_gd_variant: str = "printed"
+                  ) -> list[tuple[str, str, str, bool]]:
     """The acceptance items of issue 10 beyond the point targets: U_gd trends, behaviours of
     MODEL.md 8, disengagement order (the speed target, RTF >= 100, is measured by
     bench/bench_core.py, not in this deterministic report)."""
     from wetclutch_core.studies.behaviours import behaviour_checks
 
     out = []
-    u3 = [r.gap_deviation_coefficient for r in _sweep_rows(rows, "oil_pressure")]
+    attr = U_GD_ATTRIBUTES[u_gd_variant][0]
+    u3 = [getattr(r, attr) for r in _sweep_rows(rows, "oil_pressure")]
     if len(u3) >= 2:
         rises = bool(np.all(np.isfinite(u3)) and np.all(np.diff(u3) > 0))
         out.append(("Table 3: U_gd rises from 1.3 to 1.7 MPa", "strictly rising",
                     " -> ".join(_num(u, 3) for u in u3), rises))
-    ch = end_to_end_change(rows, "rotation_speed", "gap_deviation_coefficient")
+    ch = end_to_end_change(rows, "rotation_speed", attr)
     out.append(("Table 2: U_gd falls slightly with speed", "-10 % .. 0 %", _pct(ch),
                 math.isfinite(ch) and -0.1 <= ch < 0.0))
     key = next((r.point.key for r in rows if r.point.table == 2
@@ -271,17 +280,21 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
         add("")
 
     # --- acceptance -------------------------------------------------------------------
-    acc = acceptance_rows(rows)
+    u_variant = label_meta.get("u_gd_variant", "printed")
+    if u_variant not in U_GD_ATTRIBUTES:
+        u_variant = "printed"
+    acc = acceptance_rows(rows, u_variant)
     trends = evaluate_trends(rows)
     add("## 1. Acceptance of issue 10")
     add("")
-    extra = issue10_items(rows, results)
+    extra = issue10_items(rows, results, u_variant)
     n_met = sum(1 for a in acc if a[3]) + sum(1 for a in extra if a[3])
-    add(f"{n_met} of {len(acc) + len(extra)} items met (U_gd: Eq. 18 as printed, gaps 0..n "
-        f"over n); {sum(t.reproduced for t in trends)} of {len(trends)} trends of MODEL.md 10 "
-        "reproduced (section 6). The speed target (real-time factor >= 100 on the default "
-        "set, >= 30 on every variant) is measured by `python bench/bench_core.py --variants "
-        "docs/discrimination`, not here.")
+    add(f"{n_met} of {len(acc) + len(extra)} items met (U_gd judged as "
+        f"{U_GD_ATTRIBUTES[u_variant][1]}, the variant the set was fitted to; both are in "
+        f"sections 3-4); {sum(t.reproduced for t in trends)} of {len(trends)} trends of "
+        "MODEL.md 10 reproduced (section 6). The speed target (real-time factor >= 100 on "
+        "the default set, >= 30 on every variant) is measured by `python "
+        "bench/bench_core.py --variants docs/discrimination`, not here.")
     add("")
     add("| criterion | target | model | |")
     add("|---|---|---|---|")
