@@ -301,7 +301,8 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
         f'Parameter set "{REPRODUCTION_SET_NAME}": written by `wetclutch discriminate '
         f'--write-set` on {_dt.date.today().isoformat()}.',
         f"Variant {variant.name} (MODEL.md 11 {variant.mechanisms}: {variant.description}) on "
-        f"{base_name}, fitted to Table 2 only; Table 3 is validation.",
+        f"{base_name}, fitted to Table 2 only (U_gd variant {record['fit']['u_gd_variant']}); "
+        "Table 3 is validation.",
         f"Acceptance items of issue 10 met: {a['targets_met']} of {a['targets']}; behaviours "
         f"of MODEL.md 8 at 2488 rpm: {sum(a['behaviours_nominal'].values())} of 5.",
         "", "Fitted values (bounds):"]

@@ -270,8 +270,9 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     except Exception:  # noqa: BLE001 - a file path or a set without meta
         label_meta = {}
     if "meets_acceptance" in label_meta:
-        add(f"`{parameter_label}` is the best variant of the model discrimination (section 9, "
-            f"variant {label_meta.get('variant', '?')}); its [meta] records that it "
+        add(f"`{parameter_label}` is the best variant of the model discrimination (section 9: "
+            f"variant {label_meta.get('variant', '?')}, fitted with the U_gd variant "
+            f"{label_meta.get('u_gd_variant', '?')}); its [meta] records that it "
             + ("meets issue 10's acceptance, so it is the default of every command."
                if label_meta["meets_acceptance"] else
                f"meets {label_meta.get('targets_met', '?')} of {label_meta.get('targets', '?')} "
