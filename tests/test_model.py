@@ -62,6 +62,7 @@ def test_initial_state_has_the_papers_gaps(table1_params):
 SUBMODELS_ON = dict(pressure_lag=0.08, friction_law="stribeck", friction_static=0.15,
                     friction_dynamic=0.07, stribeck_velocity=0.5,
                     friction_pressure_exponent=0.5, friction_pressure_reference=2e5,
+                    friction_pressure_sharpness=2.5,
                     lift_coefficient=2e-6, lift_taper_depth=2e-5, waviness_stiffness=2e4,
                     waviness_free_height=4e-4, wave_spring_preload_length=2e-4,
                     thermal_capacity=500.0, cooling_time=5.0,

@@ -75,6 +75,18 @@ def test_friction_pressure_factor_limits_and_slope():
     assert pressure_factor(7e5, a, 1e5)[1] == pytest.approx(dg, rel=1e-6)
 
 
+def test_friction_pressure_knee_keeps_the_limits_and_bounds_light_contact():
+    a, p_ref = 0.8, 5e5
+    assert pressure_factor(P_N, a, p_ref, 3.0)[0] == pytest.approx(1.0)
+    plain, knee = pressure_factor(0.0, a, p_ref)[0], pressure_factor(0.0, a, p_ref, 4.0)[0]
+    assert knee < plain  # less run-away at light contact ...
+    hi = [pressure_factor(p, a, p_ref, 4.0)[0] for p in (4e6, 8e6)]
+    assert hi[0] / hi[1] == pytest.approx(2 ** a, rel=0.02)  # ... the same power law above
+    for m in (1.0, 2.5):
+        dg = _fd(lambda p, m=m: pressure_factor(p, a, p_ref, m)[0], 7e5, 10.0)
+        assert pressure_factor(7e5, a, p_ref, m)[1] == pytest.approx(dg, rel=1e-6)
+
+
 # --- tapered-land lift (MODEL.md 11a) ---------------------------------------------------
 def _reynolds_slider_load(m):
     """Load factor of a fixed-incline slider from the 1-D Reynolds equation by quadrature.

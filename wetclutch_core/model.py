@@ -377,7 +377,8 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
         f_p *= g_t
     if P[Slot.friction_pressure_exponent] != 0.0:  # MODEL.md 11c: pressure factor on any law
         g_p, dg_p = pressure_factor(P_asp, P[Slot.friction_pressure_exponent],
-                                    P[Slot.friction_pressure_reference])
+                                    P[Slot.friction_pressure_reference],
+                                    P[Slot.friction_pressure_sharpness])
         f_p = f_p * g_p + f * dg_p
         f *= g_p
         f_v *= g_p

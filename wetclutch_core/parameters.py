@@ -273,6 +273,10 @@ class ClutchParameters:
         "1/K", "friction temperature factor b: f = f_law exp(-b theta) (0 = off)",
         "MODEL.md 11c/11i [assumed]; bounds: 2x the fit's e^-0.005T (paper Eq. 16), "
         "physics/thermal.py", 0.0, 0.01, strict=False, off=0.0)
+    friction_pressure_sharpness: float = _p(
+        "1", "sharpness m of the friction pressure factor's knee (1: the plain power form)",
+        "MODEL.md 11c [assumed]; bounds 1..4: physics/friction_shape.py", 1.0, 4.0,
+        strict=False, off=1.0)
     contact_exact_weight: float = _p(
         "1", "weight w of the exact Greenwood-Tripp F_5/2 in p_c (0 = the paper's fit)",
         "MODEL.md 11e [assumed]: Greenwood & Tripp 1970, physics/contact_exact.py", 0.0, 1.0,

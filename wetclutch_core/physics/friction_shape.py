@@ -22,11 +22,27 @@ P_N = 1.0e6
 
 
 @njit(cache=True)
-def pressure_factor(p_e: float, exponent: float, p_ref: float) -> tuple:
-    """(g, dg/dp_e) with g = ((max(p_e, 0) + p_ref) / (P_N + p_ref))^(-exponent)."""
+def pressure_factor(p_e: float, exponent: float, p_ref: float, sharpness: float = 1.0) -> tuple:
+    """(g, dg/dp_e) with g = ((max(p_e, 0) + p_ref) / (P_N + p_ref))^(-exponent) for m = 1,
+    and the knee form g = ((P_N^m + p_ref^m) / (p_e^m + p_ref^m))^(a/m) for a sharpness m > 1.
+
+    The knee form keeps the same limits (g(P_N) = 1, g ~ p_e^-a for p_e >> p_ref, finite at
+    p_e = 0) but turns from constant to the power law within a narrower band around p_ref, so
+    that a strong exponent over the clamp pressures of the study (0.5-2 MPa) no longer makes
+    f_c run away at light contact (f_c <= 0.3, MODEL.md 5).  m in 1..4: the transition from a
+    load-independent to a falling coefficient of paper-based linings is over a factor ~2-4 in
+    pressure (MODEL.md 11c; m = 4 narrows it to ~1.4x either side of p_ref).
+    """
     if exponent == 0.0:
         return 1.0, 0.0
     p = max(p_e, 0.0)
-    base = (p + p_ref) / (P_N + p_ref)
-    g = base ** (-exponent)
-    return g, -exponent * g / (p + p_ref)
+    if sharpness == 1.0:
+        base = (p + p_ref) / (P_N + p_ref)
+        g = base ** (-exponent)
+        return g, -exponent * g / (p + p_ref)
+    m = sharpness
+    pm = p**m
+    denom = pm + p_ref**m
+    g = ((P_N**m + p_ref**m) / denom) ** (exponent / m)
+    dpm = m * p ** (m - 1.0) if p > 0.0 else 0.0
+    return g, -exponent / m * g * dpm / denom

@@ -154,7 +154,8 @@ def holding_capacity_ratio(params: ClutchParameters, engaged_result,
                               float(engaged_result.scenario.T_oil), 0.0, P_asp)
     # MODEL.md 11c: the pressure factor of the friction coefficient (1 when off)
     f0 *= pressure_factor(P_asp, params.friction_pressure_exponent,
-                          params.friction_pressure_reference)[0]
+                          params.friction_pressure_reference,
+                          params.friction_pressure_sharpness)[0]
     moment = 2.0 * math.pi / 3.0 * (params.R_o**3 - params.R_i**3)
     return params.n_pairs * moment * f0 * P_asp / params.T_r if params.T_r > 0 else math.inf
 

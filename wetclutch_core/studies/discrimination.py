@@ -66,6 +66,7 @@ P_EXP = _fp("friction_pressure_exponent", 0.0, 0.8, False, "pressure exponent a 
 #: the hypothesis of Table 3 (slipping torque nearly independent of the clamp force): a >= 0.4
 P_EXP_STRONG = _fp("friction_pressure_exponent", 0.4, 0.8, False,
                    "strong pressure exponent a (11c, Table 3's hypothesis)")
+SHARP = _fp("friction_pressure_sharpness", 1.0, 4.0, False, "knee sharpness m (11c)")
 P_REF = _fp("friction_pressure_reference", 1.0e4, 2.0e6, True, "reference pressure (11c)")
 K_H = _fp("lift_coefficient", 1.0e-8, 1.0e-4, True, "lift coefficient k_h (11a)")
 D_W = _fp("lift_taper_depth", 1.0e-6, 1.0e-4, True, "wedge height d (11a)")
@@ -116,6 +117,11 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("thermal_pressure", "bci",
             "pack temperature + pressure lag + Stribeck + strong pressure exponent (a >= 0.4)",
             (TAU_P, F_S, F_D, V_S, P_EXP_STRONG, P_REF, C_TH, TAU_TH, A_P, K_S), STRIBECK),
+    Variant("thermal_pressure_knee", "bci",
+            "pack temperature + pressure lag + Stribeck + strong pressure exponent with a knee "
+            "(f_c bounded at light contact)",
+            (TAU_P, F_S, F_D, V_S, P_EXP_STRONG, P_REF, SHARP, C_TH, A_P, K_S),
+            STRIBECK + (("cooling_time", 15.0),)),
     Variant("thermal_wavy", "bchi",
             "pack temperature + waviness spring + pressure lag + Stribeck + pressure exponent",
             (TAU_P, F_S, F_D, V_S, P_EXP, C_TH, K_W, H_W, A_P, K_S),
@@ -155,7 +161,8 @@ def friction_range(params: ClutchParameters) -> tuple[float, float]:
         for v in (0.0, 0.1, 0.5, 2.0, 10.0, 30.0):
             for p_e in (0.0, 1.0e4, 1.0e5, 1.0e6, 5.0e6):
                 g_p = pressure_factor(p_e, params.friction_pressure_exponent,
-                                      params.friction_pressure_reference)[0]
+                                      params.friction_pressure_reference,
+                                      params.friction_pressure_sharpness)[0]
                 values.append(friction_coefficient(coefficients, T, v, p_e) * g_p * g_t)
     return float(min(values)), float(max(values))
 
