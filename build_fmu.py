@@ -1,16 +1,23 @@
 """Build the project's FMI artefacts into ``dist/`` and validate them.
 
-    python build_fmu.py [--out DIR]
+    python build_fmu.py [--out DIR] [--update-reference] [--update-docs]
 
-Builds ``wetclutch.fmu`` (FMI 2.0 Co-Simulation, pythonfmu) from ``fmu_src/``, completes its
-modelDescription.xml (pythonfmu 0.7 writes neither units, display units, enumeration types,
-InitialUnknowns nor exact start values), then validates it: ``fmpy.validation.validate_fmu``,
-the FMI 2.0 XSD shipped with fmpy, and a short simulation ("validate, then simulate").
+Builds ``wetclutch.fmu``, ``drivetrain_inertia.fmu`` and ``pressure_profile.fmu`` (FMI 2.0
+Co-Simulation, pythonfmu slaves from ``fmu_src/`` with the project's binary from
+``fmu_src/c``), completes their modelDescription.xml (pythonfmu 0.7 writes neither units,
+display units, enumeration types, InitialUnknowns nor exact start values), packs
+``WetClutchDrivetrain.ssp``, then validates each: ``fmpy.validation.validate_fmu``, the FMI 2.0
+XSD shipped with fmpy and a short simulation ("validate, then simulate"; the clutch also against
+its committed reference result), the SSP against the SSP 1.0 schemas and the FMUs.
 Exit status = number of problems found (0 = all artefacts valid).
 
-Adding an artefact (the drivetrain-inertia FMU, the SSP package): write a function
-``build_x(out_dir) -> Path`` and a validator ``validate_x(path) -> list[str]`` and append a
-:class:`BuildStep` to :data:`BUILD_STEPS`; :func:`build_all` runs every step in order.
+Adding an artefact: write a function ``build_x(out_dir) -> Path`` and a validator
+``validate_x(path) -> list[str]`` and add a :class:`BuildStep` to :data:`BUILD_STEPS` (declared
+once, after every build and validate function); :func:`build_all` runs the steps in order.
+
+``--update-docs`` regenerates the variable table of docs/FMU.md (the block between
+:data:`DOCS_BEGIN` and :data:`DOCS_END`) from the clutch FMU's catalogue, which is generated
+from ``wetclutch_core.interface``; tests/test_fmu_slave.py fails when the table is stale.
 """
 
 from __future__ import annotations
@@ -27,26 +34,46 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from wetclutch_core.units import fmi_display_units, unit_definitions
+from wetclutch_core.units import base_unit_exponents, fmi_display_units
 
 ROOT = Path(__file__).resolve().parent
 FMU_SRC = ROOT / "fmu_src"
 CLUTCH_SLAVE = FMU_SRC / "wetclutch_fmu_slave.py"
-#: Shipped in the resources of every FMU: the exit-time workaround for pythonfmu 0.7.
-EXIT_GUARD = FMU_SRC / "pythonfmu_exit_guard.py"
-#: Shipped in the resources of every FMU: the FMI layer both slaves build on (ProjectSlave).
-FMU_COMMON = FMU_SRC / "wetclutch_fmu_common.py"
-#: The modules of fmu_src/ that every slave imports as top-level modules inside its FMU.
-SHARED_FMU_MODULES = [EXIT_GUARD, FMU_COMMON]
+DRIVETRAIN_SLAVE = FMU_SRC / "drivetrain_inertia_slave.py"
+PROFILE_SLAVE = FMU_SRC / "pressure_profile_slave.py"
+#: Shipped in the resources of every FMU: the exit-time workaround for pythonfmu 0.7 and the FMI
+#: layer every slave builds on (ProjectSlave).
+SHARED_FMU_MODULES = [FMU_SRC / "pythonfmu_exit_guard.py", FMU_SRC / "wetclutch_fmu_common.py"]
+#: Shipped in the clutch FMU's resources: how it finds wetclutch_core (installed or bundled).
+CORE_LOCATOR = FMU_SRC / "wetclutch_core_locator.py"
+#: The core's step-size control, shipped in the drivetrain FMU under this module name (its
+#: integrator shares it with the core's solver and needs nothing else of the package).
+STEP_CONTROL_SOURCE = ROOT / "wetclutch_core" / "step_control.py"
+STEP_CONTROL_MODULE = "wetclutch_step_control.py"
 DEFAULT_OUT = ROOT / "dist"
+#: Capability flags of every project FMU (docs/FMU.md says why needsExecutionTool is false).
+FMU_CAPABILITIES = {
+    "canHandleVariableCommunicationStepSize": True, "canGetAndSetFMUstate": True,
+    "canSerializeFMUstate": True, "canBeInstantiatedOnlyOncePerProcess": False,
+    "canInterpolateInputs": False, "needsExecutionTool": False}
 
-#: SI base-unit exponents of every unit string used by the FMU's variables (FMI 2.0 sec. 2.2.2),
-#: read by wetclutch_core.units (the one parser, shared with the SSP package).
-UNIT_DEFINITIONS: dict[str, dict[str, int]] = unit_definitions((
-    "1", "m", "m2", "1/m2", "kg", "kg/m3", "kg*m2", "s", "m/s", "rad", "rad/s", "K", "N", "N/m",
-    "N*s/m", "N*m", "Pa", "Pa*s", "W", "J"))
-#: Display units (FMI 2.0: display = factor * value + offset), from wetclutch_core.units.
-DISPLAY_UNITS: dict[str, dict[str, tuple[float, float]]] = fmi_display_units()
+#: The clutch FMU's reference result on the paper scenario (as the Modelica Reference-FMUs keep
+#: ``<Model>_ref.csv``): every build is compared with it through a tolerance band.
+REFERENCE_RESULT = FMU_SRC / "wetclutch_ref.csv"
+REFERENCE_INPUT = ROOT / "ssp" / "inputs" / "paper_scenario.csv"
+REFERENCE_OUTPUTS = ("p_control", "omega_out", "slip", "torque", "torque_friction",
+                     "torque_viscous", "clamp_force", "U_gd", "U_gd_pairs",
+                     *(f"gap[{g}]" for g in range(9)))
+REFERENCE_INTERVAL_S = 5e-3
+#: Band of :func:`fmpy.util.validate_signal`, resampled on the reference's own 5 ms grid: half-width
+#: ``dy`` of the signal's range, widened over ``dx`` samples (25 ms) to absorb small time shifts.
+REFERENCE_BAND = {"dx": 5, "dy": 0.01}
+
+#: The generated variable table of docs/FMU.md lies between these two lines.
+DOCS_FMU = ROOT / "docs" / "FMU.md"
+DOCS_BEGIN = ("<!-- BEGIN variable table: generated by `python build_fmu.py --update-docs` from "
+              "the FMU's catalogue (wetclutch_core.interface); do not edit -->")
+DOCS_END = "<!-- END variable table -->"
 
 
 @dataclass(frozen=True)
@@ -58,61 +85,74 @@ class BuildStep:
     validate: Callable[[Path], list[str]]
 
 
-# ---------------------------------------------------------------------------------------------
-# wetclutch.fmu
-# ---------------------------------------------------------------------------------------------
-def _import_slave_module():
-    """Import fmu_src/wetclutch_fmu_slave.py (it locates wetclutch_core itself)."""
+def _import_fmu_module(name: str):
+    """Import a module of fmu_src/ as the FMU does (top level; the clutch slave locates
+    wetclutch_core itself)."""
     if str(FMU_SRC) not in sys.path:
         sys.path.insert(0, str(FMU_SRC))
-    import wetclutch_fmu_slave
+    import importlib
 
-    return wetclutch_fmu_slave
-
-
-def _core_files_needed() -> list[str]:
-    """The wetclutch_core modules the slave imports, found in a clean interpreter."""
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import wetclutch_fmu_slave as s; "
-            "print('\\n'.join(s.core_module_files()))")
-    done = subprocess.run([sys.executable, "-c", code, str(FMU_SRC)], capture_output=True,
-                          text=True, check=True)
-    return [line for line in done.stdout.splitlines() if line.strip()]
+    return importlib.import_module(name)
 
 
-def _stage_clutch_resources(slave_module, staging: Path) -> list[Path]:
-    """Files that go into the FMU's resources/ beside the slave module.
-
-    - a bundled copy of the wetclutch_core modules the slave imports, and the parameter sets;
-    - their list and source digest, so the slave can tell whether the installed package has
-      the same sources (then it is used: its numba cache is warm);
-    - the default parameter set, so the runtime start values are those in modelDescription.xml.
-    """
-    import wetclutch_core
-    from wetclutch_core.parameters import to_toml
-
-    core_dir = Path(wetclutch_core.__file__).resolve().parent
-    files = _core_files_needed()
-    bundle = staging / slave_module.CORE_BUNDLE / "wetclutch_core"
-    for rel in files + [p.relative_to(core_dir).as_posix()
-                        for p in (core_dir / "parameter_sets").glob("*.toml")]:
-        (bundle / rel).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(core_dir / rel, bundle / rel)
-    manifest = staging / slave_module.CORE_MANIFEST
-    manifest.write_text(json.dumps({
-        "package": "wetclutch_core", "version": wetclutch_core.__version__, "files": files,
-        "source_sha256": slave_module.core_source_digest(core_dir, files)}, indent=2) + "\n",
-        encoding="utf-8")
-    params_file = staging / slave_module.DEFAULT_PARAMETERS_FILE
-    params = slave_module.default_parameters()
-    params_file.write_text(to_toml(params, {"name": "wetclutch FMU start values"},
-                                   "Start values of the wetclutch FMU (written by build_fmu.py)"),
-                           encoding="utf-8")
-    return [bundle.parent, manifest, params_file, *SHARED_FMU_MODULES]
-
-
+# ---------------------------------------------------------------------------------------------
+# modelDescription.xml: what pythonfmu 0.7 leaves out
+# ---------------------------------------------------------------------------------------------
 def _fmt(value: float) -> str:
     """Shortest text that reads back to the same float (pythonfmu's %.16g may not)."""
     return repr(float(value))
+
+
+def _unit_definitions(etree, catalogue):
+    """UnitDefinitions of every unit the variables use: SI base-unit exponents
+    (wetclutch_core.units, the parser the SSP package shares) and display units."""
+    display_units = fmi_display_units()
+    unit_defs = etree.Element("UnitDefinitions")
+    for name in sorted({v.unit for v in catalogue if v.unit}):
+        unit = etree.SubElement(unit_defs, "Unit", name=name)
+        etree.SubElement(unit, "BaseUnit", {k: str(e) for k, e in
+                                            base_unit_exponents(name).items()})
+        for display, (factor, offset) in display_units.get(name, {}).items():
+            attrs = {"name": display, "factor": _fmt(factor)}
+            if offset:
+                attrs["offset"] = _fmt(offset)
+            etree.SubElement(unit, "DisplayUnit", attrs)
+    return unit_defs
+
+
+def _type_definitions(etree, catalogue):
+    """TypeDefinitions of the enumeration types the variables declare (None if there are none:
+    only the clutch has one, FrictionLaw)."""
+    types = {v.declared_type.name: v.declared_type for v in catalogue
+             if v.declared_type is not None}
+    if not types:
+        return None
+    type_defs = etree.Element("TypeDefinitions")
+    for name, declared in sorted(types.items()):
+        simple = etree.SubElement(type_defs, "SimpleType", name=name,
+                                  description=declared.description)
+        enum = etree.SubElement(simple, "Enumeration")
+        for item, code in declared.items.items():
+            etree.SubElement(enum, "Item", name=item, value=str(code))
+    return type_defs
+
+
+def _complete_variable(element, var) -> None:
+    """Type tag, declared type, unit, display unit, exact start, min and max of one variable."""
+    if var.kind == "Enumeration":
+        element.tag = "Enumeration"
+        element.set("declaredType", var.declared_type.name)
+    if var.kind == "Real":
+        if var.unit:
+            element.set("unit", var.unit)
+        if var.display_unit:
+            element.set("displayUnit", var.display_unit)
+        if var.start is not None:
+            element.set("start", _fmt(var.start))
+    if var.kind in ("Real", "Integer") and var.min is not None:
+        element.set("min", _fmt(var.min) if var.kind == "Real" else str(var.min))
+    if var.kind in ("Real", "Integer") and var.max is not None:
+        element.set("max", _fmt(var.max) if var.kind == "Real" else str(var.max))
 
 
 def complete_model_description(xml: bytes, catalogue, tool: str) -> bytes:
@@ -121,51 +161,16 @@ def complete_model_description(xml: bytes, catalogue, tool: str) -> bytes:
 
     root = etree.fromstring(xml)
     root.set("generationTool", tool)
-    cs = root.find("CoSimulation")
+    unit_defs = _unit_definitions(etree, catalogue)
+    root.find("CoSimulation").addnext(unit_defs)
+    type_defs = _type_definitions(etree, catalogue)
+    if type_defs is not None:
+        unit_defs.addnext(type_defs)
     by_name = {v.name: v for v in catalogue}
-
-    units_used = sorted({v.unit for v in catalogue if v.unit})
-    missing = [u for u in units_used if u not in UNIT_DEFINITIONS]
-    if missing:
-        raise ValueError(f"no UnitDefinition for unit(s) {missing}: add them to UNIT_DEFINITIONS")
-    unit_defs = etree.Element("UnitDefinitions")
-    for name in units_used:
-        unit = etree.SubElement(unit_defs, "Unit", name=name)
-        etree.SubElement(unit, "BaseUnit", {k: str(e) for k, e in UNIT_DEFINITIONS[name].items()})
-        for display, (factor, offset) in DISPLAY_UNITS.get(name, {}).items():
-            attrs = {"name": display, "factor": _fmt(factor)}
-            if offset:
-                attrs["offset"] = _fmt(offset)
-            etree.SubElement(unit, "DisplayUnit", attrs)
-    type_defs = etree.Element("TypeDefinitions")
-    from wetclutch_core.parameters import FRICTION_LAWS
-
-    friction = etree.SubElement(type_defs, "SimpleType", name="FrictionLaw",
-                                description="friction coefficient law of MODEL.md 5")
-    enum = etree.SubElement(friction, "Enumeration")
-    for law, code in FRICTION_LAWS.items():
-        etree.SubElement(enum, "Item", name=law, value=str(code))
-    cs.addnext(unit_defs)
-    unit_defs.addnext(type_defs)
-
     outputs = []
     for index, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
         var = by_name[sv.get("name")]
-        element = sv[0]
-        if var.kind == "Enumeration":
-            element.tag = "Enumeration"
-            element.set("declaredType", var.declared_type)
-        if var.kind == "Real":
-            if var.unit:
-                element.set("unit", var.unit)
-            if var.display_unit:
-                element.set("displayUnit", var.display_unit)
-            if var.start is not None:
-                element.set("start", _fmt(var.start))
-        if var.kind in ("Real", "Integer") and var.min is not None:
-            element.set("min", _fmt(var.min) if var.kind == "Real" else str(var.min))
-        if var.kind in ("Real", "Integer") and var.max is not None:
-            element.set("max", _fmt(var.max) if var.kind == "Real" else str(var.max))
+        _complete_variable(sv[0], var)
         if var.causality == "output":
             outputs.append(index)
     structure = root.find("ModelStructure")
@@ -178,6 +183,9 @@ def complete_model_description(xml: bytes, catalogue, tool: str) -> bytes:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
+# ---------------------------------------------------------------------------------------------
+# Building a project FMU
+# ---------------------------------------------------------------------------------------------
 def _rewrite_zip_member(fmu: Path, member: str, data: bytes) -> None:
     """Replace one file of the FMU (zip files cannot be edited in place): write, then rename."""
     tmp = fmu.with_suffix(".fmu.tmp")
@@ -191,37 +199,33 @@ def _install_binary(fmu: Path, model_identifier: str) -> str:
     """Replace pythonfmu's prebuilt Linux binary by the project's (fmu_src/c, compiled with the
     system C compiler) and record the build's Python environment in the resources; where no
     compiler exists pythonfmu's binary stays (reported).  Returns the note for generationTool."""
-    if str(FMU_SRC) not in sys.path:
-        sys.path.insert(0, str(FMU_SRC))
-    import fmu_binary
-
+    fmu_binary = _import_fmu_module("fmu_binary")
     return fmu_binary.install_binary(fmu, model_identifier, exclude=[ROOT, FMU_SRC])
 
 
-def build_clutch_fmu(out_dir: Path) -> Path:
-    """Build ``wetclutch.fmu`` into ``out_dir`` (atomically: staged, then moved)."""
+def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str,
+                       stage: Callable[[Path], list[Path]]) -> Path:
+    """Build one project FMU into ``out_dir`` (staged in a temporary folder, then moved; mode
+    0644): pythonfmu with :data:`FMU_CAPABILITIES`, the files ``stage(folder)`` writes into
+    ``folder`` and the shared modules in its resources, the project's binary, the completed
+    modelDescription.xml."""
     from pythonfmu import FmuBuilder
     from pythonfmu import __version__ as pythonfmu_version
 
-    slave_module = _import_slave_module()
+    import wetclutch_core
+
     out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="wetclutch_fmu_build_") as tmp:
+    with tempfile.TemporaryDirectory(prefix=f"{module.MODEL_IDENTIFIER}_build_") as tmp:
         staging = Path(tmp) / "resources"
         staging.mkdir()
-        project_files = _stage_clutch_resources(slave_module, staging)
-        built = FmuBuilder.build_FMU(
-            CLUTCH_SLAVE, dest=Path(tmp) / "out", project_files=project_files,
-            canHandleVariableCommunicationStepSize=True, canGetAndSetFMUstate=True,
-            canSerializeFMUstate=True, canBeInstantiatedOnlyOncePerProcess=False,
-            canInterpolateInputs=False, needsExecutionTool=False)
-        built = Path(built)
-        if built.name != f"{slave_module.MODEL_IDENTIFIER}.fmu":
+        project_files = [*stage(staging), *SHARED_FMU_MODULES]
+        built = Path(FmuBuilder.build_FMU(slave_file, dest=Path(tmp) / "out",
+                                          project_files=project_files, **FMU_CAPABILITIES))
+        if built.name != f"{module.MODEL_IDENTIFIER}.fmu":
             raise RuntimeError(f"pythonfmu built {built.name}, expected the model identifier "
-                               f"{slave_module.MODEL_IDENTIFIER!r}")
-        binary = _install_binary(built, slave_module.MODEL_IDENTIFIER)
-        slave = slave_module.WetClutchSlave(instance_name="build")
-        import wetclutch_core
-
+                               f"{module.MODEL_IDENTIFIER!r}")
+        binary = _install_binary(built, module.MODEL_IDENTIFIER)
+        slave = getattr(module, slave_class)(instance_name="build")
         tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
                 f"PythonFMU {pythonfmu_version}, {binary})")
         with zipfile.ZipFile(built) as zf:
@@ -230,9 +234,107 @@ def build_clutch_fmu(out_dir: Path) -> Path:
                             complete_model_description(xml, slave.catalogue, tool))
         target = out_dir / built.name
         shutil.move(str(built), target)
+        target.chmod(0o644)
     return target
 
 
+def _core_files_needed() -> list[str]:
+    """The wetclutch_core modules the clutch slave imports, found in a clean interpreter."""
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import wetclutch_fmu_slave; "
+            "import wetclutch_core_locator as loc; print('\\n'.join(loc.core_module_files()))")
+    done = subprocess.run([sys.executable, "-c", code, str(FMU_SRC)], capture_output=True,
+                          text=True, check=True)
+    return [line for line in done.stdout.splitlines() if line.strip()]
+
+
+def _stage_clutch_resources(staging: Path) -> list[Path]:
+    """Files that go into the clutch FMU's resources/ beside the slave module.
+
+    - the core locator, a bundled copy of the wetclutch_core modules the slave imports, and the
+      parameter sets;
+    - their list and source digest, so the slave can tell whether the installed package has
+      the same sources (then it is used: its numba cache is warm);
+    - the default parameter set, so the runtime start values are those in modelDescription.xml.
+    """
+    import wetclutch_core
+    from wetclutch_core.parameters import to_toml
+
+    slave_module = _import_fmu_module("wetclutch_fmu_slave")
+    locator = _import_fmu_module("wetclutch_core_locator")
+    core_dir = Path(wetclutch_core.__file__).resolve().parent
+    files = _core_files_needed()
+    bundle = staging / locator.CORE_BUNDLE / "wetclutch_core"
+    for rel in files + [p.relative_to(core_dir).as_posix()
+                        for p in (core_dir / "parameter_sets").glob("*.toml")]:
+        (bundle / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(core_dir / rel, bundle / rel)
+    manifest = staging / locator.CORE_MANIFEST
+    manifest.write_text(json.dumps({
+        "package": "wetclutch_core", "version": wetclutch_core.__version__, "files": files,
+        "source_sha256": locator.core_source_digest(core_dir, files)}, indent=2) + "\n",
+        encoding="utf-8")
+    params_file = staging / slave_module.DEFAULT_PARAMETERS_FILE
+    params_file.write_text(to_toml(slave_module.default_parameters(),
+                                   {"name": "wetclutch FMU start values"},
+                                   "Start values of the wetclutch FMU (written by build_fmu.py)"),
+                           encoding="utf-8")
+    return [CORE_LOCATOR, bundle.parent, manifest, params_file]
+
+
+def _stage_json(module, content: dict) -> Callable[[Path], list[Path]]:
+    """A staging function writing ``content`` as ``module.DEFAULTS_FILE``."""
+    def stage(staging: Path) -> list[Path]:
+        path = staging / module.DEFAULTS_FILE
+        path.write_text(json.dumps(content, indent=2) + "\n", encoding="utf-8")
+        return [path]
+
+    return stage
+
+
+def build_clutch_fmu(out_dir: Path) -> Path:
+    """Build ``wetclutch.fmu`` into ``out_dir``."""
+    return _build_project_fmu(out_dir, CLUTCH_SLAVE, _import_fmu_module("wetclutch_fmu_slave"),
+                              "WetClutchSlave", _stage_clutch_resources)
+
+
+def build_drivetrain_fmu(out_dir: Path) -> Path:
+    """Build ``drivetrain_inertia.fmu`` (compliant shaft + load) into ``out_dir``: its shaft
+    parameters declared by wetclutch_core.cosim.driveline, start values from the default clutch
+    set; the core's step control shipped beside it."""
+    from wetclutch_core.cosim.driveline import drivetrain_declarations
+    from wetclutch_core.parameters import load_parameters
+
+    module = _import_fmu_module("drivetrain_inertia_slave")
+    write_defaults = _stage_json(module, drivetrain_declarations(load_parameters()))
+
+    def stage(staging: Path) -> list[Path]:
+        step_control = staging / STEP_CONTROL_MODULE
+        shutil.copy2(STEP_CONTROL_SOURCE, step_control)
+        return [*write_defaults(staging), step_control]
+
+    return _build_project_fmu(out_dir, DRIVETRAIN_SLAVE, module, "DrivetrainInertiaSlave", stage)
+
+
+def build_profile_fmu(out_dir: Path) -> Path:
+    """Build ``pressure_profile.fmu`` (the paper's control-pressure trapezoid)."""
+    from wetclutch_core.cosim.driveline import paper_profile
+
+    module = _import_fmu_module("pressure_profile_slave")
+    return _build_project_fmu(out_dir, PROFILE_SLAVE, module, "PressureProfileSlave",
+                              _stage_json(module, paper_profile()))
+
+
+def build_ssp(out_dir: Path) -> Path:
+    """Pack ``WetClutchDrivetrain.ssp`` from the three FMUs already built in out_dir."""
+    from wetclutch_core.cosim.ssp_package import COMPONENT_FMUS, SSP_FILE, pack_ssp
+
+    return pack_ssp(out_dir / SSP_FILE, {name: out_dir / fmu
+                                         for name, fmu in COMPONENT_FMUS.items()})
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation
+# ---------------------------------------------------------------------------------------------
 def validate_xsd(fmu: Path) -> list[str]:
     """modelDescription.xml against the FMI 2.0 schema shipped with fmpy."""
     import fmpy
@@ -259,19 +361,6 @@ def smoke_simulate(fmu: Path, stop_time: float = 0.05) -> list[str]:
     if not all(np.all(np.isfinite(result[name])) for name in ("torque", "gap[1]")):
         return ["smoke simulation gave non-finite outputs"]
     return []
-
-
-#: The clutch FMU's reference result on the paper scenario (as the Modelica Reference-FMUs keep
-#: ``<Model>_ref.csv``): every build is compared with it through a tolerance band.
-REFERENCE_RESULT = FMU_SRC / "wetclutch_ref.csv"
-REFERENCE_INPUT = ROOT / "ssp" / "inputs" / "paper_scenario.csv"
-REFERENCE_OUTPUTS = ("p_control", "omega_out", "slip", "torque", "torque_friction",
-                     "torque_viscous", "clamp_force", "U_gd", "U_gd_pairs",
-                     *(f"gap[{g}]" for g in range(9)))
-REFERENCE_INTERVAL_S = 5e-3
-#: Band of :func:`fmpy.util.validate_signal`, resampled on the reference's own 5 ms grid: half-width
-#: ``dy`` of the signal's range, widened over ``dx`` samples (25 ms) to absorb small time shifts.
-REFERENCE_BAND = {"dx": 5, "dy": 0.01}
 
 
 def simulate_reference(fmu: Path):
@@ -320,147 +409,6 @@ def reference_problems(fmu: Path, path: Path = REFERENCE_RESULT) -> list[str]:
     return problems
 
 
-def validate_clutch_fmu(fmu: Path) -> list[str]:
-    """fmpy's validation (it includes its own XSD check), the XSD explicitly, a smoke run."""
-    from fmpy.validation import validate_fmu
-
-    problems = [f"fmpy: {p}" for p in validate_fmu(str(fmu))]
-    problems += validate_xsd(fmu)
-    if not problems:
-        problems += smoke_simulate(fmu)
-    if not problems:
-        problems += reference_problems(fmu)
-    return problems
-
-
-BUILD_STEPS: list[BuildStep] = [
-    BuildStep("wetclutch.fmu", build_clutch_fmu, validate_clutch_fmu),
-]
-
-
-def build_all(out_dir: Path = DEFAULT_OUT, steps: list[BuildStep] | None = None,
-              report: Callable[[str], None] = print) -> tuple[list[Path], list[str]]:
-    """Run every build step into ``out_dir``; return (artefacts, problems of all of them)."""
-    artefacts, problems = [], []
-    for step in steps or BUILD_STEPS:
-        path = step.build(Path(out_dir))
-        found = step.validate(path)
-        artefacts.append(path)
-        problems += [f"{step.name}: {p}" for p in found]
-        report(f"{step.name}: {path} ({'valid' if not found else f'{len(found)} problem(s)'})")
-        for p in found:
-            report(f"  - {p}")
-    return artefacts, problems
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help="output folder (default: dist/)")
-    parser.add_argument("--update-reference", action="store_true",
-                        help=f"rewrite {REFERENCE_RESULT.relative_to(ROOT)} from the new "
-                             "wetclutch.fmu (after a deliberate change of the model)")
-    args = parser.parse_args(argv)
-    from wetclutch_core.commands.args import output_folder_problems
-
-    bad = output_folder_problems(str(args.out), "--out")
-    if bad:  # before any build: an existing file, or a folder nothing can be written in
-        parser.error("; ".join(bad))
-    if args.update_reference:
-        fmu = build_clutch_fmu(args.out)
-        print(f"reference result -> {write_reference(fmu)}")
-    _, problems = build_all(args.out)
-    return min(len(problems), 125)
-
-
-# ---------------------------------------------------------------------------------------------
-# drivetrain_inertia.fmu, pressure_profile.fmu and WetClutchDrivetrain.ssp (docs/COSIMULATION.md)
-# ---------------------------------------------------------------------------------------------
-DRIVETRAIN_SLAVE = FMU_SRC / "drivetrain_inertia_slave.py"
-PROFILE_SLAVE = FMU_SRC / "pressure_profile_slave.py"
-#: Units of the drivetrain's stiffness and damping (the clutch FMU does not use them).
-DRIVETRAIN_UNIT_DEFINITIONS: dict[str, dict[str, int]] = unit_definitions(("N*m*s/rad",
-                                                                           "N*m/rad"))
-
-
-def _import_fmu_module(name: str):
-    if str(FMU_SRC) not in sys.path:
-        sys.path.insert(0, str(FMU_SRC))
-    import importlib
-
-    return importlib.import_module(name)
-
-
-def _build_python_fmu(out_dir: Path, slave_file: Path, module, slave_class: str,
-                      defaults: dict[str, float]) -> Path:
-    """Build a pure-Python project FMU whose start values come from ``defaults`` (written
-    into its resources as ``module.DEFAULTS_FILE``), modelDescription completed."""
-    from lxml import etree
-    from pythonfmu import FmuBuilder
-    from pythonfmu import __version__ as pythonfmu_version
-
-    import wetclutch_core
-
-    units = dict(UNIT_DEFINITIONS)
-    units.update(DRIVETRAIN_UNIT_DEFINITIONS)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=f"{module.MODEL_IDENTIFIER}_build_") as tmp:
-        defaults_path = Path(tmp) / module.DEFAULTS_FILE
-        defaults_path.write_text(json.dumps(defaults, indent=2) + "\n", encoding="utf-8")
-        built = Path(FmuBuilder.build_FMU(
-            slave_file, dest=Path(tmp) / "out",
-            project_files=[defaults_path, *SHARED_FMU_MODULES],
-            canHandleVariableCommunicationStepSize=True, canGetAndSetFMUstate=True,
-            canSerializeFMUstate=True, canBeInstantiatedOnlyOncePerProcess=False,
-            canInterpolateInputs=False, needsExecutionTool=False))
-        if built.name != f"{module.MODEL_IDENTIFIER}.fmu":
-            raise RuntimeError(f"pythonfmu built {built.name}, expected "
-                               f"{module.MODEL_IDENTIFIER}.fmu")
-        binary = _install_binary(built, module.MODEL_IDENTIFIER)
-        slave = getattr(module, slave_class)(instance_name="build")
-        tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
-                f"PythonFMU {pythonfmu_version}, {binary})")
-        saved = dict(UNIT_DEFINITIONS)
-        UNIT_DEFINITIONS.update(units)
-        try:
-            with zipfile.ZipFile(built) as zf:
-                xml = complete_model_description(zf.read("modelDescription.xml"),
-                                                 slave.catalogue, tool)
-        finally:
-            UNIT_DEFINITIONS.clear()
-            UNIT_DEFINITIONS.update(saved)
-        root = etree.fromstring(xml)
-        for types in root.findall("TypeDefinitions"):  # the clutch's FrictionLaw: unused here
-            root.remove(types)
-        _rewrite_zip_member(built, "modelDescription.xml", etree.tostring(
-            root, xml_declaration=True, encoding="UTF-8", pretty_print=True))
-        target = out_dir / built.name
-        shutil.move(str(built), target)
-        target.chmod(0o644)
-    return target
-
-
-def build_drivetrain_fmu(out_dir: Path) -> Path:
-    """Build ``drivetrain_inertia.fmu`` (compliant shaft + load) into ``out_dir``: start values
-    from the default clutch set and driveline (wetclutch_core.cosim.driveline)."""
-    from wetclutch_core.cosim.driveline import drivetrain_values
-    from wetclutch_core.parameters import load_parameters
-
-    module = _import_fmu_module("drivetrain_inertia_slave")
-    return _build_python_fmu(out_dir, DRIVETRAIN_SLAVE, module, "DrivetrainInertiaSlave",
-                             drivetrain_values(load_parameters()))
-
-
-def build_profile_fmu(out_dir: Path) -> Path:
-    """Build ``pressure_profile.fmu`` (the paper's control-pressure trapezoid)."""
-    from wetclutch_core.cosim.driveline import paper_profile
-
-    module = _import_fmu_module("pressure_profile_slave")
-    return _build_python_fmu(out_dir, PROFILE_SLAVE, module, "PressureProfileSlave",
-                             paper_profile())
-
-
 def smoke_simulate_drivetrain(fmu: Path) -> list[str]:
     """0.2 s at hub speed 0 must keep the load at rest; at a constant hub speed of 50 rad/s
     for 2 s the shaft must carry T_r (steady state: k theta = T_r, w = 50 rad/s)."""
@@ -503,32 +451,33 @@ def smoke_simulate_profile(fmu: Path) -> list[str]:
     return []
 
 
-def _validate_python_fmu(fmu: Path, smoke: Callable[[Path], list[str]]) -> list[str]:
+def _validate_fmu(fmu: Path, *runs: Callable[[Path], list[str]]) -> list[str]:
+    """fmpy's validation (it includes its own XSD check), the XSD explicitly, then each run in
+    order as long as nothing was found."""
     from fmpy.validation import validate_fmu
 
     problems = [f"fmpy: {p}" for p in validate_fmu(str(fmu))]
     problems += validate_xsd(fmu)
-    if not problems:
-        problems += smoke(fmu)
+    for run in runs:
+        if problems:
+            break
+        problems += run(fmu)
     return problems
 
 
+def validate_clutch_fmu(fmu: Path) -> list[str]:
+    """Validation, the XSD, a smoke run, the reference result's tolerance band."""
+    return _validate_fmu(fmu, smoke_simulate, reference_problems)
+
+
 def validate_drivetrain_fmu(fmu: Path) -> list[str]:
-    """fmpy's validation, the FMI 2.0 XSD, then a smoke run (like the clutch)."""
-    return _validate_python_fmu(fmu, smoke_simulate_drivetrain)
+    """Validation, the XSD, then a smoke run (like the clutch)."""
+    return _validate_fmu(fmu, smoke_simulate_drivetrain)
 
 
 def validate_profile_fmu(fmu: Path) -> list[str]:
-    """fmpy's validation, the FMI 2.0 XSD, then a smoke run."""
-    return _validate_python_fmu(fmu, smoke_simulate_profile)
-
-
-def build_ssp(out_dir: Path) -> Path:
-    """Pack ``WetClutchDrivetrain.ssp`` from the three FMUs already built in out_dir."""
-    from wetclutch_core.cosim.ssp_package import COMPONENT_FMUS, SSP_FILE, pack_ssp
-
-    return pack_ssp(out_dir / SSP_FILE, {name: out_dir / fmu
-                                         for name, fmu in COMPONENT_FMUS.items()})
+    """Validation, the XSD, then a smoke run."""
+    return _validate_fmu(fmu, smoke_simulate_profile)
 
 
 def validate_ssp(ssp: Path) -> list[str]:
@@ -538,10 +487,135 @@ def validate_ssp(ssp: Path) -> list[str]:
     return validate_package(ssp)
 
 
-BUILD_STEPS.append(BuildStep("drivetrain_inertia.fmu", build_drivetrain_fmu,
-                             validate_drivetrain_fmu))
-BUILD_STEPS.append(BuildStep("pressure_profile.fmu", build_profile_fmu, validate_profile_fmu))
-BUILD_STEPS.append(BuildStep("WetClutchDrivetrain.ssp", build_ssp, validate_ssp))
+# ---------------------------------------------------------------------------------------------
+# The variable table of docs/FMU.md
+# ---------------------------------------------------------------------------------------------
+def _array_ranges(catalogue) -> list[str]:
+    """``name[first..last]`` of every array variable of the catalogue, in its order."""
+    indices: dict[str, list[str]] = {}
+    for var in catalogue:
+        stem, bracket, index = var.name.partition("[")
+        if bracket:
+            indices.setdefault(stem, []).append(index.rstrip("]"))
+    return [f"`{stem}[{i[0]}..{i[-1]}]`" for stem, i in indices.items()]
+
+
+def _fmu_row(var, description: str | None = None) -> str:
+    kind = var.declared_type.name if var.declared_type is not None else var.kind
+    text = (description or var.description).replace("|", "\\|")
+    return (f"| `{var.name}` | {var.causality}, {var.variability} | {kind} | {var.unit or ''} | "
+            f"{var.display_unit or ''} | {text} |")
+
+
+def variable_table(catalogue, n_pairs: int) -> str:
+    """The docs' variable table (Markdown): the clutch's inputs and outputs from
+    ``interface.variable_table_markdown``, the array ranges of this build, then what the FMU
+    adds: its own parameters, the model parameters (the Real ones in one row), derived
+    outputs; every row from the FMU's catalogue."""
+    from wetclutch_core.interface import variable_table_markdown
+
+    lines = [variable_table_markdown(n_pairs),
+             f"Arrays for n_pairs = {n_pairs}: {', '.join(_array_ranges(catalogue))}.", "",
+             "| variable | causality, variability | type | unit | display unit | description |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    model_reals = [v for v in catalogue if getattr(v, "field", None) and v.kind == "Real"]
+    for var in catalogue:
+        if var.causality == "parameter" and var not in model_reals:
+            lines.append(_fmu_row(var))
+    variabilities = " or ".join(sorted({v.variability for v in model_reals}))
+    lines.append(f"| (the others) | parameter, {variabilities} | Real | SI | "
+                 f"{', '.join(sorted({v.display_unit for v in model_reals if v.display_unit}))} "
+                 "| every other field of `ClutchParameters` (`parameters.fields_info()`): its "
+                 "description and source, bounds as min/max; `wetclutch params` lists them |")
+    for var in catalogue:
+        if var.causality == "output" and getattr(var, "output_index", None) is None:
+            lines.append(_fmu_row(var))
+    return "\n".join(lines) + "\n"
+
+
+def docs_with_variable_table(text: str, table: str) -> str:
+    """``text`` with the block between :data:`DOCS_BEGIN` and :data:`DOCS_END` replaced."""
+    head, begin, rest = text.partition(DOCS_BEGIN + "\n")
+    _, end, tail = rest.partition(DOCS_END)
+    if not begin or not end:
+        raise ValueError(f"docs/FMU.md has no block between {DOCS_BEGIN!r} and {DOCS_END!r}")
+    return head + begin + table + end + tail
+
+
+def current_variable_table() -> str:
+    """The table of the clutch FMU that this checkout builds."""
+    slave_module = _import_fmu_module("wetclutch_fmu_slave")
+    params = slave_module.default_parameters()
+    return variable_table(slave_module.build_catalogue(params), params.n_pairs)
+
+
+def docs_are_stale(path: Path = DOCS_FMU) -> bool:
+    """True when the variable table in ``path`` differs from :func:`current_variable_table`."""
+    text = path.read_text(encoding="utf-8")
+    return docs_with_variable_table(text, current_variable_table()) != text
+
+
+def update_docs(path: Path = DOCS_FMU) -> Path:
+    """Regenerate the variable table in ``path`` (atomically)."""
+    from wetclutch_core.io import write_text_atomic
+
+    text = path.read_text(encoding="utf-8")
+    write_text_atomic(path, docs_with_variable_table(text, current_variable_table()))
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# The build
+# ---------------------------------------------------------------------------------------------
+BUILD_STEPS: tuple[BuildStep, ...] = (
+    BuildStep("wetclutch.fmu", build_clutch_fmu, validate_clutch_fmu),
+    BuildStep("drivetrain_inertia.fmu", build_drivetrain_fmu, validate_drivetrain_fmu),
+    BuildStep("pressure_profile.fmu", build_profile_fmu, validate_profile_fmu),
+    BuildStep("WetClutchDrivetrain.ssp", build_ssp, validate_ssp),
+)
+
+
+def build_all(out_dir: Path = DEFAULT_OUT, steps=None,
+              report: Callable[[str], None] = print) -> tuple[list[Path], list[str]]:
+    """Run every build step (``steps``, default :data:`BUILD_STEPS`) into ``out_dir``; return
+    (artefacts, problems of all of them)."""
+    artefacts, problems = [], []
+    for step in steps or BUILD_STEPS:
+        path = step.build(Path(out_dir))
+        found = step.validate(path)
+        artefacts.append(path)
+        problems += [f"{step.name}: {p}" for p in found]
+        report(f"{step.name}: {path} ({'valid' if not found else f'{len(found)} problem(s)'})")
+        for p in found:
+            report(f"  - {p}")
+    return artefacts, problems
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help="output folder (default: dist/)")
+    parser.add_argument("--update-reference", action="store_true",
+                        help=f"rewrite {REFERENCE_RESULT.relative_to(ROOT)} from the new "
+                             "wetclutch.fmu (after a deliberate change of the model)")
+    parser.add_argument("--update-docs", action="store_true",
+                        help=f"regenerate the variable table of {DOCS_FMU.relative_to(ROOT)} "
+                             "(no build)")
+    args = parser.parse_args(argv)
+    if args.update_docs:
+        print(f"variable table -> {update_docs()}")
+        return 0
+    from wetclutch_core.commands.args import output_folder_problems
+
+    bad = output_folder_problems(str(args.out), "--out")
+    if bad:  # before any build: an existing file, or a folder nothing can be written in
+        parser.error("; ".join(bad))
+    if args.update_reference:
+        fmu = build_clutch_fmu(args.out)
+        print(f"reference result -> {write_reference(fmu)}")
+    _, problems = build_all(args.out)
+    return min(len(problems), 125)
 
 
 if __name__ == "__main__":

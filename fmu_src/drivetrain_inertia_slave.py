@@ -16,7 +16,9 @@ k theta^2/2 = W_drive - W_res - W_damp + its start value.
 
 Integration: the L-stable two-stage Rosenbrock method ROS2 (Verwer et al., SIAM J. Sci.
 Comput. 20, 1999; gamma = 1 + 1/sqrt 2) with its embedded first-order solution for step-size
-control, on (theta, w) with the exact 2x2 Jacobian; the angle and the work integrals are
+control (the step factor and its SAFETY / MIN_FACTOR / MAX_FACTOR are the core solver's,
+``wetclutch_core/step_control.py``, shipped in the FMU as ``wetclutch_step_control.py``), on
+(theta, w) with the exact 2x2 Jacobian; the angle and the work integrals are
 quadratures (the lower-triangular rows of the Jacobian).  L-stability matters at standstill,
 where d(T_r sgn)/dw = T_r / shaft_speed_eps makes the load equation stiff (lambda ~ -2e5 1/s).
 
@@ -46,36 +48,42 @@ from wetclutch_fmu_common import (
     standard_log_categories,
 )
 
+try:  # the copy of wetclutch_core/step_control.py that build_fmu.py puts into the resources
+    from wetclutch_step_control import next_step_factor
+except ImportError:  # run from fmu_src/ (the build, the tests)
+    from wetclutch_core.step_control import next_step_factor
+
 MODEL_IDENTIFIER = "drivetrain_inertia"
 HERE = Path(__file__).resolve().parent
-#: Written by build_fmu.py into the FMU's resources: the start values of the shaft parameters
-#: (wetclutch_core.cosim.driveline.drivetrain_values of the project's default clutch set).
+#: Written by build_fmu.py into the FMU's resources: the declaration and start value of every
+#: shaft parameter (wetclutch_core.cosim.driveline.drivetrain_declarations of the project's
+#: default clutch set; name -> start, unit, description, tunable, positive).
 DEFAULTS_FILE = "drivetrain_inertia_defaults.json"
-#: Parameters whose start values come from DEFAULTS_FILE (same names as the FMU variables).
-SHAFT_FIELDS = ("I_load", "T_r", "shaft_speed_eps", "k_shaft", "c_shaft")
 STATE_FORMAT = "drivetrain-shaft-fmu-state"
 STATE_VERSION = 2
 #: ROS2 coefficient gamma = 1 + 1/sqrt(2) (L-stable choice).
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+#: Step-size exponent: the embedded (Euler) error estimate of ROS2 is O(h^2).
+ERROR_EXPONENT = -0.5
 #: Largest number of substeps in one communication step before the step is discarded.
 MAX_SUBSTEPS = 100_000
-#: Step-size control of the substeps (as scipy's rk.py): safety factor and growth bounds.
-SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 5.0
+#: Strictly positive lower bounds are written as this tiny FMI min (FMI has no open bound).
+POSITIVE_MIN = 1e-12
 
 
-def default_shaft_values() -> dict[str, float]:
-    """Start values of SHAFT_FIELDS: the build-time file, else the core's default driveline.
+def shaft_parameters() -> dict[str, dict[str, Any]]:
+    """The shaft parameters: the build-time file, else the core's default driveline.
 
-    The FMU carries the file, so at run time it needs nothing from ``wetclutch_core``.
+    The FMU carries the file, so at run time it needs nothing from ``wetclutch_core`` (its
+    step control is the bundled copy ``wetclutch_step_control``).
     """
     path = HERE / DEFAULTS_FILE
     if path.is_file():
-        data = json.loads(path.read_text(encoding="utf-8"))
-        return {name: float(data[name]) for name in SHAFT_FIELDS}
-    from wetclutch_core.cosim.driveline import drivetrain_values
+        return json.loads(path.read_text(encoding="utf-8"))
+    from wetclutch_core.cosim.driveline import drivetrain_declarations
     from wetclutch_core.parameters import load_parameters
 
-    return drivetrain_values(load_parameters())
+    return drivetrain_declarations(load_parameters())
 
 
 class Variable(CatalogueVariable):
@@ -88,28 +96,17 @@ class Variable(CatalogueVariable):
                          min_value, max_value, display_unit=display_unit)
 
 
-def build_catalogue(defaults: dict[str, float]) -> list[Variable]:
-    """Input, parameters and outputs in value-reference order (the one declaration)."""
-    eps = 1e-12  # strictly positive lower bounds are written as a tiny min (FMI has no open bound)
+def build_catalogue(shaft: dict[str, dict[str, Any]]) -> list[Variable]:
+    """Input, parameters and outputs in value-reference order (the one declaration); the shaft
+    parameters from ``shaft`` (:func:`shaft_parameters`)."""
+    eps = POSITIVE_MIN
     return [
         Variable("omega_hub", "input", "continuous",
                  "speed of the clutch hub, the shaft's driving end (the clutch's omega_out)",
                  "rad/s", 0.0, display_unit="rpm"),
-        Variable("I_load", "parameter", "fixed",
-                 "load inertia beyond the shaft (paper Table 1's I_f minus the clutch hub's)",
-                 "kg*m2", defaults["I_load"], eps),
-        Variable("T_r", "parameter", "tunable",
-                 "resistance torque of the load, opposing rotation, vanishing at standstill "
-                 "(paper Table 1; MODEL.md 5)", "N*m", defaults["T_r"], 0.0),
-        Variable("shaft_speed_eps", "parameter", "fixed",
-                 "speed scale of tanh(w/eps) replacing sgn(w) in the resistance torque "
-                 "(MODEL.md 5 [assumed])", "rad/s", defaults["shaft_speed_eps"], eps),
-        Variable("k_shaft", "parameter", "fixed",
-                 "torsional stiffness of the shaft (docs/COSIMULATION.md)", "N*m/rad",
-                 defaults["k_shaft"], eps),
-        Variable("c_shaft", "parameter", "fixed",
-                 "torsional damping of the shaft (docs/COSIMULATION.md)", "N*m*s/rad",
-                 defaults["c_shaft"], 0.0),
+        *(Variable(name, "parameter", "tunable" if d["tunable"] else "fixed", d["description"],
+                   d["unit"], float(d["start"]), eps if d["positive"] else 0.0)
+          for name, d in shaft.items()),
         Variable("viscous_damping", "parameter", "tunable",
                  "viscous bearing damping c_v of the load (0 = the paper's shaft)",
                  "N*m*s/rad", 0.0, 0.0),
@@ -218,6 +215,7 @@ def ros2_advance(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
     atol_th = rtol * max(model.T_r, 1.0) / model.k
     atol_phi = rtol * max(model.eps * span, 1e-12)
     g = ROS2_GAMMA
+    rejected_before = False
     for _ in range(MAX_SUBSTEPS):
         remaining = t_end - t
         if remaining <= 1e-14 * max(1.0, abs(t_end)):
@@ -244,10 +242,11 @@ def ros2_advance(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
             th += 0.5 * step * (3.0 * k1_th + k2_th)
             w += 0.5 * step * (3.0 * k1_w + k2_w)
             q = [v + 0.5 * step * (3.0 * a + b) for v, a, b in zip(q, k1_q, k2_q, strict=True)]
-        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR,
-                                                    max(MIN_FACTOR, SAFETY / math.sqrt(err)))
+        accepted = err <= 1.0
+        factor = next_step_factor(err, accepted, rejected_before, ERROR_EXPONENT)
+        rejected_before = not accepted
         # an accepted step clipped to t_end says nothing against the unclipped size h
-        h = max(h, step * factor) if (err <= 1.0 and step < h) else step * factor
+        h = max(h, step * factor) if (accepted and step < h) else step * factor
     raise ArithmeticError(f"more than {MAX_SUBSTEPS} substeps between {state.t!r} and "
                           f"{t_end!r} s")
 
@@ -268,7 +267,7 @@ class DrivetrainInertiaSlave(ProjectSlave):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self._open_instance(MODEL_IDENTIFIER, "1.0", build_catalogue(default_shaft_values()),
+        self._open_instance(MODEL_IDENTIFIER, "1.0", build_catalogue(shaft_parameters()),
                             start_value=float)
         self._state = self._initial_state()
         self._substeps = 0

@@ -30,6 +30,7 @@ import json
 import math
 import traceback
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from typing import Any
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -66,17 +67,28 @@ def hex_floats(values: Iterable[float]) -> list[str]:
     return [float(v).hex() for v in values]
 
 
+@dataclass(frozen=True)
+class EnumerationType:
+    """An FMI 2.0 enumeration type (a SimpleType of TypeDefinitions): item name -> code."""
+
+    name: str
+    description: str
+    items: dict[str, int]
+
+
 class CatalogueVariable:
     """One FMU variable: the FMI attributes that build_fmu.complete_model_description reads.
 
-    ``kind`` is Real | Integer | Boolean | Enumeration; ``value_reference`` is set when the
-    variable is registered (-1 before).
+    ``kind`` is Real | Integer | Boolean | Enumeration (then ``declared_type`` is its
+    :class:`EnumerationType`); ``value_reference`` is set when the variable is registered (-1
+    before).
     """
 
     def __init__(self, name: str, kind: str, causality: str, variability: str,
                  description: str, unit: str | None = None, start: Any = None,
                  min_value: float | None = None, max_value: float | None = None,
-                 declared_type: str | None = None, display_unit: str | None = None) -> None:
+                 declared_type: EnumerationType | None = None,
+                 display_unit: str | None = None) -> None:
         self.name = name
         self.kind = kind
         self.causality = causality

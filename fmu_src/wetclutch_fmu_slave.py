@@ -5,48 +5,46 @@ Contract (docs/FMU.md has the user-facing version):
 - Every FMI call translates to :class:`wetclutch_core.solver.Stepper` calls.  ``fmi2DoStep``
   holds the inputs over the step (canInterpolateInputs = false) and integrates with the core's
   adaptive Rosenbrock solver to ``t + h``; the outputs are those of ``model.output_row``.
-- The variable list is declared once, here (:func:`build_catalogue`): the inputs, one parameter
-  per field of ``ClutchParameters`` (from ``parameters.fields_info()``), two FMU parameters and
-  the outputs from ``model.output_names(n)``.  ``build_fmu.py`` reads the same catalogue to add
-  units, display units, the enumeration type and the ModelStructure to modelDescription.xml.
+- The variable list (:func:`build_catalogue`) is generated: the inputs and outputs (names,
+  units, display units, envelopes as min/max, descriptions, output indices) from
+  ``wetclutch_core.interface`` (:func:`~wetclutch_core.interface.fmu_input_variables`,
+  :func:`~wetclutch_core.interface.fmu_output_variables`), one parameter per field of
+  ``ClutchParameters`` (from ``parameters.fields_info()``); declared here are only what the FMU
+  adds: its own parameters (:data:`FMU_PARAMETERS`) and two derived outputs.  ``build_fmu.py``
+  reads the same catalogue to complete modelDescription.xml and the variable table of
+  docs/FMU.md.
 - Robustness: no method lets an exception escape (pythonfmu 0.7's prebuilt binary, the
   fallback, would turn it into fmi2Fatal).  A refused ``set`` (a parameter the core rejects, a
   call the mode forbids) is logged with status fmi2Error, which the project's binary
   (fmu_src/c) returns; an input that is not finite or outside the core's envelope is held with
-  a warning (fmi2Warning) and every ``doStep`` is answered with fmi2Discard until it is valid;
-  a solver failure is a discard after rolling the solver back to the step's start, the time
-  reported as ``fmi2LastSuccessfulTime``.
+  a warning (fmi2Warning) and every ``doStep`` is answered with fmi2Discard until it is valid
+  (an input the shaft mode does not use is ignored, whatever its value); a solver failure is a
+  discard after rolling the solver back to the step's start, the time reported as
+  ``fmi2LastSuccessfulTime``.
 - FMU state (get/set/serialize) is the full stepper state (t, y, next step size, counters) plus
   every variable value and the mode, so a restored instance replays bit-identically.  The
   serialized form is JSON with floats written as ``float.hex`` (exact, and never pickle).
 
 The model-independent FMI layer (variable registration, the mode checks, get/set dispatch, the
 doStep communication-point checks, the JSON framing of FMU states) is
-``wetclutch_fmu_common.ProjectSlave``, shared with the drivetrain FMU and bundled beside this
-file in the FMU's resources.
-
-How ``wetclutch_core`` is found: :func:`load_core` (numba's on-disk cache is keyed by the
-source path, so a copy inside the extracted FMU would recompile for seconds on every
-instantiate; see docs/FMU.md for the measured times).
+``wetclutch_fmu_common.ProjectSlave``, shared with the drivetrain FMU; how ``wetclutch_core`` is
+found is ``wetclutch_core_locator.load_core``.  Both are bundled beside this file in the FMU's
+resources.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import os
-import shutil
-import sys
-import tempfile
 import traceback
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from wetclutch_core_locator import load_core
 from wetclutch_fmu_common import (
     MODE_STEP,
     CatalogueVariable,
+    EnumerationType,
     ProjectSlave,
     hex_floats,
     standard_log_categories,
@@ -54,124 +52,22 @@ from wetclutch_fmu_common import (
 
 MODEL_IDENTIFIER = "wetclutch"
 HERE = Path(__file__).resolve().parent
-#: Written by build_fmu.py into the FMU's resources: the digest of the core's sources.
-CORE_MANIFEST = "wetclutch_core_manifest.json"
-#: Folder (inside resources) that holds the bundled copy of wetclutch_core.
-CORE_BUNDLE = "wetclutch_core_bundle"
 #: The parameter set whose values are the FMU's start values (written by build_fmu.py).
 DEFAULT_PARAMETERS_FILE = "wetclutch_default_parameters.toml"
-#: Environment variable forcing the core's origin: "installed" or "bundled".
-CORE_SOURCE_ENV = "WETCLUTCH_FMU_CORE"
 STATE_FORMAT = "wetclutch-fmu-state"
 STATE_VERSION = 1
 
-
-# ---------------------------------------------------------------------------------------------
-# Locating wetclutch_core
-# ---------------------------------------------------------------------------------------------
-def core_source_digest(package_dir: Path, files: list[str]) -> str:
-    """SHA-256 over the given package-relative paths and their contents (missing = differs)."""
-    digest = hashlib.sha256()
-    for rel in sorted(files):
-        path = package_dir / rel
-        digest.update(rel.encode())
-        digest.update(b"\0")
-        digest.update(path.read_bytes() if path.is_file() else b"<missing>")
-    return digest.hexdigest()
-
-
-def core_module_files() -> list[str]:
-    """Package-relative paths of the wetclutch_core modules imported so far (build time)."""
-    import wetclutch_core
-
-    root = Path(wetclutch_core.__file__).resolve().parent
-    files = []
-    for name, module in list(sys.modules.items()):
-        if (name == "wetclutch_core" or name.startswith("wetclutch_core.")) and getattr(
-                module, "__file__", None):
-            files.append(Path(module.__file__).resolve().relative_to(root).as_posix())
-    return sorted(files)
-
-
-def _installed_core_dir() -> Path | None:
-    """Directory of the importable wetclutch_core (already imported or on sys.path), if any."""
-    module = sys.modules.get("wetclutch_core")
-    if module is not None and getattr(module, "__file__", None):
-        return Path(module.__file__).resolve().parent
-    import importlib.util
-
-    bundle = str(HERE / CORE_BUNDLE)
-    saved = list(sys.path)
-    try:
-        sys.path[:] = [p for p in sys.path if p != bundle]
-        spec = importlib.util.find_spec("wetclutch_core")
-    except (ImportError, ValueError):
-        spec = None
-    finally:
-        sys.path[:] = saved
-    if spec is None or not spec.origin:
-        return None
-    return Path(spec.origin).resolve().parent
-
-
-def _stable_bundle_copy(bundle_dir: Path, digest: str) -> Path:
-    """Copy the bundled core once to a per-user cache folder named by its digest.
-
-    numba caches compiled kernels next to their source, keyed by its path and mtime: a copy at
-    a stable path compiles once per machine instead of once per instantiate.  Falls back to
-    the bundle itself when the cache folder is not writable.
-    """
-    cache_root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    target = cache_root / "wetclutch-fmu" / f"core-{digest[:16]}"
-    if (target / "wetclutch_core" / "__init__.py").is_file():
-        return target
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix="core-", dir=target.parent))
-        shutil.copytree(bundle_dir / "wetclutch_core", staging / "wetclutch_core")
-        try:
-            staging.rename(target)
-        except OSError:  # another process won the race: use its copy
-            shutil.rmtree(staging, ignore_errors=True)
-        return target if target.is_dir() else bundle_dir
-    except OSError:
-        return bundle_dir
-
-
-def load_core() -> dict[str, str]:
-    """Make ``import wetclutch_core`` resolve to sources identical to those the FMU was built with.
-
-    Order: the installed package when its sources' digest equals the one recorded at build time
-    (the normal case after ``pip install``; numba's cache is warm), else the copy bundled in the
-    FMU, via a stable per-user cache folder.  ``WETCLUTCH_FMU_CORE=installed|bundled`` forces a
-    choice.  Returns a description of the choice, logged at instantiation.
-    """
-    manifest_path = HERE / CORE_MANIFEST
-    expected, files = None, []
-    if manifest_path.is_file():
-        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
-        expected, files = manifest["source_sha256"], manifest["files"]
-    forced = os.environ.get(CORE_SOURCE_ENV, "").strip().lower()
-    installed = None if forced == "bundled" else _installed_core_dir()
-    if installed is not None:
-        matches = expected is None or core_source_digest(installed, files) == expected
-        already_imported = "wetclutch_core" in sys.modules
-        if matches or forced == "installed" or already_imported:
-            note = "" if matches else " (sources differ from the FMU's build: results may differ)"
-            return {"source": "installed", "path": str(installed), "note": note}
-    bundle_dir = HERE / CORE_BUNDLE
-    if not (bundle_dir / "wetclutch_core").is_dir():
-        raise ImportError("wetclutch_core is not installed and the FMU carries no bundled copy")
-    root = _stable_bundle_copy(bundle_dir, expected or "unknown")
-    sys.path.insert(0, str(root))
-    return {"source": "bundled", "path": str(root / "wetclutch_core"), "note": ""}
-
-
 CORE_ORIGIN = load_core()
 
-from wetclutch_core.interface import ShaftMode, check_operating_point  # noqa: E402
+from wetclutch_core.interface import (  # noqa: E402
+    ShaftMode,
+    check_operating_point,
+    fmu_input_variables,
+    fmu_output_variables,
+    input_variable,
+    output_names,
+)
 from wetclutch_core.metrics import MetricDefinitions  # noqa: E402
-from wetclutch_core.model import output_names  # noqa: E402
 from wetclutch_core.parameters import (  # noqa: E402
     FRICTION_LAWS,
     ClutchParameters,
@@ -180,6 +76,7 @@ from wetclutch_core.parameters import (  # noqa: E402
     load_parameters,
 )
 from wetclutch_core.solver import SolverError, SolverOptions, Stepper, StepperState  # noqa: E402
+from wetclutch_core.units import display_units_of  # noqa: E402
 
 
 def default_parameters() -> ClutchParameters:
@@ -189,145 +86,109 @@ def default_parameters() -> ClutchParameters:
 
 
 # ---------------------------------------------------------------------------------------------
-# The variable catalogue (the one declaration of the FMU's interface)
+# The variable catalogue (generated from the interface table and the parameter fields)
 # ---------------------------------------------------------------------------------------------
-#: Display unit shown by tools for a SI unit (the factors live in build_fmu.py UNIT_DEFINITIONS).
-DISPLAY_UNIT = {"m": "mm", "rad/s": "rpm", "K": "degC", "Pa": "MPa"}
+#: The enumeration type of ``friction_law`` (codes of parameters.FRICTION_LAWS).
+FRICTION_LAW_TYPE = EnumerationType("FrictionLaw", "friction coefficient law of MODEL.md 5",
+                                    dict(FRICTION_LAWS))
 
-#: Core output stem -> (FMU name pattern, unit, description).  Per-gap / per-pair quantities
-#: become structured arrays; ``p_control`` and ``omega_in`` are the inputs and are not repeated.
-OUTPUTS = {
-    "omega_out": ("omega_out", "rad/s", "output shaft speed w2 (its state, or omega_out_ext "
-                                        "when the shaft is external; MODEL.md 5)"),
-    "slip": ("slip", "rad/s", "slip speed w1 - w2"),
-    "torque_friction": ("torque_friction", "N*m",
-                        "asperity friction torque summed over the n pairs (MODEL.md 5, T_c)"),
-    "torque_viscous": ("torque_viscous", "N*m",
-                       "viscous film-shear torque summed over the n pairs (MODEL.md 5, T_v)"),
-    "torque": ("torque", "N*m", "total transmitted torque T_c + T_v"),
-    "clamp_force": ("clamp_force", "N", "axial load the fixed end plate takes from the pack"),
-    "friction_power": ("friction_power", "W", "power dissipated by asperity friction T_c (w1-w2)"),
-    "viscous_power": ("viscous_power", "W", "power dissipated by film shear T_v (w1-w2)"),
-    "U_gd": ("U_gd", "1", "gap deviation coefficient, paper Eq. 18 as printed (MODEL.md 7)"),
-    "U_gd_pairs": ("U_gd_pairs", "1", "gap deviation coefficient over the n friction pairs only"),
-    "W_in": ("W_in", "J", "work taken from the input shaft, integral of T w1 dt"),
-    "W_res": ("W_res", "J", "work of the output shaft's resistance torque"),
-    "E_fric": ("E_fric", "J", "energy dissipated by asperity friction"),
-    "E_visc": ("E_visc", "J", "energy dissipated by film shear"),
-    "energy_dissipated": ("energy_dissipated", "J", "E_fric + E_visc"),
-    "gap": ("gap[{i}]", "m", "oil-film gap h_{i} between element {i} and {j} (MODEL.md 1)"),
-    "x": ("x[{i}]", "m", "axial displacement of element {i} (0 = piston; MODEL.md 1)"),
-    "v": ("v[{i}]", "m/s", "axial velocity of element {i}"),
-    "torque_friction_": ("pair_torque_friction[{i}]", "N*m",
-                         "asperity friction torque of friction pair {i}"),
-    "torque_viscous_": ("pair_torque_viscous[{i}]", "N*m",
-                        "viscous torque of friction pair {i}"),
-    "contact_ratio": ("contact_ratio[{i}]", "1",
-                      "asperity contact ratio C of pair {i} (MODEL.md 4)"),
+#: The FMU's own parameters (not ClutchParameters fields): name -> (kind, variability, unit,
+#: description); their start values come from :func:`fmu_parameter_starts`.
+FMU_PARAMETERS: dict[str, tuple[str, str, str | None, str]] = {
+    "external_output_shaft": (
+        "Boolean", "fixed", None,
+        "false: the clutch's own output shaft (inertia I_f, resistance torque T_r, MODEL.md 5); "
+        "true: the output speed is the input omega_out_ext (shaft modelled by another FMU)"),
+    "load_torque_input": (
+        "Boolean", "fixed", None,
+        "true: the own output shaft is the hub only, loaded by the input T_load of a compliant "
+        "driveline (I_f w2' = T_c + T_v - T_load, no T_r; docs/COSIMULATION.md); "
+        "excludes external_output_shaft"),
+    "solver_rtol": (
+        "Real", "fixed", "1",
+        "relative tolerance of the Rosenbrock solver; every absolute tolerance scales with it "
+        "(a tolerance given by the master in fmi2SetupExperiment overrides it)"),
+    "engaged_slip_fraction": (
+        "Real", "tunable", "1",
+        "engaged = |slip| <= this fraction of omega_in (MODEL.md 8 engagement definition)"),
 }
-POWER_LOSS = ("power_loss", "W", "total dissipated power friction_power + viscous_power")
-
-INPUTS = (
-    ("p_control", "p_max_nominal", "Pa",
-     "control pressure on the piston (MODEL.md 2, 8); start: the paper's maximum pressure, "
-     "so the clutch engages"),
-    ("omega_in", "omega_in_nominal", "rad/s", "input (drum) speed w1; start: the paper's 2388 rpm"),
-    ("T_oil", "T_oil_nominal", "K", "oil temperature (viscosity, MODEL.md 6)"),
-    ("omega_out_ext", None, "rad/s", "output shaft speed imposed by another model; used only "
-                                     "when external_output_shaft = true"),
-    ("T_load", None, "N*m", "load torque on the own output shaft (the hub) from the driveline "
-                            "beyond it (a compliant shaft FMU): I_f w2' = T_c + T_v - T_load; "
-                            "used only when load_torque_input = true"),
-)
 
 
-def _split_output(core_name: str) -> tuple[str, int | None]:
-    """'gap_3' -> ('gap', 3); 'torque_friction_2' -> ('torque_friction_', 2); scalars -> None."""
-    if core_name in OUTPUTS:
-        return core_name, None
-    stem, _, index = core_name.rpartition("_")
-    key = stem + "_" if stem in ("torque_friction", "torque_viscous") else stem
-    return key, int(index)
+def fmu_parameter_starts() -> dict[str, Any]:
+    """Start values of :data:`FMU_PARAMETERS`: the own shaft, the core's tolerances."""
+    return {"external_output_shaft": False, "load_torque_input": False,
+            "solver_rtol": SolverOptions().rtol,
+            "engaged_slip_fraction": MetricDefinitions().slip_fraction}
+
+
+#: Outputs the FMU derives from the core's outputs: name -> (kind, variability, unit, text).
+DERIVED_OUTPUTS: dict[str, tuple[str, str, str | None, str]] = {
+    "power_loss": ("Real", "continuous", "W",
+                   "total dissipated power friction_power + viscous_power"),
+    "engaged": ("Boolean", "discrete", None,
+                "true while |slip| <= engaged_slip_fraction * omega_in and omega_in > 0"),
+}
+
+
+def _display_unit(unit: str | None) -> str | None:
+    """The display unit tools show for an SI unit (wetclutch_core.units), if any."""
+    shown = display_units_of(unit) if unit else []
+    return shown[0].name if shown else None
 
 
 class Variable(CatalogueVariable):
-    """One FMU variable: FMI attributes (display unit from :data:`DISPLAY_UNIT`) plus where
-    its value lives."""
+    """One FMU variable: FMI attributes plus where its value lives."""
 
     def __init__(self, name: str, kind: str, causality: str, variability: str, description: str,
                  unit: str | None = None, start: Any = None, min_value: float | None = None,
-                 max_value: float | None = None, declared_type: str | None = None,
-                 field: str | None = None, output_index: int | None = None) -> None:
+                 max_value: float | None = None, declared_type: EnumerationType | None = None,
+                 field: str | None = None, output_index: int | None = None,
+                 display_unit: str | None = None) -> None:
         super().__init__(name, kind, causality, variability, description, unit, start,
-                         min_value, max_value, declared_type,
-                         DISPLAY_UNIT.get(unit) if unit else None)
+                         min_value, max_value, declared_type, display_unit)
         self.field = field  # ClutchParameters field name, for parameters
         self.output_index = output_index  # index into Stepper.output_vector(), for outputs
 
 
-def build_catalogue(params: ClutchParameters, rtol: float) -> list[Variable]:
-    """Inputs, parameters (one per ClutchParameters field + FMU parameters), outputs, in order."""
-    out: list[Variable] = []
-    for name, field_name, unit, description in INPUTS:
-        start = float(getattr(params, field_name)) if field_name else 0.0
-        out.append(Variable(name, "Real", "input", "continuous", description, unit, start))
-    out.append(Variable(
-        "external_output_shaft", "Boolean", "parameter", "fixed",
-        "false: the clutch's own output shaft (inertia I_f, resistance torque T_r, MODEL.md 5); "
-        "true: the output speed is the input omega_out_ext (shaft modelled by another FMU)",
-        start=False))
-    out.append(Variable(
-        "load_torque_input", "Boolean", "parameter", "fixed",
-        "true: the own output shaft is the hub only, loaded by the input T_load of a compliant "
-        "driveline (I_f w2' = T_c + T_v - T_load, no T_r; docs/COSIMULATION.md); "
-        "excludes external_output_shaft", start=False))
-    out.append(Variable(
-        "solver_rtol", "Real", "parameter", "fixed",
-        "relative tolerance of the Rosenbrock solver; every absolute tolerance scales with it "
-        "(a tolerance given by the master in fmi2SetupExperiment overrides it)", "1", rtol,
-        min_value=0.0))
-    out.append(Variable(
-        "engaged_slip_fraction", "Real", "parameter", "tunable",
-        "engaged = |slip| <= this fraction of omega_in (MODEL.md 8 engagement definition)", "1",
-        MetricDefinitions().slip_fraction, min_value=0.0))
-    for f in fields_info():
-        md = f.metadata
-        variability = "tunable" if md.get("tunable", True) else "fixed"
-        description = f"{md['description']} [{md['source']}]"
-        value = getattr(params, f.name)
-        if "choices" in md:
-            items = ", ".join(f"{k} = {v}" for k, v in FRICTION_LAWS.items())
-            out.append(Variable(f.name, "Enumeration", "parameter", variability,
-                                f"{description} ({items})", start=FRICTION_LAWS[value],
-                                declared_type="FrictionLaw", field=f.name))
-            continue
-        lower, upper = md["bounds"]
-        if md.get("integer"):
-            # n_pairs is structural (state layout, output arrays): only the built value is valid
-            out.append(Variable(f.name, "Integer", "parameter", "fixed",
-                                description + "; structural: fixed when the FMU was built",
-                                start=int(value), min_value=int(value), max_value=int(value),
-                                field=f.name))
-            continue
-        out.append(Variable(f.name, "Real", "parameter", variability, description, md["unit"],
-                            float(value), min_value=float(lower),
-                            max_value=float(upper) if math.isfinite(upper) else None,
-                            field=f.name))
-    n = params.n_pairs
-    for index, core_name in enumerate(output_names(n)):
-        if core_name in ("p_control", "omega_in"):
-            continue
-        key, i = _split_output(core_name)
-        pattern, unit, description = OUTPUTS[key]
-        name = pattern.format(i=i)
-        j = None if i is None else ("the end plate" if i == n else i + 1)
-        text = description.format(i=i, j=j)
-        out.append(Variable(name, "Real", "output", "continuous", text, unit,
-                            output_index=index))
-    out.append(Variable(POWER_LOSS[0], "Real", "output", "continuous", POWER_LOSS[2],
-                        POWER_LOSS[1]))
-    out.append(Variable("engaged", "Boolean", "output", "discrete",
-                        "true while |slip| <= engaged_slip_fraction * omega_in and omega_in > 0"))
+def _model_parameter(f, params: ClutchParameters) -> Variable:
+    """The FMU parameter of one ClutchParameters field (``tunable`` metadata -> variability)."""
+    md = f.metadata
+    variability = "tunable" if md.get("tunable", True) else "fixed"
+    description = f"{md['description']} [{md['source']}]"
+    value = getattr(params, f.name)
+    if "choices" in md:
+        items = ", ".join(f"{k} = {v}" for k, v in FRICTION_LAW_TYPE.items.items())
+        return Variable(f.name, "Enumeration", "parameter", variability,
+                        f"{description} ({items})", start=FRICTION_LAW_TYPE.items[value],
+                        declared_type=FRICTION_LAW_TYPE, field=f.name)
+    if md.get("integer"):
+        # n_pairs is structural (state layout, output arrays): only the built value is valid
+        return Variable(f.name, "Integer", "parameter", "fixed",
+                        description + "; structural: fixed when the FMU was built",
+                        start=int(value), min_value=int(value), max_value=int(value),
+                        field=f.name)
+    lower, upper = md["bounds"]
+    return Variable(f.name, "Real", "parameter", variability, description, md["unit"],
+                    float(value), min_value=float(lower),
+                    max_value=float(upper) if math.isfinite(upper) else None, field=f.name,
+                    display_unit=_display_unit(md["unit"]))
+
+
+def build_catalogue(params: ClutchParameters) -> list[Variable]:
+    """Inputs, FMU parameters, model parameters, outputs: the value-reference order."""
+    out = [Variable(v["name"], "Real", "input", "continuous", v["description"], v["unit"],
+                    v["start"], v["min"], v["max"], display_unit=v["display_unit"])
+           for v in fmu_input_variables(params)]
+    starts = fmu_parameter_starts()
+    for name, (kind, variability, unit, text) in FMU_PARAMETERS.items():
+        out.append(Variable(name, kind, "parameter", variability, text, unit, starts[name],
+                            min_value=0.0 if kind == "Real" else None))
+    out += [_model_parameter(f, params) for f in fields_info()]
+    out += [Variable(v["name"], "Real", "output", "continuous", v["description"], v["unit"],
+                     output_index=v["output_index"], display_unit=v["display_unit"])
+            for v in fmu_output_variables(params.n_pairs)]
+    out += [Variable(name, kind, "output", variability, text, unit)
+            for name, (kind, variability, unit, text) in DERIVED_OUTPUTS.items()]
     return out
 
 
@@ -349,9 +210,7 @@ class WetClutchSlave(ProjectSlave):
         super().__init__(**kwargs)
         self._params = default_parameters()
         self._master_rtol: float | None = None
-        self._open_instance(MODEL_IDENTIFIER, _core_version(),
-                            build_catalogue(self._params, SolverOptions().rtol))
-        self._ne = self._params.n_pairs + 1
+        self._open_instance(MODEL_IDENTIFIER, _core_version(), build_catalogue(self._params))
         self._stepper: Stepper | None = None
         self._rollback: StepperState | None = None  # buffers of _snapshot
         self._applied_to: Stepper | None = None  # the stepper that holds the held inputs
@@ -359,8 +218,7 @@ class WetClutchSlave(ProjectSlave):
         self._outputs: np.ndarray | None = None  # cache of the core output vector
         self._real_out_index = {vr: v.output_index for vr, v in self._by_vr.items()
                                 if v.output_index is not None}
-        self._power_loss_vr = next(vr for vr, v in self._by_vr.items() if v.name == "power_loss")
-        self._engaged_vr = next(vr for vr, v in self._by_vr.items() if v.name == "engaged")
+        self._input_names = [v.name for v in self._catalogue if v.causality == "input"]
         names = output_names(self._params.n_pairs)
         self._i_slip = names.index("slip")
         self._i_omega_in = names.index("omega_in")
@@ -379,19 +237,21 @@ class WetClutchSlave(ProjectSlave):
             self._outputs = None
         return self._stepper
 
-    def _held_inputs(self) -> dict[str, Any]:
-        """Keyword arguments of Stepper.set_inputs (raises ValueError on a contradictory
-        shaft configuration)."""
-        from wetclutch_core.interface import ShaftMode
-
+    def _shaft_mode(self) -> ShaftMode:
+        """The shaft mode the FMU parameters select (ValueError if they contradict)."""
         v = self._values
         if v["external_output_shaft"] and v["load_torque_input"]:
             raise ValueError("external_output_shaft and load_torque_input are both true: "
                              "choose one shaft mode")
-        mode = (ShaftMode.LOAD_TORQUE if v["load_torque_input"] else
+        return (ShaftMode.LOAD_TORQUE if v["load_torque_input"] else
                 ShaftMode.IMPOSED_SPEED if v["external_output_shaft"] else ShaftMode.OWN)
-        return {"p_control": v["p_control"], "omega_in": v["omega_in"], "T_oil": v["T_oil"],
-                "omega_out_ext": v["omega_out_ext"], "T_load": v["T_load"], "shaft_mode": mode}
+
+    def _held_inputs(self) -> dict[str, Any]:
+        """Keyword arguments of Stepper.set_inputs: every interface input and the shaft mode
+        (raises ValueError on a contradictory shaft configuration)."""
+        held = {name: self._values[name] for name in self._input_names}
+        held["shaft_mode"] = self._shaft_mode()
+        return held
 
     def _apply_inputs(self, stepper: Stepper) -> None:
         """Give ``stepper`` the held inputs unless it has them already (the core validates
@@ -443,10 +303,7 @@ class WetClutchSlave(ProjectSlave):
                 return None  # the same valid value again (most steps of a master)
             self._outputs = None
             self._inputs_changed = True
-            self._store_input(var, value)
-            if math.isfinite(value) and not self._inputs_applied():
-                self._check_input(var, value)
-            return None
+            return self._hold_input(var, value)
         if var.field is not None:
             return self._set_parameter(var, value)
         if var.name == "solver_rtol" and not (math.isfinite(value) and 0.0 < value < 1.0):
@@ -471,14 +328,26 @@ class WetClutchSlave(ProjectSlave):
             return False
         return True
 
-    def _check_input(self, var: Variable, value: float) -> None:
-        """Log (status fmi2Warning) an input outside the core's envelope at once, judged alone
-        (``interface.check_operating_point``, in the shaft mode of the FMU); it is held, and
-        every doStep is discarded until a valid value is set (see ``_store_input``)."""
+    def _hold_input(self, var: Variable, value: float) -> None:
+        """Hold an input value.  One the shaft mode does not use is ignored, whatever its value
+        (NaN in omega_out_ext with the own shaft); a used one that is not finite or outside the
+        envelope is logged at once (fmi2Warning), and every doStep is discarded until a valid
+        value is set."""
         try:
-            mode = self._held_inputs()["shaft_mode"]
+            mode = self._shaft_mode()
         except ValueError:  # contradictory shaft flags: reported by the next doStep
             mode = ShaftMode.OWN
+        if mode not in input_variable(var.name).used_in:
+            self._values[var.name] = value
+            return None
+        self._store_input(var, value)
+        if math.isfinite(value) and not self._inputs_applied():
+            self._check_input(var, value, mode)
+        return None
+
+    def _check_input(self, var: Variable, value: float, mode: ShaftMode) -> None:
+        """Log (status fmi2Warning) an input outside the core's envelope, judged alone
+        (``interface.check_operating_point``, in the shaft mode of the FMU)."""
         try:
             check_operating_point({var.name: value}, mode)
         except ValueError as exc:
@@ -491,7 +360,7 @@ class WetClutchSlave(ProjectSlave):
             return self._error(f"{var.name} = {value}: the number of friction pairs is "
                                f"structural; this FMU was built for {var.start} (rebuild it)")
         if var.kind == "Enumeration":
-            by_code = {code: name for name, code in FRICTION_LAWS.items()}
+            by_code = {code: name for name, code in var.declared_type.items.items()}
             if value not in by_code:
                 return self._error(f"{var.name} = {value}: must be one of "
                                    + ", ".join(f"{c} ({n})" for c, n in by_code.items()))
@@ -632,7 +501,7 @@ class WetClutchSlave(ProjectSlave):
                 if var.field is not None:
                     value = state["values"][var.name]
                     if var.kind == "Enumeration":
-                        value = {c: n for n, c in FRICTION_LAWS.items()}[value]
+                        value = {c: n for n, c in var.declared_type.items.items()}[value]
                     params = params.replace(**{var.field: value}) \
                         if getattr(params, var.field) != value else params
             self._params = params

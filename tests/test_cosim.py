@@ -131,6 +131,36 @@ def test_parameter_sets_of_the_package_reach_every_fmu(cosim_dist):
         read_system(ssp, "paper_table9")
 
 
+def test_a_parameter_the_fmu_refuses_is_a_cosim_error_naming_it(cosim_dist, tmp_path, capsys):
+    """fmpy raises FMICallException from setReal when the FMU returns fmi2Error (k_s = -1 in
+    the bound .ssv); the master reports the component, the parameter, the value and the
+    FMU's reason, as a CosimError (the CLI: exit 2, no traceback)."""
+    import re
+    import zipfile
+
+    from wetclutch_core.cosim.ssp_package import binding_source, default_parameter_set
+
+    ssp = cosim_dist["WetClutchDrivetrain.ssp"]
+    bad = tmp_path / "bad_k_s.ssp"
+    member = binding_source(default_parameter_set(), "clutch")
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(bad, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == member:
+                data, count = re.subn(rb'(name="k_s"[^>]*>\s*<ssv:Real value=")[^"]+',
+                                      rb"\g<1>-1.0", data)
+                assert count == 1
+            dst.writestr(info, data)
+    with read_system(bad) as description:
+        with pytest.raises(CosimError, match=r"clutch: the FMU refused the parameter "
+                                             r"k_s = -1\.0 N/m \(status 3\): k_s = -1\.0 "
+                                             r"rejected"):
+            coupling._instantiate(description, "clutch")
+    assert cli.main(["cosim", "--ssp", str(bad), "--t-end", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert "k_s = -1.0" in err and "Traceback" not in err
+
+
 def test_drivetrain_fmu_replays_a_restored_state_and_discards_a_nan_hub_speed(cosim_dist,
                                                                              tmp_path):
     from fmpy.fmi1 import FMICallException

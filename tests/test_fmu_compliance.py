@@ -362,6 +362,29 @@ def test_external_output_shaft_follows_omega_out_ext(md, unzipped):
     inst.close()
 
 
+def test_nan_in_an_unused_input_neither_warns_nor_blocks_a_step(md, unzipped):
+    """omega_out_ext is used only with external_output_shaft = true, T_load only with
+    load_torque_input = true: with the own shaft a NaN in either is ignored, the steps are
+    taken and give the same trajectory as finite values."""
+    clean = Instance(md, unzipped, "finite").initialize()
+    expected = clean.run(0.05, 1e-3, ("torque", "omega_out", "gap[1]"))
+    clean.close()
+    inst = Instance(md, unzipped, "nan_unused").initialize()
+    for name in ("omega_out_ext", "T_load"):
+        assert inst.set_status(name, math.nan) == 0
+    assert inst.run(0.05, 1e-3, ("torque", "omega_out", "gap[1]")).tolist() == expected.tolist()
+    assert not inst.statuses() & {WARNING, DISCARD, ERROR}
+    inst.close()
+    used = Instance(md, unzipped, "nan_used")
+    used.fmu.setupExperiment(startTime=0.0)
+    used.fmu.enterInitializationMode()
+    used.fmu.setBoolean([used.vr["external_output_shaft"]], [True])
+    used.fmu.exitInitializationMode()
+    assert used.set_status("omega_out_ext", math.nan) == WARNING
+    assert used.step(1e-3) == DISCARD and "omega_out_ext" in used.messages[-1][1]
+    used.close()
+
+
 def test_the_project_binary_needs_no_exit_guard(md, unzipped):
     """pythonfmu 0.7's binary resets a freed shared_ptr at exit (use-after-free in
     finalizePythonInterpreter); the slave then registers an atexit reset for it

@@ -11,6 +11,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "fmu_src"))
+sys.path.insert(0, str(ROOT))
 
 import wetclutch_fmu_slave as slave_module  # noqa: E402
 
@@ -85,3 +86,36 @@ def test_parameters_are_validated_by_the_core():
     status, text = messages(slave)[-1]
     assert status == 3 and "R_i" in text and "smaller than R_o" in text
     assert slave.get_real([vr_of(slave, "R_i")]) != [0.5]
+
+
+def test_catalogue_inputs_and_outputs_come_from_the_interface_table():
+    from wetclutch_core import interface
+
+    params = slave_module.default_parameters()
+    catalogue = slave_module.build_catalogue(params)
+    inputs = [v for v in catalogue if v.causality == "input"]
+    assert [(v.name, v.unit, v.display_unit, v.start, v.min, v.max) for v in inputs] == [
+        (d["name"], d["unit"], d["display_unit"], d["start"], d["min"], d["max"])
+        for d in interface.fmu_input_variables(params)]
+    core_outputs = [v for v in catalogue if v.output_index is not None]
+    assert [(v.name, v.unit, v.output_index) for v in core_outputs] == [
+        (d["name"], d["unit"], d["output_index"])
+        for d in interface.fmu_output_variables(params.n_pairs)]
+    names = interface.output_names(params.n_pairs)
+    assert names[core_outputs[0].output_index] == "omega_out"
+    assert names[next(v.output_index for v in catalogue if v.name == "gap[8]")] == "gap_8"
+    enumerations = {v.name: v.declared_type.name for v in catalogue if v.declared_type}
+    assert enumerations == {"friction_law": "FrictionLaw"}
+
+
+def test_docs_variable_table_is_generated_from_the_catalogue():
+    import build_fmu
+
+    assert not build_fmu.docs_are_stale(), "run: python build_fmu.py --update-docs"
+    table = build_fmu.current_variable_table()
+    for name in ("T_load", "load_torque_input", "friction_law", "power_loss", "engaged"):
+        assert f"| `{name}` |" in table, name
+    assert "`gap[0..8]`" in table and "`contact_ratio[1..8]`" in table
+    text = (ROOT / "docs" / "FMU.md").read_text(encoding="utf-8")
+    edited = text.replace("| `T_load` | input |", "| `T_load` | output |")
+    assert build_fmu.docs_with_variable_table(edited, table) == text

@@ -17,7 +17,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import build_fmu  # noqa: E402
 from wetclutch_core.cosim import masters, ssp_package  # noqa: E402
 from wetclutch_core.cosim.compare import master_metrics  # noqa: E402
 from wetclutch_core.cosim.coupling import run_monolithic  # noqa: E402
@@ -30,6 +29,7 @@ from fmpy.ssp.ssd import read_ssd, read_ssv  # noqa: E402
 #: Parameter values every master must have applied (bound by the .ssv; the FMU's own start
 #: value of the hub's inertia is the whole shaft's, I_f = 0.3 in wetclutch.fmu).
 BOUND = {"clutch.I_f": 0.1, "drivetrain.k_shaft": 5e3}
+COMPONENT_FILES = tuple(ssp_package.COMPONENT_FMUS.values())
 
 
 @pytest.fixture(scope="session")
@@ -78,10 +78,17 @@ def test_committed_ssp_sources_are_generated_from_the_parameter_sets():
         assert {"clutch.k_s", "drivetrain.k_shaft", "pressure.p_max"} <= prefixed
 
 
-def test_unit_strings_resolve_to_the_same_base_units_as_the_fmus():
-    for unit, exponents in {**build_fmu.UNIT_DEFINITIONS,
-                            **build_fmu.DRIVETRAIN_UNIT_DEFINITIONS}.items():
-        assert ssp_package.base_unit_exponents(unit) == exponents, unit
+def test_unit_strings_resolve_to_the_same_base_units_as_the_fmus(cosim_dist):
+    from lxml import etree
+
+    for fmu in COMPONENT_FILES:
+        with zipfile.ZipFile(cosim_dist[fmu]) as zf:
+            root = etree.fromstring(zf.read("modelDescription.xml"))
+        units = root.findall("UnitDefinitions/Unit")
+        assert units, fmu
+        for unit in units:
+            exponents = {k: int(v) for k, v in unit.find("BaseUnit").attrib.items()}
+            assert ssp_package.base_unit_exponents(unit.get("name")) == exponents, unit.get("name")
     with pytest.raises(ssp_package.SspError, match="unknown symbol 'furlong'"):
         ssp_package.base_unit_exponents("furlong/s")
 

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from numba import njit
 
+from wetclutch_core import step_control
 from wetclutch_core.interface import ShaftMode, check_operating_point, nominal_inputs
 from wetclutch_core.linalg import factor_w, solve_w
 from wetclutch_core.model import (
@@ -75,17 +76,10 @@ STATUS_MESSAGES = {
     STATUS_NON_FINITE: "state became non-finite",
 }
 
-# Step-size control (Hairer-Wanner II, IV.2; scipy's rk.py names): h_new = h * factor with
-# factor = SAFETY err^ERROR_EXPONENT, the embedded estimate being O(h^3).
-SAFETY = 0.9
-MIN_FACTOR = 0.2  # smallest cut after one rejection
-MAX_FACTOR = 5.0  # largest growth after an accepted step
+# Step-size control (Hairer-Wanner II, IV.2; scipy's rk.py names), shared with the drivetrain
+# FMU (step_control.py): h_new = h * factor, factor = SAFETY err^ERROR_EXPONENT, the embedded
+# estimate being O(h^3).
 ERROR_EXPONENT = -1.0 / 3.0
-#: cap on the cut after a repeated rejection: the h^3 model of the estimate has failed (a
-#: stiff transient after an input step)
-REPEATED_REJECTION_FACTOR = 0.1
-#: cut when the error is not finite (the trial step left the domain of the laws)
-NON_FINITE_FACTOR = 0.25
 
 # counter indices (one place: COUNTER_NAMES and counters_dict)
 COUNT_RHS, COUNT_JACOBIAN, COUNT_LU, COUNT_ACCEPTED, COUNT_REJECTED = range(5)
@@ -160,26 +154,8 @@ class SolverOptions:
 # ---------------------------------------------------------------------------------------
 # the stepping loop (the linear algebra of W is in linalg.py)
 # ---------------------------------------------------------------------------------------
-@njit(cache=True, **NO_REFCOUNT)
-def next_step_factor(err, accepted, rejected_before):
-    """Factor on h after a step with error norm ``err`` (accepted when err <= 1).
-
-    Accepted: min(MAX_FACTOR, SAFETY err^(-1/3)), no growth right after a rejection
-    (Hairer-Wanner).  Rejected: max(MIN_FACTOR, SAFETY err^(-1/3)), at most
-    REPEATED_REJECTION_FACTOR when the previous step was rejected too, NON_FINITE_FACTOR for a
-    non-finite error.  Plain floats in and out: the drivetrain FMU's integrator can use it.
-    """
-    if accepted:
-        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
-        if rejected_before:
-            factor = min(factor, 1.0)
-        return factor
-    if not math.isfinite(err):
-        return NON_FINITE_FACTOR
-    factor = max(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT)
-    if rejected_before:
-        factor = min(factor, REPEATED_REJECTION_FACTOR)
-    return factor
+#: step_control.next_step_factor compiled for the stepping loop (called with ERROR_EXPONENT)
+next_step_factor = njit(cache=True, **NO_REFCOUNT)(step_control.next_step_factor)
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -297,7 +273,7 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
             err = error_norm(h_try, y, ys, k1, k2, k3, rtol, atol)
         steps += 1
         accepted = err <= 1.0
-        factor = next_step_factor(err, accepted, rejected_before)
+        factor = next_step_factor(err, accepted, rejected_before, ERROR_EXPONENT)
         rejected_before = not accepted
         if accepted:
             t = t_end if last else t + h_try

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+from wetclutch_core.interface import SHAFT_FIELDS
 from wetclutch_core.parameters import ClutchParameters
 
 
@@ -62,24 +63,54 @@ class DrivelineParameters:
         return clutch.I_f - self.hub_inertia
 
 
-#: Units and descriptions of the drivetrain FMU's shaft parameters (SSP .ssv, FMU variables).
-DRIVETRAIN_FIELDS = {
-    "I_load": ("kg*m2", "load inertia beyond the shaft, I_f - hub_inertia"),
-    "T_r": ("N*m", "resistance torque of the load, opposing rotation (paper Table 1)"),
-    "shaft_speed_eps": ("rad/s", "speed scale of tanh(w/eps) in the resistance torque"),
-    "k_shaft": ("N*m/rad", "torsional stiffness of the shaft"),
-    "c_shaft": ("N*m*s/rad", "torsional damping of the shaft"),
+@dataclass(frozen=True)
+class ShaftField:
+    """One shaft parameter of the drivetrain FMU (SI), declared once for its FMU variable
+    (``fmu_src/drivetrain_inertia_slave.py``, via the file build_fmu.py writes into the FMU)
+    and its .ssv entry (``ssp_package``)."""
+
+    unit: str
+    description: str
+    tunable: bool = False  # FMI variability tunable (settable between steps), else fixed
+    positive: bool = True  # must be > 0 (else >= 0)
+
+
+#: The drivetrain FMU's shaft parameters in its value-reference order.  ``T_r`` and
+#: ``shaft_speed_eps`` are the clutch's fields of the same name (interface.SHAFT_FIELDS: the
+#: load side takes them over), ``I_load`` the rest of its ``I_f``.
+DRIVETRAIN_FIELDS: dict[str, ShaftField] = {
+    "I_load": ShaftField("kg*m2", "load inertia beyond the shaft (paper Table 1's I_f minus "
+                                  "the clutch hub's)"),
+    "T_r": ShaftField("N*m", "resistance torque of the load, opposing rotation, vanishing at "
+                             "standstill (paper Table 1; MODEL.md 5)",
+                      tunable=True, positive=False),
+    "shaft_speed_eps": ShaftField("rad/s", "speed scale of tanh(w/eps) replacing sgn(w) in the "
+                                           "resistance torque (MODEL.md 5 [assumed])"),
+    "k_shaft": ShaftField("N*m/rad", "torsional stiffness of the shaft (docs/COSIMULATION.md)"),
+    "c_shaft": ShaftField("N*m*s/rad", "torsional damping of the shaft (docs/COSIMULATION.md)",
+                          positive=False),
 }
 
 
 def drivetrain_values(clutch: ClutchParameters,
                       driveline: DrivelineParameters | None = None) -> dict[str, float]:
-    """Parameter values of the drivetrain FMU for this clutch set (names of DRIVETRAIN_FIELDS)."""
+    """Parameter values of the drivetrain FMU for this clutch set (names of DRIVETRAIN_FIELDS):
+    the clutch's shaft fields but I_f as they are, I_load = I_f - I_hub, the shaft's k and c."""
     driveline = driveline or DrivelineParameters()
     driveline.validate(clutch)
-    return {"I_load": driveline.load_inertia(clutch), "T_r": float(clutch.T_r),
-            "shaft_speed_eps": float(clutch.shaft_speed_eps),
-            "k_shaft": driveline.shaft_stiffness, "c_shaft": driveline.shaft_damping}
+    taken_over = {name: float(getattr(clutch, name)) for name in SHAFT_FIELDS if name != "I_f"}
+    values = {"I_load": driveline.load_inertia(clutch), **taken_over,
+              "k_shaft": driveline.shaft_stiffness, "c_shaft": driveline.shaft_damping}
+    return {name: values[name] for name in DRIVETRAIN_FIELDS}
+
+
+def drivetrain_declarations(clutch: ClutchParameters,
+                            driveline: DrivelineParameters | None = None) -> dict[str, dict]:
+    """``{name: {"start", "unit", "description", "tunable", "positive"}}`` of every shaft
+    parameter: what build_fmu.py writes into the drivetrain FMU (which imports nothing from
+    this package at run time)."""
+    return {name: {"start": value, **asdict(DRIVETRAIN_FIELDS[name])}
+            for name, value in drivetrain_values(clutch, driveline).items()}
 
 
 def clutch_hub_values(driveline: DrivelineParameters | None = None) -> dict[str, float]:

@@ -1,5 +1,11 @@
 """One FMU instance for the project's master: an fmpy FMU2Slave with typed SSP start values,
-log capture, and errors raised as :class:`~wetclutch_core.cosim.system.CosimError`."""
+log capture, and errors raised as :class:`~wetclutch_core.cosim.system.CosimError`.
+
+fmpy raises ``FMICallException`` for a call that returns fmi2Error (the project's FMUs do for a
+parameter value they refuse, ``k_s = -1``): it is turned into a CosimError naming the
+component, the variable, the value and the FMU's own message; an instance that fails while it
+is being set up is freed before the error is raised.
+"""
 
 from __future__ import annotations
 
@@ -47,12 +53,37 @@ class FmuInstance:
                              instanceName=name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         self._alive = True
-        self.fmu.setupExperiment(startTime=start_time)
+        self._initialized = False
+        try:
+            self._set_up(start_values, start_time)
+        except BaseException:
+            self.close()
+            raise
+
+    def _set_up(self, start_values: dict[str, ParameterValue], start_time: float) -> None:
+        """Experiment, start values, initialization mode (FMI 2.0 sec. 4.2.4)."""
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            self.fmu.setupExperiment(startTime=start_time)
+        except FMICallException as exc:
+            raise CosimError(f"{self.name}: fmi2SetupExperiment(startTime = {start_time!r}) "
+                             f"failed (status {exc.status}): {self._last_message()}") from None
         for var_name, value in start_values.items():
             self.set_value(var_name, value)
         self._check_errors("applying the start values")
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
+        try:
+            self.fmu.enterInitializationMode()
+            self.fmu.exitInitializationMode()
+        except FMICallException as exc:
+            raise CosimError(f"{self.name}: initialization failed (status {exc.status}): "
+                             f"{self._last_message()}") from None
+        self._initialized = True
+
+    def _last_message(self) -> str:
+        """The FMU's newest message of status warning or worse (else its newest message)."""
+        bad = [m for s, m in self.messages if s >= 1]
+        return (bad or [m for _, m in self.messages] or ["no message"])[-1]
 
     def vr(self, name: str) -> int:
         try:
@@ -61,10 +92,22 @@ class FmuInstance:
             raise CosimError(f"{self.name}: no variable {name!r}") from None
 
     def set_value(self, name: str, value: ParameterValue) -> None:
-        """Apply one SSP parameter value (typed; units must be the FMU's, no conversion)."""
+        """Apply one SSP parameter value (typed; units must be the FMU's, no conversion);
+        CosimError when the FMU refuses it."""
+        from fmpy.fmi1 import FMICallException
+
         var = self.variables.get(name)
         if var is None:
             raise CosimError(f"{self.name}: parameter {name!r} is not a variable of the FMU")
+        try:
+            self._set_typed(var, name, value)
+        except FMICallException as exc:
+            unit = f" {value.unit}" if value.unit else ""
+            raise CosimError(f"{self.name}: the FMU refused the parameter {name} = "
+                             f"{value.value}{unit} (status {exc.status}): "
+                             f"{self._last_message()}") from None
+
+    def _set_typed(self, var, name: str, value: ParameterValue) -> None:
         vr = [var.valueReference]
         if value.type == "Real":
             if value.unit and var.unit and value.unit != var.unit:
@@ -104,9 +147,11 @@ class FmuInstance:
                              f"(status {exc.status}): {reason}") from None
 
     def close(self) -> None:
+        """Terminate (once initialized) and free the instance; idempotent."""
         if self._alive:
             self._alive = False
             try:
-                self.fmu.terminate()
+                if self._initialized:
+                    self.fmu.terminate()
             finally:
                 self.fmu.freeInstance()

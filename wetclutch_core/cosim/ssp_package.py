@@ -18,6 +18,9 @@ Sources (``ssp/``, generated here, committed):
 - ``<set>/<component>.ssv`` for every TOML in ``wetclutch_core/parameter_sets``, names without
   the component prefix; ``<set>.ssv`` the same values with ``component.`` prefixes (not bound;
   the form ``fmpy.ssp.simulation.simulate_ssp(parameter_set=...)`` takes).
+- ``inputs/paper_scenario.csv``: the paper's scenario (``scenarios.paper_scenario_si`` at the
+  default set's operating point) as an input table of the clutch FMU, a column per input of
+  ``interface.INPUTS`` (``fmpy simulate --input-file``, the FMU's reference result).
 
 What the common masters' SSP readers need, and this layout gives (docs/COSIMULATION.md):
 libcosim (``ssp_parser.cpp``) and ecos (``ssp.cpp``) accept only connections with both ends on
@@ -44,14 +47,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from wetclutch_core import units
-from wetclutch_core.interface import nominal_fields
+from wetclutch_core.interface import INPUTS, nominal_fields
 from wetclutch_core.parameters import (
     PARAMETER_SET_DIR,
     ClutchParameters,
     fields_info,
     load_parameters,
 )
-from wetclutch_core.scenarios import PAPER_T_END
+from wetclutch_core.scenarios import PAPER_T_END, paper_scenario_si
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -70,6 +73,8 @@ COMPONENT_FMUS = {PRESSURE: "pressure_profile.fmu", CLUTCH: "wetclutch.fmu",
 CLUTCH_FMU = COMPONENT_FMUS[CLUTCH]
 SSP_FILE = f"{SYSTEM_NAME}.ssp"
 SSD_FILE = "SystemStructure.ssd"
+#: The paper scenario as an input table of the clutch FMU (relative to ssp/).
+SCENARIO_INPUT_FILE = "inputs/paper_scenario.csv"
 #: libcosim's annotation namespace (OSPAnnotations.xsd) for its default algorithm and step.
 OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 
@@ -210,7 +215,8 @@ def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
                        f"start value of the input {inp}: the set's {field} (operating point)"))
     clutch.append(("load_torque_input", "Boolean", True, "",
                    "the own output shaft is the hub, loaded by T_load from the drivetrain"))
-    drivetrain = [(name, "Real", value, DRIVETRAIN_FIELDS[name][0], DRIVETRAIN_FIELDS[name][1])
+    drivetrain = [(name, "Real", value, DRIVETRAIN_FIELDS[name].unit,
+                   DRIVETRAIN_FIELDS[name].description)
                   for name, value in drivetrain_values(params).items()]
     profile = dict(paper_profile(), p_max=float(params.p_max_nominal))
     pressure = [(name, "Real", value, "Pa" if name == "p_max" else "s",
@@ -317,9 +323,28 @@ def default_parameter_set() -> str:
     return "paper_calibrated" if "paper_calibrated" in names else "paper_table1"
 
 
+def scenario_input_table(params: ClutchParameters) -> bytes:
+    """The paper's scenario (MODEL.md 8) at the set's nominal operating point as a CSV input
+    table of the clutch FMU: ``time`` and one column per input of ``interface.INPUTS`` (SI), a
+    row at every breakpoint of the pressure schedule and at the stop time (fmpy interpolates
+    linearly between rows); inputs the scenario does not set keep their start value."""
+    scenario = paper_scenario_si(params.omega_in_nominal, params.p_max_nominal,
+                                 params.T_oil_nominal)
+    times = sorted({float(t) for t in scenario.pressure_times if t < scenario.t_end}
+                   | {scenario.t_end})
+    held = {"omega_in": scenario.omega_in, "T_oil": scenario.T_oil}
+    lines = [",".join(["time", *(v.name for v in INPUTS)])]
+    for t in times:
+        row = {v.name: held.get(v.name, v.nominal(params)) for v in INPUTS}
+        row["p_control"] = float(scenario.pressure(t))
+        lines.append(",".join(_fmt(x) for x in (t, *row.values())))
+    return ("\n".join(lines) + "\n").encode("utf-8")
+
+
 def source_documents() -> dict[str, bytes]:
     """Path (relative to ssp/) -> content of every generated SSP source."""
-    docs = {SSD_FILE: system_structure_xml(default_parameter_set())}
+    docs = {SSD_FILE: system_structure_xml(default_parameter_set()),
+            SCENARIO_INPUT_FILE: scenario_input_table(load_parameters())}
     for name in parameter_set_names():
         per_component = component_parameters(load_parameters(name))
         origin = f"wetclutch_core/parameter_sets/{name}.toml (generated, do not edit)"
@@ -334,7 +359,7 @@ def source_documents() -> dict[str, bytes]:
 
 
 def generate_sources(ssp_dir: Path = REPO_SSP_DIR) -> list[Path]:
-    """Write the ssd and the .ssv files into ``ssp_dir`` (atomically each)."""
+    """Write the ssd, the .ssv files and the input table into ``ssp_dir`` (atomically each)."""
     from wetclutch_core.io import write_text_atomic
 
     written = []
