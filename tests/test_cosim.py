@@ -216,6 +216,19 @@ def test_cosim_command_prints_json_and_refuses_bad_runs(cosim_dist, capsys):
     assert "budget" in capsys.readouterr().err
 
 
+def test_drivetrain_fmu_carries_the_cores_step_control_and_its_shaft_declarations(cosim_dist):
+    import zipfile
+
+    from wetclutch_core.cosim.driveline import DRIVETRAIN_FIELDS, drivetrain_declarations
+
+    with zipfile.ZipFile(cosim_dist["drivetrain_inertia.fmu"]) as zf:
+        shipped = zf.read("resources/wetclutch_step_control.py")
+        defaults = json.loads(zf.read("resources/drivetrain_inertia_defaults.json"))
+    assert shipped == (ROOT / "wetclutch_core" / "step_control.py").read_bytes()
+    assert defaults == drivetrain_declarations(load_parameters())
+    assert list(defaults) == list(DRIVETRAIN_FIELDS)
+
+
 def test_drivetrain_step_after_terminate_is_discarded_with_the_reset_hint():
     sys.path.insert(0, str(ROOT / "fmu_src"))
     from drivetrain_inertia_slave import DrivetrainInertiaSlave

@@ -164,3 +164,25 @@ def test_accuracy_against_the_exact_solution_of_a_linear_stiff_problem(params):
     assert worst < 10.0, worst
     steps = st.counters["accepted_steps"] + st.counters["rejected_steps"]
     assert steps < 500 < lam * 1e-2 / 2
+
+
+def test_compiled_step_factor_is_the_shared_step_control():
+    """solver.next_step_factor is step_control.next_step_factor compiled (the drivetrain
+    FMU's integrator runs the Python one): same factors, bounds and rejection rules."""
+    import math as _math
+
+    from wetclutch_core import solver, step_control
+
+    for err in (0.0, 1e-12, 0.05, 0.7, 1.0, 1.3, 40.0, 1e9, _math.inf, _math.nan):
+        for accepted in (err <= 1.0,):
+            for rejected_before in (False, True):
+                for exponent in (solver.ERROR_EXPONENT, -0.5):
+                    args = (err, accepted, rejected_before, exponent)
+                    assert solver.next_step_factor(*args) == \
+                        step_control.next_step_factor(*args), args
+    assert step_control.next_step_factor(0.0, True, False, -0.5) == step_control.MAX_FACTOR
+    assert step_control.next_step_factor(1e9, False, False, -0.5) == step_control.MIN_FACTOR
+    assert step_control.next_step_factor(2.0, False, True, -0.5) == \
+        step_control.REPEATED_REJECTION_FACTOR
+    assert step_control.next_step_factor(_math.nan, False, False, -0.5) == \
+        step_control.NON_FINITE_FACTOR
