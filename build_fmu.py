@@ -46,9 +46,9 @@ PROFILE_SLAVE = FMU_SRC / "pressure_profile_slave.py"
 SHARED_FMU_MODULES = [FMU_SRC / "pythonfmu_exit_guard.py", FMU_SRC / "wetclutch_fmu_common.py"]
 #: Shipped in the clutch FMU's resources: how it finds wetclutch_core (installed or bundled).
 CORE_LOCATOR = FMU_SRC / "wetclutch_core_locator.py"
-#: The core's step-size control, shipped in the drivetrain FMU under this module name (its
-#: integrator shares it with the core's solver and needs nothing else of the package).
-STEP_CONTROL_SOURCE = ROOT / "wetclutch_core" / "step_control.py"
+#: The core's step-size control (wetclutch_core/step_control.py of the imported package, like the
+#: clutch's bundle), shipped in the drivetrain FMU under this module name: its integrator shares
+#: it with the core's solver and needs nothing else of the package.
 STEP_CONTROL_MODULE = "wetclutch_step_control.py"
 DEFAULT_OUT = ROOT / "dist"
 #: Capability flags of every project FMU (docs/FMU.md says why needsExecutionTool is false).
@@ -308,8 +308,10 @@ def build_drivetrain_fmu(out_dir: Path) -> Path:
     write_defaults = _stage_json(module, drivetrain_declarations(load_parameters()))
 
     def stage(staging: Path) -> list[Path]:
+        from wetclutch_core import step_control as source
+
         step_control = staging / STEP_CONTROL_MODULE
-        shutil.copy2(STEP_CONTROL_SOURCE, step_control)
+        shutil.copy2(source.__file__, step_control)
         return [*write_defaults(staging), step_control]
 
     return _build_project_fmu(out_dir, DRIVETRAIN_SLAVE, module, "DrivetrainInertiaSlave", stage)
