@@ -1,8 +1,8 @@
 """Benchmark of the core solver on the paper scenario (prints figures; asserts nothing).
 
-Targets (issue: core): after warm-up the 4 s scenario at n = 8 runs >= 40x faster than real
+Targets: after warm-up the 4 s scenario at n = 8 runs >= 40x faster than real
 time (<= 0.1 s); a cold process (import, cache load, one run) within 3 s; n = 32 costs at most
-5x n = 8.  Issue 10: the default set >= 100x real time, every variant of the model
+5x n = 8; the default set >= 100x real time, every variant of the model
 discrimination (MODEL.md 11, at its fitted values in docs/discrimination) >= 30x.
 Run: ``python bench/bench_core.py [--repeat 5] [--variants docs/discrimination]``.
 """

@@ -1,4 +1,4 @@
-"""The model-discrimination machinery (MODEL.md 11, issue 10): variants, residuals, Pareto
+"""The model-discrimination machinery (MODEL.md 11): variants, residuals, Pareto
 front, a tiny end-to-end study through the CLI, the report section and the written set."""
 
 from __future__ import annotations

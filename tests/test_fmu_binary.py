@@ -34,7 +34,7 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 RUNS = 20
-#: Variables that a caller of a drop-in FMU must not need (issue 11).
+#: Variables that a caller of a drop-in FMU must not need.
 SCRUBBED = ("LD_PRELOAD", "PYTHONHOME", "PYTHONPATH", "WETCLUTCH_PYTHON_LIBRARY",
             "WETCLUTCH_PYTHON_EXECUTABLE", "WETCLUTCH_PYTHON_HOME", "WETCLUTCH_PYTHON_PATH")
 #: Per FMU: steps, reported outputs, start values, a refused set, the input set to NaN.

@@ -1,4 +1,5 @@
-"""Physical invariants over a full paper scenario (issue: core, 'Physical invariants')."""
+"""Physical invariants over a full paper scenario: energy balance, sum of gaps, gaps >= 0
+(MODEL.md 1, 5)."""
 
 from __future__ import annotations
 

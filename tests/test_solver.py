@@ -20,7 +20,8 @@ from wetclutch_core.model import output_names
 
 
 def test_engagement_time_converges_with_tolerance(params):
-    """Default vs 100x tighter tolerances: engagement time within 0.1 % (issue: core, 4)."""
+    """Default vs 100x tighter tolerances: engagement time within 0.1 %
+    (the README's solver contract)."""
     sc = paper_scenario(rpm=2488, t_end=2.5)
     coarse = compute_metrics(simulate(params, sc)).engagement_time_s
     fine = compute_metrics(simulate(params, sc, SolverOptions().tightened(100))).engagement_time_s

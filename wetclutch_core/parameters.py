@@ -40,7 +40,7 @@ PARAMETER_SET_DIR = Path(__file__).with_name("parameter_sets")
 DEFAULT_PARAMETER_SET = "paper_calibrated"
 #: ... and the set used while no calibrated file exists
 FALLBACK_PARAMETER_SET = "paper_table1"
-#: the best MODEL.md 11 variant of the model discrimination (issue 10)
+#: the best MODEL.md 11 variant of the model discrimination (studies/discrimination.py)
 REPRODUCTION_PARAMETER_SET = "paper_reproduction"
 
 #: Friction laws of MODEL.md section 5, by name -> integer code used by the compiled model.
@@ -412,11 +412,12 @@ def resolve_parameter_set(name_or_path: str | Path | None) -> Path:
 
 
 def default_parameter_set_name() -> str:
-    """The default set of every command (issue 10).
+    """The default set of every command.
 
     ``paper_reproduction`` (written by ``wetclutch discriminate --write-set``) when its
-    ``[meta]`` records that it meets issue 10's acceptance with all five behaviours of
-    MODEL.md 8; else the calibrated set when it exists (MODEL.md 10); else Table 1.
+    ``[meta]`` records that it meets every reproduction target (studies/paper_targets.py) with
+    all five behaviours of MODEL.md 8; else the calibrated set when it exists (MODEL.md 10);
+    else Table 1.
     """
     reproduction = PARAMETER_SET_DIR / f"{REPRODUCTION_PARAMETER_SET}.toml"
     if reproduction.is_file():

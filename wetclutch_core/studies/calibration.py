@@ -1,6 +1,7 @@
 """``wetclutch calibrate``: fit the [assumed] parameters to the paper's Table 2 (MODEL.md 10).
 
-Free parameters (at most four, issue 3), each inside physically plausible bounds:
+Free parameters (at most four: few free parameters, MODEL.md 10), each inside physically
+plausible bounds:
 
 * ``friction_scale`` [0.5, 1.5]: level of the paper-fit friction law (MODEL.md 5).  The reading of
   the garbled Eq. 16 fixes its shape, not its level to better than a factor ~2; the bounds keep

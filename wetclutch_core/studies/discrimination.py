@@ -1,4 +1,4 @@
-"""Model discrimination over the sub-models of MODEL.md 11 (issue 10).
+"""Model discrimination over the sub-models of MODEL.md 11.
 
 Each :class:`Variant` is a combination of mechanisms (letters of MODEL.md 11) with its free
 parameters (<= 10, each inside the bounds of its ``parameters.py`` field, which cite their
@@ -10,7 +10,8 @@ behaviours of MODEL.md 8 and the disengagement order, and :func:`identifiability
 cost around the optimum and estimates the parameter correlations from the Gauss-Newton matrix
 J^T J of the Table 2 residuals.
 
-Objective (residuals over the acceptance tolerances of issue 10, as ``calibration``): engagement
+Objective (residuals over the tolerances of the reproduction targets, paper_targets, as
+``calibration``): engagement
 time (relative / 10 %), disengagement time (relative / 5 %), U_gd,sep (absolute / 0.05, the
 U_gd variant chosen), at 888 / 1688 / 2488 rpm; plus penalties that use no published number:
 a run that never engages, plates still moving at 4 s, a static capacity at 1.3 MPa below

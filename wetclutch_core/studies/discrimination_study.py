@@ -1,4 +1,5 @@
-"""``wetclutch discriminate``: fit, assess and compare the MODEL.md 11 variants (issue 10).
+"""``wetclutch discriminate``: fit, assess and compare the MODEL.md 11 variants (MODEL.md 10:
+Table 2 fitted, Table 3 validation).
 
 For each variant of ``discrimination.VARIANTS``: a global fit to Table 2 only
 (:func:`discrimination.fit_variant`), then :func:`assess` (Table 2, Table 3 as validation, the
@@ -88,7 +89,7 @@ def trends(table2: list[dict], table3: list[dict], temperature: list[dict], u_ke
 
 
 def acceptance(table2: list[dict], table3: list[dict], trend: dict, u_key: str) -> dict:
-    """Issue 10's acceptance items: each (met, value)."""
+    """The reproduction targets: each (met, value)."""
     tol_e, tol_d, tol_u = CALIBRATION_TOLERANCE
     vtol_e, vtol_d, _ = VALIDATION_TOLERANCE
     items: dict[str, tuple[bool, float]] = {}
@@ -303,7 +304,7 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
         f"Variant {variant.name} (MODEL.md 11 {variant.mechanisms}: {variant.description}) on "
         f"{base_name}, fitted to Table 2 only (U_gd variant {record['fit']['u_gd_variant']}); "
         "Table 3 is validation.",
-        f"Acceptance items of issue 10 met: {a['targets_met']} of {a['targets']}; behaviours "
+        f"Reproduction targets met: {a['targets_met']} of {a['targets']}; behaviours "
         f"of MODEL.md 8 at 2488 rpm: {sum(a['behaviours_nominal'].values())} of 5.",
         "", "Fitted values (bounds):"]
     header += [f"  {p['name']} = {p['value']:.6g}  [{p['lower']:g}, {p['upper']:g}]"
@@ -318,7 +319,7 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
             "u_gd_variant": record["fit"]["u_gd_variant"], "cost": record["fit"]["cost"],
             "targets_met": a["targets_met"], "targets": a["targets"],
             "behaviours_kept": sum(bool(v) for v in a["behaviours_nominal"].values()),
-            # the default of every command only if it meets issue 10 (parameters.py)
+            # the default of every command only if every reproduction target is met (parameters.py)
             "meets_acceptance": bool(a["targets_met"] == a["targets"]
                                      and all(a["behaviours_nominal"].values())
                                      and a["behaviours_all_points"])}

@@ -80,7 +80,8 @@ ABSTRACT_U_GD_CHANGE = {
     "oil_temperature": -0.0444,
 }
 
-#: acceptance targets of issue 3: (engagement rel., disengagement rel., U_gd absolute)
+#: the reproduction targets (MODEL.md 10): Table 2 (fitted) and Table 3 (validation) within
+#: (engagement rel., disengagement rel., U_gd absolute)
 CALIBRATION_TOLERANCE = (0.10, 0.05, 0.05)
 VALIDATION_TOLERANCE = (0.20, 0.05, None)
 #: "disengagement time nearly unchanged" across a sweep, as a relative spread
