@@ -426,7 +426,7 @@ def execute(points, args, params, out, resume=False, retry_failed=False) -> Swee
         else:
             print(f"wetclutch: interrupted after {exc.kept} of {exc.total} point(s); nothing "
                   "was saved (no --out)", file=sys.stderr)
-        raise
+        return 130  # said above what was kept: no second "interrupted" from cli.main
     except (OSError, ValueError, TimeoutError) as exc:  # no scheduler there, unwritable --out
         if args.scheduler is not None:
             raise CliError(f"cannot use the Dask scheduler at {args.scheduler!r}: "
