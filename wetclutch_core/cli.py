@@ -108,8 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     Ctrl-C exits 130 without a traceback, a closed stdout (``| head``) ends quietly."""
     try:
         return _main(argv)
-    except KeyboardInterrupt:
-        print("wetclutch: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        if not getattr(exc, "reported", False):  # a command may already have said what it kept
+            print("wetclutch: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         # the reader of stdout went away (`wetclutch params | head -1`): not an error;

@@ -426,7 +426,8 @@ def execute(points, args, params, out, resume=False, retry_failed=False) -> Swee
         else:
             print(f"wetclutch: interrupted after {exc.kept} of {exc.total} point(s); nothing "
                   "was saved (no --out)", file=sys.stderr)
-        return 130  # said above what was kept: no second "interrupted" from cli.main
+        exc.reported = True  # said what was kept: cli.main adds no second "interrupted"
+        raise
     except (OSError, ValueError, TimeoutError) as exc:  # no scheduler there, unwritable --out
         if args.scheduler is not None:
             raise CliError(f"cannot use the Dask scheduler at {args.scheduler!r}: "
