@@ -44,6 +44,7 @@ from wetclutch_fmu_common import (
     MODE_STEP,
     CatalogueVariable,
     ProjectSlave,
+    RealVariablesOnly,
     hex_floats,
     standard_log_categories,
 )
@@ -251,7 +252,7 @@ def ros2_advance(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
                           f"{t_end!r} s")
 
 
-class DrivetrainInertiaSlave(ProjectSlave):
+class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
     """FMI 2.0 CS slave of the driveline: compliant shaft (k, c) driving the load inertia."""
 
     author = "wetclutch project"
@@ -314,30 +315,6 @@ class DrivetrainInertiaSlave(ProjectSlave):
         if self._mode != MODE_STEP:
             self._state = self._initial_state()
         return None
-
-    def _no_such_type(self, kind: str, vrs) -> None:
-        self._error(f"{kind}: this FMU has only Real variables (value references {list(vrs)})")
-
-    def get_integer(self, vrs):
-        self._no_such_type("get Integer", vrs)
-        return [0] * len(vrs)
-
-    def get_boolean(self, vrs):
-        self._no_such_type("get Boolean", vrs)
-        return [False] * len(vrs)
-
-    def get_string(self, vrs):
-        self._no_such_type("get String", vrs)
-        return [""] * len(vrs)
-
-    def set_integer(self, vrs, values):
-        self._no_such_type("set Integer", vrs)
-
-    def set_boolean(self, vrs, values):
-        self._no_such_type("set Boolean", vrs)
-
-    def set_string(self, vrs, values):
-        self._no_such_type("set String", vrs)
 
     # -- the state machine (checks in ProjectSlave) -------------------------------------------
     def _experiment_set_up(self, tolerance: float | None) -> None:

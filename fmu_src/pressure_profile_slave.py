@@ -20,6 +20,7 @@ from typing import Any
 from wetclutch_fmu_common import (
     CatalogueVariable,
     ProjectSlave,
+    RealVariablesOnly,
     standard_log_categories,
 )
 
@@ -75,7 +76,7 @@ def build_catalogue(defaults: dict[str, float]) -> list[CatalogueVariable]:
     ]
 
 
-class PressureProfileSlave(ProjectSlave):
+class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
     """FMI 2.0 CS slave of the paper's control-pressure trapezoid."""
 
     author = "wetclutch project"
@@ -110,30 +111,6 @@ class PressureProfileSlave(ProjectSlave):
                                "t_onset < t_full < t_release < t_off")
         self._values[var.name] = value
         return None
-
-    def _no_such_type(self, kind: str, vrs) -> None:
-        self._error(f"{kind}: this FMU has only Real variables (value references {list(vrs)})")
-
-    def get_integer(self, vrs):
-        self._no_such_type("get Integer", vrs)
-        return [0] * len(vrs)
-
-    def get_boolean(self, vrs):
-        self._no_such_type("get Boolean", vrs)
-        return [False] * len(vrs)
-
-    def get_string(self, vrs):
-        self._no_such_type("get String", vrs)
-        return [""] * len(vrs)
-
-    def set_integer(self, vrs, values):
-        self._no_such_type("set Integer", vrs)
-
-    def set_boolean(self, vrs, values):
-        self._no_such_type("set Boolean", vrs)
-
-    def set_string(self, vrs, values):
-        self._no_such_type("set String", vrs)
 
     def _experiment_set_up(self, tolerance: float | None) -> None:
         self._t = self._start_time

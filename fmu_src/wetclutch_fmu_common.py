@@ -409,3 +409,32 @@ class ProjectSlave(Fmi2Slave):
             return cls._state_from_document(doc)
         except Exception as exc:
             return {"format": "invalid", "reason": f"(cannot deserialize: {exc!r})"}
+
+
+class RealVariablesOnly:
+    """Mixin for a :class:`ProjectSlave` whose variables are all Real: every Integer, Boolean
+    or String access is refused with an fmi2Error naming the value references."""
+
+    def _no_such_type(self, kind: str, vrs) -> None:
+        self._error(f"{kind}: this FMU has only Real variables (value references {list(vrs)})")
+
+    def get_integer(self, vrs):
+        self._no_such_type("get Integer", vrs)
+        return [0] * len(vrs)
+
+    def get_boolean(self, vrs):
+        self._no_such_type("get Boolean", vrs)
+        return [False] * len(vrs)
+
+    def get_string(self, vrs):
+        self._no_such_type("get String", vrs)
+        return [""] * len(vrs)
+
+    def set_integer(self, vrs, values):
+        self._no_such_type("set Integer", vrs)
+
+    def set_boolean(self, vrs, values):
+        self._no_such_type("set Boolean", vrs)
+
+    def set_string(self, vrs, values):
+        self._no_such_type("set String", vrs)
