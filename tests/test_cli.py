@@ -201,6 +201,11 @@ BAD_INVOCATIONS = [
     ["sensitivity", "--samples", "4", "--plot", "bars.xyz", "--out", "/proc/x.csv"],
     ["sensitivity", "--samples", "3", "--plot", "{dir}", "--rpm", "nan:1000"],
     ["cosim", "--step", "-1", "--t-end", "nan", "--bogus"],
+    ["sweep", "--samples", "2", "--rpm", "888:2488", "--seed", "-1", "--dry-run"],
+    ["sensitivity", "--samples", "2", "--seed", "-1", "--rpm", "888:2488"],
+    ["calibrate", "--seed", "99999999999", "--maxiter", "1", "--popsize", "1"],
+    ["discriminate", "--seed", "-1", "--variant", "specified", "--maxiter", "1",
+     "--out", "{dir}/study"],
     ["nosuchcommand"],
 ]
 

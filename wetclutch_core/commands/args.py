@@ -59,10 +59,15 @@ def count_type(minimum: int):
     return parse
 
 
-def integer_type(text: str) -> int | InvalidValue:
-    """An argparse type: any integer written in digits (a seed)."""
-    if not re.fullmatch(r"\s*[+-]?\d+\s*", text):
-        return InvalidValue(text, "must be an integer written in digits")
+#: the seeds numpy's and scipy's generators accept
+SEED_RANGE = (0, 2**32 - 1)
+
+
+def seed_type(text: str) -> int | InvalidValue:
+    """An argparse type: a random seed, an integer 0..2**32-1 written in digits."""
+    low, high = SEED_RANGE
+    if not re.fullmatch(r"\s*\+?\d+\s*", text) or not low <= int(text) <= high:
+        return InvalidValue(text, f"must be a whole number {low}..{high} written in digits")
     return int(text)
 
 
@@ -120,7 +125,9 @@ def add_parameter_arguments(parser: argparse.ArgumentParser) -> None:
     """--params and --set, shared by every command that builds a model."""
     parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
                         help="parameter set: a shipped name (see `wetclutch params --list`) or "
-                             "a TOML file; default: the calibrated set if present, else "
+                             "a TOML file; default: paper_reproduction once its [meta] "
+                             "records every reproduction target met, else the shipped "
+                             "paper_calibrated, else "
                              "paper_table1")
     parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
                         help="override one parameter (SI units, within its bounds: see "

@@ -319,7 +319,7 @@ def write_calibrated_set(params: ClutchParameters, ev: Evaluation, settings: Cal
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch calibrate``."""
-    from wetclutch_core.commands.args import count_type, integer_type, nonnegative_float
+    from wetclutch_core.commands.args import count_type, nonnegative_float, seed_type
 
     parser.add_argument("--base", metavar="NAME_OR_FILE", default=BASE_SET_NAME,
                         help=f"parameter set to start from (default: {BASE_SET_NAME}; never the "
@@ -332,7 +332,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="differential-evolution generations (default %(default)s)")
     parser.add_argument("--popsize", type=count_type(1), default=CalibrationSettings.popsize,
                         help="population per free parameter (default %(default)s)")
-    parser.add_argument("--seed", type=integer_type, default=CalibrationSettings.seed,
+    parser.add_argument("--seed", type=seed_type, default=CalibrationSettings.seed,
                         help="random seed (default %(default)s)")
     parser.add_argument("--u-gd-variant", choices=U_GD_VARIANTS, default="printed",
                         help="U_gd fitted: printed Eq. 18 (gaps 0..n over n) or the n pairs")

@@ -332,6 +332,8 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch discriminate``."""
+    from wetclutch_core.commands.args import seed_type
+
     parser.add_argument("--variant", action="append", choices=tuple(VARIANTS), default=None,
                         help="variant to fit (repeatable; default: all): "
                              + "; ".join(f"{v.name} = {v.description}"
@@ -342,7 +344,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="differential-evolution generations (default %(default)s)")
     parser.add_argument("--popsize", type=int, default=FitSettings.popsize,
                         help="population per free parameter (default %(default)s)")
-    parser.add_argument("--seed", type=int, default=FitSettings.seed)
+    parser.add_argument("--seed", type=seed_type, default=FitSettings.seed,
+                        help="random seed of the global fit (default %(default)s)")
     parser.add_argument("--u-gd-variant", choices=("printed", "pairs"), default="printed",
                         help="U_gd fitted and judged (default %(default)s: Eq. 18 as printed)")
     parser.add_argument("--workers", type=int, default=2,

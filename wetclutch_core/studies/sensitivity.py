@@ -237,13 +237,13 @@ def write_indices_csv(result: SensitivityResult, path) -> None:
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch sensitivity``."""
-    from wetclutch_core.commands.args import count_type, integer_type
+    from wetclutch_core.commands.args import count_type, seed_type
 
     add_axis_arguments(parser, hypercube_only=True)
     parser.add_argument("--samples", type=count_type(2), default=64,
                         help="base sample size N of Saltelli's design, a power of 2; the "
                              "study runs N (D + 2) points for D factors (default 64)")
-    parser.add_argument("--seed", type=integer_type, default=0,
+    parser.add_argument("--seed", type=seed_type, default=0,
                         help="seed of the scrambled Sobol' sequence and of the bootstrap "
                              "(default 0)")
     parser.add_argument("--second-order", action="store_true",

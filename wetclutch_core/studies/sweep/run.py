@@ -448,12 +448,12 @@ VALIDATES_ALL_ARGUMENTS = True
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch sweep``."""
     add_axis_arguments(parser)
-    from wetclutch_core.commands.args import count_type, integer_type
+    from wetclutch_core.commands.args import count_type, seed_type
 
     parser.add_argument("--samples", type=count_type(1), default=None,
                         help="Latin hypercube of N points over the start:stop ranges "
                              "(instead of a grid)")
-    parser.add_argument("--seed", type=integer_type, default=0,
+    parser.add_argument("--seed", type=seed_type, default=0,
                         help="seed of the Latin hypercube (default 0; same seed, same points)")
     add_execution_arguments(parser)
     parser.add_argument("--out", metavar="FILE", default=None,
