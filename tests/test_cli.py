@@ -206,6 +206,7 @@ BAD_INVOCATIONS = [
     ["calibrate", "--seed", "99999999999", "--maxiter", "1", "--popsize", "1"],
     ["discriminate", "--seed", "-1", "--variant", "specified", "--maxiter", "1",
      "--out", "{dir}/study"],
+    ["discriminate", "--records-only", "--write-set", "{file}.csv", "--out", "{file}"],
     ["nosuchcommand"],
 ]
 

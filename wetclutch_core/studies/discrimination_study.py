@@ -16,6 +16,7 @@ import argparse
 import datetime as _dt
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -332,7 +333,7 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
 # ---------------------------------------------------------------------------------------
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch discriminate``."""
-    from wetclutch_core.commands.args import seed_type
+    from wetclutch_core.commands.args import count_type, seed_type
 
     parser.add_argument("--variant", action="append", choices=tuple(VARIANTS), default=None,
                         help="variant to fit (repeatable; default: all): "
@@ -340,15 +341,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                          for v in VARIANTS.values()))
     parser.add_argument("--base", default="paper_table1", metavar="NAME_OR_FILE",
                         help="parameter set the variants start from (default %(default)s)")
-    parser.add_argument("--maxiter", type=int, default=FitSettings.maxiter,
+    parser.add_argument("--maxiter", type=count_type(1), default=FitSettings.maxiter,
                         help="differential-evolution generations (default %(default)s)")
-    parser.add_argument("--popsize", type=int, default=FitSettings.popsize,
+    parser.add_argument("--popsize", type=count_type(1), default=FitSettings.popsize,
                         help="population per free parameter (default %(default)s)")
     parser.add_argument("--seed", type=seed_type, default=FitSettings.seed,
                         help="random seed of the global fit (default %(default)s)")
     parser.add_argument("--u-gd-variant", choices=("printed", "pairs"), default="printed",
                         help="U_gd fitted and judged (default %(default)s: Eq. 18 as printed)")
-    parser.add_argument("--workers", type=int, default=2,
+    parser.add_argument("--workers", type=count_type(0), default=2,
                         help="sweep-engine worker processes (default %(default)s; 0 = here)")
     parser.add_argument("--out", default=str(DEFAULT_OUT), metavar="FOLDER",
                         help="where the study's JSON/CSV go (default %(default)s)")
@@ -363,6 +364,40 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"as the parameter set {REPRODUCTION_SET_NAME} (default file: "
                              "%(const)s in the working directory; the shipped copy lives in "
                              "wetclutch_core/parameter_sets/)")
+    parser.add_argument("--force", action="store_true",
+                        help="overwrite the records of the fitted variants in --out and an "
+                             "existing --write-set file")
+
+
+def output_problems(args: argparse.Namespace, out_dir: Path, names: list[str]) -> list[str]:
+    """What is wrong with --out and --write-set, checked before any fit: --out must be a
+    folder (created if missing, its parent must exist); records of the variants to fit are
+    not overwritten without --force; --write-set is a .toml file in an existing folder."""
+    problems = []
+    if out_dir.exists() and not out_dir.is_dir():
+        problems.append(f"--out {str(out_dir)!r} is a file; give a folder")
+    elif not out_dir.exists() and not out_dir.parent.is_dir():
+        problems.append(f"--out {str(out_dir)!r}: folder {str(out_dir.parent)!r} does not "
+                        "exist (create it first)")
+    elif out_dir.is_dir() and not args.force and not args.assess_only:
+        taken = [n for n in names if (out_dir / f"{n}.json").exists()]
+        if taken:
+            problems.append(f"--out {str(out_dir)!r} already holds the records of "
+                            f"{', '.join(taken)}; add --force to refit them, or give another "
+                            "folder")
+    if args.write_set:
+        target = Path(args.write_set)
+        if target.suffix.lower() != ".toml":
+            problems.append(f"--write-set {args.write_set!r}: a parameter set is a .toml file")
+        elif target.is_dir():
+            problems.append(f"--write-set {args.write_set!r} is a folder; give a file name")
+        elif not target.parent.resolve().is_dir():
+            problems.append(f"--write-set {args.write_set!r}: folder {str(target.parent)!r} "
+                            "does not exist (create it first)")
+        elif target.exists() and not args.force:
+            problems.append(f"--write-set {args.write_set!r} exists; add --force to "
+                            "overwrite it")
+    return problems
 
 
 def run(args: argparse.Namespace) -> int:
@@ -374,24 +409,24 @@ def run(args: argparse.Namespace) -> int:
     """
     from tqdm import tqdm
 
-    from wetclutch_core.commands.args import CliError
+    from wetclutch_core.commands.args import CliError, raise_problems
     from wetclutch_core.parameters import ParameterError, load_parameters
-    from wetclutch_core.studies.sweep.engine import make_backend
+    from wetclutch_core.studies.sweep.engine import make_backend, worker_count
 
-    if args.maxiter < 1 or args.popsize < 1 or args.workers < 0:
-        raise CliError("--maxiter and --popsize must be >= 1, --workers >= 0")
+    out_dir = Path(args.out)
+    names = [] if args.records_only else (args.variant or list(VARIANTS))
+    raise_problems(output_problems(args, out_dir, names), "wetclutch discriminate")
+    args.workers, note = worker_count(args.workers, points=10**9)  # capped at the usable CPUs
+    if note:
+        print(f"wetclutch: {note}", file=sys.stderr)
     try:
         base = load_parameters(args.base)
     except ParameterError as exc:
         raise CliError(str(exc)) from None
-    out_dir = Path(args.out)
-    names = args.variant or list(VARIANTS)
     settings = FitSettings(u_gd_variant=args.u_gd_variant, maxiter=args.maxiter,
                            popsize=args.popsize, seed=args.seed)
     previous = {r["variant"]: r for r in load_records(out_dir)} if args.assess_only else {}
-    if args.records_only:
-        names = []
-    elif args.assess_only and not all(n in previous for n in names):
+    if args.assess_only and not all(n in previous for n in names):
         raise CliError(f"--assess-only: no fitted record in {out_dir} for "
                        + ", ".join(n for n in names if n not in previous))
     backend = make_backend(args.workers) if names else None
