@@ -367,3 +367,9 @@ def test_sweep_refuses_out_of_envelope_values_and_huge_designs_up_front(capsys):
     assert "--max-points" in capsys.readouterr().err
     assert main(["sweep", "--samples", "1e3", "--rpm", "888:2488", "--dry-run"]) == 2
     assert "written in digits" in capsys.readouterr().err
+
+
+def test_dry_run_with_json_prints_json(capsys):
+    assert main(["sweep", "--rpm", "888,2488", "--dry-run", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["dry_run"] is True and data["points"] == 2 and "rpm" in data["axes"]

@@ -605,8 +605,11 @@ def run(args: argparse.Namespace) -> int:
 
     points, params, axes = validate(args)
     if args.dry_run:
-        print(f"wetclutch sweep: {len(points)} point(s) over {', '.join(axes)}; "
-              "nothing run (--dry-run)")
+        if args.json:
+            print(json.dumps({"dry_run": True, "points": len(points), "axes": list(axes)}))
+        else:
+            print(f"wetclutch sweep: {len(points)} point(s) over {', '.join(axes)}; "
+                  "nothing run (--dry-run)")
         return 0
     result = execute(points, args, params, args.out, resume=args.resume,
                      retry_failed=args.retry_failed)
