@@ -100,3 +100,13 @@ def test_every_field_is_packed_or_says_why_the_kernels_do_not_read_it(params):
             assert packed[Slot[f.name]] == getattr(params, f.name), f.name
     assert len(set(PACKED_SLOTS)) == len(PACKED_SLOTS)
     assert list(Slot) == sorted(Slot) and np.all(np.isfinite(packed))
+
+
+def test_an_unknown_base_names_the_file_that_inherits_it(tmp_path):
+    from wetclutch_core.parameters import ParameterError, load_parameters
+
+    child = tmp_path / "child.toml"
+    child.write_text('base = "nosuch"\n[parameters]\nk_s = 3e5\n')
+    with pytest.raises(ParameterError) as info:
+        load_parameters(child)
+    assert "child.toml" in info.value.problems[0] and "base = 'nosuch'" in info.value.problems[0]

@@ -461,7 +461,15 @@ def parameter_layers(name_or_path: str | Path | None = None) -> list[dict[str, A
         if isinstance(current, str) and layers and not (PARAMETER_SET_DIR / f"{current}.toml"
                                                         ).is_file():
             current = origin / current  # a relative base is relative to the inheriting file
-        path = resolve_parameter_set(current)
+        try:
+            path = resolve_parameter_set(current)
+        except ParameterError as exc:
+            if not layers:
+                raise
+            # name the file whose ``base`` points nowhere, not only the missing set
+            where = layers[-1]["path"]
+            raise ParameterError([f"{where}: base = {layers[-1]['inherits']!r}: {p}"
+                                  for p in exc.problems], str(where)) from None
         if path.resolve() in seen or len(layers) >= MAX_BASE_DEPTH:
             raise ParameterError([f"base = {str(current)!r}: the chain of bases loops or is "
                                   f"deeper than {MAX_BASE_DEPTH}"], str(layers[-1]["path"]))
