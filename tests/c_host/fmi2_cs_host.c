@@ -9,7 +9,7 @@
  *   -o VR            Real output to report (repeatable, at most 16)
  *   -s VR=VALUE      fmi2SetReal in initialization mode (repeatable, at most 16)
  *   -i FILE:COL:VR   input table (CSV, header line, time in column 0): column COL,
- *                    interpolated linearly at the start of each step, set into VR
+ *                    interpolated linearly at the start of each step, set into VR (once)
  *   -e VR=VALUE      after the run: a setReal that must be refused (fmi2Error, logged)
  *   -d VR            after the run: set VR to NaN; the next doStep must be discarded, with
  *                    fmi2LastSuccessfulTime the time before it and fmi2Terminated true
@@ -136,6 +136,10 @@ static int read_table(Options* o, const char* spec)
     int column = 0;
     unsigned vr = 0;
     const char* c1 = strchr(spec, ':');
+    if (o->input_file) {
+        fprintf(stderr, "-i given twice: this host drives one input from one table\n");
+        return 0;
+    }
     if (!c1 || sscanf(c1 + 1, "%d:%u", &column, &vr) != 2) return 0;
     snprintf(file, sizeof(file), "%.*s", (int)(c1 - spec), spec);
     FILE* f = fopen(file, "r");
