@@ -70,6 +70,13 @@ def monotonic(rows, sweep: str, metric: str, sign: int) -> bool:
     return bool(np.all(sign * np.diff(vals) > 0))
 
 
+def paper_spread(rows, sweep: str, metric: str) -> float:
+    """(max - min) / mean of the paper's published ``metric`` over the sweep's points."""
+    vals = np.array([getattr(r.point, metric) for r in _sweep_rows(rows, sweep)
+                     if getattr(r.point, metric) is not None], float)
+    return float((vals.max() - vals.min()) / vals.mean()) if vals.size >= 2 else math.nan
+
+
 def paper_change(rows, sweep: str, metric: str) -> float:
     mine = _sweep_rows(rows, sweep)
     a, b = getattr(mine[0].point, metric), getattr(mine[-1].point, metric)
@@ -89,39 +96,32 @@ def evaluate_trends(rows) -> list[Trend]:
     def pct(x: float) -> str:
         return f"{100 * x:+.1f} %" if math.isfinite(x) else "n/a"
 
-    if "rotation_speed" in sweeps:
-        s = "rotation_speed"
-        trends.append(Trend(s, "higher speed -> longer engagement",
-                            pct(paper_change(rows, s, "engagement_time_s")),
+    # per sweep: (the engagement trend and its sign, the U_gd trend and its sign), MODEL.md 10
+    stated = {
+        "rotation_speed": ("higher speed -> longer engagement", +1,
+                           "U_gd,sep slightly lower at higher speed", -1),
+        "oil_pressure": ("higher pressure -> shorter engagement", -1,
+                         "U_gd,sep higher at higher pressure", +1),
+    }
+    for s, (engagement, e_sign, u_gd, u_sign) in stated.items():
+        if s not in sweeps:
+            continue
+        trends.append(Trend(s, engagement, pct(paper_change(rows, s, "engagement_time_s")),
                             pct(end_to_end_change(rows, s, "engagement_time_s")),
-                            monotonic(rows, s, "engagement_time_s", +1)))
+                            monotonic(rows, s, "engagement_time_s", e_sign)))
         sp = spread(rows, s, "disengagement_time_s")
         trends.append(Trend(s, "disengagement time nearly unchanged (within +-3 % of the mean)",
-                            "spread 0.08 %", f"spread {100 * sp:.2f} %",
-                            math.isfinite(sp) and sp <= 2 * tol))
-        trends.append(Trend(s, "U_gd,sep slightly lower at higher speed",
-                            pct(paper_change(rows, s, "gap_deviation_coefficient")),
-                            pct(end_to_end_change(rows, s, "gap_deviation_coefficient")),
-                            end_to_end_change(rows, s, "gap_deviation_coefficient") < 0))
-    if "oil_pressure" in sweeps:
-        s = "oil_pressure"
-        trends.append(Trend(s, "higher pressure -> shorter engagement",
-                            pct(paper_change(rows, s, "engagement_time_s")),
-                            pct(end_to_end_change(rows, s, "engagement_time_s")),
-                            monotonic(rows, s, "engagement_time_s", -1)))
-        sp = spread(rows, s, "disengagement_time_s")
-        trends.append(Trend(s, "disengagement time nearly unchanged (within +-3 % of the mean)",
-                            "spread 0.91 %", f"spread {100 * sp:.2f} %",
-                            math.isfinite(sp) and sp <= 2 * tol))
-        trends.append(Trend(s, "U_gd,sep higher at higher pressure",
-                            pct(paper_change(rows, s, "gap_deviation_coefficient")),
-                            pct(end_to_end_change(rows, s, "gap_deviation_coefficient")),
-                            end_to_end_change(rows, s, "gap_deviation_coefficient") > 0))
+                            f"spread {100 * paper_spread(rows, s, 'disengagement_time_s'):.2f} %",
+                            f"spread {100 * sp:.2f} %", math.isfinite(sp) and sp <= 2 * tol))
+        ch = end_to_end_change(rows, s, "gap_deviation_coefficient")
+        trends.append(Trend(s, u_gd, pct(paper_change(rows, s, "gap_deviation_coefficient")),
+                            pct(ch), ch * u_sign > 0))
     if "oil_temperature" in sweeps:
         s = "oil_temperature"
         ch = end_to_end_change(rows, s, "gap_deviation_coefficient")
-        trends.append(Trend(s, "U_gd,sep lower at higher oil temperature (abstract: -4.44 % "
-                               "from 25 to 85 degC; not in MODEL.md 10, an independent check)",
+        trends.append(Trend(s, "U_gd,sep lower at higher oil temperature (abstract: "
+                               f"{100 * ABSTRACT_U_GD_CHANGE[s]:.2f} % from 25 to 85 degC; not in "
+                               "MODEL.md 10, an independent check)",
                             pct(ABSTRACT_U_GD_CHANGE[s]), pct(ch), ch < 0))
     return trends
 
@@ -132,7 +132,7 @@ U_GD_ATTRIBUTES = {"printed": ("gap_deviation_coefficient", "printed Eq. 18, gap
 
 
 def acceptance_rows(rows, u_gd_variant: str = "printed") -> list[tuple[str, str, str, bool]]:
-    """(criterion, target, model, met) for every point of Tables 2 and 3 (issues 3, 10);
+    """(criterion, target, model, met) for every point of Tables 2 and 3 (the reproduction targets);
     U_gd judged in ``u_gd_variant`` (the one the reported set was fitted to)."""
     attr, label = U_GD_ATTRIBUTES[u_gd_variant]
     out = []
