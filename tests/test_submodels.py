@@ -11,7 +11,7 @@ from scipy.integrate import quad, solve_ivp
 
 from wetclutch_core import Stepper, load_parameters, paper_scenario, simulate
 from wetclutch_core.parameters import fields_info
-from wetclutch_core.physics.actuator import lagged_pressure
+from wetclutch_core.physics.actuator import fill_force, lagged_pressure
 from wetclutch_core.physics.contact_exact import asperity_pressure_blend, gt_moment_exact
 from wetclutch_core.physics.friction_shape import P_N, pressure_factor
 from wetclutch_core.physics.lift import K_MAX, lift_force, taper_load_factor
@@ -60,6 +60,50 @@ def test_pressure_lag_delays_engagement_and_release():
     fast = compute_metrics(simulate(base, paper_scenario(rpm=888)))
     slow = compute_metrics(simulate(base.replace(pressure_lag=0.1), paper_scenario(rpm=888)))
     assert slow.engagement_time_s > fast.engagement_time_s + 0.05
+
+
+# --- fill stroke: feed resistance of the piston chamber (MODEL.md 11b) ----------------------
+def test_fill_force_is_off_by_default_one_sided_and_its_slope():
+    assert fill_force(0.01, 0.0, 0.0, 1e-5) == (0.0, 0.0)
+    c, eps = 3.0e6, 1.0e-5
+    assert fill_force(0.01, c, 0.0, eps)[0] == pytest.approx(-c * 0.01, rel=1e-12)  # advancing
+    assert abs(fill_force(-0.01, c, 0.0, eps)[0]) < 1e-300  # free drain
+    assert fill_force(-0.01, c, 0.1 * c, eps)[0] == pytest.approx(0.1 * c * 0.01, rel=1e-12)
+    for c_d in (0.0, 0.2 * c):
+        for v in (-2e-5, -3e-6, 0.0, 4e-6, 1e-4, 0.02):
+            assert fill_force(v, c, c_d, eps)[1] == pytest.approx(
+                _fd(lambda u, c_d=c_d: fill_force(u, c, c_d, eps)[0], v, 1e-9), rel=1e-5, abs=1e-3)
+
+
+def test_fill_advances_the_piston_at_the_feed_limited_speed():
+    """Before the pack loads it, the piston advances at v = p / (R_f A_p) (flow Q = p / R_f)."""
+    R_f, p = 3.0e9, 1.6e6
+    params = load_parameters("paper_table1").replace(fill_resistance=R_f)
+    stepper = Stepper(params)
+    stepper.set_inputs(p, 250.0, 313.15)
+    stepper.advance(0.005)
+    v0 = stepper.y[params.n_pairs + 1]
+    assert v0 == pytest.approx(p / (R_f * params.A_p), rel=0.05)
+    assert v0 < p / (R_f * params.A_p)  # the springs and films only slow it
+
+
+def test_fill_delays_engagement_but_not_the_release():
+    from wetclutch_core import compute_metrics
+    base = load_parameters("paper_table1")
+    fast = compute_metrics(simulate(base, paper_scenario(rpm=888)))
+    filled = compute_metrics(simulate(base.replace(fill_resistance=3e9), paper_scenario(rpm=888)))
+    assert filled.engagement_time_s > fast.engagement_time_s + 0.1
+    assert filled.settled
+    assert filled.disengagement_time_s == pytest.approx(fast.disengagement_time_s, rel=0.15)
+
+
+def test_drain_resistance_slows_the_release_only():
+    from wetclutch_core import compute_metrics
+    base = load_parameters("paper_table1").replace(fill_resistance=3e9)
+    free = compute_metrics(simulate(base, paper_scenario(rpm=888)))
+    slow = compute_metrics(simulate(base.replace(drain_resistance=3e8), paper_scenario(rpm=888)))
+    assert slow.engagement_time_s == pytest.approx(free.engagement_time_s, rel=1e-3)
+    assert slow.disengagement_time_s > free.disengagement_time_s + 0.05
 
 
 # --- friction pressure factor (MODEL.md 11c) ---------------------------------------------

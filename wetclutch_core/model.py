@@ -38,7 +38,7 @@ from numba import njit
 from wetclutch_core.interface import BLOCK_OUTPUTS, INPUT_NAMES, SCALAR_OUTPUT_NAMES, ShaftMode
 from wetclutch_core.interface import output_names as interface_output_names
 from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters, fields_info
-from wetclutch_core.physics.actuator import lagged_pressure
+from wetclutch_core.physics.actuator import fill_force, lagged_pressure
 from wetclutch_core.physics.contact import (
     asperity_pressure,
     contact_pressure_coefficient,
@@ -434,17 +434,22 @@ def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, force, torque, dT_dh, d
 
 @njit(cache=True, **NO_REFCOUNT)
 def piston_block(y, n, p, P, force, want_jacobian, Jvx, Jvv):
-    """Pressure, return spring, stop and damping on the piston (MODEL.md 2)."""
+    """Pressure, return spring, stop, damping and fill resistance on the piston (MODEL.md 2,
+    11b)."""
     x0 = y[0]
     v0 = y[n + 1]
     F_rs, dF_rs = return_spring_force(x0, P[Slot.k_r], P[Slot.return_spring_preload])
     F_stop, dstop_dx, dstop_dv = piston_stop_force(x0, v0, P[Slot.piston_stop_stiffness],
                                                    P[Slot.piston_stop_damping],
                                                    P[Slot.piston_stop_smoothing])
-    force[0] += p * P[Slot.A_p] + F_rs + F_stop - P[Slot.c_s] * v0
+    # feed / drain resistance of the piston chamber (MODEL.md 11b fill stroke; 0 = off)
+    A2 = P[Slot.A_p] * P[Slot.A_p]
+    F_fill, dfill_dv = fill_force(v0, P[Slot.fill_resistance] * A2,
+                                  P[Slot.drain_resistance] * A2, P[Slot.fill_velocity_smoothing])
+    force[0] += p * P[Slot.A_p] + F_rs + F_stop - P[Slot.c_s] * v0 + F_fill
     if want_jacobian:
         Jvx[0, 0] += (dF_rs + dstop_dx) / P[Slot.m_p]
-        Jvv[0, 0] += (dstop_dv - P[Slot.c_s]) / P[Slot.m_p]
+        Jvv[0, 0] += (dstop_dv - P[Slot.c_s] + dfill_dv) / P[Slot.m_p]
 
 
 @njit(cache=True, **NO_REFCOUNT)

@@ -17,6 +17,13 @@ exact for every piecewise-linear schedule whose pieces do not cross zero (the pa
 Bounds of tau_p: 0..0.3 s, fill and pressure-rise times of wet-clutch actuators of tens to
 hundreds of ms (MODEL.md 11b; the "pressure hysteresis time" of the applied pressure studied for
 a wet clutch's torque response in Shock and Vibration 2021, article 5522998).
+
+The fill stroke (MODEL.md 11b, "a fill stroke before the piston bears load") is a feed
+resistance R_f on the oil that flows into the chamber while the piston advances
+(:func:`fill_force`).  Bounds of R_f: 0 (off) to 2e10 Pa s/m^3, a fill flow of at least
+0.05 L/s at 1 MPa; automatic-transmission clutches fill in 0.1-0.5 s at fill flows of
+0.1-1 L/s (clutch-fill studies such as Song, Zulkefli and Sun, ASME J. Dyn. Syst. Meas.
+Control 2011, and Watechagit and Srinivasan, SAE 2003-01-0314).
 """
 
 import math
@@ -42,3 +49,30 @@ def lagged_pressure(t: float, p0: float, slope: float, t_ref: float, q0: float, 
     decay = math.exp(-(t - t_lag) / tau)
     p = p_c - slope * tau + (q0 - p_start + slope * tau) * decay
     return p, (p_c - p) / tau
+
+
+@njit(cache=True)
+def fill_force(v: float, c_fill: float, c_drain: float, eps: float) -> tuple:
+    """Feed and drain resistance force on the piston (MODEL.md 11b, fill stroke).
+
+    The oil that fills the chamber behind an advancing piston (v > 0) comes through a feed path
+    of laminar resistance R_f, so the chamber pressure is p_pist = p - R_f Q with Q = A_p v: the
+    piston feels a damping force -c_fill v, c_fill = R_f A_p^2, while it advances.  On release
+    (v < 0) the oil leaves through the exhaust of resistance R_d: p_pist = p + R_d |Q|, a force
+    -c_drain v, c_drain = R_d A_p^2 (0: a free drain).  The switch is smoothed over ``eps``:
+
+        F = -v (c_fill s(v) + c_drain (1 - s(v))),   s(v) = (1 + tanh(v / eps)) / 2,
+        dF/dv = -(c_fill s + c_drain (1 - s)) - v (c_fill - c_drain) s'(v).
+
+    With p constant and no other load the piston advances at v = p A_p / c_fill = p / (R_f A_p):
+    the fill of a stroke s takes s R_f A_p / p, the classic flow-limited clutch fill; on release
+    a return spring k_r pulls it back with the time constant c_drain / k_r.
+    Returns (F, dF/dv); both resistances 0 give (0, 0).
+    """
+    if c_fill <= 0.0 and c_drain <= 0.0:
+        return 0.0, 0.0
+    t = math.tanh(v / eps)
+    s = 0.5 * (1.0 + t)
+    ds = 0.5 * (1.0 - t * t) / eps
+    c = c_fill * s + c_drain * (1.0 - s)
+    return -c * v, -c - v * (c_fill - c_drain) * ds

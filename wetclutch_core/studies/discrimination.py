@@ -79,6 +79,8 @@ C_TH = _fp("thermal_capacity", 190.0, 1930.0, True, "pack heat capacity C_th (11
 TAU_TH = _fp("cooling_time", 0.5, 60.0, True, "cooling time tau_th (11i)")
 A_P = _fp("A_p", 0.010, 0.035, False, "piston area (MODEL.md 2)")
 SCALE = _fp("friction_scale", 0.5, 1.5, False, "level of the paper-fit law (MODEL.md 5)")
+R_F = _fp("fill_resistance", 1.0e8, 2.0e10, True, "fill-stroke feed resistance R_f (11b)")
+R_D = _fp("drain_resistance", 1.0e7, 2.0e10, True, "chamber exhaust resistance R_d (11b)")
 
 
 @dataclass(frozen=True)
@@ -123,6 +125,22 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "(f_c bounded at light contact)",
             (TAU_P, F_S, F_D, V_S, P_EXP_STRONG, P_REF, SHARP, C_TH, A_P, K_S),
             STRIBECK + (("cooling_time", 15.0),)),
+    Variant("fill_friction", "bc",
+            "fill-stroke feed resistance + pressure lag + Stribeck + pressure exponent",
+            (R_F, TAU_P, F_S, F_D, V_S, P_EXP, P_REF, A_P, K_S), STRIBECK),
+    Variant("fill_pressure_knee", "bci",
+            "fill-stroke feed resistance + pack temperature + Stribeck + strong pressure "
+            "exponent with a knee",
+            (R_F, F_S, F_D, V_S, P_EXP_STRONG, P_REF, SHARP, C_TH, A_P, K_S),
+            STRIBECK + (("cooling_time", 15.0),)),
+    Variant("fill_drain_knee", "bci",
+            "fill and drain resistances + pack temperature + Stribeck + strong pressure "
+            "exponent with a knee",
+            (R_F, R_D, F_S, F_D, P_EXP_STRONG, P_REF, SHARP, C_TH, A_P, K_S),
+            STRIBECK + (("cooling_time", 15.0), ("stribeck_velocity", 0.2))),
+    Variant("fill_drain_friction", "bc",
+            "fill and drain resistances + Stribeck + strong pressure exponent with a knee",
+            (R_F, R_D, F_S, F_D, V_S, P_EXP_STRONG, P_REF, SHARP, A_P, K_S), STRIBECK),
     Variant("thermal_wavy", "bchi",
             "pack temperature + waviness spring + pressure lag + Stribeck + pressure exponent",
             (TAU_P, F_S, F_D, V_S, P_EXP, C_TH, K_W, H_W, A_P, K_S),
