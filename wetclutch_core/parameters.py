@@ -282,12 +282,12 @@ class ClutchParameters:
         "MODEL.md 11e [assumed]: Greenwood & Tripp 1970, physics/contact_exact.py", 0.0, 1.0,
         strict=False, off=0.0)
     fill_resistance: float = _p(
-        "Pa s/m3", "feed resistance R_f of the piston chamber while it fills: p_pist = p - "
+        "Pa*s/m3", "feed resistance R_f of the piston chamber while it fills: p_pist = p - "
         "R_f A_p v_p for an advancing piston (0 = off)",
         "MODEL.md 11b (fill stroke) [assumed]; bounds: fill flow >= 0.05 L/s at 1 MPa, "
         "physics/actuator.py", 0.0, 2.0e10, strict=False, off=0.0)
     drain_resistance: float = _p(
-        "Pa s/m3", "exhaust resistance R_d of the piston chamber on release: p_pist = p + "
+        "Pa*s/m3", "exhaust resistance R_d of the piston chamber on release: p_pist = p + "
         "R_d A_p |v_p| for a returning piston (0 = a free drain)",
         "MODEL.md 11b (fill stroke) [assumed]; bounds as fill_resistance, physics/actuator.py",
         0.0, 2.0e10, strict=False, off=0.0)

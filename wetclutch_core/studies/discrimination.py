@@ -141,6 +141,27 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("fill_drain_friction", "bc",
             "fill and drain resistances + Stribeck + strong pressure exponent with a knee",
             (R_F, R_D, F_S, F_D, V_S, P_EXP_STRONG, P_REF, SHARP, A_P, K_S), STRIBECK),
+    Variant("fill_lag_knee", "bci",
+            "fill resistance + pressure lag + pack temperature + Stribeck + strong pressure "
+            "exponent with a knee",
+            (R_F, TAU_P, F_S, F_D, P_EXP_STRONG, P_REF, SHARP, C_TH, A_P, K_S),
+            STRIBECK + (("cooling_time", 15.0), ("stribeck_velocity", 0.2))),
+    Variant("fill_lag_drain_knee", "bci",
+            "fill and drain resistances + pressure lag + pack temperature + Stribeck + strong "
+            "pressure exponent with a knee",
+            (R_F, R_D, TAU_P, F_S, F_D, P_EXP_STRONG, P_REF, C_TH, A_P, K_S),
+            STRIBECK + (("cooling_time", 15.0), ("stribeck_velocity", 0.2),
+                        ("friction_pressure_sharpness", 2.7))),
+    Variant("fill_lag_wavy", "bch",
+            "fill resistance + pressure lag + waviness spring + Stribeck + strong pressure "
+            "exponent with a knee",
+            (R_F, TAU_P, F_S, F_D, P_EXP_STRONG, P_REF, K_W, H_W, A_P, K_S),
+            STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 2.0))),
+    Variant("fill_lag_lift", "abc",
+            "fill resistance + pressure lag + tapered-land lift + Stribeck + strong pressure "
+            "exponent with a knee",
+            (R_F, TAU_P, K_H, D_W, F_S, F_D, P_EXP_STRONG, P_REF, A_P, K_S),
+            STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 2.0))),
     Variant("thermal_wavy", "bchi",
             "pack temperature + waviness spring + pressure lag + Stribeck + pressure exponent",
             (TAU_P, F_S, F_D, V_S, P_EXP, C_TH, K_W, H_W, A_P, K_S),

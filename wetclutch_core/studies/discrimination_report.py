@@ -9,6 +9,7 @@ met together.  Every number quoted comes from those records.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 from wetclutch_core.studies.discrimination import GROUPS
@@ -192,22 +193,33 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
     return lines
 
 
-def u_gd_variant_lines(records: list[dict[str, Any]]) -> list[str]:
-    """The same variants fitted to the other U_gd variant (pairs 1..n, the paper's "0 to 1"):
-    their table, from docs/discrimination_pairs (``wetclutch discriminate --u-gd-variant
-    pairs``)."""
+def u_gd_variant_lines(records: list[dict[str, Any]],
+                       printed_names: Sequence[str] = ()) -> list[str]:
+    """The variants fitted to the other U_gd variant (pairs 1..n, the paper's "0 to 1"): their
+    table, identifiability and Pareto front, from docs/discrimination_pairs (``wetclutch
+    discriminate --u-gd-variant pairs``); ``printed_names`` are the variants of the main
+    study, to name those fitted only here."""
     if not records:
         return []
     u_variant = records[0]["fit"]["u_gd_variant"]
     u_key = "U_gd" if u_variant == "printed" else "U_gd_pairs"
-    lines = ["### The same variants fitted to the pairs-only U_gd", "",
+    only_here = [r["variant"] for r in records if r["variant"] not in set(printed_names)]
+    lines = ["### Fits to the pairs-only U_gd", "",
              "MODEL.md 7 asks which U_gd the paper's numbers fit; these fits (docs/"
              f"discrimination_pairs, U_gd variant {u_variant}) judge U_gd over the n friction "
-             "pairs (gaps 1..n over n), the form compatible with the paper's \"0 to 1\".", ""]
+             "pairs (gaps 1..n over n), the form compatible with the paper's \"0 to 1\" and "
+             "the one its numbers fit (section 7)."]
+    if only_here:
+        lines[-1] += (" Fitted only in this form: " + ", ".join(only_here) + ".")
+    lines.append("")
     lines += discrimination_table(records, u_key)
     best = best_variant(records)
     if best is not None:
         lines += ["", f"Best: **{best['variant']}** ({best['assessment']['targets_met']} of "
                   f"{best['assessment']['targets']} acceptance items with the pairs-only U_gd)."]
+    lines += ["", "Identifiability of these fits (as above):", ""]
+    lines += identifiability_table(records)
+    lines += ["", "Their Pareto front (as above):", ""]
+    lines += pareto_lines(records)
     lines.append("")
     return lines

@@ -371,7 +371,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
     pairs_dir = Path(report_dir) / "discrimination_pairs"
     if pairs_dir.is_dir():
-        lines += u_gd_variant_lines(load_records(pairs_dir))
+        lines += u_gd_variant_lines(load_records(pairs_dir), [r["variant"] for r in records])
     lines += figures_section(figures, report_dir)
     return "\n".join(lines) + "\n"
 
