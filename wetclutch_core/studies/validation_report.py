@@ -288,7 +288,7 @@ def targets_section(rows, results, u_variant: str, trends) -> list[str]:
              f"{sum(t.reproduced for t in trends)} of {len(trends)} trends of MODEL.md 10 "
              "reproduced (section 6). The speed target (real-time factor >= 100 on the default "
              "set, >= 30 on every variant) is measured by `python bench/bench_core.py "
-             "--variants docs/discrimination`, not here.", "",
+             "--variants docs/discrimination` (and `docs/discrimination_pairs`), not here.", "",
              "| criterion | target | model | |", "|---|---|---|---|"]
     lines += [f"| {crit} | {target} | {model} | {_mark(ok)} |" for crit, target, model, ok in acc]
     return lines + [""]
@@ -367,11 +367,11 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     lines += u_gd_section(rows, params.n_pairs)
     study_dir = Path(report_dir) / "discrimination"
     records = load_records(study_dir) if study_dir.is_dir() else []
-    lines += diagnostics_section(rows, results, params, records)
-    lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
     pairs_dir = Path(report_dir) / "discrimination_pairs"
-    if pairs_dir.is_dir():
-        lines += u_gd_variant_lines(load_records(pairs_dir), [r["variant"] for r in records])
+    pairs_records = load_records(pairs_dir) if pairs_dir.is_dir() else []
+    lines += diagnostics_section(rows, results, params, records + pairs_records)
+    lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
+    lines += u_gd_variant_lines(pairs_records, [r["variant"] for r in records])
     lines += figures_section(figures, report_dir)
     return "\n".join(lines) + "\n"
 
@@ -417,8 +417,8 @@ def diagnostics_section(rows, results, params, records: list) -> list[str]:
                "first steel plate on it, so gap 1 opens first and the opening travels towards "
                "the end plate as each steel plate's wave spring pushes it back in turn. "
                + (f"Variants of section 9 that give right to left: {', '.join(reversing)}."
-                  if reversing else f"None of the {len(records)} variants of section 9 "
-                  "reverses it.")))
+                  if reversing else f"None of the {len(records)} fits of section 9 (both U_gd "
+                  "forms) reverses it.")))
     add("")
     return lines
 
