@@ -372,8 +372,58 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     lines += diagnostics_section(rows, results, params, records + pairs_records)
     lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
     lines += u_gd_variant_lines(pairs_records, [r["variant"] for r in records])
+    shipped = [r for r in (pairs_records if meta.get("u_gd_variant") == "pairs" else records)
+               if r["variant"] == meta.get("variant")]
+    if shipped:
+        lines += front_validation_lines(shipped[0])
     lines += figures_section(figures, report_dir)
     return "\n".join(lines) + "\n"
+
+
+def front_validation_lines(record: dict) -> list[str]:
+    """Table 3 (validation) at every member of the Table 2 Pareto front of one fitted variant:
+    whether Table 2 determines what Table 3 tests.  Runs 3 scenarios a member."""
+    from wetclutch_core.parameters import load_parameters
+    from wetclutch_core.studies.discrimination import VARIANTS, run_point
+    from wetclutch_core.studies.paper_targets import TABLE3
+
+    front = record["fit"].get("pareto_front", [])
+    variant = VARIANTS.get(record["variant"])
+    if not front or variant is None:
+        return []
+    base = load_parameters(record.get("base", "paper_table1"))
+    tol = VALIDATION_TOLERANCE[0]  # engagement time, relative
+    lines = [f"### Table 3 across the Table 2 Pareto front of {record['variant']}", "",
+             f"The {len(front)} Pareto members of the shipped set's fit (section 9; costs per "
+             "Table 2 group, 0.5 sum r^2 in tolerance units, * = the group met), run at "
+             "Table 3's pressures. The spread of the Table 3 errors over members that fit "
+             "Table 2 about equally well measures how little Table 2 (one pressure) "
+             "determines the pressure dependence that Table 3 tests.", "",
+             "| engagement cost | disengagement cost | U_gd cost | "
+             + " | ".join(f"T3 t_e {pt.oil_pressure_MPa:g} MPa" for pt in TABLE3) + " |",
+             "|---|---|---|" + "---|" * len(TABLE3)]
+    errors_13, errors_13_engaged = [], []
+    for m in sorted(front, key=lambda m: m["engagement_cost"]):
+        errs = []
+        for pt in TABLE3:
+            t_e = run_point(variant.parameters(base, m["values"]), pt, False)["t_e"]
+            errs.append(t_e / pt.engagement_time_s - 1.0)
+        errors_13.append(errs[0])
+        if m["engagement_met"]:
+            errors_13_engaged.append(errs[0])
+        cells = [f"{m[g + '_cost']:.3g}{' *' if m[g + '_met'] else ''}"
+                 for g in ("engagement", "disengagement", "U_gd")]
+        lines.append("| " + " | ".join(cells) + " | "
+                     + " | ".join(_pct(e) + (" *" if abs(e) <= tol else "") for e in errs)
+                     + " |")
+    finite = [e for e in errors_13 if math.isfinite(e)]
+    lines += ["", f"Over the front the 1.3 MPa engagement error runs from {_pct(min(finite))} "
+              f"to {_pct(max(finite))}"
+              + (f"; over the members that meet Table 2's engagement times from "
+                 f"{_pct(min(errors_13_engaged))} to {_pct(max(errors_13_engaged))}"
+                 if errors_13_engaged else "")
+              + f" (target within {tol * 100:.0f} %).", ""]
+    return lines
 
 
 def diagnostics_section(rows, results, params, records: list) -> list[str]:
