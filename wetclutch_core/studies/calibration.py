@@ -355,7 +355,7 @@ def run(args: argparse.Namespace) -> int:
     Exit status 1 when no evaluation met the holding margin (the set is still written, and
     its header says so).
     """
-    from tqdm import tqdm
+    from wetclutch_core.commands.progress import progress_bar
 
     base, path = validate(args)
     settings = CalibrationSettings(u_gd_variant=args.u_gd_variant, u_gd_weight=args.u_gd_weight,
@@ -373,7 +373,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"    {line}")
     if args.dry_run:
         return 0
-    bar = tqdm(total=expected_evaluations(settings), desc="calibrate", unit="eval")
+    bar = progress_bar(expected_evaluations(settings), "calibrate", "eval")
     best_cost = [initial.cost]
 
     def progress(ev: Evaluation) -> None:

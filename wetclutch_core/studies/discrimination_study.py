@@ -407,9 +407,8 @@ def run(args: argparse.Namespace) -> int:
     Writes one JSON per variant and summary.csv (docs/discrimination by default); the
     validation report quotes them.
     """
-    from tqdm import tqdm
-
     from wetclutch_core.commands.args import CliError, raise_problems
+    from wetclutch_core.commands.progress import progress_bar
     from wetclutch_core.parameters import ParameterError, load_parameters
     from wetclutch_core.studies.sweep.engine import make_backend, worker_count
 
@@ -438,8 +437,8 @@ def run(args: argparse.Namespace) -> int:
             if args.assess_only:
                 fit = _fit_from_record(variant, previous[name])
             else:
-                bar = tqdm(total=expected_evaluations(variant, settings), unit="member",
-                           desc=f"fit {name}")
+                bar = progress_bar(expected_evaluations(variant, settings), f"fit {name}",
+                                   "member")
                 best = [math.inf]
 
                 def progress(n_new: int, cost: float, bar=bar, best=best) -> None:

@@ -61,15 +61,20 @@ def study_points(sweeps: tuple[str, ...] | None = None,
 
 def run_study(params, points: list[PaperPoint], t_end: float = 4.0, progress: bool = True):
     """Simulate every point; returns (list of PointResult, dict key -> SimulationResult)."""
-    from tqdm import tqdm
+    from wetclutch_core.commands.progress import progress_bar
 
     reproduced: list[PointResult] = []
     results = {}
-    for point in tqdm(points, desc="reproduce", unit="run", disable=not progress):
+    bar = progress_bar(len(points), "reproduce", "run") if progress else None
+    for point in points:
         row, result = evaluate_point(params, point, t_end)
         reproduced.append(row)
         if result is not None:
             results[point.key] = result
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
     return reproduced, results
 
 

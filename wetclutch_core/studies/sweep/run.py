@@ -225,11 +225,11 @@ def _sigint_ignored():
 def _progress_bar(total: int, enabled: bool, backend):
     if not enabled:
         return None
-    from tqdm import tqdm
+    from wetclutch_core.commands.progress import progress_bar
 
-    return tqdm(total=total, file=sys.stderr, unit="pt", dynamic_ncols=True,
-                desc=f"sweep ({backend.name}, {backend.workers} worker"
-                     f"{'s' if backend.workers != 1 else ''})")
+    return progress_bar(total, f"sweep ({backend.name}, {backend.workers} worker"
+                        f"{'s' if backend.workers != 1 else ''})", "pt", file=sys.stderr,
+                        dynamic_ncols=True)
 
 
 # ---------------------------------------------------------------------------------------
