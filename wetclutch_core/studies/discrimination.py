@@ -43,7 +43,7 @@ LOWEST_STUDY_PRESSURE = 1.3e6
 #: the lowest pressure of the paper's study at its highest speed: the clutch must engage there
 #: (the paper's does; behaviour 2 of MODEL.md 8).  Only that it engages is used, never its
 #: published time (Table 3 stays validation).
-LOWEST_PRESSURE_POINT = PaperPoint("engagement_check", None, 2488.0, 1.3, 40.0)
+LOWEST_PRESSURE_POINT = PaperPoint("engagement_check", None, 2488.0, 1.3, None)
 HOLDING_MARGIN = 1.10
 NOT_ENGAGED_RESIDUAL = 20.0
 NOT_SETTLED_RESIDUAL = 5.0
@@ -80,6 +80,9 @@ TAU_TH = _fp("cooling_time", 0.5, 60.0, True, "cooling time tau_th (11i)")
 A_P = _fp("A_p", 0.010, 0.035, False, "piston area (MODEL.md 2)")
 SCALE = _fp("friction_scale", 0.5, 1.5, False, "level of the paper-fit law (MODEL.md 5)")
 R_F = _fp("fill_resistance", 1.0e8, 2.0e10, True, "fill-stroke feed resistance R_f (11b)")
+#: the paper does not state the oil temperature of Tables 2-3; its own sweep spans 25-85 degC
+T_OIL = _fp("T_oil_nominal", 298.15, 358.15, False,
+            "base oil temperature of Tables 2-3 (MODEL.md 6 [assumed]; the paper's 25-85 degC)")
 R_D = _fp("drain_resistance", 1.0e7, 2.0e10, True, "chamber exhaust resistance R_d (11b)")
 
 
@@ -152,6 +155,16 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             (R_F, R_D, TAU_P, F_S, F_D, P_EXP_STRONG, P_REF, C_TH, A_P, K_S),
             STRIBECK + (("cooling_time", 15.0), ("stribeck_velocity", 0.2),
                         ("friction_pressure_sharpness", 2.7))),
+    Variant("fill_lag_knee_oil", "bci",
+            "fill_lag_knee with the unstated oil temperature of Tables 2-3 free (25-85 degC)",
+            (R_F, TAU_P, F_S, F_D, P_EXP_STRONG, P_REF, C_TH, A_P, K_S, T_OIL),
+            STRIBECK + (("cooling_time", 15.0), ("stribeck_velocity", 0.2),
+                        ("friction_pressure_sharpness", 3.9))),
+    Variant("fill_lag_oil", "bc",
+            "fill resistance + pressure lag + Stribeck + strong pressure exponent with a knee, "
+            "the oil temperature of Tables 2-3 free (25-85 degC)",
+            (R_F, TAU_P, F_S, F_D, P_EXP_STRONG, P_REF, SHARP, A_P, K_S, T_OIL),
+            STRIBECK + (("stribeck_velocity", 0.2),)),
     Variant("fill_lag_wavy", "bch",
             "fill resistance + pressure lag + waviness spring + Stribeck + strong pressure "
             "exponent with a knee",
@@ -212,10 +225,10 @@ def run_point(params: ClutchParameters, point: PaperPoint, with_checks: bool) ->
     from wetclutch_core.metrics import response_order
     from wetclutch_core.solver import SolverError
     from wetclutch_core.studies.behaviours import behaviour_checks
-    from wetclutch_core.studies.paper_targets import simulate_point
+    from wetclutch_core.studies.paper_targets import oil_temperature_c, simulate_point
 
     row: dict[str, Any] = {"rpm": point.rotation_speed_rpm, "pressure_MPa": point.oil_pressure_MPa,
-                           "oil_temp_C": point.oil_temperature_C}
+                           "oil_temp_C": oil_temperature_c(params, point)}
     try:
         result, m = simulate_point(params, point)
     except SolverError as exc:

@@ -13,7 +13,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-#: the oil temperature the paper's speed and pressure sweeps ran at (MODEL.md 6 [assumed])
+#: the oil temperature the paper's speed and pressure sweeps ran at by default (MODEL.md 6
+#: [assumed]; the paper does not state it).  Their points carry ``None``: they run at the
+#: parameter set's base oil temperature ``T_oil_nominal`` (40 degC unless a set revises it).
 BASE_OIL_TEMPERATURE_C = 40.0
 
 
@@ -25,7 +27,7 @@ class PaperPoint:
     table: int | None  # 2, 3, or None for the unpublished temperature sweep
     rotation_speed_rpm: float
     oil_pressure_MPa: float
-    oil_temperature_C: float
+    oil_temperature_C: float | None  # None: the set's base oil temperature T_oil_nominal
     engagement_time_s: float | None = None
     disengagement_time_s: float | None = None
     gap_deviation_coefficient: float | None = None
@@ -36,7 +38,7 @@ class PaperPoint:
                 self.oil_temperature_C)
 
 
-T = BASE_OIL_TEMPERATURE_C
+T = None  # Tables 2 and 3: at the set's base oil temperature
 
 #: Table 2: rotation-speed sweep at 1.6 MPa (calibration set)
 TABLE2 = (
@@ -99,6 +101,8 @@ class PointResult:
     gap_deviation_coefficient_pairs: float
     settled: bool
     error: str = ""
+    #: the oil temperature the point ran at [degC] (the point's, or the set's base)
+    oil_temperature_C: float = math.nan
 
     @property
     def sweep(self) -> str:
@@ -121,7 +125,7 @@ class PointResult:
         p = self.point
         return {
             "sweep": p.sweep, "rotation_speed_rpm": p.rotation_speed_rpm,
-            "oil_pressure_MPa": p.oil_pressure_MPa, "oil_temperature_C": p.oil_temperature_C,
+            "oil_pressure_MPa": p.oil_pressure_MPa, "oil_temperature_C": self.oil_temperature_C,
             "engagement_time_s": self.engagement_time_s,
             "disengagement_time_s": self.disengagement_time_s,
             "gap_deviation_coefficient": self.gap_deviation_coefficient,
@@ -139,6 +143,16 @@ class PointResult:
         }
 
 
+def oil_temperature_c(params, point: PaperPoint) -> float:
+    """The oil temperature [degC] ``point`` runs at: its own, or (None) the set's base
+    ``T_oil_nominal``."""
+    from wetclutch_core.units import kelvin_to_celsius
+
+    if point.oil_temperature_C is not None:
+        return float(point.oil_temperature_C)
+    return float(kelvin_to_celsius(params.T_oil_nominal))
+
+
 def simulate_point(params, point: PaperPoint, t_end: float = 4.0):
     """Run the paper's scenario (MODEL.md 8) at ``point``; returns (result, metrics)."""
     from wetclutch_core.metrics import compute_metrics
@@ -146,7 +160,7 @@ def simulate_point(params, point: PaperPoint, t_end: float = 4.0):
     from wetclutch_core.solver import simulate
 
     scenario = paper_scenario(rpm=point.rotation_speed_rpm, pressure_mpa=point.oil_pressure_MPa,
-                              oil_temp_c=point.oil_temperature_C, t_end=t_end)
+                              oil_temp_c=oil_temperature_c(params, point), t_end=t_end)
     result = simulate(params, scenario)
     return result, compute_metrics(result)
 
@@ -156,11 +170,12 @@ def evaluate_point(params, point: PaperPoint, t_end: float = 4.0) -> tuple[Point
     not raised."""
     from wetclutch_core.solver import SolverError
 
+    oil_c = oil_temperature_c(params, point)
     try:
         result, m = simulate_point(params, point, t_end)
     except SolverError as exc:
         nan = math.nan
-        return PointResult(point, nan, nan, nan, nan, False, str(exc)), None
+        return PointResult(point, nan, nan, nan, nan, False, str(exc), oil_c), None
     return PointResult(point, m.engagement_time_s, m.disengagement_time_s,
                        m.gap_deviation_coefficient, m.gap_deviation_coefficient_pairs,
-                       m.settled), result
+                       m.settled, "", oil_c), result

@@ -356,7 +356,7 @@ def run(args: argparse.Namespace) -> int:
     for r in rows:
         p = r.point
         print(f"  {p.sweep:16s} {p.rotation_speed_rpm:6g} rpm {p.oil_pressure_MPa:4g} MPa "
-              f"{p.oil_temperature_C:4g} degC: t_e {_fmt(r.engagement_time_s)} s, "
+              f"{r.oil_temperature_C:4g} degC: t_e {_fmt(r.engagement_time_s)} s, "
               f"t_d {_fmt(r.disengagement_time_s)} s, U_gd {_fmt(r.gap_deviation_coefficient)}"
               f" (pairs {_fmt(r.gap_deviation_coefficient_pairs)})"
               + (f"  [{r.error}]" if r.error else ""))
