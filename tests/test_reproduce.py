@@ -102,3 +102,18 @@ def test_table3_across_the_front_runs_each_member_at_table3():
     assert "| 0.5 * |" in row  # the disengagement group met
     assert lines[-2].startswith("Over the front the 1.3 MPa engagement error runs from")
     assert front_validation_lines({"variant": "specified", "fit": {}}) == []
+
+
+def test_tables_2_and_3_run_at_the_sets_base_oil_temperature():
+    """The paper does not state the oil temperature of Tables 2-3: they run at the set's
+    T_oil_nominal; the temperature sweep keeps its own 25/55/85 degC."""
+    from wetclutch_core import compute_metrics, load_parameters, paper_scenario, simulate
+    from wetclutch_core.studies.paper_targets import TABLE2, TEMPERATURE_SWEEP, evaluate_point
+
+    hot = load_parameters("paper_table1").replace(T_oil_nominal=353.15)
+    row, _ = evaluate_point(hot, TABLE2[0])
+    assert row.oil_temperature_C == pytest.approx(80.0)
+    assert row.as_row()["oil_temperature_C"] == pytest.approx(80.0)
+    direct = compute_metrics(simulate(hot, paper_scenario(rpm=888.0, oil_temp_c=80.0)))
+    assert row.engagement_time_s == direct.engagement_time_s
+    assert evaluate_point(hot, TEMPERATURE_SWEEP[0])[0].oil_temperature_C == 25.0

@@ -223,7 +223,8 @@ class ClutchParameters:
                                  not_packed=NOMINAL)
     p_max_nominal: float = _p("Pa", "maximum control pressure of the paper's profile", T1,
                               strict=False, not_packed=NOMINAL)
-    T_oil_nominal: float = _p("K", "base oil temperature", "MODEL.md 6 [assumed]: 40 degC",
+    T_oil_nominal: float = _p("K", "base oil temperature (also that of the paper's Tables 2-3, "
+                              "which it does not state)", "MODEL.md 6 [assumed]: 40 degC",
                               not_packed=NOMINAL)
 
     # --- sub-models of MODEL.md 11 (each off by default: MODEL.md 1-8 exactly) -----------

@@ -512,7 +512,7 @@ def sweep_tables_section(rows, params) -> list[str]:
         mine = _sweep_rows(rows, sweep)
         if not mine:
             continue
-        add(f"## {table + 1}. {title}, oil at {mine[0].oil_temperature_C:g} degC")
+        add(f"## {table + 1}. {title}, oil at {mine[0].oil_temperature_C:.3g} degC")
         add("")
         add("| condition | t_e paper [s] | t_e model [s] | error | t_d paper [s] | t_d model [s] "
             "| error | U_gd paper | U_gd printed | U_gd pairs | settled |")
