@@ -132,8 +132,9 @@ def pareto_lines(records: list[dict[str, Any]]) -> list[str]:
     for a, b in pairs:
         together = sum(v for k, v in seen.items() if a in k.split("+") and b in k.split("+"))
         lines.append(f"- {a} and {b} targets of Table 2 met together: by {together} admissible "
-                     "member(s) of all variants" + ("" if together else
-                                                    " -- **no variant satisfies them together**"))
+                     "member(s) of the variants in this table" + (
+                         "" if together else
+                         " -- **no variant of this table satisfies them together**"))
     all3 = seen.get("+".join(GROUPS), 0)
     lines.append(f"- all three groups together: {all3} admissible member(s)")
     lock: dict[str, int] = {}
