@@ -160,6 +160,11 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             (R_F, TAU_P, F_S, F_D, P_EXP_STRONG, P_REF, C_TH, A_P, K_S, T_OIL),
             STRIBECK + (("cooling_time", 15.0), ("stribeck_velocity", 0.2),
                         ("friction_pressure_sharpness", 3.9))),
+    Variant("fill_lag_cool_oil", "bci",
+            "fill_lag_knee_oil with the pack's cooling time free (knee reference fixed)",
+            (R_F, TAU_P, F_S, F_D, P_EXP_STRONG, C_TH, TAU_TH, A_P, K_S, T_OIL),
+            STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
+                        ("friction_pressure_reference", 8.0e5))),
     Variant("fill_lag_oil", "bc",
             "fill resistance + pressure lag + Stribeck + strong pressure exponent with a knee, "
             "the oil temperature of Tables 2-3 free (25-85 degC)",
