@@ -165,6 +165,12 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             (R_F, TAU_P, F_S, F_D, P_EXP_STRONG, C_TH, TAU_TH, A_P, K_S, T_OIL),
             STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
                         ("friction_pressure_reference", 8.0e5))),
+    Variant("fill_lag_lift_oil", "abc",
+            "fill resistance + pressure lag + tapered-land lift + Stribeck + strong pressure "
+            "exponent with a knee, the oil temperature of Tables 2-3 free (no pack heating)",
+            (R_F, TAU_P, K_H, D_W, F_S, F_D, P_EXP_STRONG, A_P, K_S, T_OIL),
+            STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
+                        ("friction_pressure_reference", 8.0e5))),
     Variant("fill_lag_oil", "bc",
             "fill resistance + pressure lag + Stribeck + strong pressure exponent with a knee, "
             "the oil temperature of Tables 2-3 free (25-85 degC)",
