@@ -13,11 +13,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-#: the oil temperature the paper's speed and pressure sweeps ran at by default (MODEL.md 6
-#: [assumed]; the paper does not state it).  Their points carry ``None``: they run at the
-#: parameter set's base oil temperature ``T_oil_nominal`` (40 degC unless a set revises it).
-BASE_OIL_TEMPERATURE_C = 40.0
-
 
 @dataclass(frozen=True)
 class PaperPoint:
@@ -38,20 +33,23 @@ class PaperPoint:
                 self.oil_temperature_C)
 
 
-T = None  # Tables 2 and 3: at the set's base oil temperature
+#: the oil temperature of the speed and pressure sweeps: the paper does not state it, so their
+#: points carry None and run at the parameter set's base oil temperature ``T_oil_nominal``
+#: (MODEL.md 6 [assumed]: 40 degC, unless a set revises it)
+SET_BASE = None
 
 #: Table 2: rotation-speed sweep at 1.6 MPa (calibration set)
 TABLE2 = (
-    PaperPoint("rotation_speed", 2, 888.0, 1.6, T, 0.8789, 2.7044, 0.6267),
-    PaperPoint("rotation_speed", 2, 1688.0, 1.6, T, 1.0882, 2.7053, 0.6238),
-    PaperPoint("rotation_speed", 2, 2488.0, 1.6, T, 1.3126, 2.7065, 0.6198),
+    PaperPoint("rotation_speed", 2, 888.0, 1.6, SET_BASE, 0.8789, 2.7044, 0.6267),
+    PaperPoint("rotation_speed", 2, 1688.0, 1.6, SET_BASE, 1.0882, 2.7053, 0.6238),
+    PaperPoint("rotation_speed", 2, 2488.0, 1.6, SET_BASE, 1.3126, 2.7065, 0.6198),
 )
 
 #: Table 3: oil-pressure sweep at 2488 rpm (validation set, never tuned to)
 TABLE3 = (
-    PaperPoint("oil_pressure", 3, 2488.0, 1.3, T, 1.4590, 2.6864, 0.5774),
-    PaperPoint("oil_pressure", 3, 2488.0, 1.5, T, 1.3878, 2.6981, 0.6228),
-    PaperPoint("oil_pressure", 3, 2488.0, 1.7, T, 1.2389, 2.7109, 0.6270),
+    PaperPoint("oil_pressure", 3, 2488.0, 1.3, SET_BASE, 1.4590, 2.6864, 0.5774),
+    PaperPoint("oil_pressure", 3, 2488.0, 1.5, SET_BASE, 1.3878, 2.6981, 0.6228),
+    PaperPoint("oil_pressure", 3, 2488.0, 1.7, SET_BASE, 1.2389, 2.7109, 0.6270),
 )
 
 #: oil-temperature sweep at 2488 rpm, 1.6 MPa: predicted, no published table
