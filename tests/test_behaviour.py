@@ -5,7 +5,10 @@ They run on the default parameter set (the calibrated one once it exists).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
 
 from wetclutch_core import compute_metrics
 from wetclutch_core.metrics import response_order
@@ -79,8 +82,10 @@ def test_first_steel_plate_follows_piston_and_plates_respond_in_sequence(paper_r
     assert gaps[after, 0].max() < 0.2 * r.params.h_o
     assert gaps[-1, 1:].mean() > 0.5 * r.params.h_o
     order = response_order(r)
-    # plates respond in sequence: left to right on engagement (as in the paper) ...
-    assert np.all(np.diff(order.engagement_times) >= 0)
+    # plates respond in sequence: left to right on engagement (as in the paper; at least
+    # within each plate kind, ResponseOrder.engagement_sequence) ...
+    assert order.engagement_sequence().startswith("left to right")
+    assert order.engagement_times[0] == min(order.engagement_times)  # the piston leads
     # ... and in a monotone sequence on disengagement (the direction is reported)
     assert order.describe(order.disengagement_times) != "not monotone"
 
@@ -98,3 +103,27 @@ def test_gap_deviation_rises_holds_then_falls_to_a_constant(paper_run):
     tail = r.times > r.times[-1] - 0.3
     assert np.ptp(u[tail]) < 0.01 * u[-1]  # ... to a constant
     assert m.settled
+
+
+def test_crossing_times_are_interpolated_between_solver_steps():
+    from wetclutch_core.metrics import _upward_crossing
+
+    t = np.array([0.0, 0.01, 0.02, 0.03])
+    x = np.array([0.0, 1.0, 3.0, 4.0])
+    assert _upward_crossing(t, x, 2.0, 0.0) == pytest.approx(0.015)  # not the step at 0.02
+    assert _upward_crossing(t, x, 1.0, 0.0) == pytest.approx(0.01)
+    assert math.isnan(_upward_crossing(t, x, 5.0, 0.0))
+    assert _upward_crossing(t, x, 0.5, 0.02) == pytest.approx(0.02)  # nothing before `after`
+
+
+def test_engagement_sequence_names_the_order_of_each_plate_kind():
+    from wetclutch_core.metrics import PER_KIND, ResponseOrder
+
+    def seq(times):
+        return ResponseOrder(list(times), []).engagement_sequence()
+
+    assert seq([0, 1, 2, 3, 4]) == "left to right (piston side first)"
+    # a steel plate (3) ahead of the friction plate on its left (2): each kind still in order
+    assert seq([0, 1, 2.5, 2, 4]) == PER_KIND
+    assert seq([0, 2, 1.5, 1, 4]) == "not monotone"  # steel plates 1, 3 out of order
+    assert seq([1, 0.5, 2, 3, 4]) == "not monotone"  # the piston not first

@@ -61,6 +61,31 @@ def test_residuals_vanish_at_the_papers_numbers_and_penalties_apply():
     assert not summary["admissible"] and summary["engagement_met"]
 
 
+def test_u_gd_trend_residual_measures_the_speed_trend_and_joins_the_u_gd_group():
+    rec = _record()  # U_gd (printed) at the paper's values: the paper's trend exactly
+    plain = member_residuals(rec, TABLE2, "printed")
+    with_trend = member_residuals(rec, TABLE2, "printed", u_gd_trend=True)
+    n = 4 * len(TABLE2)
+    assert with_trend.size == plain.size + 1
+    assert with_trend[n] == pytest.approx(0.0, abs=1e-12)
+    assert np.array_equal(np.delete(with_trend, n), plain)  # the rest unchanged
+    # the same levels within tolerance, but U_gd falling 11 % from 888 to 2488 rpm
+    u0 = TABLE2[0].gap_deviation_coefficient
+    steep = _record()
+    for row, u in zip(steep["points"], (u0 + 0.03, u0, u0 + 0.03 - 0.11 * (u0 + 0.03)),
+                      strict=True):
+        row["U_gd"] = u
+    r = member_residuals(steep, TABLE2, "printed", u_gd_trend=True)
+    paper = (TABLE2[-1].gap_deviation_coefficient - u0) / u0
+    assert r[n] == pytest.approx((-0.11 - paper) / 0.05)
+    assert np.all(np.abs(r[2:n:4]) <= 1.0)  # each level met ...
+    summary = group_summary(r, len(TABLE2), u_gd_trend=True)
+    assert not summary["U_gd_met"] and summary["admissible"]  # ... the trend not
+    assert group_summary(member_residuals(steep, TABLE2, "printed"), len(TABLE2))["U_gd_met"]
+    failed = member_residuals({"error": "boom", "points": []}, TABLE2, "printed", True)
+    assert failed.size == with_trend.size
+
+
 def test_friction_range_covers_the_factors_of_the_sub_models():
     base = load_parameters("paper_table1")
     low, high = friction_range(base)

@@ -67,7 +67,7 @@ SUBMODELS_ON = dict(pressure_lag=0.08, friction_law="stribeck", friction_static=
                     waviness_free_height=4e-4, wave_spring_preload_length=2e-4,
                     thermal_capacity=500.0, cooling_time=5.0,
                     friction_temperature_coefficient=0.004, contact_exact_weight=1.0,
-                    fill_resistance=3e9, drain_resistance=3e8)
+                    fill_resistance=3e9, drain_resistance=3e8, fill_pressure_exponent=0.7)
 
 
 @pytest.mark.parametrize("submodels", [False, True], ids=["MODEL.md 1-8", "MODEL.md 11 on"])

@@ -87,6 +87,25 @@ def test_fill_advances_the_piston_at_the_feed_limited_speed():
     assert v0 < p / (R_f * params.A_p)  # the springs and films only slow it
 
 
+@pytest.mark.parametrize("p", [0.8e6, 1.3e6, 1.6e6])
+def test_supply_limited_fill_advances_the_piston_at_one_speed_whatever_the_pressure(p):
+    """k = 1: R_f(p) = R_f p / 1.6 MPa, so v = 1.6 MPa / (R_f A_p) at every commanded pressure
+    (k = 0: v = p / (R_f A_p), the test above)."""
+    from wetclutch_core.physics.actuator import P_FILL_REF, fill_resistance_at
+
+    R_f = 3.0e9
+    assert fill_resistance_at(p, R_f, 0.0) == R_f
+    assert fill_resistance_at(p, R_f, 1.0) == pytest.approx(R_f * p / P_FILL_REF, rel=1e-12)
+    assert fill_resistance_at(-1.0, R_f, 0.5) == 0.0
+    params = load_parameters("paper_table1").replace(fill_resistance=R_f,
+                                                     fill_pressure_exponent=1.0)
+    stepper = Stepper(params)
+    stepper.set_inputs(p, 250.0, 313.15)
+    stepper.advance(0.005)
+    v0 = stepper.y[params.n_pairs + 1]
+    assert v0 == pytest.approx(P_FILL_REF / (R_f * params.A_p), rel=0.05)
+
+
 def test_fill_delays_engagement_but_not_the_release():
     from wetclutch_core import compute_metrics
     base = load_parameters("paper_table1")

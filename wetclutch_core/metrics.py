@@ -118,9 +118,54 @@ class ResponseOrder:
             return "right to left (end-plate side first)"
         return "not monotone"
 
+    def engagement_sequence(self) -> str:
+        """The engagement order: :meth:`describe` of ``engagement_times``, or, where the
+        elements are not in order as a whole, ``PER_KIND`` if the piston responds first and the
+        steel plates (odd elements) and the friction plates (even elements >= 2) each respond
+        left to right.
+
+        The two kinds are coupled differently (MODEL.md 2): the wave springs join consecutive
+        steel plates directly, the friction plates float between them on films and splines,
+        so a steel plate pushed through the spring chain can reach half its travel a few ms
+        before the friction plate on its left.
+        """
+        whole = self.describe(self.engagement_times)
+        if whole != "not monotone":
+            return whole
+        t = np.asarray(self.engagement_times)
+        steel, friction = t[1::2], t[2::2]
+        if (np.all(t[0] <= t[1:]) and np.all(np.diff(steel) >= 0)
+                and np.all(np.diff(friction) >= 0)):
+            return PER_KIND
+        return "not monotone"
+
+
+#: :meth:`ResponseOrder.engagement_sequence` when each plate kind is in order, not the whole
+PER_KIND = ("left to right within each plate kind (piston first; steel plates, friction plates "
+            "each in order)")
+
+
+def _upward_crossing(t: np.ndarray, value: np.ndarray, level: float, after: float) -> float:
+    """First time at or after ``after`` at which ``value`` reaches ``level`` from below,
+    interpolated linearly between the two accepted steps around it (nan if never).
+
+    Interpolation matters: during the pack's compression the solver's steps are ~10 ms long,
+    and elements that cross within one step would otherwise all get that step's time (or a
+    neighbour the next step's), which makes their order an artefact of the step grid.
+    """
+    idx = np.nonzero((t >= after) & (value >= level))[0]
+    if not idx.size:
+        return math.nan
+    k = int(idx[0])
+    if k == 0 or t[k - 1] < after or value[k] == value[k - 1]:
+        return float(t[k])
+    return float(t[k - 1] + (level - value[k - 1]) / (value[k] - value[k - 1])
+                 * (t[k] - t[k - 1]))
+
 
 def response_order(result) -> ResponseOrder:
-    """Order in which plates respond on engagement and gaps open on disengagement."""
+    """Order in which plates respond on engagement and gaps open on disengagement (crossing
+    times interpolated between accepted steps, :func:`_upward_crossing`)."""
     sc = result.scenario
     t = result.times
     n = result.params.n_pairs
@@ -130,11 +175,8 @@ def response_order(result) -> ResponseOrder:
     for i in range(n + 1):
         x = result.states[:, i]
         level = x[k_on] + 0.5 * (x[k_held] - x[k_on])
-        idx = np.nonzero((t >= sc.onset_time) & (x >= level))[0]
-        eng.append(float(t[idx[0]]) if idx.size else math.nan)
+        eng.append(_upward_crossing(t, x, level, sc.onset_time))
     gaps = result.gaps()
-    dis = []
-    for g in range(1, n + 1):
-        idx = np.nonzero((t >= sc.release_time) & (gaps[:, g] > 3.0 * gaps[k_held, g]))[0]
-        dis.append(float(t[idx[0]]) if idx.size else math.nan)
+    dis = [_upward_crossing(t, gaps[:, g], 3.0 * gaps[k_held, g], sc.release_time)
+           for g in range(1, n + 1)]
     return ResponseOrder(eng, dis)

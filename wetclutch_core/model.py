@@ -38,7 +38,7 @@ from numba import njit
 from wetclutch_core.interface import BLOCK_OUTPUTS, INPUT_NAMES, SCALAR_OUTPUT_NAMES, ShaftMode
 from wetclutch_core.interface import output_names as interface_output_names
 from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters, fields_info
-from wetclutch_core.physics.actuator import fill_force, lagged_pressure
+from wetclutch_core.physics.actuator import fill_force, fill_resistance_at, lagged_pressure
 from wetclutch_core.physics.contact import (
     asperity_pressure,
     contact_pressure_coefficient,
@@ -444,7 +444,8 @@ def piston_block(y, n, p, P, force, want_jacobian, Jvx, Jvv):
                                                    P[Slot.piston_stop_smoothing])
     # feed / drain resistance of the piston chamber (MODEL.md 11b fill stroke; 0 = off)
     A2 = P[Slot.A_p] * P[Slot.A_p]
-    F_fill, dfill_dv = fill_force(v0, P[Slot.fill_resistance] * A2,
+    R_fill = fill_resistance_at(p, P[Slot.fill_resistance], P[Slot.fill_pressure_exponent])
+    F_fill, dfill_dv = fill_force(v0, R_fill * A2,
                                   P[Slot.drain_resistance] * A2, P[Slot.fill_velocity_smoothing])
     force[0] += p * P[Slot.A_p] + F_rs + F_stop - P[Slot.c_s] * v0 + F_fill
     if want_jacobian:

@@ -292,6 +292,12 @@ class ClutchParameters:
         "R_d A_p |v_p| for a returning piston (0 = a free drain)",
         "MODEL.md 11b (fill stroke) [assumed]; bounds as fill_resistance, physics/actuator.py",
         0.0, 2.0e10, strict=False, off=0.0)
+    fill_pressure_exponent: float = _p(
+        "1", "pressure exponent k of the feed resistance: R_f (p / 1.6 MPa)^k, 0 = a laminar "
+        "feed from the control pressure (fill speed ~ p), 1 = a supply-limited fill (fill "
+        "speed independent of the commanded pressure)",
+        "MODEL.md 11b (fill stroke) [assumed]; bounds 0..1: physics/actuator.py", 0.0, 1.0,
+        strict=False, off=0.0)
     fill_velocity_smoothing: float = _p(
         "m/s", "piston speed over which the feed resistance switches on (advance vs. drain)",
         "MODEL.md 11b [assumed]: 0.01 mm/s, well below fill speeds of mm/s and the piston's "

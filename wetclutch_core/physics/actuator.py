@@ -24,6 +24,17 @@ resistance R_f on the oil that flows into the chamber while the piston advances
 0.05 L/s at 1 MPa; automatic-transmission clutches fill in 0.1-0.5 s at fill flows of
 0.1-1 L/s (clutch-fill studies such as Song, Zulkefli and Sun, ASME J. Dyn. Syst. Meas.
 Control 2011, and Watechagit and Srinivasan, SAE 2003-01-0314).
+
+Where the fill's flow comes from (:func:`fill_resistance_at`): a laminar feed from the control
+pressure (R_f constant, k = 0) makes the fill speed p / (R_f A_p) proportional to the commanded
+pressure.  In a clutch whose pressure-regulating valve is wide open while the piston strokes
+(the chamber pressure is then only what the return spring needs, far below the set-point), the
+flow is set by the valve's opening and the supply pressure, not by the set-point: the fill
+speed does not depend on the commanded pressure (Watechagit and Srinivasan 2003: valve flow
+C_d A_v sqrt(2 (p_s - p_c) / rho) with p_c << p_s during the fill).  Both are one law,
+R_f(p) = R_f (p / P_FILL_REF)^k: k = 1 is the supply-limited fill (p_pist = p (1 - v / v_f),
+v_f = P_FILL_REF / (R_f A_p) the fill speed), k in 0..1 in between.  P_FILL_REF = 1.6 MPa is
+Table 1's control pressure, so R_f keeps its meaning there whatever k.
 """
 
 import math
@@ -49,6 +60,18 @@ def lagged_pressure(t: float, p0: float, slope: float, t_ref: float, q0: float, 
     decay = math.exp(-(t - t_lag) / tau)
     p = p_c - slope * tau + (q0 - p_start + slope * tau) * decay
     return p, (p_c - p) / tau
+
+
+#: control pressure at which the feed resistance is R_f whatever its exponent k (Table 1) [Pa]
+P_FILL_REF = 1.6e6
+
+
+@njit(cache=True)
+def fill_resistance_at(p: float, resistance: float, exponent: float) -> float:
+    """R_f(p) = R_f (max(p, 0) / P_FILL_REF)^k (module docstring); k = 0 returns R_f."""
+    if exponent == 0.0 or resistance <= 0.0:
+        return resistance
+    return resistance * (max(p, 0.0) / P_FILL_REF) ** exponent
 
 
 @njit(cache=True)

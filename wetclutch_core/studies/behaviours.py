@@ -82,7 +82,7 @@ def _first_plate_and_sequence(r, m) -> str:
     if not gaps[-1, 1:].mean() > 0.5 * r.params.h_o:
         return "the pack does not open"
     order = response_order(r)
-    if not np.all(np.diff(order.engagement_times) >= 0):
+    if not order.engagement_sequence().startswith("left to right"):
         return "plates do not respond left to right on engagement"
     if order.describe(order.disengagement_times) == "not monotone":
         return "gaps do not open in a monotone sequence"

@@ -11,14 +11,16 @@ cost around the optimum and estimates the parameter correlations from the Gauss-
 J^T J of the Table 2 residuals.
 
 Objective (residuals over the tolerances of the reproduction targets, paper_targets, as
-``calibration``): engagement
-time (relative / 10 %), disengagement time (relative / 5 %), U_gd,sep (absolute / 0.05, the
-U_gd variant chosen), at 888 / 1688 / 2488 rpm; plus penalties that use no published number:
-a run that never engages, plates still moving at 4 s, a static capacity at 1.3 MPa below
-1.1 T_r, a clutch that does not engage at 1.3 MPa and 2488 rpm (the paper's does: only that
-fact is used, never Table 3's times), a friction coefficient (with its MODEL.md 11 factors)
-leaving 0.01..0.3 anywhere over T, v, p_e (MODEL.md 5), and each behaviour of MODEL.md 8 that
-fails at 2488 rpm (a variant that breaks one is rejected, MODEL.md 11).
+``calibration``): engagement time (relative / 10 %), disengagement time (relative / 5 %),
+U_gd,sep (absolute / 0.05, the U_gd variant chosen), at 888 / 1688 / 2488 rpm; optionally
+(``FitSettings.u_gd_trend``) the relative change of U_gd,sep from 888 to 2488 rpm against the
+paper's (Table 2's own numbers: "slightly lower" at higher speed, -1.1 %), over
+``TREND_TOLERANCE``; plus penalties that use no published number: a run that never engages,
+plates still moving at 4 s, a static capacity at 1.3 MPa below 1.1 T_r, a clutch that does not
+engage at 1.3 MPa and 2488 rpm (the paper's does: only that fact is used, never Table 3's
+times), a friction coefficient (with its MODEL.md 11 factors) leaving 0.01..0.3 anywhere over
+T, v, p_e (MODEL.md 5), and each behaviour of MODEL.md 8 that fails at 2488 rpm (a variant that
+breaks one is rejected, MODEL.md 11).
 """
 
 from __future__ import annotations
@@ -52,6 +54,9 @@ HOLDING_WEIGHT = 50.0
 FRICTION_RANGE = (0.01, 0.3)
 FRICTION_WEIGHT = 50.0
 BEHAVIOUR_RESIDUAL = 3.0
+#: tolerance of the U_gd speed-trend residual: 5 % of the level, half the width of the
+#: acceptance band "falls slightly" (-10 % .. 0 %, studies/discrimination_study.acceptance)
+TREND_TOLERANCE = 0.05
 
 
 def _fp(name: str, lower: float, upper: float, log: bool, reason: str) -> FreeParameter:
@@ -165,6 +170,19 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             (R_F, TAU_P, F_S, F_D, P_EXP_STRONG, C_TH, TAU_TH, A_P, K_S, T_OIL),
             STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
                         ("friction_pressure_reference", 8.0e5))),
+    Variant("fill_cool_steep_oil", "bci",
+            "fill_lag_cool_oil with the pressure exponent at the upper end of MODEL.md 11c's "
+            "range (a = 0.8; Table 2, at one pressure, leaves it to its coupling with f_d) and "
+            "the knee reference free",
+            (R_F, TAU_P, F_S, F_D, P_REF, C_TH, TAU_TH, A_P, K_S, T_OIL),
+            STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
+                        ("friction_pressure_exponent", 0.8))),
+    Variant("fill_supply_steep_oil", "bci",
+            "fill_cool_steep_oil with a supply-limited fill (feed resistance exponent k = 1: "
+            "the fill speed does not depend on the commanded pressure)",
+            (R_F, TAU_P, F_S, F_D, P_REF, C_TH, TAU_TH, A_P, K_S, T_OIL),
+            STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
+                        ("friction_pressure_exponent", 0.8), ("fill_pressure_exponent", 1.0))),
     Variant("fill_lag_lift_oil", "abc",
             "fill resistance + pressure lag + tapered-land lift + Stribeck + strong pressure "
             "exponent with a knee, the oil temperature of Tables 2-3 free (no pack heating)",
@@ -258,7 +276,7 @@ def run_point(params: ClutchParameters, point: PaperPoint, with_checks: bool) ->
         if math.isfinite(m.engagement_time_s):
             order = response_order(result)
             row["disengagement_order"] = order.describe(order.disengagement_times)
-            row["engagement_order"] = order.describe(order.engagement_times)
+            row["engagement_order"] = order.engagement_sequence()
     return row
 
 
@@ -279,14 +297,36 @@ def evaluate_member(task: tuple) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------
 # residuals and cost (parent side)
 # ---------------------------------------------------------------------------------------
-def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_variant: str
-                     ) -> np.ndarray:
-    """Table 2 residuals of a member plus its penalties (see the module docstring)."""
+def u_gd_change(first: float, last: float) -> float:
+    """Relative change of U_gd,sep, (last - first) / first (nan if either is not finite)."""
+    if not (math.isfinite(first) and math.isfinite(last)) or first == 0.0:
+        return math.nan
+    return (last - first) / first
+
+
+def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_variant: str,
+                     u_gd_trend: bool = False) -> np.ndarray:
+    """Table 2 residuals of a member plus its penalties (see the module docstring).
+
+    Layout: 4 per point (t_e, t_d, U_gd, settled), then the U_gd speed-trend residual if
+    ``u_gd_trend``, then the penalties (holding, behaviours, locking, friction range).
+    """
     tol_e, tol_d, tol_u = CALIBRATION_TOLERANCE
+    n_trend = int(u_gd_trend)
     if record["error"]:
-        return np.full(4 * len(points) + 4, NOT_ENGAGED_RESIDUAL)
+        return np.full(4 * len(points) + n_trend + 4, NOT_ENGAGED_RESIDUAL)
     res: list[float] = []
+    trend: list[float] = []
+    if u_gd_trend:
+        key = "U_gd" if u_gd_variant == "printed" else "U_gd_pairs"
+        rows = record["points"]
+        model = u_gd_change(rows[0][key], rows[-1][key])
+        paper = u_gd_change(points[0].gap_deviation_coefficient,
+                            points[-1].gap_deviation_coefficient)
+        trend = [(model - paper) / TREND_TOLERANCE if math.isfinite(model)
+                 else NOT_ENGAGED_RESIDUAL]
     checks_seen = False
+    checks: list[float] = []
     for pt, row in zip(points, record["points"], strict=True):
         model_u = row["U_gd"] if u_gd_variant == "printed" else row["U_gd_pairs"]
         for model, paper, tol, rel in ((row["t_e"], pt.engagement_time_s, tol_e, True),
@@ -299,15 +339,16 @@ def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_
         res.append(0.0 if row["settled"] else NOT_SETTLED_RESIDUAL)
         if "behaviours" in row:
             checks_seen = True
-            res.append(HOLDING_WEIGHT * max(0.0, HOLDING_MARGIN - row["holding_ratio_1p3MPa"]))
-            res.append(BEHAVIOUR_RESIDUAL * sum(not ok for ok in row["behaviours"].values()))
-    if not checks_seen:
-        res += [HOLDING_WEIGHT * HOLDING_MARGIN, BEHAVIOUR_RESIDUAL * 5]
-    res.append(0.0 if record.get("engages_at_lowest_pressure", True) else NOT_ENGAGED_RESIDUAL)
+            checks = [HOLDING_WEIGHT * max(0.0, HOLDING_MARGIN - row["holding_ratio_1p3MPa"]),
+                      BEHAVIOUR_RESIDUAL * sum(not ok for ok in row["behaviours"].values())]
+    penalties = checks if checks_seen else [HOLDING_WEIGHT * HOLDING_MARGIN,
+                                             BEHAVIOUR_RESIDUAL * 5]
+    penalties.append(0.0 if record.get("engages_at_lowest_pressure", True)
+                     else NOT_ENGAGED_RESIDUAL)
     f_min, f_max = record.get("friction_range", FRICTION_RANGE)
-    res.append(FRICTION_WEIGHT * (max(0.0, f_max / FRICTION_RANGE[1] - 1.0)
-                                  + max(0.0, 1.0 - f_min / FRICTION_RANGE[0])))
-    return np.asarray(res)
+    penalties.append(FRICTION_WEIGHT * (max(0.0, f_max / FRICTION_RANGE[1] - 1.0)
+                                        + max(0.0, 1.0 - f_min / FRICTION_RANGE[0])))
+    return np.asarray(res + trend + penalties)
 
 
 def cost_of(residuals: np.ndarray) -> float:
@@ -318,16 +359,21 @@ def cost_of(residuals: np.ndarray) -> float:
 GROUPS = ("engagement", "disengagement", "U_gd")
 
 
-def group_summary(residuals: np.ndarray, n_points: int) -> dict[str, Any]:
+def group_summary(residuals: np.ndarray, n_points: int, u_gd_trend: bool = False
+                  ) -> dict[str, Any]:
     """Per target group: 0.5 sum r^2 and whether every point is within its tolerance
-    (|r| <= 1); ``admissible`` when no penalty (never engaged, not settled, holding,
-    behaviours) is active."""
+    (|r| <= 1; the U_gd speed-trend residual, if fitted, counts in the U_gd group);
+    ``admissible`` when no penalty (never engaged, not settled, holding, behaviours) is
+    active."""
     per_point = residuals[:4 * n_points].reshape(n_points, 4)
+    n_trend = int(u_gd_trend)
+    trend = residuals[4 * n_points:4 * n_points + n_trend]
     out: dict[str, Any] = {}
     for j, name in enumerate(GROUPS):
-        out[f"{name}_cost"] = float(0.5 * np.sum(per_point[:, j] ** 2))
-        out[f"{name}_met"] = bool(np.all(np.abs(per_point[:, j]) <= 1.0))
-    penalties = np.concatenate([per_point[:, 3], residuals[4 * n_points:]])
+        r = per_point[:, j] if name != "U_gd" else np.concatenate([per_point[:, j], trend])
+        out[f"{name}_cost"] = float(0.5 * np.sum(r ** 2))
+        out[f"{name}_met"] = bool(np.all(np.abs(r) <= 1.0))
+    penalties = np.concatenate([per_point[:, 3], residuals[4 * n_points + n_trend:]])
     out["admissible"] = bool(np.all(penalties == 0.0)
                              and np.all(np.abs(per_point[:, :3]) < NOT_ENGAGED_RESIDUAL))
     return out
@@ -353,6 +399,8 @@ class FitSettings:
     popsize: int = 8
     seed: int = 20261215
     tol: float = 1e-3
+    #: also fit Table 2's U_gd speed trend (member_residuals)
+    u_gd_trend: bool = False
     points: tuple[PaperPoint, ...] = field(default=TABLE2)
 
     @property
@@ -403,9 +451,10 @@ class _Search:
         members = [self.values_of(x[:, j]) for j in range(x.shape[1])]
         costs = np.empty(len(members))
         for j, rec in enumerate(self.records(members)):
-            r = member_residuals(rec, self.settings.points, self.settings.u_gd_variant)
+            s = self.settings
+            r = member_residuals(rec, s.points, s.u_gd_variant, s.u_gd_trend)
             costs[j] = cost_of(r)
-            summary = group_summary(r, len(self.settings.points))
+            summary = group_summary(r, len(s.points), s.u_gd_trend)
             if summary["admissible"]:
                 self.members.append({**summary, "values": members[j]})
                 met = "+".join(g for g in GROUPS if summary[f"{g}_met"]) or "none"

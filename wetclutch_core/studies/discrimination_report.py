@@ -54,7 +54,12 @@ def discrimination_table(records: list[dict[str, Any]], u_key: str) -> list[str]
         f = rec["fit"]
         lines.append(f"| {rec['variant']} | {rec['mechanisms']} | {free}"
                      + (f"; fixed {fixed}" if fixed else "")
-                     + f" | {f['cost']:.4g} | {f['evaluations']} / {f['wall_time_s']:.0f} s |")
+                     + f" | {f['cost']:.4g}{' (+ U_gd trend)' if f.get('u_gd_trend') else ''}"
+                     f" | {f['evaluations']} / {f['wall_time_s']:.0f} s |")
+    if any(rec["fit"].get("u_gd_trend") for rec in records):
+        lines += ["", "(+ U_gd trend): the fit's objective also carried Table 2's U_gd speed "
+                  "trend (the change from 888 to 2488 rpm against the paper's, 5 % tolerance), "
+                  "one residual more than the others: its cost is not comparable with theirs."]
     lines += ["", "| variant | T2 t_e (888/1688/2488) | T2 t_d | T2 U_gd | T3 t_e (1.3/1.5/1.7 MPa)"
               " | T3 t_d | behaviours | disengagement | items met |",
               "|---|---|---|---|---|---|---|---|---|"]

@@ -17,6 +17,7 @@ import datetime as _dt
 import json
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -162,7 +163,8 @@ def identifiability(fit: FitResult, base: ClutchParameters, settings: FitSetting
                                                                               strict=True)})
             where.append((i, float(u[i] - u0[i])))
     tasks = [(variant, base, vals, settings.points, settings.check_index) for vals in members]
-    residuals = [member_residuals(rec, settings.points, settings.u_gd_variant)
+    residuals = [member_residuals(rec, settings.points, settings.u_gd_variant,
+                                  settings.u_gd_trend)
                  for rec in map_fn(evaluate_member, tasks)]
     r0 = np.asarray(fit.residuals)
     J = np.zeros((r0.size, len(free)))
@@ -208,6 +210,7 @@ def study_record(fit: FitResult, settings: FitSettings, assessment: dict, ident:
                 "wall_time_s": fit.wall_time_s, "history": fit.history,
                 "maxiter": settings.maxiter, "popsize": settings.popsize,
                 "seed": settings.seed, "u_gd_variant": settings.u_gd_variant,
+                "u_gd_trend": settings.u_gd_trend,
                 "pareto_front": fit.front, "admissible_members_meeting": fit.combinations,
                 "engagement_vs_locking": fit.locking},
         "assessment": assessment, "identifiability": ident,
@@ -303,8 +306,9 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
         f'Parameter set "{REPRODUCTION_SET_NAME}": written by `wetclutch discriminate '
         f'--write-set` on {_dt.date.today().isoformat()}.',
         f"Variant {variant.name} (MODEL.md 11 {variant.mechanisms}: {variant.description}) on "
-        f"{base_name}, fitted to Table 2 only (U_gd variant {record['fit']['u_gd_variant']}); "
-        "Table 3 is validation.",
+        f"{base_name}, fitted to Table 2 only (U_gd variant {record['fit']['u_gd_variant']}"
+        + ("; with its U_gd speed trend" if record["fit"].get("u_gd_trend") else "")
+        + "); Table 3 is validation.",
         f"Reproduction targets met: {a['targets_met']} of {a['targets']}; behaviours "
         f"of MODEL.md 8 at 2488 rpm: {sum(a['behaviours_nominal'].values())} of 5.",
         "", "Fitted values (bounds):"]
@@ -317,7 +321,9 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
             "variant": variant.name, "free_parameters": [p["name"] for p in record["free"]],
             "bounds_lower": [p["lower"] for p in record["free"]],
             "bounds_upper": [p["upper"] for p in record["free"]],
-            "u_gd_variant": record["fit"]["u_gd_variant"], "cost": record["fit"]["cost"],
+            "u_gd_variant": record["fit"]["u_gd_variant"],
+            "u_gd_trend": bool(record["fit"].get("u_gd_trend", False)),
+            "cost": record["fit"]["cost"],
             "targets_met": a["targets_met"], "targets": a["targets"],
             "behaviours_kept": sum(bool(v) for v in a["behaviours_nominal"].values()),
             # the default of every command only if every reproduction target is met (parameters.py)
@@ -349,6 +355,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="random seed of the global fit (default %(default)s)")
     parser.add_argument("--u-gd-variant", choices=("printed", "pairs"), default="printed",
                         help="U_gd fitted and judged (default %(default)s: Eq. 18 as printed)")
+    parser.add_argument("--fit-u-gd-trend", action="store_true",
+                        help="also fit Table 2's U_gd speed trend (the relative change of "
+                             "U_gd,sep from 888 to 2488 rpm against the paper's -1.1 %%, over a "
+                             "5 %% tolerance); recorded with the fit")
     parser.add_argument("--workers", type=count_type(0), default=2,
                         help="sweep-engine worker processes (default %(default)s; 0 = here)")
     parser.add_argument("--out", default=str(DEFAULT_OUT), metavar="FOLDER",
@@ -423,7 +433,8 @@ def run(args: argparse.Namespace) -> int:
     except ParameterError as exc:
         raise CliError(str(exc)) from None
     settings = FitSettings(u_gd_variant=args.u_gd_variant, maxiter=args.maxiter,
-                           popsize=args.popsize, seed=args.seed)
+                           popsize=args.popsize, seed=args.seed,
+                           u_gd_trend=args.fit_u_gd_trend)
     previous = {r["variant"]: r for r in load_records(out_dir)} if args.assess_only else {}
     if args.assess_only and not all(n in previous for n in names):
         raise CliError(f"--assess-only: no fitted record in {out_dir} for "
@@ -436,6 +447,8 @@ def run(args: argparse.Namespace) -> int:
             variant = VARIANTS[name]
             if args.assess_only:
                 fit = _fit_from_record(variant, previous[name])
+                settings = replace(settings, u_gd_trend=bool(
+                    previous[name]["fit"].get("u_gd_trend", False)))
             else:
                 bar = progress_bar(expected_evaluations(variant, settings), f"fit {name}",
                                    "member")

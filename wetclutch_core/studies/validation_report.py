@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wetclutch_core.metrics import response_order
+from wetclutch_core.metrics import PER_KIND, response_order
 from wetclutch_core.studies.paper_targets import (
     ABSTRACT_U_GD_CHANGE,
     CALIBRATION_TOLERANCE,
@@ -306,7 +306,9 @@ def calibration_section(params, meta: dict) -> list[str]:
     base = load_parameters("paper_table1")
     units = {f.name: f.metadata["unit"] for f in fields_info()}
     lines += [f"Fitted on {meta.get('date', '?')} to Table 2 only ({meta.get('source', '?')}; "
-              f"U_gd variant {meta.get('u_gd_variant', '?')}). Final cost 0.5 sum r^2 = "
+              f"U_gd variant {meta.get('u_gd_variant', '?')}"
+              + ("; with its U_gd speed trend" if meta.get("u_gd_trend") else "")
+              + "). Final cost 0.5 sum r^2 = "
               f"{meta.get('cost', math.nan):.4g} (residuals in units of the acceptance "
               "tolerances).", "",
               "| parameter | calibrated | assumed default (paper_table1) | bounds | unit |",
@@ -457,8 +459,13 @@ def diagnostics_section(rows, results, params, records: list) -> list[str]:
         order = response_order(results[key])
         add("- response order (MODEL.md 8, behaviour 4): on engagement the elements reach half "
             "their travel at " + ", ".join(f"{t:.4f}" for t in order.engagement_times)
-            + f" s (elements 0..n): {order.describe(order.engagement_times)} (the paper: "
-            "left to right); on disengagement the gaps 1..n open (3x their engaged value) at "
+            + f" s (elements 0..n, interpolated between solver steps): "
+            f"{order.engagement_sequence()} (the paper: left to right)"
+            + ("" if order.engagement_sequence() != PER_KIND else
+               ": the wave springs join the steel plates directly (MODEL.md 2), so each steel "
+               "plate, pushed through the spring chain, reaches half its travel a few ms before "
+               "the floating friction plate on its left")
+            + "; on disengagement the gaps 1..n open (3x their engaged value) at "
             + ", ".join(f"{t:.4f}" for t in order.disengagement_times)
             + f" s: {order.describe(order.disengagement_times)} (the paper: right to left)."
             + ("" if order.describe(order.disengagement_times).startswith("right") else
