@@ -31,6 +31,17 @@ def behaviours_kept(rec: dict[str, Any]) -> int:
     return sum(bool(v) for v in rec["assessment"]["behaviours_nominal"].values())
 
 
+#: how the variants are chosen between, and what that does to Table 3's role
+SELECTION_NOTE = (
+    "How the best variant is chosen: each variant's free values are fitted to Table 2 alone; "
+    "the variants are then ranked by the acceptance items met, which include Table 3. So Table "
+    "3 selects between fitted variants (model selection on the validation set) but never enters "
+    "a fit. A variant's fixed values (a switch, or a value held at a bound, listed with its "
+    "free parameters) are part of the hypothesis it tests; where Table 2 cannot tell two such "
+    "hypotheses apart, Table 3 is what chose between them, and is no independent check of "
+    "that choice.")
+
+
 def best_variant(records: list[dict[str, Any]]) -> dict[str, Any] | None:
     """The variant that keeps all five behaviours and meets the most acceptance items
     (ties: the lower fit cost); None if no variant keeps all five."""
@@ -223,6 +234,7 @@ def u_gd_variant_lines(records: list[dict[str, Any]],
     if best is not None:
         lines += ["", f"Best: **{best['variant']}** ({best['assessment']['targets_met']} of "
                   f"{best['assessment']['targets']} acceptance items with the pairs-only U_gd)."]
+    lines += ["", SELECTION_NOTE]
     lines += ["", "Identifiability of these fits (as above):", ""]
     lines += identifiability_table(records)
     lines += ["", "Their Pareto front (as above):", ""]
