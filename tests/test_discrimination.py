@@ -86,6 +86,24 @@ def test_u_gd_trend_residual_measures_the_speed_trend_and_joins_the_u_gd_group()
     assert failed.size == with_trend.size
 
 
+def test_check_all_counts_behaviours_at_every_point_and_settling_at_1p3_mpa():
+    from wetclutch_core.studies.discrimination import BEHAVIOUR_RESIDUAL, FitSettings
+
+    assert FitSettings().check_index == len(TABLE2) - 1
+    assert FitSettings(check_all=True).check_index is None
+    rec = _record()
+    for row in rec["points"]:
+        row.update(behaviours={k: True for k in range(5)}, holding_ratio_1p3MPa=2.0)
+    rec["settles_at_lowest_pressure"] = True
+    assert np.all(member_residuals(rec, TABLE2, "printed") == 0.0)
+    rec["points"][0]["behaviours"][3] = False  # a behaviour fails at 888 rpm only
+    r = member_residuals(rec, TABLE2, "printed")
+    assert r[-3] == BEHAVIOUR_RESIDUAL and not group_summary(r, 3)["admissible"]
+    rec["points"][0]["behaviours"][3] = True
+    rec["settles_at_lowest_pressure"] = False
+    assert member_residuals(rec, TABLE2, "printed")[-2] == NOT_SETTLED_RESIDUAL
+
+
 def test_friction_range_covers_the_factors_of_the_sub_models():
     base = load_parameters("paper_table1")
     low, high = friction_range(base)

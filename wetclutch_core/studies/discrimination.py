@@ -287,11 +287,15 @@ def evaluate_member(task: tuple) -> dict[str, Any]:
         params = variant.parameters(base, values)
     except ParameterError as exc:
         return {"values": values, "error": "; ".join(exc.problems), "points": []}
-    rows = [run_point(params, pt, i == check_index) for i, pt in enumerate(points)]
+    rows = [run_point(params, pt, check_index is None or i == check_index)
+            for i, pt in enumerate(points)]
     low = run_point(params, LOWEST_PRESSURE_POINT, False)
-    return {"values": values, "error": "", "points": rows,
-            "engages_at_lowest_pressure": bool(math.isfinite(low["t_e"])),
-            "friction_range": friction_range(params)}
+    record = {"values": values, "error": "", "points": rows,
+              "engages_at_lowest_pressure": bool(math.isfinite(low["t_e"])),
+              "friction_range": friction_range(params)}
+    if check_index is None:
+        record["settles_at_lowest_pressure"] = bool(low["settled"])
+    return record
 
 
 # ---------------------------------------------------------------------------------------
@@ -326,7 +330,7 @@ def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_
         trend = [(model - paper) / TREND_TOLERANCE if math.isfinite(model)
                  else NOT_ENGAGED_RESIDUAL]
     checks_seen = False
-    checks: list[float] = []
+    holding, failed = 0.0, 0
     for pt, row in zip(points, record["points"], strict=True):
         model_u = row["U_gd"] if u_gd_variant == "printed" else row["U_gd_pairs"]
         for model, paper, tol, rel in ((row["t_e"], pt.engagement_time_s, tol_e, True),
@@ -337,14 +341,17 @@ def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_
             else:
                 res.append(((model - paper) / paper if rel else model - paper) / tol)
         res.append(0.0 if row["settled"] else NOT_SETTLED_RESIDUAL)
-        if "behaviours" in row:
+        if "behaviours" in row:  # the check point, or every point (FitSettings.check_all)
             checks_seen = True
-            checks = [HOLDING_WEIGHT * max(0.0, HOLDING_MARGIN - row["holding_ratio_1p3MPa"]),
-                      BEHAVIOUR_RESIDUAL * sum(not ok for ok in row["behaviours"].values())]
-    penalties = checks if checks_seen else [HOLDING_WEIGHT * HOLDING_MARGIN,
-                                             BEHAVIOUR_RESIDUAL * 5]
-    penalties.append(0.0 if record.get("engages_at_lowest_pressure", True)
-                     else NOT_ENGAGED_RESIDUAL)
+            holding = HOLDING_WEIGHT * max(0.0, HOLDING_MARGIN - row["holding_ratio_1p3MPa"])
+            failed += sum(not ok for ok in row["behaviours"].values())
+    penalties = ([holding, BEHAVIOUR_RESIDUAL * failed] if checks_seen
+                 else [HOLDING_WEIGHT * HOLDING_MARGIN, BEHAVIOUR_RESIDUAL * 5])
+    if not record.get("engages_at_lowest_pressure", True):
+        penalties.append(NOT_ENGAGED_RESIDUAL)
+    else:  # recorded only by check_all fits: the pack settles there too
+        penalties.append(0.0 if record.get("settles_at_lowest_pressure", True)
+                         else NOT_SETTLED_RESIDUAL)
     f_min, f_max = record.get("friction_range", FRICTION_RANGE)
     penalties.append(FRICTION_WEIGHT * (max(0.0, f_max / FRICTION_RANGE[1] - 1.0)
                                         + max(0.0, 1.0 - f_min / FRICTION_RANGE[0])))
@@ -401,11 +408,16 @@ class FitSettings:
     tol: float = 1e-3
     #: also fit Table 2's U_gd speed trend (member_residuals)
     u_gd_trend: bool = False
+    #: check the behaviours at every Table 2 point (not only at 2488 rpm) and that the pack
+    #: settles at the 1.3 MPa engagement check (neither uses a published number)
+    check_all: bool = False
     points: tuple[PaperPoint, ...] = field(default=TABLE2)
 
     @property
-    def check_index(self) -> int:
-        return len(self.points) - 1  # behaviours and holding at the highest speed (2488 rpm)
+    def check_index(self) -> int | None:
+        """Point whose run is checked for the behaviours and the holding capacity: the highest
+        speed (2488 rpm), or None = every point (``check_all``; holding from the last)."""
+        return None if self.check_all else len(self.points) - 1
 
 
 @dataclass

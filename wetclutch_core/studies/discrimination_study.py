@@ -210,7 +210,7 @@ def study_record(fit: FitResult, settings: FitSettings, assessment: dict, ident:
                 "wall_time_s": fit.wall_time_s, "history": fit.history,
                 "maxiter": settings.maxiter, "popsize": settings.popsize,
                 "seed": settings.seed, "u_gd_variant": settings.u_gd_variant,
-                "u_gd_trend": settings.u_gd_trend,
+                "u_gd_trend": settings.u_gd_trend, "check_all": settings.check_all,
                 "pareto_front": fit.front, "admissible_members_meeting": fit.combinations,
                 "engagement_vs_locking": fit.locking},
         "assessment": assessment, "identifiability": ident,
@@ -359,6 +359,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also fit Table 2's U_gd speed trend (the relative change of "
                              "U_gd,sep from 888 to 2488 rpm against the paper's -1.1 %%, over a "
                              "5 %% tolerance); recorded with the fit")
+    parser.add_argument("--check-all", action="store_true",
+                        help="check the five behaviours of MODEL.md 8 at every Table 2 speed "
+                             "(default: at 2488 rpm) and that the pack settles at the 1.3 MPa "
+                             "engagement check; recorded with the fit")
     parser.add_argument("--workers", type=count_type(0), default=2,
                         help="sweep-engine worker processes (default %(default)s; 0 = here)")
     parser.add_argument("--out", default=str(DEFAULT_OUT), metavar="FOLDER",
@@ -434,7 +438,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     settings = FitSettings(u_gd_variant=args.u_gd_variant, maxiter=args.maxiter,
                            popsize=args.popsize, seed=args.seed,
-                           u_gd_trend=args.fit_u_gd_trend)
+                           u_gd_trend=args.fit_u_gd_trend, check_all=args.check_all)
     previous = {r["variant"]: r for r in load_records(out_dir)} if args.assess_only else {}
     if args.assess_only and not all(n in previous for n in names):
         raise CliError(f"--assess-only: no fitted record in {out_dir} for "
@@ -447,8 +451,9 @@ def run(args: argparse.Namespace) -> int:
             variant = VARIANTS[name]
             if args.assess_only:
                 fit = _fit_from_record(variant, previous[name])
-                settings = replace(settings, u_gd_trend=bool(
-                    previous[name]["fit"].get("u_gd_trend", False)))
+                fitted = previous[name]["fit"]
+                settings = replace(settings, u_gd_trend=bool(fitted.get("u_gd_trend", False)),
+                                   check_all=bool(fitted.get("check_all", False)))
             else:
                 bar = progress_bar(expected_evaluations(variant, settings), f"fit {name}",
                                    "member")
