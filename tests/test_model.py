@@ -107,6 +107,42 @@ def test_analytic_jacobian_matches_finite_differences(table1_params, when, submo
         assert np.allclose(J[:, layout.quadratures], 0.0)
 
 
+def test_explicit_time_derivative_matches_finite_differences_in_t(table1_params):
+    """The Rosenbrock stages need df/dt at fixed y: the pressure ramp's A_p dp/dt and, for a
+    pressure-dependent feed resistance (MODEL.md 11b, k > 0), its -v s A_p^2 dR_f/dp dp/dt.
+    The film viscosity's pressure term (Roelands, MODEL.md 6) also follows p(t) and is left
+    out of df/dt (a ~2e-4 share); it is the same at k = 0 and k = 1 for the same state, so the
+    difference between the two isolates the feed term."""
+    supply = table1_params.replace(fill_resistance=3e9, fill_pressure_exponent=1.0)
+    laminar = supply.replace(fill_pressure_exponent=0.0)
+    result = simulate(supply, paper_scenario(rpm=2488, t_end=0.3))  # mid-ramp, piston advancing
+    y = result.states[-1].copy()
+    assert y[supply.n_pairs + 1] > 1e-3  # the piston moves: the feed term is active
+    slope = supply.p_max_nominal / 0.15
+    U = make_inputs(float(result["p_control"][-1]), result.scenario.omega_in,
+                    result.scenario.T_oil, p_slope=slope, t_ref=0.3)
+    ne = supply.n_pairs + 1
+    work = (np.empty((ne, ne)), np.empty((ne, ne)), np.empty(ne), np.empty(ne),
+            np.empty(4 * ne))
+
+    def piston_acceleration(params, t):
+        out = np.empty_like(y)
+        _, dfdt = evaluate(t, y, U, pack_parameters(params), out, False, *work)
+        return out[ne], dfdt
+
+    def numeric(params, dt=1e-6):
+        return (piston_acceleration(params, 0.3 + dt)[0]
+                - piston_acceleration(params, 0.3 - dt)[0]) / (2 * dt)
+
+    exact_laminar = piston_acceleration(laminar, 0.3)[1]
+    exact_supply = piston_acceleration(supply, 0.3)[1]
+    assert exact_laminar == pytest.approx(supply.A_p * slope / supply.m_p, rel=1e-12)
+    assert exact_laminar == pytest.approx(numeric(laminar), rel=1e-3)
+    assert exact_supply - exact_laminar == pytest.approx(numeric(supply) - numeric(laminar),
+                                                         rel=1e-5)
+    assert exact_supply < 0.5 * exact_laminar  # the feed resistance rises with p
+
+
 @pytest.mark.parametrize("n_pairs", [1, 3, 16])
 def test_any_number_of_pairs_runs_the_paper_scenario(table1_params, n_pairs):
     # resistance scaled down for small packs so that they can lock (one pair cannot hold

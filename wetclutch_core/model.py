@@ -38,7 +38,13 @@ from numba import njit
 from wetclutch_core.interface import BLOCK_OUTPUTS, INPUT_NAMES, SCALAR_OUTPUT_NAMES, ShaftMode
 from wetclutch_core.interface import output_names as interface_output_names
 from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters, fields_info
-from wetclutch_core.physics.actuator import fill_force, fill_resistance_at, lagged_pressure
+from wetclutch_core.physics.actuator import (
+    fill_force,
+    fill_resistance_at,
+    fill_resistance_slope,
+    fill_share,
+    lagged_pressure,
+)
 from wetclutch_core.physics.contact import (
     asperity_pressure,
     contact_pressure_coefficient,
@@ -433,9 +439,10 @@ def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, force, torque, dT_dh, d
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def piston_block(y, n, p, P, force, want_jacobian, Jvx, Jvv):
+def piston_block(y, n, p, dp_dt, P, force, want_jacobian, Jvx, Jvv):
     """Pressure, return spring, stop, damping and fill resistance on the piston (MODEL.md 2,
-    11b)."""
+    11b).  Returns the explicit time derivative of the piston force (through p(t): the
+    pressure itself and a pressure-dependent feed resistance) for the Rosenbrock stages."""
     x0 = y[0]
     v0 = y[n + 1]
     F_rs, dF_rs = return_spring_force(x0, P[Slot.k_r], P[Slot.return_spring_preload])
@@ -451,6 +458,12 @@ def piston_block(y, n, p, P, force, want_jacobian, Jvx, Jvv):
     if want_jacobian:
         Jvx[0, 0] += (dF_rs + dstop_dx) / P[Slot.m_p]
         Jvv[0, 0] += (dstop_dv - P[Slot.c_s] + dfill_dv) / P[Slot.m_p]
+    # dF/dt = A_p dp/dt - v s(v) A_p^2 dR_f/dp dp/dt (the second only for k > 0)
+    dR_dp = fill_resistance_slope(p, P[Slot.fill_resistance], P[Slot.fill_pressure_exponent])
+    dF_dt = P[Slot.A_p] * dp_dt
+    if dR_dp != 0.0:
+        dF_dt -= v0 * fill_share(v0, P[Slot.fill_velocity_smoothing]) * A2 * dR_dp * dp_dt
+    return dF_dt
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -553,7 +566,7 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
         Jwx[:] = 0.0
     T_c_total, T_v_total = gaps_block(y, n, eta, T_film, dw, sgn_dw, dsgn_dw, P, force,
                                       torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw)
-    piston_block(y, n, p, P, force, want_jacobian, Jvx, Jvv)
+    dF0_dt = piston_block(y, n, p, dp_dt, P, force, want_jacobian, Jvx, Jvv)
     springs_block(y, n, P, force, want_jacobian, Jvx, Jvv)
     splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw)
     for i in range(ne):
@@ -569,7 +582,7 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     dydt[q + Q_VISC] = T_v_total * dw
     dydt[q + Q_HEAT] = heating_rate((T_c_total + T_v_total) * dw, y[q + Q_HEAT],
                                     P[Slot.thermal_capacity], P[Slot.cooling_time])
-    return J_ww, P[Slot.A_p] * dp_dt / P[Slot.m_p]
+    return J_ww, dF0_dt / P[Slot.m_p]
 
 
 # ---------------------------------------------------------------------------------------

@@ -75,6 +75,21 @@ def fill_resistance_at(p: float, resistance: float, exponent: float) -> float:
 
 
 @njit(cache=True)
+def fill_resistance_slope(p: float, resistance: float, exponent: float) -> float:
+    """dR_f/dp of :func:`fill_resistance_at`: k R_f(p) / p (0 for k = 0 or p <= 0)."""
+    if exponent == 0.0 or resistance <= 0.0 or p <= 0.0:
+        return 0.0
+    return exponent * fill_resistance_at(p, resistance, exponent) / p
+
+
+@njit(cache=True)
+def fill_share(v: float, eps: float) -> float:
+    """s(v) = (1 + tanh(v / eps)) / 2, the advancing share of :func:`fill_force` (its
+    derivative in c_fill is -v s)."""
+    return 0.5 * (1.0 + math.tanh(v / eps))
+
+
+@njit(cache=True)
 def fill_force(v: float, c_fill: float, c_drain: float, eps: float) -> tuple:
     """Feed and drain resistance force on the piston (MODEL.md 11b, fill stroke).
 
