@@ -102,6 +102,9 @@ def test_check_all_counts_behaviours_at_every_point_and_settling_at_1p3_mpa():
     rec["points"][0]["behaviours"][3] = True
     rec["settles_at_lowest_pressure"] = False
     assert member_residuals(rec, TABLE2, "printed")[-2] == NOT_SETTLED_RESIDUAL
+    rec["settles_at_lowest_pressure"] = True
+    rec["nominal_behaviours_failed"] = 2  # e.g. a behaviour and settling at 2388 rpm
+    assert member_residuals(rec, TABLE2, "printed")[-3] == 2 * BEHAVIOUR_RESIDUAL
 
 
 def test_friction_range_covers_the_factors_of_the_sub_models():

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from wetclutch_core.parameters import ClutchParameters, ParameterError
+from wetclutch_core.studies.behaviours import BEHAVIOURS
 from wetclutch_core.studies.calibration import FreeParameter, holding_capacity_ratio
 from wetclutch_core.studies.paper_targets import (
     CALIBRATION_TOLERANCE,
@@ -46,6 +47,10 @@ LOWEST_STUDY_PRESSURE = 1.3e6
 #: (the paper's does; behaviour 2 of MODEL.md 8).  Only that it engages is used, never its
 #: published time (Table 3 stays validation).
 LOWEST_PRESSURE_POINT = PaperPoint("engagement_check", None, 2488.0, 1.3, None)
+#: Table 1's own operating point (2388 rpm, 1.6 MPa, the set's base oil temperature): the
+#: default run of every command.  ``check_all`` fits check its behaviours and settling too (no
+#: published number: the paper gives none for it).
+NOMINAL_POINT = PaperPoint("nominal_check", None, 2388.0, 1.6, None)
 HOLDING_MARGIN = 1.10
 NOT_ENGAGED_RESIDUAL = 20.0
 NOT_SETTLED_RESIDUAL = 5.0
@@ -295,6 +300,10 @@ def evaluate_member(task: tuple) -> dict[str, Any]:
               "friction_range": friction_range(params)}
     if check_index is None:
         record["settles_at_lowest_pressure"] = bool(low["settled"])
+        nominal = run_point(params, NOMINAL_POINT, True)
+        record["nominal_behaviours_failed"] = (
+            sum(not ok for ok in nominal["behaviours"].values()) if "behaviours" in nominal
+            else len(BEHAVIOURS)) + (0 if nominal["settled"] else 1)
     return record
 
 
@@ -345,6 +354,7 @@ def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_
             checks_seen = True
             holding = HOLDING_WEIGHT * max(0.0, HOLDING_MARGIN - row["holding_ratio_1p3MPa"])
             failed += sum(not ok for ok in row["behaviours"].values())
+    failed += record.get("nominal_behaviours_failed", 0)  # check_all fits: Table 1's point
     penalties = ([holding, BEHAVIOUR_RESIDUAL * failed] if checks_seen
                  else [HOLDING_WEIGHT * HOLDING_MARGIN, BEHAVIOUR_RESIDUAL * 5])
     if not record.get("engages_at_lowest_pressure", True):
@@ -408,8 +418,9 @@ class FitSettings:
     tol: float = 1e-3
     #: also fit Table 2's U_gd speed trend (member_residuals)
     u_gd_trend: bool = False
-    #: check the behaviours at every Table 2 point (not only at 2488 rpm) and that the pack
-    #: settles at the 1.3 MPa engagement check (neither uses a published number)
+    #: check the behaviours at every Table 2 point (not only at 2488 rpm) and at Table 1's
+    #: own point (NOMINAL_POINT), and that the pack settles there and at the 1.3 MPa
+    #: engagement check (none of it uses a published number)
     check_all: bool = False
     points: tuple[PaperPoint, ...] = field(default=TABLE2)
 

@@ -361,7 +361,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "5 %% tolerance); recorded with the fit")
     parser.add_argument("--check-all", action="store_true",
                         help="check the five behaviours of MODEL.md 8 at every Table 2 speed "
-                             "(default: at 2488 rpm) and that the pack settles at the 1.3 MPa "
+                             "(default: at 2488 rpm) and at Table 1's 2388 rpm (the default "
+                             "run), and that the pack settles there and at the 1.3 MPa "
                              "engagement check; recorded with the fit")
     parser.add_argument("--workers", type=count_type(0), default=2,
                         help="sweep-engine worker processes (default %(default)s; 0 = here)")
