@@ -326,6 +326,7 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
             "cost": record["fit"]["cost"],
             "targets_met": a["targets_met"], "targets": a["targets"],
             "behaviours_kept": sum(bool(v) for v in a["behaviours_nominal"].values()),
+            "behaviours_all_points": bool(a["behaviours_all_points"]),
             # the default of every command only if every reproduction target is met (parameters.py)
             "meets_acceptance": bool(a["targets_met"] == a["targets"]
                                      and all(a["behaviours_nominal"].values())

@@ -267,11 +267,18 @@ def header_section(parameter_label: str, meta: dict) -> list[str]:
              f"`wetclutch reproduce --params {parameter_label.split()[0]} --out docs/figures "
              "--report docs/VALIDATION.md`.", ""]
     if "meets_acceptance" in meta:
-        verdict = ("meets every reproduction target, so it is the default of every command."
-                   if meta["meets_acceptance"] else
-                   f"meets {meta.get('targets_met', '?')} of {meta.get('targets', '?')} "
-                   f"reproduction targets, not all, so it is *not* the default; `{default}` "
-                   "stays the default.")
+        all_targets = meta.get("targets_met") == meta.get("targets")
+        if meta["meets_acceptance"]:
+            verdict = "meets every reproduction target, so it is the default of every command."
+        elif all_targets and meta.get("behaviours_all_points") is False:
+            verdict = (f"meets all {meta.get('targets')} reproduction targets and keeps the five "
+                       "behaviours of MODEL.md 8 at 2488 rpm, 1.6 MPa, but not at every point of "
+                       "Tables 2-3 (section 8, last line), so it is *not* the default; "
+                       f"`{default}` stays the default.")
+        else:
+            verdict = (f"meets {meta.get('targets_met', '?')} of {meta.get('targets', '?')} "
+                       f"reproduction targets, not all, so it is *not* the default; `{default}` "
+                       "stays the default.")
         lines += [f"`{parameter_label}` is the best variant of the model discrimination "
                   f"(section 9: variant {meta.get('variant', '?')}, fitted with the U_gd variant "
                   f"{meta.get('u_gd_variant', '?')}); its [meta] records that it " + verdict, ""]
@@ -477,7 +484,31 @@ def diagnostics_section(rows, results, params, records: list) -> list[str]:
                   if reversing else f"None of the {len(records)} fits of section 9 (both U_gd "
                   "forms) reverses it.")))
     add("")
+    add(behaviours_everywhere_line(rows, results))
+    add("")
     return lines
+
+
+def behaviours_everywhere_line(rows, results) -> str:
+    """The five behaviours of MODEL.md 8 checked at every point of this run (section 1 checks
+    them at 2488 rpm, 1.6 MPa only), with each failure and its reason."""
+    from wetclutch_core.studies.behaviours import behaviour_checks
+
+    failures = []
+    checked = 0
+    for r in rows:
+        res = results.get(r.point.key)
+        if res is None or not math.isfinite(r.engagement_time_s):
+            continue
+        checked += 1
+        label = (f"{r.point.rotation_speed_rpm:g} rpm, {r.point.oil_pressure_MPa:g} MPa, "
+                 f"{r.oil_temperature_C:.0f} degC")
+        failures += [f"{label}: {name.replace('_', ' ')} ({why})"
+                     for name, (ok, why) in behaviour_checks(res).items() if not ok]
+    head = (f"- the five behaviours of MODEL.md 8 at every point of this run ({checked} runs "
+            "of sections 3-5): ")
+    return head + ("all hold." if not failures else
+                   f"{len(failures)} failure(s): " + "; ".join(failures) + ".")
 
 
 def figures_section(figures: dict[str, Path], report_dir: Path) -> list[str]:
