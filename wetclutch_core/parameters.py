@@ -437,8 +437,8 @@ def default_parameter_set_name() -> str:
 
     ``paper_reproduction`` (written by ``wetclutch discriminate --write-set``) when its
     ``[meta]`` records that it meets every reproduction target (studies/paper_targets.py) with
-    all five behaviours of MODEL.md 8; else the calibrated set when it exists (MODEL.md 10);
-    else Table 1.
+    all five behaviours of MODEL.md 8 at every point of Tables 2-3 (``meets_acceptance``); else
+    the calibrated set when it exists (MODEL.md 10); else Table 1.
     """
     reproduction = PARAMETER_SET_DIR / f"{REPRODUCTION_PARAMETER_SET}.toml"
     if reproduction.is_file():

@@ -126,9 +126,9 @@ def add_parameter_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
                         help="parameter set: a shipped name (see `wetclutch params --list`) or "
                              "a TOML file; default: paper_reproduction once its [meta] "
-                             "records every reproduction target met, else the shipped "
-                             "paper_calibrated, else "
-                             "paper_table1")
+                             "records every reproduction target met with the five behaviours "
+                             "of MODEL.md 8 at every point, else the shipped paper_calibrated, "
+                             "else paper_table1")
     parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
                         help="override one parameter (SI units, within its bounds: see "
                              "`wetclutch params`), "
