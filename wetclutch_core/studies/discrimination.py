@@ -111,6 +111,10 @@ class Variant:
 
 
 STRIBECK = (("friction_law", "stribeck"),)
+#: the steep-exponent variants: a held at MODEL.md 11c's top value, the knee reference free
+STEEP = STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
+                    ("friction_pressure_exponent", 0.8))
+STEEP_FREE = (R_F, TAU_P, F_S, F_D, P_REF, C_TH, TAU_TH, A_P, K_S, T_OIL)
 VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("specified", "-", "MODEL.md 1-8 as specified (the paper_calibrated fit)",
             (SCALE, A_P, K_S)),
@@ -178,16 +182,11 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("fill_cool_steep_oil", "bci",
             "fill_lag_cool_oil with the pressure exponent at the upper end of MODEL.md 11c's "
             "range (a = 0.8; Table 2, at one pressure, leaves it to its coupling with f_d) and "
-            "the knee reference free",
-            (R_F, TAU_P, F_S, F_D, P_REF, C_TH, TAU_TH, A_P, K_S, T_OIL),
-            STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
-                        ("friction_pressure_exponent", 0.8))),
+            "the knee reference free", STEEP_FREE, STEEP),
     Variant("fill_supply_steep_oil", "bci",
             "fill_cool_steep_oil with a supply-limited fill (feed resistance exponent k = 1: "
-            "the fill speed does not depend on the commanded pressure)",
-            (R_F, TAU_P, F_S, F_D, P_REF, C_TH, TAU_TH, A_P, K_S, T_OIL),
-            STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
-                        ("friction_pressure_exponent", 0.8), ("fill_pressure_exponent", 1.0))),
+            "the fill speed does not depend on the commanded pressure)", STEEP_FREE,
+            STEEP + (("fill_pressure_exponent", 1.0),)),
     Variant("fill_lag_lift_oil", "abc",
             "fill resistance + pressure lag + tapered-land lift + Stribeck + strong pressure "
             "exponent with a knee, the oil temperature of Tables 2-3 free (no pack heating)",
