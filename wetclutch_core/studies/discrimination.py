@@ -187,6 +187,12 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "fill_cool_steep_oil with a supply-limited fill (feed resistance exponent k = 1: "
             "the fill speed does not depend on the commanded pressure)", STEEP_FREE,
             STEEP + (("fill_pressure_exponent", 1.0),)),
+    Variant("fill_supply_knee_low", "bci",
+            "fill_supply_steep_oil with the knee reference fixed below the study's contact "
+            "pressures (0.5 MPa; they are 1.3-2.4 MPa): the full exponent a = 0.8 acts over "
+            "the whole study",
+            tuple(fp for fp in STEEP_FREE if fp is not P_REF),
+            STEEP + (("fill_pressure_exponent", 1.0), ("friction_pressure_reference", 5.0e5))),
     Variant("fill_lag_lift_oil", "abc",
             "fill resistance + pressure lag + tapered-land lift + Stribeck + strong pressure "
             "exponent with a knee, the oil temperature of Tables 2-3 free (no pack heating)",

@@ -43,12 +43,15 @@ SELECTION_NOTE = (
 
 
 def best_variant(records: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """The variant that keeps all five behaviours and meets the most acceptance items
-    (ties: the lower fit cost); None if no variant keeps all five."""
+    """The variant that keeps all five behaviours and meets the most acceptance items (ties:
+    the one that also keeps them at every point, then the lower fit cost); None if no variant
+    keeps all five."""
     keep = [r for r in records if behaviours_kept(r) == 5]
     if not keep:
         return None
-    return min(keep, key=lambda r: (-r["assessment"]["targets_met"], r["fit"]["cost"]))
+    return min(keep, key=lambda r: (-r["assessment"]["targets_met"],
+                                    not r["assessment"].get("behaviours_all_points", False),
+                                    r["fit"]["cost"]))
 
 
 def _errors(rows: list[dict[str, Any]], key: str, fmt) -> str:
