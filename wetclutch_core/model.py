@@ -459,7 +459,7 @@ def piston_block(y, n, p, dp_dt, P, force, want_jacobian, Jvx, Jvv):
         Jvx[0, 0] += (dF_rs + dstop_dx) / P[Slot.m_p]
         Jvv[0, 0] += (dstop_dv - P[Slot.c_s] + dfill_dv) / P[Slot.m_p]
     # dF/dt = A_p dp/dt - v s(v) A_p^2 dR_f/dp dp/dt (the second only for k > 0)
-    dR_dp = fill_resistance_slope(p, P[Slot.fill_resistance], P[Slot.fill_pressure_exponent])
+    dR_dp = fill_resistance_slope(p, R_fill, P[Slot.fill_pressure_exponent])
     dF_dt = P[Slot.A_p] * dp_dt
     if dR_dp != 0.0:
         dF_dt -= v0 * fill_share(v0, P[Slot.fill_velocity_smoothing]) * A2 * dR_dp * dp_dt

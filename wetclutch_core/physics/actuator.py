@@ -75,11 +75,12 @@ def fill_resistance_at(p: float, resistance: float, exponent: float) -> float:
 
 
 @njit(cache=True)
-def fill_resistance_slope(p: float, resistance: float, exponent: float) -> float:
-    """dR_f/dp of :func:`fill_resistance_at`: k R_f(p) / p (0 for k = 0 or p <= 0)."""
-    if exponent == 0.0 or resistance <= 0.0 or p <= 0.0:
+def fill_resistance_slope(p: float, resistance_at_p: float, exponent: float) -> float:
+    """dR_f/dp of :func:`fill_resistance_at` from its value R_f(p): k R_f(p) / p (0 for k = 0
+    or p <= 0)."""
+    if exponent == 0.0 or resistance_at_p <= 0.0 or p <= 0.0:
         return 0.0
-    return exponent * fill_resistance_at(p, resistance, exponent) / p
+    return exponent * resistance_at_p / p
 
 
 @njit(cache=True)

@@ -315,8 +315,13 @@ def evaluate_member(task: tuple) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------
 # residuals and cost (parent side)
 # ---------------------------------------------------------------------------------------
-def u_gd_change(first: float, last: float) -> float:
-    """Relative change of U_gd,sep, (last - first) / first (nan if either is not finite)."""
+def u_gd_key(u_gd_variant: str) -> str:
+    """The record field of a U_gd variant: ``U_gd`` (printed, gaps 0..n) or ``U_gd_pairs``."""
+    return "U_gd" if u_gd_variant == "printed" else "U_gd_pairs"
+
+
+def relative_change(first: float, last: float) -> float:
+    """(last - first) / first, nan if either is not finite or ``first`` is 0."""
     if not (math.isfinite(first) and math.isfinite(last)) or first == 0.0:
         return math.nan
     return (last - first) / first
@@ -335,18 +340,18 @@ def member_residuals(record: dict[str, Any], points: Sequence[PaperPoint], u_gd_
         return np.full(4 * len(points) + n_trend + 4, NOT_ENGAGED_RESIDUAL)
     res: list[float] = []
     trend: list[float] = []
+    key = u_gd_key(u_gd_variant)
     if u_gd_trend:
-        key = "U_gd" if u_gd_variant == "printed" else "U_gd_pairs"
         rows = record["points"]
-        model = u_gd_change(rows[0][key], rows[-1][key])
-        paper = u_gd_change(points[0].gap_deviation_coefficient,
-                            points[-1].gap_deviation_coefficient)
+        model = relative_change(rows[0][key], rows[-1][key])
+        paper = relative_change(points[0].gap_deviation_coefficient,
+                                points[-1].gap_deviation_coefficient)
         trend = [(model - paper) / TREND_TOLERANCE if math.isfinite(model)
                  else NOT_ENGAGED_RESIDUAL]
     checks_seen = False
     holding, failed = 0.0, 0
     for pt, row in zip(points, record["points"], strict=True):
-        model_u = row["U_gd"] if u_gd_variant == "printed" else row["U_gd_pairs"]
+        model_u = row[key]
         for model, paper, tol, rel in ((row["t_e"], pt.engagement_time_s, tol_e, True),
                                        (row["t_d"], pt.disengagement_time_s, tol_d, True),
                                        (model_u, pt.gap_deviation_coefficient, tol_u, False)):

@@ -12,7 +12,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from wetclutch_core.studies.discrimination import GROUPS
+from wetclutch_core.studies.discrimination import GROUPS, u_gd_key
 
 
 def _pct(x: Any) -> str:
@@ -173,7 +173,7 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
         return [heading, "", "No study data found: run `wetclutch discriminate` (it writes "
                 "docs/discrimination/), then `wetclutch reproduce --report`.", ""]
     u_variant = records[0]["fit"]["u_gd_variant"]
-    u_key = "U_gd" if u_variant == "printed" else "U_gd_pairs"
+    u_key = u_gd_key(u_variant)
     dates = sorted({r["date"] for r in records})
     best = best_variant(records)
     lines = [heading, "",
@@ -222,7 +222,7 @@ def u_gd_variant_lines(records: list[dict[str, Any]],
     if not records:
         return []
     u_variant = records[0]["fit"]["u_gd_variant"]
-    u_key = "U_gd" if u_variant == "printed" else "U_gd_pairs"
+    u_key = u_gd_key(u_variant)
     only_here = [r["variant"] for r in records if r["variant"] not in set(printed_names)]
     lines = ["### Fits to the pairs-only U_gd", "",
              "MODEL.md 7 asks which U_gd the paper's numbers fit; these fits (docs/"

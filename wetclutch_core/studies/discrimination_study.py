@@ -35,7 +35,9 @@ from wetclutch_core.studies.discrimination import (
     fit_variant,
     friction_range,
     member_residuals,
+    relative_change,
     run_point,
+    u_gd_key,
 )
 from wetclutch_core.studies.paper_targets import (
     CALIBRATION_TOLERANCE,
@@ -68,8 +70,7 @@ def _errors(row: dict[str, Any], point) -> dict[str, float]:
 
 
 def _change(rows: list[dict[str, Any]], key: str) -> float:
-    a, b = rows[0][key], rows[-1][key]
-    return (b - a) / a if math.isfinite(a) and math.isfinite(b) and a else math.nan
+    return relative_change(rows[0][key], rows[-1][key])
 
 
 def _spread(rows: list[dict[str, Any]], key: str) -> float:
@@ -126,7 +127,7 @@ def assess(variant: Variant, base: ClutchParameters, values: dict[str, float], m
         row["paper"] = {"t_e": pt.engagement_time_s, "t_d": pt.disengagement_time_s,
                         "U_gd": pt.gap_deviation_coefficient}
     t2, t3, tt = rows[:3], rows[3:6], rows[6:]
-    u_key = "U_gd" if u_gd_variant == "printed" else "U_gd_pairs"
+    u_key = u_gd_key(u_gd_variant)
     trend = trends(t2, t3, tt, u_key)
     acc = acceptance(t2, t3, trend, u_key)
     nominal = t2[-1]  # 2488 rpm, 1.6 MPa: the default run of every command
