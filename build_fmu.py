@@ -603,11 +603,12 @@ def main(argv: list[str] | None = None) -> int:
                              "wetclutch.fmu (after a deliberate change of the model)")
     parser.add_argument("--update-docs", action="store_true",
                         help=f"regenerate the variable table of {DOCS_FMU.relative_to(ROOT)} "
-                             "(no build)")
+                             "(no build, unless --update-reference is also given)")
     args = parser.parse_args(argv)
     if args.update_docs:
         print(f"variable table -> {update_docs()}")
-        return 0
+        if not args.update_reference:
+            return 0
     from wetclutch_core.commands.args import output_folder_problems
 
     bad = output_folder_problems(str(args.out), "--out")

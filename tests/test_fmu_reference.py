@@ -55,3 +55,21 @@ def test_band_rejects_a_changed_result(clutch_fmu, tmp_path, change):
 def test_missing_reference_is_a_problem_not_a_crash(clutch_fmu, tmp_path):
     problems = build_fmu.reference_problems(clutch_fmu, tmp_path / "none.csv")
     assert problems and "--update-reference" in problems[0]
+
+
+def test_update_docs_with_update_reference_does_both(monkeypatch, tmp_path):
+    """``--update-docs`` alone returns before any build; with ``--update-reference`` it must
+    not swallow the reference update (the flags combine, as a user types them together)."""
+    calls = []
+    monkeypatch.setattr(build_fmu, "update_docs", lambda: calls.append("docs") or "FMU.md")
+    monkeypatch.setattr(build_fmu, "build_clutch_fmu",
+                        lambda out: calls.append("clutch") or tmp_path / "wetclutch.fmu")
+    monkeypatch.setattr(build_fmu, "write_reference",
+                        lambda fmu: calls.append("reference") or tmp_path / "ref.csv")
+    monkeypatch.setattr(build_fmu, "build_all", lambda out: calls.append("all") or ([], []))
+    assert build_fmu.main(["--update-docs", "--out", str(tmp_path / "d")]) == 0
+    assert calls == ["docs"]
+    calls.clear()
+    assert build_fmu.main(["--update-docs", "--update-reference",
+                           "--out", str(tmp_path / "d")]) == 0
+    assert calls == ["docs", "clutch", "reference", "all"]
