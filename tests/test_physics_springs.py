@@ -42,3 +42,25 @@ def test_smoothed_one_sided_laws_have_consistent_slopes(x):
     fv = [piston_stop_force(x, -1e-3 + s * 1e-7, 1e9, 1e5, 1e-7)[0] for s in (1, -1)]
     assert dFx == pytest.approx((fx[0] - fx[1]) / (2 * dx), rel=1e-4, abs=1e-3)
     assert dFv == pytest.approx((fv[0] - fv[1]) / 2e-7, rel=1e-4, abs=1e-3)
+
+
+def test_relaxed_spring_tail_is_what_keeps_the_separated_plates_creeping():
+    """The softplus tail k_s delta exp(c / delta) of an extended spring (c < 0) drives the
+    separated steel plates apart against their films at v ~ delta / (t - t_sep): the residual
+    speed at the end of the paper scenario scales with delta (the reason the fitted variants
+    fix delta = 0.1 um, studies/discrimination.SHARP_SPRING_SMOOTHING)."""
+    import numpy as np
+
+    from wetclutch_core import paper_scenario, simulate
+    from wetclutch_core.model import StateLayout
+    from wetclutch_core.studies.discrimination import SHARP_SPRING_SMOOTHING
+
+    base = load_parameters("paper_reproduction")
+    creep = {}
+    for delta in (1e-6, SHARP_SPRING_SMOOTHING):
+        p = base.replace(wave_spring_smoothing=delta)
+        r = simulate(p, paper_scenario(rpm=2388.0, oil_temp_c=80.0))
+        v = r.states[-1, StateLayout(p.n_pairs).v]
+        creep[delta] = float(np.max(np.abs(v[3::2])))  # steel plates 3, 5, 7 (springs only)
+    assert creep[1e-6] > 1e-6  # the 1 um/s settling test fails on the tail alone
+    assert creep[SHARP_SPRING_SMOOTHING] < 0.2 * creep[1e-6]

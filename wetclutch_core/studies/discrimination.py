@@ -115,6 +115,13 @@ STRIBECK = (("friction_law", "stribeck"),)
 STEEP = STRIBECK + (("stribeck_velocity", 0.2), ("friction_pressure_sharpness", 3.9),
                     ("friction_pressure_exponent", 0.8))
 STEEP_FREE = (R_F, TAU_P, F_S, F_D, P_REF, C_TH, TAU_TH, A_P, K_S, T_OIL)
+#: a wave spring's smoothing length delta fit for the settling test (physics/springs.py): a
+#: relaxed spring (compression c < 0) still pushes k_s delta exp(c / delta), which the films
+#: let drive the separated plates apart at v ~ delta / (t - t_sep): ~0.6 um/s per spring 1.7 s
+#: after the release for delta = 1 um, against the test's 1 um/s; 0.06 um/s for 0.1 um
+SHARP_SPRING_SMOOTHING = 1.0e-7
+SHARP_SPRINGS = STEEP + (("fill_pressure_exponent", 1.0),
+                         ("wave_spring_smoothing", SHARP_SPRING_SMOOTHING))
 VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("specified", "-", "MODEL.md 1-8 as specified (the paper_calibrated fit)",
             (SCALE, A_P, K_S)),
@@ -193,6 +200,15 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "the whole study",
             tuple(fp for fp in STEEP_FREE if fp is not P_REF),
             STEEP + (("fill_pressure_exponent", 1.0), ("friction_pressure_reference", 5.0e5))),
+    Variant("fill_supply_sharp_oil", "bci",
+            "fill_supply_steep_oil with the wave springs' no-pull rule smoothed over 0.1 um "
+            "instead of 1 um (MODEL.md 2 [assumed]; the tail of a relaxed spring pushes the "
+            "separated plates at ~ delta / (t - t_sep), the order of the settling test's 1 um/s "
+            "at 4 s when delta = 1 um)", STEEP_FREE, SHARP_SPRINGS),
+    Variant("fill_knee_low_sharp", "bci",
+            "fill_supply_knee_low with the wave springs of fill_supply_sharp_oil (no-pull rule "
+            "smoothed over 0.1 um)", tuple(fp for fp in STEEP_FREE if fp is not P_REF),
+            SHARP_SPRINGS + (("friction_pressure_reference", 5.0e5),)),
     Variant("fill_lag_lift_oil", "abc",
             "fill resistance + pressure lag + tapered-land lift + Stribeck + strong pressure "
             "exponent with a knee, the oil temperature of Tables 2-3 free (no pack heating)",
