@@ -21,8 +21,9 @@ Contract (docs/FMU.md has the user-facing version):
   (an input the shaft mode does not use is ignored, whatever its value); a solver failure is a
   discard after rolling the solver back to the step's start, the time reported as
   ``fmi2LastSuccessfulTime``.
-- FMU state (get/set/serialize) is the full stepper state (t, y, next step size, counters) plus
-  every variable value and the mode, so a restored instance replays bit-identically.  The
+- FMU state (get/set/serialize) is the full stepper state (t, y, next step size, counters, the
+  actuator lag's memory) plus every variable value and the mode, so a restored instance
+  replays bit-identically.  The
   serialized form is JSON with floats written as ``float.hex`` (exact, and never pickle).
 
 The model-independent FMI layer (variable registration, the mode checks, get/set dispatch, the
@@ -55,7 +56,9 @@ HERE = Path(__file__).resolve().parent
 #: The parameter set whose values are the FMU's start values (written by build_fmu.py).
 DEFAULT_PARAMETERS_FILE = "wetclutch_default_parameters.toml"
 STATE_FORMAT = "wetclutch-fmu-state"
-STATE_VERSION = 1
+STATE_VERSION = 2
+#: the StepperState fields of the actuator lag's memory (MODEL.md 11b), serialized with it
+LAG_MEMORY = ("p_piston", "p_lag0", "t_lag", "p_lag_control")
 
 CORE_ORIGIN = load_core()
 
@@ -514,8 +517,13 @@ class WetClutchSlave(ProjectSlave):
             if saved is None:
                 self._stepper = None
             else:
-                self._stepper = Stepper(params, self._solver_options(), t0=saved.t)
-                self._stepper.set_state(saved)
+                stepper = Stepper(params, self._solver_options(), t0=saved.t)
+                try:  # the saved inputs first: the lag's memory belongs to their control
+                    self._apply_inputs(stepper)
+                except ValueError:
+                    pass  # an invalid saved input: doStep reports it, as before the save
+                stepper.set_state(saved)
+                self._stepper = stepper
             self._outputs = None
         except Exception as exc:
             self._error(f"fmi2SetFMUstate: {exc!r}\n{traceback.format_exc()}")
@@ -544,7 +552,8 @@ class WetClutchSlave(ProjectSlave):
         doc["values"] = values
         doc["stepper"] = None if stepper is None else {
             "t": float(stepper.t).hex(), "y": hex_floats(stepper.y),
-            "h": float(stepper.h).hex(), "counters": [int(c) for c in stepper.counters]}
+            "h": float(stepper.h).hex(), "counters": [int(c) for c in stepper.counters],
+            **{name: float(getattr(stepper, name)).hex() for name in LAG_MEMORY}}
         return doc
 
     @classmethod
@@ -559,7 +568,8 @@ class WetClutchSlave(ProjectSlave):
         if s is not None:
             doc["stepper"] = StepperState(
                 float.fromhex(s["t"]), np.array([float.fromhex(v) for v in s["y"]]),
-                float.fromhex(s["h"]), np.array(s["counters"], dtype=np.int64))
+                float.fromhex(s["h"]), np.array(s["counters"], dtype=np.int64),
+                **{name: float.fromhex(s[name]) for name in LAG_MEMORY})
         return doc
 
 def _core_version() -> str:

@@ -291,8 +291,10 @@ def md_start(md, name: str) -> str:
 NAMES = ("torque", "omega_out", "gap[0]", "gap[1]", "gap[8]", "x[0]", "energy_dissipated")
 
 
-def test_saved_state_replays_bit_identically(md, unzipped):
-    inst = Instance(md, unzipped).initialize()
+@pytest.mark.parametrize("starts", [{}, {"pressure_lag": 0.065}], ids=["default", "lag"])
+def test_saved_state_replays_bit_identically(md, unzipped, starts):
+    """Also with the actuator lag on (MODEL.md 11b): its memory is part of the state."""
+    inst = Instance(md, unzipped).initialize(**starts)
     inst.run(0.25, 1e-3, NAMES)  # mid-engagement: the stiffest phase
     fmu = inst.fmu
     state = fmu.getFMUstate()

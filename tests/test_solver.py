@@ -58,7 +58,11 @@ def test_stepper_with_held_inputs_reproduces_simulate(params):
     assert times[k] == pytest.approx(ref, rel=5e-3, abs=1.5e-3)
 
 
-def test_restored_state_replays_bit_identically(params):
+@pytest.mark.parametrize("lag", [0.0, 0.065], ids=["default", "lag"])
+def test_restored_state_replays_bit_identically(params, lag):
+    """In the same stepper and in a new one (as an FMU restores a state), also with the
+    actuator lag on (MODEL.md 11b), whose memory the state carries."""
+    params = params.replace(pressure_lag=lag) if lag else params
     sc = paper_scenario(rpm=2488)
     st = Stepper(params)
     st.set_inputs(1.6e6, sc.omega_in, sc.T_oil)
@@ -70,6 +74,11 @@ def test_restored_state_replays_bit_identically(params):
     st.advance(0.45)
     assert np.array_equal(st.y, first[0]) and st.t == first[1]
     assert st.counters == first[2]
+    fresh = Stepper(params, t0=saved.t)
+    fresh.set_inputs(1.6e6, sc.omega_in, sc.T_oil)
+    fresh.set_state(saved)
+    fresh.advance(0.45)
+    assert np.array_equal(fresh.y, first[0]) and fresh.counters == first[2]
 
 
 def test_stepper_rejects_bad_inputs_and_keeps_its_state(params):

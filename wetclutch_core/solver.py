@@ -45,6 +45,7 @@ from wetclutch_core.model import (
     N_INPUTS,
     NO_REFCOUNT,
     U_OMEGA_OUT_EXT,
+    U_P0,
     U_P_LAG0,
     U_SHAFT_MODE,
     U_T_LAG,
@@ -351,9 +352,16 @@ class StepperState:
     counters: np.ndarray
     #: piston pressure at t (the memory of the actuator lag, MODEL.md 11b); NaN: not recorded
     p_piston: float = math.nan
+    #: the lag's closed form as held at t: piston pressure ``p_lag0`` at ``t_lag`` under the
+    #: control pressure ``p_lag_control`` (restored as is when the restoring stepper holds the
+    #: same control, so that the replay is bit-identical; NaN: not recorded)
+    p_lag0: float = math.nan
+    t_lag: float = math.nan
+    p_lag_control: float = math.nan
 
     def copy(self) -> StepperState:
-        return StepperState(self.t, self.y.copy(), self.h, self.counters.copy(), self.p_piston)
+        return StepperState(self.t, self.y.copy(), self.h, self.counters.copy(), self.p_piston,
+                            self.p_lag0, self.t_lag, self.p_lag_control)
 
 
 class Stepper:
@@ -411,11 +419,15 @@ class Stepper:
         warnings = check_operating_point(
             {"p_control": p_control, "omega_in": omega_in, "T_oil": T_oil,
              "omega_out_ext": omega_out_ext, "T_load": T_load}, mode)
-        # the actuator lag (MODEL.md 11b) continues from the piston pressure reached so far
-        p_lag = piston_pressure_at(self.state.t, self.inputs, self._P)
+        # the actuator lag (MODEL.md 11b) continues from the piston pressure reached so far;
+        # under the same control pressure its closed form is the same: keep its anchor
+        if p_control == self.inputs[U_P0]:
+            p_lag, t_lag = self.inputs[U_P_LAG0], self.inputs[U_T_LAG]
+        else:
+            p_lag, t_lag = piston_pressure_at(self.state.t, self.inputs, self._P), self.state.t
         self.inputs = make_inputs(p_control, omega_in, T_oil, omega_out_ext, p_slope=0.0,
                                   t_ref=0.0, T_load=T_load, shaft_mode=mode, p_lag0=p_lag,
-                                  t_lag=self.state.t)
+                                  t_lag=t_lag)
         self._held = (given, tuple(warnings), mode == ShaftMode.IMPOSED_SPEED)
         return warnings
 
@@ -455,6 +467,8 @@ class Stepper:
     def get_state(self) -> StepperState:
         state = self.state.copy()
         state.p_piston = piston_pressure_at(state.t, self.inputs, self._P)
+        state.p_lag0, state.t_lag = float(self.inputs[U_P_LAG0]), float(self.inputs[U_T_LAG])
+        state.p_lag_control = float(self.inputs[U_P0])
         return state
 
     def set_state(self, state: StepperState) -> None:
@@ -464,10 +478,18 @@ class Stepper:
                 and math.isfinite(state.h) and state.h > 0):
             raise ValueError("state has a non-finite time, step size or state vector")
         self.state = state.copy()
-        if math.isfinite(state.p_piston):  # re-anchor the actuator lag at the restored time
+        if math.isfinite(state.p_lag0) and state.p_lag_control == self.inputs[U_P0]:
+            self.inputs = self.inputs.copy()  # the same control: the saved closed form
+            self.inputs[U_P_LAG0] = state.p_lag0
+            self.inputs[U_T_LAG] = state.t_lag
+        elif math.isfinite(state.p_piston):  # re-anchor the actuator lag at the restored time
             self.inputs = self.inputs.copy()
             self.inputs[U_P_LAG0] = state.p_piston
             self.inputs[U_T_LAG] = state.t
+        # the live state keeps no lag memory of its own (the held inputs do): a later
+        # rollback to a snapshot of it must not bring back this state's anchor
+        live = self.state
+        live.p_piston = live.p_lag0 = live.t_lag = live.p_lag_control = math.nan
 
     def reset(self) -> None:
         """Back to the initial state and nominal inputs."""
