@@ -10,6 +10,8 @@ import sys
 import pytest
 
 from wetclutch_core.cli import main
+from wetclutch_core.parameters import load_parameters
+from wetclutch_core.units import kelvin_to_celsius
 
 REQUIRED_JSON_KEYS = {
     "engagement_time_s", "disengagement_time_s", "gap_deviation_coefficient",
@@ -23,7 +25,10 @@ def test_simulate_json_has_the_promised_keys(capsys):
     data = json.loads(capsys.readouterr().out)
     assert REQUIRED_JSON_KEYS <= set(data)
     assert data["simulated_time_s"] == pytest.approx(2.5)
-    assert data["rpm"] == 888 and data["pressure_mpa"] == 1.3 and data["oil_temp_c"] == 40
+    # not given: the oil temperature is the default set's nominal one
+    nominal_c = kelvin_to_celsius(load_parameters().T_oil_nominal)
+    assert data["rpm"] == 888 and data["pressure_mpa"] == 1.3
+    assert data["oil_temp_c"] == pytest.approx(nominal_c)
     assert data["rhs_evaluations"] > 0
 
 

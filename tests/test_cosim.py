@@ -17,10 +17,12 @@ from wetclutch_core import cli
 from wetclutch_core.cosim import coupling, stability
 from wetclutch_core.cosim.compare import compare
 from wetclutch_core.cosim.instance import FmuInstance
-from wetclutch_core.cosim.ssp_package import parameter_set_names
+from wetclutch_core.cosim.ssp_package import default_parameter_set, parameter_set_names
 from wetclutch_core.cosim.system import CosimError, ParameterValue, read_system
+from wetclutch_core.metrics import compute_metrics
 from wetclutch_core.parameters import load_parameters
-from wetclutch_core.solver import Stepper
+from wetclutch_core.scenarios import nominal_scenario
+from wetclutch_core.solver import Stepper, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 pytest.importorskip("fmpy")
@@ -35,6 +37,14 @@ def system(cosim_dist):
 @pytest.fixture(scope="session")
 def mono_1ms(system):
     return coupling.run_monolithic(system, 1e-3)
+
+
+def engaged_by(step: float, margin: float = 0.3) -> float:
+    """A stop time ``margin`` after the default set's engagement on its nominal scenario
+    (the run the package's input table describes), a whole number of ``step``s."""
+    params = load_parameters()
+    t_e = compute_metrics(simulate(params, nominal_scenario(params))).engagement_time_s
+    return math.ceil((t_e + margin) / step) * step
 
 
 @pytest.mark.parametrize("method", ["jacobi", "gauss-seidel"])
@@ -76,7 +86,7 @@ def test_stability_analysis_predicts_where_jacobi_chatters(system):
     assert stability.rigid_coupling_bound(0.3, 4e4) < 2e-5
     # the analysis holds for the nonlinear FMUs: Gauss-Seidel at 5 ms engages and holds,
     # Jacobi at 5 ms oscillates until the clutch's solver gives up (or chatters)
-    t_end = 1.0
+    t_end = engaged_by(5e-3)
     mono = coupling.run_monolithic(system, 5e-3, t_end)
     gs = coupling.run_coupled(system, coupling.CouplingOptions("gauss-seidel", 5e-3, t_end))
     assert compare(gs, mono, system)["difference"]["locked_torque_peak_to_peak_per_T_r"] < 0.02
@@ -114,10 +124,14 @@ def test_interface_solver_finds_the_root_of_a_steep_decreasing_residual():
 
 
 def test_parameter_sets_of_the_package_reach_every_fmu(cosim_dist):
-    table1 = load_parameters("paper_table1")
+    # a set other than the bound default where the package carries one (its values then
+    # differ from the FMUs' start values); the hub's I_f = 0.1 is the system's own binding
+    default = default_parameter_set()
+    chosen = next((n for n in parameter_set_names() if n != default), default)
+    table1 = load_parameters(chosen)
     ssp = cosim_dist["WetClutchDrivetrain.ssp"]
-    with read_system(ssp, "paper_table1") as description:
-        assert description.parameter_set == "paper_table1"
+    with read_system(ssp, chosen) as description:
+        assert description.parameter_set == chosen
         clutch = coupling._instantiate(description, "clutch")
         shaft = coupling._instantiate(description, "drivetrain")
         try:
@@ -206,7 +220,8 @@ def test_hub_mode_of_the_kernel_takes_the_load_torque_the_coupled_clutch_is_give
 
 def test_cosim_command_prints_json_and_refuses_bad_runs(cosim_dist, capsys):
     ssp = str(cosim_dist["WetClutchDrivetrain.ssp"])
-    assert cli.main(["cosim", "--ssp", ssp, "--t-end", "0.7", "--step", "2e-3", "--json"]) == 0
+    t_end = f"{engaged_by(2e-3, 0.15):.3f}"
+    assert cli.main(["cosim", "--ssp", ssp, "--t-end", t_end, "--step", "2e-3", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["method"] == "gauss-seidel" and report["step_s"] == 2e-3
     assert report["acceptance"]["engagement_time_within_2pct"]

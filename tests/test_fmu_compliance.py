@@ -25,7 +25,7 @@ from wetclutch_fmu_slave import default_parameters  # noqa: E402
 import build_fmu  # noqa: E402
 from wetclutch_core.metrics import first_crossing_below  # noqa: E402
 from wetclutch_core.parameters import FRICTION_LAWS, fields_info  # noqa: E402
-from wetclutch_core.scenarios import paper_scenario  # noqa: E402
+from wetclutch_core.scenarios import nominal_scenario  # noqa: E402
 from wetclutch_core.solver import simulate  # noqa: E402
 
 fmpy = pytest.importorskip("fmpy")
@@ -175,7 +175,7 @@ def test_model_description_is_complete(md):
 def test_paper_input_file_is_the_paper_pressure_profile():
     data = np.genfromtxt(ROOT / "ssp" / "inputs" / "paper_scenario.csv", delimiter=",",
                          names=True)
-    scenario = paper_scenario()
+    scenario = nominal_scenario(default_parameters())
     probe = np.linspace(0.0, scenario.t_end, 4001)
     np.testing.assert_allclose(np.interp(probe, data["time"], data["p_control"]),
                                scenario.pressure(probe), rtol=0, atol=1e-6)
@@ -187,7 +187,7 @@ def test_paper_scenario_through_fmpy_matches_the_core(fmu_path):
                            names=True)
     res = simulate_fmu(str(fmu_path), input=inputs, output_interval=1e-3,
                        output=["slip", "U_gd"] + [f"gap[{i}]" for i in range(9)])
-    scenario = paper_scenario()
+    scenario = nominal_scenario(default_parameters())
     core = simulate(default_parameters(), scenario)
     t = res["time"]
     assert len(t) == 4001
@@ -195,7 +195,8 @@ def test_paper_scenario_through_fmpy_matches_the_core(fmu_path):
     t_e_core = first_crossing_below(core.times, np.abs(core["slip"]), level, scenario.onset_time)
     t_e_fmu = first_crossing_below(t, np.abs(res["slip"]), level, scenario.onset_time)
     assert abs(t_e_fmu - t_e_core) <= 0.005 * t_e_core
-    engaged = (t >= 0.6) & (t <= 2.0)  # quasi-static phases: pointwise comparison is meaningful
+    # quasi-static phase (locked): pointwise comparison is meaningful
+    engaged = (t >= t_e_core + 0.1) & (t <= scenario.release_time)
     for g in range(9):
         ref = np.interp(t, core.times, core[f"gap_{g}"])
         fmu = res[f"gap[{g}]"]

@@ -98,10 +98,15 @@ def test_load_torque_equal_to_the_resistance_reproduces_the_own_shaft(params):
     st = Stepper(params)
     run_to(st, 0.0, 2.0)  # engaged, w2 = w1
     saved = st.get_state()
+    # the own shaft until it has slipped to 90 % of w1 (released, coasting, w2 still large)
+    t_end = 2.0
+    while st.outputs()["omega_out"] > 0.9 * sc.omega_in and t_end < 3.0:
+        run_to(st, t_end, t_end + 1e-3)
+        t_end += 1e-3
     finals = []
     for shaft in ({}, {"T_load": params.T_r, "shaft_mode": ShaftMode.LOAD_TORQUE}):
         st.set_state(saved)
-        run_to(st, 2.0, 2.3, **shaft)
+        run_to(st, 2.0, t_end, **shaft)
         finals.append(st.outputs())
     assert finals[0]["omega_out"] < 0.99 * sc.omega_in  # released: coasting
     assert finals[1]["omega_out"] == pytest.approx(finals[0]["omega_out"], rel=1e-6)

@@ -53,8 +53,8 @@ def test_cli_rejects_lists_bad_sample_sizes_and_unknown_metrics(capsys):
 def test_cli_runs_the_model_and_writes_indices_and_a_bar_chart(capsys, tmp_path):
     out, plot = tmp_path / "indices.csv", tmp_path / "sobol.png"
     points = tmp_path / "runs.csv"
-    args = ["sensitivity", "--rpm", "888:2488", "--pressure-mpa", "1.3:1.7",
-            "--oil-temp-c", "40", "--samples", "4", "--t-end", "0.8", "--workers", "0",
+    args = ["sensitivity", "--rpm", "888:2488", "--pressure-mpa", "1.4:1.7",
+            "--oil-temp-c", "40", "--samples", "4", "--t-end", "2.0", "--workers", "0",
             "--metrics", "engagement_time_s,peak_torque_Nm", "--resamples", "20",
             "--points-out", str(points), "--out", str(out), "--plot", str(plot), "--json"]
     assert main(args) == 0

@@ -12,6 +12,7 @@ from wetclutch_core import (
     SolverOptions,
     Stepper,
     compute_metrics,
+    load_parameters,
     paper_scenario,
     simulate,
 )
@@ -149,13 +150,14 @@ def test_a_clutch_that_never_engages_has_no_disengagement_time(params):
     assert math.isnan(m.engagement_time_s) and math.isnan(m.disengagement_time_s)
 
 
-def test_accuracy_against_the_exact_solution_of_a_linear_stiff_problem(params):
+def test_accuracy_against_the_exact_solution_of_a_linear_stiff_problem():
     """As scipy's test_ivp: a problem with a known solution.  With the plates made immovable
     (masses 1e30 kg), no pressure and the gaps open (no contact), the shaft in load-torque mode
     obeys I_f w2' = k_v (w1 - w2) - T_load with constant k_v: w2 = w_inf (1 - e^{-lambda t}),
     lambda = k_v / I_f = 4e6 1/s, stiff over 10 ms (lambda t = 4e4).  The error stays within a
     small multiple of the tolerance, at a cost far below an explicit method's lambda t / 2."""
-    frozen = params.replace(m_p=1e30, m_s=1e30, m_f=1e30, I_f=1e-8)
+    # Table 1 as printed: no sub-model of MODEL.md 11 (the pack's heating would vary k_v)
+    frozen = load_parameters("paper_table1").replace(m_p=1e30, m_s=1e30, m_f=1e30, I_f=1e-8)
     w1 = 250.0
     st = Stepper(frozen)
     st.set_inputs(0.0, w1, 313.15, shaft_mode=ShaftMode.LOAD_TORQUE)

@@ -29,6 +29,8 @@ from fmpy.ssp.ssd import read_ssd, read_ssv  # noqa: E402
 #: Parameter values every master must have applied (bound by the .ssv; the FMU's own start
 #: value of the hub's inertia is the whole shaft's, I_f = 0.3 in wetclutch.fmu).
 BOUND = {"clutch.I_f": 0.1, "drivetrain.k_shaft": 5e3}
+#: the set the system structure binds (the default set of every command)
+BOUND_SET = ssp_package.default_parameter_set()
 COMPONENT_FILES = tuple(ssp_package.COMPONENT_FMUS.values())
 
 
@@ -107,7 +109,7 @@ def test_package_is_schema_valid_readable_by_fmpy_and_world_readable(ssp_path):
         ("drivetrain", "torque", "clutch", "T_load")}
     assert system.parameterBindings == []  # only on components (libcosim, ecos)
     assert [b.source for c in system.elements for b in c.parameterBindings] == [
-        f"resources/paper_calibrated/{c}.ssv" for c in ("pressure", "clutch", "drivetrain")]
+        f"resources/{BOUND_SET}/{c}.ssv" for c in ("pressure", "clutch", "drivetrain")]
 
 
 def _check_master(run, monolithic) -> None:
@@ -128,11 +130,11 @@ def test_libcosim_loads_and_runs_the_package_with_its_bindings(ssp_path, monolit
 def test_ecos_loads_and_runs_the_package_with_its_bindings(ssp_path, monolithic):
     masters.load_tbb()
     pytest.importorskip("ecospy")
-    _check_master(masters.run_ecos(ssp_path, 1e-3, 4.0, "paper_calibrated"), monolithic)
+    _check_master(masters.run_ecos(ssp_path, 1e-3, 4.0, BOUND_SET), monolithic)
 
 
 def test_fmpy_ssp_runs_the_package_with_the_prefixed_parameter_set(ssp_path, monolithic):
-    _check_master(masters.run_fmpy_ssp(ssp_path, 1e-3, 4.0, "paper_calibrated"), monolithic)
+    _check_master(masters.run_fmpy_ssp(ssp_path, 1e-3, 4.0, BOUND_SET), monolithic)
 
 
 def test_validator_reports_what_the_masters_refuse(ssp_path, tmp_path):
@@ -148,11 +150,11 @@ def test_validator_reports_what_the_masters_refuse(ssp_path, tmp_path):
                          'name="angle" kind="output"', 'name="angle" kind="sideways"')
     assert any("SSP 1.0 SystemStructureDescription.xsd" in p
                for p in ssp_package.validate_ssp(bad_kind))
-    bad_unit = rewritten(ssp_path, tmp_path / "unit.ssp", "resources/paper_calibrated/"
+    bad_unit = rewritten(ssp_path, tmp_path / "unit.ssp", f"resources/{BOUND_SET}/"
                          "drivetrain.ssv", r'(name="T_r"[^>]*>\s*<ssv:Real value="[^"]*" '
                          r'unit=)"N\*m"', r'\1"N"')
     assert any("T_r: unit N but the FMU's is N*m" in p for p in ssp_package.validate_ssp(bad_unit))
-    enum = rewritten(ssp_path, tmp_path / "enum.ssp", "resources/paper_calibrated/clutch.ssv",
+    enum = rewritten(ssp_path, tmp_path / "enum.ssp", f"resources/{BOUND_SET}/clutch.ssv",
                      r'<ssv:Integer value="8"/>', '<ssv:Enumeration value="8"/>')
     assert any("ssv:Enumeration aborts libcosim and ecos" in p
                for p in ssp_package.validate_ssp(enum))

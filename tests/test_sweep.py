@@ -138,7 +138,9 @@ def test_sweep_metrics_equal_single_runs_of_the_same_points(params, local_sweep)
         single = compute_metrics(simulate(params.replace(R_i=row["R_i"]), scenario)).as_dict()
         for name in METRIC_COLUMNS:
             assert same_value(row[name], single[name]), (row["point"], name)
-        assert math.isfinite(row["engagement_time_s"])
+        # not a comparison of NaNs: the pack has been clamped (whether it has locked by
+        # T_END depends on the set and the point)
+        assert math.isfinite(row["peak_torque_Nm"]) and row["peak_torque_Nm"] > 100.0
 
 
 def test_a_failing_point_is_recorded_and_the_others_complete(local_sweep, dask_sweep):

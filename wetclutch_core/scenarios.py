@@ -126,3 +126,11 @@ def paper_scenario_si(omega_in: float, p_max: float, T_oil: float, t_end: float 
                f"{display['oil_temp_c']:g} degC"),
         meta=dict(display),
     )
+
+
+def nominal_scenario(params, t_end: float = PAPER_T_END) -> Scenario:
+    """MODEL.md 8 at the set's nominal operating point (``omega_in_nominal``,
+    ``p_max_nominal``, ``T_oil_nominal``): the run the FMU's start values and the SSP's input
+    table describe."""
+    return paper_scenario_si(params.omega_in_nominal, params.p_max_nominal,
+                             params.T_oil_nominal, t_end)

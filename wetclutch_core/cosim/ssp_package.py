@@ -18,7 +18,7 @@ Sources (``ssp/``, generated here, committed):
 - ``<set>/<component>.ssv`` for every TOML in ``wetclutch_core/parameter_sets``, names without
   the component prefix; ``<set>.ssv`` the same values with ``component.`` prefixes (not bound;
   the form ``fmpy.ssp.simulation.simulate_ssp(parameter_set=...)`` takes).
-- ``inputs/paper_scenario.csv``: the paper's scenario (``scenarios.paper_scenario_si`` at the
+- ``inputs/paper_scenario.csv``: the paper's scenario (``scenarios.nominal_scenario``: at the
   default set's operating point) as an input table of the clutch FMU, a column per input of
   ``interface.INPUTS`` (``fmpy simulate --input-file``, the FMU's reference result).
 
@@ -54,7 +54,7 @@ from wetclutch_core.parameters import (
     fields_info,
     load_parameters,
 )
-from wetclutch_core.scenarios import PAPER_T_END, paper_scenario_si
+from wetclutch_core.scenarios import PAPER_T_END, nominal_scenario
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -341,8 +341,7 @@ def scenario_input_table(params: ClutchParameters) -> bytes:
     table of the clutch FMU: ``time`` and one column per input of ``interface.INPUTS`` (SI), a
     row at every breakpoint of the pressure schedule and at the stop time (fmpy interpolates
     linearly between rows); inputs the scenario does not set keep their start value."""
-    scenario = paper_scenario_si(params.omega_in_nominal, params.p_max_nominal,
-                                 params.T_oil_nominal)
+    scenario = nominal_scenario(params)
     times = sorted({float(t) for t in scenario.pressure_times if t < scenario.t_end}
                    | {scenario.t_end})
     held = {"omega_in": scenario.omega_in, "T_oil": scenario.T_oil}
