@@ -127,3 +127,21 @@ def test_engagement_sequence_names_the_order_of_each_plate_kind():
     assert seq([0, 1, 2.5, 2, 4]) == PER_KIND
     assert seq([0, 2, 1.5, 1, 4]) == "not monotone"  # steel plates 1, 3 out of order
     assert seq([1, 0.5, 2, 3, 4]) == "not monotone"  # the piston not first
+
+
+def test_plates_of_a_kind_within_the_chain_time_scale_count_as_simultaneous(paper_run):
+    from wetclutch_core.metrics import PER_KIND, ResponseOrder, chain_time_scale
+
+    def seq(times, resolution):
+        return ResponseOrder(list(times), [], resolution).engagement_sequence()
+
+    # steel plates 3 and 5 (elements 3, 5) reversed by 0.2 ms
+    times = [0.0, 1.0e-3, 1.5e-3, 2.2e-3, 2.5e-3, 2.0e-3, 3.0e-3]
+    assert seq(times, 0.0) == "not monotone"
+    assert seq(times, 0.4e-3) == PER_KIND
+    assert ResponseOrder(times, [], 0.4e-3).ties_within_kind() == 1
+    assert seq([0.0, 1.0e-3, 1.5e-3, 3.0e-3, 2.5e-3, 2.0e-3, 3.5e-3], 0.4e-3) == "not monotone"
+    assert seq([0.5e-3, 0.2e-3, 1.0e-3], 1.0) == "not monotone"  # the piston first, strictly
+    p = paper_run.params
+    assert chain_time_scale(p) == pytest.approx(math.sqrt(p.m_s / p.k_s))
+    assert chain_time_scale(p.replace(k_s=0.0)) == 0.0

@@ -108,6 +108,9 @@ class ResponseOrder:
 
     engagement_times: list[float]
     disengagement_times: list[float]
+    #: within a plate kind, engagement crossings closer than this count as simultaneous
+    #: (:func:`chain_time_scale`); 0: strict order
+    resolution_s: float = 0.0
 
     @staticmethod
     def describe(times: list[float]) -> str:
@@ -127,17 +130,36 @@ class ResponseOrder:
         The two kinds are coupled differently (MODEL.md 2): the wave springs join consecutive
         steel plates directly, the friction plates float between them on films and splines,
         so a steel plate pushed through the spring chain can reach half its travel a few ms
-        before the friction plate on its left.
+        before the friction plate on its left.  Within a kind, two plates that cross less than
+        ``resolution_s`` apart (the chain's own time scale) are simultaneous, not out of order.
         """
         whole = self.describe(self.engagement_times)
         if whole != "not monotone":
             return whole
         t = np.asarray(self.engagement_times)
         steel, friction = t[1::2], t[2::2]
-        if (np.all(t[0] <= t[1:]) and np.all(np.diff(steel) >= 0)
-                and np.all(np.diff(friction) >= 0)):
+        tie = self.resolution_s
+        if (np.all(t[0] <= t[1:]) and np.all(np.diff(steel) >= -tie)
+                and np.all(np.diff(friction) >= -tie)):
             return PER_KIND
         return "not monotone"
+
+    def ties_within_kind(self) -> int:
+        """How many consecutive plates of a kind cross in reverse order, by less than
+        ``resolution_s`` (counted as simultaneous by :meth:`engagement_sequence`)."""
+        t = np.asarray(self.engagement_times)
+        d = np.concatenate([np.diff(t[1::2]), np.diff(t[2::2])])
+        return int(np.sum((d < 0) & (d >= -self.resolution_s)))
+
+
+def chain_time_scale(params) -> float:
+    """sqrt(m_s / k_s) [s]: the time scale of a steel plate on its wave spring (MODEL.md 2).
+
+    The spring chain moves the steel plates as one body on shorter times than this, so the
+    order of their crossings closer together than it says nothing about a sequence
+    (behaviour 4).  0 without springs.
+    """
+    return math.sqrt(params.m_s / params.k_s) if params.k_s > 0 else 0.0
 
 
 #: :meth:`ResponseOrder.engagement_sequence` when each plate kind is in order, not the whole
@@ -179,4 +201,4 @@ def response_order(result) -> ResponseOrder:
     gaps = result.gaps()
     dis = [_upward_crossing(t, gaps[:, g], 3.0 * gaps[k_held, g], sc.release_time)
            for g in range(1, n + 1)]
-    return ResponseOrder(eng, dis)
+    return ResponseOrder(eng, dis, chain_time_scale(result.params))

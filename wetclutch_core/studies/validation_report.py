@@ -471,7 +471,11 @@ def diagnostics_section(rows, results, params, records: list) -> list[str]:
             + ("" if order.engagement_sequence() != PER_KIND else
                ": the wave springs join the steel plates directly (MODEL.md 2), so each steel "
                "plate, pushed through the spring chain, reaches half its travel a few ms before "
-               "the floating friction plate on its left")
+               "the floating friction plate on its left"
+               + ("" if not order.ties_within_kind() else
+                  f"; {order.ties_within_kind()} pair(s) of plates of one kind cross in reverse "
+                  f"order less than sqrt(m_s / k_s) = {order.resolution_s * 1e3:.2f} ms apart, "
+                  "the chain's own time scale, and count as simultaneous"))
             + "; on disengagement the gaps 1..n open (3x their engaged value) at "
             + ", ".join(f"{t:.4f}" for t in order.disengagement_times)
             + f" s: {order.describe(order.disengagement_times)} (the paper: right to left)."
