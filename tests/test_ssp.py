@@ -158,3 +158,14 @@ def test_validator_reports_what_the_masters_refuse(ssp_path, tmp_path):
                      r'<ssv:Integer value="8"/>', '<ssv:Enumeration value="8"/>')
     assert any("ssv:Enumeration aborts libcosim and ecos" in p
                for p in ssp_package.validate_ssp(enum))
+
+
+def test_generation_deletes_the_files_of_a_set_the_package_no_longer_carries(tmp_path):
+    ssp_package.generate_sources(tmp_path)
+    assert ssp_package.stale_sources(tmp_path) == []
+    (tmp_path / "old_set").mkdir()
+    (tmp_path / "old_set" / "clutch.ssv").write_text("<old/>", encoding="utf-8")
+    (tmp_path / "old_set.ssv").write_text("<old/>", encoding="utf-8")
+    assert ssp_package.stale_sources(tmp_path) == ["old_set.ssv", "old_set/clutch.ssv"]
+    ssp_package.generate_sources(tmp_path)
+    assert ssp_package.stale_sources(tmp_path) == [] and not (tmp_path / "old_set").exists()

@@ -374,23 +374,42 @@ def generate_sources(ssp_dir: Path = REPO_SSP_DIR) -> list[Path]:
     """Write the ssd, the .ssv files and the input table into ``ssp_dir`` (atomically each)."""
     from wetclutch_core.io import write_text_atomic
 
+    docs = source_documents()
     written = []
-    for name, data in source_documents().items():
+    for name, data in docs.items():
         path = Path(ssp_dir) / name
         path.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(path, data.decode("utf-8"))
         written.append(path)
+    for name in orphan_sources(ssp_dir, docs):  # a set the package no longer carries
+        path = Path(ssp_dir) / name
+        path.unlink()
+        if path.parent != Path(ssp_dir) and not any(path.parent.iterdir()):
+            path.parent.rmdir()
     return written
 
 
+def orphan_sources(ssp_dir: Path, docs: dict[str, bytes] | None = None) -> list[str]:
+    """Parameter-set files (``*.ssv``, ``<set>/*.ssv``) in ``ssp_dir`` that a generation no
+    longer writes: left over from a set that was removed or that the package now leaves out
+    (:func:`parameter_set_names`)."""
+    docs = source_documents() if docs is None else docs
+    root = Path(ssp_dir)
+    found = sorted(root.glob("*.ssv")) + sorted(root.glob("*/*.ssv"))
+    return [p.relative_to(root).as_posix() for p in found
+            if p.relative_to(root).as_posix() not in docs]
+
+
 def stale_sources(ssp_dir: Path = REPO_SSP_DIR) -> list[str]:
-    """Names of the generated sources in ``ssp_dir`` that differ from a fresh generation."""
+    """Names of the generated sources in ``ssp_dir`` that differ from a fresh generation, and
+    the orphans a generation would delete."""
+    docs = source_documents()
     stale = []
-    for name, data in source_documents().items():
+    for name, data in docs.items():
         path = Path(ssp_dir) / name
         if not path.is_file() or path.read_bytes() != data:
             stale.append(name)
-    return stale
+    return stale + orphan_sources(ssp_dir, docs)
 
 
 # ---------------------------------------------------------------------------------------------
