@@ -79,6 +79,10 @@ P_EXP_STRONG = _fp("friction_pressure_exponent", 0.4, 0.8, False,
                    "strong pressure exponent a (11c, Table 3's hypothesis)")
 SHARP = _fp("friction_pressure_sharpness", 1.0, 4.0, False, "knee sharpness m (11c)")
 P_REF = _fp("friction_pressure_reference", 1.0e4, 2.0e6, True, "reference pressure (11c)")
+#: the knee below the study's contact pressures (1.3-2.4 MPa), as fill_supply_knee_low's
+#: fixed 0.5 MPa but free
+P_REF_BELOW = _fp("friction_pressure_reference", 1.0e4, 1.0e6, True,
+                  "reference pressure below the study's contact pressures (11c)")
 K_H = _fp("lift_coefficient", 1.0e-8, 1.0e-4, True, "lift coefficient k_h (11a)")
 D_W = _fp("lift_taper_depth", 1.0e-6, 1.0e-4, True, "wedge height d (11a)")
 K_W = _fp("waviness_stiffness", 1.0e3, 2.0e5, True, "waviness spring k_w (11h)")
@@ -205,6 +209,10 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "instead of 1 um (MODEL.md 2 [assumed]; the tail of a relaxed spring pushes the "
             "separated plates at ~ delta / (t - t_sep), the order of the settling test's 1 um/s "
             "at 4 s when delta = 1 um)", STEEP_FREE, SHARP_SPRINGS),
+    Variant("fill_knee_below_sharp", "bci",
+            "fill_supply_sharp_oil with the knee reference free below the study's contact "
+            "pressures (0.01-1 MPa; they are 1.3-2.4 MPa)",
+            tuple(P_REF_BELOW if fp is P_REF else fp for fp in STEEP_FREE), SHARP_SPRINGS),
     Variant("fill_knee_low_sharp", "bci",
             "fill_supply_knee_low with the wave springs of fill_supply_sharp_oil (no-pull rule "
             "smoothed over 0.1 um)", tuple(fp for fp in STEEP_FREE if fp is not P_REF),
