@@ -205,3 +205,24 @@ def test_report_judges_the_u_gd_variant_the_set_was_fitted_to():
               for variant in ("printed", "pairs")}
     assert not u_item["printed"][3] and u_item["pairs"][3]
     assert "pairs" in u_item["pairs"][0]
+
+
+def test_checked_fits_are_reported_with_what_each_missed():
+    from pathlib import Path
+
+    from wetclutch_core.studies.discrimination_report import checked_fit_lines
+
+    folder = Path(__file__).resolve().parents[1] / "docs" / "discrimination_checked"
+    records = load_records(folder)
+    assert records
+    lines = checked_fit_lines(records)
+    for rec in records:
+        a = rec["assessment"]
+        row = next(line for line in lines if line.startswith(f"| {rec['variant']} | yes")
+                   or line.startswith(f"| {rec['variant']} | no"))
+        assert f"{a['targets_met']} of {a['targets']}" in row
+        for name, item in a["acceptance"].items():
+            assert (name in row) is (not item["met"])
+    complete = [r for r in records if r["assessment"]["targets_met"] == r["assessment"]["targets"]
+                and r["assessment"]["behaviours_all_points"]]
+    assert ("No fit here meets every" in "\n".join(lines)) is (not complete)

@@ -244,3 +244,40 @@ def u_gd_variant_lines(records: list[dict[str, Any]],
     lines += pareto_lines(records)
     lines.append("")
     return lines
+
+
+def checked_fit_lines(records: list[dict[str, Any]]) -> list[str]:
+    """The fits whose objective checked the five behaviours at every Table 2 speed and at
+    Table 1's 2388 rpm (``wetclutch discriminate --check-all``, docs/discrimination_checked):
+    what the default set needs, the behaviours at every point of Tables 2-3."""
+    if not records:
+        return []
+    u_key = u_gd_key(records[0]["fit"]["u_gd_variant"])
+    lines = ["### Fits with the behaviours checked at every point", "",
+             "These fits (docs/discrimination_checked, `wetclutch discriminate --check-all`) "
+             "carried the five behaviours of MODEL.md 8 at every Table 2 speed and at Table 1's "
+             "2388 rpm in their objective, and the pack's settling at 1.3 MPa: what the default "
+             "set needs (its behaviours at every point of Tables 2-3), and none of it a published "
+             "number.", ""]
+    lines += discrimination_table(records, u_key)
+    lines += ["", "| variant | behaviours at every point of Tables 2-3 | items met | missed |",
+              "|---|---|---|---|"]
+    for rec in records:
+        a = rec["assessment"]
+        missed = [k for k, v in a["acceptance"].items() if not v["met"]]
+        lines.append(f"| {rec['variant']} | {'yes' if a.get('behaviours_all_points') else 'no'}"
+                     f" | {a['targets_met']} of {a['targets']} | "
+                     + (", ".join(f"{k} ({_acceptance_value(k, a['acceptance'][k]['value'])})"
+                                  for k in missed) or "none") + " |")
+    both = [r for r in records if r["assessment"].get("behaviours_all_points")
+            and r["assessment"]["targets_met"] == r["assessment"]["targets"]]
+    lines += ["", ("Every item with the behaviours at every point: "
+                   + ", ".join(r["variant"] for r in both)) if both else
+              "No fit here meets every acceptance item with the behaviours at every point.", ""]
+    return lines
+
+
+def _acceptance_value(name: str, value: float) -> str:
+    """An acceptance item's value as the tables show it: U_gd absolute, the rest relative."""
+    return _abs(value) if "U_gd" in name and "rises" not in name and "falls" not in name \
+        else _pct(value)

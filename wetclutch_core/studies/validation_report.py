@@ -358,6 +358,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
                  report_dir: Path) -> str:
     """The markdown text of docs/VALIDATION.md for this run: one helper per section."""
     from wetclutch_core.studies.discrimination_report import (
+        checked_fit_lines,
         discrimination_section,
         u_gd_variant_lines,
     )
@@ -381,6 +382,8 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     lines += diagnostics_section(rows, results, params, records + pairs_records)
     lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
     lines += u_gd_variant_lines(pairs_records, [r["variant"] for r in records])
+    checked_dir = Path(report_dir) / "discrimination_checked"
+    lines += checked_fit_lines(load_records(checked_dir) if checked_dir.is_dir() else [])
     shipped = [r for r in (pairs_records if meta.get("u_gd_variant") == "pairs" else records)
                if r["variant"] == meta.get("variant")]
     if shipped:
