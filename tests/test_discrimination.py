@@ -226,3 +226,33 @@ def test_checked_fits_are_reported_with_what_each_missed():
     complete = [r for r in records if r["assessment"]["targets_met"] == r["assessment"]["targets"]
                 and r["assessment"]["behaviours_all_points"]]
     assert ("No fit here meets every" in "\n".join(lines)) is (not complete)
+
+
+def test_refine_continues_a_fit_locally_from_its_values(tiny_study, tmp_path, capsys):
+    """--start-from: Nelder-Mead from another record's values; the start is the first member,
+    so the result is never worse than the start, and the record says how it was found."""
+    start = tiny_study / "specified.json"
+    out = tmp_path / "refined"
+    assert main(["discriminate", "--variant", "specified", "--start-from", str(start),
+                 "--refine-evaluations", "6", "--workers", "0", "--out", str(out)]) == 0
+    before = json.loads(start.read_text(encoding="utf-8"))
+    after = load_records(out)[0]
+    assert after["fit"]["evaluations"] <= 6
+    assert after["fit"]["method"].startswith("Nelder-Mead from ")
+    assert str(start) in after["fit"]["method"]
+    start_values = {p["name"]: p["value"] for p in before["free"]}
+    first = VARIANTS["specified"].free
+    assert after["fit"]["cost"] <= cost_at(start_values, first) + 1e-12
+    capsys.readouterr()
+    assert main(["discriminate", "--start-from", str(start), "--out", str(tmp_path / "x")]) == 2
+    assert "exactly one --variant" in capsys.readouterr().err
+
+
+def cost_at(values, free):
+    """Cost of a member of the 'specified' variant (the fit's objective, FitSettings())."""
+    from wetclutch_core.studies.discrimination import FitSettings, refine_variant
+
+    fit = refine_variant(VARIANTS["specified"], load_parameters("paper_table1"), FitSettings(),
+                         values, 1, "test")
+    assert fit.evaluations == 1 and set(fit.values) == {fp.name for fp in free}
+    return fit.cost

@@ -479,6 +479,8 @@ class FitResult:
     front: list[dict[str, Any]] = field(default_factory=list)  # Pareto set of the members
     combinations: dict[str, int] = field(default_factory=dict)  # members meeting groups
     locking: dict[str, int] = field(default_factory=dict)  # engagement met vs 1.3 MPa lock
+    #: how the values were found: the global fit, or a local continuation (refine_variant)
+    method: str = "differential evolution"
 
 
 class _Search:
@@ -546,6 +548,48 @@ def fit_variant(variant: Variant, base: ClutchParameters, settings: FitSettings,
     return FitResult(variant, values, cost, residuals, search.evaluations,
                      time.perf_counter() - t0, search.history, pareto_front(search.members),
                      search.combinations, search.locking)
+
+
+class _BudgetSpent(Exception):
+    """refine_variant's evaluation budget is used up."""
+
+
+def refine_variant(variant: Variant, base: ClutchParameters, settings: FitSettings,
+                   start: dict[str, float], max_evaluations: int, origin: str,
+                   progress: Callable[[int, float], None] | None = None) -> FitResult:
+    """A local continuation of a fit: Nelder-Mead over the unit box from ``start`` (a value
+    of every free parameter of ``variant``, e.g. another fit's optimum) on the same objective
+    as :func:`fit_variant`, at most ``max_evaluations`` members, one at a time.
+
+    For a change of the model a fit's values should survive (a regularisation tightened, a
+    fixed value moved): it follows the optimum the start sits in instead of searching the box
+    again.  ``origin`` names the start in :attr:`FitResult.method`.
+    """
+    from scipy.optimize import minimize
+
+    missing = [fp.name for fp in variant.free if fp.name not in start]
+    if missing:
+        raise ValueError(f"the start has no value of {', '.join(missing)}")
+    search = _Search(variant, base, settings, map, progress)
+    t0 = time.perf_counter()
+    u0 = np.array([min(max(fp.to_unit(start[fp.name]), 0.0), 1.0) for fp in variant.free])
+    search(u0[:, None])  # the start itself is a member
+
+    def objective(u: np.ndarray) -> float:
+        if search.evaluations >= max_evaluations:  # Nelder-Mead may overrun maxfev
+            raise _BudgetSpent
+        return float(search(np.clip(u, 0.0, 1.0)[:, None])[0])
+
+    try:
+        minimize(objective, u0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * len(u0),
+                 options={"maxfev": max_evaluations, "xatol": 1e-4, "fatol": 1e-4})
+    except _BudgetSpent:
+        pass
+    cost, values, residuals = search.best
+    return FitResult(variant, values, cost, residuals, search.evaluations,
+                     time.perf_counter() - t0, search.history, pareto_front(search.members),
+                     search.combinations, search.locking,
+                     f"Nelder-Mead from {origin}")
 
 
 def expected_evaluations(variant: Variant, settings: FitSettings) -> int:

@@ -35,6 +35,7 @@ from wetclutch_core.studies.discrimination import (
     fit_variant,
     friction_range,
     member_residuals,
+    refine_variant,
     relative_change,
     run_point,
     u_gd_key,
@@ -213,7 +214,7 @@ def study_record(fit: FitResult, settings: FitSettings, assessment: dict, ident:
                 "seed": settings.seed, "u_gd_variant": settings.u_gd_variant,
                 "u_gd_trend": settings.u_gd_trend, "check_all": settings.check_all,
                 "pareto_front": fit.front, "admissible_members_meeting": fit.combinations,
-                "engagement_vs_locking": fit.locking},
+                "engagement_vs_locking": fit.locking, "method": fit.method},
         "assessment": assessment, "identifiability": ident,
     }
 
@@ -366,6 +367,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: at 2488 rpm) and at Table 1's 2388 rpm (the default "
                              "run), and that the pack settles there and at the 1.3 MPa "
                              "engagement check; recorded with the fit")
+    parser.add_argument("--start-from", metavar="RECORD.json", default=None,
+                        help="instead of the global fit, continue another fit locally: "
+                             "Nelder-Mead from the fitted values in this record (a "
+                             "discriminate JSON holding every free parameter of the one "
+                             "--variant), e.g. after a regularisation is tightened")
+    parser.add_argument("--refine-evaluations", type=count_type(2), default=400,
+                        help="members the --start-from continuation may evaluate "
+                             "(default %(default)s)")
     parser.add_argument("--workers", type=count_type(0), default=2,
                         help="sweep-engine worker processes (default %(default)s; 0 = here)")
     parser.add_argument("--out", default=str(DEFAULT_OUT), metavar="FOLDER",
@@ -446,6 +455,7 @@ def run(args: argparse.Namespace) -> int:
     if args.assess_only and not all(n in previous for n in names):
         raise CliError(f"--assess-only: no fitted record in {out_dir} for "
                        + ", ".join(n for n in names if n not in previous))
+    start, start_name = start_values(args, names)
     backend = make_backend(args.workers) if names else None
     if backend is not None:
         backend.start()
@@ -457,6 +467,16 @@ def run(args: argparse.Namespace) -> int:
                 fitted = previous[name]["fit"]
                 settings = replace(settings, u_gd_trend=bool(fitted.get("u_gd_trend", False)),
                                    check_all=bool(fitted.get("check_all", False)))
+            elif start is not None:
+                bar = progress_bar(args.refine_evaluations, f"refine {name}", "member")
+
+                def progress(n_new: int, cost: float, bar=bar) -> None:
+                    bar.update(n_new)
+                    bar.set_postfix(best=f"{cost:.3g}")
+
+                fit = refine_variant(variant, base, settings, start, args.refine_evaluations,
+                                     f"{args.start_from} ({start_name})", progress)
+                bar.close()
             else:
                 bar = progress_bar(expected_evaluations(variant, settings), f"fit {name}",
                                    "member")
@@ -496,9 +516,34 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def start_values(args: argparse.Namespace, names: list[str]) -> tuple[dict | None, str]:
+    """The fitted values of ``--start-from`` (and the variant they were fitted for), checked
+    against the one variant to refine; (None, "") without it."""
+    from wetclutch_core.commands.args import CliError
+
+    if args.start_from is None:
+        return None, ""
+    if args.assess_only or args.records_only or len(names) != 1:
+        raise CliError("--start-from continues one fit: give exactly one --variant, without "
+                       "--assess-only or --records-only")
+    path = Path(args.start_from)
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+        start = {p["name"]: float(p["value"]) for p in record["free"]}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CliError(f"--start-from {args.start_from!r}: not a discriminate record "
+                       f"({exc.__class__.__name__}: {exc})") from None
+    missing = [fp.name for fp in VARIANTS[names[0]].free if fp.name not in start]
+    if missing:
+        raise CliError(f"--start-from {args.start_from!r} has no value of "
+                       f"{', '.join(missing)}, a free parameter of {names[0]}")
+    return start, str(record.get("variant", "?"))
+
+
 def _fit_from_record(variant: Variant, record: dict[str, Any]) -> FitResult:
     f = record["fit"]
     return FitResult(variant, {p["name"]: p["value"] for p in record["free"]}, f["cost"],
                      f["residuals"], f["evaluations"], f["wall_time_s"], f["history"],
                      f.get("pareto_front", []), f.get("admissible_members_meeting", {}),
-                     f.get("engagement_vs_locking", {}))
+                     f.get("engagement_vs_locking", {}),
+                     f.get("method", "differential evolution"))
