@@ -98,6 +98,11 @@ R_F = _fp("fill_resistance", 1.0e8, 2.0e10, True, "fill-stroke feed resistance R
 T_OIL = _fp("T_oil_nominal", 298.15, 358.15, False,
             "base oil temperature of Tables 2-3 (MODEL.md 6 [assumed]; the paper's 25-85 degC)")
 R_D = _fp("drain_resistance", 1.0e7, 2.0e10, True, "chamber exhaust resistance R_d (11b)")
+#: the friction plates' hub spline (MODEL.md 2 [assumed]: "about 0.055 m"): its pitch circle
+#: lies inside the lining's inner radius R_i = 0.060 m with a land of at least 2 mm (upper),
+#: and at most 5 mm below MODEL.md's value (lower)
+R_F_SPLINE = _fp("R_f", 0.050, 0.058, False,
+                 "hub spline pitch radius R_f (MODEL.md 2 [assumed]: about 0.055 m, inside R_i)")
 
 
 @dataclass(frozen=True)
@@ -213,6 +218,11 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "fill_supply_sharp_oil with the knee reference free below the study's contact "
             "pressures (0.01-1 MPa; they are 1.3-2.4 MPa)",
             tuple(P_REF_BELOW if fp is P_REF else fp for fp in STEEP_FREE), SHARP_SPRINGS),
+    Variant("fill_knee_low_spline", "bci",
+            "fill_knee_low_sharp with the friction plates' hub spline radius R_f free "
+            "(MODEL.md 2 [assumed] 'about 0.055 m'; 0.050-0.058 m, inside the lining's R_i)",
+            tuple(fp for fp in STEEP_FREE if fp is not P_REF) + (R_F_SPLINE,),
+            SHARP_SPRINGS + (("friction_pressure_reference", 5.0e5),)),
     Variant("fill_knee_low_sharp", "bci",
             "fill_supply_knee_low with the wave springs of fill_supply_sharp_oil (no-pull rule "
             "smoothed over 0.1 um)", tuple(fp for fp in STEEP_FREE if fp is not P_REF),
