@@ -137,18 +137,20 @@ class ResponseOrder:
         if whole != "not monotone":
             return whole
         t = np.asarray(self.engagement_times)
-        steel, friction = t[1::2], t[2::2]
-        tie = self.resolution_s
-        if (np.all(t[0] <= t[1:]) and np.all(np.diff(steel) >= -tie)
-                and np.all(np.diff(friction) >= -tie)):
+        if np.all(t[0] <= t[1:]) and np.all(self._steps_within_kind() >= -self.resolution_s):
             return PER_KIND
         return "not monotone"
+
+    def _steps_within_kind(self) -> np.ndarray:
+        """Crossing time of each plate minus that of the plate of its kind on its left
+        (steel plates: odd elements, friction plates: even elements >= 2)."""
+        t = np.asarray(self.engagement_times)
+        return np.concatenate([np.diff(t[1::2]), np.diff(t[2::2])])
 
     def ties_within_kind(self) -> int:
         """How many consecutive plates of a kind cross in reverse order, by less than
         ``resolution_s`` (counted as simultaneous by :meth:`engagement_sequence`)."""
-        t = np.asarray(self.engagement_times)
-        d = np.concatenate([np.diff(t[1::2]), np.diff(t[2::2])])
+        d = self._steps_within_kind()
         return int(np.sum((d < 0) & (d >= -self.resolution_s)))
 
 

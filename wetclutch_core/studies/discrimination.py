@@ -129,8 +129,12 @@ STEEP_FREE = (R_F, TAU_P, F_S, F_D, P_REF, C_TH, TAU_TH, A_P, K_S, T_OIL)
 #: let drive the separated plates apart at v ~ delta / (t - t_sep): ~0.6 um/s per spring 1.7 s
 #: after the release for delta = 1 um, against the test's 1 um/s; 0.06 um/s for 0.1 um
 SHARP_SPRING_SMOOTHING = 1.0e-7
-SHARP_SPRINGS = STEEP + (("fill_pressure_exponent", 1.0),
-                         ("wave_spring_smoothing", SHARP_SPRING_SMOOTHING))
+#: the supply-limited fill (fill_supply_steep_oil's switches)
+SUPPLY = STEEP + (("fill_pressure_exponent", 1.0),)
+SUPPLY_SHARP = SUPPLY + (("wave_spring_smoothing", SHARP_SPRING_SMOOTHING),)
+#: the knee fixed below the study's contact pressures (1.3-2.4 MPa), and the free values left
+KNEE_LOW = (("friction_pressure_reference", 5.0e5),)
+KNEE_FIXED_FREE = tuple(fp for fp in STEEP_FREE if fp is not P_REF)
 VARIANTS: dict[str, Variant] = {v.name: v for v in (
     Variant("specified", "-", "MODEL.md 1-8 as specified (the paper_calibrated fit)",
             (SCALE, A_P, K_S)),
@@ -201,32 +205,28 @@ VARIANTS: dict[str, Variant] = {v.name: v for v in (
             "the knee reference free", STEEP_FREE, STEEP),
     Variant("fill_supply_steep_oil", "bci",
             "fill_cool_steep_oil with a supply-limited fill (feed resistance exponent k = 1: "
-            "the fill speed does not depend on the commanded pressure)", STEEP_FREE,
-            STEEP + (("fill_pressure_exponent", 1.0),)),
+            "the fill speed does not depend on the commanded pressure)", STEEP_FREE, SUPPLY),
     Variant("fill_supply_knee_low", "bci",
             "fill_supply_steep_oil with the knee reference fixed below the study's contact "
             "pressures (0.5 MPa; they are 1.3-2.4 MPa): the full exponent a = 0.8 acts over "
             "the whole study",
-            tuple(fp for fp in STEEP_FREE if fp is not P_REF),
-            STEEP + (("fill_pressure_exponent", 1.0), ("friction_pressure_reference", 5.0e5))),
+            KNEE_FIXED_FREE, SUPPLY + KNEE_LOW),
     Variant("fill_supply_sharp_oil", "bci",
             "fill_supply_steep_oil with the wave springs' no-pull rule smoothed over 0.1 um "
             "instead of 1 um (MODEL.md 2 [assumed]; the tail of a relaxed spring pushes the "
             "separated plates at ~ delta / (t - t_sep), the order of the settling test's 1 um/s "
-            "at 4 s when delta = 1 um)", STEEP_FREE, SHARP_SPRINGS),
+            "at 4 s when delta = 1 um)", STEEP_FREE, SUPPLY_SHARP),
     Variant("fill_knee_below_sharp", "bci",
             "fill_supply_sharp_oil with the knee reference free below the study's contact "
             "pressures (0.01-1 MPa; they are 1.3-2.4 MPa)",
-            tuple(P_REF_BELOW if fp is P_REF else fp for fp in STEEP_FREE), SHARP_SPRINGS),
+            tuple(P_REF_BELOW if fp is P_REF else fp for fp in STEEP_FREE), SUPPLY_SHARP),
     Variant("fill_knee_low_spline", "bci",
             "fill_knee_low_sharp with the friction plates' hub spline radius R_f free "
             "(MODEL.md 2 [assumed] 'about 0.055 m'; 0.050-0.058 m, inside the lining's R_i)",
-            tuple(fp for fp in STEEP_FREE if fp is not P_REF) + (R_F_SPLINE,),
-            SHARP_SPRINGS + (("friction_pressure_reference", 5.0e5),)),
+            KNEE_FIXED_FREE + (R_F_SPLINE,), SUPPLY_SHARP + KNEE_LOW),
     Variant("fill_knee_low_sharp", "bci",
             "fill_supply_knee_low with the wave springs of fill_supply_sharp_oil (no-pull rule "
-            "smoothed over 0.1 um)", tuple(fp for fp in STEEP_FREE if fp is not P_REF),
-            SHARP_SPRINGS + (("friction_pressure_reference", 5.0e5),)),
+            "smoothed over 0.1 um)", KNEE_FIXED_FREE, SUPPLY_SHARP + KNEE_LOW),
     Variant("fill_lag_lift_oil", "abc",
             "fill resistance + pressure lag + tapered-land lift + Stribeck + strong pressure "
             "exponent with a knee, the oil temperature of Tables 2-3 free (no pack heating)",
@@ -541,6 +541,13 @@ class _Search:
             self.progress(len(members), self.best[0])
         return costs
 
+    def result(self, wall_time_s: float, method: str = "differential evolution") -> FitResult:
+        """The best member so far and what the search saw, as a :class:`FitResult`."""
+        cost, values, residuals = self.best
+        return FitResult(self.variant, values, cost, residuals, self.evaluations, wall_time_s,
+                         self.history, pareto_front(self.members), self.combinations,
+                         self.locking, method)
+
 
 def fit_variant(variant: Variant, base: ClutchParameters, settings: FitSettings,
                 map_fn: Callable = map,
@@ -554,10 +561,7 @@ def fit_variant(variant: Variant, base: ClutchParameters, settings: FitSettings,
                            popsize=settings.popsize, seed=settings.seed, polish=False,
                            init="latinhypercube", tol=settings.tol, vectorized=True,
                            updating="deferred")
-    cost, values, residuals = search.best
-    return FitResult(variant, values, cost, residuals, search.evaluations,
-                     time.perf_counter() - t0, search.history, pareto_front(search.members),
-                     search.combinations, search.locking)
+    return search.result(time.perf_counter() - t0)
 
 
 class _BudgetSpent(Exception):
@@ -595,11 +599,7 @@ def refine_variant(variant: Variant, base: ClutchParameters, settings: FitSettin
                  options={"maxfev": max_evaluations, "xatol": 1e-4, "fatol": 1e-4})
     except _BudgetSpent:
         pass
-    cost, values, residuals = search.best
-    return FitResult(variant, values, cost, residuals, search.evaluations,
-                     time.perf_counter() - t0, search.history, pareto_front(search.members),
-                     search.combinations, search.locking,
-                     f"Nelder-Mead from {origin}")
+    return search.result(time.perf_counter() - t0, f"Nelder-Mead from {origin}")
 
 
 def expected_evaluations(variant: Variant, settings: FitSettings) -> int:
