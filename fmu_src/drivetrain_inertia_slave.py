@@ -7,12 +7,15 @@ Physics (docs/COSIMULATION.md; the paper's output shaft, MODEL.md 5, split at a 
     I_load w' = T_shaft - T_r sgn(w) - c_v w,     sgn(w) = tanh(w / shaft_speed_eps),   phi' = w
 
 ``w_h`` is the input ``omega_hub`` (the clutch FMU's output-shaft speed ``omega_out``), held over
-each communication step (canInterpolateInputs = false); the output ``torque`` = T_shaft is the
-load torque the clutch hub feels (the clutch's input ``T_load``).  With I_hub + I_load = I_f the
-rigid limit k -> inf is the clutch's monolithic shaft.  Energy bookkeeping: ``W_drive`` =
-int T_shaft w_h dt (work received from the hub), ``W_res`` = int (T_r sgn(w) + c_v w) w dt,
-``W_damp`` = int c (w_h - w)^2 dt; ``kinetic_energy`` + ``spring_energy`` = I_load w^2/2 +
-k theta^2/2 = W_drive - W_res - W_damp + its start value.
+each communication step (canInterpolateInputs = false); the output ``torque`` = T_shaft at the
+communication point, ``torque_mean`` = int T_shaft dt / h over the last step, the load torque
+the clutch hub should hold over the next step (the clutch's input ``T_load``): the hub is then
+braked by exactly the impulse the load was pushed with, where the end value would hand over a
+torque off by about c a h / 2 in steady acceleration a (docs/COSIMULATION.md).  With
+I_hub + I_load = I_f the rigid limit k -> inf is the clutch's monolithic shaft.  Energy
+bookkeeping: ``W_drive`` = int T_shaft w_h dt (work received from the hub), ``W_res`` =
+int (T_r sgn(w) + c_v w) w dt, ``W_damp`` = int c (w_h - w)^2 dt; ``kinetic_energy`` +
+``spring_energy`` = I_load w^2/2 + k theta^2/2 = W_drive - W_res - W_damp + its start value.
 
 Integration: the L-stable two-stage Rosenbrock method ROS2 (Verwer et al., SIAM J. Sci.
 Comput. 20, 1999; gamma = 1 + 1/sqrt 2) with its embedded first-order solution for step-size
@@ -61,7 +64,7 @@ HERE = Path(__file__).resolve().parent
 #: default clutch set; name -> start, unit, description, tunable, positive).
 DEFAULTS_FILE = "drivetrain_inertia_defaults.json"
 STATE_FORMAT = "drivetrain-shaft-fmu-state"
-STATE_VERSION = 2
+STATE_VERSION = 3
 #: ROS2 coefficient gamma = 1 + 1/sqrt(2) (L-stable choice).
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 #: Step-size exponent: the embedded (Euler) error estimate of ROS2 is O(h^2).
@@ -137,23 +140,33 @@ def build_catalogue(shaft: dict[str, dict[str, Any]]) -> list[Variable]:
         Variable("W_res", "output", "continuous", "work lost to resistance and bearing damping",
                  "J"),
         Variable("W_damp", "output", "continuous", "work lost in the shaft's damping", "J"),
+        Variable("torque_mean", "output", "continuous",
+                 "mean shaft torque over the last communication step, int T_shaft dt / h (the "
+                 "shaft torque before the first step): the load torque to hold on the hub over "
+                 "the next step, so that hub and load exchange the same impulse",
+                 "N*m"),
     ]
 
 
 class ShaftState:
     """Integrator state: time, twist, load speed, angle, the work integrals, next substep."""
 
-    __slots__ = ("t", "twist", "omega", "angle", "W_drive", "W_res", "W_damp", "h")
+    __slots__ = ("t", "twist", "omega", "angle", "W_drive", "W_res", "W_damp", "impulse",
+                 "torque_mean", "h")
 
     def __init__(self, t: float, twist: float, omega: float, angle: float,
                  W_drive: float = 0.0, W_res: float = 0.0, W_damp: float = 0.0,
+                 impulse: float = 0.0, torque_mean: float = math.nan,
                  h: float = 0.0) -> None:
         self.t, self.twist, self.omega, self.angle = t, twist, omega, angle
         self.W_drive, self.W_res, self.W_damp, self.h = W_drive, W_res, W_damp, h
+        # impulse = int T_shaft dt over the last communication step, torque_mean = impulse /
+        # step (NaN before the first step: the output torque_mean is then the shaft torque)
+        self.impulse, self.torque_mean = impulse, torque_mean
 
     def as_tuple(self) -> tuple[float, ...]:
         return (self.t, self.twist, self.omega, self.angle, self.W_drive, self.W_res,
-                self.W_damp, self.h)
+                self.W_damp, self.impulse, self.torque_mean, self.h)
 
 
 class ShaftModel:
@@ -171,13 +184,13 @@ class ShaftModel:
         return self.k * twist + self.c * (self.hub - omega)
 
     def rhs(self, twist: float, omega: float) -> tuple[float, ...]:
-        """(theta', w', phi', W_drive', W_res', W_damp') at (theta, w)."""
+        """(theta', w', phi', W_drive', W_res', W_damp', J') at (theta, w); J = int T_shaft dt."""
         sgn = math.tanh(omega / self.eps)
         loss = self.T_r * sgn + self.damping * omega
         torque = self.shaft_torque(twist, omega)
         rel = self.hub - omega
         return (rel, (torque - loss) / self.inertia, omega, torque * self.hub, loss * omega,
-                self.c * rel * rel)
+                self.c * rel * rel, torque)
 
     def jacobian(self, twist: float, omega: float) -> tuple[float, ...]:
         """d(w')/d theta, d(w')/dw and the quadratures' rows (d/d theta, d/dw) at (theta, w)."""
@@ -186,16 +199,17 @@ class ShaftModel:
         loss = self.T_r * sgn + self.damping * omega
         return (self.k / self.inertia, -(self.c + dloss) / self.inertia,
                 self.k * self.hub, -self.c * self.hub, loss + omega * dloss,
-                -2.0 * self.c * (self.hub - omega))
+                -2.0 * self.c * (self.hub - omega), self.k, -self.c)
 
 
 def _stage(rows: tuple[float, ...], r_th: float, r_w: float,
            r_q) -> tuple[float, float, list[float]]:
     """One ROS2 stage: solve (I - gh J) k = r for (theta, w), then the quadrature rows."""
-    gh, det, a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w = rows
+    gh, det, a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w, g_j_th, g_j_w = rows
     k_th = ((1.0 - gh * a22) * r_th - gh * r_w) / det
     k_w = (gh * a21 * r_th + r_w) / det
-    dq = (gh * k_w, gh * (g_wd_th * k_th + g_wd_w * k_w), gh * g_wr_w * k_w, gh * g_wc_w * k_w)
+    dq = (gh * k_w, gh * (g_wd_th * k_th + g_wd_w * k_w), gh * g_wr_w * k_w, gh * g_wc_w * k_w,
+          gh * (g_j_th * k_th + g_j_w * k_w))
     return k_th, k_w, [r + d for r, d in zip(r_q, dq, strict=True)]
 
 
@@ -209,7 +223,7 @@ def ros2_advance(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
     ArithmeticError on a non-finite result or when the substep budget is exhausted.
     """
     t, th, w = state.t, state.twist, state.omega
-    q = [state.angle, state.W_drive, state.W_res, state.W_damp]
+    q = [state.angle, state.W_drive, state.W_res, state.W_damp, state.impulse]
     span = t_end - t
     h = state.h if state.h > 0.0 else span
     atol_w = rtol * model.eps
@@ -220,14 +234,14 @@ def ros2_advance(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
     for _ in range(MAX_SUBSTEPS):
         remaining = t_end - t
         if remaining <= 1e-14 * max(1.0, abs(t_end)):
-            return ShaftState(t_end, th, w, *q, h)
+            return ShaftState(t_end, th, w, *q, state.torque_mean, h)
         step = min(h, remaining)
         f = model.rhs(th, w)
-        a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w = model.jacobian(th, w)
+        a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w, g_j_th, g_j_w = model.jacobian(th, w)
         gh = g * step
         # M = I - gh J = [[1, gh], [-gh a21, 1 - gh a22]]; quadrature rows: k_q = r_q + gh G k
         det = 1.0 - gh * a22 + gh * gh * a21
-        rows = (gh, det, a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w)
+        rows = (gh, det, a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w, g_j_th, g_j_w)
         k1_th, k1_w, k1_q = _stage(rows, f[0], f[1], f[2:])
         f2 = model.rhs(th + step * k1_th, w + step * k1_w)
         k2_th, k2_w, k2_q = _stage(rows, f2[0] - 2.0 * k1_th, f2[1] - 2.0 * k1_w,
@@ -291,6 +305,9 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
             return getattr(s, var.name)
         if var.name == "torque":
             return self._model().shaft_torque(s.twist, s.omega)
+        if var.name == "torque_mean":
+            return s.torque_mean if math.isfinite(s.torque_mean) \
+                else self._model().shaft_torque(s.twist, s.omega)
         if var.name == "resistance_torque":
             return v["T_r"] * math.tanh(s.omega / v["shaft_speed_eps"]) \
                 + v["viscous_damping"] * s.omega
@@ -335,11 +352,14 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
                                  f"{v['omega_hub']!r} rad/s is not finite")
         start = ShaftState(*self._state.as_tuple())
         start.t = current_time  # absorb the master's round-off
+        start.impulse = 0.0  # int T_shaft dt over this communication step
         try:
-            self._state = ros2_advance(start, current_time + step_size, self._model(),
-                                       v["solver_rtol"])
+            state = ros2_advance(start, current_time + step_size, self._model(),
+                                 v["solver_rtol"])
         except ArithmeticError as exc:
             return self._discard(f"integration failed ({exc}); state kept at {t!r} s")
+        state.torque_mean = state.impulse / step_size
+        self._state = state
         return True
 
     # -- FMU state ----------------------------------------------------------------------------

@@ -5,6 +5,7 @@ memory and time budget, the interface solver, the drivetrain FMU, the kernel's l
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -78,18 +79,28 @@ def test_implicit_reference_agrees_with_gauss_seidel_and_the_driveline_conserves
 def test_stability_analysis_predicts_where_jacobi_chatters(system):
     lin = stability.linearisation_of(system)
     assert lin.hub_inertia + lin.load_inertia == pytest.approx(load_parameters().I_f)
+    assert lin.mean_torque  # the ssd connects drivetrain.torque_mean
     assert stability.worst_radius("jacobi", lin, 1e-3) <= 1.0 + 1e-9
-    assert stability.worst_radius("jacobi", lin, 5e-3) > 1.5
-    assert stability.worst_radius("gauss-seidel", lin, 5e-3) <= 1.0 + 1e-9
+    assert stability.worst_radius("jacobi", lin, 5e-3) > 1.4
+    assert stability.worst_radius("gauss-seidel", lin, 3e-3) <= 1.0 + 1e-9
     assert 1e-3 < stability.largest_stable_step("jacobi", lin) < 5e-3
+    # the step mean delays the exchange by half a step more than the end-of-step torque:
+    # smaller explicit limits (end of step: 1.67 and 7.17 ms for these values)
+    end = dataclasses.replace(lin, mean_torque=False)
+    for method in ("jacobi", "gauss-seidel"):
+        assert stability.largest_stable_step(method, lin) \
+            < stability.largest_stable_step(method, end)
+    assert 1.6e-3 < stability.largest_stable_step("jacobi", end) < 1.7e-3
     # the old interface (the whole shaft behind a speed input) needed h below ~15 us
     assert stability.rigid_coupling_bound(0.3, 4e4) < 2e-5
-    # the analysis holds for the nonlinear FMUs: Gauss-Seidel at 5 ms engages and holds,
+    # the analysis holds for the nonlinear FMUs: Gauss-Seidel at 3 ms engages and holds,
     # Jacobi at 5 ms oscillates until the clutch's solver gives up (or chatters)
+    t_end = engaged_by(3e-3)
+    mono = coupling.run_monolithic(system, 3e-3, t_end)
+    gs = coupling.run_coupled(system, coupling.CouplingOptions("gauss-seidel", 3e-3, t_end))
+    assert compare(gs, mono, system)["difference"]["locked_torque_peak_to_peak_per_T_r"] < 0.02
     t_end = engaged_by(5e-3)
     mono = coupling.run_monolithic(system, 5e-3, t_end)
-    gs = coupling.run_coupled(system, coupling.CouplingOptions("gauss-seidel", 5e-3, t_end))
-    assert compare(gs, mono, system)["difference"]["locked_torque_peak_to_peak_per_T_r"] < 0.02
     try:
         jacobi = coupling.run_coupled(system, coupling.CouplingOptions("jacobi", 5e-3, t_end))
     except CosimError as exc:
@@ -183,14 +194,14 @@ def test_drivetrain_fmu_replays_a_restored_state_and_discards_a_nan_hub_speed(co
 
     values = {"viscous_damping": ParameterValue("Real", "2.0")}
     shaft = FmuInstance("shaft", cosim_dist["drivetrain_inertia.fmu"], tmp_path, values)
-    vr_u, vr_t = shaft.vr("omega_hub"), shaft.vr("torque")
+    vr_u, vr_t = shaft.vr("omega_hub"), [shaft.vr("torque"), shaft.vr("torque_mean")]
     try:
         def steps(k0, k1):
             out = []
             for k in range(k0, k1):
                 shaft.fmu.setReal([vr_u], [0.5 * k])
                 shaft.do_step(k * 1e-3, 1e-3)
-                out.append(shaft.fmu.getReal([vr_t])[0])
+                out.append(shaft.fmu.getReal(vr_t)[1])
             return out
 
         steps(0, 50)
@@ -204,6 +215,45 @@ def test_drivetrain_fmu_replays_a_restored_state_and_discards_a_nan_hub_speed(co
         assert "omega_hub = nan" in shaft.messages[-1][1]
     finally:
         shaft.close()
+
+
+def test_drivetrain_fmu_hands_over_the_impulse_of_its_step(cosim_dist, tmp_path):
+    # the load spinning fast (tanh(w / eps) = 1) without bearing damping: its momentum
+    # balance over a step is I_load (w+ - w) = h (torque_mean - T_r), whatever the shaft does
+    values = {"omega_start": ParameterValue("Real", "200.0"),
+              "solver_rtol": ParameterValue("Real", "1e-9")}
+    shaft = FmuInstance("shaft", cosim_dist["drivetrain_inertia.fmu"], tmp_path, values)
+    names = ("torque", "torque_mean", "omega", "I_load", "T_r")
+    vrs = [shaft.vr(n) for n in names]
+    try:
+        read = dict(zip(names, shaft.fmu.getReal(vrs), strict=True))
+        assert read["torque_mean"] == read["torque"]  # before the first step
+        h, gaps = 1e-3, []
+        for k in range(40):
+            shaft.fmu.setReal([shaft.vr("omega_hub")], [230.0 + 3.0 * k])  # a hub speeding up
+            shaft.do_step(k * h, h)
+            now = dict(zip(names, shaft.fmu.getReal(vrs), strict=True))
+            impulse = h * (now["torque_mean"] - now["T_r"])
+            assert now["I_load"] * (now["omega"] - read["omega"]) \
+                == pytest.approx(impulse, rel=1e-6, abs=1e-9)
+            gaps.append(abs(now["torque_mean"] - now["torque"]))
+            read = now
+        assert max(gaps) > 1.0  # the end value would hand over a different impulse
+    finally:
+        shaft.close()
+
+
+def test_one_ms_coupling_is_close_to_the_converged_co_simulation(system):
+    # the driveline's compliance is physics (the converged run differs from the rigid
+    # monolithic clutch by it); the coupling error at 1 ms is what the exchange adds
+    t_end = engaged_by(1e-3)
+    reference = coupling.run_coupled(system, coupling.CouplingOptions("implicit", 2e-4, t_end))
+    mono = coupling.run_monolithic(system, 1e-3, t_end)
+    t_ref = compare(reference, mono, system)["coupled"]["engagement_time_s"]
+    for method in ("jacobi", "gauss-seidel"):
+        run = coupling.run_coupled(system, coupling.CouplingOptions(method, 1e-3, t_end))
+        t_e = compare(run, mono, system)["coupled"]["engagement_time_s"]
+        assert abs(t_e / t_ref - 1.0) < 5e-3, (method, t_e, t_ref)
 
 
 def test_hub_mode_of_the_kernel_takes_the_load_torque_the_coupled_clutch_is_given():

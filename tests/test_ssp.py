@@ -106,7 +106,7 @@ def test_package_is_schema_valid_readable_by_fmpy_and_world_readable(ssp_path):
             for c in system.connections} == {
         ("pressure", "p_control", "clutch", "p_control"),
         ("clutch", "omega_out", "drivetrain", "omega_hub"),
-        ("drivetrain", "torque", "clutch", "T_load")}
+        ("drivetrain", "torque_mean", "clutch", "T_load")}
     assert system.parameterBindings == []  # only on components (libcosim, ecos)
     assert [b.source for c in system.elements for b in c.parameterBindings] == [
         f"resources/{BOUND_SET}/{c}.ssv" for c in ("pressure", "clutch", "drivetrain")]

@@ -36,8 +36,8 @@ RECORDED = {
     "pressure": ("p_control",),
     "clutch": ("p_control", "omega_in", "omega_out", "slip", "torque", "torque_friction",
                "torque_viscous", "U_gd", "U_gd_pairs", "energy_dissipated", "W_in", "T_load"),
-    "drivetrain": ("omega_hub", "torque", "omega", "angle", "twist", "W_drive", "W_res",
-                   "W_damp", "kinetic_energy", "spring_energy"),
+    "drivetrain": ("omega_hub", "torque", "torque_mean", "omega", "angle", "twist", "W_drive",
+                   "W_res", "W_damp", "kinetic_energy", "spring_energy"),
 }
 
 

@@ -10,7 +10,8 @@ shaft (stiffness ``k``, damping ``c``):
 
 with ``I_hub + I_load = I_f``, so the rigid limit (k -> inf) is the monolithic model.  The
 clutch's stiff slip law stays inside the clutch FMU (its own implicit solver integrates the
-hub), and what crosses the interface is the hub speed and the shaft torque, whose coupling
+hub), and what crosses the interface is the hub speed and the shaft torque (its mean over the
+drivetrain's step, so that hub and load exchange the same impulse), whose coupling
 stiffness is ``k`` (a few kN m/rad), not dT/d(slip) (~4e4 N m s): docs/COSIMULATION.md gives the
 stability analysis per master.
 

@@ -11,7 +11,8 @@ Sources (``ssp/``, generated here, committed):
   (``resources/wetclutch.fmu``, its own output shaft = the hub) and ``drivetrain``
   (``resources/drivetrain_inertia.fmu``: compliant shaft + load, wetclutch_core.cosim.driveline);
   the connections ``pressure.p_control -> clutch.p_control``, ``clutch.omega_out ->
-  drivetrain.omega_hub``, ``drivetrain.torque -> clutch.T_load``; one ParameterBinding on each
+  drivetrain.omega_hub``, ``drivetrain.torque_mean -> clutch.T_load`` (the step-mean shaft
+  torque: momentum-conserving exchange, docs/COSIMULATION.md); one ParameterBinding on each
   component to ``resources/<default set>/<component>.ssv``; the DefaultExperiment of the paper's
   scenario with libcosim's FixedStepAlgorithm annotation (1 ms); an annotation for this project's
   master (coupling method, step, the implicit method's tear variable ``clutch.T_load``).
@@ -91,7 +92,7 @@ REPO_SSP_DIR = _repo_ssp_dir()
 DEFAULT_METHOD = "gauss-seidel"
 DEFAULT_STEP_S = 1e-3
 STOP_TIME_S = PAPER_T_END  # MODEL.md 8: long enough for the plates to settle
-#: The implicit method's tear input (its source is drivetrain.torque).
+#: The implicit method's tear input (its source is drivetrain.torque_mean).
 TEAR_VARIABLE = f"{CLUTCH}.T_load"
 
 #: Start values of clutch inputs taken from the parameter set (the operating point), from the
@@ -123,6 +124,7 @@ COMPONENT_PORTS = (
     Port(CLUTCH, "U_gd", "output", "1"),
     Port(DRIVETRAIN, "omega_hub", "input", "rad/s"),
     Port(DRIVETRAIN, "torque", "output", "N*m"),
+    Port(DRIVETRAIN, "torque_mean", "output", "N*m"),
     Port(DRIVETRAIN, "omega", "output", "rad/s"),
     Port(DRIVETRAIN, "angle", "output", "rad"),
 )
@@ -130,7 +132,7 @@ COMPONENT_PORTS = (
 CONNECTIONS = (
     (PRESSURE, "p_control", CLUTCH, "p_control"),
     (CLUTCH, "omega_out", DRIVETRAIN, "omega_hub"),
-    (DRIVETRAIN, "torque", CLUTCH, "T_load"),
+    (DRIVETRAIN, "torque_mean", CLUTCH, "T_load"),
 )
 
 class SspError(ValueError):

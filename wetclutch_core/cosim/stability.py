@@ -3,8 +3,10 @@ coupled linearisation (docs/COSIMULATION.md).
 
 Linearised about an operating point, the clutch FMU's hub is ``I_h w_h' = -D w_h - T_load``
 (``D`` = d(T_c + T_v)/d(slip): ~0-100 N m s while slipping, ~4e4 N m s locked) and the
-drivetrain FMU is ``theta' = u - w``, ``I_L w' = k theta + c (u - w) - R w`` with output
-``T = k theta + c (u - w)`` (``R`` = d(T_r sgn)/dw: 0 spinning, T_r/eps ~ 5e4 N m s at rest).
+drivetrain FMU is ``theta' = u - w``, ``I_L w' = k theta + c (u - w) - R w`` with the shaft
+torque ``T = k theta + c (u - w)`` (``R`` = d(T_r sgn)/dw: 0 spinning, T_r/eps ~ 5e4 N m s at
+rest); the clutch holds its step mean ``int T dt / h`` (output ``torque_mean``, the ssd's
+connection) or, for comparison, its end value (output ``torque``).
 Each FMU integrates its own part exactly over a step with its input held (zero-order hold:
 the exact discretisation ``expm`` of the augmented system), as their stiff solvers do.  The
 masters differ in which input values they hold:
@@ -13,10 +15,10 @@ masters differ in which input values they hold:
   t_n; the drivetrain's output at t_n was computed with the hub speed of the step before.
 - Gauss-Seidel (``--method gauss-seidel``, clutch first): the drivetrain gets the hub speed at
   t_n+1.
-- implicit (``--method implicit``): the torn input T_load equals the drivetrain's torque at
+- implicit (``--method implicit``): the torn input T_load equals the drivetrain's output at
   t_n+1 (the converged interface equation).
 
-The coupled step is z_n+1 = M z_n with z = (w_h, theta, w, u_prev); the coupling is stable when
+The coupled step is z_n+1 = M z_n with z = (w_h, theta, w, T_held); the coupling is stable when
 the spectral radius of M is <= 1 (the rigid-body mode at D = R = 0 has eigenvalue 1 exactly).
 """
 
@@ -31,6 +33,8 @@ MASTERS = ("jacobi", "gauss-seidel", "implicit")
 #: slipping and locked clutch, the spinning load and the load at rest (T_r / eps).
 D_RANGE = (0.0, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 1e3, 1e4, 4e4)
 R_RANGE = (0.0, 10.0, 1e3, 4.6e4)
+#: Largest step the stability search tries [s].
+H_MAX = 0.1
 
 
 @dataclass(frozen=True)
@@ -41,6 +45,9 @@ class Linearisation:
     load_inertia: float
     stiffness: float
     damping: float
+    #: The clutch holds the drivetrain's step-mean torque (``torque_mean``, the shipped
+    #: connection) rather than its end-of-step ``torque``.
+    mean_torque: bool = True
 
 
 def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -55,34 +62,44 @@ def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray
 
 
 def step_matrix(method: str, lin: Linearisation, D: float, R: float, h: float) -> np.ndarray:
-    """The coupled one-step map M of ``method`` (z = (w_h, theta, w, u_prev))."""
+    """The coupled one-step map M of ``method`` (z = (w_h, theta, w, T_held)).
+
+    ``T_held`` is the drivetrain's torque output the clutch holds over its next step: the
+    step mean ``int T dt / h`` of the last drivetrain step (``lin.mean_torque``, the
+    ``torque_mean`` output the ssd connects) or the shaft torque at its end (``torque``).
+    """
     Ih, IL, k, c = lin.hub_inertia, lin.load_inertia, lin.stiffness, lin.damping
     Pc, Gc = _zoh(np.array([[-D / Ih]]), np.array([[-1.0 / Ih]]), h)
-    Pd, Gd = _zoh(np.array([[0.0, -1.0], [k / IL, -(c + R) / IL]]),
-                  np.array([[1.0], [c / IL]]), h)
+    # the drivetrain (theta, w) with the impulse J' = k theta - c w + c u (J = 0 at t_n)
+    Pa, Ga = _zoh(np.array([[0.0, -1.0, 0.0], [k / IL, -(c + R) / IL, 0.0],
+                            [k, -c, 0.0]]), np.array([[1.0], [c / IL], [c]]), h)
+    Pd, Gd = Pa[:2, :2], Ga[:2]
+    if lin.mean_torque:  # T_held+ = J(t_n+1) / h
+        t_state, t_input = Pa[2, :2] / h, Ga[2, 0] / h
+    else:  # T_held+ = k theta+ - c w+ + c u
+        kc = np.array([k, -c])
+        t_state, t_input = kc @ Pd, float(kc @ Gd[:, 0]) + c
     pc, gc = Pc[0, 0], Gc[0, 0]
     e_wh = np.array([1.0, 0.0, 0.0, 0.0])
-    torque_now = np.array([0.0, k, -c, c])  # T_n = k theta - c w + c u_prev
+    e_held = np.array([0.0, 0.0, 0.0, 1.0])
     drive = np.hstack([np.zeros((2, 1)), Pd, np.zeros((2, 1))])  # xd+ without the input
+    held_of_state = np.hstack([[0.0], t_state, [0.0]])  # T_held+ without the input
     M = np.zeros((4, 4))
-    if method == "jacobi":
-        M[0] = pc * e_wh + gc * torque_now
-        M[1:3] = drive + Gd @ e_wh[None, :]
-        M[3] = e_wh
-    elif method == "gauss-seidel":
-        M[0] = pc * e_wh + gc * torque_now
-        M[1:3] = drive + Gd @ M[0][None, :]
-        M[3] = M[0]
+    if method == "jacobi":  # the drivetrain holds w_h(t_n)
+        M[0] = pc * e_wh + gc * e_held
+        hub = e_wh
+    elif method == "gauss-seidel":  # clutch first: the drivetrain holds w_h(t_n+1)
+        M[0] = pc * e_wh + gc * e_held
+        hub = M[0]
     elif method == "implicit":
-        # x = T_n+1 = [k, -c] xd+ + c wh+,  wh+ = pc wh + gc x,  xd+ = drive z + Gd wh+
-        kc = np.array([k, -c])
-        a = float(kc @ Gd[:, 0]) + c  # dT+/d wh+
-        x_row = (kc @ drive + a * pc * e_wh) / (1.0 - a * gc)
+        # x = T_held+ = held_of_state z + t_input wh+,  wh+ = pc wh + gc x
+        x_row = (held_of_state + t_input * pc * e_wh) / (1.0 - t_input * gc)
         M[0] = pc * e_wh + gc * x_row
-        M[1:3] = drive + Gd @ M[0][None, :]
-        M[3] = M[0]
+        hub = M[0]
     else:
         raise ValueError(f"master {method!r} is not one of {', '.join(MASTERS)}")
+    M[1:3] = drive + Gd @ hub[None, :]
+    M[3] = held_of_state + t_input * hub
     return M
 
 
@@ -97,7 +114,7 @@ def worst_radius(method: str, lin: Linearisation, h: float) -> float:
     return max(spectral_radius(method, lin, h, D, R) for D in D_RANGE for R in R_RANGE)
 
 
-def largest_stable_step(method: str, lin: Linearisation, h_max: float = 0.1,
+def largest_stable_step(method: str, lin: Linearisation, h_max: float = H_MAX,
                         tolerance: float = 1e-9) -> float:
     """The largest h (on a log grid from 1e-5 s to h_max, refined by bisection) at which the
     worst spectral radius stays <= 1 + tolerance; h_max when every step tried is stable."""
@@ -116,10 +133,13 @@ def largest_stable_step(method: str, lin: Linearisation, h_max: float = 0.1,
 
 
 def linearisation_of(system) -> Linearisation:
-    """The Linearisation of a SystemDescription's bound values."""
+    """The Linearisation of a SystemDescription's bound values and of its connection to
+    clutch.T_load (drivetrain.torque_mean or drivetrain.torque)."""
+    source = system.source_of("clutch", "T_load")
     return Linearisation(system.real("clutch", "I_f"), system.real("drivetrain", "I_load"),
                          system.real("drivetrain", "k_shaft"),
-                         system.real("drivetrain", "c_shaft"))
+                         system.real("drivetrain", "c_shaft"),
+                         mean_torque=source is None or source[1] != "torque")
 
 
 def rigid_coupling_bound(inertia: float, slip_stiffness: float) -> float:
