@@ -121,10 +121,10 @@ def _unit_definitions(etree, catalogue):
 
 
 def _type_definitions(etree, catalogue):
-    """TypeDefinitions of the enumeration types the variables declare (None if there are none:
-    only the clutch has one, FrictionLaw)."""
+    """TypeDefinitions of the enumeration types the Enumeration variables declare (None if
+    there are none, as now: friction_law is an Integer code, wetclutch_fmu_slave says why)."""
     types = {v.declared_type.name: v.declared_type for v in catalogue
-             if v.declared_type is not None}
+             if v.kind == "Enumeration" and v.declared_type is not None}
     if not types:
         return None
     type_defs = etree.Element("TypeDefinitions")
@@ -503,7 +503,10 @@ def _array_ranges(catalogue) -> list[str]:
 
 
 def _fmu_row(var, description: str | None = None) -> str:
-    kind = var.declared_type.name if var.declared_type is not None else var.kind
+    kind = var.declared_type.name if var.kind == "Enumeration" else var.kind
+    if var.kind == "Integer" and var.min is not None and var.max is not None \
+            and var.min != var.max:
+        kind = f"Integer {var.min}..{var.max}"
     text = (description or var.description).replace("|", "\\|")
     return (f"| `{var.name}` | {var.causality}, {var.variability} | {kind} | {var.unit or ''} | "
             f"{var.display_unit or ''} | {text} |")

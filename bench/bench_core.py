@@ -18,6 +18,7 @@ import tempfile
 import time
 
 from wetclutch_core import load_parameters, paper_scenario, simulate
+from wetclutch_core.units import kelvin_to_celsius
 
 COLD_SNIPPET = (
     "import time; t0 = time.perf_counter();"
@@ -47,9 +48,10 @@ def main() -> None:
     if args.variants:
         variant_speeds(args.variants, args.repeat)
     base = load_parameters()
-    scenario = paper_scenario(rpm=2488)
-    print(f"paper scenario, {scenario.t_end:g} s simulated, 2488 rpm, 1.6 MPa, "
-          f"parameter set default; best of {args.repeat} runs after warm-up")
+    oil_c = kelvin_to_celsius(base.T_oil_nominal)  # the set's operating point
+    scenario = paper_scenario(rpm=2488, oil_temp_c=oil_c)
+    print(f"paper scenario, {scenario.t_end:g} s simulated, 2488 rpm, 1.6 MPa, oil at "
+          f"{oil_c:.1f} degC, parameter set default; best of {args.repeat} runs after warm-up")
     print("(return spring scaled as k_r * 8 / n: the same force at full stroke, since the piston")
     print(" stroke grows with the pack; see the unscaled n = 32 line below)")
     print(f"{'n':>4} {'wall [s]':>10} {'x real time':>12} {'steps':>7} {'rejected':>9} "

@@ -43,6 +43,7 @@ def main(argv: list[str] | None = None) -> int:
             for name, run in runs.items():
                 if name not in best or run.wall_time_s < best[name].wall_time_s:
                     best[name] = run
+        bound = system.parameter_set  # the set the ssd binds (the default)
     base = best["monolithic"].wall_time_s
     print(f"paper scenario, h = {args.step:g} s, best of {args.repeat}")
     print(f"{'run':14s} {'wall [s]':>9s} {'doSteps/step':>13s} {'us/step':>9s} {'x mono':>7s}")
@@ -51,9 +52,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:14s} {run.wall_time_s:9.3f} {run.counters['fmu_steps'] / steps:13.2f} "
               f"{1e6 * run.wall_time_s / steps:9.1f} {run.wall_time_s / base:7.2f}")
     runners = {"libcosim": lambda: masters.run_libcosim(args.ssp, args.step, 4.0),
-               "ecos": lambda: masters.run_ecos(args.ssp, args.step, 4.0, "paper_calibrated"),
-               "fmpy.ssp": lambda: masters.run_fmpy_ssp(args.ssp, args.step, 4.0,
-                                                        "paper_calibrated")}
+               "ecos": lambda: masters.run_ecos(args.ssp, args.step, 4.0, bound),
+               "fmpy.ssp": lambda: masters.run_fmpy_ssp(args.ssp, args.step, 4.0, bound)}
     for name, runner in runners.items():
         try:
             t0 = time.perf_counter()

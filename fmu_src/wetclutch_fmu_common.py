@@ -79,9 +79,10 @@ class EnumerationType:
 class CatalogueVariable:
     """One FMU variable: the FMI attributes that build_fmu.complete_model_description reads.
 
-    ``kind`` is Real | Integer | Boolean | Enumeration (then ``declared_type`` is its
-    :class:`EnumerationType`); ``value_reference`` is set when the variable is registered (-1
-    before).
+    ``kind`` is Real | Integer | Boolean | Enumeration; ``declared_type`` is the
+    :class:`EnumerationType` of an Enumeration (declared in TypeDefinitions) or of an Integer
+    that carries its codes (``friction_law``: no TypeDefinition); ``value_reference`` is set
+    when the variable is registered (-1 before).
     """
 
     def __init__(self, name: str, kind: str, causality: str, variability: str,

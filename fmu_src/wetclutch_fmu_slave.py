@@ -91,7 +91,10 @@ def default_parameters() -> ClutchParameters:
 # ---------------------------------------------------------------------------------------------
 # The variable catalogue (generated from the interface table and the parameter fields)
 # ---------------------------------------------------------------------------------------------
-#: The enumeration type of ``friction_law`` (codes of parameters.FRICTION_LAWS).
+#: The codes of ``friction_law`` (parameters.FRICTION_LAWS).  The FMU declares it an Integer
+#: with min/max and the codes in its description, not an FMI Enumeration: libcosim does not
+#: expose Enumeration variables and ecos has no int property for them, so neither could set
+#: the law from an SSP parameter set (ssv:Integer), which every set needs.
 FRICTION_LAW_TYPE = EnumerationType("FrictionLaw", "friction coefficient law of MODEL.md 5",
                                     dict(FRICTION_LAWS))
 
@@ -160,9 +163,11 @@ def _model_parameter(f, params: ClutchParameters) -> Variable:
     description = f"{md['description']} [{md['source']}]"
     value = getattr(params, f.name)
     if "choices" in md:
-        items = ", ".join(f"{k} = {v}" for k, v in FRICTION_LAW_TYPE.items.items())
-        return Variable(f.name, "Enumeration", "parameter", variability,
-                        f"{description} ({items})", start=FRICTION_LAW_TYPE.items[value],
+        codes = FRICTION_LAW_TYPE.items
+        items = ", ".join(f"{k} = {v}" for k, v in codes.items())
+        return Variable(f.name, "Integer", "parameter", variability,
+                        f"{description} (code: {items})", start=codes[value],
+                        min_value=min(codes.values()), max_value=max(codes.values()),
                         declared_type=FRICTION_LAW_TYPE, field=f.name)
     if md.get("integer"):
         # n_pairs is structural (state layout, output arrays): only the built value is valid
@@ -359,10 +364,10 @@ class WetClutchSlave(ProjectSlave):
 
     def _set_parameter(self, var: Variable, value: Any) -> None:
         """Validate a ClutchParameters field through ``params.replace`` and apply it."""
-        if var.kind == "Integer" and value != var.start:
+        if var.kind == "Integer" and var.declared_type is None and value != var.start:
             return self._error(f"{var.name} = {value}: the number of friction pairs is "
                                f"structural; this FMU was built for {var.start} (rebuild it)")
-        if var.kind == "Enumeration":
+        if var.declared_type is not None:
             by_code = {code: name for name, code in var.declared_type.items.items()}
             if value not in by_code:
                 return self._error(f"{var.name} = {value}: must be one of "
@@ -503,7 +508,7 @@ class WetClutchSlave(ProjectSlave):
             for var in self._catalogue:
                 if var.field is not None:
                     value = state["values"][var.name]
-                    if var.kind == "Enumeration":
+                    if var.declared_type is not None:
                         value = {c: n for n, c in var.declared_type.items.items()}[value]
                     params = params.replace(**{var.field: value}) \
                         if getattr(params, var.field) != value else params

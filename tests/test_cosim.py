@@ -21,7 +21,7 @@ from wetclutch_core.cosim.instance import FmuInstance
 from wetclutch_core.cosim.ssp_package import default_parameter_set, parameter_set_names
 from wetclutch_core.cosim.system import CosimError, ParameterValue, read_system
 from wetclutch_core.metrics import compute_metrics
-from wetclutch_core.parameters import load_parameters
+from wetclutch_core.parameters import FRICTION_LAWS, load_parameters
 from wetclutch_core.scenarios import nominal_scenario
 from wetclutch_core.solver import Stepper, simulate
 
@@ -135,10 +135,13 @@ def test_interface_solver_finds_the_root_of_a_steep_decreasing_residual():
 
 
 def test_parameter_sets_of_the_package_reach_every_fmu(cosim_dist):
-    # a set other than the bound default where the package carries one (its values then
-    # differ from the FMUs' start values); the hub's I_f = 0.1 is the system's own binding
+    # a set other than the bound default (its values then differ from the FMUs' start
+    # values), one with another friction law where the package carries one (an Integer code
+    # in the .ssv); the hub's I_f = 0.1 is the system's own binding
     default = default_parameter_set()
-    chosen = next((n for n in parameter_set_names() if n != default), default)
+    others = [n for n in parameter_set_names() if n != default] or [default]
+    law = load_parameters(default).friction_law
+    chosen = next((n for n in others if load_parameters(n).friction_law != law), others[0])
     table1 = load_parameters(chosen)
     ssp = cosim_dist["WetClutchDrivetrain.ssp"]
     with read_system(ssp, chosen) as description:
@@ -150,6 +153,8 @@ def test_parameter_sets_of_the_package_reach_every_fmu(cosim_dist):
                 == [table1.k_s, table1.A_p, 0.1]
             assert shaft.fmu.getReal([shaft.vr("I_load"), shaft.vr("T_r")]) == \
                 [table1.I_f - 0.1, table1.T_r]
+            assert clutch.fmu.getInteger([clutch.vr("friction_law")]) == \
+                [FRICTION_LAWS[table1.friction_law]]
         finally:
             clutch.close()
             shaft.close()

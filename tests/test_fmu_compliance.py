@@ -157,7 +157,12 @@ def test_model_description_is_complete(md):
         assert v.variability == ("tunable" if f.metadata.get("tunable", True) else "fixed")
         expected = getattr(defaults, f.name)
         if f.name == "friction_law":
-            assert v.type == "Enumeration" and int(v.start) == FRICTION_LAWS[expected]
+            # an Integer code (libcosim and ecos cannot set an FMI Enumeration)
+            assert v.type == "Integer" and int(v.start) == FRICTION_LAWS[expected]
+            assert (int(v.min), int(v.max)) == (min(FRICTION_LAWS.values()),
+                                                max(FRICTION_LAWS.values()))
+            assert all(f"{name} = {code}" in v.description
+                       for name, code in FRICTION_LAWS.items())
         else:
             assert float(v.start) == float(expected), f.name  # exact round trip
     n = defaults.n_pairs

@@ -104,8 +104,8 @@ def test_catalogue_inputs_and_outputs_come_from_the_interface_table():
     names = interface.output_names(params.n_pairs)
     assert names[core_outputs[0].output_index] == "omega_out"
     assert names[next(v.output_index for v in catalogue if v.name == "gap[8]")] == "gap_8"
-    enumerations = {v.name: v.declared_type.name for v in catalogue if v.declared_type}
-    assert enumerations == {"friction_law": "FrictionLaw"}
+    coded = {v.name: (v.kind, v.declared_type.name) for v in catalogue if v.declared_type}
+    assert coded == {"friction_law": ("Integer", "FrictionLaw")}
 
 
 def test_docs_variable_table_is_generated_from_the_catalogue():

@@ -21,7 +21,7 @@ from wetclutch_core.cosim import masters, ssp_package  # noqa: E402
 from wetclutch_core.cosim.compare import master_metrics  # noqa: E402
 from wetclutch_core.cosim.coupling import run_monolithic  # noqa: E402
 from wetclutch_core.cosim.system import read_system  # noqa: E402
-from wetclutch_core.parameters import load_parameters  # noqa: E402
+from wetclutch_core.parameters import FRICTION_LAWS, load_parameters  # noqa: E402
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy.ssp.ssd import read_ssd, read_ssv  # noqa: E402
@@ -70,7 +70,9 @@ def test_committed_ssp_sources_are_generated_from_the_parameter_sets():
         shaft = {p.name: p for p in read_ssv(str(ROOT / "ssp" / name / "drivetrain.ssv"))
                  .parameters}
         assert float(clutch["k_s"].value) == params.k_s and clutch["k_s"].unit == "N/m"
-        assert "friction_law" not in clutch  # libcosim and ecos abort on ssv:Enumeration
+        # an Integer code: libcosim and ecos abort on ssv:Enumeration
+        assert clutch["friction_law"].type == "Integer"
+        assert int(clutch["friction_law"].value) == FRICTION_LAWS[params.friction_law]
         assert float(clutch["I_f"].value) + float(shaft["I_load"].value) == \
             pytest.approx(params.I_f)
         assert float(shaft["T_r"].value) == params.T_r

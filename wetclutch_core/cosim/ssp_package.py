@@ -26,9 +26,10 @@ Sources (``ssp/``, generated here, committed):
 What the common masters' SSP readers need, and this layout gives (docs/COSIMULATION.md):
 libcosim (``ssp_parser.cpp``) and ecos (``ssp.cpp``) accept only connections with both ends on
 components and read ParameterBindings only on components; both abort on an ``ssv:Enumeration``
-value, so ``friction_law`` is not written (every set must use the FMU's built-in law, checked
-here); libcosim reads the step from ``osp:FixedStepAlgorithm``.  No system inputs: the profile is
-a component, so every master drives the clutch with the same pressure.
+value and neither exposes an FMI Enumeration variable, so the FMU declares ``friction_law`` an
+Integer code and the sets write it as ``ssv:Integer``; libcosim reads the step from
+``osp:FixedStepAlgorithm``.  No system inputs: the profile is a component, so every master
+drives the clutch with the same pressure.
 
 The packed ``dist/WetClutchDrivetrain.ssp`` (``build_fmu.py``) holds the ssd, the three FMUs and
 the ``.ssv`` files.  :func:`validate_ssp` checks it against the SSP 1.0 schemas shipped with
@@ -50,6 +51,7 @@ from pathlib import Path
 from wetclutch_core import units
 from wetclutch_core.interface import INPUTS, nominal_fields
 from wetclutch_core.parameters import (
+    FRICTION_LAWS,
     PARAMETER_SET_DIR,
     ClutchParameters,
     fields_info,
@@ -99,8 +101,9 @@ TEAR_VARIABLE = f"{CLUTCH}.T_load"
 #: interface table.
 OPERATING_POINT_INPUTS = {name: field for name, field in nominal_fields().items()
                           if name in ("omega_in", "T_oil")}
-#: Enumeration fields: not written (libcosim and ecos abort on ssv:Enumeration).
-ENUMERATION_FIELDS = ("friction_law",)
+#: Choice fields, written as their Integer code (the clutch FMU's friction_law is an Integer:
+#: libcosim and ecos abort on ssv:Enumeration and cannot set an Enumeration variable).
+CODED_FIELDS = {"friction_law": FRICTION_LAWS}
 
 
 @dataclass(frozen=True)
@@ -176,8 +179,8 @@ Entry = tuple[str, str, object, str, str]  # (name, SSP type, value, unit, descr
 def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
     """Component -> (name, SSP type, value, unit, description) of every parameter it gets.
 
-    The clutch gets every ClutchParameters field but the enumerations (checked to be the
-    FMU's start value, the default set's), with its shaft replaced by the hub
+    The clutch gets every ClutchParameters field (the friction law as its Integer code), with
+    its shaft replaced by the hub
     (:func:`~wetclutch_core.cosim.driveline.clutch_hub_values`, ``load_torque_input = true``:
     the kernel's LOAD_TORQUE shaft mode) and the operating point as start values of its
     inputs; the drivetrain the shaft and load of
@@ -190,18 +193,16 @@ def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
         paper_profile,
     )
 
-    default = load_parameters()
     hub = clutch_hub_values()
     clutch: list[Entry] = []
     for f in fields_info():
         md = f.metadata
         value = getattr(params, f.name)
         text = f"{md['description']} [{md['source']}]"
-        if f.name in ENUMERATION_FIELDS:
-            if value != getattr(default, f.name):
-                raise SspError(f"{f.name} = {value!r} differs from the FMU's start value "
-                               f"{getattr(default, f.name)!r}: an SSP for libcosim/ecos "
-                               "cannot carry an enumeration value")
+        if f.name in CODED_FIELDS:
+            codes = ", ".join(f"{k} = {v}" for k, v in CODED_FIELDS[f.name].items())
+            clutch.append((f.name, "Integer", CODED_FIELDS[f.name][value], "",
+                           f"{text} (code: {codes}; {value})"))
             continue
         if md.get("integer"):
             clutch.append((f.name, "Integer", int(value), "", text))
@@ -315,20 +316,9 @@ def system_structure_xml(parameter_set: str, stop_time: float = STOP_TIME_S,
 
 
 def parameter_set_names() -> list[str]:
-    """The shipped TOML parameter sets an SSP can carry (one .ssv per component each).
-
-    A set whose enumeration fields differ from the FMU's start values (those of the default
-    set) is left out: libcosim and ecos cannot take an ssv:Enumeration (see
-    :func:`component_parameters`).  paper_reproduction (a Stribeck law, MODEL.md 11) is such a
-    set: use it through ``wetclutch simulate --params`` or the FMU's own parameters.
-    """
-    default = load_parameters()
-    names = []
-    for path in sorted(PARAMETER_SET_DIR.glob("*.toml")):
-        params = load_parameters(path.stem)
-        if all(getattr(params, f) == getattr(default, f) for f in ENUMERATION_FIELDS):
-            names.append(path.stem)
-    return names
+    """The shipped TOML parameter sets the SSP carries (one .ssv per component each): all of
+    them (their friction laws as Integer codes, :data:`CODED_FIELDS`)."""
+    return sorted(path.stem for path in PARAMETER_SET_DIR.glob("*.toml"))
 
 
 def default_parameter_set() -> str:

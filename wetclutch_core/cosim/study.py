@@ -181,10 +181,14 @@ def slipping_acceleration(run) -> float:
     [rad/s^2] (the slipping phase of a coupled run)."""
     slip = np.asarray(run["clutch.slip"], float)
     w1 = float(run["clutch.omega_in"][0])
-    inside = np.nonzero((slip <= 0.8 * w1) & (slip >= 0.2 * w1))[0]
-    if inside.size < 2:
+    below = np.nonzero(slip <= 0.8 * w1)[0]
+    if below.size == 0:
         return math.nan
-    i, j = inside[0], inside[-1]
+    i = below[0]
+    after = np.nonzero(slip[i:] < 0.2 * w1)[0]  # the engagement, not the release
+    if after.size == 0 or after[0] == 0:
+        return math.nan
+    j = i + after[0]
     return float((slip[i] - slip[j]) / (run.times[j] - run.times[i]))
 
 
