@@ -273,7 +273,7 @@ def test_hub_mode_of_the_kernel_takes_the_load_torque_the_coupled_clutch_is_give
     assert heavy.outputs()["omega_out"] < light.outputs()["omega_out"]
 
 
-def test_cosim_command_prints_json_and_refuses_bad_runs(cosim_dist, capsys):
+def test_cosim_command_prints_json_and_refuses_bad_runs(cosim_dist, capsys, tmp_path):
     ssp = str(cosim_dist["WetClutchDrivetrain.ssp"])
     t_end = f"{engaged_by(2e-3, 0.15):.3f}"
     assert cli.main(["cosim", "--ssp", ssp, "--t-end", t_end, "--step", "2e-3", "--json"]) == 0
@@ -286,6 +286,11 @@ def test_cosim_command_prints_json_and_refuses_bad_runs(cosim_dist, capsys):
     assert "not a whole number of steps" in capsys.readouterr().err
     assert cli.main(["cosim", "--ssp", ssp, "--t-end", "1e5"]) == 2
     assert "budget" in capsys.readouterr().err
+    blocker = tmp_path / "a_file"
+    blocker.write_text("", encoding="utf-8")
+    # refused before the study's minutes of runs
+    assert cli.main(["cosim", "--ssp", ssp, "--study", str(blocker / "docs")]) == 2
+    assert "a file" in capsys.readouterr().err
 
 
 def test_drivetrain_fmu_carries_the_cores_step_control_and_its_shaft_declarations(cosim_dist):

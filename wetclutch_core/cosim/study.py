@@ -316,8 +316,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Co-simulate the SSP package on the paper's scenario and compare with the monolithic
     clutch FMU (its own rigid shaft)."""
-    from wetclutch_core.commands.args import CliError, json_safe
+    from wetclutch_core.commands.args import (
+        CliError,
+        json_safe,
+        output_folder_problems,
+        raise_problems,
+    )
 
+    if args.study is not None:  # before the runs: a study takes minutes
+        raise_problems(output_folder_problems(str(args.study), "--study"), "cosim")
     try:
         with read_system(args.ssp, args.parameter_set) as system:
             if args.study is not None:
