@@ -161,10 +161,8 @@ def stability_summary(system: SystemDescription) -> dict:
     limits with the end-of-step torque exchanged (the alternative to the ssd's)."""
     from wetclutch_core.cosim import stability
 
-    lin = stability.linearisation_of(system)
-    end = dataclasses.replace(lin, mean_torque=not lin.mean_torque)
-    if not lin.mean_torque:
-        lin, end = end, lin
+    lin = stability.linearisation_of(system)  # the system's own exchange
+    end = dataclasses.replace(lin, mean_torque=False)
     steps = (1e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
     return {"linearisation": lin.__dict__,
             "worst_radius": {m: {f"{h:g}": stability.worst_radius(m, lin, h) for h in steps}
@@ -246,8 +244,8 @@ def study_report(data: dict, system: SystemDescription) -> str:
                      + ", ".join(_yes(v) for v in m["acceptance"].values()) + " |")
     shipped = {r["method"]: r for r in rows
                if math.isclose(r["step_s"], 1e-3) and "error" not in r}
-    exchange = ["| method | drivetrain.torque_mean (shipped) | drivetrain.torque (end of step) |",
-                "|---|---|---|"]
+    exchange = [f"| method | drivetrain.{MEAN_TORQUE} (shipped) | drivetrain.{END_TORQUE} "
+                "(end of step) |", "|---|---|---|"]
     for e in data.get("exchange", []):
         ours = shipped.get(e["method"])
         mean = _pct(ours["difference"]["engagement_time_rel"]) if ours else "n/a"
