@@ -318,3 +318,16 @@ def test_drivetrain_step_after_terminate_is_discarded_with_the_reset_hint():
     slave.terminate()
     assert slave.do_step(1e-3, 1e-3) is False  # fmi2Discard
     assert "call fmi2Reset first" in slave.log_queue[-1].msg
+
+
+def test_committed_study_page_is_the_template_filled_with_the_committed_numbers(system):
+    # docs/COSIMULATION.md is generated (`wetclutch cosim --study docs`): the template and the
+    # renderer, applied to docs/cosim_study.json, give it back, so a template edit without a
+    # regeneration, or a renderer that cannot fill the template, fails here
+    from wetclutch_core.cosim.study import study_report
+
+    data = json.loads((ROOT / "docs" / "cosim_study.json").read_text(encoding="utf-8"))
+    page = (ROOT / "docs" / "COSIMULATION.md").read_text(encoding="utf-8")
+    assert study_report(data, system) == page
+    assert data["parameter_set"] == default_parameter_set()
+    assert "drivetrain.torque_mean ->\nclutch.T_load" in page
