@@ -146,6 +146,7 @@ def test_parameter_sets_of_the_package_reach_every_fmu(cosim_dist):
     ssp = cosim_dist["WetClutchDrivetrain.ssp"]
     with read_system(ssp, chosen) as description:
         assert description.parameter_set == chosen
+        assert description.bound_parameter_set == default  # what libcosim and ecos apply
         clutch = coupling._instantiate(description, "clutch")
         shaft = coupling._instantiate(description, "drivetrain")
         try:
@@ -331,3 +332,26 @@ def test_committed_study_page_is_the_template_filled_with_the_committed_numbers(
     assert study_report(data, system) == page
     assert data["parameter_set"] == default_parameter_set()
     assert "drivetrain.torque_mean ->\nclutch.T_load" in page
+
+
+def test_study_does_not_run_a_master_on_a_set_it_would_not_apply(cosim_dist, monkeypatch):
+    # libcosim and ecos apply only the set the ssd binds: with another set chosen they would
+    # run the default one and be compared as if not; fmpy.ssp takes the chosen set's file
+    from wetclutch_core.cosim import masters, study
+
+    default = default_parameter_set()
+    other = next((n for n in parameter_set_names() if n != default), None)
+    if other is None:
+        pytest.skip("the package carries one set only")
+
+    def not_here(*args, **kwargs):
+        raise ImportError("stubbed out by the test")
+
+    monkeypatch.setattr(masters, "run_fmpy_ssp", not_here)
+    with read_system(cosim_dist["WetClutchDrivetrain.ssp"], other) as description:
+        out = study.run_masters(description, None, {}, 0.01, progress=lambda *a: None)
+    by_name = {m["master"]: m for m in out}
+    for name in ("libcosim", "ecos"):
+        assert by_name[name]["error"].startswith("not run: it applies only the set the ssd "
+                                                 f"binds ({default}), not {other}")
+    assert "not installed" in by_name["fmpy.ssp"]["error"]

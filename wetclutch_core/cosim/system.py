@@ -45,6 +45,9 @@ class SystemDescription:
     step: float
     tear: tuple[str, str] | None
     ignored_parameters: list[str] = field(default_factory=list)
+    #: The set the ssd's own ParameterBindings name (what libcosim and ecos apply); differs
+    #: from ``parameter_set`` when read_system was given another one.
+    bound_parameter_set: str = ""
 
     def close(self) -> None:
         shutil.rmtree(self.workdir, ignore_errors=True)
@@ -128,8 +131,10 @@ def read_system(ssp: Path, parameter_set: str | None = None) -> SystemDescriptio
     for b in ssd.system.parameterBindings:
         for ps in b.parameterValues:
             _add_values(params, ignored, ps, None)
-    set_name = "(start values)"
+    set_name = bound = "(start values)"
     for c in comps:
+        for b in c.parameterBindings:
+            bound = next((ps.name for ps in b.parameterValues if ps.name), bound)
         if parameter_set is not None:
             resource = binding_source(parameter_set, c.name)
             if resource not in members:
@@ -162,4 +167,4 @@ def read_system(ssp: Path, parameter_set: str | None = None) -> SystemDescriptio
         shutil.rmtree(workdir, ignore_errors=True)
         raise
     return SystemDescription(ssp, workdir, extracted, connections, params, set_name, stop,
-                             method, step, tear, ignored)
+                             method, step, tear, ignored, bound)
