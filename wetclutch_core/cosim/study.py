@@ -356,6 +356,9 @@ def print_report(report: dict) -> None:
     c, m, d = report["coupled"], report["monolithic"], report["difference"]
     print(f"{report['ssp']} ({report['parameter_set']}): {report['method']} coupling, "
           f"h = {report['step_s']:g} s, 0..{report['t_end_s']:g} s")
+    print("monolithic = the clutch FMU with its own rigid shaft: the differences hold the "
+          "coupling error\nand the compliant driveline's own physics (its share: "
+          "docs/COSIMULATION.md)")
     print(f"{'':28s} {'coupled':>12s} {'monolithic':>12s} {'difference':>12s}")
     for key, label, unit in (("engagement_time_s", "engagement time", "s"),
                              ("disengagement_time_s", "disengagement time", "s"),
