@@ -287,6 +287,11 @@ def test_cosim_command_prints_json_and_refuses_bad_runs(cosim_dist, capsys, tmp_
     assert "not a whole number of steps" in capsys.readouterr().err
     assert cli.main(["cosim", "--ssp", ssp, "--t-end", "1e5"]) == 2
     assert "budget" in capsys.readouterr().err
+    # a run that ends before the engagement says so instead of printing NaN
+    assert cli.main(["cosim", "--ssp", ssp, "--t-end", "0.2"]) == 0
+    out = capsys.readouterr().out
+    assert "not reached" in out and "does not engage by 0.2 s" in out
+    assert "nan" not in out.lower()
     blocker = tmp_path / "a_file"
     blocker.write_text("", encoding="utf-8")
     # refused before the study's minutes of runs

@@ -351,6 +351,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _value(v: float) -> str:
+    """A metric in the table: 12 wide; one the run did not reach (NaN) says so."""
+    return f"{v:12.6g}" if math.isfinite(v) else f"{'not reached':>12s}"
+
+
 def print_report(report: dict) -> None:
     """The comparison as a table."""
     c, m, d = report["coupled"], report["monolithic"], report["difference"]
@@ -366,12 +371,17 @@ def print_report(report: dict) -> None:
                              ("peak_torque_Nm", "peak torque", "N m"),
                              ("locked_torque_peak_to_peak_Nm", "locked torque p-p", "N m")):
         if key == "locked_torque_peak_to_peak_Nm":  # both ~0: a ratio means nothing
-            diff = f"{c[key] - m[key]:+.3g} N m"
+            diff = f"{c[key] - m[key]:+.3g} N m" if math.isfinite(c[key] - m[key]) else "n/a"
         else:
             diff = _pct((c[key] - m[key]) / m[key]) if m[key] else "n/a"
-        print(f"{label + (f' [{unit}]' if unit else ''):28s} {c[key]:12.6g} {m[key]:12.6g} "
-              f"{diff:>12s}")
-    print(f"locked torque p-p / T_r: {100 * d['locked_torque_peak_to_peak_per_T_r']:.3f} %; "
-          "acceptance: " + ", ".join(f"{k} {_yes(v)}" for k, v in report["acceptance"].items()))
+        print(f"{label + (f' [{unit}]' if unit else ''):28s} {_value(c[key])} "
+              f"{_value(m[key])} {diff:>12s}")
+    ripple = d["locked_torque_peak_to_peak_per_T_r"]
+    print(f"locked torque p-p / T_r: {100 * ripple:.3f} %; " if math.isfinite(ripple) else
+          "locked torque p-p / T_r: n/a (no locked phase before the stop time); ", end="")
+    print("acceptance: " + ", ".join(f"{k} {_yes(v)}" for k, v in report["acceptance"].items()))
+    if not math.isfinite(m["engagement_time_s"]):
+        print(f"the monolithic clutch does not engage by {report['t_end_s']:g} s: the "
+              "acceptance needs a longer run (--t-end; the ssd's default is the paper's 4 s)")
     print(f"counters: {report['counters']}; wall time {report['wall_time_s']['coupled']:.2f} s "
           f"(monolithic {report['wall_time_s']['monolithic']:.2f} s)")
