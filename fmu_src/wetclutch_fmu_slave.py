@@ -75,6 +75,7 @@ from wetclutch_core.parameters import (  # noqa: E402
     FRICTION_LAWS,
     ClutchParameters,
     ParameterError,
+    code_list,
     fields_info,
     load_parameters,
 )
@@ -164,9 +165,8 @@ def _model_parameter(f, params: ClutchParameters) -> Variable:
     value = getattr(params, f.name)
     if "choices" in md:
         codes = FRICTION_LAW_TYPE.items
-        items = ", ".join(f"{k} = {v}" for k, v in codes.items())
         return Variable(f.name, "Integer", "parameter", variability,
-                        f"{description} (code: {items})", start=codes[value],
+                        f"{description} (code: {code_list(codes)})", start=codes[value],
                         min_value=min(codes.values()), max_value=max(codes.values()),
                         declared_type=FRICTION_LAW_TYPE, field=f.name)
     if md.get("integer"):

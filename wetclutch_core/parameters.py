@@ -46,6 +46,12 @@ REPRODUCTION_PARAMETER_SET = "paper_reproduction"
 #: Friction laws of MODEL.md section 5, by name -> integer code used by the compiled model.
 FRICTION_LAWS = {"constant": 0, "stribeck": 1, "paper_fit": 2}
 
+
+def code_list(codes: dict[str, int]) -> str:
+    """"constant = 0, stribeck = 1, ...": a choice's Integer codes as the FMU variable and the
+    SSP parameter sets describe them."""
+    return ", ".join(f"{name} = {code}" for name, code in codes.items())
+
 INF = math.inf
 
 

@@ -32,6 +32,10 @@ RECORDED = ("pressure.p_control", "clutch.torque", "clutch.omega_out", "clutch.s
 #: start values only where the coupled system needs it: the hub inertia).
 CHECKED_PARAMETERS = ("clutch.I_f", "drivetrain.k_shaft", "drivetrain.I_load")
 MASTERS = ("libcosim", "ecos", "fmpy.ssp")
+#: Masters that apply only the parameter set the ssd binds: libcosim its first binding, ecos
+#: ``init(parameter_set=...)`` among the bound ones (another name gives the bound set's values
+#: without a message, measured).  fmpy.ssp takes any set's prefixed .ssv.
+BOUND_SET_ONLY = ("libcosim", "ecos")
 
 
 @dataclass

@@ -54,6 +54,7 @@ from wetclutch_core.parameters import (
     FRICTION_LAWS,
     PARAMETER_SET_DIR,
     ClutchParameters,
+    code_list,
     fields_info,
     load_parameters,
 )
@@ -200,9 +201,9 @@ def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
         value = getattr(params, f.name)
         text = f"{md['description']} [{md['source']}]"
         if f.name in CODED_FIELDS:
-            codes = ", ".join(f"{k} = {v}" for k, v in CODED_FIELDS[f.name].items())
-            clutch.append((f.name, "Integer", CODED_FIELDS[f.name][value], "",
-                           f"{text} (code: {codes}; {value})"))
+            codes = CODED_FIELDS[f.name]
+            clutch.append((f.name, "Integer", codes[value], "",
+                           f"{text} (code: {code_list(codes)}; {value})"))
             continue
         if md.get("integer"):
             clutch.append((f.name, "Integer", int(value), "", text))
@@ -383,7 +384,7 @@ def generate_sources(ssp_dir: Path = REPO_SSP_DIR) -> list[Path]:
 
 def orphan_sources(ssp_dir: Path, docs: dict[str, bytes] | None = None) -> list[str]:
     """Parameter-set files (``*.ssv``, ``<set>/*.ssv``) in ``ssp_dir`` that a generation no
-    longer writes: left over from a set that was removed or that the package now leaves out
+    longer writes: left over from a set that was removed or renamed
     (:func:`parameter_set_names`)."""
     docs = source_documents() if docs is None else docs
     root = Path(ssp_dir)

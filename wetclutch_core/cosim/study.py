@@ -117,7 +117,8 @@ def run_masters(system: SystemDescription, mono, mono_report: dict, t_end: float
                                                         system.parameter_set)}
     out = []
     for name, runner in runners.items():
-        if name != "fmpy.ssp" and system.parameter_set != system.bound_parameter_set:
+        if name in masters.BOUND_SET_ONLY \
+                and system.parameter_set != system.bound_parameter_set:
             out.append({"master": name, "error": f"not run: it applies only the set the ssd "
                         f"binds ({system.bound_parameter_set}), not {system.parameter_set}"})
             progress(f"{name:9s} not run (applies only the ssd's bound set)")
