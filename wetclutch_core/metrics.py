@@ -15,12 +15,24 @@ class MetricDefinitions:
     """This project's definitions of the metrics (the paper gives none; MODEL.md 8).
 
     engagement: first time after pressure onset with |w1 - w2| <= slip_fraction * w1;
-    disengagement: earliest time after the release from which U_gd stays within
-    ``band`` (relative) of U_gd at the end of the run.
+    settling: the earliest time t_s after the release from which every element moves slower
+    than ``settle_speed`` until the end of the run ("the gaps have stopped moving");
+    separation: U_gd,sep = U_gd at t_s (interpolated);
+    disengagement: the earliest time after the release from which U_gd stays within ``band``
+    (relative) of U_gd,sep, up to t_s.
+
+    Everything is read on [release, t_s], so a run continued past t_s (a longer ``--t-end``)
+    gives the same metrics: the creep of separated plates after t_s (micrometres per second,
+    the films draining under the springs' smoothed no-pull rule) no longer moves U_gd,sep or
+    t_d.  A run that ends before t_s is not settled: its metrics are read at its end, as a
+    lower bound, and ``settled`` is false.
     """
 
     slip_fraction: float = 0.01
     band: float = 0.01
+    #: element speed below which the pack counts as at rest [m/s]: 1 um/s moves a gap by
+    #: 0.2 % of h_o (0.5 mm) in a second
+    settle_speed: float = 1.0e-6
 
 
 @dataclass(frozen=True)
@@ -31,7 +43,8 @@ class Metrics:
     gap_deviation_coefficient_pairs: float  # U_gd over the n friction pairs only
     peak_torque_Nm: float
     energy_dissipated_J: float
-    settled: bool  # every element had stopped moving at the end of the run
+    settled: bool  # every element had stopped moving before the end of the run
+    settling_time_s: float = math.nan  # t_s of MetricDefinitions (nan: not settled)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -79,22 +92,50 @@ def compute_metrics(result, definitions: MetricDefinitions | None = None) -> Met
     w1 = float(sc.omega_in)
     t_e = first_crossing_below(t, slip, d.slip_fraction * w1, sc.onset_time) if w1 > 0 \
         else math.nan
+    speed = np.max(np.abs(result.states[:, StateLayout(result.params.n_pairs).v]), axis=1)
+    t_from = sc.release_time if math.isfinite(sc.release_time) else float(t[0])
+    t_s = rest_time(t, speed, d.settle_speed, t_from)
+    settled = math.isfinite(t_s)
+    end = t_s if settled else float(t[-1])
     u = result["U_gd"]
-    u_sep = float(u[-1])
+    u_sep = _value_at(t, u, end)
+    window = t <= end
     # a clutch that never engaged cannot disengage: "not reached", not the release time
-    t_d = settle_time(t, u, u_sep, d.band, sc.release_time) if (
+    t_d = settle_time(t[window], u[window], u_sep, d.band, sc.release_time) if (
         math.isfinite(sc.release_time) and math.isfinite(t_e)) else math.nan
-    v = result.states[-1, StateLayout(result.params.n_pairs).v]
-    settled = bool(np.max(np.abs(v)) < 1e-6)
     return Metrics(
         engagement_time_s=t_e,
         disengagement_time_s=t_d,
         gap_deviation_coefficient=u_sep,
-        gap_deviation_coefficient_pairs=float(result["U_gd_pairs"][-1]),
+        gap_deviation_coefficient_pairs=_value_at(t, result["U_gd_pairs"], end),
         peak_torque_Nm=float(np.max(np.abs(result["torque"]))),
         energy_dissipated_J=float(result["energy_dissipated"][-1]),
         settled=settled,
+        settling_time_s=t_s,
     )
+
+
+def rest_time(t: np.ndarray, speed: np.ndarray, limit: float, t_from: float) -> float:
+    """Earliest time >= t_from from which ``speed`` stays below ``limit`` to the end of the
+    record (interpolated at the last exit); nan if it is above ``limit`` at the end.
+
+    The last sample must be at rest, and so must the record's end: a run that stops while
+    an element still moves faster than ``limit`` has not settled.
+    """
+    if t.size == 0 or speed[-1] >= limit or t[-1] < t_from:
+        return math.nan
+    above = np.nonzero((t >= t_from) & (speed >= limit))[0]
+    if above.size == 0:
+        return float(max(t_from, t[0]))
+    k = int(above[-1])
+    s0, s1 = speed[k] - limit, speed[k + 1] - limit
+    frac = s0 / (s0 - s1) if s0 != s1 else 1.0
+    return float(t[k] + frac * (t[k + 1] - t[k]))
+
+
+def _value_at(t: np.ndarray, value: np.ndarray, at: float) -> float:
+    """``value`` at time ``at`` by linear interpolation between the recorded steps."""
+    return float(np.interp(at, t, value))
 
 
 @dataclass(frozen=True)

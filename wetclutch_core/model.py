@@ -44,6 +44,7 @@ from wetclutch_core.physics.actuator import (
     fill_resistance_slope,
     fill_share,
     lagged_pressure,
+    line_viscosity_factor,
 )
 from wetclutch_core.physics.contact import (
     asperity_pressure,
@@ -262,8 +263,10 @@ def piston_pressure(t, U, P):
     """
     if P[Slot.pressure_lag] <= 0.0:
         return control_pressure(t, U)
-    return lagged_pressure(t, U[U_P0], U[U_P_SLOPE], U[U_T_REF], U[U_P_LAG0], U[U_T_LAG],
-                           P[Slot.pressure_lag])
+    # a laminar feed line: tau_p at the oil temperature (physics/actuator.py)
+    tau = P[Slot.pressure_lag] * line_viscosity_factor(
+        U[U_T_OIL], P[Slot.eta_0], P[Slot.T_0], P[Slot.pressure_lag_viscosity_exponent])
+    return lagged_pressure(t, U[U_P0], U[U_P_SLOPE], U[U_T_REF], U[U_P_LAG0], U[U_T_LAG], tau)
 
 
 def piston_pressure_at(t: float, U: np.ndarray, P: np.ndarray) -> float:
@@ -439,10 +442,11 @@ def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, force, torque, dT_dh, d
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def piston_block(y, n, p, dp_dt, P, force, want_jacobian, Jvx, Jvv):
+def piston_block(y, n, p, dp_dt, T_oil, P, force, want_jacobian, Jvx, Jvv):
     """Pressure, return spring, stop, damping and fill resistance on the piston (MODEL.md 2,
-    11b).  Returns the explicit time derivative of the piston force (through p(t): the
-    pressure itself and a pressure-dependent feed resistance) for the Rosenbrock stages."""
+    11b; the resistances at the oil temperature ``T_oil``, physics/actuator.py).  Returns the
+    explicit time derivative of the piston force (through p(t): the pressure itself and a
+    pressure-dependent feed resistance) for the Rosenbrock stages."""
     x0 = y[0]
     v0 = y[n + 1]
     F_rs, dF_rs = return_spring_force(x0, P[Slot.k_r], P[Slot.return_spring_preload])
@@ -452,8 +456,12 @@ def piston_block(y, n, p, dp_dt, P, force, want_jacobian, Jvx, Jvv):
     # feed / drain resistance of the piston chamber (MODEL.md 11b fill stroke; 0 = off)
     A2 = P[Slot.A_p] * P[Slot.A_p]
     R_fill = fill_resistance_at(p, P[Slot.fill_resistance], P[Slot.fill_pressure_exponent])
-    F_fill, dfill_dv = fill_force(v0, R_fill * A2,
-                                  P[Slot.drain_resistance] * A2, P[Slot.fill_velocity_smoothing])
+    R_fill *= line_viscosity_factor(T_oil, P[Slot.eta_0], P[Slot.T_0],
+                                    P[Slot.fill_viscosity_exponent])
+    R_drain = P[Slot.drain_resistance] * line_viscosity_factor(
+        T_oil, P[Slot.eta_0], P[Slot.T_0], P[Slot.drain_viscosity_exponent])
+    F_fill, dfill_dv = fill_force(v0, R_fill * A2, R_drain * A2,
+                                  P[Slot.fill_velocity_smoothing])
     force[0] += p * P[Slot.A_p] + F_rs + F_stop - P[Slot.c_s] * v0 + F_fill
     if want_jacobian:
         Jvx[0, 0] += (dF_rs + dstop_dx) / P[Slot.m_p]
@@ -566,7 +574,7 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
         Jwx[:] = 0.0
     T_c_total, T_v_total = gaps_block(y, n, eta, T_film, dw, sgn_dw, dsgn_dw, P, force,
                                       torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw)
-    dF0_dt = piston_block(y, n, p, dp_dt, P, force, want_jacobian, Jvx, Jvv)
+    dF0_dt = piston_block(y, n, p, dp_dt, U[U_T_OIL], P, force, want_jacobian, Jvx, Jvv)
     springs_block(y, n, P, force, want_jacobian, Jvx, Jvv)
     splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw)
     for i in range(ne):

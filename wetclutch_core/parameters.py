@@ -304,6 +304,21 @@ class ClutchParameters:
         "speed independent of the commanded pressure)",
         "MODEL.md 11b (fill stroke) [assumed]; bounds 0..1: physics/actuator.py", 0.0, 1.0,
         strict=False, off=0.0)
+    pressure_lag_viscosity_exponent: float = _p(
+        "1", "viscosity exponent n of the actuator lag: tau_p (eta(T_oil) / eta(T_0))^n; 1 = a "
+        "laminar feed line (Hagen-Poiseuille), 0 = a lag that ignores the oil temperature",
+        "MODEL.md 11b [assumed]: laminar line (Merritt 1967), physics/actuator.py", 0.0, 1.0,
+        strict=False, off=1.0)
+    fill_viscosity_exponent: float = _p(
+        "1", "viscosity exponent n of the feed resistance: R_f (eta(T_oil) / eta(T_0))^n; 0 = "
+        "the valve's metering orifice (supply-limited fill), 1 = a laminar feed",
+        "MODEL.md 11b [assumed]: sharp orifice (Merritt 1967), physics/actuator.py", 0.0, 1.0,
+        strict=False, off=0.0)
+    drain_viscosity_exponent: float = _p(
+        "1", "viscosity exponent n of the exhaust resistance: R_d (eta(T_oil) / eta(T_0))^n; 0 "
+        "= the valve's exhaust orifice, 1 = a laminar exhaust",
+        "MODEL.md 11b [assumed]: sharp orifice (Merritt 1967), physics/actuator.py", 0.0, 1.0,
+        strict=False, off=0.0)
     fill_velocity_smoothing: float = _p(
         "m/s", "piston speed over which the feed resistance switches on (advance vs. drain)",
         "MODEL.md 11b [assumed]: 0.01 mm/s, well below fill speeds of mm/s and the piston's "

@@ -35,11 +35,37 @@ C_d A_v sqrt(2 (p_s - p_c) / rho) with p_c << p_s during the fill).  Both are on
 R_f(p) = R_f (p / P_FILL_REF)^k: k = 1 is the supply-limited fill (p_pist = p (1 - v / v_f),
 v_f = P_FILL_REF / (R_f A_p) the fill speed), k in 0..1 in between.  P_FILL_REF = 1.6 MPa is
 Table 1's control pressure, so R_f keeps its meaning there whatever k.
+
+Viscosity in the oil paths (MODEL.md 11b: "a laminar path scales with eta(T), a sharp orifice
+does not").  Each path's parameter is its value at the viscosity's reference temperature T_0
+(40 degC, MODEL.md 6: the base oil temperature of Tables 2-3); at another oil temperature it is
+multiplied by (eta(T_oil) / eta(T_0))^n (:func:`line_viscosity_factor`), n its
+``*_viscosity_exponent``.  The laws are the textbook ones (H. E. Merritt, *Hydraulic Control
+Systems*, Wiley 1967, ch. 2-3: the laminar resistance of a line 128 eta L / (pi d^4) and the
+sharp-edged orifice C_d A sqrt(2 dp / rho), whose discharge coefficient is independent of the
+viscosity at the Reynolds numbers of valve metering edges):
+
+* the pressure lag tau_p is the time constant R C of the chamber's compliance C = V / beta
+  (the oil's bulk modulus, weakly temperature-dependent: taken constant) charged through the
+  feed line and the shaft's drillings between the control valve and the chamber, a long
+  narrow path: laminar, n = 1 (``pressure_lag_viscosity_exponent``).  This is the path that
+  paces the piston's return on release, so it is also what makes the release faster in warm
+  oil (with the films, MODEL.md 10's explanation of the temperature sweep);
+* the fill resistance R_f of the supply-limited fill is the wide-open valve's metering
+  orifice (Watechagit and Srinivasan 2003, above): n = 0 (``fill_viscosity_exponent``);
+  a laminar feed from the control pressure (k = 0) would take n = 1;
+* the exhaust resistance R_d is the valve's exhaust port, an orifice: n = 0
+  (``drain_viscosity_exponent``).
+
+The oil temperature here is the supply's, the input T_oil: the lines carry sump oil, not the
+pack's (MODEL.md 11i heats the films only).
 """
 
 import math
 
 from numba import njit
+
+from wetclutch_core.physics.viscosity import roelands_viscosity
 
 
 @njit(cache=True)
@@ -64,6 +90,21 @@ def lagged_pressure(t: float, p0: float, slope: float, t_ref: float, q0: float, 
 
 #: control pressure at which the feed resistance is R_f whatever its exponent k (Table 1) [Pa]
 P_FILL_REF = 1.6e6
+
+
+@njit(cache=True)
+def line_viscosity_factor(T_oil: float, eta_0: float, T_0: float, exponent: float) -> float:
+    """(eta(T_oil, 0) / eta_0)^n: how a hydraulic path's resistance or time constant scales
+    with the oil temperature (module docstring, "Viscosity in the oil paths").
+
+    n = 1 for a laminar path (Hagen-Poiseuille, R = 128 eta L / (pi d^4)), n = 0 for a sharp
+    orifice (C_d A sqrt(2 dp / rho), no viscosity); eta is Roelands' (MODEL.md 6) at the oil
+    temperature and ambient pressure, eta_0 its value at T_0, the temperature at which the
+    path's parameter is stated.  Returns exactly 1.0 for n = 0.
+    """
+    if exponent == 0.0:
+        return 1.0
+    return (roelands_viscosity(T_oil, 0.0, eta_0, T_0) / eta_0) ** exponent
 
 
 @njit(cache=True)

@@ -389,6 +389,10 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     if shipped:
         lines += front_validation_lines(shipped[0])
     lines += figures_section(figures, report_dir)
+    from wetclutch_core.studies.envelope import envelope_section
+
+    folder = Path(next(iter(figures.values()))).parent if figures else None
+    lines += envelope_section(params, folder, Path(report_dir))
     return "\n".join(lines) + "\n"
 
 
