@@ -12,7 +12,8 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from wetclutch_core.studies.discrimination import GROUPS, u_gd_key
+from wetclutch_core.studies.discrimination_study import u_gd_key
+from wetclutch_core.studies.objective import GROUPS
 
 
 def _pct(x: Any) -> str:

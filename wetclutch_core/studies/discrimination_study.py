@@ -1,44 +1,43 @@
-"""``wetclutch discriminate``: fit, assess and compare the MODEL.md 11 variants (MODEL.md 10:
-Table 2 fitted, Table 3 validation).
+"""Model discrimination over the MODEL.md 11 variants (MODEL.md 10: Table 2 fitted, Table 3
+validation): what ``wetclutch discriminate`` does after a fit, as plain functions.
 
-For each variant of ``discrimination.VARIANTS``: a global fit to Table 2 only
-(:func:`discrimination.fit_variant`), then :func:`assess` (Table 2, Table 3 as validation, the
-temperature sweep as prediction, the five behaviours of MODEL.md 8 at every Table 2/3 point,
-the disengagement order) and :func:`identifiability` (cost profile of each fitted parameter and
-its correlation with the others).  Everything is written as data: one JSON file per variant
-and ``summary.csv`` in the output folder (default ``docs/discrimination``); the validation
-report is generated from those files (``wetclutch reproduce``).
+For a fitted variant (``fitting.fit_variant``): :func:`assess` runs Table 2, Table 3 (validation,
+never fitted), the temperature sweep (prediction), the five behaviours of MODEL.md 8 at every
+Table 2/3 point and the disengagement order; :func:`identifiability` profiles the cost around
+the optimum and estimates the parameter correlations from the Gauss-Newton matrix J^T J of the
+Table 2 residuals.  Everything is written as data: one JSON record per variant
+(:func:`study_record`, :func:`write_record`) and ``summary.csv`` in the output folder (default
+``docs/discrimination``); the validation report is generated from those files.  The parameter
+sets that ship are written from fits by :func:`write_parameter_set`.
 """
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import datetime as _dt
 import json
 import math
-import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from wetclutch_core.parameters import ClutchParameters
-from wetclutch_core.studies.discrimination import (
-    VARIANTS,
+from wetclutch_core.studies.fitting import (
     FitResult,
     FitSettings,
-    Variant,
-    cost_of,
+    FrontMember,
+    table2_points,
+)
+from wetclutch_core.studies.objective import (
+    GroupSummary,
+    PointRun,
+    Residual,
+    Residuals,
     evaluate_member,
-    expected_evaluations,
-    fit_variant,
     friction_range,
-    member_residuals,
-    refine_variant,
     relative_change,
     run_point,
-    u_gd_key,
 )
 from wetclutch_core.studies.paper_targets import (
     CALIBRATION_TOLERANCE,
@@ -47,27 +46,33 @@ from wetclutch_core.studies.paper_targets import (
     TEMPERATURE_SWEEP,
     VALIDATION_TOLERANCE,
 )
+from wetclutch_core.studies.variants import Variant, load_variants
 
 DEFAULT_OUT = Path("docs") / "discrimination"
 REPRODUCTION_SET_NAME = "paper_reproduction"
+CALIBRATED_SET_NAME = "paper_calibrated"
 PROFILE_STEPS = (-0.1, -0.05, 0.05, 0.1)  # in the unit box of each free parameter
 
 
-def _assess_task(task: tuple) -> dict[str, Any]:
+def u_gd_key(u_gd_variant: str) -> str:
+    """The record field of a U_gd variant: ``U_gd`` (printed, gaps 0..n) or ``U_gd_pairs``."""
+    return "U_gd" if u_gd_variant == "printed" else "U_gd_pairs"
+
+
+def _assess_task(task: tuple) -> PointRun:
     params, point, checks = task
     return run_point(params, point, checks)
 
 
-def _errors(row: dict[str, Any], point) -> dict[str, float]:
+def _errors(run: PointRun, point) -> dict[str, float]:
     def rel(model, paper):
         return (model - paper) / paper if paper and math.isfinite(model) else math.nan
 
-    return {"t_e": rel(row["t_e"], point.engagement_time_s),
-            "t_d": rel(row["t_d"], point.disengagement_time_s),
-            "U_gd": (row["U_gd"] - point.gap_deviation_coefficient
-                     if point.gap_deviation_coefficient is not None else math.nan),
-            "U_gd_pairs": (row["U_gd_pairs"] - point.gap_deviation_coefficient
-                           if point.gap_deviation_coefficient is not None else math.nan)}
+    u_paper = point.gap_deviation_coefficient
+    return {"t_e": rel(run.t_e, point.engagement_time_s),
+            "t_d": rel(run.t_d, point.disengagement_time_s),
+            "U_gd": run.U_gd - u_paper if u_paper is not None else math.nan,
+            "U_gd_pairs": run.U_gd_pairs - u_paper if u_paper is not None else math.nan}
 
 
 def _change(rows: list[dict[str, Any]], key: str) -> float:
@@ -118,71 +123,76 @@ def acceptance(table2: list[dict], table3: list[dict], trend: dict, u_key: str) 
 
 def assess(variant: Variant, base: ClutchParameters, values: dict[str, float], map_fn,
            u_gd_variant: str = "printed") -> dict[str, Any]:
-    """Every published comparison, trend and behaviour of ``variant`` at ``values``."""
+    """Every published comparison, trend and behaviour of ``variant`` at ``values`` (JSON-ready:
+    each row a :class:`PointRun` with its errors against the paper)."""
     params = variant.parameters(base, values)
     points = list(TABLE2) + list(TABLE3) + list(TEMPERATURE_SWEEP)
     tasks = [(params, pt, pt.table is not None) for pt in points]
-    rows = list(map_fn(_assess_task, tasks))
-    for row, pt in zip(rows, points, strict=True):
-        row["errors"] = _errors(row, pt)
-        row["paper"] = {"t_e": pt.engagement_time_s, "t_d": pt.disengagement_time_s,
-                        "U_gd": pt.gap_deviation_coefficient}
+    rows = []
+    for run, pt in zip(map_fn(_assess_task, tasks), points, strict=True):
+        rows.append(dataclasses.asdict(run) | {
+            "errors": _errors(run, pt),
+            "paper": {"t_e": pt.engagement_time_s, "t_d": pt.disengagement_time_s,
+                      "U_gd": pt.gap_deviation_coefficient}})
     t2, t3, tt = rows[:3], rows[3:6], rows[6:]
     u_key = u_gd_key(u_gd_variant)
     trend = trends(t2, t3, tt, u_key)
     acc = acceptance(t2, t3, trend, u_key)
-    nominal = t2[-1]  # 2488 rpm, 1.6 MPa: the default run of every command
-    behaviours_all = all(all(r.get("behaviours", {"never engaged": False}).values())
+    nominal = t2[-1]  # 2488 rpm, 1.6 MPa
+    behaviours_all = all(r["behaviours"] is not None and all(r["behaviours"].values())
                          for r in t2 + t3)
     return {"table2": t2, "table3": t3, "temperature": tt, "trends": trend, "acceptance": acc,
-            "behaviours_nominal": nominal.get("behaviours", {}),
-            "behaviour_notes_nominal": nominal.get("behaviour_notes", {}),
+            "behaviours_nominal": nominal["behaviours"] or {},
+            "behaviour_notes_nominal": nominal["behaviour_notes"],
             "behaviours_all_points": behaviours_all,
-            "disengagement_order": nominal.get("disengagement_order", "n/a"),
-            "engagement_order": nominal.get("engagement_order", "n/a"),
-            "holding_ratio_1p3MPa": nominal.get("holding_ratio_1p3MPa", math.nan),
+            "disengagement_order": nominal["disengagement_order"] or "n/a",
+            "engagement_order": nominal["engagement_order"] or "n/a",
+            "holding_ratio": nominal["holding_ratio"],
             "friction_range": list(friction_range(params)),
             "targets_met": sum(v["met"] for v in acc.values()), "targets": len(acc)}
 
 
-def identifiability(fit: FitResult, base: ClutchParameters, settings: FitSettings,
-                    map_fn) -> dict[str, Any]:
-    """Cost profile of each fitted parameter and the Gauss-Newton correlations.
-
-    Each free parameter is moved by ``PROFILE_STEPS`` in its unit box (others held); the
-    central differences at +-0.05 give the residual Jacobian J, and (J^T J)^-1 the covariance
-    in the unit box (residuals are in tolerance units: sigma_u is the move that costs 0.5).
-    """
-    variant = fit.variant
-    free = variant.free
+def _profile_members(fit: FitResult) -> tuple[list[dict[str, float]], list[tuple[int, float]]]:
+    free = fit.variant.free
     u0 = np.array([fp.to_unit(fit.values[fp.name]) for fp in free])
     members, where = [], []
     for i in range(len(free)):
         for step in PROFILE_STEPS:
             u = u0.copy()
             u[i] = min(max(u[i] + step, 0.0), 1.0)
-            members.append({fp.name: fp.from_unit(float(x)) for fp, x in zip(free, u,
-                                                                              strict=True)})
+            members.append({fp.name: fp.from_unit(float(x))
+                            for fp, x in zip(free, u, strict=True)})
             where.append((i, float(u[i] - u0[i])))
-    tasks = [(variant, base, vals, settings.points, settings.check_index) for vals in members]
-    residuals = [member_residuals(rec, settings.points, settings.u_gd_variant,
-                                  settings.u_gd_trend)
-                 for rec in map_fn(evaluate_member, tasks)]
-    r0 = np.asarray(fit.residuals)
+    return members, where
+
+
+def identifiability(fit: FitResult, base: ClutchParameters, map_fn) -> dict[str, Any]:
+    """Cost profile of each fitted parameter and the Gauss-Newton correlations.
+
+    Each free parameter is moved by ``PROFILE_STEPS`` in its unit box (others held); the
+    central differences at +-0.05 give the residual Jacobian J, and (J^T J)^-1 the covariance
+    in the unit box (residuals are in tolerance units: sigma_u is the move that costs 0.5).
+    """
+    free, settings = fit.variant.free, fit.settings
+    members, where = _profile_members(fit)
+    tasks = [(fit.variant, base, vals, settings.points, settings.check_index)
+             for vals in members]
+    residuals = [settings.residuals(rec) for rec in map_fn(evaluate_member, tasks)]
+    r0 = fit.residuals.vector
     J = np.zeros((r0.size, len(free)))
     profiles: dict[str, list[list[float]]] = {fp.name: [[0.0, fit.cost]] for fp in free}
     steps: dict[int, dict[float, np.ndarray]] = {i: {} for i in range(len(free))}
     for (i, du), r in zip(where, residuals, strict=True):
-        profiles[free[i].name].append([du, cost_of(r)])
+        profiles[free[i].name].append([du, r.cost])
         if du != 0.0:
-            steps[i][du] = r
+            steps[i][du] = r.vector
     for i in range(len(free)):
         pos = [d for d in steps[i] if d > 0]
         neg = [d for d in steps[i] if d < 0]
-        hi, lo = (min(pos), steps[i][min(pos)]) if pos else (0.0, r0)
-        lo_d, lo_r = (max(neg), steps[i][max(neg)]) if neg else (0.0, r0)
-        if hi != lo_d:
-            J[:, i] = (lo - lo_r) / (hi - lo_d)
+        hi, hi_r = (min(pos), steps[i][min(pos)]) if pos else (0.0, r0)
+        lo, lo_r = (max(neg), steps[i][max(neg)]) if neg else (0.0, r0)
+        if hi != lo:
+            J[:, i] = (hi_r - lo_r) / (hi - lo)
     cov = np.linalg.pinv(J.T @ J)
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -198,24 +208,49 @@ def identifiability(fit: FitResult, base: ClutchParameters, settings: FitSetting
     return {"parameters": out, "correlation": np.nan_to_num(corr).round(3).tolist()}
 
 
-def study_record(fit: FitResult, settings: FitSettings, assessment: dict, ident: dict,
-                 base_name: str) -> dict[str, Any]:
+# ---------------------------------------------------------------------------------------
+# records: a fit as JSON and back
+# ---------------------------------------------------------------------------------------
+def fit_record(fit: FitResult) -> dict[str, Any]:
+    """The ``fit`` part of a study record: the settings, the named residuals, the search."""
+    return {"cost": fit.cost, "residuals": [dataclasses.asdict(r) for r in fit.residuals.items],
+            "evaluations": fit.evaluations, "wall_time_s": fit.wall_time_s,
+            "history": fit.history, **fit.settings.recorded(),
+            "pareto_front": [dataclasses.asdict(m.summary) | {"values": m.values}
+                             for m in fit.front],
+            "admissible_members_meeting": fit.combinations,
+            "engagement_vs_locking": fit.locking, "method": fit.method}
+
+
+def fit_from_record(variant: Variant, record: dict[str, Any]) -> FitResult:
+    """The :class:`FitResult` a study record stores (inverse of :func:`fit_record`)."""
+    f = record["fit"]
+    names = {fl.name for fl in dataclasses.fields(FitSettings)} - {"points"}
+    settings = FitSettings(**{k: f[k] for k in names if k in f},
+                           points=table2_points(f.get("points_rpm",
+                                                      [p.rotation_speed_rpm for p in TABLE2])))
+    summary_names = [fl.name for fl in dataclasses.fields(GroupSummary)]
+    front = [FrontMember(m["values"], GroupSummary(**{k: m[k] for k in summary_names}))
+             for m in f.get("pareto_front", [])]
+    return FitResult(variant, settings, {p["name"]: p["value"] for p in record["free"]},
+                     Residuals(tuple(Residual(**r) for r in f["residuals"])),
+                     f["evaluations"], f["wall_time_s"], f["history"], front,
+                     f.get("admissible_members_meeting", {}),
+                     f.get("engagement_vs_locking", {}),
+                     f.get("method", "differential evolution"))
+
+
+def study_record(fit: FitResult, assessment: dict, ident: dict, base_name: str
+                 ) -> dict[str, Any]:
     """One variant's study result as plain data (JSON-ready)."""
     v = fit.variant
     return {
         "variant": v.name, "mechanisms": v.mechanisms, "description": v.description,
         "base": base_name, "date": _dt.date.today().isoformat(),
-        "fixed": {k: val for k, val in v.fixed},
+        "fixed": dict(v.fixed),
         "free": [{"name": fp.name, "lower": fp.lower, "upper": fp.upper, "log": fp.log_scale,
                   "reason": fp.reason, "value": fit.values[fp.name]} for fp in v.free],
-        "fit": {"cost": fit.cost, "residuals": fit.residuals, "evaluations": fit.evaluations,
-                "wall_time_s": fit.wall_time_s, "history": fit.history,
-                "maxiter": settings.maxiter, "popsize": settings.popsize,
-                "seed": settings.seed, "u_gd_variant": settings.u_gd_variant,
-                "u_gd_trend": settings.u_gd_trend, "check_all": settings.check_all,
-                "pareto_front": fit.front, "admissible_members_meeting": fit.combinations,
-                "engagement_vs_locking": fit.locking, "method": fit.method},
-        "assessment": assessment, "identifiability": ident,
+        "fit": fit_record(fit), "assessment": assessment, "identifiability": ident,
     }
 
 
@@ -242,10 +277,12 @@ def write_record(record: dict[str, Any], out_dir: Path) -> Path:
 
 
 def load_records(out_dir: Path) -> list[dict[str, Any]]:
-    """Every variant record in ``out_dir``, in the order of ``VARIANTS``, then any others."""
+    """Every variant record in ``out_dir`` (not the search history), in the order of the
+    variants file, then any others."""
     recs = {p.stem: json.loads(p.read_text(encoding="utf-8"))
-            for p in sorted(Path(out_dir).glob("*.json"))}
-    order = [n for n in VARIANTS if n in recs] + [n for n in recs if n not in VARIANTS]
+            for p in sorted(Path(out_dir).glob("*.json")) if p.stem != "history"}
+    names = load_variants()
+    order = [n for n in names if n in recs] + [n for n in recs if n not in names]
     return [recs[n] for n in order]
 
 
@@ -274,6 +311,7 @@ def summary_rows(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def write_summary(records: list[dict[str, Any]], out_dir: Path) -> Path:
+    """``<out_dir>/summary.csv``: :func:`summary_rows` (atomic)."""
     import csv
     import io
 
@@ -293,257 +331,81 @@ def write_summary(records: list[dict[str, Any]], out_dir: Path) -> Path:
     return path
 
 
-def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_name: str,
-                           path: Path) -> Path:
-    """The variant of ``record`` at its fitted values as the parameter set paper_reproduction
-    (TOML; the study's numbers in its header and [meta])."""
+# ---------------------------------------------------------------------------------------
+# the parameter sets that ship
+# ---------------------------------------------------------------------------------------
+def residual_lines(fit: FitResult, runs: list[PointRun]) -> list[str]:
+    """Human-readable lines: paper vs model per fitted point, holding, cost and residuals."""
+    s = fit.settings
+    lines = []
+    for p, run in zip(s.points, runs, strict=True):
+        lines.append(
+            f"{p.rotation_speed_rpm:g} rpm {p.oil_pressure_MPa:g} MPa: "
+            f"t_e {_f(run.t_e)} s (paper {p.engagement_time_s}), "
+            f"t_d {_f(run.t_d)} s (paper {p.disengagement_time_s}), "
+            f"U_gd[{s.u_gd_variant}] {_f(run.u_gd(s.u_gd_variant))} "
+            f"(paper {p.gap_deviation_coefficient})")
+    checked = [r for r in runs if r.behaviours is not None]
+    holding = checked[-1].holding_ratio if checked else math.nan
+    lines.append(f"holding capacity at 1.3 MPa / T_r = {holding:.3f}; settled: "
+                 + ", ".join("yes" if r.settled else "no" for r in runs))
+    lines.append(f"cost 0.5*sum(r^2) = {fit.cost:.4g}; residuals: "
+                 + ", ".join(f"{r.name} {r.value:+.3f}" for r in fit.residuals.items))
+    return lines
+
+
+def _f(x: float) -> str:
+    return f"{x:.4f}" if math.isfinite(x) else "nan"
+
+
+def write_parameter_set(name: str, fit: FitResult, base: ClutchParameters, base_name: str,
+                        path: Path, summary: list[str], extra_meta: dict[str, Any]) -> Path:
+    """The fitted variant as the parameter set ``name`` (TOML): the fit's settings, values,
+    bounds and ``summary`` lines in its header, the same as data in its [meta]."""
     from wetclutch_core.io import write_text_atomic
     from wetclutch_core.parameters import to_toml
 
-    variant = VARIANTS[record["variant"]]
-    values = {p["name"]: p["value"] for p in record["free"]}
-    params = variant.parameters(base, values)
-    a = record["assessment"]
+    v, s = fit.variant, fit.settings
+    today = _dt.date.today().isoformat()
     header = [
-        f'Parameter set "{REPRODUCTION_SET_NAME}": written by `wetclutch discriminate '
-        f'--write-set` on {_dt.date.today().isoformat()}.',
-        f"Variant {variant.name} (MODEL.md 11 {variant.mechanisms}: {variant.description}) on "
-        f"{base_name}, fitted to Table 2 only (U_gd variant {record['fit']['u_gd_variant']}"
-        + ("; with its U_gd speed trend" if record["fit"].get("u_gd_trend") else "")
-        + "); Table 3 is validation.",
-        f"Reproduction targets met: {a['targets_met']} of {a['targets']}; behaviours "
-        f"of MODEL.md 8 at 2488 rpm: {sum(a['behaviours_nominal'].values())} of 5.",
-        "", "Fitted values (bounds):"]
-    header += [f"  {p['name']} = {p['value']:.6g}  [{p['lower']:g}, {p['upper']:g}]"
-               for p in record["free"]]
-    header += [f"  fixed: {k} = {v}" for k, v in variant.fixed]
-    header += ["", "See docs/VALIDATION.md (model discrimination) for every number."]
-    meta = {"name": REPRODUCTION_SET_NAME, "source": f"{base_name} + MODEL.md 11 variant "
-            f"{variant.name}, `wetclutch discriminate`", "date": record["date"],
-            "variant": variant.name, "free_parameters": [p["name"] for p in record["free"]],
-            "bounds_lower": [p["lower"] for p in record["free"]],
-            "bounds_upper": [p["upper"] for p in record["free"]],
-            "u_gd_variant": record["fit"]["u_gd_variant"],
-            "u_gd_trend": bool(record["fit"].get("u_gd_trend", False)),
-            "cost": record["fit"]["cost"],
-            "targets_met": a["targets_met"], "targets": a["targets"],
-            "behaviours_kept": sum(bool(v) for v in a["behaviours_nominal"].values()),
-            "behaviours_all_points": bool(a["behaviours_all_points"]),
-            # the default of every command only if every reproduction target is met (parameters.py)
-            "meets_acceptance": bool(a["targets_met"] == a["targets"]
-                                     and all(a["behaviours_nominal"].values())
-                                     and a["behaviours_all_points"])}
-    write_text_atomic(path, to_toml(params, meta, "\n".join(header)))
+        f'Parameter set "{name}": written by the fitting framework (studies/fitting.py) on '
+        f"{today}.",
+        f"Variant {v.name} (MODEL.md 11 {v.mechanisms}: {v.description}) on {base_name}, "
+        f"fitted to Table 2 only ({', '.join(f'{p.rotation_speed_rpm:g}' for p in s.points)} "
+        f"rpm; U_gd variant {s.u_gd_variant}, weight {s.u_gd_weight:g}"
+        + ("; with its U_gd speed trend" if s.u_gd_trend else "")
+        + f") by differential evolution (maxiter {s.maxiter}, popsize {s.popsize}, seed "
+        f"{s.seed}); Table 3 is validation.", "", "Fitted values (bounds) vs the base set:"]
+    header += [f"  {fp.name} = {fit.values[fp.name]:.6g}  [{fp.lower:g}, {fp.upper:g}]  (was "
+               f"{getattr(base, fp.name):.6g}): {fp.reason}" for fp in v.free]
+    header += [f"  fixed: {k} = {val}" for k, val in v.fixed]
+    header += [""] + summary + ["", "See docs/VALIDATION.md for what the fit reaches."]
+    meta = {"name": name, "source": f"{base_name} + MODEL.md 11 variant {v.name} fitted to "
+            "the paper's Table 2", "date": today, "variant": v.name,
+            "free_parameters": [fp.name for fp in v.free],
+            "bounds_lower": [fp.lower for fp in v.free],
+            "bounds_upper": [fp.upper for fp in v.free],
+            "u_gd_variant": s.u_gd_variant, "u_gd_weight": s.u_gd_weight,
+            "u_gd_trend": s.u_gd_trend, "holding_margin": s.holding_margin, "cost": fit.cost,
+            "residual_names": fit.residuals.names(),
+            "residuals": [float(r) for r in fit.residuals.vector]} | extra_meta
+    write_text_atomic(path, to_toml(v.parameters(base, fit.values), meta, "\n".join(header)))
     return path
 
 
-# ---------------------------------------------------------------------------------------
-# command line
-# ---------------------------------------------------------------------------------------
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``wetclutch discriminate``."""
-    from wetclutch_core.commands.args import count_type, seed_type
-
-    parser.add_argument("--variant", action="append", choices=tuple(VARIANTS), default=None,
-                        help="variant to fit (repeatable; default: all): "
-                             + "; ".join(f"{v.name} = {v.description}"
-                                         for v in VARIANTS.values()))
-    parser.add_argument("--base", default="paper_table1", metavar="NAME_OR_FILE",
-                        help="parameter set the variants start from (default %(default)s)")
-    parser.add_argument("--maxiter", type=count_type(1), default=FitSettings.maxiter,
-                        help="differential-evolution generations (default %(default)s)")
-    parser.add_argument("--popsize", type=count_type(1), default=FitSettings.popsize,
-                        help="population per free parameter (default %(default)s)")
-    parser.add_argument("--seed", type=seed_type, default=FitSettings.seed,
-                        help="random seed of the global fit (default %(default)s)")
-    parser.add_argument("--u-gd-variant", choices=("printed", "pairs"), default="printed",
-                        help="U_gd fitted and judged (default %(default)s: Eq. 18 as printed)")
-    parser.add_argument("--fit-u-gd-trend", action="store_true",
-                        help="also fit Table 2's U_gd speed trend (the relative change of "
-                             "U_gd,sep from 888 to 2488 rpm against the paper's -1.1 %%, over a "
-                             "5 %% tolerance); recorded with the fit")
-    parser.add_argument("--check-all", action="store_true",
-                        help="check the five behaviours of MODEL.md 8 at every Table 2 speed "
-                             "(default: at 2488 rpm) and at Table 1's 2388 rpm (the default "
-                             "run), and that the pack settles there and at the 1.3 MPa "
-                             "engagement check; recorded with the fit")
-    parser.add_argument("--start-from", metavar="RECORD.json", default=None,
-                        help="instead of the global fit, continue another fit locally: "
-                             "Nelder-Mead from the fitted values in this record (a "
-                             "discriminate JSON holding every free parameter of the one "
-                             "--variant), e.g. after a regularisation is tightened")
-    parser.add_argument("--refine-evaluations", type=count_type(2), default=400,
-                        help="members the --start-from continuation may evaluate "
-                             "(default %(default)s)")
-    parser.add_argument("--workers", type=count_type(0), default=2,
-                        help="sweep-engine worker processes (default %(default)s; 0 = here)")
-    parser.add_argument("--out", default=str(DEFAULT_OUT), metavar="FOLDER",
-                        help="where the study's JSON/CSV go (default %(default)s)")
-    parser.add_argument("--assess-only", action="store_true",
-                        help="re-assess the fitted values already in --out, fit nothing")
-    parser.add_argument("--records-only", action="store_true",
-                        help="neither fit nor assess: rebuild summary.csv (and --write-set) from "
-                             "the records already in --out")
-    parser.add_argument("--write-set", metavar="FILE.toml", nargs="?", default=None,
-                        const=f"{REPRODUCTION_SET_NAME}.toml",
-                        help="write the best variant keeping all five behaviours of MODEL.md 8 "
-                             f"as the parameter set {REPRODUCTION_SET_NAME} (default file: "
-                             "%(const)s in the working directory; the shipped copy lives in "
-                             "wetclutch_core/parameter_sets/)")
-    parser.add_argument("--force", action="store_true",
-                        help="overwrite the records of the fitted variants in --out and an "
-                             "existing --write-set file")
-
-
-def output_problems(args: argparse.Namespace, out_dir: Path, names: list[str]) -> list[str]:
-    """What is wrong with --out and --write-set, checked before any fit: --out must be a
-    folder (created if missing, its parent must exist); records of the variants to fit are
-    not overwritten without --force; --write-set is a .toml file in an existing folder."""
-    problems = []
-    if out_dir.exists() and not out_dir.is_dir():
-        problems.append(f"--out {str(out_dir)!r} is a file; give a folder")
-    elif not out_dir.exists() and not out_dir.parent.is_dir():
-        problems.append(f"--out {str(out_dir)!r}: folder {str(out_dir.parent)!r} does not "
-                        "exist (create it first)")
-    elif out_dir.is_dir() and not args.force and not args.assess_only:
-        taken = [n for n in names if (out_dir / f"{n}.json").exists()]
-        if taken:
-            problems.append(f"--out {str(out_dir)!r} already holds the records of "
-                            f"{', '.join(taken)}; add --force to refit them, or give another "
-                            "folder")
-    if args.write_set:
-        target = Path(args.write_set)
-        if target.suffix.lower() != ".toml":
-            problems.append(f"--write-set {args.write_set!r}: a parameter set is a .toml file")
-        elif target.is_dir():
-            problems.append(f"--write-set {args.write_set!r} is a folder; give a file name")
-        elif not target.parent.resolve().is_dir():
-            problems.append(f"--write-set {args.write_set!r}: folder {str(target.parent)!r} "
-                            "does not exist (create it first)")
-        elif target.exists() and not args.force:
-            problems.append(f"--write-set {args.write_set!r} exists; add --force to "
-                            "overwrite it")
-    return problems
-
-
-def run(args: argparse.Namespace) -> int:
-    """``wetclutch discriminate``: global fit of each MODEL.md 11 variant to Table 2 only,
-    then Table 3 (validation), temperature sweep (prediction), behaviours, identifiability.
-
-    Writes one JSON per variant and summary.csv (docs/discrimination by default); the
-    validation report quotes them.
-    """
-    from wetclutch_core.commands.args import CliError, raise_problems
-    from wetclutch_core.commands.progress import progress_bar
-    from wetclutch_core.parameters import ParameterError, load_parameters
-    from wetclutch_core.studies.sweep.engine import make_backend, worker_count
-
-    out_dir = Path(args.out)
-    names = [] if args.records_only else (args.variant or list(VARIANTS))
-    raise_problems(output_problems(args, out_dir, names), "wetclutch discriminate")
-    args.workers, note = worker_count(args.workers, points=10**9)  # capped at the usable CPUs
-    if note:
-        print(f"wetclutch: {note}", file=sys.stderr)
-    try:
-        base = load_parameters(args.base)
-    except ParameterError as exc:
-        raise CliError(str(exc)) from None
-    settings = FitSettings(u_gd_variant=args.u_gd_variant, maxiter=args.maxiter,
-                           popsize=args.popsize, seed=args.seed,
-                           u_gd_trend=args.fit_u_gd_trend, check_all=args.check_all)
-    previous = {r["variant"]: r for r in load_records(out_dir)} if args.assess_only else {}
-    if args.assess_only and not all(n in previous for n in names):
-        raise CliError(f"--assess-only: no fitted record in {out_dir} for "
-                       + ", ".join(n for n in names if n not in previous))
-    start, start_name = start_values(args, names)
-    backend = make_backend(args.workers) if names else None
-    if backend is not None:
-        backend.start()
-    try:
-        for name in names:
-            variant = VARIANTS[name]
-            if args.assess_only:
-                fit = _fit_from_record(variant, previous[name])
-                fitted = previous[name]["fit"]
-                settings = replace(settings, u_gd_trend=bool(fitted.get("u_gd_trend", False)),
-                                   check_all=bool(fitted.get("check_all", False)))
-            elif start is not None:
-                bar = progress_bar(args.refine_evaluations, f"refine {name}", "member")
-
-                def progress(n_new: int, cost: float, bar=bar) -> None:
-                    bar.update(n_new)
-                    bar.set_postfix(best=f"{cost:.3g}")
-
-                fit = refine_variant(variant, base, settings, start, args.refine_evaluations,
-                                     f"{args.start_from} ({start_name})", progress)
-                bar.close()
-            else:
-                bar = progress_bar(expected_evaluations(variant, settings), f"fit {name}",
-                                   "member")
-                best = [math.inf]
-
-                def progress(n_new: int, cost: float, bar=bar, best=best) -> None:
-                    best[0] = min(best[0], cost)
-                    bar.update(n_new)
-                    bar.set_postfix(best=f"{best[0]:.3g}")
-
-                fit = fit_variant(variant, base, settings, backend.map, progress)
-                bar.close()
-            print(f"  {name}: cost {fit.cost:.4g} after {fit.evaluations} members "
-                  f"({fit.wall_time_s:.0f} s); assessing ...", flush=True)
-            assessment = assess(variant, base, fit.values, backend.map, settings.u_gd_variant)
-            ident = identifiability(fit, base, settings, backend.map)
-            path = write_record(study_record(fit, settings, assessment, ident, args.base),
-                                out_dir)
-            print(f"  {name}: {assessment['targets_met']} of {assessment['targets']} "
-                  f"acceptance items met -> {path}", flush=True)
-    finally:
-        if backend is not None:
-            backend.close()
-    records = load_records(out_dir)
-    if not records:
-        raise CliError(f"no study records in {out_dir}: run `wetclutch discriminate` first")
-    print(f"  summary -> {write_summary(records, out_dir)}")
-    if args.write_set:
-        from wetclutch_core.studies.discrimination_report import best_variant
-
-        best = best_variant(records)
-        if best is None:
-            raise CliError("no variant keeps all five behaviours of MODEL.md 8: "
-                           f"{REPRODUCTION_SET_NAME} not written")
-        path = write_reproduction_set(best, base, args.base, Path(args.write_set))
-        print(f"  best variant {best['variant']} -> {path}")
-    return 0
-
-
-def start_values(args: argparse.Namespace, names: list[str]) -> tuple[dict | None, str]:
-    """The fitted values of ``--start-from`` (and the variant they were fitted for), checked
-    against the one variant to refine; (None, "") without it."""
-    from wetclutch_core.commands.args import CliError
-
-    if args.start_from is None:
-        return None, ""
-    if args.assess_only or args.records_only or len(names) != 1:
-        raise CliError("--start-from continues one fit: give exactly one --variant, without "
-                       "--assess-only or --records-only")
-    path = Path(args.start_from)
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-        start = {p["name"]: float(p["value"]) for p in record["free"]}
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise CliError(f"--start-from {args.start_from!r}: not a discriminate record "
-                       f"({exc.__class__.__name__}: {exc})") from None
-    missing = [fp.name for fp in VARIANTS[names[0]].free if fp.name not in start]
-    if missing:
-        raise CliError(f"--start-from {args.start_from!r} has no value of "
-                       f"{', '.join(missing)}, a free parameter of {names[0]}")
-    return start, str(record.get("variant", "?"))
-
-
-def _fit_from_record(variant: Variant, record: dict[str, Any]) -> FitResult:
-    f = record["fit"]
-    return FitResult(variant, {p["name"]: p["value"] for p in record["free"]}, f["cost"],
-                     f["residuals"], f["evaluations"], f["wall_time_s"], f["history"],
-                     f.get("pareto_front", []), f.get("admissible_members_meeting", {}),
-                     f.get("engagement_vs_locking", {}),
-                     f.get("method", "differential evolution"))
+def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_name: str,
+                           path: Path) -> Path:
+    """The variant of a study ``record`` at its fitted values as the parameter set
+    paper_reproduction (the study's verdict in its header and [meta])."""
+    fit = fit_from_record(load_variants()[record["variant"]], record)
+    a = record["assessment"]
+    summary = [f"Reproduction targets met: {a['targets_met']} of {a['targets']}; behaviours "
+               f"of MODEL.md 8 at 2488 rpm: {sum(a['behaviours_nominal'].values())} of 5."]
+    meta = {"targets_met": a["targets_met"], "targets": a["targets"],
+            "behaviours_kept": sum(bool(v) for v in a["behaviours_nominal"].values()),
+            "behaviours_all_points": bool(a["behaviours_all_points"]),
+            # the default of every command only if every reproduction target is met
+            "meets_acceptance": bool(a["targets_met"] == a["targets"]
+                                     and all(a["behaviours_nominal"].values())
+                                     and a["behaviours_all_points"])}
+    return write_parameter_set(REPRODUCTION_SET_NAME, fit, base, base_name, path, summary, meta)

@@ -184,7 +184,7 @@ def _mark(ok: bool) -> str:
 
 def engaged_diagnostics(params, result) -> dict[str, float]:
     """Clamp force, torque capacity and the paper's implied accelerating torque (2488 rpm)."""
-    from wetclutch_core.studies.calibration import holding_capacity_ratio
+    from wetclutch_core.studies.objective import holding_capacity_ratio
 
     t = result.times
     k = min(int(np.searchsorted(t, 1.9)), t.size - 1)
@@ -396,11 +396,12 @@ def front_validation_lines(record: dict) -> list[str]:
     """Table 3 (validation) at every member of the Table 2 Pareto front of one fitted variant:
     whether Table 2 determines what Table 3 tests.  Runs 3 scenarios a member."""
     from wetclutch_core.parameters import load_parameters
-    from wetclutch_core.studies.discrimination import VARIANTS, run_point
+    from wetclutch_core.studies.objective import run_point
     from wetclutch_core.studies.paper_targets import TABLE3
+    from wetclutch_core.studies.variants import load_variants
 
     front = record["fit"].get("pareto_front", [])
-    variant = VARIANTS.get(record["variant"])
+    variant = load_variants().get(record["variant"])
     if not front or variant is None:
         return []
     base = load_parameters(record.get("base", "paper_table1"))
@@ -418,7 +419,7 @@ def front_validation_lines(record: dict) -> list[str]:
     for m in sorted(front, key=lambda m: m["engagement_cost"]):
         errs = []
         for pt in TABLE3:
-            t_e = run_point(variant.parameters(base, m["values"]), pt, False)["t_e"]
+            t_e = run_point(variant.parameters(base, m["values"]), pt, False).t_e
             errs.append(t_e / pt.engagement_time_s - 1.0)
         errors_13.append(errs[0])
         if m["engagement_met"]:

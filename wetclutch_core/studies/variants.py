@@ -1,0 +1,151 @@
+"""The model variants of the fitting framework, read from ``variants.toml`` (data, not code).
+
+A :class:`Variant` is a combination of MODEL.md 11 mechanisms: the values it fixes (switches,
+values held at a bound), the parameters it fits (:class:`FreeParameter`, at most ten: few free
+parameters, MODEL.md 10) and its fit's default settings.  A free parameter's search box is the
+field's own bounds in ``parameters.py`` (which cite their source) unless the variant narrows it;
+a box outside the field's bounds, an unknown field or an unknown setting is refused with every
+problem named (:class:`VariantError`).
+
+Adding a variant: add a ``[variants.NAME]`` table to ``studies/variants.toml`` (its header says
+which keys it takes); ``wetclutch discriminate --variant NAME`` then fits it.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from wetclutch_core.parameters import ClutchParameters, fields_info
+
+VARIANTS_FILE = Path(__file__).with_name("variants.toml")
+#: MODEL.md 10: few free parameters
+MAX_FREE = 10
+#: the fit settings a variant may set (fitting.FitSettings fields)
+SETTING_NAMES = ("u_gd_variant", "u_gd_weight", "u_gd_trend", "check_all", "maxiter", "popsize",
+                 "seed", "holding_margin")
+
+
+class VariantError(ValueError):
+    """A variant table is invalid; ``problems`` lists every issue."""
+
+    def __init__(self, problems: list[str]) -> None:
+        self.problems = list(problems)
+        super().__init__("variants: " + "; ".join(self.problems))
+
+
+@dataclass(frozen=True)
+class FreeParameter:
+    """One fitted parameter: its field, search box (SI), log-scaled search, reason.
+
+    The search runs on the unit box: u = (x - lower) / (upper - lower), or the same in log x.
+    """
+
+    name: str
+    lower: float
+    upper: float
+    log_scale: bool
+    reason: str
+
+    def to_unit(self, value: float) -> float:
+        """Map a value to [0, 1] of the search box."""
+        if self.log_scale:
+            return (math.log(value) - math.log(self.lower)) / (
+                math.log(self.upper) - math.log(self.lower))
+        return (value - self.lower) / (self.upper - self.lower)
+
+    def from_unit(self, u: float) -> float:
+        """Inverse of :meth:`to_unit` (u clipped to [0, 1])."""
+        u = min(max(u, 0.0), 1.0)
+        if self.log_scale:
+            return math.exp(math.log(self.lower) + u * (math.log(self.upper)
+                                                         - math.log(self.lower)))
+        return self.lower + u * (self.upper - self.lower)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A combination of MODEL.md 11 mechanisms: fixed values, free parameters, fit defaults."""
+
+    name: str
+    mechanisms: str  # letters of MODEL.md 11 ('-' = sections 1-8 only)
+    description: str
+    free: tuple[FreeParameter, ...]
+    fixed: tuple[tuple[str, Any], ...] = ()
+    settings: tuple[tuple[str, Any], ...] = field(default=())
+
+    def parameters(self, base: ClutchParameters, values: dict[str, float]) -> ClutchParameters:
+        """``base`` with the fixed values and the free ``values`` (SI)."""
+        return base.replace(**dict(self.fixed), **values)
+
+
+def _free_parameter(name: str, spec: dict[str, Any], where: str,
+                    problems: list[str]) -> FreeParameter | None:
+    md = {f.name: f.metadata for f in fields_info()}.get(name)
+    if md is None:
+        problems.append(f"{where}: {name!r} is not a parameter (see `wetclutch params`)")
+        return None
+    unknown = sorted(set(spec) - {"lower", "upper", "log", "reason"})
+    if unknown:
+        problems.append(f"{where}.{name}: unknown key(s) {', '.join(unknown)} (allowed: lower, "
+                        "upper, log, reason)")
+    lo, hi = md["bounds"]
+    lower = float(spec.get("lower", lo))
+    upper = float(spec.get("upper", hi))
+    log = bool(spec.get("log", False))
+    if not (math.isfinite(lower) and math.isfinite(upper) and lower < upper):
+        problems.append(f"{where}.{name}: the search box [{lower:g}, {upper:g}] must be finite "
+                        f"and non-empty (the field's bounds are [{lo:g}, {hi:g}]: give lower "
+                        "and upper)")
+        return None
+    if lower < lo or upper > hi:
+        problems.append(f"{where}.{name}: [{lower:g}, {upper:g}] leaves the field's bounds "
+                        f"[{lo:g}, {hi:g}] (parameters.py)")
+    if log and lower <= 0.0:
+        problems.append(f"{where}.{name}: a log-scaled search needs lower > 0 (got {lower:g})")
+    reason = str(spec.get("reason", md["description"]))
+    return FreeParameter(name, lower, upper, log, reason)
+
+
+def _variant(name: str, table: dict[str, Any], problems: list[str]) -> Variant:
+    where = f"variants.{name}"
+    known = {f.name for f in fields_info()}
+    unknown = sorted(set(table) - {"mechanisms", "description", "free", "fixed", "settings"})
+    if unknown:
+        problems.append(f"{where}: unknown key(s) {', '.join(unknown)}")
+    free = [_free_parameter(n, spec, f"{where}.free", problems)
+            for n, spec in table.get("free", {}).items()]
+    if not 1 <= len(free) <= MAX_FREE:
+        problems.append(f"{where}: {len(free)} free parameters; 1 to {MAX_FREE} allowed")
+    fixed = tuple(table.get("fixed", {}).items())
+    problems += [f"{where}.fixed: {k!r} is not a parameter" for k, _ in fixed if k not in known]
+    problems += [f"{where}: {k!r} is both fixed and free" for k, _ in fixed
+                 if k in table.get("free", {})]
+    settings = tuple(table.get("settings", {}).items())
+    problems += [f"{where}.settings: unknown setting {k!r} (allowed: {', '.join(SETTING_NAMES)})"
+                 for k, _ in settings if k not in SETTING_NAMES]
+    return Variant(name, str(table.get("mechanisms", "-")), str(table.get("description", "")),
+                   tuple(fp for fp in free if fp is not None), fixed, settings)
+
+
+def parse_variants(text: str) -> dict[str, Variant]:
+    """Variants of a ``variants.toml`` text, checked (VariantError naming every problem)."""
+    try:
+        tables = tomllib.loads(text).get("variants", {})
+    except tomllib.TOMLDecodeError as exc:
+        raise VariantError([f"not valid TOML: {exc}"]) from None
+    problems: list[str] = []
+    variants = {name: _variant(name, table, problems) for name, table in tables.items()}
+    if problems:
+        raise VariantError(problems)
+    return variants
+
+
+@cache
+def load_variants(path: Path = VARIANTS_FILE) -> dict[str, Variant]:
+    """The variants of ``path`` (default: the package's ``variants.toml``), by name."""
+    return parse_variants(Path(path).read_text(encoding="utf-8"))
