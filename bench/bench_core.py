@@ -86,14 +86,14 @@ def main() -> None:
 
 def variant_speeds(folder: str, repeat: int) -> None:
     """Real-time factor of each variant of the study in ``folder`` (target >= 30x)."""
-    from wetclutch_core.studies.discrimination import VARIANTS
     from wetclutch_core.studies.discrimination_study import load_records
+    from wetclutch_core.studies.variants import load_variants
 
     scenario = paper_scenario(rpm=2488)
     base = load_parameters("paper_table1")
     print(f"{'variant':>24} {'wall [s]':>10} {'x real time':>12} {'steps':>7}  (target >= 30x)")
     for rec in load_records(folder):
-        params = VARIANTS[rec["variant"]].parameters(
+        params = load_variants()[rec["variant"]].parameters(
             load_parameters(rec.get("base", "paper_table1")) if rec.get("base") else base,
             {p["name"]: p["value"] for p in rec["free"]})
         simulate(params, scenario)

@@ -9,7 +9,8 @@ from wetclutch_core import load_parameters, paper_scenario, simulate
 
 @pytest.fixture(scope="session")
 def params():
-    """The default parameter set (the calibrated one once it exists)."""
+    """The default parameter set (``parameters.default_parameter_set_name``: paper_reproduction
+    while it meets the acceptance)."""
     return load_parameters()
 
 

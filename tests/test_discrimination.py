@@ -10,101 +10,104 @@ import numpy as np
 import pytest
 
 from wetclutch_core.cli import main
-from wetclutch_core.parameters import fields_info, load_parameters
-from wetclutch_core.studies.discrimination import (
+from wetclutch_core.parameters import load_parameters
+from wetclutch_core.studies.discrimination_report import discrimination_section
+from wetclutch_core.studies.discrimination_study import load_records, write_reproduction_set
+from wetclutch_core.studies.fitting import FitSettings, FrontMember, pareto_front
+from wetclutch_core.studies.objective import (
+    BEHAVIOUR_RESIDUAL,
     GROUPS,
     NOT_ENGAGED_RESIDUAL,
     NOT_SETTLED_RESIDUAL,
-    VARIANTS,
+    GroupSummary,
+    MemberRecord,
+    PointRun,
     friction_range,
     group_summary,
     member_residuals,
-    pareto_front,
 )
-from wetclutch_core.studies.discrimination_report import discrimination_section
-from wetclutch_core.studies.discrimination_study import load_records, write_reproduction_set
 from wetclutch_core.studies.paper_targets import TABLE2
+from wetclutch_core.studies.variants import load_variants
 
-
-def test_every_variant_has_at_most_ten_free_parameters_inside_their_field_bounds():
-    by_name = {f.name: f for f in fields_info()}
-    for v in VARIANTS.values():
-        assert 1 <= len(v.free) <= 10, v.name
-        for fp in v.free:
-            lower, upper = by_name[fp.name].metadata["bounds"]
-            assert lower <= fp.lower < fp.upper <= upper, (v.name, fp.name)
-        v.parameters(load_parameters("paper_table1"),
-                     {fp.name: 0.5 * (fp.lower + fp.upper) for fp in v.free})  # validates
+ALL_OK = dict.fromkeys(range(5), True)
 
 
 def _record(te_scale=1.0, settled=True, engages=True, behaviours=True):
-    rows = []
-    for p in TABLE2:
-        rows.append({"t_e": te_scale * p.engagement_time_s, "t_d": p.disengagement_time_s,
-                     "U_gd": p.gap_deviation_coefficient, "U_gd_pairs": 0.0,
-                     "settled": settled})
-    rows[-1].update(behaviours={k: behaviours for k in range(5)}, holding_ratio_1p3MPa=2.0)
-    return {"error": "", "points": rows, "engages_at_lowest_pressure": engages}
+    runs = [PointRun(p.rotation_speed_rpm, 1.6, 40.0, t_e=te_scale * p.engagement_time_s,
+                     t_d=p.disengagement_time_s, U_gd=p.gap_deviation_coefficient,
+                     U_gd_pairs=0.0, settled=settled) for p in TABLE2]
+    runs[-1].behaviours = dict.fromkeys(range(5), behaviours)
+    runs[-1].holding_ratio = 2.0
+    return MemberRecord({}, "", runs, engages)
 
 
 def test_residuals_vanish_at_the_papers_numbers_and_penalties_apply():
     exact = member_residuals(_record(), TABLE2, "printed")
-    assert np.all(exact == 0.0)
+    assert np.all(exact.vector == 0.0)
     off = member_residuals(_record(te_scale=1.1), TABLE2, "printed")
-    assert off[0::4][:3] == pytest.approx([1.0, 1.0, 1.0])
-    assert NOT_SETTLED_RESIDUAL in member_residuals(_record(settled=False), TABLE2, "printed")
-    assert member_residuals(_record(engages=False), TABLE2, "printed")[-2] == \
+    assert off.group("engagement") == pytest.approx([1.0, 1.0, 1.0])
+    assert off["888 rpm t_e"] == pytest.approx(1.0)
+    assert member_residuals(_record(settled=False), TABLE2, "printed")["1688 rpm settled"] \
+        == NOT_SETTLED_RESIDUAL
+    assert member_residuals(_record(engages=False), TABLE2, "printed")["1.3 MPa check"] == \
         NOT_ENGAGED_RESIDUAL
-    too_high = {**_record(), "friction_range": (0.02, 0.6)}  # MODEL.md 5: 0.01..0.3
-    assert member_residuals(too_high, TABLE2, "printed")[-1] > 0.0
-    summary = group_summary(member_residuals(_record(behaviours=False), TABLE2, "printed"), 3)
-    assert not summary["admissible"] and summary["engagement_met"]
+    too_high = _record()
+    too_high.friction_range = (0.02, 0.6)  # MODEL.md 5: 0.01..0.3
+    assert member_residuals(too_high, TABLE2, "printed")["friction range"] > 0.0
+    summary = group_summary(member_residuals(_record(behaviours=False), TABLE2, "printed"))
+    assert not summary.admissible and summary.engagement_met
 
 
 def test_u_gd_trend_residual_measures_the_speed_trend_and_joins_the_u_gd_group():
     rec = _record()  # U_gd (printed) at the paper's values: the paper's trend exactly
     plain = member_residuals(rec, TABLE2, "printed")
     with_trend = member_residuals(rec, TABLE2, "printed", u_gd_trend=True)
-    n = 4 * len(TABLE2)
-    assert with_trend.size == plain.size + 1
-    assert with_trend[n] == pytest.approx(0.0, abs=1e-12)
-    assert np.array_equal(np.delete(with_trend, n), plain)  # the rest unchanged
+    assert len(with_trend.items) == len(plain.items) + 1
+    assert with_trend["U_gd trend"] == pytest.approx(0.0, abs=1e-12)
+    assert [r for r in with_trend.items if r.name != "U_gd trend"] == list(plain.items)
     # the same levels within tolerance, but U_gd falling 11 % from 888 to 2488 rpm
     u0 = TABLE2[0].gap_deviation_coefficient
     steep = _record()
-    for row, u in zip(steep["points"], (u0 + 0.03, u0, u0 + 0.03 - 0.11 * (u0 + 0.03)),
+    for run, u in zip(steep.points, (u0 + 0.03, u0, u0 + 0.03 - 0.11 * (u0 + 0.03)),
                       strict=True):
-        row["U_gd"] = u
+        run.U_gd = u
     r = member_residuals(steep, TABLE2, "printed", u_gd_trend=True)
     paper = (TABLE2[-1].gap_deviation_coefficient - u0) / u0
-    assert r[n] == pytest.approx((-0.11 - paper) / 0.05)
-    assert np.all(np.abs(r[2:n:4]) <= 1.0)  # each level met ...
-    summary = group_summary(r, len(TABLE2), u_gd_trend=True)
-    assert not summary["U_gd_met"] and summary["admissible"]  # ... the trend not
-    assert group_summary(member_residuals(steep, TABLE2, "printed"), len(TABLE2))["U_gd_met"]
-    failed = member_residuals({"error": "boom", "points": []}, TABLE2, "printed", True)
-    assert failed.size == with_trend.size
+    assert r["U_gd trend"] == pytest.approx((-0.11 - paper) / 0.05)
+    assert all(abs(r[f"{p.rotation_speed_rpm:g} rpm U_gd"]) <= 1.0 for p in TABLE2)
+    summary = group_summary(r)
+    assert not summary.U_gd_met and summary.admissible  # each level met, the trend not
+    assert group_summary(member_residuals(steep, TABLE2, "printed")).U_gd_met
+    failed = member_residuals(MemberRecord({}, "boom"), TABLE2, "printed", True)
+    assert failed.names() == with_trend.names()
 
 
 def test_check_all_counts_behaviours_at_every_point_and_settling_at_1p3_mpa():
-    from wetclutch_core.studies.discrimination import BEHAVIOUR_RESIDUAL, FitSettings
-
     assert FitSettings().check_index == len(TABLE2) - 1
     assert FitSettings(check_all=True).check_index is None
     rec = _record()
-    for row in rec["points"]:
-        row.update(behaviours={k: True for k in range(5)}, holding_ratio_1p3MPa=2.0)
-    rec["settles_at_lowest_pressure"] = True
-    assert np.all(member_residuals(rec, TABLE2, "printed") == 0.0)
-    rec["points"][0]["behaviours"][3] = False  # a behaviour fails at 888 rpm only
+    for run in rec.points:
+        run.behaviours, run.holding_ratio = dict(ALL_OK), 2.0
+    assert np.all(member_residuals(rec, TABLE2, "printed").vector == 0.0)
+    rec.points[0].behaviours[3] = False  # a behaviour fails at 888 rpm only
     r = member_residuals(rec, TABLE2, "printed")
-    assert r[-3] == BEHAVIOUR_RESIDUAL and not group_summary(r, 3)["admissible"]
-    rec["points"][0]["behaviours"][3] = True
-    rec["settles_at_lowest_pressure"] = False
-    assert member_residuals(rec, TABLE2, "printed")[-2] == NOT_SETTLED_RESIDUAL
-    rec["settles_at_lowest_pressure"] = True
-    rec["nominal_behaviours_failed"] = 2  # e.g. a behaviour and settling at 2388 rpm
-    assert member_residuals(rec, TABLE2, "printed")[-3] == 2 * BEHAVIOUR_RESIDUAL
+    assert r["behaviours"] == BEHAVIOUR_RESIDUAL and not group_summary(r).admissible
+    rec.points[0].behaviours[3] = True
+    rec.settles_at_lowest_pressure = False
+    assert member_residuals(rec, TABLE2, "printed")["1.3 MPa check"] == NOT_SETTLED_RESIDUAL
+    rec.settles_at_lowest_pressure = True
+    rec.nominal_behaviours_failed = 2  # e.g. a behaviour and settling at 2388 rpm
+    assert member_residuals(rec, TABLE2, "printed")["behaviours"] == 2 * BEHAVIOUR_RESIDUAL
+
+
+def test_a_fit_on_two_speeds_names_only_their_residuals():
+    two = TABLE2[:2]
+    rec = _record()
+    rec.points = rec.points[:2]
+    rec.points[-1].behaviours, rec.points[-1].holding_ratio = dict(ALL_OK), 2.0
+    r = member_residuals(rec, two, "printed")
+    assert not any(name.startswith("2488") for name in r.names())
+    assert np.all(r.vector == 0.0)
 
 
 def test_friction_range_covers_the_factors_of_the_sub_models():
@@ -118,11 +121,10 @@ def test_friction_range_covers_the_factors_of_the_sub_models():
 
 def test_pareto_front_keeps_only_non_dominated_admissible_members():
     def m(e, d, u, ok=True):
-        return {"engagement_cost": e, "disengagement_cost": d, "U_gd_cost": u,
-                "admissible": ok}
+        return FrontMember({}, GroupSummary(e, d, u, False, False, False, ok))
     members = [m(1, 5, 5), m(5, 1, 5), m(2, 6, 6), m(0, 0, 0, ok=False), m(1, 5, 4)]
     front = pareto_front(members)
-    assert [(f["engagement_cost"], f["U_gd_cost"]) for f in front] == [(1, 4), (5, 5)]
+    assert [(f.summary.engagement_cost, f.summary.U_gd_cost) for f in front] == [(1, 4), (5, 5)]
     assert set(GROUPS) == {"engagement", "disengagement", "U_gd"}
 
 
@@ -207,25 +209,27 @@ def test_report_judges_the_u_gd_variant_the_set_was_fitted_to():
     assert "pairs" in u_item["pairs"][0]
 
 
-def test_checked_fits_are_reported_with_what_each_missed():
+def test_the_shipped_records_and_the_search_history_are_reported():
     from pathlib import Path
 
-    from wetclutch_core.studies.discrimination_report import checked_fit_lines
+    from wetclutch_core.studies.discrimination_report import history_lines, load_history
 
-    folder = Path(__file__).resolve().parents[1] / "docs" / "discrimination_checked"
+    folder = Path(__file__).resolve().parents[1] / "docs" / "discrimination"
     records = load_records(folder)
-    assert records
-    lines = checked_fit_lines(records)
+    assert {r["variant"] for r in records} <= set(load_variants())
+    from wetclutch_core.parameters import parameter_set_meta
+
+    # the shipped set's variant has its record
+    assert parameter_set_meta("paper_reproduction")["variant"] in {r["variant"] for r in records}
+    rows = load_history(folder)
+    lines = history_lines(rows)
+    assert len([line for line in lines if line.startswith("| ") and "|---" not in line]) == \
+        len(rows) + 1  # header + one row a fit
+    every = sum(r["targets_met"] == r["targets"] for r in rows)
+    assert f"fits meeting every acceptance item: {every} of {len(rows)}" in "\n".join(lines)
+    text = "\n".join(discrimination_section(records, "## 9"))
     for rec in records:
-        a = rec["assessment"]
-        row = next(line for line in lines if line.startswith(f"| {rec['variant']} | yes")
-                   or line.startswith(f"| {rec['variant']} | no"))
-        assert f"{a['targets_met']} of {a['targets']}" in row
-        for name, item in a["acceptance"].items():
-            assert (name in row) is (not item["met"])
-    complete = [r for r in records if r["assessment"]["targets_met"] == r["assessment"]["targets"]
-                and r["assessment"]["behaviours_all_points"]]
-    assert ("No fit here meets every" in "\n".join(lines)) is (not complete)
+        assert f"{rec['fit']['cost']:.4g}" in text
 
 
 def test_refine_continues_a_fit_locally_from_its_values(tiny_study, tmp_path, capsys):
@@ -241,7 +245,7 @@ def test_refine_continues_a_fit_locally_from_its_values(tiny_study, tmp_path, ca
     assert after["fit"]["method"].startswith("Nelder-Mead from ")
     assert str(start) in after["fit"]["method"]
     start_values = {p["name"]: p["value"] for p in before["free"]}
-    first = VARIANTS["specified"].free
+    first = load_variants()["specified"].free
     assert after["fit"]["cost"] <= cost_at(start_values, first) + 1e-12
     capsys.readouterr()
     assert main(["discriminate", "--start-from", str(start), "--out", str(tmp_path / "x")]) == 2
@@ -249,10 +253,11 @@ def test_refine_continues_a_fit_locally_from_its_values(tiny_study, tmp_path, ca
 
 
 def cost_at(values, free):
-    """Cost of a member of the 'specified' variant (the fit's objective, FitSettings())."""
-    from wetclutch_core.studies.discrimination import FitSettings, refine_variant
+    """Cost of a member of the 'specified' variant (the fit's objective, its settings)."""
+    from wetclutch_core.studies.fitting import refine_variant, settings_for
 
-    fit = refine_variant(VARIANTS["specified"], load_parameters("paper_table1"), FitSettings(),
+    specified = load_variants()["specified"]
+    fit = refine_variant(specified, load_parameters("paper_table1"), settings_for(specified),
                          values, 1, "test")
     assert fit.evaluations == 1 and set(fit.values) == {fp.name for fp in free}
     return fit.cost

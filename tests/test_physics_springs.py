@@ -48,19 +48,20 @@ def test_relaxed_spring_tail_is_what_keeps_the_separated_plates_creeping():
     """The softplus tail k_s delta exp(c / delta) of an extended spring (c < 0) drives the
     separated steel plates apart against their films at v ~ delta / (t - t_sep): the residual
     speed at the end of the paper scenario scales with delta (the reason the fitted variants
-    fix delta = 0.1 um, studies/discrimination.SHARP_SPRING_SMOOTHING)."""
+    fix delta = 0.1 um: wave_spring_smoothing of studies/variants.toml)."""
     import numpy as np
 
     from wetclutch_core import paper_scenario, simulate
     from wetclutch_core.model import StateLayout
-    from wetclutch_core.studies.discrimination import SHARP_SPRING_SMOOTHING
+    from wetclutch_core.studies.variants import load_variants
 
+    sharp = dict(load_variants()["fill_knee_low_spline"].fixed)["wave_spring_smoothing"]
     base = load_parameters("paper_reproduction")
     creep = {}
-    for delta in (1e-6, SHARP_SPRING_SMOOTHING):
+    for delta in (1e-6, sharp):
         p = base.replace(wave_spring_smoothing=delta)
         r = simulate(p, paper_scenario(rpm=2388.0, oil_temp_c=80.0))
         v = r.states[-1, StateLayout(p.n_pairs).v]
         creep[delta] = float(np.max(np.abs(v[3::2])))  # steel plates 3, 5, 7 (springs only)
     assert creep[1e-6] > 2e-7  # the order of the settling test's 1 um/s (metrics.py)
-    assert creep[SHARP_SPRING_SMOOTHING] < 0.2 * creep[1e-6]
+    assert creep[sharp] < 0.2 * creep[1e-6]

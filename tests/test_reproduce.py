@@ -85,9 +85,10 @@ def test_reproduce_without_out_is_a_usage_error(capsys):
 def test_table3_across_the_front_runs_each_member_at_table3():
     """The report's front table quotes, per Pareto member, the model's own Table 3 errors."""
     from wetclutch_core import load_parameters
-    from wetclutch_core.studies.discrimination import VARIANTS, run_point
+    from wetclutch_core.studies.objective import run_point
     from wetclutch_core.studies.paper_targets import TABLE3
     from wetclutch_core.studies.validation_report import front_validation_lines
+    from wetclutch_core.studies.variants import load_variants
 
     values = {"friction_scale": 1.0, "A_p": 0.0165, "k_s": 5.4e5}
     member = {"engagement_cost": 1.5, "engagement_met": False, "disengagement_cost": 0.5,
@@ -95,9 +96,9 @@ def test_table3_across_the_front_runs_each_member_at_table3():
     record = {"variant": "specified", "base": "paper_table1", "fit": {"pareto_front": [member]}}
     lines = front_validation_lines(record)
     row = next(line for line in lines if line.startswith("| 1.5 |"))
-    params = VARIANTS["specified"].parameters(load_parameters("paper_table1"), values)
+    params = load_variants()["specified"].parameters(load_parameters("paper_table1"), values)
     for pt in TABLE3:
-        error = run_point(params, pt, False)["t_e"] / pt.engagement_time_s - 1.0
+        error = run_point(params, pt, False).t_e / pt.engagement_time_s - 1.0
         assert f"{100 * error:+.1f} %" in row
     assert "| 0.5 * |" in row  # the disengagement group met
     assert lines[-2].startswith("Over the front the 1.3 MPa engagement error runs from")

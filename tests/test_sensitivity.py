@@ -14,6 +14,7 @@ from wetclutch_core.studies.sensitivity import analyse, saltelli_points, sobol_i
 
 def test_indices_of_a_linear_function_match_their_closed_form():
     """Y = a X1 + b X2 with X uniform: S1_i = ST_i = a_i^2 w_i^2 / sum_j a_j^2 w_j^2."""
+    pytest.importorskip("SALib")
     factors = {"rpm": (888.0, 2488.0), "pressure_mpa": (1.3, 1.7)}
     slopes = {"rpm": 1e-4, "pressure_mpa": 1.0}
     points = saltelli_points(factors, 512, seed=1)
@@ -29,6 +30,7 @@ def test_indices_of_a_linear_function_match_their_closed_form():
 
 
 def test_failed_runs_leave_the_metric_without_indices():
+    pytest.importorskip("SALib")
     # R_i >= R_o = 0.094 m is an invalid set: part of the design fails
     result = sobol_indices({"R_i": (0.05, 0.1)}, samples=2, workers=0, t_end=0.3,
                            metrics=["peak_torque_Nm"], progress=False)
@@ -51,6 +53,7 @@ def test_cli_rejects_lists_bad_sample_sizes_and_unknown_metrics(capsys):
 
 
 def test_cli_runs_the_model_and_writes_indices_and_a_bar_chart(capsys, tmp_path):
+    pytest.importorskip("SALib")
     out, plot = tmp_path / "indices.csv", tmp_path / "sobol.png"
     points = tmp_path / "runs.csv"
     args = ["sensitivity", "--rpm", "888:2488", "--pressure-mpa", "1.4:1.7",

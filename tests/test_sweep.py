@@ -187,6 +187,8 @@ def test_a_point_that_kills_its_worker_is_recorded_and_the_others_complete(param
 # ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_result_file_round_trips_every_value_exactly(tmp_path, in_process_sweep, suffix):
+    if suffix == ".parquet":
+        pytest.importorskip("pyarrow")
     rows = [dict(r) for r in in_process_sweep.rows]
     rows[0]["error"] = 'a "quoted", multi-line\nmessage'
     path = tmp_path / f"rows{suffix}"
@@ -215,6 +217,7 @@ def test_resume_computes_only_the_missing_points(tmp_path):
 def test_an_interrupted_sweep_keeps_its_finished_points_and_resumes(tmp_path, monkeypatch):
     from wetclutch_core.studies.sweep import store as sweep_store
 
+    pytest.importorskip("pyarrow")
     out = tmp_path / "sweep.parquet"
     pts = grid(rpm=[888.0, 1688.0, 2488.0])
     original_add = sweep_store.ResultStore.add

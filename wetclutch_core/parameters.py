@@ -36,11 +36,13 @@ from pathlib import Path
 from typing import Any
 
 PARAMETER_SET_DIR = Path(__file__).with_name("parameter_sets")
-#: the default set: fitted to the paper's Table 2 (``wetclutch calibrate``) ...
+#: MODEL.md 1-8 fitted to the paper's Table 2 (``wetclutch calibrate``): the default set
+#: while paper_reproduction does not meet the acceptance (:func:`default_parameter_set_name`)
 DEFAULT_PARAMETER_SET = "paper_calibrated"
 #: ... and the set used while no calibrated file exists
 FALLBACK_PARAMETER_SET = "paper_table1"
-#: the best MODEL.md 11 variant of the model discrimination (studies/discrimination.py)
+#: the best MODEL.md 11 variant of the model discrimination (studies/fitting.py,
+#: studies/variants.toml): the default set when its [meta] records the acceptance met
 REPRODUCTION_PARAMETER_SET = "paper_reproduction"
 
 #: Friction laws of MODEL.md section 5, by name -> integer code used by the compiled model.

@@ -1,6 +1,7 @@
 """Friction coefficient laws and the asperity friction torque (MODEL.md 5, paper Eqs. 15-16).
 
-Three laws behind one interface, :func:`friction_coefficient(law, coefficients, T, v, p_e)`:
+Three laws behind one interface, ``friction_coefficient(coefficients, T, v, p_e)`` (the law's
+code is ``coefficients[C_LAW]``, the packed block of ``model.pack_parameters``):
 
 * ``constant`` (code 0): f = f_const.
 * ``stribeck`` (code 1): f = f_d + (f_s - f_d) exp(-(v / v_s)^2), smooth in v, f(0) = f_s.

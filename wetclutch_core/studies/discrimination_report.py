@@ -3,13 +3,15 @@
 Reads the records ``wetclutch discriminate`` writes (docs/discrimination/*.json) and returns
 markdown: the discrimination table, the identifiability of each fitted parameter, the Pareto
 front between the Table 2 target groups and which groups no admissible member of any variant
-met together.  Every number quoted comes from those records.
+met together; then the search history (docs/discrimination/history.csv, one row per fit made on
+the way to the shipped sets).  Every number quoted comes from those files.
 """
 
 from __future__ import annotations
 
+import csv
 import math
-from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from wetclutch_core.studies.discrimination_study import u_gd_key
@@ -59,22 +61,25 @@ def _errors(rows: list[dict[str, Any]], key: str, fmt) -> str:
     return " / ".join(fmt(r["errors"][key]) for r in rows)
 
 
-def discrimination_table(records: list[dict[str, Any]], u_key: str) -> list[str]:
-    """Markdown lines: fits, then targets, per variant."""
-    lines = ["| variant | MODEL.md 11 | free parameters (fitted) | fit cost | members / wall |",
-             "|---|---|---|---|---|"]
+def _u_key(rec: dict[str, Any]) -> str:
+    return u_gd_key(rec["fit"]["u_gd_variant"])
+
+
+def discrimination_table(records: list[dict[str, Any]]) -> list[str]:
+    """Markdown lines: fits, then targets (U_gd as each variant was fitted), per variant."""
+    lines = ["| variant | MODEL.md 11 | U_gd fitted | free parameters (fitted) | fit cost | "
+             "members / wall |", "|---|---|---|---|---|---|"]
     for rec in records:
         free = ", ".join(f"`{p['name']}` = {p['value']:.4g}" for p in rec["free"])
         fixed = ", ".join(f"`{k}` = {v}" for k, v in rec["fixed"].items())
         f = rec["fit"]
-        lines.append(f"| {rec['variant']} | {rec['mechanisms']} | {free}"
+        lines.append(f"| {rec['variant']} | {rec['mechanisms']} | {f['u_gd_variant']}"
+                     f"{' + trend' if f.get('u_gd_trend') else ''} | {free}"
                      + (f"; fixed {fixed}" if fixed else "")
-                     + f" | {f['cost']:.4g}{' (+ U_gd trend)' if f.get('u_gd_trend') else ''}"
-                     f" | {f['evaluations']} / {f['wall_time_s']:.0f} s |")
-    if any(rec["fit"].get("u_gd_trend") for rec in records):
-        lines += ["", "(+ U_gd trend): the fit's objective also carried Table 2's U_gd speed "
-                  "trend (the change from 888 to 2488 rpm against the paper's, 5 % tolerance), "
-                  "one residual more than the others: its cost is not comparable with theirs."]
+                     + f" | {f['cost']:.4g} | {f['evaluations']} / {f['wall_time_s']:.0f} s |")
+    lines += ["", "(+ trend: the fit's objective also carried Table 2's U_gd speed trend, the "
+              "change from 888 to 2488 rpm against the paper's, 5 % tolerance; costs of fits "
+              "with other residuals are not comparable.)"]
     lines += ["", "| variant | T2 t_e (888/1688/2488) | T2 t_d | T2 U_gd | T3 t_e (1.3/1.5/1.7 MPa)"
               " | T3 t_d | behaviours | disengagement | items met |",
               "|---|---|---|---|---|---|---|---|---|"]
@@ -82,7 +87,7 @@ def discrimination_table(records: list[dict[str, Any]], u_key: str) -> list[str]
         a = rec["assessment"]
         lines.append(
             f"| {rec['variant']} | {_errors(a['table2'], 't_e', _pct)} | "
-            f"{_errors(a['table2'], 't_d', _pct)} | {_errors(a['table2'], u_key, _abs)} | "
+            f"{_errors(a['table2'], 't_d', _pct)} | {_errors(a['table2'], _u_key(rec), _abs)} | "
             f"{_errors(a['table3'], 't_e', _pct)} | {_errors(a['table3'], 't_d', _pct)} | "
             f"{behaviours_kept(rec)} of 5 | {a['disengagement_order']} | "
             f"{a['targets_met']} of {a['targets']} |")
@@ -94,7 +99,7 @@ def discrimination_table(records: list[dict[str, Any]], u_key: str) -> list[str]
         lines.append(f"| {rec['variant']} | {_pct(t['speed_engagement_change'])} | "
                      f"{_pct(t['speed_U_gd_change'])} | {_pct(t['pressure_engagement_change'])} | "
                      f"{_pct(t['pressure_U_gd_change'])} | {_pct(t['temperature_U_gd_change'])} | "
-                     f"{_g(rec['assessment']['holding_ratio_1p3MPa'])} | "
+                     f"{_g(rec['assessment']['holding_ratio'])} | "
                      + " .. ".join(f"{f:.3g}" for f in rec["assessment"].get(
                          "friction_range", [math.nan, math.nan])) + " |")
     return lines
@@ -173,19 +178,17 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
     if not records:
         return [heading, "", "No study data found: run `wetclutch discriminate` (it writes "
                 "docs/discrimination/), then `wetclutch reproduce --report`.", ""]
-    u_variant = records[0]["fit"]["u_gd_variant"]
-    u_key = u_gd_key(u_variant)
     dates = sorted({r["date"] for r in records})
     best = best_variant(records)
     lines = [heading, "",
              f"Generated from docs/discrimination/*.json (`wetclutch discriminate`, "
-             f"{', '.join(dates)}). Every variant is a set of sub-models of MODEL.md 11, each "
-             "off by default (MODEL.md 1-8 bit for bit), fitted by differential evolution "
-             "to Table 2 only (U_gd variant: "
-             f"{u_variant}, Eq. 18 {'as printed, gaps 0..n' if u_key == 'U_gd' else 'pairs 1..n'}"
-             "); Table 3 is validation, the temperature sweep a prediction. Errors: model minus "
-             "paper, relative for times, absolute for U_gd.", ""]
-    lines += discrimination_table(records, u_key)
+             f"{', '.join(dates)}): the fits whose parameter sets ship. Every variant is a set "
+             "of sub-models of MODEL.md 11, each off by default (MODEL.md 1-8 bit for bit), "
+             "fitted by differential evolution to Table 2 only (U_gd as printed in Eq. 18, gaps "
+             "0..n, or over the pairs 1..n: the column U_gd fitted); Table 3 is validation, the "
+             "temperature sweep a prediction. Errors: model minus paper, relative for times, "
+             "absolute for U_gd (as fitted).", ""]
+    lines += discrimination_table(records)
     lines += ["", "Behaviours: the five of MODEL.md 8 at 2488 rpm, 1.6 MPa (the checks of "
               "tests/test_behaviour.py). Failed behaviours per variant: "
               + "; ".join(f"{r['variant']}: "
@@ -210,75 +213,64 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
     lines += identifiability_table(records)
     lines += ["", "### Conflicting targets: the Pareto front", ""]
     lines += pareto_lines(records)
-    lines.append("")
+    lines += ["", SELECTION_NOTE, ""]
     return lines
 
 
-def u_gd_variant_lines(records: list[dict[str, Any]],
-                       printed_names: Sequence[str] = ()) -> list[str]:
-    """The variants fitted to the other U_gd variant (pairs 1..n, the paper's "0 to 1"): their
-    table, identifiability and Pareto front, from docs/discrimination_pairs (``wetclutch
-    discriminate --u-gd-variant pairs``); ``printed_names`` are the variants of the main
-    study, to name those fitted only here."""
-    if not records:
+#: the search that led to the shipped fits, one row a fit (condensed from its records)
+HISTORY_FILE = "history.csv"
+
+
+def load_history(study_dir: Path) -> list[dict[str, str]]:
+    """The rows of ``<study_dir>/history.csv`` (empty when there is none)."""
+    path = Path(study_dir) / HISTORY_FILE
+    if not path.is_file():
         return []
-    u_variant = records[0]["fit"]["u_gd_variant"]
-    u_key = u_gd_key(u_variant)
-    only_here = [r["variant"] for r in records if r["variant"] not in set(printed_names)]
-    lines = ["### Fits to the pairs-only U_gd", "",
-             "MODEL.md 7 asks which U_gd the paper's numbers fit; these fits (docs/"
-             f"discrimination_pairs, U_gd variant {u_variant}) judge U_gd over the n friction "
-             "pairs (gaps 1..n over n), the form compatible with the paper's \"0 to 1\" and "
-             "the one its numbers fit (section 7)."]
-    if only_here:
-        lines[-1] += (" Fitted only in this form: " + ", ".join(only_here) + ".")
-    lines.append("")
-    lines += discrimination_table(records, u_key)
-    best = best_variant(records)
-    if best is not None:
-        lines += ["", f"Best: **{best['variant']}** ({best['assessment']['targets_met']} of "
-                  f"{best['assessment']['targets']} acceptance items with the pairs-only U_gd)."]
-    lines += ["", SELECTION_NOTE]
-    lines += ["", "Identifiability of these fits (as above):", ""]
-    lines += identifiability_table(records)
-    lines += ["", "Their Pareto front (as above):", ""]
-    lines += pareto_lines(records)
-    lines.append("")
-    return lines
+    with path.open(encoding="utf-8", newline="") as fh:
+        return list(csv.DictReader(fh))
 
 
-def checked_fit_lines(records: list[dict[str, Any]]) -> list[str]:
-    """The fits whose objective checked the five behaviours at every Table 2 speed and at
-    Table 1's 2388 rpm (``wetclutch discriminate --check-all``, docs/discrimination_checked):
-    what the default set needs, the behaviours at every point of Tables 2-3."""
-    if not records:
+def _groups_met(text: str) -> dict[str, int]:
+    """'engagement+disengagement (5123); none (242)' -> {'engagement+disengagement': 5123, ...}"""
+    out = {}
+    for part in filter(None, (p.strip() for p in text.split(";"))):
+        name, _, count = part.rpartition(" (")
+        out[name] = int(count.rstrip(")"))
+    return out
+
+
+def history_lines(rows: list[dict[str, str]]) -> list[str]:
+    """The search history (docs/discrimination/history.csv): every variant fitted on the way
+    to the shipped sets, what it reached, and which groups its admissible members met."""
+    if not rows:
         return []
-    u_key = u_gd_key(records[0]["fit"]["u_gd_variant"])
-    lines = ["### Fits with the behaviours checked at every point", "",
-             "These fits (docs/discrimination_checked, `wetclutch discriminate --check-all`) "
-             "carried the five behaviours of MODEL.md 8 at every Table 2 speed and at Table 1's "
-             "2388 rpm in their objective, and the pack's settling at 1.3 MPa: what the default "
-             "set needs (its behaviours at every point of Tables 2-3), and none of it a published "
-             "number.", ""]
-    lines += discrimination_table(records, u_key)
-    lines += ["", "| variant | behaviours at every point of Tables 2-3 | items met | missed |",
-              "|---|---|---|---|"]
-    for rec in records:
-        a = rec["assessment"]
-        missed = [k for k, v in a["acceptance"].items() if not v["met"]]
-        lines.append(f"| {rec['variant']} | {'yes' if a.get('behaviours_all_points') else 'no'}"
-                     f" | {a['targets_met']} of {a['targets']} | "
-                     + (", ".join(f"{k} ({_acceptance_value(k, a['acceptance'][k]['value'])})"
-                                  for k in missed) or "none") + " |")
-    both = [r for r in records if r["assessment"].get("behaviours_all_points")
-            and r["assessment"]["targets_met"] == r["assessment"]["targets"]]
-    lines += ["", ("Every item with the behaviours at every point: "
-                   + ", ".join(r["variant"] for r in both)) if both else
-              "No fit here meets every acceptance item with the behaviours at every point.", ""]
-    return lines
-
-
-def _acceptance_value(name: str, value: float) -> str:
-    """An acceptance item's value as the tables show it: U_gd absolute, the rest relative."""
-    return _abs(value) if "U_gd" in name and "rises" not in name and "falls" not in name \
-        else _pct(value)
+    lines = ["### Search history", "",
+             f"Generated from docs/discrimination/{HISTORY_FILE}: the {len(rows)} fits (of "
+             f"{len({r['variant'] for r in rows})} variants) made on the way to the shipped sets, "
+             "each condensed from its record (the records of the fits that do not ship are "
+             "not kept; the variants file keeps only those that do). Study: the U_gd form "
+             "fitted, and whether the behaviours were checked at every point (`check_all`). "
+             "Behaviours: of five at 2488 rpm; 'all' when also at every point of Tables 2-3.",
+             "", "| study | variant | MODEL.md 11 | free | members | cost | items met | "
+             "behaviours | admissible members | ships as |", "|" + "---|" * 10]
+    for r in rows:
+        behaviours = r["behaviours_kept"] + (" (all)" if r["behaviours_all_points"] == "True"
+                                             else "")
+        trend = " + trend" if r["u_gd_trend"] == "True" else ""
+        lines.append(f"| {r['study']}{trend} | {r['variant']} | {r['mechanisms']} | "
+                     f"{len(r['free'].split())} | {r['members']} | {float(r['cost']):.4g} | "
+                     f"{r['targets_met']} of {r['targets']} | {behaviours} | "
+                     f"{r['admissible_members']} | {r['kept'] or '-'} |")
+    seen: dict[str, int] = {}
+    for r in rows:
+        for k, v in _groups_met(r["groups_met_together"]).items():
+            seen[k] = seen.get(k, 0) + v
+    every = sum(r["targets_met"] == r["targets"] for r in rows)
+    lines += ["", f"- fits meeting every acceptance item: {every} of {len(rows)}"]
+    for a, b in [(a, b) for i, a in enumerate(GROUPS) for b in GROUPS[i + 1:]]:
+        together = sum(v for k, v in seen.items() if {a, b} <= set(k.split("+")))
+        lines.append(f"- {a} and {b} targets of Table 2 met together by {together} admissible "
+                     "member(s) over the whole search")
+    lines.append(f"- all three groups together: {seen.get('+'.join(GROUPS), 0)} admissible "
+                 "member(s)")
+    return lines + [""]

@@ -295,7 +295,7 @@ def targets_section(rows, results, u_variant: str, trends) -> list[str]:
              f"{sum(t.reproduced for t in trends)} of {len(trends)} trends of MODEL.md 10 "
              "reproduced (section 6). The speed target (real-time factor >= 100 on the default "
              "set, >= 30 on every variant) is measured by `python bench/bench_core.py "
-             "--variants docs/discrimination` (and `docs/discrimination_pairs`), not here.", "",
+             "--variants docs/discrimination`, not here.", "",
              "| criterion | target | model | |", "|---|---|---|---|"]
     lines += [f"| {crit} | {target} | {model} | {_mark(ok)} |" for crit, target, model, ok in acc]
     return lines + [""]
@@ -358,9 +358,9 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
                  report_dir: Path) -> str:
     """The markdown text of docs/VALIDATION.md for this run: one helper per section."""
     from wetclutch_core.studies.discrimination_report import (
-        checked_fit_lines,
         discrimination_section,
-        u_gd_variant_lines,
+        history_lines,
+        load_history,
     )
     from wetclutch_core.studies.discrimination_study import load_records
 
@@ -377,15 +377,10 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     lines += u_gd_section(rows, params.n_pairs)
     study_dir = Path(report_dir) / "discrimination"
     records = load_records(study_dir) if study_dir.is_dir() else []
-    pairs_dir = Path(report_dir) / "discrimination_pairs"
-    pairs_records = load_records(pairs_dir) if pairs_dir.is_dir() else []
-    lines += diagnostics_section(rows, results, params, records + pairs_records)
+    lines += diagnostics_section(rows, results, params, records)
     lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
-    lines += u_gd_variant_lines(pairs_records, [r["variant"] for r in records])
-    checked_dir = Path(report_dir) / "discrimination_checked"
-    lines += checked_fit_lines(load_records(checked_dir) if checked_dir.is_dir() else [])
-    shipped = [r for r in (pairs_records if meta.get("u_gd_variant") == "pairs" else records)
-               if r["variant"] == meta.get("variant")]
+    lines += history_lines(load_history(study_dir))
+    shipped = [r for r in records if r["variant"] == meta.get("variant")]
     if shipped:
         lines += front_validation_lines(shipped[0])
     lines += figures_section(figures, report_dir)

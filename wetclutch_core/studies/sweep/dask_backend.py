@@ -1,6 +1,6 @@
 """The Dask backend of the sweep engine (imported only when ``--scheduler`` is given).
 
-Points travel in batches (one task runs :func:`~wetclutch_core.sweep_engine.evaluate_batch`
+Points travel in batches (one task runs :func:`~wetclutch_core.studies.sweep.engine.evaluate_batch`
 on several points): the batch size adapts to about 0.2 s of work per task, because each task
 costs the scheduler a few milliseconds and a point of the paper scenario only ~10-70 ms.
 At most ``2 x threads`` tasks are in flight, so a sweep of millions of points holds little
@@ -30,7 +30,8 @@ from wetclutch_core.studies.sweep.engine import (
 
 
 class WarmUpPlugin(WorkerPlugin):
-    """Run :func:`~wetclutch_core.sweep_engine.warm_up` on every worker, also on late joiners."""
+    """Run :func:`~wetclutch_core.studies.sweep.engine.warm_up` on every worker (late joiners
+    too)."""
 
     name = "wetclutch-warm-up"
 

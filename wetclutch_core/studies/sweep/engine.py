@@ -16,7 +16,7 @@ Backends (``start()`` warms the workers up, ``submit``/``wait_any`` run tasks):
   may hold threads (tqdm, Dask client) that ``fork`` would copy in an undefined state.  A
   worker that dies (segfault, OOM kill) is replaced; the point it was computing is recorded
   as ``worker_lost`` and its other points are computed by the others.
-- ``sweep_dask.DaskBackend``: a ``distributed.Client`` on a scheduler address (or a given
+- ``dask_backend.DaskBackend``: a ``distributed.Client`` on a scheduler address (or a given
   client).  Workers must have this package installed; start them with one thread each
   (``dask worker ADDRESS --nthreads 1 --nworkers N``): the compiled solver holds the GIL.
 

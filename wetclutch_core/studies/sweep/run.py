@@ -11,10 +11,10 @@ Python API::
     points = grid(rpm=[888, 1688, 2488], pressure_mpa=[1.3, 1.5, 1.7], k_s=[1e4, 2e4])
     result = run_sweep(points, workers=2, out="sweep.parquet")       # local processes
     result = run_sweep(points, scheduler="tcp://10.0.0.5:8786")       # a Dask cluster
-    result.rows          # list of dicts, one per point (see sweep_store for the columns)
+    result.rows          # list of dicts, one per point (see studies/sweep/store.py for the columns)
 
-Execution, failure handling and warm-up: ``sweep_engine`` (and ``sweep_dask``); the result
-file, its journal and ``--resume``: ``sweep_store``; figures: ``sweep_plots``.
+Execution, failure handling and warm-up: ``sweep.engine`` (and ``sweep.dask_backend``); the
+result file, its journal and ``--resume``: ``sweep.store``; figures: ``sweep.plots``.
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
 
     ``workers``: local processes (default the cores, 0 = in this process);
     ``scheduler``: a dask.distributed address or Client (then ``workers`` is ignored);
-    ``out``: ``.csv`` / ``.parquet`` file written as points finish (see ``sweep_store``);
+    ``out``: ``.csv`` / ``.parquet`` file written as points finish (see ``sweep.store``);
     ``resume``: keep the rows already in ``out`` and compute only the missing points
     (``retry_failed`` also recomputes the failed ones); ``params``: the parameter set
     (default: ``load_parameters()``); ``t_end`` [s] and ``options`` (SolverOptions) apply
