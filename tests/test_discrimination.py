@@ -175,8 +175,8 @@ def test_discriminate_refuses_bad_options(capsys):
     assert "maxiter" in capsys.readouterr().err
 
 
-def test_reproduction_set_is_the_default_only_when_it_meets_the_acceptance(tmp_path,
-                                                                          monkeypatch):
+def test_reproduction_set_is_the_default_when_it_meets_the_acceptance_or_is_marked(
+        tmp_path, monkeypatch):
     from wetclutch_core import parameters
 
     monkeypatch.setattr(parameters, "PARAMETER_SET_DIR", tmp_path)
@@ -185,6 +185,10 @@ def test_reproduction_set_is_the_default_only_when_it_meets_the_acceptance(tmp_p
     repro.write_text("[meta]\nmeets_acceptance = false\n[parameters]\n", encoding="utf-8")
     assert parameters.default_parameter_set_name() == "paper_calibrated"
     repro.write_text("[meta]\nmeets_acceptance = true\n[parameters]\n", encoding="utf-8")
+    assert parameters.default_parameter_set_name() == "paper_reproduction"
+    # shipped as the set that predicts best, although it misses a target
+    repro.write_text("[meta]\nmeets_acceptance = false\ndefault = true\n[parameters]\n",
+                     encoding="utf-8")
     assert parameters.default_parameter_set_name() == "paper_reproduction"
 
 

@@ -459,9 +459,11 @@ def default_parameter_set_name() -> str:
     """The default set of every command.
 
     ``paper_reproduction`` (written by ``wetclutch discriminate --write-set``) when its
-    ``[meta]`` records that it meets every reproduction target (studies/paper_targets.py) with
-    all five behaviours of MODEL.md 8 at every point of Tables 2-3 (``meets_acceptance``); else
-    the calibrated set when it exists (MODEL.md 10); else Table 1.
+    ``[meta]`` marks it as the shipped default (``default = true``: the set that predicts
+    best, docs/VALIDATION.md, whatever targets it misses, which its [meta] records) or records
+    that it meets every reproduction target with all five behaviours of MODEL.md 8 at every
+    point of Tables 2-3 (``meets_acceptance``); else the calibrated set when it exists
+    (MODEL.md 10); else Table 1.
     """
     reproduction = PARAMETER_SET_DIR / f"{REPRODUCTION_PARAMETER_SET}.toml"
     if reproduction.is_file():
@@ -469,7 +471,7 @@ def default_parameter_set_name() -> str:
             meta = tomllib.loads(reproduction.read_text(encoding="utf-8")).get("meta", {})
         except (tomllib.TOMLDecodeError, UnicodeDecodeError):
             meta = {}
-        if meta.get("meets_acceptance") is True:
+        if meta.get("default") is True or meta.get("meets_acceptance") is True:
             return REPRODUCTION_PARAMETER_SET
     if (PARAMETER_SET_DIR / f"{DEFAULT_PARAMETER_SET}.toml").is_file():
         return DEFAULT_PARAMETER_SET

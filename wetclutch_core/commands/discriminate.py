@@ -205,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
             settings = settings_from_args(args, variant, u_gd_trend=args.fit_u_gd_trend,
                                           check_all=args.check_all)
             if args.leave_one_out:
-                _leave_one_out(variant, base, settings, backend.map)
+                _leave_one_out(variant, base, settings, backend.map, out_dir)
                 continue
             if args.assess_only:
                 fit = study.fit_from_record(variant, previous[name])
@@ -246,7 +246,7 @@ def _fit(args, variant, base, settings, map_fn, start, start_name):
         bar.close()
 
 
-def _leave_one_out(variant, base, settings, map_fn) -> None:
+def _leave_one_out(variant, base, settings, map_fn, out_dir: Path) -> None:
     from wetclutch_core.studies.fitting import (
         expected_evaluations,
         leave_one_out,
@@ -265,6 +265,9 @@ def _leave_one_out(variant, base, settings, map_fn) -> None:
     print(f"  {variant.name}, leave-one-out:")
     for line in leave_one_out_lines(results):
         print(f"    {line}")
+    from wetclutch_core.studies.fitting import write_leave_one_out
+
+    print(f"  leave-one-out -> {write_leave_one_out(results, variant.name, out_dir)}")
 
 
 def _write_outputs(args: argparse.Namespace, out_dir: Path, base) -> int:

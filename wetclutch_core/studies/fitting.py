@@ -24,6 +24,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -311,7 +312,40 @@ def leave_one_out_lines(results: list[LeaveOneOut]) -> list[str]:
     return lines
 
 
+def leave_one_out_file(variant_name: str, out_dir: Path) -> Path:
+    """Where :func:`write_leave_one_out` puts a variant's leave-one-out study."""
+    return Path(out_dir) / f"leave_one_out_{variant_name}.json"
+
+
+def write_leave_one_out(results: list[LeaveOneOut], variant_name: str, out_dir: Path) -> Path:
+    """The leave-one-out study as JSON (per left-out speed: the speeds fitted, the fit's
+    cost and values, the prediction and its errors against Table 2), read by the report."""
+    import json
+
+    from wetclutch_core.io import write_text_atomic
+
+    rows = []
+    for loo in results:
+        run = loo.prediction
+        rows.append({
+            "left_out_rpm": loo.left_out.rotation_speed_rpm,
+            "fitted_rpm": [p.rotation_speed_rpm for p in loo.fit.settings.points],
+            "cost": loo.fit.cost, "evaluations": loo.fit.evaluations,
+            "values": loo.fit.values,
+            "u_gd_variant": loo.fit.settings.u_gd_variant,
+            "predicted": {"t_e": run.t_e, "t_d": run.t_d, "U_gd": run.U_gd,
+                          "U_gd_pairs": run.U_gd_pairs, "settled": run.settled},
+            "paper": {"t_e": loo.left_out.engagement_time_s,
+                      "t_d": loo.left_out.disengagement_time_s,
+                      "U_gd": loo.left_out.gap_deviation_coefficient},
+            "errors": loo.errors()})
+    path = leave_one_out_file(variant_name, out_dir)
+    write_text_atomic(path, json.dumps({"variant": variant_name, "folds": rows}, indent=1,
+                                       allow_nan=True) + "\n")
+    return path
+
+
 __all__ = ["FitResult", "FitSettings", "FrontMember", "LeaveOneOut", "Residual", "Residuals",
            "evaluate_values", "expected_evaluations", "fit_variant", "leave_one_out",
-           "leave_one_out_lines", "pareto_front", "refine_variant", "settings_for",
-           "table2_points"]
+           "leave_one_out_file", "leave_one_out_lines", "pareto_front", "refine_variant",
+           "settings_for", "table2_points", "write_leave_one_out"]

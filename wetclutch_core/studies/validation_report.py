@@ -383,12 +383,45 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     shipped = [r for r in records if r["variant"] == meta.get("variant")]
     if shipped:
         lines += front_validation_lines(shipped[0])
+    lines += leave_one_out_lines(study_dir, meta.get("variant"))
     lines += figures_section(figures, report_dir)
     from wetclutch_core.studies.envelope import envelope_section
 
     folder = Path(next(iter(figures.values()))).parent if figures else None
     lines += envelope_section(params, folder, Path(report_dir))
     return "\n".join(lines) + "\n"
+
+
+def leave_one_out_lines(study_dir: Path, variant: str | None) -> list[str]:
+    """Inside Table 2: the shipped variant fitted on two speeds predicts the third
+    (``wetclutch discriminate --variant V --leave-one-out``, the JSON it writes)."""
+    import json
+
+    from wetclutch_core.studies.fitting import leave_one_out_file
+
+    if not variant:
+        return []
+    path = leave_one_out_file(variant, study_dir)
+    if not path.is_file():
+        return []
+    folds = json.loads(path.read_text(encoding="utf-8"))["folds"]
+    lines = [f"### Leave-one-out inside Table 2 ({variant})", "",
+             "Each row: the variant fitted on two of Table 2's speeds only, then run at the "
+             "third. Tolerances: t_e 10 %, t_d 5 %, U_gd 0.05.", "",
+             "| fitted on [rpm] | predicted [rpm] | cost | t_e model / paper [s] | error | "
+             "t_d model / paper [s] | error | U_gd model / paper | error |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for f in folds:
+        pred, paper, err = f["predicted"], f["paper"], f["errors"]
+        u = pred["U_gd_pairs"] if f["u_gd_variant"] == "pairs" else pred["U_gd"]
+        lines.append(
+            f"| {', '.join(f'{r:g}' for r in f['fitted_rpm'])} | {f['left_out_rpm']:g} | "
+            f"{f['cost']:.3g} | {_num(pred['t_e'])} / {_num(paper['t_e'])} | "
+            f"{_pct(err['t_e'])} | {_num(pred['t_d'])} / {_num(paper['t_d'])} | "
+            f"{_pct(err['t_d'])} | {_num(u)} ({f['u_gd_variant']}) / {_num(paper['U_gd'])} | "
+            f"{err['U_gd']:+.3f} |")
+    lines.append("")
+    return lines
 
 
 def front_validation_lines(record: dict) -> list[str]:
