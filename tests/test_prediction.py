@@ -120,9 +120,10 @@ def test_default_set_fits_few_values_and_explains_every_bound():
     reasons = meta.get("bound_reasons", {})
     for name, lo, hi in zip(free, meta["bounds_lower"], meta["bounds_upper"], strict=True):
         value = getattr(p, name)
-        width = hi - lo
-        if min(value - lo, hi - value) <= 0.01 * width:
-            assert reasons.get(name), f"{name} = {value:g} sits at a bound without a reason"
+        if min(value - lo, hi - value) <= 0.01 * (hi - lo):
+            assert name in reasons, f"{name} = {value:g} sits at a bound, not recorded"
+    for name, reason in reasons.items():
+        assert not reason.startswith("NOT EXPLAINED"), f"{name}: {reason}"
 
 
 def test_envelope_trend_and_locking_logic():

@@ -388,9 +388,25 @@ def write_parameter_set(name: str, fit: FitResult, base: ClutchParameters, base_
             "u_gd_variant": s.u_gd_variant, "u_gd_weight": s.u_gd_weight,
             "u_gd_trend": s.u_gd_trend, "holding_margin": s.holding_margin, "cost": fit.cost,
             "residual_names": fit.residuals.names(),
-            "residuals": [float(r) for r in fit.residuals.vector]} | extra_meta
+            "residuals": [float(r) for r in fit.residuals.vector],
+            "bound_reasons": bound_reasons(fit)} | extra_meta
     write_text_atomic(path, to_toml(v.parameters(base, fit.values), meta, "\n".join(header)))
     return path
+
+
+#: a fitted value this close to a bound of its box (share of the box) sits at the bound
+AT_BOUND = 0.01
+
+
+def bound_reasons(fit: FitResult) -> dict[str, str]:
+    """For each fitted value at a bound of its box: why the bound is hard (the variant's
+    ``bound`` entry), or that it is not explained (a finding of the fit, reported)."""
+    out = {}
+    for fp in fit.variant.free:
+        u = fp.to_unit(fit.values[fp.name])
+        if min(u, 1.0 - u) <= AT_BOUND:
+            out[fp.name] = fp.bound_reason or "NOT EXPLAINED: the search box limits the fit"
+    return out
 
 
 def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_name: str,
@@ -404,7 +420,9 @@ def write_reproduction_set(record: dict[str, Any], base: ClutchParameters, base_
     meta = {"targets_met": a["targets_met"], "targets": a["targets"],
             "behaviours_kept": sum(bool(v) for v in a["behaviours_nominal"].values()),
             "behaviours_all_points": bool(a["behaviours_all_points"]),
-            # the default of every command only if every reproduction target is met
+            # written as paper_reproduction = shipped as the set that predicts best
+            "default": True,
+            # whether it also meets every reproduction target
             "meets_acceptance": bool(a["targets_met"] == a["targets"]
                                      and all(a["behaviours_nominal"].values())
                                      and a["behaviours_all_points"])}

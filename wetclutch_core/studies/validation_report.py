@@ -270,6 +270,11 @@ def header_section(parameter_label: str, meta: dict) -> list[str]:
         all_targets = meta.get("targets_met") == meta.get("targets")
         if meta["meets_acceptance"]:
             verdict = "meets every reproduction target, so it is the default of every command."
+        elif meta.get("default") is True:
+            verdict = (f"meets {meta.get('targets_met', '?')} of {meta.get('targets', '?')} "
+                       "reproduction targets, not all; it is the default of every command all "
+                       "the same, as the set that predicts best (section 0): what it misses is "
+                       "reported, not fitted away.")
         elif all_targets and meta.get("behaviours_all_points") is False:
             verdict = (f"meets all {meta.get('targets')} reproduction targets and keeps the five "
                        "behaviours of MODEL.md 8 at 2488 rpm, 1.6 MPa, but not at every point of "
@@ -282,6 +287,66 @@ def header_section(parameter_label: str, meta: dict) -> list[str]:
         lines += [f"`{parameter_label}` is the best variant of the model discrimination "
                   f"(section 9: variant {meta.get('variant', '?')}, fitted with the U_gd variant "
                   f"{meta.get('u_gd_variant', '?')}); its [meta] records that it " + verdict, ""]
+    return lines
+
+
+#: the previous default, kept under its own name (parameter_sets/paper_reproduction_85C.toml)
+PREVIOUS_SET = "paper_reproduction_85C"
+
+
+def findings_section(params, meta: dict) -> list[str]:
+    """Section 0: what the fit of the reported set is, and why the previous default was
+    replaced (the oil temperature left its disengagement unchanged), from runs made here."""
+    from wetclutch_core.metrics import compute_metrics
+    from wetclutch_core.model import StateLayout
+    from wetclutch_core.parameters import available_parameter_sets, load_parameters
+    from wetclutch_core.scenarios import paper_scenario
+    from wetclutch_core.solver import simulate
+    from wetclutch_core.units import kelvin_to_celsius
+
+    lines = ["## 0. Findings: what is fitted, what is predicted", ""]
+    free = meta.get("free_parameters", [])
+    if free:
+        at_bound = []
+        for name, lo, hi in zip(free, meta.get("bounds_lower", []), meta.get("bounds_upper", []),
+                                strict=False):
+            v = getattr(params, name)
+            if min(v - lo, hi - v) <= 0.01 * (hi - lo):
+                reason = meta.get("bound_reasons", {}).get(name, "no reason recorded")
+                at_bound.append(f"`{name}` = {v:.4g} at [{lo:g}, {hi:g}]: {reason}")
+        lines.append(f"The set fits {len(free)} values to Table 2 ({', '.join(free)}); the base "
+                     f"oil temperature of Tables 2-3 is held at "
+                     f"{kelvin_to_celsius(params.T_oil_nominal):.4g} degC (MODEL.md 6), not "
+                     "fitted. " + (f"{len(at_bound)} fitted value(s) at a bound: "
+                                   + "; ".join(at_bound) + "." if at_bound else
+                                   "No fitted value sits at a bound."))
+        lines.append("")
+    if PREVIOUS_SET in available_parameter_sets():
+        old = load_parameters(PREVIOUS_SET)
+        rows = []
+        for T_c in (25.0, 85.0):
+            for label, p in ((PREVIOUS_SET, old), ("this set", params)):
+                r = simulate(p, paper_scenario(rpm=2488, oil_temp_c=T_c))
+                m = compute_metrics(r)
+                theta = r.states[:, StateLayout(p.n_pairs).quadratures][:, -1]
+                rows.append((label, T_c, m.disengagement_time_s, float(theta.max())))
+        td = {(lab, T): t for lab, T, t, _ in rows}
+        th = {(lab, T): x for lab, T, _, x in rows}
+        lines.append(
+            f"The previous default, `{PREVIOUS_SET}` (kept under that name), fitted its base "
+            f"oil temperature to {kelvin_to_celsius(old.T_oil_nominal):.4g} degC (the top of "
+            f"its box) and its pack heat capacity to {old.thermal_capacity:.4g} J/K (the "
+            f"bottom of its box): at 2488 rpm the pack then heats by up to "
+            f"{th[(PREVIOUS_SET, 25.0)]:.0f} K, the films run far above the oil's temperature "
+            f"whatever it is, and the disengagement does not respond to the oil: t_d "
+            f"{td[(PREVIOUS_SET, 25.0)]:.3f} s at 25 degC, {td[(PREVIOUS_SET, 85.0)]:.3f} s at "
+            f"85 degC. Its pressure lag ignored the oil temperature too. The pack heating had "
+            f"taken over the response the physics gives to the films' viscosity. With the oil "
+            f"paths' viscosity (the lag is a laminar line: physics/actuator.py) and the steel "
+            f"plates' own heat capacity, this set predicts t_d {td[('this set', 25.0)]:.3f} s "
+            f"at 25 degC and {td[('this set', 85.0)]:.3f} s at 85 degC (pack heating up to "
+            f"{th[('this set', 25.0)]:.0f} K).")
+        lines.append("")
     return lines
 
 
@@ -370,6 +435,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
         u_variant = "printed"
     trends = evaluate_trends(rows)
     lines = header_section(parameter_label, meta)
+    lines += findings_section(params, meta)
     lines += targets_section(rows, results, u_variant, trends)
     lines += calibration_section(params, meta)
     lines += sweep_tables_section(rows, params)

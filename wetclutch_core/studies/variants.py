@@ -50,6 +50,9 @@ class FreeParameter:
     upper: float
     log_scale: bool
     reason: str
+    #: why a fitted value at the box's bound may stay there (the bound is physical, not a
+    #: search limit); empty: a value at the bound is a finding of the fit
+    bound_reason: str = ""
 
     def to_unit(self, value: float) -> float:
         """Map a value to [0, 1] of the search box."""
@@ -89,10 +92,10 @@ def _free_parameter(name: str, spec: dict[str, Any], where: str,
     if md is None:
         problems.append(f"{where}: {name!r} is not a parameter (see `wetclutch params`)")
         return None
-    unknown = sorted(set(spec) - {"lower", "upper", "log", "reason"})
+    unknown = sorted(set(spec) - {"lower", "upper", "log", "reason", "bound"})
     if unknown:
         problems.append(f"{where}.{name}: unknown key(s) {', '.join(unknown)} (allowed: lower, "
-                        "upper, log, reason)")
+                        "upper, log, reason, bound)")
     lo, hi = md["bounds"]
     lower = float(spec.get("lower", lo))
     upper = float(spec.get("upper", hi))
@@ -108,7 +111,7 @@ def _free_parameter(name: str, spec: dict[str, Any], where: str,
     if log and lower <= 0.0:
         problems.append(f"{where}.{name}: a log-scaled search needs lower > 0 (got {lower:g})")
     reason = str(spec.get("reason", md["description"]))
-    return FreeParameter(name, lower, upper, log, reason)
+    return FreeParameter(name, lower, upper, log, reason, str(spec.get("bound", "")))
 
 
 def _variant(name: str, table: dict[str, Any], problems: list[str]) -> Variant:
