@@ -4,7 +4,7 @@ Li et al., Appl. Sci. 2024, 14, 7751.  Table 2 (rotation-speed sweep at 1.6 MPa)
 calibration set, Table 3 (oil-pressure sweep at 2488 rpm) the validation set; the oil-temperature
 sweep (25 / 55 / 85 degC) has no published table and is predicted.  The abstract states one
 number of that sweep: U_gd falls by 4.44 % from 25 to 85 degC (and by 1.1 % from 888 to
-2488 rpm, +8.6 % from 1.3 to 1.7 MPa).  Values copied from ``shared/reference/paper_results.csv``
+2488 rpm, +8.6 % from 1.3 to 1.7 MPa).  Values as the paper prints them (docs/MODEL.md 10),
 so that the package carries its own reference.
 """
 
