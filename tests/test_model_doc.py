@@ -71,17 +71,22 @@ def _input_names() -> set[str]:
     return set(re.findall(r'InputVariable\(\s*"(\w+)"', text))
 
 
+def _cells(row: str) -> list[str]:
+    """The cells of a markdown table row (an escaped \\| stays inside its cell)."""
+    return [c.strip() for c in re.split(r"(?<!\\)\|", row.strip().strip("|"))]
+
+
 def _table_columns(header: str) -> dict[str, list[str]]:
     """{column header: [cells]} of every markdown table in the doc."""
     columns: dict[str, list[str]] = {}
     lines = TEXT.splitlines()
     for k, line in enumerate(lines[:-1]):
         if line.startswith("|") and re.match(r"^\|[-| ]+\|$", lines[k + 1]):
-            heads = [c.strip() for c in line.strip("|").split("|")]
+            heads = _cells(line)
             for row in lines[k + 2:]:
                 if not row.startswith("|"):
                     break
-                cells = [c.strip() for c in row.strip("|").split("|")]
+                cells = _cells(row)
                 for head, cell in zip(heads, cells, strict=False):
                     if head == header:
                         columns.setdefault(head, []).append(cell)
