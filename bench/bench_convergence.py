@@ -22,6 +22,7 @@ import math
 
 from wetclutch_core import compute_metrics, load_parameters, paper_scenario, simulate
 from wetclutch_core.solver import SolverOptions
+from wetclutch_core.units import kelvin_to_celsius
 
 #: (metric attribute, label, printed resolution)
 METRICS = (("engagement_time_s", "t_e [s]", 1e-3), ("disengagement_time_s", "t_d [s]", 1e-3),
@@ -51,7 +52,7 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="2488 rpm at 40 degC only")
     args = parser.parse_args()
     params = load_parameters(args.params)
-    base_oil = params.T_oil_nominal - 273.15
+    base_oil = float(kelvin_to_celsius(params.T_oil_nominal))
     points = [(2488.0, 1.6, base_oil)] if args.quick else [
         (888.0, 1.6, base_oil), (1688.0, 1.6, base_oil), (2488.0, 1.6, base_oil),
         (2488.0, 1.3, base_oil), (2488.0, 1.6, 25.0), (2488.0, 1.6, 85.0)]

@@ -295,7 +295,9 @@ def envelope_section(params: ClutchParameters, figure_folder: Path | None,
     """The report's envelope section: maps (figures), trends, and the locking check."""
     import os
 
-    base_oil_c = params.T_oil_nominal - 273.15
+    from wetclutch_core.units import kelvin_to_celsius
+
+    base_oil_c = float(kelvin_to_celsius(params.T_oil_nominal))
     planes = envelope_maps(params, base_oil_c)
     runs = sum(p.values["engagement_time_s"].size for p in planes)
     lines = [f"## {number}. Across the envelope (prediction, nothing fitted)", "",
