@@ -124,7 +124,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the records already in --out")
     parser.add_argument("--write-set", metavar="FILE.toml", nargs="?", default=None,
                         const=f"{REPRODUCTION_SET_NAME}.toml",
-                        help="write the best variant keeping all five behaviours of MODEL.md 8 "
+                        help="write the --variant named (or else the best variant keeping all "
+                             "five behaviours of MODEL.md 8) "
                              f"as the parameter set {REPRODUCTION_SET_NAME} (default file: "
                              "%(const)s in the working directory; the shipped copy lives in "
                              "wetclutch_core/parameter_sets/)")
@@ -280,7 +281,12 @@ def _write_outputs(args: argparse.Namespace, out_dir: Path, base) -> int:
     if args.write_set:
         from wetclutch_core.studies.discrimination_report import best_variant
 
-        best = best_variant(records)
+        chosen = [r for r in records if args.variant and r["variant"] in args.variant]
+        if args.variant and len(chosen) != 1:
+            raise CliError(f"--write-set with --variant needs exactly one record of those "
+                           f"variants in {out_dir} (found {len(chosen)})")
+        # the variant named (the set that predicts best, docs/VALIDATION.md), else the best fit
+        best = chosen[0] if chosen else best_variant(records)
         if best is None:
             raise CliError("no variant keeps all five behaviours of MODEL.md 8: "
                            f"{study.REPRODUCTION_SET_NAME} not written")
