@@ -56,7 +56,7 @@ def test_relaxed_spring_tail_is_what_keeps_the_separated_plates_creeping():
     from wetclutch_core.studies.variants import load_variants
 
     sharp = dict(load_variants()["fill_knee_low_spline"].fixed)["wave_spring_smoothing"]
-    base = load_parameters("paper_reproduction")
+    base = load_parameters("paper_reproduction_85C")  # the set this was found on
     creep = {}
     for delta in (1e-6, sharp):
         p = base.replace(wave_spring_smoothing=delta)

@@ -37,7 +37,7 @@ def test_results_csv_has_the_issue_columns_and_the_papers_values(reproduced):
     for r in table2:
         model, paper = float(r["engagement_time_s"]), float(r["paper_engagement_time_s"])
         assert math.isclose(float(r["rel_error_engagement_time"]), (model - paper) / paper,
-                            rel_tol=1e-4, abs_tol=1e-6)
+                            rel_tol=1e-4, abs_tol=1e-5)  # 6 digits written
 
 
 def test_engagement_time_rises_with_speed(reproduced):
