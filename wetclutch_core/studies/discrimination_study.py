@@ -388,8 +388,9 @@ def write_parameter_set(name: str, fit: FitResult, base: ClutchParameters, base_
             "u_gd_variant": s.u_gd_variant, "u_gd_weight": s.u_gd_weight,
             "u_gd_trend": s.u_gd_trend, "holding_margin": s.holding_margin, "cost": fit.cost,
             "residual_names": fit.residuals.names(),
-            "residuals": [float(r) for r in fit.residuals.vector],
-            "bound_reasons": bound_reasons(fit)} | extra_meta
+            "residuals": [float(r) for r in fit.residuals.vector]} | extra_meta
+    if bound_reasons(fit):  # an inline table of TOML; absent = no fitted value at a bound
+        meta["bound_reasons"] = bound_reasons(fit)
     write_text_atomic(path, to_toml(v.parameters(base, fit.values), meta, "\n".join(header)))
     return path
 
