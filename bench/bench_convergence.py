@@ -9,7 +9,10 @@ sweep, each metric is recomputed under
 * a run continued past the settling time (``--t-end`` 8 s and 30 s),
 
 and the table prints the largest change of each against the printed resolution of
-``wetclutch simulate`` (times 1 ms, U_gd 1e-3: ``commands.simulate.PRINTED_DIGITS``).  A
+``wetclutch simulate`` (t_e 1 ms, t_d 10 ms, U_gd 1e-3: ``metrics.PRINTED_RESOLUTION``).
+t_d is the crossing of a slowly settling U_gd into a 1 % band: an error of U_gd moves it by
+that error over U_gd's slope there, ~0.5 ms at the default tolerances, so it is printed to
+10 ms.  A
 metric is converged when every change is below half a unit of its last printed digit.
 
     python bench/bench_convergence.py [--params NAME] [--quick]
@@ -24,8 +27,8 @@ from wetclutch_core import compute_metrics, load_parameters, paper_scenario, sim
 from wetclutch_core.solver import SolverOptions
 from wetclutch_core.units import kelvin_to_celsius
 
-#: (metric attribute, label, printed resolution)
-METRICS = (("engagement_time_s", "t_e [s]", 1e-3), ("disengagement_time_s", "t_d [s]", 1e-3),
+#: (metric attribute, label, printed resolution: metrics.PRINTED_RESOLUTION)
+METRICS = (("engagement_time_s", "t_e [s]", 1e-3), ("disengagement_time_s", "t_d [s]", 1e-2),
            ("gap_deviation_coefficient", "U_gd", 1e-3),
            ("gap_deviation_coefficient_pairs", "U_gd pairs", 1e-3))
 

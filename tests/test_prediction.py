@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from wetclutch_core import compute_metrics, load_parameters, paper_scenario, simulate
+from wetclutch_core.metrics import PRINTED_RESOLUTION
 from wetclutch_core.model import make_inputs, pack_parameters, piston_pressure_at
 from wetclutch_core.parameters import default_parameter_set_name, parameter_set_meta
 from wetclutch_core.physics.actuator import line_viscosity_factor
@@ -88,13 +89,15 @@ def test_metrics_do_not_depend_on_t_end(params):
 
 
 def test_metrics_stable_to_printed_digits_under_tighter_tolerances(params):
-    """rtol / 100 moves no metric by half a unit of its printed digit (1 ms, 1e-3)."""
+    """rtol / 100, or an input changed in its last digit, moves no metric by half a unit of
+    its printed digit (metrics.PRINTED_RESOLUTION)."""
     scenario = paper_scenario(rpm=2488)
     ref = compute_metrics(simulate(params, scenario))
     tight = compute_metrics(simulate(params, scenario, SolverOptions().tightened(100.0)))
-    for name in ("engagement_time_s", "disengagement_time_s", "gap_deviation_coefficient",
-                 "gap_deviation_coefficient_pairs"):
-        assert abs(getattr(tight, name) - getattr(ref, name)) < 5e-4, name
+    nudged = compute_metrics(simulate(params, paper_scenario(rpm=2488, oil_temp_c=40.0 + 1e-13)))
+    for name, resolution in PRINTED_RESOLUTION.items():
+        for other in (tight, nudged):
+            assert abs(getattr(other, name) - getattr(ref, name)) < 0.5 * resolution, name
 
 
 def test_a_run_that_ends_before_rest_is_not_settled(params):

@@ -35,6 +35,21 @@ class MetricDefinitions:
     settle_speed: float = 1.0e-6
 
 
+#: the resolution the metrics are printed with (commands, reports): each is stable to half
+#: of it under rtol / 100, a last-digit change of the inputs and any t_end past settling
+#: (bench/bench_convergence.py, tests/test_prediction.py).  t_d is the entry of a slowly
+#: settling U_gd into its 1 % band: an error of U_gd moves it by that error over the slope,
+#: ~0.5 ms at the default tolerances, hence 10 ms.
+PRINTED_RESOLUTION = {"engagement_time_s": 1e-3, "disengagement_time_s": 1e-2,
+                      "gap_deviation_coefficient": 1e-3,
+                      "gap_deviation_coefficient_pairs": 1e-3}
+
+
+def printed_digits(name: str) -> int:
+    """Decimals a metric is printed with (:data:`PRINTED_RESOLUTION`)."""
+    return round(-math.log10(PRINTED_RESOLUTION[name]))
+
+
 @dataclass(frozen=True)
 class Metrics:
     engagement_time_s: float
