@@ -16,8 +16,8 @@ from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: files whose module globals the compiled kernels read (numba freezes them at compile time)
-KERNEL_SOURCES = ("physics/*.py", "model.py", "linalg.py", "solver.py", "step_control.py",
-                  "parameters.py", "interface.py", "units.py")
+KERNEL_SOURCES = ("physics/*.py", "model.py", "state.py", "linalg.py", "solver.py",
+                  "step_control.py", "parameters.py", "interface.py", "units.py")
 
 
 def kernel_sources_hash() -> str:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from wetclutch_core.state import omega_out_index, quadrature_index, velocity_index
+
 #: half-bandwidth of the reduced matrix: wave springs couple element i to i +- 2
 BAND = 2
 
@@ -105,9 +107,10 @@ def factor_w(hd, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, r, schur):
 def solve_w(hd, Jvx, Jwx, M, piv, z, r, schur, b, out, rhs):
     """out = W^-1 b using the factors of :func:`factor_w`; x and quadrature rows explicit."""
     ne = Jvx.shape[0]
-    e = b[2 * ne]
+    iv, iw = velocity_index(ne), omega_out_index(ne)
+    e = b[iw]
     for i in range(ne):
-        s = b[ne + i]
+        s = b[iv + i]
         for j in range(max(0, i - BAND), min(ne, i + BAND + 1)):
             s += hd * Jvx[i, j] * b[j]
         rhs[i] = s
@@ -118,8 +121,8 @@ def solve_w(hd, Jvx, Jwx, M, piv, z, r, schur, b, out, rhs):
     k_w = e / schur[0]
     for i in range(ne):
         k_v = rhs[i] - z[i] * k_w
-        out[ne + i] = k_v
+        out[iv + i] = k_v
         out[i] = b[i] + hd * k_v
-    out[2 * ne] = k_w
-    for i in range(2 * ne + 1, b.shape[0]):
+    out[iw] = k_w
+    for i in range(quadrature_index(ne), b.shape[0]):
         out[i] = b[i]

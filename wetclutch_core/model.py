@@ -1,6 +1,7 @@
 """The clutch model: state layout (declared once), packed parameters, right-hand side, Jacobian.
 
-State vector (MODEL.md 1-2, 5), for n friction pairs and elements i = 0..n::
+State vector (MODEL.md 1-2, 5; declared once in ``state.py``), for n friction pairs and
+elements i = 0..n::
 
     y = [ x_0 .. x_n | v_0 .. v_n | w2 | W_in  W_res  E_fric  E_visc  theta ]
 
@@ -28,8 +29,8 @@ quadratures feed nothing back): J_vx, J_vv (banded, (n+1)^2), J_vw (column), J_w
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from collections.abc import Callable
-from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
@@ -80,6 +81,19 @@ from wetclutch_core.physics.springs import (
 )
 from wetclutch_core.physics.thermal import heating_rate, temperature_factor
 from wetclutch_core.physics.viscosity import roelands_viscosity
+from wetclutch_core.state import (  # noqa: F401 (N_QUADRATURES, Q_RES: re-exported)
+    N_QUADRATURES,
+    Q_FRIC,
+    Q_HEAT,
+    Q_IN,
+    Q_RES,
+    Q_VISC,
+    QUADRATURE_OUTPUTS,
+    StateLayout,
+    omega_out_index,
+    quadrature_index,
+    velocity_index,
+)
 
 # ---------------------------------------------------------------------------------------
 # Packed parameter array: one ordered table (parameters.py fields, derived slots, friction
@@ -146,47 +160,6 @@ SHAFT_OWN = int(ShaftMode.OWN)
 NO_REFCOUNT = {"_nrt": False}
 SHAFT_IMPOSED_SPEED = int(ShaftMode.IMPOSED_SPEED)
 SHAFT_LOAD_TORQUE = int(ShaftMode.LOAD_TORQUE)
-
-N_QUADRATURES = 5
-Q_IN, Q_RES, Q_FRIC, Q_VISC, Q_HEAT = range(N_QUADRATURES)
-
-
-@dataclass(frozen=True)
-class StateLayout:
-    """Where each quantity lives in the state vector (the one declaration of it)."""
-
-    n_pairs: int
-
-    @property
-    def n_elements(self) -> int:
-        return self.n_pairs + 1
-
-    @property
-    def x(self) -> slice:
-        return slice(0, self.n_elements)
-
-    @property
-    def v(self) -> slice:
-        return slice(self.n_elements, 2 * self.n_elements)
-
-    @property
-    def omega_out(self) -> int:
-        return 2 * self.n_elements  # = omega_out_index(n_elements), the kernels' form
-
-    @property
-    def quadratures(self) -> slice:
-        start = self.omega_out + 1  # = quadrature_index(n_elements)
-        return slice(start, start + N_QUADRATURES)
-
-    @property
-    def size(self) -> int:
-        return self.quadratures.stop
-
-    def names(self) -> list[str]:
-        ne = self.n_elements
-        return ([f"x_{i}" for i in range(ne)] + [f"v_{i}" for i in range(ne)] + ["omega_out"]
-                + ["W_in", "W_res", "E_fric", "E_visc", "theta"])
-
 
 def initial_state(params: ClutchParameters) -> np.ndarray:
     """Paper Sec. 3.1 (MODEL.md 1): h_0, h_1 as given, other gaps h_o, at rest, w2 = 0."""
@@ -277,7 +250,7 @@ def temperature_rise(y, ne, P):
     """theta, the pack's temperature rise (MODEL.md 11i); exactly 0 when the sub-model is off."""
     if P[Slot.thermal_capacity] <= 0.0:
         return 0.0
-    return y[2 * ne + 1 + Q_HEAT]
+    return y[quadrature_index(ne) + Q_HEAT]
 
 
 @njit(cache=True)
@@ -288,18 +261,6 @@ def element_mass(i, P):
     if i % 2 == 1:
         return P[Slot.m_s]
     return P[Slot.m_f]
-
-
-@njit(cache=True, **NO_REFCOUNT)
-def omega_out_index(n_elements):
-    """Index of w2 in the state vector (see :class:`StateLayout`)."""
-    return 2 * n_elements
-
-
-@njit(cache=True, **NO_REFCOUNT)
-def quadrature_index(n_elements):
-    """Index of the first energy quadrature in the state vector."""
-    return 2 * n_elements + 1
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -324,20 +285,25 @@ def prologue(t, y, U, P):
     return n, p, dp_dt, w1, w2, dw, sgn_dw, dsgn_dw, eta, shaft_mode, T_film
 
 
+#: what gap g contributes (:func:`gap_terms`): its gap h and dh/dt; the gap force F (asperity +
+#: film [+ lift, waviness spring: MODEL.md 11a, 11h], positive pushes the two elements apart)
+#: and its slopes in h, dh/dt and the slip dw; the torques T_c, T_v it transmits (0 for gap 0)
+#: and the slopes of T = T_c + T_v in h and dw; s = A_red C the asperity load share and
+#: P_asp = A_red C p_c (numba compiles it as a named tuple of floats)
+GapTerms = namedtuple("GapTerms", ("h", "hdot", "F", "dF_dh", "dF_dhdot", "T_c", "T_v",
+                                   "dT_dh", "dT_ddw", "s", "P_asp", "dF_ddw"))
+
+
 @njit(cache=True)
 def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
-    """Everything gap g contributes (MODEL.md 3-5); derivatives only if ``want_slopes``.
-
-    Returns (h, hdot, F, dF/dh, dF/dhdot, T_c, T_v, dT/dh, dT/d(dw), s, P_asp, dF/d(dw)) where F
-    is the gap force (asperity + film [+ lift, waviness spring: MODEL.md 11a, 11h], positive
-    pushes the two elements apart), T = T_c + T_v the torque it transmits (0 for gap 0),
-    s = A_red C the asperity load share, P_asp = A_red C p_c.
-    """
+    """Everything gap g contributes (MODEL.md 3-5) as :data:`GapTerms`; the slopes only if
+    ``want_slopes``."""
     ne = n + 1
+    iv = velocity_index(ne)
     x_next = y[g + 1] if g < n else 0.0
-    v_next = y[ne + g + 1] if g < n else 0.0
+    v_next = y[iv + g + 1] if g < n else 0.0
     h = P[Slot.h_o] + x_next - y[g]
-    hdot = v_next - y[ne + g]
+    hdot = v_next - y[iv + g]
     if P[Slot.contact_exact_weight] == 0.0:
         P_asp, dP_asp, s, ds = asperity_pressure(h, P[Slot.sigma],
                                                  P[Slot.contact_pressure_coefficient],
@@ -357,7 +323,7 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     dF_dh = dP_asp * P[Slot.friction_area] - dc * hdot
     dF_dhdot = -c
     if g == 0:
-        return h, hdot, F, dF_dh, dF_dhdot, 0.0, 0.0, 0.0, 0.0, s, P_asp, 0.0
+        return GapTerms(h, hdot, F, dF_dh, dF_dhdot, 0.0, 0.0, 0.0, 0.0, s, P_asp, 0.0)
     r_m = P[Slot.mean_radius]
     # MODEL.md 11a: hydrodynamic lift, |v| smoothed as dw sgn(dw); 11h: waviness spring
     speed = dw * sgn_dw * r_m
@@ -396,7 +362,7 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     dT_dh = moment * sgn_dw * dP_asp * (f + P_asp * f_p) + dk_v * dw
     sign_dw = 1.0 if dw >= 0.0 else -1.0
     dT_ddw = P_asp * moment * (f * dsgn_dw + sgn_dw * f_v * r_m * sign_dw) + k_v
-    return h, hdot, F, dF_dh, dF_dhdot, T_c, T_v, dT_dh, dT_ddw, s, P_asp, dF_ddw
+    return GapTerms(h, hdot, F, dF_dh, dF_dhdot, T_c, T_v, dT_dh, dT_ddw, s, P_asp, dF_ddw)
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -407,17 +373,17 @@ def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, force, torque, dT_dh, d
     T_c_total = 0.0
     T_v_total = 0.0
     for g in range(n + 1):
-        (_, _, F, dF_dh, dF_dhdot, T_c, T_v, dTh, dTw, _, _, dF_ddw) = gap_terms(
-            g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_jacobian)
+        gt = gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_jacobian)
+        F, dF_dh, dF_dhdot, dF_ddw = gt.F, gt.dF_dh, gt.dF_dhdot, gt.dF_ddw
         # gap g pushes element g back and element g+1 forward (MODEL.md 2)
         force[g] -= F
         if g < n:
             force[g + 1] += F
-        torque[g] = T_c + T_v
-        dT_dh[g] = dTh
-        dT_ddw[g] = dTw
-        T_c_total += T_c
-        T_v_total += T_v
+        torque[g] = gt.T_c + gt.T_v
+        dT_dh[g] = gt.dT_dh
+        dT_ddw[g] = gt.dT_ddw
+        T_c_total += gt.T_c
+        T_v_total += gt.T_v
         if want_jacobian:
             # dh_g/dx_g = -1, dh_g/dx_{g+1} = +1; same for hdot and v
             mg = element_mass(g, P)
@@ -444,7 +410,7 @@ def piston_block(y, n, p, dp_dt, P, force, want_jacobian, Jvx, Jvv):
     11b).  Returns the explicit time derivative of the piston force (through p(t): the
     pressure itself and a pressure-dependent feed resistance) for the Rosenbrock stages."""
     x0 = y[0]
-    v0 = y[n + 1]
+    v0 = y[velocity_index(n + 1)]
     F_rs, dF_rs = return_spring_force(x0, P[Slot.k_r], P[Slot.return_spring_preload])
     F_stop, dstop_dx, dstop_dv = piston_stop_force(x0, v0, P[Slot.piston_stop_stiffness],
                                                    P[Slot.piston_stop_damping],
@@ -477,7 +443,7 @@ def springs_block(y, n, P, force, want_jacobian, Jvx, Jvv):
         # the installed preload is a compression offset (MODEL.md 11h; 0 when off)
         F_ws, dF_ws = wave_spring_force(y[a] - x_b + P[Slot.wave_spring_preload_length],
                                         P[Slot.k_s], P[Slot.wave_spring_smoothing])
-        force[a] -= F_ws + P[Slot.c_s] * y[ne + a]
+        force[a] -= F_ws + P[Slot.c_s] * y[velocity_index(ne) + a]
         if b <= n:
             force[b] += F_ws
         if want_jacobian:
@@ -497,7 +463,7 @@ def splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv
     for i in range(1, ne):
         tau = torque[i] + (torque[i - 1] if i >= 2 else 0.0)
         radius = P[Slot.R_s] if i % 2 == 1 else P[Slot.R_f]
-        S, dS_dv, dS_dtau = spline_friction(y[ne + i], tau, P[Slot.mu_s], radius,
+        S, dS_dv, dS_dtau = spline_friction(y[velocity_index(ne) + i], tau, P[Slot.mu_s], radius,
                                             P[Slot.cos_alpha], P[Slot.spline_velocity_eps])
         force[i] -= S
         if want_jacobian:
@@ -569,9 +535,10 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     dF0_dt = piston_block(y, n, p, dp_dt, P, force, want_jacobian, Jvx, Jvv)
     springs_block(y, n, P, force, want_jacobian, Jvx, Jvv)
     splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw)
+    iv = velocity_index(ne)
     for i in range(ne):
-        dydt[i] = y[ne + i]
-        dydt[ne + i] = force[i] / element_mass(i, P)
+        dydt[i] = y[iv + i]
+        dydt[iv + i] = force[i] / element_mass(i, P)
     T_total = T_c_total + T_v_total
     J_ww, T_res = shaft_block(n, U, P, w2, T_total, dT_dh, dT_ddw, shaft_mode, dydt,
                               want_jacobian, Jwx)
@@ -591,11 +558,11 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
 SCALAR_OUTPUTS = SCALAR_OUTPUT_NAMES
 N_SCALAR_OUTPUTS = len(SCALAR_OUTPUTS)
 (O_P_CONTROL, O_OMEGA_IN, O_OMEGA_OUT, O_SLIP, O_TORQUE_FRICTION, O_TORQUE_VISCOUS, O_TORQUE,
- O_CLAMP_FORCE, O_FRICTION_POWER, O_VISCOUS_POWER, O_U_GD, O_U_GD_PAIRS, O_W_IN, O_W_RES,
- O_E_FRIC, O_E_VISC, O_ENERGY_DISSIPATED) = (SCALAR_OUTPUTS.index(name) for name in (
+ O_CLAMP_FORCE, O_FRICTION_POWER, O_VISCOUS_POWER, O_U_GD, O_U_GD_PAIRS,
+ O_ENERGY_DISSIPATED) = (SCALAR_OUTPUTS.index(name) for name in (
      "p_control", "omega_in", "omega_out", "slip", "torque_friction", "torque_viscous", "torque",
-     "clamp_force", "friction_power", "viscous_power", "U_gd", "U_gd_pairs", "W_in", "W_res",
-     "E_fric", "E_visc", "energy_dissipated"))
+     "clamp_force", "friction_power", "viscous_power", "U_gd", "U_gd_pairs",
+     "energy_dissipated"))  # the quadratures' outputs: state.QUADRATURE_OUTPUTS
 #: the per-index blocks after the scalars, in table order, and their kind (0: gaps and
 #: elements 0..n, 1: pairs 1..n)
 BLOCK_KINDS = tuple(0 if o.block in ("gap", "element") else 1 for o in BLOCK_OUTPUTS)
@@ -636,22 +603,23 @@ def output_row(t, y, U, P, out):
     clamp = 0.0
     h_o = P[Slot.h_o]
     for g in range(ne):
-        (h, _, F, _, _, T_c, T_v, _, _, s, _, _) = gap_terms(g, y, n, eta, T_film, dw, sgn_dw,
-                                                              dsgn_dw, P, n < 0)  # False, as a
-        # runtime value: a literal would make numba compile gap_terms a second time
-        out[o_gap + g] = h
-        u_all += abs(h - h_o) / h_o
+        # want_slopes False as a runtime value (n < 0): a literal would make numba compile
+        # gap_terms a second time
+        gt = gap_terms(g, y, n, eta, T_film, dw, sgn_dw, dsgn_dw, P, n < 0)
+        out[o_gap + g] = gt.h
+        u_all += abs(gt.h - h_o) / h_o
         if g >= 1:
-            T_c_total += T_c
-            T_v_total += T_v
-            out[o_tf + g] = T_c
-            out[o_tv + g] = T_v
-            out[o_cr + g] = s / P[Slot.A_red]
+            T_c_total += gt.T_c
+            T_v_total += gt.T_v
+            out[o_tf + g] = gt.T_c
+            out[o_tv + g] = gt.T_v
+            out[o_cr + g] = gt.s / P[Slot.A_red]
         if g == n:
-            clamp = F  # axial load the fixed end plate takes from the pack
+            clamp = gt.F  # axial load the fixed end plate takes from the pack
+    iv = velocity_index(ne)
     for i in range(ne):
         out[o_x + i] = y[i]
-        out[o_v + i] = y[ne + i]
+        out[o_v + i] = y[iv + i]
     u_pairs = u_all - abs(out[o_gap] - h_o) / h_o
     q = quadrature_index(ne)
     out[O_P_CONTROL] = p
@@ -666,10 +634,8 @@ def output_row(t, y, U, P, out):
     out[O_VISCOUS_POWER] = T_v_total * dw
     out[O_U_GD] = u_all / n  # paper Eq. 18 as printed: n+1 gaps over n (MODEL.md 7)
     out[O_U_GD_PAIRS] = u_pairs / n  # the n friction pairs only
-    out[O_W_IN] = y[q + Q_IN]
-    out[O_W_RES] = y[q + Q_RES]
-    out[O_E_FRIC] = y[q + Q_FRIC]
-    out[O_E_VISC] = y[q + Q_VISC]
+    for k in range(QUADRATURE_OUTPUTS.shape[0]):  # W_in, W_res, E_fric, E_visc (state.py)
+        out[QUADRATURE_OUTPUTS[k, 0]] = y[q + QUADRATURE_OUTPUTS[k, 1]]
     out[O_ENERGY_DISSIPATED] = y[q + Q_FRIC] + y[q + Q_VISC]
 
 
