@@ -47,7 +47,6 @@ from wetclutch_fmu_common import (
     CatalogueVariable,
     EnumerationType,
     ProjectSlave,
-    hex_floats,
     standard_log_categories,
 )
 
@@ -57,8 +56,6 @@ HERE = Path(__file__).resolve().parent
 DEFAULT_PARAMETERS_FILE = "wetclutch_default_parameters.toml"
 STATE_FORMAT = "wetclutch-fmu-state"
 STATE_VERSION = 2
-#: the StepperState fields of the actuator lag's memory (MODEL.md 11b), serialized with it
-LAG_MEMORY = ("p_piston", "p_lag0", "t_lag", "p_lag_control")
 
 CORE_ORIGIN = load_core()
 
@@ -555,10 +552,7 @@ class WetClutchSlave(ProjectSlave):
         doc["master_rtol"] = None if state["master_rtol"] is None \
             else float(state["master_rtol"]).hex()
         doc["values"] = values
-        doc["stepper"] = None if stepper is None else {
-            "t": float(stepper.t).hex(), "y": hex_floats(stepper.y),
-            "h": float(stepper.h).hex(), "counters": [int(c) for c in stepper.counters],
-            **{name: float(getattr(stepper, name)).hex() for name in LAG_MEMORY}}
+        doc["stepper"] = None if stepper is None else stepper.to_document()
         return doc
 
     @classmethod
@@ -569,12 +563,8 @@ class WetClutchSlave(ProjectSlave):
         doc["start_time"] = float.fromhex(doc["start_time"])
         if doc["master_rtol"] is not None:
             doc["master_rtol"] = float.fromhex(doc["master_rtol"])
-        s = doc["stepper"]
-        if s is not None:
-            doc["stepper"] = StepperState(
-                float.fromhex(s["t"]), np.array([float.fromhex(v) for v in s["y"]]),
-                float.fromhex(s["h"]), np.array(s["counters"], dtype=np.int64),
-                **{name: float.fromhex(s[name]) for name in LAG_MEMORY})
+        if doc["stepper"] is not None:
+            doc["stepper"] = StepperState.from_document(doc["stepper"])
         return doc
 
 def _core_version() -> str:

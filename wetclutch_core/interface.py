@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
 
+from wetclutch_core.parameters import load_parameters
 from wetclutch_core.units import DISPLAY_UNITS, ZERO_CELSIUS_K, display_units_of
 
 
@@ -164,9 +165,12 @@ def _celsius(t_c: float) -> float:
     return DISPLAY_UNITS["degC"].to_si(t_c)
 
 
-#: The sliding speed at the mean radius r_m = 78.5 mm of Table 1's annulus at which the
-#: friction fit's stated range (v <= 30 m/s, MODEL.md 5) ends, as an input speed [rad/s].
-_FIT_SPEED_LIMIT = 30.0 / 0.0785
+#: the friction fit's stated range of sliding speed, v <= 30 m/s (MODEL.md 5) [m/s] ...
+FRICTION_FIT_MAX_SLIDING_SPEED = 30.0
+#: ... as an input speed [rad/s]: the slip at which the sliding speed at the mean radius r_m of
+#: Table 1's annulus reaches it (r_m = 78.25 mm, ClutchParameters.mean_radius)
+_FIT_SPEED_LIMIT = (FRICTION_FIT_MAX_SLIDING_SPEED
+                    / load_parameters("paper_table1").mean_radius)
 
 SPEED_LIMIT = Limit(3000.0, "a host's error is assumed above 3000 rad/s (28,600 rpm, beyond "
                             "any turbine shaft; the paper runs 888-2488 rpm)")

@@ -31,9 +31,11 @@ restore) and :func:`simulate` (a whole scenario, recorded at every accepted step
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -359,9 +361,45 @@ class StepperState:
     t_lag: float = math.nan
     p_lag_control: float = math.nan
 
+    #: the fields that hold the actuator lag's memory (MODEL.md 11b)
+    LAG_MEMORY = ("p_piston", "p_lag0", "t_lag", "p_lag_control")
+
     def copy(self) -> StepperState:
-        return StepperState(self.t, self.y.copy(), self.h, self.counters.copy(), self.p_piston,
-                            self.p_lag0, self.t_lag, self.p_lag_control)
+        return dataclasses.replace(self, y=self.y.copy(), counters=self.counters.copy())
+
+    def forget_lag(self) -> None:
+        """Clear the actuator lag's memory (NaN: not recorded)."""
+        for name in self.LAG_MEMORY:
+            setattr(self, name, math.nan)
+
+    def to_document(self) -> dict[str, Any]:
+        """Every field as JSON-ready data, floats as ``float.hex`` text (an exact round trip,
+        also for NaN and inf); :meth:`from_document` is its inverse."""
+        doc: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "y":
+                doc[f.name] = [float(v).hex() for v in value]
+            elif f.name == "counters":
+                doc[f.name] = [int(c) for c in value]
+            else:
+                doc[f.name] = float(value).hex()
+        return doc
+
+    @classmethod
+    def from_document(cls, doc: dict[str, Any]) -> StepperState:
+        """The state :meth:`to_document` wrote (KeyError, ValueError or TypeError when ``doc``
+        is not one)."""
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            raw = doc[f.name]
+            if f.name == "y":
+                values[f.name] = np.array([float.fromhex(v) for v in raw])
+            elif f.name == "counters":
+                values[f.name] = np.array(raw, dtype=np.int64)
+            else:
+                values[f.name] = float.fromhex(raw)
+        return cls(**values)
 
 
 class Stepper:
@@ -488,8 +526,7 @@ class Stepper:
             self.inputs[U_T_LAG] = state.t
         # the live state keeps no lag memory of its own (the held inputs do): a later
         # rollback to a snapshot of it must not bring back this state's anchor
-        live = self.state
-        live.p_piston = live.p_lag0 = live.t_lag = live.p_lag_control = math.nan
+        self.state.forget_lag()
 
     def reset(self) -> None:
         """Back to the initial state and nominal inputs."""
