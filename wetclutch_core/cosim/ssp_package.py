@@ -48,7 +48,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from wetclutch_core import units
+from wetclutch_core import interface, units
 from wetclutch_core.interface import INPUTS, nominal_fields
 from wetclutch_core.parameters import (
     FRICTION_LAWS,
@@ -117,15 +117,12 @@ class Port:
     unit: str
 
 
+#: The clutch's connectors in the ssd; their causality and unit come from interface.port()
+CLUTCH_CONNECTORS = ("p_control", "T_load", "omega_out", "torque", "slip", "U_gd")
 #: The interface used by the ssd (checked against the FMUs by validate_ssp).
 COMPONENT_PORTS = (
     Port(PRESSURE, "p_control", "output", "Pa"),
-    Port(CLUTCH, "p_control", "input", "Pa"),
-    Port(CLUTCH, "T_load", "input", "N*m"),
-    Port(CLUTCH, "omega_out", "output", "rad/s"),
-    Port(CLUTCH, "torque", "output", "N*m"),
-    Port(CLUTCH, "slip", "output", "rad/s"),
-    Port(CLUTCH, "U_gd", "output", "1"),
+    *(Port(CLUTCH, *interface.port(name)) for name in CLUTCH_CONNECTORS),
     Port(DRIVETRAIN, "omega_hub", "input", "rad/s"),
     Port(DRIVETRAIN, "torque", "output", "N*m"),
     Port(DRIVETRAIN, "torque_mean", "output", "N*m"),
