@@ -9,15 +9,17 @@ import pytest
 from scipy.integrate import quad
 
 from wetclutch_core import load_parameters
+from wetclutch_core.model import Slot, pack_parameters
 from wetclutch_core.physics.contact import (
     asperity_pressure,
     contact_pressure,
-    contact_pressure_coefficient,
-    contact_ratio_coefficient,
     gaussian_moment_2,
 )
 
 P1 = load_parameters("paper_table1")
+#: the contact coefficients of Table 1 as the kernels get them (model.pack_parameters)
+COEF, RATIO = (float(pack_parameters(P1)[Slot[name]])
+               for name in ("contact_pressure_coefficient", "contact_ratio_coefficient"))
 
 
 def gaussian(s):
@@ -37,8 +39,7 @@ def test_contact_ratio_moment_matches_gaussian_quadrature(H):
 @pytest.mark.parametrize("H", [0.5, 1.0, 1.5, 2.0])
 def test_contact_pressure_is_greenwood_tripp_fit_of_the_gaussian(H):
     """p_c / (K E') approximates F_5/2(H) = int (s-H)^2.5 phi ds (the fit is within 10 %)."""
-    coef = contact_pressure_coefficient(P1.E_eq, P1.asperity_density, P1.asperity_radius,
-                                        P1.sigma)
+    coef = COEF
     K_E = coef / 4.4086e-5
     pc, _ = contact_pressure(H, coef)
     F52 = quad(lambda s: (s - H) ** 2.5 * gaussian(s), H, np.inf)[0]
@@ -52,10 +53,7 @@ def test_gaussian_moment_never_goes_negative_far_from_contact(H):
 
 
 def test_contact_vanishes_beyond_four_sigma_and_is_capped():
-    coef = contact_pressure_coefficient(P1.E_eq, P1.asperity_density, P1.asperity_radius,
-                                        P1.sigma)
-    ratio = contact_ratio_coefficient(P1.gamma_deform, P1.asperity_density, P1.asperity_radius,
-                                      P1.sigma)
+    coef, ratio = COEF, RATIO
     assert contact_pressure(4.0, coef) == (0.0, 0.0)
     P, _, s, _ = asperity_pressure(-3 * P1.sigma, P1.sigma, coef, ratio, P1.A_red)
     assert s == 1.0 and P > 0  # 1 - A_red C >= 0 (MODEL.md 4)
@@ -63,10 +61,7 @@ def test_contact_vanishes_beyond_four_sigma_and_is_capped():
 
 @pytest.mark.parametrize("h_um", [2.0, 8.0, 15.0, 30.0])
 def test_asperity_pressure_derivatives_match_differences(h_um):
-    coef = contact_pressure_coefficient(P1.E_eq, P1.asperity_density, P1.asperity_radius,
-                                        P1.sigma)
-    ratio = contact_ratio_coefficient(P1.gamma_deform, P1.asperity_density, P1.asperity_radius,
-                                      P1.sigma)
+    coef, ratio = COEF, RATIO
     h, dh = h_um * 1e-6, 1e-11
     P, dP, s, ds = asperity_pressure(h, P1.sigma, coef, ratio, P1.A_red)
     Pp, _, sp, _ = asperity_pressure(h + dh, P1.sigma, coef, ratio, P1.A_red)

@@ -9,14 +9,16 @@ import pytest
 from scipy.integrate import quad, solve_bvp
 
 from wetclutch_core import load_parameters
+from wetclutch_core.model import Slot, pack_parameters
 from wetclutch_core.physics.contact import (
     asperity_pressure,
-    contact_pressure_coefficient,
-    contact_ratio_coefficient,
 )
 from wetclutch_core.physics.film import annulus_factor, shear_torque_coefficient, squeeze_damping
 
 P1 = load_parameters("paper_table1")
+#: the contact coefficients of Table 1 as the kernels get them (model.pack_parameters)
+COEF, RATIO = (float(pack_parameters(P1)[Slot[name]])
+               for name in ("contact_pressure_coefficient", "contact_ratio_coefficient"))
 
 
 def _film_force_by_quadrature(h, hdot, eta, s, permeability_term, H_min):
@@ -55,10 +57,7 @@ def test_film_force_matches_quadrature(h_um, permeable):
 
 @pytest.mark.parametrize("h_um", [1.0, 6.0, 12.0, 40.0])
 def test_film_damping_and_shear_derivatives_match_differences(h_um):
-    coef = contact_pressure_coefficient(P1.E_eq, P1.asperity_density, P1.asperity_radius,
-                                        P1.sigma)
-    ratio = contact_ratio_coefficient(P1.gamma_deform, P1.asperity_density, P1.asperity_radius,
-                                      P1.sigma)
+    coef, ratio = COEF, RATIO
     geometry = annulus_factor(P1.R_o, P1.R_i)
     perm = 12 * P1.psi * P1.d_m
 

@@ -126,31 +126,10 @@ def fmi_display_units() -> dict[str, dict[str, tuple[float, float]]]:
     return table
 
 
-def rpm_to_rad_s(rpm: float) -> float:
-    """Speed in rpm -> rad/s."""
-    return DISPLAY_UNITS["rpm"].to_si(rpm)
-
-
-def rad_s_to_rpm(omega: float) -> float:
-    """Speed in rad/s -> rpm."""
-    return DISPLAY_UNITS["rpm"].from_si(omega)
-
-
-def celsius_to_kelvin(t_c: float) -> float:
-    """Temperature in degC -> K."""
-    return DISPLAY_UNITS["degC"].to_si(t_c)
-
-
-def kelvin_to_celsius(t_k: float) -> float:
-    """Temperature in K -> degC."""
-    return DISPLAY_UNITS["degC"].from_si(t_k)
-
-
-def mpa_to_pa(p_mpa: float) -> float:
-    """Pressure in MPa -> Pa."""
-    return DISPLAY_UNITS["MPa"].to_si(p_mpa)
-
-
-def pa_to_mpa(p: float) -> float:
-    """Pressure in Pa -> MPa."""
-    return DISPLAY_UNITS["MPa"].from_si(p)
+# display <-> SI conversions of one float (DisplayUnit.to_si / from_si of the table above)
+rpm_to_rad_s = DISPLAY_UNITS["rpm"].to_si  # speed: rpm -> rad/s
+rad_s_to_rpm = DISPLAY_UNITS["rpm"].from_si  # speed: rad/s -> rpm
+celsius_to_kelvin = DISPLAY_UNITS["degC"].to_si  # temperature: degC -> K
+kelvin_to_celsius = DISPLAY_UNITS["degC"].from_si  # temperature: K -> degC
+mpa_to_pa = DISPLAY_UNITS["MPa"].to_si  # pressure: MPa -> Pa
+pa_to_mpa = DISPLAY_UNITS["MPa"].from_si  # pressure: Pa -> MPa
