@@ -261,3 +261,20 @@ def cost_at(values, free):
                          values, 1, "test")
     assert fit.evaluations == 1 and set(fit.values) == {fp.name for fp in free}
     return fit.cost
+
+
+def test_leave_one_out_fits_on_the_other_speeds_and_predicts_the_one_left_out():
+    from wetclutch_core.studies.fitting import leave_one_out, leave_one_out_lines
+
+    specified = load_variants()["specified"]
+    settings = FitSettings(maxiter=1, popsize=1, points=TABLE2[:2])
+    results = leave_one_out(specified, load_parameters("paper_table1"), settings)
+    assert [r.left_out for r in results] == list(TABLE2[:2])
+    for r in results:
+        assert r.fit.settings.points == tuple(p for p in TABLE2[:2] if p is not r.left_out)
+        assert not any(name.startswith(f"{r.left_out.rotation_speed_rpm:g} ")
+                       for name in r.fit.residuals.names())
+        assert r.prediction.rpm == r.left_out.rotation_speed_rpm
+        assert all(math.isfinite(v) for v in r.errors().values())
+    lines = leave_one_out_lines(results)
+    assert lines[0].startswith("fit on 1688 rpm") and "-> 888 rpm predicted" in lines[0]

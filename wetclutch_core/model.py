@@ -11,7 +11,7 @@ input (int T w1 dt), work of the resistance torque (int T_r sgn(w2) w2 dt), and 
 dissipated by asperity friction and by film shear (int T_c (w1 - w2) dt, int T_v (w1 - w2) dt),
 and the temperature rise theta of the pack (MODEL.md 11i; stays 0 when that sub-model is off).
 theta is the one quadrature that feeds back (viscosity and friction at T_oil + theta): that
-coupling is slow (seconds) and taken explicitly, it is not in the analytic Jacobian.
+coupling is slow (seconds) and taken explicitly, it is not in the Jacobian.
 
 Sub-models of MODEL.md 11 (each a parameter whose default reproduces sections 1-8 bit for bit,
 kernels in physics/): actuator lag (11b, ``piston_pressure``), friction pressure and temperature
@@ -24,6 +24,8 @@ h_g = h_o + x_{g+1} - x_g (MODEL.md 1).  Gap 0 has no relative rotation and no l
 
 The Jacobian is returned in the blocks the Rosenbrock solver needs (x' = v exactly, the
 quadratures feed nothing back): J_vx, J_vv (banded, (n+1)^2), J_vw (column), J_wx (row), J_ww.
+Its entries are analytic except the friction coefficient's slopes in sliding speed and contact
+pressure, one-sided differences (``physics.friction.friction_coefficient_slopes``).
 """
 
 from __future__ import annotations
