@@ -35,15 +35,15 @@ def test_a_free_parameter_without_bounds_searches_its_fields_own_bounds():
 
 
 def test_a_bad_variant_is_refused_naming_every_problem():
-    text = ('[variants.bad]\nmystery = 1\nsettings = { popsize = 3, speed = 2 }\n'
+    text = ('[variants.bad]\nmystery = 1\nsettings = { popsize = 0, speed = 2 }\n'
             '[variants.bad.free]\nnosuch = {}\npressure_lag = { upper = 0.5 }\n'
             'A_p = { log = true }\n'
-            '[variants.bad.fixed]\npressure_lag = 0.1\n')
+            '[variants.bad.fixed]\npressure_lag = 0.1\nfriction_law = "wet"\n')
     with pytest.raises(VariantError) as exc:
         parse_variants(text)
     problems = "\n".join(exc.value.problems)
-    for part in ("mystery", "speed", "nosuch", "leaves the field's bounds", "A_p",
-                 "both fixed and free"):
+    for part in ("mystery", "speed", "popsize = 0: must be a whole number >= 1", "nosuch",
+                 "leaves the field's bounds", "A_p", "both fixed and free", "friction_law"):
         assert part in problems, part
 
 

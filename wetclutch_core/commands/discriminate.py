@@ -53,7 +53,12 @@ def settings_from_args(args: argparse.Namespace, variant, **more):
     points = None
     if args.points:
         try:
-            points = table2_points([float(x) for x in args.points.split(",") if x.strip()])
+            rpms = [float(x) for x in args.points.split(",") if x.strip()]
+        except ValueError:
+            raise CliError(f"--points {args.points!r}: give Table 2 speeds in rpm separated by "
+                           "commas, e.g. 888,2488") from None
+        try:
+            points = table2_points(rpms)
         except ValueError as exc:
             raise CliError(f"--points {args.points!r}: {exc}") from None
     return settings_for(variant, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
@@ -198,12 +203,12 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--assess-only: no fitted record in {out_dir} for "
                        + ", ".join(n for n in names if n not in previous))
     start, start_name = start_values(args, names)
+    chosen = {name: settings_from_args(args, variants[name], u_gd_trend=args.fit_u_gd_trend,
+                                       check_all=args.check_all) for name in names}
     backend = make_map_backend(args.workers) if names else None
     try:
-        for name in names:
+        for name, settings in chosen.items():
             variant = variants[name]
-            settings = settings_from_args(args, variant, u_gd_trend=args.fit_u_gd_trend,
-                                          check_all=args.check_all)
             if args.leave_one_out:
                 _leave_one_out(variant, base, settings, backend.map)
                 continue

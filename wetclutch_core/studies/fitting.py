@@ -96,6 +96,9 @@ def settings_for(variant: Variant, **overrides: Any) -> FitSettings:
 def table2_points(rpms: Sequence[float]) -> tuple[PaperPoint, ...]:
     """The Table 2 points at ``rpms`` (ValueError naming the speeds Table 2 has)."""
     by_rpm = {p.rotation_speed_rpm: p for p in TABLE2}
+    if not rpms:
+        raise ValueError("no speed given (Table 2 has "
+                         f"{', '.join(f'{r:g}' for r in by_rpm)} rpm)")
     missing = [r for r in rpms if float(r) not in by_rpm]
     if missing:
         raise ValueError(f"Table 2 has no point at {', '.join(f'{r:g}' for r in missing)} rpm "

@@ -20,14 +20,31 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from wetclutch_core.parameters import ClutchParameters, fields_info
+from wetclutch_core.parameters import ClutchParameters, check_value, fields_info
 
 VARIANTS_FILE = Path(__file__).with_name("variants.toml")
 #: MODEL.md 10: few free parameters
 MAX_FREE = 10
-#: the fit settings a variant may set (fitting.FitSettings fields)
-SETTING_NAMES = ("u_gd_variant", "u_gd_weight", "u_gd_trend", "check_all", "maxiter", "popsize",
-                 "seed", "holding_margin")
+#: the fit settings a variant may set (fitting.FitSettings fields) and what each must be
+SETTINGS: dict[str, tuple[str, Any]] = {
+    "u_gd_variant": ("'printed' or 'pairs'", lambda v: v in ("printed", "pairs")),
+    "u_gd_weight": ("a number >= 0", lambda v: _number(v) and v >= 0.0),
+    "holding_margin": ("a number >= 0", lambda v: _number(v) and v >= 0.0),
+    "u_gd_trend": ("true or false", lambda v: isinstance(v, bool)),
+    "check_all": ("true or false", lambda v: isinstance(v, bool)),
+    "maxiter": ("a whole number >= 1", lambda v: _whole(v) and v >= 1),
+    "popsize": ("a whole number >= 1", lambda v: _whole(v) and v >= 1),
+    "seed": ("a whole number 0..2**32-1", lambda v: _whole(v) and 0 <= v < 2**32),
+}
+SETTING_NAMES = tuple(SETTINGS)
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _whole(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
 
 
 class VariantError(ValueError):
@@ -123,11 +140,16 @@ def _variant(name: str, table: dict[str, Any], problems: list[str]) -> Variant:
         problems.append(f"{where}: {len(free)} free parameters; 1 to {MAX_FREE} allowed")
     fixed = tuple(table.get("fixed", {}).items())
     problems += [f"{where}.fixed: {k!r} is not a parameter" for k, _ in fixed if k not in known]
+    by_name = {f.name: f for f in fields_info()}
+    problems += [f"{where}.fixed: {p}" for k, v in fixed if k in by_name
+                 for p in check_value(by_name[k], v)]
     problems += [f"{where}: {k!r} is both fixed and free" for k, _ in fixed
                  if k in table.get("free", {})]
     settings = tuple(table.get("settings", {}).items())
     problems += [f"{where}.settings: unknown setting {k!r} (allowed: {', '.join(SETTING_NAMES)})"
-                 for k, _ in settings if k not in SETTING_NAMES]
+                 for k, _ in settings if k not in SETTINGS]
+    problems += [f"{where}.settings.{k} = {v!r}: must be {SETTINGS[k][0]}"
+                 for k, v in settings if k in SETTINGS and not SETTINGS[k][1](v)]
     return Variant(name, str(table.get("mechanisms", "-")), str(table.get("description", "")),
                    tuple(fp for fp in free if fp is not None), fixed, settings)
 
