@@ -437,6 +437,8 @@ def front_validation_lines(record: dict) -> list[str]:
 def diagnostics_section(rows, results, params, records: list) -> list[str]:
     """Section 8: the engaged state and the response order at 2488 rpm, 1.6 MPa (this run),
     the order explained from the model-discrimination ``records`` when it is not the paper's."""
+    from wetclutch_core.units import rpm_to_rad_s
+
     lines: list[str] = []
     add = lines.append
     key = next((r.point.key for r in rows if r.point.table == 2
@@ -448,15 +450,16 @@ def diagnostics_section(rows, results, params, records: list) -> list[str]:
     if key is not None:
         d = engaged_diagnostics(params, results[key])
         pr = next(r for r in rows if r.point.key == key)
-        w1 = 2488 * 2 * math.pi / 60
+        w1 = rpm_to_rad_s(pr.point.rotation_speed_rpm)
+        t_on = results[key].scenario.onset_time  # the pressure's onset (MODEL.md 8)
         add(f"- clamp force on the end plate when engaged: {d['clamp_force_N'] / 1e3:.2f} kN; "
             f"static torque capacity / T_r: {d['holding_ratio_1p6']:.3f} at 1.6 MPa, "
             f"{d['holding_ratio_1p3']:.3f} at 1.3 MPa")
         add(f"- peak transmitted torque: {d['peak_torque_Nm']:.0f} N m (T_r = "
             f"{params.T_r:g} N m)")
-        add(f"- mean accelerating torque I_f w1 / (t_e - 0.2 s): model "
-            f"{params.I_f * w1 / (pr.engagement_time_s - 0.2):.0f} N m, paper "
-            f"{params.I_f * w1 / (pr.point.engagement_time_s - 0.2):.0f} N m")
+        add(f"- mean accelerating torque I_f w1 / (t_e - {t_on:g} s): model "
+            f"{params.I_f * w1 / (pr.engagement_time_s - t_on):.0f} N m, paper "
+            f"{params.I_f * w1 / (pr.point.engagement_time_s - t_on):.0f} N m")
         add(f"- gap 0 at the end of the run: {d['h0_final_mm'] * 1e3:.1f} um (the first steel "
             "plate follows the piston, behaviour 4)")
         gaps = results[key].gaps()[-1] * 1e3
