@@ -182,3 +182,25 @@ def test_named_outputs_hold_their_defining_identities(paper_run):
     assert np.allclose(r[f"v_{n}"], r.states[:, 2 * n + 1])
     ratio = r[f"contact_ratio_{n}"]  # C(H), capped where A_red C reaches 1 (MODEL.md 4)
     assert np.all((ratio >= 0) & (ratio <= (1 + 1e-12) / p.A_red))
+
+
+@pytest.mark.parametrize("n_pairs", [1, 4, 8, 32])
+def test_the_state_declaration_gives_the_layout_names_and_kernel_indices(n_pairs):
+    from wetclutch_core.state import (
+        QUADRATURE_NAMES,
+        omega_out_index,
+        quadrature_index,
+        velocity_index,
+    )
+
+    layout = StateLayout(n_pairs)
+    ne = layout.n_elements
+    names = layout.names()
+    assert len(names) == layout.size == 2 * ne + 1 + len(QUADRATURE_NAMES)
+    assert names[layout.x] == [f"x_{i}" for i in range(ne)]
+    assert names[layout.v] == [f"v_{i}" for i in range(ne)]
+    assert names[layout.omega_out] == "omega_out"
+    assert tuple(names[layout.quadratures]) == QUADRATURE_NAMES
+    assert velocity_index(ne) == layout.v.start
+    assert omega_out_index(ne) == layout.omega_out
+    assert quadrature_index(ne) == layout.quadratures.start

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 
 import numpy as np
@@ -18,6 +20,7 @@ from wetclutch_core import (
 )
 from wetclutch_core.interface import ShaftMode
 from wetclutch_core.model import output_names
+from wetclutch_core.solver import StepperState
 
 
 def test_engagement_time_converges_with_tolerance(params):
@@ -80,6 +83,25 @@ def test_restored_state_replays_bit_identically(params, lag):
     fresh.set_state(saved)
     fresh.advance(0.45)
     assert np.array_equal(fresh.y, first[0]) and fresh.counters == first[2]
+    # the serialised form (what an FMU stores) restores the same replay
+    doc = json.loads(json.dumps(saved.to_document()))
+    again = Stepper(params, t0=saved.t)
+    again.set_inputs(1.6e6, sc.omega_in, sc.T_oil)
+    again.set_state(StepperState.from_document(doc))
+    again.advance(0.45)
+    assert np.array_equal(again.y, first[0]) and again.counters == first[2]
+
+
+def test_stepper_state_document_round_trips_every_field_exactly():
+    state = StepperState(0.1, np.array([1.0, -0.0, np.inf, np.nan]), 1e-5,
+                         np.arange(6, dtype=np.int64), p_piston=1.6e6)
+    back = StepperState.from_document(json.loads(json.dumps(state.to_document())))
+    for f in dataclasses.fields(StepperState):
+        a, b = np.asarray(getattr(state, f.name)), np.asarray(getattr(back, f.name))
+        assert a.tobytes() == b.tobytes(), f.name  # bit for bit, NaN and -0.0 included
+    assert set(state.to_document()) == {f.name for f in dataclasses.fields(StepperState)}
+    with pytest.raises(KeyError):
+        StepperState.from_document({"t": "0x0p+0"})
 
 
 def test_stepper_rejects_bad_inputs_and_keeps_its_state(params):
