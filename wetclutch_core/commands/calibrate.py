@@ -88,6 +88,9 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
         backend.close()
     record, _ = evaluate_values(variant, base, fit.values, settings)
+    if record.error:  # every member was refused: nothing to write
+        raise CliError(f"no member of the fit made a valid parameter set ({record.error}); "
+                       "check the variant's fixed values and bounds in studies/variants.toml")
     lines = study.residual_lines(fit, record.points)
     checked = [r for r in record.points if r.behaviours is not None]
     holding = checked[-1].holding_ratio if checked else 0.0
