@@ -24,7 +24,7 @@ DEFAULT_VARIANT = "specified"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch calibrate``."""
-    from wetclutch_core.studies.discrimination_study import CALIBRATED_SET_NAME
+    from wetclutch_core.parameters import DEFAULT_PARAMETER_SET as CALIBRATED_SET_NAME
 
     add_fit_arguments(parser, f"variant to fit (default {DEFAULT_VARIANT})", False)
     parser.add_argument("--out", metavar="FILE.toml", default=f"{CALIBRATED_SET_NAME}.toml",

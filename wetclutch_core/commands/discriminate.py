@@ -14,6 +14,9 @@ from pathlib import Path
 
 from wetclutch_core.commands.args import CliError, count_type, raise_problems, seed_type
 
+#: where the study's records go by default
+DEFAULT_OUT = Path("docs") / "discrimination"
+
 #: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
 VALIDATES_ALL_ARGUMENTS = True
 
@@ -22,8 +25,7 @@ def add_fit_arguments(parser: argparse.ArgumentParser, variant_help: str,
                       repeat_variant: bool) -> None:
     """The flags of a fit: which variant(s), from which set, the optimiser's budget.  A flag
     left out takes the variant's own setting (variants.toml), else FitSettings' default."""
-    from wetclutch_core.studies.fitting import U_GD_VARIANTS
-    from wetclutch_core.studies.variants import load_variants
+    from wetclutch_core.studies.variants import U_GD_VARIANTS, load_variants
 
     names = tuple(load_variants())
     parser.add_argument("--variant", action="append" if repeat_variant else "store",
@@ -97,7 +99,7 @@ def progress_printer(total: int, label: str):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch discriminate``."""
-    from wetclutch_core.studies.discrimination_study import DEFAULT_OUT, REPRODUCTION_SET_NAME
+    from wetclutch_core.parameters import REPRODUCTION_PARAMETER_SET as REPRODUCTION_SET_NAME
 
     add_fit_arguments(parser, "variant to fit (repeatable; default: all)", True)
     parser.add_argument("--fit-u-gd-trend", action="store_true", default=None,

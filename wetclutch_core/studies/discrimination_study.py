@@ -22,7 +22,11 @@ from typing import Any
 
 import numpy as np
 
-from wetclutch_core.parameters import ClutchParameters
+from wetclutch_core.parameters import (
+    DEFAULT_PARAMETER_SET,
+    REPRODUCTION_PARAMETER_SET,
+    ClutchParameters,
+)
 from wetclutch_core.studies.fitting import (
     FitResult,
     FitSettings,
@@ -48,9 +52,9 @@ from wetclutch_core.studies.paper_targets import (
 )
 from wetclutch_core.studies.variants import Variant, load_variants
 
-DEFAULT_OUT = Path("docs") / "discrimination"
-REPRODUCTION_SET_NAME = "paper_reproduction"
-CALIBRATED_SET_NAME = "paper_calibrated"
+#: the sets the fits write (parameters.py names them)
+REPRODUCTION_SET_NAME = REPRODUCTION_PARAMETER_SET
+CALIBRATED_SET_NAME = DEFAULT_PARAMETER_SET
 PROFILE_STEPS = (-0.1, -0.05, 0.05, 0.1)  # in the unit box of each free parameter
 
 

@@ -42,9 +42,7 @@ from wetclutch_core.studies.objective import (
     run_point,
 )
 from wetclutch_core.studies.paper_targets import TABLE2, PaperPoint
-from wetclutch_core.studies.variants import Variant
-
-U_GD_VARIANTS = ("printed", "pairs")
+from wetclutch_core.studies.variants import U_GD_VARIANTS, Variant  # noqa: F401 (re-export)
 
 
 @dataclass(frozen=True)

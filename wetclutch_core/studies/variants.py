@@ -25,9 +25,11 @@ from wetclutch_core.parameters import ClutchParameters, check_value, fields_info
 VARIANTS_FILE = Path(__file__).with_name("variants.toml")
 #: MODEL.md 10: few free parameters
 MAX_FREE = 10
+#: the forms of U_gd a fit can target: Eq. 18 as printed (gaps 0..n over n) or the n pairs
+U_GD_VARIANTS = ("printed", "pairs")
 #: the fit settings a variant may set (fitting.FitSettings fields) and what each must be
 SETTINGS: dict[str, tuple[str, Any]] = {
-    "u_gd_variant": ("'printed' or 'pairs'", lambda v: v in ("printed", "pairs")),
+    "u_gd_variant": ("'printed' or 'pairs'", lambda v: v in U_GD_VARIANTS),
     "u_gd_weight": ("a number >= 0", lambda v: _number(v) and v >= 0.0),
     "holding_margin": ("a number >= 0", lambda v: _number(v) and v >= 0.0),
     "u_gd_trend": ("true or false", lambda v: isinstance(v, bool)),
