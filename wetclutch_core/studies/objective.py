@@ -26,15 +26,18 @@ import numpy as np
 
 from wetclutch_core.parameters import ClutchParameters, ParameterError
 from wetclutch_core.studies.behaviours import BEHAVIOURS
-from wetclutch_core.studies.paper_targets import CALIBRATION_TOLERANCE, PaperPoint
+from wetclutch_core.studies.paper_targets import CALIBRATION_TOLERANCE, TABLE3, PaperPoint
 from wetclutch_core.studies.variants import Variant
+from wetclutch_core.units import mpa_to_pa
 
-#: the lowest control pressure of the paper's study; the clutch must hold T_r there [Pa]
-LOWEST_STUDY_PRESSURE = 1.3e6
-#: the lowest pressure of the paper's study at its highest speed: the clutch must engage there
-#: (the paper's does; behaviour 2 of MODEL.md 8).  Only that it engages is used, never its
-#: published time (Table 3 stays validation).
-LOWEST_PRESSURE_POINT = PaperPoint("engagement_check", None, 2488.0, 1.3, None)
+_LOWEST = min(TABLE3, key=lambda p: p.oil_pressure_MPa)
+#: the lowest pressure of the paper's study (Table 3, at its highest speed): the clutch must
+#: engage there (the paper's does; behaviour 2 of MODEL.md 8).  Only that it engages is used,
+#: never its published time (Table 3 stays validation).
+LOWEST_PRESSURE_POINT = PaperPoint("engagement_check", None, _LOWEST.rotation_speed_rpm,
+                                   _LOWEST.oil_pressure_MPa, None)
+#: ... and there the engaged clutch must hold T_r with a margin [Pa]
+LOWEST_STUDY_PRESSURE = mpa_to_pa(_LOWEST.oil_pressure_MPa)
 #: Table 1's own operating point (2388 rpm, 1.6 MPa, the set's base oil temperature): the
 #: default run of every command.  ``check_all`` fits check its behaviours and settling too.
 NOMINAL_POINT = PaperPoint("nominal_check", None, 2388.0, 1.6, None)

@@ -193,7 +193,7 @@ def engaged_diagnostics(params, result) -> dict[str, float]:
         "clamp_force_N": clamp,
         "holding_ratio_1p6": holding_capacity_ratio(params, result, float(
             result["p_control"][k])),
-        "holding_ratio_1p3": holding_capacity_ratio(params, result, 1.3e6),
+        "holding_ratio_1p3": holding_capacity_ratio(params, result),  # LOWEST_STUDY_PRESSURE
         "peak_torque_Nm": float(np.max(result["torque"])),
         "h0_final_mm": float(result.gaps()[-1, 0] * 1e3),
     }
