@@ -278,3 +278,19 @@ def test_leave_one_out_fits_on_the_other_speeds_and_predicts_the_one_left_out():
         assert all(math.isfinite(v) for v in r.errors().values())
     lines = leave_one_out_lines(results)
     assert lines[0].startswith("fit on 1688 rpm") and "-> 888 rpm predicted" in lines[0]
+
+
+def test_retire_moves_a_record_into_the_search_history(tiny_study, tmp_path, capsys):
+    import shutil
+
+    from wetclutch_core.studies.discrimination_study import history_row, load_history
+
+    out = tmp_path / "study"
+    shutil.copytree(tiny_study, out)
+    record = load_records(out)[0]
+    assert main(["discriminate", "--retire", "specified", "--out", str(out)]) == 0
+    assert not (out / "specified.json").exists()
+    rows = load_history(out)
+    assert rows == [{k: str(v) for k, v in history_row(record).items()}]
+    assert main(["discriminate", "--retire", "specified", "--out", str(out)]) == 2
+    assert "no record of specified" in capsys.readouterr().err

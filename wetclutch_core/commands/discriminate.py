@@ -129,6 +129,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--records-only", action="store_true",
                         help="neither fit nor assess: rebuild summary.csv (and --write-set) from "
                              "the records already in --out")
+    parser.add_argument("--retire", metavar="VARIANT", action="append", default=None,
+                        help="neither fit nor assess: move the record of VARIANT (repeatable) "
+                             "from --out into its history.csv, the search history the report "
+                             "renders, e.g. once a refit replaces the shipped variant (then "
+                             "remove its table from studies/variants.toml)")
     parser.add_argument("--write-set", metavar="FILE.toml", nargs="?", default=None,
                         const=f"{REPRODUCTION_SET_NAME}.toml",
                         help="write the best variant keeping all five behaviours of MODEL.md 8 "
@@ -192,13 +197,19 @@ def run(args: argparse.Namespace) -> int:
 
     variants = load_variants()
     out_dir = Path(args.out)
-    names = [] if args.records_only else (args.variant or list(variants))
+    names = [] if args.records_only or args.retire else (args.variant or list(variants))
     problems = argument_problems(args) + output_problems(args, out_dir, names)
     raise_problems(problems, "wetclutch discriminate")
     try:
         base = load_parameters(args.base)
     except ParameterError as exc:
         raise CliError(str(exc)) from None
+    if args.retire:
+        try:
+            print(f"  retired {', '.join(args.retire)} -> "
+                  f"{study.retire_records(out_dir, args.retire)}")
+        except ValueError as exc:
+            raise CliError(f"--retire: {exc}") from None
     previous = {r["variant"]: r for r in study.load_records(out_dir)} if args.assess_only \
         else {}
     if args.assess_only and not all(n in previous for n in names):
@@ -278,6 +289,9 @@ def _write_outputs(args: argparse.Namespace, out_dir: Path, base) -> int:
     from wetclutch_core.studies import discrimination_study as study
 
     records = study.load_records(out_dir)
+    if not records and args.retire:
+        print(f"  no records left in {out_dir}")
+        return 0
     if not records:
         raise CliError(f"no study records in {out_dir}: run `wetclutch discriminate` first")
     print(f"  summary -> {study.write_summary(records, out_dir)}")

@@ -9,12 +9,14 @@ the way to the shipped sets).  Every number quoted comes from those files.
 
 from __future__ import annotations
 
-import csv
 import math
-from pathlib import Path
 from typing import Any
 
-from wetclutch_core.studies.discrimination_study import u_gd_key
+from wetclutch_core.studies.discrimination_study import (  # noqa: F401 (load_history)
+    HISTORY_FILE,
+    load_history,
+    u_gd_key,
+)
 from wetclutch_core.studies.objective import GROUPS
 
 
@@ -215,19 +217,6 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
     lines += pareto_lines(records)
     lines += ["", SELECTION_NOTE, ""]
     return lines
-
-
-#: the search that led to the shipped fits, one row a fit (condensed from its records)
-HISTORY_FILE = "history.csv"
-
-
-def load_history(study_dir: Path) -> list[dict[str, str]]:
-    """The rows of ``<study_dir>/history.csv`` (empty when there is none)."""
-    path = Path(study_dir) / HISTORY_FILE
-    if not path.is_file():
-        return []
-    with path.open(encoding="utf-8", newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 def _groups_met(text: str) -> dict[str, int]:

@@ -336,6 +336,79 @@ def write_summary(records: list[dict[str, Any]], out_dir: Path) -> Path:
 
 
 # ---------------------------------------------------------------------------------------
+# the search history: one row a fit that does not ship (its record condensed)
+# ---------------------------------------------------------------------------------------
+HISTORY_FILE = "history.csv"
+HISTORY_COLUMNS = ("study", "variant", "mechanisms", "description", "free", "fixed", "date",
+                   "u_gd_variant", "u_gd_trend", "check_all", "method", "members", "cost",
+                   "targets_met", "targets", "behaviours_kept", "behaviours_all_points",
+                   "disengagement_order", "admissible_members", "groups_met_together", "kept")
+
+
+def history_row(record: dict[str, Any], kept: str = "") -> dict[str, Any]:
+    """A study record condensed to one row of ``history.csv`` (:data:`HISTORY_COLUMNS`)."""
+    f, a = record["fit"], record["assessment"]
+    method = f.get("method", "differential evolution")
+    study = f"{f['u_gd_variant']} U_gd" + (
+        ", local refinement" if method.startswith("Nelder-Mead") else "") + (
+        ", behaviours checked at every point" if f.get("check_all") else "")
+    combos = f.get("admissible_members_meeting", {})
+    return {"study": study, "variant": record["variant"], "mechanisms": record["mechanisms"],
+            "description": record["description"],
+            "free": " ".join(p["name"] for p in record["free"]),
+            "fixed": " ".join(f"{k}={v}" for k, v in record["fixed"].items()),
+            "date": record["date"], "u_gd_variant": f["u_gd_variant"],
+            "u_gd_trend": bool(f.get("u_gd_trend", False)),
+            "check_all": bool(f.get("check_all", False)), "method": method,
+            "members": f["evaluations"], "cost": f"{f['cost']:.6g}",
+            "targets_met": a["targets_met"], "targets": a["targets"],
+            "behaviours_kept": sum(bool(v) for v in a["behaviours_nominal"].values()),
+            "behaviours_all_points": bool(a.get("behaviours_all_points", False)),
+            "disengagement_order": a["disengagement_order"],
+            "admissible_members": sum(combos.values()),
+            "groups_met_together": "; ".join(f"{k} ({v})" for k, v in sorted(combos.items())),
+            "kept": kept}
+
+
+def load_history(out_dir: Path) -> list[dict[str, str]]:
+    """The rows of ``<out_dir>/history.csv`` (empty when there is none)."""
+    import csv
+
+    path = Path(out_dir) / HISTORY_FILE
+    if not path.is_file():
+        return []
+    with path.open(encoding="utf-8", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def retire_records(out_dir: Path, names: list[str]) -> Path:
+    """Move the records of ``names`` out of ``out_dir`` into its search history: each becomes a
+    row of ``history.csv`` (appended) and its JSON is deleted (e.g. once a refit replaces the
+    shipped variant).  ValueError naming the variants without a record."""
+    import csv
+    import io
+
+    from wetclutch_core.io import write_text_atomic
+
+    out_dir = Path(out_dir)
+    missing = [n for n in names if not (out_dir / f"{n}.json").is_file()]
+    if missing:
+        raise ValueError(f"no record of {', '.join(missing)} in {out_dir}")
+    rows = load_history(out_dir) + [
+        history_row(json.loads((out_dir / f"{n}.json").read_text(encoding="utf-8")))
+        for n in names]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=HISTORY_COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    path = out_dir / HISTORY_FILE
+    write_text_atomic(path, buf.getvalue())
+    for n in names:  # only once the history holds them
+        (out_dir / f"{n}.json").unlink()
+    return path
+
+
+# ---------------------------------------------------------------------------------------
 # the parameter sets that ship
 # ---------------------------------------------------------------------------------------
 def residual_lines(fit: FitResult, runs: list[PointRun]) -> list[str]:
