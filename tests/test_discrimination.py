@@ -294,3 +294,19 @@ def test_retire_moves_a_record_into_the_search_history(tiny_study, tmp_path, cap
     assert rows == [{k: str(v) for k, v in history_row(record).items()}]
     assert main(["discriminate", "--retire", "specified", "--out", str(out)]) == 2
     assert "no record of specified" in capsys.readouterr().err
+
+
+def test_assess_only_keeps_the_fit_of_the_record(tiny_study, tmp_path):
+    """--assess-only rebuilds the FitResult from the record (fit_from_record): the settings,
+    the named residuals and the search's counts come back as they were written."""
+    import shutil
+
+    out = tmp_path / "study"
+    shutil.copytree(tiny_study, out)
+    before = load_records(out)[0]["fit"]
+    assert main(["discriminate", "--assess-only", "--variant", "specified", "--workers", "0",
+                 "--out", str(out)]) == 0
+    after = load_records(out)[0]["fit"]
+    for key in ("cost", "residuals", "evaluations", "history", "u_gd_weight", "points_rpm",
+                "pareto_front", "admissible_members_meeting", "method"):
+        assert after[key] == before[key], key
