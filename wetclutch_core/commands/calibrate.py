@@ -25,6 +25,7 @@ DEFAULT_VARIANT = "specified"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch calibrate``."""
     from wetclutch_core.parameters import DEFAULT_PARAMETER_SET as CALIBRATED_SET_NAME
+    from wetclutch_core.studies.fitting import FitSettings
 
     add_fit_arguments(parser, f"variant to fit (default {DEFAULT_VARIANT})", False)
     parser.add_argument("--out", metavar="FILE.toml", default=f"{CALIBRATED_SET_NAME}.toml",
@@ -38,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "times)")
     parser.add_argument("--holding-margin", type=nonnegative_float, default=None,
                         help="required static torque capacity at 1.3 MPa over T_r "
-                             "(default 1.1)")
+                             f"(default: the variant's, else {FitSettings.holding_margin:g})")
     parser.add_argument("--dry-run", action="store_true",
                         help="evaluate the base set's residuals only, write nothing")
 
