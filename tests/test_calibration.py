@@ -34,6 +34,18 @@ def test_a_free_parameter_without_bounds_searches_its_fields_own_bounds():
     assert fp.reason == md["description"]
 
 
+def test_a_shared_box_serves_every_variant_that_frees_the_field():
+    text = ('[boxes]\nA_p = { lower = 0.01, upper = 0.03 }\n'
+            '[variants.a]\nfree = { A_p = {} }\n'
+            '[variants.b]\nfree = { A_p = { upper = 0.02, log = true } }\n')
+    a, b = (v.free[0] for v in parse_variants(text).values())
+    assert (a.lower, a.upper, a.log_scale) == (0.01, 0.03, False)
+    assert (b.lower, b.upper, b.log_scale) == (0.01, 0.02, True)  # the variant narrows it
+    with pytest.raises(VariantError) as exc:
+        parse_variants('[boxes]\nk_s = { lower = -1.0, upper = 1.0 }\n[other]\nx = 1\n')
+    assert "boxes.k_s" in str(exc.value) and "unknown table [other]" in str(exc.value)
+
+
 def test_a_bad_variant_is_refused_naming_every_problem():
     text = ('[variants.bad]\nmystery = 1\nsettings = { popsize = 0, speed = 2 }\n'
             '[variants.bad.free]\nnosuch = {}\npressure_lag = { upper = 0.5 }\n'

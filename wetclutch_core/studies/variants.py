@@ -3,12 +3,14 @@
 A :class:`Variant` is a combination of MODEL.md 11 mechanisms: the values it fixes (switches,
 values held at a bound), the parameters it fits (:class:`FreeParameter`, at most ten: few free
 parameters, MODEL.md 10) and its fit's default settings.  A free parameter's search box is the
-field's own bounds in ``parameters.py`` (which cite their source) unless the variant narrows it;
+field's own bounds in ``parameters.py`` (which cite their source) unless the file's shared
+``[boxes]`` or the variant narrow it;
 a box outside the field's bounds, an unknown field or an unknown setting is refused with every
 problem named (:class:`VariantError`).
 
 Adding a variant: add a ``[variants.NAME]`` table to ``studies/variants.toml`` (its header says
-which keys it takes); ``wetclutch discriminate --variant NAME`` then fits it.
+which keys it takes); ``wetclutch discriminate --variant NAME`` then fits it.  A search box
+shared by several variants is written once, in the file's ``[boxes]`` table.
 """
 
 from __future__ import annotations
@@ -102,16 +104,21 @@ class Variant:
         return base.replace(**dict(self.fixed), **values)
 
 
+FREE_KEYS = ("lower", "upper", "log", "reason")
+
+
 def _free_parameter(name: str, spec: dict[str, Any], where: str,
                     problems: list[str]) -> FreeParameter | None:
+    """The free parameter ``name``: its ``spec`` (the variant's, over the shared box of
+    [boxes]) inside the field's bounds."""
     md = {f.name: f.metadata for f in fields_info()}.get(name)
     if md is None:
         problems.append(f"{where}: {name!r} is not a parameter (see `wetclutch params`)")
         return None
-    unknown = sorted(set(spec) - {"lower", "upper", "log", "reason"})
+    unknown = sorted(set(spec) - set(FREE_KEYS))
     if unknown:
-        problems.append(f"{where}.{name}: unknown key(s) {', '.join(unknown)} (allowed: lower, "
-                        "upper, log, reason)")
+        problems.append(f"{where}.{name}: unknown key(s) {', '.join(unknown)} (allowed: "
+                        f"{', '.join(FREE_KEYS)})")
     lo, hi = md["bounds"]
     lower = float(spec.get("lower", lo))
     upper = float(spec.get("upper", hi))
@@ -130,13 +137,14 @@ def _free_parameter(name: str, spec: dict[str, Any], where: str,
     return FreeParameter(name, lower, upper, log, reason)
 
 
-def _variant(name: str, table: dict[str, Any], problems: list[str]) -> Variant:
+def _variant(name: str, table: dict[str, Any], boxes: dict[str, dict[str, Any]],
+             problems: list[str]) -> Variant:
     where = f"variants.{name}"
     known = {f.name for f in fields_info()}
     unknown = sorted(set(table) - {"mechanisms", "description", "free", "fixed", "settings"})
     if unknown:
         problems.append(f"{where}: unknown key(s) {', '.join(unknown)}")
-    free = [_free_parameter(n, spec, f"{where}.free", problems)
+    free = [_free_parameter(n, boxes.get(n, {}) | spec, f"{where}.free", problems)
             for n, spec in table.get("free", {}).items()]
     if not 1 <= len(free) <= MAX_FREE:
         problems.append(f"{where}: {len(free)} free parameters; 1 to {MAX_FREE} allowed")
@@ -159,11 +167,16 @@ def _variant(name: str, table: dict[str, Any], problems: list[str]) -> Variant:
 def parse_variants(text: str) -> dict[str, Variant]:
     """Variants of a ``variants.toml`` text, checked (VariantError naming every problem)."""
     try:
-        tables = tomllib.loads(text).get("variants", {})
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise VariantError([f"not valid TOML: {exc}"]) from None
-    problems: list[str] = []
-    variants = {name: _variant(name, table, problems) for name, table in tables.items()}
+    problems = [f"unknown table [{k}] (allowed: [boxes], [variants.NAME])"
+                for k in doc if k not in ("boxes", "variants")]
+    boxes = doc.get("boxes", {})
+    for n, spec in boxes.items():  # each box on its own, even if no variant frees it yet
+        _free_parameter(n, spec, "boxes", problems)
+    variants = {name: _variant(name, table, boxes, problems)
+                for name, table in doc.get("variants", {}).items()}
     if problems:
         raise VariantError(problems)
     return variants
