@@ -299,6 +299,7 @@ def test_cli_grid_sweep_writes_results_figures_and_resumes(capsys, tmp_path):
 
 
 def test_cli_hypercube_on_the_dask_cluster(capsys, tmp_path, dask_cluster):
+    pytest.importorskip("pyarrow")
     out = tmp_path / "lhs.parquet"
     assert main(["sweep", "--samples", "3", "--seed", "1", "--rpm", "888:2488",
                  "--set", "k_s=2e5:8e5", "--t-end", str(T_END), "--out", str(out),
