@@ -1,4 +1,4 @@
-"""The clutch model: state layout (declared once), packed parameters, right-hand side, Jacobian.
+"""The clutch model: packed parameters, right-hand side, Jacobian (state layout: state.py).
 
 State vector (MODEL.md 1-2, 5; declared once in ``state.py``), for n friction pairs and
 elements i = 0..n::
@@ -83,8 +83,7 @@ from wetclutch_core.physics.springs import (
 )
 from wetclutch_core.physics.thermal import heating_rate, temperature_factor
 from wetclutch_core.physics.viscosity import roelands_viscosity
-from wetclutch_core.state import (  # noqa: F401 (N_QUADRATURES, Q_RES: re-exported)
-    N_QUADRATURES,
+from wetclutch_core.state import (
     Q_FRIC,
     Q_HEAT,
     Q_IN,
