@@ -197,6 +197,9 @@ class _Search:
     def result(self, wall_time_s: float, method: str = "differential evolution") -> FitResult:
         """The best member so far and what the search saw, as a :class:`FitResult`."""
         _, values, residuals = self.best
+        if residuals is None:  # no member had a finite cost
+            raise RuntimeError(f"the fit of {self.variant.name} found no member with a finite "
+                               f"cost in {self.evaluations} evaluations")
         return FitResult(self.variant, self.settings, values, residuals, self.evaluations,
                          wall_time_s, self.history, pareto_front(self.members),
                          self.combinations, self.locking, method)
