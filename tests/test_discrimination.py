@@ -265,3 +265,52 @@ def cost_at(values, free):
                          values, 1, "test")
     assert fit.evaluations == 1 and set(fit.values) == {fp.name for fp in free}
     return fit.cost
+
+
+def test_leave_one_out_fits_on_the_other_speeds_and_predicts_the_one_left_out():
+    from wetclutch_core.studies.fitting import leave_one_out, leave_one_out_lines
+
+    specified = load_variants()["specified"]
+    settings = FitSettings(maxiter=1, popsize=1, points=TABLE2[:2])
+    results = leave_one_out(specified, load_parameters("paper_table1"), settings)
+    assert [r.left_out for r in results] == list(TABLE2[:2])
+    for r in results:
+        assert r.fit.settings.points == tuple(p for p in TABLE2[:2] if p is not r.left_out)
+        assert not any(name.startswith(f"{r.left_out.rotation_speed_rpm:g} ")
+                       for name in r.fit.residuals.names())
+        assert r.prediction.rpm == r.left_out.rotation_speed_rpm
+        assert all(math.isfinite(v) for v in r.errors().values())
+    lines = leave_one_out_lines(results)
+    assert lines[0].startswith("fit on 1688 rpm") and "-> 888 rpm predicted" in lines[0]
+
+
+def test_retire_moves_a_record_into_the_search_history(tiny_study, tmp_path, capsys):
+    import shutil
+
+    from wetclutch_core.studies.discrimination_study import history_row, load_history
+
+    out = tmp_path / "study"
+    shutil.copytree(tiny_study, out)
+    record = load_records(out)[0]
+    assert main(["discriminate", "--retire", "specified", "--out", str(out)]) == 0
+    assert not (out / "specified.json").exists()
+    rows = load_history(out)
+    assert rows == [{k: str(v) for k, v in history_row(record).items()}]
+    assert main(["discriminate", "--retire", "specified", "--out", str(out)]) == 2
+    assert "no record of specified" in capsys.readouterr().err
+
+
+def test_assess_only_keeps_the_fit_of_the_record(tiny_study, tmp_path):
+    """--assess-only rebuilds the FitResult from the record (fit_from_record): the settings,
+    the named residuals and the search's counts come back as they were written."""
+    import shutil
+
+    out = tmp_path / "study"
+    shutil.copytree(tiny_study, out)
+    before = load_records(out)[0]["fit"]
+    assert main(["discriminate", "--assess-only", "--variant", "specified", "--workers", "0",
+                 "--out", str(out)]) == 0
+    after = load_records(out)[0]["fit"]
+    for key in ("cost", "residuals", "evaluations", "history", "u_gd_weight", "points_rpm",
+                "pareto_front", "admissible_members_meeting", "method"):
+        assert after[key] == before[key], key

@@ -24,7 +24,8 @@ DEFAULT_VARIANT = "specified"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch calibrate``."""
-    from wetclutch_core.studies.discrimination_study import CALIBRATED_SET_NAME
+    from wetclutch_core.parameters import DEFAULT_PARAMETER_SET as CALIBRATED_SET_NAME
+    from wetclutch_core.studies.fitting import FitSettings
 
     add_fit_arguments(parser, f"variant to fit (default {DEFAULT_VARIANT})", False)
     parser.add_argument("--out", metavar="FILE.toml", default=f"{CALIBRATED_SET_NAME}.toml",
@@ -38,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "times)")
     parser.add_argument("--holding-margin", type=nonnegative_float, default=None,
                         help="required static torque capacity at 1.3 MPa over T_r "
-                             "(default 1.1)")
+                             f"(default: the variant's, else {FitSettings.holding_margin:g})")
     parser.add_argument("--dry-run", action="store_true",
                         help="evaluate the base set's residuals only, write nothing")
 
@@ -88,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
         backend.close()
     record, _ = evaluate_values(variant, base, fit.values, settings)
+    if record.error:  # every member was refused: nothing to write
+        raise CliError(f"no member of the fit made a valid parameter set ({record.error}); "
+                       "check the variant's fixed values and bounds in studies/variants.toml")
     lines = study.residual_lines(fit, record.points)
     checked = [r for r in record.points if r.behaviours is not None]
     holding = checked[-1].holding_ratio if checked else 0.0

@@ -14,6 +14,9 @@ from pathlib import Path
 
 from wetclutch_core.commands.args import CliError, count_type, raise_problems, seed_type
 
+#: where the study's records go by default
+DEFAULT_OUT = Path("docs") / "discrimination"
+
 #: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
 VALIDATES_ALL_ARGUMENTS = True
 
@@ -22,8 +25,7 @@ def add_fit_arguments(parser: argparse.ArgumentParser, variant_help: str,
                       repeat_variant: bool) -> None:
     """The flags of a fit: which variant(s), from which set, the optimiser's budget.  A flag
     left out takes the variant's own setting (variants.toml), else FitSettings' default."""
-    from wetclutch_core.studies.fitting import U_GD_VARIANTS
-    from wetclutch_core.studies.variants import load_variants
+    from wetclutch_core.studies.variants import U_GD_VARIANTS, load_variants
 
     names = tuple(load_variants())
     parser.add_argument("--variant", action="append" if repeat_variant else "store",
@@ -53,7 +55,12 @@ def settings_from_args(args: argparse.Namespace, variant, **more):
     points = None
     if args.points:
         try:
-            points = table2_points([float(x) for x in args.points.split(",") if x.strip()])
+            rpms = [float(x) for x in args.points.split(",") if x.strip()]
+        except ValueError:
+            raise CliError(f"--points {args.points!r}: give Table 2 speeds in rpm separated by "
+                           "commas, e.g. 888,2488") from None
+        try:
+            points = table2_points(rpms)
         except ValueError as exc:
             raise CliError(f"--points {args.points!r}: {exc}") from None
     return settings_for(variant, maxiter=args.maxiter, popsize=args.popsize, seed=args.seed,
@@ -92,7 +99,7 @@ def progress_printer(total: int, label: str):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch discriminate``."""
-    from wetclutch_core.studies.discrimination_study import DEFAULT_OUT, REPRODUCTION_SET_NAME
+    from wetclutch_core.parameters import REPRODUCTION_PARAMETER_SET as REPRODUCTION_SET_NAME
 
     add_fit_arguments(parser, "variant to fit (repeatable; default: all)", True)
     parser.add_argument("--fit-u-gd-trend", action="store_true", default=None,
@@ -122,6 +129,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--records-only", action="store_true",
                         help="neither fit nor assess: rebuild summary.csv (and --write-set) from "
                              "the records already in --out")
+    parser.add_argument("--retire", metavar="VARIANT", action="append", default=None,
+                        help="neither fit nor assess: move the record of VARIANT (repeatable) "
+                             "from --out into its history.csv, the search history the report "
+                             "renders, e.g. once a refit replaces the shipped variant (then "
+                             "remove its table from studies/variants.toml)")
     parser.add_argument("--write-set", metavar="FILE.toml", nargs="?", default=None,
                         const=f"{REPRODUCTION_SET_NAME}.toml",
                         help="write the --variant named (or else the best variant keeping all "
@@ -186,25 +198,31 @@ def run(args: argparse.Namespace) -> int:
 
     variants = load_variants()
     out_dir = Path(args.out)
-    names = [] if args.records_only else (args.variant or list(variants))
+    names = [] if args.records_only or args.retire else (args.variant or list(variants))
     problems = argument_problems(args) + output_problems(args, out_dir, names)
     raise_problems(problems, "wetclutch discriminate")
     try:
         base = load_parameters(args.base)
     except ParameterError as exc:
         raise CliError(str(exc)) from None
+    if args.retire:
+        try:
+            print(f"  retired {', '.join(args.retire)} -> "
+                  f"{study.retire_records(out_dir, args.retire)}")
+        except ValueError as exc:
+            raise CliError(f"--retire: {exc}") from None
     previous = {r["variant"]: r for r in study.load_records(out_dir)} if args.assess_only \
         else {}
     if args.assess_only and not all(n in previous for n in names):
         raise CliError(f"--assess-only: no fitted record in {out_dir} for "
                        + ", ".join(n for n in names if n not in previous))
     start, start_name = start_values(args, names)
+    chosen = {name: settings_from_args(args, variants[name], u_gd_trend=args.fit_u_gd_trend,
+                                       check_all=args.check_all) for name in names}
     backend = make_map_backend(args.workers) if names else None
     try:
-        for name in names:
+        for name, settings in chosen.items():
             variant = variants[name]
-            settings = settings_from_args(args, variant, u_gd_trend=args.fit_u_gd_trend,
-                                          check_all=args.check_all)
             if args.leave_one_out:
                 _leave_one_out(variant, base, settings, backend.map, out_dir)
                 continue
@@ -275,6 +293,9 @@ def _write_outputs(args: argparse.Namespace, out_dir: Path, base) -> int:
     from wetclutch_core.studies import discrimination_study as study
 
     records = study.load_records(out_dir)
+    if not records and args.retire:
+        print(f"  no records left in {out_dir}")
+        return 0
     if not records:
         raise CliError(f"no study records in {out_dir}: run `wetclutch discriminate` first")
     print(f"  summary -> {study.write_summary(records, out_dir)}")

@@ -43,9 +43,7 @@ from wetclutch_core.studies.objective import (
     run_point,
 )
 from wetclutch_core.studies.paper_targets import TABLE2, PaperPoint
-from wetclutch_core.studies.variants import Variant
-
-U_GD_VARIANTS = ("printed", "pairs")
+from wetclutch_core.studies.variants import U_GD_VARIANTS, Variant  # noqa: F401 (re-export)
 
 
 @dataclass(frozen=True)
@@ -97,6 +95,9 @@ def settings_for(variant: Variant, **overrides: Any) -> FitSettings:
 def table2_points(rpms: Sequence[float]) -> tuple[PaperPoint, ...]:
     """The Table 2 points at ``rpms`` (ValueError naming the speeds Table 2 has)."""
     by_rpm = {p.rotation_speed_rpm: p for p in TABLE2}
+    if not rpms:
+        raise ValueError("no speed given (Table 2 has "
+                         f"{', '.join(f'{r:g}' for r in by_rpm)} rpm)")
     missing = [r for r in rpms if float(r) not in by_rpm]
     if missing:
         raise ValueError(f"Table 2 has no point at {', '.join(f'{r:g}' for r in missing)} rpm "
@@ -197,6 +198,9 @@ class _Search:
     def result(self, wall_time_s: float, method: str = "differential evolution") -> FitResult:
         """The best member so far and what the search saw, as a :class:`FitResult`."""
         _, values, residuals = self.best
+        if residuals is None:  # no member had a finite cost
+            raise RuntimeError(f"the fit of {self.variant.name} found no member with a finite "
+                               f"cost in {self.evaluations} evaluations")
         return FitResult(self.variant, self.settings, values, residuals, self.evaluations,
                          wall_time_s, self.history, pareto_front(self.members),
                          self.combinations, self.locking, method)

@@ -3,12 +3,14 @@
 A :class:`Variant` is a combination of MODEL.md 11 mechanisms: the values it fixes (switches,
 values held at a bound), the parameters it fits (:class:`FreeParameter`, at most ten: few free
 parameters, MODEL.md 10) and its fit's default settings.  A free parameter's search box is the
-field's own bounds in ``parameters.py`` (which cite their source) unless the variant narrows it;
+field's own bounds in ``parameters.py`` (which cite their source) unless the file's shared
+``[boxes]`` or the variant narrow it;
 a box outside the field's bounds, an unknown field or an unknown setting is refused with every
 problem named (:class:`VariantError`).
 
 Adding a variant: add a ``[variants.NAME]`` table to ``studies/variants.toml`` (its header says
-which keys it takes); ``wetclutch discriminate --variant NAME`` then fits it.
+which keys it takes); ``wetclutch discriminate --variant NAME`` then fits it.  A search box
+shared by several variants is written once, in the file's ``[boxes]`` table.
 """
 
 from __future__ import annotations
@@ -20,14 +22,33 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from wetclutch_core.parameters import ClutchParameters, fields_info
+from wetclutch_core.parameters import ClutchParameters, check_value, fields_info
 
 VARIANTS_FILE = Path(__file__).with_name("variants.toml")
 #: MODEL.md 10: few free parameters
 MAX_FREE = 10
-#: the fit settings a variant may set (fitting.FitSettings fields)
-SETTING_NAMES = ("u_gd_variant", "u_gd_weight", "u_gd_trend", "check_all", "maxiter", "popsize",
-                 "seed", "holding_margin")
+#: the forms of U_gd a fit can target: Eq. 18 as printed (gaps 0..n over n) or the n pairs
+U_GD_VARIANTS = ("printed", "pairs")
+#: the fit settings a variant may set (fitting.FitSettings fields) and what each must be
+SETTINGS: dict[str, tuple[str, Any]] = {
+    "u_gd_variant": ("'printed' or 'pairs'", lambda v: v in U_GD_VARIANTS),
+    "u_gd_weight": ("a number >= 0", lambda v: _number(v) and v >= 0.0),
+    "holding_margin": ("a number >= 0", lambda v: _number(v) and v >= 0.0),
+    "u_gd_trend": ("true or false", lambda v: isinstance(v, bool)),
+    "check_all": ("true or false", lambda v: isinstance(v, bool)),
+    "maxiter": ("a whole number >= 1", lambda v: _whole(v) and v >= 1),
+    "popsize": ("a whole number >= 1", lambda v: _whole(v) and v >= 1),
+    "seed": ("a whole number 0..2**32-1", lambda v: _whole(v) and 0 <= v < 2**32),
+}
+SETTING_NAMES = tuple(SETTINGS)
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _whole(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
 
 
 class VariantError(ValueError):
@@ -86,16 +107,21 @@ class Variant:
         return base.replace(**dict(self.fixed), **values)
 
 
+FREE_KEYS = ("lower", "upper", "log", "reason", "bound")
+
+
 def _free_parameter(name: str, spec: dict[str, Any], where: str,
                     problems: list[str]) -> FreeParameter | None:
+    """The free parameter ``name``: its ``spec`` (the variant's, over the shared box of
+    [boxes]) inside the field's bounds."""
     md = {f.name: f.metadata for f in fields_info()}.get(name)
     if md is None:
         problems.append(f"{where}: {name!r} is not a parameter (see `wetclutch params`)")
         return None
-    unknown = sorted(set(spec) - {"lower", "upper", "log", "reason", "bound"})
+    unknown = sorted(set(spec) - set(FREE_KEYS))
     if unknown:
-        problems.append(f"{where}.{name}: unknown key(s) {', '.join(unknown)} (allowed: lower, "
-                        "upper, log, reason, bound)")
+        problems.append(f"{where}.{name}: unknown key(s) {', '.join(unknown)} (allowed: "
+                        f"{', '.join(FREE_KEYS)})")
     lo, hi = md["bounds"]
     lower = float(spec.get("lower", lo))
     upper = float(spec.get("upper", hi))
@@ -114,23 +140,29 @@ def _free_parameter(name: str, spec: dict[str, Any], where: str,
     return FreeParameter(name, lower, upper, log, reason, str(spec.get("bound", "")))
 
 
-def _variant(name: str, table: dict[str, Any], problems: list[str]) -> Variant:
+def _variant(name: str, table: dict[str, Any], boxes: dict[str, dict[str, Any]],
+             problems: list[str]) -> Variant:
     where = f"variants.{name}"
     known = {f.name for f in fields_info()}
     unknown = sorted(set(table) - {"mechanisms", "description", "free", "fixed", "settings"})
     if unknown:
         problems.append(f"{where}: unknown key(s) {', '.join(unknown)}")
-    free = [_free_parameter(n, spec, f"{where}.free", problems)
+    free = [_free_parameter(n, boxes.get(n, {}) | spec, f"{where}.free", problems)
             for n, spec in table.get("free", {}).items()]
     if not 1 <= len(free) <= MAX_FREE:
         problems.append(f"{where}: {len(free)} free parameters; 1 to {MAX_FREE} allowed")
     fixed = tuple(table.get("fixed", {}).items())
     problems += [f"{where}.fixed: {k!r} is not a parameter" for k, _ in fixed if k not in known]
+    by_name = {f.name: f for f in fields_info()}
+    problems += [f"{where}.fixed: {p}" for k, v in fixed if k in by_name
+                 for p in check_value(by_name[k], v)]
     problems += [f"{where}: {k!r} is both fixed and free" for k, _ in fixed
                  if k in table.get("free", {})]
     settings = tuple(table.get("settings", {}).items())
     problems += [f"{where}.settings: unknown setting {k!r} (allowed: {', '.join(SETTING_NAMES)})"
-                 for k, _ in settings if k not in SETTING_NAMES]
+                 for k, _ in settings if k not in SETTINGS]
+    problems += [f"{where}.settings.{k} = {v!r}: must be {SETTINGS[k][0]}"
+                 for k, v in settings if k in SETTINGS and not SETTINGS[k][1](v)]
     return Variant(name, str(table.get("mechanisms", "-")), str(table.get("description", "")),
                    tuple(fp for fp in free if fp is not None), fixed, settings)
 
@@ -138,11 +170,16 @@ def _variant(name: str, table: dict[str, Any], problems: list[str]) -> Variant:
 def parse_variants(text: str) -> dict[str, Variant]:
     """Variants of a ``variants.toml`` text, checked (VariantError naming every problem)."""
     try:
-        tables = tomllib.loads(text).get("variants", {})
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise VariantError([f"not valid TOML: {exc}"]) from None
-    problems: list[str] = []
-    variants = {name: _variant(name, table, problems) for name, table in tables.items()}
+    problems = [f"unknown table [{k}] (allowed: [boxes], [variants.NAME])"
+                for k in doc if k not in ("boxes", "variants")]
+    boxes = doc.get("boxes", {})
+    for n, spec in boxes.items():  # each box on its own, even if no variant frees it yet
+        _free_parameter(n, spec, "boxes", problems)
+    variants = {name: _variant(name, table, boxes, problems)
+                for name, table in doc.get("variants", {}).items()}
     if problems:
         raise VariantError(problems)
     return variants
