@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import math
 import traceback
+from array import array
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -44,6 +45,23 @@ MODE_TERMINATED = "terminated"
 
 #: |currentCommunicationPoint - t| allowed, relative to max(1, |t|) (float round-off of masters).
 TIME_MATCH_RTOL = 1e-9
+
+#: The value buffer shared with the project's C binary (fmu_src/c/fmi2_values.c; docs/FMU.md,
+#: "Value access"): its layout version, the access bits of each value reference and the slots
+#: of the control array.  The C binary serves fmi2Get{Real,Integer,Boolean} of a readable
+#: variable from memory and writes fmi2SetReal of a fast input into it; the slave reads the
+#: inputs the C binary wrote (:meth:`ProjectSlave._pull_inputs`) when it is next entered and
+#: writes every value after each call that changes one.
+BUFFER_LAYOUT_VERSION = 1
+ACCESS_READ = 1       # the buffer holds the variable's value
+ACCESS_FAST_SET = 2   # a Real input the C binary may set into the buffer (finite, in [lo, hi])
+ACCESS_OUTPUT = 4     # an output: served only while CONTROL_VALID is set
+#: kind codes of the buffer's kind array (an Enumeration is read as an Integer)
+KIND_CODE = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2}
+#: control slots: outputs current / fast sets allowed (mode) / inputs written by C since the
+#: slave last read them / number of Python refreshes the C binary asked for (statistics)
+CONTROL_VALID, CONTROL_SET_OK, CONTROL_PENDING, CONTROL_REFRESHES = range(4)
+N_CONTROL = 4
 
 #: pythonfmu variable class of each catalogue kind (pythonfmu 0.7 writes an enumeration as an
 #: Integer; build_fmu.py retags it in modelDescription.xml).
@@ -126,6 +144,26 @@ class ProjectSlave(Fmi2Slave):
     #: is get or set).
     WRONG_REFERENCE = "{action}: value reference {vr} is not a variable of type {kind}"
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Around a subclass's FMU-state methods (called by the C binary directly): a saved
+        state includes the inputs set into the value buffer, a restored one rewrites it."""
+        super().__init_subclass__(**kwargs)
+        get_state = cls.__dict__.get("_get_fmu_state")
+        set_state = cls.__dict__.get("_set_fmu_state")
+        if get_state is not None:
+            def _get_fmu_state(self, _get=get_state):
+                self._pull_inputs()
+                return _get(self)
+            cls._get_fmu_state = _get_fmu_state
+        if set_state is not None:
+            def _set_fmu_state(self, state, _set=set_state):
+                self._buf_control[CONTROL_PENDING] = 0  # the state replaces pending inputs
+                try:
+                    return _set(self, state)
+                finally:
+                    self._push_values()
+            cls._set_fmu_state = _set_fmu_state
+
     # -- construction -------------------------------------------------------------------------
     def _open_instance(self, model_identifier: str, version: str,
                        catalogue: list[CatalogueVariable],
@@ -141,6 +179,7 @@ class ProjectSlave(Fmi2Slave):
         self.version = version
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=stop_time,
                                                     step_size=step_size)
+        self._buf_control = array("q", [0] * N_CONTROL)
         self._mode = MODE_INSTANTIATED
         self._start_time = 0.0
         self._catalogue = catalogue
@@ -150,6 +189,111 @@ class ProjectSlave(Fmi2Slave):
             if var.causality != "output":
                 self._values[var.name] = start_value(var.start)
             self._register(var)
+        self._open_buffer()
+
+    # -- the value buffer shared with the C binary ------------------------------------------
+    def _open_buffer(self) -> None:
+        """Allocate the value buffer (one slot per value reference, never reallocated: the
+        C binary keeps its address for the life of this object)."""
+        n = len(self._catalogue)
+        if sorted(self._by_vr) != list(range(n)):
+            raise RuntimeError("value references are not 0..n-1: no value buffer")
+        self._buf_values = array("d", [math.nan] * n)
+        self._buf_kind = array("b", [KIND_CODE[v.kind] for v in self._catalogue])
+        self._buf_lo = array("d", [-math.inf] * n)
+        self._buf_hi = array("d", [math.inf] * n)
+        access = []
+        for v in self._catalogue:
+            bits = ACCESS_READ
+            if v.causality == "output":
+                bits |= ACCESS_OUTPUT
+            elif v.causality == "input" and v.kind == "Real":
+                bits |= ACCESS_FAST_SET
+                vr = v.value_reference
+                self._buf_lo[vr] = -math.inf if v.min is None else float(v.min)
+                self._buf_hi[vr] = math.inf if v.max is None else float(v.max)
+            access.append(bits)
+        self._buf_access = array("b", access)
+        self._fast_inputs = [v for v in self._catalogue if v.causality == "input"
+                             and v.kind == "Real"]
+        self._push_values()
+
+    def value_buffers(self) -> tuple[int, ...]:
+        """What the C binary reads once per instance: (layout version, n, the addresses of the
+        values, kind, access, lo, hi and control arrays)."""
+        return (BUFFER_LAYOUT_VERSION, len(self._buf_values),
+                *(a.buffer_info()[0] for a in (self._buf_values, self._buf_kind,
+                                               self._buf_access, self._buf_lo, self._buf_hi,
+                                               self._buf_control)))
+
+    @property
+    def _mode(self) -> str:
+        return self._mode_name
+
+    @_mode.setter
+    def _mode(self, mode: str) -> None:
+        # the C binary sets inputs into the buffer only where FMI allows setting them
+        self._mode_name = mode
+        self._buf_control[CONTROL_SET_OK] = int(mode != MODE_TERMINATED)
+
+    def _pull_inputs(self) -> None:
+        """Take over the inputs the C binary set into the buffer since the last call (each
+        finite and within the variable's min/max: the C binary sends any other value through
+        set_real).  Called first by every entry point of the slave."""
+        control = self._buf_control
+        if not control[CONTROL_PENDING]:
+            return
+        control[CONTROL_PENDING] = 0
+        values = self._buf_values
+        held = self._values
+        for var in self._fast_inputs:
+            value = values[var.value_reference]
+            if value != held[var.name]:
+                self._take_input(var, value)
+
+    def _take_input(self, var: CatalogueVariable, value: float) -> None:
+        """Hold one input the C binary set (default: as a set_real of it)."""
+        self._set_one(var, value)
+
+    def _push_values(self) -> None:
+        """Write every input and parameter into the buffer and mark the outputs stale (after a
+        call that may have changed any value: the next get refreshes them once)."""
+        values = self._buf_values
+        for var in self._catalogue:
+            if var.causality != "output":
+                values[var.value_reference] = float(self._values[var.name])
+        self._buf_control[CONTROL_VALID] = 0
+
+    def _output_values(self) -> Iterable[tuple[int, float]]:
+        """(value reference, value) of every output now; a subclass may write the buffer
+        faster by overriding :meth:`_push_outputs`."""
+        for var in self._catalogue:
+            if var.causality == "output":
+                yield var.value_reference, float(self._value_of(var))
+
+    def _push_outputs(self) -> None:
+        """Write every output into the buffer and mark it current (CONTROL_VALID); on any
+        failure the outputs stay stale and gets go through get_real."""
+        control = self._buf_control
+        control[CONTROL_VALID] = 0
+        try:
+            values = self._buf_values
+            for vr, value in self._output_values():
+                values[vr] = value
+        except Exception:
+            return
+        control[CONTROL_VALID] = 1
+
+    def refresh_values(self) -> None:
+        """Called by the C binary when a get finds the outputs stale (an input or parameter
+        changed since they were computed): inputs in, every value out."""
+        try:
+            self._pull_inputs()
+            self._buf_control[CONTROL_REFRESHES] += 1
+            self._push_values()
+            self._push_outputs()
+        except Exception as exc:
+            self._error(f"value refresh: {exc!r}\n{traceback.format_exc()}")
 
     def _register(self, var: CatalogueVariable) -> None:
         """Register ``var`` with pythonfmu (getter/setter go through _value_of/_set_one)."""
@@ -245,6 +389,7 @@ class ProjectSlave(Fmi2Slave):
     def _get(self, vrs, kind: str, fallback: Any) -> list:
         """Values of ``vrs``; a wrong reference is logged and answered with ``fallback``."""
         try:
+            self._pull_inputs()
             result = []
             for vr in vrs:
                 var = self._by_vr.get(vr)
@@ -261,6 +406,7 @@ class ProjectSlave(Fmi2Slave):
     def _set(self, vrs, values, kind: str) -> None:
         """Apply every set in order; a wrong reference is logged and skipped."""
         try:
+            self._pull_inputs()
             for vr, value in zip(vrs, values, strict=True):
                 var = self._by_vr.get(vr)
                 if not self._is_of_type(var, kind):
@@ -269,6 +415,8 @@ class ProjectSlave(Fmi2Slave):
                     self._set_one(var, value)
         except Exception as exc:
             self._error(f"set {kind}: {exc!r}\n{traceback.format_exc()}")
+        finally:
+            self._push_values()
 
     def get_real(self, vrs):
         return self._get(vrs, "Real", math.nan)
@@ -299,6 +447,7 @@ class ProjectSlave(Fmi2Slave):
     def setup_experiment(self, start_time: float = 0.0, stop_time: float | None = None,
                          tolerance: float | None = None) -> None:
         try:
+            self._pull_inputs()
             if self._mode != MODE_INSTANTIATED:
                 return self._error(f"fmi2SetupExperiment is not allowed in {self._mode}")
             if start_time is None or not math.isfinite(start_time):
@@ -307,26 +456,34 @@ class ProjectSlave(Fmi2Slave):
             self._experiment_set_up(tolerance)
         except Exception as exc:
             self._error(f"fmi2SetupExperiment: {exc!r}")
+        finally:
+            self._push_values()
         return None
 
     def enter_initialization_mode(self) -> None:
         try:
+            self._pull_inputs()
             if self._mode != MODE_INSTANTIATED:
                 return self._error(f"fmi2EnterInitializationMode is not allowed in {self._mode}")
             self._mode = MODE_INITIALIZATION
             self._initialization_entered()
         except Exception as exc:
             self._error(f"fmi2EnterInitializationMode: {exc!r}")
+        finally:
+            self._push_values()
         return None
 
     def exit_initialization_mode(self) -> None:
         try:
+            self._pull_inputs()
             if self._mode != MODE_INITIALIZATION:
                 return self._error(f"fmi2ExitInitializationMode is not allowed in {self._mode}")
             self._initialization_exited()
             self._mode = MODE_STEP
         except Exception as exc:
             self._error(f"fmi2ExitInitializationMode: {exc!r}")
+        finally:
+            self._push_values()
         return None
 
     def _step_problem(self, current_time: float, step_size: float) -> str:
@@ -353,6 +510,7 @@ class ProjectSlave(Fmi2Slave):
         returns that status, pythonfmu 0.7's returns fmi2Discard for both.
         """
         try:
+            self._pull_inputs()
             problem = self._step_problem(current_time, step_size)
             if problem:
                 self._error(problem)
@@ -361,6 +519,8 @@ class ProjectSlave(Fmi2Slave):
         except Exception as exc:
             self.log(f"fmi2DoStep failed: {exc!r}\n{traceback.format_exc()}", Fmi2Status.error)
             return False
+        finally:
+            self._push_outputs()  # the one write of the step: the C binary serves the gets
 
     def get_last_successful_time(self) -> float:
         """fmi2GetRealStatus(fmi2LastSuccessfulTime) (called by the project's C binary): the
@@ -373,12 +533,15 @@ class ProjectSlave(Fmi2Slave):
 
     def terminate(self) -> None:
         try:
+            self._pull_inputs()
             if self._mode not in (MODE_STEP, MODE_INITIALIZATION):
                 return self._error(f"fmi2Terminate is not allowed in {self._mode}")
             self._terminating()
             self._mode = MODE_TERMINATED
         except Exception as exc:
             self._error(f"fmi2Terminate: {exc!r}")
+        finally:
+            self._push_values()
         return None
 
     # -- FMU state serialization --------------------------------------------------------------

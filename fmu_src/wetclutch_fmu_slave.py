@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 from wetclutch_core_locator import load_core
 from wetclutch_fmu_common import (
+    CONTROL_VALID,
     MODE_STEP,
     CatalogueVariable,
     EnumerationType,
@@ -232,6 +233,13 @@ class WetClutchSlave(ProjectSlave):
         self._i_omega_in = names.index("omega_in")
         self._i_fpow = names.index("friction_power")
         self._i_vpow = names.index("viscous_power")
+        by_name = {v.name: v.value_reference for v in self._catalogue}
+        indexed = [(vr, i) for vr, i in self._real_out_index.items()]
+        self._out_vrs = np.array([vr for vr, _ in indexed], dtype=np.intp)
+        self._out_idx = np.array([i for _, i in indexed], dtype=np.intp)
+        self._vr_power_loss = by_name["power_loss"]
+        self._vr_engaged = by_name["engaged"]
+        self._buf_view = np.frombuffer(self._buf_values, dtype=np.float64)  # shares memory
 
     # -- the core objects ---------------------------------------------------------------------
     def _solver_options(self) -> SolverOptions:
@@ -391,8 +399,34 @@ class WetClutchSlave(ProjectSlave):
                 self._stepper = None
         return None
 
+    # -- the value buffer (the C binary serves gets and input sets from it) ------------------
+    def _take_input(self, var: Variable, value: float) -> None:
+        """An input the C binary set (finite, within its min/max): held, validated with the
+        others by the core once, when the next step or get applies them."""
+        self._values[var.name] = value
+        self._outputs = None
+        self._inputs_changed = True
+
+    def _push_outputs(self) -> None:
+        """Every output into the buffer in one vector write (the core's output vector)."""
+        control = self._buf_control
+        control[CONTROL_VALID] = 0
+        try:
+            out = self._current_outputs()
+            view = self._buf_view
+            view[self._out_vrs] = out[self._out_idx]
+            view[self._vr_power_loss] = out[self._i_fpow] + out[self._i_vpow]
+            w1 = out[self._i_omega_in]
+            view[self._vr_engaged] = float(
+                w1 > 0.0 and abs(out[self._i_slip])
+                <= float(self._values["engaged_slip_fraction"]) * w1)
+        except Exception:
+            return
+        control[CONTROL_VALID] = 1
+
     def set_real(self, vrs, values):
         # fast path: one input set again to the valid value it holds (most steps of a master)
+        self._pull_inputs()
         if len(vrs) == 1 and not self._inputs_changed and self._mode == MODE_STEP:
             var = self._by_vr.get(vrs[0])
             if (var is not None and var.causality == "input"
@@ -403,6 +437,7 @@ class WetClutchSlave(ProjectSlave):
     def get_real(self, vrs):
         # fast path for the common case (outputs after a doStep): one cached vector, no dispatch
         try:
+            self._pull_inputs()
             out = self._current_outputs()
             if len(vrs) > 8:  # many values: one conversion of the vector beats item access
                 out = out.tolist()

@@ -242,6 +242,7 @@ static PyObject* find_slave_class(const PyApi* py, PyObject* module, char* error
 static void drop_slave(Instance* inst)
 {
     const PyApi* py = inst->py;
+    value_buffer_detach(inst);
     PyObject** refs[] = {&inst->do_step, &inst->get_real, &inst->set_real,
                          &inst->last_time_method, &inst->log_queue, &inst->slave};
     for (size_t i = 0; i < sizeof(refs) / sizeof(refs[0]); ++i) {
@@ -285,6 +286,7 @@ static int create_slave(Instance* inst, const char* function)
                                  : NULL;
     inst->tracked_time = inst->start_time = 0.0;
     inst->last_step_status = fmi2OK;
+    value_buffer_attach(inst);
     return 1;
 }
 

@@ -20,6 +20,28 @@
 #define INSTANCE_MAGIC 0x57434c55u /* "WCLU": guards against foreign pointers */
 #define STATE_MAGIC 0x57435354u    /* "WCST" */
 
+/* The slave's value buffer (ProjectSlave.value_buffers in wetclutch_fmu_common.py; docs/FMU.md,
+   "Value access"): one slot per value reference, owned by the slave object (alive while the
+   instance holds it).  fmi2Get{Real,Integer,Boolean} of readable variables are served from
+   `values` without entering Python while the outputs are current (control[0]); fmi2SetReal of
+   fast inputs (finite, within [lo, hi], a mode that allows it: control[1]) writes into it and
+   flags control[2] for the slave, which takes the inputs over when next entered. */
+#define BUFFER_LAYOUT_VERSION 1
+#define ACCESS_READ 1
+#define ACCESS_FAST_SET 2
+#define ACCESS_OUTPUT 4
+enum { CONTROL_VALID = 0, CONTROL_SET_OK = 1, CONTROL_PENDING = 2, CONTROL_REFRESHES = 3 };
+
+typedef struct {
+    size_t n;                       /* 0: no buffer (a slave without one): every call is Python */
+    double* values;
+    const signed char* kind;        /* 0 Real, 1 Integer, 2 Boolean */
+    const signed char* access;      /* ACCESS_* bits */
+    const double* lo;
+    const double* hi;
+    long long* control;
+} ValueBuffer;
+
 typedef struct {
     unsigned magic;
     const PyApi* py;
@@ -46,6 +68,8 @@ typedef struct {
     double start_time;
     double tracked_time;            /* end of the last successful step (fallback) */
     fmi2Status last_step_status;
+    ValueBuffer buffer;
+    PyObject* refresh;              /* slave.refresh_values: stale outputs -> buffer */
 } Instance;
 
 typedef struct {
@@ -53,6 +77,10 @@ typedef struct {
     PyObject* state;                /* what slave._get_fmu_state() returned */
     PyObject* serialized;           /* bytes, cached by fmi2SerializedFMUstateSize */
 } FmuState;
+
+/* Read the slave's value buffer (none if it has no value_buffers()); forget it.  GIL held. */
+void value_buffer_attach(Instance* inst);
+void value_buffer_detach(Instance* inst);
 
 /* The instance behind c, or NULL (nothing can be logged without one). */
 Instance* instance_of(fmi2Component c);

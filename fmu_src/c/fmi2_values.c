@@ -1,10 +1,23 @@
 /*
- * fmi2Get/fmi2Set of Real, Integer, Boolean and String over the slave's get_real/set_real,
- * get_integer/... (pythonfmu's method names: a list of value references in, a list of values
- * out).  Statuses follow fmi2_instance.h: a refused value the slave logs is fmi2Error.
+ * fmi2Get/fmi2Set of Real, Integer, Boolean and String.
+ *
+ * Fast path (no Python): the slave's value buffer (fmi2_instance.h, ValueBuffer).  A get whose
+ * every value reference is readable, of the requested type and, for outputs, current is a copy
+ * from memory; a setReal whose every value reference is a fast input, every value finite and
+ * within the variable's [min, max] and the mode allowing sets is a write into memory (the
+ * outputs become stale when a value changed; the slave takes the inputs over when it is next
+ * entered, normally the doStep).  A get that finds stale outputs asks the slave once to
+ * refresh the buffer (slave.refresh_values) and is then served from memory: an output that
+ * depends directly on an input is recomputed at most once per set.
+ *
+ * Slow path: everything else goes to the slave's get_real/set_real, get_integer/... (pythonfmu's
+ * method names: a list of value references in, a list of values out), which log what they
+ * refuse.  Statuses follow fmi2_instance.h: a refused value the slave logs is fmi2Error.
  */
 #include "fmi2_instance.h"
 
+#include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -18,6 +31,148 @@ static const char* const GET_FUNCTION[] = {"fmi2GetReal", "fmi2GetInteger", "fmi
 static const char* const SET_FUNCTION[] = {"fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean",
                                            "fmi2SetString"};
 
+/* ---------------------------------------------------------------------------------------- */
+/* the value buffer                                                                         */
+/* ---------------------------------------------------------------------------------------- */
+static void* address_item(const PyApi* py, PyObject* seq, Py_ssize_t i)
+{
+    PyObject* item = py->PySequence_GetItem(seq, i);
+    long value = item ? py->PyLong_AsLong(item) : 0;
+    if (item) py->Py_DecRef(item);
+    return (void*)(uintptr_t)value;
+}
+
+void value_buffer_attach(Instance* inst)
+{
+    const PyApi* py = inst->py;
+    memset(&inst->buffer, 0, sizeof(inst->buffer));
+    if (py->PyObject_HasAttrString(inst->slave, "value_buffers") != 1) return;
+    PyObject* info = instance_call(inst, inst->slave, "value_buffers", NULL);
+    PyObject* refresh = py->PyObject_GetAttrString(inst->slave, "refresh_values");
+    if (!info || !refresh || py->PySequence_Size(info) != 8
+        || (long)(uintptr_t)address_item(py, info, 0) != BUFFER_LAYOUT_VERSION) {
+        /* no usable buffer: every call goes through Python (correct, slower) */
+        if (py->PyErr_Occurred()) py->PyErr_Clear();
+        if (info) py->Py_DecRef(info);
+        if (refresh) py->Py_DecRef(refresh);
+        instance_log(inst, fmi2OK, "logEvents", "value buffer: none (values through Python)");
+        return;
+    }
+    ValueBuffer b;
+    b.n = (size_t)(uintptr_t)address_item(py, info, 1);
+    b.values = address_item(py, info, 2);
+    b.kind = address_item(py, info, 3);
+    b.access = address_item(py, info, 4);
+    b.lo = address_item(py, info, 5);
+    b.hi = address_item(py, info, 6);
+    b.control = address_item(py, info, 7);
+    py->Py_DecRef(info);
+    if (py->PyErr_Occurred() || !b.values || !b.kind || !b.access || !b.lo || !b.hi
+        || !b.control) {
+        py->PyErr_Clear();
+        py->Py_DecRef(refresh);
+        return;
+    }
+    inst->buffer = b;
+    inst->refresh = refresh; /* the slave object keeps the arrays alive */
+}
+
+void value_buffer_detach(Instance* inst)
+{
+    if (inst->refresh) inst->py->Py_DecRef(inst->refresh);
+    inst->refresh = NULL;
+    memset(&inst->buffer, 0, sizeof(inst->buffer));
+}
+
+/* 1 when every vr can be served from memory now, 0 if not; *stale: some output was not current. */
+static int buffer_can_get(const ValueBuffer* b, int kind, const fmi2ValueReference vr[],
+                          size_t nvr, int* stale)
+{
+    *stale = 0;
+    if (b->n == 0) return 0;
+    int valid = b->control[CONTROL_VALID] != 0;
+    for (size_t i = 0; i < nvr; ++i) {
+        fmi2ValueReference r = vr[i];
+        if (r >= b->n || b->kind[r] != kind || !(b->access[r] & ACCESS_READ)) return 0;
+        if ((b->access[r] & ACCESS_OUTPUT) && !valid) *stale = 1;
+    }
+    return !*stale;
+}
+
+static void buffer_get(const ValueBuffer* b, int kind, const fmi2ValueReference vr[], size_t nvr,
+                       void* out)
+{
+    const double* v = b->values;
+    switch (kind) {
+    case 0:
+        for (size_t i = 0; i < nvr; ++i) ((fmi2Real*)out)[i] = v[vr[i]];
+        break;
+    case 1:
+        for (size_t i = 0; i < nvr; ++i) ((fmi2Integer*)out)[i] = (fmi2Integer)v[vr[i]];
+        break;
+    default:
+        for (size_t i = 0; i < nvr; ++i)
+            ((fmi2Boolean*)out)[i] = v[vr[i]] != 0.0 ? fmi2True : fmi2False;
+    }
+}
+
+/* The fast get: 1 = served (status in *status), 0 = go to the slave's get method. */
+static int buffer_try_get(Instance* inst, int kind, const fmi2ValueReference vr[], size_t nvr,
+                          void* out, fmi2Status* status)
+{
+    const ValueBuffer* b = &inst->buffer;
+    int stale = 0;
+    if (buffer_can_get(b, kind, vr, nvr, &stale)) {
+        buffer_get(b, kind, vr, nvr, out);
+        *status = fmi2OK;
+        return 1;
+    }
+    if (!stale || !inst->refresh) return 0;
+    /* outputs stale after a set: one refresh, then from memory */
+    const PyApi* py = inst->py;
+    int gil = py->PyGILState_Ensure();
+    PyObject* result = py->PyObject_CallObject(inst->refresh, NULL);
+    fmi2Status s = result ? fmi2OK : instance_python_failed(inst, "value refresh");
+    if (result) py->Py_DecRef(result);
+    s = instance_drain_log(inst, s);
+    py->PyGILState_Release(gil);
+    if (s > fmi2Warning || !buffer_can_get(b, kind, vr, nvr, &stale)) return 0;
+    buffer_get(b, kind, vr, nvr, out);
+    *status = s;
+    return 1;
+}
+
+/* The fast setReal: 1 = written into the buffer, 0 = go to the slave's set_real. */
+static int buffer_try_set_real(Instance* inst, const fmi2ValueReference vr[], size_t nvr,
+                               const fmi2Real value[])
+{
+    ValueBuffer* b = &inst->buffer;
+    if (b->n == 0 || !b->control[CONTROL_SET_OK]) return 0;
+    for (size_t i = 0; i < nvr; ++i) {
+        fmi2ValueReference r = vr[i];
+        double x = value[i];
+        /* a non-finite or out-of-range value goes to the slave, which logs it */
+        if (r >= b->n || !(b->access[r] & ACCESS_FAST_SET) || !isfinite(x) || x < b->lo[r]
+            || x > b->hi[r])
+            return 0;
+    }
+    int changed = 0;
+    for (size_t i = 0; i < nvr; ++i) {
+        if (memcmp(&b->values[vr[i]], &value[i], sizeof(double)) != 0) {
+            b->values[vr[i]] = value[i];
+            changed = 1;
+        }
+    }
+    if (changed) {
+        b->control[CONTROL_PENDING] = 1;
+        b->control[CONTROL_VALID] = 0;
+    }
+    return 1;
+}
+
+/* ---------------------------------------------------------------------------------------- */
+/* the slave's methods                                                                      */
+/* ---------------------------------------------------------------------------------------- */
 static PyObject* reference_list(const PyApi* py, const fmi2ValueReference vr[], size_t nvr)
 {
     PyObject* list = py->PyList_New((Py_ssize_t)nvr);
@@ -84,6 +239,8 @@ static fmi2Status get_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     if (!inst) return fmi2Error;
     if (!instance_arguments_ok(inst, GET_FUNCTION[kind], nvr, vr, out)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
+    fmi2Status fast;
+    if (kind != KIND_STRING && buffer_try_get(inst, (int)kind, vr, nvr, out, &fast)) return fast;
     const PyApi* py = inst->py;
     int gil = py->PyGILState_Ensure();
     PyObject* vrs = references(inst, kind, 0, vr, nvr);
@@ -148,6 +305,7 @@ static fmi2Status set_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     if (!inst) return fmi2Error;
     if (!instance_arguments_ok(inst, SET_FUNCTION[kind], nvr, vr, values)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
+    if (kind == KIND_REAL && buffer_try_set_real(inst, vr, nvr, values)) return fmi2OK;
     const PyApi* py = inst->py;
     int gil = py->PyGILState_Ensure();
     PyObject* vrs = references(inst, kind, 1, vr, nvr);

@@ -18,6 +18,11 @@
  *   -l               debug logging on (default off: only warnings and errors are logged)
  *   -b               time the step loop (setReal of inputs + doStep + getReal of outputs),
  *                    from the second step on (the first loads the model's compiled code)
+ *   -c VR=VALUE      per-call timing (with -b): an input set at every step, with VALUE
+ *                    changed by a relative 1e-9 per step so that every set is a new value
+ *                    (repeatable, at most 16); prints BENCH_CALLS with the mean time of
+ *                    setReal(these inputs), doStep and getReal(the -g references)
+ *   -g VR            a value reference read by the timed getReal (repeatable, at most 1024)
  *
  * Prints RESULT/CHECK/BENCH lines on stdout, the FMU's messages on stderr.  Exit status 0 when
  * every FMI call answered as expected, 1 otherwise.
@@ -35,6 +40,7 @@
 
 #define MAX_VARS 16
 #define MAX_ROWS 4096
+#define MAX_GET 1024
 
 static int n_logged_problems = 0; /* messages with a status other than fmi2OK */
 static int last_logged_status = -1;
@@ -88,6 +94,9 @@ typedef struct {
     double refused_value;
     int n_rows;
     double rows_t[MAX_ROWS], rows_v[MAX_ROWS];
+    int n_call_in, n_get;
+    fmi2ValueReference call_in[MAX_VARS], get_vr[MAX_GET];
+    double call_value[MAX_VARS];
 } Options;
 
 static void* symbol(void* lib, const char* name)
@@ -180,7 +189,7 @@ static int parse_options(int argc, char** argv, Options* o, int* first)
     for (; i < argc && argv[i][0] == '-' && argv[i][1]; ++i) {
         const char flag = argv[i][1];
         const char* arg = (i + 1 < argc) ? argv[i + 1] : NULL;
-        int takes = strchr("hnoseid", flag) != NULL;
+        int takes = strchr("hnoseidcg", flag) != NULL;
         if (takes && !arg) return 0;
         if (flag == 'h') o->step = strtod(arg, NULL);
         else if (flag == 'n') o->n_steps = strtol(arg, NULL, 10);
@@ -198,6 +207,12 @@ static int parse_options(int argc, char** argv, Options* o, int* first)
         } else if (flag == 'd') {
             o->discard_vr = (fmi2ValueReference)strtoul(arg, NULL, 10);
             o->has_discard = 1;
+        } else if (flag == 'c' && o->n_call_in < MAX_VARS) {
+            if (!parse_assignment(arg, &o->call_in[o->n_call_in], &o->call_value[o->n_call_in]))
+                return 0;
+            ++o->n_call_in;
+        } else if (flag == 'g' && o->n_get < MAX_GET) {
+            o->get_vr[o->n_get++] = (fmi2ValueReference)strtoul(arg, NULL, 10);
         } else if (flag == 'r') o->replay = 1;
         else if (flag == 'l') o->debug = 1;
         else if (flag == 'b') o->bench = 1;
@@ -238,6 +253,32 @@ static double seconds(void)
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Steps k0..k1-1, each: setReal(-c inputs), doStep, getReal(-g references), timed apart. */
+static int timed_calls(const Api* api, fmi2Component c, const Options* o, long k0, long k1)
+{
+    static double got[MAX_GET];
+    double in[MAX_VARS], t_set = 0.0, t_step = 0.0, t_get = 0.0;
+    for (long k = k0; k < k1; ++k) {
+        const double t = (double)k * o->step;
+        for (int i = 0; i < o->n_call_in; ++i)
+            in[i] = o->call_value[i] * (1.0 + 1e-9 * (double)k);
+        double a = seconds();
+        CHECK(api->set_real(c, o->call_in, (size_t)o->n_call_in, in));
+        double b = seconds();
+        CHECK(api->do_step(c, t, o->step, fmi2True));
+        double d = seconds();
+        CHECK(api->get_real(c, o->get_vr, (size_t)o->n_get, got));
+        double e = seconds();
+        t_set += b - a;
+        t_step += d - b;
+        t_get += e - d;
+    }
+    const double n = (double)(k1 - k0);
+    printf("BENCH_CALLS steps=%ld n_set=%d n_get=%d set_us=%.3f do_step_us=%.3f get_us=%.3f\n",
+           k1 - k0, o->n_call_in, o->n_get, 1e6 * t_set / n, 1e6 * t_step / n, 1e6 * t_get / n);
+    return 0;
 }
 
 /* Save at n/2, run to n, restore a deserialized copy, run again: identical outputs? */
@@ -328,8 +369,12 @@ int main(int argc, char** argv)
     const double t_first = seconds();
     if (!o.replay && run_steps(&api, c, &o, 0, 1, values)) return 1;
     const double t0 = seconds();
-    if (o.replay ? replay_check(&api, c, &o, values) : run_steps(&api, c, &o, 1, o.n_steps, values))
+    if (o.n_call_in || o.n_get) {
+        if (timed_calls(&api, c, &o, 1, o.n_steps)) return 1;
+    } else if (o.replay ? replay_check(&api, c, &o, values)
+                        : run_steps(&api, c, &o, 1, o.n_steps, values)) {
         return 1;
+    }
     const double elapsed = seconds() - t0;
     const double t = (double)o.n_steps * o.step;
     printf("RESULT time=%.17g", t);
