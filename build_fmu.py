@@ -309,10 +309,13 @@ def build_drivetrain_fmu(out_dir: Path) -> Path:
 
     def stage(staging: Path) -> list[Path]:
         from wetclutch_core import step_control as source
+        from wetclutch_core.cosim.stability import default_step_limits
 
         step_control = staging / STEP_CONTROL_MODULE
         shutil.copy2(source.__file__, step_control)
-        return [*write_defaults(staging), step_control]
+        limits = staging / module.COUPLING_FILE  # the steps the coupling is stable at
+        limits.write_text(json.dumps(default_step_limits(), indent=2) + "\n", encoding="utf-8")
+        return [*write_defaults(staging), step_control, limits]
 
     return _build_project_fmu(out_dir, DRIVETRAIN_SLAVE, module, "DrivetrainInertiaSlave", stage)
 

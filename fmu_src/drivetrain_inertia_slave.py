@@ -38,6 +38,7 @@ get/set dispatch, communication-point checks, state framing) is
 
 from __future__ import annotations
 
+import cmath
 import json
 import math
 from pathlib import Path
@@ -45,6 +46,7 @@ from typing import Any
 
 from wetclutch_fmu_common import (
     MODE_STEP,
+    TIME_MATCH_RTOL,
     CatalogueVariable,
     ProjectSlave,
     RealVariablesOnly,
@@ -64,7 +66,7 @@ HERE = Path(__file__).resolve().parent
 #: default clutch set; name -> start, unit, description, tunable, positive).
 DEFAULTS_FILE = "drivetrain_inertia_defaults.json"
 STATE_FORMAT = "drivetrain-shaft-fmu-state"
-STATE_VERSION = 3
+STATE_VERSION = 4
 #: ROS2 coefficient gamma = 1 + 1/sqrt(2) (L-stable choice).
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 #: Step-size exponent: the embedded (Euler) error estimate of ROS2 is O(h^2).
@@ -73,6 +75,23 @@ ERROR_EXPONENT = -0.5
 MAX_SUBSTEPS = 100_000
 #: Strictly positive lower bounds are written as this tiny FMI min (FMI has no open bound).
 POSITIVE_MIN = 1e-12
+#: Written by build_fmu.py: the largest communication steps the coupling supports (from the
+#: stability analysis wetclutch_core.cosim.stability of the default system): with the hub
+#: model connected and with the hub speed alone.
+COUPLING_FILE = "drivetrain_inertia_coupling.json"
+
+
+def coupling_limits() -> dict[str, float]:
+    """``{"max_step_hub_model", "max_step_speed_only"}`` [s]: the build-time file, else the
+    stability analysis of the default system (run from fmu_src/: the build, the tests)."""
+    path = HERE / COUPLING_FILE
+    if path.is_file():
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return {name: float(data[name]) for name in ("max_step_hub_model",
+                                                     "max_step_speed_only")}
+    from wetclutch_core.cosim.stability import default_step_limits
+
+    return default_step_limits()
 
 
 def shaft_parameters() -> dict[str, dict[str, Any]]:
@@ -108,6 +127,23 @@ def build_catalogue(shaft: dict[str, dict[str, Any]]) -> list[Variable]:
         Variable("omega_hub", "input", "continuous",
                  "speed of the clutch hub, the shaft's driving end (the clutch's omega_out)",
                  "rad/s", 0.0, display_unit="rpm"),
+        Variable("hub_torque", "input", "continuous",
+                 "torque T_c + T_v driving the hub (the clutch's torque): hub model",
+                 "N*m", 0.0),
+        Variable("hub_damping", "input", "continuous",
+                 "the hub's slip damping D (the clutch's hub_damping): hub model",
+                 "N*m*s/rad", 0.0),
+        Variable("hub_inertia", "input", "continuous",
+                 "the hub's inertia (the clutch's hub_inertia); 0 = no hub model: the hub "
+                 "speed is held as given (steps up to max_step_speed_only)", "kg*m2", 0.0, 0.0),
+        Variable("hub_slip", "input", "continuous",
+                 "the clutch's slip omega_in - omega_hub (the clutch's slip): the hub model "
+                 "locks the hub at omega_in when it would pass it within a step", "rad/s", 0.0),
+        Variable("hub_time", "input", "continuous",
+                 "the time the hub inputs refer to (the clutch's hub_time)", "s", 0.0),
+        Variable("hub_load_torque", "input", "continuous",
+                 "the load torque the hub held over its last step (the clutch's "
+                 "load_torque_held)", "N*m", 0.0),
         *(Variable(name, "parameter", "tunable" if d["tunable"] else "fixed", d["description"],
                    d["unit"], float(d["start"]), eps if d["positive"] else 0.0)
           for name, d in shaft.items()),
@@ -145,6 +181,10 @@ def build_catalogue(shaft: dict[str, dict[str, Any]]) -> list[Variable]:
                  "shaft torque before the first step): the load torque to hold on the hub over "
                  "the next step, so that hub and load exchange the same impulse",
                  "N*m"),
+        Variable("torque_coupling", "output", "continuous",
+                 "the load torque the hub is to hold over the next step: the mean shaft "
+                 "torque over it predicted with the hub model (docs/COSIMULATION.md, "
+                 "\"Coupling\"); torque_mean when no hub model is connected", "N*m"),
     ]
 
 
@@ -152,21 +192,32 @@ class ShaftState:
     """Integrator state: time, twist, load speed, angle, the work integrals, next substep."""
 
     __slots__ = ("t", "twist", "omega", "angle", "W_drive", "W_res", "W_damp", "impulse",
-                 "torque_mean", "h")
+                 "torque_mean", "h", "torque_coupling", "hub")
 
     def __init__(self, t: float, twist: float, omega: float, angle: float,
                  W_drive: float = 0.0, W_res: float = 0.0, W_damp: float = 0.0,
                  impulse: float = 0.0, torque_mean: float = math.nan,
-                 h: float = 0.0) -> None:
+                 h: float = 0.0, torque_coupling: float = math.nan,
+                 hub: tuple[float, ...] = (math.nan,) * 6) -> None:
         self.t, self.twist, self.omega, self.angle = t, twist, omega, angle
         self.W_drive, self.W_res, self.W_damp, self.h = W_drive, W_res, W_damp, h
         # impulse = int T_shaft dt over the last communication step, torque_mean = impulse /
         # step (NaN before the first step: the output torque_mean is then the shaft torque)
         self.impulse, self.torque_mean = impulse, torque_mean
+        # the published load torque for the hub's next step (NaN: k theta, before a step) and
+        # the hub inputs of the last step (hub_time, omega_hub, hub_torque, hub_damping,
+        # hub_inertia, hub_slip): the hub's state at this step's start under Gauss-Seidel
+        self.torque_coupling, self.hub = torque_coupling, tuple(hub)
 
     def as_tuple(self) -> tuple[float, ...]:
         return (self.t, self.twist, self.omega, self.angle, self.W_drive, self.W_res,
-                self.W_damp, self.impulse, self.torque_mean, self.h)
+                self.W_damp, self.impulse, self.torque_mean, self.h, self.torque_coupling,
+                *self.hub)
+
+    @classmethod
+    def from_tuple(cls, values) -> ShaftState:
+        values = tuple(values)
+        return cls(*values[:11], hub=values[11:17])
 
 
 class ShaftModel:
@@ -266,6 +317,97 @@ def ros2_advance(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
                           f"{t_end!r} s")
 
 
+# ---------------------------------------------------------------------------------------------
+# The coupling (docs/COSIMULATION.md, "Coupling"): the hub model and the predicted load torque
+# ---------------------------------------------------------------------------------------------
+def _phi12(z: complex) -> tuple[complex, complex]:
+    """phi1(z) = (e^z - 1)/z and phi2(z) = (e^z - 1 - z)/z^2 (series near 0)."""
+    if abs(z) < 1e-2:
+        z2 = z * z
+        return (1.0 + z / 2 + z2 / 6 + z2 * z / 24 + z2 * z2 / 120,
+                0.5 + z / 6 + z2 / 24 + z2 * z / 120 + z2 * z2 / 720)
+    e = cmath.exp(z)
+    return (e - 1.0) / z, (e - 1.0 - z) / (z * z)
+
+
+def _matrix_phis(a: float, b: float, c: float, d: float,
+                 h: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """phi1(A h) and phi2(A h) of the 2x2 A = [[a, b], [c, d]] (row-major tuples), by
+    f(M) = alpha0 I + alpha1 M over the eigenvalues mu of M = A h (Sylvester; the eigenvalues
+    are nudged apart when they nearly coincide, an O(nudge^2) error)."""
+    tr, det = (a + d) * h, (a * d - b * c) * h * h
+    root = cmath.sqrt(0.25 * tr * tr - det)
+    mu1, mu2 = 0.5 * tr + root, 0.5 * tr - root
+    gap = mu1 - mu2
+    nudge = 1e-5 * max(1.0, abs(mu1))
+    if abs(gap) < nudge:
+        mu1, mu2, gap = mu1 + nudge, mu2 - nudge, 2.0 * nudge
+    out = []
+    for f1, f2 in zip(_phi12(mu1), _phi12(mu2), strict=True):
+        alpha1 = (f1 - f2) / gap
+        alpha0 = (mu1 * f2 - mu2 * f1) / gap
+        out.append(((alpha0 + alpha1 * a * h).real, (alpha1 * b * h).real,
+                    (alpha1 * c * h).real, (alpha0 + alpha1 * d * h).real))
+    return out[0], out[1]
+
+
+def mean_torque_response(model: ShaftModel, twist: float, omega: float,
+                         h: float) -> tuple[float, float]:
+    """(T_free, Z): the mean shaft torque over a step of length h from (theta, w) with the hub
+    speed u held is T_free + Z u, for the shaft linearised at w (loss ~ loss(w) + R (w' - w)):
+    x' = A x + b u + f0, mean x = phi1(A h) x0 + h phi2(A h) (b u + f0), T = k theta + c (u - w).
+    """
+    sgn = math.tanh(omega / model.eps)
+    R = model.T_r * (1.0 - sgn * sgn) / model.eps + model.damping
+    loss = model.T_r * sgn + model.damping * omega
+    k, c, inertia = model.k, model.c, model.inertia
+    P1, P2 = _matrix_phis(0.0, -1.0, k / inertia, -(c + R) / inertia, h)
+    f0 = -(loss - R * omega) / inertia  # the w-row of f0 (its theta-row is 0)
+    free_th = P1[0] * twist + P1[1] * omega + h * P2[1] * f0
+    free_w = P1[2] * twist + P1[3] * omega + h * P2[3] * f0
+    b_w = c / inertia
+    gain_th = h * (P2[0] + P2[1] * b_w)
+    gain_w = h * (P2[2] + P2[3] * b_w)
+    return k * free_th - c * free_w, k * gain_th - c * gain_w + c
+
+
+#: The slip damping of a hub the model predicts locked at the end of a step, relative to I/h:
+#: pins the hub at the input speed over the next step (the clutch holds it there).
+LOCKED_DAMPING = 1e3
+
+
+def hub_mean_and_end(w0: float, torque: float, damping: float, inertia: float,
+                     load: float, h: float, slip: float = 0.0) -> tuple[float, float, bool]:
+    """The hub I w' = torque - D (w - w0) - load from w0 over h: (mean speed, end speed,
+    locked).  D < 0 (a friction law falling with slip) is taken as 0: its exponential growth
+    is a local slope, not a prediction over a step.  A hub that would pass the input speed
+    w0 + slip within the step locks there (the clutch engages; constant acceleration to the
+    lock-up, the input speed after it)."""
+    damping = max(damping, 0.0)
+    beta = (torque - load) / inertia
+    p1, p2 = _phi12(-damping * h / inertia)
+    mean, end = w0 + beta * h * p2.real, w0 + beta * h * p1.real
+    if slip != 0.0 and (end - w0 - slip) * slip > 0.0 and beta * slip > 0.0:
+        t_lock = min(h, slip / beta)
+        w_in = w0 + slip
+        mean = (w0 * t_lock + 0.5 * beta * t_lock * t_lock + w_in * (h - t_lock)) / h
+        return mean, w_in, True
+    return mean, end, False
+
+
+def coupling_torque(model: ShaftModel, twist: float, omega: float, h: float,
+                    hub: tuple[float, float, float, float]) -> float:
+    """The load torque T for the hub to hold over the next step such that the shaft's mean
+    torque over that step, driven by the hub's mean speed under T, is T itself:
+    T = T_free + Z u, u = w_hub + G (T_hub - T) / I, G = h phi2(-D h / I) (the linearly
+    implicit interface equation, solved in closed form).  ``hub`` = (w_hub, T_hub, D, I) at the
+    step's start."""
+    w_hub, torque, damping, inertia = hub
+    T_free, Z = mean_torque_response(model, twist, omega, h)
+    G = h * _phi12(-max(damping, 0.0) * h / inertia)[1].real
+    return (T_free + Z * (w_hub + G * torque / inertia)) / (1.0 + Z * G / inertia)
+
+
 class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
     """FMI 2.0 CS slave of the driveline: compliant shaft (k, c) driving the load inertia."""
 
@@ -286,6 +428,7 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
                             start_value=float)
         self._state = self._initial_state()
         self._substeps = 0
+        self._limits = coupling_limits()
 
     # -- values -------------------------------------------------------------------------------
     def _initial_state(self) -> ShaftState:
@@ -308,6 +451,9 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         if var.name == "torque_mean":
             return s.torque_mean if math.isfinite(s.torque_mean) \
                 else self._model().shaft_torque(s.twist, s.omega)
+        if var.name == "torque_coupling":  # before a step: the spring torque (no input in it)
+            return s.torque_coupling if math.isfinite(s.torque_coupling) \
+                else v["k_shaft"] * s.twist
         if var.name == "resistance_torque":
             return v["T_r"] * math.tanh(s.omega / v["shaft_speed_eps"]) \
                 + v["viscous_damping"] * s.omega
@@ -343,22 +489,84 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
     def _fmu_time(self) -> float:
         return self._state.t
 
+    def _hub_now(self) -> tuple[float, ...]:
+        """The hub inputs (hub_time, omega_hub, hub_torque, hub_damping, hub_inertia)."""
+        v = self._values
+        return (v["hub_time"], v["omega_hub"], v["hub_torque"], v["hub_damping"],
+                v["hub_inertia"], v["hub_slip"])
+
+    @staticmethod
+    def _hub_usable(hub: tuple[float, ...]) -> bool:
+        return all(math.isfinite(x) for x in hub) and hub[4] > 0.0
+
+    def _hub_at_start(self, current_time: float, step_size: float):
+        """(order, hub state (w, T, D, I) at the step's start, load torque the hub holds):
+        'jacobi' when the hub inputs are of the step's start (every FMU steps from t_n),
+        'gauss-seidel' when of its end (the clutch stepped first: its start is the inputs of
+        the step before), None when there is no usable hub model."""
+        now, before = self._hub_now(), self._state.hub
+        if not self._hub_usable(now):
+            return None, None, None
+        tol = TIME_MATCH_RTOL * max(1.0, abs(current_time) + step_size)
+        if abs(now[0] - current_time) <= tol:
+            held = self._state.torque_coupling
+            if not math.isfinite(held):
+                held = self._values["k_shaft"] * self._state.twist
+            return "jacobi", now[1:], held
+        if (abs(now[0] - current_time - step_size) <= tol and self._hub_usable(before)
+                and abs(before[0] - current_time) <= tol):
+            return "gauss-seidel", before[1:], self._values["hub_load_torque"]
+        return None, None, None
+
     def _advance(self, current_time: float, step_size: float) -> bool:
-        """ROS2 from current_time to current_time + step_size with the hub speed held."""
+        """ROS2 from current_time to current_time + step_size with the hub speed held: the
+        hub's predicted mean speed over the step where the hub model is connected
+        (docs/COSIMULATION.md, "Coupling"), else omega_hub; then the load torque for the
+        hub's next step (output torque_coupling)."""
         t = self._state.t
         v = self._values
         if not math.isfinite(v["omega_hub"]):
             return self._discard(f"step at t = {t!r} s not taken: omega_hub = "
                                  f"{v['omega_hub']!r} rad/s is not finite")
-        start = ShaftState(*self._state.as_tuple())
+        order, hub, held = self._hub_at_start(current_time, step_size)
+        limit = self._limits["max_step_hub_model" if order else "max_step_speed_only"]
+        first = not math.isfinite(self._state.torque_mean)
+        if step_size > limit * (1.0 + 1e-9) and not (first and order is None
+                                                     and step_size <= self._limits[
+                                                         "max_step_hub_model"]):
+            how = ("" if order else
+                   f"; with the hub model connected (clutch.hub_damping, hub_inertia, "
+                   f"hub_time, torque, load_torque_held -> drivetrain.hub_*, "
+                   f"drivetrain.torque_coupling -> clutch.T_load) up to "
+                   f"{self._limits['max_step_hub_model']:g} s")
+            self._error(f"communicationStepSize = {step_size!r} s is larger than the largest "
+                        f"step this coupling is stable at, {limit:g} s{how}: use a step of at "
+                        f"most {limit:g} s")
+            return False
+        u = v["omega_hub"]
+        if order:
+            w0, torque, damping, inertia, slip = hub
+            u, w_end, locked = hub_mean_and_end(w0, torque, damping, inertia, held, step_size,
+                                                slip)
+        start = ShaftState(*self._state.as_tuple()[:10])
         start.t = current_time  # absorb the master's round-off
         start.impulse = 0.0  # int T_shaft dt over this communication step
+        model = self._model()
+        model.hub = u
         try:
-            state = ros2_advance(start, current_time + step_size, self._model(),
-                                 v["solver_rtol"])
+            state = ros2_advance(start, current_time + step_size, model, v["solver_rtol"])
         except ArithmeticError as exc:
             return self._discard(f"integration failed ({exc}); state kept at {t!r} s")
         state.torque_mean = state.impulse / step_size
+        if order == "jacobi":  # the hub at the step's end, from its model
+            damping = max(damping, LOCKED_DAMPING * inertia / step_size) if locked \
+                else damping
+            hub_end = (w_end, torque - max(damping, 0.0) * (w_end - w0), damping, inertia)
+        elif order == "gauss-seidel":  # the hub inputs are of the step's end
+            hub_end = self._hub_now()[1:5]
+        state.torque_coupling = (coupling_torque(model, state.twist, state.omega, step_size,
+                                                 hub_end) if order else state.torque_mean)
+        state.hub = self._hub_now()
         self._state = state
         return True
 
@@ -378,7 +586,7 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
             self._values = dict(state["values"])
             self._mode = state["mode"]
             self._start_time = state["start_time"]
-            self._state = ShaftState(*state["shaft"])
+            self._state = ShaftState.from_tuple(state["shaft"])
         except Exception as exc:
             self._error(f"fmi2SetFMUstate: {exc!r}")
         return None

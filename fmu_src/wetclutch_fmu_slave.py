@@ -72,6 +72,13 @@ from wetclutch_core.interface import (  # noqa: E402
     output_names,
 )
 from wetclutch_core.metrics import MetricDefinitions  # noqa: E402
+from wetclutch_core.model import (  # noqa: E402
+    N_INPUTS,
+    SHAFT_LOAD_TORQUE,
+    U_SHAFT_MODE,
+    U_T_LOAD,
+    evaluate,
+)
 from wetclutch_core.parameters import (  # noqa: E402
     FRICTION_LAWS,
     ClutchParameters,
@@ -135,6 +142,19 @@ DERIVED_OUTPUTS: dict[str, tuple[str, str, str | None, str]] = {
                    "total dissipated power friction_power + viscous_power"),
     "engaged": ("Boolean", "discrete", None,
                 "true while |slip| <= engaged_slip_fraction * omega_in and omega_in > 0"),
+    # the hub's interface model for the drivetrain FMU's coupling (docs/COSIMULATION.md,
+    # "Coupling"): I_hub w' = torque - hub_damping (w - omega_out) - T_load over a step
+    "hub_damping": ("Real", "continuous", "N*m*s/rad",
+                    "D = -d(T_c + T_v)/d omega_out at the current state: the hub's slip "
+                    "damping, exported so that the drivetrain FMU can predict the hub"),
+    "hub_inertia": ("Real", "continuous", "kg*m2",
+                    "the inertia the hub equation uses (I_f), exported with hub_damping"),
+    "hub_time": ("Real", "continuous", "s",
+                 "the time the outputs refer to (the FMU's time): tells the drivetrain FMU "
+                 "whether the master stepped the clutch before it (Gauss-Seidel) or not"),
+    "load_torque_held": ("Real", "continuous", "N*m",
+                         "the load torque T_load the hub held over the last step (0 unless "
+                         "the shaft mode is load torque)"),
 }
 
 
@@ -240,6 +260,9 @@ class WetClutchSlave(ProjectSlave):
         self._vr_power_loss = by_name["power_loss"]
         self._vr_engaged = by_name["engaged"]
         self._buf_view = np.frombuffer(self._buf_values, dtype=np.float64)  # shares memory
+        self._hub_vrs = np.array([by_name[n] for n in self._HUB_OUTPUTS], dtype=np.intp)
+        self._hub_inputs = np.zeros(N_INPUTS)
+        self._hub_work: tuple | None = None
 
     # -- the core objects ---------------------------------------------------------------------
     def _solver_options(self) -> SolverOptions:
@@ -300,6 +323,8 @@ class WetClutchSlave(ProjectSlave):
             return out[var.output_index]
         if var.name == "power_loss":
             return out[self._i_fpow] + out[self._i_vpow]
+        if var.name in self._HUB_OUTPUTS:
+            return self._hub_values()[self._HUB_OUTPUTS.index(var.name)]
         w1 = out[self._i_omega_in]
         return bool(w1 > 0.0 and abs(out[self._i_slip])
                     <= float(self._values["engaged_slip_fraction"]) * w1)
@@ -420,9 +445,30 @@ class WetClutchSlave(ProjectSlave):
             view[self._vr_engaged] = float(
                 w1 > 0.0 and abs(out[self._i_slip])
                 <= float(self._values["engaged_slip_fraction"]) * w1)
+            view[self._hub_vrs] = self._hub_values()
         except Exception:
             return
         control[CONTROL_VALID] = 1
+
+    _HUB_OUTPUTS = ("hub_damping", "hub_inertia", "hub_time", "load_torque_held")
+
+    def _hub_values(self) -> list[float]:
+        """hub_damping, hub_inertia, hub_time, load_torque_held now.  D = -I_f dw2'/dw2 of the
+        core's Jacobian in load-torque form (the load torque held, so only T_c + T_v vary)."""
+        stepper = self._ensure_stepper()
+        U = self._hub_inputs
+        U[:] = stepper.inputs
+        held = float(U[U_T_LOAD]) if int(U[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE else 0.0
+        U[U_SHAFT_MODE] = SHAFT_LOAD_TORQUE
+        ws = self._hub_work
+        if ws is None or ws[0].shape != stepper.state.y.shape:
+            ne = self._params.n_pairs + 1
+            ws = self._hub_work = (np.empty_like(stepper.state.y), np.empty((ne, ne)),
+                                   np.empty((ne, ne)), np.empty(ne), np.empty(ne),
+                                   np.empty(4 * ne))
+        J_ww, _ = evaluate(stepper.state.t, stepper.state.y, U, stepper._P, ws[0], True, *ws[1:])
+        inertia = float(self._params.I_f)
+        return [-float(J_ww) * inertia, inertia, float(stepper.state.t), held]
 
     def set_real(self, vrs, values):
         # fast path: one input set again to the valid value it holds (most steps of a master)

@@ -36,8 +36,8 @@ RECORDED = {
     "pressure": ("p_control",),
     "clutch": ("p_control", "omega_in", "omega_out", "slip", "torque", "torque_friction",
                "torque_viscous", "U_gd", "U_gd_pairs", "energy_dissipated", "W_in", "T_load"),
-    "drivetrain": ("omega_hub", "torque", "torque_mean", "omega", "angle", "twist", "W_drive",
-                   "W_res", "W_damp", "kinetic_energy", "spring_energy"),
+    "drivetrain": ("omega_hub", "torque", "torque_mean", "torque_coupling", "omega", "angle",
+                   "twist", "W_drive", "W_res", "W_damp", "kinetic_energy", "spring_energy"),
 }
 
 
@@ -201,10 +201,23 @@ def run_coupled(system: SystemDescription, options: CouplingOptions | None = Non
             inst.close()
 
 
+def implicit_residual_source(system: SystemDescription) -> tuple[str, str] | None:
+    """The output the implicit method makes equal to its tear variable: the tear's source,
+    except for the hub-model coupling, where the source (``torque_coupling``) is the torque
+    for the *next* step and the interface equation of the step just taken is the impulse
+    balance with the shaft's step mean ``torque_mean`` (docs/COSIMULATION.md, "Coupling")."""
+    source = system.source_of(*system.tear) if system.tear is not None else None
+    if source is not None and source[1] == "torque_coupling":
+        return (source[0], "torque_mean")
+    return source
+
+
 def _run(system: SystemDescription, instances: dict[str, FmuInstance], names: list[str],
          options: CouplingOptions, h: float, n: int) -> CoupledRun:
     """Step the instances n times with the chosen method; record at most MAX_SAMPLES points."""
-    out_ports = {c: sorted({s_c for s_el, s_c, *_ in system.connections if s_el == c})
+    residual = implicit_residual_source(system) if options.method == "implicit" else None
+    out_ports = {c: sorted({s_c for s_el, s_c, *_ in system.connections if s_el == c}
+                           | ({residual[1]} if residual and residual[0] == c else set()))
                  for c in names}
     out_vrs = {c: [instances[c].vr(p) for p in out_ports[c]] for c in names}
     feeds = {c: [(instances[c].vr(e_c), s_el, s_c, e_c) for s_el, s_c, e_el, e_c
@@ -246,8 +259,8 @@ def _run(system: SystemDescription, instances: dict[str, FmuInstance], names: li
         if system.tear is None or system.source_of(*system.tear) is None:
             raise CosimError("the implicit method needs a tear variable fed by a connection "
                              "(ssd annotation tearVariable)")
-        implicit = _ImplicitStep(instances, names, system.source_of(*system.tear), options,
-                                 counters, values, sweep)
+        implicit = _ImplicitStep(instances, names, residual, options, counters, values,
+                                 sweep)
     wall0 = time.perf_counter()
     for k in range(n):
         t = k * h

@@ -11,8 +11,11 @@ Sources (``ssp/``, generated here, committed):
   (``resources/wetclutch.fmu``, its own output shaft = the hub) and ``drivetrain``
   (``resources/drivetrain_inertia.fmu``: compliant shaft + load, wetclutch_core.cosim.driveline);
   the connections ``pressure.p_control -> clutch.p_control``, ``clutch.omega_out ->
-  drivetrain.omega_hub``, ``drivetrain.torque_mean -> clutch.T_load`` (the step-mean shaft
-  torque: momentum-conserving exchange, docs/COSIMULATION.md); one ParameterBinding on each
+  drivetrain.omega_hub``, the clutch's hub model (``torque``, ``hub_damping``, ``hub_inertia``,
+  ``slip``, ``hub_time``, ``load_torque_held`` -> ``drivetrain.hub_*``) and
+  ``drivetrain.torque_coupling -> clutch.T_load`` (the load torque solving the linearly
+  implicit interface equation: stable at any step of a plain master, docs/COSIMULATION.md,
+  "Coupling"); one ParameterBinding on each
   component to ``resources/<default set>/<component>.ssv``; the DefaultExperiment of the paper's
   scenario with libcosim's FixedStepAlgorithm annotation (1 ms); an annotation for this project's
   master (coupling method, step, the implicit method's tear variable ``clutch.T_load``).
@@ -126,9 +129,20 @@ COMPONENT_PORTS = (
     Port(CLUTCH, "torque", "output", "N*m"),
     Port(CLUTCH, "slip", "output", "rad/s"),
     Port(CLUTCH, "U_gd", "output", "1"),
+    Port(CLUTCH, "hub_damping", "output", "N*m*s/rad"),
+    Port(CLUTCH, "hub_inertia", "output", "kg*m2"),
+    Port(CLUTCH, "hub_time", "output", "s"),
+    Port(CLUTCH, "load_torque_held", "output", "N*m"),
     Port(DRIVETRAIN, "omega_hub", "input", "rad/s"),
+    Port(DRIVETRAIN, "hub_torque", "input", "N*m"),
+    Port(DRIVETRAIN, "hub_damping", "input", "N*m*s/rad"),
+    Port(DRIVETRAIN, "hub_inertia", "input", "kg*m2"),
+    Port(DRIVETRAIN, "hub_slip", "input", "rad/s"),
+    Port(DRIVETRAIN, "hub_time", "input", "s"),
+    Port(DRIVETRAIN, "hub_load_torque", "input", "N*m"),
     Port(DRIVETRAIN, "torque", "output", "N*m"),
     Port(DRIVETRAIN, "torque_mean", "output", "N*m"),
+    Port(DRIVETRAIN, "torque_coupling", "output", "N*m"),
     Port(DRIVETRAIN, "omega", "output", "rad/s"),
     Port(DRIVETRAIN, "angle", "output", "rad"),
 )
@@ -136,7 +150,14 @@ COMPONENT_PORTS = (
 CONNECTIONS = (
     (PRESSURE, "p_control", CLUTCH, "p_control"),
     (CLUTCH, "omega_out", DRIVETRAIN, "omega_hub"),
-    (DRIVETRAIN, "torque_mean", CLUTCH, "T_load"),
+    # the hub model (docs/COSIMULATION.md, "Coupling"): stable at any step of a plain master
+    (CLUTCH, "torque", DRIVETRAIN, "hub_torque"),
+    (CLUTCH, "hub_damping", DRIVETRAIN, "hub_damping"),
+    (CLUTCH, "hub_inertia", DRIVETRAIN, "hub_inertia"),
+    (CLUTCH, "slip", DRIVETRAIN, "hub_slip"),
+    (CLUTCH, "hub_time", DRIVETRAIN, "hub_time"),
+    (CLUTCH, "load_torque_held", DRIVETRAIN, "hub_load_torque"),
+    (DRIVETRAIN, "torque_coupling", CLUTCH, "T_load"),
 )
 
 class SspError(ValueError):

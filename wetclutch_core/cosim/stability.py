@@ -20,10 +20,30 @@ masters differ in which input values they hold:
 
 The coupled step is z_n+1 = M z_n with z = (w_h, theta, w, T_held); the coupling is stable when
 the spectral radius of M is <= 1 (the rigid-body mode at D = R = 0 has eigenvalue 1 exactly).
+
+The hub-model coupling (``Linearisation.hub_model``, the shipped .ssp; docs/COSIMULATION.md,
+"Coupling"): the clutch exports its hub's interface model (speed w_h, torque T_c + T_v, slip
+damping D, inertia, the time of these values), the drivetrain publishes the load torque T the
+hub is to hold over the next step (``torque_coupling``) as the solution of the linearly
+implicit interface equation T = T_free + Z u(T), where T_free + Z u is the drivetrain's mean
+shaft torque over the step for the hub speed u held, and u(T) the hub's mean speed over the
+step under T; the drivetrain then holds that mean hub speed over its step.  Under a Jacobi
+master the drivetrain propagates the hub inputs of t_n to t_n+1 with the hub model; under
+Gauss-Seidel (clutch first) it takes the hub inputs of the step before as the start (it tells
+the two apart by the hub's time).  On the linearisation both masters give the same map:
+z = (w_h, theta, w, T),
+
+    w_h+ = p w_h + g T,    u = m_w w_h + m_T T          (hub: exact, input T held)
+    x+ = P x + G u                                       (drivetrain: exact, input u held)
+    T+ = (a x+ + Z m_w w_h+) / (1 - Z m_T)              (the interface equation at t_n+1)
+
+where (a, Z) are the drivetrain's step-mean torque coefficients, so the hub and the load
+exchange the same impulse T h and the hub's angle advance is the one the shaft twists by.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,9 +65,12 @@ class Linearisation:
     load_inertia: float
     stiffness: float
     damping: float
-    #: The clutch holds the drivetrain's step-mean torque (``torque_mean``, the shipped
-    #: connection) rather than its end-of-step ``torque``.
+    #: The clutch holds the drivetrain's step-mean torque (``torque_mean``) rather than its
+    #: end-of-step ``torque`` (without the hub model).
     mean_torque: bool = True
+    #: The hub-model coupling (``torque_coupling`` -> T_load, the clutch's hub model ->
+    #: drivetrain.hub_*): the shipped connection.
+    hub_model: bool = False
 
 
 def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -61,6 +84,43 @@ def _zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray
     return E[:n, :n], E[:n, n:]
 
 
+def _hub_coefficients(inertia: float, D: float, h: float) -> tuple[float, float, float, float]:
+    """(p, g, m_w, m_T): the hub I w' = -D w - T over h with T held: w+ = p w + g T and the
+    step mean of w = m_w w + m_T T (exact discretisation with the angle as a quadrature)."""
+    P, G = _zoh(np.array([[-D / inertia, 0.0], [1.0, 0.0]]), np.array([[-1.0 / inertia],
+                                                                        [0.0]]), h)
+    return P[0, 0], G[0, 0], P[1, 0] / h, G[1, 0] / h
+
+
+def _drivetrain_coefficients(lin: Linearisation, R: float, h: float):
+    """(P, G, a, Z): the drivetrain x = (theta, w) over h with the hub speed u held,
+    x+ = P x + G u, and its step-mean shaft torque a x + Z u."""
+    IL, k, c = lin.load_inertia, lin.stiffness, lin.damping
+    Pa, Ga = _zoh(np.array([[0.0, -1.0, 0.0], [k / IL, -(c + R) / IL, 0.0],
+                            [k, -c, 0.0]]), np.array([[1.0], [c / IL], [c]]), h)
+    return Pa[:2, :2], Ga[:2], Pa[2, :2] / h, Ga[2, 0] / h
+
+
+def hub_model_matrix(lin: Linearisation, D: float, R: float, h: float,
+                     D_model: float | None = None) -> np.ndarray:
+    """The coupled one-step map of the hub-model coupling (module docstring), z = (w_h,
+    theta, w, T); the same for Jacobi and Gauss-Seidel masters.  ``D_model``: the slip damping
+    the drivetrain's hub model uses, when it differs from the hub's (a lagging or wrong
+    estimate; default: exact)."""
+    p, g, m_w, m_T = _hub_coefficients(lin.hub_inertia, D, h)
+    D_model = D if D_model is None else D_model
+    pm, gm, m_wm, m_Tm = _hub_coefficients(lin.hub_inertia, D_model, h)
+    Pd, Gd, a, Z = _drivetrain_coefficients(lin, R, h)
+    e = np.eye(4)
+    M = np.zeros((4, 4))
+    M[0] = p * e[0] + g * e[3]
+    u = m_wm * e[0] + m_Tm * e[3]  # the mean hub speed the drivetrain holds
+    M[1:3] = np.hstack([np.zeros((2, 1)), Pd, np.zeros((2, 1))]) + Gd @ u[None, :]
+    hub_end = pm * e[0] + gm * e[3]  # the hub at t_n+1 as the drivetrain sees it
+    M[3] = (a @ M[1:3] + Z * m_wm * hub_end) / (1.0 - Z * m_Tm)
+    return M
+
+
 def step_matrix(method: str, lin: Linearisation, D: float, R: float, h: float) -> np.ndarray:
     """The coupled one-step map M of ``method`` (z = (w_h, theta, w, T_held)).
 
@@ -68,6 +128,10 @@ def step_matrix(method: str, lin: Linearisation, D: float, R: float, h: float) -
     step mean ``int T dt / h`` of the last drivetrain step (``lin.mean_torque``, the
     ``torque_mean`` output the ssd connects) or the shaft torque at its end (``torque``).
     """
+    if method not in MASTERS:
+        raise ValueError(f"master {method!r} is not one of {', '.join(MASTERS)}")
+    if lin.hub_model:  # every master: the same map (module docstring)
+        return hub_model_matrix(lin, D, R, h)
     Ih, IL, k, c = lin.hub_inertia, lin.load_inertia, lin.stiffness, lin.damping
     Pc, Gc = _zoh(np.array([[-D / Ih]]), np.array([[-1.0 / Ih]]), h)
     # the drivetrain (theta, w) with the impulse J' = k theta - c w + c u (J = 0 at t_n)
@@ -114,32 +178,65 @@ def worst_radius(method: str, lin: Linearisation, h: float) -> float:
     return max(spectral_radius(method, lin, h, D, R) for D in D_RANGE for R in R_RANGE)
 
 
+def is_stable(method: str, lin: Linearisation, h: float, tolerance: float = 1e-9) -> bool:
+    """Every operating state of D_RANGE x R_RANGE has spectral radius <= 1 + tolerance
+    (stops at the first that has not)."""
+    return all(spectral_radius(method, lin, h, D, R) <= 1.0 + tolerance
+               for D in D_RANGE for R in R_RANGE)
+
+
 def largest_stable_step(method: str, lin: Linearisation, h_max: float = H_MAX,
                         tolerance: float = 1e-9) -> float:
-    """The largest h (on a log grid from 1e-5 s to h_max, refined by bisection) at which the
-    worst spectral radius stays <= 1 + tolerance; h_max when every step tried is stable."""
-    grid = np.logspace(-5, np.log10(h_max), 41)
-    stable = [worst_radius(method, lin, h) <= 1.0 + tolerance for h in grid]
-    if all(stable):
+    """The largest h (on a log grid from 1e-5 s to h_max, refined by bisection to 0.1 %) at
+    which the worst spectral radius stays <= 1 + tolerance; h_max when every step tried is
+    stable."""
+    grid = np.logspace(-5, np.log10(h_max), 25)
+    lo = hi = None
+    for i, h in enumerate(grid):
+        if not is_stable(method, lin, h, tolerance):
+            if i == 0:
+                return 0.0
+            lo, hi = grid[i - 1], h
+            break
+    if lo is None:
         return float(h_max)
-    first_bad = stable.index(False)
-    if first_bad == 0:
-        return 0.0
-    lo, hi = grid[first_bad - 1], grid[first_bad]
-    for _ in range(20):
+    while hi / lo > 1.001:
         mid = np.sqrt(lo * hi)
-        lo, hi = (mid, hi) if worst_radius(method, lin, mid) <= 1.0 + tolerance else (lo, mid)
+        lo, hi = (mid, hi) if is_stable(method, lin, mid, tolerance) else (lo, mid)
     return float(lo)
 
 
 def linearisation_of(system) -> Linearisation:
     """The Linearisation of a SystemDescription's bound values and of its connection to
-    clutch.T_load (drivetrain.torque_mean or drivetrain.torque)."""
+    clutch.T_load (drivetrain.torque_coupling with the hub model connected, torque_mean or
+    torque)."""
     source = system.source_of("clutch", "T_load")
+    hub = (source is not None and source[1] == "torque_coupling"
+           and system.source_of("drivetrain", "hub_inertia") is not None)
     return Linearisation(system.real("clutch", "I_f"), system.real("drivetrain", "I_load"),
                          system.real("drivetrain", "k_shaft"),
                          system.real("drivetrain", "c_shaft"),
-                         mean_torque=source is None or source[1] != "torque")
+                         mean_torque=source is None or source[1] != "torque", hub_model=hub)
+
+
+def default_lin(hub_model: bool = True) -> Linearisation:
+    """The Linearisation of the default system (default clutch set and driveline)."""
+    from wetclutch_core.cosim.driveline import DrivelineParameters
+    from wetclutch_core.parameters import load_parameters
+
+    driveline, clutch = DrivelineParameters(), load_parameters()
+    return Linearisation(driveline.hub_inertia, driveline.load_inertia(clutch),
+                         driveline.shaft_stiffness, driveline.shaft_damping,
+                         hub_model=hub_model)
+
+
+@functools.lru_cache(maxsize=1)
+def default_step_limits() -> dict[str, float]:
+    """The largest Jacobi-stable steps of the default system [s] with the hub model and with
+    the hub speed alone (what build_fmu.py writes into the drivetrain FMU, which refuses a
+    larger step with fmi2Error)."""
+    return {"max_step_hub_model": largest_stable_step("jacobi", default_lin(True)),
+            "max_step_speed_only": largest_stable_step("jacobi", default_lin(False))}
 
 
 def rigid_coupling_bound(inertia: float, slip_stiffness: float) -> float:
