@@ -11,6 +11,9 @@ Figures (medians over --repeat runs, the machine is shared: compare ratios, not 
   ctypes round trip, ``getReal`` of every output, fmpy's own loop;
 - the lean host loop (setReal + doStep + getReal of 3 outputs at 1 ms) in the C host of
   tests/c_host and in a Python host, against ``Stepper.advance`` at the same steps;
+- per call, for the clutch, drivetrain and pressure-profile FMUs (``--calls-only``: just this):
+  setReal of every Real input, doStep and getReal of every Real output, from the C host and
+  from fmpy, and (setReal + getReal) / doStep (target <= 0.5; docs/FMU.md, "Value access");
 - instantiate time: warm (in-process, core already imported), and cold in a fresh process
   with the installed core, with the bundled core and an empty cache (numba compiles), and with
   the bundled core once cached.
@@ -251,14 +254,114 @@ def cold_instantiate(fmu: Path, core: str, cache_dir: str | None) -> float:
     return float(done.stdout.split()[-1])
 
 
+def _call_plan(fmu: Path):
+    """(model description, unzipped folder, [(input vr, value)], [output vrs]) of an FMU:
+    every Real input at its start value, every Real output."""
+    from fmpy import extract, read_model_description
+
+    md = read_model_description(str(fmu))
+    inputs = [(v.valueReference, float(v.start or 0.0)) for v in md.modelVariables
+              if v.causality == "input" and v.type == "Real"]
+    outputs = [v.valueReference for v in md.modelVariables
+               if v.causality == "output" and v.type == "Real"]
+    return md, Path(extract(str(fmu))), inputs, outputs
+
+
+def per_call_figures(fmu: Path, n: int, repeat: int) -> dict[str, dict[str, float]]:
+    """Mean time of setReal(every Real input, a new value each step), doStep (1 ms) and
+    getReal(every Real output), per call, from the C host of tests/c_host and from fmpy's
+    FMU2Slave; medians over ``repeat`` runs of ``n`` steps [s]."""
+    import shutil
+
+    import fmpy
+    from fmpy.fmi2 import FMU2Slave
+
+    md, unzipped, inputs, outputs = _call_plan(fmu)
+    binary = unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    out: dict[str, dict[str, float]] = {}
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler and sys.platform.startswith("linux"):
+        with tempfile.TemporaryDirectory() as tmp:
+            host = Path(tmp) / "fmi2_cs_host"
+            subprocess.run([compiler, "-std=c99", "-O2",
+                            f"-I{Path(fmpy.__file__).parent}/c-code", "-o", str(host),
+                            str(ROOT / "tests" / "c_host" / "fmi2_cs_host.c"), "-ldl", "-lm"],
+                           check=True)
+            command = [str(host), "-b", "-n", str(n)]
+            for vr, value in inputs:
+                command += ["-c", f"{vr}={value!r}"]
+            for vr in outputs:
+                command += ["-g", str(vr)]
+            command += [str(binary), (unzipped / "resources").as_uri(), md.guid]
+            runs = []
+            for _ in range(repeat):
+                text = subprocess.run(command, capture_output=True, text=True,
+                                      check=True).stdout
+                line = next(x for x in text.splitlines() if x.startswith("BENCH_CALLS"))
+                runs.append({k: float(v) * 1e-6 for k, v in
+                             (f.split("=") for f in line.split()[1:]) if k.endswith("_us")})
+            out["c_host"] = {k[:-3]: statistics.median(r[k] for r in runs) for k in runs[0]}
+    runs = []
+    in_vrs = [vr for vr, _ in inputs]
+    for _ in range(repeat):
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="b")
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        slave.doStep(0.0, STEP)  # loads the compiled model
+        t_set = t_step = t_get = 0.0
+        for k in range(1, n):
+            values = [value * (1.0 + 1e-9 * k) for _, value in inputs]
+            a = time.perf_counter()
+            if in_vrs:
+                slave.setReal(in_vrs, values)
+            b = time.perf_counter()
+            slave.doStep(k * STEP, STEP)
+            c = time.perf_counter()
+            slave.getReal(outputs)
+            d = time.perf_counter()
+            t_set, t_step, t_get = t_set + b - a, t_step + c - b, t_get + d - c
+        slave.terminate()
+        slave.freeInstance()
+        runs.append({"set": t_set / (n - 1), "do_step": t_step / (n - 1),
+                     "get": t_get / (n - 1)})
+    out["fmpy"] = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+    return out
+
+
+def print_per_call(fmus: list[Path], n: int, repeat: int) -> None:
+    """The per-call table and the ratio (setReal + getReal) / doStep (target <= 0.5)."""
+    print(f"per call at 1 ms, {n} steps, medians of {repeat} (microseconds): setReal(every Real "
+          "input), doStep, getReal(every Real output)")
+    print(f"  {'FMU':22s} {'host':7s} {'n_in':>4s} {'n_out':>5s} {'setReal':>8s} "
+          f"{'doStep':>8s} {'getReal':>8s} {'(set+get)/doStep':>17s}")
+    for fmu in fmus:
+        if not fmu.is_file():
+            continue
+        _, _, inputs, outputs = _call_plan(fmu)
+        for host, f in per_call_figures(fmu, n, repeat).items():
+            print(f"  {fmu.name:22s} {host:7s} {len(inputs):4d} {len(outputs):5d} "
+                  f"{f['set'] * 1e6:8.2f} {f['do_step'] * 1e6:8.1f} {f['get'] * 1e6:8.2f} "
+                  f"{(f['set'] + f['get']) / f['do_step']:17.3f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--fmu", type=Path, default=ROOT / "dist" / "wetclutch.fmu")
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--calls-only", action="store_true",
+                        help="only the per-call figures of the three FMUs in --fmu's folder")
     args = parser.parse_args()
     if not args.fmu.is_file():
         print(f"{args.fmu} not found: run `python build_fmu.py` first", file=sys.stderr)
         return 2
+    folder = args.fmu.parent
+    fmus = [args.fmu, folder / "drivetrain_inertia.fmu", folder / "pressure_profile.fmu"]
+    print_per_call(fmus, 2000, args.repeat)
+    if args.calls_only:
+        return 0
     n = int(round(4.0 / STEP))
     core_simulate, core_stepper, core_advance = core_figures(args.repeat)
     fig = fmu_figures(args.fmu, args.repeat)

@@ -192,13 +192,13 @@ class ShaftState:
     """Integrator state: time, twist, load speed, angle, the work integrals, next substep."""
 
     __slots__ = ("t", "twist", "omega", "angle", "W_drive", "W_res", "W_damp", "impulse",
-                 "torque_mean", "h", "torque_coupling", "hub")
+                 "torque_mean", "h", "torque_coupling", "hub", "w_pred")
 
     def __init__(self, t: float, twist: float, omega: float, angle: float,
                  W_drive: float = 0.0, W_res: float = 0.0, W_damp: float = 0.0,
                  impulse: float = 0.0, torque_mean: float = math.nan,
                  h: float = 0.0, torque_coupling: float = math.nan,
-                 hub: tuple[float, ...] = (math.nan,) * 6) -> None:
+                 hub: tuple[float, ...] = (math.nan,) * 6, w_pred: float = math.nan) -> None:
         self.t, self.twist, self.omega, self.angle = t, twist, omega, angle
         self.W_drive, self.W_res, self.W_damp, self.h = W_drive, W_res, W_damp, h
         # impulse = int T_shaft dt over the last communication step, torque_mean = impulse /
@@ -208,16 +208,18 @@ class ShaftState:
         # the hub inputs of the last step (hub_time, omega_hub, hub_torque, hub_damping,
         # hub_inertia, hub_slip): the hub's state at this step's start under Gauss-Seidel
         self.torque_coupling, self.hub = torque_coupling, tuple(hub)
+        # the hub speed the model predicted for this step's end (Jacobi; NaN otherwise)
+        self.w_pred = w_pred
 
     def as_tuple(self) -> tuple[float, ...]:
         return (self.t, self.twist, self.omega, self.angle, self.W_drive, self.W_res,
                 self.W_damp, self.impulse, self.torque_mean, self.h, self.torque_coupling,
-                *self.hub)
+                *self.hub, self.w_pred)
 
     @classmethod
     def from_tuple(cls, values) -> ShaftState:
         values = tuple(values)
-        return cls(*values[:11], hub=values[11:17])
+        return cls(*values[:11], hub=values[11:17], w_pred=values[17])
 
 
 class ShaftModel:
@@ -376,17 +378,28 @@ def mean_torque_response(model: ShaftModel, twist: float, omega: float,
 LOCKED_DAMPING = 1e3
 
 
+def _phi3(z: float) -> float:
+    """phi3(z) = (e^z - 1 - z - z^2/2) / z^3 (series near 0), z real."""
+    if abs(z) < 1e-2:
+        return 1.0 / 6 + z / 24 + z * z / 120 + z * z * z / 720
+    return (math.expm1(z) - z - 0.5 * z * z) / (z * z * z)
+
+
 def hub_mean_and_end(w0: float, torque: float, damping: float, inertia: float,
-                     load: float, h: float, slip: float = 0.0) -> tuple[float, float, bool]:
-    """The hub I w' = torque - D (w - w0) - load from w0 over h: (mean speed, end speed,
-    locked).  D < 0 (a friction law falling with slip) is taken as 0: its exponential growth
-    is a local slope, not a prediction over a step.  A hub that would pass the input speed
-    w0 + slip within the step locks there (the clutch engages; constant acceleration to the
-    lock-up, the input speed after it)."""
+                     load: float, h: float, slip: float = 0.0,
+                     rate: float = 0.0) -> tuple[float, float, bool]:
+    """The hub I w' = torque + rate s - D (w - w0) - load from w0 over h (s: time in the
+    step): (mean speed, end speed, locked).  D < 0 (a friction law falling with slip) is
+    taken as 0: its exponential growth is a local slope, not a prediction over a step.  A hub
+    that would pass the input speed w0 + slip within the step locks there (the clutch engages;
+    constant acceleration to the lock-up, the input speed after it)."""
     damping = max(damping, 0.0)
     beta = (torque - load) / inertia
-    p1, p2 = _phi12(-damping * h / inertia)
-    mean, end = w0 + beta * h * p2.real, w0 + beta * h * p1.real
+    z = -damping * h / inertia
+    p1, p2 = _phi12(z)
+    ramp = rate / inertia * h * h
+    mean = w0 + beta * h * p2.real + ramp * _phi3(z)
+    end = w0 + beta * h * p1.real + ramp * p2.real
     if slip != 0.0 and (end - w0 - slip) * slip > 0.0 and beta * slip > 0.0:
         t_lock = min(h, slip / beta)
         w_in = w0 + slip
@@ -396,16 +409,19 @@ def hub_mean_and_end(w0: float, torque: float, damping: float, inertia: float,
 
 
 def coupling_torque(model: ShaftModel, twist: float, omega: float, h: float,
-                    hub: tuple[float, float, float, float]) -> float:
+                    hub: tuple[float, float, float, float], rate: float = 0.0) -> float:
     """The load torque T for the hub to hold over the next step such that the shaft's mean
     torque over that step, driven by the hub's mean speed under T, is T itself:
     T = T_free + Z u, u = w_hub + G (T_hub - T) / I, G = h phi2(-D h / I) (the linearly
     implicit interface equation, solved in closed form).  ``hub`` = (w_hub, T_hub, D, I) at the
-    step's start."""
+    step's start; ``rate``: dT_hub/dt over the step (adds rate h^2 phi3(-D h / I) / I to u).
+    """
     w_hub, torque, damping, inertia = hub
     T_free, Z = mean_torque_response(model, twist, omega, h)
-    G = h * _phi12(-max(damping, 0.0) * h / inertia)[1].real
-    return (T_free + Z * (w_hub + G * torque / inertia)) / (1.0 + Z * G / inertia)
+    z = -max(damping, 0.0) * h / inertia
+    G = h * _phi12(z)[1].real
+    w_eff = w_hub + G * torque / inertia + rate * h * h * _phi3(z) / inertia
+    return (T_free + Z * w_eff) / (1.0 + Z * G / inertia)
 
 
 class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
@@ -518,6 +534,20 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
             return "gauss-seidel", before[1:], self._values["hub_load_torque"]
         return None, None, None
 
+    def _torque_rate(self, order: str, current_time: float, step_size: float) -> float:
+        """dT_hub/dt over this step, from the hub torques of two communication points: the
+        step's own start and end under Gauss-Seidel, the last two starts under Jacobi (the
+        clutch torque rises with the pressure; held constant, the hub model would lag it by a
+        step or two); 0 without two consecutive points."""
+        now, before = self._hub_now(), self._state.hub
+        tol = TIME_MATCH_RTOL * max(1.0, abs(current_time) + step_size)
+        expected = current_time if order == "gauss-seidel" else current_time - step_size
+        if not (self._hub_usable(before) and abs(before[0] - expected) <= tol):
+            return 0.0
+        if now[5] * before[5] <= 0.0:  # the slip changed sign: a lock-up, not a trend
+            return 0.0
+        return (now[2] - before[2]) / (now[0] - before[0])
+
     def _advance(self, current_time: float, step_size: float) -> bool:
         """ROS2 from current_time to current_time + step_size with the hub speed held: the
         hub's predicted mean speed over the step where the hub model is connected
@@ -546,8 +576,9 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         u = v["omega_hub"]
         if order:
             w0, torque, damping, inertia, slip = hub
+            rate = self._torque_rate(order, current_time, step_size)
             u, w_end, locked = hub_mean_and_end(w0, torque, damping, inertia, held, step_size,
-                                                slip)
+                                                slip, rate)
         start = ShaftState(*self._state.as_tuple()[:10])
         start.t = current_time  # absorb the master's round-off
         start.impulse = 0.0  # int T_shaft dt over this communication step
@@ -559,13 +590,15 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
             return self._discard(f"integration failed ({exc}); state kept at {t!r} s")
         state.torque_mean = state.impulse / step_size
         if order == "jacobi":  # the hub at the step's end, from its model
-            damping = max(damping, LOCKED_DAMPING * inertia / step_size) if locked \
-                else damping
-            hub_end = (w_end, torque - max(damping, 0.0) * (w_end - w0), damping, inertia)
+            if locked:
+                damping, rate = max(damping, LOCKED_DAMPING * inertia / step_size), 0.0
+            hub_end = (w_end, torque + rate * step_size - max(damping, 0.0) * (w_end - w0),
+                       damping, inertia)
         elif order == "gauss-seidel":  # the hub inputs are of the step's end
             hub_end = self._hub_now()[1:5]
         state.torque_coupling = (coupling_torque(model, state.twist, state.omega, step_size,
-                                                 hub_end) if order else state.torque_mean)
+                                                 hub_end, 0.0 if order and locked else rate)
+                                 if order else state.torque_mean)
         state.hub = self._hub_now()
         self._state = state
         return True

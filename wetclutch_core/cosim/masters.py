@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,6 +48,8 @@ class MasterRun:
     times: np.ndarray
     series: dict[str, np.ndarray]
     parameters: dict[str, float]
+    #: wall time of the stepping (loading and instantiation excluded) [s]
+    wall_time_s: float = float("nan")
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.series[name]
@@ -85,7 +88,9 @@ def run_libcosim(ssp: Path, step: float, t_end: float) -> MasterRun:
         refs[name] = (index, vr)
         if name in RECORDED:
             series_obs.start_time_series(index, vr, CosimVariableType.REAL)
+    wall0 = time.perf_counter()
     execution.simulate_until(int(round(n * step * 1e9)))  # libcosimpy times are ns
+    wall = time.perf_counter() - wall0
     series, times = {}, None
     for name in RECORDED:
         index, vr = refs[name]
@@ -98,7 +103,7 @@ def run_libcosim(ssp: Path, step: float, t_end: float) -> MasterRun:
     parameters = {name: float(last.last_real_values(*refs[name][:1], [refs[name][1]])[0])
                   for name in CHECKED_PARAMETERS}
     del series_obs, last, execution  # free the execution (its FMUs and worker threads) now
-    return MasterRun("libcosim", step, times, series, parameters)
+    return MasterRun("libcosim", step, times, series, parameters, wall)
 
 
 def run_ecos(ssp: Path, step: float, t_end: float, parameter_set: str) -> MasterRun:
@@ -112,16 +117,18 @@ def run_ecos(ssp: Path, step: float, t_end: float, parameter_set: str) -> Master
         n = int(round(t_end / step))
         data = np.empty((n + 1, len(RECORDED)))
         data[0] = [sim.get_real(name.replace(".", "::", 1)) for name in RECORDED]
+        wall0 = time.perf_counter()
         for k in range(n):
             sim.step()
             data[k + 1] = [sim.get_real(name.replace(".", "::", 1)) for name in RECORDED]
+        wall = time.perf_counter() - wall0
         parameters = {name: float(sim.get_real(name.replace(".", "::", 1)))
                       for name in CHECKED_PARAMETERS}
         sim.terminate()
     finally:
         sim.free()
     return MasterRun("ecos", step, np.arange(n + 1) * step,
-                     {name: data[:, i] for i, name in enumerate(RECORDED)}, parameters)
+                     {name: data[:, i] for i, name in enumerate(RECORDED)}, parameters, wall)
 
 
 def run_fmpy_ssp(ssp: Path, step: float, t_end: float, parameter_set: str) -> MasterRun:

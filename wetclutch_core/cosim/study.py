@@ -30,8 +30,12 @@ from wetclutch_core.cosim.coupling import (
 from wetclutch_core.cosim.system import CosimError, SystemDescription, read_system
 
 DEFAULT_SSP = Path("dist") / "WetClutchDrivetrain.ssp"
-#: Communication steps of the study [s].
-STUDY_STEPS = (2e-4, 5e-4, 1e-3, 2e-3, 5e-3)
+#: Communication steps of the study [s] (the smallest: the converged reference).
+STUDY_STEPS = (2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
+#: Steps at which the third-party masters run the package [s].
+MASTER_STEPS = (5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
+#: Engagement within this of the converged coupled run: up to 2 ms, and above (issue 22).
+ENGAGEMENT_LIMIT_SMALL, ENGAGEMENT_LIMIT_LARGE, SMALL_STEP_S = 0.02, 0.05, 2e-3
 TEMPLATE = Path(__file__).resolve().parent / "templates" / "COSIMULATION.md"
 
 
@@ -61,32 +65,38 @@ def run_study(system: SystemDescription, steps=STUDY_STEPS, methods=METHODS,
     if 1e-3 in steps:
         exchange = run_exchange_comparison(system, runs[("monolithic", 1e-3)], methods,
                                            t_end, progress)
-    third = []
-    if masters and 1e-3 in steps:
-        third = run_masters(system, runs[("monolithic", 1e-3)],
-                            next(r for r in rows if r["step_s"] == 1e-3), t_end, progress)
-    return {"rows": rows, "runs": runs, "masters": third, "exchange": exchange}
+    third, speed = [], {}
+    converged = converged_row(rows)
+    if masters:
+        third = run_masters(system, runs, rows, converged, t_end, progress)
+        speed = measure_speed(system, progress)
+    return {"rows": rows, "runs": runs, "masters": third, "exchange": exchange,
+            "speed": speed}
 
 
-#: The drivetrain output the shipped ssd connects to clutch.T_load, and the alternative the
-#: study compares it with.
-MEAN_TORQUE, END_TORQUE = "torque_mean", "torque"
+#: The drivetrain output the shipped ssd connects to clutch.T_load, and the previous exchange
+#: the study compares it with (hub speed and step-mean torque only, no hub model).
+COUPLING_TORQUE, END_TORQUE = "torque_coupling", "torque_mean"
 
 
 def with_load_torque_source(system: SystemDescription, connector: str) -> SystemDescription:
-    """The system with clutch.T_load fed by ``drivetrain.<connector>`` instead (same FMUs)."""
+    """The system with clutch.T_load fed by ``drivetrain.<connector>`` instead (same FMUs);
+    any other source than torque_coupling drops the hub model's connections (the drivetrain
+    then holds the hub speed as given)."""
     source = system.source_of("clutch", "T_load")
     if source is None:
         raise CosimError("clutch.T_load is not fed by a connection")
     connections = [(s_el, connector if (e_el, e_c) == ("clutch", "T_load") else s_c, e_el, e_c)
-                   for s_el, s_c, e_el, e_c in system.connections]
+                   for s_el, s_c, e_el, e_c in system.connections
+                   if connector == COUPLING_TORQUE or not (e_el == "drivetrain"
+                                                           and e_c.startswith("hub_"))]
     return dataclasses.replace(system, connections=connections)
 
 
 def run_exchange_comparison(system: SystemDescription, mono, methods, t_end: float | None,
                             progress=print) -> list[dict]:
-    """Every method at 1 ms with the end-of-step shaft torque exchanged instead of the
-    step-mean one: the engagement time's drift that made the ssd connect torque_mean."""
+    """Every method at 1 ms with the previous exchange (hub speed and the step-mean shaft
+    torque, no hub model) instead of the shipped one."""
     other = with_load_torque_source(system, END_TORQUE)
     out = []
     for method in methods:
@@ -105,16 +115,25 @@ def run_exchange_comparison(system: SystemDescription, mono, methods, t_end: flo
     return out
 
 
-def run_masters(system: SystemDescription, mono, mono_report: dict, t_end: float | None,
-                progress=print) -> list[dict]:
-    """libcosim, ecos and fmpy.ssp on the package at 1 ms (a master not installed is noted)."""
+def engagement_limit(step: float) -> float:
+    """The accepted engagement difference from the converged run at ``step`` [1]."""
+    return ENGAGEMENT_LIMIT_SMALL if step <= SMALL_STEP_S * (1 + 1e-9) \
+        else ENGAGEMENT_LIMIT_LARGE
+
+
+def run_masters(system: SystemDescription, runs: dict, rows: list[dict], converged: dict,
+                t_end: float | None, progress=print, steps=MASTER_STEPS) -> list[dict]:
+    """libcosim, ecos and fmpy.ssp on the package at each of ``steps`` (a master not
+    installed is noted; a run that fails is recorded with its error), against the monolithic
+    run at the same step and the converged coupled run."""
     from wetclutch_core.cosim import masters
 
     t_end = system.stop_time if t_end is None else t_end
-    runners = {"libcosim": lambda: masters.run_libcosim(system.path, 1e-3, t_end),
-               "ecos": lambda: masters.run_ecos(system.path, 1e-3, t_end, system.parameter_set),
-               "fmpy.ssp": lambda: masters.run_fmpy_ssp(system.path, 1e-3, t_end,
-                                                        system.parameter_set)}
+    t_conv = converged["coupled"]["engagement_time_s"]
+    runners = {"libcosim": lambda h: masters.run_libcosim(system.path, h, t_end),
+               "ecos": lambda h: masters.run_ecos(system.path, h, t_end, system.parameter_set),
+               "fmpy.ssp": lambda h: masters.run_fmpy_ssp(system.path, h, t_end,
+                                                          system.parameter_set)}
     out = []
     for name, runner in runners.items():
         if name in masters.BOUND_SET_ONLY \
@@ -123,15 +142,79 @@ def run_masters(system: SystemDescription, mono, mono_report: dict, t_end: float
                         f"binds ({system.bound_parameter_set}), not {system.parameter_set}"})
             progress(f"{name:9s} not run (applies only the ssd's bound set)")
             continue
-        try:
-            result = master_metrics(runner(), mono, mono_report, system)
-        except ImportError as exc:
-            out.append({"master": name, "error": f"not installed ({exc})"})
-            continue
-        out.append(result)
-        progress(f"{name:9s} t_e {result['engagement_time_rel']:+.2e}  ripple/T_r "
-                 f"{result['locked_torque_peak_to_peak_per_T_r']:.3g}")
+        for h in steps:
+            mono = runs.get(("monolithic", h))
+            report = next((r for r in rows if math.isclose(r["step_s"], h) and "error" not in r
+                           and "monolithic" in r), None)
+            if mono is None or report is None:
+                continue
+            try:
+                result = master_metrics(runner(h), mono, report, system)
+            except ImportError as exc:
+                out.append({"master": name, "error": f"not installed ({exc})"})
+                break
+            except Exception as exc:  # a master that stops: recorded, the study goes on
+                out.append({"master": name, "step_s": h, "error": f"failed: {exc}"})
+                progress(f"{name:9s} h = {h:g} s failed: {exc}")
+                continue
+            rel = result["engagement_time_s"] / t_conv - 1.0
+            result["engagement_vs_converged_rel"] = rel
+            result["acceptance"] = {
+                "no_failure": bool(math.isfinite(result["engagement_time_s"])),
+                "engagement_within_limit_of_converged": bool(abs(rel) <= engagement_limit(h)),
+                "locked_ripple_within_2pct_of_T_r": result["acceptance"][
+                    "locked_ripple_within_2pct_of_T_r"]}
+            out.append(result)
+            progress(f"{name:9s} h = {h:g} s t_e vs converged {rel:+.2e}  ripple/T_r "
+                     f"{result['locked_torque_peak_to_peak_per_T_r']:.3g}")
     return out
+
+
+def kernel_alone_time(system: SystemDescription, step: float = 1e-3,
+                      t_end: float | None = None, repeat: int = 3) -> float:
+    """Best-of wall time of the clutch kernel alone doing the co-simulation's steps:
+    ``Stepper.advance`` to every communication point with the pressure of the system's profile
+    set at each step's start (the set's own rigid shaft) [s]."""
+    import time
+
+    from wetclutch_core.cosim.compare import scenario_of
+    from wetclutch_core.parameters import load_parameters
+    from wetclutch_core.solver import Stepper
+
+    params = load_parameters(system.parameter_set)
+    t_end = system.stop_time if t_end is None else t_end
+    scenario = scenario_of(system, params, t_end)
+    n = int(round(t_end / step))
+    pressures = [float(scenario.pressure(k * step)) for k in range(n)]
+    best = math.inf
+    for _ in range(repeat):
+        stepper = Stepper(params)
+        t0 = time.perf_counter()
+        for k in range(n):
+            stepper.set_inputs(pressures[k], scenario.omega_in, scenario.T_oil)
+            stepper.advance((k + 1) * step)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def measure_speed(system: SystemDescription, progress=print, step: float = 1e-3) -> dict:
+    """The shipped package in libcosim at ``step`` to the stop time (stepping only, best of
+    3) against the kernel alone doing the same steps."""
+    from wetclutch_core.cosim import masters
+
+    if system.parameter_set != system.bound_parameter_set:
+        return {}
+    try:
+        walls = [masters.run_libcosim(system.path, step, system.stop_time).wall_time_s
+                 for _ in range(3)]
+    except ImportError:
+        return {}
+    kernel = kernel_alone_time(system, step)
+    result = {"step_s": step, "t_end_s": system.stop_time, "libcosim_wall_s": min(walls),
+              "kernel_wall_s": kernel, "ratio": min(walls) / kernel}
+    progress(f"libcosim {min(walls):.3f} s, kernel alone {kernel:.3f} s: "
+             f"{result['ratio']:.2f}x")
+    return result
 
 
 def write_study(docs_dir: Path, study: dict, system: SystemDescription) -> list[Path]:
@@ -152,7 +235,7 @@ def write_study(docs_dir: Path, study: dict, system: SystemDescription) -> list[
             "slipping_acceleration_rad_s2": slipping_acceleration(
                 study["runs"][("implicit", converged["step_s"])]),
             "masters": study["masters"], "exchange": study.get("exchange", []),
-            "stability": stability_summary(system)}
+            "speed": study.get("speed", {}), "stability": stability_summary(system)}
     path = docs_dir / "cosim_study.json"
     write_text_atomic(path, json.dumps(json_safe(data), indent=1) + "\n")
     written.append(path)
@@ -168,15 +251,19 @@ def stability_summary(system: SystemDescription) -> dict:
     from wetclutch_core.cosim import stability
 
     lin = stability.linearisation_of(system)  # the system's own exchange
-    end = dataclasses.replace(lin, mean_torque=False)
-    steps = (1e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
-    return {"linearisation": lin.__dict__,
-            "worst_radius": {m: {f"{h:g}": stability.worst_radius(m, lin, h) for h in steps}
-                             for m in stability.MASTERS},
+    old = dataclasses.replace(lin, mean_torque=True, hub_model=False)
+    steps = (1e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1)
+    worst = {m: {f"{h:g}": stability.worst_radius(m, lin, h) for h in steps}
+             for m in stability.MASTERS}
+    return {"linearisation": lin.__dict__, "worst_radius": worst,
+            "worst_radius_previous_exchange": {
+                m: {f"{h:g}": stability.worst_radius(m, old, h) for h in steps}
+                for m in ("jacobi", "gauss-seidel")},
             "largest_stable_step_s": {m: stability.largest_stable_step(m, lin)
                                       for m in stability.MASTERS},
-            "largest_stable_step_end_torque_s": {m: stability.largest_stable_step(m, end)
-                                                 for m in stability.MASTERS},
+            "largest_stable_step_previous_exchange_s": {
+                m: stability.largest_stable_step(m, old) for m in stability.MASTERS},
+            "fmu_step_limits_s": stability.default_step_limits(),
             "h_max_s": stability.H_MAX}
 
 
@@ -214,11 +301,14 @@ def study_report(data: dict, system: SystemDescription) -> str:
     rows, stab = data["rows"], data["stability"]
     lin = stab["linearisation"]
     mono = next(r for r in rows if math.isclose(r["step_s"], 1e-3) and "error" not in r)
-    radius = ["| h [s] | " + " | ".join(stab["worst_radius"]) + " |",
-              "|---|" + "---|" * len(stab["worst_radius"])]
+    prev = stab["worst_radius_previous_exchange"]
+    radius = ["| h [s] | " + " | ".join(stab["worst_radius"]) + " | "
+              + " | ".join(f"{m}, previous exchange" for m in prev) + " |",
+              "|---|" + "---|" * (len(stab["worst_radius"]) + len(prev))]
     for h in next(iter(stab["worst_radius"].values())):
         radius.append(f"| {h} | " + " | ".join(f"{stab['worst_radius'][m][h]:.4f}"
-                                               for m in stab["worst_radius"]) + " |")
+                                               for m in stab["worst_radius"]) + " | "
+                      + " | ".join(f"{prev[m][h]:.4f}" for m in prev) + " |")
     converged = converged_row(rows)
     t_conv = converged["coupled"]["engagement_time_s"]
     table = ["| h [s] | method | engagement | vs converged | disengagement | U_gd | "
@@ -235,46 +325,63 @@ def study_report(data: dict, system: SystemDescription) -> str:
                      f"{_pct(d['gap_deviation_coefficient_rel'])} | "
                      f"{100 * d['locked_torque_peak_to_peak_per_T_r']:.3f} % | "
                      f"{r['counters']['fmu_steps']} | {r['wall_time_s']['coupled']:.1f} |")
-    third = ["| master | engagement time [s] | vs monolithic | locked torque [N m] | "
-             "p-p / T_r | bindings read back | acceptance |", "|---|---|---|---|---|---|---|"]
+    third = ["| master | h [ms] | engagement time [s] | vs converged | vs monolithic | "
+             "locked torque [N m] | p-p / T_r | bindings read back | no failure, engagement, "
+             "ripple |", "|---|---|---|---|---|---|---|---|---|"]
     for m in data["masters"]:
         if "error" in m:
-            third.append(f"| {m['master']} | {m['error']} | | | | | |")
+            h = f"{1e3 * m['step_s']:g}" if "step_s" in m else ""
+            third.append(f"| {m['master']} | {h} | {m['error']} | | | | | | NO |")
             continue
         lo, hi = m["locked_torque_range_Nm"]
         p = m["parameters_read_back"]
-        third.append(f"| {m['master']} | {m['engagement_time_s']:.4f} | "
+        third.append(f"| {m['master']} | {1e3 * m['step_s']:g} | "
+                     f"{m['engagement_time_s']:.4f} | "
+                     f"{_pct(m.get('engagement_vs_converged_rel', math.nan))} | "
                      f"{_pct(m['engagement_time_rel'])} | {lo:.2f} .. {hi:.2f} | "
                      f"{100 * m['locked_torque_peak_to_peak_per_T_r']:.3f} % | "
                      + ", ".join(f"{k} = {v:.4g}" for k, v in p.items()) + " | "
                      + ", ".join(_yes(v) for v in m["acceptance"].values()) + " |")
+    speed = data.get("speed") or {}
+    if speed:
+        speed_table = "\n".join([
+            "| run | wall [s] | x kernel alone |", "|---|---|---|",
+            f"| libcosim, shipped .ssp, h = {1e3 * speed['step_s']:g} ms | "
+            f"{speed['libcosim_wall_s']:.3f} | {speed['ratio']:.2f} |",
+            f"| kernel alone (Stepper.advance x {round(speed['t_end_s'] / speed['step_s'])}) "
+            f"| {speed['kernel_wall_s']:.3f} | 1 |"])
+    else:
+        speed_table = "(not measured: libcosim not installed, or another parameter set)"
+
     shipped = {r["method"]: r for r in rows
                if math.isclose(r["step_s"], 1e-3) and "error" not in r}
-    exchange = [f"| method | drivetrain.{MEAN_TORQUE} (shipped) | drivetrain.{END_TORQUE} "
-                "(end of step) |", "|---|---|---|"]
+    exchange = [f"| method | drivetrain.{COUPLING_TORQUE} + hub model (shipped) | "
+                f"drivetrain.{END_TORQUE}, hub speed only (previous) |", "|---|---|---|"]
     for e in data.get("exchange", []):
         ours = shipped.get(e["method"])
         mean = _pct(ours["difference"]["engagement_time_rel"]) if ours else "n/a"
         end = f"failed: {e['error']}" if "error" in e \
             else _pct(e["difference"]["engagement_time_rel"])
         exchange.append(f"| {e['method']} | {mean} | {end} |")
-    h_j, h_e = stab["largest_stable_step_s"], stab["largest_stable_step_end_torque_s"]
+    h_j, h_o = stab["largest_stable_step_s"], stab["largest_stable_step_previous_exchange_s"]
+    limits, h_max = stab["fmu_step_limits_s"], stab["h_max_s"]
     text = TEMPLATE.read_text(encoding="utf-8")
     return text.format(
         set=data["parameter_set"], I_h=lin["hub_inertia"], I_L=lin["load_inertia"],
         k=lin["stiffness"], c=lin["damping"],
         f_locked=math.sqrt(lin["stiffness"] / lin["load_inertia"]) / (2 * math.pi),
         zeta=lin["damping"] / (2 * math.sqrt(lin["stiffness"] * lin["load_inertia"])),
-        h_jacobi=h_j["jacobi"] * 1e3, h_gs=h_j["gauss-seidel"] * 1e3,
-        h_implicit=_limit(h_j["implicit"], stab["h_max_s"]),
-        h_jacobi_end=h_e["jacobi"] * 1e3, h_gs_end=h_e["gauss-seidel"] * 1e3,
-        h_implicit_end=_limit(h_e["implicit"], stab["h_max_s"]),
-        a_slip=data["slipping_acceleration_rad_s2"], radius_table="\n".join(radius),
+        h_jacobi=_limit(h_j["jacobi"], h_max), h_gs=_limit(h_j["gauss-seidel"], h_max),
+        h_implicit=_limit(h_j["implicit"], h_max),
+        h_jacobi_old=h_o["jacobi"] * 1e3, h_gs_old=h_o["gauss-seidel"] * 1e3,
+        h_limit_hub=_limit(limits["max_step_hub_model"], h_max),
+        h_limit_speed=limits["max_step_speed_only"] * 1e3,
+        radius_table="\n".join(radius), speed_table=speed_table,
         study_table="\n".join(table), masters_table="\n".join(third),
-        t_e=mono["monolithic"]["engagement_time_s"], window=mono["locked_window_s"][0],
+        t_conv=t_conv, window=mono["locked_window_s"][0],
         T_r=mono["T_r_Nm"], ripple_limit=100 * ACCEPTANCE["locked_ripple"],
-        t_e_limit=100 * ACCEPTANCE["engagement_time"], exchange_table="\n".join(exchange),
-        h_converged=converged["step_s"] * 1e3,
+        t_e_limit=100 * ENGAGEMENT_LIMIT_SMALL, t_e_limit_large=100 * ENGAGEMENT_LIMIT_LARGE,
+        exchange_table="\n".join(exchange), h_converged=converged["step_s"] * 1e3,
         compliance=_pct(converged["difference"]["engagement_time_rel"]))
 
 
@@ -312,8 +419,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true",
                         help="print the coupled metrics and their differences as JSON")
     parser.add_argument("--study", type=Path, default=None, metavar="DOCS_DIR",
-                        help="run the step-size study (every method, h = 0.2..5 ms, and the "
-                             "installed third-party masters) and write DOCS_DIR/"
+                        help="run the step-size study (every method, h = 0.2..10 ms, and the "
+                             "installed third-party masters at 0.5..10 ms) and write DOCS_DIR/"
                              "COSIMULATION.md, DOCS_DIR/figures/cosim_*.png")
 
 
