@@ -1,6 +1,10 @@
 """Benchmark the co-simulation master on the paper scenario (prints figures, asserts none).
 
     python bench/bench_cosim.py [--ssp dist/WetClutchDrivetrain.ssp] [--step 1e-3] [--repeat 3]
+                                [--libcosim-only]
+
+First the shipped .ssp in libcosim (stepping only) against the clutch kernel alone doing the
+same steps, the ratio of issue 22 (target <= 3).
 
 For each coupling method of the project's master and for the monolithic clutch FMU: best-of
 wall time of the stepping loop (instantiation excluded), FMU doSteps per communication step,
@@ -19,6 +23,27 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+def libcosim_versus_kernel(system, ssp: Path, step: float, repeat: int) -> None:
+    """The shipped .ssp in libcosim (stepping only: simulate_until, loading excluded; best of
+    ``repeat``) against the clutch kernel alone doing the same steps (Stepper.advance at every
+    communication point, the pressure set per step; best of ``repeat``), and the ratio
+    (target <= 3)."""
+    from wetclutch_core.cosim import masters
+    from wetclutch_core.cosim.study import kernel_alone_time
+
+    try:
+        walls = [masters.run_libcosim(ssp, step, system.stop_time).wall_time_s
+                 for _ in range(repeat)]
+    except ImportError as exc:
+        print(f"libcosim not installed ({exc})")
+        return
+    kernel = kernel_alone_time(system, step, repeat=repeat)
+    n = round(system.stop_time / step)
+    print(f"shipped .ssp in libcosim, h = {step:g} s, {n} steps (best of {repeat}): "
+          f"{min(walls):.3f} s; kernel alone (Stepper.advance x {n}): {kernel:.3f} s; "
+          f"ratio {min(walls) / kernel:.2f} (target <= 3)")
+
+
 def main(argv: list[str] | None = None) -> int:
     import time
 
@@ -31,7 +56,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ssp", type=Path, default=ROOT / DEFAULT_SSP)
     parser.add_argument("--step", type=float, default=1e-3)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--libcosim-only", action="store_true",
+                        help="only the shipped .ssp in libcosim against the kernel alone")
     args = parser.parse_args(argv)
+    with read_system(args.ssp) as system:
+        libcosim_versus_kernel(system, args.ssp, args.step, args.repeat)
+    if args.libcosim_only:
+        return 0
     with read_system(args.ssp) as system:
         cosim.run_monolithic(system, args.step, 0.05)  # warm-up: numba cache, FMU loading
         best = {}

@@ -76,38 +76,32 @@ def test_implicit_reference_agrees_with_gauss_seidel_and_the_driveline_conserves
     np.testing.assert_allclose(balance, stored, atol=1e-4 * np.max(d["drivetrain.W_drive"]))
 
 
-def test_stability_analysis_predicts_where_jacobi_chatters(system):
+def test_stability_analysis_of_the_shipped_and_the_previous_exchange(system):
     lin = stability.linearisation_of(system)
     assert lin.hub_inertia + lin.load_inertia == pytest.approx(load_parameters().I_f)
-    assert lin.mean_torque  # the ssd connects drivetrain.torque_mean
-    assert stability.worst_radius("jacobi", lin, 1e-3) <= 1.0 + 1e-9
-    assert stability.worst_radius("jacobi", lin, 5e-3) > 1.4
-    assert stability.worst_radius("gauss-seidel", lin, 3e-3) <= 1.0 + 1e-9
-    assert 1e-3 < stability.largest_stable_step("jacobi", lin) < 5e-3
-    # the step mean delays the exchange by half a step more than the end-of-step torque:
-    # smaller explicit limits (end of step: 1.67 and 7.17 ms for these values)
-    end = dataclasses.replace(lin, mean_torque=False)
+    assert lin.hub_model  # the ssd connects drivetrain.torque_coupling and the hub model
+    for method in stability.MASTERS:
+        assert stability.worst_radius(method, lin, 1e-2) <= 1.0 + 1e-9
+    # the previous exchange (hub speed, step-mean torque): Jacobi chatters past ~1.3 ms
+    old = dataclasses.replace(lin, hub_model=False)
+    assert stability.worst_radius("jacobi", old, 1e-3) <= 1.0 + 1e-9
+    assert stability.worst_radius("jacobi", old, 5e-3) > 1.4
+    assert stability.worst_radius("gauss-seidel", old, 3e-3) <= 1.0 + 1e-9
+    assert 1e-3 < stability.largest_stable_step("jacobi", old) < 5e-3
+    # the step mean delays the exchange by half a step more than the end-of-step torque
+    end = dataclasses.replace(old, mean_torque=False)
     for method in ("jacobi", "gauss-seidel"):
-        assert stability.largest_stable_step(method, lin) \
+        assert stability.largest_stable_step(method, old) \
             < stability.largest_stable_step(method, end)
     assert 1.6e-3 < stability.largest_stable_step("jacobi", end) < 1.7e-3
     # the old interface (the whole shaft behind a speed input) needed h below ~15 us
     assert stability.rigid_coupling_bound(0.3, 4e4) < 2e-5
-    # the analysis holds for the nonlinear FMUs: Gauss-Seidel at 3 ms engages and holds,
-    # Jacobi at 5 ms oscillates until the clutch's solver gives up (or chatters)
-    t_end = engaged_by(3e-3)
-    mono = coupling.run_monolithic(system, 3e-3, t_end)
-    gs = coupling.run_coupled(system, coupling.CouplingOptions("gauss-seidel", 3e-3, t_end))
-    assert compare(gs, mono, system)["difference"]["locked_torque_peak_to_peak_per_T_r"] < 0.02
+    # the analysis holds for the nonlinear FMUs: Jacobi at 5 ms engages and holds
     t_end = engaged_by(5e-3)
     mono = coupling.run_monolithic(system, 5e-3, t_end)
-    try:
-        jacobi = coupling.run_coupled(system, coupling.CouplingOptions("jacobi", 5e-3, t_end))
-    except CosimError as exc:
-        assert "doStep" in str(exc)
-    else:
-        assert compare(jacobi, mono, system)["difference"][
-            "locked_torque_peak_to_peak_per_T_r"] > 0.2
+    jacobi = coupling.run_coupled(system, coupling.CouplingOptions("jacobi", 5e-3, t_end))
+    assert compare(jacobi, mono, system)["difference"][
+        "locked_torque_peak_to_peak_per_T_r"] < 0.02
 
 
 def test_absurd_stop_time_is_refused_before_work_and_long_runs_are_decimated(system,
@@ -336,7 +330,7 @@ def test_committed_study_page_is_the_template_filled_with_the_committed_numbers(
     page = (ROOT / "docs" / "COSIMULATION.md").read_text(encoding="utf-8")
     assert study_report(data, system) == page
     assert data["parameter_set"] == default_parameter_set()
-    assert "drivetrain.torque_mean ->\nclutch.T_load" in page
+    assert "`drivetrain.torque_coupling -> clutch.T_load`" in page
 
 
 def test_study_does_not_run_a_master_on_a_set_it_would_not_apply(cosim_dist, monkeypatch):
@@ -353,8 +347,11 @@ def test_study_does_not_run_a_master_on_a_set_it_would_not_apply(cosim_dist, mon
         raise ImportError("stubbed out by the test")
 
     monkeypatch.setattr(masters, "run_fmpy_ssp", not_here)
+    converged = {"coupled": {"engagement_time_s": 1.0}}
+    rows = [{"step_s": 1e-3, "monolithic": {}}]
     with read_system(cosim_dist["WetClutchDrivetrain.ssp"], other) as description:
-        out = study.run_masters(description, None, {}, 0.01, progress=lambda *a: None)
+        out = study.run_masters(description, {("monolithic", 1e-3): None}, rows, converged,
+                                0.01, progress=lambda *a: None, steps=(1e-3,))
     by_name = {m["master"]: m for m in out}
     for name in ("libcosim", "ecos"):
         assert by_name[name]["error"].startswith("not run: it applies only the set the ssd "

@@ -143,11 +143,11 @@ def run_masters(system: SystemDescription, runs: dict, rows: list[dict], converg
             progress(f"{name:9s} not run (applies only the ssd's bound set)")
             continue
         for h in steps:
-            mono = runs.get(("monolithic", h))
             report = next((r for r in rows if math.isclose(r["step_s"], h) and "error" not in r
                            and "monolithic" in r), None)
-            if mono is None or report is None:
+            if ("monolithic", h) not in runs or report is None:
                 continue
+            mono = runs[("monolithic", h)]
             try:
                 result = master_metrics(runner(h), mono, report, system)
             except ImportError as exc:

@@ -1,0 +1,215 @@
+"""The hub-model coupling (docs/COSIMULATION.md, "Coupling") and the FMUs' value buffer
+(docs/FMU.md, "Value access"): the stability analysis, the drivetrain's closed forms against
+the exact discretisation, the step limit, and the plain masters at large steps."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from wetclutch_core.cosim import coupling, stability
+from wetclutch_core.cosim.system import read_system
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "fmu_src"))
+
+import drivetrain_inertia_slave as dt  # noqa: E402
+
+STEPS = (1e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1)
+
+
+def test_hub_model_coupling_is_stable_at_every_step_for_every_master():
+    lin = stability.default_lin(hub_model=True)
+    for method in stability.MASTERS:
+        for h in STEPS:
+            assert stability.worst_radius(method, lin, h) <= 1.0 + 1e-9, (method, h)
+    # the previous exchange (hub speed and step-mean torque only) is not: Jacobi past ~1.3 ms
+    old = stability.default_lin(hub_model=False)
+    assert stability.worst_radius("jacobi", old, 2e-3) > 1.01
+    assert 1e-3 < stability.largest_stable_step("jacobi", old) < 2e-3
+    assert stability.largest_stable_step("jacobi", lin) == stability.H_MAX
+    limits = stability.default_step_limits()
+    assert limits["max_step_hub_model"] == stability.H_MAX
+    assert limits["max_step_speed_only"] == pytest.approx(
+        stability.largest_stable_step("jacobi", old))
+
+
+def test_a_slip_damping_the_drivetrain_underestimates_keeps_the_coupling_stable():
+    # the clutch's D is its Jacobian at the step's start; at lock-up it rises within a step,
+    # so the drivetrain's model lags it (underestimates)
+    lin = stability.default_lin(hub_model=True)
+    for h in (1e-3, 1e-2):
+        for D in stability.D_RANGE:
+            for R in stability.R_RANGE:
+                M = stability.hub_model_matrix(lin, D, R, h, D_model=0.3 * D)
+                assert np.max(np.abs(np.linalg.eigvals(M))) <= 1.0 + 1e-9, (h, D, R)
+
+
+def _exact_mean_torque(model: dt.ShaftModel, twist: float, omega: float, u: float,
+                       h: float) -> float:
+    """The linearised shaft's step-mean torque by the exact exponential (augmented system)."""
+    sgn = math.tanh(omega / model.eps)
+    R = model.T_r * (1 - sgn * sgn) / model.eps + model.damping
+    loss = model.T_r * sgn + model.damping * omega
+    k, c, inertia = model.k, model.c, model.inertia
+    # state (theta, w, J) with J = int T dt, and the constant 1 for the affine terms
+    A = np.zeros((4, 4))
+    A[0, 1], A[0, 3] = -1.0, u
+    A[1, 0], A[1, 1] = k / inertia, -(c + R) / inertia
+    A[1, 3] = (c * u - loss + R * omega) / inertia
+    A[2, 0], A[2, 1], A[2, 3] = k, -c, c * u
+    x = expm(A * h) @ np.array([twist, omega, 0.0, 1.0])
+    return x[2] / h
+
+
+@pytest.mark.parametrize("omega", [0.0, 1e-3, 50.0, 250.0])
+@pytest.mark.parametrize("h", [1e-4, 1e-3, 1e-2])
+def test_drivetrain_mean_torque_response_is_the_exact_step_response(omega, h):
+    model = dt.ShaftModel(0.0, 0.2, 460.0, 0.01, 5e3, 10.0, 0.0)
+    twist = 0.05
+    T_free, Z = dt.mean_torque_response(model, twist, omega, h)
+    for u in (0.0, 30.0, 260.0):
+        exact = _exact_mean_torque(model, twist, omega, u, h)
+        assert T_free + Z * u == pytest.approx(exact, rel=1e-7, abs=1e-6 * (1 + abs(exact)))
+
+
+def test_hub_prediction_and_coupling_torque_solve_the_interface_equation():
+    # constant-coefficient hub: I w' = T_hub - D (w - w0) - T, mean and end against expm
+    w0, T_hub, D, inertia, load, h = 100.0, 560.0, 30.0, 0.1, 520.0, 5e-3
+    mean, end, locked = dt.hub_mean_and_end(w0, T_hub, D, inertia, load, h)
+    A = np.array([[-D / inertia, (T_hub - load + D * w0) / inertia, 0.0],
+                  [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    x = expm(A * h) @ np.array([w0, 1.0, 0.0])
+    assert not locked
+    assert end == pytest.approx(x[0], rel=1e-12) and mean == pytest.approx(x[2] / h, rel=1e-12)
+    # a hub that would pass the input speed within the step locks there
+    mean, end, locked = dt.hub_mean_and_end(w0, T_hub, 0.0, inertia, load, h, slip=0.5)
+    assert locked and end == 100.5 and w0 < mean < 100.5
+    # the published torque T is the shaft's mean torque for the hub's mean speed under T
+    model = dt.ShaftModel(0.0, 0.2, 460.0, 0.01, 5e3, 10.0, 0.0)
+    hub = (w0, T_hub, D, inertia)
+    T = dt.coupling_torque(model, 0.1, 90.0, h, hub)
+    u = dt.hub_mean_and_end(w0, T_hub, D, inertia, T, h)[0]
+    T_free, Z = dt.mean_torque_response(model, 0.1, 90.0, h)
+    assert T == pytest.approx(T_free + Z * u, rel=1e-12)
+
+
+def _drivetrain_slave() -> dt.DrivetrainInertiaSlave:
+    slave = dt.DrivetrainInertiaSlave(instance_name="s", resources=str(ROOT / "fmu_src"),
+                                      visible=False)
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    return slave
+
+
+def test_a_step_the_coupling_does_not_support_is_an_error_naming_the_largest_one():
+    slave = _drivetrain_slave()
+    limit = slave._limits["max_step_speed_only"]
+    assert slave.do_step(0.0, 1e-3)  # the hub speed alone, below the limit
+    slave.log_queue.clear()
+    assert not slave.do_step(1e-3, 2e-3)  # no hub model connected: past the limit
+    messages = [m.msg for m in slave.log_queue]
+    assert any(f"{limit:g} s" in m and "largest" in m for m in messages), messages
+    assert slave.get_last_successful_time() == pytest.approx(1e-3)  # state unchanged
+    # with the hub model connected (the clutch's values at this step's start): 10 ms is taken
+    vr = {v.name: v.value_reference for v in slave.catalogue}
+    slave.set_real([vr[n] for n in ("hub_inertia", "hub_torque", "hub_damping", "hub_time",
+                                    "omega_hub", "hub_slip")],
+                   [0.1, 50.0, 0.1, 1e-3, 1.0, 249.0])
+    assert slave.do_step(1e-3, 1e-2)
+    T = slave.get_real([vr["torque_coupling"]])[0]
+    assert math.isfinite(T) and abs(T) < 1e3
+    assert not slave.do_step(1.1e-2, 0.2)  # beyond the analysed range: refused
+    assert any("0.1 s" in m.msg for m in slave.log_queue)
+
+
+@pytest.fixture(scope="module")
+def shipped(cosim_dist):
+    with read_system(cosim_dist["WetClutchDrivetrain.ssp"]) as description:
+        yield description
+
+
+def _engagement(times, slip, w1: float) -> float:
+    hits = np.nonzero((times > 0.2) & (np.abs(slip) <= 0.01 * w1))[0]
+    return float(times[hits[0]]) if hits.size else math.nan
+
+
+T_END = 1.5  # past the engagement (~1.3 s), before the release: short, the lock-up included
+
+
+@pytest.mark.parametrize("h", [5e-3, 1e-2])
+def test_project_master_is_stable_and_accurate_at_large_steps(shipped, h):
+    w1 = shipped.real("clutch", "omega_in")
+    ref = coupling.run_coupled(shipped, coupling.CouplingOptions("gauss-seidel", 5e-4, T_END))
+    t_ref = _engagement(ref.times, ref["clutch.slip"], w1)
+    for method in ("jacobi", "gauss-seidel"):
+        run = coupling.run_coupled(shipped, coupling.CouplingOptions(method, h, T_END))
+        t_e = _engagement(run.times, run["clutch.slip"], w1)
+        assert abs(t_e / t_ref - 1.0) < 0.05, (method, h, t_e, t_ref)
+        assert np.max(np.abs(run["clutch.T_load"])) < 2e3  # never a runaway torque
+        locked = run.times > t_e + 0.1
+        assert np.all(np.abs(run["clutch.slip"][locked]) < 1e-3 * w1)
+
+
+@pytest.mark.parametrize("master", ["libcosim", "ecos"])
+def test_third_party_master_at_10ms_engages_and_holds(cosim_dist, shipped, master):
+    from wetclutch_core.cosim import masters
+
+    ssp = cosim_dist["WetClutchDrivetrain.ssp"]
+    try:
+        run = (masters.run_libcosim(ssp, 1e-2, T_END) if master == "libcosim"
+               else masters.run_ecos(ssp, 1e-2, T_END, shipped.parameter_set))
+    except ImportError as exc:
+        pytest.skip(f"{master} not installed: {exc}")
+    w1 = shipped.real("clutch", "omega_in")
+    t_e = _engagement(run.times, run["clutch.slip"], w1)
+    assert 1.2 < t_e < 1.4
+    torque = run["clutch.torque"][run.times > t_e + 0.1]
+    T_r = shipped.real("drivetrain", "T_r")
+    assert np.ptp(torque) < 0.02 * T_r and abs(np.mean(torque) - T_r) < 0.02 * T_r
+
+
+def test_values_are_served_from_the_buffer_and_stay_fmi_correct(cosim_dist):
+    # through the project's C binary (fmpy loads it): get after set before doStep, parameters,
+    # Boolean/Integer, NaN and refused sets still reach the slave
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu = cosim_dist["drivetrain_inertia.fmu"]
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="v")
+    slave.instantiate()
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        k, c = slave.getReal([vr["k_shaft"], vr["c_shaft"]])
+        assert k > 0 and c > 0
+        slave.setReal([vr["omega_hub"]], [10.0])
+        # the shaft torque k theta + c (w_hub - w) depends directly on the input: refreshed
+        assert slave.getReal([vr["torque"]])[0] == pytest.approx(10.0 * c)
+        slave.setReal([vr["omega_hub"]], [20.0])
+        assert slave.getReal([vr["torque"], vr["omega_hub"]]) == pytest.approx([20.0 * c, 20])
+        slave.doStep(0.0, 1e-3)
+        torque, twist = slave.getReal([vr["torque"], vr["twist"]])
+        assert twist > 0 and torque == pytest.approx(k * twist + c * (20.0 - slave.getReal(
+            [vr["omega"]])[0]))
+        from fmpy.fmi1 import FMICallException
+
+        with pytest.raises(FMICallException):  # a wrong reference reaches the slave: error
+            slave.getReal([10_000])
+        slave.setReal([vr["omega_hub"]], [float("nan")])  # through the slave: a warning
+        assert not math.isfinite(slave.getReal([vr["omega_hub"]])[0])
+        slave.setReal([vr["omega_hub"]], [20.0])
+        slave.doStep(1e-3, 1e-3)
+    finally:
+        slave.terminate()
+        slave.freeInstance()
