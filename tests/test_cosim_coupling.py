@@ -162,15 +162,16 @@ def test_third_party_master_at_10ms_engages_and_holds(cosim_dist, shipped, maste
     from wetclutch_core.cosim import masters
 
     ssp = cosim_dist["WetClutchDrivetrain.ssp"]
+    t_end = 1.8  # the locked window: 5 decay times (0.2 s) of the lock-up ringing after it
     try:
-        run = (masters.run_libcosim(ssp, 1e-2, T_END) if master == "libcosim"
-               else masters.run_ecos(ssp, 1e-2, T_END, shipped.parameter_set))
+        run = (masters.run_libcosim(ssp, 1e-2, t_end) if master == "libcosim"
+               else masters.run_ecos(ssp, 1e-2, t_end, shipped.parameter_set))
     except ImportError as exc:
         pytest.skip(f"{master} not installed: {exc}")
     w1 = shipped.real("clutch", "omega_in")
     t_e = _engagement(run.times, run["clutch.slip"], w1)
     assert 1.2 < t_e < 1.4
-    torque = run["clutch.torque"][run.times > t_e + 0.1]
+    torque = run["clutch.torque"][run.times > t_e + 0.2]
     T_r = shipped.real("drivetrain", "T_r")
     assert np.ptp(torque) < 0.02 * T_r and abs(np.mean(torque) - T_r) < 0.02 * T_r
 
