@@ -108,7 +108,14 @@ def test_package_is_schema_valid_readable_by_fmpy_and_world_readable(ssp_path):
             for c in system.connections} == {
         ("pressure", "p_control", "clutch", "p_control"),
         ("clutch", "omega_out", "drivetrain", "omega_hub"),
-        ("drivetrain", "torque_mean", "clutch", "T_load")}
+        # the hub model and the load torque it gives (docs/COSIMULATION.md, "Coupling")
+        ("clutch", "torque", "drivetrain", "hub_torque"),
+        ("clutch", "hub_damping", "drivetrain", "hub_damping"),
+        ("clutch", "hub_inertia", "drivetrain", "hub_inertia"),
+        ("clutch", "slip", "drivetrain", "hub_slip"),
+        ("clutch", "hub_time", "drivetrain", "hub_time"),
+        ("clutch", "load_torque_held", "drivetrain", "hub_load_torque"),
+        ("drivetrain", "torque_coupling", "clutch", "T_load")}
     assert system.parameterBindings == []  # only on components (libcosim, ecos)
     assert [b.source for c in system.elements for b in c.parameterBindings] == [
         f"resources/{BOUND_SET}/{c}.ssv" for c in ("pressure", "clutch", "drivetrain")]
