@@ -17,6 +17,14 @@ bookkeeping: ``W_drive`` = int T_shaft w_h dt (work received from the hub), ``W_
 int (T_r sgn(w) + c_v w) w dt, ``W_damp`` = int c (w_h - w)^2 dt; ``kinetic_energy`` +
 ``spring_energy`` = I_load w^2/2 + k theta^2/2 = W_drive - W_res - W_damp + its start value.
 
+Coupling (docs/COSIMULATION.md, "Coupling"): with the clutch's hub model connected
+(``hub_torque``, ``hub_damping``, ``hub_inertia``, ``hub_slip``, ``hub_time``,
+``hub_load_torque``) the shaft is driven over a step by the hub's predicted mean speed instead
+of ``omega_hub``, and ``torque_coupling`` is the load torque for the hub's next step that solves
+the linearly implicit interface equation (:func:`coupling_torque`): stable at any step of a
+Jacobi or Gauss-Seidel master (``wetclutch_core.cosim.stability``).  A step larger than the
+coupling supports (:data:`COUPLING_FILE`, written at build time) is refused with fmi2Error.
+
 Integration: the L-stable two-stage Rosenbrock method ROS2 (Verwer et al., SIAM J. Sci.
 Comput. 20, 1999; gamma = 1 + 1/sqrt 2) with its embedded first-order solution for step-size
 control (the step factor and its SAFETY / MIN_FACTOR / MAX_FACTOR are the core solver's,
