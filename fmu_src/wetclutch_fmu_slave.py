@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 from wetclutch_core_locator import load_core
 from wetclutch_fmu_common import (
+    CONTROL_VALID,
     MODE_STEP,
     CatalogueVariable,
     EnumerationType,
@@ -68,6 +69,13 @@ from wetclutch_core.interface import (  # noqa: E402
     output_names,
 )
 from wetclutch_core.metrics import MetricDefinitions  # noqa: E402
+from wetclutch_core.model import (  # noqa: E402
+    N_INPUTS,
+    SHAFT_LOAD_TORQUE,
+    U_SHAFT_MODE,
+    U_T_LOAD,
+    evaluate,
+)
 from wetclutch_core.parameters import (  # noqa: E402
     FRICTION_LAWS,
     ClutchParameters,
@@ -131,6 +139,19 @@ DERIVED_OUTPUTS: dict[str, tuple[str, str, str | None, str]] = {
                    "total dissipated power friction_power + viscous_power"),
     "engaged": ("Boolean", "discrete", None,
                 "true while |slip| <= engaged_slip_fraction * omega_in and omega_in > 0"),
+    # the hub's interface model for the drivetrain FMU's coupling (docs/COSIMULATION.md,
+    # "Coupling"): I_hub w' = torque - hub_damping (w - omega_out) - T_load over a step
+    "hub_damping": ("Real", "continuous", "N*m*s/rad",
+                    "D = -d(T_c + T_v)/d omega_out at the current state: the hub's slip "
+                    "damping, exported so that the drivetrain FMU can predict the hub"),
+    "hub_inertia": ("Real", "continuous", "kg*m2",
+                    "the inertia the hub equation uses (I_f), exported with hub_damping"),
+    "hub_time": ("Real", "continuous", "s",
+                 "the time the outputs refer to (the FMU's time): tells the drivetrain FMU "
+                 "whether the master stepped the clutch before it (Gauss-Seidel) or not"),
+    "load_torque_held": ("Real", "continuous", "N*m",
+                         "the load torque T_load the hub held over the last step (0 unless "
+                         "the shaft mode is load torque)"),
 }
 
 
@@ -229,6 +250,16 @@ class WetClutchSlave(ProjectSlave):
         self._i_omega_in = names.index("omega_in")
         self._i_fpow = names.index("friction_power")
         self._i_vpow = names.index("viscous_power")
+        by_name = {v.name: v.value_reference for v in self._catalogue}
+        indexed = [(vr, i) for vr, i in self._real_out_index.items()]
+        self._out_vrs = np.array([vr for vr, _ in indexed], dtype=np.intp)
+        self._out_idx = np.array([i for _, i in indexed], dtype=np.intp)
+        self._vr_power_loss = by_name["power_loss"]
+        self._vr_engaged = by_name["engaged"]
+        self._buf_view = np.frombuffer(self._buf_values, dtype=np.float64)  # shares memory
+        self._hub_vrs = np.array([by_name[n] for n in self._HUB_OUTPUTS], dtype=np.intp)
+        self._hub_inputs = np.zeros(N_INPUTS)
+        self._hub_work: tuple | None = None
 
     # -- the core objects ---------------------------------------------------------------------
     def _solver_options(self) -> SolverOptions:
@@ -289,6 +320,8 @@ class WetClutchSlave(ProjectSlave):
             return out[var.output_index]
         if var.name == "power_loss":
             return out[self._i_fpow] + out[self._i_vpow]
+        if var.name in self._HUB_OUTPUTS:
+            return self._hub_values()[self._HUB_OUTPUTS.index(var.name)]
         w1 = out[self._i_omega_in]
         return bool(w1 > 0.0 and abs(out[self._i_slip])
                     <= float(self._values["engaged_slip_fraction"]) * w1)
@@ -388,8 +421,55 @@ class WetClutchSlave(ProjectSlave):
                 self._stepper = None
         return None
 
+    # -- the value buffer (the C binary serves gets and input sets from it) ------------------
+    def _take_input(self, var: Variable, value: float) -> None:
+        """An input the C binary set (finite, within its min/max): held, validated with the
+        others by the core once, when the next step or get applies them."""
+        self._values[var.name] = value
+        self._outputs = None
+        self._inputs_changed = True
+
+    def _push_outputs(self) -> None:
+        """Every output into the buffer in one vector write (the core's output vector)."""
+        control = self._buf_control
+        control[CONTROL_VALID] = 0
+        try:
+            out = self._current_outputs()
+            view = self._buf_view
+            view[self._out_vrs] = out[self._out_idx]
+            view[self._vr_power_loss] = out[self._i_fpow] + out[self._i_vpow]
+            w1 = out[self._i_omega_in]
+            view[self._vr_engaged] = float(
+                w1 > 0.0 and abs(out[self._i_slip])
+                <= float(self._values["engaged_slip_fraction"]) * w1)
+            view[self._hub_vrs] = self._hub_values()
+        except Exception:
+            return
+        control[CONTROL_VALID] = 1
+
+    _HUB_OUTPUTS = ("hub_damping", "hub_inertia", "hub_time", "load_torque_held")
+
+    def _hub_values(self) -> list[float]:
+        """hub_damping, hub_inertia, hub_time, load_torque_held now.  D = -I_f dw2'/dw2 of the
+        core's Jacobian in load-torque form (the load torque held, so only T_c + T_v vary)."""
+        stepper = self._ensure_stepper()
+        U = self._hub_inputs
+        U[:] = stepper.inputs
+        held = float(U[U_T_LOAD]) if int(U[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE else 0.0
+        U[U_SHAFT_MODE] = SHAFT_LOAD_TORQUE
+        ws = self._hub_work
+        if ws is None or ws[0].shape != stepper.state.y.shape:
+            ne = self._params.n_pairs + 1
+            ws = self._hub_work = (np.empty_like(stepper.state.y), np.empty((ne, ne)),
+                                   np.empty((ne, ne)), np.empty(ne), np.empty(ne),
+                                   np.empty(4 * ne))
+        J_ww, _ = evaluate(stepper.state.t, stepper.state.y, U, stepper._P, ws[0], True, *ws[1:])
+        inertia = float(self._params.I_f)
+        return [-float(J_ww) * inertia, inertia, float(stepper.state.t), held]
+
     def set_real(self, vrs, values):
         # fast path: one input set again to the valid value it holds (most steps of a master)
+        self._pull_inputs()
         if len(vrs) == 1 and not self._inputs_changed and self._mode == MODE_STEP:
             var = self._by_vr.get(vrs[0])
             if (var is not None and var.causality == "input"
@@ -400,6 +480,7 @@ class WetClutchSlave(ProjectSlave):
     def get_real(self, vrs):
         # fast path for the common case (outputs after a doStep): one cached vector, no dispatch
         try:
+            self._pull_inputs()
             out = self._current_outputs()
             if len(vrs) > 8:  # many values: one conversion of the vector beats item access
                 out = out.tolist()
