@@ -41,24 +41,39 @@ static int category_enabled(const Instance* inst, const char* category)
     return 0;
 }
 
-/* The logger takes a printf format: a message goes through with every '%' doubled. */
+/* The logger takes a printf format, and FMI 2.0 (sec. 2.1.5) reads "#<type><vr>#" in a message
+   as a variable reference: a message goes through with every '%' and every '#' doubled.  Out
+   of memory, the message goes to stderr. */
 static void send_to_logger(const fmi2CallbackFunctions* callbacks, const char* instance_name,
                            fmi2Status status, const char* category, const char* message)
 {
     if (!callbacks || !callbacks->logger) return;
-    size_t n = strlen(message), percents = 0;
-    for (size_t i = 0; i < n; ++i) percents += message[i] == '%';
-    char* escaped = malloc(n + percents + 1);
-    if (!escaped) return;
+    size_t n = strlen(message), doubled = 0;
+    for (size_t i = 0; i < n; ++i) doubled += message[i] == '%' || message[i] == '#';
+    char* escaped = malloc(n + doubled + 1);
+    if (!escaped) {
+        fprintf(stderr, "wetclutch FMU %s: out of memory for a log message: %s\n",
+                instance_name ? instance_name : "?", message);
+        return;
+    }
     char* out = escaped;
     for (size_t i = 0; i < n; ++i) {
         *out++ = message[i];
-        if (message[i] == '%') *out++ = '%';
+        if (message[i] == '%' || message[i] == '#') *out++ = message[i];
     }
     *out = '\0';
     callbacks->logger(callbacks->componentEnvironment, instance_name ? instance_name : "?",
                       status, category ? category : "", escaped);
     free(escaped);
+}
+
+/* A failure of fmi2Instantiate, before there is an instance: to the master's logger and to
+   stderr (a host may log nothing, and the instantiation returns NULL). */
+static void instantiate_failed(const fmi2CallbackFunctions* callbacks, const char* name,
+                               const char* message)
+{
+    send_to_logger(callbacks, name, fmi2Error, CATEGORY_ERROR, message);
+    fprintf(stderr, "wetclutch FMU %s: %s\n", name, message);
 }
 
 static void log_text(Instance* inst, fmi2Status status, const char* category, const char* text)
@@ -142,7 +157,8 @@ static int hex_digit(char ch)
     return -1;
 }
 
-/* file:///a%20b/resources, file:/a/resources or file://localhost/... -> /a b/resources. */
+/* file:///a%20b/resources, file:/a/resources or file://localhost/... -> /a b/resources:
+   1, 0 if it is not such a URI, -1 if the path does not fit in `size`. */
 static int resources_path(const char* uri, char* path, size_t size)
 {
     const char* p = uri;
@@ -151,7 +167,8 @@ static int resources_path(const char* uri, char* path, size_t size)
     else if (strncmp(p, "file:/", 6) == 0) p += 5;
     else if (p[0] != '/') return 0;
     size_t n = 0;
-    for (; *p && n + 1 < size; ++p) {
+    for (; *p; ++p) {
+        if (n + 1 >= size) return -1; /* longer than the buffer: never a truncated path */
         if (p[0] == '%' && hex_digit(p[1]) >= 0 && hex_digit(p[2]) >= 0) {
             path[n++] = (char)(hex_digit(p[1]) * 16 + hex_digit(p[2]));
             p += 2;
@@ -164,11 +181,13 @@ static int resources_path(const char* uri, char* path, size_t size)
     return n > 0;
 }
 
-/* Without a resource location: <this binary>/../../resources (the FMU's own layout). */
+/* Without a resource location: <this binary>/../../resources (the FMU's own layout); 1, 0
+   if this binary's path is unknown, -1 if it does not fit in `size`. */
 static int resources_beside_binary(char* path, size_t size)
 {
     Dl_info info;
     if (!dladdr((void*)&resources_beside_binary, &info) || !info.dli_fname) return 0;
+    if (strlen(info.dli_fname) + strlen("/resources") >= size) return -1;
     snprintf(path, size, "%s", info.dli_fname);
     for (int up = 0; up < 3; ++up) {
         char* slash = strrchr(path, '/');
@@ -302,7 +321,14 @@ static int load_slave_class(Instance* inst, const char* module_name)
     if (sys) py->Py_DecRef(sys);
     PyObject* module = py->PyImport_ImportModule(module_name);
     if (!module) {
-        instance_python_failed(inst, "fmi2Instantiate (import of the slave module)");
+        char* text = python_exception_text(py);
+        const char* hint = python_runtime_hint();
+        char message[MESSAGE_SIZE];
+        snprintf(message, sizeof(message), "fmi2Instantiate: the slave module %s cannot be "
+                 "imported%s%s: %s", module_name, hint[0] ? "; " : "", hint, text);
+        free(text);
+        instance_log(inst, fmi2Error, CATEGORY_ERROR, "%s", message);
+        fprintf(stderr, "wetclutch FMU %s: %s\n", inst->instance_name, message);
         return 0;
     }
     char error[512] = "";
@@ -311,6 +337,8 @@ static int load_slave_class(Instance* inst, const char* module_name)
     if (!inst->slave_class) {
         instance_log(inst, fmi2Error, CATEGORY_ERROR, "fmi2Instantiate: module %s: %s",
                      module_name, error);
+        fprintf(stderr, "wetclutch FMU %s: fmi2Instantiate: module %s: %s\n",
+                inst->instance_name, module_name, error);
         return 0;
     }
     return 1;
@@ -326,41 +354,64 @@ static void free_instance_memory(Instance* inst)
     free(inst);
 }
 
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String fmuResourceLocation,
+/* The guid attribute of <resources>/../modelDescription.xml (the FMU's own, beside its
+   resources folder in the extracted FMU) into guid; 0 if the file or attribute is missing. */
+static int model_guid(const char* resources, char* guid, size_t size)
+{
+    char name[PATH_SIZE + 32], head[16384];
+    if (snprintf(name, sizeof(name), "%s/../modelDescription.xml", resources)
+        >= (int)sizeof(name))
+        return 0;
+    FILE* f = fopen(name, "r");
+    if (!f) return 0;
+    size_t n = fread(head, 1, sizeof(head) - 1, f);
+    fclose(f);
+    head[n] = '\0';
+    const char* root = strstr(head, "<fmiModelDescription");
+    const char* attr = root ? strstr(root, " guid=\"") : NULL;
+    const char* close = root ? strchr(root, '>') : NULL;
+    if (!attr || (close && attr > close)) return 0;
+    attr += 7;
+    const char* quote = strchr(attr, '"');
+    if (!quote || (size_t)(quote - attr) >= size) return 0;
+    memcpy(guid, attr, (size_t)(quote - attr));
+    guid[quote - attr] = '\0';
+    return 1;
+}
+
+/* Where the FMU is and what it is: resources folder, slave module, GUID; "" or a message. */
+static void locate_fmu(fmi2String fmuGUID, fmi2String fmuResourceLocation, char* resources,
+                       char* module_name, size_t module_size, char* error, size_t error_size)
+{
+    int found = fmuResourceLocation ? resources_path(fmuResourceLocation, resources, PATH_SIZE)
+                                    : resources_beside_binary(resources, PATH_SIZE);
+    char guid[256];
+    if (found < 0) {
+        snprintf(error, error_size, "fmi2Instantiate: the resources path of '%.1000s' is longer "
+                 "than %d bytes (extract the FMU to a shorter path)",
+                 fmuResourceLocation ? fmuResourceLocation : "(this binary's folder)",
+                 PATH_SIZE - 1);
+    } else if (!found) {
+        snprintf(error, error_size, "fmi2Instantiate: resource location '%s' is not a file: "
+                 "URI of a local folder", fmuResourceLocation ? fmuResourceLocation : "(NULL)");
+    } else if (!read_first_line(resources, "slavemodule.txt", module_name, module_size)) {
+        snprintf(error, error_size, "fmi2Instantiate: %s/slavemodule.txt is missing or "
+                 "empty (not an FMU of this project?)", resources);
+    } else if (!fmuGUID) {
+        snprintf(error, error_size, "fmi2Instantiate: fmuGUID is NULL (pass the guid of "
+                 "modelDescription.xml)");
+    } else if (model_guid(resources, guid, sizeof(guid)) && strcmp(guid, fmuGUID) != 0) {
+        snprintf(error, error_size, "fmi2Instantiate: fmuGUID '%.300s' is not this FMU's "
+                 "'%s' (%s/../modelDescription.xml): the master read another FMU's model "
+                 "description", fmuGUID, guid, resources);
+    }
+}
+
+/* A new instance's memory, or NULL (out of memory). */
+static Instance* new_instance(const PyApi* py, const char* name, const char* resources,
                               const fmi2CallbackFunctions* functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn)
 {
-    (void)fmuGUID; /* pythonfmu writes a new GUID per build; nothing to compare it with */
-    const char* name = instanceName ? instanceName : "?";
-    if (!functions) return NULL;
-    if (!instanceName || fmuType != fmi2CoSimulation) {
-        send_to_logger(functions, name, fmi2Error, CATEGORY_ERROR,
-                       !instanceName ? "fmi2Instantiate: instanceName is NULL"
-                                     : "fmi2Instantiate: this FMU supports Co-Simulation only "
-                                       "(fmuType must be fmi2CoSimulation)");
-        return NULL;
-    }
-    char resources[PATH_SIZE], module_name[256], error[2048] = "";
-    if (!((fmuResourceLocation && resources_path(fmuResourceLocation, resources, PATH_SIZE))
-          || (!fmuResourceLocation && resources_beside_binary(resources, PATH_SIZE)))) {
-        snprintf(error, sizeof(error), "fmi2Instantiate: resource location '%s' is not a file: "
-                 "URI of a local folder", fmuResourceLocation ? fmuResourceLocation : "(NULL)");
-    } else if (!read_first_line(resources, "slavemodule.txt", module_name, sizeof(module_name))) {
-        snprintf(error, sizeof(error), "fmi2Instantiate: %s/slavemodule.txt is missing or "
-                 "empty (not an FMU of this project?)", resources);
-    }
-    PyOrigin origin = PY_ORIGIN_NONE;
-    const char* info = "";
-    char why[2048] = "";
-    const PyApi* py = error[0] ? NULL
-                               : python_runtime_acquire(resources, why, sizeof(why), &origin,
-                                                        &info);
-    if (!py) {
-        if (!error[0]) snprintf(error, sizeof(error), "fmi2Instantiate: no Python: %s", why);
-        send_to_logger(functions, name, fmi2Error, CATEGORY_ERROR, error);
-        return NULL;
-    }
     Instance* inst = calloc(1, sizeof(Instance));
     if (!inst) return NULL;
     inst->magic = INSTANCE_MAGIC;
@@ -370,6 +421,50 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->callbacks = *functions;
     inst->visible = visible;
     inst->logging_on = loggingOn;
+    if (!inst->instance_name || !inst->resources) {
+        free_instance_memory(inst);
+        return NULL;
+    }
+    return inst;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions* functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    const char* name = instanceName ? instanceName : "?";
+    if (!functions) {
+        fprintf(stderr, "wetclutch FMU %s: fmi2Instantiate: functions (the callbacks) is NULL\n",
+                name);
+        return NULL;
+    }
+    if (!instanceName || fmuType != fmi2CoSimulation) {
+        instantiate_failed(functions, name,
+                           !instanceName ? "fmi2Instantiate: instanceName is NULL"
+                                         : "fmi2Instantiate: this FMU supports Co-Simulation "
+                                           "only (fmuType must be fmi2CoSimulation)");
+        return NULL;
+    }
+    char resources[PATH_SIZE], module_name[256], error[4096] = "";
+    locate_fmu(fmuGUID, fmuResourceLocation, resources, module_name, sizeof(module_name),
+               error, sizeof(error));
+    PyOrigin origin = PY_ORIGIN_NONE;
+    const char* info = "";
+    char why[4096] = "";
+    const PyApi* py = error[0] ? NULL
+                               : python_runtime_acquire(resources, why, sizeof(why), &origin,
+                                                        &info);
+    if (!py) {
+        if (!error[0]) snprintf(error, sizeof(error), "fmi2Instantiate: no Python: %s", why);
+        instantiate_failed(functions, name, error);
+        return NULL;
+    }
+    Instance* inst = new_instance(py, name, resources, functions, visible, loggingOn);
+    if (!inst) {
+        instantiate_failed(functions, name, "fmi2Instantiate: out of memory for the instance");
+        return NULL;
+    }
     int gil = py->PyGILState_Ensure();
     int ok = load_slave_class(inst, module_name) && create_slave(inst, "fmi2Instantiate");
     if (ok) {
@@ -439,11 +534,23 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     if (py->PyErr_Occurred()) py->PyErr_Clear();
     py->PyGILState_Release(gil);
     if (status != fmi2OK) return status;
+    /* the new list is complete before it replaces the old one: a failed allocation keeps the
+       previous setting (an empty list would mean "every category") and says so */
+    char** copy = nCategories ? calloc(nCategories, sizeof(char*)) : NULL;
+    int complete = nCategories == 0 || copy != NULL;
+    for (size_t i = 0; copy && i < nCategories; ++i)
+        if (!(copy[i] = strdup(categories[i]))) complete = 0;
+    if (!complete) {
+        for (size_t i = 0; copy && i < nCategories; ++i) free(copy[i]);
+        free(copy);
+        instance_log(inst, fmi2Error, CATEGORY_ERROR, "fmi2SetDebugLogging: out of memory for "
+                     "%zu categories; the previous logging setting is kept", nCategories);
+        return fmi2Error;
+    }
     for (int i = 0; i < inst->n_categories; ++i) free(inst->categories[i]);
     free(inst->categories);
-    inst->categories = nCategories ? calloc(nCategories, sizeof(char*)) : NULL;
-    inst->n_categories = inst->categories ? (int)nCategories : 0;
-    for (int i = 0; i < inst->n_categories; ++i) inst->categories[i] = strdup(categories[i]);
+    inst->categories = copy;
+    inst->n_categories = (int)nCategories;
     inst->logging_on = loggingOn;
     return fmi2OK;
 }

@@ -1,7 +1,8 @@
 /*
  * One FMU instance of the project's FMI 2.0 Co-Simulation binary: the C side of a pythonfmu
- * slave object (the fmu_src slave modules).  Shared by fmi2_cosim.c (lifecycle, values, doStep) and
- * fmi2_state.c (FMU state, status inquiries, the functions this FMU does not provide).
+ * slave object (the fmu_src slave modules).  Shared by fmi2_cosim.c (lifecycle, modes, doStep,
+ * logging), fmi2_values.c (get/set of Real, Integer, Boolean, String) and fmi2_state.c (FMU
+ * state, status inquiries, the functions this FMU does not provide).
  *
  * Status contract (docs/FMU.md): the status of a call is the worst of
  *   - the call itself: a Python exception -> fmi2Error (the traceback is logged), a do_step
@@ -57,7 +58,7 @@ typedef struct {
 /* The instance behind c, or NULL (nothing can be logged without one). */
 Instance* instance_of(fmi2Component c);
 
-/* Send one message to the master's logger, subject to the filter above. */
+/* Send one message to the master's logger, subject to the filter above ('%' and '#' escaped). */
 void instance_log(Instance* inst, fmi2Status status, const char* category, const char* format,
                   ...) __attribute__((format(printf, 4, 5)));
 

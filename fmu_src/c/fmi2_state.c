@@ -45,6 +45,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* FMUstate)
         *FMUstate = state;
     } else if (saved) {
         py->Py_DecRef(saved);
+        instance_log(inst, fmi2Error, "logStatusError", "fmi2GetFMUstate: out of memory for "
+                     "the state");
         status = fmi2Error;
     }
     status = instance_drain_log(inst, status);
@@ -163,6 +165,30 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
     return status;
 }
 
+/* 0 (and the reason logged) when the slave's _fmu_state_from_bytes answered an invalid state:
+   its dict has format "invalid" and a reason (wetclutch_fmu_common.ProjectSlave).  Refused
+   here, so a master learns at deserialization, not at fmi2SetFMUstate, that the bytes are not
+   a state of this FMU.  GIL held. */
+static int state_is_valid(Instance* inst, PyObject* restored)
+{
+    const PyApi* py = inst->py;
+    if (!py->PyObject_HasAttrString(restored, "get")) return 1; /* not a dict: the slave's own */
+    PyObject* format = instance_call(inst, restored, "get", py->Py_BuildValue("(s)", "format"));
+    char text[64] = "";
+    if (format) python_str(py, format, text, sizeof(text));
+    if (format) py->Py_DecRef(format);
+    if (py->PyErr_Occurred()) py->PyErr_Clear();
+    if (strcmp(text, "invalid") != 0) return 1;
+    PyObject* reason = instance_call(inst, restored, "get", py->Py_BuildValue("(s)", "reason"));
+    char why[1024] = "";
+    if (reason) python_str(py, reason, why, sizeof(why));
+    if (reason) py->Py_DecRef(reason);
+    if (py->PyErr_Occurred()) py->PyErr_Clear();
+    instance_log(inst, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: the bytes are not "
+                 "a serialized state of this FMU %s", why);
+    return 0;
+}
+
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate* FMUstate)
 {
@@ -180,7 +206,15 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                                                py->Py_BuildValue("(O)", bytes))
                                : NULL;
     fmi2Status status = restored ? fmi2OK : instance_python_failed(inst, "fmi2DeSerializeFMUstate");
+    if (restored && !state_is_valid(inst, restored)) { /* logged */
+        py->Py_DecRef(restored);
+        restored = NULL;
+        status = fmi2Error;
+    }
     FmuState* state = restored ? calloc(1, sizeof(FmuState)) : NULL;
+    if (restored && !state)
+        instance_log(inst, fmi2Error, "logStatusError", "fmi2DeSerializeFMUstate: out of "
+                     "memory for the state");
     if (state) {
         state->magic = STATE_MAGIC;
         state->state = restored;

@@ -5,6 +5,7 @@
  */
 #include "fmi2_instance.h"
 
+#include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -21,8 +22,14 @@ static const char* const SET_FUNCTION[] = {"fmi2SetReal", "fmi2SetInteger", "fmi
 static PyObject* reference_list(const PyApi* py, const fmi2ValueReference vr[], size_t nvr)
 {
     PyObject* list = py->PyList_New((Py_ssize_t)nvr);
-    for (size_t i = 0; list && i < nvr; ++i)
-        py->PyList_SetItem(list, (Py_ssize_t)i, py->PyLong_FromLong((long)vr[i]));
+    for (size_t i = 0; list && i < nvr; ++i) {
+        PyObject* item = py->PyLong_FromLong((long)vr[i]);
+        if (!item) { /* out of memory: no list with a NULL item (exception pending) */
+            py->Py_DecRef(list);
+            return NULL;
+        }
+        py->PyList_SetItem(list, (Py_ssize_t)i, item);
+    }
     return list;
 }
 
@@ -52,7 +59,8 @@ static PyObject* references(Instance* inst, Kind kind, int slot, const fmi2Value
     return list;
 }
 
-/* One value of `result` into out[i]; 0 when it has the wrong type (exception pending). */
+/* One value of `result` into out[i]; 0 when it has the wrong type (exception pending), -1 when
+   it does not fit (logged). */
 static int store_value(Instance* inst, Kind kind, PyObject* item, void* out, size_t i)
 {
     const PyApi* py = inst->py;
@@ -60,9 +68,16 @@ static int store_value(Instance* inst, Kind kind, PyObject* item, void* out, siz
     case KIND_REAL:
         ((fmi2Real*)out)[i] = py->PyFloat_AsDouble(item);
         break;
-    case KIND_INTEGER:
-        ((fmi2Integer*)out)[i] = (fmi2Integer)py->PyLong_AsLong(item);
+    case KIND_INTEGER: {
+        long value = py->PyLong_AsLong(item);
+        if (value < INT_MIN || value > INT_MAX) { /* no exception to report: say it here */
+            instance_log(inst, fmi2Error, "logStatusError", "fmi2GetInteger: the slave's value "
+                         "%ld does not fit an fmi2Integer (%d..%d)", value, INT_MIN, INT_MAX);
+            return -1;
+        }
+        ((fmi2Integer*)out)[i] = (fmi2Integer)value;
         break;
+    }
     case KIND_BOOLEAN: {
         int truth = py->PyObject_IsTrue(item);
         ((fmi2Boolean*)out)[i] = truth == 1 ? fmi2True : fmi2False;
@@ -111,8 +126,9 @@ static fmi2Status get_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     } else {
         for (size_t i = 0; i < nvr && status == fmi2OK; ++i) {
             PyObject* item = py->PySequence_GetItem(result, (Py_ssize_t)i);
-            if (!item || !store_value(inst, kind, item, out, i))
-                status = instance_python_failed(inst, GET_FUNCTION[kind]);
+            int stored = item ? store_value(inst, kind, item, out, i) : 0;
+            if (stored < 0) status = fmi2Error; /* logged by store_value */
+            else if (!stored) status = instance_python_failed(inst, GET_FUNCTION[kind]);
             if (item && keep) py->PyList_SetItem(keep, (Py_ssize_t)i, item); /* steals */
             else if (item) py->Py_DecRef(item);
         }
@@ -152,8 +168,15 @@ static fmi2Status set_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     int gil = py->PyGILState_Ensure();
     PyObject* vrs = references(inst, kind, 1, vr, nvr);
     PyObject* list = py->PyList_New((Py_ssize_t)nvr);
-    for (size_t i = 0; list && i < nvr; ++i)
-        py->PyList_SetItem(list, (Py_ssize_t)i, value_object(py, kind, values, i));
+    for (size_t i = 0; list && i < nvr; ++i) {
+        PyObject* item = value_object(py, kind, values, i);
+        if (!item) { /* out of memory (exception pending): no list with a NULL item */
+            py->Py_DecRef(list);
+            list = NULL;
+            break;
+        }
+        py->PyList_SetItem(list, (Py_ssize_t)i, item);
+    }
     PyObject* args = (vrs && list) ? py->Py_BuildValue("(OO)", vrs, list) : NULL;
     if (vrs) py->Py_DecRef(vrs);
     if (list) py->Py_DecRef(list);

@@ -37,13 +37,19 @@ static PyApi api;
 static int api_ready = 0;
 static PyOrigin runtime_origin = PY_ORIGIN_NONE;
 static char runtime_info[2 * TEXT_SIZE];
-/* Py_SetProgramName/Py_SetPythonHome keep the pointers: the strings live as long as the
-   process (this binary is never unloaded while Python runs code it started). */
-static wchar_t* program_name_w = NULL;
+/* Py_SetPythonHome keeps the pointer: the string lives as long as the process (this binary is
+   never unloaded while Python runs code it started). */
 static wchar_t* home_w = NULL;
+/* A failed start is final for the process; later acquisitions repeat its message. */
+static int start_failed = 0;
+static char start_error[TEXT_SIZE];
+/* python_runtime_hint(): the environment this binary started, for import failures. */
+static char runtime_hint[2 * TEXT_SIZE];
+/* PyConfig is opaque here (no Python.h): a buffer larger than any CPython's (3.11: ~500 B). */
+static _Alignas(16) unsigned char config_buffer[16384];
 
 static const char* const SYMBOLS[] = {
-    "Py_IsInitialized", "Py_InitializeEx", "PyEval_SaveThread", "PyGILState_Ensure",
+    "Py_IsInitialized", "PyEval_SaveThread", "PyGILState_Ensure",
     "PyGILState_Release", "Py_GetVersion", "Py_DecodeLocale", "PyImport_ImportModule",
     "PyObject_GetAttrString", "PyObject_HasAttrString", "PyObject_CallObject", "PyObject_Call",
     "Py_BuildValue", "PyObject_IsTrue", "PyObject_IsSubclass", "PyObject_IsInstance",
@@ -53,10 +59,11 @@ static const char* const SYMBOLS[] = {
     "PyLong_AsLong", "PyFloat_FromDouble", "PyFloat_AsDouble", "PyBool_FromLong",
     "PyUnicode_FromString", "PyUnicode_AsUTF8AndSize", "PyBytes_FromStringAndSize",
     "PyBytes_AsStringAndSize", "PyErr_Occurred", "PyErr_Fetch", "PyErr_NormalizeException",
-    "PyErr_Clear",
+    "PyErr_Clear", "PyConfig_InitIsolatedConfig", "PyConfig_SetBytesArgv",
+    "Py_InitializeFromConfig", "PyConfig_Clear",
 };
-/* Optional: resolved when present, NULL otherwise (the last two members of PyApi). */
-static const char* const OPTIONAL_SYMBOLS[] = {"Py_SetProgramName", "Py_SetPythonHome"};
+/* Optional: resolved when present, NULL otherwise (the last member of PyApi). */
+static const char* const OPTIONAL_SYMBOLS[] = {"Py_SetPythonHome"};
 
 #define N_REQUIRED (sizeof(SYMBOLS) / sizeof(SYMBOLS[0]))
 #define N_OPTIONAL (sizeof(OPTIONAL_SYMBOLS) / sizeof(OPTIONAL_SYMBOLS[0]))
@@ -168,43 +175,116 @@ static void extend_sys_path(const RecordedEnvironment* env)
     if (site) api.Py_DecRef(site);
 }
 
+/* "3.11" of a version text ("3.11.7 (main, ...)"); "" if there is none. */
+static void major_minor(const char* version, char* out, size_t size)
+{
+    int major = 0, minor = 0;
+    if (version && sscanf(version, "%d.%d", &major, &minor) == 2)
+        snprintf(out, size, "%d.%d", major, minor);
+    else
+        copy_text(out, size, "");
+}
+
+/* The interpreter's PyStatus as a sentence (an error or an exit request). */
+static void status_text(PyStatusValue status, char* out, size_t size)
+{
+    if (status.type == 2)
+        snprintf(out, size, "CPython asked to exit with status %d", status.exitcode);
+    else
+        snprintf(out, size, "%s%s%s", status.func ? status.func : "",
+                 status.func ? ": " : "", status.err_msg ? status.err_msg : "unknown error");
+}
+
 /* Start the interpreter like the recorded executable would; caller holds runtime_lock.
-   On return the GIL is released (the main thread state is saved and kept forever). */
+   Isolated configuration: the host's PYTHONHOME/PYTHONPATH/user site cannot redirect it, and
+   a failure comes back as a status (a message), never as an exit of the host.  On return the
+   GIL is released (the main thread state is saved and kept forever). */
 static int start_interpreter(const RecordedEnvironment* env, const char* source, char* error,
                              size_t size)
 {
-    const char* executable = choose(ENV_EXECUTABLE, env->executable);
-    const char* home = getenv(ENV_HOME);
-    if (executable[0] && access(executable, X_OK) != 0) {
-        /* the build's interpreter is gone (deleted venv): fall back to the recorded home */
-        executable = "";
-        if (!home || !*home) home = env->home;
-    }
-    if (api.Py_SetProgramName && executable[0]) {
-        program_name_w = api.Py_DecodeLocale(executable, NULL);
-        if (program_name_w) api.Py_SetProgramName(program_name_w);
-    }
-    if (home && *home) {
-        if (api.Py_SetPythonHome) {
-            home_w = api.Py_DecodeLocale(home, NULL);
-            if (home_w) api.Py_SetPythonHome(home_w);
-        } else if (!getenv("PYTHONHOME")) {
-            setenv("PYTHONHOME", home, 0); /* no legacy configuration API in this Python */
-        }
-    } else if (!api.Py_SetProgramName && env->home[0] && !getenv("PYTHONHOME")) {
-        setenv("PYTHONHOME", env->home, 0);
-    }
-    api.Py_InitializeEx(0); /* 0: leave the host's signal handlers alone */
-    if (!api.Py_IsInitialized()) {
-        snprintf(error, size, "Py_InitializeEx failed (program name '%s', home '%s')",
-                 executable, home ? home : "");
+    char recorded_mm[16], library_mm[16];
+    major_minor(env->version, recorded_mm, sizeof(recorded_mm));
+    major_minor(api.Py_GetVersion(), library_mm, sizeof(library_mm));
+    const char* chosen_executable = getenv(ENV_EXECUTABLE);
+    int executable_overridden = chosen_executable && *chosen_executable;
+    int same_version = !recorded_mm[0] || strcmp(recorded_mm, library_mm) == 0;
+    if (!same_version && !executable_overridden) {
+        snprintf(error, size, "libpython %s is Python %s, but the FMU's environment is Python %s "
+                 "(recorded executable %s): its site-packages cannot be imported by %s. Unset %s, "
+                 "or set %s to a Python %s interpreter that has numpy, scipy, numba and "
+                 "pythonfmu installed (docs/FMU.md)", source, library_mm, recorded_mm,
+                 env->executable[0] ? env->executable : "(none)", library_mm, ENV_LIBRARY,
+                 ENV_EXECUTABLE, library_mm);
         return 0;
     }
-    extend_sys_path(env);
+    const char* executable = choose(ENV_EXECUTABLE, env->executable);
+    const char* home = getenv(ENV_HOME);
+    const char* home_source = ENV_HOME;
+    int executable_gone = executable[0] && access(executable, X_OK) != 0;
+    if (executable_gone && executable_overridden) {
+        snprintf(error, size, "%s=%s is not an executable file; set it to a Python %s "
+                 "interpreter with the FMU's packages (or unset it to use the recorded %s)",
+                 ENV_EXECUTABLE, executable, library_mm,
+                 env->executable[0] ? env->executable : "environment");
+        return 0;
+    }
+    if (executable_gone) {
+        /* the build's interpreter is gone (deleted venv): start from the recorded home; the
+           import of the slave then says what is missing (python_runtime_hint) */
+        snprintf(runtime_hint, sizeof(runtime_hint), "the FMU was built with %.1000s (Python %s), "
+                 "which no longer exists; Python was started from its home %.1000s without that "
+                 "environment's packages. Set %s to a Python %s interpreter that has numpy, "
+                 "scipy, numba and pythonfmu installed, or rebuild the FMU (docs/FMU.md)",
+                 executable, env->version, env->home[0] ? env->home : "(none recorded)",
+                 ENV_EXECUTABLE, library_mm);
+        executable = "";
+        if (!home || !*home) {
+            home = env->home;
+            home_source = "the recorded home";
+        }
+    } else {
+        snprintf(runtime_hint, sizeof(runtime_hint), "the FMU runs the Python environment of "
+                 "%s%s (Python %s); set %s to a Python %s interpreter that has numpy, scipy, "
+                 "numba and pythonfmu installed (docs/FMU.md)",
+                 executable[0] ? executable : "(none)",
+                 executable_overridden ? " (from " ENV_EXECUTABLE ")" : "", library_mm,
+                 ENV_EXECUTABLE, library_mm);
+    }
+    char argv0[TEXT_SIZE];
+    if (executable[0]) copy_text(argv0, sizeof(argv0), executable);
+    else if (home && *home) /* no executable: CPython finds its prefix from this path */
+        snprintf(argv0, sizeof(argv0), "%.4000s/bin/python%s", home, library_mm);
+    else copy_text(argv0, sizeof(argv0), "python3");
+    if (home && *home && api.Py_SetPythonHome) {
+        home_w = api.Py_DecodeLocale(home, NULL);
+        if (home_w) api.Py_SetPythonHome(home_w);
+    }
+    void* config = config_buffer;
+    api.PyConfig_InitIsolatedConfig(config); /* also: the host's signal handlers stay */
+    char* argv[] = {argv0, NULL};
+    PyStatusValue status = api.PyConfig_SetBytesArgv(config, 1, argv);
+    if (status.type == 0) status = api.Py_InitializeFromConfig(config);
+    api.PyConfig_Clear(config);
+    if (status.type != 0 || !api.Py_IsInitialized()) {
+        char why[1024];
+        status_text(status, why, sizeof(why));
+        snprintf(error, size, "Python %s from %s did not start: %s (program name %s, home %s%s%s%s"
+                 "). Unset %s, or set %s to a Python %s interpreter with the FMU's packages "
+                 "(recorded: %s; docs/FMU.md)", library_mm, source, why, argv0,
+                 home && *home ? home : "from the program name",
+                 home && *home ? " from " : "", home && *home ? home_source : "",
+                 getenv("PYTHONHOME") ? "; PYTHONHOME is ignored" : "", ENV_HOME,
+                 ENV_EXECUTABLE, library_mm, env->executable[0] ? env->executable : "(none)");
+        return 0;
+    }
+    if (same_version) extend_sys_path(env);
+    const char* pythonhome = getenv("PYTHONHOME");
     snprintf(runtime_info, sizeof(runtime_info),
-             "started Python %.40s from %.1000s (program name %.1000s%s%.1000s)", api.Py_GetVersion(),
-             source, executable[0] ? executable : "(none)",
-             home && *home ? ", home " : "", home && *home ? home : "");
+             "started Python %.40s from %.1000s (isolated; program name %.1000s%s%.1000s%s%s%s)",
+             api.Py_GetVersion(), source, argv0, home && *home ? ", home " : "",
+             home && *home ? home : "",
+             same_version ? "" : "; the recorded sys.path of another Python version skipped",
+             pythonhome ? "; PYTHONHOME ignored: " : "", pythonhome ? pythonhome : "");
     api.PyEval_SaveThread();
     return 1;
 }
@@ -220,15 +300,25 @@ static void* open_library(const RecordedEnvironment* env, char* error, size_t si
     }
     /* RTLD_GLOBAL: extension modules (numpy, llvmlite) resolve Py* from the global scope */
     void* handle = dlopen(library, RTLD_NOW | RTLD_GLOBAL);
-    if (!handle)
-        snprintf(error, size, "cannot load libpython %s: %s (set %s to a libpython %s)",
-                 library, dlerror(), ENV_LIBRARY, env->version);
+    if (!handle) {
+        const char* from = getenv(ENV_LIBRARY) && *getenv(ENV_LIBRARY)
+                               ? "from " ENV_LIBRARY : "recorded in resources/" ENVIRONMENT_FILE;
+        snprintf(error, size, "cannot load libpython %s (%s): %s. Set %s to the shared "
+                 "libpython of a Python %s with numpy, scipy, numba and pythonfmu (and %s to "
+                 "its interpreter), or rebuild the FMU (docs/FMU.md)", library, from, dlerror(),
+                 ENV_LIBRARY, env->version[0] ? env->version : "3", ENV_EXECUTABLE);
+    }
     return handle;
 }
 
 static int acquire_locked(const char* resources_dir, char* error, size_t size)
 {
     if (api_ready) return 1;
+    if (start_failed) {
+        snprintf(error, size, "%s (an earlier start in this process failed; CPython cannot be "
+                 "started twice)", start_error);
+        return 0;
+    }
     RecordedEnvironment env;
     read_environment(resources_dir, &env);
     /* Python's symbols already in the global scope (a Python host, a host linked with
@@ -251,6 +341,10 @@ static int acquire_locked(const char* resources_dir, char* error, size_t size)
     } else if (ok) {
         ok = start_interpreter(&env, source, error, size);
         runtime_origin = ok ? PY_ORIGIN_STARTED : PY_ORIGIN_NONE;
+        if (!ok) {
+            start_failed = 1; /* the attempt may have half-initialised CPython */
+            copy_text(start_error, sizeof(start_error), error);
+        }
     }
     free_environment(&env);
     api_ready = ok;
@@ -266,6 +360,11 @@ const PyApi* python_runtime_acquire(const char* resources_dir, char* error, size
     if (origin) *origin = runtime_origin;
     if (info) *info = runtime_info;
     return ok ? &api : NULL;
+}
+
+const char* python_runtime_hint(void)
+{
+    return runtime_origin == PY_ORIGIN_STARTED ? runtime_hint : "";
 }
 
 void python_str(const PyApi* py, PyObject* obj, char* buf, size_t size)

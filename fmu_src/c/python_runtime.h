@@ -10,10 +10,16 @@
  *   modules (numpy, numba, llvmlite) find its symbols.
  * - An interpreter that is already initialised is never initialised again and never
  *   finalised: every call takes the GIL with PyGILState_Ensure/Release.
- * - An interpreter this binary starts is configured like the recorded executable
- *   (program name, hence its venv and site-packages), with the recorded sys.path entries
- *   added, and is never finalised: the process exit tears it down with the process, which
- *   cannot race the static destructors of libstdc++ or LLVM (libllvmlite.so).
+ * - An interpreter this binary starts gets an isolated configuration
+ *   (PyConfig_InitIsolatedConfig + Py_InitializeFromConfig, whose status is checked: a
+ *   failure is a message, never an exit of the host; PYTHONHOME, PYTHONPATH and the user's
+ *   site folder are ignored), program name = the recorded executable (hence its venv and
+ *   site-packages), and the recorded sys.path entries added only when the library's
+ *   major.minor version is the recorded one.  It is never finalised: the process exit tears
+ *   it down with the process, which cannot race the static destructors of libstdc++ or LLVM
+ *   (libllvmlite.so).
+ * - A start that failed is not retried in the same process (a half-initialised CPython
+ *   cannot be initialised again): later instantiations get the same message.
  * Only types, no Python.h: objects are opaque pointers, the GIL state an int.
  */
 #ifndef WETCLUTCH_PYTHON_RUNTIME_H
@@ -25,11 +31,17 @@
 
 typedef struct PyObjectOpaque PyObject;
 typedef ssize_t Py_ssize_t;
+/* PyStatus of the C API (same layout in CPython 3.8 .. 3.13): _type 0 ok, 1 error, 2 exit. */
+typedef struct {
+    int type;
+    const char* func;
+    const char* err_msg;
+    int exitcode;
+} PyStatusValue;
 
 /* The C API functions used, in the order of the symbol table in python_runtime.c. */
 typedef struct {
     int (*Py_IsInitialized)(void);
-    void (*Py_InitializeEx)(int);
     void* (*PyEval_SaveThread)(void);
     int (*PyGILState_Ensure)(void);
     void (*PyGILState_Release)(int);
@@ -71,8 +83,14 @@ typedef struct {
     void (*PyErr_Fetch)(PyObject**, PyObject**, PyObject**);
     void (*PyErr_NormalizeException)(PyObject**, PyObject**, PyObject**);
     void (*PyErr_Clear)(void);
-    /* legacy pre-initialisation configuration (present up to at least CPython 3.12) */
-    void (*Py_SetProgramName)(const wchar_t*);
+    /* the initialisation configuration (PEP 587, CPython >= 3.8); PyConfig is an opaque
+       buffer filled by PyConfig_InitIsolatedConfig, PyStatus returned by value */
+    void (*PyConfig_InitIsolatedConfig)(void*);
+    PyStatusValue (*PyConfig_SetBytesArgv)(void*, Py_ssize_t, char* const*);
+    PyStatusValue (*Py_InitializeFromConfig)(const void*);
+    void (*PyConfig_Clear)(void*);
+    /* optional: legacy pre-initialisation home (CPython <= 3.12 at least); honoured by
+       Py_InitializeFromConfig when PyConfig.home is unset */
     void (*Py_SetPythonHome)(const wchar_t*);
 } PyApi;
 
@@ -91,6 +109,14 @@ typedef enum {
  */
 const PyApi* python_runtime_acquire(const char* resources_dir, char* error, size_t error_size,
                                     PyOrigin* origin, const char** info);
+
+/*
+ * What the FMU's Python environment is and how to fix it, for a message after a failed import
+ * of the slave module (e.g. a deleted build venv): the recorded executable, whether it still
+ * exists, and the variable that selects another (WETCLUTCH_PYTHON_EXECUTABLE).  "" when the
+ * interpreter is the host's own.
+ */
+const char* python_runtime_hint(void);
 
 /*
  * The pending Python exception as text (type, message and traceback), cleared; the caller
