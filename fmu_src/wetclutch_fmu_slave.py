@@ -35,6 +35,7 @@ resources.
 
 from __future__ import annotations
 
+import json
 import math
 import traceback
 from pathlib import Path
@@ -55,6 +56,9 @@ MODEL_IDENTIFIER = "wetclutch"
 HERE = Path(__file__).resolve().parent
 #: The parameter set whose values are the FMU's start values (written by build_fmu.py).
 DEFAULT_PARAMETERS_FILE = "wetclutch_default_parameters.toml"
+#: Start values of the FMU's own parameters when they differ from fmu_parameter_starts()'s
+#: (JSON; written by build_fmu.py for the clutch of the coupled system).
+FMU_PARAMETERS_FILE = "wetclutch_fmu_parameters.json"
 STATE_FORMAT = "wetclutch-fmu-state"
 STATE_VERSION = 2
 #: the StepperState fields of the actuator lag's memory (MODEL.md 11b), serialized with it
@@ -63,6 +67,7 @@ LAG_MEMORY = ("p_piston", "p_lag0", "t_lag", "p_lag_control")
 CORE_ORIGIN = load_core()
 
 from wetclutch_core.interface import (  # noqa: E402
+    SHAFT_MODES,
     ShaftMode,
     check_operating_point,
     fmu_input_variables,
@@ -102,15 +107,13 @@ FRICTION_LAW_TYPE = EnumerationType("FrictionLaw", "friction coefficient law of 
 #: The FMU's own parameters (not ClutchParameters fields): name -> (kind, variability, unit,
 #: description); their start values come from :func:`fmu_parameter_starts`.
 FMU_PARAMETERS: dict[str, tuple[str, str, str | None, str]] = {
-    "external_output_shaft": (
-        "Boolean", "fixed", None,
-        "false: the clutch's own output shaft (inertia I_f, resistance torque T_r, MODEL.md 5); "
-        "true: the output speed is the input omega_out_ext (shaft modelled by another FMU)"),
-    "load_torque_input": (
-        "Boolean", "fixed", None,
-        "true: the own output shaft is the hub only, loaded by the input T_load of a compliant "
-        "driveline (I_f w2' = T_c + T_v - T_load, no T_r; docs/COSIMULATION.md); "
-        "excludes external_output_shaft"),
+    "shaft_mode": (
+        "Integer", "fixed", None,
+        "how the output shaft is modelled: own = the clutch's own shaft (inertia I_f, "
+        "resistance torque T_r, MODEL.md 5); imposed_speed = the output speed is the input "
+        "omega_out_ext (shaft modelled by another FMU); load_torque = the own shaft is the hub "
+        "only, loaded by the input T_load of a compliant driveline (I_f w2' = T_c + T_v - "
+        f"T_load, no T_r; docs/COSIMULATION.md) (code: {code_list(SHAFT_MODES)})"),
     "solver_rtol": (
         "Real", "fixed", "1",
         "relative tolerance of the Rosenbrock solver; every absolute tolerance scales with it "
@@ -122,10 +125,15 @@ FMU_PARAMETERS: dict[str, tuple[str, str, str | None, str]] = {
 
 
 def fmu_parameter_starts() -> dict[str, Any]:
-    """Start values of :data:`FMU_PARAMETERS`: the own shaft, the core's tolerances."""
-    return {"external_output_shaft": False, "load_torque_input": False,
-            "solver_rtol": SolverOptions().rtol,
-            "engaged_slip_fraction": MetricDefinitions().slip_fraction}
+    """Start values of :data:`FMU_PARAMETERS`: the own shaft, the core's tolerances; the
+    values build_fmu.py wrote into the FMU's resources (:data:`FMU_PARAMETERS_FILE`: the
+    coupled system's clutch in the .ssp) replace them."""
+    starts = {"shaft_mode": int(ShaftMode.OWN), "solver_rtol": SolverOptions().rtol,
+              "engaged_slip_fraction": MetricDefinitions().slip_fraction}
+    path = HERE / FMU_PARAMETERS_FILE
+    if path.is_file():
+        starts.update(json.loads(path.read_text(encoding="utf-8")))
+    return starts
 
 
 #: Outputs the FMU derives from the core's outputs: name -> (kind, variability, unit, text).
@@ -189,8 +197,11 @@ def build_catalogue(params: ClutchParameters) -> list[Variable]:
            for v in fmu_input_variables(params)]
     starts = fmu_parameter_starts()
     for name, (kind, variability, unit, text) in FMU_PARAMETERS.items():
+        low, high = {"Real": (0.0, None), "Integer": (min(SHAFT_MODES.values()),
+                                                      max(SHAFT_MODES.values()))}.get(kind,
+                                                                                   (None, None))
         out.append(Variable(name, kind, "parameter", variability, text, unit, starts[name],
-                            min_value=0.0 if kind == "Real" else None))
+                            min_value=low, max_value=high))
     out += [_model_parameter(f, params) for f in fields_info()]
     out += [Variable(v["name"], "Real", "output", "continuous", v["description"], v["unit"],
                      output_index=v["output_index"], display_unit=v["display_unit"])
@@ -246,17 +257,11 @@ class WetClutchSlave(ProjectSlave):
         return self._stepper
 
     def _shaft_mode(self) -> ShaftMode:
-        """The shaft mode the FMU parameters select (ValueError if they contradict)."""
-        v = self._values
-        if v["external_output_shaft"] and v["load_torque_input"]:
-            raise ValueError("external_output_shaft and load_torque_input are both true: "
-                             "choose one shaft mode")
-        return (ShaftMode.LOAD_TORQUE if v["load_torque_input"] else
-                ShaftMode.IMPOSED_SPEED if v["external_output_shaft"] else ShaftMode.OWN)
+        """The shaft mode of the FMU parameter ``shaft_mode`` (checked when set)."""
+        return ShaftMode(int(self._values["shaft_mode"]))
 
     def _held_inputs(self) -> dict[str, Any]:
-        """Keyword arguments of Stepper.set_inputs: every interface input and the shaft mode
-        (raises ValueError on a contradictory shaft configuration)."""
+        """Keyword arguments of Stepper.set_inputs: every interface input and the shaft mode."""
         held = {name: self._values[name] for name in self._input_names}
         held["shaft_mode"] = self._shaft_mode()
         return held
@@ -318,9 +323,12 @@ class WetClutchSlave(ProjectSlave):
             return self._error(f"solver_rtol = {value!r}: must be a number in (0, 1)")
         if var.name == "engaged_slip_fraction" and not (math.isfinite(value) and value >= 0.0):
             return self._error(f"engaged_slip_fraction = {value!r}: must be a number >= 0")
+        if var.name == "shaft_mode" and value not in SHAFT_MODES.values():
+            return self._error(f"shaft_mode = {value}: must be one of "
+                               + ", ".join(f"{c} ({n})" for n, c in SHAFT_MODES.items()))
         self._values[var.name] = value
         self._outputs = None
-        self._inputs_changed = True  # external_output_shaft, load_torque_input: the shaft mode
+        self._inputs_changed = True  # shaft_mode: another shaft model
         if var.name == "solver_rtol":
             self._stepper = None
         return None
@@ -341,10 +349,7 @@ class WetClutchSlave(ProjectSlave):
         (NaN in omega_out_ext with the own shaft); a used one that is not finite or outside the
         envelope is logged at once (fmi2Warning), and every doStep is discarded until a valid
         value is set."""
-        try:
-            mode = self._shaft_mode()
-        except ValueError:  # contradictory shaft flags: reported by the next doStep
-            mode = ShaftMode.OWN
+        mode = self._shaft_mode()
         if mode not in input_variable(var.name).used_in:
             self._values[var.name] = value
             return None

@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT / "fmu_src"))
 from wetclutch_fmu_slave import default_parameters  # noqa: E402
 
 import build_fmu  # noqa: E402
+from wetclutch_core.interface import ShaftMode  # noqa: E402
 from wetclutch_core.metrics import first_crossing_below  # noqa: E402
 from wetclutch_core.parameters import FRICTION_LAWS, fields_info  # noqa: E402
 from wetclutch_core.scenarios import nominal_scenario  # noqa: E402
@@ -217,11 +218,12 @@ def test_state_machine_by_hand_with_every_variable_type(md, unzipped):
     assert "not allowed in instantiated" in inst.messages[-1][1]
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
-    fmu.setBoolean([vr["external_output_shaft"]], [False])
+    fmu.setInteger([vr["shaft_mode"]], [int(ShaftMode.OWN)])
     fmu.setInteger([vr["friction_law"]], [FRICTION_LAWS["stribeck"]])
     fmu.setReal([vr["T_r"]], [400.0])
     assert fmu.getInteger([vr["friction_law"], vr["n_pairs"]]) == [1, 8]
-    assert fmu.getBoolean([vr["external_output_shaft"], vr["engaged"]]) == [False, False]
+    assert fmu.getInteger([vr["shaft_mode"]]) == [0]
+    assert fmu.getBoolean([vr["engaged"]]) == [False]
     assert fmu.getReal([vr["T_r"]]) == [400.0]
     fmu.exitInitializationMode()
     for _ in range(50):
@@ -357,11 +359,11 @@ def test_communication_step_sizes_from_1e5_to_half_a_second_agree(md, unzipped):
     np.testing.assert_allclose(at(0.03, 1e-5) / scale, short / scale, atol=2e-3)
 
 
-def test_external_output_shaft_follows_omega_out_ext(md, unzipped):
+def test_imposed_shaft_speed_follows_omega_out_ext(md, unzipped):
     inst = Instance(md, unzipped)
     inst.fmu.setupExperiment(startTime=0.0)
     inst.fmu.enterInitializationMode()
-    inst.fmu.setBoolean([inst.vr["external_output_shaft"]], [True])
+    inst.fmu.setInteger([inst.vr["shaft_mode"]], [int(ShaftMode.IMPOSED_SPEED)])
     inst.set("omega_out_ext", 100.0)
     inst.fmu.exitInitializationMode()
     out = inst.run(0.05, 1e-3, ("omega_out", "slip", "omega_in"))
@@ -371,8 +373,8 @@ def test_external_output_shaft_follows_omega_out_ext(md, unzipped):
 
 
 def test_nan_in_an_unused_input_neither_warns_nor_blocks_a_step(md, unzipped):
-    """omega_out_ext is used only with external_output_shaft = true, T_load only with
-    load_torque_input = true: with the own shaft a NaN in either is ignored, the steps are
+    """omega_out_ext is used only with shaft_mode = imposed_speed, T_load only with
+    shaft_mode = load_torque: with the own shaft a NaN in either is ignored, the steps are
     taken and give the same trajectory as finite values."""
     clean = Instance(md, unzipped, "finite").initialize()
     expected = clean.run(0.05, 1e-3, ("torque", "omega_out", "gap[1]"))
@@ -386,11 +388,29 @@ def test_nan_in_an_unused_input_neither_warns_nor_blocks_a_step(md, unzipped):
     used = Instance(md, unzipped, "nan_used")
     used.fmu.setupExperiment(startTime=0.0)
     used.fmu.enterInitializationMode()
-    used.fmu.setBoolean([used.vr["external_output_shaft"]], [True])
+    used.fmu.setInteger([used.vr["shaft_mode"]], [int(ShaftMode.IMPOSED_SPEED)])
     used.fmu.exitInitializationMode()
     assert used.set_status("omega_out_ext", math.nan) == WARNING
     assert used.step(1e-3) == DISCARD and "omega_out_ext" in used.messages[-1][1]
     used.close()
+
+
+def test_shaft_mode_is_one_integer_switch_and_other_codes_are_refused(md, unzipped):
+    """One Integer parameter coded like friction_law (min/max and the codes in its
+    description); the two Booleans that could contradict each other are gone."""
+    variables = {v.name: v for v in md.modelVariables}
+    assert "external_output_shaft" not in variables and "load_torque_input" not in variables
+    var = variables["shaft_mode"]
+    assert (var.type, var.causality, var.variability) == ("Integer", "parameter", "fixed")
+    assert (int(var.min), int(var.max), int(var.start)) == (0, 2, int(ShaftMode.OWN))
+    assert "own = 0, imposed_speed = 1, load_torque = 2" in var.description
+    inst = Instance(md, unzipped)
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    inst.fmu.setInteger([inst.vr["shaft_mode"]], [3])
+    assert inst.statuses() & {ERROR} and "shaft_mode = 3: must be one of" in inst.messages[-1][1]
+    assert inst.fmu.getInteger([inst.vr["shaft_mode"]]) == [0]  # refused: unchanged
+    inst.close()
 
 
 def test_the_project_binary_needs_no_exit_guard(md, unzipped):

@@ -113,7 +113,7 @@ def test_docs_variable_table_is_generated_from_the_catalogue():
 
     assert not build_fmu.docs_are_stale(), "run: python build_fmu.py --update-docs"
     table = build_fmu.current_variable_table()
-    for name in ("T_load", "load_torque_input", "friction_law", "power_loss", "engaged"):
+    for name in ("T_load", "shaft_mode", "friction_law", "power_loss", "engaged"):
         assert f"| `{name}` |" in table, name
     assert "`gap[0..8]`" in table and "`contact_ratio[1..8]`" in table
     text = (ROOT / "docs" / "FMU.md").read_text(encoding="utf-8")

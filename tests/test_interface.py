@@ -10,6 +10,7 @@ import pytest
 from wetclutch_core import Stepper, interface, paper_scenario
 from wetclutch_core.interface import (
     INPUTS,
+    SHAFT_MODES,
     OperatingPointError,
     ShaftMode,
     check_operating_point,
@@ -113,9 +114,15 @@ def test_load_torque_equal_to_the_resistance_reproduces_the_own_shaft(params):
     assert np.isfinite(finals[1]["W_res"])
 
 
-def test_external_shaft_flag_and_a_contradicting_mode_are_refused(params):
+def test_one_shaft_mode_switch_codes_and_refusals(params):
+    """One switch (interface.ShaftMode, Integer codes like friction_law); no Boolean spelling."""
+    assert SHAFT_MODES == {"own": 0, "imposed_speed": 1, "load_torque": 2}
     st = Stepper(params)
-    with pytest.raises(ValueError, match="contradicts"):
-        st.set_inputs(1e6, 100.0, 313.15, 10.0, True, shaft_mode=ShaftMode.LOAD_TORQUE)
-    st.set_inputs(1e6, 100.0, 313.15, 10.0, True)
+    for bad in (True, 3, -1, 1.0, "own"):
+        with pytest.raises(ValueError, match="shaft_mode .* must be one of own = 0"):
+            st.set_inputs(1e6, 100.0, 313.15, 10.0, shaft_mode=bad)
+    assert st.shaft_mode == ShaftMode.OWN  # refused: the previous inputs are kept
+    st.set_inputs(1e6, 100.0, 313.15, 10.0, shaft_mode=1)
     assert st.shaft_mode == ShaftMode.IMPOSED_SPEED
+    with pytest.raises(TypeError):
+        st.set_inputs(1e6, 100.0, 313.15, 10.0, True)  # the legacy external_shaft flag is gone

@@ -21,6 +21,7 @@ from wetclutch_core.cosim import masters, ssp_package  # noqa: E402
 from wetclutch_core.cosim.compare import master_metrics  # noqa: E402
 from wetclutch_core.cosim.coupling import run_monolithic  # noqa: E402
 from wetclutch_core.cosim.system import read_system  # noqa: E402
+from wetclutch_core.interface import ShaftMode  # noqa: E402
 from wetclutch_core.parameters import FRICTION_LAWS, load_parameters  # noqa: E402
 
 fmpy = pytest.importorskip("fmpy")
@@ -76,7 +77,8 @@ def test_committed_ssp_sources_are_generated_from_the_parameter_sets():
         assert float(clutch["I_f"].value) + float(shaft["I_load"].value) == \
             pytest.approx(params.I_f)
         assert float(shaft["T_r"].value) == params.T_r
-        assert clutch["load_torque_input"].value in ("true", True)  # the kernel's LOAD_TORQUE
+        assert clutch["shaft_mode"].type == "Integer"  # the kernel's LOAD_TORQUE
+        assert int(clutch["shaft_mode"].value) == int(ShaftMode.LOAD_TORQUE)
         assert float(clutch["omega_in"].value) == params.omega_in_nominal
         prefixed = {p.name for p in read_ssv(str(ROOT / "ssp" / f"{name}.ssv")).parameters}
         assert {"clutch.k_s", "drivetrain.k_shaft", "pressure.p_max"} <= prefixed

@@ -41,11 +41,28 @@ from wetclutch_core.units import DISPLAY_UNITS, ZERO_CELSIUS_K, display_units_of
 
 
 class ShaftMode(IntEnum):
-    """How the output shaft speed w2 is obtained (the integer is the kernel's code)."""
+    """How the output shaft speed w2 is obtained (the integer is the kernel's code, and the
+    code of the FMU's Integer parameter ``shaft_mode``)."""
 
     OWN = 0
     IMPOSED_SPEED = 1
     LOAD_TORQUE = 2
+
+
+#: The shaft modes' Integer codes by name (the FMU parameter ``shaft_mode``, the .ssv files),
+#: described like the friction law's (``parameters.code_list``).
+SHAFT_MODES = {mode.name.lower(): mode.value for mode in ShaftMode}
+
+
+def shaft_mode_of(value: ShaftMode | int) -> ShaftMode:
+    """The :class:`ShaftMode` of a member or an Integer code; a ValueError naming the codes
+    otherwise (a bool is not a code: the Booleans this switch replaced could contradict)."""
+    if type(value) is ShaftMode:
+        return value
+    if isinstance(value, bool) or not isinstance(value, int) or value not in SHAFT_MODES.values():
+        codes = ", ".join(f"{name} = {code}" for name, code in SHAFT_MODES.items())
+        raise ValueError(f"shaft_mode = {value!r}: must be one of {codes}")
+    return ShaftMode(value)
 
 
 #: ClutchParameters fields a drivetrain model takes over (same name, meaning and unit) when
@@ -210,7 +227,7 @@ INPUTS: tuple[InputVariable, ...] = (
     InputVariable(
         "omega_out_ext", "rad/s", "rpm",
         "output shaft speed imposed by another model; used only when the shaft mode is "
-        "imposed speed (FMU: external_output_shaft = true)",
+        "imposed speed (FMU: shaft_mode = 1)",
         Envelope(Limit(0.0, "the output shaft coasts down to zero and never reverses "
                             "(MODEL.md 5)"), SPEED_LIMIT),
         used_in=(ShaftMode.IMPOSED_SPEED,), label="external output speed"),

@@ -35,7 +35,13 @@ from enum import IntEnum
 import numpy as np
 from numba import njit
 
-from wetclutch_core.interface import BLOCK_OUTPUTS, INPUT_NAMES, SCALAR_OUTPUT_NAMES, ShaftMode
+from wetclutch_core.interface import (
+    BLOCK_OUTPUTS,
+    INPUT_NAMES,
+    SCALAR_OUTPUT_NAMES,
+    ShaftMode,
+    shaft_mode_of,
+)
 from wetclutch_core.interface import output_names as interface_output_names
 from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters, fields_info
 from wetclutch_core.physics.actuator import (
@@ -202,18 +208,18 @@ def initial_state(params: ClutchParameters) -> np.ndarray:
     return y
 
 
-def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: float = 0.0,
-                external_shaft: bool = False, p_slope: float = 0.0, t_ref: float = 0.0,
-                T_load: float = 0.0, shaft_mode: ShaftMode | None = None, p_lag0: float = 0.0,
+def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: float = 0.0, *,
+                p_slope: float = 0.0, t_ref: float = 0.0, T_load: float = 0.0,
+                shaft_mode: ShaftMode | int = ShaftMode.OWN, p_lag0: float = 0.0,
                 t_lag: float = 0.0) -> np.ndarray:
     """The input array held over an integrator call (SI units).
 
-    ``shaft_mode`` (:class:`~wetclutch_core.interface.ShaftMode`) defaults to ``OWN``, or to
-    ``IMPOSED_SPEED`` when ``external_shaft`` is true (the older spelling of that mode).
-    Inputs the mode does not use are stored as 0.  ``p_lag0`` is the piston pressure at
-    ``t_lag`` (the start of the call) for the actuator lag of MODEL.md 11b; unused when off.
+    ``shaft_mode`` (:class:`~wetclutch_core.interface.ShaftMode` or its code) says how the
+    output shaft is modelled; inputs the mode does not use are stored as 0.  ``p_lag0`` is the
+    piston pressure at ``t_lag`` (the start of the call) for the actuator lag of MODEL.md 11b;
+    unused when off.
     """
-    mode = resolve_shaft_mode(shaft_mode, external_shaft)
+    mode = shaft_mode_of(shaft_mode)
     U = np.zeros(N_INPUTS)
     U[U_P0] = p_control
     U[U_P_SLOPE] = p_slope
@@ -228,16 +234,6 @@ def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: 
     U[U_P_LAG0] = p_lag0
     U[U_T_LAG] = t_lag
     return U
-
-
-def resolve_shaft_mode(shaft_mode: ShaftMode | int | None, external_shaft: bool) -> ShaftMode:
-    """The shaft mode from the new ``shaft_mode`` or the older ``external_shaft`` flag."""
-    if shaft_mode is None:
-        return ShaftMode.IMPOSED_SPEED if external_shaft else ShaftMode.OWN
-    mode = shaft_mode if type(shaft_mode) is ShaftMode else ShaftMode(shaft_mode)
-    if external_shaft and mode != ShaftMode.IMPOSED_SPEED:
-        raise ValueError(f"external_shaft = true contradicts shaft_mode = {mode.name}")
-    return mode
 
 
 # ---------------------------------------------------------------------------------------

@@ -39,7 +39,12 @@ import numpy as np
 from numba import njit
 
 from wetclutch_core import step_control
-from wetclutch_core.interface import ShaftMode, check_operating_point, nominal_inputs
+from wetclutch_core.interface import (
+    ShaftMode,
+    check_operating_point,
+    nominal_inputs,
+    shaft_mode_of,
+)
 from wetclutch_core.linalg import factor_w, solve_w
 from wetclutch_core.model import (
     N_INPUTS,
@@ -59,7 +64,6 @@ from wetclutch_core.model import (
     output_table,
     pack_parameters,
     piston_pressure_at,
-    resolve_shaft_mode,
 )
 from wetclutch_core.parameters import ClutchParameters
 
@@ -402,20 +406,20 @@ class Stepper:
         return self.state.y
 
     def set_inputs(self, p_control: float, omega_in: float, T_oil: float,
-                   omega_out_ext: float = 0.0, external_shaft: bool = False, *,
-                   T_load: float = 0.0, shaft_mode: ShaftMode | None = None) -> list[str]:
+                   omega_out_ext: float = 0.0, *, T_load: float = 0.0,
+                   shaft_mode: ShaftMode | int = ShaftMode.OWN) -> list[str]:
         """Hold these inputs (SI, names of ``interface.INPUTS``) from now on.
 
-        ``shaft_mode`` (default ``OWN``, or ``IMPOSED_SPEED`` when ``external_shaft``) says
-        which of ``omega_out_ext`` / ``T_load`` is used; an unused one is ignored, whatever its
-        value.  Raises :class:`~wetclutch_core.interface.OperatingPointError` (a ValueError)
-        naming every input outside the envelope, and keeps the previous inputs then; returns
-        the envelope's warnings.
+        ``shaft_mode`` (:class:`~wetclutch_core.interface.ShaftMode` or its code) says which of
+        ``omega_out_ext`` / ``T_load`` is used; an unused one is ignored, whatever its value.
+        Raises :class:`~wetclutch_core.interface.OperatingPointError` (a ValueError) naming
+        every input outside the envelope, or a ValueError for an unknown shaft mode, and keeps
+        the previous inputs then; returns the envelope's warnings.
         """
-        given = (p_control, omega_in, T_oil, omega_out_ext, external_shaft, T_load, shaft_mode)
+        given = (p_control, omega_in, T_oil, omega_out_ext, T_load, shaft_mode)
         if given == self._held[0]:  # a host holding its inputs: nothing to check again
             return list(self._held[1])
-        mode = resolve_shaft_mode(shaft_mode, external_shaft)
+        mode = shaft_mode_of(shaft_mode)
         warnings = check_operating_point(
             {"p_control": p_control, "omega_in": omega_in, "T_oil": T_oil,
              "omega_out_ext": omega_out_ext, "T_load": T_load}, mode)

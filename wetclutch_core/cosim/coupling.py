@@ -145,6 +145,7 @@ def monolithic_overrides(system: SystemDescription) -> dict[str, ParameterValue]
     """The clutch's own rigid shaft for the monolithic run (shaft mode OWN): I_f and T_r of
     the set's TOML (the coupled system gives the clutch only the hub,
     wetclutch_core.cosim.driveline)."""
+    from wetclutch_core.interface import ShaftMode
     from wetclutch_core.parameters import ParameterError, load_parameters
 
     try:
@@ -154,7 +155,7 @@ def monolithic_overrides(system: SystemDescription) -> dict[str, ParameterValue]
                          f"{exc}") from None
     return {"I_f": ParameterValue("Real", repr(params.I_f), "kg*m2"),
             "T_r": ParameterValue("Real", repr(params.T_r), "N*m"),
-            "load_torque_input": ParameterValue("Boolean", "false"),
+            "shaft_mode": ParameterValue("Integer", str(int(ShaftMode.OWN))),
             "T_load": ParameterValue("Real", "0.0", "N*m")}
 
 

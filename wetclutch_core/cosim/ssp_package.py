@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from wetclutch_core import units
-from wetclutch_core.interface import INPUTS, nominal_fields
+from wetclutch_core.interface import INPUTS, SHAFT_MODES, ShaftMode, nominal_fields
 from wetclutch_core.parameters import (
     FRICTION_LAWS,
     PARAMETER_SET_DIR,
@@ -182,7 +182,7 @@ def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
 
     The clutch gets every ClutchParameters field (the friction law as its Integer code), with
     its shaft replaced by the hub
-    (:func:`~wetclutch_core.cosim.driveline.clutch_hub_values`, ``load_torque_input = true``:
+    (:func:`~wetclutch_core.cosim.driveline.clutch_hub_values`, ``shaft_mode`` = the code of
     the kernel's LOAD_TORQUE shaft mode) and the operating point as start values of its
     inputs; the drivetrain the shaft and load of
     :func:`~wetclutch_core.cosim.driveline.drivetrain_values`; the profile p_max of the set.
@@ -217,8 +217,9 @@ def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
     for inp, field in OPERATING_POINT_INPUTS.items():
         clutch.append((inp, "Real", float(getattr(params, field)), units[field],
                        f"start value of the input {inp}: the set's {field} (operating point)"))
-    clutch.append(("load_torque_input", "Boolean", True, "",
-                   "the own output shaft is the hub, loaded by T_load from the drivetrain"))
+    clutch.append(("shaft_mode", "Integer", int(ShaftMode.LOAD_TORQUE), "",
+                   "the own output shaft is the hub, loaded by T_load from the drivetrain "
+                   f"(code: {code_list(SHAFT_MODES)}; load_torque)"))
     drivetrain = [(name, "Real", value, DRIVETRAIN_FIELDS[name].unit,
                    DRIVETRAIN_FIELDS[name].description)
                   for name, value in drivetrain_values(params).items()]
