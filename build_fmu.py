@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -149,6 +150,10 @@ def _complete_variable(element, var) -> None:
             element.set("displayUnit", var.display_unit)
         if var.start is not None:
             element.set("start", _fmt(var.start))
+    if var.kind == "Integer" and var.start is not None:
+        element.set("start", str(int(var.start)))
+    if var.kind == "Boolean" and var.start is not None:
+        element.set("start", "true" if var.start else "false")
     if var.kind in ("Real", "Integer") and var.min is not None:
         element.set("min", _fmt(var.min) if var.kind == "Real" else str(var.min))
     if var.kind in ("Real", "Integer") and var.max is not None:
@@ -203,12 +208,52 @@ def _install_binary(fmu: Path, model_identifier: str) -> str:
     return fmu_binary.install_binary(fmu, model_identifier, exclude=[ROOT, FMU_SRC])
 
 
+def _add_numba_cache(fmu: Path, staging: Path) -> None:
+    """Put numba's cache files of the staged resources (``__pycache__/*.nbi, *.nbc``, written
+    by :func:`_warm_bundled_core`) into the FMU: pythonfmu leaves every ``__pycache__`` out."""
+    fmu_binary = _import_fmu_module("fmu_binary")
+    cache = {f"resources/{path.relative_to(staging).as_posix()}": path.read_bytes()
+             for path in sorted(staging.rglob("__pycache__/*.nb[ic]"))}
+    if cache:
+        fmu_binary.rewrite_zip(fmu, cache)
+
+
+def _warm_bundled_core(bundle_root: Path, digest: str) -> None:
+    """Put numba's cache of every kernel into the core bundled in the clutch FMU, so that the
+    FMU carries a warm cache: its first instantiation with the bundled core loads the kernels
+    instead of compiling them for 20 s (docs/FMU.md, "First start").
+
+    The kernels are compiled (``wetclutch_core._jit.warm_cache`` in a child interpreter) in the
+    per-user copy that the FMU itself uses at run time on this machine
+    (``wetclutch_core_locator``: ``$XDG_CACHE_HOME/wetclutch-fmu/core-<digest>``), once per
+    source digest, and copied from there into ``bundle_root``.  A failure only costs that
+    first start, and is reported."""
+    locator = _import_fmu_module("wetclutch_core_locator")
+    root = locator._stable_bundle_copy(bundle_root, digest)
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import wetclutch_core; "
+            "assert wetclutch_core.__file__.startswith(sys.argv[1]), wetclutch_core.__file__; "
+            "from wetclutch_core._jit import warm_cache; warm_cache()")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
+    done = subprocess.run([sys.executable, "-c", code, str(root)], capture_output=True,
+                          text=True, env=env)
+    if done.returncode != 0:
+        print("build_fmu: the bundled core's kernels were not compiled into the FMU (its first "
+              f"start compiles them): {done.stderr.strip()[-1500:]}", file=sys.stderr)
+        return
+    if Path(root) != Path(bundle_root):
+        for path in Path(root).rglob("__pycache__/*.nb[ic]"):
+            target = bundle_root / path.relative_to(root)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, target)
+
+
 def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str,
-                       stage: Callable[[Path], list[Path]]) -> Path:
+                       stage: Callable[[Path], list[Path]], catalogue=None) -> Path:
     """Build one project FMU into ``out_dir`` (staged in a temporary folder, then moved; mode
     0644): pythonfmu with :data:`FMU_CAPABILITIES`, the files ``stage(folder)`` writes into
     ``folder`` and the shared modules in its resources, the project's binary, the completed
-    modelDescription.xml."""
+    modelDescription.xml (from ``catalogue``, default the slave's own: its start values are
+    those the slave reads from the staged resources)."""
     from pythonfmu import FmuBuilder
     from pythonfmu import __version__ as pythonfmu_version
 
@@ -225,13 +270,15 @@ def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str
             raise RuntimeError(f"pythonfmu built {built.name}, expected the model identifier "
                                f"{module.MODEL_IDENTIFIER!r}")
         binary = _install_binary(built, module.MODEL_IDENTIFIER)
+        _add_numba_cache(built, staging)
         slave = getattr(module, slave_class)(instance_name="build")
         tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
                 f"PythonFMU {pythonfmu_version}, {binary})")
         with zipfile.ZipFile(built) as zf:
             xml = zf.read("modelDescription.xml")
         _rewrite_zip_member(built, "modelDescription.xml",
-                            complete_model_description(xml, slave.catalogue, tool))
+                            complete_model_description(xml, catalogue or slave.catalogue,
+                                                       tool))
         target = out_dir / built.name
         shutil.move(str(built), target)
         target.chmod(0o644)
@@ -268,11 +315,12 @@ def _stage_clutch_resources(staging: Path) -> list[Path]:
                         for p in (core_dir / "parameter_sets").glob("*.toml")]:
         (bundle / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(core_dir / rel, bundle / rel)
+    digest = locator.core_source_digest(core_dir, files)
+    _warm_bundled_core(bundle.parent, digest)
     manifest = staging / locator.CORE_MANIFEST
     manifest.write_text(json.dumps({
         "package": "wetclutch_core", "version": wetclutch_core.__version__, "files": files,
-        "source_sha256": locator.core_source_digest(core_dir, files)}, indent=2) + "\n",
-        encoding="utf-8")
+        "source_sha256": digest}, indent=2) + "\n", encoding="utf-8")
     params_file = staging / slave_module.DEFAULT_PARAMETERS_FILE
     params_file.write_text(to_toml(slave_module.default_parameters(),
                                    {"name": "wetclutch FMU start values"},
@@ -295,6 +343,42 @@ def build_clutch_fmu(out_dir: Path) -> Path:
     """Build ``wetclutch.fmu`` into ``out_dir``."""
     return _build_project_fmu(out_dir, CLUTCH_SLAVE, _import_fmu_module("wetclutch_fmu_slave"),
                               "WetClutchSlave", _stage_clutch_resources)
+
+
+def system_clutch_start_values():
+    """(parameters, FMU parameters) of the clutch as the coupled system of the .ssp uses it:
+    the default set with the shaft replaced by the hub (``driveline.clutch_hub_values``) and
+    the load-torque shaft mode (``ssp_package.SYSTEM_CLUTCH_FMU_PARAMETERS``): the values the
+    ssd binds, so that a master that applies no binding runs the same system."""
+    from wetclutch_core.cosim.driveline import clutch_hub_values
+    from wetclutch_core.cosim.ssp_package import SYSTEM_CLUTCH_FMU_PARAMETERS
+
+    slave_module = _import_fmu_module("wetclutch_fmu_slave")
+    params = slave_module.default_parameters().replace(**clutch_hub_values())
+    return params, dict(SYSTEM_CLUTCH_FMU_PARAMETERS)
+
+
+def build_system_clutch_fmu(out_dir: Path) -> Path:
+    """Build the clutch FMU of the .ssp into ``out_dir``: ``wetclutch.fmu`` whose start values
+    are the coupled system's (:func:`system_clutch_start_values`), written into its
+    modelDescription.xml and into the resources the slave reads them from."""
+    from wetclutch_core.parameters import to_toml
+
+    slave_module = _import_fmu_module("wetclutch_fmu_slave")
+    params, fmu_parameters = system_clutch_start_values()
+
+    def stage(staging: Path) -> list[Path]:
+        files = _stage_clutch_resources(staging)
+        (staging / slave_module.DEFAULT_PARAMETERS_FILE).write_text(
+            to_toml(params, {"name": "wetclutch FMU start values (coupled system)"},
+                    "Start values of the clutch of WetClutchDrivetrain.ssp (build_fmu.py)"),
+            encoding="utf-8")
+        extra = staging / slave_module.FMU_PARAMETERS_FILE
+        extra.write_text(json.dumps(fmu_parameters, indent=2) + "\n", encoding="utf-8")
+        return [*files, extra]
+
+    return _build_project_fmu(out_dir, CLUTCH_SLAVE, slave_module, "WetClutchSlave", stage,
+                              slave_module.build_catalogue(params, fmu_parameters))
 
 
 def build_drivetrain_fmu(out_dir: Path) -> Path:
@@ -327,11 +411,16 @@ def build_profile_fmu(out_dir: Path) -> Path:
 
 
 def build_ssp(out_dir: Path) -> Path:
-    """Pack ``WetClutchDrivetrain.ssp`` from the three FMUs already built in out_dir."""
-    from wetclutch_core.cosim.ssp_package import COMPONENT_FMUS, SSP_FILE, pack_ssp
+    """Pack ``WetClutchDrivetrain.ssp`` from the profile and drivetrain FMUs already built in
+    out_dir and the clutch of the coupled system (:func:`build_system_clutch_fmu`: its start
+    values are the bound set's, so masters that apply no binding, ecos ``init()`` and
+    ``fmpy.ssp.simulate_ssp``, run the system as designed)."""
+    from wetclutch_core.cosim.ssp_package import CLUTCH, COMPONENT_FMUS, SSP_FILE, pack_ssp
 
-    return pack_ssp(out_dir / SSP_FILE, {name: out_dir / fmu
-                                         for name, fmu in COMPONENT_FMUS.items()})
+    fmus = {name: out_dir / fmu for name, fmu in COMPONENT_FMUS.items()}
+    with tempfile.TemporaryDirectory(prefix="ssp_clutch_") as tmp:
+        fmus[CLUTCH] = build_system_clutch_fmu(Path(tmp))
+        return pack_ssp(out_dir / SSP_FILE, fmus)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ import sysconfig
 import tempfile
 import time
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +32,8 @@ HERE = Path(__file__).resolve().parent
 C_SOURCES = HERE / "c"
 #: Name of the environment record inside the FMU's resources (python_runtime.c reads it).
 ENVIRONMENT_FILE = "python_environment.txt"
-#: Only Linux binaries are compiled; other platforms keep pythonfmu's (untested here).
+#: The one platform the FMUs are built and tested for: pythonfmu's prebuilt binaries of the
+#: others (win64, darwin64) are removed from the archive, not shipped untested.
 PLATFORM_FOLDER = "linux64"
 CFLAGS = ["-std=c11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra",
           "-Wl,--no-undefined"]
@@ -126,7 +128,7 @@ def install_binary(fmu: Path, model_identifier: str, exclude: list[Path]) -> str
         replace = {f"resources/{ENVIRONMENT_FILE}": python_environment_record(exclude).encode()}
         if build.path is not None:
             replace[f"binaries/{PLATFORM_FOLDER}/{model_identifier}.so"] = build.path.read_bytes()
-        rewrite_zip(fmu, replace)
+        rewrite_zip(fmu, replace, drop=untested_platform)
     if build.path is None:
         print(f"build_fmu: {fmu.name}: {build.note}; the FMU keeps pythonfmu's prebuilt binary "
               "(non-Python hosts then need LD_PRELOAD, see docs/FMU.md)", file=sys.stderr)
@@ -134,12 +136,20 @@ def install_binary(fmu: Path, model_identifier: str, exclude: list[Path]) -> str
     return f"FMI binary fmu_src/c built with {build.note}"
 
 
-def rewrite_zip(archive: Path, members: dict[str, bytes]) -> None:
-    """Replace (or add) the given members of a zip file: write a copy, then rename it."""
+def untested_platform(member: str) -> bool:
+    """A binary of a platform other than :data:`PLATFORM_FOLDER` (``binaries/win64/...``)."""
+    parts = member.split("/")
+    return len(parts) > 2 and parts[0] == "binaries" and parts[1] != PLATFORM_FOLDER
+
+
+def rewrite_zip(archive: Path, members: dict[str, bytes],
+                drop: Callable[[str], bool] = lambda member: False) -> None:
+    """Replace (or add) the given members of a zip file and leave out those ``drop`` selects:
+    write a copy, then rename it."""
     tmp = archive.with_suffix(archive.suffix + ".tmp")
     with zipfile.ZipFile(archive) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
         for info in src.infolist():
-            if info.filename not in members:
+            if info.filename not in members and not drop(info.filename):
                 dst.writestr(info, src.read(info))
         for name, data in members.items():
             entry = zipfile.ZipInfo(name, date_time=time.localtime()[:6])

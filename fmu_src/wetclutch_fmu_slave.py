@@ -190,12 +190,14 @@ def _model_parameter(f, params: ClutchParameters) -> Variable:
                     display_unit=_display_unit(md["unit"]))
 
 
-def build_catalogue(params: ClutchParameters) -> list[Variable]:
-    """Inputs, FMU parameters, model parameters, outputs: the value-reference order."""
+def build_catalogue(params: ClutchParameters,
+                    fmu_starts: dict[str, Any] | None = None) -> list[Variable]:
+    """Inputs, FMU parameters, model parameters, outputs: the value-reference order; the FMU
+    parameters start at :func:`fmu_parameter_starts` updated by ``fmu_starts``."""
     out = [Variable(v["name"], "Real", "input", "continuous", v["description"], v["unit"],
                     v["start"], v["min"], v["max"], display_unit=v["display_unit"])
            for v in fmu_input_variables(params)]
-    starts = fmu_parameter_starts()
+    starts = {**fmu_parameter_starts(), **(fmu_starts or {})}
     for name, (kind, variability, unit, text) in FMU_PARAMETERS.items():
         low, high = {"Real": (0.0, None), "Integer": (min(SHAFT_MODES.values()),
                                                       max(SHAFT_MODES.values()))}.get(kind,

@@ -126,15 +126,93 @@ def _check_master(run, monolithic) -> None:
     assert run.times[-1] == pytest.approx(4.0)
 
 
-def test_libcosim_loads_and_runs_the_package_with_its_bindings(ssp_path, monolithic):
+@pytest.fixture(scope="session")
+def libcosim_run(ssp_path):
+    """libcosim's run of the package at 1 ms (it applies the ssd's first binding)."""
     pytest.importorskip("libcosimpy")
-    _check_master(masters.run_libcosim(ssp_path, 1e-3, 4.0), monolithic)
+    return masters.run_libcosim(ssp_path, 1e-3, 4.0)
+
+
+def test_libcosim_loads_and_runs_the_package_with_its_bindings(libcosim_run, monolithic):
+    _check_master(libcosim_run, monolithic)
+
+
+def test_the_fmus_in_the_package_start_at_the_bound_values(ssp_path):
+    """The package as built is the system as designed: every value the ssd binds is the
+    component FMU's start value (the .ssp's clutch is the hub in load-torque mode), so a
+    master that applies no binding runs the same system."""
+    with zipfile.ZipFile(ssp_path) as zf:
+        starts = {}
+        for component, fmu in ssp_package.COMPONENT_FMUS.items():
+            md_path = ssp_path.parent / f"md_{fmu}"
+            md_path.write_bytes(zf.read(f"resources/{fmu}"))
+            starts[component] = {v.name: v.start for v in
+                                 fmpy.read_model_description(str(md_path)).modelVariables}
+    assert float(starts["clutch"]["I_f"]) == BOUND["clutch.I_f"]
+    assert int(starts["clutch"]["shaft_mode"]) == int(ShaftMode.LOAD_TORQUE)
+    assert float(starts["drivetrain"]["k_shaft"]) == BOUND["drivetrain.k_shaft"]
+    assert ssp_package.validate_ssp(ssp_path) == []
+
+
+def test_a_package_whose_fmus_start_elsewhere_is_reported(ssp_path, tmp_path):
+    """validate_ssp catches a bound value that differs from the FMU's start value."""
+    edited = rewritten(ssp_path, tmp_path / "edited.ssp",
+                       f"resources/{BOUND_SET}/clutch.ssv",
+                       r'(name="I_f"[^>]*>\s*<ssv:Real value=")[^"]+', r"\g<1>0.2")
+    problems = ssp_package.validate_ssp(edited)
+    assert any("I_f = 0.2 but clutch's FMU starts at 0.1" in p for p in problems), problems
+
+
+def test_masters_with_their_default_arguments_run_the_coupled_system(ssp_path, monolithic,
+                                                                     libcosim_run):
+    """ecos ``init()`` and ``fmpy.ssp.simulate_ssp`` without ``parameter_set`` apply no
+    binding: they run the FMUs' start values, which the package makes the bound set's.  The
+    engagement is within 0.5 % of libcosim's (which applies its binding); the rigid clutch (the
+    monolithic run: I_f of the whole shaft, shaft_mode own) locks about 1 % later, so the test
+    tells the two systems apart."""
+    masters.load_tbb()
+    pytest.importorskip("ecospy")
+    system, mono, report = monolithic
+    reference = master_metrics(libcosim_run, mono, report, system)["engagement_time_s"]
+    rigid = report["monolithic"]["engagement_time_s"]
+    assert (rigid - reference) / reference > 0.006
+    for run in (masters.run_ecos(ssp_path, 1e-3, 4.0, None),
+                masters.run_fmpy_ssp(ssp_path, 1e-3, 4.0, None)):
+        t_e = master_metrics(run, mono, report, system)["engagement_time_s"]
+        assert abs(t_e - reference) / reference < 0.005, (run.master, t_e, reference)
+        for name, value in BOUND.items():
+            assert run.parameters[name] == pytest.approx(value), (run.master, name)
+
+
+def test_fmpy_simulate_ssp_with_no_arguments_equals_the_bound_set(ssp_path):
+    """``simulate_ssp(path)`` (its defaults: 1 s at 10 ms) gives exactly the run with the
+    bound set passed as ``parameter_set``: the defaults are the system as designed.  (What to
+    pass for the paper's scenario, stop_time=4.0 and step_size=1e-3, is in the README.)"""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    plain = simulate_ssp(str(ssp_path))
+    bound = simulate_ssp(str(ssp_path), parameter_set=read_ssv(
+        str(ssp_path), resource=f"resources/{BOUND_SET}.ssv"))
+    assert plain.dtype.names == bound.dtype.names and plain.size == bound.size == 100
+    for name in plain.dtype.names:
+        assert plain[name].tolist() == bound[name].tolist(), name
 
 
 def test_ecos_loads_and_runs_the_package_with_its_bindings(ssp_path, monolithic):
     masters.load_tbb()
     pytest.importorskip("ecospy")
     _check_master(masters.run_ecos(ssp_path, 1e-3, 4.0, BOUND_SET), monolithic)
+
+
+def test_ecos_init_without_a_set_equals_init_with_the_bound_set(ssp_path):
+    """ecos applies a binding only when ``init`` names its set; without one the FMUs' start
+    values, which are the bound set's: the two runs are identical."""
+    masters.load_tbb()
+    pytest.importorskip("ecospy")
+    plain = masters.run_ecos(ssp_path, 1e-3, 0.5, None)
+    bound = masters.run_ecos(ssp_path, 1e-3, 0.5, BOUND_SET)
+    for name in masters.RECORDED:
+        assert plain[name].tolist() == bound[name].tolist(), name
 
 
 def test_fmpy_ssp_runs_the_package_with_the_prefixed_parameter_set(ssp_path, monolithic):

@@ -6,6 +6,13 @@ loop (solver.py) inlines the right-hand side (model.py), which inlines the physi
 inlined model reads the old parameter layout.  This module registers cache locators (subclasses
 of numba's own) for this package's files whose source stamp is the hash of *all* kernel sources,
 so any change anywhere recompiles everything once.  Files outside this package are untouched.
+
+The stamp is a content hash (numba's own file hash and :func:`kernel_sources_hash`), never a
+path or an mtime, so a cache written elsewhere stays valid when the files are copied with it:
+:func:`warm_cache` compiles every kernel the CLI and the FMU call, and the build uses it to
+ship a warm cache (``setup.py``: the wheel of ``pip install .``; ``build_fmu.py``: the core
+bundled in the FMU).  numba checks its own version and the CPU (name and features) on load; a
+cache from another numba or another CPU is ignored and the kernels are compiled as before.
 """
 
 from __future__ import annotations
@@ -71,3 +78,28 @@ def install() -> None:
         return
     impl._locator_classes = ours + list(impl._locator_classes)
     impl._wetclutch_installed = True
+
+
+def warm_cache() -> dict[str, float]:
+    """Compile (or load) every kernel the CLI's ``simulate`` and the FMU's ``Stepper`` call,
+    with the argument types they use, so that numba's cache holds them; returns the seconds
+    each part took.  The runs are short: what costs is the compilation, not the physics."""
+    import time
+
+    from wetclutch_core.parameters import load_parameters
+    from wetclutch_core.scenarios import paper_scenario
+    from wetclutch_core.solver import Stepper, simulate
+
+    times = {}
+    t0 = time.perf_counter()
+    params = load_parameters()
+    simulate(params, paper_scenario(t_end=0.01))
+    times["simulate"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    stepper = Stepper(params)
+    stepper.set_inputs(1.0e6, 250.0, 313.15)
+    stepper.advance(1e-3)
+    stepper.output_vector()
+    stepper.outputs()
+    times["stepper"] = time.perf_counter() - t0
+    return times

@@ -467,6 +467,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     int gil = py->PyGILState_Ensure();
     int ok = load_slave_class(inst, module_name) && create_slave(inst, "fmi2Instantiate");
+    const char* pythonhome = getenv("PYTHONHOME");
+    if (ok && origin == PY_ORIGIN_STARTED && pythonhome)
+        instance_log(inst, fmi2Warning, "logStatusWarning", "fmi2Instantiate: PYTHONHOME=%s is "
+                     "ignored: the FMU starts the Python environment it was built with, "
+                     "isolated (%s). To run another Python, set WETCLUTCH_PYTHON_EXECUTABLE (or "
+                     "WETCLUTCH_PYTHON_HOME) instead (docs/FMU.md)", pythonhome, info);
     if (ok) {
         instance_log(inst, fmi2OK, CATEGORY_EVENTS, "fmi2Instantiate: %s; slave %s", info,
                      module_name);

@@ -59,7 +59,9 @@ def validate(args: argparse.Namespace):
     problems += output_file_problems(args.out, "--out", SERIES_FORMATS)
     if args.out and args.out.lower().endswith(".parquet"):
         problems += parquet_problems("--out")
-    problems += output_file_problems(args.plot, "--plot", figure_formats())
+    # matplotlib only when a figure is asked for: importing it costs ~1 s of every start
+    problems += output_file_problems(args.plot, "--plot",
+                                     figure_formats() if args.plot is not None else None)
     problems += same_path_problems(out=args.out, plot=args.plot)
     params, bad = parameters_and_problems(args)
     problems += bad

@@ -8,11 +8,17 @@ back (proof that the ParameterBindings were applied).  What each master needs:
 - libcosim: ``CosimExecution.from_ssp_file(path, step)``; the first ParameterBinding of each
   component is the default parameter set and is applied at initialisation.
 - ecos: ``EcosSimulation(step, ssp_path=...)`` then ``init(parameter_set=NAME)``: ecos groups the
-  components' bindings by the ParameterSet's ``name`` and applies only the one named.  ecospy
-  0.7 links ``libtbb.so.12`` without shipping it (pip ``tbb`` provides it; loaded here).
+  components' bindings by the ParameterSet's ``name`` and applies only the one named;
+  ``init()`` without a name applies none (ecos ``simulation.cpp``: a set is applied only when
+  one is named).  ecospy 0.7 links ``libtbb.so.12`` without shipping it (pip ``tbb`` provides
+  it; loaded here).
 - fmpy.ssp (``simulate_ssp``): applies no binding by itself; it takes one ParameterSet whose
   names carry the component prefix (``resources/<set>.ssv``); it starts every connector at 0
-  and records every step (memory ~ steps x connectors).
+  and records every step (memory ~ steps x connectors).  Its defaults are a 1 s run at
+  10 ms steps: pass ``stop_time`` and ``step_size``.
+A master that applies no binding runs the FMUs at their start values; the package's FMUs
+start at the bound set's values (build_fmu.build_system_clutch_fmu, checked by
+ssp_package.validate_ssp), so ``parameter_set=None`` runs the same coupled system.
 All three are Jacobi masters (every FMU steps from t_n with the others' outputs at t_n).
 """
 
@@ -101,14 +107,18 @@ def run_libcosim(ssp: Path, step: float, t_end: float) -> MasterRun:
     return MasterRun("libcosim", step, times, series, parameters)
 
 
-def run_ecos(ssp: Path, step: float, t_end: float, parameter_set: str) -> MasterRun:
-    """ecos's fixed-step (Jacobi) simulation of the package with ``parameter_set`` applied."""
+def run_ecos(ssp: Path, step: float, t_end: float, parameter_set: str | None) -> MasterRun:
+    """ecos's fixed-step (Jacobi) simulation of the package with ``parameter_set`` applied
+    (None: ``init()`` with its default arguments, no binding applied)."""
     load_tbb()
     from ecospy import EcosSimulation
 
     sim = EcosSimulation(step_size=step, ssp_path=str(ssp))
     try:
-        sim.init(parameter_set=parameter_set)
+        if parameter_set is None:
+            sim.init()
+        else:
+            sim.init(parameter_set=parameter_set)
         n = int(round(t_end / step))
         data = np.empty((n + 1, len(RECORDED)))
         data[0] = [sim.get_real(name.replace(".", "::", 1)) for name in RECORDED]
@@ -124,12 +134,14 @@ def run_ecos(ssp: Path, step: float, t_end: float, parameter_set: str) -> Master
                      {name: data[:, i] for i, name in enumerate(RECORDED)}, parameters)
 
 
-def run_fmpy_ssp(ssp: Path, step: float, t_end: float, parameter_set: str) -> MasterRun:
-    """fmpy.ssp's ``simulate_ssp`` (Jacobi) with the prefixed ``resources/<set>.ssv``."""
+def run_fmpy_ssp(ssp: Path, step: float, t_end: float, parameter_set: str | None) -> MasterRun:
+    """fmpy.ssp's ``simulate_ssp`` (Jacobi) with the prefixed ``resources/<set>.ssv`` (None:
+    no ``parameter_set``, as ``simulate_ssp(path, stop_time=..., step_size=...)``)."""
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import read_ssv
 
-    pset = read_ssv(str(ssp), resource=f"resources/{parameter_set}.ssv")
+    pset = None if parameter_set is None else read_ssv(
+        str(ssp), resource=f"resources/{parameter_set}.ssv")
     result = simulate_ssp(str(ssp), stop_time=t_end - 0.5 * step, step_size=step,
                           parameter_set=pset)
     # simulate_ssp records the outputs after each step against the step's *start* time
@@ -138,6 +150,31 @@ def run_fmpy_ssp(ssp: Path, step: float, t_end: float, parameter_set: str) -> Ma
     for name in RECORDED:
         values = result[name]
         series[name] = np.concatenate([[np.nan], values])
-    values = {p.name: float(p.value) for p in pset.parameters if p.type == "Real"}
+    if pset is None:  # what the FMUs started with: their start values
+        values = _start_values(ssp)
+    else:
+        values = {p.name: float(p.value) for p in pset.parameters if p.type == "Real"}
     return MasterRun("fmpy.ssp", step, times, series,
                      {name: values[name] for name in CHECKED_PARAMETERS if name in values})
+
+
+def _start_values(ssp: Path) -> dict[str, float]:
+    """component.variable -> the start value of the :data:`CHECKED_PARAMETERS` in the
+    package's FMUs (fmpy.ssp reads nothing back: without a parameter set it runs these)."""
+    import tempfile
+    import zipfile
+
+    from fmpy import read_model_description
+
+    from wetclutch_core.cosim.ssp_package import COMPONENT_FMUS
+
+    found = {}
+    with zipfile.ZipFile(ssp) as zf, tempfile.TemporaryDirectory(prefix="wetclutch_md_") as tmp:
+        for component, fmu in COMPONENT_FMUS.items():
+            path = Path(tmp) / fmu
+            path.write_bytes(zf.read(f"resources/{fmu}"))
+            for v in read_model_description(str(path), validate=False).modelVariables:
+                name = f"{component}.{v.name}"
+                if name in CHECKED_PARAMETERS and v.start is not None:
+                    found[name] = float(v.start)
+    return found

@@ -102,6 +102,11 @@ TEAR_VARIABLE = f"{CLUTCH}.T_load"
 #: interface table.
 OPERATING_POINT_INPUTS = {name: field for name, field in nominal_fields().items()
                           if name in ("omega_in", "T_oil")}
+#: The clutch FMU's own parameters in the coupled system (besides the hub inertia of
+#: ``driveline.clutch_hub_values``): its shaft is the hub, loaded by T_load.  Bound by every
+#: set's clutch.ssv and, for the default set, the start values of the .ssp's clutch FMU
+#: (build_fmu.build_system_clutch_fmu).
+SYSTEM_CLUTCH_FMU_PARAMETERS = {"shaft_mode": int(ShaftMode.LOAD_TORQUE)}
 #: Choice fields, written as their Integer code (the clutch FMU's friction_law is an Integer:
 #: libcosim and ecos abort on ssv:Enumeration and cannot set an Enumeration variable).
 CODED_FIELDS = {"friction_law": FRICTION_LAWS}
@@ -217,7 +222,7 @@ def component_parameters(params: ClutchParameters) -> dict[str, list[Entry]]:
     for inp, field in OPERATING_POINT_INPUTS.items():
         clutch.append((inp, "Real", float(getattr(params, field)), units[field],
                        f"start value of the input {inp}: the set's {field} (operating point)"))
-    clutch.append(("shaft_mode", "Integer", int(ShaftMode.LOAD_TORQUE), "",
+    clutch.append(("shaft_mode", "Integer", SYSTEM_CLUTCH_FMU_PARAMETERS["shaft_mode"], "",
                    "the own output shaft is the hub, loaded by T_load from the drivetrain "
                    f"(code: {code_list(SHAFT_MODES)}; load_torque)"))
     drivetrain = [(name, "Real", value, DRIVETRAIN_FIELDS[name].unit,
@@ -519,6 +524,8 @@ def validate_ssp(path: Path) -> list[str]:
                                     "the package")
                 for pset in binding.parameterValues:
                     problems += _parameter_problems(pset, variables, binding.source, comp.name)
+                    problems += _start_value_problems(pset, variables, binding.source,
+                                                      comp.name)
         for name in sorted(n for n in names if n.endswith(".ssv") and n.count("/") == 1):
             from fmpy.ssp.ssd import read_ssv
 
@@ -580,6 +587,33 @@ def _connection_problems(ssd) -> list[str]:
         if needs and point not in fed:
             problems.append(f"connector {'.'.join(p for p in point if p)} is not connected "
                             "(fmpy.ssp needs every input connected)")
+    return problems
+
+
+def _same_value(kind: str, bound: str, start) -> bool:
+    """An .ssv value text equals an FMU start value (None: no start)."""
+    if start is None:
+        return False
+    if kind == "Real":
+        return float(bound) == float(start)
+    if kind == "Integer":
+        return int(bound) == int(start)
+    if kind == "Boolean":
+        return (str(bound).lower() in ("true", "1")) == (str(start).lower() in ("true", "1"))
+    return str(bound) == str(start)
+
+
+def _start_value_problems(pset, variables: dict, source: str, component: str) -> list[str]:
+    """Values the ssd binds that differ from the component FMU's start values: a master that
+    applies no binding (ecos ``init()`` without a set, ``fmpy.ssp.simulate_ssp`` without
+    ``parameter_set``) would run another system than the one designed."""
+    problems = []
+    for p in pset.parameters:
+        var = variables.get(component, {}).get(p.name)
+        if var is not None and not _same_value(p.type, p.value, var.start):
+            problems.append(f"{source}: {p.name} = {p.value} but {component}'s FMU starts at "
+                            f"{var.start}: a master that applies no binding runs another "
+                            "system (build the .ssp with build_fmu.py)")
     return problems
 
 

@@ -1,0 +1,178 @@
+"""First start with an empty numba cache: the CLI after ``pip install .``, the FMU after
+``python build_fmu.py`` (prints seconds, asserts nothing).
+
+    python bench/bench_startup.py [--wheel FILE.whl] [--dist DIR] [--skip-cli] [--skip-fmu]
+
+CLI: builds the wheel as ``pip install .`` does (``pip wheel . --no-deps``: setup.py compiles
+the kernels into it; ``--wheel`` reuses one), installs it into a fresh folder (``pip install
+--target``, the running environment's numpy/numba as in a fresh venv) and times the first
+``wetclutch simulate`` in a new process, once as installed and once with numba's cache files
+deleted from the install (what the first start cost before the wheel carried them).
+FMU: times, in new processes with an empty per-user cache (a fresh ``XDG_CACHE_HOME``), the
+clutch FMU's ``fmi2Instantiate`` and its first ``fmi2DoStep`` (fmpy's FMU2Slave, the bundled
+core: ``WETCLUTCH_FMU_CORE=bundled``), and the same with the numba cache files removed from a
+copy of the FMU; and the whole run of one step in the C host (tests/c_host), a non-Python host.
+``--dist`` names the build_fmu.py output (default dist/).  Machine load changes every figure:
+the load average is printed; compare the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "fmu_src"))
+
+FMU_PROBE = r"""
+import sys, time
+t0 = time.perf_counter()
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+fmu = sys.argv[1]
+md = read_model_description(fmu)
+unzipped = extract(fmu)
+slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+t1 = time.perf_counter()
+slave.instantiate()
+t2 = time.perf_counter()
+slave.setupExperiment(startTime=0.0)
+slave.enterInitializationMode()
+slave.exitInitializationMode()
+slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
+t3 = time.perf_counter()
+print(f"{t2 - t1:.3f} {t3 - t2:.3f} {t3 - t0:.3f}")
+"""
+
+
+def load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.1f} (1 min), {five:.1f} (5 min), {os.cpu_count()} cores"
+
+
+def timed(command: list[str], env: dict | None = None, cwd: Path | None = None) -> tuple[float,
+                                                                                          str]:
+    t0 = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True, env=env, cwd=cwd)
+    elapsed = time.perf_counter() - t0
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(command)} failed:\n{done.stdout[-2000:]}{done.stderr[-2000:]}")
+    return elapsed, done.stdout
+
+
+def strip_numba_cache(folder: Path) -> int:
+    files = list(folder.rglob("__pycache__/*.nb[ic]"))
+    for path in files:
+        path.unlink()
+    return len(files)
+
+
+def bench_cli(wheel: Path | None, work: Path) -> None:
+    if wheel is None:
+        print("building the wheel (pip wheel . --no-deps: compiles the kernels) ...", flush=True)
+        seconds, _ = timed([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
+                            str(work / "wheel"), str(ROOT)])
+        wheel = next((work / "wheel").glob("wetclutch-*.whl"))
+        print(f"  wheel built in {seconds:.0f} s: {wheel.name}")
+    with zipfile.ZipFile(wheel) as zf:
+        cached = sum(n.endswith((".nbi", ".nbc")) for n in zf.namelist())
+    print(f"  numba cache files in the wheel: {cached}")
+    results = {}
+    for label, strip in (("as installed (the wheel's cache)", False),
+                         ("numba cache files deleted (compiles)", True)):
+        target = work / ("cold" if strip else "warm")
+        timed([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target",
+               str(target), str(wheel)])
+        if strip:
+            print(f"  deleted {strip_numba_cache(target)} cache files")
+        env = dict(os.environ, PYTHONPATH=str(target))
+        env.pop("NUMBA_CACHE_DIR", None)
+        code = "import sys; from wetclutch_core.cli import main; sys.exit(main(['simulate']))"
+        check = "import wetclutch_core, sys; print(wetclutch_core.__file__)"
+        where = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True,
+                               env=env, cwd=work).stdout.strip()
+        assert where.startswith(str(target)), where
+        seconds, _ = timed([sys.executable, "-c", code], env=env, cwd=work)
+        results[label] = seconds
+        print(f"  first `wetclutch simulate`, {label}: {seconds:.1f} s ({load()})", flush=True)
+    warm, cold = results.values()
+    print(f"  ratio compiled / shipped cache: {cold / warm:.1f}")
+
+
+def bench_fmu(dist: Path, work: Path) -> None:
+    fmu = dist / "wetclutch.fmu"
+    if not fmu.is_file():
+        raise SystemExit(f"{fmu} not found: run `python build_fmu.py` first")
+    with zipfile.ZipFile(fmu) as zf:
+        cached = sum(n.endswith((".nbi", ".nbc")) for n in zf.namelist())
+    print(f"  numba cache files in {fmu.name}: {cached}")
+    stripped = work / "stripped" / fmu.name
+    stripped.parent.mkdir()
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(stripped, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            if not info.filename.endswith((".nbi", ".nbc")):
+                dst.writestr(info, src.read(info))
+    for label, path in (("as built (its cache)", fmu), ("cache files removed", stripped)):
+        cache_home = Path(tempfile.mkdtemp(prefix="xdg_", dir=work))  # empty per-user cache
+        env = dict(os.environ, WETCLUTCH_FMU_CORE="bundled", XDG_CACHE_HOME=str(cache_home))
+        _, out = timed([sys.executable, "-c", FMU_PROBE, str(path)], env=env, cwd=work)
+        instantiate, first_step, process = (float(x) for x in out.split()[-3:])
+        print(f"  fmpy host, bundled core, {label}: fmi2Instantiate {instantiate:.1f} s, "
+              f"first fmi2DoStep {first_step:.1f} s, process {process:.1f} s ({load()})",
+              flush=True)
+    host = compile_host(work)
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    unzipped = work / "unzipped"
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(unzipped)
+    binary = unzipped / "binaries" / "linux64" / "wetclutch.so"
+    cache_home = Path(tempfile.mkdtemp(prefix="xdg_", dir=work))
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONHOME", "PYTHONPATH")}
+    env.update(WETCLUTCH_FMU_CORE="bundled", XDG_CACHE_HOME=str(cache_home))
+    seconds, _ = timed([str(host), "-n", "1", str(binary), (unzipped / "resources").as_uri(),
+                        md.guid], env=env, cwd=work)
+    print(f"  C host (tests/c_host), bundled core, empty user cache: load + instantiate + one "
+          f"step + exit {seconds:.1f} s ({load()})")
+
+
+def compile_host(folder: Path) -> Path:
+    import fmpy
+
+    exe = folder / "fmi2_cs_host"
+    subprocess.run([shutil.which("gcc") or "cc", "-std=c99", "-O2",
+                    f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", str(exe),
+                    str(ROOT / "tests" / "c_host" / "fmi2_cs_host.c"), "-ldl", "-lm"],
+                   check=True)
+    return exe
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--wheel", type=Path, default=None, help="reuse this wheel")
+    parser.add_argument("--dist", type=Path, default=ROOT / "dist")
+    parser.add_argument("--skip-cli", action="store_true")
+    parser.add_argument("--skip-fmu", action="store_true")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="bench_startup_") as tmp:
+        work = Path(tmp)
+        if not args.skip_cli:
+            print("CLI: first `wetclutch simulate` after `pip install .`")
+            bench_cli(args.wheel, work)
+        if not args.skip_fmu:
+            print("FMU: first instantiation after `python build_fmu.py`, empty per-user cache")
+            bench_fmu(args.dist, work)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
