@@ -88,9 +88,18 @@ from wetclutch_core.solver import SolverError, SolverOptions, Stepper, StepperSt
 from wetclutch_core.units import display_units_of  # noqa: E402
 
 
-def default_parameters() -> ClutchParameters:
-    """The FMU's start values: the set written into the FMU at build time, else the default set."""
-    path = HERE / DEFAULT_PARAMETERS_FILE
+def _resources_folder(resources: str | Path | None) -> Path:
+    """The FMU's resources: the instance's (pythonfmu passes it), else beside this module.
+    Not the module's folder alone: in a Python host every FMU whose slave module has this
+    name shares the module imported first (the clutch FMU and the .ssp's), and each must
+    read its own start values."""
+    return Path(resources) if resources else HERE
+
+
+def default_parameters(resources: str | Path | None = None) -> ClutchParameters:
+    """The FMU's start values: the set written into its resources at build time, else the
+    default set."""
+    path = _resources_folder(resources) / DEFAULT_PARAMETERS_FILE
     return load_parameters(path if path.is_file() else None)
 
 
@@ -124,13 +133,13 @@ FMU_PARAMETERS: dict[str, tuple[str, str, str | None, str]] = {
 }
 
 
-def fmu_parameter_starts() -> dict[str, Any]:
+def fmu_parameter_starts(resources: str | Path | None = None) -> dict[str, Any]:
     """Start values of :data:`FMU_PARAMETERS`: the own shaft, the core's tolerances; the
     values build_fmu.py wrote into the FMU's resources (:data:`FMU_PARAMETERS_FILE`: the
     coupled system's clutch in the .ssp) replace them."""
     starts = {"shaft_mode": int(ShaftMode.OWN), "solver_rtol": SolverOptions().rtol,
               "engaged_slip_fraction": MetricDefinitions().slip_fraction}
-    path = HERE / FMU_PARAMETERS_FILE
+    path = _resources_folder(resources) / FMU_PARAMETERS_FILE
     if path.is_file():
         starts.update(json.loads(path.read_text(encoding="utf-8")))
     return starts
@@ -190,14 +199,15 @@ def _model_parameter(f, params: ClutchParameters) -> Variable:
                     display_unit=_display_unit(md["unit"]))
 
 
-def build_catalogue(params: ClutchParameters,
-                    fmu_starts: dict[str, Any] | None = None) -> list[Variable]:
+def build_catalogue(params: ClutchParameters, fmu_starts: dict[str, Any] | None = None,
+                    resources: str | Path | None = None) -> list[Variable]:
     """Inputs, FMU parameters, model parameters, outputs: the value-reference order; the FMU
-    parameters start at :func:`fmu_parameter_starts` updated by ``fmu_starts``."""
+    parameters start at :func:`fmu_parameter_starts` (of ``resources``) updated by
+    ``fmu_starts``."""
     out = [Variable(v["name"], "Real", "input", "continuous", v["description"], v["unit"],
                     v["start"], v["min"], v["max"], display_unit=v["display_unit"])
            for v in fmu_input_variables(params)]
-    starts = {**fmu_parameter_starts(), **(fmu_starts or {})}
+    starts = {**fmu_parameter_starts(resources), **(fmu_starts or {})}
     for name, (kind, variability, unit, text) in FMU_PARAMETERS.items():
         low, high = {"Real": (0.0, None), "Integer": (min(SHAFT_MODES.values()),
                                                       max(SHAFT_MODES.values()))}.get(kind,
@@ -229,9 +239,10 @@ class WetClutchSlave(ProjectSlave):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self._params = default_parameters()
+        self._params = default_parameters(self.resources)
         self._master_rtol: float | None = None
-        self._open_instance(MODEL_IDENTIFIER, _core_version(), build_catalogue(self._params))
+        self._open_instance(MODEL_IDENTIFIER, _core_version(),
+                            build_catalogue(self._params, resources=self.resources))
         self._stepper: Stepper | None = None
         self._rollback: StepperState | None = None  # buffers of _snapshot
         self._applied_to: Stepper | None = None  # the stepper that holds the held inputs

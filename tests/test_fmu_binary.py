@@ -230,3 +230,107 @@ def test_an_unloadable_python_is_reported_by_instantiate(fmus, host, tmp_path):
     assert "cannot load libpython /nonexistent/libpython3.so" in done.stderr
     assert "WETCLUTCH_PYTHON_LIBRARY" in done.stderr
     assert "fmi2Instantiate returned NULL" in done.stderr
+
+
+def instantiate_in_c_host(fmus, host, name: str, env: dict, guid: str | None = None,
+                          resources: str | None = None, steps: int = 1):
+    """One short run of FMU ``name`` in the C host with ``env`` added to a scrubbed environment."""
+    unzipped, md = fmus[name]
+    binary = unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    return subprocess.run([str(host), "-n", str(steps), str(binary),
+                           resources or (unzipped / "resources").as_uri(), guid or md.guid],
+                          capture_output=True, text=True, env={**scrubbed_environment(), **env},
+                          timeout=300)
+
+
+def other_python() -> Path | None:
+    """Prefix of an installed Python of another minor version with a shared libpython."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    from bench_exits import other_python_home
+
+    return other_python_home()
+
+
+@pytest.mark.parametrize("home", ["/nonexistent", "other"])
+def test_a_foreign_pythonhome_neither_ends_the_host_nor_stops_the_fmu(fmus, host, home):
+    """The interpreter starts isolated: the host's PYTHONHOME (a missing folder, another
+    Python's prefix) is ignored with a warning; before, CPython ended the host with
+    'Fatal Python error: init_fs_encoding'."""
+    if home == "other":
+        found = other_python()
+        if found is None:
+            pytest.skip("no Python of another minor version installed")
+        home = str(found)
+    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia", {"PYTHONHOME": home},
+                                 steps=3)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"PYTHONHOME={home} is ignored" in done.stderr
+    assert "Fatal Python error" not in done.stderr
+
+
+def test_a_home_that_cannot_start_is_a_message_and_null(fmus, host):
+    """WETCLUTCH_PYTHON_HOME=/nonexistent: CPython's status comes back as a message naming
+    the variable that fixes it; fmi2Instantiate returns NULL, the host exits normally."""
+    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia",
+                                 {"WETCLUTCH_PYTHON_HOME": "/nonexistent"})
+    assert done.returncode == 1  # the host's own verdict, not a signal
+    assert "did not start: init_fs_encoding" in done.stderr
+    assert "Unset WETCLUTCH_PYTHON_HOME" in done.stderr
+    assert "fmi2Instantiate returned NULL" in done.stderr
+
+
+def test_a_library_of_another_python_version_is_refused_before_it_starts(fmus, host):
+    found = other_python()
+    if found is None:
+        pytest.skip("no Python of another minor version installed")
+    library = sorted((found / "lib").glob("libpython3*.so*"))[0]
+    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia",
+                                 {"WETCLUTCH_PYTHON_LIBRARY": str(library)})
+    assert done.returncode == 1
+    assert "but the FMU's environment is Python" in done.stderr
+    assert "WETCLUTCH_PYTHON_EXECUTABLE" in done.stderr
+    assert "fmi2Instantiate returned NULL" in done.stderr
+
+
+def test_a_deleted_build_environment_names_the_recorded_path_and_the_fix(fmus, host, tmp_path):
+    """The venv the FMU was built with is gone: the import failure says so and names
+    WETCLUTCH_PYTHON_EXECUTABLE; the traceback's '#' reach the FMI log doubled ('##')."""
+    unzipped, md = fmus["wetclutch"]
+    copy = tmp_path / "wetclutch"
+    shutil.copytree(unzipped, copy)
+    record = copy / "resources" / "python_environment.txt"
+    gone = "/nonexistent/deleted-venv"
+    lines = [line.replace(sys.prefix, gone) for line in record.read_text().splitlines()
+             if not (line.startswith("path=") and sys.prefix in line)]
+    record.write_text("\n".join(lines) + "\n")
+    env = {"XDG_CACHE_HOME": str(tmp_path / "cache"), "WETCLUTCH_FMU_CORE": "bundled"}
+    done = subprocess.run([str(host), "-n", "1", str(copy / "binaries" / "linux64" /
+                                                         "wetclutch.so"),
+                           (copy / "resources").as_uri(), md.guid], capture_output=True,
+                          text=True, env={**scrubbed_environment(), **env}, timeout=300)
+    if "No module named" not in done.stderr:
+        pytest.skip("the recorded home has the FMU's packages itself")
+    assert done.returncode == 1
+    assert f"built with {gone}/bin/python" in done.stderr and "no longer exists" in done.stderr
+    assert "Set WETCLUTCH_PYTHON_EXECUTABLE" in done.stderr
+    logged = [line for line in done.stderr.splitlines() if line.startswith("[c_host|")]
+    assert logged and "fmi2Instantiate returned NULL" in done.stderr
+    assert "## noqa" in done.stderr  # the FMI log's copy: '#' escaped
+    assert "  # noqa" in done.stderr  # the plain stderr copy
+
+
+def test_a_wrong_guid_is_refused_with_a_message(fmus, host):
+    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia", {},
+                                 guid="{00000000-0000-0000-0000-000000000000}")
+    assert done.returncode == 1
+    assert "fmuGUID '{00000000-0000-0000-0000-000000000000}' is not this FMU's" in done.stderr
+    assert "fmi2Instantiate returned NULL" in done.stderr
+
+
+def test_a_resources_path_too_long_for_the_binary_is_reported_not_truncated(fmus, host):
+    unzipped, _ = fmus["drivetrain_inertia"]
+    uri = (unzipped / "resources").as_uri() + "/" + "x/" * 2100
+    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia", {}, resources=uri)
+    assert done.returncode == 1
+    assert "is longer than 4095 bytes" in done.stderr
+    assert "fmi2Instantiate returned NULL" in done.stderr

@@ -319,12 +319,26 @@ def test_saved_state_replays_bit_identically(md, unzipped, starts):
     other.fmu.freeFMUstate(restored)
     other.t = t_saved
     assert np.array_equal(other.run(0.3, 1e-3, NAMES), reference)
-    garbage = other.fmu.deSerializeFMUstate(b"not a state")
-    assert call_status(other.fmu.fmi2SetFMUstate, other.fmu.component, garbage) == ERROR
-    assert "not a state of this FMU" in other.messages[-1][1]
     for i in (inst, other):
         assert FATAL not in i.statuses()
         i.close()
+
+
+def test_deserializing_bytes_that_are_no_state_is_an_error_at_once(md, unzipped):
+    """fmi2DeSerializeFMUstate validates (FMI 2.0 sec. 2.1.8): bytes that are not a state this
+    FMU serialized give fmi2Error with the reason, not a state that fails only at
+    fmi2SetFMUstate; a real serialized state still deserializes."""
+    inst = Instance(md, unzipped, "garbage").initialize()
+    for garbage in (b"not a state", b'{"format": "another-fmu-state"}', b"\xff\xfe", b""):
+        assert call_status(inst.fmu.deSerializeFMUstate, garbage) == ERROR, garbage
+        assert "not a serialized state of this FMU" in inst.messages[-1][1], garbage
+    state = inst.fmu.getFMUstate()
+    restored = inst.fmu.deSerializeFMUstate(inst.fmu.serializeFMUstate(state))
+    inst.fmu.setFMUstate(restored)
+    for handle in (state, restored):
+        inst.fmu.freeFMUstate(handle)
+    assert FATAL not in inst.statuses()
+    inst.close()
 
 
 def test_ten_instances_in_one_process_are_independent(md, unzipped):

@@ -171,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
               f"({summary['real_time_factor'] or math.inf:.0f}x real time), "
               f"{result.counters['accepted_steps']} steps, "
               f"{result.counters['rhs_evaluations']} rhs evaluations")
-        if result.startup_time_s > 1.0:
+        if result.startup_time_s > 5.0:  # loading the cache takes ~1-2 s, compiling 12 s+
             print(f"  (first run: {result.startup_time_s:.1f} s to compile the kernels; later "
                   "runs load them from the cache)")
         if not metrics.settled:
