@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -58,11 +59,19 @@ def load() -> str:
     return f"load average {one:.1f} (1 min), {five:.1f} (5 min), {os.cpu_count()} cores"
 
 
+#: CPU seconds (user + system) of the last :func:`timed` child: the figure the machine's load
+#: changes least (wall time on 2 cores shared by several jobs grows with the load average).
+LAST_CPU = [0.0]
+
+
 def timed(command: list[str], env: dict | None = None, cwd: Path | None = None) -> tuple[float,
                                                                                           str]:
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True, env=env, cwd=cwd)
     elapsed = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    LAST_CPU[0] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(command)} failed:\n{done.stdout[-2000:]}{done.stderr[-2000:]}")
     return elapsed, done.stdout
@@ -102,7 +111,8 @@ def bench_cli(wheel: Path | None, work: Path) -> None:
         assert where.startswith(str(target)), where
         seconds, _ = timed([sys.executable, "-c", code], env=env, cwd=work)
         results[label] = seconds
-        print(f"  first `wetclutch simulate`, {label}: {seconds:.1f} s ({load()})", flush=True)
+        print(f"  first `wetclutch simulate`, {label}: {seconds:.1f} s wall, {LAST_CPU[0]:.1f} s "
+              f"CPU ({load()})", flush=True)
     warm, cold = results.values()
     print(f"  ratio compiled / shipped cache: {cold / warm:.1f}")
 
@@ -126,8 +136,8 @@ def bench_fmu(dist: Path, work: Path) -> None:
         _, out = timed([sys.executable, "-c", FMU_PROBE, str(path)], env=env, cwd=work)
         instantiate, first_step, process = (float(x) for x in out.split()[-3:])
         print(f"  fmpy host, bundled core, {label}: fmi2Instantiate {instantiate:.1f} s, "
-              f"first fmi2DoStep {first_step:.1f} s, process {process:.1f} s ({load()})",
-              flush=True)
+              f"first fmi2DoStep {first_step:.1f} s, process {process:.1f} s wall, "
+              f"{LAST_CPU[0]:.1f} s CPU ({load()})", flush=True)
     host = compile_host(work)
     from fmpy import read_model_description
 
@@ -142,7 +152,7 @@ def bench_fmu(dist: Path, work: Path) -> None:
     seconds, _ = timed([str(host), "-n", "1", str(binary), (unzipped / "resources").as_uri(),
                         md.guid], env=env, cwd=work)
     print(f"  C host (tests/c_host), bundled core, empty user cache: load + instantiate + one "
-          f"step + exit {seconds:.1f} s ({load()})")
+          f"step + exit {seconds:.1f} s wall, {LAST_CPU[0]:.1f} s CPU ({load()})")
 
 
 def compile_host(folder: Path) -> Path:

@@ -184,18 +184,24 @@ def test_masters_with_their_default_arguments_run_the_coupled_system(ssp_path, m
             assert run.parameters[name] == pytest.approx(value), (run.master, name)
 
 
-def test_fmpy_simulate_ssp_with_no_arguments_equals_the_bound_set(ssp_path):
-    """``simulate_ssp(path)`` (its defaults: 1 s at 10 ms) gives exactly the run with the
-    bound set passed as ``parameter_set``: the defaults are the system as designed.  (What to
-    pass for the paper's scenario, stop_time=4.0 and step_size=1e-3, is in the README.)"""
+def test_fmpy_simulate_ssp_without_a_parameter_set_equals_the_bound_set(ssp_path):
+    """``simulate_ssp`` without ``parameter_set`` gives exactly the run with the bound set
+    passed: the FMUs' start values are the system as designed.  Its default step (10 ms, with
+    stop_time 1 s) is beyond the Jacobi coupling's stability limit of this shaft: that run ends
+    in a discard whichever way the parameters come, which is why the README says what to pass
+    (stop_time=4.0, step_size=1e-3)."""
+    from fmpy.fmi1 import FMICallException
     from fmpy.ssp.simulation import simulate_ssp
 
-    plain = simulate_ssp(str(ssp_path))
-    bound = simulate_ssp(str(ssp_path), parameter_set=read_ssv(
-        str(ssp_path), resource=f"resources/{BOUND_SET}.ssv"))
-    assert plain.dtype.names == bound.dtype.names and plain.size == bound.size == 100
+    bound_set = read_ssv(str(ssp_path), resource=f"resources/{BOUND_SET}.ssv")
+    plain = simulate_ssp(str(ssp_path), stop_time=0.4, step_size=1e-3)
+    bound = simulate_ssp(str(ssp_path), stop_time=0.4, step_size=1e-3, parameter_set=bound_set)
+    assert plain.dtype.names == bound.dtype.names and plain.size == bound.size == 400
     for name in plain.dtype.names:
         assert plain[name].tolist() == bound[name].tolist(), name
+    for kwargs in ({}, {"parameter_set": bound_set}):
+        with pytest.raises(FMICallException, match="discard"):
+            simulate_ssp(str(ssp_path), **kwargs)
 
 
 def test_ecos_loads_and_runs_the_package_with_its_bindings(ssp_path, monolithic):
