@@ -11,6 +11,7 @@ import math
 import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -459,3 +460,20 @@ def test_fmu_falls_back_to_its_bundled_core_and_caches_it(fmu_path, tmp_path):
     assert Path(core_file).is_relative_to(tmp_path / "wetclutch-fmu")
     assert math.isfinite(float(torque)) and float(torque) > 0.0
     assert list((tmp_path / "wetclutch-fmu").glob("core-*/wetclutch_core/__pycache__/*.nbi"))
+
+
+def test_the_fmu_carries_numbas_compiled_cache_of_its_bundled_core(fmu_path, tmp_path):
+    """First start with an empty per-user cache: the kernels come from the cache build_fmu.py
+    compiled into the FMU (numba loads them, saves nothing: nothing was compiled)."""
+    with zipfile.ZipFile(fmu_path) as zf:
+        assert sum(n.endswith(".nbi") for n in zf.namelist()) > 10
+    script = ("import sys, fmpy; r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.01); "
+              "print(r['torque'][-1])")
+    env = dict(os.environ, WETCLUTCH_FMU_CORE="bundled", XDG_CACHE_HOME=str(tmp_path),
+               NUMBA_DEBUG_CACHE="1")
+    done = subprocess.run([sys.executable, "-c", script, str(fmu_path)], env=env,
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    ours = [line for line in done.stdout.splitlines() if "wetclutch-fmu" in line]
+    assert any("data loaded from" in line for line in ours)
+    assert not [line for line in ours if "saved to" in line], ours[:5]

@@ -106,8 +106,11 @@ static void read_environment(const char* resources_dir, RecordedEnvironment* env
         else if (strcmp(key, "executable") == 0) copy_text(env->executable, TEXT_SIZE, value);
         else if (strcmp(key, "home") == 0) copy_text(env->home, sizeof(env->home), value);
         else if (strcmp(key, "version") == 0) copy_text(env->version, sizeof(env->version), value);
-        else if (strcmp(key, "path") == 0 && env->n_paths < MAX_RECORDED_PATHS)
-            env->paths[env->n_paths++] = strdup(value);
+        else if (strcmp(key, "path") == 0 && env->n_paths < MAX_RECORDED_PATHS) {
+            char* copy = strdup(value);
+            if (copy) env->paths[env->n_paths++] = copy;
+            else fprintf(stderr, "wetclutch FMU: out of memory for the recorded path %s\n", value);
+        }
     }
     fclose(f);
 }
@@ -157,8 +160,9 @@ static void extend_sys_path(const RecordedEnvironment* env)
         const char* extra = getenv(ENV_PATH);
         if (extra && *extra) {
             char* copy = strdup(extra);
+            if (!copy) fprintf(stderr, "wetclutch FMU: out of memory for %s\n", ENV_PATH);
             Py_ssize_t position = 0;
-            for (char* save = NULL, *p = strtok_r(copy, ":", &save); p;
+            for (char* save = NULL, *p = copy ? strtok_r(copy, ":", &save) : NULL; p;
                  p = strtok_r(NULL, ":", &save)) {
                 PyObject* entry = api.PyUnicode_FromString(p);
                 if (entry) {
