@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -208,45 +207,6 @@ def _install_binary(fmu: Path, model_identifier: str) -> str:
     return fmu_binary.install_binary(fmu, model_identifier, exclude=[ROOT, FMU_SRC])
 
 
-def _add_numba_cache(fmu: Path, staging: Path) -> None:
-    """Put numba's cache files of the staged resources (``__pycache__/*.nbi, *.nbc``, written
-    by :func:`_warm_bundled_core`) into the FMU: pythonfmu leaves every ``__pycache__`` out."""
-    fmu_binary = _import_fmu_module("fmu_binary")
-    cache = {f"resources/{path.relative_to(staging).as_posix()}": path.read_bytes()
-             for path in sorted(staging.rglob("__pycache__/*.nb[ic]"))}
-    if cache:
-        fmu_binary.rewrite_zip(fmu, cache)
-
-
-def _warm_bundled_core(bundle_root: Path, digest: str) -> None:
-    """Put numba's cache of every kernel into the core bundled in the clutch FMU, so that the
-    FMU carries a warm cache: its first instantiation with the bundled core loads the kernels
-    instead of compiling them for 20 s (docs/FMU.md, "First start").
-
-    The kernels are compiled (``wetclutch_core._jit.warm_cache`` in a child interpreter) in the
-    per-user copy that the FMU itself uses at run time on this machine
-    (``wetclutch_core_locator``: ``$XDG_CACHE_HOME/wetclutch-fmu/core-<digest>``), once per
-    source digest, and copied from there into ``bundle_root``.  A failure only costs that
-    first start, and is reported."""
-    locator = _import_fmu_module("wetclutch_core_locator")
-    root = locator._stable_bundle_copy(bundle_root, digest)
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import wetclutch_core; "
-            "assert wetclutch_core.__file__.startswith(sys.argv[1]), wetclutch_core.__file__; "
-            "from wetclutch_core._jit import warm_cache; warm_cache()")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
-    done = subprocess.run([sys.executable, "-c", code, str(root)], capture_output=True,
-                          text=True, env=env)
-    if done.returncode != 0:
-        print("build_fmu: the bundled core's kernels were not compiled into the FMU (its first "
-              f"start compiles them): {done.stderr.strip()[-1500:]}", file=sys.stderr)
-        return
-    if Path(root) != Path(bundle_root):
-        for path in Path(root).rglob("__pycache__/*.nb[ic]"):
-            target = bundle_root / path.relative_to(root)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(path, target)
-
-
 def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str,
                        stage: Callable[[Path], list[Path]], catalogue=None) -> Path:
     """Build one project FMU into ``out_dir`` (staged in a temporary folder, then moved; mode
@@ -270,7 +230,7 @@ def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str
             raise RuntimeError(f"pythonfmu built {built.name}, expected the model identifier "
                                f"{module.MODEL_IDENTIFIER!r}")
         binary = _install_binary(built, module.MODEL_IDENTIFIER)
-        _add_numba_cache(built, staging)
+        _import_fmu_module("fmu_binary").add_numba_cache(built, staging)
         slave = getattr(module, slave_class)(instance_name="build")
         tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
                 f"PythonFMU {pythonfmu_version}, {binary})")
@@ -316,7 +276,7 @@ def _stage_clutch_resources(staging: Path) -> list[Path]:
         (bundle / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(core_dir / rel, bundle / rel)
     digest = locator.core_source_digest(core_dir, files)
-    _warm_bundled_core(bundle.parent, digest)
+    _import_fmu_module("fmu_binary").warm_bundled_core(bundle.parent, digest, locator)
     manifest = staging / locator.CORE_MANIFEST
     manifest.write_text(json.dumps({
         "package": "wetclutch_core", "version": wetclutch_core.__version__, "files": files,

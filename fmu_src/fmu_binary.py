@@ -10,7 +10,9 @@ inside the FMUs.
   home, libpython and sys.path of the interpreter running the build, which a non-Python host
   then gets without LD_PRELOAD, PYTHONHOME or PYTHONPATH (docs/FMU.md, "The FMU binary").
 - :func:`install_binary` replaces pythonfmu's prebuilt ``binaries/linux64/<id>.so`` with the
-  compiled one and adds the record.  Where no compiler (or no header) is found, the FMU keeps
+  compiled one, removes the other platforms' binaries and adds the record.
+- :func:`warm_bundled_core` and :func:`add_numba_cache` put numba's compiled cache of the
+  bundled core into the clutch FMU.  Where no compiler (or no header) is found, the FMU keeps
   pythonfmu's binary and the reason is returned for the build report.
 """
 
@@ -157,3 +159,40 @@ def rewrite_zip(archive: Path, members: dict[str, bytes],
             entry.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
             dst.writestr(entry, data)
     tmp.replace(archive)
+
+
+def add_numba_cache(fmu: Path, staging: Path) -> None:
+    """Put numba's cache files of the staged resources (``__pycache__/*.nbi, *.nbc``, written
+    by :func:`warm_bundled_core`) into the FMU: pythonfmu leaves every ``__pycache__`` out."""
+    cache = {f"resources/{path.relative_to(staging).as_posix()}": path.read_bytes()
+             for path in sorted(staging.rglob("__pycache__/*.nb[ic]"))}
+    if cache:
+        rewrite_zip(fmu, cache)
+
+
+def warm_bundled_core(bundle_root: Path, digest: str, locator) -> None:
+    """Put numba's cache of every kernel into the core bundled in the clutch FMU, so that the
+    FMU carries a warm cache: its first instantiation with the bundled core loads the kernels
+    instead of compiling them for 20 s or more (docs/FMU.md, "First start").
+
+    The kernels are compiled (``wetclutch_core._jit.warm_cache`` in a child interpreter) in the
+    per-user copy that the FMU itself uses at run time on this machine (``locator``, the
+    module wetclutch_core_locator: ``$XDG_CACHE_HOME/wetclutch-fmu/core-<digest>``), once per
+    source digest, and copied from there into ``bundle_root``.  A failure only costs that
+    first start, and is reported."""
+    root = Path(locator._stable_bundle_copy(bundle_root, digest))
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import wetclutch_core; "
+            "assert wetclutch_core.__file__.startswith(sys.argv[1]), wetclutch_core.__file__; "
+            "from wetclutch_core._jit import warm_cache; warm_cache()")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
+    done = subprocess.run([sys.executable, "-c", code, str(root)], capture_output=True,
+                          text=True, env=env)
+    if done.returncode != 0:
+        print("build_fmu: the bundled core's kernels were not compiled into the FMU (its first "
+              f"start compiles them): {done.stderr.strip()[-1500:]}", file=sys.stderr)
+        return
+    if root != Path(bundle_root):
+        for path in root.rglob("__pycache__/*.nb[ic]"):
+            target = Path(bundle_root) / path.relative_to(root)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(path, target)

@@ -422,8 +422,9 @@ def test_shaft_mode_is_one_integer_switch_and_other_codes_are_refused(md, unzipp
     inst = Instance(md, unzipped)
     inst.fmu.setupExperiment(startTime=0.0)
     inst.fmu.enterInitializationMode()
-    inst.fmu.setInteger([inst.vr["shaft_mode"]], [3])
-    assert inst.statuses() & {ERROR} and "shaft_mode = 3: must be one of" in inst.messages[-1][1]
+    assert call_status(inst.fmu.setInteger, [inst.vr["shaft_mode"]], [3]) == ERROR
+    assert "shaft_mode = 3: must be one of 0 (own), 1 (imposed_speed), 2 (load_torque)" in \
+        inst.messages[-1][1]
     assert inst.fmu.getInteger([inst.vr["shaft_mode"]]) == [0]  # refused: unchanged
     inst.close()
 

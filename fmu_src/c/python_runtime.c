@@ -24,6 +24,8 @@
 #define ENV_PATH "WETCLUTCH_PYTHON_PATH"
 
 typedef struct {
+    char file[TEXT_SIZE];           /* where the record was looked for */
+    int found;                      /* 0: no such file (not readable) */
     char library[TEXT_SIZE];
     char executable[TEXT_SIZE];
     char home[TEXT_SIZE];
@@ -90,10 +92,10 @@ static void copy_text(char* dst, size_t size, const char* src)
 static void read_environment(const char* resources_dir, RecordedEnvironment* env)
 {
     memset(env, 0, sizeof(*env));
-    char file[TEXT_SIZE];
-    snprintf(file, sizeof(file), "%s/%s", resources_dir, ENVIRONMENT_FILE);
-    FILE* f = fopen(file, "r");
+    snprintf(env->file, sizeof(env->file), "%.4000s/%s", resources_dir, ENVIRONMENT_FILE);
+    FILE* f = fopen(env->file, "r");
     if (!f) return;
+    env->found = 1;
     char line[TEXT_SIZE];
     while (fgets(line, sizeof(line), f)) {
         line[strcspn(line, "\r\n")] = '\0';
@@ -298,8 +300,10 @@ static void* open_library(const RecordedEnvironment* env, char* error, size_t si
 {
     const char* library = choose(ENV_LIBRARY, env->library);
     if (!library[0]) {
-        snprintf(error, size, "no libpython: %s names none and %s is not set (the FMU needs "
-                 "a Python built with --enable-shared)", ENVIRONMENT_FILE, ENV_LIBRARY);
+        snprintf(error, size, "no libpython: %s %s and %s is not set (set it to the shared "
+                 "libpython of a Python with numpy, scipy, numba and pythonfmu, built with "
+                 "--enable-shared, and %s to its interpreter; or rebuild the FMU)", env->file,
+                 env->found ? "names none" : "cannot be read", ENV_LIBRARY, ENV_EXECUTABLE);
         return NULL;
     }
     /* RTLD_GLOBAL: extension modules (numpy, llvmlite) resolve Py* from the global scope */
