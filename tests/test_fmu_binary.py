@@ -131,6 +131,8 @@ def test_both_fmus_carry_the_project_binary_and_their_environment(fmus):
         assert md.coSimulation.needsExecutionTool is False
         record = (unzipped / "resources" / "python_environment.txt").read_text()
         assert f"executable={sys.executable}" in record and "library=" in record
+        # only the platform built and tested here: pythonfmu's win64/darwin64 binaries removed
+        assert [p.name for p in (unzipped / "binaries").iterdir()] == ["linux64"]
         readelf = shutil.which("readelf")
         if readelf:
             binary = unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
