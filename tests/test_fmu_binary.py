@@ -336,3 +336,19 @@ def test_a_resources_path_too_long_for_the_binary_is_reported_not_truncated(fmus
     assert done.returncode == 1
     assert "is longer than 4095 bytes" in done.stderr
     assert "fmi2Instantiate returned NULL" in done.stderr
+
+
+def test_a_non_ascii_resources_path_works_in_a_c_locale_host(fmus, host, tmp_path):
+    """The isolated start leaves the host's locale alone; UTF-8 mode keeps the file system
+    encoding UTF-8 in a host running with the C locale (ASCII otherwise: the import failed)."""
+    unzipped, md = fmus["drivetrain_inertia"]
+    copy = tmp_path / "modèle ü"
+    shutil.copytree(unzipped, copy)
+    env = {k: v for k, v in scrubbed_environment().items() if not k.startswith("LC_")}
+    env.update(LC_ALL="C", LANG="C")
+    done = subprocess.run([str(host), "-n", "3", str(copy / "binaries" / "linux64" /
+                                                         "drivetrain_inertia.so"),
+                           (copy / "resources").as_uri(), md.guid], capture_output=True,
+                          text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "RESULT" in done.stdout

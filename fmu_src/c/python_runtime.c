@@ -61,7 +61,8 @@ static const char* const SYMBOLS[] = {
     "PyLong_AsLong", "PyFloat_FromDouble", "PyFloat_AsDouble", "PyBool_FromLong",
     "PyUnicode_FromString", "PyUnicode_AsUTF8AndSize", "PyBytes_FromStringAndSize",
     "PyBytes_AsStringAndSize", "PyErr_Occurred", "PyErr_Fetch", "PyErr_NormalizeException",
-    "PyErr_Clear", "PyConfig_InitIsolatedConfig", "PyConfig_SetBytesArgv",
+    "PyErr_Clear", "PyPreConfig_InitIsolatedConfig", "Py_PreInitialize",
+    "PyConfig_InitIsolatedConfig", "PyConfig_SetBytesArgv",
     "Py_InitializeFromConfig", "PyConfig_Clear",
 };
 /* Optional: resolved when present, NULL otherwise (the last member of PyApi). */
@@ -265,10 +266,19 @@ static int start_interpreter(const RecordedEnvironment* env, const char* source,
         home_w = api.Py_DecodeLocale(home, NULL);
         if (home_w) api.Py_SetPythonHome(home_w);
     }
+    /* The isolated pre-configuration leaves the host's locale alone (no setlocale, no C
+       locale coercion); in a host running with the C locale the file system encoding would
+       then be ASCII and a non-ASCII resources path would not import: UTF-8 mode (PEP 540) */
+    PyPreConfigValue pre;
+    memset(&pre, 0, sizeof(pre));
+    api.PyPreConfig_InitIsolatedConfig(&pre);
+    int minor = 0;
+    if (sscanf(library_mm, "3.%d", &minor) == 1 && minor >= 8 && minor <= 13) pre.utf8_mode = 1;
+    PyStatusValue status = api.Py_PreInitialize(&pre);
     void* config = config_buffer;
     api.PyConfig_InitIsolatedConfig(config); /* also: the host's signal handlers stay */
     char* argv[] = {argv0, NULL};
-    PyStatusValue status = api.PyConfig_SetBytesArgv(config, 1, argv);
+    if (status.type == 0) status = api.PyConfig_SetBytesArgv(config, 1, argv);
     if (status.type == 0) status = api.Py_InitializeFromConfig(config);
     api.PyConfig_Clear(config);
     if (status.type != 0 || !api.Py_IsInitialized()) {
@@ -286,7 +296,7 @@ static int start_interpreter(const RecordedEnvironment* env, const char* source,
     if (same_version) extend_sys_path(env);
     const char* pythonhome = getenv("PYTHONHOME");
     snprintf(runtime_info, sizeof(runtime_info),
-             "started Python %.40s from %.1000s (isolated; program name %.1000s%s%.1000s%s%s%s)",
+             "started Python %.40s from %.1000s (isolated, UTF-8 mode; program name %.1000s%s%.1000s%s%s%s)",
              api.Py_GetVersion(), source, argv0, home && *home ? ", home " : "",
              home && *home ? home : "",
              same_version ? "" : "; the recorded sys.path of another Python version skipped",

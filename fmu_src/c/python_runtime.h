@@ -31,6 +31,13 @@
 
 typedef struct PyObjectOpaque PyObject;
 typedef ssize_t Py_ssize_t;
+/* PyPreConfig of CPython 3.8 .. 3.13 on POSIX (Include/cpython/initconfig.h: ten ints, no
+   MS_WINDOWS member); only utf8_mode is set, and only for those versions. */
+typedef struct {
+    int config_init, parse_argv, isolated, use_environment, configure_locale, coerce_c_locale,
+        coerce_c_locale_warn, utf8_mode, dev_mode, allocator;
+    int reserve[54]; /* room, should a later version append members */
+} PyPreConfigValue;
 /* PyStatus of the C API (same layout in CPython 3.8 .. 3.13): _type 0 ok, 1 error, 2 exit. */
 typedef struct {
     int type;
@@ -85,6 +92,8 @@ typedef struct {
     void (*PyErr_Clear)(void);
     /* the initialisation configuration (PEP 587, CPython >= 3.8); PyConfig is an opaque
        buffer filled by PyConfig_InitIsolatedConfig, PyStatus returned by value */
+    void (*PyPreConfig_InitIsolatedConfig)(void*);
+    PyStatusValue (*Py_PreInitialize)(const void*);
     void (*PyConfig_InitIsolatedConfig)(void*);
     PyStatusValue (*PyConfig_SetBytesArgv)(void*, Py_ssize_t, char* const*);
     PyStatusValue (*Py_InitializeFromConfig)(const void*);
