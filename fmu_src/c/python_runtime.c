@@ -296,8 +296,9 @@ static int start_interpreter(const RecordedEnvironment* env, const char* source,
     if (same_version) extend_sys_path(env);
     const char* pythonhome = getenv("PYTHONHOME");
     snprintf(runtime_info, sizeof(runtime_info),
-             "started Python %.40s from %.1000s (isolated, UTF-8 mode; program name %.1000s%s%.1000s%s%s%s)",
-             api.Py_GetVersion(), source, argv0, home && *home ? ", home " : "",
+             "started Python %.40s from %.1000s (isolated%s; program name %.1000s%s%.1000s%s%s%s)",
+             api.Py_GetVersion(), source, pre.utf8_mode ? ", UTF-8 mode" : "", argv0,
+             home && *home ? ", home " : "",
              home && *home ? home : "",
              same_version ? "" : "; the recorded sys.path of another Python version skipped",
              pythonhome ? "; PYTHONHOME ignored: " : "", pythonhome ? pythonhome : "");
