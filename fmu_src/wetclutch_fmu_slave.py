@@ -209,9 +209,9 @@ def build_catalogue(params: ClutchParameters, fmu_starts: dict[str, Any] | None 
            for v in fmu_input_variables(params)]
     starts = {**fmu_parameter_starts(resources), **(fmu_starts or {})}
     for name, (kind, variability, unit, text) in FMU_PARAMETERS.items():
-        low, high = {"Real": (0.0, None), "Integer": (min(SHAFT_MODES.values()),
-                                                      max(SHAFT_MODES.values()))}.get(kind,
-                                                                                   (None, None))
+        low, high = (0.0, None) if kind == "Real" else (None, None)
+        if name == "shaft_mode":  # min/max as friction_law's: the codes
+            low, high = min(SHAFT_MODES.values()), max(SHAFT_MODES.values())
         out.append(Variable(name, kind, "parameter", variability, text, unit, starts[name],
                             min_value=low, max_value=high))
     out += [_model_parameter(f, params) for f in fields_info()]
