@@ -11,6 +11,7 @@ import math
 import os
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ sys.path.insert(0, str(ROOT / "fmu_src"))
 from wetclutch_fmu_slave import default_parameters  # noqa: E402
 
 import build_fmu  # noqa: E402
+from wetclutch_core.interface import ShaftMode  # noqa: E402
 from wetclutch_core.metrics import first_crossing_below  # noqa: E402
 from wetclutch_core.parameters import FRICTION_LAWS, fields_info  # noqa: E402
 from wetclutch_core.scenarios import nominal_scenario  # noqa: E402
@@ -217,11 +219,12 @@ def test_state_machine_by_hand_with_every_variable_type(md, unzipped):
     assert "not allowed in instantiated" in inst.messages[-1][1]
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
-    fmu.setBoolean([vr["external_output_shaft"]], [False])
+    fmu.setInteger([vr["shaft_mode"]], [int(ShaftMode.OWN)])
     fmu.setInteger([vr["friction_law"]], [FRICTION_LAWS["stribeck"]])
     fmu.setReal([vr["T_r"]], [400.0])
     assert fmu.getInteger([vr["friction_law"], vr["n_pairs"]]) == [1, 8]
-    assert fmu.getBoolean([vr["external_output_shaft"], vr["engaged"]]) == [False, False]
+    assert fmu.getInteger([vr["shaft_mode"]]) == [0]
+    assert fmu.getBoolean([vr["engaged"]]) == [False]
     assert fmu.getReal([vr["T_r"]]) == [400.0]
     fmu.exitInitializationMode()
     for _ in range(50):
@@ -317,12 +320,26 @@ def test_saved_state_replays_bit_identically(md, unzipped, starts):
     other.fmu.freeFMUstate(restored)
     other.t = t_saved
     assert np.array_equal(other.run(0.3, 1e-3, NAMES), reference)
-    garbage = other.fmu.deSerializeFMUstate(b"not a state")
-    assert call_status(other.fmu.fmi2SetFMUstate, other.fmu.component, garbage) == ERROR
-    assert "not a state of this FMU" in other.messages[-1][1]
     for i in (inst, other):
         assert FATAL not in i.statuses()
         i.close()
+
+
+def test_deserializing_bytes_that_are_no_state_is_an_error_at_once(md, unzipped):
+    """fmi2DeSerializeFMUstate validates (FMI 2.0 sec. 2.1.8): bytes that are not a state this
+    FMU serialized give fmi2Error with the reason, not a state that fails only at
+    fmi2SetFMUstate; a real serialized state still deserializes."""
+    inst = Instance(md, unzipped, "garbage").initialize()
+    for garbage in (b"not a state", b'{"format": "another-fmu-state"}', b"\xff\xfe", b""):
+        assert call_status(inst.fmu.deSerializeFMUstate, garbage) == ERROR, garbage
+        assert "not a serialized state of this FMU" in inst.messages[-1][1], garbage
+    state = inst.fmu.getFMUstate()
+    restored = inst.fmu.deSerializeFMUstate(inst.fmu.serializeFMUstate(state))
+    inst.fmu.setFMUstate(restored)
+    for handle in (state, restored):
+        inst.fmu.freeFMUstate(handle)
+    assert FATAL not in inst.statuses()
+    inst.close()
 
 
 def test_ten_instances_in_one_process_are_independent(md, unzipped):
@@ -357,11 +374,11 @@ def test_communication_step_sizes_from_1e5_to_half_a_second_agree(md, unzipped):
     np.testing.assert_allclose(at(0.03, 1e-5) / scale, short / scale, atol=2e-3)
 
 
-def test_external_output_shaft_follows_omega_out_ext(md, unzipped):
+def test_imposed_shaft_speed_follows_omega_out_ext(md, unzipped):
     inst = Instance(md, unzipped)
     inst.fmu.setupExperiment(startTime=0.0)
     inst.fmu.enterInitializationMode()
-    inst.fmu.setBoolean([inst.vr["external_output_shaft"]], [True])
+    inst.fmu.setInteger([inst.vr["shaft_mode"]], [int(ShaftMode.IMPOSED_SPEED)])
     inst.set("omega_out_ext", 100.0)
     inst.fmu.exitInitializationMode()
     out = inst.run(0.05, 1e-3, ("omega_out", "slip", "omega_in"))
@@ -371,8 +388,8 @@ def test_external_output_shaft_follows_omega_out_ext(md, unzipped):
 
 
 def test_nan_in_an_unused_input_neither_warns_nor_blocks_a_step(md, unzipped):
-    """omega_out_ext is used only with external_output_shaft = true, T_load only with
-    load_torque_input = true: with the own shaft a NaN in either is ignored, the steps are
+    """omega_out_ext is used only with shaft_mode = imposed_speed, T_load only with
+    shaft_mode = load_torque: with the own shaft a NaN in either is ignored, the steps are
     taken and give the same trajectory as finite values."""
     clean = Instance(md, unzipped, "finite").initialize()
     expected = clean.run(0.05, 1e-3, ("torque", "omega_out", "gap[1]"))
@@ -386,11 +403,30 @@ def test_nan_in_an_unused_input_neither_warns_nor_blocks_a_step(md, unzipped):
     used = Instance(md, unzipped, "nan_used")
     used.fmu.setupExperiment(startTime=0.0)
     used.fmu.enterInitializationMode()
-    used.fmu.setBoolean([used.vr["external_output_shaft"]], [True])
+    used.fmu.setInteger([used.vr["shaft_mode"]], [int(ShaftMode.IMPOSED_SPEED)])
     used.fmu.exitInitializationMode()
     assert used.set_status("omega_out_ext", math.nan) == WARNING
     assert used.step(1e-3) == DISCARD and "omega_out_ext" in used.messages[-1][1]
     used.close()
+
+
+def test_shaft_mode_is_one_integer_switch_and_other_codes_are_refused(md, unzipped):
+    """One Integer parameter coded like friction_law (min/max and the codes in its
+    description); the two Booleans that could contradict each other are gone."""
+    variables = {v.name: v for v in md.modelVariables}
+    assert "external_output_shaft" not in variables and "load_torque_input" not in variables
+    var = variables["shaft_mode"]
+    assert (var.type, var.causality, var.variability) == ("Integer", "parameter", "fixed")
+    assert (int(var.min), int(var.max), int(var.start)) == (0, 2, int(ShaftMode.OWN))
+    assert "own = 0, imposed_speed = 1, load_torque = 2" in var.description
+    inst = Instance(md, unzipped)
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    assert call_status(inst.fmu.setInteger, [inst.vr["shaft_mode"]], [3]) == ERROR
+    assert "shaft_mode = 3: must be one of 0 (own), 1 (imposed_speed), 2 (load_torque)" in \
+        inst.messages[-1][1]
+    assert inst.fmu.getInteger([inst.vr["shaft_mode"]]) == [0]  # refused: unchanged
+    inst.close()
 
 
 def test_the_project_binary_needs_no_exit_guard(md, unzipped):
@@ -425,3 +461,20 @@ def test_fmu_falls_back_to_its_bundled_core_and_caches_it(fmu_path, tmp_path):
     assert Path(core_file).is_relative_to(tmp_path / "wetclutch-fmu")
     assert math.isfinite(float(torque)) and float(torque) > 0.0
     assert list((tmp_path / "wetclutch-fmu").glob("core-*/wetclutch_core/__pycache__/*.nbi"))
+
+
+def test_the_fmu_carries_numbas_compiled_cache_of_its_bundled_core(fmu_path, tmp_path):
+    """First start with an empty per-user cache: the kernels come from the cache build_fmu.py
+    compiled into the FMU (numba loads them, saves nothing: nothing was compiled)."""
+    with zipfile.ZipFile(fmu_path) as zf:
+        assert sum(n.endswith(".nbi") for n in zf.namelist()) > 10
+    script = ("import sys, fmpy; r = fmpy.simulate_fmu(sys.argv[1], stop_time=0.01); "
+              "print(r['torque'][-1])")
+    env = dict(os.environ, WETCLUTCH_FMU_CORE="bundled", XDG_CACHE_HOME=str(tmp_path),
+               NUMBA_DEBUG_CACHE="1")
+    done = subprocess.run([sys.executable, "-c", script, str(fmu_path)], env=env,
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    ours = [line for line in done.stdout.splitlines() if "wetclutch-fmu" in line]
+    assert any("data loaded from" in line for line in ours)
+    assert not [line for line in ours if "saved to" in line], ours[:5]

@@ -21,6 +21,7 @@ from wetclutch_core.cosim import masters, ssp_package  # noqa: E402
 from wetclutch_core.cosim.compare import master_metrics  # noqa: E402
 from wetclutch_core.cosim.coupling import run_monolithic  # noqa: E402
 from wetclutch_core.cosim.system import read_system  # noqa: E402
+from wetclutch_core.interface import ShaftMode  # noqa: E402
 from wetclutch_core.parameters import FRICTION_LAWS, load_parameters  # noqa: E402
 
 fmpy = pytest.importorskip("fmpy")
@@ -76,7 +77,8 @@ def test_committed_ssp_sources_are_generated_from_the_parameter_sets():
         assert float(clutch["I_f"].value) + float(shaft["I_load"].value) == \
             pytest.approx(params.I_f)
         assert float(shaft["T_r"].value) == params.T_r
-        assert clutch["load_torque_input"].value in ("true", True)  # the kernel's LOAD_TORQUE
+        assert clutch["shaft_mode"].type == "Integer"  # the kernel's LOAD_TORQUE
+        assert int(clutch["shaft_mode"].value) == int(ShaftMode.LOAD_TORQUE)
         assert float(clutch["omega_in"].value) == params.omega_in_nominal
         prefixed = {p.name for p in read_ssv(str(ROOT / "ssp" / f"{name}.ssv")).parameters}
         assert {"clutch.k_s", "drivetrain.k_shaft", "pressure.p_max"} <= prefixed
@@ -131,15 +133,99 @@ def _check_master(run, monolithic) -> None:
     assert run.times[-1] == pytest.approx(4.0)
 
 
-def test_libcosim_loads_and_runs_the_package_with_its_bindings(ssp_path, monolithic):
+@pytest.fixture(scope="session")
+def libcosim_run(ssp_path):
+    """libcosim's run of the package at 1 ms (it applies the ssd's first binding)."""
     pytest.importorskip("libcosimpy")
-    _check_master(masters.run_libcosim(ssp_path, 1e-3, 4.0), monolithic)
+    return masters.run_libcosim(ssp_path, 1e-3, 4.0)
+
+
+def test_libcosim_loads_and_runs_the_package_with_its_bindings(libcosim_run, monolithic):
+    _check_master(libcosim_run, monolithic)
+
+
+def test_the_fmus_in_the_package_start_at_the_bound_values(ssp_path):
+    """The package as built is the system as designed: every value the ssd binds is the
+    component FMU's start value (the .ssp's clutch is the hub in load-torque mode), so a
+    master that applies no binding runs the same system."""
+    with zipfile.ZipFile(ssp_path) as zf:
+        starts = {}
+        for component, fmu in ssp_package.COMPONENT_FMUS.items():
+            md_path = ssp_path.parent / f"md_{fmu}"
+            md_path.write_bytes(zf.read(f"resources/{fmu}"))
+            starts[component] = {v.name: v.start for v in
+                                 fmpy.read_model_description(str(md_path)).modelVariables}
+    assert float(starts["clutch"]["I_f"]) == BOUND["clutch.I_f"]
+    assert int(starts["clutch"]["shaft_mode"]) == int(ShaftMode.LOAD_TORQUE)
+    assert float(starts["drivetrain"]["k_shaft"]) == BOUND["drivetrain.k_shaft"]
+    assert ssp_package.validate_ssp(ssp_path) == []
+
+
+def test_a_package_whose_fmus_start_elsewhere_is_reported(ssp_path, tmp_path):
+    """validate_ssp catches a bound value that differs from the FMU's start value."""
+    edited = rewritten(ssp_path, tmp_path / "edited.ssp",
+                       f"resources/{BOUND_SET}/clutch.ssv",
+                       r'(name="I_f"[^>]*>\s*<ssv:Real value=")[^"]+', r"\g<1>0.2")
+    problems = ssp_package.validate_ssp(edited)
+    assert any("I_f = 0.2 but clutch's FMU starts at 0.1" in p for p in problems), problems
+
+
+def test_masters_with_their_default_arguments_run_the_coupled_system(ssp_path, monolithic,
+                                                                     libcosim_run):
+    """ecos ``init()`` and ``fmpy.ssp.simulate_ssp`` without ``parameter_set`` apply no
+    binding: they run the FMUs' start values, which the package makes the bound set's.  The
+    engagement is within 0.5 % of libcosim's (which applies its binding); the rigid clutch (the
+    monolithic run: I_f of the whole shaft, shaft_mode own) locks about 1 % later, so the test
+    tells the two systems apart."""
+    masters.load_tbb()
+    pytest.importorskip("ecospy")
+    system, mono, report = monolithic
+    reference = master_metrics(libcosim_run, mono, report, system)["engagement_time_s"]
+    rigid = report["monolithic"]["engagement_time_s"]
+    assert (rigid - reference) / reference > 0.006
+    for run in (masters.run_ecos(ssp_path, 1e-3, 4.0, None),
+                masters.run_fmpy_ssp(ssp_path, 1e-3, 4.0, None)):
+        t_e = master_metrics(run, mono, report, system)["engagement_time_s"]
+        assert abs(t_e - reference) / reference < 0.005, (run.master, t_e, reference)
+        for name, value in BOUND.items():
+            assert run.parameters[name] == pytest.approx(value), (run.master, name)
+
+
+def test_fmpy_simulate_ssp_without_a_parameter_set_equals_the_bound_set(ssp_path):
+    """``simulate_ssp`` without ``parameter_set`` gives exactly the run with the bound set
+    passed: the FMUs' start values are the system as designed.  Its default step (10 ms, with
+    stop_time 1 s) is beyond the Jacobi coupling's stability limit of this shaft: that run ends
+    in a discard whichever way the parameters come, which is why the README says what to pass
+    (stop_time=4.0, step_size=1e-3)."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.ssp.simulation import simulate_ssp
+
+    bound_set = read_ssv(str(ssp_path), resource=f"resources/{BOUND_SET}.ssv")
+    plain = simulate_ssp(str(ssp_path), stop_time=0.4, step_size=1e-3)
+    bound = simulate_ssp(str(ssp_path), stop_time=0.4, step_size=1e-3, parameter_set=bound_set)
+    assert plain.dtype.names == bound.dtype.names and plain.size == bound.size == 400
+    for name in plain.dtype.names:
+        assert plain[name].tolist() == bound[name].tolist(), name
+    for kwargs in ({}, {"parameter_set": bound_set}):
+        with pytest.raises(FMICallException, match="discard"):
+            simulate_ssp(str(ssp_path), **kwargs)
 
 
 def test_ecos_loads_and_runs_the_package_with_its_bindings(ssp_path, monolithic):
     masters.load_tbb()
     pytest.importorskip("ecospy")
     _check_master(masters.run_ecos(ssp_path, 1e-3, 4.0, BOUND_SET), monolithic)
+
+
+def test_ecos_init_without_a_set_equals_init_with_the_bound_set(ssp_path):
+    """ecos applies a binding only when ``init`` names its set; without one the FMUs' start
+    values, which are the bound set's: the two runs are identical."""
+    masters.load_tbb()
+    pytest.importorskip("ecospy")
+    plain = masters.run_ecos(ssp_path, 1e-3, 0.5, None)
+    bound = masters.run_ecos(ssp_path, 1e-3, 0.5, BOUND_SET)
+    for name in masters.RECORDED:
+        assert plain[name].tolist() == bound[name].tolist(), name
 
 
 def test_fmpy_ssp_runs_the_package_with_the_prefixed_parameter_set(ssp_path, monolithic):

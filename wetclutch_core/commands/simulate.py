@@ -59,7 +59,9 @@ def validate(args: argparse.Namespace):
     problems += output_file_problems(args.out, "--out", SERIES_FORMATS)
     if args.out and args.out.lower().endswith(".parquet"):
         problems += parquet_problems("--out")
-    problems += output_file_problems(args.plot, "--plot", figure_formats())
+    # matplotlib only when a figure is asked for: importing it costs ~1 s of every start
+    problems += output_file_problems(args.plot, "--plot",
+                                     figure_formats() if args.plot is not None else None)
     problems += same_path_problems(out=args.out, plot=args.plot)
     params, bad = parameters_and_problems(args)
     problems += bad
@@ -169,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
               f"({summary['real_time_factor'] or math.inf:.0f}x real time), "
               f"{result.counters['accepted_steps']} steps, "
               f"{result.counters['rhs_evaluations']} rhs evaluations")
-        if result.startup_time_s > 1.0:
+        if result.startup_time_s > 5.0:  # loading the cache takes ~1-2 s, compiling 12 s+
             print(f"  (first run: {result.startup_time_s:.1f} s to compile the kernels; later "
                   "runs load them from the cache)")
         if not metrics.settled:
