@@ -30,7 +30,9 @@ def test_gaps_stay_non_negative(paper_run):
 def test_output_shaft_never_reverses_and_never_overtakes_input(paper_run):
     w2 = paper_run["omega_out"]
     assert w2.min() > -1e-3
-    assert w2.max() < paper_run.scenario.omega_in * (1 + 1e-6)
+    # locked, the slip law's regularisation (tanh(dw / slip_eps), MODEL.md 5) lets the shaft
+    # ride a fraction of slip_eps above the input while the static friction holds it
+    assert w2.max() < paper_run.scenario.omega_in + paper_run.params.slip_eps
 
 
 def test_dissipated_energy_is_non_decreasing(paper_run):

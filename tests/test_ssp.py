@@ -12,6 +12,7 @@ import sys
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -176,28 +177,27 @@ def test_masters_with_their_default_arguments_run_the_coupled_system(ssp_path, m
     binding: they run the FMUs' start values, which the package makes the bound set's.  The
     engagement is within 0.5 % of libcosim's (which applies its binding); the rigid clutch (the
     monolithic run: I_f of the whole shaft, shaft_mode own) locks about 1 % later, so the test
-    tells the two systems apart."""
+    tells the two systems apart (how much later depends on the set: 0.3 % with the default set of
+    2026-12-21, so the coupled runs must match libcosim's far closer than that)."""
     masters.load_tbb()
     pytest.importorskip("ecospy")
     system, mono, report = monolithic
     reference = master_metrics(libcosim_run, mono, report, system)["engagement_time_s"]
     rigid = report["monolithic"]["engagement_time_s"]
-    assert (rigid - reference) / reference > 0.006
+    assert (rigid - reference) / reference > 0.002
     for run in (masters.run_ecos(ssp_path, 1e-3, 4.0, None),
                 masters.run_fmpy_ssp(ssp_path, 1e-3, 4.0, None)):
         t_e = master_metrics(run, mono, report, system)["engagement_time_s"]
-        assert abs(t_e - reference) / reference < 0.005, (run.master, t_e, reference)
+        assert abs(t_e - reference) / reference < 0.0005, (run.master, t_e, reference)
         for name, value in BOUND.items():
             assert run.parameters[name] == pytest.approx(value), (run.master, name)
 
 
 def test_fmpy_simulate_ssp_without_a_parameter_set_equals_the_bound_set(ssp_path):
     """``simulate_ssp`` without ``parameter_set`` gives exactly the run with the bound set
-    passed: the FMUs' start values are the system as designed.  Its default step (10 ms, with
-    stop_time 1 s) is beyond the Jacobi coupling's stability limit of this shaft: that run ends
-    in a discard whichever way the parameters come, which is why the README says what to pass
-    (stop_time=4.0, step_size=1e-3)."""
-    from fmpy.fmi1 import FMICallException
+    passed: the FMUs' start values are the system as designed.  Its defaults (10 ms steps,
+    stop_time 1 s) run too: the hub-model coupling is stable at every step of a plain master
+    (docs/COSIMULATION.md), and they too equal the bound set's run."""
     from fmpy.ssp.simulation import simulate_ssp
 
     bound_set = read_ssv(str(ssp_path), resource=f"resources/{BOUND_SET}.ssv")
@@ -206,9 +206,12 @@ def test_fmpy_simulate_ssp_without_a_parameter_set_equals_the_bound_set(ssp_path
     assert plain.dtype.names == bound.dtype.names and plain.size == bound.size == 400
     for name in plain.dtype.names:
         assert plain[name].tolist() == bound[name].tolist(), name
-    for kwargs in ({}, {"parameter_set": bound_set}):
-        with pytest.raises(FMICallException, match="discard"):
-            simulate_ssp(str(ssp_path), **kwargs)
+    plain, bound = (simulate_ssp(str(ssp_path), **kwargs)
+                    for kwargs in ({}, {"parameter_set": bound_set}))
+    assert plain.size == bound.size > 90
+    assert np.all(np.isfinite(plain["clutch.torque"]))
+    for name in plain.dtype.names:
+        assert plain[name].tolist() == bound[name].tolist(), name
 
 
 def test_ecos_loads_and_runs_the_package_with_its_bindings(ssp_path, monolithic):

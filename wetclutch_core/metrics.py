@@ -109,7 +109,10 @@ def compute_metrics(result, definitions: MetricDefinitions | None = None) -> Met
         else math.nan
     speed = np.max(np.abs(result.states[:, StateLayout(result.params.n_pairs).v]), axis=1)
     t_from = sc.release_time if math.isfinite(sc.release_time) else float(t[0])
-    t_s = rest_time(t, speed, d.settle_speed, t_from)
+    # a record without the plates' velocities (a co-simulation's outputs) cannot say when
+    # they stopped: its metrics are read at its end, and it does not count as settled
+    t_s = rest_time(t, speed, d.settle_speed, t_from) if np.all(np.isfinite(speed)) \
+        else math.nan
     settled = math.isfinite(t_s)
     end = t_s if settled else float(t[-1])
     u = result["U_gd"]

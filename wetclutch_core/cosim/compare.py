@@ -49,14 +49,17 @@ def as_simulation_result(run: CoupledRun, params, scenario):
     slip = omega_in - the clutch's output-shaft speed (the hub when coupled); states hold that
     speed only (the plates' axial velocities are not FMU outputs), so ``settled`` is dropped.
     """
+    from wetclutch_core.model import StateLayout
     from wetclutch_core.solver import SimulationResult
 
     names = ("p_control", "omega_in", "omega_out", "slip", "torque", "torque_friction",
              "torque_viscous", "U_gd", "U_gd_pairs", "energy_dissipated", "W_in")
     cols = {name: run.series[f"clutch.{name}"] for name in names}
     outputs = np.column_stack([cols[n] for n in names])
-    states = np.zeros((run.times.size, 2 * params.n_pairs + 3))
-    states[:, -1] = cols["omega_out"]
+    layout = StateLayout(params.n_pairs)
+    states = np.zeros((run.times.size, layout.size))
+    states[:, layout.v] = np.nan  # not recorded: metrics read U_gd at the end of the run
+    states[:, layout.omega_out] = cols["omega_out"]
     return SimulationResult(params, scenario, run.times, states, outputs, list(names),
                             dict(run.counters), run.wall_time_s)
 
