@@ -41,3 +41,22 @@ def test_kernel_imports_nothing_from_studies_commands_cosim_or_the_solver_in_sce
                     assert part not in node.module.split("."), f"{path.name}: {node.module}"
                 if path.name in ("scenarios.py", "interface.py", "units.py"):
                     assert node.module != "wetclutch_core.solver", path.name
+
+
+#: the fitting studies whose command line moves into commands/ with the fitting framework
+#: (issue 20 item 1, another change)
+_CLI_NOT_YET_MOVED = ("calibration.py", "discrimination_study.py")
+
+
+def test_the_command_line_lives_in_commands_and_the_studies_are_plain_functions():
+    """No argparse in the studies or the co-simulation: flags are parsed in commands/ only."""
+    offenders = []
+    for path in sorted((CORE / "studies").rglob("*.py")) + sorted((CORE / "cosim").glob("*.py")):
+        if path.name in _CLI_NOT_YET_MOVED or path.name == "ssp_package.py":
+            continue  # ssp_package: the build script's own __main__
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module] if isinstance(node, ast.ImportFrom) else [])
+            if "argparse" in names:
+                offenders.append(str(path.relative_to(CORE)))
+    assert offenders == []

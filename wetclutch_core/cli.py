@@ -1,7 +1,9 @@
 """Command line: ``wetclutch simulate | params | ...`` (display units at this edge only).
 
-Each subcommand lives in the module that owns its work and exposes two functions,
-``add_arguments(parser)`` and ``run(args) -> int``; this file only lists them.
+Each subcommand is a module of :mod:`wetclutch_core.commands` (calibrate and discriminate:
+still their study's module) exposing ``add_arguments(parser)`` and ``run(args) -> int``;
+the work is a plain function of the studies with typed arguments.  This file only lists
+them.
 """
 
 from __future__ import annotations
@@ -24,12 +26,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("wetclutch_core.studies.calibration", "fit the assumed parameters to Table 2"),
     "discriminate": ("wetclutch_core.studies.discrimination_study",
                      "fit and compare the MODEL.md 11 sub-model variants (Table 2 only)"),
-    "reproduce": ("wetclutch_core.studies.reproduce", "reproduce the paper's sweeps and figures"),
-    "sweep": ("wetclutch_core.studies.sweep.run",
+    "reproduce": ("wetclutch_core.commands.reproduce", "reproduce the paper's sweeps and figures"),
+    "sweep": ("wetclutch_core.commands.sweep",
               "operating-condition / parameter sweeps (local or Dask)"),
-    "sensitivity": ("wetclutch_core.studies.sensitivity",
+    "sensitivity": ("wetclutch_core.commands.sensitivity",
                     "Sobol sensitivity indices of the metrics"),
-    "cosim": ("wetclutch_core.cosim.study",
+    "cosim": ("wetclutch_core.commands.cosim",
               "co-simulate the SSP (clutch FMU + compliant driveline FMU)"),
 }
 

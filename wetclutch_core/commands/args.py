@@ -121,18 +121,96 @@ def raise_problems(problems: list[str], command: str) -> None:
     raise CliError(f"{command}: {len(unique)} problem(s):\n{lines}")
 
 
+PARAMS_HELP = ("parameter set: a shipped name (see `wetclutch params --list`) or a TOML file "
+               "(default: {default})")
+
+
+def add_params_argument(parser: argparse.ArgumentParser, help: str = PARAMS_HELP) -> None:
+    """--params NAME_OR_FILE (``{default}`` in ``help``: the default set's name)."""
+    from wetclutch_core.parameters import default_parameter_set_name
+
+    parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
+                        help=help.format(default=default_parameter_set_name()))
+
+
+def add_set_argument(parser: argparse.ArgumentParser, spec: bool = False) -> None:
+    """--set NAME=VALUE (repeatable, each name once); ``spec``: NAME=SPEC of a sweep axis."""
+    if spec:
+        parser.add_argument("--set", metavar="NAME=SPEC", action="append", default=[],
+                            help="a parameter of the set by name (SI units, see `wetclutch "
+                                 "params` for its bounds), same syntax, repeatable (each name "
+                                 "once): --set k_s=2e5,8e5")
+    else:
+        parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
+                            help="override one parameter (SI units, within its bounds: see "
+                                 "`wetclutch params`), repeatable (each name once), e.g. "
+                                 "--set k_s=2e5")
+
+
 def add_parameter_arguments(parser: argparse.ArgumentParser) -> None:
     """--params and --set, shared by every command that builds a model."""
-    parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
-                        help="parameter set: a shipped name (see `wetclutch params --list`) or "
-                             "a TOML file; default: paper_reproduction once its [meta] "
-                             "records every reproduction target met with the five behaviours "
-                             "of MODEL.md 8 at every point, else the shipped paper_calibrated, "
-                             "else paper_table1")
-    parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
-                        help="override one parameter (SI units, within its bounds: see "
-                             "`wetclutch params`), "
-                             "repeatable, e.g. --set k_s=2e5")
+    add_params_argument(parser)
+    add_set_argument(parser)
+
+
+def add_seed_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    """--seed N (default 0) of ``what`` (e.g. "the Latin hypercube")."""
+    parser.add_argument("--seed", type=seed_type, default=0,
+                        help=f"seed of {what} (default 0; same seed, same result)")
+
+
+def add_workers_argument(parser: argparse.ArgumentParser) -> None:
+    """--workers N: local worker processes (0 = this process)."""
+    parser.add_argument("--workers", type=count_type(0), default=None,
+                        help="local worker processes (default and at most: the CPUs this "
+                             "process may use; 0 = run in this process)")
+
+
+def add_out_argument(parser: argparse.ArgumentParser, metavar: str, help: str,
+                     flag: str = "--out", required: bool = False) -> None:
+    """A result file or folder flag (``--out`` unless ``flag`` says otherwise)."""
+    parser.add_argument(flag, metavar=metavar, default=None, required=required, help=help)
+
+
+def add_force_argument(parser: argparse.ArgumentParser, what: str = "--out") -> None:
+    """--force: overwrite an existing ``what``."""
+    parser.add_argument("--force", action="store_true",
+                        help=f"overwrite an existing {what} (without it an existing file is "
+                             "refused)")
+
+
+def add_resume_argument(parser: argparse.ArgumentParser, help: str) -> None:
+    """--resume: complete an interrupted result file."""
+    parser.add_argument("--resume", action="store_true", help=help)
+
+
+def add_solver_arguments(parser: argparse.ArgumentParser, per_point: bool = False) -> None:
+    """--rtol and --max-steps (``per_point``: the budget of each point of a sweep)."""
+    parser.add_argument("--rtol", type=positive_float, default=None,
+                        help="relative tolerance of the solver (default 1e-4, at most 1e-2)")
+    if per_point:
+        text = ("step budget of one point; a --t-end that needs more is refused before the "
+                "sweep, a point that needs more is recorded as failed (default 5000000)")
+    else:
+        text = ("step budget of the run (default 5000000); a --t-end that needs more is "
+                "refused before the run")
+    parser.add_argument("--max-steps", type=count_type(1), default=None, help=text)
+
+
+def add_t_end_argument(parser: argparse.ArgumentParser, default: float | None,
+                       help: str) -> None:
+    """--t-end SECONDS."""
+    parser.add_argument("--t-end", type=positive_float, default=default, help=help)
+
+
+def add_progress_argument(parser: argparse.ArgumentParser, help: str = "no progress bar") -> None:
+    """--no-progress."""
+    parser.add_argument("--no-progress", action="store_true", help=help)
+
+
+def add_json_argument(parser: argparse.ArgumentParser, help: str) -> None:
+    """--json."""
+    parser.add_argument("--json", action="store_true", help=help)
 
 
 def parameters_and_problems(args: argparse.Namespace):

@@ -1,4 +1,5 @@
-"""``wetclutch cosim``: co-simulate the .ssp, compare with the monolithic clutch FMU; the study.
+"""Co-simulate the .ssp and compare with the monolithic clutch FMU (:func:`cosimulate`); the
+step-size study (:func:`run_study`).  The command ``wetclutch cosim``: commands/cosim.py.
 
     wetclutch cosim [--ssp FILE] [--step S] [--method M] [--t-end T] [--json]
     wetclutch cosim --study DOCS_DIR     # DOCS_DIR/COSIMULATION.md, figures, cosim_study.json
@@ -12,7 +13,6 @@ every number filled in from the study's runs.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -288,101 +288,25 @@ def converged_row(rows: list[dict]) -> dict:
     return min(done, key=lambda r: r["step_s"])
 
 
-# ---------------------------------------------------------------------------------------------
-# Command line
-# ---------------------------------------------------------------------------------------------
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``wetclutch cosim``."""
-    from wetclutch_core.commands.args import positive_float
-
-    parser.add_argument("--ssp", type=Path, default=DEFAULT_SSP,
-                        help=f"SSP package (default: {DEFAULT_SSP}, built by build_fmu.py)")
-    parser.add_argument("--step", type=positive_float, default=None,
-                        help="communication step [s] (default: the ssd's, 1e-3)")
-    parser.add_argument("--method", choices=METHODS, default=None,
-                        help="coupling method (default: the ssd's, gauss-seidel)")
-    parser.add_argument("--t-end", type=positive_float, default=None,
-                        help="stop time [s] (default: the ssd's DefaultExperiment, 4 s)")
-    parser.add_argument("--parameter-set", default=None, metavar="NAME",
-                        help="another parameter set of the package instead of the ssd's "
-                             "bindings, e.g. paper_table1")
-    parser.add_argument("--tolerance", type=positive_float, default=CouplingOptions.tolerance,
-                        help="implicit method: interface torque tolerance [N m] "
-                             f"(default {CouplingOptions.tolerance:g})")
-    parser.add_argument("--json", action="store_true",
-                        help="print the coupled metrics and their differences as JSON")
-    parser.add_argument("--study", type=Path, default=None, metavar="DOCS_DIR",
-                        help="run the step-size study (every method, h = 0.2..5 ms, and the "
-                             "installed third-party masters) and write DOCS_DIR/"
-                             "COSIMULATION.md, DOCS_DIR/figures/cosim_*.png")
+def cosimulate(ssp: str | Path = DEFAULT_SSP, step: float | None = None,
+               method: str | None = None, t_end: float | None = None,
+               parameter_set: str | None = None,
+               tolerance: float = CouplingOptions.tolerance) -> dict:
+    """Co-simulate the SSP package ``ssp`` on the paper's scenario and compare with the
+    monolithic clutch FMU (its own rigid shaft) at the same step; ``None`` takes the ssd's
+    value (step, method, DefaultExperiment stop time, bound parameter set).  Returns the
+    comparison of :func:`~wetclutch_core.cosim.compare.compare`.  Raises CosimError."""
+    with read_system(ssp, parameter_set) as system:
+        options = CouplingOptions(method=method or system.method, step=step or system.step,
+                                  t_end=t_end, tolerance=tolerance)
+        options.validate()
+        coupled = run_coupled(system, options)
+        mono = run_monolithic(system, options.step, options.t_end)
+        return compare(coupled, mono, system)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Co-simulate the SSP package on the paper's scenario and compare with the monolithic
-    clutch FMU (its own rigid shaft)."""
-    from wetclutch_core.commands.args import (
-        CliError,
-        json_safe,
-        output_folder_problems,
-        raise_problems,
-    )
-
-    if args.study is not None:  # before the runs: a study takes minutes
-        raise_problems(output_folder_problems(str(args.study), "--study"), "cosim")
-    try:
-        with read_system(args.ssp, args.parameter_set) as system:
-            if args.study is not None:
-                study = run_study(system, t_end=args.t_end)
-                for path in write_study(args.study, study, system):
-                    print(path)
-                return 0
-            options = CouplingOptions(method=args.method or system.method,
-                                      step=args.step or system.step, t_end=args.t_end,
-                                      tolerance=args.tolerance)
-            options.validate()
-            coupled = run_coupled(system, options)
-            mono = run_monolithic(system, options.step, options.t_end)
-            report = compare(coupled, mono, system)
-    except CosimError as exc:
-        raise CliError(str(exc)) from None
-    if args.json:
-        print(json.dumps(json_safe(report), indent=2))
-        return 0
-    print_report(report)
-    return 0
-
-
-def _value(v: float) -> str:
-    """A metric in the table: 12 wide; one the run did not reach (NaN) says so."""
-    return f"{v:12.6g}" if math.isfinite(v) else f"{'not reached':>12s}"
-
-
-def print_report(report: dict) -> None:
-    """The comparison as a table."""
-    c, m, d = report["coupled"], report["monolithic"], report["difference"]
-    print(f"{report['ssp']} ({report['parameter_set']}): {report['method']} coupling, "
-          f"h = {report['step_s']:g} s, 0..{report['t_end_s']:g} s")
-    print("monolithic = the clutch FMU with its own rigid shaft: the differences hold the "
-          "coupling error\nand the compliant driveline's own physics (its share: "
-          "docs/COSIMULATION.md)")
-    print(f"{'':28s} {'coupled':>12s} {'monolithic':>12s} {'difference':>12s}")
-    for key, label, unit in (("engagement_time_s", "engagement time", "s"),
-                             ("disengagement_time_s", "disengagement time", "s"),
-                             ("gap_deviation_coefficient", "U_gd after separation", ""),
-                             ("peak_torque_Nm", "peak torque", "N m"),
-                             ("locked_torque_peak_to_peak_Nm", "locked torque p-p", "N m")):
-        if key == "locked_torque_peak_to_peak_Nm":  # both ~0: a ratio means nothing
-            diff = f"{c[key] - m[key]:+.3g} N m" if math.isfinite(c[key] - m[key]) else "n/a"
-        else:
-            diff = _pct((c[key] - m[key]) / m[key]) if m[key] else "n/a"
-        print(f"{label + (f' [{unit}]' if unit else ''):28s} {_value(c[key])} "
-              f"{_value(m[key])} {diff:>12s}")
-    ripple = d["locked_torque_peak_to_peak_per_T_r"]
-    print(f"locked torque p-p / T_r: {100 * ripple:.3f} %; " if math.isfinite(ripple) else
-          "locked torque p-p / T_r: n/a (no locked phase before the stop time); ", end="")
-    print("acceptance: " + ", ".join(f"{k} {_yes(v)}" for k, v in report["acceptance"].items()))
-    if not math.isfinite(m["engagement_time_s"]):
-        print(f"the monolithic clutch does not engage by {report['t_end_s']:g} s: the "
-              "acceptance needs a longer run (--t-end; the ssd's default is the paper's 4 s)")
-    print(f"counters: {report['counters']}; wall time {report['wall_time_s']['coupled']:.2f} s "
-          f"(monolithic {report['wall_time_s']['monolithic']:.2f} s)")
+def study(ssp: str | Path, docs_dir: str | Path, t_end: float | None = None,
+          parameter_set: str | None = None) -> list[Path]:
+    """The step-size study of ``ssp`` written to ``docs_dir`` (:func:`write_study`)."""
+    with read_system(ssp, parameter_set) as system:
+        return write_study(Path(docs_dir), run_study(system, t_end=t_end), system)

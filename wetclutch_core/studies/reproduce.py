@@ -1,4 +1,5 @@
-"""``wetclutch reproduce --out DIR``: the paper's operating-condition study (MODEL.md 8, 10).
+"""The paper's operating-condition study (MODEL.md 8, 10): :func:`reproduce` (the command
+``wetclutch reproduce --out DIR``: commands/reproduce.py).
 
 Three sweeps at the paper's scenario: rotation speed 888 / 1688 / 2488 rpm at 1.6 MPa (Table 2),
 control pressure 1.3 / 1.5 / 1.7 MPa at 2488 rpm (Table 3), oil temperature 25 / 55 / 85 degC at
@@ -10,10 +11,10 @@ condition (Figure 7) as PNGs, and optionally the validation report (docs/VALIDAT
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -265,109 +266,43 @@ def _fmt(x: float) -> str:
     return f"{x:.3f}" if math.isfinite(x) else "n/a"
 
 
-# ---------------------------------------------------------------------------------------
-# command line
-# ---------------------------------------------------------------------------------------
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``wetclutch reproduce``."""
-    from wetclutch_core.commands.args import add_parameter_arguments, count_type, positive_float
+@dataclass
+class Reproduction:
+    """What :func:`reproduce` computed and wrote."""
 
-    parser.add_argument("--out", metavar="DIR", required=True,
-                        help="output folder for results.csv and the figures (created)")
-    add_parameter_arguments(parser)
-    parser.add_argument("--sweeps", nargs="+", choices=tuple(SWEEPS), default=None,
-                        help="sweeps to run (default: all three)")
-    parser.add_argument("--points-per-sweep", type=count_type(2), default=None,
-                        help="reduced grid: this many points per sweep, end points kept "
-                             "(default: all)")
-    parser.add_argument("--t-end", type=positive_float, default=4.0,
-                        help="simulated time of each run [s] (default 4, the paper's)")
-    parser.add_argument("--no-figures", action="store_true", help="write results.csv only")
-    parser.add_argument("--report", metavar="VALIDATION.md", default=None,
-                        help="also write the validation report (markdown) from this run "
-                             "(its folder must exist)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rows: list[PointResult]
+    results: dict
+    results_csv: Path
+    figures: dict[str, Path] = field(default_factory=dict)
+    report: Path | None = None
 
 
-#: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
-VALIDATES_ALL_ARGUMENTS = True
-
-
-def validate(args: argparse.Namespace):
-    """(params, points, output folder) after checking every argument and output path (one
-    CliError naming every problem); the folder is created only when all is well."""
-    from wetclutch_core.commands.args import (
-        CliError,
-        InvalidValue,
-        argument_problems,
-        output_file_problems,
-        output_folder_problems,
-        parameters_and_problems,
-        raise_problems,
-        run_budget_problems,
-    )
-    from wetclutch_core.solver import SolverOptions
-
-    problems = argument_problems(args)
-    params, bad = parameters_and_problems(args)
-    problems += bad
-    points = []
-    if not isinstance(args.points_per_sweep, InvalidValue):
-        try:
-            points = study_points(tuple(args.sweeps) if args.sweeps else None,
-                                  args.points_per_sweep)
-        except ValueError as exc:
-            problems.append(str(exc))
-    problems += output_folder_problems(args.out, "--out")
-    problems += output_file_problems(args.report, "--report", ["md", "markdown", "txt"])
-    if params is not None and isinstance(args.t_end, float):
-        problems += run_budget_problems(params, args.t_end, SolverOptions())
-    raise_problems(problems, "wetclutch reproduce")
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise CliError(f"cannot create output folder {str(out)!r}: {exc.strerror}") from None
-    return params, points, out
-
-
-def run(args: argparse.Namespace) -> int:
-    """``wetclutch reproduce``: the paper's speed, pressure and oil-temperature sweeps.
-
-    Writes DIR/results.csv (model, paper and relative errors), the paper's Figures 4-7 as PNGs and,
-    with --report, the validation report.
-    """
-    from wetclutch_core.commands.args import params_label
+def reproduce(params, out: str | Path, sweeps: tuple[str, ...] | None = None,
+              points_per_sweep: int | None = None, t_end: float = 4.0, figures: bool = True,
+              report: str | Path | None = None, label: str = "", progress: bool = True
+              ) -> Reproduction:
+    """Run the study's points (:func:`study_points`) with ``params`` for ``t_end`` [s] each,
+    write ``out/results.csv``, the Figures 4-7 (``figures``) and the validation report
+    (``report``, a markdown path; ``label`` names the set in it).  ``out`` is created."""
     from wetclutch_core.io import write_text_atomic
 
-    params, points, out = validate(args)
-    label = params_label(args)
-    print(f"wetclutch reproduce: {len(points)} runs, parameters {label}")
-    rows, results = run_study(params, points, t_end=args.t_end, progress=not args.no_progress)
-    write_text_atomic(out / "results.csv", results_csv_text(rows))
-    figures: dict[str, Path] = {}
-    if not args.no_figures:
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    points = study_points(sweeps, points_per_sweep)
+    rows, results = run_study(params, points, t_end=t_end, progress=progress)
+    done = Reproduction(rows, results, folder / "results.csv")
+    write_text_atomic(done.results_csv, results_csv_text(rows))
+    if figures:
         for number, sweep in enumerate(SWEEPS, start=4):
             if any(r.sweep == sweep for r in rows):
-                figures[sweep] = out / FIGURE_FILES[sweep]
-                plot_sweep_figure(sweep, rows, results, figures[sweep], number)
-        figures["summary"] = out / FIGURE_FILES["summary"]
-        plot_summary_figure(rows, figures["summary"])
-    for r in rows:
-        p = r.point
-        print(f"  {p.sweep:16s} {p.rotation_speed_rpm:6g} rpm {p.oil_pressure_MPa:4g} MPa "
-              f"{r.oil_temperature_C:4g} degC: t_e {_fmt(r.engagement_time_s)} s, "
-              f"t_d {_fmt(r.disengagement_time_s)} s, U_gd {_fmt(r.gap_deviation_coefficient)}"
-              f" (pairs {_fmt(r.gap_deviation_coefficient_pairs)})"
-              + (f"  [{r.error}]" if r.error else ""))
-    print(f"  results -> {out / 'results.csv'}")
-    for path in figures.values():
-        print(f"  figure  -> {path}")
-    if args.report:
+                done.figures[sweep] = folder / FIGURE_FILES[sweep]
+                plot_sweep_figure(sweep, rows, results, done.figures[sweep], number)
+        done.figures["summary"] = folder / FIGURE_FILES["summary"]
+        plot_summary_figure(rows, done.figures["summary"])
+    if report is not None:
         from wetclutch_core.studies.validation_report import build_report
 
-        report_path = Path(args.report)
-        text = build_report(rows, results, params, label, figures, report_path.parent)
-        write_text_atomic(report_path, text)
-        print(f"  report  -> {report_path}")
-    return 0
+        done.report = Path(report)
+        text = build_report(rows, results, params, label, done.figures, done.report.parent)
+        write_text_atomic(done.report, text)
+    return done
