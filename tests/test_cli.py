@@ -39,8 +39,10 @@ def test_simulate_writes_csv_and_figure(tmp_path, capsys):
     assert "engagement time" in text
     with out.open() as fh:
         rows = list(csv.DictReader(fh))
-    assert {"time", "torque", "omega_out", "gap_0", "gap_8", "U_gd"} <= set(rows[0])
-    assert float(rows[-1]["time"]) == pytest.approx(1.0)
+    # FMU variable names, the SI unit in brackets (issue 21)
+    assert {"time [s]", "torque [N*m]", "omega_out [rad/s]", "gap[0] [m]", "gap[8] [m]",
+            "U_gd [1]"} <= set(rows[0])
+    assert float(rows[-1]["time [s]"]) == pytest.approx(1.0)
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp leftovers
 
@@ -125,7 +127,7 @@ def test_simulate_writes_parquet_by_extension_and_refuses_others(tmp_path, capsy
     out = tmp_path / "run.parquet"
     assert main(["simulate", "--t-end", "0.3", "--out", str(out)]) == 0
     table = pq.read_table(out)
-    assert table.num_rows > 10 and "gap_0" in table.column_names
+    assert table.num_rows > 10 and "gap[0]" in table.column_names
     assert main(["simulate", "--t-end", "0.3", "--out", str(tmp_path / "run.txt")]) == 2
     assert "use one of .csv, .parquet" in capsys.readouterr().err
 

@@ -8,7 +8,15 @@ Quick use::
     print(compute_metrics(result))
 """
 
+import sys as _sys
+
 from wetclutch_core import _jit
+
+#: set while the package loads for the ``wetclutch`` command (numba takes 0.3-1 s): a Ctrl-C
+#: then ends the command as ``cli.main`` does (exit 130, one line), not with a traceback
+#: through numba's import.  Only for the console script: a Python session keeps its own
+#: KeyboardInterrupt.
+_deferred = _jit.defer_interrupt() if _sys.argv[0].endswith("/wetclutch") else None
 
 _jit.install()  # before any kernel module is imported: see _jit's docstring
 
@@ -28,6 +36,9 @@ from wetclutch_core.solver import (  # noqa: E402
     StepperState,
     simulate,
 )
+
+if _deferred is not None:
+    _deferred.end()
 
 __version__ = "0.1.0"
 

@@ -71,3 +71,35 @@ def install() -> None:
         return
     impl._locator_classes = ours + list(impl._locator_classes)
     impl._wetclutch_installed = True
+
+
+class DeferredInterrupt:
+    """SIGINT held back while the package imports: :meth:`end` restores the handler and,
+    if Ctrl-C came meanwhile, says so and exits 130 (the status of ``cli.main``)."""
+
+    def __init__(self) -> None:
+        import signal
+
+        self.caught = False
+        self._previous = signal.signal(signal.SIGINT, self._catch)
+
+    def _catch(self, signum, frame) -> None:  # noqa: ARG002 - signal handler signature
+        self.caught = True
+
+    def end(self) -> None:
+        import signal
+        import sys
+
+        signal.signal(signal.SIGINT, self._previous)
+        if self.caught:
+            print("wetclutch: interrupted", file=sys.stderr)
+            raise SystemExit(130)
+
+
+def defer_interrupt() -> DeferredInterrupt | None:
+    """A :class:`DeferredInterrupt` in the main thread (signals are set there only)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return DeferredInterrupt()

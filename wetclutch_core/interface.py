@@ -399,6 +399,20 @@ def output_units(n_pairs: int) -> dict[str, str]:
     return {c: o.unit for o in OUTPUTS for c in o.columns(n_pairs)}
 
 
+def output_variable_names(n_pairs: int) -> dict[str, str]:
+    """``{column: variable name}``: the FMU's name of each output column (``gap_3`` ->
+    ``gap[3]``, ``torque_friction_2`` -> ``pair_torque_friction[2]``), the column's own name
+    for a scalar (also those the FMU only takes as inputs: ``p_control``, ``omega_in``)."""
+    names = {}
+    for o in OUTPUTS:
+        columns = o.columns(n_pairs)
+        if o.block is None:
+            names[columns[0]] = o.name
+        else:
+            names.update(zip(columns, (n for n, _ in o.fmu_names(n_pairs)), strict=True))
+    return names
+
+
 # ---------------------------------------------------------------------------------------
 # What the FMU, SSP and docs layers read
 # ---------------------------------------------------------------------------------------

@@ -539,16 +539,35 @@ class SimulationResult:
         write_csv_atomic(path, ["time"] + list(names), data)
 
 
+#: with ``progress``, the integrator hands control back at least every this many recorded
+#: steps (a buffer-full return, which resumes exactly: the results do not change)
+PROGRESS_STEPS = 1000
+
+
+def _output_times(t0: float, t1: float, dt: float) -> list[float]:
+    """The multiples of ``dt`` inside ``(t0, t1)``, then ``t1`` (none within 1e-9 s of t1)."""
+    first, last = math.floor(t0 / dt) + 1, math.ceil(t1 / dt)
+    inside = [k * dt for k in range(first, last) if t0 < k * dt < t1 - 1e-9 * max(1.0, t1)]
+    return [*inside, t1]
+
+
 def simulate(params: ClutchParameters, scenario, options: SolverOptions | None = None,
-             progress=None) -> SimulationResult:
+             progress=None, output_interval: float | None = None) -> SimulationResult:
     """Simulate a scenario (``scenarios.Scenario``) from the paper's initial state.
 
     The control-pressure schedule is piecewise linear; the integrator is restarted at every
-    breakpoint so that no step straddles a kink.  Every accepted step is recorded.
-    ``progress`` (optional callable) receives the simulated time after each segment.
+    breakpoint so that no step straddles a kink.  Every accepted step is recorded, or, with
+    ``output_interval`` [s], only the states at ``0, dt, 2 dt, ...`` and at the breakpoints
+    (the integrator stops at each of them, as a co-simulation master's communication points;
+    memory then grows with ``t_end / dt``, not with the solver's steps).  ``progress``
+    (optional callable) receives the simulated time after each segment and at least every
+    :data:`PROGRESS_STEPS` steps.
     """
     setup = KernelSetup.build(params, options)
     scenario.validate()
+    if output_interval is not None and not (math.isfinite(output_interval)
+                                            and output_interval > 0):
+        raise ValueError(f"output_interval = {output_interval!r} s: must be finite and > 0")
     layout = setup.layout
     y = initial_state(params)
     counters = np.zeros(N_COUNTERS, dtype=np.int64)
@@ -570,25 +589,44 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     startup = time.perf_counter() - startup0
     wall0 = time.perf_counter()
     p_lag = 0.0  # piston pressure at the start of each segment (actuator lag, MODEL.md 11b)
+    no_record = (rec_t[:0], rec_y[:0])
     for t0, t1, p0, slope in scenario.segments():
         U = make_inputs(p0, scenario.omega_in, scenario.T_oil, p_slope=slope, t_ref=t0,
                         p_lag0=p_lag, t_lag=t0)
         if n_rec == 1:
             rec_u[0] = U
         start = n_rec
-        while True:
-            status, t, h, n_rec = setup.integrate(t, t1, y, h, U, counters, rec_t, rec_y, n_rec)
-            rec_u[start:n_rec] = U
-            start = n_rec
-            if status == STATUS_BUFFER_FULL:
-                capacity *= 2
-                rec_t = np.resize(rec_t, capacity)
-                rec_y = np.resize(rec_y, (capacity, layout.size))
-                rec_u = np.resize(rec_u, (capacity, N_INPUTS))
-                continue
-            if status != STATUS_DONE:
-                raise SolverError(STATUS_MESSAGES[status], t)
-            break
+        stops = [t1] if output_interval is None else _output_times(t0, t1, output_interval)
+        for stop in stops:
+            while True:
+                if output_interval is not None:  # record the stop only (below)
+                    status, t, h, _ = setup.integrate(t, stop, y, h, U, counters, *no_record, 0)
+                    if status == STATUS_DONE and n_rec >= capacity:
+                        status = STATUS_BUFFER_FULL
+                    elif status == STATUS_DONE:
+                        rec_t[n_rec], rec_y[n_rec] = t, y
+                        n_rec += 1
+                else:
+                    # with progress: a buffer that seems full every PROGRESS_STEPS steps
+                    limit = min(capacity, n_rec + PROGRESS_STEPS) if progress else capacity
+                    status, t, h, n_rec = setup.integrate(t, stop, y, h, U, counters,
+                                                          rec_t[:limit], rec_y[:limit], n_rec)
+                    if status == STATUS_BUFFER_FULL and n_rec < capacity:
+                        progress(t)
+                        continue
+                rec_u[start:n_rec] = U
+                start = n_rec
+                if status == STATUS_BUFFER_FULL:
+                    capacity *= 2
+                    rec_t = np.resize(rec_t, capacity)
+                    rec_y = np.resize(rec_y, (capacity, layout.size))
+                    rec_u = np.resize(rec_u, (capacity, N_INPUTS))
+                    continue
+                if status != STATUS_DONE:
+                    raise SolverError(STATUS_MESSAGES[status], t)
+                break
+            if progress is not None and output_interval is not None:
+                progress(t)
         p_lag = piston_pressure_at(t1, U, setup.P)
         if progress is not None:
             progress(t)

@@ -91,13 +91,20 @@ def input_type(var):
         problems = var.problems(var.to_si(value)) if math.isfinite(value) else ["not finite"]
         if problems:
             e = var.envelope
-            return InvalidValue(text,
-                f"must be within {var.to_display(e.lower.value):.6g}.."
-                f"{var.to_display(e.upper.value):.6g} {var.display_unit} "
-                f"(lower: {e.lower.source}; upper: {e.upper.source})")
+            return InvalidValue(text, f"must be within {display_range(var)} "
+                                      f"(lower: {e.lower.source}; upper: {e.upper.source})")
         return value
 
     return parse
+
+
+def display_range(var) -> str:
+    """An input's envelope in its display unit, an excluded bound marked: ``0 (excluded)..
+    246.85 degC``."""
+    e = var.envelope
+    low = f"{var.to_display(e.lower.value):.6g}" + ("" if e.lower.inclusive else " (excluded)")
+    high = f"{var.to_display(e.upper.value):.6g}" + ("" if e.upper.inclusive else " (excluded)")
+    return f"{low}..{high} {var.display_unit}"
 
 
 def argument_problems(args: argparse.Namespace) -> list[str]:
@@ -244,17 +251,19 @@ def load_parameters_from_args(args: argparse.Namespace):
     return params
 
 
-def add_operating_point_arguments(parser: argparse.ArgumentParser) -> None:
+def add_operating_point_arguments(parser: argparse.ArgumentParser,
+                                  envelope: bool = False) -> None:
     """One flag per operating-point input of ``interface.INPUTS`` (display units), and
-    --t-end."""
+    --t-end; ``envelope``: each help also states the accepted range."""
     from wetclutch_core.interface import operating_point_inputs
     from wetclutch_core.scenarios import PAPER_T_END
 
     for var in operating_point_inputs():
+        accepted = f"; accepted {display_range(var)}" if envelope else ""
         parser.add_argument("--" + var.display_name.replace("_", "-"), type=input_type(var),
                             default=None, dest=var.display_name,
                             help=f"{var.display_help} (default: the set's "
-                                 f"{var.nominal_field})")
+                                 f"{var.nominal_field}{accepted})")
     parser.add_argument("--t-end", type=positive_float, default=PAPER_T_END,
                         help=f"simulated time [s] (default: {PAPER_T_END:g})")
 
@@ -374,14 +383,16 @@ def available_memory_bytes() -> float:
 
 
 def run_budget_problems(params, t_end: float, options, processes: int = 1,
-                        flag: str = "--t-end") -> list[str]:
+                        flag: str = "--t-end", output_interval: float | None = None
+                        ) -> list[str]:
     """Refuse, before it starts, a run that cannot fit its step or memory budget.
 
     The solver never steps further than ``h_max`` (solver.SolverOptions) and records every
     step, so a run of ``t_end`` takes at least ``t_end / h_max`` steps and keeps each step's
     time, state, inputs and outputs (about ``RECORD_COPIES`` copies, 8 bytes per value).
     The budget: ``options.max_steps`` steps, and half of the available memory over all
-    ``processes`` running at once.
+    ``processes`` running at once.  With ``output_interval`` [s] only ``t_end /
+    output_interval`` samples are recorded.
     """
     from wetclutch_core.model import StateLayout, output_names
     from wetclutch_core.solver import N_INPUTS
@@ -389,9 +400,11 @@ def run_budget_problems(params, t_end: float, options, processes: int = 1,
     if params is None or not isinstance(t_end, float) or not math.isfinite(t_end):
         return []
     steps = t_end / options.h_max
+    # with an output interval only its samples (and the schedule's few breakpoints) are kept
+    recorded = steps if output_interval is None else t_end / output_interval + 8
     width = 1 + StateLayout(params.n_pairs).size + N_INPUTS
     per_step = 8.0 * (RECORD_COPIES * width + len(output_names(params.n_pairs)))
-    need = steps * per_step * processes
+    need = recorded * per_step * processes
     budget = 0.5 * available_memory_bytes()
     problems = []
     if steps > options.max_steps:
@@ -399,11 +412,14 @@ def run_budget_problems(params, t_end: float, options, processes: int = 1,
                         f"h_max = {options.h_max:g} s at most), more than the step budget "
                         f"{options.max_steps:g} (--max-steps)")
     if need > budget:
-        problems.append(f"{flag} {t_end:g}: recording every step needs at least "
+        problems.append(f"{flag} {t_end:g}: "
+                        + ("recording every step" if output_interval is None else
+                           "recording every --output-interval") + " needs at least "
                         f"{need / 1e9:.3g} GB" + (f" ({processes} processes)" if processes > 1
                                                   else "")
                         + f", more than half of the available memory ({budget / 1e9:.3g} GB); "
-                        "use a shorter --t-end")
+                        "use a shorter --t-end" + (" or a larger --output-interval" if
+                                                   output_interval is not None else ""))
     return problems
 
 

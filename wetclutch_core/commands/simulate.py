@@ -5,14 +5,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
+from pathlib import Path
 
 from wetclutch_core.commands.args import (
     CliError,
     InvalidValue,
+    add_force_argument,
+    add_json_argument,
     add_operating_point_arguments,
+    add_out_argument,
     add_parameter_arguments,
+    add_progress_argument,
+    add_solver_arguments,
     argument_problems,
-    count_type,
     figure_formats,
     json_safe,
     output_file_problems,
@@ -34,22 +40,36 @@ SERIES_FORMATS = ("csv", "parquet")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch simulate``."""
-    add_operating_point_arguments(parser)
+    add_operating_point_arguments(parser, envelope=True)
     add_parameter_arguments(parser)
-    parser.add_argument("--rtol", type=positive_float, default=None,
-                        help="relative tolerance of the solver (default 1e-4, at most 1e-2)")
-    parser.add_argument("--max-steps", type=count_type(1), default=None,
-                        help="step budget of the run (default 5000000); a --t-end that needs "
-                             "more is refused before the run")
-    parser.add_argument("--out", metavar="results.csv", default=None,
-                        help="write the time series (every solver step, SI units) to .csv or "
-                             ".parquet (by the extension; the folder must exist)")
+    add_solver_arguments(parser)
+    parser.add_argument("--output-interval", metavar="SECONDS", type=positive_float,
+                        default=None,
+                        help="record the time series every SECONDS (and at the schedule's "
+                             "breakpoints) instead of at every solver step; memory then grows "
+                             "with --t-end / SECONDS; the metrics come from these samples")
+    add_out_argument(parser, "results.csv",
+                     "write the time series (SI units, FMU variable names, the unit in each "
+                     "column's header: 'gap[1] [m]') to .csv or .parquet (by the extension; "
+                     "the folder must exist)")
     parser.add_argument("--plot", metavar="figure.png", default=None,
                         help="draw the paper's Figure 3 panels (speeds, torques, "
                              "displacements, gaps) to an image (.png, .pdf, .svg ...)")
-    parser.add_argument("--json", action="store_true",
-                        help="print one JSON object with the metrics and solver statistics "
-                             "(including the real-time factor)")
+    add_force_argument(parser, "--out or --plot")
+    add_progress_argument(parser, "no progress line for long runs (shown on a terminal "
+                                  "when a run takes more than a few seconds)")
+    add_json_argument(parser, "print one JSON object with the metrics and solver statistics "
+                              "(including the real-time factor)")
+
+
+def existing_output_problems(args: argparse.Namespace) -> list[str]:
+    """--out / --plot naming an existing file without --force."""
+    problems = []
+    for flag, path in (("--out", args.out), ("--plot", args.plot)):
+        if path and path.strip() and Path(path).is_file() and not args.force:
+            problems.append(f"{flag} {path!r} exists; add --force to overwrite it, or choose "
+                            "another file")
+    return problems
 
 
 def validate(args: argparse.Namespace):
@@ -61,6 +81,7 @@ def validate(args: argparse.Namespace):
         problems += parquet_problems("--out")
     problems += output_file_problems(args.plot, "--plot", figure_formats())
     problems += same_path_problems(out=args.out, plot=args.plot)
+    problems += existing_output_problems(args)
     params, bad = parameters_and_problems(args)
     problems += bad
     options, bad = solver_options(args)
@@ -79,7 +100,9 @@ def validate(args: argparse.Namespace):
         from wetclutch_core.solver import SolverOptions
 
         steps = {"max_steps": args.max_steps} if isinstance(args.max_steps, int) else {}
-        problems += run_budget_problems(reference, args.t_end, options or SolverOptions(**steps))
+        interval = args.output_interval if isinstance(args.output_interval, float) else None
+        problems += run_budget_problems(reference, args.t_end, options or SolverOptions(**steps),
+                                        output_interval=interval)
     raise_problems(problems, "wetclutch simulate")
     return params, scenario, options
 
@@ -129,17 +152,18 @@ def run(args: argparse.Namespace) -> int:
     from wetclutch_core.solver import SolverError, simulate
 
     params, scenario, options = validate(args)
+    progress = RunProgress(args.t_end, enabled=not (args.no_progress or args.json))
     try:
-        result = simulate(params, scenario, options)
+        result = simulate(params, scenario, options, progress=progress,
+                          output_interval=args.output_interval)
     except SolverError as exc:
         raise CliError(f"simulation failed: {exc}") from None
+    finally:
+        progress.close()
     metrics = compute_metrics(result)
-    if args.out:
-        write_series(result, args.out)
-    if args.plot:
-        from wetclutch_core.studies.plotting import plot_figure3
-
-        plot_figure3(result, args.plot)
+    # a result that cannot be written (full disk, ...) is named after the metrics are out:
+    # the run's numbers are never lost with the file
+    failed = write_outputs(result, args)
     summary = {
         **metrics.as_dict(),
         # the operating point under the names of its flags (interface.INPUTS' display names)
@@ -153,48 +177,138 @@ def run(args: argparse.Namespace) -> int:
         **result.counters,
     }
     if args.json:
-        print(json.dumps(json_safe(summary)))
+        print(json.dumps(json_safe({**summary, "write_errors": failed} if failed else summary)))
     else:
-        print(f"wetclutch simulate: {scenario.label}, parameters {params_label(args)}")
-        print(f"  engagement time      {_fmt(metrics.engagement_time_s, 's')}")
-        print(f"  disengagement time   {_fmt(metrics.disengagement_time_s, 's')}")
-        u_label = ("U_gd after separation" if result.times[-1] > scenario.release_time
-                   else "U_gd at t_end (no release yet)")
+        print_metrics(args, params, scenario, result, metrics, summary, failed)
+    for text in failed.values():
+        print(f"wetclutch: error: {text}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def write_outputs(result, args: argparse.Namespace) -> dict[str, str]:
+    """Write --out and --plot; {flag: what went wrong, naming the file} for those that failed."""
+    failed = {}
+    if args.out:
+        try:
+            write_series(result, args.out)
+        except OSError as exc:
+            failed["--out"] = f"cannot write --out {args.out!r}: {exc.strerror or exc}"
+    if args.plot:
+        from wetclutch_core.studies.plotting import plot_figure3
+
+        try:
+            plot_figure3(result, args.plot)
+        except OSError as exc:
+            failed["--plot"] = f"cannot write --plot {args.plot!r}: {exc.strerror or exc}"
+    return failed
+
+
+def print_metrics(args, params, scenario, result, metrics, summary: dict,
+                  failed: dict[str, str]) -> None:
+    """The metrics as text; a metric the run never reached says "not reached"."""
+    engaged = math.isfinite(metrics.engagement_time_s)
+    print(f"wetclutch simulate: {scenario.label}, parameters {params_label(args)}")
+    print(f"  engagement time      {_fmt(metrics.engagement_time_s, 's')}")
+    print(f"  disengagement time   {_fmt(metrics.disengagement_time_s, 's')}")
+    released = result.times[-1] > scenario.release_time
+    if released and not engaged:
+        # no engagement, so no separation after one: U_gd "after separation" does not exist
+        print("  U_gd after separation not reached (the clutch never engaged)")
+    else:
+        u_label = "U_gd after separation" if released else "U_gd at t_end (no release yet)"
         print(f"  {u_label} {metrics.gap_deviation_coefficient:.4f} "
               f"(printed Eq. 18, gaps 0..n)  {metrics.gap_deviation_coefficient_pairs:.4f} "
               "(pairs 1..n)")
-        print(f"  peak torque          {metrics.peak_torque_Nm:.1f} N*m")
-        print(f"  energy dissipated    {metrics.energy_dissipated_J / 1e3:.2f} kJ")
-        print(f"  solver: {result.times[-1]:.3g} s simulated in {result.wall_time_s:.3f} s "
-              f"({summary['real_time_factor'] or math.inf:.0f}x real time), "
-              f"{result.counters['accepted_steps']} steps, "
-              f"{result.counters['rhs_evaluations']} rhs evaluations")
-        if result.startup_time_s > 1.0:
-            print(f"  (first run: {result.startup_time_s:.1f} s to compile the kernels; later "
-                  "runs load them from the cache)")
-        if not metrics.settled:
-            print("  note: the plates were still moving at t_end; U_gd after separation and "
-                  "the disengagement time refer to t_end (use a larger --t-end)")
-        if args.out:
-            print(f"  time series -> {args.out}")
-        if args.plot:
-            print(f"  figure      -> {args.plot}")
-    return 0
+    print(f"  peak torque          {metrics.peak_torque_Nm:.1f} N*m")
+    print(f"  energy dissipated    {metrics.energy_dissipated_J / 1e3:.2f} kJ")
+    print(f"  solver: {result.times[-1]:.3g} s simulated in {result.wall_time_s:.3f} s "
+          f"({summary['real_time_factor'] or math.inf:.0f}x real time), "
+          f"{result.counters['accepted_steps']} steps, "
+          f"{result.counters['rhs_evaluations']} rhs evaluations")
+    if result.startup_time_s > 1.0:
+        print(f"  (first run: {result.startup_time_s:.1f} s to compile the kernels; later "
+              "runs load them from the cache)")
+    if (engaged or not released) and not metrics.settled:
+        print("  note: the plates were still moving at t_end; U_gd after separation and "
+              "the disengagement time refer to t_end (use a larger --t-end)")
+    if args.out:
+        print(f"  time series -> {args.out}" + (" (NOT written)" if "--out" in failed else ""))
+    if args.plot:
+        print(f"  figure      -> {args.plot}" + (" (NOT written)" if "--plot" in failed else ""))
+
+
+class RunProgress:
+    """``simulate``'s progress callback: after a few seconds of wall time, on a terminal, a
+    line "simulated t of t_end s" redrawn at most every half second."""
+
+    SHOW_AFTER_S = 3.0
+
+    def __init__(self, t_end: float, enabled: bool = True, file=None) -> None:
+        import time
+
+        self.t_end = t_end
+        self.file = file if file is not None else sys.stderr
+        self.enabled = enabled and self.file.isatty()
+        self._clock = time.perf_counter
+        self._t0 = self._clock()
+        self._last = -math.inf
+        self.shown = False
+
+    def __call__(self, t: float) -> None:
+        if not self.enabled:
+            return
+        now = self._clock()
+        if now - self._t0 < self.SHOW_AFTER_S or now - self._last < 0.5:
+            return
+        self._last = now
+        self.shown = True
+        rate = t / (now - self._t0)
+        left = (self.t_end - t) / rate if rate > 0 else math.inf
+        print(f"\rsimulate: {t:.4g} of {self.t_end:g} s ({100 * t / self.t_end:.0f} %), "
+              f"{now - self._t0:.0f} s, about {left:.0f} s left   ", end="", file=self.file,
+              flush=True)
+
+    def close(self) -> None:
+        if self.shown:
+            print(file=self.file, flush=True)
+            self.shown = False
 
 
 def _fmt(value: float, unit: str) -> str:
     return f"{value:.4f} {unit}" if math.isfinite(value) else "not reached"
 
 
+def series_columns(result) -> list[tuple[str, str, str]]:
+    """(column of the result, variable name, SI unit) of every series column, time first:
+    the FMU's variable names (interface.output_variable_names)."""
+    from wetclutch_core.interface import output_units, output_variable_names
+
+    n = result.params.n_pairs
+    names, units = output_variable_names(n), output_units(n)
+    return [("time", "time", "s")] + [(c, names.get(c, c), units.get(c, "")) for c in
+                                     result.output_names]
+
+
 def write_series(result, path: str) -> None:
-    """The time series to CSV or Parquet (by the extension), atomically."""
+    """The time series to CSV (header ``NAME [UNIT]``) or Parquet (field metadata ``unit``,
+    ``description`` of the schema), by the extension, atomically."""
+    import numpy as np
+
+    from wetclutch_core.io import write_atomic, write_csv_atomic
+
+    columns = series_columns(result)
+    data = [result.times] + [result[c] for c, _, _ in columns[1:]]
     if not path.lower().endswith(".parquet"):
-        result.to_csv(path)
+        write_csv_atomic(path, [f"{name} [{unit}]" for _, name, unit in columns],
+                         np.column_stack(data))
         return
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from wetclutch_core.io import write_atomic
-
-    table = pa.table({"time": result.times, **{n: result[n] for n in result.output_names}})
+    fields = [pa.field(name, pa.float64(), metadata={"unit": unit})
+              for _, name, unit in columns]
+    table = pa.Table.from_arrays([pa.array(d, pa.float64()) for d in data],
+                                 schema=pa.schema(fields, metadata={
+                                     "description": "wetclutch simulate time series, SI "
+                                                    "units (field metadata 'unit')"}))
     write_atomic(path, lambda tmp: pq.write_table(table, tmp))

@@ -306,6 +306,13 @@ def build_design(args: argparse.Namespace) -> tuple[list[dict], Any, list[str]]:
     problems += check_execution_args(args, params, int(min(size, 1e9)))
     if problems or isinstance(args.samples, InvalidValue) or isinstance(args.seed, InvalidValue):
         return [], params, problems
+    if getattr(args, "dry_run", False):
+        # counted, not generated (a 1e9-point hypercube would take gigabytes): one point
+        # stands for the design, for its axes
+        sample = {n: (s.span[0] if s.span is not None else s.values[0])
+                  for n, s in swept.items()}
+        args.design_size = int(size)
+        return [sample], params, problems
     if args.samples is None:
         points = grid(**{n: list(s.values) for n, s in swept.items()}) if swept else [{}]
     else:
@@ -335,7 +342,13 @@ def output_problems(args: argparse.Namespace, flag: str, path: str | None,
     """Problems of a sweep's result file: path, format, and an existing file that neither
     --resume nor --force allows to touch."""
     from wetclutch_core.commands.args import output_file_problems
-    from wetclutch_core.studies.sweep.store import ResultFileError, journal_path, output_format
+    from wetclutch_core.studies.sweep.store import (
+        ResultFileError,
+        ResultLock,
+        journal_path,
+        lock_path,
+        output_format,
+    )
 
     if path is None:
         return []
@@ -346,10 +359,21 @@ def output_problems(args: argparse.Namespace, flag: str, path: str | None,
         output_format(path)
     except ResultFileError as exc:
         return [str(exc).replace("--out", flag)]
-    exists = Path(path).exists() or journal_path(path).exists()
-    if exists and not resume and not getattr(args, "force", False):
-        problems.append(f"{flag} {path!r} exists; add --resume to complete it, --force to "
-                        "overwrite it, or choose another file")
+    holder = ResultLock.holder(path)
+    if holder is not None:
+        return [f"{flag} {path!r} is being written by another sweep (process {holder} holds "
+                f"the lock {str(lock_path(path))!r}); wait for it to finish, or choose another "
+                "file"]
+    journal = journal_path(path)
+    if not resume and not getattr(args, "force", False):
+        if Path(path).exists():
+            problems.append(f"{flag} {path!r} exists; add --resume to complete it, --force to "
+                            "overwrite it, or choose another file")
+        elif journal.exists():
+            problems.append(f"{flag} {path!r} does not exist, but the journal "
+                            f"{str(journal)!r} of an interrupted sweep on it does; add "
+                            "--resume to complete that sweep from its journal, --force to "
+                            "discard it and start over, or choose another file")
     if resume and getattr(args, "force", False):
         problems.append("--resume and --force exclude each other")
     return problems
@@ -391,27 +415,36 @@ def run(args: argparse.Namespace) -> int:
 
     points, params, axes = validate(args)
     if args.dry_run:
+        size = args.design_size
         if args.json:
-            print(json.dumps({"dry_run": True, "points": len(points), "axes": list(axes)}))
+            print(json.dumps({"dry_run": True, "points": size, "axes": list(axes)}))
         else:
-            print(f"wetclutch sweep: {len(points)} point(s) over {', '.join(axes)}; "
+            print(f"wetclutch sweep: {size} point(s) over {', '.join(axes)}; "
                   "nothing run (--dry-run)")
         return 0
     result = execute(points, args, params, args.out, resume=args.resume,
                      retry_failed=args.retry_failed)
-    figures = draw_figures(args, result)
+    failed: list[str] = []
+    figures = draw_figures(args, result, failed)
     summary = sweep_summary(result, figures)
+    if failed:
+        summary["write_errors"] = failed
     if args.json:
         print(json.dumps(json_safe(summary)))
     else:
         print_summary(summary)
+    for text in failed:
+        print(f"wetclutch: error: {text}", file=sys.stderr)
     if summary["computed"] and not summary["ok"]:
         print(f"wetclutch sweep: every point failed ({summary['failed']})", file=sys.stderr)
         return 1
-    return 0
+    return 1 if failed else 0
 
 
-def draw_figures(args: argparse.Namespace, result: SweepResult) -> list[str]:
+def draw_figures(args: argparse.Namespace, result: SweepResult,
+                 failed: list[str]) -> list[str]:
+    """The figures asked for; one that cannot be written is added to ``failed`` (naming
+    the file) and the others are still drawn."""
     from wetclutch_core.studies.sweep.plots import plot_figure7, plot_metric_maps
 
     if not (args.map or args.figure7):
@@ -427,6 +460,8 @@ def draw_figures(args: argparse.Namespace, result: SweepResult) -> list[str]:
             written.append(str(path))
         except ValueError as exc:
             print(f"wetclutch sweep: no map {x},{y}: {exc}", file=sys.stderr)
+        except OSError as exc:
+            failed.append(f"cannot write the figure {str(path)!r}: {exc.strerror or exc}")
     if args.figure7:
         path = folder / f"{stem}_figure7.png"
         try:
@@ -434,6 +469,8 @@ def draw_figures(args: argparse.Namespace, result: SweepResult) -> list[str]:
             written.append(str(path))
         except ValueError as exc:
             print(f"wetclutch sweep: no Figure 7 summary: {exc}", file=sys.stderr)
+        except OSError as exc:
+            failed.append(f"cannot write the figure {str(path)!r}: {exc.strerror or exc}")
     return written
 
 

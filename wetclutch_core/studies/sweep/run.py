@@ -158,7 +158,11 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
         queued.add(key)
         todo.append(PointTask(index, point, base, float(t_end), options))
     n_skipped = len(full) - len(todo)
-    backend = make_backend(workers, scheduler, points=len(todo)) if todo else None
+    try:
+        backend = make_backend(workers, scheduler, points=len(todo)) if todo else None
+    except BaseException:
+        store.abandon()
+        raise
     startup = compute = 0.0
     bar = None
     interrupted = False

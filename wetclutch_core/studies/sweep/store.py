@@ -79,6 +79,73 @@ def journal_path(path: str | os.PathLike) -> Path:
     return path.with_name(path.name + ".partial.jsonl")
 
 
+def lock_path(path: str | os.PathLike) -> Path:
+    path = Path(path)
+    return path.with_name(path.name + ".lock")
+
+
+class ResultLock:
+    """An exclusive lock on a result file: ``<out>.lock``, held with ``flock`` while a sweep
+    writes ``<out>`` and its journal, so that a second sweep on the same file is refused
+    instead of truncating the first one's journal.  The kernel releases it when the process
+    dies (kill -9 leaves a stale file, not a stale lock); :meth:`release` removes the file.
+    """
+
+    def __init__(self, path: Path) -> None:
+        import fcntl
+
+        self.path = lock_path(path)
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.read(fd, 64).decode("ascii", "replace").strip() or "?"
+                os.close(fd)
+                raise ResultFileError(
+                    f"--out {str(path)!r} is being written by another sweep (process "
+                    f"{holder} holds the lock {str(self.path)!r}); wait for it to finish, or "
+                    "choose another --out") from None
+            # the holder may have removed the file between our open and flock: lock the
+            # file that is there now, not an unlinked one
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+        self._fd: int | None = fd
+
+    @staticmethod
+    def holder(path: str | os.PathLike) -> str | None:
+        """The process id written in ``path``'s lock while another process holds it, else
+        None (probed with a non-blocking flock, released at once)."""
+        import fcntl
+
+        try:
+            fd = os.open(lock_path(path), os.O_RDONLY)
+        except OSError:
+            return None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return os.read(fd, 64).decode("ascii", "replace").strip() or "?"
+        finally:
+            os.close(fd)
+        return None
+
+    def release(self) -> None:
+        """Remove the lock file and release the lock (idempotent)."""
+        if self._fd is None:
+            return
+        self.path.unlink(missing_ok=True)  # while locked: no other process holds it
+        os.close(self._fd)
+        self._fd = None
+
+
 # ---------------------------------------------------------------------------------------
 # CSV and Parquet
 # ---------------------------------------------------------------------------------------
@@ -145,6 +212,7 @@ def read_rows(path: str | os.PathLike) -> tuple[list[dict], list[str]]:
                 header = next(reader, None)
                 if header is None:
                     return [], []
+                _require_sweep_columns(path, header)
                 axes = [c for c in header if c not in known]
                 types = column_types(axes)
                 rows = []
@@ -160,15 +228,26 @@ def read_rows(path: str | os.PathLike) -> tuple[list[dict], list[str]]:
             import pyarrow.parquet as pq
 
             table = pq.read_table(path)
+            _require_sweep_columns(path, table.column_names)
             axes = [c for c in table.column_names if c not in known]
             rows = table.to_pylist()
+    except ResultFileError:
+        raise
     except (OSError, ValueError, KeyError) as exc:
         raise ResultFileError(f"cannot read {str(path)!r}: {exc}") from None
-    missing = [c for c in ("point", "status", "config_id") if rows and c not in rows[0]]
+    return rows, axes
+
+
+#: columns every sweep result file has (a file without them was not written by a sweep)
+REQUIRED_COLUMNS = ("point", "status", "config_id")
+
+
+def _require_sweep_columns(path: Path, header: Sequence[str]) -> None:
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise ResultFileError(f"{str(path)!r} is not a sweep result file (no column "
-                              f"{', '.join(missing)})")
-    return rows, axes
+                              f"{', '.join(missing)}); it was left untouched: choose another "
+                              "--out, or --force to overwrite it")
 
 
 def read_journal(path: str | os.PathLike) -> list[dict]:
@@ -199,20 +278,26 @@ class ResultStore:
         self.checkpoint_s = checkpoint_s
         self._rows: dict[tuple, dict] = {}
         self._journal = None
+        self._lock = None
         self._last_write = time.monotonic()
         if self.path is None:
             if resume:
                 raise ResultFileError("--resume needs --out (the file to resume)")
             return
         output_format(self.path)
-        if resume:
-            self._load_previous(retry_failed, design_keys)
-        self._start_journal()
+        self._lock: ResultLock | None = ResultLock(self.path)
+        try:
+            if resume:
+                self._load_previous(retry_failed, design_keys)
+            self._start_journal()
+        except BaseException:
+            self._lock.release()
+            raise
 
     # -- resume ------------------------------------------------------------------------
     def _load_previous(self, retry_failed: bool, design_keys: set | None) -> None:
         rows: list[dict] = []
-        if self.path.exists():
+        if self.path.exists() and self.path.stat().st_size > 0:
             rows, file_axes = read_rows(self.path)
             if rows and set(file_axes) != set(self.axes):
                 raise ResultFileError(
@@ -280,12 +365,25 @@ class ResultStore:
             write_rows(self.path, self.rows(), self.axes)
             self._last_write = time.monotonic()
 
+    def abandon(self) -> None:
+        """Stop without writing the result file (the sweep never started): journal closed
+        (kept for --resume), lock released."""
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
+        if self._lock is not None:
+            self._lock.release()
+
     def close(self) -> None:
         """Final write of the result file, then remove the journal (kept if the write fails)."""
         if self.path is None:
             return
-        self.write()
-        if self._journal is not None:
-            self._journal.close()
-            self._journal = None
-        journal_path(self.path).unlink(missing_ok=True)
+        try:
+            self.write()
+            if self._journal is not None:
+                self._journal.close()
+                self._journal = None
+            journal_path(self.path).unlink(missing_ok=True)
+        finally:
+            if self._lock is not None:
+                self._lock.release()

@@ -1,0 +1,257 @@
+"""Issue 21: nothing lost when two runs meet, every refusal before work, readable results.
+
+Each test is named after the item of the issue it pins (``item_N``)."""
+
+from __future__ import annotations
+
+import errno
+import json
+import math
+import os
+import subprocess
+import sys
+
+import pytest
+
+from wetclutch_core import cli
+from wetclutch_core.cli import main
+
+#: a short sweep point: the pressure has risen and the clutch is slipping (seconds of CPU)
+SHORT = ["--t-end", "0.4", "--workers", "0", "--no-progress"]
+
+
+def _err(capsys) -> str:
+    return capsys.readouterr().err
+
+
+# -- data and resources -----------------------------------------------------------------------
+def test_item_1_a_second_sweep_on_the_same_out_is_refused_naming_the_lock(tmp_path, capsys):
+    from wetclutch_core.studies.sweep.run import run_sweep
+    from wetclutch_core.studies.sweep.store import ResultFileError, ResultLock, lock_path
+
+    out = tmp_path / "c.csv"
+    out.write_text("point,status,config_id\n")  # the first sweep's file so far
+    first = ResultLock(out)  # another sweep writing c.csv (flock: per open file)
+    try:
+        assert main(["sweep", "--rpm", "888", "--out", str(out), "--force", *SHORT]) == 2
+        err = _err(capsys)
+        assert str(lock_path(out)) in err and "another sweep" in err
+        with pytest.raises(ResultFileError, match="holds the lock"):
+            run_sweep([{"rpm": 888.0}], workers=0, out=out, progress=False, t_end=0.4)
+        assert out.read_text() == "point,status,config_id\n"  # the first one's file intact
+    finally:
+        first.release()
+    assert not lock_path(out).exists()
+    # once the first sweep is done, the same command runs, and leaves no lock behind
+    assert main(["sweep", "--rpm", "888", "--out", str(out), "--force", *SHORT]) == 0
+    assert not lock_path(out).exists()
+
+
+def test_item_2_dry_run_counts_a_huge_hypercube_without_generating_it(monkeypatch, capsys):
+    import wetclutch_core.commands.sweep as sweep_command
+
+    def refuse(*_a, **_k):
+        raise AssertionError("the design was generated")
+
+    monkeypatch.setattr(sweep_command, "latin_hypercube", refuse)
+    monkeypatch.setattr(sweep_command, "grid", refuse)
+    assert main(["sweep", "--dry-run", "--json", "--samples", "1000000000", "--rpm",
+                 "888:2488", "--max-points", "1000000000"]) == 0
+    assert json.loads(capsys.readouterr().out)["points"] == 1_000_000_000
+    assert main(["sweep", "--dry-run", "--rpm", "888,1688,2488", "--set",
+                 "k_s=1e5,2e5"]) == 0
+    assert "6 point(s)" in capsys.readouterr().out
+
+
+def test_item_3_simulate_refuses_an_existing_out_without_force(tmp_path, capsys):
+    out = tmp_path / "exists.csv"
+    out.write_text("keep me\n")
+    assert main(["simulate", "--t-end", "0.3", "--out", str(out)]) == 2
+    assert "add --force" in _err(capsys)
+    assert out.read_text() == "keep me\n"
+    assert main(["simulate", "--t-end", "0.3", "--out", str(out), "--force"]) == 0
+    assert out.read_text().startswith("time [s],")
+
+
+def _full_disk(monkeypatch):
+    """Every atomic write fails as on a full filesystem (ENOSPC from the temporary file)."""
+    import wetclutch_core.io as io_module
+
+    def no_space(path, writer):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(io_module, "write_atomic", no_space)
+
+
+def test_item_4_a_full_disk_names_the_file_and_the_metrics_are_still_printed(
+        tmp_path, monkeypatch, capsys):
+    _full_disk(monkeypatch)
+    out = tmp_path / "r.csv"
+    assert main(["simulate", "--t-end", "0.4", "--out", str(out), "--json"]) == 1
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert "engagement_time_s" in summary and summary["accepted_steps"] > 0
+    assert f"cannot write --out {str(out)!r}: No space left on device" in captured.err
+    assert f"--out {str(out)!r}" in summary["write_errors"]["--out"]
+    assert main(["simulate", "--t-end", "0.4", "--out", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert "peak torque" in captured.out and "(NOT written)" in captured.out
+    assert str(out) in captured.err and not out.exists()
+
+
+def test_item_4_a_sweep_figure_on_a_full_disk_is_named_and_the_summary_printed(
+        tmp_path, monkeypatch, capsys):
+    import wetclutch_core.studies.sweep.plots as plots
+
+    def no_space(fig, path, dpi=130):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(plots, "save_figure_atomic", no_space)
+    code = main(["sweep", "--rpm", "888,2488", "--figure7", "--figures", str(tmp_path),
+                 *SHORT])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "2 ok, 0 failed" in captured.out
+    assert str(tmp_path / "sweep_figure7.png") in captured.err
+    assert "No space left on device" in captured.err
+
+
+@pytest.mark.parametrize("text", ["just one line\n", "a,b\n1,x\n2,y\n"])
+def test_item_5_resume_onto_a_file_that_is_not_a_sweep_result_touches_nothing(
+        tmp_path, capsys, text):
+    from wetclutch_core.studies.sweep.store import journal_path, lock_path
+
+    out = tmp_path / "notes.csv"
+    out.write_text(text)
+    assert main(["sweep", "--rpm", "888", "--out", str(out), "--resume", *SHORT]) == 2
+    assert "not a sweep result file" in _err(capsys)
+    assert out.read_text() == text
+    assert not journal_path(out).exists() and not lock_path(out).exists()
+
+
+def test_item_6_a_journal_left_by_kill_9_is_named_with_the_resume_choice(tmp_path, capsys):
+    from wetclutch_core.studies.sweep.store import journal_path
+
+    out = tmp_path / "x.csv"
+    journal_path(out).write_text('{"point": 0}\n')
+    assert main(["sweep", "--rpm", "888", "--out", str(out), *SHORT]) == 2
+    err = _err(capsys)
+    assert str(journal_path(out)) in err and "--resume" in err
+    assert f"--out {str(out)!r} exists" not in err
+
+
+#: the console script's start, with a Ctrl-C delivered while numba is being imported (the
+#: first 0.3-1 s of every command), deterministically
+_CTRL_C_DURING_IMPORT = """
+import builtins, os, signal, sys
+sys.argv[0] = os.path.join(os.path.dirname(sys.executable), "wetclutch")
+real_import = builtins.__import__
+def interrupting_import(name, *args, **kwargs):
+    if name.startswith("numba") and not getattr(builtins, "_sent", False):
+        builtins._sent = True
+        os.kill(os.getpid(), signal.SIGINT)
+    return real_import(name, *args, **kwargs)
+builtins.__import__ = interrupting_import
+from wetclutch_core.cli import main
+sys.exit(main(["params", "--list"]))
+"""
+
+
+def test_item_7_ctrl_c_while_the_package_loads_prints_no_traceback(tmp_path):
+    proc = subprocess.run([sys.executable, "-c", _CTRL_C_DURING_IMPORT], capture_output=True,
+                          text=True, cwd=tmp_path, timeout=300)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.returncode == 130
+    assert proc.stderr.strip() == "wetclutch: interrupted"
+
+
+def test_item_8_progress_does_not_change_the_run_and_reports_within_a_long_segment():
+    import numpy as np
+
+    from wetclutch_core import load_parameters, paper_scenario, simulate
+
+    params = load_parameters("paper_table1")
+    scenario = paper_scenario(rpm=2488, pressure_mpa=1.6, oil_temp_c=40, t_end=60.0)
+    seen: list[float] = []
+    with_progress = simulate(params, scenario, progress=seen.append)
+    plain = simulate(params, scenario)
+    assert np.array_equal(with_progress.states, plain.states)
+    assert with_progress.counters == plain.counters
+    # the last segment (2.3 .. 60 s) reports on its way, not only at its end
+    assert len([t for t in seen if 2.3 < t < 60.0]) >= 2
+
+
+def test_item_8_output_interval_records_a_fixed_grid_and_bounds_the_memory(tmp_path, capsys):
+    import csv
+
+    import numpy as np
+
+    from wetclutch_core import load_parameters, paper_scenario, simulate
+
+    params = load_parameters("paper_table1")
+    scenario = paper_scenario(rpm=2488, pressure_mpa=1.6, oil_temp_c=40, t_end=30.0)
+    every_step = simulate(params, scenario)
+    sampled = simulate(params, scenario, output_interval=0.5)
+    # 0, 0.5, ..., 30 and the breakpoints 0.2, 0.35, 2.3 that are not multiples of 0.5
+    assert len(sampled.times) == 61 + 3 < len(every_step.times)
+    assert np.all(np.diff(sampled.times) > 0)
+    out = tmp_path / "s.csv"
+    assert main(["simulate", "--t-end", "4", "--output-interval", "0.01", "--out",
+                 str(out)]) == 0
+    with open(out, newline="") as fh:
+        rows = list(csv.reader(fh))
+    times = [float(r[0]) for r in rows[1:]]
+    assert 401 <= len(times) <= 405 and times[-1] == 4.0  # the grid 0..4 s and breakpoints
+    assert all(b > a for a, b in zip(times, times[1:], strict=False))
+    # the memory budget counts the samples, not the solver's steps
+    from wetclutch_core.commands.args import run_budget_problems
+    from wetclutch_core.solver import SolverOptions
+
+    options = SolverOptions(max_steps=10**12)
+    assert any("GB" in p for p in run_budget_problems(params, 1e8, options))
+    assert not any("GB" in p for p in run_budget_problems(params, 1e8, options,
+                                                           output_interval=100.0))
+
+
+# -- refusals and messages -------------------------------------------------------------------
+def test_item_10_metrics_of_a_run_that_never_engaged_say_not_reached(capsys):
+    assert main(["simulate", "--rpm", "0", "--t-end", "2.5"]) == 0
+    out = capsys.readouterr().out
+    assert "U_gd after separation not reached" in out
+    assert "note: the plates were still moving" not in out
+
+
+def test_item_15_an_excluded_bound_is_said_to_be_excluded(capsys):
+    assert main(["simulate", "--oil-temp-c", "0"]) == 2
+    assert "within 0 (excluded)..246 degC" in _err(capsys)
+
+
+def test_item_21_simulate_help_shows_the_envelope(capsys):
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "accepted 0 (excluded)..246 degC" in text
+    assert "accepted 0..20 MPa" in text
+
+
+def test_units_and_fmu_names_in_the_simulate_csv_and_parquet(tmp_path, capsys):
+    import csv
+
+    out = tmp_path / "r.csv"
+    assert main(["simulate", "--t-end", "0.3", "--out", str(out)]) == 0
+    with open(out, newline="") as fh:
+        header = next(csv.reader(fh))
+    assert header[:3] == ["time [s]", "p_control [Pa]", "omega_in [rad/s]"]
+    assert "gap[1] [m]" in header and "pair_torque_friction[1] [N*m]" in header
+    pq = pytest.importorskip("pyarrow.parquet")
+    out = tmp_path / "r.parquet"
+    assert main(["simulate", "--t-end", "0.3", "--out", str(out)]) == 0
+    schema = pq.read_schema(out)
+    assert schema.field("gap[1]").metadata[b"unit"] == b"m"
+    assert schema.field("torque").metadata[b"unit"] == b"N*m"
+    assert math.isfinite(pq.read_table(out).column("time").to_pylist()[-1])
+
+
+def test_parser_has_every_command():
+    parser = cli.build_parser()
+    assert parser.prog == "wetclutch"
