@@ -10,6 +10,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -255,3 +256,173 @@ def test_units_and_fmu_names_in_the_simulate_csv_and_parquet(tmp_path, capsys):
 def test_parser_has_every_command():
     parser = cli.build_parser()
     assert parser.prog == "wetclutch"
+
+
+def test_item_9_cosim_refuses_a_step_the_fmu_does_not_support(capsys):
+    from wetclutch_core.commands.cosim import failed_acceptance
+
+    assert main(["cosim", "--step", "1"]) == 2
+    assert "from 1e-05 s to 0.5 s" in _err(capsys)
+    assert main(["cosim", "--step", "1e-6"]) == 2
+    # an acceptance check both runs measured and failed makes the exit status 1; one they
+    # could not measure (a metric not reached) does not
+    report = {"acceptance": {"engagement_time_within_2pct": False,
+                             "disengagement_time_within_2pct": False},
+              "difference": {"engagement_time_rel": 0.05,
+                             "disengagement_time_rel": math.nan}}
+    assert failed_acceptance(report) == ["engagement_time_within_2pct"]
+
+
+def test_item_9_reproduce_refuses_a_t_end_before_the_disengagement(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--t-end", "0.1"]) == 2
+    assert "release ramp ends at 2.3 s" in _err(capsys)
+    assert not (tmp_path / "r").exists()
+
+
+def test_item_9_reproduce_exits_1_when_a_published_metric_is_not_reached(tmp_path, capsys):
+    code = main(["reproduce", "--out", str(tmp_path / "r"), "--t-end", "2.4", "--sweeps",
+                 "rotation_speed", "--points-per-sweep", "2", "--no-figures",
+                 "--no-progress"])
+    assert code == 1
+    assert "not reached" in _err(capsys)
+
+
+def _toml(path: Path, text: str) -> str:
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+def test_item_11_an_unknown_top_level_key_is_named(tmp_path, capsys):
+    mine = _toml(tmp_path / "mine.toml", 'bsae = "paper_table1"\n[parameters]\nk_s = 2e5\n')
+    assert main(["simulate", "--params", mine]) == 2
+    err = _err(capsys)
+    assert "unknown top-level key 'bsae'" in err
+    assert "missing parameter" not in err
+
+
+@pytest.mark.parametrize("base_text, needle", [
+    (None, "not valid TOML"),  # base = "/etc/passwd"-like: not TOML at all
+    ("[parameters\n", "not valid TOML"),
+    ('base = "paper_table1"\n[parameters]\nk_ss = 1.0\n', "unknown parameter 'k_ss'"),
+])
+def test_item_12_a_failing_base_file_is_named(tmp_path, capsys, base_text, needle):
+    base = tmp_path / "base.toml"
+    base.write_text(base_text if base_text is not None else "root:x:0:0:root:/root:/bin/sh\n")
+    mine = _toml(tmp_path / "mine.toml", f'base = "{base}"\n[parameters]\nk_s = 2e5\n')
+    assert main(["simulate", "--params", mine]) == 2
+    err = _err(capsys)
+    assert f"{base}: " in err and needle in err
+
+
+def test_item_13_a_huge_list_of_problems_is_capped(tmp_path, capsys):
+    lines = "\n".join(f"x{i} = 1" for i in range(5000))
+    mine = _toml(tmp_path / "big.toml", f'base = "paper_table1"\n[parameters]\n{lines}\n')
+    assert main(["simulate", "--params", mine]) == 2
+    err = _err(capsys)
+    assert "and 4980 more unknown parameters" in err
+    assert len(err.splitlines()) < 40
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["simulate", "--rpm", "888", "--rpm", "999"], "--rpm given more than once"),
+    (["simulate", "--set", "k_s=2e5", "--set", "k_s=3e5"], "--set k_s: given more than once"),
+    (["sweep", "--rpm", "888", "--rpm", "999", "--dry-run"], "--rpm given more than once"),
+    (["sweep", "--set", "k_s=2e5", "--set", "k_s=3e5", "--dry-run"], "--set k_s: given twice"),
+    (["params", "--set", "k_s=2e5", "--set", "k_s=3e5"], "given more than once"),
+])
+def test_item_14_a_repeated_flag_is_refused(capsys, argv, needle):
+    assert main(argv) == 2
+    assert needle in _err(capsys)
+
+
+def test_item_17_the_api_and_the_command_give_the_same_run(capsys):
+    from wetclutch_core import compute_metrics, load_parameters, paper_scenario, simulate
+
+    params = load_parameters()
+    api = compute_metrics(simulate(params, paper_scenario(rpm=2488, pressure_mpa=1.6)))
+    assert main(["simulate", "--rpm", "2488", "--pressure-mpa", "1.6", "--t-end", "4",
+                 "--json"]) == 0
+    command = json.loads(capsys.readouterr().out)
+    assert api.engagement_time_s == command["engagement_time_s"]
+    assert api.gap_deviation_coefficient == command["gap_deviation_coefficient"]
+    assert paper_scenario().T_oil == params.T_oil_nominal
+
+
+def test_item_18_a_sweep_of_one_default_point_is_bit_identical_to_simulate(capsys):
+    assert main(["sweep", "--workers", "0", "--json", "--rpm", "2488", "--t-end", "4",
+                 "--no-progress"]) == 0
+    swept = json.loads(capsys.readouterr().out)["metrics"]
+    assert main(["simulate", "--rpm", "2488", "--t-end", "4", "--json"]) == 0
+    single = json.loads(capsys.readouterr().out)
+    for metric in ("engagement_time_s", "disengagement_time_s", "gap_deviation_coefficient"):
+        assert swept[metric]["min"] == single[metric], metric
+
+
+def test_item_19_sweep_figure_titles_come_from_the_runs():
+    from wetclutch_core.studies.paper_targets import PointResult
+    from wetclutch_core.studies.reproduce import study_points, sweep_title
+
+    rows = [PointResult(p, 1.0, 2.5, 0.7, 0.6, True, oil_temperature_C=63.5)
+            for p in study_points(("rotation_speed",))]
+    assert sweep_title("rotation_speed", rows) == "rotation speed (1.6 MPa, 63.5 degC)"
+
+
+def test_item_20_an_exported_set_keeps_where_each_value_came_from(tmp_path, capsys):
+    mine = tmp_path / "mine.toml"
+    assert main(["params", "--params", "paper_calibrated", "--set", "k_s=2e5"]) == 0
+    original = capsys.readouterr().out
+    assert main(["params", "--params", "paper_calibrated", "--set", "k_s=2e5", "--export",
+                 str(mine)]) == 0
+    capsys.readouterr()
+    assert main(["params", "--params", str(mine)]) == 0
+    again = capsys.readouterr().out
+    count = original.splitlines()[0].split("values, ")[1]
+    assert again.splitlines()[0].endswith(count)
+    marked = [line.split()[1] for line in original.splitlines()[1:] if line.startswith("*")]
+    assert marked and marked == [line.split()[1] for line in again.splitlines()[1:]
+                                 if line.startswith("*")]
+    assert "[--set k_s=200000.0]" in again
+
+
+def test_item_21_sweep_and_sensitivity_help_name_the_default_set(capsys):
+    from wetclutch_core.parameters import default_parameter_set_name
+
+    for command in ("sweep", "sensitivity", "simulate"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        assert f"(default: {default_parameter_set_name()})" in text, command
+
+
+def test_item_22_the_report_may_go_into_the_out_folder_reproduce_creates(tmp_path, capsys):
+    from wetclutch_core.commands.reproduce import report_problems
+
+    out = tmp_path / "repro"
+    assert report_problems(str(out / "VALIDATION.md"), str(out)) == []
+    assert report_problems(str(out / "VALIDATION.png"), str(out))
+    assert report_problems(str(tmp_path / "elsewhere" / "V.md"), str(out))
+
+
+def test_sweep_files_name_the_parameter_set(tmp_path, capsys):
+    import csv
+
+    out = tmp_path / "s.csv"
+    assert main(["sweep", "--rpm", "888", "--params", "paper_table1", "--out", str(out),
+                 *SHORT]) == 0
+    with open(out, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[0]["parameter_set"] == "paper_table1"
+
+
+def test_plot_draws_an_existing_result(tmp_path, capsys):
+    result = tmp_path / "r.csv"
+    assert main(["simulate", "--t-end", "0.5", "--out", str(result)]) == 0
+    assert main(["plot", str(result)]) == 0
+    assert (tmp_path / "r.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["plot", str(result), "--columns", "torque,gap[1]", "--out",
+                 str(tmp_path / "c.svg")]) == 0
+    assert (tmp_path / "c.svg").stat().st_size > 0
+    capsys.readouterr()
+    assert main(["plot", str(result), "--columns", "nope"]) == 2  # r.png exists, nope unknown
+    err = _err(capsys)
+    assert "exists" in err

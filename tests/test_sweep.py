@@ -133,9 +133,12 @@ def test_sweep_metrics_equal_single_runs_of_the_same_points(params, local_sweep)
     ok = [r for r in local_sweep.rows if r["status"] == "ok"]
     assert len(ok) == 4
     for row in ok:
+        # the oil temperature is not an axis: the point runs at the set's own T_oil_nominal,
+        # as `wetclutch simulate` does (its rounded display value is only the row's label)
+        point_params = params.replace(R_i=row["R_i"])
         scenario = paper_scenario(rpm=row["rpm"], pressure_mpa=row["pressure_mpa"],
-                                  oil_temp_c=row["oil_temp_c"], t_end=T_END)
-        single = compute_metrics(simulate(params.replace(R_i=row["R_i"]), scenario)).as_dict()
+                                  t_end=T_END, params=point_params)
+        single = compute_metrics(simulate(point_params, scenario)).as_dict()
         for name in METRIC_COLUMNS:
             assert same_value(row[name], single[name]), (row["point"], name)
         # not a comparison of NaNs: the pack has been clamped (whether it has locked by

@@ -23,6 +23,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                  "run the paper's scenario at one operating point"),
     "params": ("wetclutch_core.commands.params",
                "list the parameters of a set with units and sources"),
+    "plot": ("wetclutch_core.commands.plot",
+             "draw a result file of `simulate --out` (Figure 3 panels or chosen columns)"),
     "calibrate": ("wetclutch_core.studies.calibration", "fit the assumed parameters to Table 2"),
     "discriminate": ("wetclutch_core.studies.discrimination_study",
                      "fit and compare the MODEL.md 11 sub-model variants (Table 2 only)"),
@@ -65,9 +67,26 @@ def build_parser() -> argparse.ArgumentParser:
         module = importlib.import_module(module_name)
         add, handler = module.add_arguments, module.run
         p = sub.add_parser(name, help=help_text, description=_description(handler))
+        p.register("action", None, StoreOnce)  # every value flag without an explicit action
+        p.register("action", "store", StoreOnce)
         add(p)
         p.set_defaults(handler=handler)
     return parser
+
+
+class StoreOnce(argparse._StoreAction):
+    """argparse's ``store``, which also notes a flag given twice (``--rpm 888 --rpm 999``:
+    argparse keeps the last silently); the command's validation names it
+    (commands.args.argument_problems)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        seen = namespace.__dict__.setdefault("_given_flags", set())
+        if self.dest in seen:
+            namespace.__dict__.setdefault("repeated_flag_problems", []).append(
+                f"{option_string} given more than once (the last would win silently); give it "
+                "once")
+        seen.add(self.dest)
+        super().__call__(parser, namespace, values, option_string)
 
 
 #: a token that argparse would take for an option although it is a value: -inf, -nan, -1e9,

@@ -59,9 +59,33 @@ class ParameterError(ValueError):
     """A parameter set (or a single value) is invalid; ``problems`` lists every issue."""
 
     def __init__(self, problems: list[str], origin: str = "parameters") -> None:
-        self.problems = list(problems)
+        self.problems = capped(list(problems))
+        self.origin = origin
         lines = "\n".join(f"  - {p}" for p in self.problems)
-        super().__init__(f"{origin}: {len(self.problems)} problem(s):\n{lines}")
+        super().__init__(f"{origin}: {len(problems)} problem(s):\n{lines}")
+
+
+#: longest list of problems shown; the rest is counted ("and N more")
+MAX_PROBLEMS = 20
+
+
+def capped(problems: list[str], limit: int = MAX_PROBLEMS) -> list[str]:
+    """The first ``limit`` problems, then one line "and N more" (a list of ``limit + 1``, as
+    :func:`unknown_parameter_problems` returns, is kept whole)."""
+    if len(problems) <= limit + 1:
+        return problems
+    return problems[:limit] + [f"and {len(problems) - limit} more"]
+
+
+def unknown_parameter_problems(keys, prefix: str = "") -> list[str]:
+    """"unknown parameter 'x'" for each key that is not a field (first MAX_PROBLEMS named)."""
+    names = field_names()
+    unknown = [k for k in keys if k not in names]
+    shown = [f"{prefix}unknown parameter {k!r} (known: see `wetclutch params`)"
+             for k in unknown[:MAX_PROBLEMS]]
+    if len(unknown) > MAX_PROBLEMS:
+        shown.append(f"and {len(unknown) - MAX_PROBLEMS} more unknown parameters")
+    return shown
 
 
 def _p(
@@ -394,8 +418,7 @@ def validate(params: ClutchParameters) -> None:
 def parameters_from_dict(data: dict[str, Any], origin: str = "parameters") -> ClutchParameters:
     """Build validated parameters from a flat dict; unknown/missing keys are errors."""
     names = field_names()
-    problems = [f"unknown parameter {k!r} (known: see `wetclutch params`)"
-                for k in data if k not in names]
+    problems = unknown_parameter_problems(data)
     by_name = {f.name: f for f in fields_info()}
     # a MODEL.md 11 sub-model missing from an older set is off
     data = {**{k: by_name[k].metadata["off"] for k in names
@@ -459,6 +482,9 @@ def default_parameter_set_name() -> str:
     return FALLBACK_PARAMETER_SET
 
 
+#: what a parameter file may hold at its top level
+TOP_LEVEL_KEYS = ("base", "parameters", "meta")
+
 #: how deep ``base = ...`` chains may go (a loop is refused long before)
 MAX_BASE_DEPTH = 8
 
@@ -503,9 +529,18 @@ def parameter_layers(name_or_path: str | Path | None = None) -> list[dict[str, A
         seen.add(path.resolve())
         doc = _read_set(path)
         base = doc.get("base")
+        strangers = [k for k in doc if k not in TOP_LEVEL_KEYS]
+        if strangers:
+            raise ParameterError(capped([f"unknown top-level key {k!r} (a parameter set has "
+                                         "base = ..., [parameters] and [meta])"
+                                         for k in strangers]), str(path))
         table = doc.get("parameters", {} if base is not None else None)
         if not isinstance(table, dict):
             raise ParameterError(["no [parameters] table"], str(path))
+        unknown = unknown_parameter_problems(table) if layers else []
+        if unknown:  # a base's: named in the file that has them, not in the one inheriting it
+            # (the --params file's own are listed with its other problems, parameters_from_dict)
+            raise ParameterError(unknown, str(path))
         if base is not None and not isinstance(base, str):
             raise ParameterError([f"base = {base!r}: must be a set name or a file path (a "
                                   "string)"], str(path))
@@ -532,13 +567,19 @@ def load_parameters(name_or_path: str | Path | None = None) -> ClutchParameters:
 
 
 def parameter_sources(name_or_path: str | Path | None = None) -> dict[str, str]:
-    """Where each value of a set comes from: the field's documented source, the calibration
-    that fitted it (a set's ``meta.free_parameters``), or the inheriting file that set it."""
+    """Where each value of a set comes from: the field's documented source, the source an
+    exported set recorded (``meta.value_sources``, "name: source"), the calibration that
+    fitted it (a set's ``meta.free_parameters``), or the inheriting file that set it."""
     sources = {f.name: f.metadata["source"] for f in fields_info()}
     for position, layer in enumerate(parameter_layers(name_or_path)):
         fitted = set(layer["meta"].get("free_parameters", []))
+        # an exported set (`wetclutch params --export`) records where each value came from
+        recorded = dict(item.split(": ", 1) for item in layer["meta"].get("value_sources", [])
+                        if isinstance(item, str) and ": " in item)
         for name in layer["values"]:
-            if name in fitted:
+            if name in recorded:
+                sources[name] = recorded[name]
+            elif name in fitted:
                 sources[name] = (f"fitted by {layer['meta'].get('source', 'a calibration')}"
                                  f" ({layer['label']}, {layer['meta'].get('date', 'undated')})")
             elif position > 0:

@@ -94,13 +94,30 @@ class Scenario:
             yield t0, t1, pa - 0.25 * span * slope, slope
 
 
-def paper_scenario(rpm: float = 2388.0, pressure_mpa: float = 1.6, oil_temp_c: float = 40.0,
-                   t_end: float = PAPER_T_END) -> Scenario:
-    """MODEL.md 8 at an operating point in display units (the CLI's: rpm, MPa, degC)."""
-    return paper_scenario_si(rpm_to_rad_s(rpm), mpa_to_pa(pressure_mpa),
-                             celsius_to_kelvin(oil_temp_c), t_end,
-                             display={"rpm": rpm, "pressure_mpa": pressure_mpa,
-                                      "oil_temp_c": oil_temp_c})
+def paper_scenario(rpm: float | None = None, pressure_mpa: float | None = None,
+                   oil_temp_c: float | None = None, t_end: float = PAPER_T_END,
+                   params=None) -> Scenario:
+    """MODEL.md 8 at an operating point in display units (the CLI's: rpm, MPa, degC).
+
+    A condition not given is the nominal one of ``params`` (default: the default parameter
+    set, ``load_parameters()``), taken in SI as it is stored: ``omega_in_nominal``,
+    ``p_max_nominal``, ``T_oil_nominal`` -- the defaults of ``wetclutch simulate``, so the
+    API and the command give the same run.
+    """
+    given = {"rpm": rpm, "pressure_mpa": pressure_mpa, "oil_temp_c": oil_temp_c}
+    convert = {"rpm": rpm_to_rad_s, "pressure_mpa": mpa_to_pa, "oil_temp_c": celsius_to_kelvin}
+    if params is None and None in given.values():
+        from wetclutch_core.parameters import load_parameters
+
+        params = load_parameters()
+    si, display = {}, {}
+    for var in operating_point_inputs():
+        value = given[var.display_name]
+        si[var.name] = (var.nominal(params) if value is None
+                        else convert[var.display_name](value))
+        display[var.display_name] = var.to_display(si[var.name]) if value is None else value
+    return paper_scenario_si(si["omega_in"], si["p_control"], si["T_oil"], t_end,
+                             display=display)
 
 
 def paper_scenario_si(omega_in: float, p_max: float, T_oil: float, t_end: float = PAPER_T_END,

@@ -111,6 +111,7 @@ def argument_problems(args: argparse.Namespace) -> list[str]:
     """Every flag whose value an argument type refused (see :class:`InvalidValue`), and the
     arguments argparse did not recognise (``cli.main`` stores them on ``args``)."""
     problems = list(getattr(args, "unrecognized_arguments_problems", []))
+    problems += list(dict.fromkeys(getattr(args, "repeated_flag_problems", [])))
     for dest, value in vars(args).items():
         values = value if isinstance(value, list) else [value]
         for v in values:
@@ -123,9 +124,15 @@ def raise_problems(problems: list[str], command: str) -> None:
     """Raise one CliError naming every problem (nothing raised when there is none)."""
     if not problems:
         return
+    from wetclutch_core.parameters import capped
+
     unique = list(dict.fromkeys(problems))
-    lines = "\n".join(f"  - {p}" for p in unique)
+    lines = "\n".join(f"  - {p}" for p in capped(unique, MAX_LISTED_PROBLEMS))
     raise CliError(f"{command}: {len(unique)} problem(s):\n{lines}")
+
+
+#: problems listed in one message; the rest are counted ("and N more")
+MAX_LISTED_PROBLEMS = 30
 
 
 PARAMS_HELP = ("parameter set: a shipped name (see `wetclutch params --list`) or a TOML file "
@@ -229,19 +236,29 @@ def parameters_and_problems(args: argparse.Namespace):
     for text in args.set:
         try:
             name, value = parse_assignment(text)
+            if name in changes:
+                problems.append(f"--set {name}: given more than once ({name}="
+                                f"{changes[name]!r} and {name}={value!r}); give it once")
             changes[name] = value
         except ParameterError as exc:
             problems += [f"--set {p}" for p in exc.problems]
     try:
         params = load_parameters(args.params)
     except ParameterError as exc:
-        return None, problems + [f"--params {p}" for p in exc.problems]
+        return None, problems + parameter_file_problems(exc)
     if problems:
         return None, problems
     try:
         return (params.replace(**changes) if changes else params), []
     except ParameterError as exc:
         return None, [f"--set: {p}" for p in exc.problems]
+
+
+def parameter_file_problems(exc, flag: str = "--params") -> list[str]:
+    """The problems of a ParameterError from loading --params, each naming the file that has
+    it (the --params file itself, or a base it inherits)."""
+    where = f"{exc.origin}: " if exc.origin != "parameters" else ""
+    return [f"{flag}: {where}{p}" for p in exc.problems]
 
 
 def load_parameters_from_args(args: argparse.Namespace):

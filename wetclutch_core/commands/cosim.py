@@ -16,6 +16,30 @@ from wetclutch_core.cosim.coupling import METHODS, CouplingOptions
 from wetclutch_core.cosim.study import DEFAULT_SSP, _pct, _yes, cosimulate, study
 from wetclutch_core.cosim.system import CosimError
 
+#: communication steps the clutch FMU supports (docs/FMU.md, "Behaviour a master can rely on")
+SUPPORTED_STEPS_S = (1e-5, 0.5)
+
+#: acceptance check -> the relative difference it judges (NaN: a metric not reached)
+_JUDGED_BY = {"engagement_time_within_2pct": "engagement_time_rel",
+              "disengagement_time_within_2pct": "disengagement_time_rel",
+              "locked_ripple_within_2pct_of_T_r": "locked_torque_peak_to_peak_per_T_r"}
+
+
+def step_problems(step: float | None) -> list[str]:
+    """--step outside the range docs/FMU.md supports."""
+    low, high = SUPPORTED_STEPS_S
+    if isinstance(step, float) and not low <= step <= high:
+        return [f"--step {step:g}: the clutch FMU supports communication steps from {low:g} s "
+                f"to {high:g} s (docs/FMU.md)"]
+    return []
+
+
+def failed_acceptance(report: dict) -> list[str]:
+    """Acceptance checks that were measured (both runs reached the metric) and failed."""
+    return [k for k, ok in report["acceptance"].items()
+            if not ok and math.isfinite(report["difference"].get(_JUDGED_BY.get(k, ""),
+                                                                  math.nan))]
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch cosim``."""
@@ -24,7 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ssp", type=Path, default=DEFAULT_SSP,
                         help=f"SSP package (default: {DEFAULT_SSP}, built by build_fmu.py)")
     parser.add_argument("--step", type=positive_float, default=None,
-                        help="communication step [s] (default: the ssd's, 1e-3)")
+                        help="communication step [s] (default: the ssd's, 1e-3; supported "
+                             f"{SUPPORTED_STEPS_S[0]:g}..{SUPPORTED_STEPS_S[1]:g} s)")
     parser.add_argument("--method", choices=METHODS, default=None,
                         help="coupling method (default: the ssd's, gauss-seidel)")
     parser.add_argument("--t-end", type=positive_float, default=None,
@@ -45,7 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Co-simulate the SSP package on the paper's scenario and compare with the monolithic
-    clutch FMU (its own rigid shaft)."""
+    clutch FMU (its own rigid shaft).  Exit status 1 when an acceptance check that both runs
+    could measure fails."""
     from wetclutch_core.commands.args import (
         CliError,
         json_safe,
@@ -53,8 +79,10 @@ def run(args: argparse.Namespace) -> int:
         raise_problems,
     )
 
+    problems = step_problems(args.step)
     if args.study is not None:  # before the runs: a study takes minutes
-        raise_problems(output_folder_problems(str(args.study), "--study"), "cosim")
+        problems += output_folder_problems(str(args.study), "--study")
+    raise_problems(problems, "cosim")
     try:
         if args.study is not None:
             for path in study(args.ssp, args.study, args.t_end, args.parameter_set):
@@ -64,10 +92,16 @@ def run(args: argparse.Namespace) -> int:
                             args.tolerance)
     except CosimError as exc:
         raise CliError(str(exc)) from None
+    failed = failed_acceptance(report)
     if args.json:
         print(json.dumps(json_safe(report), indent=2))
-        return 0
-    print_report(report)
+    else:
+        print_report(report)
+    if failed:
+        import sys
+
+        print(f"wetclutch cosim: acceptance not met: {', '.join(failed)}", file=sys.stderr)
+        return 1
     return 0
 
 

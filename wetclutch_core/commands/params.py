@@ -83,15 +83,18 @@ def export(params, label: str, overrides: list[str], sources: dict[str, str],
     import datetime
 
     from wetclutch_core.io import write_text_atomic
-    from wetclutch_core.parameters import to_toml
+    from wetclutch_core.parameters import fields_info, to_toml
 
+    documented = {f.name: f.metadata["source"] for f in fields_info()}
     origin = label + ("".join(f" --set {s}" for s in overrides) if overrides else "")
     header = (f"Parameter set exported by `wetclutch params --export` on "
               f"{datetime.date.today().isoformat()} from {origin}.\n"
               "Every field is listed; for a file that changes only a few values, write\n"
               'base = "paper_table1" at the top and list those values under [parameters].')
     meta = {"name": Path(path).stem, "source": f"export of {origin}",
+            # every value not at its documented source, so that reading the file back
+            # (parameter_sources) still says where it came from and marks it *
             "value_sources": [f"{n}: {sources[n]}" for n in sorted(sources)
-                              if not sources[n].startswith(("Table", "MODEL"))]}
+                              if sources[n] != documented[n]]}
     write_text_atomic(path, to_toml(params, meta, header))
 

@@ -37,13 +37,66 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_progress_argument(parser)
 
 
+def release_end_s() -> float:
+    """When the paper's release ramp ends (MODEL.md 8): the disengagement starts there."""
+    from wetclutch_core.scenarios import paper_scenario_si
+
+    return float(paper_scenario_si(1.0, 1.0, 313.15).pressure_times[-1])
+
+
+def t_end_problems(t_end: float) -> list[str]:
+    """A --t-end that ends before the disengagement the study measures can begin."""
+    end = release_end_s()
+    if t_end <= end:
+        return [f"--t-end {t_end:g}: the study measures the disengagement, which starts when "
+                f"the release ramp ends at {end:g} s; give more than {end:g} s (the paper "
+                "simulates 4 s)"]
+    return []
+
+
+def report_problems(report: str | None, out: str | None) -> list[str]:
+    """--report's path; its folder may also be --out, which the run creates."""
+    from wetclutch_core.commands.args import output_file_problems
+
+    if (report and report.strip() and out and out.strip() and not Path(out).exists()
+            and Path(report).parent.resolve() == Path(out).resolve()):
+        # only the format can be checked now; --out's own checks cover the folder
+        suffix = Path(report).suffix.lower().lstrip(".")
+        if suffix not in REPORT_FORMATS:
+            return [f"--report {report!r}: unsupported format {Path(report).suffix!r}; use "
+                    "one of " + ", ".join("." + s for s in REPORT_FORMATS)]
+        return []
+    return output_file_problems(report, "--report", REPORT_FORMATS)
+
+
+#: file formats of --report
+REPORT_FORMATS = ("md", "markdown", "txt")
+
+
+def unreached_metrics(rows) -> list[str]:
+    """"sweep point: metric" for every metric the paper publishes that the run did not reach
+    (or, for the disengagement and U_gd, reached only at t_end with the plates moving)."""
+    import math
+
+    missing = []
+    for r in rows:
+        for metric in ("engagement_time_s", "disengagement_time_s",
+                       "gap_deviation_coefficient"):
+            # plates still moving at t_end: the times after the release refer to t_end
+            at_t_end = metric != "engagement_time_s" and not r.settled
+            if getattr(r.point, metric) is not None and (
+                    at_t_end or not math.isfinite(getattr(r, metric))):
+                missing.append(f"{r.point.sweep} {r.point.rotation_speed_rpm:g} rpm "
+                               f"{r.point.oil_pressure_MPa:g} MPa: {metric}")
+    return missing
+
+
 def validate(args: argparse.Namespace):
     """(params, output folder) after checking every argument and output path (one CliError
     naming every problem); nothing is created yet."""
     from wetclutch_core.commands.args import (
         InvalidValue,
         argument_problems,
-        output_file_problems,
         output_folder_problems,
         parameters_and_problems,
         raise_problems,
@@ -61,9 +114,10 @@ def validate(args: argparse.Namespace):
         except ValueError as exc:
             problems.append(str(exc))
     problems += output_folder_problems(args.out, "--out")
-    problems += output_file_problems(args.report, "--report", ["md", "markdown", "txt"])
+    problems += report_problems(args.report, args.out)
     if params is not None and isinstance(args.t_end, float):
         problems += run_budget_problems(params, args.t_end, SolverOptions())
+        problems += t_end_problems(args.t_end)
     raise_problems(problems, "wetclutch reproduce")
     return params, Path(args.out)
 
@@ -100,4 +154,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"  figure  -> {path}")
     if done.report is not None:
         print(f"  report  -> {done.report}")
+    missing = unreached_metrics(done.rows)
+    if missing:
+        import sys
+
+        print(f"wetclutch reproduce: {len(missing)} metric(s) the paper publishes were not "
+              f"reached (not comparable): {'; '.join(missing[:5])}"
+              + (f"; and {len(missing) - 5} more" if len(missing) > 5 else ""), file=sys.stderr)
+        return 1
     return 0

@@ -128,12 +128,13 @@ def _max_points(args: argparse.Namespace) -> int:
 
 def base_parameters(args: argparse.Namespace, fixed: Mapping[str, Any]) -> tuple[Any, list[str]]:
     """The set of --params with the fixed parameter values applied (and its problems)."""
+    from wetclutch_core.commands.args import parameter_file_problems
     from wetclutch_core.parameters import ParameterError, load_parameters
 
     try:
         params = load_parameters(args.params)
     except ParameterError as exc:
-        return None, [f"--params: {p}" for p in exc.problems]
+        return None, parameter_file_problems(exc)
     try:
         return (params.replace(**fixed) if fixed else params), []
     except ParameterError as exc:
@@ -196,7 +197,7 @@ def show_progress(args: argparse.Namespace) -> bool:
 def execute(points, args, params, out, resume=False, retry_failed=False) -> SweepResult:
     """run_sweep for a CLI command: user errors become CliError, Ctrl-C says how to resume."""
     from wetclutch_core.commands.args import CliError
-    from wetclutch_core.parameters import ParameterError
+    from wetclutch_core.parameters import ParameterError, default_parameter_set_name
     from wetclutch_core.studies.sweep.engine import worker_count
     from wetclutch_core.studies.sweep.store import ResultFileError
 
@@ -208,7 +209,8 @@ def execute(points, args, params, out, resume=False, retry_failed=False) -> Swee
         return run_sweep(points, workers=args.workers, scheduler=args.scheduler, out=out,
                          resume=resume, progress=show_progress(args), params=params,
                          t_end=args.t_end, options=solver_options_from_args(args),
-                         retry_failed=retry_failed)
+                         retry_failed=retry_failed,
+                         params_name=args.params or default_parameter_set_name())
     except (ResultFileError, ParameterError) as exc:
         raise CliError(str(exc)) from None
     except SweepInterrupted as exc:

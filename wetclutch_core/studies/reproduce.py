@@ -200,14 +200,26 @@ def plot_sweep_figure(sweep: str, rows: list[PointResult], results: dict, path: 
     u_ax.set_ylim(bottom=0.0)
     u_ax.grid(alpha=0.3)
     u_ax.legend(fontsize=7, loc="upper left")
-    title = {"rotation_speed": "rotation speed (1.6 MPa, 40 degC)",
-             "oil_pressure": "control oil pressure (2488 rpm, 40 degC)",
-             "oil_temperature": "oil temperature (2488 rpm, 1.6 MPa)"}[sweep]
+    title = sweep_title(sweep, mine)
     fig.suptitle(f"Figure {figure_number} (model): effect of {title} on the friction pair gaps; "
                  "grey bands: pressure rise and release")
     fig.tight_layout()
     save_figure_atomic(fig, path)
     plt.close(fig)
+
+
+def sweep_title(sweep: str, rows: list[PointResult]) -> str:
+    """"rotation speed (1.6 MPa, 84.97 degC)": the swept quantity and the conditions every
+    run of the sweep held, as they ran (the oil temperature: the set's base when the paper
+    gives none)."""
+    held = {"rotation speed": {f"{r.point.rotation_speed_rpm:g} rpm" for r in rows},
+            "pressure": {f"{r.point.oil_pressure_MPa:g} MPa" for r in rows},
+            "temperature": {f"{r.oil_temperature_C:.4g} degC" for r in rows}}
+    name, swept = {"rotation_speed": ("rotation speed", "rotation speed"),
+                   "oil_pressure": ("control oil pressure", "pressure"),
+                   "oil_temperature": ("oil temperature", "temperature")}[sweep]
+    fixed = [next(iter(v)) for k, v in held.items() if k != swept and len(v) == 1]
+    return f"{name} ({', '.join(fixed)})"
 
 
 def plot_summary_figure(rows: list[PointResult], path: Path) -> None:

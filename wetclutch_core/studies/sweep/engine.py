@@ -68,6 +68,9 @@ class PointTask:
     base: ClutchParameters
     t_end: float
     options: SolverOptions = field(default_factory=SolverOptions)
+    #: operating conditions filled in from the set (not axes of the design): they run at the
+    #: set's SI value itself, not at its rounded display value, as ``wetclutch simulate``
+    nominal: tuple[str, ...] = ()
 
 
 def _worker_name() -> str:
@@ -109,8 +112,10 @@ def evaluate_point(task: PointTask) -> dict[str, Any]:
         overrides = {k: v for k, v in task.values.items() if k not in OPERATING_CONDITIONS}
         params = task.base.replace(**overrides) if overrides else task.base
         rpm, pressure_mpa, oil_temp_c = operating_point(params, task.values)
-        scenario = paper_scenario(rpm=rpm, pressure_mpa=pressure_mpa, oil_temp_c=oil_temp_c,
-                                  t_end=task.t_end)
+        given = {"rpm": rpm, "pressure_mpa": pressure_mpa, "oil_temp_c": oil_temp_c}
+        scenario = paper_scenario(**{k: (None if k in task.nominal else v)
+                                     for k, v in given.items()}, t_end=task.t_end,
+                                  params=params)
         scenario.validate()
         result = simulate(params, scenario, task.options)
         metrics = compute_metrics(result)
@@ -315,7 +320,7 @@ class LocalProcessBackend:
             t = batch[0]
             slot.conn.send(("context", key, t.base, t.t_end, t.options))
             slot.contexts.add(key)
-        slot.conn.send(("points", key, [(t.index, t.values) for t in batch]))
+        slot.conn.send(("points", key, [(t.index, t.values, t.nominal) for t in batch]))
         slot.assigned += batch
         slot.last_batch = len(batch)
 
@@ -458,8 +463,8 @@ def _worker_main(conn) -> None:
             continue
         _, key, points = message
         base, t_end, options = contexts[key]
-        for index, values in points:
-            conn.send(evaluate_point(PointTask(index, values, base, t_end, options)))
+        for index, values, nominal in points:
+            conn.send(evaluate_point(PointTask(index, values, base, t_end, options, nominal)))
 
 
 def usable_cpus() -> int:

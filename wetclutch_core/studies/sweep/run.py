@@ -122,7 +122,8 @@ def complete_points(points: Sequence[Mapping[str, Any]], params) -> tuple[list[d
 def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
               scheduler: Any = None, out: str | Path | None = None, resume: bool = False,
               progress: bool = True, *, params=None, t_end: float = 4.0, options=None,
-              retry_failed: bool = False, checkpoint_s: float = 10.0) -> SweepResult:
+              retry_failed: bool = False, checkpoint_s: float = 10.0,
+              params_name: str | None = None) -> SweepResult:
     """Compute every point of ``points`` (dicts axis -> value) and return the rows.
 
     ``workers``: local processes (default the cores, 0 = in this process);
@@ -131,7 +132,9 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
     ``resume``: keep the rows already in ``out`` and compute only the missing points
     (``retry_failed`` also recomputes the failed ones); ``params``: the parameter set
     (default: ``load_parameters()``); ``t_end`` [s] and ``options`` (SolverOptions) apply
-    to every point.  A point that fails is a row with its ``status`` and ``error``.
+    to every point; ``params_name``: the set's name recorded in every row's
+    ``parameter_set`` (default: the default set's name when ``params`` is None, else empty).
+    A point that fails is a row with its ``status`` and ``error``.
     Ctrl-C saves every finished row and re-raises KeyboardInterrupt.
     """
     from wetclutch_core.parameters import load_parameters
@@ -140,6 +143,10 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
     from wetclutch_core.studies.sweep.store import ResultStore
 
     base = params if params is not None else load_parameters()
+    if params_name is None:
+        from wetclutch_core.parameters import default_parameter_set_name
+
+        params_name = default_parameter_set_name() if params is None else ""
     options = options or SolverOptions()
     options.validate()
     if not (math.isfinite(t_end) and t_end > 0):
@@ -156,7 +163,8 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
         if key in done or key in queued:
             continue
         queued.add(key)
-        todo.append(PointTask(index, point, base, float(t_end), options))
+        nominal = tuple(n for n in OPERATING_CONDITIONS if n not in points[index])
+        todo.append(PointTask(index, point, base, float(t_end), options, nominal))
     n_skipped = len(full) - len(todo)
     try:
         backend = make_backend(workers, scheduler, points=len(todo)) if todo else None
@@ -175,7 +183,7 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
             bar = _progress_bar(len(todo), progress, backend)
             n_failed = 0
             for row in backend.run(todo):
-                row.update(t_end_s=float(t_end), config_id=cid)
+                row.update(t_end_s=float(t_end), config_id=cid, parameter_set=params_name)
                 store.add(row)
                 n_failed += row["status"] != "ok"
                 if bar is not None:

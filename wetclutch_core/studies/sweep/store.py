@@ -19,7 +19,8 @@ Floats round-trip exactly: CSV holds ``repr(float)``, Parquet float64, the journ
 Columns and their types (:func:`column_types`): ``point`` int, the axes (float / int / str
 after their metadata), ``status`` str, ``error`` str, the metrics float, ``settled`` bool
 (empty when failed), times float, step counts int (empty when failed), ``t_end_s`` float,
-``config_id`` str, ``worker`` str.
+``config_id`` str, ``parameter_set`` str (the set's name; ``config_id`` fingerprints its
+values), ``worker`` str.  Parquet fields carry their unit as metadata (``unit``).
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ _TRAILING: dict[str, str] = {
     **{name: ("bool" if name == "settled" else "float") for name in METRIC_COLUMNS},
     "wall_time_s": "float", "solver_time_s": "float",
     "accepted_steps": "int", "rejected_steps": "int",
-    "t_end_s": "float", "config_id": "str", "worker": "str",
+    "t_end_s": "float", "config_id": "str", "parameter_set": "str", "worker": "str",
 }
 
 
@@ -72,6 +73,23 @@ def output_format(path: str | os.PathLike) -> str:
 def column_types(axes: Sequence[str]) -> dict[str, str]:
     """Column name -> ``"int" | "float" | "str" | "bool"``, in file order."""
     return {"point": "int", **{a: axis_kind(a) for a in axes}, **_TRAILING}
+
+
+#: units of the columns that are not parameters (the display units of the operating conditions)
+_UNITS = {"rpm": "rpm", "pressure_mpa": "MPa", "oil_temp_c": "degC",
+          "engagement_time_s": "s", "disengagement_time_s": "s",
+          "gap_deviation_coefficient": "1", "gap_deviation_coefficient_pairs": "1",
+          "peak_torque_Nm": "N*m", "energy_dissipated_J": "J", "wall_time_s": "s",
+          "solver_time_s": "s", "t_end_s": "s"}
+
+
+def column_units(axes: Sequence[str]) -> dict[str, str]:
+    """Column -> unit for the columns that have one (a parameter axis: the field's SI unit)."""
+    from wetclutch_core.parameters import fields_info
+
+    units = {f.name: f.metadata["unit"] for f in fields_info()}
+    return {c: _UNITS.get(c) or units.get(c, "") for c in column_types(axes)
+            if _UNITS.get(c) or units.get(c)}
 
 
 def journal_path(path: str | os.PathLike) -> Path:
@@ -193,8 +211,11 @@ def write_rows(path: str | os.PathLike, rows: Sequence[dict], axes: Sequence[str
 
         arrow = {"int": pa.int64(), "float": pa.float64(), "str": pa.string(),
                  "bool": pa.bool_()}
+        units = column_units(axes)
+        schema = pa.schema([pa.field(c, arrow[k], metadata={"unit": units[c]} if c in units
+                                     else None) for c, k in types.items()])
         table = pa.table({c: pa.array([row.get(c) for row in rows], type=arrow[k])
-                          for c, k in types.items()})
+                          for c, k in types.items()}, schema=schema)
 
         def write(tmp: str) -> None:
             pq.write_table(table, tmp)
