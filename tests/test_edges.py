@@ -10,6 +10,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -81,7 +82,10 @@ def _full_disk(monkeypatch):
     def no_space(path, writer):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
+    import wetclutch_core.studies.sweep.store as store_module
+
     monkeypatch.setattr(io_module, "write_atomic", no_space)
+    monkeypatch.setattr(store_module, "write_atomic", no_space)
 
 
 def test_item_4_a_full_disk_names_the_file_and_the_metrics_are_still_printed(
@@ -426,3 +430,45 @@ def test_plot_draws_an_existing_result(tmp_path, capsys):
     assert main(["plot", str(result), "--columns", "nope"]) == 2  # r.png exists, nope unknown
     err = _err(capsys)
     assert "exists" in err
+
+
+def test_item_4_a_sweep_result_on_a_full_disk_keeps_its_rows_and_prints_them(
+        tmp_path, monkeypatch, capsys):
+    from wetclutch_core.studies.sweep.store import journal_path
+
+    _full_disk(monkeypatch)
+    out = tmp_path / "s.csv"
+    assert main(["sweep", "--rpm", "888,2488", "--out", str(out), "--json", *SHORT]) == 1
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert summary["ok"] == 2 and summary["metrics"]["peak_torque_Nm"]["finite"] == 2
+    assert f"cannot write {str(out)!r}: No space left on device" in captured.err
+    assert str(journal_path(out)) in captured.err and "--resume" in captured.err
+    assert journal_path(out).exists()  # the rows survive for --resume
+
+
+def test_item_1_two_sweep_processes_on_one_out_the_second_is_refused(tmp_path):
+    from wetclutch_core.studies.sweep.store import lock_path
+
+    out = tmp_path / "c.csv"
+    base = [sys.executable, "-m", "wetclutch_core.cli", "sweep", "--out", str(out),
+            "--force", "--t-end", "0.4", "--workers", "0", "--no-progress"]
+    first = subprocess.Popen(base + ["--rpm", "888:2488:60"], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        for _ in range(600):  # until the first one holds the lock
+            if lock_path(out).exists() or first.poll() is not None:
+                break
+            time.sleep(0.05)
+        second = subprocess.run(base + ["--rpm", "1000,1100"], capture_output=True,
+                                text=True, cwd=tmp_path, timeout=120)
+        overlapped = first.poll() is None
+    finally:
+        first_out, first_err = first.communicate(timeout=300)
+    assert first.returncode == 0, first_err
+    assert overlapped, "the first sweep ended before the second started: no overlap tested"
+    assert second.returncode == 2 and str(lock_path(out)) in second.stderr
+    import csv
+
+    with open(out, newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == 60  # the first sweep's rows, all of them

@@ -426,7 +426,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     result = execute(points, args, params, args.out, resume=args.resume,
                      retry_failed=args.retry_failed)
-    failed: list[str] = []
+    failed: list[str] = [result.write_error] if result.write_error else []
     figures = draw_figures(args, result, failed)
     summary = sweep_summary(result, figures)
     if failed:
@@ -499,6 +499,7 @@ def sweep_summary(result: SweepResult, figures: Sequence[str] = ()) -> dict:
         "startup_time_s": result.startup_time_s, "compute_time_s": result.compute_time_s,
         "throughput_points_per_s": result.throughput_points_per_s,
         "config_id": result.config_id, "out": str(result.out) if result.out else None,
+        "out_written": result.out is not None and result.write_error is None,
         "figures": list(figures), "metrics": ranges,
     }
 
@@ -521,6 +522,7 @@ def print_summary(summary: dict) -> None:
             label, scale, unit = METRIC_LABELS[m]
             print(f"  {label:44s} {r['min'] * scale:.4g} .. {r['max'] * scale:.4g} {unit}")
     if summary["out"]:
-        print(f"  results -> {summary['out']}")
+        print(f"  results -> {summary['out']}"
+              + (" (NOT written)" if summary.get("out_written") is False else ""))
     for path in summary["figures"]:
         print(f"  figure  -> {path}")

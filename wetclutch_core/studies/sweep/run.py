@@ -66,6 +66,9 @@ class SweepResult:
     config_id: str
     out: Path | None = None
     by_key: dict = field(default_factory=dict, repr=False)
+    #: why the result file could not be written (full disk ...), None when it was; the rows
+    #: are still here and in the journal, which --resume completes from
+    write_error: str | None = None
 
     @property
     def n_failed(self) -> int:
@@ -140,7 +143,7 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
     from wetclutch_core.parameters import load_parameters
     from wetclutch_core.solver import SolverOptions
     from wetclutch_core.studies.sweep.engine import PointTask, make_backend
-    from wetclutch_core.studies.sweep.store import ResultStore
+    from wetclutch_core.studies.sweep.store import ResultStore, journal_path
 
     base = params if params is not None else load_parameters()
     if params_name is None:
@@ -173,6 +176,7 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
         raise
     startup = compute = 0.0
     bar = None
+    write_error = None
     interrupted = False
     try:
         if backend is not None:
@@ -199,7 +203,13 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
                 bar.close()
             if backend is not None:
                 backend.close(abort=sys.exc_info()[0] is not None or interrupted)
-            store.close()
+            try:
+                store.close()
+            except OSError as exc:  # the rows are kept (here and in the journal)
+                write_error = (f"cannot write {str(out)!r}: {exc.strerror or exc}; the "
+                               f"{len(store.rows())} finished row(s) are in the journal "
+                               f"{str(journal_path(out))!r}: free some space and run the "
+                               "same command with --resume")
     rows = store.rows()
     if interrupted:
         raise SweepInterrupted(len(rows), len(full), out)
@@ -208,7 +218,7 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
                        backend=backend.name if backend else "none",
                        workers=backend.workers if backend else 0, config_id=cid,
                        out=Path(out) if out is not None else None,
-                       by_key={point_key(r, axes): r for r in rows})
+                       by_key={point_key(r, axes): r for r in rows}, write_error=write_error)
 
 
 class SweepInterrupted(KeyboardInterrupt):
