@@ -218,6 +218,29 @@ def test_item_8_output_interval_records_a_fixed_grid_and_bounds_the_memory(tmp_p
                                                            output_interval=100.0))
 
 
+def test_item_8_a_long_run_shows_its_progress_on_a_terminal():
+    import io
+
+    from wetclutch_core.commands.simulate import RunProgress
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    screen = Terminal()
+    progress = RunProgress(100.0, file=screen)
+    progress(1.0)  # the first seconds: quiet
+    assert screen.getvalue() == ""
+    progress._t0 -= 10.0  # ten seconds into the run
+    progress(50.0)
+    progress.close()
+    assert "simulate: 50 of 100 s (50 %)" in screen.getvalue()
+    quiet = RunProgress(100.0, file=io.StringIO())  # not a terminal (a log): nothing
+    quiet._t0 -= 10.0
+    quiet(50.0)
+    assert quiet.file.getvalue() == ""
+
+
 # -- refusals and messages -------------------------------------------------------------------
 def test_item_10_metrics_of_a_run_that_never_engaged_say_not_reached(capsys):
     assert main(["simulate", "--rpm", "0", "--t-end", "2.5"]) == 0
@@ -284,11 +307,13 @@ def test_item_9_reproduce_refuses_a_t_end_before_the_disengagement(tmp_path, cap
 
 
 def test_item_9_reproduce_exits_1_when_a_published_metric_is_not_reached(tmp_path, capsys):
-    code = main(["reproduce", "--out", str(tmp_path / "r"), "--t-end", "2.4", "--sweeps",
-                 "rotation_speed", "--points-per-sweep", "2", "--no-figures",
-                 "--no-progress"])
+    out = tmp_path / "r"  # item 22: the report may go into the --out folder it creates
+    code = main(["reproduce", "--out", str(out), "--report", str(out / "VALIDATION.md"),
+                 "--t-end", "2.4", "--sweeps", "rotation_speed", "--points-per-sweep", "2",
+                 "--no-figures", "--no-progress"])
     assert code == 1
     assert "not reached" in _err(capsys)
+    assert (out / "VALIDATION.md").is_file() and (out / "results.csv").is_file()
 
 
 def _toml(path: Path, text: str) -> str:
