@@ -497,3 +497,19 @@ def test_item_1_two_sweep_processes_on_one_out_the_second_is_refused(tmp_path):
 
     with open(out, newline="") as fh:
         assert len(list(csv.DictReader(fh))) == 60  # the first sweep's rows, all of them
+
+
+def test_units_in_the_sweep_csv_header_and_the_file_still_resumes(tmp_path, capsys):
+    import csv
+
+    out = tmp_path / "s.csv"
+    assert main(["sweep", "--rpm", "888", "--set", "k_s=1e5,2e5", "--out", str(out),
+                 *SHORT]) == 0
+    with open(out, newline="") as fh:
+        header = next(csv.reader(fh))
+    assert "k_s [N/m]" in header and "engagement_time_s" in header and "rpm" in header
+    capsys.readouterr()
+    assert main(["sweep", "--rpm", "888,1688", "--set", "k_s=1e5,2e5", "--out", str(out),
+                 "--resume", "--json", *SHORT]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert (summary["computed"], summary["skipped_existing"]) == (2, 2)

@@ -30,6 +30,7 @@ import io
 import json
 import math
 import os
+import re
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -90,6 +91,19 @@ def column_units(axes: Sequence[str]) -> dict[str, str]:
     units = {f.name: f.metadata["unit"] for f in fields_info()}
     return {c: _UNITS.get(c) or units.get(c, "") for c in column_types(axes)
             if _UNITS.get(c) or units.get(c)}
+
+
+def csv_header(axes: Sequence[str]) -> list[str]:
+    """The CSV header: every column's name; a parameter axis, whose name says no unit, with
+    its SI unit appended as ``k_s [N/m]`` (the other names carry theirs: ``_s``, ``_mpa``)."""
+    units = column_units(axes)
+    return [f"{c} [{units[c]}]" if c in axes and c not in _UNITS and units.get(c) else c
+            for c in column_types(axes)]
+
+
+def strip_unit(header: str) -> str:
+    """``"k_s [N/m]"`` -> ``"k_s"`` (a header written by :func:`csv_header`)."""
+    return re.sub(r" \[[^\[\]]*\]$", "", header)
 
 
 def journal_path(path: str | os.PathLike) -> Path:
@@ -198,7 +212,7 @@ def write_rows(path: str | os.PathLike, rows: Sequence[dict], axes: Sequence[str
     if output_format(path) == "csv":
         buffer = io.StringIO()
         out = csv.writer(buffer, lineterminator="\n")
-        out.writerow(types)
+        out.writerow(csv_header(axes))
         for row in rows:
             out.writerow([_csv_cell(row.get(c), k) for c, k in types.items()])
         data = buffer.getvalue().encode("utf-8")
@@ -233,6 +247,7 @@ def read_rows(path: str | os.PathLike) -> tuple[list[dict], list[str]]:
                 header = next(reader, None)
                 if header is None:
                     return [], []
+                header = [strip_unit(c) for c in header]
                 _require_sweep_columns(path, header)
                 axes = [c for c in header if c not in known]
                 types = column_types(axes)
