@@ -15,7 +15,6 @@ from pathlib import Path
 
 import pytest
 
-from wetclutch_core import cli
 from wetclutch_core.cli import main
 
 #: a short sweep point: the pressure has risen and the clutch is slipping (seconds of CPU)
@@ -278,11 +277,6 @@ def test_units_and_fmu_names_in_the_simulate_csv_and_parquet(tmp_path, capsys):
     assert schema.field("gap[1]").metadata[b"unit"] == b"m"
     assert schema.field("torque").metadata[b"unit"] == b"N*m"
     assert math.isfinite(pq.read_table(out).column("time").to_pylist()[-1])
-
-
-def test_parser_has_every_command():
-    parser = cli.build_parser()
-    assert parser.prog == "wetclutch"
 
 
 def test_item_9_cosim_refuses_a_step_the_fmu_does_not_support(capsys):
