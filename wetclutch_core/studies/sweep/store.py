@@ -19,7 +19,8 @@ Floats round-trip exactly: CSV holds ``repr(float)``, Parquet float64, the journ
 Columns and their types (:func:`column_types`): ``point`` int, the axes (float / int / str
 after their metadata), ``status`` str, ``error`` str, the metrics float, ``settled`` bool
 (empty when failed), times float, step counts int (empty when failed), ``t_end_s`` float,
-``config_id`` str, ``worker`` str.
+``config_id`` str, ``parameter_set`` str (the set's name; ``config_id`` fingerprints its
+values), ``worker`` str.  Parquet fields carry their unit as metadata (``unit``).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import io
 import json
 import math
 import os
+import re
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -46,7 +48,7 @@ _TRAILING: dict[str, str] = {
     **{name: ("bool" if name == "settled" else "float") for name in METRIC_COLUMNS},
     "wall_time_s": "float", "solver_time_s": "float",
     "accepted_steps": "int", "rejected_steps": "int",
-    "t_end_s": "float", "config_id": "str", "worker": "str",
+    "t_end_s": "float", "config_id": "str", "parameter_set": "str", "worker": "str",
 }
 
 
@@ -74,9 +76,106 @@ def column_types(axes: Sequence[str]) -> dict[str, str]:
     return {"point": "int", **{a: axis_kind(a) for a in axes}, **_TRAILING}
 
 
+#: units of the columns that are not parameters (the display units of the operating conditions)
+_UNITS = {"rpm": "rpm", "pressure_mpa": "MPa", "oil_temp_c": "degC",
+          "engagement_time_s": "s", "disengagement_time_s": "s",
+          "gap_deviation_coefficient": "1", "gap_deviation_coefficient_pairs": "1",
+          "peak_torque_Nm": "N*m", "energy_dissipated_J": "J", "wall_time_s": "s",
+          "solver_time_s": "s", "t_end_s": "s"}
+
+
+def column_units(axes: Sequence[str]) -> dict[str, str]:
+    """Column -> unit for the columns that have one (a parameter axis: the field's SI unit)."""
+    from wetclutch_core.parameters import fields_info
+
+    units = {f.name: f.metadata["unit"] for f in fields_info()}
+    return {c: _UNITS.get(c) or units.get(c, "") for c in column_types(axes)
+            if _UNITS.get(c) or units.get(c)}
+
+
+def csv_header(axes: Sequence[str]) -> list[str]:
+    """The CSV header: every column's name; a parameter axis, whose name says no unit, with
+    its SI unit appended as ``k_s [N/m]`` (the other names carry theirs: ``_s``, ``_mpa``)."""
+    units = column_units(axes)
+    return [f"{c} [{units[c]}]" if c in axes and c not in _UNITS and units.get(c) else c
+            for c in column_types(axes)]
+
+
+def strip_unit(header: str) -> str:
+    """``"k_s [N/m]"`` -> ``"k_s"`` (a header written by :func:`csv_header`)."""
+    return re.sub(r" \[[^\[\]]*\]$", "", header)
+
+
 def journal_path(path: str | os.PathLike) -> Path:
     path = Path(path)
     return path.with_name(path.name + ".partial.jsonl")
+
+
+def lock_path(path: str | os.PathLike) -> Path:
+    path = Path(path)
+    return path.with_name(path.name + ".lock")
+
+
+class ResultLock:
+    """An exclusive lock on a result file: ``<out>.lock``, held with ``flock`` while a sweep
+    writes ``<out>`` and its journal, so that a second sweep on the same file is refused
+    instead of truncating the first one's journal.  The kernel releases it when the process
+    dies (kill -9 leaves a stale file, not a stale lock); :meth:`release` removes the file.
+    """
+
+    def __init__(self, path: Path) -> None:
+        import fcntl
+
+        self.path = lock_path(path)
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.read(fd, 64).decode("ascii", "replace").strip() or "?"
+                os.close(fd)
+                raise ResultFileError(
+                    f"--out {str(path)!r} is being written by another sweep (process "
+                    f"{holder} holds the lock {str(self.path)!r}); wait for it to finish, or "
+                    "choose another --out") from None
+            # the holder may have removed the file between our open and flock: lock the
+            # file that is there now, not an unlinked one
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+        self._fd: int | None = fd
+
+    @staticmethod
+    def holder(path: str | os.PathLike) -> str | None:
+        """The process id written in ``path``'s lock while another process holds it, else
+        None (probed with a non-blocking flock, released at once)."""
+        import fcntl
+
+        try:
+            fd = os.open(lock_path(path), os.O_RDONLY)
+        except OSError:
+            return None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except OSError:
+            return os.read(fd, 64).decode("ascii", "replace").strip() or "?"
+        finally:
+            os.close(fd)
+        return None
+
+    def release(self) -> None:
+        """Remove the lock file and release the lock (idempotent)."""
+        if self._fd is None:
+            return
+        self.path.unlink(missing_ok=True)  # while locked: no other process holds it
+        os.close(self._fd)
+        self._fd = None
 
 
 # ---------------------------------------------------------------------------------------
@@ -113,7 +212,7 @@ def write_rows(path: str | os.PathLike, rows: Sequence[dict], axes: Sequence[str
     if output_format(path) == "csv":
         buffer = io.StringIO()
         out = csv.writer(buffer, lineterminator="\n")
-        out.writerow(types)
+        out.writerow(csv_header(axes))
         for row in rows:
             out.writerow([_csv_cell(row.get(c), k) for c, k in types.items()])
         data = buffer.getvalue().encode("utf-8")
@@ -126,8 +225,11 @@ def write_rows(path: str | os.PathLike, rows: Sequence[dict], axes: Sequence[str
 
         arrow = {"int": pa.int64(), "float": pa.float64(), "str": pa.string(),
                  "bool": pa.bool_()}
+        units = column_units(axes)
+        schema = pa.schema([pa.field(c, arrow[k], metadata={"unit": units[c]} if c in units
+                                     else None) for c, k in types.items()])
         table = pa.table({c: pa.array([row.get(c) for row in rows], type=arrow[k])
-                          for c, k in types.items()})
+                          for c, k in types.items()}, schema=schema)
 
         def write(tmp: str) -> None:
             pq.write_table(table, tmp)
@@ -145,6 +247,8 @@ def read_rows(path: str | os.PathLike) -> tuple[list[dict], list[str]]:
                 header = next(reader, None)
                 if header is None:
                     return [], []
+                header = [strip_unit(c) for c in header]
+                _require_sweep_columns(path, header)
                 axes = [c for c in header if c not in known]
                 types = column_types(axes)
                 rows = []
@@ -160,15 +264,26 @@ def read_rows(path: str | os.PathLike) -> tuple[list[dict], list[str]]:
             import pyarrow.parquet as pq
 
             table = pq.read_table(path)
+            _require_sweep_columns(path, table.column_names)
             axes = [c for c in table.column_names if c not in known]
             rows = table.to_pylist()
+    except ResultFileError:
+        raise
     except (OSError, ValueError, KeyError) as exc:
         raise ResultFileError(f"cannot read {str(path)!r}: {exc}") from None
-    missing = [c for c in ("point", "status", "config_id") if rows and c not in rows[0]]
+    return rows, axes
+
+
+#: columns every sweep result file has (a file without them was not written by a sweep)
+REQUIRED_COLUMNS = ("point", "status", "config_id")
+
+
+def _require_sweep_columns(path: Path, header: Sequence[str]) -> None:
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
         raise ResultFileError(f"{str(path)!r} is not a sweep result file (no column "
-                              f"{', '.join(missing)})")
-    return rows, axes
+                              f"{', '.join(missing)}); it was left untouched: choose another "
+                              "--out, or --force to overwrite it")
 
 
 def read_journal(path: str | os.PathLike) -> list[dict]:
@@ -199,20 +314,26 @@ class ResultStore:
         self.checkpoint_s = checkpoint_s
         self._rows: dict[tuple, dict] = {}
         self._journal = None
+        self._lock = None
         self._last_write = time.monotonic()
         if self.path is None:
             if resume:
                 raise ResultFileError("--resume needs --out (the file to resume)")
             return
         output_format(self.path)
-        if resume:
-            self._load_previous(retry_failed, design_keys)
-        self._start_journal()
+        self._lock: ResultLock | None = ResultLock(self.path)
+        try:
+            if resume:
+                self._load_previous(retry_failed, design_keys)
+            self._start_journal()
+        except BaseException:
+            self._lock.release()
+            raise
 
     # -- resume ------------------------------------------------------------------------
     def _load_previous(self, retry_failed: bool, design_keys: set | None) -> None:
         rows: list[dict] = []
-        if self.path.exists():
+        if self.path.exists() and self.path.stat().st_size > 0:
             rows, file_axes = read_rows(self.path)
             if rows and set(file_axes) != set(self.axes):
                 raise ResultFileError(
@@ -280,12 +401,25 @@ class ResultStore:
             write_rows(self.path, self.rows(), self.axes)
             self._last_write = time.monotonic()
 
+    def abandon(self) -> None:
+        """Stop without writing the result file (the sweep never started): journal closed
+        (kept for --resume), lock released."""
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
+        if self._lock is not None:
+            self._lock.release()
+
     def close(self) -> None:
         """Final write of the result file, then remove the journal (kept if the write fails)."""
         if self.path is None:
             return
-        self.write()
-        if self._journal is not None:
-            self._journal.close()
-            self._journal = None
-        journal_path(self.path).unlink(missing_ok=True)
+        try:
+            self.write()
+            if self._journal is not None:
+                self._journal.close()
+                self._journal = None
+            journal_path(self.path).unlink(missing_ok=True)
+        finally:
+            if self._lock is not None:
+                self._lock.release()
