@@ -91,19 +91,27 @@ def input_type(var):
         problems = var.problems(var.to_si(value)) if math.isfinite(value) else ["not finite"]
         if problems:
             e = var.envelope
-            return InvalidValue(text,
-                f"must be within {var.to_display(e.lower.value):.6g}.."
-                f"{var.to_display(e.upper.value):.6g} {var.display_unit} "
-                f"(lower: {e.lower.source}; upper: {e.upper.source})")
+            return InvalidValue(text, f"must be within {display_range(var)} "
+                                      f"(lower: {e.lower.source}; upper: {e.upper.source})")
         return value
 
     return parse
+
+
+def display_range(var) -> str:
+    """An input's envelope in its display unit, an excluded bound marked: ``0 (excluded)..
+    246.85 degC``."""
+    e = var.envelope
+    low = f"{var.to_display(e.lower.value):.6g}" + ("" if e.lower.inclusive else " (excluded)")
+    high = f"{var.to_display(e.upper.value):.6g}" + ("" if e.upper.inclusive else " (excluded)")
+    return f"{low}..{high} {var.display_unit}"
 
 
 def argument_problems(args: argparse.Namespace) -> list[str]:
     """Every flag whose value an argument type refused (see :class:`InvalidValue`), and the
     arguments argparse did not recognise (``cli.main`` stores them on ``args``)."""
     problems = list(getattr(args, "unrecognized_arguments_problems", []))
+    problems += list(dict.fromkeys(getattr(args, "repeated_flag_problems", [])))
     for dest, value in vars(args).items():
         values = value if isinstance(value, list) else [value]
         for v in values:
@@ -116,23 +124,107 @@ def raise_problems(problems: list[str], command: str) -> None:
     """Raise one CliError naming every problem (nothing raised when there is none)."""
     if not problems:
         return
+    from wetclutch_core.parameters import capped
+
     unique = list(dict.fromkeys(problems))
-    lines = "\n".join(f"  - {p}" for p in unique)
+    lines = "\n".join(f"  - {p}" for p in capped(unique, MAX_LISTED_PROBLEMS))
     raise CliError(f"{command}: {len(unique)} problem(s):\n{lines}")
+
+
+#: problems listed in one message; the rest are counted ("and N more")
+MAX_LISTED_PROBLEMS = 30
+
+
+PARAMS_HELP = ("parameter set: a shipped name (see `wetclutch params --list`) or a TOML file "
+               "(default: {default})")
+
+
+def add_params_argument(parser: argparse.ArgumentParser, help: str = PARAMS_HELP) -> None:
+    """--params NAME_OR_FILE (``{default}`` in ``help``: the default set's name)."""
+    from wetclutch_core.parameters import default_parameter_set_name
+
+    parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
+                        help=help.format(default=default_parameter_set_name()))
+
+
+def add_set_argument(parser: argparse.ArgumentParser, spec: bool = False) -> None:
+    """--set NAME=VALUE (repeatable, each name once); ``spec``: NAME=SPEC of a sweep axis."""
+    if spec:
+        parser.add_argument("--set", metavar="NAME=SPEC", action="append", default=[],
+                            help="a parameter of the set by name (SI units, see `wetclutch "
+                                 "params` for its bounds), same syntax, repeatable (each name "
+                                 "once): --set k_s=2e5,8e5")
+    else:
+        parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
+                            help="override one parameter (SI units, within its bounds: see "
+                                 "`wetclutch params`), repeatable (each name once), e.g. "
+                                 "--set k_s=2e5")
 
 
 def add_parameter_arguments(parser: argparse.ArgumentParser) -> None:
     """--params and --set, shared by every command that builds a model."""
-    parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
-                        help="parameter set: a shipped name (see `wetclutch params --list`) or "
-                             "a TOML file; default: paper_reproduction once its [meta] "
-                             "records every reproduction target met with the five behaviours "
-                             "of MODEL.md 8 at every point, else the shipped paper_calibrated, "
-                             "else paper_table1")
-    parser.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
-                        help="override one parameter (SI units, within its bounds: see "
-                             "`wetclutch params`), "
-                             "repeatable, e.g. --set k_s=2e5")
+    add_params_argument(parser)
+    add_set_argument(parser)
+
+
+def add_seed_argument(parser: argparse.ArgumentParser, what: str) -> None:
+    """--seed N (default 0) of ``what`` (e.g. "the Latin hypercube")."""
+    parser.add_argument("--seed", type=seed_type, default=0,
+                        help=f"seed of {what} (default 0; same seed, same result)")
+
+
+def add_workers_argument(parser: argparse.ArgumentParser) -> None:
+    """--workers N: local worker processes (0 = this process)."""
+    parser.add_argument("--workers", type=count_type(0), default=None,
+                        help="local worker processes (default and at most: the CPUs this "
+                             "process may use; 0 = run in this process)")
+
+
+def add_out_argument(parser: argparse.ArgumentParser, metavar: str, help: str,
+                     flag: str = "--out", required: bool = False) -> None:
+    """A result file or folder flag (``--out`` unless ``flag`` says otherwise)."""
+    parser.add_argument(flag, metavar=metavar, default=None, required=required, help=help)
+
+
+def add_force_argument(parser: argparse.ArgumentParser, what: str = "--out") -> None:
+    """--force: overwrite an existing ``what``."""
+    parser.add_argument("--force", action="store_true",
+                        help=f"overwrite an existing {what} (without it an existing file is "
+                             "refused)")
+
+
+def add_resume_argument(parser: argparse.ArgumentParser, help: str) -> None:
+    """--resume: complete an interrupted result file."""
+    parser.add_argument("--resume", action="store_true", help=help)
+
+
+def add_solver_arguments(parser: argparse.ArgumentParser, per_point: bool = False) -> None:
+    """--rtol and --max-steps (``per_point``: the budget of each point of a sweep)."""
+    parser.add_argument("--rtol", type=positive_float, default=None,
+                        help="relative tolerance of the solver (default 1e-4, at most 1e-2)")
+    if per_point:
+        text = ("step budget of one point; a --t-end that needs more is refused before the "
+                "sweep, a point that needs more is recorded as failed (default 5000000)")
+    else:
+        text = ("step budget of the run (default 5000000); a --t-end that needs more is "
+                "refused before the run")
+    parser.add_argument("--max-steps", type=count_type(1), default=None, help=text)
+
+
+def add_t_end_argument(parser: argparse.ArgumentParser, default: float | None,
+                       help: str) -> None:
+    """--t-end SECONDS."""
+    parser.add_argument("--t-end", type=positive_float, default=default, help=help)
+
+
+def add_progress_argument(parser: argparse.ArgumentParser, help: str = "no progress bar") -> None:
+    """--no-progress."""
+    parser.add_argument("--no-progress", action="store_true", help=help)
+
+
+def add_json_argument(parser: argparse.ArgumentParser, help: str) -> None:
+    """--json."""
+    parser.add_argument("--json", action="store_true", help=help)
 
 
 def parameters_and_problems(args: argparse.Namespace):
@@ -144,19 +236,29 @@ def parameters_and_problems(args: argparse.Namespace):
     for text in args.set:
         try:
             name, value = parse_assignment(text)
+            if name in changes:
+                problems.append(f"--set {name}: given more than once ({name}="
+                                f"{changes[name]!r} and {name}={value!r}); give it once")
             changes[name] = value
         except ParameterError as exc:
             problems += [f"--set {p}" for p in exc.problems]
     try:
         params = load_parameters(args.params)
     except ParameterError as exc:
-        return None, problems + [f"--params {p}" for p in exc.problems]
+        return None, problems + parameter_file_problems(exc)
     if problems:
         return None, problems
     try:
         return (params.replace(**changes) if changes else params), []
     except ParameterError as exc:
         return None, [f"--set: {p}" for p in exc.problems]
+
+
+def parameter_file_problems(exc, flag: str = "--params") -> list[str]:
+    """The problems of a ParameterError from loading --params, each naming the file that has
+    it (the --params file itself, or a base it inherits)."""
+    where = f"{exc.origin}: " if exc.origin != "parameters" else ""
+    return [f"{flag}: {where}{p}" for p in exc.problems]
 
 
 def load_parameters_from_args(args: argparse.Namespace):
@@ -166,17 +268,19 @@ def load_parameters_from_args(args: argparse.Namespace):
     return params
 
 
-def add_operating_point_arguments(parser: argparse.ArgumentParser) -> None:
+def add_operating_point_arguments(parser: argparse.ArgumentParser,
+                                  envelope: bool = False) -> None:
     """One flag per operating-point input of ``interface.INPUTS`` (display units), and
-    --t-end."""
+    --t-end; ``envelope``: each help also states the accepted range."""
     from wetclutch_core.interface import operating_point_inputs
     from wetclutch_core.scenarios import PAPER_T_END
 
     for var in operating_point_inputs():
+        accepted = f"; accepted {display_range(var)}" if envelope else ""
         parser.add_argument("--" + var.display_name.replace("_", "-"), type=input_type(var),
                             default=None, dest=var.display_name,
                             help=f"{var.display_help} (default: the set's "
-                                 f"{var.nominal_field})")
+                                 f"{var.nominal_field}{accepted})")
     parser.add_argument("--t-end", type=positive_float, default=PAPER_T_END,
                         help=f"simulated time [s] (default: {PAPER_T_END:g})")
 
@@ -296,14 +400,16 @@ def available_memory_bytes() -> float:
 
 
 def run_budget_problems(params, t_end: float, options, processes: int = 1,
-                        flag: str = "--t-end") -> list[str]:
+                        flag: str = "--t-end", output_interval: float | None = None
+                        ) -> list[str]:
     """Refuse, before it starts, a run that cannot fit its step or memory budget.
 
     The solver never steps further than ``h_max`` (solver.SolverOptions) and records every
     step, so a run of ``t_end`` takes at least ``t_end / h_max`` steps and keeps each step's
     time, state, inputs and outputs (about ``RECORD_COPIES`` copies, 8 bytes per value).
     The budget: ``options.max_steps`` steps, and half of the available memory over all
-    ``processes`` running at once.
+    ``processes`` running at once.  With ``output_interval`` [s] only ``t_end /
+    output_interval`` samples are recorded.
     """
     from wetclutch_core.model import StateLayout, output_names
     from wetclutch_core.solver import N_INPUTS
@@ -311,9 +417,11 @@ def run_budget_problems(params, t_end: float, options, processes: int = 1,
     if params is None or not isinstance(t_end, float) or not math.isfinite(t_end):
         return []
     steps = t_end / options.h_max
+    # with an output interval only its samples (and the schedule's few breakpoints) are kept
+    recorded = steps if output_interval is None else t_end / output_interval + 8
     width = 1 + StateLayout(params.n_pairs).size + N_INPUTS
     per_step = 8.0 * (RECORD_COPIES * width + len(output_names(params.n_pairs)))
-    need = steps * per_step * processes
+    need = recorded * per_step * processes
     budget = 0.5 * available_memory_bytes()
     problems = []
     if steps > options.max_steps:
@@ -321,11 +429,14 @@ def run_budget_problems(params, t_end: float, options, processes: int = 1,
                         f"h_max = {options.h_max:g} s at most), more than the step budget "
                         f"{options.max_steps:g} (--max-steps)")
     if need > budget:
-        problems.append(f"{flag} {t_end:g}: recording every step needs at least "
+        problems.append(f"{flag} {t_end:g}: "
+                        + ("recording every step" if output_interval is None else
+                           "recording every --output-interval") + " needs at least "
                         f"{need / 1e9:.3g} GB" + (f" ({processes} processes)" if processes > 1
                                                   else "")
                         + f", more than half of the available memory ({budget / 1e9:.3g} GB); "
-                        "use a shorter --t-end")
+                        "use a shorter --t-end" + (" or a larger --output-interval" if
+                                                   output_interval is not None else ""))
     return problems
 
 
