@@ -16,7 +16,8 @@ from wetclutch_core import _jit
 #: then ends the command as ``cli.main`` does (exit 130, one line), not with a traceback
 #: through numba's import.  Only for the console script: a Python session keeps its own
 #: KeyboardInterrupt.
-_deferred = _jit.defer_interrupt() if _sys.argv[0].endswith("/wetclutch") else None
+_deferred = (_jit.defer_interrupt()
+             if (getattr(_sys, "argv", None) or [""])[0].endswith("/wetclutch") else None)
 
 _jit.install()  # before any kernel module is imported: see _jit's docstring
 
