@@ -210,16 +210,16 @@ def print_metrics(args, params, scenario, result, metrics, summary: dict,
     """The metrics as text; a metric the run never reached says "not reached"."""
     engaged = math.isfinite(metrics.engagement_time_s)
     print(f"wetclutch simulate: {scenario.label}, parameters {params_label(args)}")
-    print(f"  engagement time      {_fmt(metrics.engagement_time_s, 's')}")
-    print(f"  disengagement time   {_fmt(metrics.disengagement_time_s, 's')}")
+    print(f"  engagement time      {_fmt(metrics, 'engagement_time_s', ' s')}")
+    print(f"  disengagement time   {_fmt(metrics, 'disengagement_time_s', ' s')}")
     released = result.times[-1] > scenario.release_time
     if released and not engaged:
         # no engagement, so no separation after one: U_gd "after separation" does not exist
         print("  U_gd after separation not reached (the clutch never engaged)")
     else:
         u_label = "U_gd after separation" if released else "U_gd at t_end (no release yet)"
-        print(f"  {u_label} {metrics.gap_deviation_coefficient:.4f} "
-              f"(printed Eq. 18, gaps 0..n)  {metrics.gap_deviation_coefficient_pairs:.4f} "
+        print(f"  {u_label} {_fmt(metrics, 'gap_deviation_coefficient')} "
+              f"(printed Eq. 18, gaps 0..n)  {_fmt(metrics, 'gap_deviation_coefficient_pairs')} "
               "(pairs 1..n)")
     print(f"  peak torque          {metrics.peak_torque_Nm:.1f} N*m")
     print(f"  energy dissipated    {metrics.energy_dissipated_J / 1e3:.2f} kJ")
@@ -276,8 +276,12 @@ class RunProgress:
             self.shown = False
 
 
-def _fmt(value: float, unit: str) -> str:
-    return f"{value:.4f} {unit}" if math.isfinite(value) else "not reached"
+def _fmt(metrics, name: str, unit: str = "") -> str:
+    """A metric to the digits it is converged to (metrics.PRINTED_RESOLUTION)."""
+    from wetclutch_core.metrics import printed_digits
+
+    value = getattr(metrics, name)
+    return f"{value:.{printed_digits(name)}f}{unit}" if math.isfinite(value) else "not reached"
 
 
 def series_columns(result) -> list[tuple[str, str, str]]:

@@ -178,6 +178,13 @@ def _num(x, digits: int = 4) -> str:
     return f"{x:.{digits}f}" if math.isfinite(x) else "n/a"
 
 
+def _metric(row, name: str) -> str:
+    """A model metric to the digits it is converged to (metrics.PRINTED_RESOLUTION)."""
+    from wetclutch_core.metrics import printed_digits
+
+    return _num(getattr(row, name), printed_digits(name))
+
+
 def _mark(ok: bool) -> str:
     return "met" if ok else "**not met**"
 
@@ -668,12 +675,14 @@ def sweep_tables_section(rows, params) -> list[str]:
             p = r.point
             cond = (f"{p.rotation_speed_rpm:g} rpm" if sweep == "rotation_speed"
                     else f"{p.oil_pressure_MPa:g} MPa")
-            add(f"| {cond} | {_num(p.engagement_time_s)} | {_num(r.engagement_time_s)} | "
+            add(f"| {cond} | {_num(p.engagement_time_s)} | {_metric(r, 'engagement_time_s')} | "
                 f"{_pct(r.relative_error('engagement_time_s'))} | "
-                f"{_num(p.disengagement_time_s)} | {_num(r.disengagement_time_s)} | "
+                f"{_num(p.disengagement_time_s)} | {_metric(r, 'disengagement_time_s')} | "
                 f"{_pct(r.relative_error('disengagement_time_s'))} | "
-                f"{_num(p.gap_deviation_coefficient)} | {_num(r.gap_deviation_coefficient)} | "
-                f"{_num(r.gap_deviation_coefficient_pairs)} | {'yes' if r.settled else 'no'} |")
+                f"{_num(p.gap_deviation_coefficient)} | "
+                f"{_metric(r, 'gap_deviation_coefficient')} | "
+                f"{_metric(r, 'gap_deviation_coefficient_pairs')} | "
+                f"{'yes' if r.settled else 'no'} |")
         add("")
 
     # --- temperature sweep -------------------------------------------------------------
@@ -681,8 +690,9 @@ def sweep_tables_section(rows, params) -> list[str]:
     if mine:
         add("## 5. Oil-temperature sweep (prediction: 2488 rpm, 1.6 MPa)")
         add("")
-        add("No published table; the model predicts it from the viscosity law (MODEL.md 6) with "
-            "the parameters calibrated on Table 2. The paper's abstract states one number of "
+        add("No published table; the model predicts it from the viscosity law (MODEL.md 6: the "
+            "films, and the actuator's laminar feed line, physics/actuator.py) with the "
+            "parameters calibrated on Table 2, stated here before any comparison. The paper's abstract states one number of "
             "this sweep: U_gd,sep falls by 4.44 % from 25 to 85 degC.")
         add("")
         add("| oil temperature [degC] | viscosity [mPa s] | t_e [s] | t_d [s] | U_gd printed | "
@@ -692,9 +702,10 @@ def sweep_tables_section(rows, params) -> list[str]:
             T = celsius_to_kelvin(r.point.oil_temperature_C)
             eta = roelands_viscosity(T, 0.0, params.eta_0, params.T_0)
             add(f"| {r.point.oil_temperature_C:g} | {1e3 * eta:.2f} | "
-                f"{_num(r.engagement_time_s)} | {_num(r.disengagement_time_s)} | "
-                f"{_num(r.gap_deviation_coefficient)} | "
-                f"{_num(r.gap_deviation_coefficient_pairs)} | {'yes' if r.settled else 'no'} |")
+                f"{_metric(r, 'engagement_time_s')} | {_metric(r, 'disengagement_time_s')} | "
+                f"{_metric(r, 'gap_deviation_coefficient')} | "
+                f"{_metric(r, 'gap_deviation_coefficient_pairs')} | "
+                f"{'yes' if r.settled else 'no'} |")
         add("")
 
     return lines
