@@ -692,8 +692,9 @@ def sweep_tables_section(rows, params) -> list[str]:
         add("")
         add("No published table; the model predicts it from the viscosity law (MODEL.md 6: the "
             "films, and the actuator's laminar feed line, physics/actuator.py) with the "
-            "parameters calibrated on Table 2, stated here before any comparison. The paper's abstract states one number of "
-            "this sweep: U_gd,sep falls by 4.44 % from 25 to 85 degC.")
+            "parameters calibrated on Table 2, stated here before any comparison. The paper's "
+            "abstract states one number of this sweep: U_gd,sep falls by 4.44 % from 25 to 85 "
+            "degC.")
         add("")
         add("| oil temperature [degC] | viscosity [mPa s] | t_e [s] | t_d [s] | U_gd printed | "
             "U_gd pairs | settled |")
