@@ -137,7 +137,7 @@ def test_envelope_trend_and_locking_logic():
     plane = Plane("speed x pressure", "rpm", xs, "pressure_mpa", ys)
     plane.values = {
         "engagement_time_s": np.array([[1.0, 1.2, 1.4], [0.9, 1.0, 2.5]]),
-        "disengagement_time_s": np.array([[2.7, 2.7, 2.7], [2.7, 2.7, 2.7]]),
+        "disengagement_time_s": np.array([[2.7, 2.701, 2.7], [2.7, 2.7, 2.7]]),  # < 5 ms
         "gap_deviation_coefficient": np.array([[0.5, 0.6, 0.55], [0.5, 0.6, 0.55]]),
         "gap_deviation_coefficient_pairs": np.array([[0.5, 0.4, 0.3], [0.5, 0.4, 0.3]]),
     }

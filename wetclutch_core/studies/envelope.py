@@ -156,17 +156,22 @@ class Trend:
     exceptions: tuple[str, ...]  # lines that break the direction, "plane at y=..": changes
 
 
-#: relative change below which a step counts as flat (the metrics' convergence, bench/)
-FLAT = 1.0e-3
+def flat_step(metric: str) -> float:
+    """A change below half the printed resolution of ``metric`` counts as flat: the metrics
+    are converged to that (metrics.PRINTED_RESOLUTION, bench/bench_convergence.py)."""
+    from wetclutch_core.metrics import PRINTED_RESOLUTION
+
+    return 0.5 * PRINTED_RESOLUTION[metric]
 
 
-def _direction(values: np.ndarray) -> int:
-    """+1 rising, -1 falling, 0 flat, 2 not monotone (steps within FLAT count as either)."""
+def _direction(values: np.ndarray, flat: float = 0.0) -> int:
+    """+1 rising, -1 falling, 0 flat, 2 not monotone (steps within ``flat`` count as
+    either)."""
     v = values[np.isfinite(values)]
     if v.size < 2:
         return 0
-    d = np.diff(v) / np.maximum(np.abs(v[:-1]), 1e-12)
-    up, down = np.any(d > FLAT), np.any(d < -FLAT)
+    d = np.diff(v)
+    up, down = np.any(d > flat), np.any(d < -flat)
     if up and down:
         return 2
     return 1 if up else (-1 if down else 0)
@@ -179,13 +184,14 @@ def trend_table(planes: Sequence[Plane]) -> list[Trend]:
     for metric, _, _ in METRICS:
         for axis in ("rpm", "pressure_mpa", "oil_temp_c"):
             seen: list[tuple[int, str]] = []
+            flat = flat_step(metric)
             for plane in planes:
                 grid = plane.values[metric]
                 if plane.x_name == axis:
-                    seen += [(_direction(grid[j, :]), f"{plane.name} at {plane.y_name}="
+                    seen += [(_direction(grid[j, :], flat), f"{plane.name} at {plane.y_name}="
                               f"{plane.y[j]:g}") for j in range(len(plane.y))]
                 elif plane.y_name == axis:
-                    seen += [(_direction(grid[:, i]), f"{plane.name} at {plane.x_name}="
+                    seen += [(_direction(grid[:, i], flat), f"{plane.name} at {plane.x_name}="
                               f"{plane.x[i]:g}") for i in range(len(plane.x))]
             if not seen:
                 continue
@@ -270,8 +276,8 @@ EXPLANATIONS = {
     ("disengagement_time_s", "rpm"): (
         "the release itself does not depend on the speed (the shaft is locked at the input "
         "speed before it); what changes with speed is how far the plates were heated and how "
-        "much drag torque the films carry while they open, so t_d is flat within the solver's "
-        "resolution and its small steps change sign"),
+        "much drag torque the films carry while they open: small changes whose sign differs "
+        "between the lines"),
     ("disengagement_time_s", "pressure_mpa"): (
         "t_d is read from the release at 2.0 s; a higher pressure compresses the pack further "
         "(more stroke to return) but also loads the wave springs harder (more force to return "
@@ -283,6 +289,14 @@ EXPLANATIONS = {
     ("gap_deviation_coefficient_pairs", "rpm"): (
         "as U_gd (printed): spline friction while the torque decays against the pack's "
         "heating"),
+    ("gap_deviation_coefficient", "pressure_mpa"): (
+        "U_gd,sep hardly depends on the pressure in this model (the paper's rises by 8.6 % "
+        "from 1.3 to 1.7 MPa): the clamp is gone before the plates separate, and what sets "
+        "where they stop (the films and the spline friction during the release) the pressure "
+        "changes only through the pack's heating, so its small changes change sign"),
+    ("gap_deviation_coefficient_pairs", "pressure_mpa"): (
+        "as U_gd (printed): the pressure reaches the separated pattern only through the "
+        "pack's heating"),
     ("engagement_time_s", "oil_temp_c"): (
         "warmer oil thins the films faster (shorter squeeze phase) but lowers the viscous "
         "torque that helps accelerate the shaft: which wins depends on how much of the "
@@ -322,8 +336,9 @@ def envelope_section(params: ClutchParameters, figure_folder: Path | None,
             notes.append(f"- {labels[tr.metric]} along {AXIS_LABELS[tr.axis]}: "
                          f"{EXPLANATIONS[(tr.metric, tr.axis)]}.")
     lines.append("")
-    lines.append(f"A step of less than {FLAT:.1%} of the value counts as flat (the metrics' "
-                 "convergence, `bench/bench_convergence.py`).")
+    lines.append("A change of less than half the printed resolution (t_e 0.5 ms, t_d 5 ms, "
+                 "U_gd 5e-4: the metrics' convergence, `bench/bench_convergence.py`) counts as "
+                 "flat.")
     lines.append("")
     if notes:
         lines += ["Where a trend is not monotone:", ""] + notes + [""]
