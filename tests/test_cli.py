@@ -239,13 +239,14 @@ def test_every_command_refuses_bad_arguments_without_a_traceback(tmp_path):
         folders[-1].mkdir()
     with ThreadPoolExecutor(2) as pool:
         runs = list(pool.map(_run_bad, BAD_INVOCATIONS, folders))
-    for argv, proc, seconds in runs:
+    for argv, proc, _seconds in runs:
         text = proc.stdout + proc.stderr
         assert "Traceback" not in text, (argv, text)
         assert proc.returncode == 2, (argv, proc.returncode, text)
         assert "error" in proc.stderr, (argv, text)
-        assert seconds < 10, (argv, seconds)
-    for folder in folders:  # refused before any work: nothing written
+    # refused before any work: nothing written (no timed assertion: a loaded machine is slow;
+    # a command that started working would hang past the 60 s timeout or write its output)
+    for folder in folders:
         assert sorted(p.name for p in folder.iterdir()) == ["a_file"], folder
 
 
