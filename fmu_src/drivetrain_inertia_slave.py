@@ -328,6 +328,162 @@ def ros2_advance(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
 
 
 # ---------------------------------------------------------------------------------------------
+# The step in closed form where the shaft is linear to within the tolerance
+# ---------------------------------------------------------------------------------------------
+#: max |tanh''(x)| = 4 / (3 sqrt 3), at x = atanh(1/sqrt 3).
+TANH_CURVATURE_MAX = 4.0 / (3.0 * math.sqrt(3.0))
+TANH_CURVATURE_ARGMAX = math.atanh(1.0 / math.sqrt(3.0))
+#: Budget of closed-form substeps (three linearised steps each) in one communication
+#: step before ROS2 takes it instead.
+MAX_EXP_SUBSTEPS = 64
+
+
+def _phi1(z: complex) -> complex:
+    """phi1(z) = (e^z - 1) / z (series near 0)."""
+    if abs(z) < 1e-2:
+        return 1.0 + z * (0.5 + z * (1.0 / 6 + z * (1.0 / 24 + z / 120)))
+    return (cmath.exp(z) - 1.0) / z
+
+
+def _tanh_curvature(x: float) -> float:
+    """|tanh''(x)| = 2 |tanh x| sech^2 x."""
+    t = math.tanh(abs(x))
+    return 2.0 * t * (1.0 - t * t)
+
+
+def _tanh_curvature_bound(lo: float, hi: float) -> float:
+    """max |tanh''| over [lo, hi] (|tanh''| rises on [0, 0.658] and falls beyond)."""
+    if lo <= 0.0 <= hi:
+        return _tanh_curvature(min(max(-lo, hi), TANH_CURVATURE_ARGMAX))
+    a, b = sorted((abs(lo), abs(hi)))
+    if a <= TANH_CURVATURE_ARGMAX <= b:
+        return TANH_CURVATURE_MAX
+    return _tanh_curvature(b if b <= TANH_CURVATURE_ARGMAX else a)
+
+
+def _linear_step(state: ShaftState, t_end: float, model: ShaftModel, rtol: float,
+                 checked: bool = True) -> ShaftState | None:
+    """The step from ``state.t`` to ``t_end`` in closed form for the shaft with its loss
+    linearised at the step's start, when the linearisation is good to the tolerance; None
+    where it is not (the caller integrates with :func:`ros2_advance`).
+
+    loss(w) = T_r tanh(w/eps) + c_v w ~ L_c + R w, R = loss'(w0), L_c = loss(w0) - R w0.
+    With the hub speed u held the shaft is then x' = A x + g, x = (theta, w),
+    A = [[0, -1], [k/I, -(c + R)/I]], whose fixed point is x* = ((L_c + R u)/k, u).  With
+    A's eigenvalues mu_i and spectral projectors P_1 = (A - mu_2)/(mu_1 - mu_2), P_2 = 1 - P_1:
+    x(t) = x* + sum_i e^(mu_i t) v_i, v_i = P_i (x0 - x*), so every quadrature is closed
+    form (beta_i = the w-row of v_i):
+
+        int w dt = u h + sum_i beta_i h phi1(mu_i h),
+        int (w - u)^2 dt = sum_ij beta_i beta_j h phi1((mu_i + mu_j) h),
+
+    likewise int theta dt; impulse = k int theta + c (u h - int w), W_drive = u impulse,
+    W_res = L_c int w + R int w^2, W_damp = c int (w - u)^2 (the energy balance of the
+    linearised shaft holds exactly).  Accepted when the linearisation's error bound over the
+    step, dL = max|loss''| B^2 / 2 with B = sum_i |beta_i| min(2, |mu_i| h) >= |w(t) - w0|
+    (Re mu_i <= 0), moves the speed by at most dL h / I <= rtol eps / 10: the load spinning
+    (tanh saturated, loss'' ~ 0) and the load held at standstill (w barely moving); without
+    ``checked`` the step is taken regardless.  Nearly equal eigenvalues are nudged apart as
+    in :func:`_matrix_phis`.  The ROS2 substep size ``state.h`` is carried over unchanged."""
+    u = model.hub
+    h = t_end - state.t
+    k, c, inertia, eps, T_r = model.k, model.c, model.inertia, model.eps, model.T_r
+    w0 = state.omega
+    sgn = math.tanh(w0 / eps)
+    R_tanh = T_r * (1.0 - sgn * sgn) / eps
+    R = R_tanh + model.damping
+    L_c = T_r * sgn - R_tanh * w0  # loss(w0) - R w0
+    a21, a22 = k / inertia, -(c + R) / inertia
+    disc = 0.25 * a22 * a22 - a21
+    if disc >= 0.0:  # real: the larger root from its product a21 (no cancellation)
+        mu2 = complex(0.5 * a22 - math.copysign(math.sqrt(disc), a22))
+        mu1 = a21 / mu2
+    else:
+        root = 1j * math.sqrt(-disc)
+        mu1, mu2 = 0.5 * a22 + root, 0.5 * a22 - root
+    if mu1.real > 0.0 or mu2.real > 0.0:
+        return None
+    gap = mu1 - mu2
+    nudge = 1e-5 * max(1.0, abs(mu1))
+    if abs(gap) < nudge:
+        mu1, mu2, gap = mu1 + nudge, mu2 - nudge, 2.0 * nudge
+    th_star = (L_c + R * u) / k
+    y_th, y_w = state.twist - th_star, w0 - u
+    v1_th = (-mu2 * y_th - y_w) / gap
+    v1_w = (a21 * y_th + (a22 - mu2) * y_w) / gap
+    v2_th, v2_w = y_th - v1_th, y_w - v1_w
+    reach = abs(v1_w) * min(2.0, abs(mu1) * h) + abs(v2_w) * min(2.0, abs(mu2) * h)
+    curvature = T_r / (eps * eps) * _tanh_curvature_bound((w0 - reach) / eps,
+                                                          (w0 + reach) / eps)
+    if checked and not 0.5 * curvature * reach * reach * h / inertia <= 0.1 * rtol * eps:
+        return None
+    e1, e2 = cmath.exp(mu1 * h), cmath.exp(mu2 * h)
+    p1, p2 = h * _phi1(mu1 * h), h * _phi1(mu2 * h)
+    twist = th_star + (e1 * v1_th + e2 * v2_th).real
+    omega = u + (e1 * v1_w + e2 * v2_w).real
+    int_dw = (v1_w * p1 + v2_w * p2).real  # int (w - u) dt
+    int_th = th_star * h + (v1_th * p1 + v2_th * p2).real
+    int_dw2 = (v1_w * v1_w * h * _phi1(2.0 * mu1 * h) + v2_w * v2_w * h * _phi1(2.0 * mu2 * h)
+               + 2.0 * v1_w * v2_w * h * _phi1((mu1 + mu2) * h)).real
+    int_w = u * h + int_dw
+    impulse = k * int_th - c * int_dw
+    int_w2 = u * u * h + 2.0 * u * int_dw + int_dw2
+    out = ShaftState(t_end, twist, omega, state.angle + int_w, state.W_drive + u * impulse,
+                     state.W_res + L_c * int_w + R * int_w2, state.W_damp + c * int_dw2,
+                     state.impulse + impulse, state.torque_mean, state.h)
+    if not all(math.isfinite(x) for x in (twist, omega, int_w, impulse, int_w2, int_dw2)):
+        return None
+    return out
+
+
+def linear_exact_advance(state: ShaftState, t_end: float, model: ShaftModel,
+                         rtol: float) -> ShaftState | None:
+    """The step from ``state.t`` to ``t_end`` in closed-form pieces; None where that does not
+    reach the tolerance within MAX_EXP_SUBSTEPS substeps (the caller integrates with
+    :func:`ros2_advance`).
+
+    One :func:`_linear_step` where its a-priori bound holds (the load spinning, the load held
+    at standstill).  Elsewhere (the break-away) substeps linearised at their start (the
+    exponential Rosenbrock-Euler method: exact for the linear part, local error O(H^3) from
+    the curvature of tanh), their size H controlled by step doubling: the difference between
+    one substep of H and two of H/2 in ROS2's error norm (:func:`ros2_advance`) must be
+    <= 1; the two halves are kept, H scales by 0.9 err^(-1/3) within [0.2, 4]."""
+    if not t_end > state.t:
+        return None
+    out = _linear_step(state, t_end, model, rtol)
+    if out is not None:
+        return out
+    t, cur = state.t, state
+    span = t_end - t
+    atol_w = rtol * model.eps
+    atol_th = rtol * max(model.T_r, 1.0) / model.k
+    atol_phi = rtol * max(model.eps * span, 1e-12)
+    H = 0.25 * span
+    for _ in range(MAX_EXP_SUBSTEPS):
+        remaining = t_end - t
+        if remaining <= 1e-14 * max(1.0, abs(t_end)):
+            cur.t = t_end
+            return cur
+        end = t + H if H < remaining else t_end
+        full = _linear_step(cur, end, model, rtol, False)
+        half = _linear_step(cur, t + 0.5 * (end - t), model, rtol, False)
+        two = _linear_step(half, end, model, rtol, False) if half is not None else None
+        if full is None or two is None:
+            return None
+        e_th = (full.twist - two.twist) / (atol_th + rtol * abs(two.twist))
+        e_w = (full.omega - two.omega) / (atol_w + rtol * abs(two.omega))
+        e_phi = (full.angle - two.angle) / (atol_phi + rtol * abs(two.angle))
+        err = math.sqrt((e_th * e_th + e_w * e_w + e_phi * e_phi) / 3.0)
+        if not math.isfinite(err):
+            return None
+        factor = min(4.0, 0.9 * err ** (-1.0 / 3.0)) if err > 0.0 else 4.0
+        H = (end - t) * (factor if err <= 1.0 else max(0.2, min(0.5, factor)))
+        if err <= 1.0:
+            t, cur = end, two
+    return None
+
+
+# ---------------------------------------------------------------------------------------------
 # The coupling (docs/COSIMULATION.md, "Coupling"): the hub model and the predicted load torque
 # ---------------------------------------------------------------------------------------------
 def _phi12(z: complex) -> tuple[complex, complex]:
@@ -593,7 +749,10 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         model = self._model()
         model.hub = u
         try:
-            state = ros2_advance(start, current_time + step_size, model, v["solver_rtol"])
+            state = linear_exact_advance(start, current_time + step_size, model,
+                                         v["solver_rtol"])
+            if state is None:
+                state = ros2_advance(start, current_time + step_size, model, v["solver_rtol"])
         except ArithmeticError as exc:
             return self._discard(f"integration failed ({exc}); state kept at {t!r} s")
         state.torque_mean = state.impulse / step_size
