@@ -458,7 +458,7 @@ def linear_exact_advance(state: ShaftState, t_end: float, model: ShaftModel,
     atol_w = rtol * model.eps
     atol_th = rtol * max(model.T_r, 1.0) / model.k
     atol_phi = rtol * max(model.eps * span, 1e-12)
-    H = 0.25 * span
+    H = span
     for _ in range(MAX_EXP_SUBSTEPS):
         remaining = t_end - t
         if remaining <= 1e-14 * max(1.0, abs(t_end)):
@@ -609,6 +609,11 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         self._state = self._initial_state()
         self._substeps = 0
         self._limits = coupling_limits()
+        by_name = {var.name: var for var in self._catalogue}
+        self._output_vrs = [by_name[name].value_reference for name in self.OUTPUT_ORDER]
+        if sorted(self.OUTPUT_ORDER) != sorted(v.name for v in self._catalogue
+                                               if v.causality == "output"):
+            raise RuntimeError("OUTPUT_ORDER does not list every output")
 
     # -- values -------------------------------------------------------------------------------
     def _initial_state(self) -> ShaftState:
@@ -640,6 +645,29 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         if var.name == "kinetic_energy":
             return 0.5 * v["I_load"] * s.omega * s.omega
         return 0.5 * v["k_shaft"] * s.twist * s.twist
+
+    #: the outputs in the order :meth:`_output_values` computes them
+    OUTPUT_ORDER = ("torque", "omega", "angle", "twist", "resistance_torque", "kinetic_energy",
+                    "spring_energy", "W_drive", "W_res", "W_damp", "torque_mean",
+                    "torque_coupling")
+
+    def _output_values(self):
+        """Every output in one pass (the values :meth:`_value_of` gives one by one)."""
+        s, v = self._state, self._values
+        k, w, th = v["k_shaft"], s.omega, s.twist
+        torque = k * th + v["c_shaft"] * (v["omega_hub"] - w)
+        mean = s.torque_mean if math.isfinite(s.torque_mean) else torque
+        coupling = s.torque_coupling if math.isfinite(s.torque_coupling) else k * th
+        values = (torque, w, s.angle, th,
+                  v["T_r"] * math.tanh(w / v["shaft_speed_eps"]) + v["viscous_damping"] * w,
+                  0.5 * v["I_load"] * w * w, 0.5 * k * th * th, s.W_drive, s.W_res, s.W_damp,
+                  mean, coupling)
+        return zip(self._output_vrs, values, strict=True)
+
+    def _take_input(self, var: Variable, value: float) -> None:
+        """An input the C binary set (finite, within its min/max, in a mode that allows it):
+        held as a set_real of it would hold it."""
+        self._values[var.name] = value
 
     def _set_one(self, var: Variable, value: Any) -> None:
         """Apply one set; log and ignore it when the FMI rules or the physics forbid it."""

@@ -99,6 +99,52 @@ def test_hub_prediction_and_coupling_torque_solve_the_interface_equation():
     assert T == pytest.approx(T_free + Z * u, rel=1e-12)
 
 
+@pytest.mark.parametrize(("twist", "omega", "u", "c_v"), [
+    (0.09, 100.0, 101.0, 0.0),      # spinning, tanh saturated: one closed-form step
+    (-0.05, -30.0, -31.0, 0.3),     # spinning backwards, bearing damping
+    (0.0011, 1.2e-4, 2.4e-4, 0.0),  # held at standstill by T_r tanh(w/eps)
+    (0.078, 0.0153, 2.96, 0.0),     # break-away: step-doubled closed-form substeps
+    (0.0, 0.0, 0.0501, 0.1),        # starting from rest
+])
+@pytest.mark.parametrize("h", [1e-4, 1e-3])
+def test_closed_form_shaft_step_matches_a_tight_integration(twist, omega, u, c_v, h):
+    model = dt.ShaftModel(u, 0.2, 460.0, 0.01, 5e3, 10.0, c_v)
+    start = dt.ShaftState(1.0, twist, omega, 0.5, 1.0, 2.0, 3.0, 0.0, h=2e-5)
+    got = dt.linear_exact_advance(start, 1.0 + h, model, 1e-6)
+    ref = dt.ros2_advance(start, 1.0 + h, model, 1e-10)
+    assert got is not None and got.t == 1.0 + h and got.h == start.h
+    # within ten times the tolerance the step was asked for (rtol 1e-6, speed atol rtol eps)
+    assert got.twist == pytest.approx(ref.twist, rel=1e-5, abs=1e-9)
+    assert got.omega == pytest.approx(ref.omega, rel=1e-5, abs=1e-7)
+    for name in ("angle", "W_drive", "W_res", "W_damp", "impulse"):
+        assert getattr(got, name) == pytest.approx(getattr(ref, name), rel=1e-5, abs=1e-7)
+    # the energy balance of the step: kinetic + spring = W_drive - W_res - W_damp + start
+    def energy(s):
+        return 0.5 * 0.2 * s.omega ** 2 + 0.5 * 5e3 * s.twist ** 2 - s.W_drive + s.W_res \
+            + s.W_damp
+    assert energy(got) == pytest.approx(energy(start), abs=1e-9 * (1.0 + abs(got.W_drive)))
+
+
+def test_closed_form_shaft_step_refuses_what_it_cannot_take():
+    model = dt.ShaftModel(1e3, 0.2, 460.0, 0.01, 5e3, 10.0, 0.0)
+    start = dt.ShaftState(0.0, 0.0, 0.0, 0.0)
+    assert dt.linear_exact_advance(start, 0.0, model, 1e-6) is None  # no step
+    # a violent break-away within one step needs more substeps than the budget: ROS2 takes it
+    assert dt.linear_exact_advance(start, 1e-1, model, 1e-12) is None
+
+
+def test_the_one_pass_outputs_are_the_single_values():
+    slave = _drivetrain_slave()
+    slave._set_one(next(v for v in slave.catalogue if v.name == "omega_hub"), 20.0)
+    assert slave.do_step(0.0, 1e-3)
+    by_vr = {v.value_reference: v for v in slave.catalogue}
+    pairs = list(slave._output_values())
+    assert {by_vr[vr].name for vr, _ in pairs} == {v.name for v in slave.catalogue
+                                                   if v.causality == "output"}
+    for vr, value in pairs:
+        assert value == slave._value_of(by_vr[vr]), by_vr[vr].name
+
+
 def _drivetrain_slave() -> dt.DrivetrainInertiaSlave:
     slave = dt.DrivetrainInertiaSlave(instance_name="s", resources=str(ROOT / "fmu_src"),
                                       visible=False)
