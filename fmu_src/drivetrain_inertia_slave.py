@@ -381,7 +381,9 @@ def _linear_step(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
     W_res = L_c int w + R int w^2, W_damp = c int (w - u)^2 (the energy balance of the
     linearised shaft holds exactly).  Accepted when the linearisation's error bound over the
     step, dL = max|loss''| B^2 / 2 with B = sum_i |beta_i| min(2, |mu_i| h) >= |w(t) - w0|
-    (Re mu_i <= 0), moves the speed by at most dL h / I <= rtol eps / 10: the load spinning
+    (Re mu_i <= 0), moves the speed by at most rtol eps / 10 and the twist by at most a tenth
+    of ROS2's twist tolerance (the responses to a force dL held over the step: speed
+    <= dL min(h, 1/|mu_1 - mu_2| for real mu) / I, twist <= dL min(h^2/2I, 2/k)): the load spinning
     (tanh saturated, loss'' ~ 0) and the load held at standstill (w barely moving); without
     ``checked`` the step is taken regardless.  Nearly equal eigenvalues are nudged apart as
     in :func:`_matrix_phis`.  The ROS2 substep size ``state.h`` is carried over unchanged."""
@@ -395,8 +397,8 @@ def _linear_step(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
     L_c = T_r * sgn - R_tanh * w0  # loss(w0) - R w0
     a21, a22 = k / inertia, -(c + R) / inertia
     disc = 0.25 * a22 * a22 - a21
-    if disc >= 0.0:  # real: the larger root from its product a21 (no cancellation)
-        mu2 = complex(0.5 * a22 - math.copysign(math.sqrt(disc), a22))
+    if disc >= 0.0:  # real: the smaller root from the product a21 (no cancellation)
+        mu2 = complex(0.5 * a22 + math.copysign(math.sqrt(disc), a22))
         mu1 = a21 / mu2
     else:
         root = 1j * math.sqrt(-disc)
@@ -415,8 +417,15 @@ def _linear_step(state: ShaftState, t_end: float, model: ShaftModel, rtol: float
     reach = abs(v1_w) * min(2.0, abs(mu1) * h) + abs(v2_w) * min(2.0, abs(mu2) * h)
     curvature = T_r / (eps * eps) * _tanh_curvature_bound((w0 - reach) / eps,
                                                           (w0 + reach) / eps)
-    if checked and not 0.5 * curvature * reach * reach * h / inertia <= 0.1 * rtol * eps:
-        return None
+    if checked:
+        # speed response to a force held over t <= h: <= t / I, and for real eigenvalues
+        # <= 1 / (I |mu_1 - mu_2|); twist response <= min(h^2 / 2I, 2 / k) (static 1/k)
+        loss_error = 0.5 * curvature * reach * reach
+        gain_w = (min(h, 1.0 / abs(gap)) if disc >= 0.0 else h) / inertia
+        gain_th = min(0.5 * h * h / inertia, 2.0 / k)
+        if not (loss_error * gain_w <= 0.1 * rtol * eps
+                and loss_error * gain_th <= 0.1 * rtol * max(T_r, 1.0) / k):
+            return None
     e1, e2 = cmath.exp(mu1 * h), cmath.exp(mu2 * h)
     p1, p2 = h * _phi1(mu1 * h), h * _phi1(mu2 * h)
     twist = th_star + (e1 * v1_th + e2 * v2_th).real
