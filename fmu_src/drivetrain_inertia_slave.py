@@ -471,8 +471,9 @@ def linear_exact_advance(state: ShaftState, t_end: float, model: ShaftModel,
     for _ in range(MAX_EXP_SUBSTEPS):
         remaining = t_end - t
         if remaining <= 1e-14 * max(1.0, abs(t_end)):
-            cur.t = t_end
-            return cur
+            out = ShaftState.from_tuple(cur.as_tuple())
+            out.t = t_end
+            return out
         end = t + H if H < remaining else t_end
         full = _linear_step(cur, end, model, rtol, False)
         half = _linear_step(cur, t + 0.5 * (end - t), model, rtol, False)
