@@ -25,11 +25,17 @@ the linearly implicit interface equation (:func:`coupling_torque`): stable at an
 Jacobi or Gauss-Seidel master (``wetclutch_core.cosim.stability``).  A step larger than the
 coupling supports (:data:`COUPLING_FILE`, written at build time) is refused with fmi2Error.
 
-Integration: the L-stable two-stage Rosenbrock method ROS2 (Verwer et al., SIAM J. Sci.
+Integration: in closed form (:func:`linear_exact_advance`): the shaft with its loss linearised
+at the step's start is linear with constant coefficients, so the step and every quadrature are
+sums of exponentials of the 2x2 system's eigenvalues, taken in one piece where an a-priori
+bound puts the linearisation error below a tenth of the tolerance (the load spinning or held at
+standstill: nearly every step), else in step-doubled exponential Rosenbrock-Euler substeps (the
+break-away).  Where that does not reach the tolerance within its substep budget, the
+L-stable two-stage Rosenbrock method ROS2 (Verwer et al., SIAM J. Sci.
 Comput. 20, 1999; gamma = 1 + 1/sqrt 2) with its embedded first-order solution for step-size
 control (the step factor and its SAFETY / MIN_FACTOR / MAX_FACTOR are the core solver's,
 ``wetclutch_core/step_control.py``, shipped in the FMU as ``wetclutch_step_control.py``), on
-(theta, w) with the exact 2x2 Jacobian; the angle and the work integrals are
+(theta, w) with the exact 2x2 Jacobian, takes the step; the angle and the work integrals are
 quadratures (the lower-triangular rows of the Jacobian).  L-stability matters at standstill,
 where d(T_r sgn)/dw = T_r / shaft_speed_eps makes the load equation stiff (lambda ~ -2e5 1/s).
 
