@@ -98,23 +98,14 @@ def sliding_capacity_ratio(params: ClutchParameters, result) -> float:
     can reach lock-up is the sliding capacity's question, and the smallest over the speeds it
     must pass through is the conservative answer.
     """
-    from wetclutch_core.model import Slot, pack_parameters
-    from wetclutch_core.physics.friction import friction_coefficient
-    from wetclutch_core.physics.friction_shape import pressure_factor
+    from wetclutch_core.studies.objective import capacity_ratio
 
     t = result.times
     k = min(int(np.searchsorted(t, result.scenario.release_time)) - 1, t.size - 1)
     clamp = float(result["clamp_force"][max(k, 0)])
     if clamp <= 0.0 or params.T_r <= 0.0:
         return 0.0 if params.T_r > 0.0 else math.inf
-    P_asp = clamp / params.friction_area
-    coefficients = pack_parameters(params)[Slot.friction_coefficients:]
-    g = pressure_factor(P_asp, params.friction_pressure_exponent,
-                        params.friction_pressure_reference, params.friction_pressure_sharpness)[0]
-    f = min(friction_coefficient(coefficients, float(result.scenario.T_oil), v, P_asp)
-            for v in CAPACITY_SPEEDS) * g
-    moment = 2.0 * math.pi / 3.0 * (params.R_o**3 - params.R_i**3)
-    return params.n_pairs * moment * f * P_asp / params.T_r
+    return capacity_ratio(params, clamp, float(result.scenario.T_oil), CAPACITY_SPEEDS)
 
 
 def envelope_maps(params: ClutchParameters, base_oil_c: float,

@@ -172,20 +172,29 @@ def holding_capacity_ratio(params: ClutchParameters, engaged_result,
     F = F_end - (p_max - p) A_p.  With all of it carried by the asperities, P = F / A_n and
     the capacity is n (2 pi/3)(R_o^3 - R_i^3) f_c(T, v=0, P) P.
     """
-    from wetclutch_core.model import Slot, pack_parameters
-    from wetclutch_core.physics.friction import friction_coefficient
-    from wetclutch_core.physics.friction_shape import pressure_factor
-
     t = engaged_result.times
     k = min(int(np.searchsorted(t, 1.9)), t.size - 1)
     p_max = float(engaged_result["p_control"][k])
     clamp = float(engaged_result["clamp_force"][k]) - (p_max - pressure) * params.A_p
     if clamp <= 0.0:
         return 0.0
+    return capacity_ratio(params, clamp, float(engaged_result.scenario.T_oil), (0.0,))
+
+
+def capacity_ratio(params: ClutchParameters, clamp: float, T_oil: float,
+                   speeds: tuple[float, ...]) -> float:
+    """Torque capacity over T_r with the clamp force ``clamp`` [N] carried by the asperities
+    (P = clamp / A_n): n (2 pi/3)(R_o^3 - R_i^3) f_c(T_oil, v, P) g(P) P, f_c at the smallest
+    over the sliding ``speeds`` [m/s] (MODEL.md 4-5; g the pressure factor of 11c, 1 when off).
+    """
+    from wetclutch_core.model import Slot, pack_parameters
+    from wetclutch_core.physics.friction import friction_coefficient
+    from wetclutch_core.physics.friction_shape import pressure_factor
+
     P_asp = clamp / params.friction_area
     packed = pack_parameters(params)
-    f0 = friction_coefficient(packed[Slot.friction_coefficients:],
-                              float(engaged_result.scenario.T_oil), 0.0, P_asp)
+    f0 = min(friction_coefficient(packed[Slot.friction_coefficients:], T_oil, v, P_asp)
+             for v in speeds)
     # MODEL.md 11c: the pressure factor of the friction coefficient (1 when off)
     f0 *= pressure_factor(P_asp, params.friction_pressure_exponent,
                           params.friction_pressure_reference,
