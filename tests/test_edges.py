@@ -467,6 +467,8 @@ def test_item_4_a_sweep_result_on_a_full_disk_keeps_its_rows_and_prints_them(
 
 
 def test_item_1_two_sweep_processes_on_one_out_the_second_is_refused(tmp_path):
+    import signal
+
     from wetclutch_core.studies.sweep.store import lock_path
 
     out = tmp_path / "c.csv"
@@ -474,18 +476,25 @@ def test_item_1_two_sweep_processes_on_one_out_the_second_is_refused(tmp_path):
             "--force", "--t-end", "0.4", "--workers", "0", "--no-progress"]
     first = subprocess.Popen(base + ["--rpm", "888:2488:60"], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    paused = False
     try:
-        for _ in range(600):  # until the first one holds the lock
+        for _ in range(1200):  # until the first one holds the lock
             if lock_path(out).exists() or first.poll() is not None:
                 break
-            time.sleep(0.05)
+            time.sleep(0.01)
+        # hold the first sweep still while the second starts: the overlap does not depend on
+        # how fast this machine runs 60 points against how fast it starts a Python process
+        first.send_signal(signal.SIGSTOP)
+        paused = True
+        overlapped = first.poll() is None and lock_path(out).exists()
         second = subprocess.run(base + ["--rpm", "1000,1100"], capture_output=True,
                                 text=True, cwd=tmp_path, timeout=120)
-        overlapped = first.poll() is None
     finally:
+        if paused:
+            first.send_signal(signal.SIGCONT)
         first_out, first_err = first.communicate(timeout=300)
+    assert overlapped, "the first sweep ended before it held the lock: no overlap tested"
     assert first.returncode == 0, first_err
-    assert overlapped, "the first sweep ended before the second started: no overlap tested"
     assert second.returncode == 2 and str(lock_path(out)) in second.stderr
     import csv
 
