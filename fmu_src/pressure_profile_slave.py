@@ -14,10 +14,16 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from array import array
 from pathlib import Path
 from typing import Any
 
 from wetclutch_fmu_common import (
+    MODE_STEP,
+    NATIVE_BUILTIN,
+    PYTHON_STEP_VARIABLE,
+    TIME_MATCH_RTOL,
     CatalogueVariable,
     ProjectSlave,
     RealVariablesOnly,
@@ -91,6 +97,29 @@ class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
         self._open_instance(MODEL_IDENTIFIER, "1.0", build_catalogue(default_profile()),
                             start_value=float)
         self._t = 0.0
+        # the compiled step (built into the FMU binary, fmu_src/c/fmi2_native.c: builtin 1)
+        self._native_state = array("d", [0.0, TIME_MATCH_RTOL])  # t, time rtol
+        by_name = {v.name: v.value_reference for v in self._catalogue}
+        self._native_context = array("q", [self._native_state.buffer_info()[0]]
+                                     + [by_name[n] for n in PROFILE_FIELDS + ("p_control",)])
+
+    #: the number of this FMU's step in the binary's builtin steps
+    NATIVE_STEP_NUMBER = 1
+
+    def native_step(self) -> tuple[int, ...]:
+        if os.environ.get(PYTHON_STEP_VARIABLE, "").strip() == "1":
+            return ()
+        return (NATIVE_BUILTIN, self.NATIVE_STEP_NUMBER,
+                self._native_context.buffer_info()[0])
+
+    def _native_take_over(self) -> bool:
+        if self._mode != MODE_STEP:
+            return False
+        self._native_state[0] = self._t
+        return True
+
+    def _native_give_back(self) -> None:
+        self._t = self._native_state[0]
 
     def _value_of(self, var: CatalogueVariable) -> float:
         if var.causality != "output":

@@ -52,16 +52,24 @@ TIME_MATCH_RTOL = 1e-9
 #: variable from memory and writes fmi2SetReal of a fast input into it; the slave reads the
 #: inputs the C binary wrote (:meth:`ProjectSlave._pull_inputs`) when it is next entered and
 #: writes every value after each call that changes one.
-BUFFER_LAYOUT_VERSION = 1
+BUFFER_LAYOUT_VERSION = 2
 ACCESS_READ = 1       # the buffer holds the variable's value
 ACCESS_FAST_SET = 2   # a Real input the C binary may set into the buffer (finite, in [lo, hi])
 ACCESS_OUTPUT = 4     # an output: served only while CONTROL_VALID is set
 #: kind codes of the buffer's kind array (an Enumeration is read as an Integer)
 KIND_CODE = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2}
 #: control slots: outputs current / fast sets allowed (mode) / inputs written by C since the
-#: slave last read them / number of Python refreshes the C binary asked for (statistics)
-CONTROL_VALID, CONTROL_SET_OK, CONTROL_PENDING, CONTROL_REFRESHES = range(4)
-N_CONTROL = 4
+#: slave last read them / number of refreshes the C binary asked for (statistics) / the
+#: compiled step holds the model (armed) / number of steps it took (statistics)
+(CONTROL_VALID, CONTROL_SET_OK, CONTROL_PENDING, CONTROL_REFRESHES, CONTROL_NATIVE,
+ CONTROL_NATIVE_STEPS) = range(6)
+N_CONTROL = 6
+#: kinds of :meth:`ProjectSlave.native_step`'s answer: a C function's address, or the number
+#: of a step built into the FMU binary (fmu_src/c/fmi2_native.c)
+NATIVE_ADDRESS, NATIVE_BUILTIN = 1, 2
+#: an environment variable that, set to 1 at instantiation, keeps every step in Python (a
+#: diagnostic: the compiled step and the Python step give the same numbers)
+PYTHON_STEP_VARIABLE = "WETCLUTCH_FMU_PYTHON_STEP"
 
 #: pythonfmu variable class of each catalogue kind (pythonfmu 0.7 writes an enumeration as an
 #: Integer; build_fmu.py retags it in modelDescription.xml).
@@ -157,6 +165,7 @@ class ProjectSlave(Fmi2Slave):
             cls._get_fmu_state = _get_fmu_state
         if set_state is not None:
             def _set_fmu_state(self, state, _set=set_state):
+                self._native_pull()
                 self._buf_control[CONTROL_PENDING] = 0  # the state replaces pending inputs
                 try:
                     return _set(self, state)
@@ -226,6 +235,46 @@ class ProjectSlave(Fmi2Slave):
                                                self._buf_access, self._buf_lo, self._buf_hi,
                                                self._buf_control)))
 
+    # -- the compiled step (docs/FMU.md, "Compiled steps") -----------------------------------
+    def native_step(self) -> tuple[int, ...]:
+        """What the C binary reads once per instance: (kind, function, context) of a step it
+        may take without Python (``NATIVE_ADDRESS``: the function's address, called as
+        ``int32 f(double t, double h, const int64* context, double* values, int64* control)``;
+        ``NATIVE_BUILTIN``: the number of a step built into the binary), or () for none.
+        The binary calls it only while the control slot CONTROL_NATIVE is set
+        (:meth:`_native_arm`); it answers 0 when it took the step (outputs written, outputs
+        valid) and anything else, with the model untouched, to send the step to
+        :meth:`do_step`."""
+        return ()
+
+    def _native_take_over(self) -> bool:
+        """Give the compiled step the model's state now (a subclass with one); False: not
+        possible now (the steps stay in Python)."""
+        return False
+
+    def _native_give_back(self) -> None:
+        """Take the model's state back from the compiled step (a subclass with one)."""
+
+    def _native_arm(self) -> None:
+        """After a step taken in Python: let the compiled step take the next ones."""
+        control = self._buf_control
+        if (control[CONTROL_NATIVE] or self._mode != MODE_STEP or not control[CONTROL_VALID]
+                or control[CONTROL_PENDING]):
+            return
+        try:
+            if self._native_take_over():
+                control[CONTROL_NATIVE] = 1
+        except Exception as exc:
+            self._event(f"compiled step not armed: {exc!r}")
+
+    def _native_pull(self) -> None:
+        """Before any Python code of the slave runs: the model's state back from the compiled
+        step, if it holds it."""
+        control = self._buf_control
+        if control[CONTROL_NATIVE]:
+            control[CONTROL_NATIVE] = 0
+            self._native_give_back()
+
     @property
     def _mode(self) -> str:
         return self._mode_name
@@ -240,6 +289,7 @@ class ProjectSlave(Fmi2Slave):
         """Take over the inputs the C binary set into the buffer since the last call (each
         finite and within the variable's min/max: the C binary sends any other value through
         set_real).  Called first by every entry point of the slave."""
+        self._native_pull()
         control = self._buf_control
         if not control[CONTROL_PENDING]:
             return
@@ -521,12 +571,14 @@ class ProjectSlave(Fmi2Slave):
             return False
         finally:
             self._push_outputs()  # the one write of the step: the C binary serves the gets
+            self._native_arm()
 
     def get_last_successful_time(self) -> float:
         """fmi2GetRealStatus(fmi2LastSuccessfulTime) (called by the project's C binary): the
         time the model's state is at; after a discarded or refused doStep that is the start
         of that step.  Before initialization: the start time."""
         try:
+            self._native_pull()
             return float(self._fmu_time())
         except Exception:  # no model state yet
             return float(self._start_time)

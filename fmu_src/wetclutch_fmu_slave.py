@@ -46,6 +46,9 @@ from wetclutch_core_locator import load_core
 from wetclutch_fmu_common import (
     CONTROL_VALID,
     MODE_STEP,
+    NATIVE_ADDRESS,
+    PYTHON_STEP_VARIABLE,
+    TIME_MATCH_RTOL,
     CatalogueVariable,
     EnumerationType,
     ProjectSlave,
@@ -284,6 +287,58 @@ class WetClutchSlave(ProjectSlave):
         self._hub_vrs = np.array([by_name[n] for n in self._HUB_OUTPUTS], dtype=np.intp)
         self._hub_inputs = np.zeros(N_INPUTS)
         self._hub_work: tuple | None = None
+        self._native = self._compiled_step(by_name)
+
+    # -- the compiled step (wetclutch_core.fmu_step; docs/FMU.md, "Compiled steps") ----------
+    def _compiled_step(self, by_name: dict[str, int]):
+        """The compiled doStep's arrays for this instance, or None (every step in Python:
+        asked for with WETCLUTCH_FMU_PYTHON_STEP=1, or the compiled step is not available)."""
+        import os
+
+        if os.environ.get(PYTHON_STEP_VARIABLE, "").strip() == "1":
+            self._event(f"{PYTHON_STEP_VARIABLE}=1: every step in Python")
+            return None
+        try:
+            from wetclutch_core.fmu_step import CompiledStep
+            from wetclutch_core.interface import INPUT_NAMES
+
+            if sorted(self._input_names) != sorted(INPUT_NAMES):
+                return None
+            stepper = Stepper(self._params)
+            return CompiledStep(
+                stepper.state.y.size, stepper._P.size, [by_name[n] for n in INPUT_NAMES],
+                self._out_vrs, self._out_idx, self._vr_power_loss, self._vr_engaged,
+                self._hub_vrs, self._params.n_pairs, len(self._catalogue), TIME_MATCH_RTOL)
+        except Exception as exc:  # the steps stay in Python (correct, slower)
+            self._event(f"compiled step not available ({exc!r}): every step in Python")
+            return None
+
+    def native_step(self) -> tuple[int, ...]:
+        native = self._native
+        if native is None:
+            return ()
+        return (NATIVE_ADDRESS, native.address, native.context_address)
+
+    def _native_take_over(self) -> bool:
+        stepper = self._stepper
+        if (self._native is None or stepper is None or self._inputs_changed
+                or self._applied_to is not stepper):
+            return False
+        from wetclutch_core.interface import INPUT_NAMES
+
+        self._native.arm(stepper, {n: self._values[n] for n in INPUT_NAMES},
+                         float(self._values["engaged_slip_fraction"]))
+        self._native_stepper = stepper
+        return True
+
+    def _native_give_back(self) -> None:
+        stepper = self._native_stepper
+        applied = self._native.pull(stepper)
+        self._values.update(applied)
+        self._stepper = stepper
+        self._applied_to = stepper
+        self._inputs_changed = False
+        self._outputs = None
 
     # -- the core objects ---------------------------------------------------------------------
     def _solver_options(self) -> SolverOptions:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: files whose module globals the compiled kernels read (numba freezes them at compile time)
-KERNEL_SOURCES = ("physics/*.py", "model.py", "state.py", "linalg.py", "solver.py",
+KERNEL_SOURCES = ("physics/*.py", "model.py", "state.py", "linalg.py", "solver.py", "fmu_step.py",
                   "step_control.py", "parameters.py", "interface.py", "units.py")
 
 
@@ -102,6 +102,11 @@ def warm_cache() -> dict[str, float]:
     stepper.output_vector()
     stepper.outputs()
     times["stepper"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    from wetclutch_core import fmu_step  # the clutch FMU's compiled doStep (a numba cfunc)
+
+    assert fmu_step.clutch_step.address
+    times["fmu_step"] = time.perf_counter() - t0
     return times
 
 

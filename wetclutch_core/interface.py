@@ -291,6 +291,13 @@ def _check_spec(var: InputVariable) -> tuple:
 _CHECK_SPECS = {v.name: _check_spec(v) for v in INPUTS}
 
 
+def check_spec(name: str) -> tuple:
+    """The envelope of input ``name`` as plain numbers: (lower, lower inclusive, upper, upper
+    inclusive, warn below, warn above, the shaft-mode codes that use it).  A value passes
+    :func:`check_operating_point` without a warning iff it is inside both bands."""
+    return _CHECK_SPECS[name]
+
+
 def check_operating_point(values: Mapping[str, Any],
                           shaft_mode: ShaftMode = ShaftMode.OWN) -> list[str]:
     """Check the inputs ``values`` (SI, by name) used in ``shaft_mode`` against the envelope.

@@ -473,6 +473,18 @@ class Stepper:
         self._held = (given, tuple(warnings), mode == ShaftMode.IMPOSED_SPEED)
         return warnings
 
+    def adopt_inputs(self, U: np.ndarray, given: dict[str, float]) -> None:
+        """Hold ``U`` as the inputs that ``set_inputs(**given, shaft_mode=...)`` in the held
+        shaft mode made (the compiled FMU step, ``fmu_step``, applies inputs itself: the
+        stepper takes its result over without checking again)."""
+        if U.shape != (N_INPUTS,):
+            raise ValueError("adopt_inputs: U has the wrong size")
+        mode = ShaftMode(int(U[U_SHAFT_MODE]))
+        self.inputs = U
+        key = (given["p_control"], given["omega_in"], given["T_oil"], given["omega_out_ext"],
+               given["T_load"], mode)
+        self._held = (key, (), mode == ShaftMode.IMPOSED_SPEED)
+
     @property
     def shaft_mode(self) -> ShaftMode:
         """The shaft mode of the held inputs."""

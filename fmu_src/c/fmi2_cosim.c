@@ -647,6 +647,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     (void)noSetFMUStatePriorToCurrentPoint;
     Instance* inst = instance_of(c);
     if (!inst) return fmi2Error;
+    if (native_try(inst, currentCommunicationPoint, communicationStepSize)) {
+        /* an ordinary step, taken by the compiled step: no Python, nothing to log */
+        inst->tracked_time = currentCommunicationPoint + communicationStepSize;
+        inst->last_step_status = fmi2OK;
+        return fmi2OK;
+    }
     const PyApi* py = inst->py;
     int gil = py->PyGILState_Ensure();
     PyObject* args = py->Py_BuildValue("(dd)", currentCommunicationPoint, communicationStepSize);

@@ -16,6 +16,8 @@
 #define WETCLUTCH_FMI2_INSTANCE_H
 
 #include "fmi2Functions.h"
+
+#include <stdint.h>
 #include "python_runtime.h"
 
 #define INSTANCE_MAGIC 0x57434c55u /* "WCLU": guards against foreign pointers */
@@ -27,11 +29,12 @@
    `values` without entering Python while the outputs are current (control[0]); fmi2SetReal of
    fast inputs (finite, within [lo, hi], a mode that allows it: control[1]) writes into it and
    flags control[2] for the slave, which takes the inputs over when next entered. */
-#define BUFFER_LAYOUT_VERSION 1
+#define BUFFER_LAYOUT_VERSION 2
 #define ACCESS_READ 1
 #define ACCESS_FAST_SET 2
 #define ACCESS_OUTPUT 4
-enum { CONTROL_VALID = 0, CONTROL_SET_OK = 1, CONTROL_PENDING = 2, CONTROL_REFRESHES = 3 };
+enum { CONTROL_VALID = 0, CONTROL_SET_OK = 1, CONTROL_PENDING = 2, CONTROL_REFRESHES = 3,
+       CONTROL_NATIVE = 4, CONTROL_NATIVE_STEPS = 5 };
 
 typedef struct {
     size_t n;                       /* 0: no buffer (a slave without one): every call is Python */
@@ -43,7 +46,31 @@ typedef struct {
     long long* control;
 } ValueBuffer;
 
+/* The slave's compiled step (ProjectSlave.native_step; docs/FMU.md, "Compiled steps"): a
+   doStep(t, h) -- or, with h = 0, a refresh of the outputs after a set -- taken without Python
+   while the slave has armed it (control[CONTROL_NATIVE]).  It answers 0 when it took the step
+   (outputs written and valid), anything else with the model untouched: the call then goes to
+   the slave's Python method as before. */
+typedef int32_t (*NativeStepFn)(double t, double h, const int64_t* context, double* values,
+                                long long* control);
+enum { NATIVE_ADDRESS = 1, NATIVE_BUILTIN = 2 };
 typedef struct {
+    NativeStepFn fn;                /* NULL: no compiled step, every call goes to Python */
+    const int64_t* context;
+} NativeStep;
+
+typedef struct Instance Instance;
+
+/* The compiled step built into the binary with number `id` (fmi2_native.c), or NULL. */
+NativeStepFn native_builtin(long id);
+
+/* Read the slave's compiled step (none if it has no native_step() or answers ()).  GIL held. */
+void native_attach(Instance* inst);
+
+/* Try the compiled step: 1 = taken (outputs in the buffer), 0 = go to Python. No GIL needed. */
+int native_try(Instance* inst, double t, double h);
+
+struct Instance {
     unsigned magic;
     const PyApi* py;
     char* instance_name;
@@ -71,7 +98,8 @@ typedef struct {
     fmi2Status last_step_status;
     ValueBuffer buffer;
     PyObject* refresh;              /* slave.refresh_values: stale outputs -> buffer */
-} Instance;
+    NativeStep native;
+};
 
 typedef struct {
     unsigned magic;

@@ -76,6 +76,7 @@ void value_buffer_attach(Instance* inst)
     }
     inst->buffer = b;
     inst->refresh = refresh; /* the slave object keeps the arrays alive */
+    native_attach(inst);
 }
 
 void value_buffer_detach(Instance* inst)
@@ -83,6 +84,7 @@ void value_buffer_detach(Instance* inst)
     if (inst->refresh) inst->py->Py_DecRef(inst->refresh);
     inst->refresh = NULL;
     memset(&inst->buffer, 0, sizeof(inst->buffer));
+    memset(&inst->native, 0, sizeof(inst->native));
 }
 
 /* 1 when every vr can be served from memory now, 0 if not; *stale: some output was not current. */
@@ -129,7 +131,12 @@ static int buffer_try_get(Instance* inst, int kind, const fmi2ValueReference vr[
         return 1;
     }
     if (!stale || !inst->refresh) return 0;
-    /* outputs stale after a set: one refresh, then from memory */
+    /* outputs stale after a set: the compiled refresh, else one refresh in Python */
+    if (native_try(inst, 0.0, 0.0) && buffer_can_get(b, kind, vr, nvr, &stale)) {
+        buffer_get(b, kind, vr, nvr, out);
+        *status = fmi2OK;
+        return 1;
+    }
     const PyApi* py = inst->py;
     int gil = py->PyGILState_Ensure();
     PyObject* result = py->PyObject_CallObject(inst->refresh, NULL);
