@@ -44,7 +44,8 @@ PROFILE_SLAVE = FMU_SRC / "pressure_profile_slave.py"
 #: Shipped in the resources of every FMU: the exit-time workaround for pythonfmu 0.7 and the FMI
 #: layer every slave builds on (ProjectSlave).
 SHARED_FMU_MODULES = [FMU_SRC / "pythonfmu_exit_guard.py", FMU_SRC / "wetclutch_fmu_common.py"]
-#: Shipped in the clutch FMU's resources: how it finds wetclutch_core (installed or bundled).
+#: Shipped in the clutch and drivetrain FMUs' resources: how they find wetclutch_core (installed
+#: or bundled).
 CORE_LOCATOR = FMU_SRC / "wetclutch_core_locator.py"
 #: The core's step-size control (wetclutch_core/step_control.py of the imported package, like the
 #: clutch's bundle), shipped in the drivetrain FMU under this module name: its integrator shares
@@ -246,27 +247,24 @@ def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str
 
 
 def _core_files_needed() -> list[str]:
-    """The wetclutch_core modules the clutch slave imports, found in a clean interpreter."""
+    """The wetclutch_core modules the FMUs load, found in a clean interpreter: those the
+    clutch slave imports and the drivetrain's kernels (the two FMUs bundle the same core, so
+    that in one process either can load it first and both find their modules)."""
     code = ("import sys; sys.path.insert(0, sys.argv[1]); import wetclutch_fmu_slave; "
+            "import wetclutch_core.cosim.shaft_kernel; "
             "import wetclutch_core_locator as loc; print('\\n'.join(loc.core_module_files()))")
     done = subprocess.run([sys.executable, "-c", code, str(FMU_SRC)], capture_output=True,
                           text=True, check=True)
     return [line for line in done.stdout.splitlines() if line.strip()]
 
 
-def _stage_clutch_resources(staging: Path) -> list[Path]:
-    """Files that go into the clutch FMU's resources/ beside the slave module.
-
-    - the core locator, a bundled copy of the wetclutch_core modules the slave imports, and the
-      parameter sets;
-    - their list and source digest, so the slave can tell whether the installed package has
-      the same sources (then it is used: its numba cache is warm);
-    - the default parameter set, so the runtime start values are those in modelDescription.xml.
-    """
+def _stage_core(staging: Path) -> list[Path]:
+    """The core locator, a bundled copy of the wetclutch_core modules the FMUs load (with
+    numba's warm cache) and the parameter sets, and their list and source digest, so that a
+    slave can tell whether the installed package has the same sources (then it is used: its
+    numba cache is warm).  The same in the clutch and the drivetrain FMU."""
     import wetclutch_core
-    from wetclutch_core.parameters import to_toml
 
-    slave_module = _import_fmu_module("wetclutch_fmu_slave")
     locator = _import_fmu_module("wetclutch_core_locator")
     core_dir = Path(wetclutch_core.__file__).resolve().parent
     files = _core_files_needed()
@@ -281,12 +279,23 @@ def _stage_clutch_resources(staging: Path) -> list[Path]:
     manifest.write_text(json.dumps({
         "package": "wetclutch_core", "version": wetclutch_core.__version__, "files": files,
         "source_sha256": digest}, indent=2) + "\n", encoding="utf-8")
+    return [CORE_LOCATOR, bundle.parent, manifest]
+
+
+def _stage_clutch_resources(staging: Path) -> list[Path]:
+    """Files that go into the clutch FMU's resources/ beside the slave module: the core
+    (:func:`_stage_core`) and the default parameter set, so the runtime start values are those
+    in modelDescription.xml."""
+    from wetclutch_core.parameters import to_toml
+
+    slave_module = _import_fmu_module("wetclutch_fmu_slave")
+    files = _stage_core(staging)
     params_file = staging / slave_module.DEFAULT_PARAMETERS_FILE
     params_file.write_text(to_toml(slave_module.default_parameters(),
                                    {"name": "wetclutch FMU start values"},
                                    "Start values of the wetclutch FMU (written by build_fmu.py)"),
                            encoding="utf-8")
-    return [CORE_LOCATOR, bundle.parent, manifest, params_file]
+    return [*files, params_file]
 
 
 def _stage_json(module, content: dict) -> Callable[[Path], list[Path]]:
@@ -344,7 +353,8 @@ def build_system_clutch_fmu(out_dir: Path) -> Path:
 def build_drivetrain_fmu(out_dir: Path) -> Path:
     """Build ``drivetrain_inertia.fmu`` (compliant shaft + load) into ``out_dir``: its shaft
     parameters declared by wetclutch_core.cosim.driveline, start values from the default clutch
-    set; the core's step control shipped beside it."""
+    set; the core (:func:`_stage_core`: its numba kernels, ``cosim/shaft_kernel.py``, are the
+    step) and, for a plain-Python step without the package, its step control beside it."""
     from wetclutch_core.cosim.driveline import drivetrain_declarations
     from wetclutch_core.parameters import load_parameters
 
@@ -359,7 +369,7 @@ def build_drivetrain_fmu(out_dir: Path) -> Path:
         shutil.copy2(source.__file__, step_control)
         limits = staging / module.COUPLING_FILE  # the steps the coupling is stable at
         limits.write_text(json.dumps(default_step_limits(), indent=2) + "\n", encoding="utf-8")
-        return [*write_defaults(staging), step_control, limits]
+        return [*write_defaults(staging), step_control, limits, *_stage_core(staging)]
 
     return _build_project_fmu(out_dir, DRIVETRAIN_SLAVE, module, "DrivetrainInertiaSlave", stage)
 

@@ -52,14 +52,19 @@ get/set dispatch, communication-point checks, state framing) is
 
 from __future__ import annotations
 
-import cmath
 import json
 import math
+import os
+from array import array
 from pathlib import Path
 from typing import Any
 
 from wetclutch_fmu_common import (
+    CONTROL_NATIVE_STEPS,
+    CONTROL_REFRESHES,
     MODE_STEP,
+    NATIVE_ADDRESS,
+    PYTHON_STEP_VARIABLE,
     TIME_MATCH_RTOL,
     CatalogueVariable,
     ProjectSlave,
@@ -67,11 +72,6 @@ from wetclutch_fmu_common import (
     hex_floats,
     standard_log_categories,
 )
-
-try:  # the copy of wetclutch_core/step_control.py that build_fmu.py puts into the resources
-    from wetclutch_step_control import next_step_factor
-except ImportError:  # run from fmu_src/ (the build, the tests)
-    from wetclutch_core.step_control import next_step_factor
 
 MODEL_IDENTIFIER = "drivetrain_inertia"
 HERE = Path(__file__).resolve().parent
@@ -81,12 +81,6 @@ HERE = Path(__file__).resolve().parent
 DEFAULTS_FILE = "drivetrain_inertia_defaults.json"
 STATE_FORMAT = "drivetrain-shaft-fmu-state"
 STATE_VERSION = 4
-#: ROS2 coefficient gamma = 1 + 1/sqrt(2) (L-stable choice).
-ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
-#: Step-size exponent: the embedded (Euler) error estimate of ROS2 is O(h^2).
-ERROR_EXPONENT = -0.5
-#: Largest number of substeps in one communication step before the step is discarded.
-MAX_SUBSTEPS = 100_000
 #: Strictly positive lower bounds are written as this tiny FMI min (FMI has no open bound).
 POSITIVE_MIN = 1e-12
 #: Written by build_fmu.py: the largest communication steps the coupling supports (from the
@@ -237,7 +231,7 @@ class ShaftState:
 
 
 class ShaftModel:
-    """The parameters of one step and the right-hand side with its Jacobian."""
+    """The parameters of one step: the hub speed held, the load and the shaft."""
 
     __slots__ = ("hub", "inertia", "T_r", "eps", "k", "c", "damping")
 
@@ -250,358 +244,112 @@ class ShaftModel:
         """T_shaft = k theta + c (w_h - w)."""
         return self.k * twist + self.c * (self.hub - omega)
 
-    def rhs(self, twist: float, omega: float) -> tuple[float, ...]:
-        """(theta', w', phi', W_drive', W_res', W_damp', J') at (theta, w); J = int T_shaft dt."""
-        sgn = math.tanh(omega / self.eps)
-        loss = self.T_r * sgn + self.damping * omega
-        torque = self.shaft_torque(twist, omega)
-        rel = self.hub - omega
-        return (rel, (torque - loss) / self.inertia, omega, torque * self.hub, loss * omega,
-                self.c * rel * rel, torque)
-
-    def jacobian(self, twist: float, omega: float) -> tuple[float, ...]:
-        """d(w')/d theta, d(w')/dw and the quadratures' rows (d/d theta, d/dw) at (theta, w)."""
-        sgn = math.tanh(omega / self.eps)
-        dloss = self.T_r * (1.0 - sgn * sgn) / self.eps + self.damping
-        loss = self.T_r * sgn + self.damping * omega
-        return (self.k / self.inertia, -(self.c + dloss) / self.inertia,
-                self.k * self.hub, -self.c * self.hub, loss + omega * dloss,
-                -2.0 * self.c * (self.hub - omega), self.k, -self.c)
+    def as_tuple(self) -> tuple[float, ...]:
+        """The kernels' model tuple (u, I_load, T_r, eps, k, c, c_v)."""
+        return tuple(map(float, (self.hub, self.inertia, self.T_r, self.eps, self.k, self.c,
+                                 self.damping)))
 
 
-def _stage(rows: tuple[float, ...], r_th: float, r_w: float,
-           r_q) -> tuple[float, float, list[float]]:
-    """One ROS2 stage: solve (I - gh J) k = r for (theta, w), then the quadrature rows."""
-    gh, det, a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w, g_j_th, g_j_w = rows
-    k_th = ((1.0 - gh * a22) * r_th - gh * r_w) / det
-    k_w = (gh * a21 * r_th + r_w) / det
-    dq = (gh * k_w, gh * (g_wd_th * k_th + g_wd_w * k_w), gh * g_wr_w * k_w, gh * g_wc_w * k_w,
-          gh * (g_j_th * k_th + g_j_w * k_w))
-    return k_th, k_w, [r + d for r, d in zip(r_q, dq, strict=True)]
+# ---------------------------------------------------------------------------------------------
+# The kernels (wetclutch_core/cosim/shaft_kernel.py): compiled with numba where it works
+# ---------------------------------------------------------------------------------------------
+#: where the kernels' source lies in the FMU: the bundled core (wetclutch_core_locator)
+KERNEL_SOURCE = Path("wetclutch_core") / "cosim" / "shaft_kernel.py"
+
+
+def _plain_python_kernel():
+    """The kernels' source run as plain Python (no numba): the bundled core's copy, else the
+    installed package's."""
+    import importlib.util
+
+    import wetclutch_core_locator as locator
+
+    candidates = [HERE / locator.CORE_BUNDLE / KERNEL_SOURCE]
+    installed = locator._installed_core_dir()
+    if installed is not None:
+        candidates.append(installed.parent / KERNEL_SOURCE)
+    path = next((p for p in candidates if p.is_file()), None)
+    if path is None:
+        raise ImportError(f"the drivetrain kernels ({KERNEL_SOURCE}) are not in the FMU")
+    spec = importlib.util.spec_from_file_location("wetclutch_shaft_kernel_python", path)
+    module = importlib.util.module_from_spec(spec)
+    module.PURE_PYTHON = True  # read by the module: the decorators leave the functions alone
+    spec.loader.exec_module(module)
+    return module
+
+
+def load_kernel():
+    """(kernel module, how it runs): ``wetclutch_core.cosim.shaft_kernel`` compiled by numba
+    (the installed core, else the one bundled in the FMU: wetclutch_core_locator), or, when
+    that fails, the same source as plain Python (the same numbers; no compiled step)."""
+    try:
+        from wetclutch_core_locator import load_core
+
+        load_core()
+        from wetclutch_core.cosim import shaft_kernel
+
+        if not shaft_kernel.HAVE_NUMBA:
+            return shaft_kernel, "plain Python (numba is not available)"
+        shaft_kernel.warm()  # compiles (or loads the cache) now, not at the first step
+        return shaft_kernel, "compiled (numba)"
+    except Exception as exc:  # the steps in plain Python: correct, slower
+        return _plain_python_kernel(), f"plain Python ({exc!r})"
+
+
+_K, KERNEL_NOTE = load_kernel()
+#: constants of the integrators (the kernels')
+ROS2_GAMMA, ERROR_EXPONENT, MAX_SUBSTEPS = _K.ROS2_GAMMA, _K.ERROR_EXPONENT, _K.MAX_SUBSTEPS
+MAX_EXP_SUBSTEPS, LOCKED_DAMPING = _K.MAX_EXP_SUBSTEPS, _K.LOCKED_DAMPING
+
+
+def _integration_state(state: ShaftState) -> tuple[float, ...]:
+    return tuple(map(float, state.as_tuple()[:10]))
 
 
 def ros2_advance(state: ShaftState, t_end: float, model: ShaftModel, rtol: float) -> ShaftState:
-    """Integrate from ``state.t`` to ``t_end`` with the hub speed held; return the new state.
-
-    ROS2: (1 - g h J) k1 = f(y), (1 - g h J) k2 = f(y + h k1) - 2 k1, y+ = y + h (3 k1 + k2)/2,
-    error = h (k1 + k2) / 2 (difference to the embedded Euler solution y + h k1), on
-    (theta, w) with the exact 2x2 Jacobian J = [[0, -1], [k/I, -(c + dloss/dw)/I]]; the
-    quadratures use their Jacobian rows (block lower-triangular system).  Raises
-    ArithmeticError on a non-finite result or when the substep budget is exhausted.
-    """
-    t, th, w = state.t, state.twist, state.omega
-    q = [state.angle, state.W_drive, state.W_res, state.W_damp, state.impulse]
-    span = t_end - t
-    h = state.h if state.h > 0.0 else span
-    atol_w = rtol * model.eps
-    atol_th = rtol * max(model.T_r, 1.0) / model.k
-    atol_phi = rtol * max(model.eps * span, 1e-12)
-    g = ROS2_GAMMA
-    rejected_before = False
-    for _ in range(MAX_SUBSTEPS):
-        remaining = t_end - t
-        if remaining <= 1e-14 * max(1.0, abs(t_end)):
-            return ShaftState(t_end, th, w, *q, state.torque_mean, h)
-        step = min(h, remaining)
-        f = model.rhs(th, w)
-        a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w, g_j_th, g_j_w = model.jacobian(th, w)
-        gh = g * step
-        # M = I - gh J = [[1, gh], [-gh a21, 1 - gh a22]]; quadrature rows: k_q = r_q + gh G k
-        det = 1.0 - gh * a22 + gh * gh * a21
-        rows = (gh, det, a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w, g_j_th, g_j_w)
-        k1_th, k1_w, k1_q = _stage(rows, f[0], f[1], f[2:])
-        f2 = model.rhs(th + step * k1_th, w + step * k1_w)
-        k2_th, k2_w, k2_q = _stage(rows, f2[0] - 2.0 * k1_th, f2[1] - 2.0 * k1_w,
-                                   [fq - 2.0 * k1 for fq, k1 in zip(f2[2:], k1_q, strict=True)])
-        err_th = 0.5 * step * (k1_th + k2_th) / (atol_th + rtol * abs(th))
-        err_w = 0.5 * step * (k1_w + k2_w) / (atol_w + rtol * abs(w))
-        err_phi = 0.5 * step * (k1_q[0] + k2_q[0]) / (atol_phi + rtol * abs(q[0]))
-        err = math.sqrt((err_th * err_th + err_w * err_w + err_phi * err_phi) / 3.0)
-        if not math.isfinite(err):
-            raise ArithmeticError(f"non-finite shaft state at t = {t!r} s")
-        if err <= 1.0:
-            t += step
-            th += 0.5 * step * (3.0 * k1_th + k2_th)
-            w += 0.5 * step * (3.0 * k1_w + k2_w)
-            q = [v + 0.5 * step * (3.0 * a + b) for v, a, b in zip(q, k1_q, k2_q, strict=True)]
-        accepted = err <= 1.0
-        factor = next_step_factor(err, accepted, rejected_before, ERROR_EXPONENT)
-        rejected_before = not accepted
-        # an accepted step clipped to t_end says nothing against the unclipped size h
-        h = max(h, step * factor) if (accepted and step < h) else step * factor
-    raise ArithmeticError(f"more than {MAX_SUBSTEPS} substeps between {state.t!r} and "
-                          f"{t_end!r} s")
-
-
-# ---------------------------------------------------------------------------------------------
-# The step in closed form where the shaft is linear to within the tolerance
-# ---------------------------------------------------------------------------------------------
-#: max |tanh''(x)| = 4 / (3 sqrt 3), at x = atanh(1/sqrt 3).
-TANH_CURVATURE_MAX = 4.0 / (3.0 * math.sqrt(3.0))
-TANH_CURVATURE_ARGMAX = math.atanh(1.0 / math.sqrt(3.0))
-#: Budget of closed-form substeps (three linearised steps each) in one communication
-#: step before ROS2 takes it instead.
-MAX_EXP_SUBSTEPS = 64
-
-
-def _phi1(z: complex) -> complex:
-    """phi1(z) = (e^z - 1) / z (series near 0)."""
-    if abs(z) < 1e-2:
-        return 1.0 + z * (0.5 + z * (1.0 / 6 + z * (1.0 / 24 + z / 120)))
-    return (cmath.exp(z) - 1.0) / z
-
-
-def _tanh_curvature(x: float) -> float:
-    """|tanh''(x)| = 2 |tanh x| sech^2 x."""
-    t = math.tanh(abs(x))
-    return 2.0 * t * (1.0 - t * t)
-
-
-def _tanh_curvature_bound(lo: float, hi: float) -> float:
-    """max |tanh''| over [lo, hi] (|tanh''| rises on [0, 0.658] and falls beyond)."""
-    if lo <= 0.0 <= hi:
-        return _tanh_curvature(min(max(-lo, hi), TANH_CURVATURE_ARGMAX))
-    a, b = sorted((abs(lo), abs(hi)))
-    if a <= TANH_CURVATURE_ARGMAX <= b:
-        return TANH_CURVATURE_MAX
-    return _tanh_curvature(b if b <= TANH_CURVATURE_ARGMAX else a)
-
-
-def _linear_step(state: ShaftState, t_end: float, model: ShaftModel, rtol: float,
-                 checked: bool = True) -> ShaftState | None:
-    """The step from ``state.t`` to ``t_end`` in closed form for the shaft with its loss
-    linearised at the step's start, when the linearisation is good to the tolerance; None
-    where it is not (the caller integrates with :func:`ros2_advance`).
-
-    loss(w) = T_r tanh(w/eps) + c_v w ~ L_c + R w, R = loss'(w0), L_c = loss(w0) - R w0.
-    With the hub speed u held the shaft is then x' = A x + g, x = (theta, w),
-    A = [[0, -1], [k/I, -(c + R)/I]], whose fixed point is x* = ((L_c + R u)/k, u).  With
-    A's eigenvalues mu_i and spectral projectors P_1 = (A - mu_2)/(mu_1 - mu_2), P_2 = 1 - P_1:
-    x(t) = x* + sum_i e^(mu_i t) v_i, v_i = P_i (x0 - x*), so every quadrature is closed
-    form (beta_i = the w-row of v_i):
-
-        int w dt = u h + sum_i beta_i h phi1(mu_i h),
-        int (w - u)^2 dt = sum_ij beta_i beta_j h phi1((mu_i + mu_j) h),
-
-    likewise int theta dt; impulse = k int theta + c (u h - int w), W_drive = u impulse,
-    W_res = L_c int w + R int w^2, W_damp = c int (w - u)^2 (the energy balance of the
-    linearised shaft holds exactly).  Accepted when the linearisation's error bound over the
-    step, dL = max|loss''| B^2 / 2 with B = sum_i |beta_i| min(2, |mu_i| h) >= |w(t) - w0|
-    (Re mu_i <= 0), moves the speed by at most rtol eps / 10 and the twist by at most a tenth
-    of ROS2's twist tolerance (the responses to a force dL held over the step: speed
-    <= dL min(h, 1/|mu_1 - mu_2| for real mu) / I, twist <= dL min(h^2/2I, 2/k)): the load spinning
-    (tanh saturated, loss'' ~ 0) and the load held at standstill (w barely moving); without
-    ``checked`` the step is taken regardless.  Nearly equal eigenvalues are nudged apart as
-    in :func:`_matrix_phis`.  The ROS2 substep size ``state.h`` is carried over unchanged."""
-    u = model.hub
-    h = t_end - state.t
-    k, c, inertia, eps, T_r = model.k, model.c, model.inertia, model.eps, model.T_r
-    w0 = state.omega
-    sgn = math.tanh(w0 / eps)
-    R_tanh = T_r * (1.0 - sgn * sgn) / eps
-    R = R_tanh + model.damping
-    L_c = T_r * sgn - R_tanh * w0  # loss(w0) - R w0
-    a21, a22 = k / inertia, -(c + R) / inertia
-    disc = 0.25 * a22 * a22 - a21
-    if disc >= 0.0:  # real: the smaller root from the product a21 (no cancellation)
-        mu2 = complex(0.5 * a22 + math.copysign(math.sqrt(disc), a22))
-        mu1 = a21 / mu2
-    else:
-        root = 1j * math.sqrt(-disc)
-        mu1, mu2 = 0.5 * a22 + root, 0.5 * a22 - root
-    if mu1.real > 0.0 or mu2.real > 0.0:
-        return None
-    gap = mu1 - mu2
-    nudge = 1e-5 * max(1.0, abs(mu1))
-    if abs(gap) < nudge:
-        mu1, mu2, gap = mu1 + nudge, mu2 - nudge, 2.0 * nudge
-    th_star = (L_c + R * u) / k
-    y_th, y_w = state.twist - th_star, w0 - u
-    v1_th = (-mu2 * y_th - y_w) / gap
-    v1_w = (a21 * y_th + (a22 - mu2) * y_w) / gap
-    v2_th, v2_w = y_th - v1_th, y_w - v1_w
-    reach = abs(v1_w) * min(2.0, abs(mu1) * h) + abs(v2_w) * min(2.0, abs(mu2) * h)
-    curvature = T_r / (eps * eps) * _tanh_curvature_bound((w0 - reach) / eps,
-                                                          (w0 + reach) / eps)
-    if checked:
-        # speed response to a force held over t <= h: <= t / I, and for real eigenvalues
-        # <= 1 / (I |mu_1 - mu_2|); twist response <= min(h^2 / 2I, 2 / k) (static 1/k)
-        loss_error = 0.5 * curvature * reach * reach
-        gain_w = (min(h, 1.0 / abs(gap)) if disc >= 0.0 else h) / inertia
-        gain_th = min(0.5 * h * h / inertia, 2.0 / k)
-        if not (loss_error * gain_w <= 0.1 * rtol * eps
-                and loss_error * gain_th <= 0.1 * rtol * max(T_r, 1.0) / k):
-            return None
-    e1, e2 = cmath.exp(mu1 * h), cmath.exp(mu2 * h)
-    p1, p2 = h * _phi1(mu1 * h), h * _phi1(mu2 * h)
-    twist = th_star + (e1 * v1_th + e2 * v2_th).real
-    omega = u + (e1 * v1_w + e2 * v2_w).real
-    int_dw = (v1_w * p1 + v2_w * p2).real  # int (w - u) dt
-    int_th = th_star * h + (v1_th * p1 + v2_th * p2).real
-    int_dw2 = (v1_w * v1_w * h * _phi1(2.0 * mu1 * h) + v2_w * v2_w * h * _phi1(2.0 * mu2 * h)
-               + 2.0 * v1_w * v2_w * h * _phi1((mu1 + mu2) * h)).real
-    int_w = u * h + int_dw
-    impulse = k * int_th - c * int_dw
-    int_w2 = u * u * h + 2.0 * u * int_dw + int_dw2
-    out = ShaftState(t_end, twist, omega, state.angle + int_w, state.W_drive + u * impulse,
-                     state.W_res + L_c * int_w + R * int_w2, state.W_damp + c * int_dw2,
-                     state.impulse + impulse, state.torque_mean, state.h)
-    if not all(math.isfinite(x) for x in (twist, omega, int_w, impulse, int_w2, int_dw2)):
-        return None
-    return out
+    """Integrate from ``state.t`` to ``t_end`` with the hub speed held by ROS2
+    (``shaft_kernel.ros2``); return the new state.  Raises ArithmeticError on a non-finite
+    result or when the substep budget is exhausted."""
+    code, s, t = _K.ros2(_integration_state(state), float(t_end), model.as_tuple(), float(rtol))
+    if code == _K.STATE_NOT_FINITE:
+        raise ArithmeticError(f"non-finite shaft state at t = {t!r} s")
+    if code != _K.OK:
+        raise ArithmeticError(f"more than {MAX_SUBSTEPS} substeps between {state.t!r} and "
+                              f"{t_end!r} s")
+    return ShaftState(*s)
 
 
 def linear_exact_advance(state: ShaftState, t_end: float, model: ShaftModel,
                          rtol: float) -> ShaftState | None:
-    """The step from ``state.t`` to ``t_end`` in closed-form pieces; None where that does not
-    reach the tolerance within MAX_EXP_SUBSTEPS substeps (the caller integrates with
-    :func:`ros2_advance`).
-
-    One :func:`_linear_step` where its a-priori bound holds (the load spinning, the load held
-    at standstill).  Elsewhere (the break-away) substeps linearised at their start (the
-    exponential Rosenbrock-Euler method: exact for the linear part, local error O(H^3) from
-    the curvature of tanh), their size H controlled by step doubling: the difference between
-    one substep of H and two of H/2 in ROS2's error norm (:func:`ros2_advance`) must be
-    <= 1; the two halves are kept, H scales by 0.9 err^(-1/3) within [0.2, 4]."""
-    if not t_end > state.t:
-        return None
-    out = _linear_step(state, t_end, model, rtol)
-    if out is not None:
-        return out
-    t, cur = state.t, state
-    span = t_end - t
-    atol_w = rtol * model.eps
-    atol_th = rtol * max(model.T_r, 1.0) / model.k
-    atol_phi = rtol * max(model.eps * span, 1e-12)
-    H = span
-    for _ in range(MAX_EXP_SUBSTEPS):
-        remaining = t_end - t
-        if remaining <= 1e-14 * max(1.0, abs(t_end)):
-            out = ShaftState.from_tuple(cur.as_tuple())
-            out.t = t_end
-            return out
-        end = t + H if H < remaining else t_end
-        full = _linear_step(cur, end, model, rtol, False)
-        half = _linear_step(cur, t + 0.5 * (end - t), model, rtol, False)
-        two = _linear_step(half, end, model, rtol, False) if half is not None else None
-        if full is None or two is None:
-            return None
-        e_th = (full.twist - two.twist) / (atol_th + rtol * abs(two.twist))
-        e_w = (full.omega - two.omega) / (atol_w + rtol * abs(two.omega))
-        e_phi = (full.angle - two.angle) / (atol_phi + rtol * abs(two.angle))
-        err = math.sqrt((e_th * e_th + e_w * e_w + e_phi * e_phi) / 3.0)
-        if not math.isfinite(err):
-            return None
-        factor = min(4.0, 0.9 * err ** (-1.0 / 3.0)) if err > 0.0 else 4.0
-        H = (end - t) * (factor if err <= 1.0 else max(0.2, min(0.5, factor)))
-        if err <= 1.0:
-            t, cur = end, two
-    return None
-
-
-# ---------------------------------------------------------------------------------------------
-# The coupling (docs/COSIMULATION.md, "Coupling"): the hub model and the predicted load torque
-# ---------------------------------------------------------------------------------------------
-def _phi12(z: complex) -> tuple[complex, complex]:
-    """phi1(z) = (e^z - 1)/z and phi2(z) = (e^z - 1 - z)/z^2 (series near 0)."""
-    if abs(z) < 1e-2:
-        z2 = z * z
-        return (1.0 + z / 2 + z2 / 6 + z2 * z / 24 + z2 * z2 / 120,
-                0.5 + z / 6 + z2 / 24 + z2 * z / 120 + z2 * z2 / 720)
-    e = cmath.exp(z)
-    return (e - 1.0) / z, (e - 1.0 - z) / (z * z)
-
-
-def _matrix_phis(a: float, b: float, c: float, d: float,
-                 h: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """phi1(A h) and phi2(A h) of the 2x2 A = [[a, b], [c, d]] (row-major tuples), by
-    f(M) = alpha0 I + alpha1 M over the eigenvalues mu of M = A h (Sylvester; the eigenvalues
-    are nudged apart when they nearly coincide, an O(nudge^2) error)."""
-    tr, det = (a + d) * h, (a * d - b * c) * h * h
-    root = cmath.sqrt(0.25 * tr * tr - det)
-    mu1, mu2 = 0.5 * tr + root, 0.5 * tr - root
-    gap = mu1 - mu2
-    nudge = 1e-5 * max(1.0, abs(mu1))
-    if abs(gap) < nudge:
-        mu1, mu2, gap = mu1 + nudge, mu2 - nudge, 2.0 * nudge
-    out = []
-    for f1, f2 in zip(_phi12(mu1), _phi12(mu2), strict=True):
-        alpha1 = (f1 - f2) / gap
-        alpha0 = (mu1 * f2 - mu2 * f1) / gap
-        out.append(((alpha0 + alpha1 * a * h).real, (alpha1 * b * h).real,
-                    (alpha1 * c * h).real, (alpha0 + alpha1 * d * h).real))
-    return out[0], out[1]
+    """The step from ``state.t`` to ``t_end`` in closed-form pieces
+    (``shaft_kernel.linear_exact``); None where that does not reach the tolerance (the caller
+    integrates with :func:`ros2_advance`)."""
+    done, s = _K.linear_exact(_integration_state(state), float(t_end), model.as_tuple(),
+                              float(rtol))
+    return ShaftState(*s) if done else None
 
 
 def mean_torque_response(model: ShaftModel, twist: float, omega: float,
                          h: float) -> tuple[float, float]:
     """(T_free, Z): the mean shaft torque over a step of length h from (theta, w) with the hub
-    speed u held is T_free + Z u, for the shaft linearised at w (loss ~ loss(w) + R (w' - w)):
-    x' = A x + b u + f0, mean x = phi1(A h) x0 + h phi2(A h) (b u + f0), T = k theta + c (u - w).
-    """
-    sgn = math.tanh(omega / model.eps)
-    R = model.T_r * (1.0 - sgn * sgn) / model.eps + model.damping
-    loss = model.T_r * sgn + model.damping * omega
-    k, c, inertia = model.k, model.c, model.inertia
-    P1, P2 = _matrix_phis(0.0, -1.0, k / inertia, -(c + R) / inertia, h)
-    f0 = -(loss - R * omega) / inertia  # the w-row of f0 (its theta-row is 0)
-    free_th = P1[0] * twist + P1[1] * omega + h * P2[1] * f0
-    free_w = P1[2] * twist + P1[3] * omega + h * P2[3] * f0
-    b_w = c / inertia
-    gain_th = h * (P2[0] + P2[1] * b_w)
-    gain_w = h * (P2[2] + P2[3] * b_w)
-    return k * free_th - c * free_w, k * gain_th - c * gain_w + c
-
-
-#: The slip damping of a hub the model predicts locked at the end of a step, relative to I/h:
-#: pins the hub at the input speed over the next step (the clutch holds it there).
-LOCKED_DAMPING = 1e3
-
-
-def _phi3(z: float) -> float:
-    """phi3(z) = (e^z - 1 - z - z^2/2) / z^3 (series near 0), z real."""
-    if abs(z) < 1e-2:
-        return 1.0 / 6 + z / 24 + z * z / 120 + z * z * z / 720
-    return (math.expm1(z) - z - 0.5 * z * z) / (z * z * z)
+    speed u held is T_free + Z u (``shaft_kernel.mean_torque_response``)."""
+    return _K.mean_torque_response(model.as_tuple(), float(twist), float(omega), float(h))
 
 
 def hub_mean_and_end(w0: float, torque: float, damping: float, inertia: float,
                      load: float, h: float, slip: float = 0.0,
                      rate: float = 0.0) -> tuple[float, float, bool]:
-    """The hub I w' = torque + rate s - D (w - w0) - load from w0 over h (s: time in the
-    step): (mean speed, end speed, locked).  D < 0 (a friction law falling with slip) is
-    taken as 0: its exponential growth is a local slope, not a prediction over a step.  A hub
-    that would pass the input speed w0 + slip within the step locks there (the clutch engages;
-    constant acceleration to the lock-up, the input speed after it)."""
-    damping = max(damping, 0.0)
-    beta = (torque - load) / inertia
-    z = -damping * h / inertia
-    p1, p2 = _phi12(z)
-    ramp = rate / inertia * h * h
-    mean = w0 + beta * h * p2.real + ramp * _phi3(z)
-    end = w0 + beta * h * p1.real + ramp * p2.real
-    if slip != 0.0 and (end - w0 - slip) * slip > 0.0 and beta * slip > 0.0:
-        t_lock = min(h, slip / beta)
-        w_in = w0 + slip
-        mean = (w0 * t_lock + 0.5 * beta * t_lock * t_lock + w_in * (h - t_lock)) / h
-        return mean, w_in, True
-    return mean, end, False
+    """The hub's (mean speed, end speed, locked) over a step (``shaft_kernel.
+    hub_mean_and_end``)."""
+    return _K.hub_mean_and_end(*map(float, (w0, torque, damping, inertia, load, h, slip, rate)))
 
 
 def coupling_torque(model: ShaftModel, twist: float, omega: float, h: float,
                     hub: tuple[float, float, float, float], rate: float = 0.0) -> float:
-    """The load torque T for the hub to hold over the next step such that the shaft's mean
-    torque over that step, driven by the hub's mean speed under T, is T itself:
-    T = T_free + Z u, u = w_hub + G (T_hub - T) / I, G = h phi2(-D h / I) (the linearly
-    implicit interface equation, solved in closed form).  ``hub`` = (w_hub, T_hub, D, I) at the
-    step's start; ``rate``: dT_hub/dt over the step (adds rate h^2 phi3(-D h / I) / I to u).
-    """
-    w_hub, torque, damping, inertia = hub
-    T_free, Z = mean_torque_response(model, twist, omega, h)
-    z = -max(damping, 0.0) * h / inertia
-    G = h * _phi12(z)[1].real
-    w_eff = w_hub + G * torque / inertia + rate * h * h * _phi3(z) / inertia
-    return (T_free + Z * w_eff) / (1.0 + Z * G / inertia)
+    """The load torque for the hub to hold over the next step (``shaft_kernel.
+    coupling_torque``); ``hub`` = (w_hub, T_hub, D, I) at the step's start."""
+    return _K.coupling_torque(model.as_tuple(), float(twist), float(omega), float(h),
+                              *map(float, hub), float(rate))
 
 
 class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
@@ -623,13 +371,62 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         self._open_instance(MODEL_IDENTIFIER, "1.0", build_catalogue(shaft_parameters()),
                             start_value=float)
         self._state = self._initial_state()
-        self._substeps = 0
         self._limits = coupling_limits()
+        self._step_limits = (float(self._limits["max_step_hub_model"]),
+                             float(self._limits["max_step_speed_only"]), TIME_MATCH_RTOL)
         by_name = {var.name: var for var in self._catalogue}
-        self._output_vrs = [by_name[name].value_reference for name in self.OUTPUT_ORDER]
         if sorted(self.OUTPUT_ORDER) != sorted(v.name for v in self._catalogue
                                                if v.causality == "output"):
             raise RuntimeError("OUTPUT_ORDER does not list every output")
+        self._output_vrs = [by_name[name].value_reference for name in self.OUTPUT_ORDER]
+        self._input_vrs = [by_name[name].value_reference for name in _K.INPUT_ORDER]
+        self._event(f"drivetrain kernels: {KERNEL_NOTE}")
+        self._native_floats, self._native_context = self._compiled_step(by_name)
+
+    # -- the compiled step (shaft_kernel.drivetrain_step; docs/FMU.md, "Compiled steps") -----
+    def _compiled_step(self, by_name: dict[str, Variable]):
+        """The arrays of the compiled doStep for this instance (the shaft state and limits;
+        the context), or (None, None): every step in Python (WETCLUTCH_FMU_PYTHON_STEP=1, or
+        the kernels run as plain Python)."""
+        if os.environ.get(PYTHON_STEP_VARIABLE, "").strip() == "1":
+            self._event(f"{PYTHON_STEP_VARIABLE}=1: every step in Python")
+            return None, None
+        if getattr(_K, "drivetrain_step", None) is None:
+            return None, None
+        floats = array("d", [math.nan] * _K.N_FLOATS)
+        vrs = [by_name[n].value_reference for n in (*_K.INPUT_ORDER, *_K.PARAMETER_ORDER,
+                                                     *_K.OUTPUT_ORDER)]
+        context = array("q", [floats.buffer_info()[0], len(self._buf_values), *vrs])
+        if len(context) != _K.N_CONTEXT:
+            raise RuntimeError("the compiled step's context does not fit its kernel")
+        return floats, context
+
+    def native_step(self) -> tuple[int, ...]:
+        if self._native_context is None:
+            return ()
+        return (NATIVE_ADDRESS, _K.drivetrain_step.address,
+                self._native_context.buffer_info()[0])
+
+    def _native_take_over(self) -> bool:
+        floats = self._native_floats
+        if floats is None or self._mode != MODE_STEP:
+            return False
+        floats[:_K.N_STATE] = array("d", self._state.as_tuple())
+        floats[_K.F_LIMIT_HUB], floats[_K.F_LIMIT_SPEED], floats[_K.F_TIME_RTOL] = \
+            self._step_limits
+        return True
+
+    def _native_give_back(self) -> None:
+        # the state the compiled steps reached, and the inputs they took from the buffer
+        self._state = ShaftState.from_tuple(self._native_floats[:_K.N_STATE])
+        values, held = self._buf_values, self._values
+        for name, vr in zip(_K.INPUT_ORDER, self._input_vrs, strict=True):
+            held[name] = values[vr]
+
+    def _terminating(self) -> None:
+        control = self._buf_control
+        self._event(f"compiled steps taken by the FMU binary: {control[CONTROL_NATIVE_STEPS]}, "
+                    f"output refreshes: {control[CONTROL_REFRESHES]} (kernels: {KERNEL_NOTE})")
 
     # -- values -------------------------------------------------------------------------------
     def _initial_state(self) -> ShaftState:
@@ -641,44 +438,26 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         return ShaftModel(v["omega_hub"], v["I_load"], v["T_r"], v["shaft_speed_eps"],
                           v["k_shaft"], v["c_shaft"], v["viscous_damping"])
 
+    def _parameters(self) -> tuple[float, ...]:
+        v = self._values
+        return tuple(float(v[name]) for name in _K.PARAMETER_ORDER)
+
+    #: the outputs in the order :meth:`_output_values` computes them (the kernel's)
+    OUTPUT_ORDER = _K.OUTPUT_ORDER
+
+    def _outputs_now(self) -> tuple[float, ...]:
+        """Every output now (``shaft_kernel.shaft_outputs``, as the compiled step writes them)."""
+        return _K.shaft_outputs(tuple(map(float, self._state.as_tuple())),
+                                float(self._values["omega_hub"]), self._parameters())
+
     def _value_of(self, var: Variable) -> float:
         if var.causality != "output":
             return self._values[var.name]
-        s, v = self._state, self._values
-        if var.name in ("omega", "angle", "twist", "W_drive", "W_res", "W_damp"):
-            return getattr(s, var.name)
-        if var.name == "torque":
-            return self._model().shaft_torque(s.twist, s.omega)
-        if var.name == "torque_mean":
-            return s.torque_mean if math.isfinite(s.torque_mean) \
-                else self._model().shaft_torque(s.twist, s.omega)
-        if var.name == "torque_coupling":  # before a step: the spring torque (no input in it)
-            return s.torque_coupling if math.isfinite(s.torque_coupling) \
-                else v["k_shaft"] * s.twist
-        if var.name == "resistance_torque":
-            return v["T_r"] * math.tanh(s.omega / v["shaft_speed_eps"]) \
-                + v["viscous_damping"] * s.omega
-        if var.name == "kinetic_energy":
-            return 0.5 * v["I_load"] * s.omega * s.omega
-        return 0.5 * v["k_shaft"] * s.twist * s.twist
-
-    #: the outputs in the order :meth:`_output_values` computes them
-    OUTPUT_ORDER = ("torque", "omega", "angle", "twist", "resistance_torque", "kinetic_energy",
-                    "spring_energy", "W_drive", "W_res", "W_damp", "torque_mean",
-                    "torque_coupling")
+        return self._outputs_now()[self.OUTPUT_ORDER.index(var.name)]
 
     def _output_values(self):
         """Every output in one pass (the values :meth:`_value_of` gives one by one)."""
-        s, v = self._state, self._values
-        k, w, th = v["k_shaft"], s.omega, s.twist
-        torque = k * th + v["c_shaft"] * (v["omega_hub"] - w)
-        mean = s.torque_mean if math.isfinite(s.torque_mean) else torque
-        coupling = s.torque_coupling if math.isfinite(s.torque_coupling) else k * th
-        values = (torque, w, s.angle, th,
-                  v["T_r"] * math.tanh(w / v["shaft_speed_eps"]) + v["viscous_damping"] * w,
-                  0.5 * v["I_load"] * w * w, 0.5 * k * th * th, s.W_drive, s.W_res, s.W_damp,
-                  mean, coupling)
-        return zip(self._output_vrs, values, strict=True)
+        return zip(self._output_vrs, self._outputs_now(), strict=True)
 
     def _take_input(self, var: Variable, value: float) -> None:
         """An input the C binary set (finite, within its min/max, in a mode that allows it):
@@ -713,66 +492,31 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
     def _fmu_time(self) -> float:
         return self._state.t
 
-    def _hub_now(self) -> tuple[float, ...]:
-        """The hub inputs (hub_time, omega_hub, hub_torque, hub_damping, hub_inertia)."""
-        v = self._values
-        return (v["hub_time"], v["omega_hub"], v["hub_torque"], v["hub_damping"],
-                v["hub_inertia"], v["hub_slip"])
-
-    @staticmethod
-    def _hub_usable(hub: tuple[float, ...]) -> bool:
-        return all(math.isfinite(x) for x in hub) and hub[4] > 0.0
-
-    def _hub_at_start(self, current_time: float, step_size: float):
-        """(order, hub state (w, T, D, I) at the step's start, load torque the hub holds):
-        'jacobi' when the hub inputs are of the step's start (every FMU steps from t_n),
-        'gauss-seidel' when of its end (the clutch stepped first: its start is the inputs of
-        the step before), None when there is no usable hub model."""
-        now, before = self._hub_now(), self._state.hub
-        if not self._hub_usable(now):
-            return None, None, None
-        tol = TIME_MATCH_RTOL * max(1.0, abs(current_time) + step_size)
-        if abs(now[0] - current_time) <= tol:
-            held = self._state.torque_coupling
-            if not math.isfinite(held):
-                held = self._values["k_shaft"] * self._state.twist
-            return "jacobi", now[1:], held
-        if (abs(now[0] - current_time - step_size) <= tol and self._hub_usable(before)
-                and abs(before[0] - current_time) <= tol):
-            return "gauss-seidel", before[1:], self._values["hub_load_torque"]
-        return None, None, None
-
-    def _torque_rate(self, order: str, current_time: float, step_size: float) -> float:
-        """dT_hub/dt over this step, from the hub torques of two communication points: the
-        step's own start and end under Gauss-Seidel, the last two starts under Jacobi (the
-        clutch torque rises with the pressure; held constant, the hub model would lag it by a
-        step or two); 0 without two consecutive points."""
-        now, before = self._hub_now(), self._state.hub
-        tol = TIME_MATCH_RTOL * max(1.0, abs(current_time) + step_size)
-        expected = current_time if order == "gauss-seidel" else current_time - step_size
-        if not (self._hub_usable(before) and abs(before[0] - expected) <= tol):
-            return 0.0
-        if now[5] * before[5] <= 0.0:  # the slip changed sign: a lock-up, not a trend
-            return 0.0
-        return (now[2] - before[2]) / (now[0] - before[0])
-
     def _advance(self, current_time: float, step_size: float) -> bool:
-        """ROS2 from current_time to current_time + step_size with the hub speed held: the
-        hub's predicted mean speed over the step where the hub model is connected
-        (docs/COSIMULATION.md, "Coupling"), else omega_hub; then the load torque for the
-        hub's next step (output torque_coupling)."""
+        """One step by ``shaft_kernel.shaft_step`` (the compiled step's own function): the
+        shaft driven by the hub's predicted mean speed over the step where the hub model is
+        connected (docs/COSIMULATION.md, "Coupling"), else by omega_hub; then the load torque
+        for the hub's next step (output torque_coupling).  What the kernel does not take is
+        logged here: a non-finite hub speed or a failed integration (fmi2Discard), a step
+        larger than the coupling supports (fmi2Error)."""
         t = self._state.t
         v = self._values
-        if not math.isfinite(v["omega_hub"]):
+        inputs = tuple(float(v[name]) for name in _K.INPUT_ORDER)
+        try:
+            code, shaft, detail = _K.shaft_step(
+                tuple(map(float, self._state.as_tuple())), inputs, self._parameters(),
+                self._step_limits, float(current_time), float(step_size))
+        except ArithmeticError as exc:  # plain Python only: the compiled kernels do not raise
+            return self._discard(f"integration failed ({exc}); state kept at {t!r} s")
+        if code == _K.OK:
+            self._state = ShaftState.from_tuple(shaft)
+            return True
+        if code == _K.HUB_NOT_FINITE:
             return self._discard(f"step at t = {t!r} s not taken: omega_hub = "
                                  f"{v['omega_hub']!r} rad/s is not finite")
-        order, hub, held = self._hub_at_start(current_time, step_size)
-        limit = self._limits["max_step_hub_model" if order else "max_step_speed_only"]
-        first = not math.isfinite(self._state.torque_mean)
-        if step_size > limit * (1.0 + 1e-9) and not (first and order is None
-                                                     and step_size <= self._limits[
-                                                         "max_step_hub_model"]):
-            how = ("" if order else
+        if code in (_K.STEP_TOO_LARGE, _K.STEP_TOO_LARGE_HUB_MODEL):
+            limit = detail
+            how = ("" if code == _K.STEP_TOO_LARGE_HUB_MODEL else
                    f"; with the hub model connected (clutch.hub_damping, hub_inertia, "
                    f"hub_time, torque, load_torque_held -> drivetrain.hub_*, "
                    f"drivetrain.torque_coupling -> clutch.T_load) up to "
@@ -781,38 +525,12 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
                         f"step this coupling is stable at, {limit:g} s{how}: use a step of at "
                         f"most {limit:g} s")
             return False
-        u = v["omega_hub"]
-        if order:
-            w0, torque, damping, inertia, slip = hub
-            rate = self._torque_rate(order, current_time, step_size)
-            u, w_end, locked = hub_mean_and_end(w0, torque, damping, inertia, held, step_size,
-                                                slip, rate)
-        start = ShaftState(*self._state.as_tuple()[:10])
-        start.t = current_time  # absorb the master's round-off
-        start.impulse = 0.0  # int T_shaft dt over this communication step
-        model = self._model()
-        model.hub = u
-        try:
-            state = linear_exact_advance(start, current_time + step_size, model,
-                                         v["solver_rtol"])
-            if state is None:
-                state = ros2_advance(start, current_time + step_size, model, v["solver_rtol"])
-        except ArithmeticError as exc:
-            return self._discard(f"integration failed ({exc}); state kept at {t!r} s")
-        state.torque_mean = state.impulse / step_size
-        if order == "jacobi":  # the hub at the step's end, from its model
-            if locked:
-                damping, rate = max(damping, LOCKED_DAMPING * inertia / step_size), 0.0
-            hub_end = (w_end, torque + rate * step_size - max(damping, 0.0) * (w_end - w0),
-                       damping, inertia)
-        elif order == "gauss-seidel":  # the hub inputs are of the step's end
-            hub_end = self._hub_now()[1:5]
-        state.torque_coupling = (coupling_torque(model, state.twist, state.omega, step_size,
-                                                 hub_end, 0.0 if order and locked else rate)
-                                 if order else state.torque_mean)
-        state.hub = self._hub_now()
-        self._state = state
-        return True
+        if code == _K.STATE_NOT_FINITE:
+            why = f"non-finite shaft state at t = {detail!r} s"
+        else:
+            why = (f"more than {MAX_SUBSTEPS} substeps between {current_time!r} and "
+                   f"{current_time + step_size!r} s")
+        return self._discard(f"integration failed ({why}); state kept at {t!r} s")
 
     # -- FMU state ----------------------------------------------------------------------------
     def _get_fmu_state(self) -> dict[str, Any]:

@@ -24,7 +24,8 @@ from pathlib import Path
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: files whose module globals the compiled kernels read (numba freezes them at compile time)
 KERNEL_SOURCES = ("physics/*.py", "model.py", "state.py", "linalg.py", "solver.py", "fmu_step.py",
-                  "step_control.py", "parameters.py", "interface.py", "units.py")
+                  "cosim/shaft_kernel.py", "step_control.py", "parameters.py", "interface.py",
+                  "units.py")
 
 
 def kernel_sources_hash() -> str:
@@ -81,7 +82,7 @@ def install() -> None:
 
 
 def warm_cache() -> dict[str, float]:
-    """Compile (or load) every kernel the CLI's ``simulate`` and the FMU's ``Stepper`` call,
+    """Compile (or load) every kernel the CLI's ``simulate`` and the FMUs' steps call,
     with the argument types they use, so that numba's cache holds them; returns the seconds
     each part took.  The runs are short: what costs is the compilation, not the physics."""
     import time
@@ -107,6 +108,12 @@ def warm_cache() -> dict[str, float]:
 
     assert fmu_step.clutch_step.address
     times["fmu_step"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    from wetclutch_core.cosim import shaft_kernel  # the drivetrain FMU's step (a numba cfunc)
+
+    shaft_kernel.warm()
+    assert shaft_kernel.drivetrain_step.address
+    times["shaft_kernel"] = time.perf_counter() - t0
     return times
 
 
