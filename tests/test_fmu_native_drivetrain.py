@@ -1,0 +1,203 @@
+"""The drivetrain FMU's compiled step (wetclutch_core/cosim/shaft_kernel.py; docs/FMU.md,
+"Compiled steps", "Drivetrain"): the FMU binary takes the ordinary steps without Python and
+they give the Python steps' numbers bit for bit (WETCLUTCH_FMU_PYTHON_STEP=1 keeps every step
+in Python); what the compiled step does not take (a step beyond the coupling's limit, a
+non-finite input) comes from Python with its message; restored states replay bit-identically;
+the kernels run as plain Python give the same numbers."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wetclutch_core.cosim import coupling
+from wetclutch_core.cosim.instance import FmuInstance
+from wetclutch_core.cosim.system import read_system
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "fmu_src"))
+
+import drivetrain_inertia_slave as dt  # noqa: E402
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy.fmi1 import FMICallException  # noqa: E402
+
+PYTHON_STEP = "WETCLUTCH_FMU_PYTHON_STEP"
+H = 1e-3
+HUB_INPUTS = ("omega_hub", "hub_torque", "hub_damping", "hub_inertia", "hub_slip", "hub_time",
+              "hub_load_torque")
+OUTPUTS = dt._K.OUTPUT_ORDER
+
+
+def _hex(values) -> list[str]:
+    return [float(v).hex() for v in values]
+
+
+def _hub(k: int, held: float) -> list[float]:
+    """The hub inputs of step k: a clutch engaging (torque rising, the hub speeding up to the
+    input speed 250 rad/s), Jacobi-ordered (the hub's values of the step's start), except
+    steps 120..159, Gauss-Seidel-ordered (of the step's end)."""
+    t = k * H
+    w = 250.0 * min(1.0, t / 0.3)
+    hub_time = t + H if 120 <= k < 160 else t
+    return [w, 80.0 * min(1.0, t / 0.1), 0.5, 0.05, 250.0 - w, hub_time, held]
+
+
+class Driver:
+    """One drivetrain instance fed with :func:`_hub`, its outputs recorded per step."""
+
+    def __init__(self, fmu: Path, workdir: Path, name: str) -> None:
+        self.inst = FmuInstance(name, fmu, workdir, {})
+        self.in_vrs = [self.inst.vr(n) for n in HUB_INPUTS]
+        self.out_vrs = [self.inst.vr(n) for n in OUTPUTS]
+        self.held = 0.0
+
+    def step(self, k: int, h: float = H) -> list[str]:
+        fmu = self.inst.fmu
+        fmu.setReal(self.in_vrs, _hub(k, self.held))
+        fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=h)
+        out = fmu.getReal(self.out_vrs)
+        self.held = out[OUTPUTS.index("torque_coupling")]
+        return _hex(out)
+
+    def run(self, k0: int, k1: int) -> list[list[str]]:
+        return [self.step(k) for k in range(k0, k1)]
+
+    def refused(self, k: int, h: float) -> tuple[int, str]:
+        """A doStep the FMU refuses: (its status, its last message)."""
+        fmu = self.inst.fmu
+        fmu.setReal(self.in_vrs, _hub(k, self.held))
+        with pytest.raises(FMICallException) as caught:
+            fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=h)
+        return caught.value.status, self.inst.messages[-1][1]
+
+
+def _scenario(driver: Driver) -> dict[str, object]:
+    """Steps with a refused one (beyond the coupling limit), a discarded one (NaN hub speed)
+    and a state restored in between; everything the FMU answered."""
+    fmu = driver.inst.fmu
+    seen: dict[str, object] = {"a": driver.run(0, 150)}
+    seen["too_large"] = driver.refused(150, 0.5)
+    saved = fmu.serializeFMUstate(fmu.getFMUstate())
+    held = driver.held
+    seen["b"] = driver.run(150, 250)
+    fmu.setFMUstate(fmu.deSerializeFMUstate(saved))
+    driver.held = held
+    seen["b_again"] = driver.run(150, 250)
+    fmu.setReal([driver.in_vrs[0]], [math.nan])
+    with pytest.raises(FMICallException) as caught:
+        fmu.doStep(currentCommunicationPoint=250 * H, communicationStepSize=H)
+    seen["nan"] = (caught.value.status, driver.inst.messages[-1][1])
+    seen["c"] = driver.run(250, 400)
+    return seen
+
+
+def test_the_binary_takes_the_ordinary_steps_with_the_python_steps_numbers(cosim_dist, tmp_path,
+                                                                          monkeypatch):
+    fmu = cosim_dist["drivetrain_inertia.fmu"]
+    monkeypatch.delenv(PYTHON_STEP, raising=False)
+    compiled = Driver(fmu, tmp_path, "compiled")
+    monkeypatch.setenv(PYTHON_STEP, "1")  # read at instantiation
+    python = Driver(fmu, tmp_path, "python")
+    try:
+        got, want = _scenario(compiled), _scenario(python)
+    finally:
+        compiled.inst.close()
+        python.inst.close()
+    assert got == want  # every output of every step, bit for bit
+    assert got["b_again"] == got["b"]  # the restored state replays
+    status, message = got["too_large"]
+    limit = dt.coupling_limits()["max_step_hub_model"]
+    assert status == 3 and "largest step" in message and f"{limit:g} s" in message
+    status, message = got["nan"]
+    assert status == 2 and "omega_hub = nan" in message
+    # the compiled step took every step but those after which Python had to speak: the first
+    # of the instance, the refused one, the first after the restore (twice) and the NaN one
+    # with the step after it (the set of the NaN went through Python)
+    def taken(driver):
+        done = [m for _, m in driver.inst.messages if m.startswith("compiled steps taken")]
+        assert len(done) == 1, driver.inst.messages[-5:]
+        return int(done[0].split(": ")[1].split(",")[0])
+
+    n_steps = 150 + 2 * 100 + 150
+    assert taken(python) == 0
+    assert n_steps - 8 <= taken(compiled) < n_steps
+
+
+@pytest.mark.parametrize("method", ["jacobi", "gauss-seidel", "implicit"])
+def test_the_shipped_system_gives_the_same_numbers_with_compiled_and_python_steps(
+        cosim_dist, monkeypatch, method):
+    # the .ssp (pressure profile, clutch, drivetrain) through the project's master; the
+    # implicit method rolls every FMU back (get/set FMU state) in every step
+    options = coupling.CouplingOptions(method, 2e-3 if method == "implicit" else 1e-3, 1.5)
+    runs = []
+    for python_step in ("", "1"):
+        monkeypatch.setenv(PYTHON_STEP, python_step)
+        with read_system(cosim_dist["WetClutchDrivetrain.ssp"]) as system:
+            runs.append(coupling.run_coupled(system, options))
+    compiled, python = runs
+    assert compiled.series.keys() == python.series.keys()
+    assert any(k.startswith("drivetrain.") for k in compiled.series)
+    for key, values in compiled.series.items():
+        assert np.array_equal(values, python.series[key], equal_nan=True), key
+    omega = compiled.series["drivetrain.omega"]
+    assert np.all(np.isfinite(omega)) and omega[-1] > 100.0  # the load was spun up
+
+
+def _plain_python():
+    plain = dt._plain_python_kernel()
+    assert not plain.HAVE_NUMBA and plain.drivetrain_step is None
+    return plain
+
+
+def test_the_kernels_as_plain_python_give_the_compiled_numbers():
+    """Without numba (or when compiling fails) the FMU steps with the same source as plain
+    Python: the same numbers as the compiled kernels, through break-away and lock-up."""
+    if not dt._K.HAVE_NUMBA:
+        pytest.skip("numba not available: the kernels are plain Python already")
+    plain, compiled = _plain_python(), dt._K
+    # the integrators on the closed-form test's cases, and a violent break-away (ROS2)
+    for twist, omega, u, c_v, rtol in [(0.09, 100.0, 101.0, 0.0, 1e-6),
+                                       (0.0011, 1.2e-4, 2.4e-4, 0.0, 1e-6),
+                                       (0.078, 0.0153, 2.96, 0.0, 1e-6),
+                                       (0.0, 0.0, 1e3, 0.0, 1e-12)]:
+        m = (u, 0.2, 460.0, 0.01, 5e3, 10.0, c_v)
+        s = (1.0, twist, omega, 0.5, 1.0, 2.0, 3.0, 0.0, math.nan, 2e-5)
+        for kernel in ("linear_exact", "ros2"):
+            a = getattr(compiled, kernel)(s, 1.01, m, rtol)
+            b = getattr(plain, kernel)(s, 1.01, m, rtol)
+            assert _hex(a[1]) == _hex(b[1]) and a[0] == b[0], (kernel, twist, omega)
+    # communication steps of a coupled run
+    params = (0.2, 460.0, 0.01, 5e3, 10.0, 0.3, 1e-6)
+    limits = (0.1, 1.3e-3, 1e-9)
+    shaft = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, 0.0, math.nan,
+             *(math.nan,) * 7)
+    states = {"compiled": shaft, "plain": shaft}
+    for k in range(400):
+        for name, kernel in (("compiled", compiled), ("plain", plain)):
+            inputs = tuple(_hub(k, states[name][10] if k else 0.0))
+            code, states[name], _ = kernel.shaft_step(states[name], inputs, params, limits,
+                                                      k * H, H)
+            assert code == kernel.OK
+        assert _hex(states["compiled"]) == _hex(states["plain"]), k
+        assert (_hex(compiled.shaft_outputs(states["compiled"], 3.0, params))
+                == _hex(plain.shaft_outputs(states["plain"], 3.0, params)))
+    assert states["compiled"][2] > 100.0
+
+
+def test_a_slave_with_plain_python_kernels_offers_no_compiled_step(monkeypatch):
+    monkeypatch.setattr(dt, "_K", _plain_python() if dt._K.HAVE_NUMBA else dt._K)
+    slave = dt.DrivetrainInertiaSlave(instance_name="plain", resources=str(ROOT / "fmu_src"),
+                                      visible=False)
+    assert slave.native_step() == ()
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    vr = {v.name: v.value_reference for v in slave.catalogue}
+    slave.set_real([vr["omega_hub"]], [20.0])
+    assert slave.do_step(0.0, H) and slave.do_step(H, H)
+    assert slave.get_real([vr["omega"]])[0] > 0.0
