@@ -1,5 +1,5 @@
-"""The driveline beyond the clutch as an FMI 2.0 Co-Simulation slave (pythonfmu), pure Python:
-a torsionally compliant shaft from the clutch hub to the load inertia.
+"""The driveline beyond the clutch as an FMI 2.0 Co-Simulation slave (pythonfmu): a torsionally
+compliant shaft from the clutch hub to the load inertia.
 
 Physics (docs/COSIMULATION.md; the paper's output shaft, MODEL.md 5, split at a real shaft):
 
@@ -25,19 +25,31 @@ the linearly implicit interface equation (:func:`coupling_torque`): stable at an
 Jacobi or Gauss-Seidel master (``wetclutch_core.cosim.stability``).  A step larger than the
 coupling supports (:data:`COUPLING_FILE`, written at build time) is refused with fmi2Error.
 
-Integration: in closed form (:func:`linear_exact_advance`): the shaft with its loss linearised
-at the step's start is linear with constant coefficients, so the step and every quadrature are
-sums of exponentials of the 2x2 system's eigenvalues, taken in one piece where an a-priori
-bound puts the linearisation error below a tenth of the tolerance (the load spinning or held at
-standstill: nearly every step), else in step-doubled exponential Rosenbrock-Euler substeps (the
-break-away).  Where that does not reach the tolerance within its substep budget, the
-L-stable two-stage Rosenbrock method ROS2 (Verwer et al., SIAM J. Sci.
-Comput. 20, 1999; gamma = 1 + 1/sqrt 2) with its embedded first-order solution for step-size
-control (the step factor and its SAFETY / MIN_FACTOR / MAX_FACTOR are the core solver's,
-``wetclutch_core/step_control.py``, shipped in the FMU as ``wetclutch_step_control.py``), on
-(theta, w) with the exact 2x2 Jacobian, takes the step; the angle and the work integrals are
+Integration (the kernels of ``wetclutch_core/cosim/shaft_kernel.py``, wrapped here by
+:func:`linear_exact_advance` and :func:`ros2_advance`): in closed form: the shaft with its
+loss linearised at the step's start is linear with constant coefficients, so the step and every
+quadrature are sums of exponentials of the 2x2 system's eigenvalues, taken in one piece where
+an a-priori bound puts the linearisation error below a tenth of the tolerance (the load spinning
+or held at standstill: nearly every step), else in step-doubled exponential Rosenbrock-Euler
+substeps (the break-away).  Where that does not reach the tolerance within its substep budget,
+the L-stable two-stage Rosenbrock method ROS2 (Verwer et al., SIAM J. Sci. Comput. 20, 1999;
+gamma = 1 + 1/sqrt 2) with its embedded first-order solution for step-size control (the step
+factor and its SAFETY / MIN_FACTOR / MAX_FACTOR are the core solver's,
+``wetclutch_core/step_control.py``, also shipped in the FMU as ``wetclutch_step_control.py``),
+on (theta, w) with the exact 2x2 Jacobian, takes the step; the angle and the work integrals are
 quadratures (the lower-triangular rows of the Jacobian).  L-stability matters at standstill,
 where d(T_r sgn)/dw = T_r / shaft_speed_eps makes the load equation stiff (lambda ~ -2e5 1/s).
+
+Compiled step (docs/FMU.md, "Compiled steps", "Drivetrain"): the kernels are numba functions on
+floats and tuples; :meth:`DrivetrainInertiaSlave._advance` calls ``shaft_step`` and the
+project's FMU binary calls ``drivetrain_step``, a numba ``cfunc`` around the same compiled
+``shaft_step``, for every ordinary doStep without entering Python (so both give bit-identical
+numbers, and a restored FMU state replays bit-identically whichever path takes a step).  What
+it does not take (a step the FMI rules or the coupling limit refuse, a non-finite input, a
+failed integration) comes here and is logged.  The FMU finds the kernels in the installed
+``wetclutch_core`` or in the copy bundled in the FMU (``wetclutch_core_locator``, as the clutch
+FMU does, with numba's cache shipped); where numba or the package cannot be loaded the same
+source runs as plain Python (:func:`load_kernel`; the same numbers, every step in Python).
 
 Contract like the clutch FMU (docs/FMU.md): no Python exception escapes (pythonfmu would turn
 it into fmi2Fatal); a doStep the FMI state machine forbids (bad step size, wrong communication
