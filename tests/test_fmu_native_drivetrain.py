@@ -8,6 +8,7 @@ the kernels run as plain Python give the same numbers."""
 from __future__ import annotations
 
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -57,12 +58,15 @@ class Driver:
         self.held = 0.0
 
     def step(self, k: int, h: float = H) -> list[str]:
+        """Inputs, doStep, outputs; every 7th step the outputs also after the set (the
+        torque depends on omega_hub directly: a refresh)."""
         fmu = self.inst.fmu
         fmu.setReal(self.in_vrs, _hub(k, self.held))
+        before = fmu.getReal(self.out_vrs) if k % 7 == 0 else []
         fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=h)
         out = fmu.getReal(self.out_vrs)
         self.held = out[OUTPUTS.index("torque_coupling")]
-        return _hex(out)
+        return _hex(before) + _hex(out)
 
     def run(self, k0: int, k1: int) -> list[list[str]]:
         return [self.step(k) for k in range(k0, k1)]
@@ -118,14 +122,18 @@ def test_the_binary_takes_the_ordinary_steps_with_the_python_steps_numbers(cosim
     # the compiled step took every step but those after which Python had to speak: the first
     # of the instance, the refused one, the first after the restore (twice) and the NaN one
     # with the step after it (the set of the NaN went through Python)
-    def taken(driver):
+    def taken(driver) -> tuple[int, int]:
+        """(steps, refreshes) the binary took, from the FMU's log at fmi2Terminate."""
         done = [m for _, m in driver.inst.messages if m.startswith("compiled steps taken")]
         assert len(done) == 1, driver.inst.messages[-5:]
-        return int(done[0].split(": ")[1].split(",")[0])
+        steps, refreshes = re.findall(r": (\d+)", done[0])
+        return int(steps), int(refreshes)
 
     n_steps = 150 + 2 * 100 + 150
-    assert taken(python) == 0
-    assert n_steps - 8 <= taken(compiled) < n_steps
+    assert taken(python)[0] == 0
+    steps, refreshes = taken(compiled)
+    assert n_steps - 8 <= steps < n_steps
+    assert refreshes >= n_steps // 7 - 8  # each get after a set refreshed the outputs once
 
 
 @pytest.mark.parametrize("method", ["jacobi", "gauss-seidel", "implicit"])
