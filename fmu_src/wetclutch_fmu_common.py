@@ -60,10 +60,11 @@ ACCESS_OUTPUT = 4     # an output: served only while CONTROL_VALID is set
 KIND_CODE = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2}
 #: control slots: outputs current / fast sets allowed (mode) / inputs written by C since the
 #: slave last read them / number of refreshes the C binary asked for (statistics) / the
-#: compiled step holds the model (armed) / number of steps it took (statistics)
+#: compiled step holds the model (armed) / number of steps it took (statistics) / a compiled
+#: call is changing the model (left set: it ended in an exception; the slave restores)
 (CONTROL_VALID, CONTROL_SET_OK, CONTROL_PENDING, CONTROL_REFRESHES, CONTROL_NATIVE,
- CONTROL_NATIVE_STEPS) = range(6)
-N_CONTROL = 6
+ CONTROL_NATIVE_STEPS, CONTROL_NATIVE_BUSY) = range(7)
+N_CONTROL = 7
 #: kinds of :meth:`ProjectSlave.native_step`'s answer: a C function's address, or the number
 #: of a step built into the FMU binary (fmu_src/c/fmi2_native.c)
 NATIVE_ADDRESS, NATIVE_BUILTIN = 1, 2
@@ -189,6 +190,7 @@ class ProjectSlave(Fmi2Slave):
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=stop_time,
                                                     step_size=step_size)
         self._buf_control = array("q", [0] * N_CONTROL)
+        self._python_steps = 0  # steps taken by do_step (the compiled ones: CONTROL_NATIVE_STEPS)
         self._mode = MODE_INSTANTIATED
         self._start_time = 0.0
         self._catalogue = catalogue
@@ -242,9 +244,9 @@ class ProjectSlave(Fmi2Slave):
         ``int32 f(double t, double h, const int64* context, double* values, int64* control)``;
         ``NATIVE_BUILTIN``: the number of a step built into the binary), or () for none.
         The binary calls it only while the control slot CONTROL_NATIVE is set
-        (:meth:`_native_arm`); it answers 0 when it took the step (outputs written, outputs
-        valid) and anything else, with the model untouched, to send the step to
-        :meth:`do_step`."""
+        (:meth:`_native_arm`); it answers 1 when it took the step (outputs written, outputs
+        valid) and anything else, with the model untouched (or restorable:
+        CONTROL_NATIVE_BUSY), to send the step to :meth:`do_step`."""
         return ()
 
     def _native_take_over(self) -> bool:
@@ -565,7 +567,9 @@ class ProjectSlave(Fmi2Slave):
             if problem:
                 self._error(problem)
                 return False
-            return self._advance(current_time, step_size)
+            taken = self._advance(current_time, step_size)
+            self._python_steps += bool(taken)
+            return taken
         except Exception as exc:
             self.log(f"fmi2DoStep failed: {exc!r}\n{traceback.format_exc()}", Fmi2Status.error)
             return False
@@ -589,6 +593,8 @@ class ProjectSlave(Fmi2Slave):
             if self._mode not in (MODE_STEP, MODE_INITIALIZATION):
                 return self._error(f"fmi2Terminate is not allowed in {self._mode}")
             self._terminating()
+            self._event(f"steps taken: {self._buf_control[CONTROL_NATIVE_STEPS]} by the "
+                        f"compiled step, {self._python_steps} in Python")
             self._mode = MODE_TERMINATED
         except Exception as exc:
             self._error(f"fmi2Terminate: {exc!r}")

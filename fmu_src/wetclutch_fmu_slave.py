@@ -333,7 +333,7 @@ class WetClutchSlave(ProjectSlave):
 
     def _native_give_back(self) -> None:
         stepper = self._native_stepper
-        applied = self._native.pull(stepper)
+        applied = self._native.pull(stepper, self._buf_control)
         self._values.update(applied)
         self._stepper = stepper
         self._applied_to = stepper

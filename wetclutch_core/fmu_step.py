@@ -14,7 +14,8 @@ without the interpreter and without the GIL, whenever the step is an ordinary on
 - the integrator reaches the step's end.
 
 Anything else (an input to warn about or refuse, a wrong communication point, a solver
-failure) returns :data:`FALLBACK` with the model untouched, and the binary takes the step
+failure) returns :data:`FALLBACK` with the model untouched (an exception inside a kernel: see
+:meth:`CompiledStep.pull`), and the binary takes the step
 through the slave's Python ``do_step``, which logs what it has to say.  The arithmetic is the
 Python path's own (the same compiled kernels: ``integrate``, ``output_row``, ``evaluate``,
 ``piston_pressure``), so both paths give bit-identical results (tests/test_fmu_native.py).
@@ -58,11 +59,12 @@ from wetclutch_core.model import (
 )
 from wetclutch_core.solver import N_COUNTERS, STATUS_DONE, integrate
 
-#: return values of :func:`clutch_step`
-DONE, FALLBACK = 0, 1
+#: return values of :func:`clutch_step`: taken, or not (the model as before the call).  Not 0:
+#: a cfunc whose kernel raised returns 0, which must not read as taken.
+TAKEN, FALLBACK = 1, 2
 #: control slots of the value buffer (fmu_src/wetclutch_fmu_common.py, fmu_src/c/fmi2_instance.h)
-CONTROL_VALID, CONTROL_PENDING, CONTROL_REFRESHES, CONTROL_NATIVE, CONTROL_NATIVE_STEPS = (
-    0, 2, 3, 4, 5)
+(CONTROL_VALID, CONTROL_PENDING, CONTROL_REFRESHES, CONTROL_NATIVE, CONTROL_NATIVE_STEPS,
+ CONTROL_NATIVE_BUSY) = (0, 2, 3, 4, 5, 6)
 
 # the context: int64 slots, array addresses first
 (X_Y, X_U, X_P, X_ATOL, X_COUNTERS, X_SCALARS, X_APPLIED, X_SNAP_Y, X_SNAP_COUNTERS,
@@ -111,7 +113,7 @@ SIGNATURE = types.int32(types.float64, types.float64, types.CPointer(types.int64
 
 @cfunc(SIGNATURE, cache=True, nopython=True)
 def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - compiled
-    """One fmi2DoStep(t, h) of the clutch FMU (h = 0: a refresh); DONE or FALLBACK."""
+    """One fmi2DoStep(t, h) of the clutch FMU (h = 0: a refresh); TAKEN or FALLBACK."""
     ctx = carray(ctx_ptr, (N_CONTEXT,))
     ints = carray(_i64(ctx[X_INTS]), (N_INTS,))
     N = ints[I_N]
@@ -129,7 +131,7 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     n_idx = ints[I_NIDX]
     out_vr = carray(_i64(ctx[X_OUT_VR]), (n_idx,))
     out_idx = carray(_i64(ctx[X_OUT_IDX]), (n_idx,))
-    control = carray(control_ptr, (CONTROL_NATIVE_STEPS + 1,))
+    control = carray(control_ptr, (CONTROL_NATIVE_BUSY + 1,))
     t_now = sc[S_T]
     refresh = h == 0.0
     if not refresh:
@@ -163,11 +165,16 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
         U2[U_T_LOAD] = given[4] if mode == SHAFT_LOAD_TORQUE else 0.0
         U2[U_P_SLOPE] = 0.0
         U2[U_T_REF] = 0.0
+    # from here on the model and the buffer change: BUSY says so until the commit, so that an
+    # exception inside a kernel (numba then returns 0 from the cfunc: "not taken") leaves a
+    # state the slave restores from the snapshot (CompiledStep.pull)
+    snap_y[:] = y
+    snap_counters[:] = counters
+    control[CONTROL_VALID] = 0
+    control[CONTROL_NATIVE_BUSY] = 1
     t_end = t_now
     h_next = sc[S_H]
     if not refresh:
-        snap_y[:] = y
-        snap_counters[:] = counters
         if int(U2[U_SHAFT_MODE]) == SHAFT_IMPOSED_SPEED:
             y[ints[I_OMEGA_OUT]] = U2[U_OMEGA_OUT_EXT]
         status, t_end, h_next, _ = integrate(
@@ -176,25 +183,20 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
         if status != STATUS_DONE:
             y[:] = snap_y
             counters[:] = snap_counters
+            control[CONTROL_NATIVE_BUSY] = 0
             return FALLBACK
-    # commit
-    U[:] = U2
-    applied[:] = given
-    sc[S_T] = t_end
-    sc[S_H] = h_next
-    control[CONTROL_PENDING] = 0
     # the outputs (the slave's _push_outputs)
     values = carray(values_ptr, (ints[I_NBUF],))
     ne = int(P[Slot.n_pairs]) + 1
     out = np.empty(ints[I_NOUT])
-    output_row(t_end, y, U, P, out)
+    output_row(t_end, y, U2, P, out)
     for k in range(n_idx):
         values[out_vr[k]] = out[out_idx[k]]
     values[ints[I_VR_POWER]] = out[ints[I_FPOW]] + out[ints[I_VPOW]]
     w1 = out[ints[I_OMEGA_IN]]
     values[ints[I_VR_ENGAGED]] = 1.0 if (
         w1 > 0.0 and abs(out[ints[I_SLIP]]) <= sc[S_SLIP_FRACTION] * w1) else 0.0
-    Uh = U.copy()
+    Uh = U2.copy()
     held = Uh[U_T_LOAD] if int(Uh[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE else 0.0
     Uh[U_SHAFT_MODE] = SHAFT_LOAD_TORQUE
     J_ww, _ = evaluate(t_end, y, Uh, P, np.empty(N), True, np.empty((ne, ne)),
@@ -205,12 +207,19 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     values[hub_vr[1]] = inertia
     values[hub_vr[2]] = t_end
     values[hub_vr[3]] = held
+    # commit
+    U[:] = U2
+    applied[:] = given
+    sc[S_T] = t_end
+    sc[S_H] = h_next
+    control[CONTROL_PENDING] = 0
     control[CONTROL_VALID] = 1
     if refresh:
         control[CONTROL_REFRESHES] += 1
     else:
         control[CONTROL_NATIVE_STEPS] += 1
-    return DONE
+    control[CONTROL_NATIVE_BUSY] = 0
+    return TAKEN
 
 
 class CompiledStep:
@@ -299,9 +308,16 @@ class CompiledStep:
         self.ints[I_OMEGA_OUT] = stepper.layout.omega_out
         self.applied[:] = [float(applied[name]) for name in INPUT_NAMES]
 
-    def pull(self, stepper) -> dict[str, float]:
+    def pull(self, stepper, control) -> dict[str, float]:
         """Give ``stepper`` the state and inputs the compiled steps reached; returns the FMU
-        input values they applied, by core input name."""
+        input values they applied, by core input name.  After a call that ended inside a
+        kernel (``control[CONTROL_NATIVE_BUSY]`` still set: it raised) the state is the
+        snapshot of that call's start (the Python step then raises the same error and logs
+        it)."""
+        if control[CONTROL_NATIVE_BUSY]:
+            self.y[:] = self.snap_y
+            self.counters[:] = self.snap_counters
+            control[CONTROL_NATIVE_BUSY] = 0
         st = stepper.state
         st.y[:] = self.y
         st.counters[:] = self.counters

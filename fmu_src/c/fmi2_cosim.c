@@ -647,7 +647,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     (void)noSetFMUStatePriorToCurrentPoint;
     Instance* inst = instance_of(c);
     if (!inst) return fmi2Error;
-    if (native_try(inst, currentCommunicationPoint, communicationStepSize)) {
+    /* h = 0 is the compiled step's refresh: a doStep of size 0 (refused) goes to Python */
+    if (communicationStepSize > 0.0
+        && native_try(inst, currentCommunicationPoint, communicationStepSize)) {
         /* an ordinary step, taken by the compiled step: no Python, nothing to log */
         inst->tracked_time = currentCommunicationPoint + communicationStepSize;
         inst->last_step_status = fmi2OK;

@@ -34,7 +34,7 @@
 #define ACCESS_FAST_SET 2
 #define ACCESS_OUTPUT 4
 enum { CONTROL_VALID = 0, CONTROL_SET_OK = 1, CONTROL_PENDING = 2, CONTROL_REFRESHES = 3,
-       CONTROL_NATIVE = 4, CONTROL_NATIVE_STEPS = 5 };
+       CONTROL_NATIVE = 4, CONTROL_NATIVE_STEPS = 5, CONTROL_NATIVE_BUSY = 6 };
 
 typedef struct {
     size_t n;                       /* 0: no buffer (a slave without one): every call is Python */
@@ -48,12 +48,14 @@ typedef struct {
 
 /* The slave's compiled step (ProjectSlave.native_step; docs/FMU.md, "Compiled steps"): a
    doStep(t, h) -- or, with h = 0, a refresh of the outputs after a set -- taken without Python
-   while the slave has armed it (control[CONTROL_NATIVE]).  It answers 0 when it took the step
-   (outputs written and valid), anything else with the model untouched: the call then goes to
-   the slave's Python method as before. */
+   while the slave has armed it (control[CONTROL_NATIVE]).  It answers NATIVE_TAKEN when it
+   took the step (outputs written and valid), anything else with the model untouched (or, when
+   it ended inside an exception, with control[CONTROL_NATIVE_BUSY] left set for the slave to
+   restore): the call then goes to the slave's Python method as before. */
 typedef int32_t (*NativeStepFn)(double t, double h, const int64_t* context, double* values,
                                 long long* control);
 enum { NATIVE_ADDRESS = 1, NATIVE_BUILTIN = 2 };
+enum { NATIVE_TAKEN = 1, NATIVE_NOT_TAKEN = 2 };
 typedef struct {
     NativeStepFn fn;                /* NULL: no compiled step, every call goes to Python */
     const int64_t* context;

@@ -37,9 +37,9 @@ static int32_t pressure_profile_step(double t, double h, const int64_t* context,
     const int64_t* vr = context + 1;
     if (h != 0.0) {
         double now = state[0];
-        if (!(h > 0.0 && isfinite(h))) return 1;
+        if (!(h > 0.0 && isfinite(h))) return NATIVE_NOT_TAKEN;
         double scale = fabs(now) > 1.0 ? fabs(now) : 1.0;
-        if (!(fabs(t - now) <= state[1] * scale)) return 1;
+        if (!(fabs(t - now) <= state[1] * scale)) return NATIVE_NOT_TAKEN;
         state[0] = t + h;
         control[CONTROL_NATIVE_STEPS] += 1;
     } else {
@@ -47,7 +47,7 @@ static int32_t pressure_profile_step(double t, double h, const int64_t* context,
     }
     values[vr[5]] = profile_pressure(state[0], values, vr);
     control[CONTROL_VALID] = 1;
-    return 0;
+    return NATIVE_TAKEN;
 }
 
 NativeStepFn native_builtin(long id)
@@ -111,5 +111,5 @@ int native_try(Instance* inst, double t, double h)
 {
     const ValueBuffer* b = &inst->buffer;
     if (!inst->native.fn || b->n == 0 || !b->control[CONTROL_NATIVE]) return 0;
-    return inst->native.fn(t, h, inst->native.context, b->values, b->control) == 0;
+    return inst->native.fn(t, h, inst->native.context, b->values, b->control) == NATIVE_TAKEN;
 }
