@@ -100,9 +100,11 @@ class Run:
 
 
 def clutch_inputs(k: int) -> dict[str, float]:
-    """A rising and falling pressure and a load torque that changes every step."""
+    """A rising and falling pressure, a load torque and an imposed output speed that change
+    every step (each shaft mode uses one of the last two and ignores the other)."""
     p = 1.6e6 * min(1.0, k / 150.0) if k < 400 else 0.0
-    return {"p_control": p, "T_load": 40.0 + 5.0 * np.sin(k / 7.0)}
+    return {"p_control": p, "T_load": 40.0 + 5.0 * np.sin(k / 7.0),
+            "omega_out_ext": min(250.0, 0.5 * k)}
 
 
 def run_clutch(unzipped, monkeypatch, python_only: bool, steps: int, shaft_mode: int,
@@ -123,7 +125,8 @@ def run_clutch(unzipped, monkeypatch, python_only: bool, steps: int, shaft_mode:
     return np.array(rows), run.close()
 
 
-@pytest.mark.parametrize("shaft_mode", [0, 2], ids=["own_shaft", "load_torque"])
+@pytest.mark.parametrize("shaft_mode", [0, 1, 2], ids=["own_shaft", "imposed_speed",
+                                                       "load_torque"])
 def test_the_compiled_clutch_step_is_the_python_step_to_the_bit(unzipped, monkeypatch,
                                                                shaft_mode):
     steps = 500
