@@ -95,6 +95,14 @@ from wetclutch_core.parameters import (  # noqa: E402
 from wetclutch_core.solver import SolverError, SolverOptions, Stepper, StepperState  # noqa: E402
 from wetclutch_core.units import display_units_of  # noqa: E402
 
+try:  # the compiled doStep (docs/FMU.md, "Compiled steps"): imported here so that the build
+    # bundles it and ships its numba cache; without it every step is taken in Python
+    from wetclutch_core import fmu_step  # noqa: E402
+    FMU_STEP_PROBLEM = ""
+except Exception as _exc:  # pragma: no cover - numba without cfunc support, a broken cache
+    fmu_step = None
+    FMU_STEP_PROBLEM = repr(_exc)
+
 
 def _resources_folder(resources: str | Path | None) -> Path:
     """The FMU's resources: the instance's (pythonfmu passes it), else beside this module.
@@ -298,14 +306,17 @@ class WetClutchSlave(ProjectSlave):
         if os.environ.get(PYTHON_STEP_VARIABLE, "").strip() == "1":
             self._event(f"{PYTHON_STEP_VARIABLE}=1: every step in Python")
             return None
+        if fmu_step is None:
+            self._event(f"compiled step not available ({FMU_STEP_PROBLEM}): every step in "
+                        "Python")
+            return None
         try:
-            from wetclutch_core.fmu_step import CompiledStep
             from wetclutch_core.interface import INPUT_NAMES
 
             if sorted(self._input_names) != sorted(INPUT_NAMES):
                 return None
             stepper = Stepper(self._params)
-            return CompiledStep(
+            return fmu_step.CompiledStep(
                 stepper.state.y.size, stepper._P.size, [by_name[n] for n in INPUT_NAMES],
                 self._out_vrs, self._out_idx, self._vr_power_loss, self._vr_engaged,
                 self._hub_vrs, self._params.n_pairs, len(self._catalogue), TIME_MATCH_RTOL)
