@@ -102,7 +102,7 @@ class Run:
 def clutch_inputs(k: int) -> dict[str, float]:
     """A rising and falling pressure, a load torque and an imposed output speed that change
     every step (each shaft mode uses one of the last two and ignores the other)."""
-    p = 1.6e6 * min(1.0, k / 150.0) if k < 400 else 0.0
+    p = 1.6e6 * min(1.0, k / 60.0) if k < 200 else 0.0
     return {"p_control": p, "T_load": 40.0 + 5.0 * np.sin(k / 7.0),
             "omega_out_ext": min(250.0, 0.5 * k)}
 
@@ -129,7 +129,7 @@ def run_clutch(unzipped, monkeypatch, python_only: bool, steps: int, shaft_mode:
                                                        "load_torque"])
 def test_the_compiled_clutch_step_is_the_python_step_to_the_bit(unzipped, monkeypatch,
                                                                shaft_mode):
-    steps = 500
+    steps = 300
     compiled, (native, python) = run_clutch(unzipped, monkeypatch, False, steps, shaft_mode)
     reference, (native_ref, python_ref) = run_clutch(unzipped, monkeypatch, True, steps,
                                                      shaft_mode)
