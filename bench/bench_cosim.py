@@ -38,10 +38,15 @@ def libcosim_versus_kernel(system, ssp: Path, step: float, repeat: int) -> None:
         print(f"libcosim not installed ({exc})")
         return
     kernel = kernel_alone_time(system, step, repeat=repeat)
+    floor = min(masters.libcosim_stepping_floor(ssp, step, system.stop_time)
+                for _ in range(repeat))
     n = round(system.stop_time / step)
     print(f"shipped .ssp in libcosim, h = {step:g} s, {n} steps (best of {repeat}): "
           f"{min(walls):.3f} s; kernel alone (Stepper.advance x {n}): {kernel:.3f} s; "
           f"ratio {min(walls) / kernel:.2f} (target <= 3)")
+    print(f"libcosim alone (three trivial FMUs, the master's own stepping): {floor:.3f} s = "
+          f"{floor / kernel:.2f} x the kernel alone; the three FMUs' steps and exchange: "
+          f"{min(walls) - floor:.3f} s = {(min(walls) - floor) / kernel:.2f} x")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -299,3 +299,14 @@ def test_a_compiled_call_that_ended_in_an_exception_is_rolled_back(params):
     control[CONTROL_NATIVE_BUSY] = 1
     step.pull(stepper, control)
     assert np.array_equal(stepper.state.y, start) and control[CONTROL_NATIVE_BUSY] == 0
+
+
+def test_the_study_names_the_fmus_switch():
+    import sys
+
+    from wetclutch_core.cosim import study
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "fmu_src"))
+    import wetclutch_fmu_common
+
+    assert study.PYTHON_STEP_VARIABLE == wetclutch_fmu_common.PYTHON_STEP_VARIABLE == PYTHON_STEP

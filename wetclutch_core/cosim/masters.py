@@ -70,6 +70,35 @@ def load_tbb() -> None:
             return
 
 
+def libcosim_stepping_floor(ssp: Path, step: float, t_end: float, instances: int = 3) -> float:
+    """Wall time [s] of libcosim stepping ``instances`` copies of the package's pressure
+    profile FMU (a source whose doStep is compiled: next to nothing) to ``t_end`` at
+    ``step``, stepping only: the master's own cost per communication step, the floor under
+    any system of that many FMUs."""
+    import tempfile
+    import zipfile
+
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.WARNING)
+    with tempfile.TemporaryDirectory(prefix="wetclutch-floor-") as tmp:
+        with zipfile.ZipFile(ssp) as zf:
+            name = next(n for n in zf.namelist() if n.endswith("pressure_profile.fmu"))
+            fmu = Path(zf.extract(name, tmp))
+        execution = CosimExecution.from_step_size(step_size=int(round(step * 1e9)))
+        for k in range(instances):
+            execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmu),
+                                                      instance_name=f"source{k}"))
+        n = int(round(t_end / step))
+        wall0 = time.perf_counter()
+        execution.simulate_until(int(round(n * step * 1e9)))
+        wall = time.perf_counter() - wall0
+        del execution
+    return wall
+
+
 def run_libcosim(ssp: Path, step: float, t_end: float) -> MasterRun:
     """libcosim's fixed-step (Jacobi) algorithm on the package."""
     from libcosimpy.CosimEnums import CosimVariableType

@@ -29,6 +29,11 @@ from wetclutch_core.cosim.coupling import (
 )
 from wetclutch_core.cosim.system import CosimError, SystemDescription, read_system
 
+#: The FMUs' switch that keeps every step of an instance in Python (its declaration:
+#: fmu_src/wetclutch_fmu_common.py, which the FMUs carry without this package; a test keeps
+#: the two equal)
+PYTHON_STEP_VARIABLE = "WETCLUTCH_FMU_PYTHON_STEP"
+
 DEFAULT_SSP = Path("dist") / "WetClutchDrivetrain.ssp"
 #: Communication steps of the study [s] (the smallest: the converged reference).
 STUDY_STEPS = (2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
@@ -199,21 +204,42 @@ def kernel_alone_time(system: SystemDescription, step: float = 1e-3,
 
 def measure_speed(system: SystemDescription, progress=print, step: float = 1e-3) -> dict:
     """The shipped package in libcosim at ``step`` to the stop time (stepping only, best of
-    3) against the kernel alone doing the same steps."""
+    3) against the kernel alone doing the same steps; the same package with every FMU step in
+    Python (``WETCLUTCH_FMU_PYTHON_STEP=1``, docs/FMU.md "Compiled steps"), and libcosim
+    stepping three trivial FMUs (its own cost per step: the floor)."""
+    import os
+
     from wetclutch_core.cosim import masters
 
     if system.parameter_set != system.bound_parameter_set:
         return {}
+
+    def best(runs: int = 3) -> float:
+        return min(masters.run_libcosim(system.path, step, system.stop_time).wall_time_s
+                   for _ in range(runs))
+
     try:
-        walls = [masters.run_libcosim(system.path, step, system.stop_time).wall_time_s
-                 for _ in range(3)]
+        wall = best()
     except ImportError:
         return {}
+    previous = os.environ.get(PYTHON_STEP_VARIABLE)
+    os.environ[PYTHON_STEP_VARIABLE] = "1"  # read by each FMU instance when instantiated
+    try:
+        python_wall = best(1)
+    finally:
+        if previous is None:
+            os.environ.pop(PYTHON_STEP_VARIABLE, None)
+        else:
+            os.environ[PYTHON_STEP_VARIABLE] = previous
+    floor = min(masters.libcosim_stepping_floor(system.path, step, system.stop_time)
+                for _ in range(3))
     kernel = kernel_alone_time(system, step)
-    result = {"step_s": step, "t_end_s": system.stop_time, "libcosim_wall_s": min(walls),
-              "kernel_wall_s": kernel, "ratio": min(walls) / kernel}
-    progress(f"libcosim {min(walls):.3f} s, kernel alone {kernel:.3f} s: "
-             f"{result['ratio']:.2f}x")
+    result = {"step_s": step, "t_end_s": system.stop_time, "libcosim_wall_s": wall,
+              "kernel_wall_s": kernel, "ratio": wall / kernel,
+              "libcosim_python_steps_wall_s": python_wall,
+              "libcosim_floor_wall_s": floor}
+    progress(f"libcosim {wall:.3f} s (every step in Python {python_wall:.3f} s; libcosim "
+             f"alone {floor:.3f} s), kernel alone {kernel:.3f} s: {result['ratio']:.2f}x")
     return result
 
 
@@ -344,10 +370,20 @@ def study_report(data: dict, system: SystemDescription) -> str:
                      + ", ".join(_yes(v) for v in m["acceptance"].values()) + " |")
     speed = data.get("speed") or {}
     if speed:
+        kernel = speed["kernel_wall_s"]
+        extra = []
+        if "libcosim_python_steps_wall_s" in speed:
+            extra = [
+                f"| the same, every FMU step in Python (`{PYTHON_STEP_VARIABLE}=1`) | "
+                f"{speed['libcosim_python_steps_wall_s']:.3f} | "
+                f"{speed['libcosim_python_steps_wall_s'] / kernel:.2f} |",
+                "| libcosim alone: three trivial FMUs (the master's own stepping) | "
+                f"{speed['libcosim_floor_wall_s']:.3f} | "
+                f"{speed['libcosim_floor_wall_s'] / kernel:.2f} |"]
         speed_table = "\n".join([
             "| run | wall [s] | x kernel alone |", "|---|---|---|",
             f"| libcosim, shipped .ssp, h = {1e3 * speed['step_s']:g} ms | "
-            f"{speed['libcosim_wall_s']:.3f} | {speed['ratio']:.2f} |",
+            f"{speed['libcosim_wall_s']:.3f} | {speed['ratio']:.2f} |", *extra,
             f"| kernel alone (Stepper.advance x {round(speed['t_end_s'] / speed['step_s'])}) "
             f"| {speed['kernel_wall_s']:.3f} | 1 |"])
     else:
