@@ -72,8 +72,6 @@ from pathlib import Path
 from typing import Any
 
 from wetclutch_fmu_common import (
-    CONTROL_NATIVE_STEPS,
-    CONTROL_REFRESHES,
     MODE_STEP,
     NATIVE_ADDRESS,
     PYTHON_STEP_VARIABLE,
@@ -434,11 +432,6 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         values, held = self._buf_values, self._values
         for name, vr in zip(_K.INPUT_ORDER, self._input_vrs, strict=True):
             held[name] = values[vr]
-
-    def _terminating(self) -> None:
-        control = self._buf_control
-        self._event(f"compiled steps taken by the FMU binary: {control[CONTROL_NATIVE_STEPS]}, "
-                    f"output refreshes: {control[CONTROL_REFRESHES]} (kernels: {KERNEL_NOTE})")
 
     # -- values -------------------------------------------------------------------------------
     def _initial_state(self) -> ShaftState:

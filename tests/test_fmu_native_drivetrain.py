@@ -123,17 +123,15 @@ def test_the_binary_takes_the_ordinary_steps_with_the_python_steps_numbers(cosim
     # of the instance, the refused one, the first after the restore (twice) and the NaN one
     # with the step after it (the set of the NaN went through Python)
     def taken(driver) -> tuple[int, int]:
-        """(steps, refreshes) the binary took, from the FMU's log at fmi2Terminate."""
-        done = [m for _, m in driver.inst.messages if m.startswith("compiled steps taken")]
+        """(steps by the compiled step, steps in Python) from the FMU's log at fmi2Terminate."""
+        done = [m for _, m in driver.inst.messages if m.startswith("steps taken: ")]
         assert len(done) == 1, driver.inst.messages[-5:]
-        steps, refreshes = re.findall(r": (\d+)", done[0])
-        return int(steps), int(refreshes)
+        compiled_steps, python_steps = re.findall(r"(\d+) (?:by|in)", done[0])
+        return int(compiled_steps), int(python_steps)
 
     n_steps = 150 + 2 * 100 + 150
-    assert taken(python)[0] == 0
-    steps, refreshes = taken(compiled)
-    assert n_steps - 8 <= steps < n_steps
-    assert refreshes >= n_steps // 7 - 8  # each get after a set refreshed the outputs once
+    assert taken(python) == (0, n_steps)
+    assert taken(compiled) == (n_steps - 3, 3)
 
 
 @pytest.mark.parametrize("method", ["jacobi", "gauss-seidel", "implicit"])

@@ -17,9 +17,9 @@ the coupling torque (:func:`coupling_torque`).  Everything works on plain floats
 slave logs the message) so that nothing here raises.  :data:`drivetrain_step` is a numba
 ``cfunc`` with the signature of the FMU binary's compiled steps (fmu_src/c/fmi2_instance.h):
 it reads the inputs and parameters from the value buffer, calls :func:`shaft_step` and writes
-the outputs (:func:`shaft_outputs`); any step that is not :data:`OK` it leaves to Python
-(:data:`FALLBACK`, the state untouched).  The slave's Python path calls the same compiled
-functions, so both give bit-identical numbers.
+the outputs (:func:`shaft_outputs`), answering :data:`TAKEN`; any step that is not :data:`OK`
+it leaves to Python (:data:`FALLBACK`, the state untouched).  The slave's Python path calls the
+same compiled functions, so both give bit-identical numbers.
 
 Without numba (or loaded with ``PURE_PYTHON`` set in the module's namespace before it runs,
 what the slave does when compiling fails) the same source runs as plain Python and there is
@@ -597,8 +597,9 @@ def shaft_outputs(shaft, omega_hub, params):
 # ---------------------------------------------------------------------------------------------
 # The compiled doStep the FMU binary calls (fmu_src/c/fmi2_native.c)
 # ---------------------------------------------------------------------------------------------
-#: return values of :data:`drivetrain_step`
-DONE, FALLBACK = 0, 1
+#: return values of :data:`drivetrain_step` (fmu_src/c/fmi2_instance.h: NATIVE_TAKEN,
+#: NATIVE_NOT_TAKEN; never 0, what a numba cfunc returns when its code raises)
+TAKEN, FALLBACK = 1, 2
 #: control slots of the value buffer (fmu_src/wetclutch_fmu_common.py, fmu_src/c/fmi2_instance.h)
 CONTROL_VALID, CONTROL_PENDING, CONTROL_REFRESHES, CONTROL_NATIVE_STEPS = 0, 2, 3, 5
 #: the float64 array the context's first slot points to: the shaft state, then the limits
@@ -628,7 +629,11 @@ if HAVE_NUMBA:
 
     @cfunc(SIGNATURE, cache=True, nopython=True, error_model="numpy")
     def drivetrain_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover
-        """One fmi2DoStep(t, h) of the drivetrain FMU (h = 0: a refresh); DONE or FALLBACK."""
+        """One fmi2DoStep(t, h) of the drivetrain FMU (h = 0: a refresh); TAKEN or FALLBACK.
+
+        Nothing is written before ``shaft_step`` has succeeded, and nothing after it can raise
+        (no exceptions: ``error_model="numpy"``, indices within bounds), so the slave never
+        has a half-written state to restore (the clutch's CONTROL_NATIVE_BUSY is not needed)."""
         ctx = carray(ctx_ptr, (N_CONTEXT,))
         f = carray(_f64(ctx[0]), (N_FLOATS,))
         values = carray(values_ptr, (ctx[1],))
@@ -662,7 +667,7 @@ if HAVE_NUMBA:
             values[ctx[X_OUTPUTS + i]] = out[i]
         control[CONTROL_PENDING] = 0
         control[CONTROL_VALID] = 1
-        return DONE
+        return TAKEN
 
 
 def warm() -> None:
