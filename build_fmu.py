@@ -251,7 +251,7 @@ def _core_files_needed() -> list[str]:
     clutch slave imports and the drivetrain's kernels (the two FMUs bundle the same core, so
     that in one process either can load it first and both find their modules)."""
     code = ("import sys; sys.path.insert(0, sys.argv[1]); import wetclutch_fmu_slave; "
-            "import wetclutch_core.cosim.shaft_kernel; "
+            "import wetclutch_core.shaft_kernel; "
             "import wetclutch_core_locator as loc; print('\\n'.join(loc.core_module_files()))")
     done = subprocess.run([sys.executable, "-c", code, str(FMU_SRC)], capture_output=True,
                           text=True, check=True)
@@ -353,7 +353,7 @@ def build_system_clutch_fmu(out_dir: Path) -> Path:
 def build_drivetrain_fmu(out_dir: Path) -> Path:
     """Build ``drivetrain_inertia.fmu`` (compliant shaft + load) into ``out_dir``: its shaft
     parameters declared by wetclutch_core.cosim.driveline, start values from the default clutch
-    set; the core (:func:`_stage_core`: its numba kernels, ``cosim/shaft_kernel.py``, are the
+    set; the core (:func:`_stage_core`: its numba kernels, ``shaft_kernel.py``, are the
     step) and, for a plain-Python step without the package, its step control beside it."""
     from wetclutch_core.cosim.driveline import drivetrain_declarations
     from wetclutch_core.parameters import load_parameters

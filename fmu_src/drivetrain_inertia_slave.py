@@ -25,7 +25,7 @@ the linearly implicit interface equation (:func:`coupling_torque`): stable at an
 Jacobi or Gauss-Seidel master (``wetclutch_core.cosim.stability``).  A step larger than the
 coupling supports (:data:`COUPLING_FILE`, written at build time) is refused with fmi2Error.
 
-Integration (the kernels of ``wetclutch_core/cosim/shaft_kernel.py``, wrapped here by
+Integration (the kernels of ``wetclutch_core/shaft_kernel.py``, wrapped here by
 :func:`linear_exact_advance` and :func:`ros2_advance`): in closed form: the shaft with its
 loss linearised at the step's start is linear with constant coefficients, so the step and every
 quadrature are sums of exponentials of the 2x2 system's eigenvalues, taken in one piece where
@@ -261,10 +261,10 @@ class ShaftModel:
 
 
 # ---------------------------------------------------------------------------------------------
-# The kernels (wetclutch_core/cosim/shaft_kernel.py): compiled with numba where it works
+# The kernels (wetclutch_core/shaft_kernel.py): compiled with numba where it works
 # ---------------------------------------------------------------------------------------------
 #: where the kernels' source lies in the FMU: the bundled core (wetclutch_core_locator)
-KERNEL_SOURCE = Path("wetclutch_core") / "cosim" / "shaft_kernel.py"
+KERNEL_SOURCE = Path("wetclutch_core") / "shaft_kernel.py"
 
 
 def _plain_python_kernel():
@@ -289,14 +289,14 @@ def _plain_python_kernel():
 
 
 def load_kernel():
-    """(kernel module, how it runs): ``wetclutch_core.cosim.shaft_kernel`` compiled by numba
+    """(kernel module, how it runs): ``wetclutch_core.shaft_kernel`` compiled by numba
     (the installed core, else the one bundled in the FMU: wetclutch_core_locator), or, when
     that fails, the same source as plain Python (the same numbers; no compiled step)."""
     try:
         from wetclutch_core_locator import load_core
 
         load_core()
-        from wetclutch_core.cosim import shaft_kernel
+        from wetclutch_core import shaft_kernel
 
         if not shaft_kernel.HAVE_NUMBA:
             return shaft_kernel, "plain Python (numba is not available)"

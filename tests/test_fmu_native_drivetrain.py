@@ -1,4 +1,4 @@
-"""The drivetrain FMU's compiled step (wetclutch_core/cosim/shaft_kernel.py; docs/FMU.md,
+"""The drivetrain FMU's compiled step (wetclutch_core/shaft_kernel.py; docs/FMU.md,
 "Compiled steps", "Drivetrain"): the FMU binary takes the ordinary steps without Python and
 they give the Python steps' numbers bit for bit (WETCLUTCH_FMU_PYTHON_STEP=1 keeps every step
 in Python); what the compiled step does not take (a step beyond the coupling's limit, a

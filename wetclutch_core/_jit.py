@@ -24,7 +24,7 @@ from pathlib import Path
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: files whose module globals the compiled kernels read (numba freezes them at compile time)
 KERNEL_SOURCES = ("physics/*.py", "model.py", "state.py", "linalg.py", "solver.py", "fmu_step.py",
-                  "cosim/shaft_kernel.py", "step_control.py", "parameters.py", "interface.py",
+                  "shaft_kernel.py", "step_control.py", "parameters.py", "interface.py",
                   "units.py")
 
 
@@ -109,7 +109,7 @@ def warm_cache() -> dict[str, float]:
     assert fmu_step.clutch_step.address
     times["fmu_step"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    from wetclutch_core.cosim import shaft_kernel  # the drivetrain FMU's step (a numba cfunc)
+    from wetclutch_core import shaft_kernel  # the drivetrain FMU's step (a numba cfunc)
 
     shaft_kernel.warm()
     assert shaft_kernel.drivetrain_step.address

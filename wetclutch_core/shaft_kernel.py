@@ -50,7 +50,7 @@ except ImportError:  # plain Python: the same functions, every step in Python
 
 try:
     from wetclutch_core.step_control import next_step_factor as _step_factor
-except ImportError:  # loaded alone from the drivetrain FMU: the copy it ships
+except Exception:  # the package does not load (no numba): the copy the drivetrain FMU ships
     from wetclutch_step_control import next_step_factor as _step_factor
 
 #: no exceptions in compiled code (the cfunc cannot raise): a division by zero gives inf/NaN,
