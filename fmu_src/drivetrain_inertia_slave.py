@@ -295,13 +295,14 @@ def load_kernel():
     try:
         from wetclutch_core_locator import load_core
 
-        load_core()
+        core = load_core()
         from wetclutch_core import shaft_kernel
 
         if not shaft_kernel.HAVE_NUMBA:
             return shaft_kernel, "plain Python (numba is not available)"
         shaft_kernel.warm()  # compiles (or loads the cache) now, not at the first step
-        return shaft_kernel, "compiled (numba)"
+        return shaft_kernel, (f"compiled (numba; wetclutch_core {core['source']}: "
+                              f"{core['path']}{core['note']})")
     except Exception as exc:  # the steps in plain Python: correct, slower
         return _plain_python_kernel(), f"plain Python ({exc!r})"
 

@@ -8,7 +8,9 @@ the kernels run as plain Python give the same numbers."""
 from __future__ import annotations
 
 import math
+import os
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -207,3 +209,45 @@ def test_a_slave_with_plain_python_kernels_offers_no_compiled_step(monkeypatch):
     slave.set_real([vr["omega_hub"]], [20.0])
     assert slave.do_step(0.0, H) and slave.do_step(H, H)
     assert slave.get_real([vr["omega"]])[0] > 0.0
+
+
+#: the drivetrain FMU alone in a fresh process, through fmpy only (no wetclutch_core imported
+#: by the host): 10 steps, the FMU's messages on stdout (fmpy's default logger)
+ALONE = """
+import sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+fmu = sys.argv[1]
+md = read_model_description(fmu)
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu, sys.argv[2]),
+              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="alone")
+s.instantiate(loggingOn=True)
+s.setupExperiment(startTime=0.0)
+s.enterInitializationMode()
+s.exitInitializationMode()
+vr = {v.name: v.valueReference for v in md.modelVariables}
+for k in range(10):
+    s.setReal([vr["omega_hub"]], [5.0 * k])
+    s.doStep(k * 1e-3, 1e-3)
+print("omega", s.getReal([vr["omega"]])[0])
+s.terminate()
+s.freeInstance()
+"""
+
+
+def test_the_fmu_alone_steps_compiled_with_the_core_it_bundles(cosim_dist, tmp_path):
+    """What a host without the package gets: the core bundled in the FMU, copied to an empty
+    per-user cache; its kernels load from the numba cache the FMU ships and the binary takes
+    the steps."""
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache"),
+           "WETCLUTCH_FMU_CORE": "bundled"}
+    env.pop(PYTHON_STEP, None)
+    done = subprocess.run([sys.executable, "-c", ALONE, str(cosim_dist["drivetrain_inertia.fmu"]),
+                           str(tmp_path / "unzipped")], capture_output=True, text=True,
+                          env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    out = done.stdout
+    assert "drivetrain kernels: compiled (numba; wetclutch_core bundled: " in out, out
+    assert str(tmp_path / "cache" / "wetclutch-fmu") in out
+    assert "steps taken: 9 by the compiled step, 1 in Python" in out, out
+    assert float(out.split("omega ")[1].split()[0]) > 0.0
