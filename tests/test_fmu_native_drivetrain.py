@@ -98,7 +98,9 @@ def _scenario(driver: Driver) -> dict[str, object]:
     with pytest.raises(FMICallException) as caught:
         fmu.doStep(currentCommunicationPoint=250 * H, communicationStepSize=H)
     seen["nan"] = (caught.value.status, driver.inst.messages[-1][1])
-    seen["c"] = driver.run(250, 400)
+    seen["c"] = driver.run(250, 320)
+    fmu.setReal([driver.inst.vr("viscous_damping")], [0.4])  # a tunable parameter, via Python
+    seen["d"] = driver.run(320, 400)
     return seen
 
 
@@ -121,9 +123,9 @@ def test_the_binary_takes_the_ordinary_steps_with_the_python_steps_numbers(cosim
     assert status == 3 and "largest step" in message and f"{limit:g} s" in message
     status, message = got["nan"]
     assert status == 2 and "omega_hub = nan" in message
-    # the compiled step took every step but those after which Python had to speak: the first
-    # of the instance, the refused one, the first after the restore (twice) and the NaN one
-    # with the step after it (the set of the NaN went through Python)
+    # the compiled step took every step but the first of the instance, the first after the
+    # state was saved, after it was restored and after the parameter was set (the refused step
+    # and the NaN one, not taken, were Python's too)
     def taken(driver) -> tuple[int, int]:
         """(steps by the compiled step, steps in Python) from the FMU's log at fmi2Terminate."""
         done = [m for _, m in driver.inst.messages if m.startswith("steps taken: ")]
@@ -133,7 +135,7 @@ def test_the_binary_takes_the_ordinary_steps_with_the_python_steps_numbers(cosim
 
     n_steps = 150 + 2 * 100 + 150
     assert taken(python) == (0, n_steps)
-    assert taken(compiled) == (n_steps - 3, 3)
+    assert taken(compiled) == (n_steps - 4, 4)
 
 
 @pytest.mark.parametrize("method", ["jacobi", "gauss-seidel", "implicit"])
