@@ -250,10 +250,6 @@ class ShaftModel:
         self.hub, self.inertia, self.T_r, self.eps = hub, inertia, T_r, eps
         self.k, self.c, self.damping = k, c, damping
 
-    def shaft_torque(self, twist: float, omega: float) -> float:
-        """T_shaft = k theta + c (w_h - w)."""
-        return self.k * twist + self.c * (self.hub - omega)
-
     def as_tuple(self) -> tuple[float, ...]:
         """The kernels' model tuple (u, I_load, T_r, eps, k, c, c_v)."""
         return tuple(map(float, (self.hub, self.inertia, self.T_r, self.eps, self.k, self.c,
@@ -438,11 +434,6 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
     def _initial_state(self) -> ShaftState:
         v = self._values
         return ShaftState(self._start_time, v["twist_start"], v["omega_start"], v["angle_start"])
-
-    def _model(self) -> ShaftModel:
-        v = self._values
-        return ShaftModel(v["omega_hub"], v["I_load"], v["T_r"], v["shaft_speed_eps"],
-                          v["k_shaft"], v["c_shaft"], v["viscous_damping"])
 
     def _parameters(self) -> tuple[float, ...]:
         v = self._values
