@@ -54,9 +54,12 @@ except Exception:  # the package does not load (no numba): the copy the drivetra
     from wetclutch_step_control import next_step_factor as _step_factor
 
 #: no exceptions in compiled code (the cfunc cannot raise): a division by zero gives inf/NaN,
-#: which the finiteness checks turn into a Python step
+#: which the finiteness checks turn into a Python step.  Cached: the functions Python calls
+#: (numba's cache of a function holds the code of what it calls); _INNER: those only the
+#: kernels call, compiled into their callers' cache and not cached again on their own
 _JIT = {"cache": True, "error_model": "numpy"}
-next_step_factor = njit(**_JIT)(_step_factor)
+_INNER = {"cache": False, "error_model": "numpy"}
+next_step_factor = njit(**_INNER)(_step_factor)
 
 #: the entries of a shaft state (ShaftState.as_tuple())
 STATE_FIELDS = ("t", "twist", "omega", "angle", "W_drive", "W_res", "W_damp", "impulse",
@@ -100,7 +103,7 @@ LOCKED_DAMPING = 1e3
 # ---------------------------------------------------------------------------------------------
 # ROS2
 # ---------------------------------------------------------------------------------------------
-@njit(**_JIT)
+@njit(**_INNER)
 def rhs(m, twist, omega):
     """(theta', w', phi', W_drive', W_res', W_damp', J') at (theta, w); J = int T_shaft dt."""
     hub, inertia, T_r, eps, k, c, damping = m
@@ -112,7 +115,7 @@ def rhs(m, twist, omega):
             torque)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def jacobian(m, twist, omega):
     """d(w')/d theta, d(w')/dw and the quadratures' rows (d/d theta, d/dw) at (theta, w)."""
     hub, inertia, T_r, eps, k, c, damping = m
@@ -123,7 +126,7 @@ def jacobian(m, twist, omega):
             -2.0 * c * (hub - omega), k, -c)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _stage(rows, r_th, r_w, r0, r1, r2, r3, r4):
     """One ROS2 stage: solve (I - gh J) k = r for (theta, w), then the quadrature rows."""
     gh, det, a21, a22, g_wd_th, g_wd_w, g_wr_w, g_wc_w, g_j_th, g_j_w = rows
@@ -196,7 +199,7 @@ def ros2(s, t_end, m, rtol):
 # ---------------------------------------------------------------------------------------------
 # The step in closed form where the shaft is linear to within the tolerance
 # ---------------------------------------------------------------------------------------------
-@njit(**_JIT)
+@njit(**_INNER)
 def phi1(z):
     """phi1(z) = (e^z - 1) / z (series near 0), z complex."""
     if abs(z) < 1e-2:
@@ -204,14 +207,14 @@ def phi1(z):
     return (cmath.exp(z) - 1.0) / z
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _tanh_curvature(x):
     """|tanh''(x)| = 2 |tanh x| sech^2 x."""
     t = math.tanh(abs(x))
     return 2.0 * t * (1.0 - t * t)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _tanh_curvature_bound(lo, hi):
     """max |tanh''| over [lo, hi] (|tanh''| rises on [0, 0.658] and falls beyond)."""
     if lo <= 0.0 <= hi:
@@ -222,7 +225,7 @@ def _tanh_curvature_bound(lo, hi):
     return _tanh_curvature(b if b <= TANH_CURVATURE_ARGMAX else a)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def linear_step(s, t_end, m, rtol, checked):
     """The step of the integration state ``s`` to ``t_end`` in closed form for the shaft with
     its loss linearised at the step's start: (True, state) when the linearisation is good to
@@ -356,7 +359,7 @@ def linear_exact(s, t_end, m, rtol):
 # ---------------------------------------------------------------------------------------------
 # The coupling (docs/COSIMULATION.md, "Coupling"): the hub model and the predicted load torque
 # ---------------------------------------------------------------------------------------------
-@njit(**_JIT)
+@njit(**_INNER)
 def phi12(z):
     """phi1(z) = (e^z - 1)/z and phi2(z) = (e^z - 1 - z)/z^2 (series near 0), z complex."""
     if abs(z) < 1e-2:
@@ -367,7 +370,7 @@ def phi12(z):
     return (e - 1.0) / z, (e - 1.0 - z) / (z * z)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def phi12_real(z):
     """phi1(z) and phi2(z) of a real z (series near 0)."""
     if abs(z) < 1e-2:
@@ -378,7 +381,7 @@ def phi12_real(z):
     return (e - 1.0) / z, (e - 1.0 - z) / (z * z)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def phi3(z):
     """phi3(z) = (e^z - 1 - z - z^2/2) / z^3 (series near 0), z real."""
     if abs(z) < 1e-2:
@@ -386,7 +389,7 @@ def phi3(z):
     return (math.expm1(z) - z - 0.5 * z * z) / (z * z * z)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def _sylvester(f1, f2, mu1, mu2, gap, a, b, c, d, h):
     alpha1 = (f1 - f2) / gap
     alpha0 = (mu1 * f2 - mu2 * f1) / gap
@@ -394,7 +397,7 @@ def _sylvester(f1, f2, mu1, mu2, gap, a, b, c, d, h):
             (alpha0 + alpha1 * d * h).real)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def matrix_phis(a, b, c, d, h):
     """phi1(A h) and phi2(A h) of the 2x2 A = [[a, b], [c, d]] (row-major tuples), by
     f(M) = alpha0 I + alpha1 M over the eigenvalues mu of M = A h (Sylvester; the eigenvalues
@@ -472,14 +475,14 @@ def coupling_torque(m, twist, omega, h, w_hub, torque, damping, inertia, rate):
 # ---------------------------------------------------------------------------------------------
 # One communication step
 # ---------------------------------------------------------------------------------------------
-@njit(**_JIT)
+@njit(**_INNER)
 def _usable(time, omega, torque, damping, inertia, slip):
     return (math.isfinite(time) and math.isfinite(omega) and math.isfinite(torque)
             and math.isfinite(damping) and math.isfinite(inertia) and math.isfinite(slip)
             and inertia > 0.0)
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def hub_at_start(shaft, inputs, k, current_time, step_size, time_rtol):
     """(order, w, T, D, I, slip of the hub at the step's start, load torque the hub holds):
     ORDER_JACOBI when the hub inputs are of the step's start (every FMU steps from t_n),
@@ -502,7 +505,7 @@ def hub_at_start(shaft, inputs, k, current_time, step_size, time_rtol):
     return ORDER_NONE, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
 
 
-@njit(**_JIT)
+@njit(**_INNER)
 def torque_rate(order, shaft, inputs, current_time, step_size, time_rtol):
     """dT_hub/dt over this step, from the hub torques of two communication points: the
     step's own start and end under Gauss-Seidel, the last two starts under Jacobi (the
