@@ -1,5 +1,6 @@
-"""The paper's control-pressure profile as an FMI 2.0 Co-Simulation slave (pythonfmu), pure
-Python: a source component so that every SSP master (libcosim, ecos, fmpy.ssp) drives the clutch
+"""The paper's control-pressure profile as an FMI 2.0 Co-Simulation slave (pythonfmu), in Python
+with its step also built into the FMU binary (fmu_src/c/fmi2_native.c, builtin 1): a source
+component so that every SSP master (libcosim, ecos, fmpy.ssp) drives the clutch
 with the same profile without system-level inputs (MODEL.md 8, paper Sec. 3.1).
 
     p(t) = 0 before t_onset, linear to p_max at t_full, held to t_release, linear to 0 at t_off

@@ -1,8 +1,9 @@
-"""The FMI layer shared by the project's pythonfmu slaves (the clutch and the drivetrain inertia).
+"""The FMI layer shared by the project's pythonfmu slaves (clutch, drivetrain, pressure profile).
 
-Both FMUs ship this file in their resources (``build_fmu.py`` puts it into ``project_files``,
-like ``pythonfmu_exit_guard.py``) and import it as a top-level module; nothing here needs
-``wetclutch_core``, so the drivetrain FMU stays pure Python.
+Every FMU ships this file in its resources (``build_fmu.py`` puts it into ``project_files``,
+like ``pythonfmu_exit_guard.py``) and imports it as a top-level module; nothing here needs
+``wetclutch_core`` (the pressure profile FMU does without it; the clutch and the drivetrain
+load it for their compiled steps, docs/FMU.md "Compiled steps").
 
 What lives here is the part of the contract of docs/FMU.md that does not depend on the model:
 
