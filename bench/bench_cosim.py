@@ -24,29 +24,38 @@ sys.path.insert(0, str(ROOT))
 
 
 def libcosim_versus_kernel(system, ssp: Path, step: float, repeat: int) -> None:
-    """The shipped .ssp in libcosim (stepping only: simulate_until, loading excluded; best of
-    ``repeat``) against the clutch kernel alone doing the same steps (Stepper.advance at every
-    communication point, the pressure set per step; best of ``repeat``), and the ratio
-    (target <= 3)."""
+    """The shipped .ssp in libcosim (stepping only: simulate_until, loading excluded) against
+    the clutch kernel alone doing the same steps (Stepper.advance at every communication
+    point, the pressure set per step), and libcosim stepping three trivial FMUs (its own cost).
+    The three are measured back to back ``repeat`` times, so that each ratio compares runs of
+    the same moment (this machine's speed moves by 2x within a minute); prints every round's
+    ratio, their median, and the best-of figures (target <= 3)."""
+    import statistics
+
     from wetclutch_core.cosim import masters
     from wetclutch_core.cosim.study import kernel_alone_time
 
-    try:
-        walls = [masters.run_libcosim(ssp, step, system.stop_time).wall_time_s
-                 for _ in range(repeat)]
-    except ImportError as exc:
-        print(f"libcosim not installed ({exc})")
-        return
-    kernel = kernel_alone_time(system, step, repeat=repeat)
-    floor = min(masters.libcosim_stepping_floor(ssp, step, system.stop_time)
-                for _ in range(repeat))
+    rounds = []
+    for _ in range(repeat):
+        try:
+            wall = masters.run_libcosim(ssp, step, system.stop_time).wall_time_s
+        except ImportError as exc:
+            print(f"libcosim not installed ({exc})")
+            return
+        kernel = kernel_alone_time(system, step, repeat=1)
+        floor = masters.libcosim_stepping_floor(ssp, step, system.stop_time)
+        rounds.append((wall, kernel, floor))
     n = round(system.stop_time / step)
-    print(f"shipped .ssp in libcosim, h = {step:g} s, {n} steps (best of {repeat}): "
-          f"{min(walls):.3f} s; kernel alone (Stepper.advance x {n}): {kernel:.3f} s; "
-          f"ratio {min(walls) / kernel:.2f} (target <= 3)")
-    print(f"libcosim alone (three trivial FMUs, the master's own stepping): {floor:.3f} s = "
-          f"{floor / kernel:.2f} x the kernel alone; the three FMUs' steps and exchange: "
-          f"{min(walls) - floor:.3f} s = {(min(walls) - floor) / kernel:.2f} x")
+    ratios = [w / k for w, k, _ in rounds]
+    print(f"shipped .ssp in libcosim, h = {step:g} s, {n} steps, against the kernel alone "
+          f"(Stepper.advance x {n}), {repeat} rounds back to back: ratio per round "
+          + ", ".join(f"{r:.2f}" for r in ratios)
+          + f"; median {statistics.median(ratios):.2f} (target <= 3)")
+    wall, kernel, floor = (min(x[i] for x in rounds) for i in range(3))
+    print(f"best of the rounds: libcosim {wall:.3f} s, kernel alone {kernel:.3f} s "
+          f"(ratio {wall / kernel:.2f}); libcosim alone (three trivial FMUs, the master's own "
+          f"stepping) {floor:.3f} s = {floor / kernel:.2f} x the kernel alone; the three FMUs' "
+          f"steps and exchange {wall - floor:.3f} s = {(wall - floor) / kernel:.2f} x")
 
 
 def main(argv: list[str] | None = None) -> int:
