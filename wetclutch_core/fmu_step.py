@@ -78,11 +78,11 @@ TAKEN, FALLBACK = 1, 2
 N_HUB = 4  # hub_damping, hub_inertia, hub_time, load_torque_held
 #: per input: lower, lower inclusive, upper, upper inclusive, warn below, warn above, mode mask
 N_BOUND = 7
-#: the core inputs in U order (U_P0 .. U_T_LOAD are INPUT_NAMES' positions)
-_U_OF_INPUT = (U_P0, U_OMEGA_IN, U_T_OIL, U_OMEGA_OUT_EXT, U_T_LOAD)
-assert tuple(INPUT_NAMES.index(n) for n in INPUT_NAMES) == (0, 1, 2, 3, 4)
-assert _U_OF_INPUT == (0, 1, 2, 3, 4)
 N_IN = len(INPUT_NAMES)
+# clutch_step reads the inputs in INPUT_NAMES' order and writes them to these U slots
+if (U_P0, U_OMEGA_IN, U_T_OIL, U_OMEGA_OUT_EXT, U_T_LOAD) != tuple(range(N_IN)):
+    raise ImportError("fmu_step expects interface.INPUT_NAMES = (p_control, omega_in, T_oil, "
+                      "omega_out_ext, T_load) in U's first slots")
 
 
 @intrinsic
