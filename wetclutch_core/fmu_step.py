@@ -33,8 +33,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import carray, cfunc, types
-from numba.core.extending import intrinsic
+from numba import carray, cfunc
 
 from wetclutch_core.interface import INPUT_NAMES, check_spec
 from wetclutch_core.model import (
@@ -57,14 +56,19 @@ from wetclutch_core.model import (
     output_row,
     piston_pressure,
 )
+from wetclutch_core.native_abi import (
+    CONTROL_NATIVE_BUSY,
+    CONTROL_NATIVE_STEPS,
+    CONTROL_PENDING,
+    CONTROL_REFRESHES,
+    CONTROL_VALID,
+    FALLBACK,
+    SIGNATURE,
+    TAKEN,
+)
+from wetclutch_core.native_abi import as_f64_pointer as _f64
+from wetclutch_core.native_abi import as_i64_pointer as _i64
 from wetclutch_core.solver import N_COUNTERS, STATUS_DONE, integrate
-
-#: return values of :func:`clutch_step`: taken, or not (the model as before the call).  Not 0:
-#: a cfunc whose kernel raised returns 0, which must not read as taken.
-TAKEN, FALLBACK = 1, 2
-#: control slots of the value buffer (fmu_src/wetclutch_fmu_common.py, fmu_src/c/fmi2_instance.h)
-(CONTROL_VALID, CONTROL_PENDING, CONTROL_REFRESHES, CONTROL_NATIVE, CONTROL_NATIVE_STEPS,
- CONTROL_NATIVE_BUSY) = (0, 2, 3, 4, 5, 6)
 
 # the context: int64 slots, array addresses first
 (X_Y, X_U, X_P, X_ATOL, X_COUNTERS, X_SCALARS, X_APPLIED, X_SNAP_Y, X_SNAP_COUNTERS,
@@ -83,32 +87,6 @@ N_IN = len(INPUT_NAMES)
 if (U_P0, U_OMEGA_IN, U_T_OIL, U_OMEGA_OUT_EXT, U_T_LOAD) != tuple(range(N_IN)):
     raise ImportError("fmu_step expects interface.INPUT_NAMES = (p_control, omega_in, T_oil, "
                       "omega_out_ext, T_load) in U's first slots")
-
-
-@intrinsic
-def _f64(typingctx, address):
-    """The int64 ``address`` as a float64 pointer (the context holds numpy arrays' addresses)."""
-    sig = types.CPointer(types.float64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-    return sig, codegen
-
-
-@intrinsic
-def _i64(typingctx, address):
-    """The int64 ``address`` as an int64 pointer."""
-    sig = types.CPointer(types.int64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-    return sig, codegen
-
-
-SIGNATURE = types.int32(types.float64, types.float64, types.CPointer(types.int64),
-                        types.CPointer(types.float64), types.CPointer(types.int64))
 
 
 @cfunc(SIGNATURE, cache=True, nopython=True)

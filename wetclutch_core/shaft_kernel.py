@@ -35,8 +35,18 @@ import math
 try:
     if globals().get("PURE_PYTHON"):
         raise ImportError("pure Python asked for")
-    from numba import carray, cfunc, njit, types
-    from numba.core.extending import intrinsic
+    from numba import carray, cfunc, njit
+
+    from wetclutch_core.native_abi import (
+        CONTROL_NATIVE_STEPS,
+        CONTROL_PENDING,
+        CONTROL_REFRESHES,
+        CONTROL_VALID,
+        FALLBACK,
+        SIGNATURE,
+        TAKEN,
+    )
+    from wetclutch_core.native_abi import as_f64_pointer as _f64
 
     HAVE_NUMBA = True
 except ImportError:  # plain Python: the same functions, every step in Python
@@ -600,11 +610,7 @@ def shaft_outputs(shaft, omega_hub, params):
 # ---------------------------------------------------------------------------------------------
 # The compiled doStep the FMU binary calls (fmu_src/c/fmi2_native.c)
 # ---------------------------------------------------------------------------------------------
-#: return values of :data:`drivetrain_step` (fmu_src/c/fmi2_instance.h: NATIVE_TAKEN,
-#: NATIVE_NOT_TAKEN; never 0, what a numba cfunc returns when its code raises)
-TAKEN, FALLBACK = 1, 2
-#: control slots of the value buffer (fmu_src/wetclutch_fmu_common.py, fmu_src/c/fmi2_instance.h)
-CONTROL_VALID, CONTROL_PENDING, CONTROL_REFRESHES, CONTROL_NATIVE_STEPS = 0, 2, 3, 5
+#: the return codes and control slots of :data:`drivetrain_step`: ``native_abi``
 #: the float64 array the context's first slot points to: the shaft state, then the limits
 (F_LIMIT_HUB, F_LIMIT_SPEED, F_TIME_RTOL) = range(N_STATE, N_STATE + 3)
 N_FLOATS = N_STATE + 3
@@ -617,19 +623,6 @@ N_CONTEXT = X_OUTPUTS + len(OUTPUT_ORDER)
 
 drivetrain_step = None
 if HAVE_NUMBA:
-    @intrinsic
-    def _f64(typingctx, address):
-        """The int64 ``address`` as a float64 pointer."""
-        sig = types.CPointer(types.float64)(types.int64)
-
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-        return sig, codegen
-
-    SIGNATURE = types.int32(types.float64, types.float64, types.CPointer(types.int64),
-                            types.CPointer(types.float64), types.CPointer(types.int64))
-
     @cfunc(SIGNATURE, cache=True, nopython=True, error_model="numpy")
     def drivetrain_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover
         """One fmi2DoStep(t, h) of the drivetrain FMU (h = 0: a refresh); TAKEN or FALLBACK.
