@@ -66,7 +66,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from array import array
 from pathlib import Path
 from typing import Any
@@ -74,7 +73,6 @@ from typing import Any
 from wetclutch_fmu_common import (
     MODE_STEP,
     NATIVE_ADDRESS,
-    PYTHON_STEP_VARIABLE,
     TIME_MATCH_RTOL,
     CatalogueVariable,
     ProjectSlave,
@@ -395,8 +393,7 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         """The arrays of the compiled doStep for this instance (the shaft state and limits;
         the context), or (None, None): every step in Python (WETCLUTCH_FMU_PYTHON_STEP=1, or
         the kernels run as plain Python)."""
-        if os.environ.get(PYTHON_STEP_VARIABLE, "").strip() == "1":
-            self._event(f"{PYTHON_STEP_VARIABLE}=1: every step in Python")
+        if self._python_steps_asked():
             return None, None
         if getattr(_K, "drivetrain_step", None) is None:
             return None, None

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from array import array
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,6 @@ from typing import Any
 from wetclutch_fmu_common import (
     MODE_STEP,
     NATIVE_BUILTIN,
-    PYTHON_STEP_VARIABLE,
     TIME_MATCH_RTOL,
     CatalogueVariable,
     ProjectSlave,
@@ -108,7 +106,7 @@ class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
     NATIVE_STEP_NUMBER = 1
 
     def native_step(self) -> tuple[int, ...]:
-        if os.environ.get(PYTHON_STEP_VARIABLE, "").strip() == "1":
+        if self._python_steps_asked():
             return ()
         return (NATIVE_BUILTIN, self.NATIVE_STEP_NUMBER,
                 self._native_context.buffer_info()[0])

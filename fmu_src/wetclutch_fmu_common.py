@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import traceback
 from array import array
 from collections.abc import Callable, Iterable
@@ -249,6 +250,14 @@ class ProjectSlave(Fmi2Slave):
         valid) and anything else, with the model untouched (or restorable:
         CONTROL_NATIVE_BUSY), to send the step to :meth:`do_step`."""
         return ()
+
+    def _python_steps_asked(self) -> bool:
+        """True (and logged) when WETCLUTCH_FMU_PYTHON_STEP=1 keeps this instance's steps in
+        Python; read once, at instantiation."""
+        if os.environ.get(PYTHON_STEP_VARIABLE, "").strip() != "1":
+            return False
+        self._event(f"{PYTHON_STEP_VARIABLE}=1: every step in Python")
+        return True
 
     def _native_take_over(self) -> bool:
         """Give the compiled step the model's state now (a subclass with one); False: not

@@ -47,7 +47,6 @@ from wetclutch_fmu_common import (
     CONTROL_VALID,
     MODE_STEP,
     NATIVE_ADDRESS,
-    PYTHON_STEP_VARIABLE,
     TIME_MATCH_RTOL,
     CatalogueVariable,
     EnumerationType,
@@ -68,6 +67,7 @@ STATE_VERSION = 2
 CORE_ORIGIN = load_core()
 
 from wetclutch_core.interface import (  # noqa: E402
+    INPUT_NAMES,
     SHAFT_MODES,
     ShaftMode,
     check_operating_point,
@@ -82,7 +82,9 @@ from wetclutch_core.model import (  # noqa: E402
     SHAFT_LOAD_TORQUE,
     U_SHAFT_MODE,
     U_T_LOAD,
+    StateLayout,
     evaluate,
+    pack_parameters,
 )
 from wetclutch_core.parameters import (  # noqa: E402
     FRICTION_LAWS,
@@ -301,23 +303,18 @@ class WetClutchSlave(ProjectSlave):
     def _compiled_step(self, by_name: dict[str, int]):
         """The compiled doStep's arrays for this instance, or None (every step in Python:
         asked for with WETCLUTCH_FMU_PYTHON_STEP=1, or the compiled step is not available)."""
-        import os
-
-        if os.environ.get(PYTHON_STEP_VARIABLE, "").strip() == "1":
-            self._event(f"{PYTHON_STEP_VARIABLE}=1: every step in Python")
+        if self._python_steps_asked():
             return None
         if fmu_step is None:
             self._event(f"compiled step not available ({FMU_STEP_PROBLEM}): every step in "
                         "Python")
             return None
         try:
-            from wetclutch_core.interface import INPUT_NAMES
-
             if sorted(self._input_names) != sorted(INPUT_NAMES):
                 return None
-            stepper = Stepper(self._params)
             return fmu_step.CompiledStep(
-                stepper.state.y.size, stepper._P.size, [by_name[n] for n in INPUT_NAMES],
+                StateLayout(self._params.n_pairs).size, pack_parameters(self._params).size,
+                [by_name[n] for n in INPUT_NAMES],
                 self._out_vrs, self._out_idx, self._vr_power_loss, self._vr_engaged,
                 self._hub_vrs, self._params.n_pairs, len(self._catalogue), TIME_MATCH_RTOL)
         except Exception as exc:  # the steps stay in Python (correct, slower)
@@ -335,8 +332,6 @@ class WetClutchSlave(ProjectSlave):
         if (self._native is None or stepper is None or self._inputs_changed
                 or self._applied_to is not stepper):
             return False
-        from wetclutch_core.interface import INPUT_NAMES
-
         self._native.arm(stepper, {n: self._values[n] for n in INPUT_NAMES},
                          float(self._values["engaged_slip_fraction"]))
         self._native_stepper = stepper
