@@ -78,12 +78,11 @@ from wetclutch_core.interface import (  # noqa: E402
 )
 from wetclutch_core.metrics import MetricDefinitions  # noqa: E402
 from wetclutch_core.model import (  # noqa: E402
-    N_INPUTS,
     SHAFT_LOAD_TORQUE,
     U_SHAFT_MODE,
     U_T_LOAD,
     StateLayout,
-    evaluate,
+    output_row_damping,
     pack_parameters,
 )
 from wetclutch_core.parameters import (  # noqa: E402
@@ -295,8 +294,7 @@ class WetClutchSlave(ProjectSlave):
         self._vr_engaged = by_name["engaged"]
         self._buf_view = np.frombuffer(self._buf_values, dtype=np.float64)  # shares memory
         self._hub_vrs = np.array([by_name[n] for n in self._HUB_OUTPUTS], dtype=np.intp)
-        self._hub_inputs = np.zeros(N_INPUTS)
-        self._hub_work: tuple | None = None
+        self._hub_work: np.ndarray | None = None  # output_row_damping's scratch row
         self._native = self._compiled_step(by_name)
 
     # -- the compiled step (wetclutch_core.fmu_step; docs/FMU.md, "Compiled steps") ----------
@@ -529,22 +527,18 @@ class WetClutchSlave(ProjectSlave):
     _HUB_OUTPUTS = ("hub_damping", "hub_inertia", "hub_time", "load_torque_held")
 
     def _hub_values(self) -> list[float]:
-        """hub_damping, hub_inertia, hub_time, load_torque_held now.  D = -I_f dw2'/dw2 of the
-        core's Jacobian in load-torque form (the load torque held, so only T_c + T_v vary)."""
+        """hub_damping, hub_inertia, hub_time, load_torque_held now.  D = -I_f dw2'/dw2 in
+        load-torque form (the load torque held, so only T_c + T_v vary): the core's
+        ``output_row_damping``, which the compiled step calls too."""
         stepper = self._ensure_stepper()
-        U = self._hub_inputs
-        U[:] = stepper.inputs
+        U = stepper.inputs
         held = float(U[U_T_LOAD]) if int(U[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE else 0.0
-        U[U_SHAFT_MODE] = SHAFT_LOAD_TORQUE
-        ws = self._hub_work
-        if ws is None or ws[0].shape != stepper.state.y.shape:
-            ne = self._params.n_pairs + 1
-            ws = self._hub_work = (np.empty_like(stepper.state.y), np.empty((ne, ne)),
-                                   np.empty((ne, ne)), np.empty(ne), np.empty(ne),
-                                   np.empty(4 * ne))
-        J_ww, _ = evaluate(stepper.state.t, stepper.state.y, U, stepper._P, ws[0], True, *ws[1:])
-        inertia = float(self._params.I_f)
-        return [-float(J_ww) * inertia, inertia, float(stepper.state.t), held]
+        scratch = self._hub_work
+        if scratch is None or scratch.shape != stepper._out.shape:
+            scratch = self._hub_work = np.empty_like(stepper._out)
+        damping = output_row_damping(stepper.state.t, stepper.state.y, U, stepper._P, scratch,
+                                     True)
+        return [float(damping), float(self._params.I_f), float(stepper.state.t), held]
 
     def set_real(self, vrs, values):
         # fast path: one input set again to the valid value it holds (most steps of a master)

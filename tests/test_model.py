@@ -6,11 +6,15 @@ import numpy as np
 import pytest
 
 from wetclutch_core import load_parameters, paper_scenario, simulate
+from wetclutch_core.interface import ShaftMode
 from wetclutch_core.model import (
     StateLayout,
     evaluate,
     initial_state,
     make_inputs,
+    output_names,
+    output_row,
+    output_row_damping,
     pack_parameters,
 )
 
@@ -24,13 +28,13 @@ def _rhs(y, U, P, t=0.0):
     return out
 
 
-def _jacobian_blocks(y, U, P):
+def _jacobian_blocks(y, U, P, t=0.0):
     n = int(P[0])
     ne = n + 1
     out = np.empty_like(y)
     Jvx, Jvv = np.empty((ne, ne)), np.empty((ne, ne))
     Jvw, Jwx = np.empty(ne), np.empty(ne)
-    J_ww, _ = evaluate(0.0, y, U, P, out, True, Jvx, Jvv, Jvw, Jwx, np.empty(4 * ne))
+    J_ww, _ = evaluate(t, y, U, P, out, True, Jvx, Jvv, Jvw, Jwx, np.empty(4 * ne))
     return Jvx, Jvv, Jvw, Jwx, J_ww
 
 
@@ -105,6 +109,28 @@ def test_analytic_jacobian_matches_finite_differences(table1_params, when, submo
     assert np.allclose(J[:, energy], 0.0)
     if not submodels:
         assert np.allclose(J[:, layout.quadratures], 0.0)
+
+
+@pytest.mark.parametrize("submodels", [False, True], ids=["MODEL.md 1-8", "MODEL.md 11 on"])
+@pytest.mark.parametrize("when", [0.30, 0.9, 2.35])
+def test_output_row_damping_is_the_jacobians_slip_damping(table1_params, when, submodels):
+    """The hub model's damping from the output pass equals -I_f J_ww of the full Jacobian in
+    load-torque form, bit for bit, and the outputs are output_row's."""
+    p = table1_params.replace(**SUBMODELS_ON) if submodels else table1_params
+    result = simulate(p, paper_scenario(rpm=2488, t_end=when))
+    y = result.states[-1].copy()
+    P = pack_parameters(p)
+    U = make_inputs(float(result["p_control"][-1]), result.scenario.omega_in,
+                    result.scenario.T_oil, T_load=3.0, shaft_mode=ShaftMode.LOAD_TORQUE)
+    _, _, _, _, J_ww = _jacobian_blocks(y, U, P, t=when)
+    n_out = len(output_names(p.n_pairs))
+    plain, with_damping = np.empty(n_out), np.empty(n_out)
+    output_row(when, y, U, P, plain)
+    damping = output_row_damping(when, y, U, P, with_damping, True)
+    assert damping == -J_ww * p.I_f
+    assert damping > 0.0  # slipping or locked, the pack resists a change of slip
+    assert np.array_equal(plain, with_damping)
+    assert output_row_damping(when, y, U, P, with_damping, False) == 0.0
 
 
 def test_explicit_time_derivative_matches_finite_differences_in_t(table1_params):

@@ -17,7 +17,7 @@ Anything else (an input to warn about or refuse, a wrong communication point, a 
 failure) returns :data:`FALLBACK` with the model untouched (an exception inside a kernel: see
 :meth:`CompiledStep.pull`), and the binary takes the step
 through the slave's Python ``do_step``, which logs what it has to say.  The arithmetic is the
-Python path's own (the same compiled kernels: ``integrate``, ``output_row``, ``evaluate``,
+Python path's own (the same compiled kernels: ``integrate``, ``output_row_damping``,
 ``piston_pressure``), so both paths give bit-identical results (tests/test_fmu_native.py).
 
 Ownership: while :class:`CompiledStep` is *armed* (control slot ``CONTROL_NATIVE``), its
@@ -50,10 +50,8 @@ from wetclutch_core.model import (
     U_T_LOAD,
     U_T_OIL,
     U_T_REF,
-    Slot,
-    evaluate,
     output_names,
-    output_row,
+    output_row_damping,
     piston_pressure,
 )
 from wetclutch_core.native_abi import (
@@ -165,24 +163,18 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
             return FALLBACK
     # the outputs (the slave's _push_outputs)
     values = carray(values_ptr, (ints[I_NBUF],))
-    ne = int(P[Slot.n_pairs]) + 1
     out = np.empty(ints[I_NOUT])
-    output_row(t_end, y, U2, P, out)
+    damping = output_row_damping(t_end, y, U2, P, out, ints[I_NOUT] > 0)
     for k in range(n_idx):
         values[out_vr[k]] = out[out_idx[k]]
     values[ints[I_VR_POWER]] = out[ints[I_FPOW]] + out[ints[I_VPOW]]
     w1 = out[ints[I_OMEGA_IN]]
     values[ints[I_VR_ENGAGED]] = 1.0 if (
         w1 > 0.0 and abs(out[ints[I_SLIP]]) <= sc[S_SLIP_FRACTION] * w1) else 0.0
-    Uh = U2.copy()
-    held = Uh[U_T_LOAD] if int(Uh[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE else 0.0
-    Uh[U_SHAFT_MODE] = SHAFT_LOAD_TORQUE
-    J_ww, _ = evaluate(t_end, y, Uh, P, np.empty(N), True, np.empty((ne, ne)),
-                       np.empty((ne, ne)), np.empty(ne), np.empty(ne), np.empty(4 * ne))
-    inertia = sc[S_INERTIA]
+    held = U2[U_T_LOAD] if int(U2[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE else 0.0
     hub_vr = carray(_i64(ctx[X_HUB_VR]), (N_HUB,))
-    values[hub_vr[0]] = -J_ww * inertia
-    values[hub_vr[1]] = inertia
+    values[hub_vr[0]] = damping
+    values[hub_vr[1]] = sc[S_INERTIA]
     values[hub_vr[2]] = t_end
     values[hub_vr[3]] = held
     # commit

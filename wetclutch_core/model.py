@@ -593,6 +593,19 @@ def block_start(block, n):
 @njit(cache=True)
 def output_row(t, y, U, P, out):
     """Fill ``out`` with the quantities of :func:`output_names` at (t, y) (MODEL.md 5, 7)."""
+    # want_damping False as a runtime value (n < 0): a literal would make numba compile
+    # output_row_damping (and gap_terms) a second time
+    output_row_damping(t, y, U, P, out, P[Slot.n_pairs] < 0.0)
+
+
+@njit(cache=True)
+def output_row_damping(t, y, U, P, out, want_damping):
+    """:func:`output_row`, and, if ``want_damping``, return the pack's slip damping
+    D = -I_f dw2'/dw2 = sum_g dT_g/d(dw) with the load torque held (the shaft equation of
+    :func:`shaft_block` in load-torque form: only T_c + T_v depend on w2), at the output speed
+    w2 of the held shaft mode; 0.0 otherwise.  D is the hub model's ``hub_damping``
+    (docs/COSIMULATION.md, "Coupling"): one pass over the gaps gives both, where a Jacobian
+    evaluation (:func:`evaluate`) would also build every axial block."""
     n, _, _, w1, w2, dw, sgn_dw, dsgn_dw, eta, _, T_film = prologue(t, y, U, P)
     p, _ = control_pressure(t, U)  # the output is the control pressure (MODEL.md 8)
     ne = n + 1
@@ -607,13 +620,13 @@ def output_row(t, y, U, P, out):
     u_all = 0.0
     clamp = 0.0
     h_o = P[Slot.h_o]
+    acc = 0.0  # -sum dT/d(dw), summed as shaft_block sums it
     for g in range(ne):
-        # want_slopes False as a runtime value (n < 0): a literal would make numba compile
-        # gap_terms a second time
-        gt = gap_terms(g, y, n, eta, T_film, dw, sgn_dw, dsgn_dw, P, n < 0)
+        gt = gap_terms(g, y, n, eta, T_film, dw, sgn_dw, dsgn_dw, P, want_damping)
         out[o_gap + g] = gt.h
         u_all += abs(gt.h - h_o) / h_o
         if g >= 1:
+            acc -= gt.dT_ddw
             T_c_total += gt.T_c
             T_v_total += gt.T_v
             out[o_tf + g] = gt.T_c
@@ -642,6 +655,12 @@ def output_row(t, y, U, P, out):
     for k in range(QUADRATURE_OUTPUTS.shape[0]):  # W_in, W_res, E_fric, E_visc (state.py)
         out[QUADRATURE_OUTPUTS[k, 0]] = y[q + QUADRATURE_OUTPUTS[k, 1]]
     out[O_ENERGY_DISSIPATED] = y[q + Q_FRIC] + y[q + Q_VISC]
+    if not want_damping:
+        return 0.0
+    # as shaft_block forms J_ww (its T_res slope is 0 with the load torque held) and the FMU
+    # turns it into a damping: the same roundings, so D is what -J_ww I_f was
+    J_ww = (acc - 0.0) / P[Slot.I_f]
+    return -J_ww * P[Slot.I_f]
 
 
 @njit(cache=True)
