@@ -23,39 +23,34 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def libcosim_versus_kernel(system, ssp: Path, step: float, repeat: int) -> None:
-    """The shipped .ssp in libcosim (stepping only: simulate_until, loading excluded) against
-    the clutch kernel alone doing the same steps (Stepper.advance at every communication
-    point, the pressure set per step), and libcosim stepping three trivial FMUs (its own cost).
-    The three are measured back to back ``repeat`` times, so that each ratio compares runs of
-    the same moment (this machine's speed moves by 2x within a minute); prints every round's
-    ratio, their median, and the best-of figures (target <= 3)."""
-    import statistics
+def libcosim_versus_kernel(system, step: float, repeat: int) -> None:
+    """The shipped .ssp in libcosim (stepping only: steps 2..n, loading, instantiation and the
+    first step, in which libcosim initialises the system, excluded) against the clutch kernel
+    alone doing the same steps (Stepper.advance at every communication point, the pressure
+    set per step), and libcosim stepping three trivial FMUs (its own cost), back to back in
+    ``repeat`` rounds (``study.speed_rounds``); prints every round's ratio, their median, the
+    best-of figures (target <= 3) and the first step."""
+    from wetclutch_core.cosim.study import speed_rounds
 
-    from wetclutch_core.cosim import masters
-    from wetclutch_core.cosim.study import kernel_alone_time
-
-    rounds = []
-    for _ in range(repeat):
-        try:
-            wall = masters.run_libcosim(ssp, step, system.stop_time).wall_time_s
-        except ImportError as exc:
-            print(f"libcosim not installed ({exc})")
-            return
-        kernel = kernel_alone_time(system, step, repeat=1)
-        floor = masters.libcosim_stepping_floor(ssp, step, system.stop_time)
-        rounds.append((wall, kernel, floor))
-    n = round(system.stop_time / step)
-    ratios = [w / k for w, k, _ in rounds]
-    print(f"shipped .ssp in libcosim, h = {step:g} s, {n} steps, against the kernel alone "
-          f"(Stepper.advance x {n}), {repeat} rounds back to back: ratio per round "
-          + ", ".join(f"{r:.2f}" for r in ratios)
-          + f"; median {statistics.median(ratios):.2f} (target <= 3)")
-    wall, kernel, floor = (min(x[i] for x in rounds) for i in range(3))
+    try:
+        speed = speed_rounds(system, step, repeat)
+    except ImportError as exc:
+        print(f"libcosim not installed ({exc})")
+        return
+    n = speed["timed_steps"]
+    print(f"shipped .ssp in libcosim, h = {step:g} s, steps 2..{n + 1}, against the kernel "
+          f"alone (Stepper.advance x {n}), {repeat} rounds back to back: ratio per round "
+          + ", ".join(f"{r['ratio']:.2f}" for r in speed["rounds"])
+          + f"; median {speed['ratio']:.2f} (target <= 3)")
+    wall, kernel, floor = (speed[k] for k in ("libcosim_wall_s", "kernel_wall_s",
+                                              "libcosim_floor_wall_s"))
     print(f"best of the rounds: libcosim {wall:.3f} s, kernel alone {kernel:.3f} s "
           f"(ratio {wall / kernel:.2f}); libcosim alone (three trivial FMUs, the master's own "
           f"stepping) {floor:.3f} s = {floor / kernel:.2f} x the kernel alone; the three FMUs' "
           f"steps and exchange {wall - floor:.3f} s = {(wall - floor) / kernel:.2f} x")
+    print(f"first step (libcosim initialises the system: start values, parameter bindings, "
+          f"initial-value iterations, and the FMUs' first step): best {speed['first_step_s']:.3f}"
+          f" s, per round " + ", ".join(f"{r['first_step_s']:.3f}" for r in speed["rounds"]))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="only the shipped .ssp in libcosim against the kernel alone")
     args = parser.parse_args(argv)
     with read_system(args.ssp) as system:
-        libcosim_versus_kernel(system, args.ssp, args.step, args.repeat)
+        libcosim_versus_kernel(system, args.step, args.repeat)
     if args.libcosim_only:
         return 0
     with read_system(args.ssp) as system:

@@ -296,6 +296,25 @@ class WetClutchSlave(ProjectSlave):
         self._hub_vrs = np.array([by_name[n] for n in self._HUB_OUTPUTS], dtype=np.intp)
         self._hub_work: np.ndarray | None = None  # output_row_damping's scratch row
         self._native = self._compiled_step(by_name)
+        self._load_kernels()
+
+    def _load_kernels(self) -> None:
+        """Call each kernel the Python path uses once, on a throwaway stepper: numba loads a
+        function's cached machine code at its first call (~70 ms for all of them), and that
+        belongs in fmi2Instantiate, not in the host's first get or step (a real-time master's
+        first deadline; libcosim's first step).  Nothing of this instance's state is touched;
+        a failure here only leaves the loading to the first call."""
+        try:
+            stepper = Stepper(self._params, self._solver_options(), t0=self._start_time)
+            stepper.set_inputs(**self._held_inputs())
+            stepper.advance(self._start_time + 1e-6)
+            out = stepper.output_vector()
+            output_row_damping(stepper.state.t, stepper.state.y, stepper.inputs, stepper._P,
+                               out.copy(), True)
+            stepper.get_state()
+        except Exception as exc:  # the first get or step loads them instead
+            self._event(f"kernels not loaded at instantiation ({exc!r}); the first call "
+                        "loads them")
 
     # -- the compiled step (wetclutch_core.fmu_step; docs/FMU.md, "Compiled steps") ----------
     def _compiled_step(self, by_name: dict[str, int]):

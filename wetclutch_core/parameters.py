@@ -372,6 +372,9 @@ class ClutchParameters:
         return dataclasses.asdict(self)
 
 
+_FIELDS: tuple[dataclasses.Field, ...] = tuple(dataclasses.fields(ClutchParameters))
+
+
 def fields_info() -> list[dataclasses.Field]:
     """The dataclass fields in declaration order (with their metadata)."""
     return list(dataclasses.fields(ClutchParameters))
@@ -422,9 +425,11 @@ def _relational_problems(values: dict[str, Any]) -> list[str]:
 
 def validate(params: ClutchParameters) -> None:
     """Raise :class:`ParameterError` listing every problem of ``params``."""
-    values = params.to_dict()
+    # the fields are scalars and names: a shallow read, not to_dict's deep copy (3x the cost,
+    # paid once per parameter an FMU host sets)
+    values = {f.name: getattr(params, f.name) for f in _FIELDS}
     problems: list[str] = []
-    for f in fields_info():
+    for f in _FIELDS:
         problems += check_value(f, values[f.name])
     if not problems:
         problems += _relational_problems(values)

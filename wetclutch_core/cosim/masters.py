@@ -54,8 +54,12 @@ class MasterRun:
     times: np.ndarray
     series: dict[str, np.ndarray]
     parameters: dict[str, float]
-    #: wall time of the stepping (loading and instantiation excluded) [s]
+    #: wall time of the stepping after the first communication step (loading, instantiation
+    #: and the first step excluded) [s]
     wall_time_s: float = float("nan")
+    #: wall time of the first communication step: the master's initialisation of the system
+    #: (start values, parameter bindings, initial-value iterations) and that step [s]
+    first_step_time_s: float = float("nan")
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.series[name]
@@ -73,8 +77,8 @@ def load_tbb() -> None:
 def libcosim_stepping_floor(ssp: Path, step: float, t_end: float, instances: int = 3) -> float:
     """Wall time [s] of libcosim stepping ``instances`` copies of the package's pressure
     profile FMU (a source whose doStep is compiled: next to nothing) to ``t_end`` at
-    ``step``, stepping only: the master's own cost per communication step, the floor under
-    any system of that many FMUs."""
+    ``step``, stepping only (after the first step, as :func:`run_libcosim`): the master's own
+    cost per communication step, the floor under any system of that many FMUs."""
     import tempfile
     import zipfile
 
@@ -92,11 +96,27 @@ def libcosim_stepping_floor(ssp: Path, step: float, t_end: float, instances: int
             execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmu),
                                                       instance_name=f"source{k}"))
         n = int(round(t_end / step))
-        wall0 = time.perf_counter()
-        execution.simulate_until(int(round(n * step * 1e9)))
-        wall = time.perf_counter() - wall0
+        wall, _ = _timed_libcosim_run(execution, n, step)
         del execution
     return wall
+
+
+def _timed_libcosim_run(execution, n: int, step: float) -> tuple[float, float]:
+    """Run a libcosim execution to step ``n``: (wall time of steps 2..n, of the first step).
+
+    libcosim initialises the system inside its first step (the FMUs' start values and
+    parameter bindings, initial-value iterations): that is start-up, not stepping, so the
+    first step is timed apart."""
+    wall0 = time.perf_counter()
+    ok = execution.step(1)
+    wall1 = time.perf_counter()
+    if ok and n > 1:
+        ok = execution.simulate_until(int(round(n * step * 1e9)))  # libcosimpy times are ns
+    wall2 = time.perf_counter()
+    if not ok:
+        reached = execution.status().current_time * 1e-9
+        raise RuntimeError(f"libcosim stopped at t = {reached:g} s of {n * step:g} s")
+    return wall2 - wall1, wall1 - wall0
 
 
 def run_libcosim(ssp: Path, step: float, t_end: float) -> MasterRun:
@@ -123,9 +143,7 @@ def run_libcosim(ssp: Path, step: float, t_end: float) -> MasterRun:
         refs[name] = (index, vr)
         if name in RECORDED:
             series_obs.start_time_series(index, vr, CosimVariableType.REAL)
-    wall0 = time.perf_counter()
-    execution.simulate_until(int(round(n * step * 1e9)))  # libcosimpy times are ns
-    wall = time.perf_counter() - wall0
+    wall, first_step = _timed_libcosim_run(execution, n, step)
     series, times = {}, None
     for name in RECORDED:
         index, vr = refs[name]
@@ -138,7 +156,7 @@ def run_libcosim(ssp: Path, step: float, t_end: float) -> MasterRun:
     parameters = {name: float(last.last_real_values(*refs[name][:1], [refs[name][1]])[0])
                   for name in CHECKED_PARAMETERS}
     del series_obs, last, execution  # free the execution (its FMUs and worker threads) now
-    return MasterRun("libcosim", step, times, series, parameters, wall)
+    return MasterRun("libcosim", step, times, series, parameters, wall, first_step)
 
 
 def run_ecos(ssp: Path, step: float, t_end: float, parameter_set: str | None) -> MasterRun:

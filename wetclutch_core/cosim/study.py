@@ -179,7 +179,8 @@ def kernel_alone_time(system: SystemDescription, step: float = 1e-3,
                       t_end: float | None = None, repeat: int = 3) -> float:
     """Best-of wall time of the clutch kernel alone doing the co-simulation's steps:
     ``Stepper.advance`` to every communication point with the pressure of the system's profile
-    set at each step's start (the set's own rigid shaft) [s]."""
+    set at each step's start (the set's own rigid shaft) [s].  Steps 2..n, as
+    ``masters.run_libcosim`` times them (its first step is the system's start-up)."""
     import time
 
     from wetclutch_core.cosim.compare import scenario_of
@@ -194,52 +195,75 @@ def kernel_alone_time(system: SystemDescription, step: float = 1e-3,
     best = math.inf
     for _ in range(repeat):
         stepper = Stepper(params)
+        stepper.set_inputs(pressures[0], scenario.omega_in, scenario.T_oil)
+        stepper.advance(step)
         t0 = time.perf_counter()
-        for k in range(n):
+        for k in range(1, n):
             stepper.set_inputs(pressures[k], scenario.omega_in, scenario.T_oil)
             stepper.advance((k + 1) * step)
         best = min(best, time.perf_counter() - t0)
     return best
 
 
+def speed_rounds(system: SystemDescription, step: float = 1e-3, rounds: int = 3) -> dict:
+    """The shipped package in libcosim at ``step`` to the stop time, the kernel alone doing
+    the same steps (:func:`kernel_alone_time`) and libcosim stepping three trivial FMUs
+    (``masters.libcosim_stepping_floor``: the master's own cost), measured back to back in
+    each of ``rounds`` rounds, so that each round's ratio compares runs of the same moment
+    (this machine's speed moves by 2x within a minute).  Stepping only: steps 2..n; the
+    package's first step (libcosim initialises the system in it) is reported apart.
+
+    Returns the per-round figures, their best (``libcosim_wall_s``, ``kernel_wall_s``,
+    ``libcosim_floor_wall_s``, ``first_step_s``) and the ratios (``ratio``: the median of
+    the rounds' libcosim / kernel alone).  Raises ImportError without libcosim."""
+    import statistics
+
+    from wetclutch_core.cosim import masters
+
+    per_round = []
+    for _ in range(rounds):
+        run = masters.run_libcosim(system.path, step, system.stop_time)
+        kernel = kernel_alone_time(system, step, repeat=1)
+        floor = masters.libcosim_stepping_floor(system.path, step, system.stop_time)
+        per_round.append({"libcosim_wall_s": run.wall_time_s, "kernel_wall_s": kernel,
+                          "libcosim_floor_wall_s": floor,
+                          "first_step_s": run.first_step_time_s,
+                          "ratio": run.wall_time_s / kernel})
+    best = {key: min(r[key] for r in per_round) for key in per_round[0] if key != "ratio"}
+    return {"step_s": step, "t_end_s": system.stop_time,
+            "timed_steps": round(system.stop_time / step) - 1, **best,
+            "ratio": statistics.median(r["ratio"] for r in per_round),
+            "ratio_of_best": best["libcosim_wall_s"] / best["kernel_wall_s"],
+            "rounds": per_round}
+
+
 def measure_speed(system: SystemDescription, progress=print, step: float = 1e-3) -> dict:
-    """The shipped package in libcosim at ``step`` to the stop time (stepping only, best of
-    3) against the kernel alone doing the same steps; the same package with every FMU step in
-    Python (``WETCLUTCH_FMU_PYTHON_STEP=1``, docs/FMU.md "Compiled steps"), and libcosim
-    stepping three trivial FMUs (its own cost per step: the floor)."""
+    """:func:`speed_rounds` (3 rounds) and the same package with every FMU step in Python
+    (``WETCLUTCH_FMU_PYTHON_STEP=1``, docs/FMU.md "Compiled steps"), for the study."""
     import os
 
     from wetclutch_core.cosim import masters
 
     if system.parameter_set != system.bound_parameter_set:
         return {}
-
-    def best(runs: int = 3) -> float:
-        return min(masters.run_libcosim(system.path, step, system.stop_time).wall_time_s
-                   for _ in range(runs))
-
     try:
-        wall = best()
+        result = speed_rounds(system, step)
     except ImportError:
         return {}
     previous = os.environ.get(PYTHON_STEP_VARIABLE)
     os.environ[PYTHON_STEP_VARIABLE] = "1"  # read by each FMU instance when instantiated
     try:
-        python_wall = best(1)
+        python_wall = masters.run_libcosim(system.path, step, system.stop_time).wall_time_s
     finally:
         if previous is None:
             os.environ.pop(PYTHON_STEP_VARIABLE, None)
         else:
             os.environ[PYTHON_STEP_VARIABLE] = previous
-    floor = min(masters.libcosim_stepping_floor(system.path, step, system.stop_time)
-                for _ in range(3))
-    kernel = kernel_alone_time(system, step)
-    result = {"step_s": step, "t_end_s": system.stop_time, "libcosim_wall_s": wall,
-              "kernel_wall_s": kernel, "ratio": wall / kernel,
-              "libcosim_python_steps_wall_s": python_wall,
-              "libcosim_floor_wall_s": floor}
-    progress(f"libcosim {wall:.3f} s (every step in Python {python_wall:.3f} s; libcosim "
-             f"alone {floor:.3f} s), kernel alone {kernel:.3f} s: {result['ratio']:.2f}x")
+    result["libcosim_python_steps_wall_s"] = python_wall
+    progress(f"libcosim {result['libcosim_wall_s']:.3f} s (every step in Python "
+             f"{python_wall:.3f} s; libcosim alone {result['libcosim_floor_wall_s']:.3f} s), "
+             f"kernel alone {result['kernel_wall_s']:.3f} s: median of the rounds "
+             f"{result['ratio']:.2f}x")
     return result
 
 
