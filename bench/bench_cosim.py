@@ -29,7 +29,7 @@ def libcosim_versus_kernel(system, step: float, repeat: int) -> None:
     alone doing the same steps (Stepper.advance at every communication point, the pressure
     set per step), and libcosim stepping three trivial FMUs (its own cost), back to back in
     ``repeat`` rounds (``study.speed_rounds``); prints every round's ratio, their median, the
-    best-of figures (target <= 3) and the first step."""
+    median round's figures (target <= 3) and the first step."""
     from wetclutch_core.cosim.study import speed_rounds
 
     try:
@@ -44,13 +44,13 @@ def libcosim_versus_kernel(system, step: float, repeat: int) -> None:
           + f"; median {speed['ratio']:.2f} (target <= 3)")
     wall, kernel, floor = (speed[k] for k in ("libcosim_wall_s", "kernel_wall_s",
                                               "libcosim_floor_wall_s"))
-    print(f"best of the rounds: libcosim {wall:.3f} s, kernel alone {kernel:.3f} s "
+    print(f"the median round: libcosim {wall:.3f} s, kernel alone {kernel:.3f} s "
           f"(ratio {wall / kernel:.2f}); libcosim alone (three trivial FMUs, the master's own "
           f"stepping) {floor:.3f} s = {floor / kernel:.2f} x the kernel alone; the three FMUs' "
           f"steps and exchange {wall - floor:.3f} s = {(wall - floor) / kernel:.2f} x")
-    print(f"first step (libcosim initialises the system: start values, parameter bindings, "
-          f"initial-value iterations, and the FMUs' first step): best {speed['first_step_s']:.3f}"
-          f" s, per round " + ", ".join(f"{r['first_step_s']:.3f}" for r in speed["rounds"]))
+    firsts = ", ".join(f"{r['first_step_s']:.3f}" for r in speed["rounds"])
+    print("first step (libcosim initialises the system: start values, parameter bindings, "
+          f"initial-value iterations, and the FMUs' first step): per round {firsts} s")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -119,3 +119,35 @@ def test_docs_variable_table_is_generated_from_the_catalogue():
     text = (ROOT / "docs" / "FMU.md").read_text(encoding="utf-8")
     edited = text.replace("| `T_load` | input |", "| `T_load` | output |")
     assert build_fmu.docs_with_variable_table(edited, table) == text
+
+
+def test_instantiation_loads_the_python_paths_kernels_and_leaves_no_trace(monkeypatch):
+    """The kernels a first get or step would load are loaded by the constructor (numba loads
+    cached code at a function's first call), without a message of failure, and the instance
+    then runs as one that did not load them: the same outputs after the same steps."""
+    from wetclutch_core.model import output_row_damping
+    from wetclutch_core.solver import integrate
+
+    loaded = started_slave()
+    assert integrate.signatures and output_row_damping.signatures
+    assert not [m for _, m in messages(loaded) if "kernels not loaded" in m]
+    monkeypatch.setattr(slave_module.WetClutchSlave, "_load_kernels", lambda self: None)
+    plain = started_slave()
+    outputs = [v.value_reference for v in plain.catalogue if v.causality == "output"
+               and v.kind == "Real"]
+    p = vr_of(plain, "p_control")
+    for k in range(5):
+        for s in (loaded, plain):
+            s.set_real([p], [3e5 * (k + 1)])
+            assert s.do_step(k * 1e-3, 1e-3)
+        assert loaded.get_real(outputs) == plain.get_real(outputs)
+
+
+def test_a_kernel_that_cannot_be_loaded_at_instantiation_is_an_event_not_a_failure(
+        monkeypatch):
+    def broken(*_args, **_kwargs):
+        raise RuntimeError("no stepper today")
+
+    monkeypatch.setattr(slave_module, "Stepper", broken)
+    slave = slave_module.WetClutchSlave(instance_name="unit")
+    assert [m for _, m in messages(slave) if "kernels not loaded at instantiation" in m]

@@ -63,7 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true",
                         help="print the coupled metrics and their differences as JSON")
     parser.add_argument("--study", type=Path, default=None, metavar="DOCS_DIR",
-                        help="run the step-size study (every method, h = 0.2..5 ms, and the "
+                        help="run the step-size study (every method, h = 0.1..10 ms, and the "
                              "installed third-party masters) and write DOCS_DIR/"
                              "COSIMULATION.md, DOCS_DIR/figures/cosim_*.png")
 

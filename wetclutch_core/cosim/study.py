@@ -36,9 +36,9 @@ PYTHON_STEP_VARIABLE = "WETCLUTCH_FMU_PYTHON_STEP"
 
 DEFAULT_SSP = Path("dist") / "WetClutchDrivetrain.ssp"
 #: Communication steps of the study [s] (the smallest: the converged reference).
-STUDY_STEPS = (2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
+STUDY_STEPS = (1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
 #: Steps at which the third-party masters run the package [s].
-MASTER_STEPS = (5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
+MASTER_STEPS = (1e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2)
 #: Engagement within this of the converged coupled run: up to 2 ms, and above (issue 22).
 ENGAGEMENT_LIMIT_SMALL, ENGAGEMENT_LIMIT_LARGE, SMALL_STEP_S = 0.02, 0.05, 2e-3
 TEMPLATE = Path(__file__).resolve().parent / "templates" / "COSIMULATION.md"
@@ -207,38 +207,42 @@ def kernel_alone_time(system: SystemDescription, step: float = 1e-3,
 
 def speed_rounds(system: SystemDescription, step: float = 1e-3, rounds: int = 3) -> dict:
     """The shipped package in libcosim at ``step`` to the stop time, the kernel alone doing
-    the same steps (:func:`kernel_alone_time`) and libcosim stepping three trivial FMUs
+    the same steps (:func:`kernel_alone_time`, just before and just after the package's run:
+    their mean) and libcosim stepping three trivial FMUs
     (``masters.libcosim_stepping_floor``: the master's own cost), measured back to back in
     each of ``rounds`` rounds, so that each round's ratio compares runs of the same moment
     (this machine's speed moves by 2x within a minute).  Stepping only: steps 2..n; the
     package's first step (libcosim initialises the system in it) is reported apart.
 
-    Returns the per-round figures, their best (``libcosim_wall_s``, ``kernel_wall_s``,
-    ``libcosim_floor_wall_s``, ``first_step_s``) and the ratios (``ratio``: the median of
-    the rounds' libcosim / kernel alone).  Raises ImportError without libcosim."""
+    Returns the per-round figures (``rounds``), the median round's (``libcosim_wall_s``,
+    ``kernel_wall_s``, ``libcosim_floor_wall_s``, ``first_step_s``: one moment's figures,
+    not bests of different moments) and ``ratio``, the median of the rounds' libcosim /
+    kernel alone.  Raises ImportError without libcosim."""
     import statistics
 
     from wetclutch_core.cosim import masters
 
     per_round = []
     for _ in range(rounds):
+        before = kernel_alone_time(system, step, repeat=1)
         run = masters.run_libcosim(system.path, step, system.stop_time)
-        kernel = kernel_alone_time(system, step, repeat=1)
+        after = kernel_alone_time(system, step, repeat=1)
+        kernel = 0.5 * (before + after)  # the kernel around the package's run: one moment
         floor = masters.libcosim_stepping_floor(system.path, step, system.stop_time)
         per_round.append({"libcosim_wall_s": run.wall_time_s, "kernel_wall_s": kernel,
                           "libcosim_floor_wall_s": floor,
                           "first_step_s": run.first_step_time_s,
                           "ratio": run.wall_time_s / kernel})
-    best = {key: min(r[key] for r in per_round) for key in per_round[0] if key != "ratio"}
+    middle = sorted(per_round, key=lambda r: r["ratio"])[(len(per_round) - 1) // 2]
     return {"step_s": step, "t_end_s": system.stop_time,
-            "timed_steps": round(system.stop_time / step) - 1, **best,
+            "timed_steps": round(system.stop_time / step) - 1,
+            **{key: value for key, value in middle.items() if key != "ratio"},
             "ratio": statistics.median(r["ratio"] for r in per_round),
-            "ratio_of_best": best["libcosim_wall_s"] / best["kernel_wall_s"],
             "rounds": per_round}
 
 
 def measure_speed(system: SystemDescription, progress=print, step: float = 1e-3) -> dict:
-    """:func:`speed_rounds` (3 rounds) and the same package with every FMU step in Python
+    """:func:`speed_rounds` (5 rounds) and the same package with every FMU step in Python
     (``WETCLUTCH_FMU_PYTHON_STEP=1``, docs/FMU.md "Compiled steps"), for the study."""
     import os
 
@@ -247,7 +251,7 @@ def measure_speed(system: SystemDescription, progress=print, step: float = 1e-3)
     if system.parameter_set != system.bound_parameter_set:
         return {}
     try:
-        result = speed_rounds(system, step)
+        result = speed_rounds(system, step, rounds=5)
     except ImportError:
         return {}
     previous = os.environ.get(PYTHON_STEP_VARIABLE)
@@ -404,12 +408,23 @@ def study_report(data: dict, system: SystemDescription) -> str:
                 "| libcosim alone: three trivial FMUs (the master's own stepping) | "
                 f"{speed['libcosim_floor_wall_s']:.3f} | "
                 f"{speed['libcosim_floor_wall_s'] / kernel:.2f} |"]
+        n = speed.get("timed_steps", round(speed["t_end_s"] / speed["step_s"]))
+        rounds = speed.get("rounds", [])
+        per_round = ", ".join(f"{r['ratio']:.2f}" for r in rounds)
         speed_table = "\n".join([
-            "| run | wall [s] | x kernel alone |", "|---|---|---|",
+            "| run (steps 2..n, the median round) | wall [s] | x kernel alone |",
+            "|---|---|---|",
             f"| libcosim, shipped .ssp, h = {1e3 * speed['step_s']:g} ms | "
-            f"{speed['libcosim_wall_s']:.3f} | {speed['ratio']:.2f} |", *extra,
-            f"| kernel alone (Stepper.advance x {round(speed['t_end_s'] / speed['step_s'])}) "
-            f"| {speed['kernel_wall_s']:.3f} | 1 |"])
+            f"{speed['libcosim_wall_s']:.3f} | {speed['libcosim_wall_s'] / kernel:.2f} |", *extra,
+            f"| kernel alone (Stepper.advance x {n}) | {speed['kernel_wall_s']:.3f} | 1 |"])
+        if rounds:
+            speed_table += (
+                f"\n\nThe ratio libcosim / kernel alone per round (each round's runs back to "
+                f"back): {per_round}; median **{speed['ratio']:.2f}** (target <= 3). The "
+                f"package's first step, in which libcosim initialises the system (start values, "
+                f"parameter bindings, initial-value iterations) and every FMU takes its first "
+                f"step in Python: {speed['first_step_s']:.3f} s (the median round; per round "
+                + ", ".join(f"{r['first_step_s']:.3f}" for r in rounds) + " s).")
     else:
         speed_table = "(not measured: libcosim not installed, or another parameter set)"
 
