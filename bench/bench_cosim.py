@@ -1,10 +1,17 @@
 """Benchmark the co-simulation master on the paper scenario (prints figures, asserts none).
 
     python bench/bench_cosim.py [--ssp dist/WetClutchDrivetrain.ssp] [--step 1e-3] [--repeat 3]
-                                [--libcosim-only]
+                                [--libcosim-only | --profile]
 
 First the shipped .ssp in libcosim (stepping only) against the clutch kernel alone doing the
 same steps, the ratio of issue 22 (target <= 3).
+
+``--profile``: what that time is made of. The package again, with every FMU's binary swapped
+for the profiling build (fmu_src/c/fmi2_instance.h, ``-DWETCLUTCH_PROFILE``; compiled into a
+temporary copy, never shipped): per FMU, the calls and microseconds per call of the compiled
+and the Python doSteps, fmi2GetReal and fmi2SetReal inside libcosim; and the same package with
+every doStep answered without work (``WETCLUTCH_PROFILE_NULL_STEP``): libcosim's own cost for
+this system (its connections, transfers and thread hand-offs).
 
 For each coupling method of the project's master and for the monolithic clutch FMU: best-of
 wall time of the stepping loop (instantiation excluded), FMU doSteps per communication step,
@@ -53,6 +60,77 @@ def libcosim_versus_kernel(system, step: float, repeat: int) -> None:
           f"initial-value iterations, and the FMUs' first step): per round {firsts} s")
 
 
+def profiling_copy(ssp: Path, binary: bytes, target: Path) -> None:
+    """``ssp`` copied to ``target`` with every FMU's ``binaries/linux64/*.so`` replaced by
+    ``binary`` (the FMU binary is one program for every model identifier)."""
+    import io
+    import zipfile
+
+    with zipfile.ZipFile(ssp) as zin, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            blob = zin.read(item)
+            if item.filename.endswith(".fmu"):
+                buffer = io.BytesIO()
+                with zipfile.ZipFile(io.BytesIO(blob)) as fin, \
+                        zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as fout:
+                    for entry in fin.infolist():
+                        data = fin.read(entry)
+                        if entry.filename.startswith("binaries/linux64/") \
+                                and entry.filename.endswith(".so"):
+                            data = binary
+                        fout.writestr(entry, data)
+                blob = buffer.getvalue()
+            zout.writestr(item, blob)
+
+
+def profile_package(system, step: float, repeat: int) -> None:
+    """Per-FMU costs inside libcosim and libcosim's own cost for the package (module
+    docstring, ``--profile``), ``repeat`` rounds with the kernel alone in each."""
+    import json
+    import os
+    import tempfile
+
+    sys.path.insert(0, str(ROOT / "fmu_src"))
+    import fmu_binary
+
+    from wetclutch_core.cosim import masters
+    from wetclutch_core.cosim.study import kernel_alone_time
+
+    n = round(system.stop_time / step) - 1
+    with tempfile.TemporaryDirectory(prefix="wetclutch-profile-") as tmp:
+        build = fmu_binary.compile_binary("profile", Path(tmp), ("WETCLUTCH_PROFILE",))
+        if build.path is None:
+            print(f"no profiling build: {build.note}")
+            return
+        ssp = Path(tmp) / "profiled.ssp"
+        profiling_copy(system.path, build.path.read_bytes(), ssp)
+        log = Path(tmp) / "profile.jsonl"
+        os.environ["WETCLUTCH_PROFILE_FILE"] = str(log)  # read at fmi2FreeInstance
+        try:
+            for k in range(repeat):
+                kernel = kernel_alone_time(system, step, repeat=1)
+                run = masters.run_libcosim(ssp, step, system.stop_time)
+                lines = [json.loads(x) for x in log.read_text().splitlines()]
+                log.unlink()
+                os.environ["WETCLUTCH_PROFILE_NULL_STEP"] = "1"  # read at fmi2Instantiate
+                try:
+                    null = masters.run_libcosim(ssp, step, system.stop_time)
+                finally:
+                    del os.environ["WETCLUTCH_PROFILE_NULL_STEP"]
+                log.unlink(missing_ok=True)
+                print(f"round {k + 1}: package (profiling build) {run.wall_time_s:.3f} s, the "
+                      f"same with every doStep answered without work (libcosim's own cost for "
+                      f"this system) {null.wall_time_s:.3f} s, kernel alone {kernel:.3f} s "
+                      f"(steps 2..{n + 1}; {kernel / n * 1e6:.1f} us a step)")
+                for entry in lines:
+                    cells = [f"{key} {c['calls']} x {1e6 * c['seconds'] / c['calls']:.2f} us"
+                             for key, c in entry.items()
+                             if isinstance(c, dict) and c["calls"]]
+                    print(f"  {entry['instance']:12s} " + ", ".join(cells))
+        finally:
+            del os.environ["WETCLUTCH_PROFILE_FILE"]
+
+
 def main(argv: list[str] | None = None) -> int:
     import time
 
@@ -67,7 +145,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--libcosim-only", action="store_true",
                         help="only the shipped .ssp in libcosim against the kernel alone")
+    parser.add_argument("--profile", action="store_true",
+                        help="per-FMU call costs inside libcosim and libcosim's own cost, with "
+                             "a profiling build of the FMU binary (needs gcc)")
     args = parser.parse_args(argv)
+    if args.profile:
+        with read_system(args.ssp) as system:
+            profile_package(system, args.step, args.repeat)
+        return 0
     with read_system(args.ssp) as system:
         libcosim_versus_kernel(system, args.step, args.repeat)
     if args.libcosim_only:

@@ -74,8 +74,11 @@ def fmi2_header_dir() -> Path | None:
     return next((d for d in candidates if (d / "fmi2Functions.h").is_file()), None)
 
 
-def compile_binary(model_identifier: str, out_dir: Path) -> BinaryBuild:
-    """Compile the FMI 2.0 CS binary into ``out_dir/<model_identifier>.so``."""
+def compile_binary(model_identifier: str, out_dir: Path,
+                   defines: tuple[str, ...] = ()) -> BinaryBuild:
+    """Compile the FMI 2.0 CS binary into ``out_dir/<model_identifier>.so``; ``defines``:
+    preprocessor names to set (``WETCLUTCH_PROFILE``: the profiling build of
+    bench/bench_cosim.py --profile, fmu_src/c/fmi2_instance.h; never shipped)."""
     if not sys.platform.startswith("linux"):
         return BinaryBuild(None, f"no compiled binary for {sys.platform} (Linux only)")
     compiler = find_c_compiler()
@@ -86,8 +89,8 @@ def compile_binary(model_identifier: str, out_dir: Path) -> BinaryBuild:
         return BinaryBuild(None, "no FMI 2.0 headers found (install fmpy or set FMI2_HEADERS)")
     target = Path(out_dir) / f"{model_identifier}.so"
     sources = sorted(str(p) for p in C_SOURCES.glob("*.c"))
-    command = [compiler, *CFLAGS, f"-I{headers}", f"-I{C_SOURCES}", "-o", str(target),
-               *sources, *LIBS]
+    command = [compiler, *CFLAGS, *(f"-D{name}" for name in defines), f"-I{headers}",
+               f"-I{C_SOURCES}", "-o", str(target), *sources, *LIBS]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         return BinaryBuild(None, f"{compiler} failed: {done.stderr.strip()[-1500:]}")

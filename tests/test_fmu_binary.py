@@ -11,6 +11,7 @@ debug logging is off.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -352,3 +353,55 @@ def test_a_non_ascii_resources_path_works_in_a_c_locale_host(fmus, host, tmp_pat
                           text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert "RESULT" in done.stdout
+
+
+def test_the_profiling_build_counts_the_calls_and_its_null_step_does_no_work(fmus, host,
+                                                                              tmp_path):
+    """bench_cosim.py --profile's binary (the same sources with -DWETCLUTCH_PROFILE): one JSON
+    line per instance at fmi2FreeInstance with every doStep, getReal and setReal counted; its
+    null step answers without work (the output does not move); the shipped binary writes
+    nothing with the same environment."""
+    sys.path.insert(0, str(ROOT / "fmu_src"))
+    import fmu_binary
+
+    unzipped, md = fmus["pressure_profile"]
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    copy = tmp_path / "profiled"
+    shutil.copytree(unzipped, copy)
+    binaries = copy / "binaries" / "linux64"
+    build = fmu_binary.compile_binary(md.coSimulation.modelIdentifier, binaries,
+                                      ("WETCLUTCH_PROFILE",))
+    assert build.path is not None, build.note
+    log = tmp_path / "profile.jsonl"
+
+    def run(folder: Path, **env: str) -> str:
+        binary = folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+        done = subprocess.run(
+            [str(host), "-n", "400", "-o", str(vr["p_control"]), str(binary),
+             (folder / "resources").as_uri(), md.guid], capture_output=True, text=True,
+            env={**scrubbed_environment(), "WETCLUTCH_PROFILE_FILE": str(log), **env},
+            timeout=300)
+        assert done.returncode == 0, done.stderr[-2000:]
+        return done.stdout
+
+    run(unzipped)
+    assert not log.exists()  # the shipped binary: no profiling at all
+    stepped = run(copy)
+    counted = json.loads(log.read_text())
+    assert counted["null_step"] == 0
+    assert counted["doStep_compiled"]["calls"] == 399
+    # the first step, and the host's doStep at a wrong communication point after the run
+    # (refused in Python)
+    assert counted["doStep_python"]["calls"] == 2
+    assert counted["getReal_buffer"]["calls"] >= 400
+    assert counted["doStep_compiled"]["seconds"] > 0.0
+    log.unlink()
+    frozen = run(copy, WETCLUTCH_PROFILE_NULL_STEP="1")
+    counted = json.loads(log.read_text())
+    assert counted["null_step"] == 1 and counted["doStep_compiled"]["calls"] == 0
+
+    def final_pressure(stdout: str) -> float:
+        return fields(stdout, "RESULT")[f"vr{vr['p_control']}"]
+
+    # 0.4 s: the profile has risen from 0 (t_onset 0.3 s) when stepped, not when frozen
+    assert final_pressure(stepped) > 0.0 and final_pressure(frozen) == 0.0

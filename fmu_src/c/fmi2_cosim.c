@@ -427,6 +427,9 @@ static Instance* new_instance(const PyApi* py, const char* name, const char* res
         free_instance_memory(inst);
         return NULL;
     }
+#ifdef WETCLUTCH_PROFILE
+    profile_start(inst);
+#endif
     return inst;
 }
 
@@ -505,6 +508,9 @@ void fmi2FreeInstance(fmi2Component c)
     }
     if (inst->slave_class) py->Py_DecRef(inst->slave_class);
     py->PyGILState_Release(gil);
+#ifdef WETCLUTCH_PROFILE
+    profile_report(inst);
+#endif
     free_instance_memory(inst); /* the interpreter stays: it is never finalised */
 }
 
@@ -647,12 +653,21 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     (void)noSetFMUStatePriorToCurrentPoint;
     Instance* inst = instance_of(c);
     if (!inst) return fmi2Error;
+    PROFILE_CLOCK(profile_t0);
+#ifdef WETCLUTCH_PROFILE
+    if (inst->profile.null_step && communicationStepSize > 0.0 && inst->native.fn
+        && inst->buffer.n && inst->buffer.control[CONTROL_NATIVE]) {
+        inst->tracked_time = currentCommunicationPoint + communicationStepSize;
+        return fmi2OK; /* the profiling build's null step: the master's own cost */
+    }
+#endif
     /* h = 0 is the compiled step's refresh: a doStep of size 0 (refused) goes to Python */
     if (communicationStepSize > 0.0
         && native_try(inst, currentCommunicationPoint, communicationStepSize)) {
         /* an ordinary step, taken by the compiled step: no Python, nothing to log */
         inst->tracked_time = currentCommunicationPoint + communicationStepSize;
         inst->last_step_status = fmi2OK;
+        PROFILE_ADD(inst, PROFILE_STEP_COMPILED, profile_t0, 0);
         return fmi2OK;
     }
     const PyApi* py = inst->py;
@@ -674,5 +689,6 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         inst->tracked_time = currentCommunicationPoint + communicationStepSize;
     inst->last_step_status = status;
     py->PyGILState_Release(gil);
+    PROFILE_ADD(inst, PROFILE_STEP_PYTHON, profile_t0, 0);
     return status;
 }

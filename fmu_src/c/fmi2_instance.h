@@ -61,6 +61,24 @@ typedef struct {
     const int64_t* context;
 } NativeStep;
 
+/* The profiling build (-DWETCLUTCH_PROFILE: `python bench/bench_cosim.py --profile` compiles
+   it into a copy of the package; never shipped): the wall time and count of every doStep
+   (taken by the compiled step or by Python), fmi2GetReal and fmi2SetReal (served from the
+   value buffer or by Python) of an instance,
+   appended as one JSON line to the file $WETCLUTCH_PROFILE_FILE names at fmi2FreeInstance.
+   With $WETCLUTCH_PROFILE_NULL_STEP set at fmi2Instantiate, a doStep the compiled step would
+   be asked to take returns fmi2OK at once, without work (the outputs stay as they are): what
+   the master costs by itself for the same system.  In the shipped build the macros are
+   empty and nothing here runs. */
+enum { PROFILE_STEP_COMPILED, PROFILE_STEP_PYTHON, PROFILE_GET_REAL, PROFILE_GET_REAL_PYTHON,
+       PROFILE_SET_REAL, PROFILE_SET_REAL_PYTHON, PROFILE_N };
+typedef struct {
+    double seconds[PROFILE_N];
+    long calls[PROFILE_N];
+    long values[PROFILE_N];
+    int null_step;
+} Profile;
+
 typedef struct Instance Instance;
 
 /* The compiled step built into the binary with number `id` (fmi2_native.c), or NULL. */
@@ -101,7 +119,20 @@ struct Instance {
     ValueBuffer buffer;
     PyObject* refresh;              /* slave.refresh_values: stale outputs -> buffer */
     NativeStep native;
+    Profile profile;                /* used by the profiling build only */
 };
+
+#ifdef WETCLUTCH_PROFILE
+double profile_now(void);
+void profile_start(Instance* inst); /* reads $WETCLUTCH_PROFILE_NULL_STEP */
+void profile_add(Instance* inst, int which, double since, size_t n_values);
+void profile_report(const Instance* inst);
+#define PROFILE_CLOCK(name) double name = profile_now()
+#define PROFILE_ADD(inst, which, since, n) profile_add((inst), (which), (since), (n))
+#else
+#define PROFILE_CLOCK(name) (void)0
+#define PROFILE_ADD(inst, which, since, n) (void)0
+#endif
 
 typedef struct {
     unsigned magic;

@@ -261,8 +261,12 @@ static fmi2Status get_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     if (!inst) return fmi2Error;
     if (!instance_arguments_ok(inst, GET_FUNCTION[kind], nvr, vr, out)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
+    PROFILE_CLOCK(profile_t0);
     fmi2Status fast;
-    if (kind != KIND_STRING && buffer_try_get(inst, (int)kind, vr, nvr, out, &fast)) return fast;
+    if (kind != KIND_STRING && buffer_try_get(inst, (int)kind, vr, nvr, out, &fast)) {
+        if (kind == KIND_REAL) PROFILE_ADD(inst, PROFILE_GET_REAL, profile_t0, nvr);
+        return fast;
+    }
     const PyApi* py = inst->py;
     int gil = py->PyGILState_Ensure();
     PyObject* vrs = references(inst, kind, 0, vr, nvr);
@@ -304,6 +308,7 @@ static fmi2Status get_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     }
     status = instance_drain_log(inst, status);
     py->PyGILState_Release(gil);
+    if (kind == KIND_REAL) PROFILE_ADD(inst, PROFILE_GET_REAL_PYTHON, profile_t0, nvr);
     return status;
 }
 
@@ -328,7 +333,11 @@ static fmi2Status set_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     if (!inst) return fmi2Error;
     if (!instance_arguments_ok(inst, SET_FUNCTION[kind], nvr, vr, values)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
-    if (kind == KIND_REAL && buffer_try_set_real(inst, vr, nvr, values)) return fmi2OK;
+    PROFILE_CLOCK(profile_t0);
+    if (kind == KIND_REAL && buffer_try_set_real(inst, vr, nvr, values)) {
+        PROFILE_ADD(inst, PROFILE_SET_REAL, profile_t0, nvr);
+        return fmi2OK;
+    }
     const PyApi* py = inst->py;
     int gil = py->PyGILState_Ensure();
     PyObject* vrs = references(inst, kind, 1, vr, nvr);
@@ -356,6 +365,7 @@ static fmi2Status set_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     if (result) py->Py_DecRef(result);
     status = instance_drain_log(inst, status);
     py->PyGILState_Release(gil);
+    if (kind == KIND_REAL) PROFILE_ADD(inst, PROFILE_SET_REAL_PYTHON, profile_t0, nvr);
     return status;
 }
 
