@@ -164,6 +164,7 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     # the outputs (the slave's _push_outputs)
     values = carray(values_ptr, (ints[I_NBUF],))
     out = np.empty(ints[I_NOUT])
+    # True as a runtime value (a literal would compile output_row_damping a second time)
     damping = output_row_damping(t_end, y, U2, P, out, ints[I_NOUT] > 0)
     for k in range(n_idx):
         values[out_vr[k]] = out[out_idx[k]]

@@ -377,7 +377,7 @@ _FIELDS: tuple[dataclasses.Field, ...] = tuple(dataclasses.fields(ClutchParamete
 
 def fields_info() -> list[dataclasses.Field]:
     """The dataclass fields in declaration order (with their metadata)."""
-    return list(dataclasses.fields(ClutchParameters))
+    return list(_FIELDS)
 
 
 def field_names() -> list[str]:

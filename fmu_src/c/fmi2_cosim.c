@@ -655,8 +655,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     if (!inst) return fmi2Error;
     PROFILE_CLOCK(profile_t0);
 #ifdef WETCLUTCH_PROFILE
-    if (inst->profile.null_step && communicationStepSize > 0.0 && inst->native.fn
-        && inst->buffer.n && inst->buffer.control[CONTROL_NATIVE]) {
+    if (inst->profile.null_step && communicationStepSize > 0.0 && native_armed(inst)) {
         inst->tracked_time = currentCommunicationPoint + communicationStepSize;
         return fmi2OK; /* the profiling build's null step: the master's own cost */
     }

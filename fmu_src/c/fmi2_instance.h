@@ -87,6 +87,9 @@ NativeStepFn native_builtin(long id);
 /* Read the slave's compiled step (none if it has no native_step() or answers ()).  GIL held. */
 void native_attach(Instance* inst);
 
+/* 1 when the slave has armed its compiled step (it holds the model's truth). */
+int native_armed(const Instance* inst);
+
 /* Try the compiled step: 1 = taken (outputs in the buffer), 0 = go to Python. No GIL needed. */
 int native_try(Instance* inst, double t, double h);
 

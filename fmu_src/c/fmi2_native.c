@@ -107,9 +107,15 @@ void native_attach(Instance* inst)
                  kind == NATIVE_ADDRESS ? "the slave's compiled function" : "built in");
 }
 
+int native_armed(const Instance* inst)
+{
+    const ValueBuffer* b = &inst->buffer;
+    return inst->native.fn && b->n != 0 && b->control[CONTROL_NATIVE];
+}
+
 int native_try(Instance* inst, double t, double h)
 {
     const ValueBuffer* b = &inst->buffer;
-    if (!inst->native.fn || b->n == 0 || !b->control[CONTROL_NATIVE]) return 0;
+    if (!native_armed(inst)) return 0;
     return inst->native.fn(t, h, inst->native.context, b->values, b->control) == NATIVE_TAKEN;
 }
