@@ -131,6 +131,21 @@ def profile_package(system, step: float, repeat: int) -> None:
             del os.environ["WETCLUTCH_PROFILE_FILE"]
 
 
+def _positive(kind):
+    """An argparse type: a finite ``kind`` > 0 (an argparse error otherwise, before any work)."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            what = "a whole number" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not (value > 0 and value < float("inf")):
+            raise argparse.ArgumentTypeError(f"{text!r}: must be > 0")
+        return value
+
+    return parse
+
+
 def main(argv: list[str] | None = None) -> int:
     import time
 
@@ -141,8 +156,10 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--ssp", type=Path, default=ROOT / DEFAULT_SSP)
-    parser.add_argument("--step", type=float, default=1e-3)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--step", type=_positive(float), default=1e-3,
+                        help="communication step [s]")
+    parser.add_argument("--repeat", type=_positive(int), default=3,
+                        help="rounds (each measured back to back)")
     parser.add_argument("--libcosim-only", action="store_true",
                         help="only the shipped .ssp in libcosim against the kernel alone")
     parser.add_argument("--profile", action="store_true",
