@@ -200,12 +200,19 @@ def _rewrite_zip_member(fmu: Path, member: str, data: bytes) -> None:
     tmp.replace(fmu)
 
 
+#: The kind of FMU the build functions make: ``self_contained`` (the default: its own Python
+#: runtime in resources/python, docs/FMU.md "Self-contained FMU") or, when False, the small
+#: environment-bound FMU that runs the Python environment of the build (``--environment-bound``).
+BUILD_OPTIONS = {"self_contained": True}
+
+
 def _install_binary(fmu: Path, model_identifier: str) -> str:
     """Replace pythonfmu's prebuilt Linux binary by the project's (fmu_src/c, compiled with the
     system C compiler) and record the build's Python environment in the resources; where no
     compiler exists pythonfmu's binary stays (reported).  Returns the note for generationTool."""
     fmu_binary = _import_fmu_module("fmu_binary")
-    return fmu_binary.install_binary(fmu, model_identifier, exclude=[ROOT, FMU_SRC])
+    return fmu_binary.install_binary(fmu, model_identifier, exclude=[ROOT, FMU_SRC],
+                                     record=not BUILD_OPTIONS["self_contained"])
 
 
 def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str,
@@ -232,6 +239,10 @@ def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str
                                f"{module.MODEL_IDENTIFIER!r}")
         binary = _install_binary(built, module.MODEL_IDENTIFIER)
         _import_fmu_module("fmu_binary").add_numba_cache(built, staging)
+        if BUILD_OPTIONS["self_contained"]:
+            runtime = _import_fmu_module("runtime_bundle").make_self_contained(
+                built, slave_file.stem, slave_class, binary, exclude=[ROOT, FMU_SRC])
+            binary += f"; self-contained: own Python runtime {runtime}"
         slave = getattr(module, slave_class)(instance_name="build")
         tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
                 f"PythonFMU {pythonfmu_version}, {binary})")
@@ -274,7 +285,9 @@ def _stage_core(staging: Path) -> list[Path]:
         (bundle / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(core_dir / rel, bundle / rel)
     digest = locator.core_source_digest(core_dir, files)
-    _import_fmu_module("fmu_binary").warm_bundled_core(bundle.parent, digest, locator)
+    _import_fmu_module("fmu_binary").warm_bundled_core(
+        bundle.parent, digest, locator,
+        cpu_name="generic" if BUILD_OPTIONS["self_contained"] else None)
     manifest = staging / locator.CORE_MANIFEST
     manifest.write_text(json.dumps({
         "package": "wetclutch_core", "version": wetclutch_core.__version__, "files": files,

@@ -125,12 +125,14 @@ def python_environment_record(exclude: list[Path]) -> str:
     return "\n".join(dict.fromkeys(lines)) + "\n"
 
 
-def install_binary(fmu: Path, model_identifier: str, exclude: list[Path]) -> str:
+def install_binary(fmu: Path, model_identifier: str, exclude: list[Path],
+                   record: bool = True) -> str:
     """Put the compiled binary and the environment record into ``fmu``; returns the build
     note (the compiler, or why pythonfmu's prebuilt binary was kept)."""
     with tempfile.TemporaryDirectory(prefix="fmu_binary_") as tmp:
         build = compile_binary(model_identifier, Path(tmp))
-        replace = {f"resources/{ENVIRONMENT_FILE}": python_environment_record(exclude).encode()}
+        replace = ({f"resources/{ENVIRONMENT_FILE}": python_environment_record(exclude).encode()}
+                   if record else {})
         if build.path is not None:
             replace[f"binaries/{PLATFORM_FOLDER}/{model_identifier}.so"] = build.path.read_bytes()
         rewrite_zip(fmu, replace, drop=untested_platform)
@@ -173,7 +175,8 @@ def add_numba_cache(fmu: Path, staging: Path) -> None:
         rewrite_zip(fmu, cache)
 
 
-def warm_bundled_core(bundle_root: Path, digest: str, locator) -> None:
+def warm_bundled_core(bundle_root: Path, digest: str, locator,
+                      cpu_name: str | None = None) -> None:
     """Put numba's cache of every kernel into the core bundled in the clutch FMU, so that the
     FMU carries a warm cache: its first instantiation with the bundled core loads the kernels
     instead of compiling them for 20 s or more (docs/FMU.md, "First start").
@@ -182,12 +185,16 @@ def warm_bundled_core(bundle_root: Path, digest: str, locator) -> None:
     per-user copy that the FMU itself uses at run time on this machine (``locator``, the
     module wetclutch_core_locator: ``$XDG_CACHE_HOME/wetclutch-fmu/core-<digest>``), once per
     source digest, and copied from there into ``bundle_root``.  A failure only costs that
-    first start, and is reported."""
-    root = Path(locator._stable_bundle_copy(bundle_root, digest))
+    first start, and is reported.  ``cpu_name``: numba's target CPU (``generic``: the
+    self-contained FMU's cache, valid on every x86-64 machine; its own per-user copy)."""
+    key = f"{cpu_name}-{digest}" if cpu_name else digest
+    root = Path(locator._stable_bundle_copy(bundle_root, key))
     code = ("import sys; sys.path.insert(0, sys.argv[1]); import wetclutch_core; "
             "assert wetclutch_core.__file__.startswith(sys.argv[1]), wetclutch_core.__file__; "
             "from wetclutch_core._jit import warm_cache; warm_cache()")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    if cpu_name:
+        env["NUMBA_CPU_NAME"] = cpu_name
     done = subprocess.run([sys.executable, "-c", code, str(root)], capture_output=True,
                           text=True, env=env)
     if done.returncode != 0:

@@ -104,6 +104,18 @@ def load_core() -> dict[str, str]:
     FMU, via a stable per-user cache folder.  ``WETCLUTCH_FMU_CORE=installed|bundled`` forces a
     choice.  Returns a description of the choice, logged at instantiation.
     """
+    boot = sys.modules.get("wetclutch_runtime_boot")
+    if getattr(boot, "BUNDLED", False):
+        # the FMU's own runtime (a self-contained FMU): the bundle where it is, read-only or
+        # not; its numba cache is found beside it (wetclutch_core._jit), nothing is copied
+        bundle_dir = HERE / CORE_BUNDLE
+        if not (bundle_dir / "wetclutch_core").is_dir():
+            raise ImportError(f"the FMU's resources lack {CORE_BUNDLE}/wetclutch_core: "
+                              "rebuild the FMU")
+        if str(bundle_dir) not in sys.path:
+            sys.path.insert(0, str(bundle_dir))
+        return {"source": "bundled", "path": str(bundle_dir / "wetclutch_core"),
+                "note": " (in place, the FMU's own runtime)"}
     manifest_path = HERE / CORE_MANIFEST
     expected, files = None, []
     if manifest_path.is_file():

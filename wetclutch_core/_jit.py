@@ -73,12 +73,66 @@ def install() -> None:
             "from_function": classmethod(from_function),
             "get_source_stamp": get_source_stamp,
         }))
+    in_tree = getattr(caching, "InTreeCacheLocator", None) or getattr(
+        caching, "_InTreeCacheLocator", None)
+    if in_tree is not None and ours:
+        ours.insert(0, _shipped_cache_locator(in_tree, stamp))
+        _guard_cache_writes(caching)
     if not ours:
         warnings.warn("wetclutch: numba's cache locators not found; after editing a kernel "
                       "module, delete wetclutch_core/**/__pycache__/*.nb[ic]", stacklevel=2)
         return
     impl._locator_classes = ours + list(impl._locator_classes)
     impl._wetclutch_installed = True
+
+
+def _shipped_cache_locator(in_tree, stamp):
+    """numba's in-tree locator (``__pycache__`` beside the source) for a cache that was shipped
+    with the sources, read-only or not: chosen whenever that folder holds the function's index
+    file, without numba's test that the folder is writable (which writes a temporary file
+    there, and fails in an FMU extracted to a read-only folder: "cannot cache function ...: no
+    locator available").  Loading never writes; a compilation's save is guarded
+    (:func:`_guard_cache_writes`)."""
+
+    def from_function(cls, py_func, py_file):
+        if not _is_ours(py_file) or not Path(py_file).is_file():
+            return None
+        self = cls(py_func, py_file)
+        folder = Path(self.get_cache_path())
+        stem = Path(py_file).stem
+        if not any(folder.glob(f"{stem}.*.nbi")):
+            return None
+        return self
+
+    def get_source_stamp(self):
+        return (in_tree.get_source_stamp(self), stamp)
+
+    return type("WetclutchShippedCacheLocator", (in_tree,), {
+        "from_function": classmethod(from_function),
+        "get_source_stamp": get_source_stamp,
+        "ensure_cache_path": lambda self: None,
+    })
+
+
+def _guard_cache_writes(caching) -> None:
+    """A compiled kernel whose cache folder cannot be written is used without being saved
+    (one warning), instead of failing the compilation with an OSError."""
+    cache_file = getattr(caching, "IndexDataCacheFile", None)
+    if cache_file is None or getattr(cache_file, "_wetclutch_guarded", False):
+        return
+    original = cache_file.save
+
+    def save(self, key, data):
+        try:
+            original(self, key, data)
+        except OSError as exc:
+            if not getattr(cache_file, "_wetclutch_warned", False):
+                cache_file._wetclutch_warned = True
+                warnings.warn(f"wetclutch: compiled kernels not saved ({exc}); they compile "
+                              "again in the next process", stacklevel=2)
+
+    cache_file.save = save
+    cache_file._wetclutch_guarded = True
 
 
 def warm_cache() -> dict[str, float]:

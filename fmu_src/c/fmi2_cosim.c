@@ -270,6 +270,13 @@ static void drop_slave(Instance* inst)
     }
 }
 
+/* A notice of the FMU's own runtime (python_runtime_set_notice): a warning, so that every
+   master shows it whatever its debug-logging setting. */
+static void instance_notice(void* context, const char* text)
+{
+    instance_log((Instance*)context, fmi2Warning, "logStatusWarning", "%s", text);
+}
+
 /* A new slave object (class(instance_name=..., resources=..., visible=...)) and the bound
    methods used per step; the previous one is replaced only on success.  GIL held. */
 static int create_slave(Instance* inst, const char* function)
@@ -471,7 +478,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     int gil = py->PyGILState_Ensure();
+    python_runtime_set_notice(instance_notice, inst); /* "compiling ...", before it does */
     int ok = load_slave_class(inst, module_name) && create_slave(inst, "fmi2Instantiate");
+    python_runtime_set_notice(NULL, NULL);
     const char* pythonhome = getenv("PYTHONHOME");
     if (ok && origin == PY_ORIGIN_STARTED && pythonhome)
         instance_log(inst, fmi2Warning, "logStatusWarning", "fmi2Instantiate: PYTHONHOME=%s is "

@@ -6,6 +6,9 @@
 #include "python_runtime.h"
 
 #include <dlfcn.h>
+#include <gnu/libc-version.h>
+#include <link.h>
+#include <stdint.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -32,6 +35,11 @@ typedef struct {
     char version[64];
     int n_paths;
     char* paths[MAX_RECORDED_PATHS];
+    /* a self-contained FMU: runtime=bundled, library/home/preload relative to resources/ */
+    int bundled;
+    char boot[256];
+    int n_preload;
+    char* preload[MAX_RECORDED_PATHS];
 } RecordedEnvironment;
 
 static pthread_mutex_t runtime_lock = PTHREAD_MUTEX_INITIALIZER;
@@ -90,6 +98,14 @@ static void copy_text(char* dst, size_t size, const char* src)
     snprintf(dst, size, "%s", src ? src : "");
 }
 
+/* The glibc version this binary was compiled against (the build machine's). */
+static const char* gnu_get_libc_version_built(void)
+{
+#define WETCLUTCH_STR2(x) #x
+#define WETCLUTCH_STR(x) WETCLUTCH_STR2(x)
+    return WETCLUTCH_STR(__GLIBC__) "." WETCLUTCH_STR(__GLIBC_MINOR__);
+}
+
 static void read_environment(const char* resources_dir, RecordedEnvironment* env)
 {
     memset(env, 0, sizeof(*env));
@@ -109,6 +125,13 @@ static void read_environment(const char* resources_dir, RecordedEnvironment* env
         else if (strcmp(key, "executable") == 0) copy_text(env->executable, TEXT_SIZE, value);
         else if (strcmp(key, "home") == 0) copy_text(env->home, sizeof(env->home), value);
         else if (strcmp(key, "version") == 0) copy_text(env->version, sizeof(env->version), value);
+        else if (strcmp(key, "runtime") == 0) env->bundled = strcmp(value, "bundled") == 0;
+        else if (strcmp(key, "boot") == 0) copy_text(env->boot, sizeof(env->boot), value);
+        else if (strcmp(key, "preload") == 0 && env->n_preload < MAX_RECORDED_PATHS) {
+            char* copy = strdup(value);
+            if (copy) env->preload[env->n_preload++] = copy;
+            else fprintf(stderr, "wetclutch FMU: out of memory for the preload %s\n", value);
+        }
         else if (strcmp(key, "path") == 0 && env->n_paths < MAX_RECORDED_PATHS) {
             char* copy = strdup(value);
             if (copy) env->paths[env->n_paths++] = copy;
@@ -122,6 +145,8 @@ static void free_environment(RecordedEnvironment* env)
 {
     for (int i = 0; i < env->n_paths; ++i) free(env->paths[i]);
     env->n_paths = 0;
+    for (int i = 0; i < env->n_preload; ++i) free(env->preload[i]);
+    env->n_preload = 0;
 }
 
 /* An environment override if set and not empty, else the recorded value. */
@@ -330,6 +355,134 @@ static void* open_library(const RecordedEnvironment* env, char* error, size_t si
     return handle;
 }
 
+/* The notice sink of the calling thread (python_runtime_set_notice): where the bundled
+   runtime's boot module reports, synchronously, that kernels are about to compile. */
+static __thread RuntimeNoticeSink notice_sink = NULL;
+static __thread void* notice_context = NULL;
+
+void python_runtime_set_notice(RuntimeNoticeSink sink, void* context)
+{
+    notice_sink = sink;
+    notice_context = context;
+}
+
+/* Called from Python (the boot module, through ctypes) with the GIL held. */
+static void runtime_notice(const char* text)
+{
+    if (notice_sink) notice_sink(notice_context, text ? text : "");
+    else fprintf(stderr, "wetclutch FMU: %s\n", text ? text : "");
+}
+
+/* resources_dir/relative into out; 0 if it does not fit. */
+static int resource_path(const char* resources_dir, const char* relative, char* out, size_t size)
+{
+    return snprintf(out, size, "%s/%s", resources_dir, relative) < (int)size;
+}
+
+/* A self-contained FMU: its own libpython (resources/python) loaded with dlmopen in a link-map
+   namespace of its own, so that it never meets a host's libpython (a Python host of another
+   version, or one without numba), its libraries (libffi, libstdc++, ...) opened into the same
+   namespace first, then started isolated with its home in the resources and the boot module
+   run (wetclutch_runtime_boot.boot).  Caller holds runtime_lock; on success the GIL is
+   released. */
+static int start_bundled(const char* resources_dir, const RecordedEnvironment* env, char* error,
+                         size_t size)
+{
+    char library[TEXT_SIZE], home[TEXT_SIZE], path[TEXT_SIZE];
+    if (!resource_path(resources_dir, env->library, library, sizeof(library))
+        || !resource_path(resources_dir, env->home, home, sizeof(home))) {
+        snprintf(error, size, "the resources path %.1000s is too long for the FMU's runtime",
+                 resources_dir);
+        return 0;
+    }
+    void* handle = dlmopen(LM_ID_NEWLM, library, RTLD_NOW | RTLD_LOCAL);
+    if (!handle) {
+        snprintf(error, size, "cannot load the FMU's own Python runtime %s: %s. The FMU needs "
+                 "Linux x86_64 with the GNU C library (glibc %s or later, the build machine's) "
+                 "and a complete resources folder (docs/FMU.md, \"Self-contained FMU\")",
+                 library, dlerror(), gnu_get_libc_version_built());
+        return 0;
+    }
+    Lmid_t namespace_id = LM_ID_BASE;
+    if (dlinfo(handle, RTLD_DI_LMID, &namespace_id) != 0) {
+        snprintf(error, size, "the link-map namespace of %s is unknown: %s", library, dlerror());
+        return 0;
+    }
+    for (int i = 0; i < env->n_preload; ++i) {
+        if (!resource_path(resources_dir, env->preload[i], path, sizeof(path))
+            || !dlmopen(namespace_id, path, RTLD_NOW | RTLD_LOCAL)) {
+            snprintf(error, size, "cannot load the FMU's library %s into its runtime: %s "
+                     "(docs/FMU.md, \"Self-contained FMU\")", path, dlerror());
+            return 0;
+        }
+    }
+    const char* missing = resolve_api(handle);
+    if (missing) {
+        snprintf(error, size, "%s lacks the Python C API function %s", library, missing);
+        return 0;
+    }
+    char version_mm[16];
+    major_minor(api.Py_GetVersion(), version_mm, sizeof(version_mm));
+    if (api.Py_SetPythonHome) {
+        home_w = api.Py_DecodeLocale(home, NULL);
+        if (home_w) api.Py_SetPythonHome(home_w);
+    }
+    PyPreConfigValue pre;
+    memset(&pre, 0, sizeof(pre));
+    api.PyPreConfig_InitIsolatedConfig(&pre);
+    pre.utf8_mode = 1; /* file names are UTF-8 also in a host running with the C locale */
+    PyStatusValue status = api.Py_PreInitialize(&pre);
+    void* config = config_buffer;
+    api.PyConfig_InitIsolatedConfig(config);
+    char argv0[TEXT_SIZE];
+    snprintf(argv0, sizeof(argv0), "%.4000s/bin/python%s", home, version_mm);
+    char* argv[] = {argv0, NULL};
+    if (status.type == 0) status = api.PyConfig_SetBytesArgv(config, 1, argv);
+    if (status.type == 0) status = api.Py_InitializeFromConfig(config);
+    api.PyConfig_Clear(config);
+    if (status.type != 0 || !api.Py_IsInitialized()) {
+        char why[1024];
+        status_text(status, why, sizeof(why));
+        snprintf(error, size, "the FMU's own Python %s (home %s) did not start: %s; its "
+                 "resources folder is incomplete: rebuild the FMU (docs/FMU.md)", version_mm,
+                 home, why);
+        return 0;
+    }
+    /* resources/ on sys.path, then the boot module: ctypes and LLVM bound to this libpython,
+       numba's settings pinned, bytecode never written (wetclutch_runtime_boot.py) */
+    PyObject* sys = api.PyImport_ImportModule("sys");
+    PyObject* sys_path = sys ? api.PyObject_GetAttrString(sys, "path") : NULL;
+    PyObject* entry = api.PyUnicode_FromString(resources_dir);
+    if (sys_path && entry) api.PyList_Insert(sys_path, 0, entry);
+    if (entry) api.Py_DecRef(entry);
+    if (sys_path) api.Py_DecRef(sys_path);
+    if (sys) api.Py_DecRef(sys);
+    PyObject* boot = api.PyImport_ImportModule(env->boot[0] ? env->boot : "wetclutch_runtime_boot");
+    PyObject* result = boot ? call_attr(boot, "boot", api.Py_BuildValue(
+                                  "(ssK)", resources_dir, library,
+                                  (unsigned long long)(uintptr_t)&runtime_notice))
+                            : NULL;
+    if (!result) {
+        char* text = python_exception_text(&api);
+        snprintf(error, size, "the FMU's own Python runtime did not boot: %.3000s", text);
+        free(text);
+        if (boot) api.Py_DecRef(boot);
+        return 0;
+    }
+    char boot_info[TEXT_SIZE];
+    python_str(&api, result, boot_info, sizeof(boot_info));
+    api.Py_DecRef(result);
+    api.Py_DecRef(boot);
+    snprintf(runtime_info, sizeof(runtime_info), "started the FMU's own Python %.40s from "
+             "resources/%.1000s in a link-map namespace of its own (isolated, UTF-8 mode; %.3000s)",
+             api.Py_GetVersion(), env->library, boot_info);
+    snprintf(runtime_hint, sizeof(runtime_hint), "the FMU runs its own Python runtime "
+             "(resources/%s): rebuild the FMU if a module is missing (docs/FMU.md)",
+             env->home);
+    api.PyEval_SaveThread();
+    return 1;
+}
+
 static int acquire_locked(const char* resources_dir, char* error, size_t size)
 {
     if (api_ready) return 1;
@@ -340,6 +493,17 @@ static int acquire_locked(const char* resources_dir, char* error, size_t size)
     }
     RecordedEnvironment env;
     read_environment(resources_dir, &env);
+    if (env.bundled) { /* self-contained: never the host's Python, whatever it is */
+        int started = start_bundled(resources_dir, &env, error, size);
+        runtime_origin = started ? PY_ORIGIN_STARTED : PY_ORIGIN_NONE;
+        if (!started) {
+            start_failed = 1;
+            copy_text(start_error, sizeof(start_error), error);
+        }
+        free_environment(&env);
+        api_ready = started;
+        return started;
+    }
     /* Python's symbols already in the global scope (a Python host, a host linked with
        libpython, or another FMU that loaded it) are used: one libpython per process. */
     void* handle = dlopen(NULL, RTLD_NOW);

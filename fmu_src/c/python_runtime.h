@@ -128,6 +128,14 @@ const PyApi* python_runtime_acquire(const char* resources_dir, char* error, size
 const char* python_runtime_hint(void);
 
 /*
+ * Where the bundled runtime's notices go from the calling thread (a message that the numba
+ * kernels are about to compile, said before they do): sink(context, text), or stderr when
+ * none is set.  fmi2Instantiate sets its instance's logger for the time of the call.
+ */
+typedef void (*RuntimeNoticeSink)(void* context, const char* text);
+void python_runtime_set_notice(RuntimeNoticeSink sink, void* context);
+
+/*
  * The pending Python exception as text (type, message and traceback), cleared; the caller
  * holds the GIL and frees the result with free().  Never NULL.
  */
