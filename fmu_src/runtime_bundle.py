@@ -56,6 +56,12 @@ HOST_LIBRARIES = ("libc.so", "libm.so", "libpthread.so", "libdl.so", "librt.so",
 NOT_SHIPPED = ("wetclutch_core", "__editable__", "_distutils_hack", "distutils-precedence")
 #: Always shipped, whatever the trace saw: the codecs are looked up by name at run time.
 ALWAYS_STDLIB_PACKAGES = ("encodings",)
+#: Extension modules of lib-dynload never shipped: OpenSSL's (_hashlib, _ssl and libcrypto)
+#: crashes in a second link-map namespace when the host has loaded its own (measured: a
+#: Python 3.12 host, SIGSEGV in CRYPTO_THREAD_read_lock); hashlib then uses CPython's own
+#: implementations, which are shipped instead (:data:`ALWAYS_EXTENSIONS`).
+NEVER_EXTENSIONS = ("_hashlib.", "_ssl.")
+ALWAYS_EXTENSIONS = ("_sha256.", "_sha512.", "_sha1.", "_md5.", "_blake2.", "_sha3.")
 
 TRACE_DRIVER = r'''
 import json, sys, traceback
@@ -241,6 +247,9 @@ def assemble_runtime(resources: Path, traces: list[dict[str, list[str]]],
     for package in ALWAYS_STDLIB_PACKAGES:
         modules += [str(p) for p in (stdlib / package).glob("*.py")]
     modules.append(str(stdlib / "os.py"))  # the landmark CPython finds its home by
+    modules += [str(p) for p in (stdlib / "lib-dynload").glob("*.so")
+                if p.name.startswith(ALWAYS_EXTENSIONS)]
+    modules = [m for m in modules if not Path(m).name.startswith(NEVER_EXTENSIONS)]
     shipped: set[Path] = set()
     for name in sorted(set(modules)):
         source = Path(name).resolve()
@@ -261,7 +270,8 @@ def assemble_runtime(resources: Path, traces: list[dict[str, list[str]]],
         shipped.add(source)
     # every shared object the trace loaded that is not a module: numpy.libs, libllvmlite.so,
     # and their non-C-library dependencies (ldd), into their package or into lib/
-    needed = {Path(p).resolve() for p in libraries if not _is_host_library(p)}
+    needed = {Path(p).resolve() for p in libraries if not _is_host_library(p)
+              and not Path(p).name.startswith((*NEVER_EXTENSIONS, "libssl", "libcrypto"))}
     for path in list(needed) + [libpython()]:
         needed.update(_library_dependencies(path))
     lib_python = libpython()

@@ -19,6 +19,9 @@
 #define ENVIRONMENT_FILE "python_environment.txt"
 #define MAX_RECORDED_PATHS 64
 #define TEXT_SIZE 4096
+/* Thread-specific data keys the bundled runtime's C library skips (start_bundled); of the 1024
+   (PTHREAD_KEYS_MAX) a process's threads have, a host uses a few dozen. */
+#define RESERVED_KEYS 512
 
 /* Environment variables that override the recorded environment (docs/FMU.md). */
 #define ENV_LIBRARY "WETCLUTCH_PYTHON_LIBRARY"
@@ -407,6 +410,23 @@ static int start_bundled(const char* resources_dir, const RecordedEnvironment* e
     if (dlinfo(handle, RTLD_DI_LMID, &namespace_id) != 0) {
         snprintf(error, size, "the link-map namespace of %s is unknown: %s", library, dlerror());
         return 0;
+    }
+    /* Thread-specific data keys: each C library of the process numbers its keys from 0, but
+       the slots they index are in the thread's one descriptor, shared by both: the host's keys
+       (a Python host's own thread state, measured with Python 3.12: PyGILState_Ensure crashed)
+       and this runtime's would be the same slots.  The runtime's C library takes its first
+       RESERVED_KEYS keys for nothing, so that its own come after any the host uses. */
+    void* libc = dlmopen(namespace_id, "libc.so.6", RTLD_NOW | RTLD_LOCAL);
+    int (*key_create)(pthread_key_t*, void (*)(void*)) =
+        libc ? (int (*)(pthread_key_t*, void (*)(void*)))dlsym(libc, "pthread_key_create") : NULL;
+    if (!key_create) {
+        snprintf(error, size, "the C library of the FMU's runtime namespace has no "
+                 "pthread_key_create: %s", dlerror());
+        return 0;
+    }
+    for (int i = 0; i < RESERVED_KEYS; ++i) {
+        pthread_key_t unused;
+        if (key_create(&unused, NULL) != 0) break;
     }
     for (int i = 0; i < env->n_preload; ++i) {
         if (!resource_path(resources_dir, env->preload[i], path, sizeof(path))
