@@ -390,12 +390,29 @@ def _add_tree(archive: Path, folder: Path, arc_prefix: str,
     tmp.replace(archive)
 
 
+#: Runtimes assembled in this process, by their trace: (folder, report).
+_ASSEMBLED: dict[str, tuple[Path, RuntimeReport]] = {}
+_ROOT: list[str] = []
+
+
+def _assembled_root() -> str:
+    """A temporary folder for :data:`_ASSEMBLED`, removed when the process ends."""
+    if not _ROOT:
+        import atexit
+        import tempfile
+
+        _ROOT.append(tempfile.mkdtemp(prefix="fmu_runtimes_"))
+        atexit.register(shutil.rmtree, _ROOT[0], True)
+    return _ROOT[0]
+
+
 def make_self_contained(fmu: Path, slave_module: str, slave_class: str, binary_note: str,
                         exclude: list[Path]) -> str:
-    """Turn a built FMU (its resources staged by build_fmu.py, the project's binary at
-    ``binary_note`` from fmu_binary.install_binary) into a self-contained one: trace what its slave imports, put that runtime
-    into ``resources/python``, the boot module and the bundled environment record into
-    ``resources/``.  Returns a line for the build report (size and what takes it)."""
+    """Turn a built FMU (its resources staged by build_fmu.py, the project's binary in it:
+    ``binary_note`` of fmu_binary.install_binary) into a self-contained one: trace what its
+    slave imports, put that runtime into ``resources/python``, the boot module and the bundled
+    environment record into ``resources/``.  Returns a line for the build report (the
+    runtime's size and what takes it)."""
     import tempfile
     import zipfile
 
@@ -413,8 +430,12 @@ def make_self_contained(fmu: Path, slave_module: str, slave_class: str, binary_n
         resources = extracted / "resources"
         shutil.copyfile(boot_source, resources / boot_source.name)
         trace = trace_imports(resources, slave_module, slave_class)
-        runtime = Path(tmp) / "runtime"
-        report = assemble_runtime(runtime, [trace], [*exclude, Path(tmp)])
+        key = json.dumps(trace, sort_keys=True)
+        if key not in _ASSEMBLED:  # the clutch and the .ssp's clutch import the same
+            runtime = Path(_assembled_root()) / f"runtime{len(_ASSEMBLED)}"
+            _ASSEMBLED[key] = (runtime, assemble_runtime(runtime, [trace],
+                                                         [*exclude, Path(tmp)]))
+        runtime, report = _ASSEMBLED[key]
         record = bundled_environment_record(runtime / RUNTIME_FOLDER)
         members = {f"resources/{ENVIRONMENT_FILE}": record.encode(),
                    f"resources/{boot_source.name}": boot_source.read_bytes()}

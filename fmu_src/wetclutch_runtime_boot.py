@@ -111,14 +111,44 @@ def _announce_compilations() -> None:
     compiler.compile_extra = compile_extra
 
 
+def set_notice(notice_address: int) -> None:
+    """Where :func:`notice` goes: the calling binary's C function (0: stderr).  The binary sets
+    it for the time of each fmi2Instantiate: the copy of the binary that booted this runtime
+    may have been unloaded since."""
+    global _notice
+    _notice = (ctypes.CFUNCTYPE(None, ctypes.c_char_p)(notice_address) if notice_address
+               else None)
+
+
+def adopt(resources: str) -> None:
+    """Another FMU of this process uses this runtime: its own runtime folders are appended to
+    ``sys.path`` (a module only it ships is found there; the first runtime's come first)."""
+    root = Path(resources) / "python" / "lib"
+    mine = Path(sys.prefix) / "lib"
+    for folder in sorted(root.glob("python3.*")):
+        for entry in (folder, folder / "lib-dynload", folder / "site-packages"):
+            if entry.is_dir() and str(entry) not in sys.path:
+                sys.path.append(str(entry))
+    # and the packages already imported from this runtime get the other FMU's folder of the
+    # same package, for the submodules only that one ships
+    for module in list(sys.modules.values()):
+        for entry in list(getattr(module, "__path__", None) or []):
+            try:
+                relative = Path(entry).relative_to(mine)
+            except ValueError:
+                continue
+            other = root / relative
+            if other.is_dir() and str(other) not in module.__path__:
+                module.__path__.append(str(other))
+
+
 def boot(resources: str, library: str, notice_address: int) -> str:
     """Prepare this runtime for the slave (see the module docstring); returns a line for the
     FMI log.  ``notice_address``: the binary's ``void notice(const char*)``."""
-    global BUNDLED, _notice
+    global BUNDLED
     t0 = time.perf_counter()
     sys.dont_write_bytecode = True
-    if notice_address:
-        _notice = ctypes.CFUNCTYPE(None, ctypes.c_char_p)(notice_address)
+    set_notice(notice_address)
     ignored = _pin_environment()
     prefix = Path(resources) / "python"
     count = _bind_symbols(library, prefix)

@@ -482,7 +482,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     int ok = load_slave_class(inst, module_name) && create_slave(inst, "fmi2Instantiate");
     python_runtime_set_notice(NULL, NULL);
     const char* pythonhome = getenv("PYTHONHOME");
-    if (ok && origin == PY_ORIGIN_STARTED && pythonhome)
+    if (ok && origin == PY_ORIGIN_STARTED && pythonhome && !python_runtime_is_bundled())
         instance_log(inst, fmi2Warning, "logStatusWarning", "fmi2Instantiate: PYTHONHOME=%s is "
                      "ignored: the FMU starts the Python environment it was built with, "
                      "isolated (%s). To run another Python, set WETCLUTCH_PYTHON_EXECUTABLE (or "

@@ -358,22 +358,61 @@ static void* open_library(const RecordedEnvironment* env, char* error, size_t si
     return handle;
 }
 
+/* One bundled runtime per process, whichever FMU binary (or reloaded copy of one: fmpy
+   unloads the binary after each simulation, and a Python host may extract an FMU many times)
+   started it: its API table and namespace live in memory that outlives the binary, found
+   through this environment variable of the process ("<pid>:<address>": a child process
+   inherits the variable, not the runtime, and ignores it). */
+#define ENV_SHARED "WETCLUTCH_FMU_RUNTIME"
+#define SHARED_MAGIC "wetclutch-rt-1"
+typedef struct {
+    char magic[16];
+    char version_mm[16];
+    PyApi api;
+    Lmid_t namespace_id;
+    char started_by[TEXT_SIZE]; /* the resources folder of the FMU that started it */
+} SharedRuntime;
+static SharedRuntime* shared_runtime = NULL;
+static int runtime_bundled = 0;
+
+static SharedRuntime* find_shared_runtime(void)
+{
+    const char* value = getenv(ENV_SHARED);
+    long pid = 0;
+    void* address = NULL;
+    if (!value || sscanf(value, "%ld:%p", &pid, &address) != 2 || pid != (long)getpid()
+        || !address)
+        return NULL;
+    SharedRuntime* found = (SharedRuntime*)address;
+    return strcmp(found->magic, SHARED_MAGIC) == 0 ? found : NULL;
+}
+
 /* The notice sink of the calling thread (python_runtime_set_notice): where the bundled
    runtime's boot module reports, synchronously, that kernels are about to compile. */
 static __thread RuntimeNoticeSink notice_sink = NULL;
 static __thread void* notice_context = NULL;
-
-void python_runtime_set_notice(RuntimeNoticeSink sink, void* context)
-{
-    notice_sink = sink;
-    notice_context = context;
-}
 
 /* Called from Python (the boot module, through ctypes) with the GIL held. */
 static void runtime_notice(const char* text)
 {
     if (notice_sink) notice_sink(notice_context, text ? text : "");
     else fprintf(stderr, "wetclutch FMU: %s\n", text ? text : "");
+}
+
+void python_runtime_set_notice(RuntimeNoticeSink sink, void* context)
+{
+    notice_sink = sink;
+    notice_context = context;
+    if (!runtime_bundled || !api_ready) return;
+    /* the boot module calls this binary's runtime_notice only while a sink is set: another
+       copy of the binary may have been unloaded since it last called */
+    PyObject* boot = api.PyImport_ImportModule("wetclutch_runtime_boot");
+    unsigned long long address = sink ? (unsigned long long)(uintptr_t)&runtime_notice : 0ULL;
+    PyObject* result = boot ? call_attr(boot, "set_notice", api.Py_BuildValue("(K)", address))
+                            : NULL;
+    if (!result && api.PyErr_Occurred()) api.PyErr_Clear();
+    if (result) api.Py_DecRef(result);
+    if (boot) api.Py_DecRef(boot);
 }
 
 /* resources_dir/relative into out; 0 if it does not fit. */
@@ -499,7 +538,66 @@ static int start_bundled(const char* resources_dir, const RecordedEnvironment* e
     snprintf(runtime_hint, sizeof(runtime_hint), "the FMU runs its own Python runtime "
              "(resources/%s): rebuild the FMU if a module is missing (docs/FMU.md)",
              env->home);
+    SharedRuntime* published = calloc(1, sizeof(SharedRuntime)); /* never freed: see above */
+    if (published) {
+        copy_text(published->magic, sizeof(published->magic), SHARED_MAGIC);
+        copy_text(published->version_mm, sizeof(published->version_mm), version_mm);
+        published->api = api;
+        published->namespace_id = namespace_id;
+        copy_text(published->started_by, sizeof(published->started_by), resources_dir);
+        char value[64];
+        snprintf(value, sizeof(value), "%ld:%p", (long)getpid(), (void*)published);
+        setenv(ENV_SHARED, value, 1);
+        shared_runtime = published;
+    }
     api.PyEval_SaveThread();
+    return 1;
+}
+
+/* The runtime another FMU (or an unloaded copy of this binary) started in this process: used
+   if it is the same Python version; this FMU's own libraries are opened into its namespace and
+   its own runtime folders appended to sys.path (wetclutch_runtime_boot.adopt), so that a
+   module only this FMU ships is found. */
+static int adopt_bundled(SharedRuntime* found, const char* resources_dir,
+                         const RecordedEnvironment* env, char* error, size_t size)
+{
+    char version_mm[16];
+    major_minor(env->version, version_mm, sizeof(version_mm));
+    if (strcmp(version_mm, found->version_mm) != 0) {
+        snprintf(error, size, "this process already runs the Python %s runtime of another "
+                 "FMU (%.1000s); this FMU's is Python %s, and one process holds one: run the "
+                 "FMUs in separate processes, or build them with the same Python",
+                 found->version_mm, found->started_by, version_mm);
+        return 0;
+    }
+    char path[TEXT_SIZE];
+    for (int i = 0; i < env->n_preload; ++i)
+        if (resource_path(resources_dir, env->preload[i], path, sizeof(path)))
+            dlmopen(found->namespace_id, path, RTLD_NOW | RTLD_LOCAL); /* a failure: its module
+                                                                           reports on import */
+    api = found->api;
+    shared_runtime = found;
+    int gil = api.PyGILState_Ensure();
+    PyObject* boot = api.PyImport_ImportModule("wetclutch_runtime_boot");
+    PyObject* result = boot ? call_attr(boot, "adopt", api.Py_BuildValue("(s)", resources_dir))
+                            : NULL;
+    if (!result) {
+        char* text = python_exception_text(&api);
+        snprintf(error, size, "the FMU runtime already in this process (started by %.1000s) "
+                 "cannot take this FMU: %.2000s", found->started_by, text);
+        free(text);
+    } else {
+        api.Py_DecRef(result);
+    }
+    if (boot) api.Py_DecRef(boot);
+    api.PyGILState_Release(gil);
+    if (!result) return 0;
+    snprintf(runtime_info, sizeof(runtime_info), "using the FMU Python runtime %.40s already "
+             "started in this process (link-map namespace of its own, by %.1000s)",
+             api.Py_GetVersion(), found->started_by);
+    snprintf(runtime_hint, sizeof(runtime_hint), "the FMU runs the FMU Python runtime started "
+             "by %.1000s: rebuild the FMU if a module is missing (docs/FMU.md)",
+             found->started_by);
     return 1;
 }
 
@@ -514,7 +612,10 @@ static int acquire_locked(const char* resources_dir, char* error, size_t size)
     RecordedEnvironment env;
     read_environment(resources_dir, &env);
     if (env.bundled) { /* self-contained: never the host's Python, whatever it is */
-        int started = start_bundled(resources_dir, &env, error, size);
+        runtime_bundled = 1;
+        SharedRuntime* found = find_shared_runtime();
+        int started = found ? adopt_bundled(found, resources_dir, &env, error, size)
+                            : start_bundled(resources_dir, &env, error, size);
         runtime_origin = started ? PY_ORIGIN_STARTED : PY_ORIGIN_NONE;
         if (!started) {
             start_failed = 1;
@@ -563,6 +664,11 @@ const PyApi* python_runtime_acquire(const char* resources_dir, char* error, size
     if (origin) *origin = runtime_origin;
     if (info) *info = runtime_info;
     return ok ? &api : NULL;
+}
+
+int python_runtime_is_bundled(void)
+{
+    return runtime_bundled;
 }
 
 const char* python_runtime_hint(void)

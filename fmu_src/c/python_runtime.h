@@ -133,6 +133,8 @@ const char* python_runtime_hint(void);
  * none is set.  fmi2Instantiate sets its instance's logger for the time of the call.
  */
 typedef void (*RuntimeNoticeSink)(void* context, const char* text);
+/* 1 when the FMU runs its own bundled runtime (a self-contained FMU). */
+int python_runtime_is_bundled(void);
 void python_runtime_set_notice(RuntimeNoticeSink sink, void* context);
 
 /*
