@@ -112,8 +112,9 @@ def load_core() -> dict[str, str]:
         if not (bundle_dir / "wetclutch_core").is_dir():
             raise ImportError(f"the FMU's resources lack {CORE_BUNDLE}/wetclutch_core: "
                               "rebuild the FMU")
-        if str(bundle_dir) not in sys.path:
-            sys.path.insert(0, str(bundle_dir))
+        if str(bundle_dir) in sys.path:
+            sys.path.remove(str(bundle_dir))
+        sys.path.insert(0, str(bundle_dir))
         return {"source": "bundled", "path": str(bundle_dir / "wetclutch_core"),
                 "note": " (in place, the FMU's own runtime)"}
     manifest_path = HERE / CORE_MANIFEST

@@ -40,6 +40,9 @@ NUMBA_CPU = "generic"
 CACHE_DIR_ENV = "WETCLUTCH_FMU_CACHE_DIR"
 SYMBOLS_FILE = "libpython_symbols.txt"
 LIBM_SYMBOLS_FILE = "libm_symbols.txt"
+#: Top-level modules that come from an FMU's resources (:func:`prepare`).
+REIMPORTED = ("wetclutch_core", "wetclutch_fmu_common", "wetclutch_core_locator",
+              "wetclutch_step_control", "pythonfmu_exit_guard")
 _notice = None
 _compiling = {"count": 0}
 
@@ -140,6 +143,22 @@ def adopt(resources: str) -> None:
             other = root / relative
             if other.is_dir() and str(other) not in module.__path__:
                 module.__path__.append(str(other))
+
+
+def prepare(resources: str, module_name: str) -> None:
+    """Before the binary imports the slave module of the FMU in ``resources``: that folder
+    first on ``sys.path``, and modules imported from an FMU folder that no longer exists (a
+    Python host removes each extraction after its simulation, while this runtime lives on)
+    dropped, so that they are imported again from this FMU: the slave module, and the
+    bundled core with every module of it (wetclutch_core_locator imports it anew)."""
+    if resources in sys.path:
+        sys.path.remove(resources)
+    sys.path.insert(0, resources)
+    gone = [name for name, module in list(sys.modules.items())
+            if (name == module_name or name.split(".")[0] in REIMPORTED)
+            and getattr(module, "__file__", None) and not Path(module.__file__).is_file()]
+    for name in gone:
+        del sys.modules[name]
 
 
 def boot(resources: str, library: str, notice_address: int) -> str:

@@ -38,23 +38,34 @@ def kernel_sources_hash() -> str:
     return digest.hexdigest()
 
 
-def _is_ours(py_file: str) -> bool:
+def _owner_stamp(impl, py_file: str) -> str | None:
+    """The kernel-sources stamp of the copy of this package ``py_file`` belongs to (None: not
+    a file of this package).  Several copies may be imported in one process, one after the
+    other: a self-contained FMU's runtime imports the core of each FMU's resources."""
     try:
-        return Path(py_file).resolve().is_relative_to(PACKAGE_DIR)
+        path = Path(py_file).resolve()
     except OSError:
-        return False
+        return None
+    for folder, stamp in getattr(impl, "_wetclutch_stamps", {}).items():
+        if path.is_relative_to(folder):
+            return stamp
+    return None
 
 
 def install() -> None:
-    """Put the package-aware locators in front of numba's (idempotent)."""
+    """Put the package-aware locators in front of numba's (idempotent; a later import of
+    another copy of the package registers that copy's folder and stamp)."""
     try:
         from numba.core import caching
     except ImportError:  # pragma: no cover - numba is a hard dependency
         return
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
-    if impl is None or getattr(impl, "_wetclutch_installed", False):
+    if impl is None:
         return
-    stamp = kernel_sources_hash()
+    if getattr(impl, "_wetclutch_installed", False):
+        impl._wetclutch_stamps.setdefault(PACKAGE_DIR, kernel_sources_hash())
+        return
+    impl._wetclutch_stamps = {PACKAGE_DIR: kernel_sources_hash()}
     ours = []
     for name in ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator"):
         base = getattr(caching, name, None) or getattr(caching, "_" + name, None)
@@ -62,12 +73,12 @@ def install() -> None:
             continue
 
         def from_function(cls, py_func, py_file, _base=base):
-            if not _is_ours(py_file):
+            if _owner_stamp(impl, py_file) is None:
                 return None
             return super(cls, cls).from_function.__func__(cls, py_func, py_file)
 
         def get_source_stamp(self, _base=base):
-            return (_base.get_source_stamp(self), stamp)
+            return (_base.get_source_stamp(self), _owner_stamp(impl, self._py_file))
 
         ours.append(type(f"WetclutchKernels{name}", (base,), {
             "from_function": classmethod(from_function),
@@ -76,7 +87,7 @@ def install() -> None:
     in_tree = getattr(caching, "InTreeCacheLocator", None) or getattr(
         caching, "_InTreeCacheLocator", None)
     if in_tree is not None and ours:
-        ours.insert(0, _shipped_cache_locator(in_tree, stamp))
+        ours.insert(0, _shipped_cache_locator(in_tree, impl))
         _guard_cache_writes(caching)
     if not ours:
         warnings.warn("wetclutch: numba's cache locators not found; after editing a kernel "
@@ -86,7 +97,7 @@ def install() -> None:
     impl._wetclutch_installed = True
 
 
-def _shipped_cache_locator(in_tree, stamp):
+def _shipped_cache_locator(in_tree, impl):
     """numba's in-tree locator (``__pycache__`` beside the source) for a cache that was shipped
     with the sources, read-only or not: chosen whenever that folder holds the function's index
     file, without numba's test that the folder is writable (which writes a temporary file
@@ -95,7 +106,7 @@ def _shipped_cache_locator(in_tree, stamp):
     (:func:`_guard_cache_writes`)."""
 
     def from_function(cls, py_func, py_file):
-        if not _is_ours(py_file) or not Path(py_file).is_file():
+        if _owner_stamp(impl, py_file) is None or not Path(py_file).is_file():
             return None
         self = cls(py_func, py_file)
         folder = Path(self.get_cache_path())
@@ -105,7 +116,7 @@ def _shipped_cache_locator(in_tree, stamp):
         return self
 
     def get_source_stamp(self):
-        return (in_tree.get_source_stamp(self), stamp)
+        return (in_tree.get_source_stamp(self), _owner_stamp(impl, self._py_file))
 
     return type("WetclutchShippedCacheLocator", (in_tree,), {
         "from_function": classmethod(from_function),

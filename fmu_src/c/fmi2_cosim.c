@@ -328,6 +328,7 @@ static int load_slave_class(Instance* inst, const char* module_name)
     if (entry) py->Py_DecRef(entry);
     if (path) py->Py_DecRef(path);
     if (sys) py->Py_DecRef(sys);
+    python_runtime_prepare_import(inst->resources, module_name);
     PyObject* module = py->PyImport_ImportModule(module_name);
     if (!module) {
         char* text = python_exception_text(py);

@@ -666,6 +666,18 @@ const PyApi* python_runtime_acquire(const char* resources_dir, char* error, size
     return ok ? &api : NULL;
 }
 
+void python_runtime_prepare_import(const char* resources_dir, const char* module_name)
+{
+    if (!runtime_bundled || !api_ready) return;
+    PyObject* boot = api.PyImport_ImportModule("wetclutch_runtime_boot");
+    PyObject* result = boot ? call_attr(boot, "prepare", api.Py_BuildValue(
+                                  "(ss)", resources_dir, module_name))
+                            : NULL;
+    if (!result && api.PyErr_Occurred()) api.PyErr_Clear(); /* the import then reports */
+    if (result) api.Py_DecRef(result);
+    if (boot) api.Py_DecRef(boot);
+}
+
 int python_runtime_is_bundled(void)
 {
     return runtime_bundled;

@@ -133,6 +133,10 @@ const char* python_runtime_hint(void);
  * none is set.  fmi2Instantiate sets its instance's logger for the time of the call.
  */
 typedef void (*RuntimeNoticeSink)(void* context, const char* text);
+/* Before the import of an FMU's slave module (GIL held; bundled runtime only): its resources
+   first on sys.path, modules of an FMU folder that no longer exists dropped
+   (wetclutch_runtime_boot.prepare). */
+void python_runtime_prepare_import(const char* resources_dir, const char* module_name);
 /* 1 when the FMU runs its own bundled runtime (a self-contained FMU). */
 int python_runtime_is_bundled(void);
 void python_runtime_set_notice(RuntimeNoticeSink sink, void* context);
