@@ -1,6 +1,6 @@
 """Build the project's FMI artefacts into ``dist/`` and validate them.
 
-    python build_fmu.py [--out DIR] [--update-reference] [--update-docs]
+    python build_fmu.py [--out DIR] [--environment-bound] [--update-reference] [--update-docs]
 
 Builds ``wetclutch.fmu``, ``drivetrain_inertia.fmu`` and ``pressure_profile.fmu`` (FMI 2.0
 Co-Simulation, pythonfmu slaves from ``fmu_src/`` with the project's binary from
@@ -10,6 +10,10 @@ display units, enumeration types, InitialUnknowns nor exact start values), packs
 XSD shipped with fmpy and a short simulation ("validate, then simulate"; the clutch also against
 its committed reference result), the SSP against the SSP 1.0 schemas and the FMUs.
 Exit status = number of problems found (0 = all artefacts valid).
+
+By default every FMU is self-contained: it carries its own Python runtime (fmu_src/
+runtime_bundle.py) and runs on any Linux x86_64 host, in Python hosts of any version too;
+``--environment-bound`` builds the small FMUs that run the Python environment of the build.
 
 Adding an artefact: write a function ``build_x(out_dir) -> Path`` and a validator
 ``validate_x(path) -> list[str]`` and add a :class:`BuildStep` to :data:`BUILD_STEPS` (declared
@@ -52,6 +56,9 @@ CORE_LOCATOR = FMU_SRC / "wetclutch_core_locator.py"
 #: it with the core's solver and needs nothing else of the package.
 STEP_CONTROL_MODULE = "wetclutch_step_control.py"
 DEFAULT_OUT = ROOT / "dist"
+#: The one platform the FMUs carry a binary for (fmu_binary.PLATFORM_FOLDER), in their
+#: description too: no other is built or tested (docs/FMU.md, "Platforms").
+PLATFORM = "linux64 (Linux x86_64)"
 #: Capability flags of every project FMU (docs/FMU.md says why needsExecutionTool is false).
 FMU_CAPABILITIES = {
     "canHandleVariableCommunicationStepSize": True, "canGetAndSetFMUstate": True,
@@ -160,12 +167,18 @@ def _complete_variable(element, var) -> None:
         element.set("max", _fmt(var.max) if var.kind == "Real" else str(var.max))
 
 
-def complete_model_description(xml: bytes, catalogue, tool: str) -> bytes:
-    """Add what pythonfmu 0.7 leaves out of modelDescription.xml (see the module docstring)."""
+def complete_model_description(xml: bytes, catalogue, tool: str,
+                               parameter_set: str | None = None) -> bytes:
+    """Add what pythonfmu 0.7 leaves out of modelDescription.xml (see the module docstring);
+    ``parameter_set``: the name of the built-in parameter set, appended to the description
+    with the one platform the FMU carries a binary for."""
     from lxml import etree
 
     root = etree.fromstring(xml)
     root.set("generationTool", tool)
+    if parameter_set:
+        root.set("description", f"{root.get('description', '').rstrip('. ')}. Built-in "
+                 f"parameter set: {parameter_set}. Platform: {PLATFORM} only.")
     unit_defs = _unit_definitions(etree, catalogue)
     root.find("CoSimulation").addnext(unit_defs)
     type_defs = _type_definitions(etree, catalogue)
@@ -216,7 +229,8 @@ def _install_binary(fmu: Path, model_identifier: str) -> str:
 
 
 def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str,
-                       stage: Callable[[Path], list[Path]], catalogue=None) -> Path:
+                       stage: Callable[[Path], list[Path]], catalogue=None,
+                       parameter_set: str | None = None) -> Path:
     """Build one project FMU into ``out_dir`` (staged in a temporary folder, then moved; mode
     0644): pythonfmu with :data:`FMU_CAPABILITIES`, the files ``stage(folder)`` writes into
     ``folder`` and the shared modules in its resources, the project's binary, the completed
@@ -248,9 +262,13 @@ def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str
                 f"PythonFMU {pythonfmu_version}, {binary})")
         with zipfile.ZipFile(built) as zf:
             xml = zf.read("modelDescription.xml")
+        if parameter_set is None:
+            from wetclutch_core.parameters import default_parameter_set_name
+
+            parameter_set = default_parameter_set_name()
         _rewrite_zip_member(built, "modelDescription.xml",
                             complete_model_description(xml, catalogue or slave.catalogue,
-                                                       tool))
+                                                       tool, parameter_set))
         target = out_dir / built.name
         shutil.move(str(built), target)
         target.chmod(0o644)
@@ -359,8 +377,12 @@ def build_system_clutch_fmu(out_dir: Path) -> Path:
         extra.write_text(json.dumps(fmu_parameters, indent=2) + "\n", encoding="utf-8")
         return [*files, extra]
 
+    from wetclutch_core.parameters import default_parameter_set_name
+
     return _build_project_fmu(out_dir, CLUTCH_SLAVE, slave_module, "WetClutchSlave", stage,
-                              slave_module.build_catalogue(params, fmu_parameters))
+                              slave_module.build_catalogue(params, fmu_parameters),
+                              f"{default_parameter_set_name()} with the coupled system's hub "
+                              "(driveline.clutch_hub_values, shaft_mode = 2)")
 
 
 def build_drivetrain_fmu(out_dir: Path) -> Path:
@@ -656,18 +678,27 @@ BUILD_STEPS: tuple[BuildStep, ...] = (
 
 
 def build_all(out_dir: Path = DEFAULT_OUT, steps=None,
-              report: Callable[[str], None] = print) -> tuple[list[Path], list[str]]:
+              report: Callable[[str], None] = print,
+              self_contained: bool | None = None) -> tuple[list[Path], list[str]]:
     """Run every build step (``steps``, default :data:`BUILD_STEPS`) into ``out_dir``; return
-    (artefacts, problems of all of them)."""
+    (artefacts, problems of all of them).  ``self_contained``: the kind of FMU (default
+    :data:`BUILD_OPTIONS`)."""
+    saved = dict(BUILD_OPTIONS)
+    if self_contained is not None:
+        BUILD_OPTIONS["self_contained"] = self_contained
     artefacts, problems = [], []
-    for step in steps or BUILD_STEPS:
-        path = step.build(Path(out_dir))
-        found = step.validate(path)
-        artefacts.append(path)
-        problems += [f"{step.name}: {p}" for p in found]
-        report(f"{step.name}: {path} ({'valid' if not found else f'{len(found)} problem(s)'})")
-        for p in found:
-            report(f"  - {p}")
+    try:
+        for step in steps or BUILD_STEPS:
+            path = step.build(Path(out_dir))
+            found = step.validate(path)
+            artefacts.append(path)
+            problems += [f"{step.name}: {p}" for p in found]
+            state = "valid" if not found else f"{len(found)} problem(s)"
+            report(f"{step.name}: {path} ({state}, {path.stat().st_size / 1e6:.1f} MB)")
+            for p in found:
+                report(f"  - {p}")
+    finally:
+        BUILD_OPTIONS.update(saved)
     return artefacts, problems
 
 
@@ -679,6 +710,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--update-reference", action="store_true",
                         help=f"rewrite {REFERENCE_RESULT.relative_to(ROOT)} from the new "
                              "wetclutch.fmu (after a deliberate change of the model)")
+    parser.add_argument("--environment-bound", action="store_true",
+                        help="build the small environment-bound FMUs, which run the Python "
+                             "environment of this build (it must stay where it is) instead "
+                             "of carrying their own runtime (docs/FMU.md)")
     parser.add_argument("--update-docs", action="store_true",
                         help=f"regenerate the variable table of {DOCS_FMU.relative_to(ROOT)} "
                              "(no build, unless --update-reference is also given)")
@@ -692,6 +727,7 @@ def main(argv: list[str] | None = None) -> int:
     bad = output_folder_problems(str(args.out), "--out")
     if bad:  # before any build: an existing file, or a folder nothing can be written in
         parser.error("; ".join(bad))
+    BUILD_OPTIONS["self_contained"] = not args.environment_bound
     if args.update_reference:
         fmu = build_clutch_fmu(args.out)
         print(f"reference result -> {write_reference(fmu)}")

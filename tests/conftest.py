@@ -25,6 +25,23 @@ def paper_run(params):
     return simulate(params, paper_scenario(rpm=2488.0, pressure_mpa=1.6, oil_temp_c=40.0))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def environment_bound_fmus_by_default():
+    """The suite's FMU fixtures build the small environment-bound FMUs (fast: no runtime to
+    trace and pack); tests/test_fmu_portable.py builds the self-contained ones, the default
+    of ``python build_fmu.py``, once per session."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    import build_fmu
+
+    saved = build_fmu.BUILD_OPTIONS["self_contained"]
+    build_fmu.BUILD_OPTIONS["self_contained"] = False
+    yield
+    build_fmu.BUILD_OPTIONS["self_contained"] = saved
+
+
 @pytest.fixture(scope="session")
 def cosim_dist(tmp_path_factory):
     """Every build_fmu.py artefact (FMUs and the .ssp), built once per session; name -> path."""
