@@ -253,10 +253,12 @@ def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str
                                f"{module.MODEL_IDENTIFIER!r}")
         binary = _install_binary(built, module.MODEL_IDENTIFIER)
         _import_fmu_module("fmu_binary").add_numba_cache(built, staging)
+        runtime = None
         if BUILD_OPTIONS["self_contained"]:
-            runtime = _import_fmu_module("runtime_bundle").make_self_contained(
-                built, slave_file.stem, slave_class, binary, exclude=[ROOT, FMU_SRC])
-            binary += f"; self-contained: own Python runtime {runtime}"
+            bundling = _import_fmu_module("runtime_bundle")
+            runtime = bundling.prepare_runtime(built, slave_file.stem, slave_class, binary,
+                                               exclude=[ROOT, FMU_SRC])
+            binary += f"; self-contained: own Python runtime {bundling.describe(runtime.report)}"
         slave = getattr(module, slave_class)(instance_name="build")
         tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
                 f"PythonFMU {pythonfmu_version}, {binary})")
@@ -266,9 +268,12 @@ def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str
             from wetclutch_core.parameters import default_parameter_set_name
 
             parameter_set = default_parameter_set_name()
-        _rewrite_zip_member(built, "modelDescription.xml",
-                            complete_model_description(xml, catalogue or slave.catalogue,
-                                                       tool, parameter_set))
+        xml = complete_model_description(xml, catalogue or slave.catalogue, tool,
+                                         parameter_set)
+        if runtime is not None:  # one rewrite of the large archive
+            bundling.add_runtime(built, runtime, {"modelDescription.xml": xml})
+        else:
+            _rewrite_zip_member(built, "modelDescription.xml", xml)
         target = out_dir / built.name
         shutil.move(str(built), target)
         target.chmod(0o644)

@@ -391,7 +391,7 @@ def _add_tree(archive: Path, folder: Path, arc_prefix: str,
 
 
 #: Runtimes assembled in this process, by their trace: (folder, report).
-_ASSEMBLED: dict[str, tuple[Path, RuntimeReport]] = {}
+_ASSEMBLED: dict[str, Runtime] = {}
 _ROOT: list[str] = []
 
 
@@ -406,17 +406,24 @@ def _assembled_root() -> str:
     return _ROOT[0]
 
 
-def make_self_contained(fmu: Path, slave_module: str, slave_class: str, binary_note: str,
-                        exclude: list[Path]) -> str:
-    """Turn a built FMU (its resources staged by build_fmu.py, the project's binary in it:
-    ``binary_note`` of fmu_binary.install_binary) into a self-contained one: trace what its
-    slave imports, put that runtime into ``resources/python``, the boot module and the bundled
-    environment record into ``resources/``.  Returns a line for the build report (the
-    runtime's size and what takes it)."""
+@dataclass(frozen=True)
+class Runtime:
+    """An assembled runtime for one FMU: its folder (holding ``python/``), the environment
+    record and the size report."""
+
+    folder: Path
+    record: str
+    report: RuntimeReport
+
+
+def prepare_runtime(fmu: Path, slave_module: str, slave_class: str, binary_note: str,
+                    exclude: list[Path]) -> Runtime:
+    """The runtime a built FMU (its resources staged by build_fmu.py, the project's binary in
+    it: ``binary_note`` of fmu_binary.install_binary) needs: its slave's imports traced, the
+    runtime assembled (once per distinct trace in this process; :func:`add_runtime` puts it
+    into the FMU)."""
     import tempfile
     import zipfile
-
-    from fmu_binary import ENVIRONMENT_FILE
 
     if binary_note.startswith("pythonfmu prebuilt"):
         raise RuntimeError("a self-contained FMU needs the project's binary (a C compiler and "
@@ -432,12 +439,19 @@ def make_self_contained(fmu: Path, slave_module: str, slave_class: str, binary_n
         trace = trace_imports(resources, slave_module, slave_class)
         key = json.dumps(trace, sort_keys=True)
         if key not in _ASSEMBLED:  # the clutch and the .ssp's clutch import the same
-            runtime = Path(_assembled_root()) / f"runtime{len(_ASSEMBLED)}"
-            _ASSEMBLED[key] = (runtime, assemble_runtime(runtime, [trace],
-                                                         [*exclude, Path(tmp)]))
-        runtime, report = _ASSEMBLED[key]
-        record = bundled_environment_record(runtime / RUNTIME_FOLDER)
-        members = {f"resources/{ENVIRONMENT_FILE}": record.encode(),
-                   f"resources/{boot_source.name}": boot_source.read_bytes()}
-        _add_tree(fmu, runtime / RUNTIME_FOLDER, f"resources/{RUNTIME_FOLDER}", members)
-    return describe(report)
+            folder = Path(_assembled_root()) / f"runtime{len(_ASSEMBLED)}"
+            report = assemble_runtime(folder, [trace], [*exclude, Path(tmp)])
+            _ASSEMBLED[key] = Runtime(folder, bundled_environment_record(
+                folder / RUNTIME_FOLDER), report)
+    return _ASSEMBLED[key]
+
+
+def add_runtime(fmu: Path, runtime: Runtime, members: dict[str, bytes]) -> None:
+    """Put ``runtime`` into ``fmu`` (``resources/python``, the boot module, the environment
+    record) and replace ``members`` (the completed modelDescription.xml), in one rewrite."""
+    from fmu_binary import ENVIRONMENT_FILE
+
+    boot_source = Path(__file__).resolve().parent / f"{BOOT_MODULE}.py"
+    members = {**members, f"resources/{ENVIRONMENT_FILE}": runtime.record.encode(),
+               f"resources/{boot_source.name}": boot_source.read_bytes()}
+    _add_tree(fmu, runtime.folder / RUNTIME_FOLDER, f"resources/{RUNTIME_FOLDER}", members)

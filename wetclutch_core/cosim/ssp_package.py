@@ -454,7 +454,8 @@ def pack_ssp(out_path: Path, fmus: dict[str, Path]) -> Path:
         with zipfile.ZipFile(tmp_path, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr(SSD_FILE, docs.pop(SSD_FILE))
             for component, fmu in COMPONENT_FMUS.items():
-                zf.write(fmus[component], f"resources/{fmu}")
+                # stored: an FMU is a zip already (deflating it again gains nothing)
+                zf.write(fmus[component], f"resources/{fmu}", compress_type=zipfile.ZIP_STORED)
             for name, data in docs.items():
                 zf.writestr(f"resources/{name}", data)
         tmp_path.chmod(0o644)  # NamedTemporaryFile creates 0600
