@@ -42,6 +42,11 @@ from wetclutch_core.units import base_unit_exponents, fmi_display_units
 
 ROOT = Path(__file__).resolve().parent
 FMU_SRC = ROOT / "fmu_src"
+#: The checkout this file is in; None when it was installed with the package (``wetclutch
+#: build-fmu``: this file and fmu_src/ are top-level in site-packages, which is no checkout).
+CHECKOUT = ROOT if (ROOT / "pyproject.toml").is_file() else None
+#: Never recorded as the FMU's environment, never shipped in its runtime.
+BUILD_TREE = [p for p in (CHECKOUT, FMU_SRC) if p is not None]
 CLUTCH_SLAVE = FMU_SRC / "wetclutch_fmu_slave.py"
 DRIVETRAIN_SLAVE = FMU_SRC / "drivetrain_inertia_slave.py"
 PROFILE_SLAVE = FMU_SRC / "pressure_profile_slave.py"
@@ -224,7 +229,7 @@ def _install_binary(fmu: Path, model_identifier: str) -> str:
     system C compiler) and record the build's Python environment in the resources; where no
     compiler exists pythonfmu's binary stays (reported).  Returns the note for generationTool."""
     fmu_binary = _import_fmu_module("fmu_binary")
-    return fmu_binary.install_binary(fmu, model_identifier, exclude=[ROOT, FMU_SRC],
+    return fmu_binary.install_binary(fmu, model_identifier, exclude=BUILD_TREE,
                                      record=not BUILD_OPTIONS["self_contained"])
 
 
@@ -257,7 +262,7 @@ def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str
         if BUILD_OPTIONS["self_contained"]:
             bundling = _import_fmu_module("runtime_bundle")
             runtime = bundling.prepare_runtime(built, slave_file.stem, slave_class, binary,
-                                               exclude=[ROOT, FMU_SRC])
+                                               exclude=BUILD_TREE)
             binary += f"; self-contained: own Python runtime {bundling.describe(runtime.report)}"
         slave = getattr(module, slave_class)(instance_name="build")
         tool = (f"wetclutch build_fmu.py (wetclutch_core {wetclutch_core.__version__}, "
@@ -472,7 +477,15 @@ def simulate_reference(fmu: Path):
     import numpy as np
     from fmpy import simulate_fmu
 
-    inputs = np.genfromtxt(REFERENCE_INPUT, delimiter=",", names=True)
+    source = REFERENCE_INPUT
+    if not source.is_file():  # installed without the checkout's ssp/: the same table, generated
+        import io
+
+        from wetclutch_core.cosim.ssp_package import scenario_input_table
+        from wetclutch_core.parameters import load_parameters
+
+        source = io.BytesIO(scenario_input_table(load_parameters()))
+    inputs = np.genfromtxt(source, delimiter=",", names=True)
     return simulate_fmu(str(fmu), input=inputs, output_interval=REFERENCE_INTERVAL_S,
                         output=list(REFERENCE_OUTPUTS))
 

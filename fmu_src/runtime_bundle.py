@@ -52,8 +52,12 @@ LIBM_SYMBOLS_FILE = "libm_symbols.txt"
 HOST_LIBRARIES = ("libc.so", "libm.so", "libpthread.so", "libdl.so", "librt.so", "libutil.so",
                   "libresolv.so", "ld-linux", "linux-vdso", "libmvec.so", "libcrypt.so")
 #: Top-level site-packages names never shipped: the project's own package (the FMU bundles its
-#: core in resources/) and installer hooks.
-NOT_SHIPPED = ("wetclutch_core", "__editable__", "_distutils_hack", "distutils-precedence")
+#: core in resources/), installer hooks, and what the trace sees imported but no run path
+#: needs: scipy (numba imports it only to check its version, and goes on without it: 38 MB)
+#: and PyYAML (numba's reader of a .numba_config.yaml in the current folder: a host's file
+#: must not change the FMU).
+NOT_SHIPPED = ("wetclutch_core", "__editable__", "_distutils_hack", "distutils-precedence",
+               "scipy", "yaml", "_yaml")
 #: Always shipped, whatever the trace saw: the codecs are looked up by name at run time.
 ALWAYS_STDLIB_PACKAGES = ("encodings",)
 #: Extension modules of lib-dynload never shipped: OpenSSL's (_hashlib, _ssl and libcrypto)
@@ -282,8 +286,10 @@ def assemble_runtime(resources: Path, traces: list[dict[str, list[str]]],
         if source == lib_python:
             target, part = lib / source.name, "libpython"
         elif site and source.is_relative_to(site):
-            target = site_target / source.relative_to(site)
-            part = f"site-packages/{source.relative_to(site).parts[0]}"
+            top = source.relative_to(site).parts[0]
+            if top.startswith(NOT_SHIPPED):
+                continue
+            target, part = site_target / source.relative_to(site), f"site-packages/{top}"
         elif source.is_relative_to(stdlib):
             target, part = stdlib_target / source.relative_to(stdlib), "lib-dynload"
         else:

@@ -35,6 +35,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                     "Sobol sensitivity indices of the metrics"),
     "cosim": ("wetclutch_core.commands.cosim",
               "co-simulate the SSP (clutch FMU + compliant driveline FMU)"),
+    "build-fmu": ("wetclutch_core.commands.build_fmu",
+                  "build the FMUs and the .ssp (self-contained: any Linux x86_64 host)"),
 }
 
 
