@@ -2,7 +2,12 @@
  * The embedded CPython of the project's FMU binary: the part of the C API it uses, resolved
  * at run time with dlsym, and how the interpreter is found, started and shared.
  *
- * Contract (docs/FMU.md, "The FMU binary"):
+ * Contract (docs/FMU.md, "The FMU binary" and "Self-contained FMU"):
+ * - A self-contained FMU (resources/python_environment.txt says runtime=bundled) always runs
+ *   its own libpython (resources/python), loaded with dlmopen in a link-map namespace of its
+ *   own, never a host's Python; one such runtime per process, shared by every FMU binary and
+ *   every reloaded copy of one (published in $WETCLUTCH_FMU_RUNTIME); the points below are
+ *   about the environment-bound FMU.
  * - No link-time dependency on a libpython: if the process already has Python's symbols in
  *   its global scope (a Python host, or another FMU that started it), they are used; else the
  *   libpython recorded at build time in resources/python_environment.txt (or
