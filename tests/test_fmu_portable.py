@@ -322,3 +322,79 @@ def test_a_compilation_in_the_runtime_is_announced_before_it_runs(capfd):
         compiler.compile_extra = original
         boot._compiling.update(saved)
     assert seen and "is compiled now" in seen[0] and boot.CACHE_DIR_ENV in seen[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# The third-party masters: the self-contained system gives today's series, bit for bit
+# ---------------------------------------------------------------------------------------------
+RUN_MASTER = r'''
+import sys
+import numpy as np
+from pathlib import Path
+from wetclutch_core.cosim import masters
+ssp, master, out = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
+masters.load_tbb()
+run = {"libcosim": lambda: masters.run_libcosim(ssp, 1e-3, 4.0),
+       "ecos": lambda: masters.run_ecos(ssp, 1e-3, 4.0, None),
+       "fmpy.ssp": lambda: masters.run_fmpy_ssp(ssp, 1e-3, 4.0, None)}[master]()
+np.savez(out, times=run.times, **{k.replace(".", "__"): v for k, v in run.series.items()})
+'''
+
+
+@pytest.mark.parametrize("master", ["libcosim", "ecos", "fmpy.ssp"])
+def test_the_masters_run_the_self_contained_system_as_the_environment_bound_one(
+        portable_dist, cosim_dist, tmp_path, master):
+    import numpy as np
+
+    pytest.importorskip({"libcosim": "libcosimpy", "ecos": "ecospy",
+                         "fmpy.ssp": "fmpy.ssp"}[master])
+    series = {}
+    for kind, dist in (("bound", cosim_dist), ("portable", portable_dist)):
+        out = tmp_path / f"{kind}.npz"
+        done = subprocess.run([sys.executable, "-c", RUN_MASTER,
+                               str(dist["WetClutchDrivetrain.ssp"]), master, str(out)],
+                              capture_output=True, text=True, timeout=900)
+        assert done.returncode == 0, done.stderr[-3000:]
+        series[kind] = np.load(out)
+    bound, portable = series["bound"], series["portable"]
+    assert bound.files == portable.files
+    for name in bound.files:  # the engagement and everything else: the same doubles
+        assert np.array_equal(bound[name], portable[name], equal_nan=True), name
+
+
+# ---------------------------------------------------------------------------------------------
+# wetclutch build-fmu
+# ---------------------------------------------------------------------------------------------
+def test_build_fmu_without_the_fmu_extra_says_what_to_install_before_any_work(tmp_path,
+                                                                              monkeypatch,
+                                                                              capsys):
+    from wetclutch_core import cli
+    from wetclutch_core.commands import build_fmu as command
+
+    monkeypatch.setitem(command.BUILD_NEEDS, "fmpy_not_installed_here", "fmpy")
+    called = []
+    monkeypatch.setattr(build_fmu, "build_all", lambda *a, **k: called.append(a) or ([], []))
+    out = tmp_path / "d"
+    assert cli.main(["build-fmu", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "needs fmpy, which is not installed: pip install 'wetclutch[fmu]'" in err
+    assert called == [] and not out.exists()
+
+
+def test_the_wheel_carries_the_build_code_and_the_fmu_sources():
+    """What pyproject.toml ships (no wheel build here: that compiles the kernels): build_fmu,
+    the fmu_src modules and every C source and header of the binary."""
+    import fnmatch
+    import tomllib
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["tool"]
+    setuptools = config["setuptools"]
+    assert "build_fmu" in setuptools["py-modules"]
+    include = setuptools["packages"]["find"]["include"]
+    data = setuptools["package-data"]
+    for package, folder in (("fmu_src", ROOT / "fmu_src"), ("fmu_src.c", ROOT / "fmu_src" / "c")):
+        assert any(fnmatch.fnmatch(package, pattern) for pattern in include), package
+        files = [p.name for p in folder.iterdir() if p.is_file() and p.suffix != ".py"]
+        shipped = [f for f in files if any(fnmatch.fnmatch(f, g) for g in data.get(package, []))]
+        assert sorted(shipped) == sorted(f for f in files if f.endswith((".c", ".h", ".csv")))
+    assert any(p.suffix == ".c" for p in (ROOT / "fmu_src" / "c").iterdir())
