@@ -36,8 +36,6 @@ from pathlib import Path
 BUNDLED = False
 #: The numba CPU the shipped cache is compiled for (build_fmu.py warms it so).
 NUMBA_CPU = "generic"
-#: Where a compilation's cache files may go, when the master gives a folder (else: none).
-CACHE_DIR_ENV = "WETCLUTCH_FMU_CACHE_DIR"
 SYMBOLS_FILE = "libpython_symbols.txt"
 LIBM_SYMBOLS_FILE = "libm_symbols.txt"
 #: Top-level modules that come from an FMU's resources (:func:`prepare`).
@@ -63,9 +61,6 @@ def _pin_environment() -> list[str]:
         del os.environ[name]
     os.environ["NUMBA_CPU_NAME"] = NUMBA_CPU
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    cache_dir = os.environ.get(CACHE_DIR_ENV, "").strip()
-    if cache_dir:
-        os.environ["NUMBA_CACHE_DIR"] = cache_dir
     return ignored
 
 
@@ -101,14 +96,11 @@ def _announce_compilations() -> None:
     def compile_extra(typingctx, targetctx, func, *args, **kwargs):
         _compiling["count"] += 1
         if _compiling["count"] == 1:
-            where = os.environ.get("NUMBA_CACHE_DIR")
             notice("the numba kernel " + getattr(func, "__qualname__", repr(func)) +
-                   " is not in the FMU's compiled cache and is compiled now: the first "
-                   "instantiation then takes 20-60 s instead of about 1 s. " +
-                   (f"Compiled code is kept in {where} ({CACHE_DIR_ENV})." if where else
-                    f"Nothing is written: set {CACHE_DIR_ENV} to a writable folder to keep "
-                    "the compiled code for the next start.") +
-                   " Rebuilding the FMU ships it (docs/FMU.md, \"Self-contained FMU\")")
+                   " is not in the FMU's compiled cache and is compiled now: this "
+                   "instantiation takes 20-60 s instead of about 1 s. Nothing is written (it "
+                   "compiles again in the next process): the FMU's cache is incomplete, "
+                   "rebuild the FMU (docs/FMU.md, \"Self-contained FMU\")")
         return original(typingctx, targetctx, func, *args, **kwargs)
 
     compiler.compile_extra = compile_extra

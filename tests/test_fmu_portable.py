@@ -321,7 +321,7 @@ def test_a_compilation_in_the_runtime_is_announced_before_it_runs(capfd):
     finally:
         compiler.compile_extra = original
         boot._compiling.update(saved)
-    assert seen and "is compiled now" in seen[0] and boot.CACHE_DIR_ENV in seen[0]
+    assert seen and "is compiled now" in seen[0] and "rebuild the FMU" in seen[0]
 
 
 # ---------------------------------------------------------------------------------------------
