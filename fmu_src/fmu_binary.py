@@ -186,17 +186,29 @@ def warm_bundled_core(bundle_root: Path, digest: str, locator,
     module wetclutch_core_locator: ``$XDG_CACHE_HOME/wetclutch-fmu/core-<digest>``), once per
     source digest, and copied from there into ``bundle_root``.  A failure only costs that
     first start, and is reported.  ``cpu_name``: numba's target CPU (``generic``: the
-    self-contained FMU's cache, valid on every x86-64 machine; its own per-user copy)."""
-    key = f"{cpu_name}-{digest}" if cpu_name else digest
+    self-contained FMU's cache, valid on every x86-64 machine; its own per-user copy, compiled
+    with numba and numpy imported through a temporary link to site-packages: numba writes the
+    source paths of its own modules into the compiled code (error messages), and the build
+    venv's path must appear nowhere in a self-contained FMU)."""
+    import hashlib
+
+    key = (hashlib.sha256(f"{cpu_name}-neutral-paths-{digest}".encode()).hexdigest()
+           if cpu_name else digest)
     root = Path(locator._stable_bundle_copy(bundle_root, key))
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import wetclutch_core; "
+    code = ("import sys; sys.path[:0] = sys.argv[1:]; import wetclutch_core; "
             "assert wetclutch_core.__file__.startswith(sys.argv[1]), wetclutch_core.__file__; "
             "from wetclutch_core._jit import warm_cache; warm_cache()")
     env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
-    if cpu_name:
-        env["NUMBA_CPU_NAME"] = cpu_name
-    done = subprocess.run([sys.executable, "-c", code, str(root)], capture_output=True,
-                          text=True, env=env)
+    with tempfile.TemporaryDirectory(prefix="wetclutch_build_") as neutral:
+        command = [sys.executable, "-c", code, str(root)]
+        if cpu_name:
+            env["NUMBA_CPU_NAME"] = cpu_name
+            site = next(Path(p) for p in sys.path if p.endswith("site-packages")
+                        and (Path(p) / "numba").is_dir())
+            link = Path(neutral) / "site-packages"
+            link.symlink_to(site, target_is_directory=True)
+            command = [sys.executable, "-I", "-S", "-c", code, str(root), str(link)]
+        done = subprocess.run(command, capture_output=True, text=True, env=env)
     if done.returncode != 0:
         print("build_fmu: the bundled core's kernels were not compiled into the FMU (its first "
               f"start compiles them): {done.stderr.strip()[-1500:]}", file=sys.stderr)
