@@ -344,10 +344,13 @@ np.savez(out, times=run.times, **{k.replace(".", "__"): v for k, v in run.series
 @pytest.mark.parametrize("master", ["libcosim", "ecos", "fmpy.ssp"])
 def test_the_masters_run_the_self_contained_system_as_the_environment_bound_one(
         portable_dist, cosim_dist, tmp_path, master):
+    import importlib.util
+
     import numpy as np
 
-    pytest.importorskip({"libcosim": "libcosimpy", "ecos": "ecospy",
-                         "fmpy.ssp": "fmpy.ssp"}[master])
+    needed = {"libcosim": "libcosimpy", "ecos": "ecospy", "fmpy.ssp": "fmpy"}[master]
+    if importlib.util.find_spec(needed) is None:  # not imported here: ecospy needs libtbb first
+        pytest.skip(f"{needed} is not installed")
     series = {}
     for kind, dist in (("bound", cosim_dist), ("portable", portable_dist)):
         out = tmp_path / f"{kind}.npz"
