@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
@@ -18,21 +18,36 @@ class MetricDefinitions:
     settling: the earliest time t_s after the release from which every element moves slower
     than ``settle_speed`` until the end of the run ("the gaps have stopped moving");
     separation: U_gd,sep = U_gd at t_s (interpolated);
+    energy: the energy dissipated up to the release (the engagement's heat);
+    lock-up overshoot: the largest torque between the pressure onset and the release minus the
+    engaged plateau (the torque at the release, when the clutch has held since it locked), and
+    its duration, the width of the spike around that largest torque at ``overshoot_level`` of
+    its height above the plateau;
     disengagement: the earliest time after the release from which U_gd stays within ``band``
     (relative) of U_gd,sep, up to t_s.
 
     Everything is read on [release, t_s], so a run continued past t_s (a longer ``--t-end``)
     gives the same metrics: the creep of separated plates after t_s (micrometres per second,
     the films draining under the springs' smoothed no-pull rule) no longer moves U_gd,sep or
-    t_d.  A run that ends before t_s is not settled: its metrics are read at its end, as a
-    lower bound, and ``settled`` is false.
+    t_d.
+
+    Every metric is read from the solver's accepted steps (linear interpolation between
+    them), not from the recorded samples: ``simulate(..., output_interval=...)`` keeps a
+    per-step trace for them (:class:`MetricTrace`), so the metrics do not depend on the
+    output interval.
+
+    A run that ends before t_s is not settled: its metrics are read at its end, as a lower
+    bound, and ``settled`` is false.
     """
 
     slip_fraction: float = 0.01
     band: float = 0.01
-    #: element speed below which the pack counts as at rest [m/s]: 1 um/s moves a gap by
-    #: 0.2 % of h_o (0.5 mm) in a second
-    settle_speed: float = 1.0e-6
+    #: element speed below which the pack counts as at rest [m/s]: 10 um/s moves a gap by 2 %
+    #: of h_o (0.5 mm) in a second; 10x above the velocities' tolerance under the splines'
+    #: stick band (solver.STICK_BAND_RESOLUTION), so that the solver's noise is at rest
+    settle_speed: float = 1.0e-5
+    #: the lock-up overshoot's duration is its width at this share of its height
+    overshoot_level: float = 0.5
 
 
 #: the resolution the metrics are printed with (commands, reports): each is stable to half
@@ -42,7 +57,11 @@ class MetricDefinitions:
 #: ~0.5 ms at the default tolerances, hence 10 ms.
 PRINTED_RESOLUTION = {"engagement_time_s": 1e-3, "disengagement_time_s": 1e-2,
                       "gap_deviation_coefficient": 1e-3,
-                      "gap_deviation_coefficient_pairs": 1e-3}
+                      "gap_deviation_coefficient_pairs": 1e-3,
+                      "lockup_overshoot_duration_s": 1e-3}
+#: relative resolution of the torque and energy figures (1 %)
+RELATIVE_RESOLUTION = {"peak_torque_Nm": 0.01, "lockup_overshoot_Nm": 0.01,
+                       "energy_dissipated_J": 0.01}
 
 
 def printed_digits(name: str) -> int:
@@ -60,6 +79,9 @@ class Metrics:
     energy_dissipated_J: float
     settled: bool  # every element had stopped moving before the end of the run
     settling_time_s: float = math.nan  # t_s of MetricDefinitions (nan: not settled)
+    #: lock-up: largest torque above the engaged plateau and its width (MetricDefinitions)
+    lockup_overshoot_Nm: float = math.nan
+    lockup_overshoot_duration_s: float = math.nan
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -98,16 +120,70 @@ def settle_time(t: np.ndarray, value: np.ndarray, target: float, band: float,
     return float(t[k] + frac * (t[k + 1] - t[k]))
 
 
+@dataclass(frozen=True)
+class MetricTrace:
+    """What the metrics read, at every accepted step of the solver (SI): time, slip, torque,
+    U_gd (printed and pairs), the fastest element's speed and the dissipated energy."""
+
+    times: np.ndarray
+    slip: np.ndarray
+    torque: np.ndarray
+    u_gd: np.ndarray
+    u_gd_pairs: np.ndarray
+    speed: np.ndarray
+    energy_dissipated: np.ndarray
+
+    #: the output columns it is made of (``model.output_names``), in field order after times
+    COLUMNS = ("slip", "torque", "U_gd", "U_gd_pairs", None, "energy_dissipated")
+
+    @classmethod
+    def from_rows(cls, times: np.ndarray, outputs: np.ndarray, names: list[str],
+                  states: np.ndarray, n_pairs: int) -> MetricTrace:
+        """The trace of recorded steps (``outputs`` by ``names``, ``states`` their states)."""
+        col = {name: names.index(name) for name in cls.COLUMNS if name}
+        v = states[:, StateLayout(n_pairs).v]
+        return cls(np.asarray(times), outputs[:, col["slip"]], outputs[:, col["torque"]],
+                   outputs[:, col["U_gd"]], outputs[:, col["U_gd_pairs"]],
+                   np.max(np.abs(v), axis=1) if v.size else np.full(len(times), math.nan),
+                   outputs[:, col["energy_dissipated"]])
+
+    @classmethod
+    def concatenate(cls, parts: list[MetricTrace]) -> MetricTrace:
+        return cls(*(np.concatenate([getattr(p, f.name) for p in parts])
+                     for f in fields(cls)))
+
+
+def metric_trace(result) -> MetricTrace:
+    """The per-step trace of a :class:`~wetclutch_core.solver.SimulationResult`: the one it
+    kept (a run with an output interval), else its recorded steps."""
+    trace = getattr(result, "trace", None)
+    if trace is not None:
+        return trace
+    states = result.states if result.states is not None else np.empty((len(result.times), 0))
+    if states.shape[1] == 0:  # a record without states (a co-simulation's outputs)
+        out = result.outputs
+        names = result.output_names
+        speed = np.full(len(result.times), math.nan)
+        return MetricTrace(np.asarray(result.times), out[:, names.index("slip")],
+                           out[:, names.index("torque")], out[:, names.index("U_gd")],
+                           out[:, names.index("U_gd_pairs")], speed,
+                           out[:, names.index("energy_dissipated")])
+    return MetricTrace.from_rows(result.times, result.outputs, result.output_names, states,
+                                 result.params.n_pairs)
+
+
 def compute_metrics(result, definitions: MetricDefinitions | None = None) -> Metrics:
-    """Metrics of a :class:`~wetclutch_core.solver.SimulationResult` of a paper-like scenario."""
+    """Metrics of a :class:`~wetclutch_core.solver.SimulationResult` of a paper-like scenario,
+    read from the solver's accepted steps (:func:`metric_trace`)."""
     d = definitions or MetricDefinitions()
     sc = result.scenario
-    t = result.times
-    slip = np.abs(result["slip"])
+    tr = metric_trace(result)
+    t = tr.times
+    slip = np.abs(tr.slip)
     w1 = float(sc.omega_in)
     t_e = first_crossing_below(t, slip, d.slip_fraction * w1, sc.onset_time) if w1 > 0 \
         else math.nan
-    speed = np.max(np.abs(result.states[:, StateLayout(result.params.n_pairs).v]), axis=1)
+    speed = tr.speed
     t_from = sc.release_time if math.isfinite(sc.release_time) else float(t[0])
     # a record without the plates' velocities (a co-simulation's outputs) cannot say when
     # they stopped: its metrics are read at its end, and it does not count as settled
@@ -115,22 +191,67 @@ def compute_metrics(result, definitions: MetricDefinitions | None = None) -> Met
         else math.nan
     settled = math.isfinite(t_s)
     end = t_s if settled else float(t[-1])
-    u = result["U_gd"]
+    u = tr.u_gd
     u_sep = _value_at(t, u, end)
     window = t <= end
     # a clutch that never engaged cannot disengage: "not reached", not the release time
     t_d = settle_time(t[window], u[window], u_sep, d.band, sc.release_time) if (
         math.isfinite(sc.release_time) and math.isfinite(t_e)) else math.nan
+    overshoot, width = lockup_overshoot(t, tr.torque, sc, t_e, d.overshoot_level)
     return Metrics(
         engagement_time_s=t_e,
         disengagement_time_s=t_d,
         gap_deviation_coefficient=u_sep,
-        gap_deviation_coefficient_pairs=_value_at(t, result["U_gd_pairs"], end),
-        peak_torque_Nm=float(np.max(np.abs(result["torque"]))),
-        energy_dissipated_J=float(result["energy_dissipated"][-1]),
+        gap_deviation_coefficient_pairs=_value_at(t, tr.u_gd_pairs, end),
+        peak_torque_Nm=float(np.max(np.abs(tr.torque))),
+        energy_dissipated_J=engagement_energy(t, tr.energy_dissipated, sc),
         settled=settled,
         settling_time_s=t_s,
+        lockup_overshoot_Nm=overshoot,
+        lockup_overshoot_duration_s=width,
     )
+
+
+def engagement_energy(t: np.ndarray, energy: np.ndarray, scenario) -> float:
+    """The energy dissipated in the pack up to the release (the engagement's heat: the
+    slipping phase, then nothing while locked), or up to the end of a run that ends before;
+    the open clutch's drag after the release would make it grow with ``t_end``."""
+    t_rel = scenario.release_time
+    if math.isfinite(t_rel) and t[-1] >= t_rel:
+        return _value_at(t, energy, t_rel)
+    return float(energy[-1])
+
+
+def lockup_overshoot(t: np.ndarray, torque: np.ndarray, scenario, t_e: float,
+                     level: float = 0.5) -> tuple[float, float]:
+    """(overshoot, duration) of the torque at lock-up (:class:`MetricDefinitions`): the largest
+    torque between the onset and the release above the plateau T(release), and the time it
+    spends above plateau + level * overshoot; nan for a clutch that did not lock before the
+    release."""
+    t_on, t_rel = scenario.onset_time, scenario.release_time
+    if not (math.isfinite(t_e) and math.isfinite(t_rel)) or t_e >= t_rel or t[-1] < t_rel:
+        return math.nan, math.nan
+    plateau = _value_at(t, torque, t_rel)
+    inside = (t >= t_on) & (t <= t_rel)
+    overshoot = max(float(np.max(torque[inside])) - plateau, 0.0)
+    if overshoot == 0.0:
+        return 0.0, 0.0
+    threshold = plateau + level * overshoot
+    ti, Ti = t[inside], torque[inside] - threshold
+    # the contiguous stretch around the peak above the threshold, interpolated at its ends
+    k = int(np.argmax(Ti))
+    lo = k
+    while lo > 0 and Ti[lo - 1] >= 0.0:
+        lo -= 1
+    hi = k
+    while hi < len(Ti) - 1 and Ti[hi + 1] >= 0.0:
+        hi += 1
+    start = ti[lo] if lo == 0 else ti[lo - 1] + (ti[lo] - ti[lo - 1]) * (
+        -Ti[lo - 1] / (Ti[lo] - Ti[lo - 1]))
+    end = ti[hi] if hi == len(Ti) - 1 else ti[hi] + (ti[hi + 1] - ti[hi]) * (
+        Ti[hi] / (Ti[hi] - Ti[hi + 1]))
+    width = end - start
+    return overshoot, float(width)
 
 
 def rest_time(t: np.ndarray, speed: np.ndarray, limit: float, t_from: float) -> float:

@@ -82,7 +82,12 @@ from wetclutch_core.physics.friction_shape import pressure_factor
 from wetclutch_core.physics.lift import lift_force
 from wetclutch_core.physics.separation import waviness_spring_force
 from wetclutch_core.physics.smooth import smooth_sign
-from wetclutch_core.physics.spline import spline_friction
+from wetclutch_core.physics.spline import (
+    STUCK,
+    karnopp_factor,
+    karnopp_force,
+    spline_friction,
+)
 from wetclutch_core.physics.springs import (
     piston_stop_force,
     return_spring_force,
@@ -287,17 +292,19 @@ def prologue(t, y, U, P):
 
 #: what gap g contributes (:func:`gap_terms`): its gap h and dh/dt; the gap force F (asperity +
 #: film [+ lift, waviness spring: MODEL.md 11a, 11h], positive pushes the two elements apart)
-#: and its slopes in h, dh/dt and the slip dw; the torques T_c, T_v it transmits (0 for gap 0)
-#: and the slopes of T = T_c + T_v in h and dw; s = A_red C the asperity load share and
-#: P_asp = A_red C p_c (numba compiles it as a named tuple of floats)
-GapTerms = namedtuple("GapTerms", ("h", "hdot", "F", "dF_dh", "dF_dhdot", "T_c", "T_v",
-                                   "dT_dh", "dT_ddw", "s", "P_asp", "dF_ddw"))
+#: and its slopes in h, dh/dt and the slip dw; the friction capacity C = A_red C p_c f M of the
+#: pair (the asperity torque at sgn(dw) = 1; T_c = sigma C, sigma from :func:`slip_share`) and
+#: its slopes in h and dw (through f(|dw| r_m)); the viscous torque T_v = k_v dw, its slope in
+#: h and k_v; s = A_red C the asperity load share and P_asp = A_red C p_c (numba compiles it as
+#: a named tuple of floats)
+GapTerms = namedtuple("GapTerms", ("h", "hdot", "F", "dF_dh", "dF_dhdot", "C", "dC_dh",
+                                   "dC_ddw", "T_v", "dTv_dh", "k_v", "s", "P_asp", "dF_ddw"))
 
 
 @njit(cache=True)
 def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     """Everything gap g contributes (MODEL.md 3-5) as :data:`GapTerms`; the slopes only if
-    ``want_slopes``."""
+    ``want_slopes``.  ``sgn_dw``, ``dsgn_dw`` smooth |dw| = dw sgn(dw) in the lift (11a)."""
     ne = n + 1
     iv = velocity_index(ne)
     x_next = y[g + 1] if g < n else 0.0
@@ -323,7 +330,8 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     dF_dh = dP_asp * P[Slot.friction_area] - dc * hdot
     dF_dhdot = -c
     if g == 0:
-        return GapTerms(h, hdot, F, dF_dh, dF_dhdot, 0.0, 0.0, 0.0, 0.0, s, P_asp, 0.0)
+        return GapTerms(h, hdot, F, dF_dh, dF_dhdot, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, s, P_asp,
+                        0.0)
     r_m = P[Slot.mean_radius]
     # MODEL.md 11a: hydrodynamic lift, |v| smoothed as dw sgn(dw); 11h: waviness spring
     speed = dw * sgn_dw * r_m
@@ -355,34 +363,64 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
         f *= g_p
         f_v *= g_p
     moment = P[Slot.moment_factor]
-    T_c = asperity_friction_torque(P_asp, f, sgn_dw, moment)
+    C = asperity_friction_torque(P_asp, f, 1.0, moment)
     k_v, dk_v = shear_torque_coefficient(h, s, ds, eta, P[Slot.shear_flow_factor],
                                          P[Slot.polar_factor], P[Slot.torque_gap_floor])
     T_v = k_v * dw
-    dT_dh = moment * sgn_dw * dP_asp * (f + P_asp * f_p) + dk_v * dw
+    dC_dh = moment * dP_asp * (f + P_asp * f_p)
     sign_dw = 1.0 if dw >= 0.0 else -1.0
-    dT_ddw = P_asp * moment * (f * dsgn_dw + sgn_dw * f_v * r_m * sign_dw) + k_v
-    return GapTerms(h, hdot, F, dF_dh, dF_dhdot, T_c, T_v, dT_dh, dT_ddw, s, P_asp, dF_ddw)
+    dC_ddw = P_asp * moment * f_v * r_m * sign_dw
+    return GapTerms(h, hdot, F, dF_dh, dF_dhdot, C, dC_dh, dC_ddw, T_v, dk_v * dw, k_v, s,
+                    P_asp, dF_ddw)
+
+
+@njit(cache=True)
+def slip_share(dw, capacity, T_hold, P):
+    """sigma of T_c = sigma C, the share of the pack's friction capacity C = sum_g C_g that the
+    slip's sgn(dw) applies (MODEL.md 5, 11k), and dsigma/d(dw).
+
+    ``stick_friction`` = 1: Karnopp's stick band of width ``slip_eps``
+    (physics/spline.py: karnopp_factor): while |dw| < slip_eps and the torque that holds the
+    lock, ``T_hold`` = T_res - sum T_v (w2' = 0), is within the capacity, the clutch is locked
+    and the residual slip decays; 0: tanh(dw / slip_eps).
+    """
+    if P[Slot.stick_friction] != 0.0:
+        return karnopp_factor(dw, T_hold, capacity, P[Slot.slip_eps])
+    return smooth_sign(dw, P[Slot.slip_eps])
+
+
+#: rows of the work array of :func:`evaluate` (each n + 1 long, indexed by element or gap):
+#: the net axial force on each element, the torque T_g = sigma C_g + T_v,g each gap transmits
+#: (0 for gap 0) and its slopes in h_g and dw, then what :func:`gap_terms` gives per gap: the
+#: capacity C_g and its slopes, T_v,g, its h-slope and k_v
+(W_FORCE, W_TORQUE, W_DT_DH, W_DT_DDW, W_C, W_DC_DH, W_DC_DDW, W_TV, W_DTV_DH,
+ W_KV) = range(10)
+WORKSPACE_ROWS = 10
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, force, torque, dT_dh, dT_ddw,
-               want_jacobian, Jvx, Jvv, Jvw):
-    """Film and asperity forces of every gap on its two elements, the torque each pair
-    transmits (MODEL.md 2-5).  Returns (sum T_c, sum T_v)."""
-    T_c_total = 0.0
+def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, ws, want_jacobian, Jvx, Jvv, Jvw):
+    """Film and asperity forces of every gap on its two elements, each pair's friction
+    capacity and viscous torque (MODEL.md 2-5) into the rows of ``ws``.  Returns (sum C,
+    sum T_v)."""
+    ne = n + 1
+    force = ws[W_FORCE * ne:(W_FORCE + 1) * ne]
+    C_total = 0.0
     T_v_total = 0.0
-    for g in range(n + 1):
+    for g in range(ne):
         gt = gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_jacobian)
         F, dF_dh, dF_dhdot, dF_ddw = gt.F, gt.dF_dh, gt.dF_dhdot, gt.dF_ddw
         # gap g pushes element g back and element g+1 forward (MODEL.md 2)
         force[g] -= F
         if g < n:
             force[g + 1] += F
-        torque[g] = gt.T_c + gt.T_v
-        dT_dh[g] = gt.dT_dh
-        dT_ddw[g] = gt.dT_ddw
-        T_c_total += gt.T_c
+        ws[W_C * ne + g] = gt.C
+        ws[W_DC_DH * ne + g] = gt.dC_dh
+        ws[W_DC_DDW * ne + g] = gt.dC_ddw
+        ws[W_TV * ne + g] = gt.T_v
+        ws[W_DTV_DH * ne + g] = gt.dTv_dh
+        ws[W_KV * ne + g] = gt.k_v
+        C_total += gt.C
         T_v_total += gt.T_v
         if want_jacobian:
             # dh_g/dx_g = -1, dh_g/dx_{g+1} = +1; same for hdot and v
@@ -401,7 +439,24 @@ def gaps_block(y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, force, torque, dT_dh, d
                 Jvw[g] += dF_ddw / mg
                 if g < n:
                     Jvw[g + 1] -= dF_ddw / element_mass(g + 1, P)
-    return T_c_total, T_v_total
+    return C_total, T_v_total
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def torque_block(n, sigma, dsigma, ws):
+    """T_g = sigma C_g + T_v,g for every gap and its slopes in h_g and dw (MODEL.md 5, 11k:
+    ``sigma`` from :func:`slip_share`).  Returns sum_g sigma C_g, the friction torque."""
+    ne = n + 1
+    T_c_total = 0.0
+    for g in range(ne):
+        C = ws[W_C * ne + g]
+        T_c = sigma * C
+        T_c_total += T_c
+        ws[W_TORQUE * ne + g] = T_c + ws[W_TV * ne + g]
+        ws[W_DT_DH * ne + g] = sigma * ws[W_DC_DH * ne + g] + ws[W_DTV_DH * ne + g]
+        ws[W_DT_DDW * ne + g] = (sigma * ws[W_DC_DDW * ne + g] + C * dsigma
+                                 + ws[W_KV * ne + g])
+    return T_c_total
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -462,42 +517,89 @@ def springs_block(y, n, P, force, want_jacobian, Jvx, Jvv):
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw):
-    """Spline friction on every plate from the torque it passes on (MODEL.md 2, Eqs. 5-6)."""
+def splines_block(y, n, P, ws, sigma, dsigma, want_jacobian, Jvx, Jvv, Jvw):
+    """Spline friction on every plate from the torque it passes on (MODEL.md 2, Eqs. 5-6).
+
+    The spline load of plate i is the load of its two faces, T_g = sigma C_g + lambda T_v,g
+    (lambda = ``spline_load_viscous``: 1 the whole torque, 0 the friction torque alone,
+    MODEL.md 11j); its capacity F_s = mu_s |T| / (R cos alpha).  With ``stick_friction`` the
+    plate follows Karnopp's stick band (physics/spline.py: karnopp_force): a held plate's net
+    force is -F_s v / v_b; otherwise sgn(v) is tanh(v / v_eps).
+    """
     ne = n + 1
+    force = ws[W_FORCE * ne:(W_FORCE + 1) * ne]
+    lam = P[Slot.spline_load_viscous]
+    band = P[Slot.spline_velocity_eps]
+    karnopp = P[Slot.stick_friction] != 0.0
+    iv = velocity_index(ne)
     for i in range(1, ne):
-        tau = torque[i] + (torque[i - 1] if i >= 2 else 0.0)
+        tau = 0.0
+        for g in (i - 1, i):
+            if g >= 1:
+                tau += sigma * ws[W_C * ne + g] + lam * ws[W_TV * ne + g]
         radius = P[Slot.R_s] if i % 2 == 1 else P[Slot.R_f]
-        S, dS_dv, dS_dtau = spline_friction(y[velocity_index(ne) + i], tau, P[Slot.mu_s], radius,
-                                            P[Slot.cos_alpha], P[Slot.spline_velocity_eps])
-        force[i] -= S
+        scale = P[Slot.mu_s] / (radius * P[Slot.cos_alpha])
+        v = y[iv + i]
+        mi = element_mass(i, P)
+        if karnopp:
+            capacity = scale * abs(tau)
+            _, mode, share = karnopp_force(v, force[i], capacity, band)
+            dS_dv = 0.0
+            if mode == STUCK:  # the net force is -F_s v / v_b: nothing else acts
+                force[i] = 0.0
+                # the row keeps the film and spring terms: the held plate's stiffness is
+                # overestimated, which keeps the linearly implicit stages stable across a
+                # stick/slip switch inside the step (zeroing the row: 3x the rejected steps)
+                if want_jacobian:
+                    Jvv[i, i] -= capacity / (band * mi)
+            force[i] -= share * capacity
+            dS_dtau = share * scale * math.copysign(1.0, tau)
+        else:
+            S, dS_dv, dS_dtau = spline_friction(v, tau, P[Slot.mu_s], radius, P[Slot.cos_alpha],
+                                                band)
+            force[i] -= S
         if want_jacobian:
-            mi = element_mass(i, P)
             Jvv[i, i] -= dS_dv / mi
             dtau_dw2 = 0.0
             for g in (i - 1, i):
                 if g < 1:
                     continue
-                Jvx[i, g] += dS_dtau * dT_dh[g] / mi
+                dload_dh = sigma * ws[W_DC_DH * ne + g] + lam * ws[W_DTV_DH * ne + g]
+                Jvx[i, g] += dS_dtau * dload_dh / mi
                 if g < n:
-                    Jvx[i, g + 1] -= dS_dtau * dT_dh[g] / mi
-                dtau_dw2 -= dT_ddw[g]
+                    Jvx[i, g + 1] -= dS_dtau * dload_dh / mi
+                dtau_dw2 -= (sigma * ws[W_DC_DDW * ne + g] + ws[W_C * ne + g] * dsigma
+                             + lam * ws[W_KV * ne + g])
             Jvw[i] -= dS_dtau * dtau_dw2 / mi
 
 
-@njit(cache=True, **NO_REFCOUNT)
-def shaft_block(n, U, P, w2, T_total, dT_dh, dT_ddw, shaft_mode, dydt, want_jacobian, Jwx):
-    """Output shaft (paper Eq. 17): I_f w2' = sum T - T_r sgn(w2), the resistance vanishing at
-    standstill (MODEL.md 5); T_load replaces T_r sgn(w2) in load-torque mode, and w2 is not a
-    state when imposed (interface.ShaftMode).  Returns (J_ww, resisting torque)."""
-    ne = n + 1
-    sgn_w2, dsgn_w2 = smooth_sign(w2, P[Slot.shaft_speed_eps])
+@njit(cache=True)
+def resisting_torque(U, P, w2, shaft_mode):
+    """The torque resisting the output shaft and its slope in w2 (MODEL.md 5): T_r sgn(w2),
+    sgn ~ tanh(w2 / shaft_speed_eps), vanishing at standstill; the load torque T_load in
+    load-torque mode (interface.ShaftMode)."""
     if shaft_mode == SHAFT_LOAD_TORQUE:
-        T_res = U[U_T_LOAD]
-        dT_res_dw2 = 0.0
-    else:
-        T_res = P[Slot.T_r] * sgn_w2
-        dT_res_dw2 = P[Slot.T_r] * dsgn_w2
+        return U[U_T_LOAD], 0.0
+    sgn_w2, dsgn_w2 = smooth_sign(w2, P[Slot.shaft_speed_eps])
+    return P[Slot.T_r] * sgn_w2, P[Slot.T_r] * dsgn_w2
+
+
+@njit(cache=True)
+def holding_torque(T_res, T_v_total, shaft_mode):
+    """The friction torque that holds the lock (w2' = 0 in paper Eq. 17): T_res - sum T_v; 0
+    when the output speed is imposed (no shaft equation: the slip is given)."""
+    if shaft_mode == SHAFT_IMPOSED_SPEED:
+        return 0.0
+    return T_res - T_v_total
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def shaft_block(n, P, T_total, T_res, dT_res_dw2, ws, shaft_mode, dydt, want_jacobian, Jwx):
+    """Output shaft (paper Eq. 17): I_f w2' = sum T - T_res (:func:`resisting_torque`); w2 is
+    not a state when imposed (interface.ShaftMode).  Returns J_ww."""
+    ne = n + 1
+    dT_dh = ws[W_DT_DH * ne:(W_DT_DH + 1) * ne]
+    dT_ddw = ws[W_DT_DDW * ne:(W_DT_DDW + 1) * ne]
     J_ww = 0.0
     k = omega_out_index(ne)
     if shaft_mode == SHAFT_IMPOSED_SPEED:
@@ -512,22 +614,20 @@ def shaft_block(n, U, P, w2, T_total, dT_dh, dT_ddw, shaft_mode, dydt, want_jaco
                     Jwx[g + 1] += dT_dh[g] / P[Slot.I_f]
                 acc -= dT_ddw[g]
             J_ww = (acc - dT_res_dw2) / P[Slot.I_f]
-    return J_ww, T_res
+    return J_ww
 
 
 @njit(cache=True)
 def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     """Right-hand side dy/dt (MODEL.md 2, 5; paper Eqs. 2, 17) and, optionally, the Jacobian.
 
-    ``ws`` is a work array of at least 4 (n+1) floats.  Returns (J_ww, df_v0/dt) where the second
-    is the explicit time dependence of the piston's acceleration through the pressure ramp.
+    ``ws`` is a work array of at least :data:`WORKSPACE_ROWS` (n+1) floats.  Returns (J_ww,
+    df_v0/dt) where the second is the explicit time dependence of the piston's acceleration
+    through the pressure ramp.
     """
     n, p, dp_dt, w1, w2, dw, sgn_dw, dsgn_dw, eta, shaft_mode, T_film = prologue(t, y, U, P)
     ne = n + 1
-    force = ws[0:ne]       # net axial force on each element
-    torque = ws[ne:2 * ne]  # torque transmitted by gap g (0 for gap 0)
-    dT_dh = ws[2 * ne:3 * ne]
-    dT_ddw = ws[3 * ne:4 * ne]
+    force = ws[W_FORCE * ne:(W_FORCE + 1) * ne]  # net axial force on each element
     for i in range(ne):
         force[i] = 0.0
     if want_jacobian:
@@ -535,18 +635,21 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
         Jvv[:, :] = 0.0
         Jvw[:] = 0.0
         Jwx[:] = 0.0
-    T_c_total, T_v_total = gaps_block(y, n, eta, T_film, dw, sgn_dw, dsgn_dw, P, force,
-                                      torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw)
+    C_total, T_v_total = gaps_block(y, n, eta, T_film, dw, sgn_dw, dsgn_dw, P, ws,
+                                    want_jacobian, Jvx, Jvv, Jvw)
+    T_res, dT_res_dw2 = resisting_torque(U, P, w2, shaft_mode)
+    sigma, dsigma = slip_share(dw, C_total, holding_torque(T_res, T_v_total, shaft_mode), P)
+    T_c_total = torque_block(n, sigma, dsigma, ws)
     dF0_dt = piston_block(y, n, p, dp_dt, U[U_T_OIL], P, force, want_jacobian, Jvx, Jvv)
     springs_block(y, n, P, force, want_jacobian, Jvx, Jvv)
-    splines_block(y, n, P, force, torque, dT_dh, dT_ddw, want_jacobian, Jvx, Jvv, Jvw)
+    splines_block(y, n, P, ws, sigma, dsigma, want_jacobian, Jvx, Jvv, Jvw)
     iv = velocity_index(ne)
     for i in range(ne):
         dydt[i] = y[iv + i]
         dydt[iv + i] = force[i] / element_mass(i, P)
     T_total = T_c_total + T_v_total
-    J_ww, T_res = shaft_block(n, U, P, w2, T_total, dT_dh, dT_ddw, shaft_mode, dydt,
-                              want_jacobian, Jwx)
+    J_ww = shaft_block(n, P, T_total, T_res, dT_res_dw2, ws, shaft_mode, dydt, want_jacobian,
+                       Jwx)
     q = quadrature_index(ne)
     dydt[q + Q_IN] = T_total * w1
     dydt[q + Q_RES] = T_res * w2
@@ -606,7 +709,7 @@ def output_row_damping(t, y, U, P, out, want_damping):
     w2 of the held shaft mode; 0.0 otherwise.  D is the hub model's ``hub_damping``
     (docs/COSIMULATION.md, "Coupling"): one pass over the gaps gives both, where a Jacobian
     evaluation (:func:`evaluate`) would also build every axial block."""
-    n, _, _, w1, w2, dw, sgn_dw, dsgn_dw, eta, _, T_film = prologue(t, y, U, P)
+    n, _, _, w1, w2, dw, sgn_dw, dsgn_dw, eta, shaft_mode, T_film = prologue(t, y, U, P)
     p, _ = control_pressure(t, U)  # the output is the control pressure (MODEL.md 8)
     ne = n + 1
     o_gap = block_start(B_GAP, n)
@@ -615,25 +718,34 @@ def output_row_damping(t, y, U, P, out, want_damping):
     o_tf = block_start(B_TORQUE_FRICTION, n) - 1  # pair blocks are indexed by g = 1..n
     o_tv = block_start(B_TORQUE_VISCOUS, n) - 1
     o_cr = block_start(B_CONTACT_RATIO, n) - 1
-    T_c_total = 0.0
+    C_total = 0.0
     T_v_total = 0.0
     u_all = 0.0
     clamp = 0.0
     h_o = P[Slot.h_o]
-    acc = 0.0  # -sum dT/d(dw), summed as shaft_block sums it
+    slope_capacity = 0.0  # sum dC_g/d(dw)
+    k_v_total = 0.0
     for g in range(ne):
         gt = gap_terms(g, y, n, eta, T_film, dw, sgn_dw, dsgn_dw, P, want_damping)
         out[o_gap + g] = gt.h
         u_all += abs(gt.h - h_o) / h_o
         if g >= 1:
-            acc -= gt.dT_ddw
-            T_c_total += gt.T_c
+            C_total += gt.C
             T_v_total += gt.T_v
-            out[o_tf + g] = gt.T_c
+            slope_capacity += gt.dC_ddw
+            k_v_total += gt.k_v
+            out[o_tf + g] = gt.C  # scaled by sigma below
             out[o_tv + g] = gt.T_v
             out[o_cr + g] = gt.s / P[Slot.A_red]
         if g == n:
             clamp = gt.F  # axial load the fixed end plate takes from the pack
+    T_res, _ = resisting_torque(U, P, w2, shaft_mode)
+    sigma, dsigma = slip_share(dw, C_total, holding_torque(T_res, T_v_total, shaft_mode), P)
+    T_c_total = 0.0
+    for g in range(1, ne):
+        T_c = sigma * out[o_tf + g]
+        out[o_tf + g] = T_c
+        T_c_total += T_c
     iv = velocity_index(ne)
     for i in range(ne):
         out[o_x + i] = y[i]
@@ -657,10 +769,8 @@ def output_row_damping(t, y, U, P, out, want_damping):
     out[O_ENERGY_DISSIPATED] = y[q + Q_FRIC] + y[q + Q_VISC]
     if not want_damping:
         return 0.0
-    # as shaft_block forms J_ww (its T_res slope is 0 with the load torque held) and the FMU
-    # turns it into a damping: the same roundings, so D is what -J_ww I_f was
-    J_ww = (acc - 0.0) / P[Slot.I_f]
-    return -J_ww * P[Slot.I_f]
+    # D = sum_g dT_g/d(dw) = sigma sum dC_g/d(dw) + C dsigma/d(dw) + sum k_v (torque_block)
+    return sigma * slope_capacity + C_total * dsigma + k_v_total
 
 
 @njit(cache=True)

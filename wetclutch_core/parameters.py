@@ -196,8 +196,10 @@ class ClutchParameters:
     spline_pressure_angle: float = _p("rad", "spline pressure angle alpha",
                                       "MODEL.md 2 [assumed]", 0.0, math.pi / 2, strict=False,
                                       not_packed="packed as cos_alpha")
-    spline_velocity_eps: float = _p("m/s", "velocity scale of tanh(v/v_eps) replacing sign(v)",
-                                    "MODEL.md 2 [assumed]")
+    spline_velocity_eps: float = _p("m/s", "splines' sign(v): stick band of the Karnopp model "
+                                    "(stick_friction = 1) or velocity scale of tanh(v/v_eps) "
+                                    "(stick_friction = 0); a numerical parameter",
+                                    "MODEL.md 2, 11k [assumed]")
 
     # --- film and lubricant (MODEL.md 3, 6) --------------------------------------------
     psi: float = _p("m2", "permeability of the friction material", T1, strict=False,
@@ -229,8 +231,9 @@ class ClutchParameters:
     # --- torques and output shaft (MODEL.md 5) -----------------------------------------
     I_f: float = _p("kg*m2", "output shaft inertia", T1)
     T_r: float = _p("N*m", "resistance torque of the output shaft", T1, strict=False)
-    slip_eps: float = _p("rad/s", "slip scale of tanh(dw/eps) replacing sgn(dw)",
-                         "MODEL.md 5 [assumed]")
+    slip_eps: float = _p("rad/s", "slip's sgn(dw): stick band of the Karnopp lock-up "
+                         "(stick_friction = 1) or slip scale of tanh(dw/eps) (stick_friction = "
+                         "0); a numerical parameter", "MODEL.md 5, 11k [assumed]")
     shaft_speed_eps: float = _p("rad/s", "speed scale of tanh(w2/eps) in the resistance torque",
                                 "MODEL.md 5 [assumed]")
 
@@ -309,6 +312,17 @@ class ClutchParameters:
     friction_pressure_sharpness: float = _p(
         "1", "sharpness m of the friction pressure factor's knee (1: the plain power form)",
         "MODEL.md 11c [assumed]; bounds 1..4: physics/friction_shape.py", 1.0, 4.0,
+        strict=False, off=1.0)
+    stick_friction: int = _p(
+        "1", "sign() of the Coulomb laws of the splines (Eqs. 5-6) and of the slip (Eq. 15): "
+        "1 = true stick (Karnopp stick band of width spline_velocity_eps / slip_eps), 0 = "
+        "tanh regularisation (sections 1-8 as first written)",
+        "MODEL.md 11k: Karnopp 1985, physics/spline.py", 0.0, 1.0, strict=False,
+        integer=True, off=0.0)
+    spline_load_viscous: float = _p(
+        "1", "share of the viscous drag T_v in the spline load T_i of Eqs. 5-6: 1 = the "
+        "pair's whole torque (sections 1-8), 0 = its friction (asperity) torque T_c only",
+        "MODEL.md 11j [assumed]: paper Sec. 2.4 names T_c the friction torque", 0.0, 1.0,
         strict=False, off=1.0)
     contact_exact_weight: float = _p(
         "1", "weight w of the exact Greenwood-Tripp F_5/2 in p_c (0 = the paper's fit)",

@@ -48,6 +48,7 @@ from wetclutch_core.interface import (
     shaft_mode_of,
 )
 from wetclutch_core.linalg import factor_w, solve_w
+from wetclutch_core.metrics import MetricTrace
 from wetclutch_core.model import (
     N_INPUTS,
     NO_REFCOUNT,
@@ -56,6 +57,7 @@ from wetclutch_core.model import (
     U_P_LAG0,
     U_SHAFT_MODE,
     U_T_LAG,
+    WORKSPACE_ROWS,
     Slot,
     StateLayout,
     evaluate,
@@ -112,6 +114,8 @@ class SolverError(RuntimeError):
 
 
 MAX_RTOL = 1e-2
+#: the velocities' absolute tolerance as a share of the splines' stick band (at most)
+STICK_BAND_RESOLUTION = 0.01
 
 
 @dataclass(frozen=True)
@@ -152,10 +156,15 @@ class SolverOptions:
         if problems:
             raise ValueError("solver options: " + "; ".join(problems))
 
-    def atol_vector(self, layout: StateLayout) -> np.ndarray:
+    def atol_vector(self, layout: StateLayout, stick_band: float = math.inf) -> np.ndarray:
+        """Absolute tolerances per kind of state.  With a stick band (MODEL.md 11k: the
+        splines' Karnopp band ``spline_velocity_eps``), the velocities' tolerance is at most
+        :data:`STICK_BAND_RESOLUTION` times the band: the error control must see a plate enter
+        the band, or its stick/slip switches become noise below the tolerance (measured: a
+        band above atol_v chatters, 60x the steps)."""
         atol = np.empty(layout.size)
         atol[layout.x] = self.atol_x
-        atol[layout.v] = self.atol_v
+        atol[layout.v] = min(self.atol_v, STICK_BAND_RESOLUTION * stick_band)
         atol[layout.omega_out] = self.atol_omega
         atol[layout.quadratures] = self.atol_energy
         return atol
@@ -190,7 +199,7 @@ def allocate_workspace(N, ne):
           np.empty(1), np.empty(ne))
     stages = (np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N),
               np.empty(N), np.empty(N))
-    return jac, lu, stages, np.empty(4 * ne)
+    return jac, lu, stages, np.empty(WORKSPACE_ROWS * ne)
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -332,7 +341,9 @@ class KernelSetup:
         options = options or SolverOptions()
         options.validate()
         layout = StateLayout(params.n_pairs)
-        return cls(params, options, layout, pack_parameters(params), options.atol_vector(layout))
+        band = params.spline_velocity_eps if params.stick_friction else math.inf
+        return cls(params, options, layout, pack_parameters(params),
+                   options.atol_vector(layout, band))
 
     def kernel_arguments(self, max_steps: int | None = None) -> tuple:
         """The arguments of :func:`integrate` after U: P, rtol, atol, h_min, h_max, max_steps."""
@@ -568,6 +579,9 @@ class SimulationResult:
     startup_time_s: float = 0.0  # JIT compilation or cache load in this call (first call only)
     #: where the scenario's inputs lie outside the range of a law (interface envelope)
     warnings: list[str] = field(default_factory=list)
+    #: the metrics' per-step trace of a run recorded at an output interval (None: ``times``
+    #: are the solver's steps themselves); metrics.compute_metrics reads it
+    trace: MetricTrace | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -642,18 +656,29 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     startup = time.perf_counter() - startup0
     wall0 = time.perf_counter()
     p_lag = 0.0  # piston pressure at the start of each segment (actuator lag, MODEL.md 11b)
-    no_record = (rec_t[:0], rec_y[:0])
+    step_t = np.empty(TRACE_CHUNK)
+    step_y = np.empty((TRACE_CHUNK, layout.size))
+    trace_parts: list[MetricTrace] = []
     for t0, t1, p0, slope in scenario.segments():
         U = make_inputs(p0, scenario.omega_in, scenario.T_oil, p_slope=slope, t_ref=t0,
                         p_lag0=p_lag, t_lag=t0)
         if n_rec == 1:
             rec_u[0] = U
+        if output_interval is not None and not trace_parts:  # the initial state
+            trace_parts.append(_trace_chunk(setup, rec_t[:1], rec_y[:1], U))
         start = n_rec
         stops = [t1] if output_interval is None else _output_times(t0, t1, output_interval)
         for stop in stops:
             while True:
                 if output_interval is not None:  # record the stop only (below)
-                    status, t, h, _ = setup.integrate(t, stop, y, h, U, counters, *no_record, 0)
+                    # every step goes to the metrics' trace (in chunks), not to the record
+                    status, t, h, n_step = setup.integrate(t, stop, y, h, U, counters,
+                                                           step_t, step_y, 0)
+                    if n_step:
+                        trace_parts.append(_trace_chunk(setup, step_t[:n_step],
+                                                        step_y[:n_step], U))
+                    if status == STATUS_BUFFER_FULL:
+                        continue  # the chunk was full: go on from its last step
                     if status == STATUS_DONE and n_rec >= capacity:
                         status = STATUS_BUFFER_FULL
                     elif status == STATUS_DONE:
@@ -689,6 +714,20 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     names = output_names(params.n_pairs)
     out = np.empty((n_rec, len(names)))
     output_table(times, states, rec_u[:n_rec], setup.P, out)
+    trace = MetricTrace.concatenate(trace_parts) if output_interval is not None else None
     return SimulationResult(params, copy.copy(scenario), times, states, out, names,
                             counters_dict(counters), wall, startup,
-                            warnings=scenario.envelope_warnings())
+                            warnings=scenario.envelope_warnings(), trace=trace)
+
+
+#: steps per chunk of the metrics' trace of a run with an output interval
+TRACE_CHUNK = 2048
+
+
+def _trace_chunk(setup: KernelSetup, times: np.ndarray, states: np.ndarray,
+                 U: np.ndarray) -> MetricTrace:
+    """The metrics' trace (metrics.MetricTrace) of a chunk of accepted steps under inputs U."""
+    names = output_names(setup.params.n_pairs)
+    out = np.empty((len(times), len(names)))
+    output_table(times, states, np.repeat(U[None, :], len(times), axis=0), setup.P, out)
+    return MetricTrace.from_rows(times.copy(), out, names, states, setup.params.n_pairs)
