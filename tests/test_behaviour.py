@@ -12,6 +12,7 @@ import pytest
 
 from wetclutch_core import compute_metrics
 from wetclutch_core.metrics import response_order
+from wetclutch_core.studies.behaviours import COAST_NOISE
 
 
 def _at(result, t):
@@ -68,7 +69,9 @@ def test_disengagement_friction_decays_films_reopen_shaft_coasts_down(paper_run)
     k_stop = int(np.nonzero(r["omega_out"][k_rel:] < 0.01 * r.scenario.omega_in)[0][0])
     assert 0 < k_peak < k_stop  # ... while the shaft still turns, then decays
     w2 = r["omega_out"][k_rel:]
-    assert np.all(np.diff(w2[:k_stop]) < 1e-6)  # coasts down monotonically ...
+    # coasts down monotonically (within a tenth of the solver's tolerance on w2: the held
+    # lock's residual slip wanders by ~1e-5 rad/s before the lock breaks) ...
+    assert np.all(np.diff(w2[:k_stop]) < COAST_NOISE)
     # ... to zero, never reversing (at rest it only creeps within the tanh regularisation
     # band of the resistance torque, where drag torque < T_r holds it)
     assert w2[-1] < 10 * r.params.shaft_speed_eps and w2.min() > -1e-3

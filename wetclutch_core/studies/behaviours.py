@@ -9,6 +9,11 @@ from __future__ import annotations
 import numpy as np
 
 from wetclutch_core.metrics import compute_metrics, response_order
+from wetclutch_core.solver import SolverOptions
+
+#: a coasting shaft's largest rise per step that still counts as monotone [rad/s]: a tenth of
+#: the solver's tolerance on w2
+COAST_NOISE = 0.1 * SolverOptions().atol_omega
 
 BEHAVIOURS = ("four_phases", "engagement", "disengagement", "first_plate_and_sequence",
               "gap_deviation_profile")
@@ -68,8 +73,10 @@ def _disengagement(r, m) -> str:
     if not (tv[k_peak] > 3 * abs(tv[0]) and stopped.size and 0 < k_peak < stopped[0]):
         return "viscous torque does not rise then decay while the shaft turns"
     w2 = r["omega_out"][k_rel:]
-    if not (np.all(np.diff(w2[:stopped[0]]) < 1e-6) and w2[-1] < 10 * r.params.shaft_speed_eps
-            and w2.min() > -1e-3):
+    # monotonically within the solver's noise on w2 (a tenth of its tolerance atol_omega):
+    # the held lock's residual slip wanders by ~1e-5 rad/s before the lock breaks
+    if not (np.all(np.diff(w2[:stopped[0]]) < COAST_NOISE)
+            and w2[-1] < 10 * r.params.shaft_speed_eps and w2.min() > -1e-3):
         return "the shaft does not coast down monotonically to rest"
     return ""
 
