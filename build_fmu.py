@@ -160,8 +160,76 @@ def _complete_variable(element, var) -> None:
         element.set("max", _fmt(var.max) if var.kind == "Real" else str(var.max))
 
 
-def complete_model_description(xml: bytes, catalogue, tool: str) -> bytes:
-    """Add what pythonfmu 0.7 leaves out of modelDescription.xml (see the module docstring)."""
+#: Where :func:`probe_output_dependencies` perturbs each input: the inputs' values, then per
+#: point the parameters changed from their start values, inputs changed and steps taken.
+PROBE_INPUTS = {"p_control": 1.6e6, "omega_in": 250.0, "T_oil": 313.15, "omega_out_ext": 100.0,
+                "T_load": 50.0, "omega_hub": 20.0, "hub_torque": 300.0, "hub_damping": 1.0,
+                "hub_inertia": 0.1, "hub_slip": 230.0, "hub_load_torque": 50.0}
+PROBE_POINTS = (({}, {}, 3), ({}, {}, 600), ({"shaft_mode": 1}, {}, 600),
+                ({"shaft_mode": 1}, {"omega_out_ext": 249.999}, 600),  # near lock-up
+                ({"shaft_mode": 2}, {}, 3), ({"shaft_mode": 2}, {}, 600))
+PROBE_STEP_S = 1e-3
+#: Outputs that depend on at least the inputs of another one, by construction (a threshold
+#: that a perturbation need not cross): the clutch's ``engaged`` is |slip| <= f omega_in.
+STRUCTURAL_DEPENDENCIES = {"engaged": "slip"}
+
+
+def probe_output_dependencies(make_slave: Callable[[], object], catalogue) -> dict[str, list[str]]:
+    """Each output's direct dependencies on the inputs, measured: at each of
+    :data:`PROBE_POINTS` (those whose parameters the slave has) a fresh slave steps to the
+    point, then each input is changed alone and the outputs read at the same communication
+    point; an input on which an output moved at any point is one of its dependencies (FMI 2.0
+    ModelStructure, sec. 4.4.8: a co-simulation output that depends only on the state gets
+    none).  Returns output name -> input names (catalogue order)."""
+    names = {v.name: v for v in catalogue}
+    inputs = [v for v in catalogue if v.causality == "input"]
+    outputs = [v for v in catalogue if v.causality == "output"]
+    found: dict[str, set[str]] = {v.name: set() for v in outputs}
+    for parameters, point_inputs, steps in PROBE_POINTS:
+        if not set(parameters) <= set(names):
+            continue
+        slave = make_slave()
+        for name, value in parameters.items():
+            var = names[name]
+            setter = slave.set_integer if var.kind == "Integer" else slave.set_real
+            setter([var.value_reference], [value])
+        slave.setup_experiment(0.0)
+        slave.enter_initialization_mode()
+        slave.exit_initialization_mode()
+        given = {v.name: point_inputs.get(v.name, PROBE_INPUTS.get(v.name, 0.0))
+                 for v in inputs}
+        slave.set_real([v.value_reference for v in inputs], list(given.values()))
+        t = 0.0
+        for i in range(steps):  # the hub's time input follows the clock (the .ssp's)
+            if "hub_time" in given:
+                slave.set_real([names["hub_time"].value_reference], [t])
+            if not slave.do_step(t, PROBE_STEP_S):
+                raise RuntimeError(f"probe: step {i} at t = {t} s not taken")
+            t += PROBE_STEP_S
+        out_vrs = [v.value_reference for v in outputs]
+        base = slave.get_real(out_vrs)
+        for var in inputs:
+            value = given[var.name]
+            slave.set_real([var.value_reference], [value * 1.01 + 0.5])
+            moved = slave.get_real(out_vrs)
+            slave.set_real([var.value_reference], [value])
+            for out, a, b in zip(outputs, base, moved, strict=True):
+                if not (a == b or (math.isnan(a) and math.isnan(b))):
+                    found[out.name].add(var.name)
+    for name, like in STRUCTURAL_DEPENDENCIES.items():
+        if name in found and like in found:
+            found[name] |= found[like]
+    order = [v.name for v in inputs]
+    return {name: [i for i in order if i in deps] for name, deps in found.items()}
+
+
+def complete_model_description(xml: bytes, catalogue, tool: str,
+                               dependencies: dict[str, list[str]] | None = None) -> bytes:
+    """Add what pythonfmu 0.7 leaves out of modelDescription.xml (see the module docstring);
+    ``dependencies``: each output's direct dependencies on the inputs
+    (:func:`probe_output_dependencies`), declared in ModelStructure/Outputs (an empty list
+    where it has none; without it FMI 2.0 reads "depends on every input") and, with every
+    parameter added, in InitialUnknowns."""
     from lxml import etree
 
     root = etree.fromstring(xml)
@@ -172,18 +240,32 @@ def complete_model_description(xml: bytes, catalogue, tool: str) -> bytes:
     if type_defs is not None:
         unit_defs.addnext(type_defs)
     by_name = {v.name: v for v in catalogue}
-    outputs = []
+    outputs, index_of, parameters = [], {}, []
     for index, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
         var = by_name[sv.get("name")]
         _complete_variable(sv[0], var)
+        index_of[var.name] = index
         if var.causality == "output":
-            outputs.append(index)
+            outputs.append((index, var.name))
+        elif var.causality == "parameter":
+            parameters.append(index)
     structure = root.find("ModelStructure")
-    for old in structure.findall("InitialUnknowns"):
+    for old in (*structure.findall("Outputs"), *structure.findall("InitialUnknowns")):
         structure.remove(old)
+    listed = etree.SubElement(structure, "Outputs")
     initial = etree.SubElement(structure, "InitialUnknowns")
-    for index in outputs:  # every output is initial="calculated" (FMI 2.0 sec. 4.4.8)
-        etree.SubElement(initial, "Unknown", index=str(index))
+    for index, name in outputs:  # every output is initial="calculated" (FMI 2.0 sec. 4.4.8)
+        on_inputs = [] if dependencies is None else [index_of[i] for i in dependencies[name]]
+        if dependencies is None:
+            etree.SubElement(listed, "Unknown", index=str(index))
+            etree.SubElement(initial, "Unknown", index=str(index))
+            continue
+        etree.SubElement(listed, "Unknown", index=str(index),
+                         dependencies=" ".join(map(str, on_inputs)))
+        etree.SubElement(initial, "Unknown", index=str(index),
+                         dependencies=" ".join(map(str, sorted(on_inputs + parameters))))
+    if not len(listed):
+        structure.remove(listed)
     etree.indent(root, space="  ")
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
@@ -237,9 +319,11 @@ def _build_project_fmu(out_dir: Path, slave_file: Path, module, slave_class: str
                 f"PythonFMU {pythonfmu_version}, {binary})")
         with zipfile.ZipFile(built) as zf:
             xml = zf.read("modelDescription.xml")
+        dependencies = probe_output_dependencies(
+            lambda: getattr(module, slave_class)(instance_name="probe"), slave.catalogue)
         _rewrite_zip_member(built, "modelDescription.xml",
                             complete_model_description(xml, catalogue or slave.catalogue,
-                                                       tool))
+                                                       tool, dependencies))
         target = out_dir / built.name
         shutil.move(str(built), target)
         target.chmod(0o644)
@@ -344,7 +428,12 @@ def build_system_clutch_fmu(out_dir: Path) -> Path:
             encoding="utf-8")
         extra = staging / slave_module.FMU_PARAMETERS_FILE
         extra.write_text(json.dumps(fmu_parameters, indent=2) + "\n", encoding="utf-8")
-        return [*files, extra]
+        from wetclutch_core.cosim.stability import default_step_limits
+
+        limit = staging / slave_module.COUPLING_FILE  # the clutch refuses larger steps too
+        limit.write_text(json.dumps({"max_step_load_torque": default_step_limits()[
+            "max_step_hub_model"]}, indent=2) + "\n", encoding="utf-8")
+        return [*files, extra, limit]
 
     return _build_project_fmu(out_dir, CLUTCH_SLAVE, slave_module, "WetClutchSlave", stage,
                               slave_module.build_catalogue(params, fmu_parameters))

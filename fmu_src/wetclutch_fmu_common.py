@@ -170,9 +170,12 @@ class ProjectSlave(Fmi2Slave):
             def _set_fmu_state(self, state, _set=set_state):
                 self._native_pull()
                 self._buf_control[CONTROL_PENDING] = 0  # the state replaces pending inputs
+                errors = self._errors_logged
                 try:
                     return _set(self, state)
                 finally:
+                    if self._errors_logged == errors:  # restored: out of the error state
+                        self._step_error = ""
                     self._push_values()
             cls._set_fmu_state = _set_fmu_state
 
@@ -193,6 +196,12 @@ class ProjectSlave(Fmi2Slave):
                                                     step_size=step_size)
         self._buf_control = array("q", [0] * N_CONTROL)
         self._python_steps = 0  # steps taken by do_step (the compiled ones: CONTROL_NATIVE_STEPS)
+        # FMI 2.0's error state: the message of the doStep that answered fmi2Error ('' = none);
+        # every later doStep is refused until fmi2SetFMUstate restores a state (fmi2Reset
+        # makes a new slave)
+        self._step_error = ""
+        self._in_step = False
+        self._errors_logged = 0
         self._mode = MODE_INSTANTIATED
         self._start_time = 0.0
         self._catalogue = catalogue
@@ -271,7 +280,7 @@ class ProjectSlave(Fmi2Slave):
         """After a step taken in Python: let the compiled step take the next ones."""
         control = self._buf_control
         if (control[CONTROL_NATIVE] or self._mode != MODE_STEP or not control[CONTROL_VALID]
-                or control[CONTROL_PENDING]):
+                or control[CONTROL_PENDING] or self._step_error):
             return
         try:
             if self._native_take_over():
@@ -375,7 +384,11 @@ class ProjectSlave(Fmi2Slave):
 
     # -- logging ------------------------------------------------------------------------------
     def _error(self, message: str) -> None:
-        """Log with status fmi2Error (the call it answers returns fmi2Error, nothing changed)."""
+        """Log with status fmi2Error (the call it answers returns fmi2Error, nothing changed).
+        Within fmi2DoStep it also puts the FMU into the error state (:meth:`do_step`)."""
+        self._errors_logged = getattr(self, "_errors_logged", 0) + 1
+        if getattr(self, "_in_step", False) and not self._step_error:
+            self._step_error = message
         self.log(message, Fmi2Status.error)
 
     def _warning(self, message: str) -> None:
@@ -570,9 +583,22 @@ class ProjectSlave(Fmi2Slave):
         point that is not the FMU's time) is logged with status fmi2Error, a step the model
         cannot take (invalid input, solver failure) with fmi2Discard; the project's C binary
         returns that status, pythonfmu 0.7's returns fmi2Discard for both.
+
+        A doStep that answers fmi2Error puts the FMU into FMI 2.0's error state: every later
+        doStep answers fmi2Error naming the first error, until fmi2SetFMUstate restores a
+        state saved before (fmi2Reset starts a new instance); a master that steps on past a
+        refused step cannot produce a run that looks complete.
         """
         try:
+            self._in_step = True
             self._pull_inputs()
+            if self._step_error:
+                first = self._step_error
+                self.log(f"fmi2DoStep({current_time!r}, {step_size!r}) refused: the FMU is in "
+                         f"the error state since an earlier doStep answered fmi2Error "
+                         f"({first}); restore a state saved before with fmi2SetFMUstate or "
+                         "call fmi2Reset", Fmi2Status.error)
+                return False
             problem = self._step_problem(current_time, step_size)
             if problem:
                 self._error(problem)
@@ -581,9 +607,10 @@ class ProjectSlave(Fmi2Slave):
             self._python_steps += bool(taken)
             return taken
         except Exception as exc:
-            self.log(f"fmi2DoStep failed: {exc!r}\n{traceback.format_exc()}", Fmi2Status.error)
+            self._error(f"fmi2DoStep failed: {exc!r}\n{traceback.format_exc()}")
             return False
         finally:
+            self._in_step = False
             self._push_outputs()  # the one write of the step: the C binary serves the gets
             self._native_arm()
 

@@ -61,6 +61,10 @@ DEFAULT_PARAMETERS_FILE = "wetclutch_default_parameters.toml"
 #: Start values of the FMU's own parameters when they differ from fmu_parameter_starts()'s
 #: (JSON; written by build_fmu.py for the clutch of the coupled system).
 FMU_PARAMETERS_FILE = "wetclutch_fmu_parameters.json"
+#: The largest communication step of the coupled system (JSON ``{"max_step_load_torque": s}``,
+#: written by build_fmu.py into the .ssp's clutch): a larger doStep in the load-torque shaft
+#: mode is refused with fmi2Error (wetclutch_core.cosim.stability.default_step_limits).
+COUPLING_FILE = "wetclutch_coupling.json"
 STATE_FORMAT = "wetclutch-fmu-state"
 STATE_VERSION = 2
 
@@ -148,6 +152,15 @@ FMU_PARAMETERS: dict[str, tuple[str, str, str | None, str]] = {
         "Real", "tunable", "1",
         "engaged = |slip| <= this fraction of omega_in (MODEL.md 8 engagement definition)"),
 }
+
+
+def coupled_step_limit(resources: str | Path | None = None) -> float:
+    """The largest step [s] in the load-torque shaft mode: :data:`COUPLING_FILE` of the
+    resources, inf without one (the stand-alone FMU: its load is not known)."""
+    path = _resources_folder(resources) / COUPLING_FILE
+    if not path.is_file():
+        return math.inf
+    return float(json.loads(path.read_text(encoding="utf-8"))["max_step_load_torque"])
 
 
 def fmu_parameter_starts(resources: str | Path | None = None) -> dict[str, Any]:
@@ -295,6 +308,7 @@ class WetClutchSlave(ProjectSlave):
         self._buf_view = np.frombuffer(self._buf_values, dtype=np.float64)  # shares memory
         self._hub_vrs = np.array([by_name[n] for n in self._HUB_OUTPUTS], dtype=np.intp)
         self._hub_work: np.ndarray | None = None  # output_row_damping's scratch row
+        self._coupled_step = coupled_step_limit(self.resources)
         self._native = self._compiled_step(by_name)
         self._load_kernels()
 
@@ -333,7 +347,8 @@ class WetClutchSlave(ProjectSlave):
                 StateLayout(self._params.n_pairs).size, pack_parameters(self._params).size,
                 [by_name[n] for n in INPUT_NAMES],
                 self._out_vrs, self._out_idx, self._vr_power_loss, self._vr_engaged,
-                self._hub_vrs, self._params.n_pairs, len(self._catalogue), TIME_MATCH_RTOL)
+                self._hub_vrs, self._params.n_pairs, len(self._catalogue), TIME_MATCH_RTOL,
+                self._coupled_step)
         except Exception as exc:  # the steps stay in Python (correct, slower)
             self._event(f"compiled step not available ({exc!r}): every step in Python")
             return None
@@ -631,6 +646,13 @@ class WetClutchSlave(ProjectSlave):
         """Integrate to current_time + step_size; a failure restores the step's start state."""
         stepper = self._stepper
         t = stepper.t
+        limit = self._coupled_step
+        if self._shaft_mode() == ShaftMode.LOAD_TORQUE and step_size > limit * (1.0 + 1e-9):
+            self._error(f"communicationStepSize = {step_size!r} s is larger than the largest "
+                        f"step the coupled system is stable and energy-true at, {limit:g} s "
+                        f"(shaft_mode = {int(ShaftMode.LOAD_TORQUE)}, the .ssp's driveline): use "
+                        f"a step of at most {limit:g} s")
+            return False
         try:
             self._apply_inputs(stepper)
         except ValueError as exc:

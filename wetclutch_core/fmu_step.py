@@ -73,7 +73,7 @@ from wetclutch_core.solver import N_COUNTERS, STATUS_DONE, integrate
  X_IN_VR, X_BOUNDS, X_OUT_VR, X_OUT_IDX, X_HUB_VR, X_INTS, N_CONTEXT) = range(16)
 # float64 scalars
 (S_T, S_H, S_RTOL, S_H_MIN, S_H_MAX, S_SLIP_FRACTION, S_INERTIA, S_TIME_RTOL,
- N_SCALARS) = range(9)
+ S_MAX_COUPLED_STEP, N_SCALARS) = range(10)
 # int64 scalars
 (I_N, I_NP, I_NOUT, I_NIDX, I_NBUF, I_MAX_STEPS, I_OMEGA_OUT, I_VR_POWER, I_VR_ENGAGED,
  I_FPOW, I_VPOW, I_OMEGA_IN, I_SLIP, N_INTS) = range(14)
@@ -114,6 +114,10 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
         if not (h > 0.0 and h < math.inf):
             return FALLBACK
         if not (abs(t - t_now) <= sc[S_TIME_RTOL] * max(1.0, abs(t_now))):
+            return FALLBACK
+        # a step beyond the coupled system's limit: refused in Python (fmi2Error)
+        if (int(U[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE
+                and h > sc[S_MAX_COUPLED_STEP] * (1.0 + 1e-9)):
             return FALLBACK
     # the inputs: the pending ones checked like check_operating_point's fast path
     U2 = U.copy()
@@ -199,12 +203,14 @@ class CompiledStep:
     ``input_vrs``: the value references of the FMU inputs named ``INPUT_NAMES``;
     ``out_vrs``/``out_idx``: buffer slots and their positions in the core's output vector;
     ``vr_power_loss``, ``vr_engaged``: those outputs' slots; ``hub_vrs``: the slots of the
-    hub outputs (damping, inertia, time, load torque held).
+    hub outputs (damping, inertia, time, load torque held); ``max_coupled_step``: the largest
+    step taken in the load-torque shaft mode (a larger one goes to Python, which refuses it).
     """
 
     def __init__(self, n_state: int, n_parameters: int, input_vrs, out_vrs, out_idx,
                  vr_power_loss: int, vr_engaged: int, hub_vrs, n_pairs: int,
-                 buffer_size: int, time_rtol: float) -> None:
+                 buffer_size: int, time_rtol: float,
+                 max_coupled_step: float = math.inf) -> None:
         names = output_names(n_pairs)
         self.y = np.zeros(n_state)
         self.U = np.zeros(N_INPUTS)
@@ -244,6 +250,7 @@ class CompiledStep:
                                       or self.out_idx.max() >= len(names))):
             raise ValueError("output slots outside the value buffer or the output vector")
         self.scalars[S_TIME_RTOL] = time_rtol
+        self.scalars[S_MAX_COUPLED_STEP] = max_coupled_step  # load-torque mode (the .ssp's)
         arrays = (self.y, self.U, self.P, self.atol, self.counters, self.scalars, self.applied,
                   self.snap_y, self.snap_counters, self.in_vr, self.bounds, self.out_vr,
                   self.out_idx, self.hub_vr, self.ints)

@@ -532,7 +532,11 @@ def torque_rate(order, shaft, inputs, current_time, step_size, time_rtol):
     span = hub_time - shaft[11]
     if span == 0.0:
         return 0.0
-    return (hub_torque - shaft[13]) / span
+    # the change at a constant hub speed: the part -D dw of the torque's change is the hub's
+    # own slip damping, which the hub model already carries; extrapolated as a trend it would
+    # feed the hub's oscillation back with a step's delay (docs/COSIMULATION.md, "Stability")
+    damping = max(min(inputs[2], shaft[14]), 0.0)
+    return (hub_torque - shaft[13] + damping * (inputs[0] - shaft[12])) / span
 
 
 @njit(**_JIT)
@@ -559,8 +563,11 @@ def shaft_step(shaft, inputs, params, limits, current_time, step_size):
     first = not math.isfinite(shaft[8])
     if step_size > limit * (1.0 + 1e-9) and not (first and order == ORDER_NONE
                                                  and step_size <= limit_hub):
-        code = STEP_TOO_LARGE_HUB_MODEL if order != ORDER_NONE else STEP_TOO_LARGE
-        return code, shaft, limit
+        # the first step of a master that starts every connector at 0 (fmpy.ssp) has no hub
+        # model yet: the limit that applies to it is the connected system's
+        if order != ORDER_NONE or first:
+            return STEP_TOO_LARGE_HUB_MODEL, shaft, limit_hub
+        return STEP_TOO_LARGE, shaft, limit
     u = omega_hub
     rate, w_end, locked = 0.0, 0.0, False
     if order != ORDER_NONE:

@@ -22,8 +22,65 @@ from wetclutch_core.cosim.system import CosimError, SystemDescription
 LOCK_SETTLE_DECAY_TIMES = 5.0
 #: Settling margin when the system has no compliant driveline [s].
 LOCK_SETTLE_S = 0.1
-#: Acceptance at 1 ms (relative differences; ripple relative to T_r).
-ACCEPTANCE = {"engagement_time": 0.02, "disengagement_time": 0.02, "locked_ripple": 0.02}
+#: Acceptance at 1 ms (relative differences; ripple relative to T_r; the energy account's
+#: largest |value| relative to the input work; the load's largest |speed| at rest [rad/s]).
+ACCEPTANCE = {"engagement_time": 0.02, "disengagement_time": 0.02, "locked_ripple": 0.02,
+              "energy_account": 0.01, "load_at_rest": 0.05}
+#: The load is at rest from this time on while the clutch is open (the paper's release ends at
+#: 2.3 s; issue 28's criterion) [s].
+REST_FROM_S = 2.6
+#: The system's energy account (component.variable, sign): input work - clutch loss - the
+#: hub's kinetic energy - the drivetrain's resistance and damper work - its kinetic and spring
+#: energy; 0 for an energy-true coupling (the hub-load exchange T h conserves energy only
+#: where the exchanged impulse and the hub's speed agree).
+ENERGY_TERMS = (("clutch.W_in", 1.0), ("clutch.energy_dissipated", -1.0),
+                ("clutch.hub_kinetic_energy", -1.0), ("drivetrain.W_res", -1.0),
+                ("drivetrain.W_damp", -1.0), ("drivetrain.kinetic_energy", -1.0),
+                ("drivetrain.spring_energy", -1.0))
+
+
+def energy_account(series: dict[str, np.ndarray]) -> dict[str, float]:
+    """The system's energy account (:data:`ENERGY_TERMS`) over a run's recorded series:
+    its value at the end and its largest |value|, in J and relative to the input work at the
+    end; NaN where a term was not recorded or a value is not finite (a run that diverged)."""
+    missing = [name for name, _ in ENERGY_TERMS if name not in series]
+    nan = math.nan
+    unknown = {"input_work_J": nan, "account_end_J": nan, "account_max_abs_J": nan,
+               "account_end_rel": nan, "account_max_abs_rel": nan, "missing": missing}
+    if missing:
+        return unknown
+    account = sum(sign * np.asarray(series[name], dtype=float) for name, sign in ENERGY_TERMS)
+    account = account[1:] if np.isnan(account[0]) else account  # fmpy.ssp: no t = 0 values
+    if account.size == 0 or not np.isfinite(account).all():
+        return unknown
+    w_in = float(series["clutch.W_in"][-1])
+    end, worst = float(account[-1]), float(np.max(np.abs(account)))
+    return {"input_work_J": w_in, "account_end_J": end, "account_max_abs_J": worst,
+            "account_end_rel": end / w_in if w_in else math.nan,
+            "account_max_abs_rel": worst / w_in if w_in else math.nan, "missing": []}
+
+
+def load_at_rest(times: np.ndarray, series: dict[str, np.ndarray],
+                 t_from: float = REST_FROM_S) -> float:
+    """The load's largest |speed| [rad/s] from ``t_from`` on (NaN: not recorded or the run
+    ends before; inf where a value is not finite)."""
+    if "drivetrain.omega" not in series:
+        return math.nan
+    mask = np.asarray(times) >= t_from
+    if not mask.any():
+        return math.nan
+    w = np.abs(np.asarray(series["drivetrain.omega"], dtype=float)[mask])
+    return float(np.max(w)) if np.isfinite(w).all() else math.inf
+
+
+def energy_acceptance(times, series) -> tuple[dict, dict[str, bool]]:
+    """(the energy account and the load's speed at rest, the two acceptance checks)."""
+    account = energy_account(series)
+    rest = load_at_rest(times, series)
+    return ({"energy_account": account, "load_speed_at_rest_rad_s": rest},
+            {"energy_account_within_1pct": bool(account["account_max_abs_rel"]
+                                                <= ACCEPTANCE["energy_account"]),
+             "load_at_rest": bool(rest <= ACCEPTANCE["load_at_rest"])})
 
 
 def scenario_of(system: SystemDescription, params, t_end: float):
@@ -117,6 +174,8 @@ def compare(coupled: CoupledRun, mono: CoupledRun, system: SystemDescription) ->
         "locked_torque_peak_to_peak_per_T_r": m_c["locked_torque_peak_to_peak_Nm"] / T_r,
         "max_shaft_speed_error_rad_s": float(np.max(speed_error)),
     }
+    energy, energy_checks = energy_acceptance(coupled.times, coupled.series)
+    diff.update(energy)
     acceptance = {
         "engagement_time_within_2pct": bool(abs(diff["engagement_time_rel"])
                                             <= ACCEPTANCE["engagement_time"]),
@@ -124,6 +183,7 @@ def compare(coupled: CoupledRun, mono: CoupledRun, system: SystemDescription) ->
                                                <= ACCEPTANCE["disengagement_time"]),
         "locked_ripple_within_2pct_of_T_r": bool(diff["locked_torque_peak_to_peak_per_T_r"]
                                                  <= ACCEPTANCE["locked_ripple"]),
+        **energy_checks,
     }
     return {"ssp": str(system.path), "parameter_set": system.parameter_set,
             "method": coupled.method, "step_s": coupled.step, "t_end_s": t_end,
@@ -151,6 +211,7 @@ def master_metrics(run, mono: CoupledRun, mono_report: dict, system: SystemDescr
     mask = (run.times >= window[0]) & (run.times <= window[1])
     ripple = float(np.ptp(run["clutch.torque"][mask])) if mask.any() else math.nan
     T_r = mono_report["T_r_Nm"]
+    energy, energy_checks = energy_acceptance(run.times, run.series)
     return {"master": run.master, "step_s": run.step, "engagement_time_s": t_e,
             "monolithic_engagement_time_s": t_e_mono,
             "engagement_time_rel": _rel(t_e, t_e_mono),
@@ -159,8 +220,8 @@ def master_metrics(run, mono: CoupledRun, mono_report: dict, system: SystemDescr
             "locked_torque_range_Nm": [float(np.min(run["clutch.torque"][mask])),
                                        float(np.max(run["clutch.torque"][mask]))]
             if mask.any() else [math.nan, math.nan],
-            "parameters_read_back": run.parameters,
+            "parameters_read_back": run.parameters, **energy,
             "acceptance": {"engagement_time_within_2pct": bool(
                 abs(_rel(t_e, t_e_mono)) <= ACCEPTANCE["engagement_time"]),
                 "locked_ripple_within_2pct_of_T_r": bool(
-                    ripple / T_r <= ACCEPTANCE["locked_ripple"])}}
+                    ripple / T_r <= ACCEPTANCE["locked_ripple"]), **energy_checks}}

@@ -230,13 +230,48 @@ def default_lin(hub_model: bool = True) -> Linearisation:
                          hub_model=hub_model)
 
 
+def continuous_matrix(lin: Linearisation, D: float, R: float) -> np.ndarray:
+    """The physical (uncoupled-in-time) system x' = A x, x = (w_h, theta, w): the hub
+    ``I_h w_h' = -D w_h - T``, the shaft ``theta' = w_h - w``, ``T = k theta + c (w_h - w)``,
+    the load ``I_L w' = T - R w``."""
+    Ih, IL, k, c = lin.hub_inertia, lin.load_inertia, lin.stiffness, lin.damping
+    return np.array([[-(D + c) / Ih, -k / Ih, c / Ih],
+                     [1.0, 0.0, -1.0],
+                     [c / IL, k / IL, -(c + R) / IL]])
+
+
+def fastest_mode(lin: Linearisation) -> tuple[float, float, float]:
+    """(omega_d [rad/s], D, R): the largest damped frequency of the physical system over
+    D_RANGE x R_RANGE and the operating state that has it (with the defaults: the hub and the
+    load both free, D = R = 0, the shaft's free-free mode sqrt(k (1/I_h + 1/I_L)) damped)."""
+    return max((float(np.max(np.abs(np.linalg.eigvals(continuous_matrix(lin, D, R)).imag))),
+                D, R) for D in D_RANGE for R in R_RANGE)
+
+
+def sampling_limit(lin: Linearisation) -> float:
+    """pi / omega_d of :func:`fastest_mode` [s]: the largest step whose communication grid
+    still resolves the system's fastest mode (half a period per step, the Nyquist limit).
+
+    The linear spectral radius is not the whole story: each FMU predicts the other over a step
+    from its linearisation at the step's start, and while the clutch is open the load sticks
+    and slips (d(T_r sgn)/dw jumps between T_r/eps and 0 within a step once the shaft torque
+    passes T_r).  Beyond this limit the exchanged torque is an alias of the shaft's mode and the
+    prediction error at the stick-slip transitions feeds it: measured in libcosim, the
+    open-clutch load swings +-13 rad/s from 17.5 ms and the energy account drifts by 2 % of
+    the input work at 20 ms (docs/COSIMULATION.md, "The step limit")."""
+    return float(np.pi / fastest_mode(lin)[0])
+
+
 @functools.lru_cache(maxsize=1)
 def default_step_limits() -> dict[str, float]:
-    """The largest Jacobi-stable steps of the default system [s] with the hub model and with
-    the hub speed alone (what build_fmu.py writes into the drivetrain FMU, which refuses a
-    larger step with fmi2Error)."""
-    return {"max_step_hub_model": largest_stable_step("jacobi", default_lin(True)),
-            "max_step_speed_only": largest_stable_step("jacobi", default_lin(False))}
+    """The largest steps of the default system [s] the coupling supports, with the hub model
+    and with the hub speed alone: the smaller of the largest Jacobi-stable step of the
+    linearisation and :func:`sampling_limit` (what build_fmu.py writes into the drivetrain
+    FMU and into the .ssp's clutch FMU, which refuse a larger step with fmi2Error)."""
+    hub, speed = default_lin(True), default_lin(False)
+    return {"max_step_hub_model": min(largest_stable_step("jacobi", hub), sampling_limit(hub)),
+            "max_step_speed_only": min(largest_stable_step("jacobi", speed),
+                                       sampling_limit(speed))}
 
 
 def rigid_coupling_bound(inertia: float, slip_stiffness: float) -> float:
