@@ -194,6 +194,10 @@ DERIVED_OUTPUTS: dict[str, tuple[str, str, str | None, str]] = {
     "load_torque_held": ("Real", "continuous", "N*m",
                          "the load torque T_load the hub held over the last step (0 unless "
                          "the shaft mode is load torque)"),
+    "hub_kinetic_energy": ("Real", "continuous", "J",
+                           "I_f omega_out^2 / 2: the kinetic energy of the output shaft the "
+                           "clutch integrates (the hub in the .ssp; the system's energy "
+                           "account, docs/COSIMULATION.md)"),
 }
 
 
@@ -558,10 +562,11 @@ class WetClutchSlave(ProjectSlave):
             return
         control[CONTROL_VALID] = 1
 
-    _HUB_OUTPUTS = ("hub_damping", "hub_inertia", "hub_time", "load_torque_held")
+    _HUB_OUTPUTS = ("hub_damping", "hub_inertia", "hub_time", "load_torque_held",
+                    "hub_kinetic_energy")
 
     def _hub_values(self) -> list[float]:
-        """hub_damping, hub_inertia, hub_time, load_torque_held now.  D = -I_f dw2'/dw2 in
+        """hub_damping, hub_inertia, hub_time, load_torque_held, hub_kinetic_energy now.  D = -I_f dw2'/dw2 in
         load-torque form (the load torque held, so only T_c + T_v vary): the core's
         ``output_row_damping``, which the compiled step calls too."""
         stepper = self._ensure_stepper()
@@ -572,7 +577,9 @@ class WetClutchSlave(ProjectSlave):
             scratch = self._hub_work = np.empty_like(stepper._out)
         damping = output_row_damping(stepper.state.t, stepper.state.y, U, stepper._P, scratch,
                                      True)
-        return [float(damping), float(self._params.I_f), float(stepper.state.t), held]
+        inertia = float(self._params.I_f)
+        w = float(stepper.state.y[stepper.layout.omega_out])
+        return [float(damping), inertia, float(stepper.state.t), held, 0.5 * inertia * w * w]
 
     def set_real(self, vrs, values):
         # fast path: one input set again to the valid value it holds (most steps of a master)

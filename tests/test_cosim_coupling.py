@@ -33,8 +33,10 @@ def test_hub_model_coupling_is_stable_at_every_step_for_every_master():
     assert stability.worst_radius("jacobi", old, 2e-3) > 1.01
     assert 1e-3 < stability.largest_stable_step("jacobi", old) < 2e-3
     assert stability.largest_stable_step("jacobi", lin) == stability.H_MAX
+    # what the FMUs enforce is not the linear limit but the sampling limit of the fastest
+    # coupled mode (issue 28: the stick-slip limit cycle the linearisation cannot see)
     limits = stability.default_step_limits()
-    assert limits["max_step_hub_model"] == stability.H_MAX
+    assert limits["max_step_hub_model"] == pytest.approx(stability.sampling_limit(lin))
     assert limits["max_step_speed_only"] == pytest.approx(
         stability.largest_stable_step("jacobi", old))
 
@@ -158,11 +160,17 @@ def test_a_step_the_coupling_does_not_support_is_an_error_naming_the_largest_one
     slave = _drivetrain_slave()
     limit = slave._limits["max_step_speed_only"]
     assert slave.do_step(0.0, 1e-3)  # the hub speed alone, below the limit
+    saved = slave._get_fmu_state()
     slave.log_queue.clear()
     assert not slave.do_step(1e-3, 2e-3)  # no hub model connected: past the limit
     messages = [m.msg for m in slave.log_queue]
     assert any(f"{limit:g} s" in m and "largest" in m for m in messages), messages
     assert slave.get_last_successful_time() == pytest.approx(1e-3)  # state unchanged
+    # FMI 2.0's error state: every later doStep says so, until a saved state is restored
+    slave.log_queue.clear()
+    assert not slave.do_step(1e-3, 1e-3)
+    assert any("error state" in m.msg and f"{limit:g} s" in m.msg for m in slave.log_queue)
+    slave._set_fmu_state(saved)
     # with the hub model connected (the clutch's values at this step's start): 10 ms is taken
     vr = {v.name: v.value_reference for v in slave.catalogue}
     slave.set_real([vr[n] for n in ("hub_inertia", "hub_torque", "hub_damping", "hub_time",
@@ -171,8 +179,9 @@ def test_a_step_the_coupling_does_not_support_is_an_error_naming_the_largest_one
     assert slave.do_step(1e-3, 1e-2)
     T = slave.get_real([vr["torque_coupling"]])[0]
     assert math.isfinite(T) and abs(T) < 1e3
-    assert not slave.do_step(1.1e-2, 0.2)  # beyond the analysed range: refused
-    assert any("0.1 s" in m.msg for m in slave.log_queue)
+    assert not slave.do_step(1.1e-2, 0.2)  # beyond the coupling's limit: refused
+    hub_limit = slave._limits["max_step_hub_model"]
+    assert any(f"{hub_limit:g} s" in m.msg for m in slave.log_queue)
 
 
 @pytest.fixture(scope="module")
@@ -260,3 +269,61 @@ def test_values_are_served_from_the_buffer_and_stay_fmi_correct(cosim_dist):
     finally:
         slave.terminate()
         slave.freeInstance()
+
+
+# -- issue 28: the true step limit ------------------------------------------------------------
+def _linear_hub_run(h: float, D: float, t_end: float, w_start: float = 0.0,
+                    drag: float = 10.0) -> np.ndarray:
+    """A Jacobi master of an exact linear hub I w' = drag - D w - T (the open clutch's drag,
+    its slip damping D) and the drivetrain's real step (``shaft_kernel.shaft_step``, the stuck
+    load of T_r = 460 N m): rows (t, w_hub, w_load, twist, torque_coupling)."""
+    from wetclutch_core import shaft_kernel as K
+
+    Ih = 0.1
+    params = (0.2, 460.0, 0.01, 5e3, 10.0, 0.0, 1e-6)
+    shaft = (0.0,) * 8 + (math.nan, 0.0, math.nan) + (math.nan,) * 7
+    w, held, T = w_start, 0.0, 0.0
+    rows = []
+    for i in range(int(round(t_end / h))):
+        t = i * h
+        code, shaft, _ = K.shaft_step(shaft, (w, drag - D * w, D, Ih, 250.0 - w, t, held),
+                                      params, (1.0, 1.0, 1e-9), t, h)
+        assert code == K.OK
+        if D > 0:
+            w_inf = (drag - T) / D
+            w = w_inf + (w - w_inf) * math.exp(-D * h / Ih)
+        else:
+            w += (drag - T) / Ih * h
+        held, T = T, shaft[10]
+        rows.append((t + h, w, shaft[2], shaft[1], T))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("D", [1.0, 10.0, 100.0])
+def test_the_torque_trend_does_not_feed_the_hub_damping_back(D):
+    # the hub model's torque ramp came from the hub torques of two communication points,
+    # including the -D dw the hub model carries already: at 10 ms (D = 10) that delayed
+    # feedback grew the hub's oscillation to 7e3 N m peak-to-peak of shaft torque
+    run = _linear_hub_run(1e-2, D, 3.0)
+    late = run[run[:, 0] > 2.5]
+    assert np.ptp(late[:, 3]) * 5e3 < 1e-3, np.ptp(late[:, 3]) * 5e3
+    assert np.max(np.abs(late[:, 2])) < 0.05  # the load stays at rest
+
+
+def test_the_step_limit_is_where_the_stick_slip_limit_cycle_begins():
+    """Kicked (the hub at 50 rad/s against the stuck load), the open clutch's coupling comes
+    to rest at the enforced limit and keeps a stick-slip limit cycle at 17.5 ms, although the
+    linearisation's spectral radius is below 1 at both (the load's break-away within a step
+    is not linear)."""
+    lin = stability.default_lin(hub_model=True)
+    limit = stability.default_step_limits()["max_step_hub_model"]
+    omega_d = stability.fastest_mode(lin)[0]
+    assert omega_d == pytest.approx(math.sqrt(5e3 * (1 / 0.1 + 1 / 0.2)), rel=0.05)
+    assert limit == pytest.approx(math.pi / omega_d)
+    assert 1e-2 < limit < 1.5e-2
+    for h in (limit, 1.75e-2):
+        assert stability.worst_radius("jacobi", lin, h) <= 1.0 + 1e-9
+    at_limit = _linear_hub_run(limit, 0.03, 3.0, w_start=50.0, drag=6.0)
+    beyond = _linear_hub_run(1.75e-2, 0.03, 3.0, w_start=50.0, drag=6.0)
+    assert np.max(np.abs(at_limit[at_limit[:, 0] > 2.5, 2])) < 0.05
+    assert np.max(np.abs(beyond[beyond[:, 0] > 2.5, 2])) > 1.0

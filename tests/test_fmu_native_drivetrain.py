@@ -87,7 +87,12 @@ def _scenario(driver: Driver) -> dict[str, object]:
     and a state restored in between; everything the FMU answered."""
     fmu = driver.inst.fmu
     seen: dict[str, object] = {"a": driver.run(0, 150)}
+    before = fmu.getFMUstate()
     seen["too_large"] = driver.refused(150, 0.5)
+    # FMI 2.0's error state: the next doStep is refused too, until a state is restored
+    seen["error_state"] = driver.refused(150, H)
+    fmu.setFMUstate(before)
+    fmu.freeFMUstate(before)
     saved = fmu.serializeFMUstate(fmu.getFMUstate())
     held = driver.held
     seen["b"] = driver.run(150, 250)
@@ -121,6 +126,8 @@ def test_the_binary_takes_the_ordinary_steps_with_the_python_steps_numbers(cosim
     status, message = got["too_large"]
     limit = dt.coupling_limits()["max_step_hub_model"]
     assert status == 3 and "largest step" in message and f"{limit:g} s" in message
+    status, message = got["error_state"]
+    assert status == 3 and "error state" in message and f"{limit:g} s" in message
     status, message = got["nan"]
     assert status == 2 and "omega_hub = nan" in message
     # the compiled step took every step but the first of the instance, the first after the

@@ -77,7 +77,7 @@ from wetclutch_core.solver import N_COUNTERS, STATUS_DONE, integrate
 # int64 scalars
 (I_N, I_NP, I_NOUT, I_NIDX, I_NBUF, I_MAX_STEPS, I_OMEGA_OUT, I_VR_POWER, I_VR_ENGAGED,
  I_FPOW, I_VPOW, I_OMEGA_IN, I_SLIP, N_INTS) = range(14)
-N_HUB = 4  # hub_damping, hub_inertia, hub_time, load_torque_held
+N_HUB = 5  # hub_damping, hub_inertia, hub_time, load_torque_held, hub_kinetic_energy
 #: per input: lower, lower inclusive, upper, upper inclusive, warn below, warn above, mode mask
 N_BOUND = 7
 N_IN = len(INPUT_NAMES)
@@ -182,6 +182,8 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     values[hub_vr[1]] = sc[S_INERTIA]
     values[hub_vr[2]] = t_end
     values[hub_vr[3]] = held
+    w2 = y[ints[I_OMEGA_OUT]]
+    values[hub_vr[4]] = 0.5 * sc[S_INERTIA] * w2 * w2
     # commit
     U[:] = U2
     applied[:] = given
@@ -203,7 +205,7 @@ class CompiledStep:
     ``input_vrs``: the value references of the FMU inputs named ``INPUT_NAMES``;
     ``out_vrs``/``out_idx``: buffer slots and their positions in the core's output vector;
     ``vr_power_loss``, ``vr_engaged``: those outputs' slots; ``hub_vrs``: the slots of the
-    hub outputs (damping, inertia, time, load torque held); ``max_coupled_step``: the largest
+    hub outputs (damping, inertia, time, load torque held, kinetic energy); ``max_coupled_step``: the largest
     step taken in the load-torque shaft mode (a larger one goes to Python, which refuses it).
     """
 

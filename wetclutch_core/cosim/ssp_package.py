@@ -84,6 +84,13 @@ SSD_FILE = "SystemStructure.ssd"
 SCENARIO_INPUT_FILE = "inputs/paper_scenario.csv"
 #: libcosim's annotation namespace (OSPAnnotations.xsd) for its default algorithm and step.
 OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+#: OMSimulator's annotation (type ``org.openmodelica``, its namespace with the prefix ``oms``:
+#: its importer matches the prefixed names) carrying the system type: its SSP importer reads
+#: the type only from the *first* ssc:Annotation of the System (OMSimulator Model.cpp,
+#: getSystemType), so it comes first; ``oms-ma`` is its fixed-step master.
+OMS_ANNOTATION_TYPE = "org.openmodelica"
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+OMS_FIXED_STEP_MASTER = "oms-ma"
 
 
 def _repo_ssp_dir() -> Path:
@@ -136,6 +143,11 @@ COMPONENT_PORTS = (
     Port(CLUTCH, "hub_inertia", "output", "kg*m2"),
     Port(CLUTCH, "hub_time", "output", "s"),
     Port(CLUTCH, "load_torque_held", "output", "N*m"),
+    # the system's energy account (docs/COSIMULATION.md): not connected, recorded by masters
+    # that record connectors only (fmpy.ssp)
+    Port(CLUTCH, "W_in", "output", "J"),
+    Port(CLUTCH, "energy_dissipated", "output", "J"),
+    Port(CLUTCH, "hub_kinetic_energy", "output", "J"),
     Port(DRIVETRAIN, "omega_hub", "input", "rad/s"),
     Port(DRIVETRAIN, "hub_torque", "input", "N*m"),
     Port(DRIVETRAIN, "hub_damping", "input", "N*m*s/rad"),
@@ -148,6 +160,10 @@ COMPONENT_PORTS = (
     Port(DRIVETRAIN, "torque_coupling", "output", "N*m"),
     Port(DRIVETRAIN, "omega", "output", "rad/s"),
     Port(DRIVETRAIN, "angle", "output", "rad"),
+    Port(DRIVETRAIN, "W_res", "output", "J"),
+    Port(DRIVETRAIN, "W_damp", "output", "J"),
+    Port(DRIVETRAIN, "kinetic_energy", "output", "J"),
+    Port(DRIVETRAIN, "spring_energy", "output", "J"),
 )
 #: (start element, start connector, end element, end connector): components only.
 CONNECTIONS = (
@@ -296,7 +312,8 @@ def system_structure_xml(parameter_set: str, stop_time: float = STOP_TIME_S,
 
     ssd, ssc = NS["ssd"], NS["ssc"]
     root = etree.Element(f"{{{ssd}}}SystemStructureDescription",
-                         nsmap={"ssd": ssd, "ssc": ssc, "ssv": NS["ssv"], "osp": OSP_NS},
+                         nsmap={"ssd": ssd, "ssc": ssc, "ssv": NS["ssv"], "osp": OSP_NS,
+                                "oms": OMS_NS},
                          version="1.0", name=SYSTEM_NAME, generationTool=_tool(),
                          description="wet multi-disc clutch FMU driving a compliant driveline "
                                      "FMU (Li et al., Appl. Sci. 2024, 14, 7751)")
@@ -324,6 +341,12 @@ def system_structure_xml(parameter_set: str, stop_time: float = STOP_TIME_S,
         etree.SubElement(links, f"{{{ssd}}}Connection", startElement=start_el,
                          startConnector=start_c, endElement=end_el, endConnector=end_c)
     notes = etree.SubElement(system, f"{{{ssd}}}Annotations")
+    oms = etree.SubElement(notes, f"{{{ssc}}}Annotation", type=OMS_ANNOTATION_TYPE)
+    info = etree.SubElement(etree.SubElement(oms, f"{{{OMS_NS}}}Annotations"),
+                            f"{{{OMS_NS}}}SimulationInformation")
+    etree.SubElement(info, f"{{{OMS_NS}}}FixedStepMaster", description=OMS_FIXED_STEP_MASTER,
+                     stepSize=_fmt(step), absoluteTolerance="0.0001",
+                     relativeTolerance="0.0001")
     note = etree.SubElement(notes, f"{{{ssc}}}Annotation", type=COSIM_ANNOTATION_TYPE)
     etree.SubElement(note, f"{{{COSIM_NS}}}CoSimulation", nsmap={"wc": COSIM_NS},
                      method=method, stepSize=_fmt(step), tearVariable=TEAR_VARIABLE)
