@@ -566,9 +566,9 @@ class WetClutchSlave(ProjectSlave):
                     "hub_kinetic_energy")
 
     def _hub_values(self) -> list[float]:
-        """hub_damping, hub_inertia, hub_time, load_torque_held, hub_kinetic_energy now.  D = -I_f dw2'/dw2 in
-        load-torque form (the load torque held, so only T_c + T_v vary): the core's
-        ``output_row_damping``, which the compiled step calls too."""
+        """hub_damping, hub_inertia, hub_time, load_torque_held, hub_kinetic_energy now.
+        D = -I_f dw2'/dw2 in load-torque form (the load torque held, so only T_c + T_v
+        vary): the core's ``output_row_damping``, which the compiled step calls too."""
         stepper = self._ensure_stepper()
         U = stepper.inputs
         held = float(U[U_T_LOAD]) if int(U[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE else 0.0

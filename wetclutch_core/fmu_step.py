@@ -205,8 +205,9 @@ class CompiledStep:
     ``input_vrs``: the value references of the FMU inputs named ``INPUT_NAMES``;
     ``out_vrs``/``out_idx``: buffer slots and their positions in the core's output vector;
     ``vr_power_loss``, ``vr_engaged``: those outputs' slots; ``hub_vrs``: the slots of the
-    hub outputs (damping, inertia, time, load torque held, kinetic energy); ``max_coupled_step``: the largest
-    step taken in the load-torque shaft mode (a larger one goes to Python, which refuses it).
+    hub outputs (damping, inertia, time, load torque held, kinetic energy);
+    ``max_coupled_step``: the largest step taken in the load-torque shaft mode (a larger one
+    goes to Python, which refuses it).
     """
 
     def __init__(self, n_state: int, n_parameters: int, input_vrs, out_vrs, out_idx,

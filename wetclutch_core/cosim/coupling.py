@@ -35,7 +35,8 @@ MAX_SAMPLES = 100_000
 RECORDED = {
     "pressure": ("p_control",),
     "clutch": ("p_control", "omega_in", "omega_out", "slip", "torque", "torque_friction",
-               "torque_viscous", "U_gd", "U_gd_pairs", "energy_dissipated", "W_in", "T_load", "hub_kinetic_energy"),
+               "torque_viscous", "U_gd", "U_gd_pairs", "energy_dissipated", "W_in", "T_load",
+               "hub_kinetic_energy"),
     "drivetrain": ("omega_hub", "torque", "torque_mean", "torque_coupling", "omega", "angle",
                    "twist", "W_drive", "W_res", "W_damp", "kinetic_energy", "spring_energy"),
 }
