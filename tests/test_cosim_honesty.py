@@ -46,8 +46,9 @@ def test_every_fmu_of_the_coupling_refuses_a_step_beyond_the_limit_and_stays_ref
     finally:
         inst.close()
     inst = FmuInstance("ok", fmu, tmp_path, {})
-    try:  # at the limit: taken (the compiled step too)
-        for k in range(3):
+    try:  # at the limit: taken (the clutch's compiled step too; the drivetrain without the
+        # hub model's inputs takes only its first step that long)
+        for k in range(3 if fmu_name == "wetclutch.fmu" else 1):
             inst.fmu.doStep(currentCommunicationPoint=k * limit, communicationStepSize=limit)
     finally:
         inst.close()
