@@ -131,12 +131,12 @@ def test_energy_account_of_a_balanced_and_of_a_drifting_run():
     series["clutch.W_in"] = w_in
     series["clutch.energy_dissipated"] = 0.2 * w_in
     series["drivetrain.W_res"] = 0.8 * w_in
-    series["drivetrain.omega"] = np.where(t > 2.6, 1e-3, 100.0)
+    series["drivetrain.omega"] = np.where(t >= 2.6, 1e-3, 100.0)
     account, ok = compare.energy_acceptance(t, series)
     assert ok == {"energy_account_within_1pct": True, "load_at_rest": True}
     assert abs(account["energy_account"]["account_end_rel"]) < 1e-12
     series["drivetrain.W_damp"] = 0.02 * w_in  # energy from nowhere: 2 % of the input work
-    series["drivetrain.omega"] = np.where(t > 2.6, 0.2 * np.sin(50 * t), 100.0)
+    series["drivetrain.omega"] = np.where(t >= 2.6, 0.2 * np.sin(50 * t), 100.0)
     account, ok = compare.energy_acceptance(t, series)
     assert ok == {"energy_account_within_1pct": False, "load_at_rest": False}
     assert account["energy_account"]["account_end_rel"] == pytest.approx(-0.02)
