@@ -143,3 +143,36 @@ def test_energy_account_of_a_balanced_and_of_a_drifting_run():
     series.pop("clutch.hub_kinetic_energy")  # a term not recorded: not accepted
     _, ok = compare.energy_acceptance(t, series)
     assert not ok["energy_account_within_1pct"]
+
+
+def test_omsimulator_runs_the_package_as_shipped(cosim_dist, tmp_path):
+    """OMSimulator's command line (skipped where it is not installed: set OMSIMULATOR or put
+    it on PATH): exit 0, no error, no algebraic loop, the lock-up of the other masters."""
+    import os
+    import shutil
+    import subprocess
+
+    exe = os.environ.get("OMSIMULATOR") or shutil.which("OMSimulator")
+    if not exe:
+        pytest.skip("OMSimulator is not installed")
+    ssp = shutil.copy(cosim_dist["WetClutchDrivetrain.ssp"], tmp_path)
+    done = subprocess.run([exe, "--stopTime=4", "--stepSize=0.001", "--resultFile=r.csv",
+                           Path(ssp).name], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600)
+    log = done.stdout + done.stderr
+    assert done.returncode == 0, log
+    assert "0 errors" in log and "alg. loop" not in log.lower(), log
+    import csv
+
+    rows = list(csv.reader((tmp_path / "r.csv").open()))
+    head = [h.strip('"') for h in rows[0]]
+    data = np.array([[float(x) for x in r] for r in rows[1:]])
+    t, slip = data[:, 0], np.abs(data[:, head.index(
+        "WetClutchDrivetrain.WetClutchDrivetrain.clutch.slip")])
+    hits = np.nonzero((t > 0.2) & (slip <= 0.01 * 250.07))[0]
+    assert t[-1] == pytest.approx(4.0) and hits.size
+    run = __import__("wetclutch_core.cosim.masters", fromlist=["run_libcosim"]).run_libcosim(
+        cosim_dist["WetClutchDrivetrain.ssp"], 1e-3, 4.0)
+    ref = run.times[np.nonzero((run.times > 0.2)
+                               & (np.abs(run["clutch.slip"]) <= 0.01 * 250.07))[0][0]]
+    assert abs(t[hits[0]] / ref - 1.0) <= 0.005
