@@ -61,6 +61,10 @@ DEFAULT_PARAMETERS_FILE = "wetclutch_default_parameters.toml"
 #: Start values of the FMU's own parameters when they differ from fmu_parameter_starts()'s
 #: (JSON; written by build_fmu.py for the clutch of the coupled system).
 FMU_PARAMETERS_FILE = "wetclutch_fmu_parameters.json"
+#: The largest communication step of the coupled system (JSON ``{"max_step_load_torque": s}``,
+#: written by build_fmu.py into the .ssp's clutch): a larger doStep in the load-torque shaft
+#: mode is refused with fmi2Error (wetclutch_core.cosim.stability.default_step_limits).
+COUPLING_FILE = "wetclutch_coupling.json"
 STATE_FORMAT = "wetclutch-fmu-state"
 STATE_VERSION = 2
 
@@ -150,6 +154,15 @@ FMU_PARAMETERS: dict[str, tuple[str, str, str | None, str]] = {
 }
 
 
+def coupled_step_limit(resources: str | Path | None = None) -> float:
+    """The largest step [s] in the load-torque shaft mode: :data:`COUPLING_FILE` of the
+    resources, inf without one (the stand-alone FMU: its load is not known)."""
+    path = _resources_folder(resources) / COUPLING_FILE
+    if not path.is_file():
+        return math.inf
+    return float(json.loads(path.read_text(encoding="utf-8"))["max_step_load_torque"])
+
+
 def fmu_parameter_starts(resources: str | Path | None = None) -> dict[str, Any]:
     """Start values of :data:`FMU_PARAMETERS`: the own shaft, the core's tolerances; the
     values build_fmu.py wrote into the FMU's resources (:data:`FMU_PARAMETERS_FILE`: the
@@ -181,6 +194,10 @@ DERIVED_OUTPUTS: dict[str, tuple[str, str, str | None, str]] = {
     "load_torque_held": ("Real", "continuous", "N*m",
                          "the load torque T_load the hub held over the last step (0 unless "
                          "the shaft mode is load torque)"),
+    "hub_kinetic_energy": ("Real", "continuous", "J",
+                           "I_f omega_out^2 / 2: the kinetic energy of the output shaft the "
+                           "clutch integrates (the hub in the .ssp; the system's energy "
+                           "account, docs/COSIMULATION.md)"),
 }
 
 
@@ -295,6 +312,7 @@ class WetClutchSlave(ProjectSlave):
         self._buf_view = np.frombuffer(self._buf_values, dtype=np.float64)  # shares memory
         self._hub_vrs = np.array([by_name[n] for n in self._HUB_OUTPUTS], dtype=np.intp)
         self._hub_work: np.ndarray | None = None  # output_row_damping's scratch row
+        self._coupled_step = coupled_step_limit(self.resources)
         self._native = self._compiled_step(by_name)
         self._load_kernels()
 
@@ -333,7 +351,8 @@ class WetClutchSlave(ProjectSlave):
                 StateLayout(self._params.n_pairs).size, pack_parameters(self._params).size,
                 [by_name[n] for n in INPUT_NAMES],
                 self._out_vrs, self._out_idx, self._vr_power_loss, self._vr_engaged,
-                self._hub_vrs, self._params.n_pairs, len(self._catalogue), TIME_MATCH_RTOL)
+                self._hub_vrs, self._params.n_pairs, len(self._catalogue), TIME_MATCH_RTOL,
+                self._coupled_step)
         except Exception as exc:  # the steps stay in Python (correct, slower)
             self._event(f"compiled step not available ({exc!r}): every step in Python")
             return None
@@ -543,12 +562,13 @@ class WetClutchSlave(ProjectSlave):
             return
         control[CONTROL_VALID] = 1
 
-    _HUB_OUTPUTS = ("hub_damping", "hub_inertia", "hub_time", "load_torque_held")
+    _HUB_OUTPUTS = ("hub_damping", "hub_inertia", "hub_time", "load_torque_held",
+                    "hub_kinetic_energy")
 
     def _hub_values(self) -> list[float]:
-        """hub_damping, hub_inertia, hub_time, load_torque_held now.  D = -I_f dw2'/dw2 in
-        load-torque form (the load torque held, so only T_c + T_v vary): the core's
-        ``output_row_damping``, which the compiled step calls too."""
+        """hub_damping, hub_inertia, hub_time, load_torque_held, hub_kinetic_energy now.
+        D = -I_f dw2'/dw2 in load-torque form (the load torque held, so only T_c + T_v
+        vary): the core's ``output_row_damping``, which the compiled step calls too."""
         stepper = self._ensure_stepper()
         U = stepper.inputs
         held = float(U[U_T_LOAD]) if int(U[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE else 0.0
@@ -557,7 +577,9 @@ class WetClutchSlave(ProjectSlave):
             scratch = self._hub_work = np.empty_like(stepper._out)
         damping = output_row_damping(stepper.state.t, stepper.state.y, U, stepper._P, scratch,
                                      True)
-        return [float(damping), float(self._params.I_f), float(stepper.state.t), held]
+        inertia = float(self._params.I_f)
+        w = float(stepper.state.y[stepper.layout.omega_out])
+        return [float(damping), inertia, float(stepper.state.t), held, 0.5 * inertia * w * w]
 
     def set_real(self, vrs, values):
         # fast path: one input set again to the valid value it holds (most steps of a master)
@@ -631,6 +653,13 @@ class WetClutchSlave(ProjectSlave):
         """Integrate to current_time + step_size; a failure restores the step's start state."""
         stepper = self._stepper
         t = stepper.t
+        limit = self._coupled_step
+        if self._shaft_mode() == ShaftMode.LOAD_TORQUE and step_size > limit * (1.0 + 1e-9):
+            self._error(f"communicationStepSize = {step_size!r} s is larger than the largest "
+                        f"step the coupled system is stable and energy-true at, {limit:g} s "
+                        f"(shaft_mode = {int(ShaftMode.LOAD_TORQUE)}, the .ssp's driveline): use "
+                        f"a step of at most {limit:g} s")
+            return False
         try:
             self._apply_inputs(stepper)
         except ValueError as exc:
