@@ -30,10 +30,15 @@ def test_gaps_stay_non_negative(paper_run):
 def test_output_shaft_never_reverses_and_never_overtakes_input(paper_run):
     w2 = paper_run["omega_out"]
     assert w2.min() > -1e-3
-    # locked, the slip law's regularisation (tanh(dw / slip_eps), MODEL.md 5) lets the shaft
-    # ride a fraction of slip_eps above the input while the static friction holds it
+    # locked, the slip's stick band (MODEL.md 11k, width slip_eps) lets the shaft ride a
+    # fraction of slip_eps above the input while the static friction holds it
     assert w2.max() < paper_run.scenario.omega_in + paper_run.params.slip_eps
 
 
 def test_dissipated_energy_is_non_decreasing(paper_run):
-    assert np.all(np.diff(paper_run["energy_dissipated"]) > -1e-6)
+    """Non-decreasing up to the stick band's own work: a held lock's residual slip |dw| <
+    slip_eps (MODEL.md 11k) lets the holding torque do at most T dw dt of either sign."""
+    t, E = paper_run.times, paper_run["energy_dissipated"]
+    allowed = np.abs(paper_run["torque"][1:]) * paper_run.params.slip_eps * np.diff(t)
+    assert np.all(np.diff(E) > -allowed - 1e-9)
+    assert np.sum(np.minimum(np.diff(E), 0.0)) > -1e-6 * E[-1]  # negligible in all

@@ -723,8 +723,8 @@ def output_row_damping(t, y, U, P, out, want_damping):
     u_all = 0.0
     clamp = 0.0
     h_o = P[Slot.h_o]
-    slope_capacity = 0.0  # sum dC_g/d(dw)
-    k_v_total = 0.0
+    # the gaps' C, dC/d(dw) and k_v, for the damping (summed as shaft_block sums them)
+    slopes = np.empty(3 * ne) if want_damping else np.empty(0)
     for g in range(ne):
         gt = gap_terms(g, y, n, eta, T_film, dw, sgn_dw, dsgn_dw, P, want_damping)
         out[o_gap + g] = gt.h
@@ -732,8 +732,10 @@ def output_row_damping(t, y, U, P, out, want_damping):
         if g >= 1:
             C_total += gt.C
             T_v_total += gt.T_v
-            slope_capacity += gt.dC_ddw
-            k_v_total += gt.k_v
+            if want_damping:
+                slopes[g] = gt.C
+                slopes[ne + g] = gt.dC_ddw
+                slopes[2 * ne + g] = gt.k_v
             out[o_tf + g] = gt.C  # scaled by sigma below
             out[o_tv + g] = gt.T_v
             out[o_cr + g] = gt.s / P[Slot.A_red]
@@ -769,8 +771,14 @@ def output_row_damping(t, y, U, P, out, want_damping):
     out[O_ENERGY_DISSIPATED] = y[q + Q_FRIC] + y[q + Q_VISC]
     if not want_damping:
         return 0.0
-    # D = sum_g dT_g/d(dw) = sigma sum dC_g/d(dw) + C dsigma/d(dw) + sum k_v (torque_block)
-    return sigma * slope_capacity + C_total * dsigma + k_v_total
+    # D = sum_g dT_g/d(dw) with dT_g/d(dw) as torque_block forms it, summed and turned into
+    # J_ww as shaft_block does (its T_res slope is 0 with the load torque held): the same
+    # roundings, so D is -J_ww I_f bit for bit
+    acc = 0.0
+    for g in range(1, ne):
+        acc -= sigma * slopes[ne + g] + slopes[g] * dsigma + slopes[2 * ne + g]
+    J_ww = (acc - 0.0) / P[Slot.I_f]
+    return -J_ww * P[Slot.I_f]
 
 
 @njit(cache=True)
