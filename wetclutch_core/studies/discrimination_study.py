@@ -286,7 +286,7 @@ def load_records(out_dir: Path) -> list[dict[str, Any]]:
     # the leave-one-out studies (fitting.write_leave_one_out) sit beside the records
     recs = {p.stem: json.loads(p.read_text(encoding="utf-8"))
             for p in sorted(Path(out_dir).glob("*.json"))
-            if p.stem != "history" and not p.stem.startswith("leave_one_out_")}
+            if p.stem not in ("history", "ablation") and not p.stem.startswith("leave_one_out_")}
     names = load_variants()
     order = [n for n in names if n in recs] + [n for n in recs if n not in names]
     return [recs[n] for n in order]
