@@ -156,16 +156,18 @@ class SolverOptions:
         if problems:
             raise ValueError("solver options: " + "; ".join(problems))
 
-    def atol_vector(self, layout: StateLayout, stick_band: float = math.inf) -> np.ndarray:
-        """Absolute tolerances per kind of state.  With a stick band (MODEL.md 11k: the
-        splines' Karnopp band ``spline_velocity_eps``), the velocities' tolerance is at most
-        :data:`STICK_BAND_RESOLUTION` times the band: the error control must see a plate enter
-        the band, or its stick/slip switches become noise below the tolerance (measured: a
-        band above atol_v chatters, 60x the steps)."""
+    def atol_vector(self, layout: StateLayout, stick_band: float = math.inf,
+                    slip_band: float = math.inf) -> np.ndarray:
+        """Absolute tolerances per kind of state.  With the stick bands of MODEL.md 11k (the
+        splines' ``spline_velocity_eps``, the lock-up's ``slip_eps``), the velocities' and
+        the output speed's tolerances are at most :data:`STICK_BAND_RESOLUTION` times their
+        band: the error control must see a plate or the slip enter its band, or the stick/slip
+        switches become noise below the tolerance (measured: a band at or below the
+        tolerance chatters, up to 60x the steps, and a chattering lock reverses its torque)."""
         atol = np.empty(layout.size)
         atol[layout.x] = self.atol_x
         atol[layout.v] = min(self.atol_v, STICK_BAND_RESOLUTION * stick_band)
-        atol[layout.omega_out] = self.atol_omega
+        atol[layout.omega_out] = min(self.atol_omega, STICK_BAND_RESOLUTION * slip_band)
         atol[layout.quadratures] = self.atol_energy
         return atol
 
@@ -341,9 +343,10 @@ class KernelSetup:
         options = options or SolverOptions()
         options.validate()
         layout = StateLayout(params.n_pairs)
-        band = params.spline_velocity_eps if params.stick_friction else math.inf
+        bands = ((params.spline_velocity_eps, params.slip_eps) if params.stick_friction
+                 else (math.inf, math.inf))
         return cls(params, options, layout, pack_parameters(params),
-                   options.atol_vector(layout, band))
+                   options.atol_vector(layout, *bands))
 
     def kernel_arguments(self, max_steps: int | None = None) -> tuple:
         """The arguments of :func:`integrate` after U: P, rtol, atol, h_min, h_max, max_steps."""
