@@ -222,7 +222,13 @@ def print_metrics(args, params, scenario, result, metrics, summary: dict,
               f"(printed Eq. 18, gaps 0..n)  {_fmt(metrics, 'gap_deviation_coefficient_pairs')} "
               "(pairs 1..n)")
     print(f"  peak torque          {metrics.peak_torque_Nm:.1f} N*m")
-    print(f"  energy dissipated    {metrics.energy_dissipated_J / 1e3:.2f} kJ")
+    if math.isfinite(metrics.lockup_overshoot_Nm):
+        print(f"  lock-up overshoot    {metrics.lockup_overshoot_Nm:.1f} N*m above the held "
+              f"torque, {metrics.lockup_overshoot_duration_s * 1e3:.1f} ms wide at half height")
+    else:
+        print("  lock-up overshoot    not reached (no lock before the release)")
+    print(f"  energy dissipated    {metrics.energy_dissipated_J / 1e3:.2f} kJ (up to the "
+          "release)")
     print(f"  solver: {result.times[-1]:.3g} s simulated in {result.wall_time_s:.3f} s "
           f"({summary['real_time_factor'] or math.inf:.0f}x real time), "
           f"{result.counters['accepted_steps']} steps, "
