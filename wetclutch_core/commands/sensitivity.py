@@ -107,7 +107,7 @@ def validate(args: argparse.Namespace):
         same_path_problems,
     )
     from wetclutch_core.commands.sweep import output_problems
-    from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS
+    from wetclutch_core.studies.sweep.metric_names import NUMERIC_METRICS
 
     problems = argument_problems(args)
     if importlib.util.find_spec("SALib") is None:
@@ -118,10 +118,10 @@ def validate(args: argparse.Namespace):
     if not isinstance(args.samples, InvalidValue):
         problems += check_factors(factors, args.samples)
     metrics = [m.strip() for m in args.metrics.split(",") if m.strip()]
-    unknown = [m for m in metrics if m not in METRIC_COLUMNS or m == "settled"]
+    unknown = [m for m in metrics if m not in NUMERIC_METRICS]
     if unknown or not metrics:
         problems.append(f"--metrics: unknown {', '.join(unknown) or '(none given)'}; choose "
-                        "from " + ", ".join(m for m in METRIC_COLUMNS if m != "settled"))
+                        "from " + ", ".join(NUMERIC_METRICS))
     params, bad_params = base_parameters(args, fixed_params)
     problems += bad_params
     runs = (args.samples * (2 * len(factors) + 2 if args.second_order else len(factors) + 2)
@@ -176,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_summary(summary: dict) -> None:
-    from wetclutch_core.studies.sweep.plots import METRIC_LABELS
+    from wetclutch_core.studies.sweep.metric_names import metric_display
 
     names = list(summary["factors"])
     print(f"wetclutch sensitivity: {len(names)} factor(s), N = {summary['samples']}, "
@@ -186,7 +186,7 @@ def print_summary(summary: dict) -> None:
         print(f"  factor {n:16s} {lo:g} .. {hi:g}")
     width = max(len(n) for n in names)
     for metric, entry in summary["indices"].items():
-        print(f"  {METRIC_LABELS[metric][0]}")
+        print(f"  {metric_display(metric)[0]}")
         for n in names:
             print(f"    {n:{width}s}  S1 {entry['S1'][n]:6.3f} +- {entry['S1_conf'][n]:.3f}"
                   f"   ST {entry['ST'][n]:6.3f} +- {entry['ST_conf'][n]:.3f}")

@@ -478,14 +478,12 @@ def draw_figures(args: argparse.Namespace, result: SweepResult,
 
 def sweep_summary(result: SweepResult, figures: Sequence[str] = ()) -> dict:
     """Counts, timing and the range of each metric over the successful points."""
-    from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS
+    from wetclutch_core.studies.sweep.metric_names import NUMERIC_METRICS
 
     ok = [r for r in result.rows if r["status"] == "ok"]
     ranges = {}
-    for m in METRIC_COLUMNS:
-        if m == "settled":
-            continue
-        values = [r[m] for r in ok if r[m] is not None and math.isfinite(r[m])]
+    for m in NUMERIC_METRICS:
+        values = [r[m] for r in ok if r.get(m) is not None and math.isfinite(r[m])]
         ranges[m] = {"min": min(values) if values else None,
                      "max": max(values) if values else None, "finite": len(values)}
     return {
@@ -505,7 +503,7 @@ def sweep_summary(result: SweepResult, figures: Sequence[str] = ()) -> dict:
 
 
 def print_summary(summary: dict) -> None:
-    from wetclutch_core.studies.sweep.plots import METRIC_LABELS
+    from wetclutch_core.studies.sweep.metric_names import metric_display
 
     print(f"wetclutch sweep: {summary['points']} point(s) over {', '.join(summary['axes'])}; "
           f"{summary['computed']} computed, {summary['skipped_existing']} already in the file")
@@ -519,7 +517,7 @@ def print_summary(summary: dict) -> None:
         print(f"    point {f['point']} ({where}): {f['status']}: {f['error'][:160]}")
     for m, r in summary["metrics"].items():
         if r["finite"]:
-            label, scale, unit = METRIC_LABELS[m]
+            label, scale, unit = metric_display(m)
             print(f"  {label:44s} {r['min'] * scale:.4g} .. {r['max'] * scale:.4g} {unit}")
     if summary["out"]:
         print(f"  results -> {summary['out']}"

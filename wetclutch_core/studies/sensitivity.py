@@ -170,7 +170,7 @@ def plot_indices(result: SensitivityResult, path) -> None:
     import numpy as np
 
     from wetclutch_core.studies.plotting import pyplot, save_figure_atomic
-    from wetclutch_core.studies.sweep.plots import METRIC_LABELS
+    from wetclutch_core.studies.sweep.metric_names import metric_display
 
     plt = pyplot()
     metrics = list(result.indices)
@@ -191,7 +191,7 @@ def plot_indices(result: SensitivityResult, path) -> None:
         ax.set_xticks(x, names, rotation=20)
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_ylim(min(-0.05, ax.get_ylim()[0]), max(1.05, ax.get_ylim()[1]))
-        ax.set_title(METRIC_LABELS.get(metric, (metric,))[0], fontsize=9)
+        ax.set_title(metric_display(metric)[0], fontsize=9)
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(metrics):]:

@@ -37,12 +37,11 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from wetclutch_core.metrics import Metrics
 from wetclutch_core.parameters import ClutchParameters
 from wetclutch_core.solver import SolverOptions
 
-#: metric columns of a row (the fields of metrics.Metrics, in their order)
-METRIC_COLUMNS: tuple[str, ...] = tuple(Metrics.__dataclass_fields__)
+# metric columns of a row: the fields of metrics.Metrics, one list for every user
+from wetclutch_core.studies.sweep.metric_names import METRIC_COLUMNS
 
 #: status values of a row
 STATUS_OK = "ok"

@@ -16,16 +16,11 @@ import numpy as np
 from wetclutch_core.studies.plotting import pyplot, save_figure_atomic
 from wetclutch_core.studies.sweep.design import OPERATING_CONDITIONS, clean_float, parameter_fields
 from wetclutch_core.studies.sweep.engine import STATUS_OK
-
-#: metric column -> (label, display scale, display unit)
-METRIC_LABELS: dict[str, tuple[str, float, str]] = {
-    "engagement_time_s": ("engagement time", 1.0, "s"),
-    "disengagement_time_s": ("disengagement time", 1.0, "s"),
-    "gap_deviation_coefficient": ("U_gd after separation (Eq. 18, gaps 0..n)", 1.0, "-"),
-    "gap_deviation_coefficient_pairs": ("U_gd after separation (pairs 1..n)", 1.0, "-"),
-    "peak_torque_Nm": ("peak torque", 1.0, "N m"),
-    "energy_dissipated_J": ("energy dissipated", 1e-3, "kJ"),
-}
+from wetclutch_core.studies.sweep.metric_names import (  # noqa: F401 (METRIC_LABELS: API)
+    METRIC_LABELS,
+    NUMERIC_METRICS,
+    metric_display,
+)
 
 AXIS_LABELS = {
     "rpm": "input speed [rpm]",
@@ -42,7 +37,7 @@ def axis_label(name: str) -> str:
 
 
 def metric_label(name: str) -> str:
-    label, _, unit = METRIC_LABELS[name]
+    label, _, unit = metric_display(name)
     return f"{label} [{unit}]"
 
 
@@ -52,7 +47,7 @@ def _ok(rows: Sequence[dict]) -> list[dict]:
 
 def _value(row: dict, metric: str) -> float:
     v = row.get(metric)
-    return float(v) * METRIC_LABELS[metric][1] if v is not None else math.nan
+    return float(v) * metric_display(metric)[1] if v is not None else math.nan
 
 
 def _grouped_mean(rows: Sequence[dict], keys: Sequence[str], metric: str):
@@ -76,7 +71,7 @@ def _edges(values: np.ndarray) -> np.ndarray:
 
 
 def plot_metric_maps(rows: Sequence[dict], x: str, y: str, path: str | os.PathLike,
-                     metrics: Sequence[str] = tuple(METRIC_LABELS)) -> None:
+                     metrics: Sequence[str] = NUMERIC_METRICS) -> None:
     """One panel per metric over axes ``x`` and ``y``.
 
     A full grid in (x, y) is drawn as cells (values printed when the grid is small), any
@@ -114,7 +109,7 @@ def plot_metric_maps(rows: Sequence[dict], x: str, y: str, path: str | os.PathLi
         fig.colorbar(mesh, ax=ax, label=metric_label(metric))
         ax.set_xlabel(axis_label(x))
         ax.set_ylabel(axis_label(y))
-        title = METRIC_LABELS[metric][0]
+        title = metric_display(metric)[0]
         if per_cell > 1:
             title += f"\n(mean over {per_cell} points of the other axes)"
         ax.set_title(title, fontsize=9)
@@ -174,7 +169,7 @@ def plot_figure7(rows: Sequence[dict], path: str | os.PathLike,
             for metric, style in zip(metrics, ("o-", "s--"), strict=False):
                 xs = np.array([float(r[cond]) for r in ok])
                 vs = np.array([_value(r, metric) for r in ok])
-                label = METRIC_LABELS[metric][0]
+                label = metric_display(metric)[0]
                 ax.plot(xs, vs, style[0], ms=3, alpha=0.35, color=f"C{metrics.index(metric)}")
                 centres, means = _trend(ok, cond, metric)
                 ax.plot(centres, means, style, color=f"C{metrics.index(metric)}",

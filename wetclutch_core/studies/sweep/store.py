@@ -39,6 +39,7 @@ from typing import Any
 from wetclutch_core.io import write_atomic
 from wetclutch_core.studies.sweep.design import axis_kind, point_key
 from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS, STATUS_OK
+from wetclutch_core.studies.sweep.metric_names import NUMERIC_METRICS, metric_unit
 
 FORMATS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
 
@@ -78,9 +79,7 @@ def column_types(axes: Sequence[str]) -> dict[str, str]:
 
 #: units of the columns that are not parameters (the display units of the operating conditions)
 _UNITS = {"rpm": "rpm", "pressure_mpa": "MPa", "oil_temp_c": "degC",
-          "engagement_time_s": "s", "disengagement_time_s": "s",
-          "gap_deviation_coefficient": "1", "gap_deviation_coefficient_pairs": "1",
-          "peak_torque_Nm": "N*m", "energy_dissipated_J": "J", "wall_time_s": "s",
+          **{name: metric_unit(name) for name in NUMERIC_METRICS}, "wall_time_s": "s",
           "solver_time_s": "s", "t_end_s": "s"}
 
 
