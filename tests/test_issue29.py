@@ -4,7 +4,6 @@ Each test is named after the item of the issue it pins (``item_N``)."""
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -66,3 +65,84 @@ def test_item_1_sensitivity_offers_and_analyses_the_settling_time(capsys):
                                                            for name in NUMERIC_METRICS},
                    "skipped_metrics": {}, "out": None, "plot": None, "points_out": None})
     assert "settling time" in capsys.readouterr().out
+
+
+# -- 2 and 9: the lock and the journal are the sweep's own regular files -----------------------
+def _planted(tmp_path, kind: str, target_name: str) -> tuple[Path, Path | None]:
+    """A sweep's lock or journal path planted as ``kind`` (link / dangling / fifo)."""
+    from wetclutch_core.studies.sweep.store import journal_path, lock_path
+
+    out = tmp_path / "R.csv"
+    own = lock_path(out) if target_name == "lock" else journal_path(out)
+    victim = tmp_path / "victim.txt"
+    if kind == "link":
+        victim.write_text("precious\n")
+        own.symlink_to(victim)
+    elif kind == "dangling":
+        own.symlink_to(victim)
+    else:
+        os.mkfifo(own)
+    return out, victim
+
+
+@pytest.mark.parametrize("which", ["lock", "journal"])
+@pytest.mark.parametrize("kind", ["link", "dangling", "fifo"])
+@pytest.mark.parametrize("mode", [[], ["--force"], ["--resume"]])
+def test_item_2_9_a_planted_lock_or_journal_is_refused_and_its_target_untouched(
+        tmp_path, capsys, which, kind, mode):
+    out, victim = _planted(tmp_path, kind, which)
+    assert main(["sweep", "--rpm", "888", "--out", str(out), *mode, *SHORT]) == 2
+    _, err = _out_err(capsys)
+    assert ("symbolic link" if kind != "fifo" else "FIFO") in err and which in err
+    assert "Traceback" not in err and not out.exists()
+    if kind == "link":
+        assert victim.read_text() == "precious\n"
+    else:
+        assert not victim.exists()
+
+
+@pytest.mark.parametrize("kind", ["link", "dangling", "fifo"])
+def test_item_2_9_the_store_itself_refuses_a_planted_journal_or_lock(tmp_path, kind):
+    from wetclutch_core.studies.sweep.store import ResultFileError, ResultStore
+
+    for which in ("lock", "journal"):
+        folder = tmp_path / which
+        folder.mkdir()
+        out, victim = _planted(folder, kind, which)
+        # planted after the command's checks (a race): the store refuses it at once
+        with pytest.raises(ResultFileError, match="symbolic link|FIFO"):
+            ResultStore(out, ["rpm"], "cid", resume=True)
+        if kind == "link":
+            assert victim.read_text() == "precious\n"
+        else:
+            assert not victim.exists()
+
+
+# -- 12: journal lines and result cells that are no sweep row ---------------------------------
+@pytest.mark.parametrize("line", ["42", "null", "NaN", '{"status": "ok"}',
+                                  '{"point": "7", "status": "ok"}', '{"point": 1.5}'])
+def test_item_12_a_journal_line_that_is_no_row_is_refused_before_any_point(
+        tmp_path, capsys, monkeypatch, line):
+    import wetclutch_core.studies.sweep.engine as engine
+    from wetclutch_core.studies.sweep.store import journal_path
+
+    out = tmp_path / "j.csv"
+    journal_path(out).write_text(line + "\n")
+    monkeypatch.setattr(engine, "evaluate_point", lambda *_: pytest.fail("a point ran"))
+    assert main(["sweep", "--rpm", "888", "--out", str(out), "--resume", *SHORT]) == 2
+    _, err = _out_err(capsys)
+    assert "line 1" in err and "not a sweep row" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("cell", ["inf", "nan", "1.5", "-1"])
+def test_item_12_a_point_that_is_no_whole_number_in_a_result_file_is_a_message(
+        tmp_path, capsys, cell):
+    out = tmp_path / "r.csv"
+    assert main(["sweep", "--rpm", "888", "--out", str(out), *SHORT]) == 0
+    lines = out.read_text().splitlines()
+    lines[1] = cell + lines[1][lines[1].index(","):]
+    out.write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert main(["sweep", "--rpm", "888", "--out", str(out), "--resume", *SHORT]) == 2
+    _, err = _out_err(capsys)
+    assert "point" in err and "whole number" in err and "Traceback" not in err

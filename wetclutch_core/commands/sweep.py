@@ -350,6 +350,7 @@ def output_problems(args: argparse.Namespace, flag: str, path: str | None,
         journal_path,
         lock_path,
         output_format,
+        own_file_problems,
     )
 
     if path is None:
@@ -361,6 +362,9 @@ def output_problems(args: argparse.Namespace, flag: str, path: str | None,
         output_format(path)
     except ResultFileError as exc:
         return [str(exc).replace("--out", flag)]
+    planted = own_file_problems(path)  # a symbolic link or a FIFO as the lock or journal
+    if planted:
+        return [f"{flag} {path!r}: {p}" for p in planted]
     holder = ResultLock.holder(path)
     if holder is not None:
         return [f"{flag} {path!r} is being written by another sweep (process {holder} holds "

@@ -26,11 +26,13 @@ values), ``worker`` str.  Parquet fields carry their unit as metadata (``unit``)
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
 import os
 import re
+import stat
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -115,6 +117,58 @@ def lock_path(path: str | os.PathLike) -> Path:
     return path.with_name(path.name + ".lock")
 
 
+def open_own_file(path: str | os.PathLike, flags: int, what: str) -> int:
+    """``os.open`` of one of a sweep's own files (its lock or journal) that refuses what a
+    sweep must never write through: a symbolic link (dangling or not: ``O_NOFOLLOW``) and
+    anything that is not a regular file (a FIFO would block: opened with ``O_NONBLOCK``,
+    then checked with ``fstat``).  ``O_TRUNC`` is never passed: truncate after the check.
+    ResultFileError names the file, what it is and the fix; other OSErrors pass through."""
+    path = Path(path)
+    try:
+        fd = os.open(path, flags | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o666)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise ResultFileError(f"the {what} {str(path)!r} is a symbolic link; a sweep "
+                                  "writes only its own files, never through a link: remove "
+                                  "it, or choose another --out") from None
+        if exc.errno == errno.ENXIO:  # a FIFO opened for writing with no reader
+            raise ResultFileError(_not_regular(path, what, "a FIFO")) from None
+        raise
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = ("a FIFO" if stat.S_ISFIFO(mode) else "a folder" if stat.S_ISDIR(mode)
+                else "a socket" if stat.S_ISSOCK(mode) else "a device")
+        raise ResultFileError(_not_regular(path, what, kind))
+    os.set_blocking(fd, True)
+    return fd
+
+
+def _not_regular(path: Path, what: str, kind: str) -> str:
+    return (f"the {what} {str(path)!r} is {kind}, not a regular file; a sweep writes only "
+            "its own regular files: remove it, or choose another --out")
+
+
+def own_file_problems(path: str | os.PathLike) -> list[str]:
+    """Why the lock or the journal of result file ``path`` cannot be a sweep's own file (a
+    symbolic link, a FIFO, a folder ...), checked before any work; empty list if they can."""
+    problems = []
+    for what, own in (("lock", lock_path(path)), ("journal", journal_path(path))):
+        try:
+            info = os.lstat(own)
+        except OSError:
+            continue  # absent: the sweep creates it
+        if stat.S_ISLNK(info.st_mode):
+            problems.append(f"the {what} {str(own)!r} is a symbolic link; a sweep writes only "
+                            "its own files, never through a link: remove it, or choose "
+                            "another --out")
+        elif not stat.S_ISREG(info.st_mode):
+            kind = ("a FIFO" if stat.S_ISFIFO(info.st_mode) else "a folder"
+                    if stat.S_ISDIR(info.st_mode) else "a socket or device")
+            problems.append(_not_regular(own, what, kind))
+    return problems
+
+
 class ResultLock:
     """An exclusive lock on a result file: ``<out>.lock``, held with ``flock`` while a sweep
     writes ``<out>`` and its journal, so that a second sweep on the same file is refused
@@ -127,7 +181,7 @@ class ResultLock:
 
         self.path = lock_path(path)
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            fd = open_own_file(self.path, os.O_RDWR | os.O_CREAT, "lock")
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
@@ -157,8 +211,8 @@ class ResultLock:
         import fcntl
 
         try:
-            fd = os.open(lock_path(path), os.O_RDONLY)
-        except OSError:
+            fd = open_own_file(lock_path(path), os.O_RDONLY, "lock")
+        except (OSError, ResultFileError):  # absent, or not a lock (own_file_problems)
             return None
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
@@ -198,7 +252,10 @@ def _from_csv_cell(text: str, kind: str) -> Any:
     if kind == "float":
         return float(text)
     if kind == "int":
-        return int(float(text))
+        value = float(text)
+        if not (math.isfinite(value) and value == int(value)):
+            raise ValueError(f"{text!r} is not a whole number")
+        return int(value)
     if text.lower() not in ("true", "false", "1", "0"):
         raise ValueError(f"{text!r} is not a boolean")
     return text.lower() in ("true", "1")
@@ -257,8 +314,11 @@ def read_rows(path: str | os.PathLike) -> tuple[list[dict], list[str]]:
                     if len(line) != len(header):
                         raise ValueError(f"line {reader.line_num} has {len(line)} fields, "
                                          f"the header {len(header)}")
-                    rows.append({c: _from_csv_cell(v, types.get(c, "str"))
-                                 for c, v in zip(header, line, strict=True)})
+                    try:
+                        rows.append({c: _from_csv_cell(v, types.get(c, "str"))
+                                     for c, v in zip(header, line, strict=True)})
+                    except ValueError as exc:
+                        raise ValueError(f"line {reader.line_num}: {exc}") from None
         else:
             import pyarrow.parquet as pq
 
@@ -266,6 +326,10 @@ def read_rows(path: str | os.PathLike) -> tuple[list[dict], list[str]]:
             _require_sweep_columns(path, table.column_names)
             axes = [c for c in table.column_names if c not in known]
             rows = table.to_pylist()
+        for number, row in enumerate(rows, 1):
+            point = row.get("point")
+            if isinstance(point, bool) or not isinstance(point, int) or point < 0:
+                raise ValueError(f"row {number}: point {point!r} is not a whole number >= 0")
     except ResultFileError:
         raise
     except (OSError, ValueError, KeyError) as exc:
@@ -286,18 +350,44 @@ def _require_sweep_columns(path: Path, header: Sequence[str]) -> None:
 
 
 def read_journal(path: str | os.PathLike) -> list[dict]:
-    """Rows of a journal; a torn last line (interrupted write) is skipped."""
+    """Rows of a journal; a torn line (an interrupted write: not JSON) is skipped.
+
+    A line that is JSON but no sweep row (``42``, ``null``, ``NaN``, an object without an
+    integer ``point``) means the file was not written by a sweep, or was edited: it is
+    refused with a ResultFileError naming the line, before any point is computed."""
     rows = []
     try:
-        with open(path, encoding="utf-8") as fh:
-            for line in fh:
-                try:
-                    rows.append(json.loads(line))
-                except json.JSONDecodeError:
-                    continue
+        fd = open_own_file(path, os.O_RDONLY, "journal")
     except FileNotFoundError:
-        pass
+        return rows
+    with open(fd, encoding="utf-8", errors="replace") as fh:
+        for number, line in enumerate(fh, 1):
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            why = _not_a_row(row)
+            if why:
+                raise ResultFileError(
+                    f"the journal {str(path)!r}, line {number}: {why}, not a sweep row; it was "
+                    "not written by a sweep (or was edited): delete it, or give --force to "
+                    "start over")
+            rows.append(row)
     return rows
+
+
+def _not_a_row(row: Any) -> str:
+    """Why ``row`` (a decoded journal line) is not a sweep row; empty if it is one."""
+    if not isinstance(row, dict):
+        return f"{json.dumps(row)[:40]} is {type(row).__name__ if row is not None else 'null'}"
+    point = row.get("point")
+    if "point" not in row:
+        return "an object without 'point'"
+    if isinstance(point, bool) or not isinstance(point, int) or point < 0:
+        return f"'point' is {json.dumps(point)[:40]}, not a whole number >= 0"
+    if not isinstance(row.get("status"), str):
+        return "an object without a text 'status'"
+    return ""
 
 
 # ---------------------------------------------------------------------------------------
@@ -369,8 +459,11 @@ class ResultStore:
     def _start_journal(self) -> None:
         jpath = journal_path(self.path)
         jpath.parent.mkdir(parents=True, exist_ok=True)
-        # rows worth keeping are in self._rows; the journal restarts from them
-        self._journal = open(jpath, "w", encoding="utf-8")
+        # rows worth keeping are in self._rows; the journal restarts from them (its own
+        # regular file: never truncated through a symbolic link, never a FIFO)
+        fd = open_own_file(jpath, os.O_WRONLY | os.O_CREAT, "journal")
+        os.ftruncate(fd, 0)
+        self._journal = open(fd, "w", encoding="utf-8")
         for row in self._rows.values():
             self._journal.write(json.dumps(row) + "\n")
         self._journal.flush()
