@@ -146,3 +146,94 @@ def test_item_12_a_point_that_is_no_whole_number_in_a_result_file_is_a_message(
     assert main(["sweep", "--rpm", "888", "--out", str(out), "--resume", *SHORT]) == 2
     _, err = _out_err(capsys)
     assert "point" in err and "whole number" in err and "Traceback" not in err
+
+
+# -- 3: no command writes a file a running sweep holds ----------------------------------------
+def test_item_3_simulate_refuses_an_out_that_a_sweep_is_writing(tmp_path, capsys):
+    from wetclutch_core.studies.sweep.store import ResultLock, lock_path
+
+    out = tmp_path / "F.csv"
+    lock = ResultLock(out)  # a sweep on F.csv that has not reached its first checkpoint
+    try:
+        assert main(["simulate", "--t-end", "0.3", "--out", str(out)]) == 2
+        _, err = _out_err(capsys)
+        assert str(lock_path(out)) in err and "being written by a sweep" in err
+        assert not out.exists()
+        assert main(["plot", str(tmp_path / "none.csv"), "--out", str(out)]) == 2
+        assert "being written by a sweep" in _out_err(capsys)[1]
+    finally:
+        lock.release()
+
+
+def test_item_3_a_sweep_that_starts_during_simulate_keeps_its_file(tmp_path, capsys,
+                                                                   monkeypatch):
+    import wetclutch_core.metrics as metrics_module  # simulate imports it inside run()
+    from wetclutch_core.studies.sweep.store import ResultLock
+
+    out = tmp_path / "F.csv"
+    taken = []
+
+    original = metrics_module.compute_metrics
+
+    def sweep_starts(result):  # the sweep takes the lock while simulate integrates
+        taken.append(ResultLock(out))
+        return original(result)
+
+    monkeypatch.setattr(metrics_module, "compute_metrics", sweep_starts)
+    try:
+        assert main(["simulate", "--t-end", "0.3", "--out", str(out)]) == 1
+        text, err = _out_err(capsys)
+        assert "NOT written" in text and "being written by a sweep" in err
+        assert not out.exists()
+    finally:
+        taken[0].release()
+
+
+# -- 4: nothing replaced without --force ------------------------------------------------------
+def test_item_4_sweep_figures_are_not_replaced_without_force(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    figure = tmp_path / "s_figure7.png"
+    figure.write_bytes(b"mine")
+    base = ["sweep", "--rpm", "888,2488", "--out", str(out), "--figure7", *SHORT]
+    assert main(base) == 2
+    _, err = _out_err(capsys)
+    assert str(figure) in err and "--force" in err
+    assert figure.read_bytes() == b"mine" and not out.exists()
+    assert main([*base, "--force"]) == 0
+    assert figure.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_item_4_reproduce_refuses_a_folder_holding_its_results(tmp_path, capsys):
+    folder = tmp_path / "repro"
+    folder.mkdir()
+    (folder / "results.csv").write_text("mine\n")
+    (folder / "VALIDATION.md").write_text("mine\n")
+    assert main(["reproduce", "--out", str(folder), "--report", str(folder / "VALIDATION.md"),
+                 "--points-per-sweep", "2", "--no-progress"]) == 2
+    _, err = _out_err(capsys)
+    assert "results.csv" in err and "VALIDATION.md" in err and "--force" in err
+    assert (folder / "results.csv").read_text() == "mine\n"
+
+
+def test_item_4_sensitivity_refuses_existing_out_and_plot(tmp_path, capsys):
+    out, plot = tmp_path / "i.csv", tmp_path / "b.png"
+    out.write_text("mine\n")
+    plot.write_bytes(b"mine")
+    assert main(["sensitivity", "--samples", "2", "--out", str(out), "--plot", str(plot),
+                 *SHORT]) == 2
+    _, err = _out_err(capsys)
+    assert f"--out {str(out)!r} exists" in err and f"--plot {str(plot)!r} exists" in err
+    assert out.read_text() == "mine\n" and plot.read_bytes() == b"mine"
+
+
+@pytest.mark.parametrize("command", [["simulate", "--t-end", "0.3"],
+                                     ["sweep", "--rpm", "888", *SHORT]])
+def test_item_4_a_fifo_given_as_out_is_refused_and_kept(tmp_path, capsys, command):
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    assert main([*command, "--out", str(fifo), "--force"]) == 2
+    _, err = _out_err(capsys)
+    assert "FIFO" in err and "regular file" in err
+    import stat
+
+    assert stat.S_ISFIFO(os.lstat(fifo).st_mode)

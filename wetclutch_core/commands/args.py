@@ -337,9 +337,44 @@ def output_file_problems(path: str | None, flag: str,
     if why:
         problems.append(f"{flag} {path!r}: cannot create a file in {str(folder) or '.'!r} "
                         f"({why})")
+    elif target.exists() and not target.is_file():
+        # a FIFO, socket or device: replacing it with a result file is never what was meant
+        problems.append(f"{flag} {path!r} is {_file_kind(target)}, not a regular file; give "
+                        "the name of a regular file")
     elif target.exists() and not os.access(target, os.W_OK):
         problems.append(f"{flag} {path!r}: the existing file is not writable")
+    problems += locked_output_problems(path, flag)
     return problems
+
+
+def _file_kind(path: Path) -> str:
+    import stat
+
+    mode = path.stat().st_mode
+    return ("a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode)
+            else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a special file")
+
+
+def locked_output_problems(path: str, flag: str) -> list[str]:
+    """``path`` being written by a running sweep (which holds ``path.lock``): any command
+    writing it would see its file replaced by the sweep's next checkpoint."""
+    from wetclutch_core.studies.sweep.store import ResultLock, lock_path
+
+    holder = ResultLock.holder(path)
+    if holder is None:
+        return []
+    return [f"{flag} {path!r} is being written by a sweep (process {holder} holds the lock "
+            f"{str(lock_path(path))!r}); wait for it to finish, or choose another file"]
+
+
+def existing_file_problems(paths: Iterable[tuple[str, str | None]], force: bool,
+                           hint: str = "--force") -> list[str]:
+    """(flag, path) pairs naming an existing file that only ``force`` may replace."""
+    if force:
+        return []
+    return [f"{flag} {path!r} exists; add {hint} to overwrite it, or choose another file"
+            for flag, path in paths if path and path.strip() and Path(path).exists()
+            and not Path(path).is_dir()]
 
 
 def output_folder_problems(path: str | None, flag: str) -> list[str]:

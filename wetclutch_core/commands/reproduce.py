@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 
 from wetclutch_core.commands.args import (
+    add_force_argument,
     add_out_argument,
     add_parameter_arguments,
     add_progress_argument,
@@ -34,7 +35,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--report", metavar="VALIDATION.md", default=None,
                         help="also write the validation report (markdown) from this run "
                              "(its folder must exist, or be --out)")
+    add_force_argument(parser, "results.csv, figure or --report of this run")
     add_progress_argument(parser)
+
+
+def existing_outputs(args: argparse.Namespace) -> list[tuple[str, str]]:
+    """(flag, path) of every file this run would write (results.csv, the figures unless
+    --no-figures, --report)."""
+    from wetclutch_core.studies.reproduce import FIGURE_FILES
+
+    folder = Path(args.out)
+    names = ["results.csv"] + ([] if args.no_figures else list(FIGURE_FILES.values()))
+    paths = [("--out", str(folder / n)) for n in names]
+    if args.report:
+        paths.append(("--report", args.report))
+    return paths
 
 
 def release_end_s() -> float:
@@ -115,6 +130,10 @@ def validate(args: argparse.Namespace):
             problems.append(str(exc))
     problems += output_folder_problems(args.out, "--out")
     problems += report_problems(args.report, args.out)
+    if args.out and args.out.strip():
+        from wetclutch_core.commands.args import existing_file_problems
+
+        problems += existing_file_problems(existing_outputs(args), args.force)
     if params is not None and isinstance(args.t_end, float):
         problems += run_budget_problems(params, args.t_end, SolverOptions())
         problems += t_end_problems(args.t_end)

@@ -189,8 +189,12 @@ def run(args: argparse.Namespace) -> int:
 
 def write_outputs(result, args: argparse.Namespace) -> dict[str, str]:
     """Write --out and --plot; {flag: what went wrong, naming the file} for those that failed."""
+    from wetclutch_core.commands.args import locked_output_problems
+
     failed = {}
-    if args.out:
+    if args.out and locked_output_problems(args.out, "--out"):  # a sweep began on it since
+        failed["--out"] = f"not written: {locked_output_problems(args.out, '--out')[0]}"
+    elif args.out:
         try:
             write_series(result, args.out)
         except OSError as exc:

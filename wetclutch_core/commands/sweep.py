@@ -336,7 +336,32 @@ def _figure_problems(args: argparse.Namespace, axes: Sequence[str]) -> list[str]
                      f"{', '.join(axes)})" for n in names if n not in axes]
     if (args.map or args.figure7) and args.figures is None and args.out is None:
         problems.append("figures need --figures DIR or --out FILE (they go next to it)")
+        return problems
+    if not problems:
+        from wetclutch_core.commands.args import existing_file_problems, output_file_problems
+
+        for flag, path in figure_paths(args):
+            if path.parent.is_dir():  # a --figures folder to be created holds nothing yet
+                problems += output_file_problems(str(path), flag)
+        # --resume completes the same sweep: its figures are redrawn from the completed file
+        problems += existing_file_problems(
+            ((flag, str(path)) for flag, path in figure_paths(args)),
+            args.force or args.resume, "--force (or --resume)")
     return problems
+
+
+def figure_paths(args: argparse.Namespace) -> list[tuple[str, Path]]:
+    """(flag, path) of every figure asked for: ``<stem>_map_X_Y.png`` per --map and
+    ``<stem>_figure7.png``, in --figures or the folder of --out."""
+    folder = Path(args.figures) if args.figures else Path(args.out).parent
+    stem = Path(args.out).stem if args.out else "sweep"
+    paths = []
+    for text in args.map:
+        x, y = (s.strip() for s in text.split(","))
+        paths.append((f"--map {text}", folder / f"{stem}_map_{x}_{y}.png"))
+    if args.figure7:
+        paths.append(("--figure7", folder / f"{stem}_figure7.png"))
+    return paths
 
 
 def output_problems(args: argparse.Namespace, flag: str, path: str | None,
@@ -455,12 +480,11 @@ def draw_figures(args: argparse.Namespace, result: SweepResult,
 
     if not (args.map or args.figure7):
         return []
-    folder = Path(args.figures) if args.figures else Path(args.out).parent
-    stem = Path(args.out).stem if args.out else "sweep"
+    paths = dict(figure_paths(args))
     written = []
     for text in args.map:
         x, y = (s.strip() for s in text.split(","))
-        path = folder / f"{stem}_map_{x}_{y}.png"
+        path = paths[f"--map {text}"]
         try:
             plot_metric_maps(result.rows, x, y, path)
             written.append(str(path))
@@ -469,7 +493,7 @@ def draw_figures(args: argparse.Namespace, result: SweepResult,
         except OSError as exc:
             failed.append(f"cannot write the figure {str(path)!r}: {exc.strerror or exc}")
     if args.figure7:
-        path = folder / f"{stem}_figure7.png"
+        path = paths["--figure7"]
         try:
             plot_figure7(result.rows, path)
             written.append(str(path))
