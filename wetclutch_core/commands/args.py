@@ -303,11 +303,13 @@ def _cannot_write_in(folder: Path) -> str | None:
 
 
 def output_file_problems(path: str | None, flag: str,
-                         suffixes: Iterable[str] | None = None) -> list[str]:
+                         suffixes: Iterable[str] | None = None,
+                         writer: str = "a sweep") -> list[str]:
     """Why ``path`` cannot become the result file of ``flag`` (empty list: it can), checked
-    before any work: an empty name, an existing folder, a missing or unwritable folder, or
-    (with ``suffixes``) an extension not in the list.  Missing folders are not created: a
-    typo in a path should not silently make a tree of folders."""
+    before any work: an empty name, an existing folder, a missing or unwritable folder, an
+    existing file that is not a regular file (a FIFO), a file that a running sweep holds
+    (``writer`` names it), or (with ``suffixes``) an extension not in the list.  Missing
+    folders are not created: a typo in a path should not silently make a tree of folders."""
     if path is None:
         return []
     if not path.strip():
@@ -343,7 +345,7 @@ def output_file_problems(path: str | None, flag: str,
                         "the name of a regular file")
     elif target.exists() and not os.access(target, os.W_OK):
         problems.append(f"{flag} {path!r}: the existing file is not writable")
-    problems += locked_output_problems(path, flag)
+    problems += locked_output_problems(path, flag, writer)
     return problems
 
 
@@ -355,7 +357,7 @@ def _file_kind(path: Path) -> str:
             else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a special file")
 
 
-def locked_output_problems(path: str, flag: str) -> list[str]:
+def locked_output_problems(path: str, flag: str, writer: str = "a sweep") -> list[str]:
     """``path`` being written by a running sweep (which holds ``path.lock``): any command
     writing it would see its file replaced by the sweep's next checkpoint."""
     from wetclutch_core.studies.sweep.store import ResultLock, lock_path
@@ -363,7 +365,7 @@ def locked_output_problems(path: str, flag: str) -> list[str]:
     holder = ResultLock.holder(path)
     if holder is None:
         return []
-    return [f"{flag} {path!r} is being written by a sweep (process {holder} holds the lock "
+    return [f"{flag} {path!r} is being written by {writer} (process {holder} holds the lock "
             f"{str(lock_path(path))!r}); wait for it to finish, or choose another file"]
 
 

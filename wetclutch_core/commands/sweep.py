@@ -337,7 +337,7 @@ def _figure_problems(args: argparse.Namespace, axes: Sequence[str]) -> list[str]
     if (args.map or args.figure7) and args.figures is None and args.out is None:
         problems.append("figures need --figures DIR or --out FILE (they go next to it)")
         return problems
-    if not problems:
+    if not problems and (args.map or args.figure7):
         from wetclutch_core.commands.args import existing_file_problems, output_file_problems
 
         for flag, path in figure_paths(args):
@@ -380,7 +380,7 @@ def output_problems(args: argparse.Namespace, flag: str, path: str | None,
 
     if path is None:
         return []
-    problems = output_file_problems(path, flag)
+    problems = output_file_problems(path, flag, writer="another sweep")
     if problems:
         return problems
     try:
