@@ -223,6 +223,7 @@ def test_item_4_sensitivity_refuses_existing_out_and_plot(tmp_path, capsys):
                  *SHORT]) == 2
     _, err = _out_err(capsys)
     assert f"--out {str(out)!r} exists" in err and f"--plot {str(plot)!r} exists" in err
+    assert "--force" in err
     assert out.read_text() == "mine\n" and plot.read_bytes() == b"mine"
 
 

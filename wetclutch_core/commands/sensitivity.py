@@ -58,7 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                      "(with --resume: compute only the runs missing from it)",
                      flag="--points-out")
     add_resume_argument(parser, "reuse the runs in --points-out")
-    add_force_argument(parser, "--points-out, --out or --plot")
+    add_force_argument(parser, "--points-out, --out or --plot (--resume rewrites --out and "
+                               "--plot from the completed study)")
     add_out_argument(parser, "indices.csv", "write the indices to CSV (the folder must exist)")
     parser.add_argument("--plot", metavar="bars.png", default=None,
                         help="bar chart of S1 and ST per factor and metric (.png, .pdf, .svg "
@@ -137,8 +138,9 @@ def validate(args: argparse.Namespace):
     problems += output_file_problems(args.out, "--out", ["csv"])
     problems += output_file_problems(args.plot, "--plot", figure_formats())
     problems += same_path_problems(out=args.out, plot=args.plot, points_out=args.points_out)
+    # --resume completes the same study: its indices and chart are rewritten from it
     problems += existing_file_problems((("--out", args.out), ("--plot", args.plot)),
-                                       args.force)
+                                       args.force or args.resume, "--force (or --resume)")
     raise_problems(problems, "wetclutch sensitivity")
     return factors, fixed_axes, fixed_params, params, metrics
 
