@@ -238,3 +238,139 @@ def test_item_4_a_fifo_given_as_out_is_refused_and_kept(tmp_path, capsys, comman
     import stat
 
     assert stat.S_ISFIFO(os.lstat(fifo).st_mode)
+
+
+# -- 5: a journal on a full disk --------------------------------------------------------------
+def test_item_5_a_journal_on_a_full_disk_stops_with_a_summary_naming_journal_and_resume(
+        tmp_path, capsys, monkeypatch):
+    import errno
+
+    import wetclutch_core.studies.sweep.store as store_module
+    from wetclutch_core.studies.sweep.store import journal_path, read_rows
+
+    out = tmp_path / "full.csv"
+    original = store_module.ResultStore._start_journal
+
+    class FillsUp:  # the journal's file: the disk is full after two rows
+        def __init__(self, fh):
+            self.fh, self.lines = fh, 0
+
+        def write(self, text):
+            self.lines += 1
+            if self.lines > 2:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return self.fh.write(text)
+
+        def flush(self):
+            self.fh.flush()
+
+        def close(self):
+            self.fh.close()
+
+    def start(self):
+        original(self)
+        self._journal = FillsUp(self._journal)
+
+    def no_space(*_a, **_k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(store_module.ResultStore, "_start_journal", start)
+    monkeypatch.setattr(store_module, "write_atomic", no_space)
+    command = ["sweep", "--rpm", "888:2488:6", "--out", str(out), *SHORT]
+    assert main(command) == 1
+    text, err = _out_err(capsys)
+    assert "point(s) over rpm" in text and "ok, 0 failed" in text  # the summary is printed
+    assert str(journal_path(out)) in err and "--resume" in err and "Traceback" not in err
+    assert "stopped after 3 of 6" in err and "2 of them are in the journal" in err
+    monkeypatch.undo()  # space again: --resume completes the file
+    assert main([*command, "--resume"]) == 0
+    rows, _ = read_rows(out)
+    assert sorted(r["point"] for r in rows) == list(range(6))
+
+
+# -- 6: signals, stale temporary files, lost workers, duplicate points ------------------------
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP"])
+def test_item_6_sigterm_and_sighup_to_the_parent_stop_the_sweep_in_order(tmp_path, signame):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from wetclutch_core.studies.sweep.store import journal_path, lock_path, read_rows
+
+    out = tmp_path / "t.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wetclutch_core.cli", "sweep", "--rpm", "888:2488:400",
+         "--out", str(out), "--t-end", "0.4", "--workers", "2", "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            journal = journal_path(out)
+            if journal.exists() and journal.read_text().count("\n") >= 3:
+                break
+            time.sleep(0.2)
+        proc.send_signal(getattr(signal, signame))  # the parent only, not its workers
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + getattr(signal, signame)
+    assert f"stopped by {signame}" in err and "--resume" in err
+    assert "Traceback" not in err and "BrokenPipe" not in err
+    assert not lock_path(out).exists()
+    rows, _ = read_rows(out)  # the final write happened
+    assert len(rows) >= 3
+
+
+def test_item_6_a_temporary_file_of_a_killed_checkpoint_is_removed_by_the_next_sweep(
+        tmp_path, capsys):
+    out = tmp_path / "k.csv"
+    assert main(["sweep", "--rpm", "888", "--out", str(out), *SHORT]) == 0
+    stale = tmp_path / ".k.csv.ab3_x9zq"  # what write_atomic's mkstemp leaves on kill -9
+    stale.write_text("half a checkpoint")
+    other = tmp_path / ".other.csv.ab3_x9zq"  # another file's: not ours to remove
+    other.write_text("x")
+    assert main(["sweep", "--rpm", "888,2488", "--out", str(out), "--resume", *SHORT]) == 0
+    assert not stale.exists() and other.exists()
+
+
+def _dies_once(marker: str, params):
+    """Unpickled in a worker: the first time it ends that worker (a kill from outside)."""
+    if not os.path.exists(marker):
+        Path(marker).write_text("killed once")
+        os._exit(9)
+    return params
+
+
+class DiesOnce:
+    def __init__(self, marker, params):
+        self.marker, self.params = marker, params
+
+    def __reduce__(self):
+        return (_dies_once, (str(self.marker), self.params))
+
+
+def test_item_6_a_point_whose_worker_was_killed_once_is_computed_again(tmp_path, params):
+    from wetclutch_core.studies.sweep.engine import LocalProcessBackend, PointTask
+
+    base = DiesOnce(tmp_path / "marker", params)
+    tasks = [PointTask(i, {"rpm": rpm}, base, 0.3) for i, rpm in enumerate((888.0, 2488.0))]
+    backend = LocalProcessBackend(1)
+    backend.start()
+    try:
+        rows = {row["point"]: row for row in backend.run(tasks)}
+    finally:
+        backend.close()
+    assert (tmp_path / "marker").exists()  # the worker was killed once
+    assert {p: r["status"] for p, r in rows.items()} == {0: "ok", 1: "ok"}
+
+
+def test_item_6_a_resumed_design_in_another_order_has_one_row_per_point(tmp_path, capsys):
+    from wetclutch_core.studies.sweep.store import read_rows
+
+    out = tmp_path / "o.csv"
+    assert main(["sweep", "--rpm", "888,2488", "--out", str(out), *SHORT]) == 0
+    assert main(["sweep", "--rpm", "2488,1688,888", "--out", str(out), "--resume",
+                 *SHORT]) == 0
+    rows, _ = read_rows(out)
+    assert {r["rpm"]: r["point"] for r in rows} == {2488.0: 0, 1688.0: 1, 888.0: 2}

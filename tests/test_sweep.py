@@ -212,8 +212,11 @@ def test_resume_computes_only_the_missing_points(tmp_path):
     rows, _ = read_rows(out)
     assert sorted(r["rpm"] for r in rows) == [888.0, 1688.0, 2488.0]
     kept = {r["rpm"]: r for r in rows}
-    for row in first.rows:  # untouched: same timing, same worker, same values
-        assert_rows_identical([row], [kept[row["rpm"]]])
+    # every row has the index of its point in the resumed design: none shared (issue 29.6)
+    assert [r["point"] for r in rows] == [0, 1, 2]
+    assert [kept[rpm]["point"] for rpm in (888.0, 1688.0, 2488.0)] == [0, 1, 2]
+    for row in first.rows:  # untouched but for the index: same timing, worker and values
+        assert_rows_identical([{**row, "point": None}], [{**kept[row["rpm"]], "point": None}])
         assert row["wall_time_s"] == kept[row["rpm"]]["wall_time_s"]
 
 

@@ -132,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         if not getattr(exc, "reported", False):  # a command may already have said what it kept
             print("wetclutch: interrupted", file=sys.stderr)
-        return 130
+        # SIGTERM / SIGHUP turned into an orderly stop (sweep): the shell's 128 + signal
+        return 128 + getattr(exc, "signum", 2)
     except BrokenPipeError:
         # the reader of stdout went away (`wetclutch params | head -1`): not an error;
         # stdout is pointed at /dev/null so that the interpreter's final flush stays quiet

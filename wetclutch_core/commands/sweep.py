@@ -214,12 +214,13 @@ def execute(points, args, params, out, resume=False, retry_failed=False) -> Swee
     except (ResultFileError, ParameterError) as exc:
         raise CliError(str(exc)) from None
     except SweepInterrupted as exc:
+        how = f"stopped by {exc.signal_name}" if exc.signal_name else "interrupted"
         if out is not None:
-            print(f"wetclutch: interrupted; {exc.kept} of {exc.total} point(s) are saved in "
+            print(f"wetclutch: {how}; {exc.kept} of {exc.total} point(s) are saved in "
                   f"{out}; run the same command with --resume to compute the other "
                   f"{exc.total - exc.kept}", file=sys.stderr)
         else:
-            print(f"wetclutch: interrupted after {exc.kept} of {exc.total} point(s); nothing "
+            print(f"wetclutch: {how} after {exc.kept} of {exc.total} point(s); nothing "
                   "was saved (no --out)", file=sys.stderr)
         exc.reported = True  # said what was kept: cli.main adds no second "interrupted"
         raise

@@ -14,8 +14,9 @@ Backends (``start()`` warms the workers up, ``submit``/``wait_any`` run tasks):
   a Dask ``LocalCluster`` for the default because it starts in about the time of the
   workers' imports, opens no ports and needs no extra package; ``spawn`` because the parent
   may hold threads (tqdm, Dask client) that ``fork`` would copy in an undefined state.  A
-  worker that dies (segfault, OOM kill) is replaced; the point it was computing is recorded
-  as ``worker_lost`` and its other points are computed by the others.
+  worker that dies (segfault, OOM kill, kill from outside) is replaced and its points are
+  computed again, the one it was computing first and alone; a point whose worker dies a
+  second time is recorded as ``worker_lost``.
 - ``dask_backend.DaskBackend``: a ``distributed.Client`` on a scheduler address (or a given
   client).  Workers must have this package installed; start them with one thread each
   (``dask worker ADDRESS --nthreads 1 --nworkers N``): the compiled solver holds the GIL.
@@ -253,10 +254,12 @@ class LocalProcessBackend:
     finishes*, so every finished point reaches the journal at once whatever the batch size.
     The parameter set, ``t_end`` and the solver options are sent once per worker (a
     *context*), not with every point.  A worker works through its points in the order they
-    were sent, so when one dies the first of its unfinished points is the one that killed it:
-    that point becomes a ``worker_lost`` row, its other points go back to the queue and a new
-    worker replaces it.  Workers ignore SIGINT (Ctrl-C reaches the whole process group):
-    the parent alone decides, and :meth:`close` with ``abort=True`` ends them at once.
+    were sent, so when one dies the first of its unfinished points is the one it was on: a
+    new worker replaces it and every unfinished point goes back to the queue, that one first
+    and alone in its batch (the worker may have been killed from outside); a point whose
+    worker dies a second time becomes a ``worker_lost`` row.  Workers ignore SIGINT (Ctrl-C
+    reaches the whole process group): the parent alone decides, and :meth:`close` with
+    ``abort=True`` ends them at once.
     """
 
     name = "local processes"
@@ -267,6 +270,9 @@ class LocalProcessBackend:
         self.workers = workers
         self._slots: list[_WorkerSlot] = []
         self._contexts: dict[tuple, int] = {}
+        #: points whose worker died once (retried once, alone), and those to send alone
+        self._suspects: set[int] = set()
+        self._alone: set[int] = set()
 
     def _spawn(self) -> _WorkerSlot:
         import multiprocessing
@@ -313,7 +319,11 @@ class LocalProcessBackend:
         size = max(1, min(MAX_BATCH, len(queue) // (4 * workers)))
         key = self._context_key(queue[0])
         batch = [queue.pop(0)]
-        while len(batch) < size and queue and self._context_key(queue[0]) == key:
+        if batch[0].index in self._alone:  # a retried point runs alone: if it kills its
+            self._alone.discard(batch[0].index)  # worker again, no other point is lost
+            size = 1
+        while (len(batch) < size and queue and self._context_key(queue[0]) == key
+               and queue[0].index not in self._alone):
             batch.append(queue.pop(0))
         if key not in slot.contexts:
             t = batch[0]
@@ -366,10 +376,17 @@ class LocalProcessBackend:
         slot.conn.close()
         index = self._slots.index(slot)
         self._slots[index] = self._spawn()  # warms up in the background, fed once ready
-        if lost:
+        if not lost:
+            return
+        first = lost[0]
+        if first.index in self._suspects:  # it killed a worker twice: record it
             queue[:0] = lost[1:]
-            yield lost_point_row(lost[0], "the worker process died while computing this "
-                                          "point (segfault, out of memory or killed)")
+            yield lost_point_row(first, "the worker process died twice while computing "
+                                        "this point (segfault, out of memory or killed)")
+        else:  # perhaps killed from outside: every lost point is computed again, this one
+            self._suspects.add(first.index)  # first, alone in its batch
+            queue[:0] = lost
+            self._alone.add(first.index)
 
     def map(self, fn, items: Iterable[Any]) -> list[Any]:
         """[fn(item) for item in items] on the warmed-up workers, results in input order.
@@ -441,7 +458,16 @@ class _WorkerSlot:
 
 
 def _worker_main(conn) -> None:
-    """Body of a local worker: warm up, then evaluate the points sent, one row per point."""
+    """Body of a local worker: warm up, then evaluate the points sent, one row per point.
+    A parent that went away (killed, or stopped by a signal) ends the worker quietly: no
+    BrokenPipeError traceback from every worker."""
+    try:
+        _serve(conn)
+    except (BrokenPipeError, ConnectionResetError, EOFError):
+        return
+
+
+def _serve(conn) -> None:
     warm_up()
     conn.send("ready")
     contexts: dict[int, tuple] = {}

@@ -143,7 +143,7 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
     from wetclutch_core.parameters import load_parameters
     from wetclutch_core.solver import SolverOptions
     from wetclutch_core.studies.sweep.engine import PointTask, make_backend
-    from wetclutch_core.studies.sweep.store import ResultStore, journal_path
+    from wetclutch_core.studies.sweep.store import JournalWriteError, ResultStore, journal_path
 
     base = params if params is not None else load_parameters()
     if params_name is None:
@@ -159,6 +159,10 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
     store = ResultStore(out, axes, cid, resume=resume, retry_failed=retry_failed,
                         checkpoint_s=checkpoint_s,
                         design_keys={point_key(p, axes) for p in full})
+    index_of: dict[tuple, int] = {}
+    for index, point in enumerate(full):
+        index_of.setdefault(point_key(point, axes), index)
+    store.renumber(index_of)  # kept rows take this design's indices: one row per point
     done = store.done_keys
     todo, queued = [], set()
     for index, point in enumerate(full):
@@ -178,7 +182,11 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
     bar = None
     write_error = None
     interrupted = False
+    journal_failed: JournalWriteError | None = None
+    # SIGTERM / SIGHUP stop the sweep as Ctrl-C does, until the final write below is done
+    stop_signals = contextlib.ExitStack()
     try:
+        stop_signals.enter_context(_signals_as_interrupt())
         if backend is not None:
             t0 = time.perf_counter()
             backend.start()
@@ -195,24 +203,40 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
                     if n_failed:
                         bar.set_postfix(failed=n_failed, refresh=False)
             compute = time.perf_counter() - t1
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as exc:
+        interrupted = exc
+    except JournalWriteError as exc:  # a full disk: stop as on Ctrl-C, say how to resume
+        journal_failed = exc
     finally:  # also on Ctrl-C or an error: every finished row reaches the result file
         with _sigint_ignored():  # a second Ctrl-C must not cut the final write short
             if bar is not None:
                 bar.close()
             if backend is not None:
-                backend.close(abort=sys.exc_info()[0] is not None or interrupted)
+                backend.close(abort=sys.exc_info()[0] is not None or bool(interrupted)
+                              or journal_failed is not None)
             try:
                 store.close()
             except OSError as exc:  # the rows are kept (here and in the journal)
-                write_error = (f"cannot write {str(out)!r}: {exc.strerror or exc}; the "
-                               f"{len(store.rows())} finished row(s) are in the journal "
+                kept = store.journaled
+                write_error = (f"cannot write {str(out)!r}: {exc.strerror or exc}; "
+                               f"{kept} finished row(s) are in the journal "
                                f"{str(journal_path(out))!r}: free some space and run the "
                                "same command with --resume")
+        stop_signals.close()
     rows = store.rows()
+    if journal_failed is not None:
+        where = (f"they are in {str(out)!r}" if write_error is None else
+                 f"{journal_failed.journaled} of them are in the journal "
+                 f"{str(journal_failed.path)!r}")
+        write_error = (f"cannot write the journal {str(journal_failed.path)!r}: "
+                       f"{journal_failed.strerror}; the sweep stopped after {len(rows)} of "
+                       f"{len(full)} point(s) ({where}): free some space and run the same "
+                       f"command with --resume to compute the rest"
+                       + (f" (and: {write_error})" if write_error else ""))
     if interrupted:
-        raise SweepInterrupted(len(rows), len(full), out)
+        raise SweepInterrupted(len(rows), len(full), out,
+                               getattr(interrupted, "signal_name", None),
+                               getattr(interrupted, "signum", 2))
     return SweepResult(rows=rows, axes=axes, points=full, n_computed=len(todo),
                        n_skipped=n_skipped, startup_time_s=startup, compute_time_s=compute,
                        backend=backend.name if backend else "none",
@@ -222,27 +246,74 @@ def run_sweep(points: Sequence[Mapping[str, Any]], workers: int | None = None,
 
 
 class SweepInterrupted(KeyboardInterrupt):
-    """Ctrl-C during a sweep, after every finished row was saved: ``kept`` of ``total``."""
+    """Ctrl-C (or SIGTERM / SIGHUP: ``signal_name``) during a sweep, after every finished
+    row was saved: ``kept`` of ``total``."""
 
-    def __init__(self, kept: int, total: int, out) -> None:
+    def __init__(self, kept: int, total: int, out, signal_name: str | None = None,
+                 signum: int = 2) -> None:
         super().__init__(f"{kept} of {total} point(s) kept")
         self.kept, self.total, self.out = kept, total, out
+        self.signal_name, self.signum = signal_name, signum
+
+
+class StopSignal(KeyboardInterrupt):
+    """SIGTERM or SIGHUP during a sweep: handled as Ctrl-C (final write, lock released, a
+    message), then the process exits with 128 + ``signum``."""
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        super().__init__(signal.Signals(signum).name)
+        self.signum, self.signal_name = signum, signal.Signals(signum).name
+
+
+#: the signals a sweep turns into an orderly stop (SIGINT is Python's KeyboardInterrupt)
+STOP_SIGNALS = ("SIGTERM", "SIGHUP")
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
-    """SIGINT ignored inside the block (main thread only; elsewhere a no-op)."""
+def _signals_as_interrupt():
+    """SIGTERM and SIGHUP raise :class:`StopSignal` inside the block, so that they save the
+    finished rows and release the lock as Ctrl-C does (main thread only)."""
     import signal
     import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def stop(signum, _frame):
+        raise StopSignal(signum)
+
+    previous = {}
+    for name in STOP_SIGNALS:
+        number = getattr(signal, name, None)
+        if number is not None and signal.getsignal(number) is not signal.SIG_IGN:
+            previous[number] = signal.signal(number, stop)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT, SIGTERM and SIGHUP ignored inside the block (main thread only; elsewhere a
+    no-op): a second signal must not cut the final write short."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    numbers = [signal.SIGINT] + [getattr(signal, n) for n in STOP_SIGNALS if hasattr(signal, n)]
+    previous = {n: signal.signal(n, signal.SIG_IGN) for n in numbers}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 def _progress_bar(total: int, enabled: bool, backend):

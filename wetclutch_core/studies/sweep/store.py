@@ -391,6 +391,27 @@ def _not_a_row(row: Any) -> str:
 
 
 # ---------------------------------------------------------------------------------------
+class JournalWriteError(OSError):
+    """The journal could not take a finished row (a full disk ...): the sweep stops, as on
+    Ctrl-C, and says how to resume.  ``journaled``: the rows the journal holds."""
+
+    def __init__(self, path: Path, cause: OSError, journaled: int) -> None:
+        super().__init__(cause.errno, cause.strerror or str(cause))
+        self.path, self.cause, self.journaled = path, cause, journaled
+
+
+def stale_temporary_files(path: str | os.PathLike) -> list[Path]:
+    """Temporary files an atomic write of ``path`` left behind when killed (kill -9 during a
+    checkpoint): ``.<name>.XXXXXXXX`` in its folder (:func:`wetclutch_core.io.write_atomic`)."""
+    path = Path(path)
+    pattern = re.compile(rf"^\.{re.escape(path.name)}\.[a-z0-9_]{{8}}$")
+    try:
+        return [p for p in path.parent.iterdir() if pattern.match(p.name) and p.is_file()
+                and not p.is_symlink()]
+    except OSError:
+        return []
+
+
 class ResultStore:
     """Rows of one sweep: the ones kept from a previous run (resume) and the new ones."""
 
@@ -411,7 +432,12 @@ class ResultStore:
             return
         output_format(self.path)
         self._lock: ResultLock | None = ResultLock(self.path)
+        self.journaled = 0  # rows the journal holds (written and flushed)
         try:
+            # a checkpoint of a killed run may have left its temporary file: with the lock
+            # held no other sweep is writing this file, so any such file is stale
+            for stale in stale_temporary_files(self.path):
+                stale.unlink(missing_ok=True)
             if resume:
                 self._load_previous(retry_failed, design_keys)
             self._start_journal()
@@ -467,6 +493,7 @@ class ResultStore:
         for row in self._rows.values():
             self._journal.write(json.dumps(row) + "\n")
         self._journal.flush()
+        self.journaled = len(self._rows)
 
     # -- rows ---------------------------------------------------------------------------
     @property
@@ -477,10 +504,26 @@ class ResultStore:
         """Record one finished point: journal line now, result file at the next checkpoint."""
         self._rows[point_key(row, self.axes)] = row
         if self._journal is not None:
-            self._journal.write(json.dumps(row) + "\n")
-            self._journal.flush()
+            try:
+                self._journal.write(json.dumps(row) + "\n")
+                self._journal.flush()
+            except OSError as exc:  # a full disk: stop here, keep what the journal holds
+                import contextlib
+
+                with contextlib.suppress(OSError):
+                    self._journal.close()
+                self._journal = None
+                raise JournalWriteError(journal_path(self.path), exc, self.journaled) from exc
+            self.journaled += 1
             if time.monotonic() - self._last_write > self.checkpoint_s:
                 self.write()
+
+    def renumber(self, index_of: dict[tuple, int]) -> None:
+        """Give every kept row the ``point`` index of its key in this design (a resumed
+        design may list the same points in another order: no two rows share a ``point``)."""
+        for key, row in self._rows.items():
+            if key in index_of:
+                row["point"] = index_of[key]
 
     def rows(self) -> list[dict]:
         """Every row, sorted by point index (then by axis values)."""
