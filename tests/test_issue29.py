@@ -4,6 +4,7 @@ Each test is named after the item of the issue it pins (``item_N``)."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -374,3 +375,25 @@ def test_item_6_a_resumed_design_in_another_order_has_one_row_per_point(tmp_path
                  *SHORT]) == 0
     rows, _ = read_rows(out)
     assert {r["rpm"]: r["point"] for r in rows} == {2488.0: 0, 1688.0: 1, 888.0: 2}
+
+
+# -- 7: Ctrl-C while simulate writes its series -----------------------------------------------
+@pytest.mark.parametrize("as_json", [False, True])
+def test_item_7_ctrl_c_during_the_write_still_prints_the_metrics(tmp_path, capsys,
+                                                                monkeypatch, as_json):
+    import wetclutch_core.commands.simulate as simulate_command
+
+    def interrupted(*_a, **_k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(simulate_command, "write_series", interrupted)
+    out = tmp_path / "big.csv"
+    assert main(["simulate", "--t-end", "0.5", "--out", str(out),
+                 *(["--json"] if as_json else [])]) == 130
+    text, err = _out_err(capsys)
+    if as_json:
+        assert json.loads(text)["simulated_time_s"] == pytest.approx(0.5)
+    else:
+        assert "engagement time" in text and "NOT written" in text
+    assert "interrupted while writing" in err and err.count("interrupted") == 1
+    assert not out.exists()

@@ -165,7 +165,13 @@ def run(args: argparse.Namespace) -> int:
     metrics = compute_metrics(result)
     # a result that cannot be written (full disk, ...) is named after the metrics are out:
     # the run's numbers are never lost with the file
-    failed = write_outputs(result, args)
+    interrupted = None
+    try:
+        failed = write_outputs(result, args)
+    except KeyboardInterrupt as exc:  # Ctrl-C while a long series is written: the finished
+        interrupted = exc  # run's metrics are still printed; the file is not replaced
+        failed = {flag: f"{flag} {path!r}: interrupted while writing; not written"
+                  for flag, path in (("--out", args.out), ("--plot", args.plot)) if path}
     summary = {
         **metrics.as_dict(),
         # the operating point under the names of its flags (interface.INPUTS' display names)
@@ -184,6 +190,9 @@ def run(args: argparse.Namespace) -> int:
         print_metrics(args, params, scenario, result, metrics, summary, failed)
     for text in failed.values():
         print(f"wetclutch: error: {text}", file=sys.stderr)
+    if interrupted is not None:
+        interrupted.reported = True  # said what was not written: no second "interrupted"
+        raise interrupted
     return 1 if failed else 0
 
 
