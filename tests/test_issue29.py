@@ -397,3 +397,34 @@ def test_item_7_ctrl_c_during_the_write_still_prints_the_metrics(tmp_path, capsy
         assert "engagement time" in text and "NOT written" in text
     assert "interrupted while writing" in err and err.count("interrupted") == 1
     assert not out.exists()
+
+
+# -- 13: JSON that is JSON, and says what the text says ----------------------------------------
+def test_item_13_json_safe_reaches_into_lists_and_tuples():
+    from wetclutch_core.commands.args import json_safe
+
+    data = {"locked_window_s": [math.nan, 0.01], "pair": (math.inf, 1.0), "n": [[math.nan]]}
+    text = json.dumps(json_safe(data), allow_nan=False)
+    assert json.loads(text) == {"locked_window_s": [None, 0.01], "pair": [None, 1.0],
+                                "n": [[None]]}
+
+
+def test_item_13_simulate_json_has_no_u_gd_after_a_separation_that_never_was(capsys):
+    assert main(["simulate", "--rpm", "0", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["gap_deviation_coefficient"] is None
+    assert data["gap_deviation_coefficient_pairs"] is None
+    assert main(["simulate", "--rpm", "0"]) == 0
+    assert "U_gd after separation not reached" in capsys.readouterr().out
+
+
+# -- 22 (part): --json names the parameter set -------------------------------------------------
+def test_item_22_json_names_the_parameter_set(capsys):
+    from wetclutch_core.parameters import default_parameter_set_name
+
+    assert main(["simulate", "--t-end", "0.3", "--json", "--set", "k_s=3e5"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["parameter_set"] == default_parameter_set_name()
+    assert data["overrides"] == ["k_s=3e5"]
+    assert main(["sweep", "--rpm", "888", "--json", "--params", "paper_table1", *SHORT]) == 0
+    assert json.loads(capsys.readouterr().out)["parameter_set"] == "paper_table1"

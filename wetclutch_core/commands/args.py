@@ -512,9 +512,12 @@ def params_label(args: argparse.Namespace) -> str:
 
 
 def json_safe(obj):
-    """JSON has no NaN: not-reached metrics become null."""
+    """JSON has no NaN or infinity: not-reached metrics become null, also inside lists and
+    tuples (``"locked_window_s": [null, 0.01]``)."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
         return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
     return obj

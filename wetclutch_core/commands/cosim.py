@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     failed = failed_acceptance(report)
     if args.json:
-        print(json.dumps(json_safe(report), indent=2))
+        print(json.dumps(json_safe(report), indent=2, allow_nan=False))
     else:
         print_report(report)
     if failed:

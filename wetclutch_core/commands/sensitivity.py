@@ -174,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
         "points_out": args.points_out,
     }
     if args.json:
-        print(json.dumps(json_safe(summary)))
+        print(json.dumps(json_safe(summary), allow_nan=False))
     else:
         print_summary(summary)
     return 0 if indices else 1

@@ -174,6 +174,9 @@ def run(args: argparse.Namespace) -> int:
                   for flag, path in (("--out", args.out), ("--plot", args.plot)) if path}
     summary = {
         **metrics.as_dict(),
+        **unreached_after_separation(result, scenario, metrics),
+        # the set by name (--params or the default) and the --set overrides applied to it
+        "parameter_set": parameter_set_name(args), "overrides": list(args.set),
         # the operating point under the names of its flags (interface.INPUTS' display names)
         **scenario.meta,
         "simulated_time_s": float(result.times[-1]),
@@ -185,7 +188,8 @@ def run(args: argparse.Namespace) -> int:
         **result.counters,
     }
     if args.json:
-        print(json.dumps(json_safe({**summary, "write_errors": failed} if failed else summary)))
+        data = {**summary, "write_errors": failed} if failed else summary
+        print(json.dumps(json_safe(data), allow_nan=False))
     else:
         print_metrics(args, params, scenario, result, metrics, summary, failed)
     for text in failed.values():
@@ -218,6 +222,22 @@ def write_outputs(result, args: argparse.Namespace) -> dict[str, str]:
     return failed
 
 
+def parameter_set_name(args: argparse.Namespace) -> str:
+    """The set's name as given to --params (a name or a file), else the default set's."""
+    from wetclutch_core.parameters import default_parameter_set_name
+
+    return args.params or default_parameter_set_name()
+
+
+def unreached_after_separation(result, scenario, metrics) -> dict:
+    """The U_gd values that do not exist: after the release of a clutch that never engaged
+    there is no separation (the text says "not reached"; --json gives null)."""
+    released = result.times[-1] > scenario.release_time
+    if released and not math.isfinite(metrics.engagement_time_s):
+        return {"gap_deviation_coefficient": None, "gap_deviation_coefficient_pairs": None}
+    return {}
+
+
 def print_metrics(args, params, scenario, result, metrics, summary: dict,
                   failed: dict[str, str]) -> None:
     """The metrics as text; a metric the run never reached says "not reached"."""
@@ -226,7 +246,7 @@ def print_metrics(args, params, scenario, result, metrics, summary: dict,
     print(f"  engagement time      {_fmt(metrics, 'engagement_time_s', ' s')}")
     print(f"  disengagement time   {_fmt(metrics, 'disengagement_time_s', ' s')}")
     released = result.times[-1] > scenario.release_time
-    if released and not engaged:
+    if unreached_after_separation(result, scenario, metrics):
         # no engagement, so no separation after one: U_gd "after separation" does not exist
         print("  U_gd after separation not reached (the clutch never engaged)")
     else:

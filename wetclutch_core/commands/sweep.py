@@ -459,10 +459,13 @@ def run(args: argparse.Namespace) -> int:
     failed: list[str] = [result.write_error] if result.write_error else []
     figures = draw_figures(args, result, failed)
     summary = sweep_summary(result, figures)
+    from wetclutch_core.commands.simulate import parameter_set_name
+
+    summary["parameter_set"] = parameter_set_name(args)
     if failed:
         summary["write_errors"] = failed
     if args.json:
-        print(json.dumps(json_safe(summary)))
+        print(json.dumps(json_safe(summary), allow_nan=False))
     else:
         print_summary(summary)
     for text in failed:
