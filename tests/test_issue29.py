@@ -428,3 +428,24 @@ def test_item_22_json_names_the_parameter_set(capsys):
     assert data["overrides"] == ["k_s=3e5"]
     assert main(["sweep", "--rpm", "888", "--json", "--params", "paper_table1", *SHORT]) == 0
     assert json.loads(capsys.readouterr().out)["parameter_set"] == "paper_table1"
+
+
+# -- 10: a dry run counts a long grid axis -----------------------------------------------------
+def test_item_10_dry_run_counts_a_long_grid_axis_without_generating_it(capsys):
+    import time
+    import tracemalloc
+
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    try:
+        assert main(["sweep", "--dry-run", "--json", "--rpm", "888:2488:100000000",
+                     "--max-points", "1000000000"]) == 0
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert json.loads(capsys.readouterr().out)["points"] == 100_000_000
+    assert peak < 100e6 and time.perf_counter() - t0 < 30  # 1e8 floats would be gigabytes
+    # a grid of a long range and a list
+    assert main(["sweep", "--dry-run", "--rpm", "888:2488:2000000", "--set", "k_s=2e5,3e5",
+                 "--max-points", "1000000000"]) == 0
+    assert "4000000 point(s)" in capsys.readouterr().out

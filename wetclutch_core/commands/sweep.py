@@ -98,7 +98,7 @@ def collect_axis_specs(args: argparse.Namespace) -> tuple[dict, list[str]]:
         text = getattr(args, name)
         if text is None:
             continue
-        spec, bad = parse_axis_spec(name, text, _max_points(args))
+        spec, bad = parse_axis_spec(name, text, _max_points(args), _count_only(args))
         problems += [f"{flag}: {p}" for p in bad]
         if spec is not None:
             specs[name] = spec
@@ -114,11 +114,16 @@ def collect_axis_specs(args: argparse.Namespace) -> tuple[dict, list[str]]:
         if name in specs:
             problems.append(f"--set {name}: given twice")
             continue
-        spec, bad = parse_axis_spec(name, spec_text, _max_points(args))
+        spec, bad = parse_axis_spec(name, spec_text, _max_points(args), _count_only(args))
         problems += [f"--set {p}" for p in bad]
         if spec is not None:
             specs[name] = spec
     return specs, problems
+
+
+def _count_only(args: argparse.Namespace) -> bool:
+    """A dry run counts long ranges instead of generating them (design.CountedValues)."""
+    return getattr(args, "dry_run", False) is True
 
 
 def _max_points(args: argparse.Namespace) -> int:

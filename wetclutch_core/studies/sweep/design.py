@@ -150,6 +150,28 @@ class AxisSpec:
     span: tuple[float, float] | None = None  # start:stop without a count (hypercube range)
 
 
+#: a counted range longer than this is counted, not generated, when only its size is needed
+#: (``sweep --dry-run``): 1e6 values are 8 MB; 1e8 would be 5 GB of Python floats
+COUNT_ONLY_ABOVE = 1_000_000
+
+
+class CountedValues(Sequence):
+    """The values of an axis whose counted ranges are too long to generate for a count
+    (``--dry-run``): its length and first value without the values themselves.  Values
+    shared by two of its ranges or lists are counted twice (exact for a single range)."""
+
+    def __init__(self, first: Any, count: int) -> None:
+        self.first, self.count = first, count
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __getitem__(self, index):
+        if index in (0, -self.count) and self.count:
+            return self.first
+        raise IndexError("the values of a counted axis are not generated (--dry-run)")
+
+
 def _parse_number(name: str, text: str, kind: str) -> tuple[Any, list[str]]:
     if kind == "str":
         return text, []
@@ -164,14 +186,16 @@ def _parse_number(name: str, text: str, kind: str) -> tuple[Any, list[str]]:
     return value, []
 
 
-def parse_axis_spec(name: str, text: str,
-                    max_values: int = 100_000) -> tuple[AxisSpec | None, list[str]]:
+def parse_axis_spec(name: str, text: str, max_values: int = 100_000,
+                    count_only: bool = False) -> tuple[AxisSpec | None, list[str]]:
     """Parse ``888,1688,2488`` / ``1.3:1.7:5`` / ``888:2488`` for axis ``name``.
 
     Returns the spec and a list of problems (spec is None when there are problems).  Values
     are checked against the axis' metadata and, for operating conditions, the model's input
     envelope (``interface``); duplicates are dropped (first kept).  A
-    count above ``max_values`` is refused before any value is generated.
+    count above ``max_values`` is refused before any value is generated.  ``count_only``
+    (a dry run): ranges longer than :data:`COUNT_ONLY_ABOVE` are counted, not generated, and
+    the spec's values are a :class:`CountedValues`.
     """
     kind = axis_kind(name) if name in axis_names() else None
     if kind is None:
@@ -179,6 +203,8 @@ def parse_axis_spec(name: str, text: str,
     items = [s.strip() for s in text.split(",")]
     problems: list[str] = []
     values: list[Any] = []
+    counted = 0  # values of ranges counted, not generated (count_only)
+    first_counted = None
     span = None
     if any(not s for s in items):
         return None, [f"{name}={text!r}: empty item; expected a,b,c or start:stop:count"]
@@ -227,6 +253,10 @@ def parse_axis_spec(name: str, text: str,
             problems.append(f"{name}={item!r}: {count} values is more than the design "
                             f"allows ({max_values}; raise it with --max-points)")
             continue
+        if count_only and count > COUNT_ONLY_ABOVE:  # its ends are checked above
+            counted += count
+            first_counted = clean_float(start) if first_counted is None else first_counted
+            continue
         values += [clean_float(v) for v in np.linspace(start, stop, count)]
     checked = list(values) + (list(span) if span else [])
     for value in checked:
@@ -236,6 +266,9 @@ def parse_axis_spec(name: str, text: str,
     unique: dict[Any, Any] = {}
     for value in values:
         unique.setdefault(value if isinstance(value, str) else clean_float(value), value)
+    if counted:
+        first = next(iter(unique.values())) if unique else first_counted
+        return AxisSpec(name, CountedValues(first, len(unique) + counted), span), []
     return AxisSpec(name, tuple(unique.values()), span), []
 
 
