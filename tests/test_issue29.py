@@ -449,3 +449,94 @@ def test_item_10_dry_run_counts_a_long_grid_axis_without_generating_it(capsys):
     assert main(["sweep", "--dry-run", "--rpm", "888:2488:2000000", "--set", "k_s=2e5,3e5",
                  "--max-points", "1000000000"]) == 0
     assert "4000000 point(s)" in capsys.readouterr().out
+
+
+# -- 12: messages instead of tracebacks -------------------------------------------------------
+@pytest.mark.parametrize("argv, flag", [
+    (["simulate", "--t-end", "5e-324"], "--t-end"),
+    (["sweep", "--rpm", "888", "--t-end", "1e-300", "--dry-run"], "--t-end"),
+    (["simulate", "--t-end", "0.3", "--max-steps", "99999999999999999999999"], "--max-steps"),
+    (["sweep", "--rpm", "888", "--max-steps", "99999999999999999999999", *SHORT],
+     "--max-steps"),
+])
+def test_item_12_extreme_numbers_are_refused_with_the_allowed_range(capsys, argv, flag):
+    assert main(argv) == 2
+    _, err = _out_err(capsys)
+    assert flag in err and ("at most" in err or ">= 1e-06" in err) and "Traceback" not in err
+
+
+def _series(tmp_path, capsys) -> Path:
+    out = tmp_path / "run.csv"
+    assert main(["simulate", "--t-end", "0.5", "--out", str(out)]) == 0
+    capsys.readouterr()
+    return out
+
+
+def test_item_12_plot_of_parquet_with_list_and_struct_columns(tmp_path, capsys):
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+
+    table = pa.table({"time": [0.0, 1.0], "torque": [1.0, 2.0], "tags": [[1, 2], [3]],
+                      "meta": [{"a": 1}, {"a": 2}]})
+    path = tmp_path / "odd.parquet"
+    pq.write_table(table, path)
+    assert main(["plot", str(path), "--columns", "torque", "--out",
+                 str(tmp_path / "a.png")]) == 0
+    assert main(["plot", str(path), "--columns", "tags", "--out",
+                 str(tmp_path / "b.png")]) == 2
+    _, err = _out_err(capsys)
+    assert "tags" in err and "numeric columns" in err and "Traceback" not in err
+
+
+def test_item_12_plot_refuses_thousands_of_columns_before_reading(tmp_path, capsys):
+    names = ",".join(f"c{i}" for i in range(4000))
+    assert main(["plot", str(tmp_path / "none.csv"), "--columns", names]) == 2
+    _, err = _out_err(capsys)
+    assert "4000 names" in err and "24 panels" in err and len(err) < 2000
+
+
+# -- 19: plot reads fmpy's CSV and draws --columns in Figure 3's units ------------------------
+def test_item_19_plot_reads_fmpys_csv_with_booleans(tmp_path, capsys):
+    import numpy as np
+    from fmpy.util import write_csv
+
+    n = 5
+    data = np.zeros(n, dtype=[("time", float), ("omega_out", float), ("gap[1]", float),
+                              ("engaged", bool)])
+    data["time"] = np.linspace(0, 1, n)
+    data["omega_out"] = 100.0
+    data["gap[1]"] = 1e-4
+    data["engaged"] = [False, False, True, True, True]
+    path = tmp_path / "fmpy.csv"
+    write_csv(path, data)
+    assert '"engaged"' in path.read_text() and "False" in path.read_text()
+    assert main(["plot", str(path), "--columns", "engaged,omega_out,gap[1]", "--out",
+                 str(tmp_path / "f.png")]) == 0
+    from wetclutch_core.commands.plot import SeriesFile
+
+    series = SeriesFile(path)
+    assert list(series.series["engaged"]) == [0, 0, 1, 1, 1]
+    assert series.units["omega_out"] == "rad/s" and series.units["gap[1]"] == "m"
+
+
+def test_item_19_columns_are_drawn_in_the_display_units_of_figure_3(tmp_path, capsys,
+                                                                   monkeypatch):
+    import wetclutch_core.commands.plot as plot_command
+
+    path = _series(tmp_path, capsys)
+    drawn = {}
+    real = plot_command.display_series
+
+    def spy(values, unit):
+        shown, shown_unit = real(values, unit)
+        drawn[unit] = (values, shown, shown_unit)
+        return shown, shown_unit
+
+    monkeypatch.setattr(plot_command, "display_series", spy)
+    assert main(["plot", str(path), "--columns", "omega_out,gap[1],torque", "--out",
+                 str(tmp_path / "c.png")]) == 0
+    values, shown, unit = drawn["m"]
+    assert unit == "mm" and shown == pytest.approx(values * 1e3)
+    values, shown, unit = drawn["rad/s"]
+    assert unit == "rpm" and shown == pytest.approx(values * 30 / math.pi)
+    assert drawn["N*m"][2] == "N*m"

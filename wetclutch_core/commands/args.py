@@ -44,8 +44,9 @@ def _float_type(check, requirement: str):
     return parse
 
 
-def count_type(minimum: int):
-    """An argparse type: a count written in digits (``400``, not ``4e2`` or ``400.0``)."""
+def count_type(minimum: int, maximum: int | None = None):
+    """An argparse type: a count written in digits (``400``, not ``4e2`` or ``400.0``),
+    ``minimum`` .. ``maximum`` (none: any size)."""
 
     def parse(text: str) -> int | InvalidValue:
         if not re.fullmatch(r"\s*\+?\d+\s*", text):
@@ -54,9 +55,20 @@ def count_type(minimum: int):
         value = int(text)
         if value < minimum:
             return InvalidValue(text, f"must be >= {minimum}")
+        if maximum is not None and value > maximum:
+            return InvalidValue(text, f"must be at most {maximum}")
         return value
 
     return parse
+
+
+#: the largest --max-steps: the compiled solver counts steps in 64-bit integers, and 1e12
+#: steps are weeks of computing
+MAX_STEPS_LIMIT = 10**12
+
+#: the shortest --t-end [s]: below a microsecond the paper's schedule has no resolvable
+#: step (and 5e-324 s divides by zero in its ramps)
+MIN_T_END_S = 1e-6
 
 
 #: the seeds numpy's and scipy's generators accept
@@ -75,6 +87,8 @@ def seed_type(text: str) -> int | InvalidValue:
 positive_float = _float_type(lambda v: v > 0, "a finite number > 0")
 #: argparse type: a finite number >= 0
 nonnegative_float = _float_type(lambda v: v >= 0, "a finite number >= 0")
+#: argparse type: a simulated time [s], finite and at least MIN_T_END_S
+t_end_type = _float_type(lambda v: v >= MIN_T_END_S, f"a finite number >= {MIN_T_END_S:g} s")
 
 
 def input_type(var):
@@ -208,13 +222,14 @@ def add_solver_arguments(parser: argparse.ArgumentParser, per_point: bool = Fals
     else:
         text = ("step budget of the run (default 5000000); a --t-end that needs more is "
                 "refused before the run")
-    parser.add_argument("--max-steps", type=count_type(1), default=None, help=text)
+    parser.add_argument("--max-steps", type=count_type(1, MAX_STEPS_LIMIT), default=None,
+                        help=text)
 
 
 def add_t_end_argument(parser: argparse.ArgumentParser, default: float | None,
                        help: str) -> None:
     """--t-end SECONDS."""
-    parser.add_argument("--t-end", type=positive_float, default=default, help=help)
+    parser.add_argument("--t-end", type=t_end_type, default=default, help=help)
 
 
 def add_progress_argument(parser: argparse.ArgumentParser, help: str = "no progress bar") -> None:
@@ -281,7 +296,7 @@ def add_operating_point_arguments(parser: argparse.ArgumentParser,
                             default=None, dest=var.display_name,
                             help=f"{var.display_help} (default: the set's "
                                  f"{var.nominal_field}{accepted})")
-    parser.add_argument("--t-end", type=positive_float, default=PAPER_T_END,
+    parser.add_argument("--t-end", type=t_end_type, default=PAPER_T_END,
                         help=f"simulated time [s] (default: {PAPER_T_END:g})")
 
 

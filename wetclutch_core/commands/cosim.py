@@ -43,7 +43,7 @@ def failed_acceptance(report: dict) -> list[str]:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``wetclutch cosim``."""
-    from wetclutch_core.commands.args import positive_float
+    from wetclutch_core.commands.args import positive_float, t_end_type
 
     parser.add_argument("--ssp", type=Path, default=DEFAULT_SSP,
                         help=f"SSP package (default: {DEFAULT_SSP}, built by build_fmu.py)")
@@ -52,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"{SUPPORTED_STEPS_S[0]:g}..{SUPPORTED_STEPS_S[1]:g} s)")
     parser.add_argument("--method", choices=METHODS, default=None,
                         help="coupling method (default: the ssd's, gauss-seidel)")
-    parser.add_argument("--t-end", type=positive_float, default=None,
+    parser.add_argument("--t-end", type=t_end_type, default=None,
                         help="stop time [s] (default: the ssd's DefaultExperiment, 4 s)")
     parser.add_argument("--parameter-set", default=None, metavar="NAME",
                         help="another parameter set of the package instead of the ssd's "
