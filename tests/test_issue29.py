@@ -540,3 +540,17 @@ def test_item_19_columns_are_drawn_in_the_display_units_of_figure_3(tmp_path, ca
     values, shown, unit = drawn["rad/s"]
     assert unit == "rpm" and shown == pytest.approx(values * 30 / math.pi)
     assert drawn["N*m"][2] == "N*m"
+
+
+@pytest.mark.parametrize("text", ["{not json", "42", '{"variant": "x"}',
+                                  '{"variant": "x", "mechanisms": [], "fit": {}, '
+                                  '"assessment": {}}'])
+def test_item_12_discriminate_records_only_names_a_malformed_record(tmp_path, capsys, text):
+    import shutil
+
+    folder = tmp_path / "disc"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "docs" / "discrimination", folder)
+    (folder / "broken.json").write_text(text)
+    assert main(["discriminate", "--records-only", "--out", str(folder)]) == 2
+    _, err = _out_err(capsys)
+    assert "broken.json" in err and "Traceback" not in err

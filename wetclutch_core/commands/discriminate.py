@@ -211,8 +211,11 @@ def run(args: argparse.Namespace) -> int:
                   f"{study.retire_records(out_dir, args.retire)}")
         except ValueError as exc:
             raise CliError(f"--retire: {exc}") from None
-    previous = {r["variant"]: r for r in study.load_records(out_dir)} if args.assess_only \
-        else {}
+    try:
+        previous = {r["variant"]: r for r in study.load_records(out_dir)} \
+            if args.assess_only else {}
+    except study.RecordError as exc:
+        raise CliError(str(exc)) from None
     if args.assess_only and not all(n in previous for n in names):
         raise CliError(f"--assess-only: no fitted record in {out_dir} for "
                        + ", ".join(n for n in names if n not in previous))
@@ -244,7 +247,10 @@ def run(args: argparse.Namespace) -> int:
             backend.close()
     if args.leave_one_out:
         return 0
-    return _write_outputs(args, out_dir, base)
+    try:
+        return _write_outputs(args, out_dir, base)
+    except study.RecordError as exc:
+        raise CliError(str(exc)) from None
 
 
 def _fit(args, variant, base, settings, map_fn, start, start_name):

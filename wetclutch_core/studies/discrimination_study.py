@@ -280,13 +280,58 @@ def write_record(record: dict[str, Any], out_dir: Path) -> Path:
     return path
 
 
+class RecordError(ValueError):
+    """A file among the records that is not a record of ``wetclutch discriminate`` (the
+    message names the file and what is wrong with it)."""
+
+
+#: the fields of a record that its readers (summary.csv, the report) use
+RECORD_FIELDS = {"variant": str, "mechanisms": (list, str), "fit": dict, "assessment": dict}
+FIT_FIELDS = ("cost", "evaluations", "wall_time_s")
+ASSESSMENT_FIELDS = ("targets_met", "targets", "behaviours_nominal", "disengagement_order",
+                     "table2", "table3", "trends")
+
+
+def record_problem(rec: Any) -> str:
+    """Why ``rec`` (a decoded record file) is not a record; empty if it is one."""
+    if not isinstance(rec, dict):
+        return f"holds {type(rec).__name__}, not a JSON object"
+    for key, kind in RECORD_FIELDS.items():
+        if not isinstance(rec.get(key), kind):
+            return f"has no {key!r} of the right type"
+    missing = ([f"fit.{k}" for k in FIT_FIELDS if k not in rec["fit"]]
+               + [f"assessment.{k}" for k in ASSESSMENT_FIELDS if k not in rec["assessment"]])
+    if missing:
+        return "lacks " + ", ".join(missing)
+    a = rec["assessment"]
+    for part in ("table2", "table3"):
+        if not isinstance(a[part], list) or not all(
+                isinstance(r, dict) and all(k in r for k in ("rpm", "pressure_MPa", "t_e",
+                                                             "t_d", "U_gd", "U_gd_pairs"))
+                for r in a[part]):
+            return f"has a malformed assessment.{part}"
+    if not isinstance(a["trends"], dict) or not isinstance(a["behaviours_nominal"], dict):
+        return "has a malformed assessment.trends or assessment.behaviours_nominal"
+    return ""
+
+
 def load_records(out_dir: Path) -> list[dict[str, Any]]:
     """Every variant record in ``out_dir`` (not the search history), in the order of the
-    variants file, then any others."""
+    variants file, then any others.  A file that is not a record raises RecordError."""
     # the leave-one-out studies (fitting.write_leave_one_out) sit beside the records
-    recs = {p.stem: json.loads(p.read_text(encoding="utf-8"))
-            for p in sorted(Path(out_dir).glob("*.json"))
-            if p.stem != "history" and not p.stem.startswith("leave_one_out_")}
+    recs = {}
+    for p in sorted(Path(out_dir).glob("*.json")):
+        if p.stem == "history" or p.stem.startswith("leave_one_out_"):
+            continue
+        try:
+            rec = json.loads(p.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise RecordError(f"{str(p)!r} cannot be read as JSON: {exc}") from None
+        why = record_problem(rec)
+        if why:
+            raise RecordError(f"{str(p)!r} {why}: not a `wetclutch discriminate` record "
+                              "(move it out of the folder, or refit that variant)")
+        recs[p.stem] = rec
     names = load_variants()
     order = [n for n in names if n in recs] + [n for n in recs if n not in names]
     return [recs[n] for n in order]
