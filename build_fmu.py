@@ -658,6 +658,13 @@ def build_all(out_dir: Path = DEFAULT_OUT, steps=None,
     return artefacts, problems
 
 
+def missing_fmu_extra() -> list[str]:
+    """The modules of the ``[fmu]`` extra (fmpy, lxml) that are not installed."""
+    import importlib.util
+
+    return [name for name in ("fmpy", "lxml") if importlib.util.find_spec(name) is None]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -670,6 +677,11 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"regenerate the variable table of {DOCS_FMU.relative_to(ROOT)} "
                              "(no build, unless --update-reference is also given)")
     args = parser.parse_args(argv)
+    missing = missing_fmu_extra()
+    if missing:  # before any work: the build validates with fmpy and lxml
+        parser.error(f"building and validating the FMUs needs {' and '.join(missing)}, which "
+                     f"{'is' if len(missing) == 1 else 'are'} not installed: pip install "
+                     "'wetclutch[fmu]' (the [fmu] extra)")
     if args.update_docs:
         print(f"variable table -> {update_docs()}")
         if not args.update_reference:

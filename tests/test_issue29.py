@@ -554,3 +554,22 @@ def test_item_12_discriminate_records_only_names_a_malformed_record(tmp_path, ca
     assert main(["discriminate", "--records-only", "--out", str(folder)]) == 2
     _, err = _out_err(capsys)
     assert "broken.json" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("module", ["lxml", "fmpy"])
+def test_item_12_build_fmu_without_the_fmu_extra_says_which_to_install_at_once(
+        tmp_path, capsys, monkeypatch, module):
+    import sys
+    import time
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    import build_fmu
+
+    monkeypatch.setitem(sys.modules, module, None)  # as if not installed
+    t0 = time.perf_counter()
+    with pytest.raises(SystemExit) as stop:
+        build_fmu.main(["--out", str(tmp_path / "dist")])
+    assert stop.value.code == 2 and time.perf_counter() - t0 < 5
+    _, err = _out_err(capsys)
+    assert module in err and "wetclutch[fmu]" in err
+    assert not (tmp_path / "dist").exists()
