@@ -573,3 +573,58 @@ def test_item_12_build_fmu_without_the_fmu_extra_says_which_to_install_at_once(
     _, err = _out_err(capsys)
     assert module in err and "wetclutch[fmu]" in err
     assert not (tmp_path / "dist").exists()
+
+
+# -- 22: small things a new user meets ---------------------------------------------------------
+def test_item_22_an_output_interval_gives_no_row_a_rounding_error_after_a_breakpoint():
+    import numpy as np
+
+    from wetclutch_core import load_parameters, paper_scenario, simulate
+
+    result = simulate(load_parameters(), paper_scenario(t_end=2.5), output_interval=0.01)
+    gaps = np.diff(result.times)
+    assert np.all(gaps > 1e-6)  # 2.3 and 2.3000000000000003 were two rows
+    assert np.any(np.isclose(result.times, 2.3, rtol=0, atol=1e-12))
+
+
+def test_item_22_params_columns_stay_aligned_for_long_names(capsys):
+    import re
+
+    assert main(["params"]) == 0
+    lines = [x for x in capsys.readouterr().out.splitlines() if not x.startswith("#")]
+    # where the value column ends and the unit starts: the same on every line
+    ends = {re.match(r"^[ *] \S+ +\S+", x).end() for x in lines}
+    assert len(lines) > 50 and len(ends) == 1
+
+
+def test_item_22_no_help_repeats_a_sentence(capsys):
+    import re
+
+    from wetclutch_core.cli import COMMANDS, build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if hasattr(a, "choices") and a.choices)
+    for name in COMMANDS:
+        for action in sub.choices[name]._actions:
+            words = re.findall(r"[\w-]+", (action.help or "").lower())
+            grams = [" ".join(words[i:i + 6]) for i in range(len(words) - 5)]
+            assert len(grams) == len(set(grams)), (name, action.option_strings, action.help)
+
+
+def test_item_22_an_unknown_set_name_suggests_the_nearest(capsys):
+    assert main(["simulate", "--set", "k_ss=3e5"]) == 2
+    _, err = _out_err(capsys)
+    assert "did you mean 'k_s'" in err and "spline_pressure_angle" not in err
+    assert main(["sweep", "--set", "k_ss=2e5,3e5", "--dry-run"]) == 2
+    assert "did you mean 'k_s'" in _out_err(capsys)[1]
+
+
+def test_item_22_the_printed_envelope_bound_is_accepted(capsys):
+    from wetclutch_core.commands.args import display_range
+    from wetclutch_core.interface import operating_point_inputs
+
+    for var in operating_point_inputs():
+        high = display_range(var).split("..")[1].split()[0]  # "0..28647.8 rpm"
+        flag = "--" + var.display_name.replace("_", "-")
+        assert main(["simulate", flag, high, "--t-end", "1e-3"]) == 0, (flag, high)
+        capsys.readouterr()

@@ -79,11 +79,23 @@ def capped(problems: list[str], limit: int = MAX_PROBLEMS) -> list[str]:
     return problems[:limit] + [f"and {len(problems) - limit} more"]
 
 
+def nearest_names(name: str, known) -> str:
+    """"did you mean 'k_s'?" naming the closest known names (difflib), else a pointer to
+    `wetclutch params`: a misspelt name gets a suggestion, not the list of every field."""
+    import difflib
+
+    close = difflib.get_close_matches(name, list(known), n=3, cutoff=0.6)
+    if close:
+        return "did you mean " + " or ".join(repr(c) for c in close) + "? (all: `wetclutch " \
+            "params`)"
+    return "`wetclutch params` lists the names"
+
+
 def unknown_parameter_problems(keys, prefix: str = "") -> list[str]:
     """"unknown parameter 'x'" for each key that is not a field (first MAX_PROBLEMS named)."""
     names = field_names()
     unknown = [k for k in keys if k not in names]
-    shown = [f"{prefix}unknown parameter {k!r} (known: see `wetclutch params`)"
+    shown = [f"{prefix}unknown parameter {k!r}; {nearest_names(k, names)}"
              for k in unknown[:MAX_PROBLEMS]]
     if len(unknown) > MAX_PROBLEMS:
         shown.append(f"and {len(unknown) - MAX_PROBLEMS} more unknown parameters")
@@ -623,7 +635,7 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     name, raw = (s.strip() for s in text.split("=", 1))
     by_name = {f.name: f for f in fields_info()}
     if name not in by_name:
-        raise ParameterError([f"unknown parameter {name!r}; known: {', '.join(by_name)}"])
+        raise ParameterError([f"unknown parameter {name!r}; {nearest_names(name, by_name)}"])
     f = by_name[name]
     value: Any = raw
     if "choices" not in f.metadata:

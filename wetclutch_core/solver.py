@@ -598,9 +598,12 @@ PROGRESS_STEPS = 1000
 
 
 def _output_times(t0: float, t1: float, dt: float) -> list[float]:
-    """The multiples of ``dt`` inside ``(t0, t1)``, then ``t1`` (none within 1e-9 s of t1)."""
+    """The multiples of ``dt`` inside ``(t0, t1)``, then ``t1``; none within 1e-9 s (relative
+    to t1) of either end: 230 * 0.01 = 2.3000000000000003 is the breakpoint 2.3, not a row
+    of its own after it."""
+    tol = 1e-9 * max(1.0, abs(t1))
     first, last = math.floor(t0 / dt) + 1, math.ceil(t1 / dt)
-    inside = [k * dt for k in range(first, last) if t0 < k * dt < t1 - 1e-9 * max(1.0, t1)]
+    inside = [k * dt for k in range(first, last) if t0 + tol < k * dt < t1 - tol]
     return [*inside, t1]
 
 

@@ -116,9 +116,22 @@ def display_range(var) -> str:
     """An input's envelope in its display unit, an excluded bound marked: ``0 (excluded)..
     246.85 degC``."""
     e = var.envelope
-    low = f"{var.to_display(e.lower.value):.6g}" + ("" if e.lower.inclusive else " (excluded)")
-    high = f"{var.to_display(e.upper.value):.6g}" + ("" if e.upper.inclusive else " (excluded)")
-    return f"{low}..{high} {var.display_unit}"
+    low = _inward(var.to_display(e.lower.value), up=True)
+    high = _inward(var.to_display(e.upper.value), up=False)
+    low_text = f"{low:.6g}" + ("" if e.lower.inclusive else " (excluded)")
+    high_text = f"{high:.6g}" + ("" if e.upper.inclusive else " (excluded)")
+    return f"{low_text}..{high_text} {var.display_unit}"
+
+
+def _inward(value: float, up: bool) -> float:
+    """``value`` to 6 significant digits, rounded into the range it bounds (``up`` for a
+    lower bound), so that the printed bound is itself accepted (28647.889 rpm prints as
+    28647.8, not as the refused 28647.9)."""
+    if value == 0 or not math.isfinite(value):
+        return value
+    scale = 10.0 ** (math.floor(math.log10(abs(value))) - 5)
+    rounded = (math.ceil if up else math.floor)(round(value / scale, 6)) * scale
+    return float(f"{rounded:.6g}")
 
 
 def argument_problems(args: argparse.Namespace) -> list[str]:
@@ -200,11 +213,12 @@ def add_out_argument(parser: argparse.ArgumentParser, metavar: str, help: str,
     parser.add_argument(flag, metavar=metavar, default=None, required=required, help=help)
 
 
-def add_force_argument(parser: argparse.ArgumentParser, what: str = "--out") -> None:
-    """--force: overwrite an existing ``what``."""
+def add_force_argument(parser: argparse.ArgumentParser, what: str = "--out",
+                       note: str | None = None) -> None:
+    """--force: overwrite an existing ``what`` (``note``: what else allows it)."""
     parser.add_argument("--force", action="store_true",
                         help=f"overwrite an existing {what} (without it an existing file is "
-                             "refused)")
+                             f"refused{'; ' + note if note else ''})")
 
 
 def add_resume_argument(parser: argparse.ArgumentParser, help: str) -> None:

@@ -70,11 +70,22 @@ def run(args: argparse.Namespace) -> int:
     print(f"# parameter set {label}" + (" with " + " ".join(args.set) if args.set else "")
           + f": {len(sources)} values, {len(changed)} not at their documented default "
           "(marked *)")
-    for f in fields_info():
-        mark = "*" if f.name in changed else " "
-        print(f"{mark} {f.name:24s} {getattr(params, f.name)!s:>24} {f.metadata['unit']:8s} "
-              f"{f.metadata['description']}  [{sources[f.name]}]")
+    for line in parameter_table(params, fields_info(), changed, sources):
+        print(line)
     return 0
+
+
+def parameter_table(params, fields, changed, sources: dict[str, str]) -> list[str]:
+    """One aligned line per field: mark, name, value, unit, description [source]; every
+    column as wide as its longest entry, so long names and values never shift the others."""
+    cells = [("*" if f.name in changed else " ", f.name, str(getattr(params, f.name)),
+              f.metadata["unit"], f"{f.metadata['description']}  [{sources[f.name]}]")
+             for f in fields]
+    name_w = max((len(c[1]) for c in cells), default=0)
+    value_w = max((len(c[2]) for c in cells), default=0)
+    unit_w = max((len(c[3]) for c in cells), default=0)
+    return [f"{mark} {name:{name_w}s} {value:>{value_w}s} {unit:{unit_w}s} {text}"
+            for mark, name, value, unit, text in cells]
 
 
 def export(params, label: str, overrides: list[str], sources: dict[str, str],

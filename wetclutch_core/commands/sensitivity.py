@@ -58,8 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                      "(with --resume: compute only the runs missing from it)",
                      flag="--points-out")
     add_resume_argument(parser, "reuse the runs in --points-out")
-    add_force_argument(parser, "--points-out, --out or --plot (--resume rewrites --out and "
-                               "--plot from the completed study)")
+    add_force_argument(parser, "--points-out, --out or --plot", "--resume rewrites --out "
+                                                                "and --plot from the study")
     add_out_argument(parser, "indices.csv", "write the indices to CSV (the folder must exist)")
     parser.add_argument("--plot", metavar="bars.png", default=None,
                         help="bar chart of S1 and ST per factor and metric (.png, .pdf, .svg "

@@ -258,7 +258,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                      "written as points finish")
     add_resume_argument(parser, "keep the points already in --out and compute only the "
                                 "missing (refused if --out holds points of another design)")
-    add_force_argument(parser, "--out (without it, or --resume, an existing file is refused)")
+    add_force_argument(parser, "--out or figure", "--resume completes an existing --out "
+                                                  "and redraws its figures")
     parser.add_argument("--retry-failed", action="store_true",
                         help="with --resume: also recompute the points that failed")
     parser.add_argument("--map", metavar="X,Y", action="append", default=[],

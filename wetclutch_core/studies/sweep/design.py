@@ -113,8 +113,10 @@ def value_problems(name: str, value: Any) -> list[str]:
         return envelope_problems(name, float(value))
     f = parameter_fields().get(name)
     if f is None:
+        from wetclutch_core.parameters import nearest_names
+
         return [f"unknown axis {name!r}: use rpm, pressure_mpa, oil_temp_c or a parameter "
-                "name (see `wetclutch params`)"]
+                f"name; {nearest_names(name, [*OPERATING_CONDITIONS, *parameter_fields()])}"]
     return check_value(f, value)
 
 
