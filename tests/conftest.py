@@ -6,6 +6,23 @@ import pytest
 
 from wetclutch_core import load_parameters, paper_scenario, simulate
 
+#: fixtures whose set-up takes tens of seconds (building the FMUs, a C host, a Dask
+#: cluster, a fitted study): every test that uses one is marked ``slow``
+SLOW_FIXTURES = frozenset({
+    "cosim_dist", "fmu_path", "fmus", "host", "clutch_fmu", "dask_cluster", "dask_sweep",
+    "local_sweep", "reproduced", "tiny_study", "libcosim_run", "ssp_path", "monolithic",
+})
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """``pytest -m "not slow"`` is the fast path (about 3 minutes on 2 cores): a test is slow
+    when it is marked so or uses one of :data:`SLOW_FIXTURES` (directly or through another
+    fixture; pytest's ``fixturenames`` is the closure)."""
+    slow = pytest.mark.slow
+    for item in items:
+        if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(slow)
+
 
 @pytest.fixture(scope="session")
 def params():

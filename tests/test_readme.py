@@ -1,0 +1,84 @@
+"""Issue 29 item 24: the README's example commands run as tests, as written.
+
+Every ``wetclutch ...`` line of the README's bash blocks is one test, run with the README's
+own flags (the default ``--t-end`` where it gives none) in a fresh temporary folder, through
+the installed console script's module.  A command that reads a file another README command
+writes (``plot run.csv``, ``sweep ... --resume``) first runs that command in the same folder.
+Lines that are templates (``sweep ... --scheduler tcp://HOST:8786``) are named and skipped
+with the reason; ``COMMAND --help`` runs for every command.  They are slow (the paper's
+4 s scenario, a 600 s run, 400-point sweeps, the full study): ``-m "not slow"`` leaves them
+out, the full suite runs them.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+pytestmark = pytest.mark.slow
+
+
+def readme_commands() -> list[str]:
+    """The ``wetclutch`` lines of the README's bash blocks, comments stripped, in order."""
+    commands, in_bash = [], False
+    for line in README.read_text(encoding="utf-8").splitlines():
+        if line.startswith("```"):
+            in_bash = line.strip() == "```bash"
+            continue
+        text = line.split(" #", 1)[0].strip()
+        if in_bash and text.startswith("wetclutch"):
+            commands.append(text)
+        elif in_bash and "&& wetclutch" in text:  # the quick start: pip install . && ...
+            commands.append(text.split("&&", 1)[1].strip())
+    return commands
+
+
+COMMANDS = readme_commands()
+
+#: template lines: what they stand for cannot run here
+TEMPLATES = {"wetclutch sweep ... --scheduler tcp://HOST:8786":
+             "needs a Dask cluster at HOST (tests/test_sweep.py runs one on a LocalCluster)"}
+
+
+def _expanded(command: str, index: int) -> list[list[str]]:
+    """The argv lists to run for README line ``index``: its prerequisites, then itself."""
+    if command == "wetclutch COMMAND --help":
+        from wetclutch_core.cli import COMMANDS as NAMES
+
+        return [["wetclutch", name, "--help"] for name in NAMES]
+    if command.startswith("wetclutch sweep ... "):  # "the same sweep" with one more flag
+        previous = next(c for c in reversed(COMMANDS[:index])
+                        if c.startswith("wetclutch sweep ") and "..." not in c)
+        return [shlex.split(previous), shlex.split(previous) + shlex.split(command)[3:]]
+    argv = shlex.split(command)
+    needed = []
+    for earlier in COMMANDS[:index]:
+        writes = re.findall(r"--out (\S+)", earlier)
+        if any(w in argv[2:] and f"--out {w}" not in command for w in writes):
+            needed.append(shlex.split(earlier))
+    return [*needed, argv]
+
+
+def test_the_readme_has_its_examples():
+    assert "wetclutch simulate" in COMMANDS  # the quick start
+    assert any(c.startswith("wetclutch sweep ") for c in COMMANDS)
+    assert any(c.startswith("wetclutch reproduce ") for c in COMMANDS)
+
+
+@pytest.mark.parametrize("index", range(len(COMMANDS)), ids=COMMANDS)
+def test_a_readme_example_runs_as_written(index, tmp_path):
+    command = COMMANDS[index]
+    if command in TEMPLATES:
+        pytest.skip(f"{command!r}: {TEMPLATES[command]}")
+    for argv in _expanded(command, index):
+        done = subprocess.run([sys.executable, "-m", "wetclutch_core.cli", *argv[1:]],
+                              cwd=tmp_path, capture_output=True, text=True, timeout=900)
+        assert done.returncode == 0, (argv, done.stdout[-2000:], done.stderr[-3000:])
+        assert "Traceback" not in done.stderr, (argv, done.stderr[-3000:])
