@@ -628,3 +628,26 @@ def test_item_22_the_printed_envelope_bound_is_accepted(capsys):
         flag = "--" + var.display_name.replace("_", "-")
         assert main(["simulate", flag, high, "--t-end", "1e-3"]) == 0, (flag, high)
         capsys.readouterr()
+
+
+# -- 8: a scheduler that accepts but never answers --------------------------------------------
+def test_item_8_a_silent_scheduler_is_reported_instead_of_hanging(monkeypatch):
+    pytest.importorskip("distributed")
+    import socket
+    import time
+
+    import wetclutch_core.studies.sweep.dask_backend as dask_backend
+
+    monkeypatch.setattr(dask_backend, "START_WARM_UP_S", 1.0, raising=False)
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)  # the kernel accepts connections; nobody ever answers them
+    port = server.getsockname()[1]
+    try:
+        backend = dask_backend.DaskBackend(f"tcp://127.0.0.1:{port}", connect_timeout_s=2.0)
+        t0 = time.perf_counter()
+        with pytest.raises((TimeoutError, OSError)):
+            backend.start()
+        assert time.perf_counter() - t0 < 20  # 2 x 2 s + 1 s, and some slack
+    finally:
+        server.close()

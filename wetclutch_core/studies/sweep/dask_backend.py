@@ -45,6 +45,10 @@ def _package_version() -> str:
     return __version__
 
 
+#: seconds the workers' warm-up and the version check may take in :meth:`DaskBackend.start`
+START_WARM_UP_S = 60.0
+
+
 class DaskBackend(FutureBackend):
     """Points as tasks on a dask.distributed cluster (a scheduler address or a Client)."""
 
@@ -63,7 +67,32 @@ class DaskBackend(FutureBackend):
         self._mean_point_s: float | None = None
 
     def start(self) -> None:
-        """Connect, wait for a worker, warm every worker up and check its package version."""
+        """Connect, wait for a worker, warm every worker up and check its package version.
+
+        The whole start-up runs under a deadline (``connect_timeout_s`` for the connection,
+        as much again for the first worker, and the warm-up's own minute): a scheduler that
+        accepts the connection but never answers raises TimeoutError instead of hanging."""
+        import threading
+
+        outcome: dict[str, BaseException] = {}
+
+        def body() -> None:
+            try:
+                self._start()
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+                outcome["error"] = exc
+
+        worker = threading.Thread(target=body, name="wetclutch-dask-start", daemon=True)
+        worker.start()
+        worker.join(2 * self._timeout + START_WARM_UP_S)
+        if worker.is_alive():
+            raise TimeoutError(f"the Dask scheduler at {self.address!r} did not answer within "
+                               f"{2 * self._timeout + START_WARM_UP_S:g} s (connected, but no "
+                               "reply: is it a Dask scheduler, and is it overloaded?)")
+        if "error" in outcome:
+            raise outcome["error"]
+
+    def _start(self) -> None:
         if isinstance(self._scheduler, Client):
             self._client = self._scheduler
         else:
