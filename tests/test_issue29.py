@@ -651,3 +651,23 @@ def test_item_8_a_silent_scheduler_is_reported_instead_of_hanging(monkeypatch):
         assert time.perf_counter() - t0 < 20  # 2 x 2 s + 1 s, and some slack
     finally:
         server.close()
+
+
+# -- 20: ecospy's libtbb, said where ecos is listed ---------------------------------------------
+def test_item_20_the_readmes_library_path_line_makes_ecospy_importable(tmp_path):
+    import importlib.util
+    import re
+    import subprocess
+    import sys
+
+    if importlib.util.find_spec("ecospy") is None:
+        pytest.skip("ecospy is not installed (the [test] extra installs it and tbb)")
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    line = re.search(r"`(export LD_LIBRARY_PATH=[^`]+)`", readme)
+    assert line, "the README says how to make libtbb visible to ecospy"
+    env = {k: v for k, v in os.environ.items() if k != "LD_LIBRARY_PATH"}
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    done = subprocess.run(["bash", "-c", f"{line[1]} && python -c 'import ecospy'"],
+                          env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-1500:]
