@@ -671,3 +671,26 @@ def test_item_20_the_readmes_library_path_line_makes_ecospy_importable(tmp_path)
     done = subprocess.run(["bash", "-c", f"{line[1]} && python -c 'import ecospy'"],
                           env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-1500:]
+
+
+# -- 21: reproduce from another folder renders the project's discrimination study -------------
+@pytest.mark.slow
+def test_item_21_reproduce_outside_the_checkout_renders_section_9(tmp_path, monkeypatch,
+                                                                  capsys):
+    monkeypatch.chdir(tmp_path)  # not the checkout: no docs/discrimination here
+    assert main(["reproduce", "--out", "r", "--report", "r/VALIDATION.md",
+                 "--points-per-sweep", "2", "--no-progress", "--no-figures"]) in (0, 1)
+    text = (tmp_path / "r" / "VALIDATION.md").read_text()
+    section = text[text.index("## 9. Model discrimination"):]
+    assert "No study data found" not in section
+    assert "viscous_lines" in section  # a variant of the shipped study
+
+
+def test_item_21_discriminate_defaults_to_the_checkouts_study_from_any_folder(tmp_path,
+                                                                             monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    from wetclutch_core.studies.discrimination_study import default_study_dir
+    from wetclutch_core.studies.validation_report import discrimination_dir
+
+    assert default_study_dir().is_absolute() and default_study_dir().is_dir()
+    assert discrimination_dir(tmp_path / "elsewhere") == default_study_dir()

@@ -14,8 +14,15 @@ from pathlib import Path
 
 from wetclutch_core.commands.args import CliError, count_type, raise_problems, seed_type
 
-#: where the study's records go by default
-DEFAULT_OUT = Path("docs") / "discrimination"
+
+def _default_out() -> Path:
+    from wetclutch_core.studies.discrimination_study import default_study_dir
+
+    return default_study_dir()
+
+
+#: the study's folder: the checkout's docs/discrimination wherever the command runs
+DEFAULT_OUT = _default_out()
 
 #: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
 VALIDATES_ALL_ARGUMENTS = True

@@ -280,6 +280,15 @@ def write_record(record: dict[str, Any], out_dir: Path) -> Path:
     return path
 
 
+def default_study_dir() -> Path:
+    """Where the model-discrimination study lives: the checkout's ``docs/discrimination``,
+    found from this package's own location, so that a command run from any folder reads
+    and writes the same study (``docs/discrimination`` of the current folder when the
+    package is installed outside a checkout)."""
+    checkout = Path(__file__).resolve().parents[2] / "docs" / "discrimination"
+    return checkout if checkout.is_dir() else Path("docs") / "discrimination"
+
+
 class RecordError(ValueError):
     """A file among the records that is not a record of ``wetclutch discriminate`` (the
     message names the file and what is wrong with it)."""

@@ -366,6 +366,16 @@ def u_gd_section(rows, n_pairs: int) -> list[str]:
                     f"~ 1/{n_pairs} to the printed form.", ""]
 
 
+def discrimination_dir(report_dir: Path) -> Path:
+    """The study the report's section 9 renders: ``discrimination/`` beside the report if
+    there is one, else the project's (``discrimination_study.default_study_dir``), not a
+    folder relative to wherever the command was started."""
+    from wetclutch_core.studies.discrimination_study import default_study_dir
+
+    beside = Path(report_dir) / "discrimination"
+    return beside if beside.is_dir() else default_study_dir()
+
+
 def build_report(rows, results, params, parameter_label: str, figures: dict[str, Path],
                  report_dir: Path) -> str:
     """The markdown text of docs/VALIDATION.md for this run: one helper per section."""
@@ -390,7 +400,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     lines += sweep_tables_section(rows, params)
     lines += trends_section(trends)
     lines += u_gd_section(rows, params.n_pairs)
-    study_dir = Path(report_dir) / "discrimination"
+    study_dir = discrimination_dir(report_dir)
     records = load_records(study_dir) if study_dir.is_dir() else []
     lines += diagnostics_section(rows, results, params, records)
     lines += discrimination_section(records, "## 9. Model discrimination (MODEL.md 11)")
