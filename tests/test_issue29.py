@@ -694,3 +694,48 @@ def test_item_21_discriminate_defaults_to_the_checkouts_study_from_any_folder(tm
 
     assert default_study_dir().is_absolute() and default_study_dir().is_dir()
     assert discrimination_dir(tmp_path / "elsewhere") == default_study_dir()
+
+
+# -- 11: the memory pre-check knows the process's own limits -----------------------------------
+def test_item_11_the_memory_check_obeys_ulimit_v(capsys, monkeypatch):
+    import resource
+
+    from wetclutch_core.commands.args import available_memory_bytes
+
+    real = resource.getrlimit
+    unlimited = available_memory_bytes()
+
+    def limited(which):  # as under `ulimit -v 6000000` (kB)
+        if which == resource.RLIMIT_AS:
+            return 6_000_000 * 1024, resource.RLIM_INFINITY
+        return real(which)
+
+    monkeypatch.setattr(resource, "getrlimit", limited)
+    assert available_memory_bytes() < min(unlimited, 6_000_000 * 1024)
+    assert main(["simulate", "--t-end", "1e5"]) == 2
+    _, err = _out_err(capsys)
+    assert "--t-end 100000" in err and "memory" in err
+
+
+def test_item_11_a_design_too_big_for_memory_is_refused_before_it_is_generated(capsys,
+                                                                             monkeypatch):
+    import wetclutch_core.commands.sweep as sweep_command
+
+    monkeypatch.setattr(sweep_command, "latin_hypercube",
+                        lambda *_a, **_k: pytest.fail("the design was generated"))
+    assert main(["sweep", "--samples", "100000000", "--rpm", "888:2488", "--max-points",
+                 "100000000", *SHORT]) == 2
+    _, err = _out_err(capsys)
+    assert "1e+08 points" in err and "GB" in err and "split it" in err
+
+
+def test_item_11_a_memory_error_past_the_checks_is_a_message(capsys, monkeypatch):
+    import wetclutch_core.solver as solver
+
+    def exhausted(*_a, **_k):
+        raise MemoryError
+
+    monkeypatch.setattr(solver, "simulate", exhausted)
+    assert main(["simulate", "--t-end", "0.3"]) == 1
+    _, err = _out_err(capsys)
+    assert "out of memory" in err and "Traceback" not in err

@@ -134,6 +134,11 @@ def main(argv: list[str] | None = None) -> int:
             print("wetclutch: interrupted", file=sys.stderr)
         # SIGTERM / SIGHUP turned into an orderly stop (sweep): the shell's 128 + signal
         return 128 + getattr(exc, "signum", 2)
+    except MemoryError:  # past every pre-check (another process took the memory meanwhile)
+        print("wetclutch: error: out of memory; the run needs more than this process may "
+              "allocate (see `ulimit -v` and the free memory): use a shorter --t-end, a larger "
+              "--output-interval or a smaller design", file=sys.stderr)
+        return 1
     except BrokenPipeError:
         # the reader of stdout went away (`wetclutch params | head -1`): not an error;
         # stdout is pointed at /dev/null so that the interpreter's final flush stays quiet

@@ -454,15 +454,48 @@ RECORD_COPIES = 3
 
 
 def available_memory_bytes() -> float:
-    """MemAvailable of /proc/meminfo (Linux), else 8 GiB."""
+    """What this process may still allocate: the smallest of the machine's MemAvailable
+    (/proc/meminfo; 8 GiB if unknown), the process's own limits less what it already uses
+    (``ulimit -v``: RLIMIT_AS against its VmSize; RLIMIT_DATA against VmData) and its
+    cgroup's ``memory.max`` less ``memory.current`` (a container's limit)."""
+    available = _proc_kib("/proc/meminfo", "MemAvailable") or 8 * 2**30
     try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return float(line.split()[1]) * 1024
-    except OSError:
+        import resource
+
+        for limit, used_field in ((resource.RLIMIT_AS, "VmSize"),
+                                  (resource.RLIMIT_DATA, "VmData")):
+            soft = resource.getrlimit(limit)[0]
+            if soft != resource.RLIM_INFINITY and soft > 0:
+                used = _proc_kib("/proc/self/status", used_field) or 0.0
+                available = min(available, max(0.0, soft - used))
+    except (ImportError, OSError, ValueError):
         pass
-    return 8 * 2**30
+    cgroup_max = _read_number("/sys/fs/cgroup/memory.max")
+    if cgroup_max is not None:
+        used = _read_number("/sys/fs/cgroup/memory.current") or 0.0
+        available = min(available, max(0.0, cgroup_max - used))
+    return float(available)
+
+
+def _proc_kib(path: str, field: str) -> float | None:
+    """``field`` of a /proc file in kB lines (``MemAvailable:  123 kB``), in bytes."""
+    try:
+        with open(path, encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith(field + ":"):
+                    return float(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _read_number(path: str) -> float | None:
+    """A file holding one number (cgroup v2 files; ``max`` means no limit: None)."""
+    try:
+        text = Path(path).read_text(encoding="ascii").strip()
+        return float(text) if text and text != "max" else None
+    except (OSError, ValueError):
+        return None
 
 
 def run_budget_problems(params, t_end: float, options, processes: int = 1,

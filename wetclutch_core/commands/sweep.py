@@ -275,6 +275,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_json_argument(parser, "print a JSON summary")
 
 
+#: memory a point of a design costs while a sweep runs: its dict, its task and its result
+#: row (about 30 values) held at once (measured ~2.5 kB; with margin)
+BYTES_PER_POINT = 4096
+
+
+def design_memory_problems(size: float, dry_run: bool = False) -> list[str]:
+    """A design whose points and rows would not fit half of the memory this process may
+    use (args.available_memory_bytes); a dry run generates nothing and is not refused."""
+    from wetclutch_core.commands.args import available_memory_bytes
+
+    need = size * BYTES_PER_POINT
+    budget = 0.5 * available_memory_bytes()
+    if dry_run or need <= budget:
+        return []
+    return [f"the design has {size:g} points: its points and result rows need about "
+            f"{need / 1e9:.3g} GB, more than half of the memory this process may use "
+            f"({budget / 1e9:.3g} GB); split it into several sweeps (--resume adds to one "
+            "file only the same design's points)"]
+
+
 def design_size(args: argparse.Namespace, swept: Mapping[str, Any]) -> float:
     """Number of points of the design, computed without generating it."""
     if isinstance(args.samples, int):
@@ -312,6 +332,7 @@ def build_design(args: argparse.Namespace) -> tuple[list[dict], Any, list[str]]:
         problems.append(f"the design has {size:g} points, more than --max-points "
                         f"{_max_points(args)}; raise --max-points deliberately for a bigger "
                         "sweep")
+    problems += design_memory_problems(size, dry_run=getattr(args, "dry_run", False))
     problems += check_execution_args(args, params, int(min(size, 1e9)))
     if problems or isinstance(args.samples, InvalidValue) or isinstance(args.seed, InvalidValue):
         return [], params, problems
