@@ -3,7 +3,8 @@
 Every ``wetclutch ...`` line of the README's bash blocks is one test, run with the README's
 own flags (the default ``--t-end`` where it gives none) in a fresh temporary folder, through
 the installed console script's module.  A command that reads a file another README command
-writes (``plot run.csv``, ``sweep ... --resume``) first runs that command in the same folder.
+writes (``plot run.csv``, ``sweep ... --resume``) first runs that command in the same folder;
+``cosim`` finds the ``dist/`` that ``python build_fmu.py`` builds (the session's build).
 Lines that are templates (``sweep ... --scheduler tcp://HOST:8786``) are named and skipped
 with the reason; ``COMMAND --help`` runs for every command.  They are slow (the paper's
 4 s scenario, a 600 s run, 400-point sweeps, the full study): ``-m "not slow"`` leaves them
@@ -73,10 +74,18 @@ def test_the_readme_has_its_examples():
 
 
 @pytest.mark.parametrize("index", range(len(COMMANDS)), ids=COMMANDS)
-def test_a_readme_example_runs_as_written(index, tmp_path):
+def test_a_readme_example_runs_as_written(index, tmp_path, request):
     command = COMMANDS[index]
     if command in TEMPLATES:
         pytest.skip(f"{command!r}: {TEMPLATES[command]}")
+    if command.startswith("wetclutch cosim"):
+        # the README builds dist/ first (`python build_fmu.py`, its previous block): the
+        # session's build of every artefact stands for it, copied to this folder's dist/
+        import shutil
+
+        (tmp_path / "dist").mkdir()
+        for name, path in request.getfixturevalue("cosim_dist").items():
+            shutil.copy(path, tmp_path / "dist" / name)
     for argv in _expanded(command, index):
         done = subprocess.run([sys.executable, "-m", "wetclutch_core.cli", *argv[1:]],
                               cwd=tmp_path, capture_output=True, text=True, timeout=900)
