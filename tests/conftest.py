@@ -14,13 +14,29 @@ SLOW_FIXTURES = frozenset({
 })
 
 
+#: single tests of more than ~10 s each (measured at load 9 on 2 cores, --durations): the
+#: processes they start (every command's refusals, worker kills, sweeps in subprocesses)
+SLOW_TESTS = frozenset({
+    "test_cli.py::test_every_command_refuses_bad_arguments_without_a_traceback",  # 70 s
+    "test_cosim_coupling.py::test_hub_model_coupling_is_stable_at_every_step_for_every_master",
+    "test_cosim.py::test_drivetrain_step_after_terminate_is_discarded_with_the_reset_hint",
+    "test_edges.py::test_item_9_reproduce_exits_1_when_a_published_metric_is_not_reached",
+    "test_edges.py::test_item_1_two_sweep_processes_on_one_out_the_second_is_refused",
+    "test_sweep.py::test_a_point_that_kills_its_worker_is_recorded_and_the_others_complete",
+    "test_sweep.py::test_local_workers_return_each_row_as_its_point_finishes",
+    "test_sweep.py::test_cli_grid_sweep_writes_results_figures_and_resumes",
+})
+
+
 def pytest_collection_modifyitems(config, items) -> None:
-    """``pytest -m "not slow"`` is the fast path (about 3 minutes on 2 cores): a test is slow
-    when it is marked so or uses one of :data:`SLOW_FIXTURES` (directly or through another
-    fixture; pytest's ``fixturenames`` is the closure)."""
+    """``pytest -m "not slow"`` is the fast path (under 3 minutes on 2 cores; 432 tests took
+    6.6 min at load 9 before the SLOW_TESTS were added): a test is slow when it is marked
+    so, is one of :data:`SLOW_TESTS`, or uses one of :data:`SLOW_FIXTURES` (directly or
+    through another fixture; pytest's ``fixturenames`` is the closure)."""
     slow = pytest.mark.slow
     for item in items:
-        if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+        name = f"{item.path.name}::{item.originalname}" if hasattr(item, "path") else ""
+        if name in SLOW_TESTS or SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(slow)
 
 

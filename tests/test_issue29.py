@@ -290,6 +290,7 @@ def test_item_5_a_journal_on_a_full_disk_stops_with_a_summary_naming_journal_and
 
 
 # -- 6: signals, stale temporary files, lost workers, duplicate points ------------------------
+@pytest.mark.slow  # processes started and killed (~15-20 s)
 @pytest.mark.parametrize("signame", ["SIGTERM", "SIGHUP"])
 def test_item_6_sigterm_and_sighup_to_the_parent_stop_the_sweep_in_order(tmp_path, signame):
     import signal
@@ -351,6 +352,7 @@ class DiesOnce:
         return (_dies_once, (str(self.marker), self.params))
 
 
+@pytest.mark.slow  # processes started and killed (~15-20 s)
 def test_item_6_a_point_whose_worker_was_killed_once_is_computed_again(tmp_path, params):
     from wetclutch_core.studies.sweep.engine import LocalProcessBackend, PointTask
 
