@@ -275,8 +275,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_json_argument(parser, "print a JSON summary")
 
 
-#: memory a point of a design costs while a sweep runs: its dict, its task and its result
-#: row (about 30 values) held at once (measured ~2.5 kB; with margin)
+#: memory a point of a design costs while a sweep runs: its dict, the completed point, its
+#: task and its result row held at once (1.6 kB measured with tracemalloc over 20000 points
+#: of a 3-axis hypercube; 2.5x margin for the rows' sorted copies and the allocator)
 BYTES_PER_POINT = 4096
 
 
