@@ -14,8 +14,15 @@ from pathlib import Path
 
 from wetclutch_core.commands.args import CliError, count_type, raise_problems, seed_type
 
-#: where the study's records go by default
-DEFAULT_OUT = Path("docs") / "discrimination"
+
+def _default_out() -> Path:
+    from wetclutch_core.studies.discrimination_study import default_study_dir
+
+    return default_study_dir()
+
+
+#: the study's folder: the checkout's docs/discrimination wherever the command runs
+DEFAULT_OUT = _default_out()
 
 #: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
 VALIDATES_ALL_ARGUMENTS = True
@@ -211,8 +218,11 @@ def run(args: argparse.Namespace) -> int:
                   f"{study.retire_records(out_dir, args.retire)}")
         except ValueError as exc:
             raise CliError(f"--retire: {exc}") from None
-    previous = {r["variant"]: r for r in study.load_records(out_dir)} if args.assess_only \
-        else {}
+    try:
+        previous = {r["variant"]: r for r in study.load_records(out_dir)} \
+            if args.assess_only else {}
+    except study.RecordError as exc:
+        raise CliError(str(exc)) from None
     if args.assess_only and not all(n in previous for n in names):
         raise CliError(f"--assess-only: no fitted record in {out_dir} for "
                        + ", ".join(n for n in names if n not in previous))
@@ -244,7 +254,10 @@ def run(args: argparse.Namespace) -> int:
             backend.close()
     if args.leave_one_out:
         return 0
-    return _write_outputs(args, out_dir, base)
+    try:
+        return _write_outputs(args, out_dir, base)
+    except study.RecordError as exc:
+        raise CliError(str(exc)) from None
 
 
 def _fit(args, variant, base, settings, map_fn, start, start_name):

@@ -26,11 +26,13 @@ values), ``worker`` str.  Parquet fields carry their unit as metadata (``unit``)
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
 import os
 import re
+import stat
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -39,6 +41,7 @@ from typing import Any
 from wetclutch_core.io import write_atomic
 from wetclutch_core.studies.sweep.design import axis_kind, point_key
 from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS, STATUS_OK
+from wetclutch_core.studies.sweep.metric_names import NUMERIC_METRICS, metric_unit
 
 FORMATS = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
 
@@ -78,9 +81,7 @@ def column_types(axes: Sequence[str]) -> dict[str, str]:
 
 #: units of the columns that are not parameters (the display units of the operating conditions)
 _UNITS = {"rpm": "rpm", "pressure_mpa": "MPa", "oil_temp_c": "degC",
-          "engagement_time_s": "s", "disengagement_time_s": "s",
-          "gap_deviation_coefficient": "1", "gap_deviation_coefficient_pairs": "1",
-          "peak_torque_Nm": "N*m", "energy_dissipated_J": "J", "wall_time_s": "s",
+          **{name: metric_unit(name) for name in NUMERIC_METRICS}, "wall_time_s": "s",
           "solver_time_s": "s", "t_end_s": "s"}
 
 
@@ -116,6 +117,58 @@ def lock_path(path: str | os.PathLike) -> Path:
     return path.with_name(path.name + ".lock")
 
 
+def open_own_file(path: str | os.PathLike, flags: int, what: str) -> int:
+    """``os.open`` of one of a sweep's own files (its lock or journal) that refuses what a
+    sweep must never write through: a symbolic link (dangling or not: ``O_NOFOLLOW``) and
+    anything that is not a regular file (a FIFO would block: opened with ``O_NONBLOCK``,
+    then checked with ``fstat``).  ``O_TRUNC`` is never passed: truncate after the check.
+    ResultFileError names the file, what it is and the fix; other OSErrors pass through."""
+    path = Path(path)
+    try:
+        fd = os.open(path, flags | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o666)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise ResultFileError(f"the {what} {str(path)!r} is a symbolic link; a sweep "
+                                  "writes only its own files, never through a link: remove "
+                                  "it, or choose another --out") from None
+        if exc.errno == errno.ENXIO:  # a FIFO opened for writing with no reader
+            raise ResultFileError(_not_regular(path, what, "a FIFO")) from None
+        raise
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = ("a FIFO" if stat.S_ISFIFO(mode) else "a folder" if stat.S_ISDIR(mode)
+                else "a socket" if stat.S_ISSOCK(mode) else "a device")
+        raise ResultFileError(_not_regular(path, what, kind))
+    os.set_blocking(fd, True)
+    return fd
+
+
+def _not_regular(path: Path, what: str, kind: str) -> str:
+    return (f"the {what} {str(path)!r} is {kind}, not a regular file; a sweep writes only "
+            "its own regular files: remove it, or choose another --out")
+
+
+def own_file_problems(path: str | os.PathLike) -> list[str]:
+    """Why the lock or the journal of result file ``path`` cannot be a sweep's own file (a
+    symbolic link, a FIFO, a folder ...), checked before any work; empty list if they can."""
+    problems = []
+    for what, own in (("lock", lock_path(path)), ("journal", journal_path(path))):
+        try:
+            info = os.lstat(own)
+        except OSError:
+            continue  # absent: the sweep creates it
+        if stat.S_ISLNK(info.st_mode):
+            problems.append(f"the {what} {str(own)!r} is a symbolic link; a sweep writes only "
+                            "its own files, never through a link: remove it, or choose "
+                            "another --out")
+        elif not stat.S_ISREG(info.st_mode):
+            kind = ("a FIFO" if stat.S_ISFIFO(info.st_mode) else "a folder"
+                    if stat.S_ISDIR(info.st_mode) else "a socket or device")
+            problems.append(_not_regular(own, what, kind))
+    return problems
+
+
 class ResultLock:
     """An exclusive lock on a result file: ``<out>.lock``, held with ``flock`` while a sweep
     writes ``<out>`` and its journal, so that a second sweep on the same file is refused
@@ -128,7 +181,7 @@ class ResultLock:
 
         self.path = lock_path(path)
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            fd = open_own_file(self.path, os.O_RDWR | os.O_CREAT, "lock")
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
@@ -158,8 +211,8 @@ class ResultLock:
         import fcntl
 
         try:
-            fd = os.open(lock_path(path), os.O_RDONLY)
-        except OSError:
+            fd = open_own_file(lock_path(path), os.O_RDONLY, "lock")
+        except (OSError, ResultFileError):  # absent, or not a lock (own_file_problems)
             return None
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
@@ -199,7 +252,10 @@ def _from_csv_cell(text: str, kind: str) -> Any:
     if kind == "float":
         return float(text)
     if kind == "int":
-        return int(float(text))
+        value = float(text)
+        if not (math.isfinite(value) and value == int(value)):
+            raise ValueError(f"{text!r} is not a whole number")
+        return int(value)
     if text.lower() not in ("true", "false", "1", "0"):
         raise ValueError(f"{text!r} is not a boolean")
     return text.lower() in ("true", "1")
@@ -258,8 +314,11 @@ def read_rows(path: str | os.PathLike) -> tuple[list[dict], list[str]]:
                     if len(line) != len(header):
                         raise ValueError(f"line {reader.line_num} has {len(line)} fields, "
                                          f"the header {len(header)}")
-                    rows.append({c: _from_csv_cell(v, types.get(c, "str"))
-                                 for c, v in zip(header, line, strict=True)})
+                    try:
+                        rows.append({c: _from_csv_cell(v, types.get(c, "str"))
+                                     for c, v in zip(header, line, strict=True)})
+                    except ValueError as exc:
+                        raise ValueError(f"line {reader.line_num}: {exc}") from None
         else:
             import pyarrow.parquet as pq
 
@@ -267,6 +326,10 @@ def read_rows(path: str | os.PathLike) -> tuple[list[dict], list[str]]:
             _require_sweep_columns(path, table.column_names)
             axes = [c for c in table.column_names if c not in known]
             rows = table.to_pylist()
+        for number, row in enumerate(rows, 1):
+            point = row.get("point")
+            if isinstance(point, bool) or not isinstance(point, int) or point < 0:
+                raise ValueError(f"row {number}: point {point!r} is not a whole number >= 0")
     except ResultFileError:
         raise
     except (OSError, ValueError, KeyError) as exc:
@@ -287,21 +350,68 @@ def _require_sweep_columns(path: Path, header: Sequence[str]) -> None:
 
 
 def read_journal(path: str | os.PathLike) -> list[dict]:
-    """Rows of a journal; a torn last line (interrupted write) is skipped."""
+    """Rows of a journal; a torn line (an interrupted write: not JSON) is skipped.
+
+    A line that is JSON but no sweep row (``42``, ``null``, ``NaN``, an object without an
+    integer ``point``) means the file was not written by a sweep, or was edited: it is
+    refused with a ResultFileError naming the line, before any point is computed."""
     rows = []
     try:
-        with open(path, encoding="utf-8") as fh:
-            for line in fh:
-                try:
-                    rows.append(json.loads(line))
-                except json.JSONDecodeError:
-                    continue
+        fd = open_own_file(path, os.O_RDONLY, "journal")
     except FileNotFoundError:
-        pass
+        return rows
+    with open(fd, encoding="utf-8", errors="replace") as fh:
+        for number, line in enumerate(fh, 1):
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            why = _not_a_row(row)
+            if why:
+                raise ResultFileError(
+                    f"the journal {str(path)!r}, line {number}: {why}, not a sweep row; it was "
+                    "not written by a sweep (or was edited): delete it, or give --force to "
+                    "start over")
+            rows.append(row)
     return rows
 
 
+def _not_a_row(row: Any) -> str:
+    """Why ``row`` (a decoded journal line) is not a sweep row; empty if it is one."""
+    if not isinstance(row, dict):
+        return f"{json.dumps(row)[:40]} is {type(row).__name__ if row is not None else 'null'}"
+    point = row.get("point")
+    if "point" not in row:
+        return "an object without 'point'"
+    if isinstance(point, bool) or not isinstance(point, int) or point < 0:
+        return f"'point' is {json.dumps(point)[:40]}, not a whole number >= 0"
+    if not isinstance(row.get("status"), str):
+        return "an object without a text 'status'"
+    return ""
+
+
 # ---------------------------------------------------------------------------------------
+class JournalWriteError(OSError):
+    """The journal could not take a finished row (a full disk ...): the sweep stops, as on
+    Ctrl-C, and says how to resume.  ``journaled``: the rows the journal holds."""
+
+    def __init__(self, path: Path, cause: OSError, journaled: int) -> None:
+        super().__init__(cause.errno, cause.strerror or str(cause))
+        self.path, self.cause, self.journaled = path, cause, journaled
+
+
+def stale_temporary_files(path: str | os.PathLike) -> list[Path]:
+    """Temporary files an atomic write of ``path`` left behind when killed (kill -9 during a
+    checkpoint): ``.<name>.XXXXXXXX`` in its folder (:func:`wetclutch_core.io.write_atomic`)."""
+    path = Path(path)
+    pattern = re.compile(rf"^\.{re.escape(path.name)}\.[a-z0-9_]{{8}}$")
+    try:
+        return [p for p in path.parent.iterdir() if pattern.match(p.name) and p.is_file()
+                and not p.is_symlink()]
+    except OSError:
+        return []
+
+
 class ResultStore:
     """Rows of one sweep: the ones kept from a previous run (resume) and the new ones."""
 
@@ -322,7 +432,12 @@ class ResultStore:
             return
         output_format(self.path)
         self._lock: ResultLock | None = ResultLock(self.path)
+        self.journaled = 0  # rows the journal holds (written and flushed)
         try:
+            # a checkpoint of a killed run may have left its temporary file: with the lock
+            # held no other sweep is writing this file, so any such file is stale
+            for stale in stale_temporary_files(self.path):
+                stale.unlink(missing_ok=True)
             if resume:
                 self._load_previous(retry_failed, design_keys)
             self._start_journal()
@@ -370,11 +485,15 @@ class ResultStore:
     def _start_journal(self) -> None:
         jpath = journal_path(self.path)
         jpath.parent.mkdir(parents=True, exist_ok=True)
-        # rows worth keeping are in self._rows; the journal restarts from them
-        self._journal = open(jpath, "w", encoding="utf-8")
+        # rows worth keeping are in self._rows; the journal restarts from them (its own
+        # regular file: never truncated through a symbolic link, never a FIFO)
+        fd = open_own_file(jpath, os.O_WRONLY | os.O_CREAT, "journal")
+        os.ftruncate(fd, 0)
+        self._journal = open(fd, "w", encoding="utf-8")
         for row in self._rows.values():
             self._journal.write(json.dumps(row) + "\n")
         self._journal.flush()
+        self.journaled = len(self._rows)
 
     # -- rows ---------------------------------------------------------------------------
     @property
@@ -385,10 +504,26 @@ class ResultStore:
         """Record one finished point: journal line now, result file at the next checkpoint."""
         self._rows[point_key(row, self.axes)] = row
         if self._journal is not None:
-            self._journal.write(json.dumps(row) + "\n")
-            self._journal.flush()
+            try:
+                self._journal.write(json.dumps(row) + "\n")
+                self._journal.flush()
+            except OSError as exc:  # a full disk: stop here, keep what the journal holds
+                import contextlib
+
+                with contextlib.suppress(OSError):
+                    self._journal.close()
+                self._journal = None
+                raise JournalWriteError(journal_path(self.path), exc, self.journaled) from exc
+            self.journaled += 1
             if time.monotonic() - self._last_write > self.checkpoint_s:
                 self.write()
+
+    def renumber(self, index_of: dict[tuple, int]) -> None:
+        """Give every kept row the ``point`` index of its key in this design (a resumed
+        design may list the same points in another order: no two rows share a ``point``)."""
+        for key, row in self._rows.items():
+            if key in index_of:
+                row["point"] = index_of[key]
 
     def rows(self) -> list[dict]:
         """Every row, sorted by point index (then by axis values)."""
