@@ -8,6 +8,7 @@ import pytest
 from wetclutch_core import load_parameters, paper_scenario, simulate
 from wetclutch_core.interface import ShaftMode
 from wetclutch_core.model import (
+    WORKSPACE_ROWS,
     StateLayout,
     evaluate,
     initial_state,
@@ -24,7 +25,7 @@ def _rhs(y, U, P, t=0.0):
     ne = n + 1
     out = np.empty_like(y)
     evaluate(t, y, U, P, out, False, np.empty((ne, ne)), np.empty((ne, ne)), np.empty(ne),
-             np.empty(ne), np.empty(4 * ne))
+             np.empty(ne), np.empty(WORKSPACE_ROWS * ne))
     return out
 
 
@@ -34,7 +35,7 @@ def _jacobian_blocks(y, U, P, t=0.0):
     out = np.empty_like(y)
     Jvx, Jvv = np.empty((ne, ne)), np.empty((ne, ne))
     Jvw, Jwx = np.empty(ne), np.empty(ne)
-    J_ww, _ = evaluate(t, y, U, P, out, True, Jvx, Jvv, Jvw, Jwx, np.empty(4 * ne))
+    J_ww, _ = evaluate(t, y, U, P, out, True, Jvx, Jvv, Jvw, Jwx, np.empty(WORKSPACE_ROWS * ne))
     return Jvx, Jvv, Jvw, Jwx, J_ww
 
 
@@ -149,7 +150,7 @@ def test_explicit_time_derivative_matches_finite_differences_in_t(table1_params)
                     result.scenario.T_oil, p_slope=slope, t_ref=0.3)
     ne = supply.n_pairs + 1
     work = (np.empty((ne, ne)), np.empty((ne, ne)), np.empty(ne), np.empty(ne),
-            np.empty(4 * ne))
+            np.empty(WORKSPACE_ROWS * ne))
 
     def piston_acceleration(params, t):
         out = np.empty_like(y)

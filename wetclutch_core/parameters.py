@@ -325,12 +325,11 @@ class ClutchParameters:
         "1", "sharpness m of the friction pressure factor's knee (1: the plain power form)",
         "MODEL.md 11c [assumed]; bounds 1..4: physics/friction_shape.py", 1.0, 4.0,
         strict=False, off=1.0)
-    stick_friction: int = _p(
+    stick_friction: float = _p(
         "1", "sign() of the Coulomb laws of the splines (Eqs. 5-6) and of the slip (Eq. 15): "
         "1 = true stick (Karnopp stick band of width spline_velocity_eps / slip_eps), 0 = "
         "tanh regularisation (sections 1-8 as first written)",
-        "MODEL.md 11k: Karnopp 1985, physics/spline.py", 0.0, 1.0, strict=False,
-        integer=True, off=0.0)
+        "MODEL.md 11k: Karnopp 1985, physics/spline.py", 0.0, 1.0, strict=False, off=0.0)
     spline_load_viscous: float = _p(
         "1", "share of the viscous drag T_v in the spline load T_i of Eqs. 5-6: 1 = the "
         "pair's whole torque (sections 1-8), 0 = its friction (asperity) torque T_c only",
@@ -442,6 +441,9 @@ def _relational_problems(values: dict[str, Any]) -> list[str]:
             problems.append(f"R_i = {values['R_i']} m must be smaller than R_o = {values['R_o']} m")
         if values["h0_initial"] > 2 * values["h_o"] or values["h1_initial"] > 2 * values["h_o"]:
             problems.append("initial gaps h0_initial, h1_initial must not exceed 2 h_o")
+        if values.get("stick_friction", 0.0) not in (0.0, 1.0):
+            problems.append(f"stick_friction = {values['stick_friction']!r}: must be 0 (tanh) "
+                            "or 1 (true stick)")
         if values["friction_static"] <= 0.0 and values.get("friction_law") == "stribeck":
             problems.append("friction_static must be > 0 so that the clutch can lock")
     except (KeyError, TypeError):

@@ -163,25 +163,3 @@ def load(path) -> list[tuple[str, str, dict]]:
     return [(r["label"], r["section"],
              {(t["sweep"], t["metric"]): (math.nan if t["change"] is None else t["change"])
               for t in r["trends"]}) for r in doc]
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m wetclutch_core.studies.ablation [--params NAME] [--out FILE]``."""
-    import argparse
-
-    from wetclutch_core.parameters import load_parameters
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--params", default=None, help="parameter set (default: the default)")
-    parser.add_argument("--out", default="docs/discrimination/ablation.json",
-                        help="where the table goes (JSON; the validation report reads it)")
-    args = parser.parse_args(argv)
-    params = load_parameters(args.params)
-    rows = ablation_table(params, progress=lambda label: print(f"  {label} ...", flush=True))
-    save(rows, args.out)
-    print("\n".join(ablation_section(rows)))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -414,7 +414,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
 
     folder = Path(next(iter(figures.values()))).parent if figures else None
     lines += envelope_section(params, folder, Path(report_dir))
-    if (study_dir / "ablation.json").is_file():  # python -m wetclutch_core.studies.ablation
+    if (study_dir / "ablation.json").is_file():  # python -m wetclutch_core.commands.ablation
         from wetclutch_core.studies.ablation import ablation_section, load
 
         lines += ablation_section(load(study_dir / "ablation.json"))
