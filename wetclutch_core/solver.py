@@ -48,6 +48,7 @@ from wetclutch_core.interface import (
     shaft_mode_of,
 )
 from wetclutch_core.linalg import factor_w, solve_w
+from wetclutch_core.metrics import MetricTrace
 from wetclutch_core.model import (
     N_INPUTS,
     NO_REFCOUNT,
@@ -56,6 +57,7 @@ from wetclutch_core.model import (
     U_P_LAG0,
     U_SHAFT_MODE,
     U_T_LAG,
+    WORKSPACE_ROWS,
     Slot,
     StateLayout,
     evaluate,
@@ -68,6 +70,11 @@ from wetclutch_core.model import (
     piston_pressure_at,
 )
 from wetclutch_core.parameters import ClutchParameters
+from wetclutch_core.solver_options import (  # noqa: F401  (re-exported)
+    MAX_RTOL,
+    STICK_BAND_RESOLUTION,
+    SolverOptions,
+)
 
 D_GAMMA = 1.0 / (2.0 + math.sqrt(2.0))
 E32 = 6.0 + math.sqrt(2.0)
@@ -111,56 +118,6 @@ class SolverError(RuntimeError):
         self.t = t
 
 
-MAX_RTOL = 1e-2
-
-
-@dataclass(frozen=True)
-class SolverOptions:
-    """Tolerances and step limits of the Rosenbrock solver.
-
-    Defaults were chosen by convergence study (README, tests/test_solver.py): the engagement
-    time changes by < 0.1 % when rtol and every atol are made 100x tighter.
-    """
-
-    rtol: float = 1e-4
-    atol_x: float = 1e-9  # m, displacements (gaps are O(10 um) when engaged)
-    atol_v: float = 1e-5  # m/s, axial velocities
-    atol_omega: float = 1e-3  # rad/s, output shaft speed
-    atol_energy: float = 1e-2  # J, energy quadratures
-    h_initial: float = 1e-6  # s
-    h_min: float = 1e-14  # s
-    h_max: float = 0.02  # s
-    max_steps: int = 5_000_000
-
-    def tightened(self, factor: float) -> SolverOptions:
-        """All tolerances divided by ``factor``."""
-        return SolverOptions(
-            rtol=self.rtol / factor, atol_x=self.atol_x / factor, atol_v=self.atol_v / factor,
-            atol_omega=self.atol_omega / factor, atol_energy=self.atol_energy / factor,
-            h_initial=self.h_initial, h_min=self.h_min, h_max=self.h_max,
-            max_steps=self.max_steps)
-
-    def validate(self) -> None:
-        problems = [f"{f.name} = {getattr(self, f.name)!r} must be a finite number > 0"
-                    for f in fields(self)
-                    if not (math.isfinite(getattr(self, f.name)) and getattr(self, f.name) > 0)]
-        if not problems and self.h_min >= self.h_max:
-            problems.append("h_min must be smaller than h_max")
-        if not problems and self.rtol > MAX_RTOL:
-            problems.append(f"rtol = {self.rtol!r} must be <= {MAX_RTOL:g} (looser tolerances "
-                            "give wrong metrics, e.g. engagement 2.1 s instead of 0.5 s at 1)")
-        if problems:
-            raise ValueError("solver options: " + "; ".join(problems))
-
-    def atol_vector(self, layout: StateLayout) -> np.ndarray:
-        atol = np.empty(layout.size)
-        atol[layout.x] = self.atol_x
-        atol[layout.v] = self.atol_v
-        atol[layout.omega_out] = self.atol_omega
-        atol[layout.quadratures] = self.atol_energy
-        return atol
-
-
 # ---------------------------------------------------------------------------------------
 # the stepping loop (the linear algebra of W is in linalg.py)
 # ---------------------------------------------------------------------------------------
@@ -190,7 +147,7 @@ def allocate_workspace(N, ne):
           np.empty(1), np.empty(ne))
     stages = (np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N),
               np.empty(N), np.empty(N))
-    return jac, lu, stages, np.empty(4 * ne)
+    return jac, lu, stages, np.empty(WORKSPACE_ROWS * ne)
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -332,7 +289,10 @@ class KernelSetup:
         options = options or SolverOptions()
         options.validate()
         layout = StateLayout(params.n_pairs)
-        return cls(params, options, layout, pack_parameters(params), options.atol_vector(layout))
+        bands = ((params.spline_velocity_eps, params.slip_eps) if params.stick_friction
+                 else (math.inf, math.inf))
+        return cls(params, options, layout, pack_parameters(params),
+                   options.atol_vector(layout, *bands))
 
     def kernel_arguments(self, max_steps: int | None = None) -> tuple:
         """The arguments of :func:`integrate` after U: P, rtol, atol, h_min, h_max, max_steps."""
@@ -568,6 +528,9 @@ class SimulationResult:
     startup_time_s: float = 0.0  # JIT compilation or cache load in this call (first call only)
     #: where the scenario's inputs lie outside the range of a law (interface envelope)
     warnings: list[str] = field(default_factory=list)
+    #: the metrics' per-step trace of a run recorded at an output interval (None: ``times``
+    #: are the solver's steps themselves); metrics.compute_metrics reads it
+    trace: MetricTrace | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -598,9 +561,12 @@ PROGRESS_STEPS = 1000
 
 
 def _output_times(t0: float, t1: float, dt: float) -> list[float]:
-    """The multiples of ``dt`` inside ``(t0, t1)``, then ``t1`` (none within 1e-9 s of t1)."""
+    """The multiples of ``dt`` inside ``(t0, t1)``, then ``t1``; none within 1e-9 s (relative
+    to t1) of either end: 230 * 0.01 = 2.3000000000000003 is the breakpoint 2.3, not a row
+    of its own after it."""
+    tol = 1e-9 * max(1.0, abs(t1))
     first, last = math.floor(t0 / dt) + 1, math.ceil(t1 / dt)
-    inside = [k * dt for k in range(first, last) if t0 < k * dt < t1 - 1e-9 * max(1.0, t1)]
+    inside = [k * dt for k in range(first, last) if t0 + tol < k * dt < t1 - tol]
     return [*inside, t1]
 
 
@@ -642,18 +608,29 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     startup = time.perf_counter() - startup0
     wall0 = time.perf_counter()
     p_lag = 0.0  # piston pressure at the start of each segment (actuator lag, MODEL.md 11b)
-    no_record = (rec_t[:0], rec_y[:0])
+    step_t = np.empty(TRACE_CHUNK)
+    step_y = np.empty((TRACE_CHUNK, layout.size))
+    trace_parts: list[MetricTrace] = []
     for t0, t1, p0, slope in scenario.segments():
         U = make_inputs(p0, scenario.omega_in, scenario.T_oil, p_slope=slope, t_ref=t0,
                         p_lag0=p_lag, t_lag=t0)
         if n_rec == 1:
             rec_u[0] = U
+        if output_interval is not None and not trace_parts:  # the initial state
+            trace_parts.append(_trace_chunk(setup, rec_t[:1], rec_y[:1], U))
         start = n_rec
         stops = [t1] if output_interval is None else _output_times(t0, t1, output_interval)
         for stop in stops:
             while True:
                 if output_interval is not None:  # record the stop only (below)
-                    status, t, h, _ = setup.integrate(t, stop, y, h, U, counters, *no_record, 0)
+                    # every step goes to the metrics' trace (in chunks), not to the record
+                    status, t, h, n_step = setup.integrate(t, stop, y, h, U, counters,
+                                                           step_t, step_y, 0)
+                    if n_step:
+                        trace_parts.append(_trace_chunk(setup, step_t[:n_step],
+                                                        step_y[:n_step], U))
+                    if status == STATUS_BUFFER_FULL:
+                        continue  # the chunk was full: go on from its last step
                     if status == STATUS_DONE and n_rec >= capacity:
                         status = STATUS_BUFFER_FULL
                     elif status == STATUS_DONE:
@@ -689,6 +666,20 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     names = output_names(params.n_pairs)
     out = np.empty((n_rec, len(names)))
     output_table(times, states, rec_u[:n_rec], setup.P, out)
+    trace = MetricTrace.concatenate(trace_parts) if output_interval is not None else None
     return SimulationResult(params, copy.copy(scenario), times, states, out, names,
                             counters_dict(counters), wall, startup,
-                            warnings=scenario.envelope_warnings())
+                            warnings=scenario.envelope_warnings(), trace=trace)
+
+
+#: steps per chunk of the metrics' trace of a run with an output interval
+TRACE_CHUNK = 2048
+
+
+def _trace_chunk(setup: KernelSetup, times: np.ndarray, states: np.ndarray,
+                 U: np.ndarray) -> MetricTrace:
+    """The metrics' trace (metrics.MetricTrace) of a chunk of accepted steps under inputs U."""
+    names = output_names(setup.params.n_pairs)
+    out = np.empty((len(times), len(names)))
+    output_table(times, states, np.repeat(U[None, :], len(times), axis=0), setup.P, out)
+    return MetricTrace.from_rows(times.copy(), out, names, states, setup.params.n_pairs)

@@ -44,8 +44,9 @@ def _float_type(check, requirement: str):
     return parse
 
 
-def count_type(minimum: int):
-    """An argparse type: a count written in digits (``400``, not ``4e2`` or ``400.0``)."""
+def count_type(minimum: int, maximum: int | None = None):
+    """An argparse type: a count written in digits (``400``, not ``4e2`` or ``400.0``),
+    ``minimum`` .. ``maximum`` (none: any size)."""
 
     def parse(text: str) -> int | InvalidValue:
         if not re.fullmatch(r"\s*\+?\d+\s*", text):
@@ -54,9 +55,20 @@ def count_type(minimum: int):
         value = int(text)
         if value < minimum:
             return InvalidValue(text, f"must be >= {minimum}")
+        if maximum is not None and value > maximum:
+            return InvalidValue(text, f"must be at most {maximum}")
         return value
 
     return parse
+
+
+#: the largest --max-steps: the compiled solver counts steps in 64-bit integers, and 1e12
+#: steps are weeks of computing
+MAX_STEPS_LIMIT = 10**12
+
+#: the shortest --t-end [s]: below a microsecond the paper's schedule has no resolvable
+#: step (and 5e-324 s divides by zero in its ramps)
+MIN_T_END_S = 1e-6
 
 
 #: the seeds numpy's and scipy's generators accept
@@ -75,6 +87,8 @@ def seed_type(text: str) -> int | InvalidValue:
 positive_float = _float_type(lambda v: v > 0, "a finite number > 0")
 #: argparse type: a finite number >= 0
 nonnegative_float = _float_type(lambda v: v >= 0, "a finite number >= 0")
+#: argparse type: a simulated time [s], finite and at least MIN_T_END_S
+t_end_type = _float_type(lambda v: v >= MIN_T_END_S, f"a finite number >= {MIN_T_END_S:g} s")
 
 
 def input_type(var):
@@ -102,9 +116,22 @@ def display_range(var) -> str:
     """An input's envelope in its display unit, an excluded bound marked: ``0 (excluded)..
     246.85 degC``."""
     e = var.envelope
-    low = f"{var.to_display(e.lower.value):.6g}" + ("" if e.lower.inclusive else " (excluded)")
-    high = f"{var.to_display(e.upper.value):.6g}" + ("" if e.upper.inclusive else " (excluded)")
-    return f"{low}..{high} {var.display_unit}"
+    low = _inward(var.to_display(e.lower.value), up=True)
+    high = _inward(var.to_display(e.upper.value), up=False)
+    low_text = f"{low:.6g}" + ("" if e.lower.inclusive else " (excluded)")
+    high_text = f"{high:.6g}" + ("" if e.upper.inclusive else " (excluded)")
+    return f"{low_text}..{high_text} {var.display_unit}"
+
+
+def _inward(value: float, up: bool) -> float:
+    """``value`` to 6 significant digits, rounded into the range it bounds (``up`` for a
+    lower bound), so that the printed bound is itself accepted (28647.889 rpm prints as
+    28647.8, not as the refused 28647.9)."""
+    if value == 0 or not math.isfinite(value):
+        return value
+    scale = 10.0 ** (math.floor(math.log10(abs(value))) - 5)
+    rounded = (math.ceil if up else math.floor)(round(value / scale, 6)) * scale
+    return float(f"{rounded:.6g}")
 
 
 def argument_problems(args: argparse.Namespace) -> list[str]:
@@ -186,11 +213,12 @@ def add_out_argument(parser: argparse.ArgumentParser, metavar: str, help: str,
     parser.add_argument(flag, metavar=metavar, default=None, required=required, help=help)
 
 
-def add_force_argument(parser: argparse.ArgumentParser, what: str = "--out") -> None:
-    """--force: overwrite an existing ``what``."""
+def add_force_argument(parser: argparse.ArgumentParser, what: str = "--out",
+                       note: str | None = None) -> None:
+    """--force: overwrite an existing ``what`` (``note``: what else allows it)."""
     parser.add_argument("--force", action="store_true",
                         help=f"overwrite an existing {what} (without it an existing file is "
-                             "refused)")
+                             f"refused{'; ' + note if note else ''})")
 
 
 def add_resume_argument(parser: argparse.ArgumentParser, help: str) -> None:
@@ -208,13 +236,14 @@ def add_solver_arguments(parser: argparse.ArgumentParser, per_point: bool = Fals
     else:
         text = ("step budget of the run (default 5000000); a --t-end that needs more is "
                 "refused before the run")
-    parser.add_argument("--max-steps", type=count_type(1), default=None, help=text)
+    parser.add_argument("--max-steps", type=count_type(1, MAX_STEPS_LIMIT), default=None,
+                        help=text)
 
 
 def add_t_end_argument(parser: argparse.ArgumentParser, default: float | None,
                        help: str) -> None:
     """--t-end SECONDS."""
-    parser.add_argument("--t-end", type=positive_float, default=default, help=help)
+    parser.add_argument("--t-end", type=t_end_type, default=default, help=help)
 
 
 def add_progress_argument(parser: argparse.ArgumentParser, help: str = "no progress bar") -> None:
@@ -281,7 +310,7 @@ def add_operating_point_arguments(parser: argparse.ArgumentParser,
                             default=None, dest=var.display_name,
                             help=f"{var.display_help} (default: the set's "
                                  f"{var.nominal_field}{accepted})")
-    parser.add_argument("--t-end", type=positive_float, default=PAPER_T_END,
+    parser.add_argument("--t-end", type=t_end_type, default=PAPER_T_END,
                         help=f"simulated time [s] (default: {PAPER_T_END:g})")
 
 
@@ -303,11 +332,13 @@ def _cannot_write_in(folder: Path) -> str | None:
 
 
 def output_file_problems(path: str | None, flag: str,
-                         suffixes: Iterable[str] | None = None) -> list[str]:
+                         suffixes: Iterable[str] | None = None,
+                         writer: str = "a sweep") -> list[str]:
     """Why ``path`` cannot become the result file of ``flag`` (empty list: it can), checked
-    before any work: an empty name, an existing folder, a missing or unwritable folder, or
-    (with ``suffixes``) an extension not in the list.  Missing folders are not created: a
-    typo in a path should not silently make a tree of folders."""
+    before any work: an empty name, an existing folder, a missing or unwritable folder, an
+    existing file that is not a regular file (a FIFO), a file that a running sweep holds
+    (``writer`` names it), or (with ``suffixes``) an extension not in the list.  Missing
+    folders are not created: a typo in a path should not silently make a tree of folders."""
     if path is None:
         return []
     if not path.strip():
@@ -337,9 +368,44 @@ def output_file_problems(path: str | None, flag: str,
     if why:
         problems.append(f"{flag} {path!r}: cannot create a file in {str(folder) or '.'!r} "
                         f"({why})")
+    elif target.exists() and not target.is_file():
+        # a FIFO, socket or device: replacing it with a result file is never what was meant
+        problems.append(f"{flag} {path!r} is {_file_kind(target)}, not a regular file; give "
+                        "the name of a regular file")
     elif target.exists() and not os.access(target, os.W_OK):
         problems.append(f"{flag} {path!r}: the existing file is not writable")
+    problems += locked_output_problems(path, flag, writer)
     return problems
+
+
+def _file_kind(path: Path) -> str:
+    import stat
+
+    mode = path.stat().st_mode
+    return ("a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode)
+            else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a special file")
+
+
+def locked_output_problems(path: str, flag: str, writer: str = "a sweep") -> list[str]:
+    """``path`` being written by a running sweep (which holds ``path.lock``): any command
+    writing it would see its file replaced by the sweep's next checkpoint."""
+    from wetclutch_core.studies.sweep.store import ResultLock, lock_path
+
+    holder = ResultLock.holder(path)
+    if holder is None:
+        return []
+    return [f"{flag} {path!r} is being written by {writer} (process {holder} holds the lock "
+            f"{str(lock_path(path))!r}); wait for it to finish, or choose another file"]
+
+
+def existing_file_problems(paths: Iterable[tuple[str, str | None]], force: bool,
+                           hint: str = "--force") -> list[str]:
+    """(flag, path) pairs naming an existing file that only ``force`` may replace."""
+    if force:
+        return []
+    return [f"{flag} {path!r} exists; add {hint} to overwrite it, or choose another file"
+            for flag, path in paths if path and path.strip() and Path(path).exists()
+            and not Path(path).is_dir()]
 
 
 def output_folder_problems(path: str | None, flag: str) -> list[str]:
@@ -388,15 +454,48 @@ RECORD_COPIES = 3
 
 
 def available_memory_bytes() -> float:
-    """MemAvailable of /proc/meminfo (Linux), else 8 GiB."""
+    """What this process may still allocate: the smallest of the machine's MemAvailable
+    (/proc/meminfo; 8 GiB if unknown), the process's own limits less what it already uses
+    (``ulimit -v``: RLIMIT_AS against its VmSize; RLIMIT_DATA against VmData) and its
+    cgroup's ``memory.max`` less ``memory.current`` (a container's limit)."""
+    available = _proc_kib("/proc/meminfo", "MemAvailable") or 8 * 2**30
     try:
-        with open("/proc/meminfo", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return float(line.split()[1]) * 1024
-    except OSError:
+        import resource
+
+        for limit, used_field in ((resource.RLIMIT_AS, "VmSize"),
+                                  (resource.RLIMIT_DATA, "VmData")):
+            soft = resource.getrlimit(limit)[0]
+            if soft != resource.RLIM_INFINITY and soft > 0:
+                used = _proc_kib("/proc/self/status", used_field) or 0.0
+                available = min(available, max(0.0, soft - used))
+    except (ImportError, OSError, ValueError):
         pass
-    return 8 * 2**30
+    cgroup_max = _read_number("/sys/fs/cgroup/memory.max")
+    if cgroup_max is not None:
+        used = _read_number("/sys/fs/cgroup/memory.current") or 0.0
+        available = min(available, max(0.0, cgroup_max - used))
+    return float(available)
+
+
+def _proc_kib(path: str, field: str) -> float | None:
+    """``field`` of a /proc file in kB lines (``MemAvailable:  123 kB``), in bytes."""
+    try:
+        with open(path, encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith(field + ":"):
+                    return float(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def _read_number(path: str) -> float | None:
+    """A file holding one number (cgroup v2 files; ``max`` means no limit: None)."""
+    try:
+        text = Path(path).read_text(encoding="ascii").strip()
+        return float(text) if text and text != "max" else None
+    except (OSError, ValueError):
+        return None
 
 
 def run_budget_problems(params, t_end: float, options, processes: int = 1,
@@ -475,9 +574,12 @@ def params_label(args: argparse.Namespace) -> str:
 
 
 def json_safe(obj):
-    """JSON has no NaN: not-reached metrics become null."""
+    """JSON has no NaN or infinity: not-reached metrics become null, also inside lists and
+    tuples (``"locked_window_s": [null, 0.01]``)."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
         return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
     return obj

@@ -58,7 +58,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                      "(with --resume: compute only the runs missing from it)",
                      flag="--points-out")
     add_resume_argument(parser, "reuse the runs in --points-out")
-    add_force_argument(parser, "--points-out")
+    add_force_argument(parser, "--points-out, --out or --plot", "--resume rewrites --out "
+                                                                "and --plot from the study")
     add_out_argument(parser, "indices.csv", "write the indices to CSV (the folder must exist)")
     parser.add_argument("--plot", metavar="bars.png", default=None,
                         help="bar chart of S1 and ST per factor and metric (.png, .pdf, .svg "
@@ -101,13 +102,14 @@ def validate(args: argparse.Namespace):
     from wetclutch_core.commands.args import (
         InvalidValue,
         argument_problems,
+        existing_file_problems,
         figure_formats,
         output_file_problems,
         raise_problems,
         same_path_problems,
     )
     from wetclutch_core.commands.sweep import output_problems
-    from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS
+    from wetclutch_core.studies.sweep.metric_names import NUMERIC_METRICS
 
     problems = argument_problems(args)
     if importlib.util.find_spec("SALib") is None:
@@ -118,10 +120,10 @@ def validate(args: argparse.Namespace):
     if not isinstance(args.samples, InvalidValue):
         problems += check_factors(factors, args.samples)
     metrics = [m.strip() for m in args.metrics.split(",") if m.strip()]
-    unknown = [m for m in metrics if m not in METRIC_COLUMNS or m == "settled"]
+    unknown = [m for m in metrics if m not in NUMERIC_METRICS]
     if unknown or not metrics:
         problems.append(f"--metrics: unknown {', '.join(unknown) or '(none given)'}; choose "
-                        "from " + ", ".join(m for m in METRIC_COLUMNS if m != "settled"))
+                        "from " + ", ".join(NUMERIC_METRICS))
     params, bad_params = base_parameters(args, fixed_params)
     problems += bad_params
     runs = (args.samples * (2 * len(factors) + 2 if args.second_order else len(factors) + 2)
@@ -136,6 +138,9 @@ def validate(args: argparse.Namespace):
     problems += output_file_problems(args.out, "--out", ["csv"])
     problems += output_file_problems(args.plot, "--plot", figure_formats())
     problems += same_path_problems(out=args.out, plot=args.plot, points_out=args.points_out)
+    # --resume completes the same study: its indices and chart are rewritten from it
+    problems += existing_file_problems((("--out", args.out), ("--plot", args.plot)),
+                                       args.force or args.resume, "--force (or --resume)")
     raise_problems(problems, "wetclutch sensitivity")
     return factors, fixed_axes, fixed_params, params, metrics
 
@@ -169,14 +174,14 @@ def run(args: argparse.Namespace) -> int:
         "points_out": args.points_out,
     }
     if args.json:
-        print(json.dumps(json_safe(summary)))
+        print(json.dumps(json_safe(summary), allow_nan=False))
     else:
         print_summary(summary)
     return 0 if indices else 1
 
 
 def print_summary(summary: dict) -> None:
-    from wetclutch_core.studies.sweep.plots import METRIC_LABELS
+    from wetclutch_core.studies.sweep.metric_names import metric_display
 
     names = list(summary["factors"])
     print(f"wetclutch sensitivity: {len(names)} factor(s), N = {summary['samples']}, "
@@ -186,7 +191,7 @@ def print_summary(summary: dict) -> None:
         print(f"  factor {n:16s} {lo:g} .. {hi:g}")
     width = max(len(n) for n in names)
     for metric, entry in summary["indices"].items():
-        print(f"  {METRIC_LABELS[metric][0]}")
+        print(f"  {metric_display(metric)[0]}")
         for n in names:
             print(f"    {n:{width}s}  S1 {entry['S1'][n]:6.3f} +- {entry['S1_conf'][n]:.3f}"
                   f"   ST {entry['ST'][n]:6.3f} +- {entry['ST_conf'][n]:.3f}")

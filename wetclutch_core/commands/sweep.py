@@ -98,7 +98,7 @@ def collect_axis_specs(args: argparse.Namespace) -> tuple[dict, list[str]]:
         text = getattr(args, name)
         if text is None:
             continue
-        spec, bad = parse_axis_spec(name, text, _max_points(args))
+        spec, bad = parse_axis_spec(name, text, _max_points(args), _count_only(args))
         problems += [f"{flag}: {p}" for p in bad]
         if spec is not None:
             specs[name] = spec
@@ -114,11 +114,16 @@ def collect_axis_specs(args: argparse.Namespace) -> tuple[dict, list[str]]:
         if name in specs:
             problems.append(f"--set {name}: given twice")
             continue
-        spec, bad = parse_axis_spec(name, spec_text, _max_points(args))
+        spec, bad = parse_axis_spec(name, spec_text, _max_points(args), _count_only(args))
         problems += [f"--set {p}" for p in bad]
         if spec is not None:
             specs[name] = spec
     return specs, problems
+
+
+def _count_only(args: argparse.Namespace) -> bool:
+    """A dry run counts long ranges instead of generating them (design.CountedValues)."""
+    return getattr(args, "dry_run", False) is True
 
 
 def _max_points(args: argparse.Namespace) -> int:
@@ -214,12 +219,13 @@ def execute(points, args, params, out, resume=False, retry_failed=False) -> Swee
     except (ResultFileError, ParameterError) as exc:
         raise CliError(str(exc)) from None
     except SweepInterrupted as exc:
+        how = f"stopped by {exc.signal_name}" if exc.signal_name else "interrupted"
         if out is not None:
-            print(f"wetclutch: interrupted; {exc.kept} of {exc.total} point(s) are saved in "
+            print(f"wetclutch: {how}; {exc.kept} of {exc.total} point(s) are saved in "
                   f"{out}; run the same command with --resume to compute the other "
                   f"{exc.total - exc.kept}", file=sys.stderr)
         else:
-            print(f"wetclutch: interrupted after {exc.kept} of {exc.total} point(s); nothing "
+            print(f"wetclutch: {how} after {exc.kept} of {exc.total} point(s); nothing "
                   "was saved (no --out)", file=sys.stderr)
         exc.reported = True  # said what was kept: cli.main adds no second "interrupted"
         raise
@@ -252,7 +258,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                      "written as points finish")
     add_resume_argument(parser, "keep the points already in --out and compute only the "
                                 "missing (refused if --out holds points of another design)")
-    add_force_argument(parser, "--out (without it, or --resume, an existing file is refused)")
+    add_force_argument(parser, "--out or figure", "--resume completes an existing --out "
+                                                  "and redraws its figures")
     parser.add_argument("--retry-failed", action="store_true",
                         help="with --resume: also recompute the points that failed")
     parser.add_argument("--map", metavar="X,Y", action="append", default=[],
@@ -266,6 +273,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dry-run", action="store_true",
                         help="check the arguments, print the number of points, run nothing")
     add_json_argument(parser, "print a JSON summary")
+
+
+#: memory a point of a design costs while a sweep runs: its dict, the completed point, its
+#: task and its result row held at once (1.6 kB measured with tracemalloc over 20000 points
+#: of a 3-axis hypercube; 2.5x margin for the rows' sorted copies and the allocator)
+BYTES_PER_POINT = 4096
+
+
+def design_memory_problems(size: float, dry_run: bool = False) -> list[str]:
+    """A design whose points and rows would not fit half of the memory this process may
+    use (args.available_memory_bytes); a dry run generates nothing and is not refused."""
+    from wetclutch_core.commands.args import available_memory_bytes
+
+    need = size * BYTES_PER_POINT
+    budget = 0.5 * available_memory_bytes()
+    if dry_run or need <= budget:
+        return []
+    return [f"the design has {size:g} points: its points and result rows need about "
+            f"{need / 1e9:.3g} GB, more than half of the memory this process may use "
+            f"({budget / 1e9:.3g} GB); split it into several sweeps (--resume adds to one "
+            "file only the same design's points)"]
 
 
 def design_size(args: argparse.Namespace, swept: Mapping[str, Any]) -> float:
@@ -305,6 +333,7 @@ def build_design(args: argparse.Namespace) -> tuple[list[dict], Any, list[str]]:
         problems.append(f"the design has {size:g} points, more than --max-points "
                         f"{_max_points(args)}; raise --max-points deliberately for a bigger "
                         "sweep")
+    problems += design_memory_problems(size, dry_run=getattr(args, "dry_run", False))
     problems += check_execution_args(args, params, int(min(size, 1e9)))
     if problems or isinstance(args.samples, InvalidValue) or isinstance(args.seed, InvalidValue):
         return [], params, problems
@@ -336,7 +365,32 @@ def _figure_problems(args: argparse.Namespace, axes: Sequence[str]) -> list[str]
                      f"{', '.join(axes)})" for n in names if n not in axes]
     if (args.map or args.figure7) and args.figures is None and args.out is None:
         problems.append("figures need --figures DIR or --out FILE (they go next to it)")
+        return problems
+    if not problems and (args.map or args.figure7):
+        from wetclutch_core.commands.args import existing_file_problems, output_file_problems
+
+        for flag, path in figure_paths(args):
+            if path.parent.is_dir():  # a --figures folder to be created holds nothing yet
+                problems += output_file_problems(str(path), flag)
+        # --resume completes the same sweep: its figures are redrawn from the completed file
+        problems += existing_file_problems(
+            ((flag, str(path)) for flag, path in figure_paths(args)),
+            args.force or args.resume, "--force (or --resume)")
     return problems
+
+
+def figure_paths(args: argparse.Namespace) -> list[tuple[str, Path]]:
+    """(flag, path) of every figure asked for: ``<stem>_map_X_Y.png`` per --map and
+    ``<stem>_figure7.png``, in --figures or the folder of --out."""
+    folder = Path(args.figures) if args.figures else Path(args.out).parent
+    stem = Path(args.out).stem if args.out else "sweep"
+    paths = []
+    for text in args.map:
+        x, y = (s.strip() for s in text.split(","))
+        paths.append((f"--map {text}", folder / f"{stem}_map_{x}_{y}.png"))
+    if args.figure7:
+        paths.append(("--figure7", folder / f"{stem}_figure7.png"))
+    return paths
 
 
 def output_problems(args: argparse.Namespace, flag: str, path: str | None,
@@ -350,17 +404,21 @@ def output_problems(args: argparse.Namespace, flag: str, path: str | None,
         journal_path,
         lock_path,
         output_format,
+        own_file_problems,
     )
 
     if path is None:
         return []
-    problems = output_file_problems(path, flag)
+    problems = output_file_problems(path, flag, writer="another sweep")
     if problems:
         return problems
     try:
         output_format(path)
     except ResultFileError as exc:
         return [str(exc).replace("--out", flag)]
+    planted = own_file_problems(path)  # a symbolic link or a FIFO as the lock or journal
+    if planted:
+        return [f"{flag} {path!r}: {p}" for p in planted]
     holder = ResultLock.holder(path)
     if holder is not None:
         return [f"{flag} {path!r} is being written by another sweep (process {holder} holds "
@@ -429,10 +487,13 @@ def run(args: argparse.Namespace) -> int:
     failed: list[str] = [result.write_error] if result.write_error else []
     figures = draw_figures(args, result, failed)
     summary = sweep_summary(result, figures)
+    from wetclutch_core.commands.simulate import parameter_set_name
+
+    summary["parameter_set"] = parameter_set_name(args)
     if failed:
         summary["write_errors"] = failed
     if args.json:
-        print(json.dumps(json_safe(summary)))
+        print(json.dumps(json_safe(summary), allow_nan=False))
     else:
         print_summary(summary)
     for text in failed:
@@ -451,12 +512,11 @@ def draw_figures(args: argparse.Namespace, result: SweepResult,
 
     if not (args.map or args.figure7):
         return []
-    folder = Path(args.figures) if args.figures else Path(args.out).parent
-    stem = Path(args.out).stem if args.out else "sweep"
+    paths = dict(figure_paths(args))
     written = []
     for text in args.map:
         x, y = (s.strip() for s in text.split(","))
-        path = folder / f"{stem}_map_{x}_{y}.png"
+        path = paths[f"--map {text}"]
         try:
             plot_metric_maps(result.rows, x, y, path)
             written.append(str(path))
@@ -465,7 +525,7 @@ def draw_figures(args: argparse.Namespace, result: SweepResult,
         except OSError as exc:
             failed.append(f"cannot write the figure {str(path)!r}: {exc.strerror or exc}")
     if args.figure7:
-        path = folder / f"{stem}_figure7.png"
+        path = paths["--figure7"]
         try:
             plot_figure7(result.rows, path)
             written.append(str(path))
@@ -478,14 +538,12 @@ def draw_figures(args: argparse.Namespace, result: SweepResult,
 
 def sweep_summary(result: SweepResult, figures: Sequence[str] = ()) -> dict:
     """Counts, timing and the range of each metric over the successful points."""
-    from wetclutch_core.studies.sweep.engine import METRIC_COLUMNS
+    from wetclutch_core.studies.sweep.metric_names import NUMERIC_METRICS
 
     ok = [r for r in result.rows if r["status"] == "ok"]
     ranges = {}
-    for m in METRIC_COLUMNS:
-        if m == "settled":
-            continue
-        values = [r[m] for r in ok if r[m] is not None and math.isfinite(r[m])]
+    for m in NUMERIC_METRICS:
+        values = [r[m] for r in ok if r.get(m) is not None and math.isfinite(r[m])]
         ranges[m] = {"min": min(values) if values else None,
                      "max": max(values) if values else None, "finite": len(values)}
     return {
@@ -505,7 +563,7 @@ def sweep_summary(result: SweepResult, figures: Sequence[str] = ()) -> dict:
 
 
 def print_summary(summary: dict) -> None:
-    from wetclutch_core.studies.sweep.plots import METRIC_LABELS
+    from wetclutch_core.studies.sweep.metric_names import metric_display
 
     print(f"wetclutch sweep: {summary['points']} point(s) over {', '.join(summary['axes'])}; "
           f"{summary['computed']} computed, {summary['skipped_existing']} already in the file")
@@ -519,7 +577,7 @@ def print_summary(summary: dict) -> None:
         print(f"    point {f['point']} ({where}): {f['status']}: {f['error'][:160]}")
     for m, r in summary["metrics"].items():
         if r["finite"]:
-            label, scale, unit = METRIC_LABELS[m]
+            label, scale, unit = metric_display(m)
             print(f"  {label:44s} {r['min'] * scale:.4g} .. {r['max'] * scale:.4g} {unit}")
     if summary["out"]:
         print(f"  results -> {summary['out']}"
