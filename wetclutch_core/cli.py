@@ -35,6 +35,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                     "Sobol sensitivity indices of the metrics"),
     "cosim": ("wetclutch_core.commands.cosim",
               "co-simulate the SSP (clutch FMU + compliant driveline FMU)"),
+    "optimize": ("wetclutch_core.commands.optimize",
+                 "design the control-pressure profile (fastest engagement within bounds)"),
 }
 
 

@@ -48,6 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="record the time series every SECONDS (and at the schedule's "
                              "breakpoints) instead of at every solver step; memory then grows "
                              "with --t-end / SECONDS; the metrics come from these samples")
+    parser.add_argument("--profile", metavar="FILE", default=None,
+                        help="run this control-pressure profile (.toml or .csv, SI: "
+                             "`wetclutch optimize` writes them; docs/OPTIMIZE.md) instead of "
+                             "the paper's; --pressure-mpa is then not given")
     add_out_argument(parser, "results.csv",
                      "write the time series (SI units, FMU variable names, the unit in each "
                      "column's header: 'gap[1] [m]') to .csv or .parquet (by the extension; "
@@ -94,8 +98,12 @@ def validate(args: argparse.Namespace):
     scenario = None
     if not any(isinstance(getattr(args, n, None), InvalidValue) for n in OPERATING_FLAGS):
         scenario = scenario_from_args(args, reference)
+        if args.profile is not None:
+            scenario, bad = profile_scenario(args, scenario)
+            problems += bad
         try:
-            scenario.validate()
+            if scenario is not None:
+                scenario.validate()
         except ValueError as exc:
             problems.append(str(exc))
     if isinstance(args.t_end, float):
@@ -107,6 +115,25 @@ def validate(args: argparse.Namespace):
                                         output_interval=interval)
     raise_problems(problems, "wetclutch simulate")
     return params, scenario, options
+
+
+def profile_scenario(args: argparse.Namespace, paper):
+    """The scenario of --profile at the flags' speed and oil temperature (the paper's
+    scenario ``paper`` gives them), and its problems."""
+    from wetclutch_core.profiles import ProfileError, load_profile
+
+    problems = []
+    if args.pressure_mpa is not None:
+        problems.append("--pressure-mpa and --profile: the profile gives the pressure; give "
+                        "one of them")
+    try:
+        profile = load_profile(args.profile)
+    except ProfileError as exc:
+        return None, problems + exc.problems
+    meta = dict(paper.meta, pressure_mpa=profile.peak / 1e6)
+    label = (f"{meta['rpm']:g} rpm, {meta['oil_temp_c']:g} degC, profile {args.profile} "
+             f"(peak {meta['pressure_mpa']:g} MPa)")
+    return profile.scenario(paper.omega_in, paper.T_oil, args.t_end, label, meta), problems
 
 
 #: destinations of the operating-point flags (add_operating_point_arguments)
@@ -166,7 +193,20 @@ def run(args: argparse.Namespace) -> int:
     # a result that cannot be written (full disk, ...) is named after the metrics are out:
     # the run's numbers are never lost with the file
     failed = write_outputs(result, args)
-    summary = {
+    summary = run_summary(result, scenario, metrics)
+    if args.json:
+        print(json.dumps(json_safe({**summary, "write_errors": failed} if failed else summary)))
+    else:
+        print_metrics(args, params, scenario, result, metrics, summary, failed)
+    for text in failed.values():
+        print(f"wetclutch: error: {text}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def run_summary(result, scenario, metrics) -> dict:
+    """What ``simulate --json`` prints: the metrics, the operating point (display units, under
+    the names of its flags), the run's times and solver counters."""
+    return {
         **metrics.as_dict(),
         # the operating point under the names of its flags (interface.INPUTS' display names)
         **scenario.meta,
@@ -178,13 +218,6 @@ def run(args: argparse.Namespace) -> int:
         "startup_time_s": result.startup_time_s,
         **result.counters,
     }
-    if args.json:
-        print(json.dumps(json_safe({**summary, "write_errors": failed} if failed else summary)))
-    else:
-        print_metrics(args, params, scenario, result, metrics, summary, failed)
-    for text in failed.values():
-        print(f"wetclutch: error: {text}", file=sys.stderr)
-    return 1 if failed else 0
 
 
 def write_outputs(result, args: argparse.Namespace) -> dict[str, str]:

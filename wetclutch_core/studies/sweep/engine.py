@@ -44,6 +44,10 @@ from wetclutch_core.solver import SolverOptions
 #: metric columns of a row (the fields of metrics.Metrics, in their order)
 METRIC_COLUMNS: tuple[str, ...] = tuple(Metrics.__dataclass_fields__)
 
+#: prefix of the axes of a point that describe its pressure profile instead of the paper's
+#: (``profile.kind`` and ``profile.<parameter>``, wetclutch_core.profiles; `wetclutch optimize`)
+PROFILE_PREFIX = "profile."
+
 #: status values of a row
 STATUS_OK = "ok"
 STATUS_BAD_PARAMETERS = "bad_parameters"
@@ -58,7 +62,9 @@ class PointTask:
     """Everything a worker needs for one point (pickled to it; no shared state).
 
     ``values`` maps axis names to values: ``rpm``, ``pressure_mpa``, ``oil_temp_c`` set the
-    paper scenario (display units), every other name overrides that parameter of ``base``.
+    paper scenario (display units), ``profile.*`` replace its pressure schedule by a profile
+    (:func:`wetclutch_core.profiles.profile_from_axes`), every other name overrides that
+    parameter of ``base``.
     An operating condition that is not an axis takes the point's nominal value
     (``omega_in_nominal``, ``p_max_nominal``, ``T_oil_nominal``).
     """
@@ -109,17 +115,29 @@ def evaluate_point(task: PointTask) -> dict[str, Any]:
     row.update({name: math.nan for name in METRIC_COLUMNS})
     row.update(settled=None, solver_time_s=math.nan, accepted_steps=None, rejected_steps=None)
     try:
-        overrides = {k: v for k, v in task.values.items() if k not in OPERATING_CONDITIONS}
+        profile_values = {k[len(PROFILE_PREFIX):]: v for k, v in task.values.items()
+                          if k.startswith(PROFILE_PREFIX)}
+        overrides = {k: v for k, v in task.values.items()
+                     if k not in OPERATING_CONDITIONS and not k.startswith(PROFILE_PREFIX)}
         params = task.base.replace(**overrides) if overrides else task.base
         rpm, pressure_mpa, oil_temp_c = operating_point(params, task.values)
         given = {"rpm": rpm, "pressure_mpa": pressure_mpa, "oil_temp_c": oil_temp_c}
         scenario = paper_scenario(**{k: (None if k in task.nominal else v)
                                      for k, v in given.items()}, t_end=task.t_end,
                                   params=params)
+        if profile_values:  # a candidate of `wetclutch optimize`: its pressure profile
+            from wetclutch_core.profiles import profile_from_axes
+
+            scenario = profile_from_axes(profile_values).scenario(
+                scenario.omega_in, scenario.T_oil, task.t_end, scenario.label, scenario.meta)
         scenario.validate()
         result = simulate(params, scenario, task.options)
         metrics = compute_metrics(result)
         row.update(metrics.as_dict())
+        if profile_values:
+            from wetclutch_core.studies.optimize.objectives import hold_metrics
+
+            row.update(hold_metrics(result, metrics))
         row.update(solver_time_s=result.wall_time_s,
                    accepted_steps=result.counters["accepted_steps"],
                    rejected_steps=result.counters["rejected_steps"])

@@ -1,0 +1,1 @@
+"""Control-profile design (`wetclutch optimize`): profiles, objectives, the optimiser, results."""
