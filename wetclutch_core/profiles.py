@@ -173,8 +173,11 @@ class Profile:
                        f"{high / 1e6:g} MPa")
         for name in ("onset_time", "release_time"):
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                out.append(f"{name} = {value!r}: must be a finite time >= 0 s")
+            never = name == "release_time" and value == math.inf  # a profile never released
+            if not (isinstance(value, int | float) and (math.isfinite(value) or never)
+                    and value >= 0):
+                out.append(f"{name} = {value!r}: must be a time >= 0 s"
+                           + (" (inf: never released)" if name == "release_time" else ""))
         if not out and self.release_time < self.onset_time:
             out.append(f"release_time {self.release_time:g} s is before onset_time "
                        f"{self.onset_time:g} s")

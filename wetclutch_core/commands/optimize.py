@@ -369,8 +369,7 @@ def print_report(report: dict) -> None:
     for key in ("engagement_time_s", "lockup_overshoot_Nm", "energy_dissipated_J",
                 "peak_torque_Nm", "disengagement_time_s"):
         b, o = base.get(key), opt.get(key)
-        fmt = (lambda v: "not reached" if v is None or not math.isfinite(v) else f"{v:.4g}")
-        print(f"    {key:24s} paper {fmt(b):>12s}   optimum {fmt(o):>12s}")
+        print(f"    {key:24s} paper {_fmt(b):>12s}   optimum {_fmt(o):>12s}")
     print("  worst constraint margins: " + ", ".join(
         f"{k}: {v:.4g}" for k, v in report["constraint_margins"].items()))
     if report.get("pareto"):
@@ -378,3 +377,7 @@ def print_report(report: dict) -> None:
     print(f"  profile -> {report['profile']}")
     for key, path in report.get("figures", {}).items():
         print(f"  {key:7s} -> {path}")
+
+
+def _fmt(value) -> str:
+    return "not reached" if value is None or not math.isfinite(value) else f"{value:.4g}"
