@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -264,6 +265,10 @@ def validate(args: argparse.Namespace):
 
         options, bad = solver_options(args)
         problems += bad
+        if options is not None and args.max_steps is None:
+            from wetclutch_core.studies.optimize.run import CANDIDATE_MAX_STEPS
+
+            options = dataclasses.replace(options, max_steps=CANDIDATE_MAX_STEPS)
     raise_problems(problems, "wetclutch optimize")
     return problem, params, options
 

@@ -66,6 +66,10 @@ UNMEASURED_VIOLATION = 10.0
 PARETO_LEVELS = 12
 #: members of a generation per free parameter (small: more generations in a small budget)
 POPULATION_PER_PARAMETER = 2
+#: the solver's step budget of one candidate run: 16x the paper scenario's ~6200 steps (a run
+#: that needs more is chattering; it fails, is recorded, and counts as infeasible) -- a
+#: handful of such candidates would otherwise take minutes each at the default 5e6 steps
+CANDIDATE_MAX_STEPS = 100_000
 #: the smallest budget: differential evolution's smallest population
 MIN_BUDGET = 5
 
@@ -473,7 +477,7 @@ def run_optimize(problem: DesignProblem, params, *, out: str | Path | None = Non
     found = problem.problems()
     if found:
         raise ValueError("; ".join(found))
-    options = options or SolverOptions()
+    options = options or SolverOptions(max_steps=CANDIDATE_MAX_STEPS)
     if t_end is None:
         t_end = default_t_end(problem)
     cid = config_id(problem, params, t_end, options)
@@ -482,8 +486,9 @@ def run_optimize(problem: DesignProblem, params, *, out: str | Path | None = Non
     backend = make_backend(workers, scheduler, points=max(2, len(problem.points) * 8))
     bar = None
     t0 = time.perf_counter()
-    evaluator = None
     interrupted = False
+    # the journal is read (and a foreign one refused) before any worker starts
+    evaluator = Evaluator(problem, params, backend, t_end, options, journal, cid, resume, None)
     try:
         backend.start()
         startup = time.perf_counter() - t0
@@ -493,8 +498,7 @@ def run_optimize(problem: DesignProblem, params, *, out: str | Path | None = Non
             bar = progress_bar(total, f"optimize ({backend.name}, {backend.workers} worker"
                                f"{'s' if backend.workers != 1 else ''})", "sim",
                                file=sys.stderr, dynamic_ncols=True)
-        evaluator = Evaluator(problem, params, backend, t_end, options, journal, cid, resume,
-                              bar)
+            evaluator.progress = bar
         evaluator.evaluate_baseline()
         rng = np.random.default_rng(problem.seed)
         baseline_x = np.array([problem.baseline_values()[n] for n in problem.free])
@@ -511,10 +515,9 @@ def run_optimize(problem: DesignProblem, params, *, out: str | Path | None = Non
         if bar is not None:
             bar.close()
         backend.close(abort=interrupted or sys.exc_info()[0] is not None)
-        if evaluator is not None:
-            evaluator.close()
+        evaluator.close()
     if interrupted:
-        kept = sum(len(v) for v in evaluator.cache.values()) if evaluator else 0
+        kept = sum(len(v) for v in evaluator.cache.values())
         raise OptimizeInterrupted(kept, journal)
     pareto = non_dominated([c for c in evaluator.candidates if c.feasible
                             and math.isfinite(c.objective) and math.isfinite(c.objective2)]) \
