@@ -93,7 +93,8 @@ def _parametric_parameters(p_max: float) -> tuple[ProfileParameter, ...]:
         ProfileParameter("ramp_start_pressure", "Pa",
                          "pressure after the fill pulse, where the ramp starts", 0.0, 0.0, top),
         ProfileParameter("ramp_delay", "s", "time from the end of the fill pulse to the start "
-                         "of the ramp (at ramp_start_pressure)", 0.0, 0.0, 0.4),
+                         "of the ramp (at ramp_start_pressure); fixed at 0 unless bounded",
+                         0.0, 0.0, 0.0),
         ProfileParameter("ramp_duration", "s", "duration of the linear ramp to hold_pressure",
                          0.15, 0.0, 0.5),
         ProfileParameter("hold_pressure", "Pa", "pressure held to the release", p_max, 0.0, top),
