@@ -5,8 +5,10 @@ driveline) is loaded by libcosim as any SSP user loads it (``CosimExecution.from
 The pressure-profile FMU can only describe the paper's trapezoid (five parameters, and its step
 is built into the FMU binary), so the optimum's table reaches the clutch another way: libcosim's
 override manipulator sets the clutch's ``p_control`` input at every communication point to the
-table's value (the value a table input of an FMU host holds over the step), replacing what the
-pressure component sends.  The clutch's ``omega_in`` and ``T_oil`` start at the report point.
+table's mean over the coming step (:func:`step_mean_pressure`: the value held over the step
+that gives the piston the table's impulse), replacing what the pressure component sends.  The
+clutch's ``omega_in`` and ``T_oil``
+start at the report point.
 
 The monolithic run is ``wetclutch simulate --profile best_profile.toml`` at the same point (the
 kernel with its own rigid shaft).  Compared: the engagement time (first communication point
@@ -67,7 +69,8 @@ def run_profile_in_libcosim(ssp: Path, profile, omega_in: float, T_oil: float,
     for name in RECORDED:
         observer.start_time_series(*refs[name], CosimVariableType.REAL)
     for k in range(n):
-        manipulator.slave_real_values(clutch, [vr_p], [float(profile.pressure(k * step))])
+        manipulator.slave_real_values(clutch, [vr_p], [step_mean_pressure(profile, k * step,
+                                                                          step)])
         if not execution.step(1):
             raise RuntimeError(f"libcosim stopped at t = {k * step:g} s")
     series = {}
@@ -81,6 +84,31 @@ def run_profile_in_libcosim(ssp: Path, profile, omega_in: float, T_oil: float,
     series["time"] = times
     observer = manipulator = None  # free the execution (FMUs, threads) with its last reference
     return series
+
+
+def step_mean_pressure(profile, t: float, step: float) -> float:
+    """The table's mean over [t, t + step] [Pa]: the value held over the step that gives the
+    piston the table's pressure impulse (exact for the piecewise-linear table: its rows inside
+    the step and the step's ends, trapezoids)."""
+    times = np.asarray(profile.times, float)
+    inside = times[(times > t) & (times < t + step)]
+    knots = np.concatenate([[t], inside, [t + step]])
+    # a jump at a row inside the step: the right limit holds after it (np.interp takes the
+    # last of repeated rows), the left limit before it
+    values = [float(profile.pressure(x)) for x in knots]
+    left = [_left_limit(profile, x) for x in knots]
+    area = sum(0.5 * (values[i] + left[i + 1]) * (knots[i + 1] - knots[i])
+               for i in range(len(knots) - 1))
+    return area / step
+
+
+def _left_limit(profile, x: float) -> float:
+    """p(x-) of the table (the value before a jump at x)."""
+    times = list(profile.times)
+    if x in times:
+        k = times.index(x)  # the first of repeated rows: the value arriving from the left
+        return float(profile.pressures[k])
+    return float(profile.pressure(x))
 
 
 def series_metrics(series: dict[str, np.ndarray], omega_in: float, onset: float,
@@ -102,32 +130,31 @@ def series_metrics(series: dict[str, np.ndarray], omega_in: float, onset: float,
             "lockup_overshoot_Nm": max(float(np.max(torque[inside])) - plateau, 0.0)}
 
 
-def ssp_check(res, params, fmu_dir: Path, out: Path | None = None) -> dict:
-    """The optimum (and the baseline) in libcosim vs the monolithic run, at the report point."""
+def check_profile(profile, point: dict, params, fmu_dir: Path, t_end: float) -> dict:
+    """A profile at an operating point: libcosim's SSP run against the monolithic run."""
     from wetclutch_core.studies.optimize.report import point_scenario, simulate_summary
 
+    scenario = point_scenario(profile, point, params, t_end)
+    _, mono = simulate_summary(profile, point, params, t_end)
+    series = run_profile_in_libcosim(Path(fmu_dir) / SSP, profile, scenario.omega_in,
+                                     scenario.T_oil, t_end)
+    cosim = series_metrics(series, scenario.omega_in, profile.onset_time, profile.release_time)
+    rel = {k: (cosim[k] / mono[k] - 1.0) if mono.get(k) else math.nan for k in cosim}
+    return {"ssp": str(Path(fmu_dir) / SSP), "step_s": STEP_S, "point": dict(point),
+            "tolerance_rel": TOLERANCE, "libcosim": cosim,
+            "monolithic": {k: mono[k] for k in cosim}, "difference_rel": rel,
+            "checked": list(CHECKED),
+            "within_1pct": bool(all(abs(rel[k]) <= TOLERANCE for k in CHECKED))}
+
+
+def ssp_check(res, params, fmu_dir: Path, out: Path | None = None) -> dict:
+    """The optimum in libcosim vs the monolithic run, at the report point (the point where the
+    optimum's objective is worst)."""
     problem = res.problem
-    name = problem.objectives[0]
     best = res.best
     if best is None:
         return {"within_1pct": False, "error": "no feasible optimum to check"}
-    rows = best.rows
-    worst = int(np.nanargmax([r.get(name, math.nan) for r in rows]))
-    point = problem.points[worst]
-    out_check = {"ssp": str(Path(fmu_dir) / SSP), "step_s": STEP_S, "point": dict(point),
-                 "tolerance_rel": TOLERANCE}
-    for role, profile in (("optimum", best.profile(problem.kind)),):
-        scenario = point_scenario(profile, point, params, res.t_end)
-        _, mono = simulate_summary(profile, point, params, res.t_end)
-        series = run_profile_in_libcosim(Path(fmu_dir) / SSP, profile, scenario.omega_in,
-                                         scenario.T_oil, res.t_end)
-        cosim = series_metrics(series, scenario.omega_in, profile.onset_time,
-                               profile.release_time)
-        rel = {k: (cosim[k] / mono[k] - 1.0) if mono.get(k) else math.nan for k in cosim}
-        out_check[role] = {"libcosim": cosim,
-                           "monolithic": {k: mono[k] for k in cosim},
-                           "difference_rel": rel}
-    diffs = out_check["optimum"]["difference_rel"]
-    out_check["within_1pct"] = bool(all(abs(diffs[k]) <= TOLERANCE for k in CHECKED))
-    out_check["checked"] = list(CHECKED)
-    return out_check
+    values = [r.get(problem.objectives[0], math.nan) for r in best.rows]
+    worst = int(np.nanargmax(values)) if any(map(math.isfinite, values)) else 0
+    return check_profile(best.profile(problem.kind), problem.points[worst], params, fmu_dir,
+                         res.t_end)
