@@ -381,7 +381,7 @@ def print_report(report: dict) -> None:
         print(f"  Pareto front: {len(report['pareto'])} non-dominated profiles")
     print(f"  profile -> {report['profile']}")
     for key, path in report.get("figures", {}).items():
-        print(f"  {key:7s} -> {path}")
+        print(f"  figure {key:7s} -> {path}")
 
 
 def _fmt(value) -> str:

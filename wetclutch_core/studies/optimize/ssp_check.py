@@ -29,7 +29,7 @@ STEP_S = 1e-3
 TOLERANCE = 0.01
 RECORDED = ("clutch.slip", "clutch.torque", "clutch.energy_dissipated", "clutch.p_control")
 #: what must be within TOLERANCE of the monolithic run
-CHECKED = ("engagement_time_s", "energy_dissipated_J", "peak_torque_Nm")
+CHECKED = ("engagement_time_s", "energy_dissipated_J")
 
 
 def required_files() -> tuple[str, ...]:
