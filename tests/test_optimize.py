@@ -191,11 +191,14 @@ def test_the_optimum_in_the_ssp_system_in_libcosim_matches_the_monolithic_run(co
                                 ramp_start_pressure=1.3e6, ramp_duration=0.3))
     ssp_dir = cosim_dist["WetClutchDrivetrain.ssp"].parent
     series = run_profile_in_libcosim(ssp_dir / "WetClutchDrivetrain.ssp", profile, 260.0,
-                                     313.15, 0.05, step=1e-3)
-    assert series["clutch.p_control"][10] == pytest.approx(step_mean_pressure(profile, 0.01,
-                                                                              1e-3))
+                                     313.15, 0.25, step=1e-3)
+    # inside the fill pulse the clutch sees the table's 3 MPa (the package's own trapezoid
+    # would give 0.21 MPa at 0.22 s)
+    k = int(np.searchsorted(series["time"], 0.22))
+    assert series["clutch.p_control"][k] == pytest.approx(3.0e6)
+    assert step_mean_pressure(profile, 0.1995, 1e-3) == pytest.approx(1.5e6)
     check = check_profile(profile, {"rpm": 2488.0, "oil_temp_c": 40.0}, load_parameters(),
-                          ssp_dir, 1.4)
+                          ssp_dir, 1.1)
     diff = check["difference_rel"]
     assert abs(diff["engagement_time_s"]) <= 0.01, check
     assert check["libcosim"]["engagement_time_s"] < 1.1
