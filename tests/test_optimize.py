@@ -202,3 +202,13 @@ def test_the_optimum_in_the_ssp_system_in_libcosim_matches_the_monolithic_run(co
     diff = check["difference_rel"]
     assert abs(diff["engagement_time_s"]) <= 0.01, check
     assert check["libcosim"]["engagement_time_s"] < 1.1
+
+
+def test_a_knots_profile_is_designed_through_the_same_engine():
+    problem, bad = make_problem(points=[{"rpm": 2488.0, "oil_temp_c": 40.0}], kind="knots",
+                                knots=3, budget=5)
+    assert bad == []
+    assert problem.free == [f"knot{k}_{w}" for k in (1, 2, 3) for w in ("dt", "pressure")]
+    res = run_optimize(problem, load_parameters(), workers=0, progress=False)
+    assert res.evaluations == 5 and res.best is not None  # the paper's point is feasible
+    assert res.best.profile("knots").kind == "knots"

@@ -110,7 +110,7 @@ def _knot_parameters(n: int, p_max: float) -> tuple[ProfileParameter, ...]:
     for k in range(1, n + 1):
         out.append(ProfileParameter(f"knot{k}_dt", "s", f"time of knot {k} after the "
                                     f"{'onset' if k == 1 else f'knot {k - 1}'}",
-                                    0.15 / n, 0.0, 0.6))
+                                    0.15 / n, 0.0, min(0.6, 1.5 / n)))
         out.append(ProfileParameter(f"knot{k}_pressure", "Pa", f"pressure at knot {k}",
                                     p_max * k / n, 0.0, DEFAULT_PRESSURE_LIMIT))
     out.append(ProfileParameter("release_start", "s", "time the release begins", 2.0, 2.0, 2.0))
