@@ -409,11 +409,9 @@ class Evaluator:
         if self.progress is None:
             return
         best = self.best()
-        name = self.problem.objectives[0]
         self.progress.set_postfix(candidates=len(self.candidates),
                                   best=f"{best.objective:.4g}" if best else "none feasible",
                                   refresh=False)
-        del name
 
 
 # ---------------------------------------------------------------------------------------

@@ -7,8 +7,7 @@ is built into the FMU binary), so the optimum's table reaches the clutch another
 override manipulator sets the clutch's ``p_control`` input at every communication point to the
 table's mean over the coming step (:func:`step_mean_pressure`: the value held over the step
 that gives the piston the table's impulse), replacing what the pressure component sends.  The
-clutch's ``omega_in`` and ``T_oil``
-start at the report point.
+clutch's ``omega_in`` and ``T_oil`` start at the report point.
 
 The monolithic run is ``wetclutch simulate --profile best_profile.toml`` at the same point (the
 kernel with its own rigid shaft).  Compared: the engagement time (first communication point
