@@ -30,6 +30,7 @@ from wetclutch_core.commands.args import (
     same_path_problems,
     scenario_from_args,
 )
+from wetclutch_core.summary import run_summary, unreached_after_separation
 
 #: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
 VALIDATES_ALL_ARGUMENTS = True
@@ -48,6 +49,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="record the time series every SECONDS (and at the schedule's "
                              "breakpoints) instead of at every solver step; memory then grows "
                              "with --t-end / SECONDS; the metrics come from these samples")
+    parser.add_argument("--profile", metavar="FILE", default=None,
+                        help="run this control-pressure profile (.toml or .csv, SI: "
+                             "`wetclutch optimize` writes them; docs/OPTIMIZE.md) instead of "
+                             "the paper's; --pressure-mpa is then not given")
     add_out_argument(parser, "results.csv",
                      "write the time series (SI units, FMU variable names, the unit in each "
                      "column's header: 'gap[1] [m]') to .csv or .parquet (by the extension; "
@@ -94,8 +99,12 @@ def validate(args: argparse.Namespace):
     scenario = None
     if not any(isinstance(getattr(args, n, None), InvalidValue) for n in OPERATING_FLAGS):
         scenario = scenario_from_args(args, reference)
+        if args.profile is not None:
+            scenario, bad = profile_scenario(args, scenario)
+            problems += bad
         try:
-            scenario.validate()
+            if scenario is not None:
+                scenario.validate()
         except ValueError as exc:
             problems.append(str(exc))
     if isinstance(args.t_end, float):
@@ -107,6 +116,25 @@ def validate(args: argparse.Namespace):
                                         output_interval=interval)
     raise_problems(problems, "wetclutch simulate")
     return params, scenario, options
+
+
+def profile_scenario(args: argparse.Namespace, paper):
+    """The scenario of --profile at the flags' speed and oil temperature (the paper's
+    scenario ``paper`` gives them), and its problems."""
+    from wetclutch_core.profiles import ProfileError, load_profile
+
+    problems = []
+    if args.pressure_mpa is not None:
+        problems.append("--pressure-mpa and --profile: the profile gives the pressure; give "
+                        "one of them")
+    try:
+        profile = load_profile(args.profile)
+    except ProfileError as exc:
+        return None, problems + exc.problems
+    meta = dict(paper.meta, pressure_mpa=profile.peak / 1e6)
+    label = (f"{meta['rpm']:g} rpm, {meta['oil_temp_c']:g} degC, profile {args.profile} "
+             f"(peak {meta['pressure_mpa']:g} MPa)")
+    return profile.scenario(paper.omega_in, paper.T_oil, args.t_end, label, meta), problems
 
 
 #: destinations of the operating-point flags (add_operating_point_arguments)
@@ -172,21 +200,9 @@ def run(args: argparse.Namespace) -> int:
         interrupted = exc  # run's metrics are still printed; the file is not replaced
         failed = {flag: f"{flag} {path!r}: interrupted while writing; not written"
                   for flag, path in (("--out", args.out), ("--plot", args.plot)) if path}
-    summary = {
-        **metrics.as_dict(),
-        **unreached_after_separation(result, scenario, metrics),
+    summary = run_summary(result, scenario, metrics, named={
         # the set by name (--params or the default) and the --set overrides applied to it
-        "parameter_set": parameter_set_name(args), "overrides": list(args.set),
-        # the operating point under the names of its flags (interface.INPUTS' display names)
-        **scenario.meta,
-        "simulated_time_s": float(result.times[-1]),
-        "wall_time_s": result.wall_time_s,
-        # simulated seconds per wall-clock second of the integration (> 1: faster than real time)
-        "real_time_factor": (float(result.times[-1]) / result.wall_time_s
-                             if result.wall_time_s > 0 else None),
-        "startup_time_s": result.startup_time_s,
-        **result.counters,
-    }
+        "parameter_set": parameter_set_name(args), "overrides": list(args.set)})
     if args.json:
         data = {**summary, "write_errors": failed} if failed else summary
         print(json.dumps(json_safe(data), allow_nan=False))
@@ -227,15 +243,6 @@ def parameter_set_name(args: argparse.Namespace) -> str:
     from wetclutch_core.parameters import default_parameter_set_name
 
     return args.params or default_parameter_set_name()
-
-
-def unreached_after_separation(result, scenario, metrics) -> dict:
-    """The U_gd values that do not exist: after the release of a clutch that never engaged
-    there is no separation (the text says "not reached"; --json gives null)."""
-    released = result.times[-1] > scenario.release_time
-    if released and not math.isfinite(metrics.engagement_time_s):
-        return {"gap_deviation_coefficient": None, "gap_deviation_coefficient_pairs": None}
-    return {}
 
 
 def print_metrics(args, params, scenario, result, metrics, summary: dict,
