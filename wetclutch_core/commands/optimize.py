@@ -353,7 +353,11 @@ def run(args: argparse.Namespace) -> int:
             raise
         except ValueError as exc:
             raise CliError(f"wetclutch optimize: {exc}") from None
-        report = write_results(res, params, out, options, figures=not args.no_figures)
+        from wetclutch_core.commands.simulate import parameter_set_name
+
+        named = {"parameter_set": parameter_set_name(args), "overrides": list(args.set)}
+        report = write_results(res, params, out, options, figures=not args.no_figures,
+                               named=named)
         if args.ssp_check is not None:
             from wetclutch_core.studies.optimize.ssp_check import ssp_check
 

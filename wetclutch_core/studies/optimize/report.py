@@ -55,8 +55,10 @@ def point_scenario(profile: Profile, point: dict, params, t_end: float):
     return profile.scenario(ref.omega_in, ref.T_oil, t_end, label, meta)
 
 
-def simulate_summary(profile: Profile, point: dict, params, t_end: float, options=None):
-    """(result, the ``simulate --json`` dict) of the profile at the point, in this process."""
+def simulate_summary(profile: Profile, point: dict, params, t_end: float, options=None,
+                     named: dict | None = None):
+    """(result, the ``simulate --json`` dict) of the profile at the point, in this process;
+    ``named``: the parameter set's name and overrides, as ``simulate --json`` gives them."""
     from wetclutch_core.metrics import compute_metrics
     from wetclutch_core.solver import simulate
     from wetclutch_core.summary import run_summary
@@ -67,7 +69,7 @@ def simulate_summary(profile: Profile, point: dict, params, t_end: float, option
     scenario = point_scenario(profile, point, point_params, t_end)
     result = simulate(point_params, scenario, options)
     metrics = compute_metrics(result)
-    return result, run_summary(result, scenario, metrics)
+    return result, run_summary(result, scenario, metrics, named)
 
 
 def _metric_subset(row: dict) -> dict:
@@ -76,7 +78,8 @@ def _metric_subset(row: dict) -> dict:
     return {k: row.get(k) for k in (*METRIC_UNITS, "settled")}
 
 
-def build_report(res, params, out: Path, options=None) -> tuple[dict, dict]:
+def build_report(res, params, out: Path, options=None, named: dict | None = None
+                 ) -> tuple[dict, dict]:
     """The JSON report and the time series it drew on ({"baseline"/"optimum": result}).
 
     ``baseline`` and ``optimum``: the ``simulate --json`` dicts at the report point (the point
@@ -99,7 +102,8 @@ def build_report(res, params, out: Path, options=None) -> tuple[dict, dict]:
     t_end = res.t_end if res.t_end else default_t_end(problem)
     baseline_profile = make_profile(problem.baseline_values(), problem.kind)
     series = {}
-    base_result, base_summary = simulate_summary(baseline_profile, point, params, t_end, options)
+    base_result, base_summary = simulate_summary(baseline_profile, point, params, t_end, options,
+                                                 named)
     series["baseline"] = base_result
     report = {
         "profile": str(out / BEST_TOML) if best is not None else None,
@@ -112,7 +116,7 @@ def build_report(res, params, out: Path, options=None) -> tuple[dict, dict]:
     }
     if best is not None:
         opt_result, opt_summary = simulate_summary(best.profile(problem.kind), point, params,
-                                                   t_end, options)
+                                                   t_end, options, named)
         series["optimum"] = opt_result
         report["optimum"] = opt_summary
         report["optimum_parameters"] = dict(best.values)
@@ -182,7 +186,8 @@ def candidates_csv(res) -> str:
     return buf.getvalue()
 
 
-def write_results(res, params, out: Path, options=None, figures: bool = True) -> dict:
+def write_results(res, params, out: Path, options=None, figures: bool = True,
+                  named: dict | None = None) -> dict:
     """Write every file of the module doc; returns the report (with ``figures``)."""
     import json
 
@@ -191,7 +196,7 @@ def write_results(res, params, out: Path, options=None, figures: bool = True) ->
 
     out = Path(out)
     problem = res.problem
-    report, series = build_report(res, params, out, options)
+    report, series = build_report(res, params, out, options, named)
     write_profile_toml(make_profile(problem.baseline_values(), problem.kind),
                        out / BASELINE_TOML, "the paper's scenario (MODEL.md 8) as a profile")
     if res.best is not None:
