@@ -369,6 +369,7 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
     log_categories = standard_log_categories(
         "Mode changes, integrator statistics at termination")
     STATE_FORMAT = STATE_FORMAT
+    STATE_VERSION = STATE_VERSION
     WRONG_REFERENCE = "{action}: value reference {vr} is not a {kind} variable"
 
     def __init__(self, **kwargs) -> None:
@@ -458,6 +459,44 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         held as a set_real of it would hold it."""
         self._values[var.name] = value
 
+    @staticmethod
+    def _parameter_problem(var: Variable, value: float) -> str:
+        """Why ``value`` is refused for the parameter ``var`` ('' = it is not): its bounds."""
+        lower = var.min if var.min is not None else -math.inf
+        upper = var.max if var.max is not None else math.inf
+        if not (math.isfinite(value) and lower <= value <= upper):
+            allowed = f">= {lower:g}" if upper == math.inf else f"in [{lower:g}, {upper:g}]"
+            return (f"{var.name} = {value!r} {var.unit} rejected: must be a finite number "
+                    f"{allowed}")
+        return ""
+
+    def _set_problem(self, var: Variable, value: Any) -> str:
+        refusal = self._set_refusal(var)
+        if refusal or var.causality == "input":
+            return refusal  # an invalid input is held with a warning, not refused
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            return f"{var.name} = {value!r}: not a Real value"
+        return self._parameter_problem(var, value)
+
+    def _set_snapshot(self) -> Any:
+        return dict(self._values), self._state
+
+    def _set_restore(self, snapshot: Any) -> None:
+        self._values, self._state = snapshot
+
+    def _store_input(self, var: Variable, value: float) -> None:
+        """Hold an input; one that is not finite, or a negative hub_inertia, with a warning:
+        every doStep is discarded until a valid value is set (``shaft_kernel.inputs_valid``;
+        hub_inertia = 0 means no hub model)."""
+        if var.name == "hub_inertia" and value < 0.0:
+            self._values[var.name] = value
+            return self._warning(f"hub_inertia = {value!r} kg*m2 is negative (0: no hub "
+                                 "model; else the clutch's hub_inertia, > 0): every "
+                                 "fmi2DoStep is discarded until a valid value is set")
+        return super()._store_input(var, value)
+
     def _set_one(self, var: Variable, value: Any) -> None:
         """Apply one set; log and ignore it when the FMI rules or the physics forbid it."""
         if self._set_refused(var):
@@ -465,12 +504,9 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         value = float(value)
         if var.causality == "input":
             return self._store_input(var, value)
-        lower = var.min if var.min is not None else -math.inf
-        upper = var.max if var.max is not None else math.inf
-        if not (math.isfinite(value) and lower <= value <= upper):
-            allowed = f">= {lower:g}" if upper == math.inf else f"in [{lower:g}, {upper:g}]"
-            return self._error(f"{var.name} = {value!r} {var.unit} rejected: must be a finite "
-                               f"number {allowed}")
+        problem = self._parameter_problem(var, value)
+        if problem:
+            return self._error(problem)
         self._values[var.name] = value
         if self._mode != MODE_STEP:
             self._state = self._initial_state()
@@ -508,6 +544,12 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         if code == _K.HUB_NOT_FINITE:
             return self._discard(f"step at t = {t!r} s not taken: omega_hub = "
                                  f"{v['omega_hub']!r} rad/s is not finite")
+        if code == _K.INPUT_INVALID:
+            bad = ", ".join(f"{name} = {v[name]!r}" for name in _K.INPUT_ORDER
+                            if not math.isfinite(v[name])
+                            or (name == "hub_inertia" and v[name] < 0.0))
+            return self._discard(f"step at t = {t!r} s not taken, invalid input: {bad} (every "
+                                 "input finite, hub_inertia >= 0): set a valid value")
         if code in (_K.STEP_TOO_LARGE, _K.STEP_TOO_LARGE_HUB_MODEL):
             limit = detail
             how = ("" if code == _K.STEP_TOO_LARGE_HUB_MODEL else
@@ -546,6 +588,25 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         except Exception as exc:
             self._error(f"fmi2SetFMUstate: {exc!r}")
         return None
+
+    @classmethod
+    def _state_problem_of(cls, state: dict[str, Any]) -> str:
+        """The drivetrain's part of a valid state: every value finite, hub_inertia >= 0, the
+        shaft state of its size with a finite time."""
+        problem = super()._state_problem_of(state)
+        if problem:
+            return problem
+        values = state["values"]
+        problem = cls._finite_problem(values, values)
+        if problem:
+            return problem
+        if values.get("hub_inertia", 0.0) < 0.0:
+            return f"hub_inertia = {values['hub_inertia']!r} is negative"
+        shaft = state.get("shaft")
+        if not isinstance(shaft, tuple) or len(shaft) != _K.N_STATE or not math.isfinite(
+                shaft[0]):
+            return "the shaft state is not one of this FMU (size or time)"
+        return ""
 
     @classmethod
     def _state_document(cls, state: dict[str, Any]) -> dict[str, Any]:

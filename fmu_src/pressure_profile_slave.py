@@ -90,6 +90,7 @@ class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
     license = "MIT"
     log_categories = standard_log_categories("Mode changes")
     STATE_FORMAT = STATE_FORMAT
+    STATE_VERSION = STATE_VERSION
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -125,19 +126,29 @@ class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
             return self._values[var.name]
         return pressure_at(self._t, self._values)
 
-    def _set_one(self, var: CatalogueVariable, value: Any) -> None:
-        if self._set_refused(var):
-            return None
-        value = float(value)
+    def _set_problem(self, var: CatalogueVariable, value: Any) -> str:
+        """Why setting ``var`` to ``value`` is refused ('' = it is not), nothing changed."""
+        refusal = self._set_refusal(var)
+        if refusal:
+            return refusal
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            return f"{var.name} = {value!r}: not a Real value"
         if not (math.isfinite(value) and value >= 0.0):
-            return self._error(f"{var.name} = {value!r} {var.unit} rejected: must be a finite "
-                               "number >= 0")
+            return f"{var.name} = {value!r} {var.unit} rejected: must be a finite number >= 0"
         trial = dict(self._values, **{var.name: value})
         times = [trial[n] for n in PROFILE_FIELDS[1:]]
         if any(b <= a for a, b in zip(times, times[1:], strict=False)):
-            return self._error(f"{var.name} = {value!r} s rejected: the profile needs "
-                               "t_onset < t_full < t_release < t_off")
-        self._values[var.name] = value
+            return (f"{var.name} = {value!r} s rejected: the profile needs "
+                    "t_onset < t_full < t_release < t_off")
+        return ""
+
+    def _set_one(self, var: CatalogueVariable, value: Any) -> None:
+        problem = self._set_problem(var, value)
+        if problem:
+            return self._error(problem)
+        self._values[var.name] = float(value)
         return None
 
     def _experiment_set_up(self, tolerance: float | None) -> None:
@@ -160,6 +171,16 @@ class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
         self._values = dict(state["values"])
         self._mode, self._start_time, self._t = state["mode"], state["start_time"], state["t"]
         return None
+
+    @classmethod
+    def _state_problem_of(cls, state: dict[str, Any]) -> str:
+        """The profile's part of a valid state: every value and the time finite."""
+        problem = super()._state_problem_of(state) or cls._finite_problem(
+            state["values"], state["values"])
+        if problem:
+            return problem
+        t = state.get("t")
+        return "" if type(t) is float and math.isfinite(t) else f"t = {t!r} is not finite"
 
     @classmethod
     def _state_document(cls, state: dict[str, Any]) -> dict[str, Any]:

@@ -11,7 +11,9 @@ What lives here is the part of the contract of docs/FMU.md that does not depend 
   pythonfmu, value references in catalogue order;
 - the FMI 2.0 state machine (instantiated -> initializationMode -> stepMode -> terminated,
   FMI 2.0 sec. 4.2.4): every call made in a mode that does not allow it is logged with status
-  fmi2Error and has no effect;
+  fmi2Error and has no effect (a get in instantiated included: values are readable from
+  fmi2EnterInitializationMode on);
+- a set call is all or nothing: when one of its values is refused (fmi2Error) none is applied;
 - the communication-point checks of ``fmi2DoStep`` (step size > 0, currentCommunicationPoint
   equal to the FMU's time within :data:`TIME_MATCH_RTOL`);
 - get/set dispatch by value reference and type, with wrong references logged and answered
@@ -44,6 +46,7 @@ MODE_INSTANTIATED = "instantiated"
 MODE_INITIALIZATION = "initializationMode"
 MODE_STEP = "stepMode"
 MODE_TERMINATED = "terminated"
+MODES = (MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP, MODE_TERMINATED)
 
 #: |currentCommunicationPoint - t| allowed, relative to max(1, |t|) (float round-off of masters).
 TIME_MATCH_RTOL = 1e-9
@@ -54,7 +57,7 @@ TIME_MATCH_RTOL = 1e-9
 #: variable from memory and writes fmi2SetReal of a fast input into it; the slave reads the
 #: inputs the C binary wrote (:meth:`ProjectSlave._pull_inputs`) when it is next entered and
 #: writes every value after each call that changes one.
-BUFFER_LAYOUT_VERSION = 2
+BUFFER_LAYOUT_VERSION = 3
 ACCESS_READ = 1       # the buffer holds the variable's value
 ACCESS_FAST_SET = 2   # a Real input the C binary may set into the buffer (finite, in [lo, hi])
 ACCESS_OUTPUT = 4     # an output: served only while CONTROL_VALID is set
@@ -63,10 +66,12 @@ KIND_CODE = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2}
 #: control slots: outputs current / fast sets allowed (mode) / inputs written by C since the
 #: slave last read them / number of refreshes the C binary asked for (statistics) / the
 #: compiled step holds the model (armed) / number of steps it took (statistics) / a compiled
-#: call is changing the model (left set: it ended in an exception; the slave restores)
+#: call is changing the model (left set: it ended in an exception; the slave restores) / gets
+#: allowed (mode: not in instantiated).  The first seven are wetclutch_core.native_abi's too
+#: (the compiled steps use them); the last only the C binary reads.
 (CONTROL_VALID, CONTROL_SET_OK, CONTROL_PENDING, CONTROL_REFRESHES, CONTROL_NATIVE,
- CONTROL_NATIVE_STEPS, CONTROL_NATIVE_BUSY) = range(7)
-N_CONTROL = 7
+ CONTROL_NATIVE_STEPS, CONTROL_NATIVE_BUSY, CONTROL_GET_OK) = range(8)
+N_CONTROL = 8
 #: kinds of :meth:`ProjectSlave.native_step`'s answer: a C function's address, or the number
 #: of a step built into the FMU binary (fmu_src/c/fmi2_native.c)
 NATIVE_ADDRESS, NATIVE_BUILTIN = 1, 2
@@ -201,7 +206,7 @@ class ProjectSlave(Fmi2Slave):
         # makes a new slave)
         self._step_error = ""
         self._in_step = False
-        self._errors_logged = 0
+        self._errors_logged = 0  # fmi2Error messages logged (the error state; _set's undo)
         self._mode = MODE_INSTANTIATED
         self._start_time = 0.0
         self._catalogue = catalogue
@@ -305,6 +310,8 @@ class ProjectSlave(Fmi2Slave):
         # the C binary sets inputs into the buffer only where FMI allows setting them
         self._mode_name = mode
         self._buf_control[CONTROL_SET_OK] = int(mode != MODE_TERMINATED)
+        # FMI 2.0 sec. 4.2.4: fmi2Get* from initializationMode on (not in instantiated)
+        self._buf_control[CONTROL_GET_OK] = int(mode != MODE_INSTANTIATED)
 
     def _pull_inputs(self) -> None:
         """Take over the inputs the C binary set into the buffer since the last call (each
@@ -417,8 +424,14 @@ class ProjectSlave(Fmi2Slave):
     def _advance(self, current_time: float, step_size: float) -> bool:
         raise NotImplementedError
 
+    def _tolerance_problem(self, tolerance: float | None) -> str:
+        """Why fmi2SetupExperiment's ``tolerance`` (None: not defined) is refused ('' = it is
+        not); checked before anything changes.  Default: any tolerance is ignored."""
+        return ""
+
     def _experiment_set_up(self, tolerance: float | None) -> None:
-        """After fmi2SetupExperiment has set ``_start_time``."""
+        """After fmi2SetupExperiment has set ``_start_time`` (``tolerance`` has passed
+        :meth:`_tolerance_problem`)."""
 
     def _initialization_entered(self) -> None:
         """After the mode became initializationMode."""
@@ -430,20 +443,39 @@ class ProjectSlave(Fmi2Slave):
         """Before the mode becomes terminated."""
 
     # -- values -------------------------------------------------------------------------------
-    def _set_refused(self, var: CatalogueVariable) -> bool:
-        """True (and logged) when FMI forbids setting ``var`` now: an output, a terminated
+    def _set_refusal(self, var: CatalogueVariable) -> str:
+        """Why FMI forbids setting ``var`` now ('' = it does not): an output, a terminated
         instance, a fixed parameter after initialization (FMI 2.0 sec. 4.2.4)."""
         if var.causality == "output":
-            self._error(f"{var.name} is an output: it cannot be set")
-            return True
+            return f"{var.name} is an output: it cannot be set"
         if self._mode == MODE_TERMINATED:
-            self._error(f"set {var.name}: the instance is terminated (call fmi2Reset)")
-            return True
+            return f"set {var.name}: the instance is terminated (call fmi2Reset)"
         if var.variability == "fixed" and self._mode == MODE_STEP:
-            self._error(f"{var.name} is a fixed parameter: it can only be set before "
-                        f"fmi2ExitInitializationMode (value kept: {self._values[var.name]!r})")
-            return True
-        return False
+            return (f"{var.name} is a fixed parameter: it can only be set before "
+                    f"fmi2ExitInitializationMode (value kept: {self._values[var.name]!r})")
+        return ""
+
+    def _set_refused(self, var: CatalogueVariable) -> bool:
+        """True (and logged with status fmi2Error) when :meth:`_set_refusal` refuses ``var``."""
+        refusal = self._set_refusal(var)
+        if refusal:
+            self._error(refusal)
+        return bool(refusal)
+
+    def _set_problem(self, var: CatalogueVariable, value: Any) -> str:
+        """Why setting ``var`` to ``value`` is refused ('' = it is not), checked for every value
+        of a set call before any is applied; nothing may change here.  A subclass adds its
+        value checks (a parameter the model rejects) to :meth:`_set_refusal`'s."""
+        return self._set_refusal(var)
+
+    def _set_snapshot(self) -> Any:
+        """What a set call may change, to be restored when one of its values is refused after
+        others were applied (:meth:`_set`); a subclass adds its model's state."""
+        return dict(self._values)
+
+    def _set_restore(self, snapshot: Any) -> None:
+        """Undo a set call: back to :meth:`_set_snapshot`'s ``snapshot``."""
+        self._values = snapshot
 
     def _store_input(self, var: CatalogueVariable, value: float) -> None:
         """Hold an input value; a non-finite one is held too, with a warning (the next doStep
@@ -461,10 +493,23 @@ class ProjectSlave(Fmi2Slave):
         return var is not None and (var.kind == kind
                                     or (kind == "Integer" and var.kind == "Enumeration"))
 
+    def _get_refusal(self, kind: str) -> str:
+        """Why a get of ``kind`` is not allowed now ('' = it is): FMI 2.0 sec. 4.2.4 allows
+        fmi2Get* from initializationMode on, not in instantiated."""
+        if self._mode == MODE_INSTANTIATED:
+            return (f"fmi2Get{kind} is not allowed in instantiated (FMI 2.0 sec. 4.2.4): "
+                    "values can be read from fmi2EnterInitializationMode on")
+        return ""
+
     def _get(self, vrs, kind: str, fallback: Any) -> list:
-        """Values of ``vrs``; a wrong reference is logged and answered with ``fallback``."""
+        """Values of ``vrs``; a wrong reference is logged and answered with ``fallback``, a
+        get the mode forbids too (every value)."""
         try:
             self._pull_inputs()
+            refusal = self._get_refusal(kind)
+            if refusal:
+                self._error(refusal)
+                return [fallback] * len(vrs)
             result = []
             for vr in vrs:
                 var = self._by_vr.get(vr)
@@ -479,19 +524,51 @@ class ProjectSlave(Fmi2Slave):
             return [fallback] * len(vrs)
 
     def _set(self, vrs, values, kind: str) -> None:
-        """Apply every set in order; a wrong reference is logged and skipped."""
+        """Apply a set call, all or nothing (docs/FMU.md: a call answered with fmi2Error has
+        no effect).  Every value is checked first (:meth:`_set_problem`: a wrong reference, a
+        mode that forbids it, a value the model rejects): one problem and every problem is
+        logged, nothing applied.  Then the values are applied in order; should one still be
+        refused (an error logged), or raise, the call is undone (:meth:`_set_snapshot`)."""
+        snapshot = None
         try:
             self._pull_inputs()
-            for vr, value in zip(vrs, values, strict=True):
+            pairs = list(zip(vrs, values, strict=True))
+            problems = []
+            for vr, value in pairs:
                 var = self._by_vr.get(vr)
                 if not self._is_of_type(var, kind):
-                    self._error(self.WRONG_REFERENCE.format(action="set", vr=vr, kind=kind))
+                    problems.append(self.WRONG_REFERENCE.format(action="set", vr=vr, kind=kind))
                 else:
-                    self._set_one(var, value)
+                    problem = self._set_problem(var, value)
+                    if problem:
+                        problems.append(problem)
+            if problems:
+                for problem in problems:
+                    self._error(problem)
+                return self._set_undone(kind, len(pairs))
+            snapshot = self._set_snapshot()
+            errors = getattr(self, "_errors_logged", 0)
+            for vr, value in pairs:
+                self._set_one(self._by_vr[vr], value)
+            if getattr(self, "_errors_logged", 0) != errors:
+                self._set_restore(snapshot)
+                return self._set_undone(kind, len(pairs))
         except Exception as exc:
-            self._error(f"set {kind}: {exc!r}\n{traceback.format_exc()}")
+            if snapshot is not None:
+                try:
+                    self._set_restore(snapshot)
+                except Exception:  # pragma: no cover - the restore only assigns
+                    pass
+            self._error(f"set {kind}: {exc!r}; nothing applied\n{traceback.format_exc()}")
         finally:
             self._push_values()
+        return None
+
+    def _set_undone(self, kind: str, n: int) -> None:
+        """Log that a refused set call of ``n`` values applied none of them (n > 1)."""
+        if n > 1:
+            self._error(f"fmi2Set{kind}: none of the {n} values applied (the call is refused "
+                        "as a whole; set the valid ones again without the refused one)")
 
     def get_real(self, vrs):
         return self._get(vrs, "Real", math.nan)
@@ -527,6 +604,9 @@ class ProjectSlave(Fmi2Slave):
                 return self._error(f"fmi2SetupExperiment is not allowed in {self._mode}")
             if start_time is None or not math.isfinite(start_time):
                 return self._error(f"startTime = {start_time!r}: must be finite")
+            problem = self._tolerance_problem(tolerance)
+            if problem:  # refused as a whole: start time and tolerance as they were
+                return self._error(f"fmi2SetupExperiment: {problem}; nothing changed")
             self._start_time = float(start_time)
             self._experiment_set_up(tolerance)
         except Exception as exc:
@@ -569,6 +649,11 @@ class ProjectSlave(Fmi2Slave):
             return f"fmi2DoStep is not allowed in {self._mode} ({hint})"
         if not (math.isfinite(step_size) and step_size > 0.0):
             return f"communicationStepSize = {step_size!r} s: must be > 0"
+        if not math.isfinite(current_time) or not current_time + step_size > current_time:
+            return (f"communicationStepSize = {step_size!r} s at currentCommunicationPoint = "
+                    f"{current_time!r} s does not advance the time (below its resolution "
+                    f"there, {math.ulp(current_time) if math.isfinite(current_time) else 0:g} "
+                    "s): use a larger step, or a start time nearer 0")
         t = self._fmu_time()
         if not (math.isfinite(current_time)
                 and abs(current_time - t) <= TIME_MATCH_RTOL * max(1.0, abs(t))):
@@ -660,14 +745,55 @@ class ProjectSlave(Fmi2Slave):
 
     @classmethod
     def _fmu_state_from_bytes(cls, data: bytes) -> dict[str, Any]:
-        """The state ``_fmu_state_to_bytes`` wrote; anything else becomes an invalid state."""
+        """The state ``_fmu_state_to_bytes`` wrote; anything else becomes an invalid state
+        (format ``invalid``, with the reason), which the C binary refuses at
+        fmi2DeSerializeFMUstate: bytes that are not JSON of this FMU's format, and a
+        document of it that is not a valid state (:meth:`_state_problem_of`: another version,
+        an unknown mode, a time or a used input that is not finite, a value of the wrong
+        type)."""
         try:
             doc = json.loads(bytes(data).decode("utf-8"))
-            if doc.get("format") != cls.STATE_FORMAT:
+            if not isinstance(doc, dict) or doc.get("format") != cls.STATE_FORMAT:
                 return {"format": "invalid", "reason": "(unknown serialization format)"}
-            return cls._state_from_document(doc)
+            if doc.get("version") != cls.STATE_VERSION or type(doc.get("version")) is not int:
+                return {"format": "invalid", "reason": f"(version {doc.get('version')!r}; "
+                                                       f"this FMU reads {cls.STATE_VERSION})"}
+            state = cls._state_from_document(doc)
+            problem = cls._state_problem_of(state)
+            if problem:
+                return {"format": "invalid", "reason": f"(not a valid state: {problem})"}
+            return state
         except Exception as exc:
             return {"format": "invalid", "reason": f"(cannot deserialize: {exc!r})"}
+
+    #: ``version`` of this FMU's states (a subclass sets its own).
+    STATE_VERSION = 1
+
+    @classmethod
+    def _state_problem_of(cls, state: dict[str, Any]) -> str:
+        """Why a deserialized ``state`` is not one this FMU can be in ('' = it is): the
+        generic part (mode, start time, the values' types); a subclass adds its model's."""
+        if state.get("mode") not in MODES:
+            return f"mode {state.get('mode')!r} is none of {', '.join(MODES)}"
+        start = state.get("start_time")
+        if type(start) is not float or not math.isfinite(start):
+            return f"start_time {start!r} is not a finite number"
+        values = state.get("values")
+        if not isinstance(values, dict) or not all(isinstance(k, str) for k in values):
+            return "values is not a table of variable names"
+        for name, value in values.items():
+            if type(value) not in (int, float):
+                return f"{name} = {value!r} is not a number"
+        return ""
+
+    @staticmethod
+    def _finite_problem(values: dict[str, Any], names: Iterable[str]) -> str:
+        """The first of ``names`` whose value is not a finite number, as a problem text."""
+        for name in names:
+            value = values.get(name)
+            if type(value) not in (int, float) or not math.isfinite(value):
+                return f"{name} = {value!r} is not a finite number"
+        return ""
 
 
 class RealVariablesOnly:

@@ -35,6 +35,7 @@ resources.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import traceback
@@ -45,6 +46,7 @@ import numpy as np
 from wetclutch_core_locator import load_core
 from wetclutch_fmu_common import (
     CONTROL_VALID,
+    MODE_INSTANTIATED,
     MODE_STEP,
     NATIVE_ADDRESS,
     TIME_MATCH_RTOL,
@@ -67,6 +69,14 @@ FMU_PARAMETERS_FILE = "wetclutch_fmu_parameters.json"
 COUPLING_FILE = "wetclutch_coupling.json"
 STATE_FORMAT = "wetclutch-fmu-state"
 STATE_VERSION = 2
+#: The relative tolerances the FMU accepts (solver_rtol, fmi2SetupExperiment's tolerance):
+#: at most the core's MAX_RTOL, the bound the command line has (looser ones give wrong
+#: metrics), and at least MIN_RTOL (below it the error estimate is round-off).
+MIN_RTOL = 1e-13
+#: The work budget of one fmi2DoStep: solver steps (0.3-1 s of a 2-core machine).  A step
+#: that needs more (a doStep of 1e5 s, a tolerance of 1e-12 over a long step) is discarded
+#: with a message saying so, the state at the step's start, instead of blocking the master.
+STEP_BUDGET = 50_000
 
 CORE_ORIGIN = load_core()
 
@@ -97,7 +107,15 @@ from wetclutch_core.parameters import (  # noqa: E402
     fields_info,
     load_parameters,
 )
-from wetclutch_core.solver import SolverError, SolverOptions, Stepper, StepperState  # noqa: E402
+from wetclutch_core.solver import (  # noqa: E402
+    MAX_RTOL,
+    STATUS_MESSAGES,
+    STATUS_TOO_MANY_STEPS,
+    SolverError,
+    SolverOptions,
+    Stepper,
+    StepperState,
+)
 from wetclutch_core.units import display_units_of  # noqa: E402
 
 try:  # the compiled doStep (docs/FMU.md, "Compiled steps"): imported here so that the build
@@ -201,6 +219,17 @@ DERIVED_OUTPUTS: dict[str, tuple[str, str, str | None, str]] = {
 }
 
 
+def rtol_problem(name: str, value: Any) -> str:
+    """Why ``value`` is refused as a relative tolerance ('' = it is not): it must be a finite
+    number in [MIN_RTOL, MAX_RTOL], MAX_RTOL being the command line's bound
+    (``solver.MAX_RTOL``)."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value)
+            and MIN_RTOL <= value <= MAX_RTOL):
+        return (f"{name} = {value!r}: must be a number from {MIN_RTOL:g} to {MAX_RTOL:g} "
+                f"(looser tolerances give wrong metrics; tighter ones are round-off)")
+    return ""
+
+
 def _display_unit(unit: str | None) -> str | None:
     """The display unit tools show for an SI unit (wetclutch_core.units), if any."""
     shown = display_units_of(unit) if unit else []
@@ -259,6 +288,8 @@ def build_catalogue(params: ClutchParameters, fmu_starts: dict[str, Any] | None 
         low, high = (0.0, None) if kind == "Real" else (None, None)
         if name == "shaft_mode":  # min/max as friction_law's: the codes
             low, high = min(SHAFT_MODES.values()), max(SHAFT_MODES.values())
+        if name == "solver_rtol":
+            low, high = MIN_RTOL, MAX_RTOL
         out.append(Variable(name, kind, "parameter", variability, text, unit, starts[name],
                             min_value=low, max_value=high))
     out += [_model_parameter(f, params) for f in fields_info()]
@@ -283,6 +314,7 @@ class WetClutchSlave(ProjectSlave):
     log_categories = standard_log_categories(
         "Mode changes, the core's origin, solver statistics at termination")
     STATE_FORMAT = STATE_FORMAT
+    STATE_VERSION = STATE_VERSION
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -384,9 +416,11 @@ class WetClutchSlave(ProjectSlave):
 
     # -- the core objects ---------------------------------------------------------------------
     def _solver_options(self) -> SolverOptions:
+        """The core's options at the FMU's tolerance, with the work budget of one doStep
+        (:data:`STEP_BUDGET`: ``max_steps`` counts the steps of one ``advance``)."""
         base = SolverOptions()
         rtol = self._master_rtol or float(self._values["solver_rtol"])
-        return base.tightened(base.rtol / rtol)
+        return dataclasses.replace(base.tightened(base.rtol / rtol), max_steps=STEP_BUDGET)
 
     def _ensure_stepper(self) -> Stepper:
         if self._stepper is None:
@@ -459,19 +493,73 @@ class WetClutchSlave(ProjectSlave):
             return self._hold_input(var, value)
         if var.field is not None:
             return self._set_parameter(var, value)
-        if var.name == "solver_rtol" and not (math.isfinite(value) and 0.0 < value < 1.0):
-            return self._error(f"solver_rtol = {value!r}: must be a number in (0, 1)")
-        if var.name == "engaged_slip_fraction" and not (math.isfinite(value) and value >= 0.0):
-            return self._error(f"engaged_slip_fraction = {value!r}: must be a number >= 0")
-        if var.name == "shaft_mode" and value not in SHAFT_MODES.values():
-            return self._error(f"shaft_mode = {value}: must be one of "
-                               + ", ".join(f"{c} ({n})" for n, c in SHAFT_MODES.items()))
+        problem = self._own_parameter_problem(var.name, value)
+        if problem:
+            return self._error(problem)
         self._values[var.name] = value
         self._outputs = None
         self._inputs_changed = True  # shaft_mode: another shaft model
         if var.name == "solver_rtol":
             self._stepper = None
         return None
+
+    @staticmethod
+    def _own_parameter_problem(name: str, value: Any) -> str:
+        """Why ``value`` is refused for one of :data:`FMU_PARAMETERS` ('' = it is not)."""
+        if name == "solver_rtol":
+            return rtol_problem("solver_rtol", value)
+        if name == "engaged_slip_fraction" and not (math.isfinite(value) and value >= 0.0):
+            return f"engaged_slip_fraction = {value!r}: must be a number >= 0"
+        if name == "shaft_mode" and value not in SHAFT_MODES.values():
+            return (f"shaft_mode = {value}: must be one of "
+                    + ", ".join(f"{c} ({n})" for n, c in SHAFT_MODES.items()))
+        return ""
+
+    def _set_problem(self, var: Variable, value: Any) -> str:
+        """Every check of :meth:`_set_one` that refuses a value, without applying it: the mode,
+        the value's type, the FMU's own parameters, a model parameter the core rejects."""
+        refusal = self._set_refusal(var)
+        if refusal:
+            return refusal
+        try:
+            value = {"Real": float, "Boolean": bool}.get(var.kind, int)(value)
+        except (TypeError, ValueError, OverflowError):
+            return f"{var.name} = {value!r}: not a {var.kind} value"
+        if var.causality == "input":
+            return ""  # an invalid input is held with a warning, not refused
+        if var.field is None:
+            return self._own_parameter_problem(var.name, value)
+        if var.kind == "Integer" and var.declared_type is None:
+            return "" if value == var.start else (
+                f"{var.name} = {value}: the number of friction pairs is structural; this FMU "
+                f"was built for {var.start} (rebuild it)")
+        if var.declared_type is not None:
+            by_code = {code: name for name, code in var.declared_type.items.items()}
+            if value not in by_code:
+                return (f"{var.name} = {value}: must be one of "
+                        + ", ".join(f"{c} ({n})" for c, n in by_code.items()))
+            value = by_code[value]
+        try:
+            self._params.replace(**{var.field: value})
+        except ParameterError as exc:
+            return f"{var.name} = {value!r} rejected: " + "; ".join(exc.problems)
+        return ""
+
+    def _set_snapshot(self) -> Any:
+        """The values, the parameter set, the stepper and the inputs it holds (a set of an
+        input hands it to the stepper at once)."""
+        stepper = self._stepper
+        held = None if stepper is None else (stepper.inputs.copy(), stepper._held)
+        return (dict(self._values), self._params, stepper, held, self._applied_to,
+                self._inputs_changed)
+
+    def _set_restore(self, snapshot: Any) -> None:
+        values, params, stepper, held, applied_to, changed = snapshot
+        self._values, self._params, self._stepper = values, params, stepper
+        if stepper is not None:
+            stepper.inputs, stepper._held = held
+        self._applied_to, self._inputs_changed = applied_to, changed
+        self._outputs = None
 
     def _inputs_applied(self) -> bool:
         """In step mode: hand the held inputs to the stepper now (validated once per set);
@@ -593,6 +681,8 @@ class WetClutchSlave(ProjectSlave):
 
     def get_real(self, vrs):
         # fast path for the common case (outputs after a doStep): one cached vector, no dispatch
+        if self._mode == MODE_INSTANTIATED:
+            return self._get(vrs, "Real", math.nan)  # refused (FMI 2.0 sec. 4.2.4)
         try:
             self._pull_inputs()
             out = self._current_outputs()
@@ -610,14 +700,13 @@ class WetClutchSlave(ProjectSlave):
         return self._value_of(var)
 
     # -- the state machine (checks in ProjectSlave) -------------------------------------------
+    def _tolerance_problem(self, tolerance: float | None) -> str:
+        return "" if tolerance is None else rtol_problem("tolerance", tolerance)
+
     def _experiment_set_up(self, tolerance: float | None) -> None:
         if tolerance is not None:
-            if math.isfinite(tolerance) and 0.0 < tolerance < 1.0:
-                self._master_rtol = float(tolerance)
-                self._event(f"tolerance {tolerance:g} from the master replaces solver_rtol")
-            else:
-                self._error(f"tolerance = {tolerance!r}: must be in (0, 1); "
-                            "solver_rtol is used")
+            self._master_rtol = float(tolerance)
+            self._event(f"tolerance {tolerance:g} from the master replaces solver_rtol")
         self._stepper = None
 
     def _initialization_entered(self) -> None:
@@ -670,7 +759,17 @@ class WetClutchSlave(ProjectSlave):
             try:
                 stepper.advance(current_time + step_size)
             except SolverError as exc:
+                reached = stepper.t
                 stepper.set_state(before)
+                if str(exc).startswith(STATUS_MESSAGES[STATUS_TOO_MANY_STEPS]):
+                    rtol = stepper.options.rtol
+                    return self._discard(
+                        f"work budget of one fmi2DoStep reached: {STEP_BUDGET} solver steps "
+                        f"took the step {current_time!r} -> {current_time + step_size!r} s only "
+                        f"to {reached!r} s (tolerance {rtol:g}); state restored to the last "
+                        f"successful time {before.t!r} s: use a smaller communication step "
+                        f"(docs/FMU.md: 1e-5 to 0.5 s) or a looser tolerance (solver_rtol, "
+                        f"default {SolverOptions().rtol:g})")
                 return self._discard(f"solver failed ({exc}) within the step {current_time!r} "
                                      f"-> {current_time + step_size!r} s; state restored to the "
                                      f"last successful time {before.t!r} s: retry with a smaller "
@@ -741,6 +840,48 @@ class WetClutchSlave(ProjectSlave):
             return "state of another version or number of friction pairs"
         if set(state["values"]) != set(self._values):
             return "state has a different variable set"
+        return ""
+
+    #: the Integer values of a state (every other value is a Real)
+    _STATE_INTEGERS = {"shaft_mode": dict(SHAFT_MODES), "friction_law": dict(FRICTION_LAWS),
+                       "n_pairs": None}
+
+    @classmethod
+    def _state_problem_of(cls, state: dict[str, Any]) -> str:
+        """The clutch's part of a valid state: the Integer codes, the tolerances, every used
+        input and every parameter finite, the solver state finite (and present in stepMode)."""
+        problem = super()._state_problem_of(state)
+        if problem:
+            return problem
+        values = state["values"]
+        if type(state.get("n_pairs")) is not int or values.get("n_pairs") != state["n_pairs"]:
+            return f"n_pairs {state.get('n_pairs')!r} does not match its value"
+        for name, codes in cls._STATE_INTEGERS.items():
+            value = values.get(name)
+            if type(value) is not int:
+                return f"{name} = {value!r} is not an Integer"
+            if codes is not None and value not in codes.values():
+                return (f"{name} = {value} is none of the codes "
+                        + ", ".join(f"{c} ({n})" for n, c in codes.items()))
+        problem = rtol_problem("solver_rtol", values.get("solver_rtol"))
+        if not problem and state.get("master_rtol") is not None:
+            problem = rtol_problem("master tolerance", state["master_rtol"])
+        if problem:
+            return problem
+        mode = ShaftMode(values["shaft_mode"])
+        ignored = {name for name in INPUT_NAMES if mode not in input_variable(name).used_in}
+        problem = cls._finite_problem(
+            values, [n for n in values if n not in ignored and n not in cls._STATE_INTEGERS])
+        if problem:
+            return problem
+        stepper = state.get("stepper")
+        if stepper is None:
+            return "stepMode without a solver state" if state["mode"] == MODE_STEP else ""
+        if not isinstance(stepper, StepperState):
+            return "the solver state is not one"
+        if not (math.isfinite(stepper.t) and math.isfinite(stepper.h) and stepper.h > 0.0
+                and np.all(np.isfinite(stepper.y))):
+            return "the solver state has a time, step size or state vector that is not finite"
         return ""
 
     @classmethod

@@ -478,3 +478,175 @@ def test_the_fmu_carries_numbas_compiled_cache_of_its_bundled_core(fmu_path, tmp
     ours = [line for line in done.stdout.splitlines() if "wetclutch-fmu" in line]
     assert any("data loaded from" in line for line in ours)
     assert not [line for line in ours if "saved to" in line], ours[:5]
+
+
+# ---------------------------------------------------------------------------------------------
+# As strict as docs/FMU.md says (issue 29 items 14-18)
+# ---------------------------------------------------------------------------------------------
+def _set_reals_status(inst: Instance, vrs: list[int], values: list[float]) -> int:
+    n = len(vrs)
+    return call_status(inst.fmu.fmi2SetReal, inst.fmu.component, (ctypes.c_uint * n)(*vrs), n,
+                       (ctypes.c_double * n)(*values))
+
+
+def test_a_set_call_with_one_refused_value_applies_none(md, unzipped):
+    """fmi2Error means no effect: the valid values of the call are not applied either."""
+    inst = Instance(md, unzipped, "atomic").initialize()
+    vr = inst.vr
+    assert inst.step(1e-3) == 0
+    before = inst.get("p_control", "omega_in", "T_r")
+    for refused, value in ((999_999, 1.0), (vr["k_s"], -1.0), (vr["torque"], 1.0)):
+        assert _set_reals_status(inst, [vr["p_control"], refused, vr["omega_in"]],
+                                 [1.0e6, value, 100.0]) == ERROR
+        assert "none of the 3 values applied" in inst.messages[-1][1]
+        assert inst.get("p_control", "omega_in", "T_r") == before
+    # a refused value after valid ones (a tunable parameter the core rejects): also undone
+    assert _set_reals_status(inst, [vr["T_r"], vr["p_control"], vr["R_i"]],
+                             [400.0, 1.0e6, 0.5]) == ERROR
+    assert inst.get("p_control", "omega_in", "T_r") == before
+    # Integer: a valid and a refused code in initialization mode
+    fresh = Instance(md, unzipped, "atomic_int")
+    fresh.fmu.setupExperiment(startTime=0.0)
+    fresh.fmu.enterInitializationMode()
+    codes = fresh.fmu.getInteger([vr["shaft_mode"], vr["friction_law"]])
+    two = (ctypes.c_uint * 2)(vr["shaft_mode"], vr["friction_law"])
+    assert call_status(fresh.fmu.fmi2SetInteger, fresh.fmu.component, two, 2,
+                       (ctypes.c_int * 2)(int(ShaftMode.LOAD_TORQUE), 9)) == ERROR
+    assert fresh.fmu.getInteger([vr["shaft_mode"], vr["friction_law"]]) == codes
+    assert inst.step(1e-3) == 0  # usable as before
+    for i in (inst, fresh):
+        assert FATAL not in i.statuses()
+    inst.close()
+    fresh.fmu.freeInstance()
+
+
+def test_get_is_refused_in_the_instantiated_state(md, unzipped):
+    """FMI 2.0 sec. 4.2.4: fmi2Get* from initializationMode on, not in instantiated (the C
+    binary serves values from memory: it must refuse too)."""
+    inst = Instance(md, unzipped, "early_get")
+    fmu, vr = inst.fmu, inst.vr
+    real = (ctypes.c_uint * 2)(vr["p_control"], vr["torque"])
+    assert call_status(fmu.fmi2GetReal, fmu.component, real, 2, (ctypes.c_double * 2)()) == ERROR
+    assert "not allowed in instantiated" in inst.messages[-1][1]
+    one = (ctypes.c_uint * 1)(vr["shaft_mode"])
+    assert call_status(fmu.fmi2GetInteger, fmu.component, one, 1, (ctypes.c_int * 1)()) == ERROR
+    one = (ctypes.c_uint * 1)(vr["engaged"])
+    assert call_status(fmu.fmi2GetBoolean, fmu.component, one, 1, (ctypes.c_int * 1)()) == ERROR
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    assert fmu.getReal([vr["p_control"]]) == [float(md_start(md, "p_control"))]
+    fmu.exitInitializationMode()
+    fmu.reset()  # instantiated again
+    assert call_status(fmu.fmi2GetReal, fmu.component, real, 2, (ctypes.c_double * 2)()) == ERROR
+    fmu.freeInstance()
+
+
+def test_tolerances_outside_the_command_lines_bounds_are_refused_and_nothing_sticks(md,
+                                                                                   unzipped):
+    from wetclutch_core.solver import MAX_RTOL
+
+    inst = Instance(md, unzipped, "tolerance")
+    fmu, vr = inst.fmu, inst.vr
+    for tolerance in (5e-324, 0.5, math.nan):
+        assert call_status(fmu.fmi2SetupExperiment, fmu.component, 1, tolerance, 0.0, 0,
+                           0.0) == ERROR
+        assert "tolerance" in inst.messages[-1][1] and "nothing changed" in inst.messages[-1][1]
+    assert inst.set_status("solver_rtol", 0.5) == ERROR
+    assert f"{MAX_RTOL:g}" in inst.messages[-1][1]
+    assert inst.set_status("solver_rtol", 5e-324) == ERROR
+    assert inst.set_status("solver_rtol", MAX_RTOL) == 0
+    # not stuck: a valid setup, initialization and steps follow
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    assert inst.step(1e-3) == 0
+    assert fmu.getReal([vr["solver_rtol"]]) == [MAX_RTOL]
+    inst.close()
+
+
+def test_one_dostep_has_a_work_budget_that_ends_in_a_discard_with_a_message(md, unzipped):
+    import time
+
+    import wetclutch_fmu_slave as slave_module
+
+    inst = Instance(md, unzipped, "budget").initialize()
+    started = time.perf_counter()
+    assert inst.step(1e5) == DISCARD  # 5e6 solver steps at least (h_max): over the budget
+    elapsed = time.perf_counter() - started
+    message = inst.messages[-1][1]
+    assert f"{slave_module.STEP_BUDGET} solver steps" in message, message
+    assert "smaller communication step" in message and "looser tolerance" in message
+    assert elapsed < 20.0, elapsed  # before: ~50 s
+    t_status = ctypes.c_double()
+    inst.fmu.fmi2GetRealStatus(inst.fmu.component, LAST_SUCCESSFUL_TIME, ctypes.byref(t_status))
+    assert t_status.value == 0.0
+    assert inst.step(1e-3) == 0  # the state is the step's start: usable
+    inst.close()
+    tight = Instance(md, unzipped, "tight")
+    tight.fmu.setupExperiment(tolerance=1e-12, startTime=0.0)
+    tight.fmu.enterInitializationMode()
+    tight.fmu.exitInitializationMode()
+    started = time.perf_counter()
+    assert tight.step(0.5) == DISCARD
+    assert time.perf_counter() - started < 20.0
+    assert "work budget" in tight.messages[-1][1] and "tolerance 1e-12" in tight.messages[-1][1]
+    tight.close()
+
+
+def test_a_dostep_that_cannot_advance_the_time_is_refused(md, unzipped):
+    inst = Instance(md, unzipped, "far")
+    inst.fmu.setupExperiment(startTime=1e17)
+    inst.fmu.enterInitializationMode()
+    inst.fmu.exitInitializationMode()
+    inst.t = 1e17
+    for _ in range(2):  # the first through Python, the next would be the compiled step's
+        assert inst.step(1e-3) == ERROR
+        assert "does not advance the time" in inst.messages[-1][1]
+    assert inst.step(64.0) == 0 and inst.t > 1e17
+    inst.close()
+
+
+def _tampered(serialized: bytes, change) -> bytes:
+    import json
+
+    doc = json.loads(bytes(serialized))
+    change(doc)
+    return json.dumps(doc).encode()
+
+
+def test_deserializing_a_state_that_is_not_valid_is_an_error_with_the_reason(md, unzipped):
+    """Issue 29 item 15: states this FMU cannot be in are refused at deserialization."""
+    inst = Instance(md, unzipped, "tampered").initialize()
+    assert inst.step(1e-3) == 0
+    state = inst.fmu.getFMUstate()
+    good = bytes(inst.fmu.serializeFMUstate(state))
+    nan = float("nan").hex()
+
+    def at(*path_value):
+        *path, value = path_value
+
+        def change(doc):
+            for key in path[:-1]:
+                doc = doc[key]
+            doc[path[-1]] = value
+        return change
+
+    cases = {  # the change -> what the message names
+        "mode 'bogus'": at("mode", "bogus"),
+        "shaft_mode = 7": at("values", "shaft_mode", 7),
+        "p_control = nan": at("values", "p_control", {"hex": nan}),
+        "start_time nan": at("start_time", nan),
+        "version '2'": at("version", "2"),
+        "k_s = 'stiff'": at("values", "k_s", "stiff"),
+        "solver state": at("stepper", "t", nan),
+    }
+    for named, change in cases.items():
+        assert call_status(inst.fmu.deSerializeFMUstate, _tampered(good, change)) == ERROR, named
+        message = inst.messages[-1][1]
+        assert "not a serialized state of this FMU" in message and named in message, message
+    restored = inst.fmu.deSerializeFMUstate(good)  # the untouched bytes still deserialize
+    inst.fmu.setFMUstate(restored)
+    for handle in (state, restored):
+        inst.fmu.freeFMUstate(handle)
+    assert inst.step(1e-3) == 0
+    inst.close()

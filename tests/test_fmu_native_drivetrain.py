@@ -260,3 +260,37 @@ def test_the_fmu_alone_steps_compiled_with_the_core_it_bundles(cosim_dist, tmp_p
     assert str(tmp_path / "cache" / "wetclutch-fmu") in out
     assert "steps taken: 9 by the compiled step, 1 in Python" in out, out
     assert float(out.split("omega ")[1].split()[0]) > 0.0
+
+
+@pytest.mark.parametrize("python_steps", [False, True], ids=["compiled", "python"])
+def test_invalid_hub_inputs_are_held_with_a_warning_and_every_step_is_discarded(
+        cosim_dist, tmp_path, monkeypatch, python_steps):
+    """hub_inertia < 0 or a hub input that is not finite (a NaN hub_torque included): fmi2Warning
+    at the set, fmi2Discard from doStep (before: the NaN's warning said so, the step returned
+    OK); a negative hub_damping is valid (a friction law falling with slip, docs/FMU.md)."""
+    if python_steps:
+        monkeypatch.setenv(PYTHON_STEP, "1")
+    else:
+        monkeypatch.delenv(PYTHON_STEP, raising=False)
+    driver = Driver(cosim_dist["drivetrain_inertia.fmu"], tmp_path, "invalid")
+    fmu, inst = driver.inst.fmu, driver.inst
+    try:
+        driver.run(0, 5)
+        for name, value in (("hub_inertia", -1.0), ("hub_torque", math.nan),
+                            ("hub_damping", math.inf), ("hub_slip", math.nan)):
+            good = _hub(5, driver.held)
+            good[HUB_INPUTS.index(name)] = value
+            fmu.setReal(driver.in_vrs, good)  # fmi2Warning: fmpy does not raise
+            assert inst.messages[-1][0] == 1 and name in inst.messages[-1][1], inst.messages[-1]
+            with pytest.raises(FMICallException) as caught:
+                fmu.doStep(currentCommunicationPoint=5 * H, communicationStepSize=H)
+            assert caught.value.status == 2, name
+            assert f"{name} = " in inst.messages[-1][1] and "invalid input" in \
+                inst.messages[-1][1], inst.messages[-1]
+        good = _hub(5, driver.held)
+        good[HUB_INPUTS.index("hub_damping")] = -1e308
+        fmu.setReal(driver.in_vrs, good)
+        fmu.doStep(currentCommunicationPoint=5 * H, communicationStepSize=H)  # OK
+        assert all(math.isfinite(v) for v in fmu.getReal(driver.out_vrs))
+    finally:
+        inst.close()

@@ -82,6 +82,7 @@ def test_serialized_state_round_trips_exactly_even_with_nan_inputs():
 
 def test_parameters_are_validated_by_the_core():
     slave = slave_module.WetClutchSlave(instance_name="unit")
+    slave.enter_initialization_mode()  # gets are allowed from here on (FMI 2.0 sec. 4.2.4)
     slave.set_real([vr_of(slave, "R_i")], [0.5])  # larger than R_o
     status, text = messages(slave)[-1]
     assert status == 3 and "R_i" in text and "smaller than R_o" in text
@@ -151,3 +152,33 @@ def test_a_kernel_that_cannot_be_loaded_at_instantiation_is_an_event_not_a_failu
     monkeypatch.setattr(slave_module, "Stepper", broken)
     slave = slave_module.WetClutchSlave(instance_name="unit")
     assert [m for _, m in messages(slave) if "kernels not loaded at instantiation" in m]
+
+
+def test_a_value_refused_after_others_were_applied_undoes_the_whole_call():
+    """Each value is checked first against the set as it is: R_o = 0.07 passes (R_i = 0.06),
+    R_i = 0.08 passes against R_o = 0.094, but not after R_o = 0.07 was applied: the call is
+    undone, R_o and the held input included."""
+    slave = slave_module.WetClutchSlave(instance_name="unit")
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    names = ("R_o", "p_control", "R_i")
+    before = slave.get_real([vr_of(slave, n) for n in names])
+    slave.log_queue.clear()
+    slave.set_real([vr_of(slave, n) for n in names], [0.07, 1.0e6, 0.08])
+    texts = [text for status, text in messages(slave) if status == 3]
+    assert any("R_i" in t and "smaller than R_o" in t for t in texts), texts
+    assert "none of the 3 values applied" in texts[-1]
+    assert slave.get_real([vr_of(slave, n) for n in names]) == before
+    assert slave._params.R_o == before[0]
+    slave.exit_initialization_mode()
+    assert slave.do_step(0.0, 1e-3)
+
+
+def test_a_refused_input_set_leaves_the_steppers_inputs_as_they_were():
+    slave = started_slave()
+    assert slave.do_step(0.0, 1e-3)
+    inputs = slave._stepper.inputs.copy()
+    slave.set_real([vr_of(slave, "p_control"), vr_of(slave, "k_s")], [1.0e6, -1.0])
+    assert messages(slave)[-1][0] == 3
+    assert np.array_equal(slave._stepper.inputs, inputs)
+    assert slave.do_step(1e-3, 1e-3)

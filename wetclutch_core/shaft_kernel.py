@@ -89,7 +89,7 @@ OUTPUT_ORDER = ("torque", "omega", "angle", "twist", "resistance_torque", "kinet
 
 #: codes of :func:`shaft_step`
 (OK, HUB_NOT_FINITE, STEP_TOO_LARGE, STEP_TOO_LARGE_HUB_MODEL, STATE_NOT_FINITE,
- TOO_MANY_SUBSTEPS) = range(6)
+ TOO_MANY_SUBSTEPS, INPUT_INVALID) = range(7)
 #: the coupling orders (:func:`hub_at_start`)
 ORDER_NONE, ORDER_JACOBI, ORDER_GAUSS_SEIDEL = 0, 1, 2
 
@@ -493,6 +493,15 @@ def _usable(time, omega, torque, damping, inertia, slip):
 
 
 @njit(**_INNER)
+def inputs_valid(inputs):
+    """Every input (:data:`INPUT_ORDER`) finite and hub_inertia >= 0 (0: no hub model); a
+    negative hub_damping is valid (a friction law falling with slip; taken as 0)."""
+    return (math.isfinite(inputs[0]) and math.isfinite(inputs[1]) and math.isfinite(inputs[2])
+            and math.isfinite(inputs[3]) and math.isfinite(inputs[4])
+            and math.isfinite(inputs[5]) and math.isfinite(inputs[6]) and inputs[3] >= 0.0)
+
+
+@njit(**_INNER)
 def hub_at_start(shaft, inputs, k, current_time, step_size, time_rtol):
     """(order, w, T, D, I, slip of the hub at the step's start, load torque the hub holds):
     ORDER_JACOBI when the hub inputs are of the step's start (every FMU steps from t_n),
@@ -551,12 +560,15 @@ def shaft_step(shaft, inputs, params, limits, current_time, step_size):
     "Coupling"), else by omega_hub; then the load torque for the hub's next step
     (torque_coupling).  Codes other than OK leave ``shaft`` unchanged: HUB_NOT_FINITE,
     STEP_TOO_LARGE / STEP_TOO_LARGE_HUB_MODEL (detail: the limit), STATE_NOT_FINITE (detail:
-    the substep time), TOO_MANY_SUBSTEPS."""
+    the substep time), TOO_MANY_SUBSTEPS, INPUT_INVALID (another input not finite, or
+    hub_inertia < 0: :func:`inputs_valid`)."""
     omega_hub = inputs[0]
     inertia_load, T_r, eps, k, c, c_v, rtol = params
     limit_hub, limit_speed, time_rtol = limits
     if not math.isfinite(omega_hub):
         return HUB_NOT_FINITE, shaft, 0.0
+    if not inputs_valid(inputs):
+        return INPUT_INVALID, shaft, 0.0
     order, w0, torque, damping, inertia, slip, held = hub_at_start(
         shaft, inputs, k, current_time, step_size, time_rtol)
     limit = limit_hub if order != ORDER_NONE else limit_speed

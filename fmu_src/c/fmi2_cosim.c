@@ -660,8 +660,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return fmi2OK; /* the profiling build's null step: the master's own cost */
     }
 #endif
-    /* h = 0 is the compiled step's refresh: a doStep of size 0 (refused) goes to Python */
+    /* h = 0 is the compiled step's refresh: a doStep of size 0 (refused) goes to Python, and
+       so does one that would not advance the time (t + h == t at t = 1e17: refused there) */
     if (communicationStepSize > 0.0
+        && currentCommunicationPoint + communicationStepSize > currentCommunicationPoint
         && native_try(inst, currentCommunicationPoint, communicationStepSize)) {
         /* an ordinary step, taken by the compiled step: no Python, nothing to log */
         inst->tracked_time = currentCommunicationPoint + communicationStepSize;

@@ -29,12 +29,15 @@
    `values` without entering Python while the outputs are current (control[0]); fmi2SetReal of
    fast inputs (finite, within [lo, hi], a mode that allows it: control[1]) writes into it and
    flags control[2] for the slave, which takes the inputs over when next entered. */
-#define BUFFER_LAYOUT_VERSION 2
+#define BUFFER_LAYOUT_VERSION 3
 #define ACCESS_READ 1
 #define ACCESS_FAST_SET 2
 #define ACCESS_OUTPUT 4
+/* CONTROL_GET_OK: the mode allows fmi2Get* (FMI 2.0 sec. 4.2.4: not in instantiated); a get
+   while it is 0 goes to the slave, which refuses it with fmi2Error */
 enum { CONTROL_VALID = 0, CONTROL_SET_OK = 1, CONTROL_PENDING = 2, CONTROL_REFRESHES = 3,
-       CONTROL_NATIVE = 4, CONTROL_NATIVE_STEPS = 5, CONTROL_NATIVE_BUSY = 6 };
+       CONTROL_NATIVE = 4, CONTROL_NATIVE_STEPS = 5, CONTROL_NATIVE_BUSY = 6,
+       CONTROL_GET_OK = 7 };
 
 typedef struct {
     size_t n;                       /* 0: no buffer (a slave without one): every call is Python */

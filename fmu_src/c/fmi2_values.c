@@ -2,8 +2,8 @@
  * fmi2Get/fmi2Set of Real, Integer, Boolean and String.
  *
  * Fast path (no Python): the slave's value buffer (fmi2_instance.h, ValueBuffer).  A get whose
- * every value reference is readable, of the requested type and, for outputs, current is a copy
- * from memory; a setReal whose every value reference is a fast input, every value finite and
+ * every value reference is readable, of the requested type and, for outputs, current, in a mode
+ * that allows gets (not instantiated), is a copy from memory; a setReal whose every value reference is a fast input, every value finite and
  * within the variable's [min, max] and the mode allowing sets is a write into memory (the
  * outputs become stale when a value changed; the slave takes the inputs over when it is next
  * entered, normally the doStep).  A get that finds stale outputs asks the slave once to
@@ -92,7 +92,7 @@ static int buffer_can_get(const ValueBuffer* b, int kind, const fmi2ValueReferen
                           size_t nvr, int* stale)
 {
     *stale = 0;
-    if (b->n == 0) return 0;
+    if (b->n == 0 || !b->control[CONTROL_GET_OK]) return 0; /* the slave refuses it */
     int valid = b->control[CONTROL_VALID] != 0;
     for (size_t i = 0; i < nvr; ++i) {
         fmi2ValueReference r = vr[i];
