@@ -379,7 +379,25 @@ def _stage_clutch_resources(staging: Path) -> list[Path]:
                                    {"name": "wetclutch FMU start values"},
                                    "Start values of the wetclutch FMU (written by build_fmu.py)"),
                            encoding="utf-8")
-    return [*files, params_file]
+    sources_file = staging / slave_module.PARAMETER_SOURCES_FILE
+    sources_file.write_text(json.dumps(clutch_parameter_sources(), indent=1) + "\n",
+                            encoding="utf-8")
+    return [*files, params_file, sources_file]
+
+
+def clutch_parameter_sources(hub: bool = False) -> dict[str, str]:
+    """field -> where the clutch FMU's start value comes from: the default set's sources
+    ("fitted by ..." for a fitted value); ``hub``: the coupled system's hub values replace
+    the shaft's (``driveline.clutch_hub_values``)."""
+    from wetclutch_core.parameters import parameter_sources
+
+    sources = parameter_sources(None)
+    if hub:
+        from wetclutch_core.cosim.driveline import clutch_hub_values
+
+        sources.update({name: "the hub of the coupled system (wetclutch_core.cosim.driveline."
+                              "clutch_hub_values)" for name in clutch_hub_values()})
+    return sources
 
 
 def _stage_json(module, content: dict) -> Callable[[Path], list[Path]]:
@@ -428,6 +446,8 @@ def build_system_clutch_fmu(out_dir: Path) -> Path:
             encoding="utf-8")
         extra = staging / slave_module.FMU_PARAMETERS_FILE
         extra.write_text(json.dumps(fmu_parameters, indent=2) + "\n", encoding="utf-8")
+        (staging / slave_module.PARAMETER_SOURCES_FILE).write_text(
+            json.dumps(clutch_parameter_sources(hub=True), indent=1) + "\n", encoding="utf-8")
         from wetclutch_core.cosim.stability import default_step_limits
 
         limit = staging / slave_module.COUPLING_FILE  # the clutch refuses larger steps too
@@ -436,7 +456,9 @@ def build_system_clutch_fmu(out_dir: Path) -> Path:
         return [*files, extra, limit]
 
     return _build_project_fmu(out_dir, CLUTCH_SLAVE, slave_module, "WetClutchSlave", stage,
-                              slave_module.build_catalogue(params, fmu_parameters))
+                              slave_module.build_catalogue(
+                                  params, fmu_parameters,
+                                  sources=clutch_parameter_sources(hub=True)))
 
 
 def build_drivetrain_fmu(out_dir: Path) -> Path:

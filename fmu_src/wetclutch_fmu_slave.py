@@ -135,6 +135,26 @@ def _resources_folder(resources: str | Path | None) -> Path:
     return Path(resources) if resources else HERE
 
 
+#: Where each start value comes from (JSON: field -> source text; written by build_fmu.py):
+#: the descriptions say "fitted by ..." for a fitted value, not the field's default source.
+PARAMETER_SOURCES_FILE = "wetclutch_parameter_sources.json"
+
+
+def parameter_source_texts(resources: str | Path | None = None) -> dict[str, str]:
+    """field -> the source of the FMU's start value: the file build_fmu.py wrote into the
+    resources, else the default set's (``parameters.parameter_sources``), else {} (the
+    fields' own sources are used)."""
+    path = _resources_folder(resources) / PARAMETER_SOURCES_FILE
+    try:
+        if path.is_file():
+            return dict(json.loads(path.read_text(encoding="utf-8")))
+        from wetclutch_core.parameters import parameter_sources
+
+        return parameter_sources(None)
+    except Exception:  # the fields' own sources
+        return {}
+
+
 def default_parameters(resources: str | Path | None = None) -> ClutchParameters:
     """The FMU's start values: the set written into its resources at build time, else the
     default set."""
@@ -250,11 +270,12 @@ class Variable(CatalogueVariable):
         self.output_index = output_index  # index into Stepper.output_vector(), for outputs
 
 
-def _model_parameter(f, params: ClutchParameters) -> Variable:
-    """The FMU parameter of one ClutchParameters field (``tunable`` metadata -> variability)."""
+def _model_parameter(f, params: ClutchParameters, source: str | None = None) -> Variable:
+    """The FMU parameter of one ClutchParameters field (``tunable`` metadata -> variability);
+    ``source``: where its start value comes from (default: the field's documented source)."""
     md = f.metadata
     variability = "tunable" if md.get("tunable", True) else "fixed"
-    description = f"{md['description']} [{md['source']}]"
+    description = f"{md['description']} [{source or md['source']}]"
     value = getattr(params, f.name)
     if "choices" in md:
         codes = FRICTION_LAW_TYPE.items
@@ -276,10 +297,13 @@ def _model_parameter(f, params: ClutchParameters) -> Variable:
 
 
 def build_catalogue(params: ClutchParameters, fmu_starts: dict[str, Any] | None = None,
-                    resources: str | Path | None = None) -> list[Variable]:
+                    resources: str | Path | None = None,
+                    sources: dict[str, str] | None = None) -> list[Variable]:
     """Inputs, FMU parameters, model parameters, outputs: the value-reference order; the FMU
     parameters start at :func:`fmu_parameter_starts` (of ``resources``) updated by
-    ``fmu_starts``."""
+    ``fmu_starts``; each model parameter's description names the source of its start value
+    (``sources``, default :func:`parameter_source_texts` of ``resources``)."""
+    sources = parameter_source_texts(resources) if sources is None else sources
     out = [Variable(v["name"], "Real", "input", "continuous", v["description"], v["unit"],
                     v["start"], v["min"], v["max"], display_unit=v["display_unit"])
            for v in fmu_input_variables(params)]
@@ -292,7 +316,7 @@ def build_catalogue(params: ClutchParameters, fmu_starts: dict[str, Any] | None 
             low, high = MIN_RTOL, MAX_RTOL
         out.append(Variable(name, kind, "parameter", variability, text, unit, starts[name],
                             min_value=low, max_value=high))
-    out += [_model_parameter(f, params) for f in fields_info()]
+    out += [_model_parameter(f, params, sources.get(f.name)) for f in fields_info()]
     out += [Variable(v["name"], "Real", "output", "continuous", v["description"], v["unit"],
                      output_index=v["output_index"], display_unit=v["display_unit"])
             for v in fmu_output_variables(params.n_pairs)]

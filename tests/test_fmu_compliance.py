@@ -265,8 +265,8 @@ def test_state_machine_by_hand_with_every_variable_type(md, unzipped):
     # reset: a fresh instance from the start values, usable again
     fmu.reset()
     inst.t = 0.0
-    assert fmu.getInteger([vr["friction_law"]]) == [int(md_start(md, "friction_law"))]
     inst.initialize()
+    assert fmu.getInteger([vr["friction_law"]]) == [int(md_start(md, "friction_law"))]
     assert inst.step(1e-3) == 0 and inst.get("x[0]")[0] != 0.0
     fmu.terminate()
     assert inst.step(1e-3) == ERROR  # after terminate

@@ -182,3 +182,18 @@ def test_a_refused_input_set_leaves_the_steppers_inputs_as_they_were():
     assert messages(slave)[-1][0] == 3
     assert np.array_equal(slave._stepper.inputs, inputs)
     assert slave.do_step(1e-3, 1e-3)
+
+
+def test_a_fitted_start_value_is_described_as_fitted_not_as_its_fields_assumption():
+    """Issue 29 item 23: the modelDescription said "[assumed]" of the values the default set
+    fits; each parameter's description names where its start value comes from."""
+    from wetclutch_core.parameters import parameter_sources
+
+    sources = parameter_sources(None)
+    fitted = [name for name, text in sources.items() if text.startswith("fitted")]
+    assert fitted  # the default set fits some values
+    slave = slave_module.WetClutchSlave(instance_name="unit")
+    by_name = {v.name: v for v in slave.catalogue}
+    for name in fitted:
+        assert f"[{sources[name]}]" in by_name[name].description, name
+        assert "[assumed]" not in by_name[name].description, by_name[name].description

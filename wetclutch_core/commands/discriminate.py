@@ -32,12 +32,18 @@ def add_fit_arguments(parser: argparse.ArgumentParser, variant_help: str,
                       repeat_variant: bool) -> None:
     """The flags of a fit: which variant(s), from which set, the optimiser's budget.  A flag
     left out takes the variant's own setting (variants.toml), else FitSettings' default."""
-    from wetclutch_core.studies.variants import U_GD_VARIANTS, load_variants
+    from wetclutch_core.studies.variants import (
+        U_GD_VARIANTS,
+        load_variants,
+        shipped_fits,
+        variant_summary,
+    )
 
     names = tuple(load_variants())
+    fits = shipped_fits()
     parser.add_argument("--variant", action="append" if repeat_variant else "store",
                         choices=names, default=None, help=variant_help + ": " + "; ".join(
-                            f"{v.name} = {v.description}" for v in load_variants().values()))
+                            variant_summary(v, fits) for v in load_variants().values()))
     parser.add_argument("--base", default="paper_table1", metavar="NAME_OR_FILE",
                         help="parameter set the variant starts from (default %(default)s)")
     parser.add_argument("--maxiter", type=count_type(1), default=None,

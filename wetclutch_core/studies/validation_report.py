@@ -261,8 +261,13 @@ def _set_meta(parameter_label: str) -> dict:
         return {}
 
 
-def header_section(parameter_label: str, meta: dict) -> list[str]:
-    """Title, provenance and, for a discrimination set, whether it is the default."""
+def header_section(parameter_label: str, meta: dict,
+                   measured: tuple[int, int] | None = None) -> list[str]:
+    """Title, provenance and, for a discrimination set, whether it is the default.
+    ``measured``: (met, all) of section 1 in this run, the count the verdict states (the
+    [meta] counts are of the fit's own run and definition; one page, one count)."""
+    if measured is not None:
+        meta = {**meta, "targets_met": measured[0], "targets": measured[1]}
     from wetclutch_core.parameters import default_parameter_set_name
 
     default = default_parameter_set_name()
@@ -291,10 +296,18 @@ def header_section(parameter_label: str, meta: dict) -> list[str]:
             verdict = (f"meets {meta.get('targets_met', '?')} of {meta.get('targets', '?')} "
                        f"reproduction targets, not all, so it is *not* the default; `{default}` "
                        "stays the default.")
+        source = ("in this run (section 1) it" if measured is not None
+                  else "its [meta] records that it")
         lines += [f"`{parameter_label}` is the best variant of the model discrimination "
                   f"(section 9: variant {meta.get('variant', '?')}, fitted with the U_gd variant "
-                  f"{meta.get('u_gd_variant', '?')}); its [meta] records that it " + verdict, ""]
+                  f"{meta.get('u_gd_variant', '?')}); {source} " + verdict, ""]
     return lines
+
+
+def targets_met(rows, results, u_variant: str) -> tuple[int, int]:
+    """(met, all) of section 1's items: the one count of the page."""
+    acc = acceptance_rows(rows, u_variant) + reproduction_items(rows, results, u_variant)
+    return sum(1 for a in acc if a[3]), len(acc)
 
 
 def targets_section(rows, results, u_variant: str, trends) -> list[str]:
@@ -393,7 +406,7 @@ def build_report(rows, results, params, parameter_label: str, figures: dict[str,
     trends = evaluate_trends(rows)
     from wetclutch_core.studies.prediction_report import findings_section, leave_one_out_lines
 
-    lines = header_section(parameter_label, meta)
+    lines = header_section(parameter_label, meta, targets_met(rows, results, u_variant))
     lines += findings_section(params, meta)
     lines += targets_section(rows, results, u_variant, trends)
     lines += calibration_section(params, meta)

@@ -189,3 +189,24 @@ def parse_variants(text: str) -> dict[str, Variant]:
 def load_variants(path: Path = VARIANTS_FILE) -> dict[str, Variant]:
     """The variants of ``path`` (default: the package's ``variants.toml``), by name."""
     return parse_variants(Path(path).read_text(encoding="utf-8"))
+
+
+def shipped_fits() -> dict[str, list[str]]:
+    """variant name -> the shipped parameter sets whose ``[meta]`` says they are its fit (read
+    from the sets, so that a text naming "the fit of a set" cannot go stale)."""
+    from wetclutch_core.parameters import available_parameter_sets, parameter_set_meta
+
+    fits: dict[str, list[str]] = {}
+    for name in available_parameter_sets():
+        variant = parameter_set_meta(name).get("variant")
+        if isinstance(variant, str):
+            fits.setdefault(variant, []).append(name)
+    return fits
+
+
+def variant_summary(variant: Variant, fits: dict[str, list[str]] | None = None) -> str:
+    """``name = description``, and the shipped sets fitted with it (:func:`shipped_fits`)."""
+    fits = shipped_fits() if fits is None else fits
+    sets = fits.get(variant.name, [])
+    return f"{variant.name} = {variant.description}" + (
+        f" (the fit of {', '.join(sets)})" if sets else "")

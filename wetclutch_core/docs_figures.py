@@ -1,0 +1,284 @@
+"""Figures in README.md and docs/*.md rendered from the project's result files.
+
+A figure in the prose is written as ``<!-- fig KEY -->TEXT<!-- /fig -->`` (the comments do not
+show on GitHub); :data:`FIGURES` says, for every KEY, which result file it comes from and how
+TEXT is made from it.  ``python -m wetclutch_core.docs_figures`` rewrites every such TEXT from
+its source; ``--check`` changes nothing and exits 1 naming every figure that differs from its
+source (tests/test_docs_figures.py runs it).  docs/VALIDATION.md and docs/COSIMULATION.md are
+rendered whole by their own commands (``wetclutch reproduce --report``, ``wetclutch cosim
+--study``) and are not scanned here.
+
+The sources:
+
+- ``docs/figures/results.csv``: the reproduction run (``wetclutch reproduce --out docs/figures``;
+  its rows are the paper's conditions);
+- ``docs/discrimination/leave_one_out_<variant>.json``: the leave-one-out fits of the default
+  set's variant (``wetclutch discriminate --leave-one-out``);
+- the default parameter set (``parameters``): its values and its ``[meta]``;
+- the clutch FMU's variable catalogue (``fmu_src/wetclutch_fmu_slave.py``);
+- ``docs/measurements.json``: what ``python -m wetclutch_core.docs_figures measure-wheel
+  WHEEL`` measured in a built wheel (the numba cache it ships).
+
+After the physics changes: ``wetclutch reproduce --out docs/figures --report
+docs/VALIDATION.md`` then ``python -m wetclutch_core.docs_figures``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import re
+import sys
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+#: the pages scanned (relative to the checkout); the generated pages are left out
+PAGES = ("README.md", "docs/DESIGN.md", "docs/FMU.md", "docs/SWEEPS.md", "docs/MODEL.md",
+         "docs/HISTORY.md")
+RESULTS_CSV = Path("docs/figures/results.csv")
+MEASUREMENTS = Path("docs/measurements.json")
+FIGURE = re.compile(r"<!-- fig ([A-Za-z0-9_.-]+) -->(.*?)<!-- /fig -->", re.DOTALL)
+
+
+class FigureError(ValueError):
+    """A figure whose source is missing or does not hold what the figure needs."""
+
+
+# ---------------------------------------------------------------------------------------------
+# the sources
+# ---------------------------------------------------------------------------------------------
+def _results(root: Path) -> list[dict[str, str]]:
+    path = root / RESULTS_CSV
+    if not path.is_file():
+        raise FigureError(f"{RESULTS_CSV} is missing (wetclutch reproduce --out docs/figures)")
+    with path.open(newline="", encoding="utf-8") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _rows(root: Path, sweep: str, column: str) -> dict[float, dict[str, str]]:
+    """The rows of one sweep of results.csv by the value of its swept column."""
+    rows = {float(r[column]): r for r in _results(root) if r["sweep"] == sweep}
+    if not rows:
+        raise FigureError(f"{RESULTS_CSV} has no {sweep} rows")
+    return rows
+
+
+def _meta() -> dict:
+    from wetclutch_core.parameters import default_parameter_set_name, parameter_set_meta
+
+    return parameter_set_meta(default_parameter_set_name())
+
+
+def _u_gd_column() -> str:
+    """The U_gd column the default set was fitted to (its [meta] u_gd_variant)."""
+    return ("gap_deviation_coefficient_pairs" if _meta().get("u_gd_variant") == "pairs"
+            else "gap_deviation_coefficient")
+
+
+def _measurement(root: Path, key: str) -> dict:
+    path = root / MEASUREMENTS
+    data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    if key not in data:
+        raise FigureError(f"{MEASUREMENTS} has no {key!r} (python -m "
+                          "wetclutch_core.docs_figures measure-wheel WHEEL)")
+    return data[key]
+
+
+def _leave_one_out(root: Path) -> list[dict]:
+    variant = _meta().get("variant")
+    path = root / "docs" / "discrimination" / f"leave_one_out_{variant}.json"
+    if not path.is_file():
+        raise FigureError(f"{path.relative_to(root)} is missing (wetclutch discriminate "
+                          "--leave-one-out)")
+    return sorted(json.loads(path.read_text(encoding="utf-8"))["folds"],
+                  key=lambda f: f["left_out_rpm"])
+
+
+# ---------------------------------------------------------------------------------------------
+# the figures
+# ---------------------------------------------------------------------------------------------
+def _pct(x: float) -> str:
+    return f"{100.0 * x:+.1f}"
+
+
+def _u_gd_excess(root: Path) -> str:
+    """How far U_gd after separation lies above the paper's at the Table 2 speeds."""
+    column = _u_gd_column()
+    excess = [float(r[column]) - float(r["paper_gap_deviation_coefficient"])
+              for r in _rows(root, "rotation_speed", "rotation_speed_rpm").values()]
+    low, high = min(excess), max(excess)
+    return f"{low:.2f}-{high:.2f}" if f"{low:.2f}" != f"{high:.2f}" else f"{low:.2f}"
+
+
+def _late_at(root: Path, pressure: float) -> str:
+    row = _rows(root, "oil_pressure", "oil_pressure_MPa")[pressure]
+    return f"{100.0 * float(row['rel_error_engagement_time']):.0f}"
+
+
+def _td_by_temperature(root: Path) -> str:
+    rows = _rows(root, "oil_temperature", "oil_temperature_C")
+    return " / ".join(f"{float(rows[t]['disengagement_time_s']):.2f}" for t in sorted(rows))
+
+
+def _temperatures(root: Path) -> str:
+    return " / ".join(f"{t:g}" for t in sorted(_rows(root, "oil_temperature",
+                                                      "oil_temperature_C")))
+
+
+def _loo(root: Path, metric: str) -> str:
+    return " / ".join(_pct(f["errors"][metric]) for f in _leave_one_out(root))
+
+
+def _tolerance(index: int) -> Callable[[Path], str]:
+    def figure(_root: Path) -> str:
+        from wetclutch_core.studies.paper_targets import CALIBRATION_TOLERANCE
+
+        return f"{100.0 * CALIBRATION_TOLERANCE[index]:g}"
+    return figure
+
+
+def _u_gd_tolerance(_root: Path) -> str:
+    from wetclutch_core.studies.paper_targets import CALIBRATION_TOLERANCE
+
+    return f"{CALIBRATION_TOLERANCE[2]:g}"
+
+
+def _default_oil_temperature(_root: Path) -> str:
+    from wetclutch_core.parameters import load_parameters
+    from wetclutch_core.units import kelvin_to_celsius
+
+    return f"{kelvin_to_celsius(load_parameters().T_oil_nominal):g}"
+
+
+def _default_set(_root: Path) -> str:
+    from wetclutch_core.parameters import default_parameter_set_name
+
+    return default_parameter_set_name()
+
+
+def _real_outputs(_root: Path) -> str:
+    sys.path.insert(0, str(ROOT / "fmu_src"))
+    import wetclutch_fmu_slave as slave
+
+    params = slave.default_parameters()
+    return str(sum(1 for v in slave.build_catalogue(params, sources={})
+                   if v.causality == "output" and v.kind == "Real"))
+
+
+def _wheel_cache(root: Path) -> str:
+    m = _measurement(root, "wheel_numba_cache")
+    return f"{m['files']} files, {m['bytes'] / 1e6:.1f} MB"
+
+
+#: key -> the function that makes the figure's text from its source (the checkout's root)
+FIGURES: dict[str, Callable[[Path], str]] = {
+    "u_gd_excess": _u_gd_excess,
+    "u_gd_tolerance": _u_gd_tolerance,
+    "t_e_tolerance_pct": _tolerance(0),
+    "t_d_tolerance_pct": _tolerance(1),
+    "late_at_1.3_pct": lambda root: _late_at(root, 1.3),
+    "t_d_by_oil_temperature": _td_by_temperature,
+    "oil_temperatures_c": _temperatures,
+    "loo_t_e_pct": lambda root: _loo(root, "t_e"),
+    "loo_t_d_pct": lambda root: _loo(root, "t_d"),
+    "default_oil_temperature_c": _default_oil_temperature,
+    "default_set": _default_set,
+    "fmu_real_outputs": _real_outputs,
+    "wheel_numba_cache": _wheel_cache,
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# rendering
+# ---------------------------------------------------------------------------------------------
+def render(text: str, root: Path = ROOT, cache: dict[str, str] | None = None
+           ) -> tuple[str, list[str]]:
+    """(``text`` with every figure re-rendered, the keys of the figures that changed).
+    Raises :class:`FigureError` for an unknown key or a missing source."""
+    cache = {} if cache is None else cache
+    changed: list[str] = []
+
+    def replace(match: re.Match) -> str:
+        key, old = match.group(1), match.group(2)
+        if key not in FIGURES:
+            raise FigureError(f"unknown figure {key!r}: known are {', '.join(FIGURES)}")
+        if key not in cache:
+            cache[key] = FIGURES[key](root)
+        if cache[key] != old:
+            changed.append(f"{key}: {old!r} -> {cache[key]!r}")
+        return f"<!-- fig {key} -->{cache[key]}<!-- /fig -->"
+
+    return FIGURE.sub(replace, text), changed
+
+
+def render_pages(root: Path = ROOT, check: bool = False) -> dict[str, list[str]]:
+    """Re-render every page of :data:`PAGES` (``check``: write nothing); page -> changes."""
+    from wetclutch_core.io import write_text_atomic
+
+    cache: dict[str, str] = {}
+    report: dict[str, list[str]] = {}
+    for page in PAGES:
+        path = root / page
+        if not path.is_file():
+            continue
+        text = path.read_text(encoding="utf-8")
+        new, changed = render(text, root, cache)
+        if changed:
+            report[page] = changed
+            if not check:
+                write_text_atomic(path, new)
+    return report
+
+
+def measure_wheel(wheel: Path, root: Path = ROOT) -> dict:
+    """Count the numba cache files a wheel ships (its ``__pycache__/*.nbi, *.nbc``) into
+    docs/measurements.json."""
+    from wetclutch_core.io import write_text_atomic
+
+    with zipfile.ZipFile(wheel) as archive:
+        cache = [i for i in archive.infolist() if i.filename.endswith((".nbi", ".nbc"))]
+    entry = {"files": len(cache), "bytes": sum(i.file_size for i in cache),
+             "wheel": Path(wheel).name}
+    path = root / MEASUREMENTS
+    data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    data["wheel_numba_cache"] = entry
+    write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
+    return entry
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m wetclutch_core.docs_figures",
+        description="Re-render the figures of README.md and docs/*.md from their result files "
+                    "(or, with --check, name those that differ).")
+    parser.add_argument("--check", action="store_true",
+                        help="change nothing; exit 1 if a figure differs from its source")
+    sub = parser.add_subparsers(dest="command")
+    wheel = sub.add_parser("measure-wheel", help="count the numba cache a built wheel ships "
+                                                 "(pip wheel --no-deps -w DIR .)")
+    wheel.add_argument("wheel", type=Path)
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "measure-wheel":
+            entry = measure_wheel(args.wheel)
+            print(f"{MEASUREMENTS}: {entry['files']} cache files, {entry['bytes']} bytes")
+            args.check = False
+        report = render_pages(check=args.check)
+    except (FigureError, OSError, zipfile.BadZipFile) as exc:
+        print(f"docs_figures: {exc}", file=sys.stderr)
+        return 2
+    for page, changes in report.items():
+        for change in changes:
+            print(f"{page}: {change}")
+    if args.check and report:
+        print("figures differ from their sources: run python -m wetclutch_core.docs_figures",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
