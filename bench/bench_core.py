@@ -4,18 +4,23 @@ Targets: after warm-up the 4 s scenario at n = 8 runs >= 40x faster than real
 time (<= 0.1 s); a cold process (import, cache load, one run) within 3 s; n = 32 costs at most
 5x n = 8; the default set >= 100x real time, every variant of the model
 discrimination (MODEL.md 11, at its fitted values in docs/discrimination) >= 30x.
-Run: ``python bench/bench_core.py [--repeat 5] [--variants docs/discrimination]``.
+Run: ``python bench/bench_core.py [--repeat 5] [--variants docs/discrimination]
+[--json docs/measurements.json]`` (``--json``: the figures also into that file's
+``bench_core`` entry, which docs/DESIGN.md renders: ``python -m wetclutch_core.docs_figures``).
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
+import json
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from wetclutch_core import load_parameters, paper_scenario, simulate
 from wetclutch_core.units import kelvin_to_celsius
@@ -44,6 +49,9 @@ def main() -> None:
     parser.add_argument("--variants", metavar="FOLDER", default=None,
                         help="also time every MODEL.md 11 variant of a discrimination study "
                              "(its JSON records) at its fitted values, 2488 rpm")
+    parser.add_argument("--json", metavar="FILE", default=None,
+                        help="also write the figures into FILE's bench_core entry (a JSON "
+                             "object; other entries are kept)")
     args = parser.parse_args()
     if args.variants:
         variant_speeds(args.variants, args.repeat)
@@ -57,6 +65,7 @@ def main() -> None:
     print(f"{'n':>4} {'wall [s]':>10} {'x real time':>12} {'steps':>7} {'rejected':>9} "
           f"{'rhs':>7} {'jac':>6} {'us/step':>8}")
     walls = {}
+    rows = []
     for n in (4, 8, 16, 32):
         params = base.replace(n_pairs=n, k_r=base.k_r * 8 / n)
         simulate(params, scenario)  # warm-up (cache load)
@@ -65,6 +74,9 @@ def main() -> None:
         c = runs[0].counters
         steps = c["accepted_steps"] + c["rejected_steps"]
         walls[n] = wall
+        rows.append({"n": n, "wall_s": wall, "x_real_time": scenario.t_end / wall,
+                     "steps": c["accepted_steps"], "rejected": c["rejected_steps"],
+                     "us_per_step": 1e6 * wall / steps})
         print(f"{n:>4} {wall:>10.4f} {scenario.t_end / wall:>12.1f} {c['accepted_steps']:>7} "
               f"{c['rejected_steps']:>9} {c['rhs_evaluations']:>7} "
               f"{c['jacobian_evaluations']:>6} {1e6 * wall / steps:>8.1f}")
@@ -77,11 +89,27 @@ def main() -> None:
     print(f"real-time factor n=8: {scenario.t_end / walls[8]:.0f}x (target >= 40x)")
     cold = statistics.median(cold_process_seconds() for _ in range(3))
     print(f"cold process with the compiled cache present: {cold:.2f} s (target <= 3 s)")
+    compile_s = None
     if not args.skip_compile:
         with tempfile.TemporaryDirectory() as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+            compile_s = cold_process_seconds(env)
             print(f"cold process compiling from scratch (empty NUMBA_CACHE_DIR): "
-                  f"{cold_process_seconds(env):.2f} s (once per install)")
+                  f"{compile_s:.2f} s (once per install)")
+    if args.json:
+        from wetclutch_core.io import write_text_atomic
+        from wetclutch_core.parameters import default_parameter_set_name
+
+        path = Path(args.json)
+        data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+        data["bench_core"] = {
+            "date": datetime.date.today().isoformat(), "repeat": args.repeat,
+            "parameter_set": default_parameter_set_name(), "oil_temperature_c": oil_c,
+            "load_average": os.getloadavg()[0], "rows": rows,
+            "ratio_32_8": walls[32] / walls[8], "ratio_32_unscaled_8": wall / walls[8],
+            "cold_process_s": cold, "compile_process_s": compile_s}
+        write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
+        print(f"figures -> {path}")
 
 
 def variant_speeds(folder: str, repeat: int) -> None:

@@ -15,9 +15,11 @@ The sources:
 - ``docs/discrimination/leave_one_out_<variant>.json``: the leave-one-out fits of the default
   set's variant (``wetclutch discriminate --leave-one-out``);
 - the default parameter set (``parameters``): its values and its ``[meta]``;
+- ``docs/cosim_study.json``: the co-simulation study (``wetclutch cosim --study docs``);
 - the clutch FMU's variable catalogue (``fmu_src/wetclutch_fmu_slave.py``);
 - ``docs/measurements.json``: what ``python -m wetclutch_core.docs_figures measure-wheel
-  WHEEL`` measured in a built wheel (the numba cache it ships).
+  WHEEL`` measured in a built wheel (the numba cache it ships) and what ``python
+  bench/bench_core.py --json docs/measurements.json`` measured (the solver's speed).
 
 After the physics changes: ``wetclutch reproduce --out docs/figures --report
 docs/VALIDATION.md`` then ``python -m wetclutch_core.docs_figures``.
@@ -128,6 +130,17 @@ def _temperatures(root: Path) -> str:
                                                       "oil_temperature_C")))
 
 
+def _u_gd_pressure_rise(column: str) -> Callable[[Path], str]:
+    """How much U_gd rises from the lowest to the highest pressure of the sweep [%]."""
+    def figure(root: Path) -> str:
+        rows = _rows(root, "oil_pressure", "oil_pressure_MPa")
+        low, high = rows[min(rows)], rows[max(rows)]
+        col = _u_gd_column() if column == "model" else column
+        rise = float(high[col]) / float(low[col]) - 1.0
+        return f"{100.0 * rise:+.1f}" if column != "model" else f"{100.0 * rise:.1f}"
+    return figure
+
+
 def _loo(root: Path, metric: str) -> str:
     return " / ".join(_pct(f["errors"][metric]) for f in _leave_one_out(root))
 
@@ -173,6 +186,54 @@ def _wheel_cache(root: Path) -> str:
     return f"{m['files']} files, {m['bytes'] / 1e6:.1f} MB"
 
 
+def _bench(root: Path) -> dict:
+    return _measurement(root, "bench_core")
+
+
+def _bench_table(root: Path) -> str:
+    """docs/DESIGN.md's speed table (``bench/bench_core.py --json docs/measurements.json``)."""
+    rows = ["", "| n | wall time for 4 s simulated | x real time | steps (rejected) | us/step |",
+            "| --- | --- | --- | --- | --- |"]
+    rows += [f"| {r['n']} | {r['wall_s']:.4f} s | {r['x_real_time']:.0f} | {r['steps']} "
+             f"({r['rejected']}) | {r['us_per_step']:.1f} |" for r in _bench(root)["rows"]]
+    return "\n".join(rows) + "\n"
+
+
+def _bench_value(key: str, form: str) -> Callable[[Path], str]:
+    return lambda root: format(_bench(root)[key], form)
+
+
+def _bench_row_8(root: Path) -> dict:
+    return next(r for r in _bench(root)["rows"] if r["n"] == 8)
+
+
+def _bench_real_time_8(root: Path) -> str:
+    return f"{_bench_row_8(root)['x_real_time']:.0f}"
+
+
+#: the speed target of the default set (bench/bench_core.py's docstring): x real time at n = 8
+SPEED_TARGET = 100.0
+
+
+def _bench_verdict(root: Path) -> str:
+    """Whether the measured speed meets :data:`SPEED_TARGET` (stated with the figure)."""
+    met = _bench_row_8(root)["x_real_time"] >= SPEED_TARGET
+    return (f"Meets the {SPEED_TARGET:g}x target." if met
+            else f"**Below the {SPEED_TARGET:g}x target.**")
+
+
+def _cosim_speed(root: Path) -> dict:
+    path = root / "docs" / "cosim_study.json"
+    if not path.is_file():
+        raise FigureError("docs/cosim_study.json is missing (wetclutch cosim --study docs)")
+    return json.loads(path.read_text(encoding="utf-8"))["speed"]
+
+
+def _cosim_rounds(root: Path) -> str:
+    ratios = [r["ratio"] for r in _cosim_speed(root)["rounds"]]
+    return f"{len(ratios)} rounds, {min(ratios):.1f}-{max(ratios):.1f}"
+
+
 #: key -> the function that makes the figure's text from its source (the checkout's root)
 FIGURES: dict[str, Callable[[Path], str]] = {
     "u_gd_excess": _u_gd_excess,
@@ -182,12 +243,28 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "late_at_1.3_pct": lambda root: _late_at(root, 1.3),
     "t_d_by_oil_temperature": _td_by_temperature,
     "oil_temperatures_c": _temperatures,
+    "u_gd_pressure_rise_pct": _u_gd_pressure_rise("model"),
+    "paper_u_gd_pressure_rise_pct": _u_gd_pressure_rise("paper_gap_deviation_coefficient"),
     "loo_t_e_pct": lambda root: _loo(root, "t_e"),
     "loo_t_d_pct": lambda root: _loo(root, "t_d"),
     "default_oil_temperature_c": _default_oil_temperature,
     "default_set": _default_set,
     "fmu_real_outputs": _real_outputs,
     "wheel_numba_cache": _wheel_cache,
+    "bench_core_table": _bench_table,
+    "bench_core_date": _bench_value("date", ""),
+    "bench_core_load": _bench_value("load_average", ".1f"),
+    "bench_core_set": _bench_value("parameter_set", ""),
+    "bench_core_oil_c": _bench_value("oil_temperature_c", "g"),
+    "bench_core_ratio": _bench_value("ratio_32_8", ".1f"),
+    "bench_core_ratio_unscaled": _bench_value("ratio_32_unscaled_8", ".1f"),
+    "bench_core_cold_s": _bench_value("cold_process_s", ".2f"),
+    "bench_core_real_time_8": _bench_real_time_8,
+    "bench_core_steps_8": lambda root: str(_bench_row_8(root)["steps"]),
+    "bench_core_us_8": lambda root: f"{_bench_row_8(root)['us_per_step']:.0f}",
+    "bench_core_target_verdict": _bench_verdict,
+    "cosim_ratio": lambda root: f"{_cosim_speed(root)['ratio']:.2f}",
+    "cosim_rounds": _cosim_rounds,
 }
 
 

@@ -1,0 +1,119 @@
+"""Docs that cannot go stale (issue 29 item 23): every figure marked in README.md and docs/ is
+rendered from its result file (``wetclutch_core.docs_figures``) and equal to it; the named
+facts the issue found wrong are derived from their sources."""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from wetclutch_core import docs_figures
+from wetclutch_core.metrics import Metrics
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_figure_in_the_readme_and_docs_is_its_sources():
+    """Fails when a result file changed and the pages were not re-rendered (or a figure was
+    edited by hand): `python -m wetclutch_core.docs_figures` fixes it."""
+    assert docs_figures.render_pages(ROOT, check=True) == {}
+    assert docs_figures.main(["--check"]) == 0
+
+
+def test_a_figure_that_differs_from_its_source_is_named_and_rerendered(tmp_path):
+    text = "U_gd is <!-- fig u_gd_excess -->0.14-0.16<!-- /fig --> too high"
+    new, changed = docs_figures.render(text, ROOT)
+    assert changed and changed[0].startswith("u_gd_excess: '0.14-0.16' -> ")
+    assert docs_figures.render(new, ROOT) == (new, [])  # rendered: stable
+    with pytest.raises(docs_figures.FigureError, match="unknown figure 'nonsense'"):
+        docs_figures.render("<!-- fig nonsense -->1<!-- /fig -->", ROOT)
+    with pytest.raises(docs_figures.FigureError, match="results.csv is missing"):
+        docs_figures.render(text, tmp_path)
+
+
+def test_the_u_gd_excess_is_the_reproduction_runs():
+    """The README's "+0.14-0.16" (item 23): now the range of U_gd - paper over the Table 2
+    rows of docs/figures/results.csv, in the variant the default set was fitted to."""
+    with (ROOT / "docs/figures/results.csv").open(newline="", encoding="utf-8") as handle:
+        rows = [r for r in csv.DictReader(handle) if r["sweep"] == "rotation_speed"]
+    column = docs_figures._u_gd_column()
+    excess = [float(r[column]) - float(r["paper_gap_deviation_coefficient"]) for r in rows]
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    shown = re.search(r"<!-- fig u_gd_excess -->(.*?)<!-- /fig -->", readme).group(1)
+    low, high = (float(x) for x in shown.split("-"))
+    assert math.isclose(low, min(excess), abs_tol=0.005)
+    assert math.isclose(high, max(excess), abs_tol=0.005)
+
+
+def test_the_named_figures_are_rendered_not_written():
+    """Item 23's list: each lives in a rendered figure now."""
+    pages = {p: (ROOT / p).read_text(encoding="utf-8") for p in docs_figures.PAGES
+             if (ROOT / p).is_file()}
+    wanted = {"README.md": ["u_gd_excess", "late_at_1.3_pct", "loo_t_e_pct",
+                            "t_d_by_oil_temperature"],
+              "docs/FMU.md": ["wheel_numba_cache", "fmu_real_outputs"],
+              "docs/DESIGN.md": ["default_set", "bench_core_oil_c", "bench_core_table",
+                                 "bench_core_ratio"]}
+    for page, keys in wanted.items():
+        for key in keys:
+            assert f"<!-- fig {key} -->" in pages[page], (page, key)
+    design = pages["docs/DESIGN.md"]
+    for stale in ("85 degC", "234x", "~9-12 s", "discrimination_checked"):
+        assert stale not in design, stale
+    assert "67 Real outputs" not in pages["docs/FMU.md"]
+    assert "118 files, 3 MB" not in pages["docs/FMU.md"]
+    assert "time series, Figure 3 |" not in pages["README.md"]
+
+
+def test_every_docs_path_the_pages_name_exists():
+    """docs/DESIGN.md named docs/discrimination_checked, which does not exist (HISTORY.md is
+    left out: it quotes the commands that wrote folders never committed)."""
+    for page in ("README.md", "docs/DESIGN.md", "docs/FMU.md", "docs/SWEEPS.md",
+                 "docs/MODEL.md"):
+        text = (ROOT / page).read_text(encoding="utf-8")
+        for path in re.findall(r"(?<![\w/])docs/[A-Za-z0-9_./-]*[A-Za-z0-9_]", text):
+            assert (ROOT / path).exists(), (page, path)
+
+
+def test_the_sweep_column_table_names_every_metric():
+    """docs/SWEEPS.md's column table lacked settling_time_s: every Metrics field a sweep
+    writes is in it."""
+    table = (ROOT / "docs/SWEEPS.md").read_text(encoding="utf-8")
+    for name in Metrics.__dataclass_fields__:
+        assert f"`{name}`" in table, name
+
+
+def test_the_validation_header_states_the_count_of_section_1():
+    """VALIDATION.md said "12 of 17" in its header ([meta] of the fit) and "17 of 23" in
+    section 1: the header now states the run's own count."""
+    from wetclutch_core.studies.validation_report import header_section
+
+    meta = {"meets_acceptance": False, "default": True, "targets_met": 12, "targets": 17,
+            "variant": "viscous_lines", "u_gd_variant": "pairs"}
+    text = "\n".join(header_section("paper_reproduction", meta, (17, 23)))
+    assert "meets 17 of 23 reproduction targets" in text and "12 of 17" not in text
+    assert "in this run (section 1)" in text
+
+
+def test_a_kept_fit_in_the_history_names_the_set_that_holds_it():
+    """VALIDATION.md section 9 named fill_knee_low_spline's fit paper_reproduction (it is
+    paper_reproduction_85C): every kept set of the history is a set whose [meta] names that
+    variant, and the variant help texts name the fit from the sets' [meta]."""
+    from wetclutch_core.parameters import available_parameter_sets, parameter_set_meta
+    from wetclutch_core.studies.variants import load_variants, shipped_fits, variant_summary
+
+    shipped = set(available_parameter_sets())
+    with (ROOT / "docs/discrimination/history.csv").open(newline="", encoding="utf-8") as f:
+        for row in csv.DictReader(f):
+            if row["kept"] in shipped:
+                assert parameter_set_meta(row["kept"]).get("variant") == row["variant"], row
+    fits = shipped_fits()
+    texts = {name: variant_summary(v, fits) for name, v in load_variants().items()}
+    assert "paper_reproduction" not in texts["fill_knee_low_spline"].replace(
+        "paper_reproduction_85C", "")
+    default_variant = parameter_set_meta("paper_reproduction")["variant"]
+    assert "(the fit of paper_reproduction" in texts[default_variant]
