@@ -49,9 +49,7 @@ def main() -> None:
     parser.add_argument("--variants", metavar="FOLDER", default=None,
                         help="also time every MODEL.md 11 variant of a discrimination study "
                              "(its JSON records) at its fitted values, 2488 rpm")
-    parser.add_argument("--json", metavar="FILE", default=None,
-                        help="also write the figures into FILE's bench_core entry (a JSON "
-                             "object; other entries are kept)")
+    parser.add_argument("--json", metavar="FILE", help="also into FILE's bench_core entry")
     args = parser.parse_args()
     if args.variants:
         variant_speeds(args.variants, args.repeat)

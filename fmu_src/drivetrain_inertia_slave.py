@@ -70,16 +70,7 @@ from array import array
 from pathlib import Path
 from typing import Any
 
-from wetclutch_fmu_common import (
-    MODE_STEP,
-    NATIVE_ADDRESS,
-    TIME_MATCH_RTOL,
-    CatalogueVariable,
-    ProjectSlave,
-    RealVariablesOnly,
-    hex_floats,
-    standard_log_categories,
-)
+import wetclutch_fmu_common as fmi
 
 MODEL_IDENTIFIER = "drivetrain_inertia"
 HERE = Path(__file__).resolve().parent
@@ -125,7 +116,7 @@ def shaft_parameters() -> dict[str, dict[str, Any]]:
     return drivetrain_declarations(load_parameters())
 
 
-class Variable(CatalogueVariable):
+class Variable(fmi.CatalogueVariable):
     """One Real FMU variable (the attributes build_fmu.complete_model_description reads)."""
 
     def __init__(self, name: str, causality: str, variability: str, description: str,
@@ -357,7 +348,7 @@ def coupling_torque(model: ShaftModel, twist: float, omega: float, h: float,
                               *map(float, hub), float(rate))
 
 
-class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
+class DrivetrainInertiaSlave(fmi.RealVariablesOnly, fmi.ProjectSlave):
     """FMI 2.0 CS slave of the driveline: compliant shaft (k, c) driving the load inertia."""
 
     author = "wetclutch project"
@@ -366,7 +357,7 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
                    "driving the load inertia with a resistance torque vanishing at standstill; "
                    "input hub speed, output shaft torque")
     license = "MIT"
-    log_categories = standard_log_categories(
+    log_categories = fmi.standard_log_categories(
         "Mode changes, integrator statistics at termination")
     STATE_FORMAT = STATE_FORMAT
     STATE_VERSION = STATE_VERSION
@@ -379,7 +370,7 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         self._state = self._initial_state()
         self._limits = coupling_limits()
         self._step_limits = (float(self._limits["max_step_hub_model"]),
-                             float(self._limits["max_step_speed_only"]), TIME_MATCH_RTOL)
+                             float(self._limits["max_step_speed_only"]), fmi.TIME_MATCH_RTOL)
         by_name = {var.name: var for var in self._catalogue}
         if sorted(self.OUTPUT_ORDER) != sorted(v.name for v in self._catalogue
                                                if v.causality == "output"):
@@ -409,12 +400,12 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
     def native_step(self) -> tuple[int, ...]:
         if self._native_context is None:
             return ()
-        return (NATIVE_ADDRESS, _K.drivetrain_step.address,
+        return (fmi.NATIVE_ADDRESS, _K.drivetrain_step.address,
                 self._native_context.buffer_info()[0])
 
     def _native_take_over(self) -> bool:
         floats = self._native_floats
-        if floats is None or self._mode != MODE_STEP:
+        if floats is None or self._mode != fmi.MODE_STEP:
             return False
         floats[:_K.N_STATE] = array("d", self._state.as_tuple())
         floats[_K.F_LIMIT_HUB], floats[_K.F_LIMIT_SPEED], floats[_K.F_TIME_RTOL] = \
@@ -508,7 +499,7 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         if problem:
             return self._error(problem)
         self._values[var.name] = value
-        if self._mode != MODE_STEP:
+        if self._mode != fmi.MODE_STEP:
             self._state = self._initial_state()
         return None
 
@@ -614,7 +605,7 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         return {"format": state["format"], "version": state["version"],
                 "mode": state["mode"], "start_time": float(state["start_time"]).hex(),
                 "values": {k: float(v).hex() for k, v in state["values"].items()},
-                "shaft": hex_floats(state["shaft"])}
+                "shaft": fmi.hex_floats(state["shaft"])}
 
     @classmethod
     def _state_from_document(cls, doc: dict[str, Any]) -> dict[str, Any]:

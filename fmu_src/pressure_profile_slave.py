@@ -19,15 +19,7 @@ from array import array
 from pathlib import Path
 from typing import Any
 
-from wetclutch_fmu_common import (
-    MODE_STEP,
-    NATIVE_BUILTIN,
-    TIME_MATCH_RTOL,
-    CatalogueVariable,
-    ProjectSlave,
-    RealVariablesOnly,
-    standard_log_categories,
-)
+import wetclutch_fmu_common as fmi
 
 MODEL_IDENTIFIER = "pressure_profile"
 HERE = Path(__file__).resolve().parent
@@ -60,10 +52,10 @@ def pressure_at(t: float, v: dict[str, float]) -> float:
     return v["p_max"] * (v["t_off"] - t) / (v["t_off"] - v["t_release"])
 
 
-def build_catalogue(defaults: dict[str, float]) -> list[CatalogueVariable]:
+def build_catalogue(defaults: dict[str, float]) -> list[fmi.CatalogueVariable]:
     """Parameters and the output in value-reference order (the one declaration)."""
     def real(name, causality, variability, description, unit, start=None, lower=None):
-        return CatalogueVariable(name, "Real", causality, variability, description, unit,
+        return fmi.CatalogueVariable(name, "Real", causality, variability, description, unit,
                                  start, lower, None)
 
     return [
@@ -81,14 +73,14 @@ def build_catalogue(defaults: dict[str, float]) -> list[CatalogueVariable]:
     ]
 
 
-class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
+class PressureProfileSlave(fmi.RealVariablesOnly, fmi.ProjectSlave):
     """FMI 2.0 CS slave of the paper's control-pressure trapezoid."""
 
     author = "wetclutch project"
     description = ("Control-pressure profile of the wet clutch scenario (Li et al., Appl. Sci. "
                    "2024, 14, 7751, Sec. 3.1): rise, hold, release")
     license = "MIT"
-    log_categories = standard_log_categories("Mode changes")
+    log_categories = fmi.standard_log_categories("Mode changes")
     STATE_FORMAT = STATE_FORMAT
     STATE_VERSION = STATE_VERSION
 
@@ -98,7 +90,7 @@ class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
                             start_value=float)
         self._t = 0.0
         # the compiled step (built into the FMU binary, fmu_src/c/fmi2_native.c: builtin 1)
-        self._native_state = array("d", [0.0, TIME_MATCH_RTOL])  # t, time rtol
+        self._native_state = array("d", [0.0, fmi.TIME_MATCH_RTOL])  # t, time rtol
         by_name = {v.name: v.value_reference for v in self._catalogue}
         self._native_context = array("q", [self._native_state.buffer_info()[0]]
                                      + [by_name[n] for n in PROFILE_FIELDS + ("p_control",)])
@@ -109,11 +101,11 @@ class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
     def native_step(self) -> tuple[int, ...]:
         if self._python_steps_asked():
             return ()
-        return (NATIVE_BUILTIN, self.NATIVE_STEP_NUMBER,
+        return (fmi.NATIVE_BUILTIN, self.NATIVE_STEP_NUMBER,
                 self._native_context.buffer_info()[0])
 
     def _native_take_over(self) -> bool:
-        if self._mode != MODE_STEP:
+        if self._mode != fmi.MODE_STEP:
             return False
         self._native_state[0] = self._t
         return True
@@ -121,12 +113,12 @@ class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
     def _native_give_back(self) -> None:
         self._t = self._native_state[0]
 
-    def _value_of(self, var: CatalogueVariable) -> float:
+    def _value_of(self, var: fmi.CatalogueVariable) -> float:
         if var.causality != "output":
             return self._values[var.name]
         return pressure_at(self._t, self._values)
 
-    def _set_problem(self, var: CatalogueVariable, value: Any) -> str:
+    def _set_problem(self, var: fmi.CatalogueVariable, value: Any) -> str:
         """Why setting ``var`` to ``value`` is refused ('' = it is not), nothing changed."""
         refusal = self._set_refusal(var)
         if refusal:
@@ -144,7 +136,7 @@ class PressureProfileSlave(RealVariablesOnly, ProjectSlave):
                     "t_onset < t_full < t_release < t_off")
         return ""
 
-    def _set_one(self, var: CatalogueVariable, value: Any) -> None:
+    def _set_one(self, var: fmi.CatalogueVariable, value: Any) -> None:
         problem = self._set_problem(var, value)
         if problem:
             return self._error(problem)

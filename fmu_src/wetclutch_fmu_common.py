@@ -596,12 +596,25 @@ class ProjectSlave(Fmi2Slave):
         self._error(f"set String: this FMU has no String variables (value references {vrs})")
 
     # -- the state machine --------------------------------------------------------------------
-    def setup_experiment(self, start_time: float = 0.0, stop_time: float | None = None,
-                         tolerance: float | None = None) -> None:
+    def _mode_call(self, function: str, allowed: tuple[str, ...],
+                   change: Callable[[], None]) -> None:
+        """One call of the state machine: refused (fmi2Error, no effect) outside ``allowed``;
+        else ``change()``, whose exception is logged with status fmi2Error (a hook that raises
+        leaves the mode unchanged: ``change`` sets it last, or before a hook that cannot)."""
         try:
             self._pull_inputs()
-            if self._mode != MODE_INSTANTIATED:
-                return self._error(f"fmi2SetupExperiment is not allowed in {self._mode}")
+            if self._mode not in allowed:
+                return self._error(f"{function} is not allowed in {self._mode}")
+            change()
+        except Exception as exc:
+            self._error(f"{function}: {exc!r}")
+        finally:
+            self._push_values()
+        return None
+
+    def setup_experiment(self, start_time: float = 0.0, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        def change() -> None:
             if start_time is None or not math.isfinite(start_time):
                 return self._error(f"startTime = {start_time!r}: must be finite")
             problem = self._tolerance_problem(tolerance)
@@ -609,37 +622,20 @@ class ProjectSlave(Fmi2Slave):
                 return self._error(f"fmi2SetupExperiment: {problem}; nothing changed")
             self._start_time = float(start_time)
             self._experiment_set_up(tolerance)
-        except Exception as exc:
-            self._error(f"fmi2SetupExperiment: {exc!r}")
-        finally:
-            self._push_values()
-        return None
+            return None
+        return self._mode_call("fmi2SetupExperiment", (MODE_INSTANTIATED,), change)
 
     def enter_initialization_mode(self) -> None:
-        try:
-            self._pull_inputs()
-            if self._mode != MODE_INSTANTIATED:
-                return self._error(f"fmi2EnterInitializationMode is not allowed in {self._mode}")
+        def change() -> None:
             self._mode = MODE_INITIALIZATION
             self._initialization_entered()
-        except Exception as exc:
-            self._error(f"fmi2EnterInitializationMode: {exc!r}")
-        finally:
-            self._push_values()
-        return None
+        return self._mode_call("fmi2EnterInitializationMode", (MODE_INSTANTIATED,), change)
 
     def exit_initialization_mode(self) -> None:
-        try:
-            self._pull_inputs()
-            if self._mode != MODE_INITIALIZATION:
-                return self._error(f"fmi2ExitInitializationMode is not allowed in {self._mode}")
+        def change() -> None:
             self._initialization_exited()
             self._mode = MODE_STEP
-        except Exception as exc:
-            self._error(f"fmi2ExitInitializationMode: {exc!r}")
-        finally:
-            self._push_values()
-        return None
+        return self._mode_call("fmi2ExitInitializationMode", (MODE_INITIALIZATION,), change)
 
     def _step_problem(self, current_time: float, step_size: float) -> str:
         """Why fmi2DoStep(current_time, step_size) cannot be taken now ('' = it can)."""
@@ -710,19 +706,12 @@ class ProjectSlave(Fmi2Slave):
             return float(self._start_time)
 
     def terminate(self) -> None:
-        try:
-            self._pull_inputs()
-            if self._mode not in (MODE_STEP, MODE_INITIALIZATION):
-                return self._error(f"fmi2Terminate is not allowed in {self._mode}")
+        def change() -> None:
             self._terminating()
             self._event(f"steps taken: {self._buf_control[CONTROL_NATIVE_STEPS]} by the "
                         f"compiled step, {self._python_steps} in Python")
             self._mode = MODE_TERMINATED
-        except Exception as exc:
-            self._error(f"fmi2Terminate: {exc!r}")
-        finally:
-            self._push_values()
-        return None
+        return self._mode_call("fmi2Terminate", (MODE_STEP, MODE_INITIALIZATION), change)
 
     # -- FMU state serialization --------------------------------------------------------------
     @classmethod

@@ -33,12 +33,7 @@ from wetclutch_core.solver import simulate  # noqa: E402
 fmpy = pytest.importorskip("fmpy")
 from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
-from fmpy.fmi2 import (  # noqa: E402
-    FMU2Slave,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
+from fmpy_host import logged_slave  # noqa: E402
 
 WARNING, DISCARD, ERROR, FATAL = 1, 2, 3, 4
 LAST_SUCCESSFUL_TIME, TERMINATED = 2, 3  # fmi2StatusKind fmi2LastSuccessfulTime, fmi2Terminated
@@ -75,18 +70,7 @@ class Instance:
 
     def __init__(self, md, unzipped: Path, name: str = "clutch", logging_on: bool = True) -> None:
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.messages: list[tuple[int, str]] = []
-
-        def logger(_env, _instance, status, _category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmpy.fmi2.fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped),
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
+        self.fmu, self.messages = logged_slave(md, unzipped, name, logging_on)
         self.t = 0.0
 
     def initialize(self, **reals) -> Instance:

@@ -19,12 +19,7 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
-from fmpy.fmi2 import (  # noqa: E402
-    FMU2Slave,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-)
+from fmpy_host import logged_slave  # noqa: E402
 
 PYTHON_STEP = "WETCLUTCH_FMU_PYTHON_STEP"
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
@@ -48,19 +43,7 @@ class Run:
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.outputs = [v.valueReference for v in md.modelVariables
                         if v.causality == "output" and v.type == "Real"]
-        self.messages: list[tuple[int, str]] = []
-
-        def logger(_env, _instance, status, _category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmpy.fmi2.fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(folder),
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=instance)
-        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        self.fmu, self.messages = logged_slave(md, folder, instance)
         self.fmu.setDebugLogging(True, ["logEvents", "logStatusWarning", "logStatusError",
                                         "logStatusDiscard"])
         self.t = 0.0
@@ -152,12 +135,18 @@ def test_an_input_to_warn_about_is_stepped_in_python_and_compiled_again(unzipped
     assert np.array_equal(compiled, reference)
 
 
-def test_after_compiled_steps_the_fmi_checks_still_answer(unzipped, monkeypatch):
+def _stepped(unzipped, monkeypatch, instance: str, steps: int) -> Run:
+    """A clutch instance in load-torque mode after ``steps`` ordinary (compiled) steps."""
     monkeypatch.delenv(PYTHON_STEP, raising=False)
-    run = Run(unzipped, "wetclutch", "checks").initialize({"shaft_mode": 2})
-    for k in range(20):
+    run = Run(unzipped, "wetclutch", instance).initialize({"shaft_mode": 2})
+    for k in range(steps):
         run.set(**clutch_inputs(k))
         assert run.step() == OK
+    return run
+
+
+def test_after_compiled_steps_the_fmi_checks_still_answer(unzipped, monkeypatch):
+    run = _stepped(unzipped, monkeypatch, "checks", 20)
     assert run.step(t=run.t + 0.5) == ERROR and "does not match" in run.messages[-1][1]
     assert run.step(h=0.0) == ERROR and "must be > 0" in run.messages[-1][1]
     run.set(p_control=float("nan"))
@@ -169,11 +158,7 @@ def test_after_compiled_steps_the_fmi_checks_still_answer(unzipped, monkeypatch)
 
 
 def test_a_state_saved_after_compiled_steps_replays_to_the_bit(unzipped, monkeypatch):
-    monkeypatch.delenv(PYTHON_STEP, raising=False)
-    run = Run(unzipped, "wetclutch", "replay").initialize({"shaft_mode": 2})
-    for k in range(200):
-        run.set(**clutch_inputs(k))
-        assert run.step() == OK
+    run = _stepped(unzipped, monkeypatch, "replay", 200)
     state = run.fmu.getFMUState()
     t_saved = run.t
 

@@ -105,64 +105,58 @@ static PyObject* serialized_bytes(Instance* inst, FmuState* state, const char* f
     return state->serialized;
 }
 
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t* size)
+/* fmi2SerializedFMUstateSize (want_size: the size into *size_out) and fmi2SerializeFMUstate
+   (the bytes into out[0..size)): one path, `function` names the call in its messages. */
+static fmi2Status serialize_state(fmi2Component c, fmi2FMUstate FMUstate, int want_size,
+                                  fmi2Byte out[], size_t size, size_t* size_out,
+                                  const char* function)
 {
     Instance* inst = instance_of(c);
     if (!inst) return fmi2Error;
     FmuState* state = state_of(FMUstate);
-    if (!state || !size) {
-        instance_log(inst, fmi2Error, "logStatusError", "fmi2SerializedFMUstateSize: %s",
-                     !state ? "not a state of this FMU" : "size is NULL");
+    const char* missing = !state                   ? "not a state of this FMU"
+                          : want_size && !size_out ? "size is NULL"
+                          : !want_size && size > 0 && !out ? "serializedState is NULL"
+                                                           : NULL;
+    if (missing) {
+        instance_log(inst, fmi2Error, "logStatusError", "%s: %s", function, missing);
         return fmi2Error;
     }
     const PyApi* py = inst->py;
     int gil = py->PyGILState_Ensure();
-    PyObject* bytes = serialized_bytes(inst, state, "fmi2SerializedFMUstateSize");
+    PyObject* bytes = serialized_bytes(inst, state, function);
     char* data = NULL;
     Py_ssize_t n = 0;
     fmi2Status status = fmi2Error;
     if (bytes && py->PyBytes_AsStringAndSize(bytes, &data, &n) == 0) {
-        *size = (size_t)n;
-        status = fmi2OK;
+        if (want_size) {
+            *size_out = (size_t)n;
+            status = fmi2OK;
+        } else if ((size_t)n > size) {
+            instance_log(inst, fmi2Error, "logStatusError", "%s: buffer of %zu bytes, the "
+                         "state needs %zd (fmi2SerializedFMUstateSize)", function, size, n);
+        } else {
+            memcpy(out, data, (size_t)n);
+            status = fmi2OK;
+        }
     } else if (bytes) {
-        status = instance_python_failed(inst, "fmi2SerializedFMUstateSize");
+        status = instance_python_failed(inst, function);
     }
     status = instance_drain_log(inst, status);
     py->PyGILState_Release(gil);
     return status;
 }
 
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t* size)
+{
+    return serialize_state(c, FMUstate, 1, NULL, 0, size, "fmi2SerializedFMUstateSize");
+}
+
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
                                  fmi2Byte serializedState[], size_t size)
 {
-    Instance* inst = instance_of(c);
-    if (!inst) return fmi2Error;
-    FmuState* state = state_of(FMUstate);
-    if (!state || (size > 0 && !serializedState)) {
-        instance_log(inst, fmi2Error, "logStatusError", "fmi2SerializeFMUstate: %s",
-                     !state ? "not a state of this FMU" : "serializedState is NULL");
-        return fmi2Error;
-    }
-    const PyApi* py = inst->py;
-    int gil = py->PyGILState_Ensure();
-    PyObject* bytes = serialized_bytes(inst, state, "fmi2SerializeFMUstate");
-    char* data = NULL;
-    Py_ssize_t n = 0;
-    fmi2Status status = fmi2Error;
-    if (bytes && py->PyBytes_AsStringAndSize(bytes, &data, &n) == 0) {
-        if ((size_t)n > size) {
-            instance_log(inst, fmi2Error, "logStatusError", "fmi2SerializeFMUstate: buffer of "
-                         "%zu bytes, the state needs %zd (fmi2SerializedFMUstateSize)", size, n);
-        } else {
-            memcpy(serializedState, data, (size_t)n);
-            status = fmi2OK;
-        }
-    } else if (bytes) {
-        status = instance_python_failed(inst, "fmi2SerializeFMUstate");
-    }
-    status = instance_drain_log(inst, status);
-    py->PyGILState_Release(gil);
-    return status;
+    return serialize_state(c, FMUstate, 0, serializedState, size, NULL,
+                           "fmi2SerializeFMUstate");
 }
 
 /* 0 (and the reason logged) when the slave's _fmu_state_from_bytes answered an invalid state:
@@ -356,60 +350,30 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
                   "not provided (maxOutputDerivativeOrder = 0)");
 }
 
-fmi2Status fmi2EnterEventMode(fmi2Component c) { return refuse(c, "fmi2EnterEventMode", ME_ONLY); }
+/* A Model Exchange function: refused, its arguments unused (`unused`: (void) casts). */
+#define ME_FUNCTION(name, params, unused)                                                      \
+    fmi2Status name params                                                                     \
+    {                                                                                          \
+        unused;                                                                                \
+        return refuse(c, #name, ME_ONLY);                                                      \
+    }
 
-fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo* eventInfo)
-{
-    (void)eventInfo;
-    return refuse(c, "fmi2NewDiscreteStates", ME_ONLY);
-}
-
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
-{
-    return refuse(c, "fmi2EnterContinuousTimeMode", ME_ONLY);
-}
-
-fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
-                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi2Boolean* enterEventMode,
-                                       fmi2Boolean* terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation;
-    return refuse(c, "fmi2CompletedIntegratorStep", ME_ONLY);
-}
-
-fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
-{
-    (void)time;
-    return refuse(c, "fmi2SetTime", ME_ONLY);
-}
-
-fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
-{
-    (void)x, (void)nx;
-    return refuse(c, "fmi2SetContinuousStates", ME_ONLY);
-}
-
-fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
-{
-    (void)derivatives, (void)nx;
-    return refuse(c, "fmi2GetDerivatives", ME_ONLY);
-}
-
-fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
-{
-    (void)eventIndicators, (void)ni;
-    return refuse(c, "fmi2GetEventIndicators", ME_ONLY);
-}
-
-fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
-{
-    (void)x, (void)nx;
-    return refuse(c, "fmi2GetContinuousStates", ME_ONLY);
-}
-
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
-{
-    (void)x_nominal, (void)nx;
-    return refuse(c, "fmi2GetNominalsOfContinuousStates", ME_ONLY);
-}
+ME_FUNCTION(fmi2EnterEventMode, (fmi2Component c), (void)0)
+ME_FUNCTION(fmi2NewDiscreteStates, (fmi2Component c, fmi2EventInfo* eventInfo), (void)eventInfo)
+ME_FUNCTION(fmi2EnterContinuousTimeMode, (fmi2Component c), (void)0)
+ME_FUNCTION(fmi2CompletedIntegratorStep,
+            (fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+             fmi2Boolean* enterEventMode, fmi2Boolean* terminateSimulation),
+            ((void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode,
+             (void)terminateSimulation))
+ME_FUNCTION(fmi2SetTime, (fmi2Component c, fmi2Real time), (void)time)
+ME_FUNCTION(fmi2SetContinuousStates, (fmi2Component c, const fmi2Real x[], size_t nx),
+            ((void)x, (void)nx))
+ME_FUNCTION(fmi2GetDerivatives, (fmi2Component c, fmi2Real derivatives[], size_t nx),
+            ((void)derivatives, (void)nx))
+ME_FUNCTION(fmi2GetEventIndicators, (fmi2Component c, fmi2Real eventIndicators[], size_t ni),
+            ((void)eventIndicators, (void)ni))
+ME_FUNCTION(fmi2GetContinuousStates, (fmi2Component c, fmi2Real x[], size_t nx),
+            ((void)x, (void)nx))
+ME_FUNCTION(fmi2GetNominalsOfContinuousStates,
+            (fmi2Component c, fmi2Real x_nominal[], size_t nx), ((void)x_nominal, (void)nx))

@@ -254,6 +254,21 @@ static int store_value(Instance* inst, Kind kind, PyObject* item, void* out, siz
     return py->PyErr_Occurred() == NULL;
 }
 
+/* The slave's get (set = 0) or set method of `kind` called with `args` (a tuple, reference
+   stolen; NULL: a failure, exception pending): new reference or NULL.  Real goes through the
+   bound methods kept at instantiation.  GIL held. */
+static PyObject* call_accessor(Instance* inst, Kind kind, int set, PyObject* args)
+{
+    const PyApi* py = inst->py;
+    if (kind != KIND_REAL)
+        return instance_call(inst, inst->slave, set ? SET_METHOD[kind] : GET_METHOD[kind], args);
+    PyObject* result = args ? py->PyObject_CallObject(set ? inst->set_real : inst->get_real,
+                                                      args)
+                            : NULL;
+    if (args) py->Py_DecRef(args);
+    return result;
+}
+
 static fmi2Status get_values(fmi2Component c, Kind kind, const fmi2ValueReference vr[],
                              size_t nvr, void* out)
 {
@@ -272,13 +287,7 @@ static fmi2Status get_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     PyObject* vrs = references(inst, kind, 0, vr, nvr);
     PyObject* args = vrs ? py->Py_BuildValue("(O)", vrs) : NULL;
     if (vrs) py->Py_DecRef(vrs);
-    PyObject* result;
-    if (kind == KIND_REAL) {
-        result = args ? py->PyObject_CallObject(inst->get_real, args) : NULL;
-        if (args) py->Py_DecRef(args);
-    } else {
-        result = instance_call(inst, inst->slave, GET_METHOD[kind], args);
-    }
+    PyObject* result = call_accessor(inst, kind, 0, args);
     fmi2Status status = fmi2OK;
     /* Strings: the texts stay valid until the next fmi2GetString (FMI 2.0 sec. 2.1.7) */
     PyObject* keep = kind == KIND_STRING ? py->PyList_New((Py_ssize_t)nvr) : NULL;
@@ -354,13 +363,7 @@ static fmi2Status set_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     PyObject* args = (vrs && list) ? py->Py_BuildValue("(OO)", vrs, list) : NULL;
     if (vrs) py->Py_DecRef(vrs);
     if (list) py->Py_DecRef(list);
-    PyObject* result;
-    if (kind == KIND_REAL) {
-        result = args ? py->PyObject_CallObject(inst->set_real, args) : NULL;
-        if (args) py->Py_DecRef(args);
-    } else {
-        result = instance_call(inst, inst->slave, SET_METHOD[kind], args);
-    }
+    PyObject* result = call_accessor(inst, kind, 1, args);
     fmi2Status status = result ? fmi2OK : instance_python_failed(inst, SET_FUNCTION[kind]);
     if (result) py->Py_DecRef(result);
     status = instance_drain_log(inst, status);
@@ -369,50 +372,20 @@ static fmi2Status set_values(fmi2Component c, Kind kind, const fmi2ValueReferenc
     return status;
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       fmi2Real value[])
-{
-    return get_values(c, KIND_REAL, vr, nvr, value);
-}
+/* fmi2Get<Type> and fmi2Set<Type> of one type: get_values / set_values of its kind. */
+#define GET_AND_SET(Type, ctype, kind)                                                         \
+    fmi2Status fmi2Get##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,     \
+                             ctype value[])                                                   \
+    {                                                                                          \
+        return get_values(c, kind, vr, nvr, value);                                            \
+    }                                                                                          \
+    fmi2Status fmi2Set##Type(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,     \
+                             const ctype value[])                                             \
+    {                                                                                          \
+        return set_values(c, kind, vr, nvr, value);                                            \
+    }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Integer value[])
-{
-    return get_values(c, KIND_INTEGER, vr, nvr, value);
-}
-
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          fmi2Boolean value[])
-{
-    return get_values(c, KIND_BOOLEAN, vr, nvr, value);
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         fmi2String value[])
-{
-    return get_values(c, KIND_STRING, vr, nvr, value);
-}
-
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[])
-{
-    return set_values(c, KIND_REAL, vr, nvr, value);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[])
-{
-    return set_values(c, KIND_INTEGER, vr, nvr, value);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[])
-{
-    return set_values(c, KIND_BOOLEAN, vr, nvr, value);
-}
-
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[])
-{
-    return set_values(c, KIND_STRING, vr, nvr, value);
-}
+GET_AND_SET(Real, fmi2Real, KIND_REAL)
+GET_AND_SET(Integer, fmi2Integer, KIND_INTEGER)
+GET_AND_SET(Boolean, fmi2Boolean, KIND_BOOLEAN)
+GET_AND_SET(String, fmi2String, KIND_STRING)
