@@ -6,7 +6,8 @@ time (<= 0.1 s); a cold process (import, cache load, one run) within 3 s; n = 32
 discrimination (MODEL.md 11, at its fitted values in docs/discrimination) >= 30x.
 Run: ``python bench/bench_core.py [--repeat 5] [--variants docs/discrimination]
 [--json docs/measurements.json]`` (``--json``: the figures also into that file's
-``bench_core`` entry, which docs/DESIGN.md renders: ``python -m wetclutch_core.docs_figures``).
+``bench_core`` entry, which docs/DESIGN.md renders: ``python -m
+wetclutch_core.commands.docs_figures``).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Docs that cannot go stale (issue 29 item 23): every figure marked in README.md and docs/ is
-rendered from its result file (``wetclutch_core.docs_figures``) and equal to it; the named
+rendered from its result file (``wetclutch_core.studies.docs_figures``) and equal to it; the named
 facts the issue found wrong are derived from their sources."""
 
 from __future__ import annotations
@@ -11,17 +11,18 @@ from pathlib import Path
 
 import pytest
 
-from wetclutch_core import docs_figures
+from wetclutch_core.commands import docs_figures as docs_cli
 from wetclutch_core.metrics import Metrics
+from wetclutch_core.studies import docs_figures
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_every_figure_in_the_readme_and_docs_is_its_sources():
     """Fails when a result file changed and the pages were not re-rendered (or a figure was
-    edited by hand): `python -m wetclutch_core.docs_figures` fixes it."""
+    edited by hand): `python -m wetclutch_core.commands.docs_figures` fixes it."""
     assert docs_figures.render_pages(ROOT, check=True) == {}
-    assert docs_figures.main(["--check"]) == 0
+    assert docs_cli.main(["--check"]) == 0
 
 
 def test_a_figure_that_differs_from_its_source_is_named_and_rerendered(tmp_path):

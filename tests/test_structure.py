@@ -60,3 +60,17 @@ def test_the_command_line_lives_in_commands_and_the_studies_are_plain_functions(
             if "argparse" in names:
                 offenders.append(str(path.relative_to(CORE)))
     assert offenders == []
+
+
+def test_the_studies_and_the_cosimulation_import_nothing_from_the_commands():
+    """Issue 29 item 26: what both need (the progress display, json_safe) lives below both
+    (wetclutch_core.progress, wetclutch_core.jsonsafe); the imports point down only."""
+    offenders = []
+    for path in sorted((CORE / "studies").rglob("*.py")) + sorted((CORE / "cosim").glob("*.py")):
+        if path.name in _CLI_NOT_YET_MOVED:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module and (
+                    node.module.startswith("wetclutch_core.commands")):
+                offenders.append(f"{path.relative_to(CORE)}: {node.module}")
+    assert offenders == []

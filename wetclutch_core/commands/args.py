@@ -14,6 +14,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from wetclutch_core.jsonsafe import json_safe  # noqa: F401  (the commands' import)
+
 
 class CliError(Exception):
     """A user error: printed as ``wetclutch: error: ...`` with exit status 2."""
@@ -573,13 +575,3 @@ def params_label(args: argparse.Namespace) -> str:
     return label + ("".join(f" {s}" for s in args.set) if args.set else "")
 
 
-def json_safe(obj):
-    """JSON has no NaN or infinity: not-reached metrics become null, also inside lists and
-    tuples (``"locked_window_s": [null, 0.01]``)."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [json_safe(v) for v in obj]
-    return obj

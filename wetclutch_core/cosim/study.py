@@ -273,9 +273,9 @@ def measure_speed(system: SystemDescription, progress=print, step: float = 1e-3)
 
 def write_study(docs_dir: Path, study: dict, system: SystemDescription) -> list[Path]:
     """docs_dir/COSIMULATION.md, docs_dir/figures/cosim_*.png, docs_dir/cosim_study.json."""
-    from wetclutch_core.commands.args import json_safe
     from wetclutch_core.cosim.figures import plot_error_vs_step, plot_lockup, plot_scenario
     from wetclutch_core.io import write_text_atomic
+    from wetclutch_core.jsonsafe import json_safe
 
     docs_dir = Path(docs_dir)
     figures = docs_dir / "figures"

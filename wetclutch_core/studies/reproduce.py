@@ -62,7 +62,7 @@ def study_points(sweeps: tuple[str, ...] | None = None,
 
 def run_study(params, points: list[PaperPoint], t_end: float = 4.0, progress: bool = True):
     """Simulate every point; returns (list of PointResult, dict key -> SimulationResult)."""
-    from wetclutch_core.commands.progress import progress_bar
+    from wetclutch_core.progress import progress_bar
 
     reproduced: list[PointResult] = []
     results = {}

@@ -319,7 +319,7 @@ def _sigint_ignored():
 def _progress_bar(total: int, enabled: bool, backend):
     if not enabled:
         return None
-    from wetclutch_core.commands.progress import progress_bar
+    from wetclutch_core.progress import progress_bar
 
     return progress_bar(total, f"sweep ({backend.name}, {backend.workers} worker"
                         f"{'s' if backend.workers != 1 else ''})", "pt", file=sys.stderr,

@@ -2,11 +2,11 @@
 
 A figure in the prose is written as ``<!-- fig KEY -->TEXT<!-- /fig -->`` (the comments do not
 show on GitHub); :data:`FIGURES` says, for every KEY, which result file it comes from and how
-TEXT is made from it.  ``python -m wetclutch_core.docs_figures`` rewrites every such TEXT from
-its source; ``--check`` changes nothing and exits 1 naming every figure that differs from its
-source (tests/test_docs_figures.py runs it).  docs/VALIDATION.md and docs/COSIMULATION.md are
-rendered whole by their own commands (``wetclutch reproduce --report``, ``wetclutch cosim
---study``) and are not scanned here.
+TEXT is made from it.  ``python -m wetclutch_core.commands.docs_figures`` rewrites every such
+TEXT from its source; ``--check`` changes nothing and exits 1 naming every figure that differs
+from its source (tests/test_docs_figures.py checks the same).  docs/VALIDATION.md and
+docs/COSIMULATION.md are rendered whole by their own commands (``wetclutch reproduce
+--report``, ``wetclutch cosim --study``) and are not scanned here.
 
 The sources:
 
@@ -17,17 +17,16 @@ The sources:
 - the default parameter set (``parameters``): its values and its ``[meta]``;
 - ``docs/cosim_study.json``: the co-simulation study (``wetclutch cosim --study docs``);
 - the clutch FMU's variable catalogue (``fmu_src/wetclutch_fmu_slave.py``);
-- ``docs/measurements.json``: what ``python -m wetclutch_core.docs_figures measure-wheel
+- ``docs/measurements.json``: what ``python -m wetclutch_core.commands.docs_figures measure-wheel
   WHEEL`` measured in a built wheel (the numba cache it ships) and what ``python
   bench/bench_core.py --json docs/measurements.json`` measured (the solver's speed).
 
 After the physics changes: ``wetclutch reproduce --out docs/figures --report
-docs/VALIDATION.md`` then ``python -m wetclutch_core.docs_figures``.
+docs/VALIDATION.md`` then ``python -m wetclutch_core.commands.docs_figures``.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import re
@@ -36,7 +35,7 @@ import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: the pages scanned (relative to the checkout); the generated pages are left out
 PAGES = ("README.md", "docs/DESIGN.md", "docs/FMU.md", "docs/SWEEPS.md", "docs/MODEL.md",
          "docs/HISTORY.md")
@@ -85,7 +84,7 @@ def _measurement(root: Path, key: str) -> dict:
     data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
     if key not in data:
         raise FigureError(f"{MEASUREMENTS} has no {key!r} (python -m "
-                          "wetclutch_core.docs_figures measure-wheel WHEEL)")
+                          "wetclutch_core.commands.docs_figures measure-wheel WHEEL)")
     return data[key]
 
 
@@ -324,38 +323,3 @@ def measure_wheel(wheel: Path, root: Path = ROOT) -> dict:
     data["wheel_numba_cache"] = entry
     write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
     return entry
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m wetclutch_core.docs_figures",
-        description="Re-render the figures of README.md and docs/*.md from their result files "
-                    "(or, with --check, name those that differ).")
-    parser.add_argument("--check", action="store_true",
-                        help="change nothing; exit 1 if a figure differs from its source")
-    sub = parser.add_subparsers(dest="command")
-    wheel = sub.add_parser("measure-wheel", help="count the numba cache a built wheel ships "
-                                                 "(pip wheel --no-deps -w DIR .)")
-    wheel.add_argument("wheel", type=Path)
-    args = parser.parse_args(argv)
-    try:
-        if args.command == "measure-wheel":
-            entry = measure_wheel(args.wheel)
-            print(f"{MEASUREMENTS}: {entry['files']} cache files, {entry['bytes']} bytes")
-            args.check = False
-        report = render_pages(check=args.check)
-    except (FigureError, OSError, zipfile.BadZipFile) as exc:
-        print(f"docs_figures: {exc}", file=sys.stderr)
-        return 2
-    for page, changes in report.items():
-        for change in changes:
-            print(f"{page}: {change}")
-    if args.check and report:
-        print("figures differ from their sources: run python -m wetclutch_core.docs_figures",
-              file=sys.stderr)
-        return 1
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
