@@ -180,6 +180,23 @@ def _real_outputs(_root: Path) -> str:
                    if v.causality == "output" and v.kind == "Real"))
 
 
+def _slave_constant(name: str, form: str) -> Callable[[Path], str]:
+    """A constant of the clutch FMU's slave module (its work budget, its tolerance bounds)."""
+    def figure(_root: Path) -> str:
+        sys.path.insert(0, str(ROOT / "fmu_src"))
+        import wetclutch_fmu_slave as slave
+
+        return format(getattr(slave, name), form).replace(",", " ")
+    return figure
+
+
+def _max_rtol(_root: Path) -> str:
+    """The loosest relative tolerance the command line and the FMU accept."""
+    from wetclutch_core.solver import MAX_RTOL
+
+    return f"{MAX_RTOL:g}"
+
+
 def _wheel_cache(root: Path) -> str:
     m = _measurement(root, "wheel_numba_cache")
     return f"{m['files']} files, {m['bytes'] / 1e6:.1f} MB"
@@ -250,6 +267,9 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "default_set": _default_set,
     "fmu_real_outputs": _real_outputs,
     "wheel_numba_cache": _wheel_cache,
+    "fmu_step_budget": _slave_constant("STEP_BUDGET", ","),
+    "fmu_min_rtol": _slave_constant("MIN_RTOL", "g"),
+    "max_rtol": _max_rtol,
     "bench_core_table": _bench_table,
     "bench_core_date": _bench_value("date", ""),
     "bench_core_load": _bench_value("load_average", ".1f"),
