@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import re
 import sys
 import zipfile
@@ -190,6 +191,40 @@ def _slave_constant(name: str, form: str) -> Callable[[Path], str]:
     return figure
 
 
+def _nominal(name: str) -> Callable[[Path], str]:
+    """The default set's nominal operating point in display units (rpm, MPa, degC)."""
+    def figure(_root: Path) -> str:
+        from wetclutch_core.interface import nominal_inputs
+        from wetclutch_core.parameters import load_parameters
+        from wetclutch_core.units import kelvin_to_celsius
+
+        value = nominal_inputs(load_parameters())[name]
+        shown = {"omega_in": lambda w: w * 60.0 / (2.0 * math.pi), "p_control": lambda p: p / 1e6,
+                 "T_oil": kelvin_to_celsius}[name](value)
+        return f"{shown:.6g}"
+    return figure
+
+
+def _driveline(name: str) -> Callable[[Path], str]:
+    """A start value of the shipped driveline (``cosim.driveline.drivetrain_declarations``)."""
+    def figure(_root: Path) -> str:
+        from wetclutch_core.cosim.driveline import drivetrain_declarations
+        from wetclutch_core.parameters import load_parameters
+
+        return f"{drivetrain_declarations(load_parameters())[name]['start']:g}"
+    return figure
+
+
+def _coupling_step_limit(scale: float, form: str) -> Callable[[Path], str]:
+    """The largest step of the coupled system (``cosim.stability.default_step_limits``, the
+    limit both FMUs of the .ssp enforce), in s (scale 1) or ms (scale 1e3)."""
+    def figure(_root: Path) -> str:
+        from wetclutch_core.cosim.stability import default_step_limits
+
+        return format(scale * default_step_limits()["max_step_hub_model"], form)
+    return figure
+
+
 def _max_rtol(_root: Path) -> str:
     """The loosest relative tolerance the command line and the FMU accept."""
     from wetclutch_core.solver import MAX_RTOL
@@ -270,6 +305,13 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "fmu_step_budget": _slave_constant("STEP_BUDGET", ","),
     "fmu_min_rtol": _slave_constant("MIN_RTOL", "g"),
     "max_rtol": _max_rtol,
+    "nominal_rpm": _nominal("omega_in"),
+    "nominal_mpa": _nominal("p_control"),
+    "nominal_oil_c": _nominal("T_oil"),
+    "driveline_k": _driveline("k_shaft"),
+    "driveline_c": _driveline("c_shaft"),
+    "coupling_step_limit_ms": _coupling_step_limit(1e3, ".3g"),
+    "coupling_step_limit_s": _coupling_step_limit(1.0, ".3g"),
     "bench_core_table": _bench_table,
     "bench_core_date": _bench_value("date", ""),
     "bench_core_load": _bench_value("load_average", ".1f"),
