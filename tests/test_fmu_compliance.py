@@ -578,15 +578,31 @@ def test_one_dostep_has_a_work_budget_that_ends_in_a_discard_with_a_message(md, 
 
 
 def test_a_dostep_that_cannot_advance_the_time_is_refused(md, unzipped):
-    inst = Instance(md, unzipped, "far")
-    inst.fmu.setupExperiment(startTime=1e17)
+    """A step below the time's resolution (t + h == t) answers fmi2Error, not fmi2OK with the
+    time standing still: at t = 1e17 s any step the solver could take (1 ms: ulp 16 s); at
+    t = 1e10 s (ulp 1.9e-6 s) a step of 5e-7 s after compiled steps of 1 ms, so that the C
+    binary must not hand it to its compiled step either."""
+    far = Instance(md, unzipped, "far")
+    far.fmu.setupExperiment(startTime=1e17)
+    far.fmu.enterInitializationMode()
+    far.fmu.exitInitializationMode()
+    far.t = 1e17
+    assert far.step(1e-3) == ERROR
+    assert "does not advance the time" in far.messages[-1][1]
+    far.close()
+    inst = Instance(md, unzipped, "late")
+    inst.fmu.setupExperiment(startTime=1e10)
     inst.fmu.enterInitializationMode()
     inst.fmu.exitInitializationMode()
-    inst.t = 1e17
-    for _ in range(2):  # the first through Python, the next would be the compiled step's
-        assert inst.step(1e-3) == ERROR
-        assert "does not advance the time" in inst.messages[-1][1]
-    assert inst.step(64.0) == 0 and inst.t > 1e17
+    inst.t = 1e10
+    for _ in range(3):  # the first in Python, then the compiled step's
+        assert inst.step(1e-3) == 0
+    saved = inst.fmu.getFMUstate()
+    assert inst.step(5e-7) == ERROR
+    assert "does not advance the time" in inst.messages[-1][1]
+    inst.fmu.setFMUstate(saved)  # out of FMI 2.0's error state
+    assert inst.step(1e-3) == 0
+    inst.fmu.freeFMUstate(saved)
     inst.close()
 
 
