@@ -54,7 +54,7 @@ def test_the_named_figures_are_rendered_not_written():
     """Item 23's list: each lives in a rendered figure now."""
     pages = {p: (ROOT / p).read_text(encoding="utf-8") for p in docs_figures.PAGES
              if (ROOT / p).is_file()}
-    wanted = {"README.md": ["u_gd_excess", "late_at_1.3_pct", "loo_t_e_pct",
+    wanted = {"README.md": ["u_gd_excess", "late_at_1.3_pct", "u_gd_pressure_rise_pct",
                             "t_d_by_oil_temperature"],
               "docs/FMU.md": ["wheel_numba_cache", "fmu_real_outputs"],
               "docs/DESIGN.md": ["default_set", "bench_core_oil_c", "bench_core_table",
