@@ -44,6 +44,9 @@ PROFILE_SLAVE = FMU_SRC / "pressure_profile_slave.py"
 #: Shipped in the resources of every FMU: the exit-time workaround for pythonfmu 0.7 and the FMI
 #: layer every slave builds on (ProjectSlave).
 SHARED_FMU_MODULES = [FMU_SRC / "pythonfmu_exit_guard.py", FMU_SRC / "wetclutch_fmu_common.py"]
+#: the parts of the clutch's slave module, beside it in the clutch FMU's resources
+CLUTCH_SLAVE_PARTS = [FMU_SRC / f"wetclutch_fmu_{part}.py" for part in ("values", "native",
+                                                                       "state")]
 #: Shipped in the clutch and drivetrain FMUs' resources: how they find wetclutch_core (installed
 #: or bundled).
 CORE_LOCATOR = FMU_SRC / "wetclutch_core_locator.py"
@@ -382,7 +385,7 @@ def _stage_clutch_resources(staging: Path) -> list[Path]:
     sources_file = staging / slave_module.PARAMETER_SOURCES_FILE
     sources_file.write_text(json.dumps(clutch_parameter_sources(), indent=1) + "\n",
                             encoding="utf-8")
-    return [*files, params_file, sources_file]
+    return [*files, params_file, sources_file, *CLUTCH_SLAVE_PARTS]
 
 
 def clutch_parameter_sources(hub: bool = False) -> dict[str, str]:
