@@ -191,8 +191,8 @@ def write_results(res, params, out: Path, options=None, figures: bool = True,
     """Write every file of the module doc; returns the report (with ``figures``)."""
     import json
 
-    from wetclutch_core.commands.args import json_safe
     from wetclutch_core.io import write_text_atomic
+    from wetclutch_core.jsonsafe import json_safe
 
     out = Path(out)
     problem = res.problem

@@ -491,7 +491,7 @@ def run_optimize(problem: DesignProblem, params, *, out: str | Path | None = Non
         backend.start()
         startup = time.perf_counter() - t0
         if progress:
-            from wetclutch_core.commands.progress import progress_bar
+            from wetclutch_core.progress import progress_bar
 
             bar = progress_bar(total, f"optimize ({backend.name}, {backend.workers} worker"
                                f"{'s' if backend.workers != 1 else ''})", "sim",
