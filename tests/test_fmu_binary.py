@@ -4,9 +4,10 @@ Both FMUs are built once; ``tests/c_host/fmi2_cs_host.c`` is compiled and runs e
 20 times with stdout/stderr going to files and LD_PRELOAD, PYTHONHOME and PYTHONPATH removed
 from its environment: every exit must be clean and every run give the fmpy (Python host)
 results, a bit-identical replay of a restored state, fmi2Error for a refused value and a wrong
-communication point, fmi2Discard for a NaN input with fmi2LastSuccessfulTime at the step's
-start (the NaN set itself: fmi2Warning, the value held), and every refusal logged although
-debug logging is off.
+communication point (after which the FMU is in the error state: the next doStep is refused
+too, until fmi2SetFMUstate restores the state saved before it), fmi2Discard for a NaN input
+with fmi2LastSuccessfulTime at the step's start (the NaN set itself: fmi2Warning, the value
+held), and every refusal logged although debug logging is off.
 """
 
 from __future__ import annotations
@@ -163,6 +164,11 @@ def test_c_host_runs_the_fmu_20_times_with_clean_exits(fmus, host, tmp_path, nam
     assert check["replay_identical"] == 1
     assert check["wrong_point_status"] == ERROR and check["wrong_point_logged"] == 1
     assert check["last_time_after_wrong_point"] == pytest.approx(t_end, rel=1e-12)
+    # that fmi2Error put the FMU into the error state: a doStep at the right point is refused
+    # too (and logged) until the host restores the state it saved before (fmi2SetFMUstate),
+    # from which the discard check below steps
+    assert check["error_state_status"] == ERROR and check["error_state_logged"] == 1
+    assert check["restore_status"] == OK
     assert check["refused_status"] == ERROR and check["refused_logged"] == 1
     assert check["nan_set_status"] == WARNING  # held: the next doStep is discarded
     assert check["discard_status"] == DISCARD and check["discard_logged"] == 1

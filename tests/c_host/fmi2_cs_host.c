@@ -13,6 +13,8 @@
  *   -e VR=VALUE      after the run: a setReal that must be refused (fmi2Error, logged)
  *   -d VR            after the run: set VR to NaN; the next doStep must be discarded, with
  *                    fmi2LastSuccessfulTime the time before it and fmi2Terminated true
+ *                    (after the refused doStep at a wrong communication point, which is
+ *                    always checked: its error state and the fmi2SetFMUstate that ends it)
  *   -r               replay: save (fmi2GetFMUstate + serialize) at step n/2, run to n,
  *                    deserialize and restore, run again; outputs must be bit-identical
  *   -l               debug logging on (default off: only warnings and errors are logged)
@@ -305,15 +307,28 @@ static int replay_check(const Api* api, fmi2Component c, const Options* o, doubl
     return 0;
 }
 
-/* The refusals a master must see with debug logging off: status and a logged message. */
+/* The refusals a master must see with debug logging off: status and a logged message.
+ * A doStep that answers fmi2Error puts the FMU into FMI 2.0's error state (every later doStep
+ * refused until fmi2SetFMUstate or fmi2Reset): the state saved before the wrong point is
+ * restored before the checks that need a doStep to be taken or discarded. */
 static int refusal_checks(const Api* api, fmi2Component c, const Options* o, double t)
 {
+    fmi2FMUstate saved = NULL;
+    CHECK(api->get_state(c, &saved));
     int before = n_logged_problems;
     fmi2Status wrong_point = api->do_step(c, t + 1.0, o->step, fmi2True);
     double last = NAN;
     CHECK(api->get_real_status(c, fmi2LastSuccessfulTime, &last));
     printf("CHECK wrong_point_status=%d wrong_point_logged=%d last_time_after_wrong_point=%.17g\n",
            (int)wrong_point, n_logged_problems > before, last);
+    /* the error state: a doStep at the right point is refused too, until the restore */
+    before = n_logged_problems;
+    fmi2Status in_error = api->do_step(c, t, o->step, fmi2True);
+    const int in_error_logged = n_logged_problems > before;
+    fmi2Status restore = api->set_state(c, saved);
+    CHECK(api->free_state(c, &saved));
+    printf("CHECK error_state_status=%d error_state_logged=%d restore_status=%d\n",
+           (int)in_error, in_error_logged, (int)restore);
     if (o->has_refused) {
         before = n_logged_problems;
         fmi2Status s = api->set_real(c, &o->refused_vr, 1, &o->refused_value);
