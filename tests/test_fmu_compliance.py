@@ -217,6 +217,11 @@ def test_state_machine_by_hand_with_every_variable_type(md, unzipped):
     fmu, vr = inst.fmu, inst.vr
     assert inst.step(1e-3) == ERROR  # before initialization: refused (FMI 2.0 4.2.4)
     assert "not allowed in instantiated" in inst.messages[-1][1]
+    # a doStep that answered fmi2Error puts the FMU into FMI 2.0's error state: every later
+    # doStep is refused (naming the first error) until fmi2SetFMUstate or fmi2Reset
+    assert inst.step(1e-3) == ERROR and "the error state" in inst.messages[-1][1]
+    assert "not allowed in instantiated" in inst.messages[-1][1]
+    fmu.reset()  # out of the error state: a fresh instance, instantiated
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.setInteger([vr["shaft_mode"]], [int(ShaftMode.OWN)])
@@ -240,10 +245,18 @@ def test_state_machine_by_hand_with_every_variable_type(md, unzipped):
     assert call_status(fmu.fmi2SetInteger, fmu.component, n_pairs, 1,
                        (ctypes.c_int * 1)(9)) == ERROR
     assert fmu.getInteger([vr["n_pairs"]]) == [8]
+    # each refused doStep below puts the FMU into the error state: the state saved before
+    # them is restored after each one, so that each is refused for its own reason
+    state = fmu.getFMUstate()
     assert inst.step(0.0) == ERROR and "must be > 0" in inst.messages[-1][1]
-    assert inst.step(-1e-3) == ERROR
+    assert inst.step(1e-3) == ERROR and "the error state" in inst.messages[-1][1]
+    fmu.setFMUstate(state)
+    assert inst.step(-1e-3) == ERROR and "must be > 0" in inst.messages[-1][1]
+    fmu.setFMUstate(state)
     assert call_status(fmu.fmi2DoStep, fmu.component, inst.t + 0.5, 1e-3, 1) == ERROR
     assert "does not match" in inst.messages[-1][1]
+    fmu.setFMUstate(state)
+    fmu.freeFMUstate(state)
     # an invalid input is held with a warning; every doStep is discarded until it is valid
     assert inst.set_status("p_control", math.nan) == WARNING
     assert inst.messages[-1][0] == WARNING and "not a finite number" in inst.messages[-1][1]

@@ -158,8 +158,16 @@ def test_after_compiled_steps_the_fmi_checks_still_answer(unzipped, monkeypatch)
     for k in range(20):
         run.set(**clutch_inputs(k))
         assert run.step() == OK
+    # a doStep that answers fmi2Error puts the FMU into FMI 2.0's error state (every later
+    # doStep refused until fmi2SetFMUstate or fmi2Reset): the state saved here, after the
+    # compiled steps, is restored after each refusal, so that each is refused for its reason
+    state = run.fmu.getFMUState()
     assert run.step(t=run.t + 0.5) == ERROR and "does not match" in run.messages[-1][1]
+    assert run.step() == ERROR and "the error state" in run.messages[-1][1]
+    run.fmu.setFMUState(state)
     assert run.step(h=0.0) == ERROR and "must be > 0" in run.messages[-1][1]
+    run.fmu.setFMUState(state)
+    run.fmu.freeFMUState(state)
     run.set(p_control=float("nan"))
     assert run.step() == DISCARD and "control pressure" in run.messages[-1][1]
     run.set(p_control=1.0e6)
@@ -229,14 +237,16 @@ def test_the_compiled_step_is_not_used_where_the_variable_says_python(unzipped, 
 
 # -- the compiled clutch step without an FMU around it ------------------------------------------
 def _compiled(params, stepper):
-    """A CompiledStep on a 16-slot buffer: inputs 0..4, torque and omega_out at 5 and 6."""
+    """A CompiledStep on a 16-slot buffer: inputs 0..4, torque and omega_out at 5 and 6,
+    power loss and engaged at 7 and 8, the hub values (damping, inertia, time, load torque
+    held, kinetic energy: fmu_step.N_HUB) at 9..13."""
     from wetclutch_core.fmu_step import CompiledStep
     from wetclutch_core.model import output_names
 
     names = output_names(params.n_pairs)
     step = CompiledStep(stepper.state.y.size, stepper._P.size, range(5), [5, 6],
                         [names.index("torque"), names.index("omega_out")], 7, 8,
-                        [9, 10, 11, 12], params.n_pairs, 16, 1e-9)
+                        [9, 10, 11, 12, 13], params.n_pairs, 16, 1e-9)
     call = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
                             ctypes.c_void_p, ctypes.c_void_p)(step.address)
     return step, call
@@ -267,6 +277,8 @@ def test_the_compiled_step_alone_advances_like_the_stepper(params):
         assert np.array_equal(step.y, reference.state.y)
     assert control[CONTROL_NATIVE_STEPS] == 300 and control[CONTROL_PENDING] == 0
     assert values[5] == reference.outputs()["torque"]
+    w = reference.state.y[reference.layout.omega_out]  # hub_kinetic_energy: I_f w^2 / 2
+    assert values[13] == 0.5 * params.I_f * w * w and values[13] > 0.0
     # out of the envelope's quiet band (omega_in): not taken, nothing changed
     before = step.y.copy()
     values[1] = 400.0
