@@ -127,8 +127,13 @@ def test_package_is_schema_valid_readable_by_fmpy_and_world_readable(ssp_path):
 def _check_master(run, monolithic) -> None:
     system, mono, mono_report = monolithic
     result = master_metrics(run, mono, mono_report, system)
+    # the energy account and the load at rest (compare.energy_acceptance) are part of a
+    # master's acceptance too: the recorded energy terms must close within 1 % of the input
+    # work and the load must be at rest after the release
     assert result["acceptance"] == {"engagement_time_within_2pct": True,
-                                    "locked_ripple_within_2pct_of_T_r": True}, result
+                                    "locked_ripple_within_2pct_of_T_r": True,
+                                    "energy_account_within_1pct": True,
+                                    "load_at_rest": True}, result
     for name, value in BOUND.items():
         assert run.parameters[name] == pytest.approx(value), name
     assert run.times[-1] == pytest.approx(4.0)
