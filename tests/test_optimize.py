@@ -133,7 +133,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, monkeypat
         def close(self):
             pass
 
-    import wetclutch_core.commands.progress as progress
+    import wetclutch_core.progress as progress
 
     monkeypatch.setattr(progress, "progress_bar", Stop)
     out = tmp_path / "run"

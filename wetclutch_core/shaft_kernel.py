@@ -1,30 +1,25 @@
 """The drivetrain FMU's step (fmu_src/drivetrain_inertia_slave.py) as numba kernels: one
-implementation for the slave's Python ``do_step`` and for the compiled step the FMU binary
-takes without Python (docs/FMU.md, "Compiled steps", "Drivetrain").
-
-Physics and numerics are those documented in the slave's module docstring: the shaft
+implementation for the slave's Python ``do_step`` and the binary's compiled step (docs/FMU.md,
+"Compiled steps", "Drivetrain").  Physics and numerics: the slave's module docstring; the shaft
 ``theta' = w_h - w``, ``I w' = k theta + c (w_h - w) - T_r tanh(w/eps) - c_v w`` advanced in
-closed form (:func:`linear_exact`, the shaft linearised at the step's start; step-doubled
-exponential Rosenbrock-Euler substeps at the break-away) or, where that does not reach the
-tolerance, by ROS2 (:func:`ros2`); the hub model's prediction (:func:`hub_mean_and_end`) and
-the coupling torque (:func:`coupling_torque`).  Everything works on plain floats and tuples:
-
-- a *shaft state* is the 18-tuple of ``ShaftState.as_tuple()`` (:data:`STATE_FIELDS`);
-- an *integration state* its first 10 entries (t .. h);
-- a *model* is ``(u, I_load, T_r, eps, k, c, c_v)`` (u: the hub speed held over the step).
+closed form (:func:`linear_exact`; step-doubled exponential Rosenbrock-Euler substeps at the
+break-away) or by ROS2 (:func:`ros2`); the hub model's prediction (:func:`hub_mean_and_end`),
+the coupling torque (:func:`coupling_torque`).  Plain floats and tuples throughout: a *shaft
+state* is the 18-tuple of ``ShaftState.as_tuple()`` (:data:`STATE_FIELDS`), an *integration
+state* its first 10 entries (t .. h), a *model* ``(u, I_load, T_r, eps, k, c, c_v)`` (u: the
+hub speed held over the step).
 
 :func:`shaft_step` is one communication step, answering a code (:data:`OK`, or why not: the
-slave logs the message) so that nothing here raises.  :data:`drivetrain_step` is a numba
-``cfunc`` with the signature of the FMU binary's compiled steps (fmu_src/c/fmi2_instance.h):
-it reads the inputs and parameters from the value buffer, calls :func:`shaft_step` and writes
-the outputs (:func:`shaft_outputs`), answering :data:`TAKEN`; any step that is not :data:`OK`
-it leaves to Python (:data:`FALLBACK`, the state untouched).  The slave's Python path calls the
-same compiled functions, so both give bit-identical numbers.
+slave logs the message), so nothing here raises.  :data:`drivetrain_step` is a numba ``cfunc``
+with the signature of the binary's compiled steps (fmu_src/c/fmi2_instance.h): it reads the
+value buffer, calls :func:`shaft_step`, writes the outputs (:func:`shaft_outputs`) and answers
+:data:`TAKEN`; a step that is not :data:`OK` is left to Python (:data:`FALLBACK`, the state
+untouched).  Both paths call the same compiled functions: bit-identical numbers.
 
-Without numba (or loaded with ``PURE_PYTHON`` set in the module's namespace before it runs,
-what the slave does when compiling fails) the same source runs as plain Python and there is
-no ``drivetrain_step``.  Nothing here imports the rest of the package except the step-size
-control, which the drivetrain FMU also ships alone (``wetclutch_step_control``).
+Without numba (or with ``PURE_PYTHON`` set in the module's namespace before it runs, as the
+slave does when compiling fails) the source runs as plain Python, without ``drivetrain_step``.
+It imports nothing of the package but the step-size control, which the drivetrain FMU also
+ships alone (``wetclutch_step_control``).
 """
 
 from __future__ import annotations
