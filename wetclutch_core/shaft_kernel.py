@@ -105,9 +105,7 @@ MAX_EXP_SUBSTEPS = 64
 LOCKED_DAMPING = 1e3
 
 
-# ---------------------------------------------------------------------------------------------
-# ROS2
-# ---------------------------------------------------------------------------------------------
+# --- ROS2 -----------------------------------------------------------------------------------
 @njit(**_INNER)
 def rhs(m, twist, omega):
     """(theta', w', phi', W_drive', W_res', W_damp', J') at (theta, w); J = int T_shaft dt."""
@@ -477,9 +475,7 @@ def coupling_torque(m, twist, omega, h, w_hub, torque, damping, inertia, rate):
     return (T_free + Z * w_eff) / (1.0 + Z * G / inertia)
 
 
-# ---------------------------------------------------------------------------------------------
-# One communication step
-# ---------------------------------------------------------------------------------------------
+# --- One communication step -----------------------------------------------------------------
 @njit(**_INNER)
 def _usable(time, omega, torque, damping, inertia, slip):
     return (math.isfinite(time) and math.isfinite(omega) and math.isfinite(torque)
