@@ -70,16 +70,7 @@ from array import array
 from pathlib import Path
 from typing import Any
 
-from wetclutch_fmu_common import (
-    MODE_STEP,
-    NATIVE_ADDRESS,
-    TIME_MATCH_RTOL,
-    CatalogueVariable,
-    ProjectSlave,
-    RealVariablesOnly,
-    hex_floats,
-    standard_log_categories,
-)
+import wetclutch_fmu_common as fmi
 
 MODEL_IDENTIFIER = "drivetrain_inertia"
 HERE = Path(__file__).resolve().parent
@@ -125,7 +116,7 @@ def shaft_parameters() -> dict[str, dict[str, Any]]:
     return drivetrain_declarations(load_parameters())
 
 
-class Variable(CatalogueVariable):
+class Variable(fmi.CatalogueVariable):
     """One Real FMU variable (the attributes build_fmu.complete_model_description reads)."""
 
     def __init__(self, name: str, causality: str, variability: str, description: str,
@@ -357,7 +348,7 @@ def coupling_torque(model: ShaftModel, twist: float, omega: float, h: float,
                               *map(float, hub), float(rate))
 
 
-class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
+class DrivetrainInertiaSlave(fmi.RealVariablesOnly, fmi.ProjectSlave):
     """FMI 2.0 CS slave of the driveline: compliant shaft (k, c) driving the load inertia."""
 
     author = "wetclutch project"
@@ -366,9 +357,10 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
                    "driving the load inertia with a resistance torque vanishing at standstill; "
                    "input hub speed, output shaft torque")
     license = "MIT"
-    log_categories = standard_log_categories(
+    log_categories = fmi.standard_log_categories(
         "Mode changes, integrator statistics at termination")
     STATE_FORMAT = STATE_FORMAT
+    STATE_VERSION = STATE_VERSION
     WRONG_REFERENCE = "{action}: value reference {vr} is not a {kind} variable"
 
     def __init__(self, **kwargs) -> None:
@@ -378,7 +370,7 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         self._state = self._initial_state()
         self._limits = coupling_limits()
         self._step_limits = (float(self._limits["max_step_hub_model"]),
-                             float(self._limits["max_step_speed_only"]), TIME_MATCH_RTOL)
+                             float(self._limits["max_step_speed_only"]), fmi.TIME_MATCH_RTOL)
         by_name = {var.name: var for var in self._catalogue}
         if sorted(self.OUTPUT_ORDER) != sorted(v.name for v in self._catalogue
                                                if v.causality == "output"):
@@ -408,12 +400,12 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
     def native_step(self) -> tuple[int, ...]:
         if self._native_context is None:
             return ()
-        return (NATIVE_ADDRESS, _K.drivetrain_step.address,
+        return (fmi.NATIVE_ADDRESS, _K.drivetrain_step.address,
                 self._native_context.buffer_info()[0])
 
     def _native_take_over(self) -> bool:
         floats = self._native_floats
-        if floats is None or self._mode != MODE_STEP:
+        if floats is None or self._mode != fmi.MODE_STEP:
             return False
         floats[:_K.N_STATE] = array("d", self._state.as_tuple())
         floats[_K.F_LIMIT_HUB], floats[_K.F_LIMIT_SPEED], floats[_K.F_TIME_RTOL] = \
@@ -458,6 +450,44 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         held as a set_real of it would hold it."""
         self._values[var.name] = value
 
+    @staticmethod
+    def _parameter_problem(var: Variable, value: float) -> str:
+        """Why ``value`` is refused for the parameter ``var`` ('' = it is not): its bounds."""
+        lower = var.min if var.min is not None else -math.inf
+        upper = var.max if var.max is not None else math.inf
+        if not (math.isfinite(value) and lower <= value <= upper):
+            allowed = f">= {lower:g}" if upper == math.inf else f"in [{lower:g}, {upper:g}]"
+            return (f"{var.name} = {value!r} {var.unit} rejected: must be a finite number "
+                    f"{allowed}")
+        return ""
+
+    def _set_problem(self, var: Variable, value: Any) -> str:
+        refusal = self._set_refusal(var)
+        if refusal or var.causality == "input":
+            return refusal  # an invalid input is held with a warning, not refused
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            return f"{var.name} = {value!r}: not a Real value"
+        return self._parameter_problem(var, value)
+
+    def _set_snapshot(self) -> Any:
+        return dict(self._values), self._state
+
+    def _set_restore(self, snapshot: Any) -> None:
+        self._values, self._state = snapshot
+
+    def _store_input(self, var: Variable, value: float) -> None:
+        """Hold an input; one that is not finite, or a negative hub_inertia, with a warning:
+        every doStep is discarded until a valid value is set (``shaft_kernel.inputs_valid``;
+        hub_inertia = 0 means no hub model)."""
+        if var.name == "hub_inertia" and value < 0.0:
+            self._values[var.name] = value
+            return self._warning(f"hub_inertia = {value!r} kg*m2 is negative (0: no hub "
+                                 "model; else the clutch's hub_inertia, > 0): every "
+                                 "fmi2DoStep is discarded until a valid value is set")
+        return super()._store_input(var, value)
+
     def _set_one(self, var: Variable, value: Any) -> None:
         """Apply one set; log and ignore it when the FMI rules or the physics forbid it."""
         if self._set_refused(var):
@@ -465,14 +495,11 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         value = float(value)
         if var.causality == "input":
             return self._store_input(var, value)
-        lower = var.min if var.min is not None else -math.inf
-        upper = var.max if var.max is not None else math.inf
-        if not (math.isfinite(value) and lower <= value <= upper):
-            allowed = f">= {lower:g}" if upper == math.inf else f"in [{lower:g}, {upper:g}]"
-            return self._error(f"{var.name} = {value!r} {var.unit} rejected: must be a finite "
-                               f"number {allowed}")
+        problem = self._parameter_problem(var, value)
+        if problem:
+            return self._error(problem)
         self._values[var.name] = value
-        if self._mode != MODE_STEP:
+        if self._mode != fmi.MODE_STEP:
             self._state = self._initial_state()
         return None
 
@@ -508,6 +535,12 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         if code == _K.HUB_NOT_FINITE:
             return self._discard(f"step at t = {t!r} s not taken: omega_hub = "
                                  f"{v['omega_hub']!r} rad/s is not finite")
+        if code == _K.INPUT_INVALID:
+            bad = ", ".join(f"{name} = {v[name]!r}" for name in _K.INPUT_ORDER
+                            if not math.isfinite(v[name])
+                            or (name == "hub_inertia" and v[name] < 0.0))
+            return self._discard(f"step at t = {t!r} s not taken, invalid input: {bad} (every "
+                                 "input finite, hub_inertia >= 0): set a valid value")
         if code in (_K.STEP_TOO_LARGE, _K.STEP_TOO_LARGE_HUB_MODEL):
             limit = detail
             how = ("" if code == _K.STEP_TOO_LARGE_HUB_MODEL else
@@ -548,12 +581,31 @@ class DrivetrainInertiaSlave(RealVariablesOnly, ProjectSlave):
         return None
 
     @classmethod
+    def _state_problem_of(cls, state: dict[str, Any]) -> str:
+        """The drivetrain's part of a valid state: every value finite, hub_inertia >= 0, the
+        shaft state of its size with a finite time."""
+        problem = super()._state_problem_of(state)
+        if problem:
+            return problem
+        values = state["values"]
+        problem = cls._finite_problem(values, values)
+        if problem:
+            return problem
+        if values.get("hub_inertia", 0.0) < 0.0:
+            return f"hub_inertia = {values['hub_inertia']!r} is negative"
+        shaft = state.get("shaft")
+        if not isinstance(shaft, tuple) or len(shaft) != _K.N_STATE or not math.isfinite(
+                shaft[0]):
+            return "the shaft state is not one of this FMU (size or time)"
+        return ""
+
+    @classmethod
     def _state_document(cls, state: dict[str, Any]) -> dict[str, Any]:
         """JSON form with every float as float.hex (exact round trip, also for NaN and inf)."""
         return {"format": state["format"], "version": state["version"],
                 "mode": state["mode"], "start_time": float(state["start_time"]).hex(),
                 "values": {k: float(v).hex() for k, v in state["values"].items()},
-                "shaft": hex_floats(state["shaft"])}
+                "shaft": fmi.hex_floats(state["shaft"])}
 
     @classmethod
     def _state_from_document(cls, doc: dict[str, Any]) -> dict[str, Any]:

@@ -37,6 +37,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
               "co-simulate the SSP (clutch FMU + compliant driveline FMU)"),
     "build-fmu": ("wetclutch_core.commands.build_fmu",
                   "build the FMUs and the .ssp (self-contained: any Linux x86_64 host)"),
+    "optimize": ("wetclutch_core.commands.optimize",
+                 "design the control-pressure profile (fastest engagement within bounds)"),
 }
 
 

@@ -1,30 +1,25 @@
 """The drivetrain FMU's step (fmu_src/drivetrain_inertia_slave.py) as numba kernels: one
-implementation for the slave's Python ``do_step`` and for the compiled step the FMU binary
-takes without Python (docs/FMU.md, "Compiled steps", "Drivetrain").
-
-Physics and numerics are those documented in the slave's module docstring: the shaft
+implementation for the slave's Python ``do_step`` and the binary's compiled step (docs/FMU.md,
+"Compiled steps", "Drivetrain").  Physics and numerics: the slave's module docstring; the shaft
 ``theta' = w_h - w``, ``I w' = k theta + c (w_h - w) - T_r tanh(w/eps) - c_v w`` advanced in
-closed form (:func:`linear_exact`, the shaft linearised at the step's start; step-doubled
-exponential Rosenbrock-Euler substeps at the break-away) or, where that does not reach the
-tolerance, by ROS2 (:func:`ros2`); the hub model's prediction (:func:`hub_mean_and_end`) and
-the coupling torque (:func:`coupling_torque`).  Everything works on plain floats and tuples:
-
-- a *shaft state* is the 18-tuple of ``ShaftState.as_tuple()`` (:data:`STATE_FIELDS`);
-- an *integration state* its first 10 entries (t .. h);
-- a *model* is ``(u, I_load, T_r, eps, k, c, c_v)`` (u: the hub speed held over the step).
+closed form (:func:`linear_exact`; step-doubled exponential Rosenbrock-Euler substeps at the
+break-away) or by ROS2 (:func:`ros2`); the hub model's prediction (:func:`hub_mean_and_end`),
+the coupling torque (:func:`coupling_torque`).  Plain floats and tuples throughout: a *shaft
+state* is the 18-tuple of ``ShaftState.as_tuple()`` (:data:`STATE_FIELDS`), an *integration
+state* its first 10 entries (t .. h), a *model* ``(u, I_load, T_r, eps, k, c, c_v)`` (u: the
+hub speed held over the step).
 
 :func:`shaft_step` is one communication step, answering a code (:data:`OK`, or why not: the
-slave logs the message) so that nothing here raises.  :data:`drivetrain_step` is a numba
-``cfunc`` with the signature of the FMU binary's compiled steps (fmu_src/c/fmi2_instance.h):
-it reads the inputs and parameters from the value buffer, calls :func:`shaft_step` and writes
-the outputs (:func:`shaft_outputs`), answering :data:`TAKEN`; any step that is not :data:`OK`
-it leaves to Python (:data:`FALLBACK`, the state untouched).  The slave's Python path calls the
-same compiled functions, so both give bit-identical numbers.
+slave logs the message), so nothing here raises.  :data:`drivetrain_step` is a numba ``cfunc``
+with the signature of the binary's compiled steps (fmu_src/c/fmi2_instance.h): it reads the
+value buffer, calls :func:`shaft_step`, writes the outputs (:func:`shaft_outputs`) and answers
+:data:`TAKEN`; a step that is not :data:`OK` is left to Python (:data:`FALLBACK`, the state
+untouched).  Both paths call the same compiled functions: bit-identical numbers.
 
-Without numba (or loaded with ``PURE_PYTHON`` set in the module's namespace before it runs,
-what the slave does when compiling fails) the same source runs as plain Python and there is
-no ``drivetrain_step``.  Nothing here imports the rest of the package except the step-size
-control, which the drivetrain FMU also ships alone (``wetclutch_step_control``).
+Without numba (or with ``PURE_PYTHON`` set in the module's namespace before it runs, as the
+slave does when compiling fails) the source runs as plain Python, without ``drivetrain_step``.
+It imports nothing of the package but the step-size control, which the drivetrain FMU also
+ships alone (``wetclutch_step_control``).
 """
 
 from __future__ import annotations
@@ -89,7 +84,7 @@ OUTPUT_ORDER = ("torque", "omega", "angle", "twist", "resistance_torque", "kinet
 
 #: codes of :func:`shaft_step`
 (OK, HUB_NOT_FINITE, STEP_TOO_LARGE, STEP_TOO_LARGE_HUB_MODEL, STATE_NOT_FINITE,
- TOO_MANY_SUBSTEPS) = range(6)
+ TOO_MANY_SUBSTEPS, INPUT_INVALID) = range(7)
 #: the coupling orders (:func:`hub_at_start`)
 ORDER_NONE, ORDER_JACOBI, ORDER_GAUSS_SEIDEL = 0, 1, 2
 
@@ -110,9 +105,7 @@ MAX_EXP_SUBSTEPS = 64
 LOCKED_DAMPING = 1e3
 
 
-# ---------------------------------------------------------------------------------------------
-# ROS2
-# ---------------------------------------------------------------------------------------------
+# --- ROS2 -----------------------------------------------------------------------------------
 @njit(**_INNER)
 def rhs(m, twist, omega):
     """(theta', w', phi', W_drive', W_res', W_damp', J') at (theta, w); J = int T_shaft dt."""
@@ -482,14 +475,21 @@ def coupling_torque(m, twist, omega, h, w_hub, torque, damping, inertia, rate):
     return (T_free + Z * w_eff) / (1.0 + Z * G / inertia)
 
 
-# ---------------------------------------------------------------------------------------------
-# One communication step
-# ---------------------------------------------------------------------------------------------
+# --- One communication step -----------------------------------------------------------------
 @njit(**_INNER)
 def _usable(time, omega, torque, damping, inertia, slip):
     return (math.isfinite(time) and math.isfinite(omega) and math.isfinite(torque)
             and math.isfinite(damping) and math.isfinite(inertia) and math.isfinite(slip)
             and inertia > 0.0)
+
+
+@njit(**_INNER)
+def inputs_valid(inputs):
+    """Every input (:data:`INPUT_ORDER`) finite and hub_inertia >= 0 (0: no hub model); a
+    negative hub_damping is valid (a friction law falling with slip; taken as 0)."""
+    return (math.isfinite(inputs[0]) and math.isfinite(inputs[1]) and math.isfinite(inputs[2])
+            and math.isfinite(inputs[3]) and math.isfinite(inputs[4])
+            and math.isfinite(inputs[5]) and math.isfinite(inputs[6]) and inputs[3] >= 0.0)
 
 
 @njit(**_INNER)
@@ -551,12 +551,15 @@ def shaft_step(shaft, inputs, params, limits, current_time, step_size):
     "Coupling"), else by omega_hub; then the load torque for the hub's next step
     (torque_coupling).  Codes other than OK leave ``shaft`` unchanged: HUB_NOT_FINITE,
     STEP_TOO_LARGE / STEP_TOO_LARGE_HUB_MODEL (detail: the limit), STATE_NOT_FINITE (detail:
-    the substep time), TOO_MANY_SUBSTEPS."""
+    the substep time), TOO_MANY_SUBSTEPS, INPUT_INVALID (another input not finite, or
+    hub_inertia < 0: :func:`inputs_valid`)."""
     omega_hub = inputs[0]
     inertia_load, T_r, eps, k, c, c_v, rtol = params
     limit_hub, limit_speed, time_rtol = limits
     if not math.isfinite(omega_hub):
         return HUB_NOT_FINITE, shaft, 0.0
+    if not inputs_valid(inputs):
+        return INPUT_INVALID, shaft, 0.0
     order, w0, torque, damping, inertia, slip, held = hub_at_start(
         shaft, inputs, k, current_time, step_size, time_rtol)
     limit = limit_hub if order != ORDER_NONE else limit_speed
