@@ -11,6 +11,7 @@ from wetclutch_core import load_parameters, paper_scenario, simulate
 SLOW_FIXTURES = frozenset({
     "cosim_dist", "fmu_path", "fmus", "host", "clutch_fmu", "dask_cluster", "dask_sweep",
     "local_sweep", "reproduced", "tiny_study", "libcosim_run", "ssp_path", "monolithic",
+    "portable_dist", "c_host", "fmpy_only_venvs",  # tests/test_fmu_portable.py
 })
 
 
