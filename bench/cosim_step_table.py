@@ -15,7 +15,7 @@ import numpy as np
 
 from wetclutch_core.cosim import compare, masters
 
-STEPS = (1e-3, 5e-3, 1e-2, 1.5e-2, 2e-2, 5e-2, 1e-1)
+STEPS = (1e-4, 1e-3, 5e-3, 1e-2, 1.5e-2, 2e-2, 5e-2, 1e-1)
 
 
 def main() -> None:

@@ -396,9 +396,9 @@ def test_the_profiling_build_counts_the_calls_and_its_null_step_does_no_work(fmu
     counted = json.loads(log.read_text())
     assert counted["null_step"] == 0
     assert counted["doStep_compiled"]["calls"] == 399
-    # the first step, and the host's doStep at a wrong communication point after the run
-    # (refused in Python)
-    assert counted["doStep_python"]["calls"] == 2
+    # the first step, the host's doStep at a wrong communication point after the run, and
+    # the doStep after it, refused for FMI 2.0's error state (tests/c_host: all in Python)
+    assert counted["doStep_python"]["calls"] == 3
     assert counted["getReal_buffer"]["calls"] >= 400
     assert counted["doStep_compiled"]["seconds"] > 0.0
     log.unlink()

@@ -62,7 +62,9 @@ def _expanded(command: str, index: int) -> list[list[str]]:
     needed = []
     for earlier in COMMANDS[:index]:
         writes = re.findall(r"--out (\S+)", earlier)
-        if any(w in argv[2:] and f"--out {w}" not in command for w in writes):
+        # a later line reading what an earlier one wrote: the file, or a file in its folder
+        if any((w in argv[2:] or any(a.startswith(w.rstrip("/") + "/") for a in argv[2:]))
+               and f"--out {w}" not in command for w in writes):
             needed.append(shlex.split(earlier))
     return [*needed, argv]
 
