@@ -21,7 +21,7 @@ STEPS = (1e-4, 1e-3, 5e-3, 1e-2, 1.5e-2, 2e-2, 5e-2, 1e-1)
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("ssp", nargs="?", type=Path, default=Path("dist/WetClutchDrivetrain.ssp"))
-    parser.add_argument("--converged", type=float, default=1.2273,
+    parser.add_argument("--converged", type=float, default=1.2083,
                         help="engagement time of the converged run [s] (implicit at 0.1 ms)")
     args = parser.parse_args()
     runners = {"libcosim": lambda h: masters.run_libcosim(args.ssp, h, 4.0),
