@@ -28,6 +28,24 @@ WARM_UP = ("import sys; sys.path.insert(0, sys.argv[1]); "
            "print('wetclutch: numba kernels compiled into the wheel', warm_cache())")
 
 
+#: the model-discrimination study (docs/discrimination: records, summary, history, ablation)
+#: ships read-only in the wheel, for reports run away from the checkout (issue 29 item 21)
+STUDY = Path(__file__).resolve().parent / "docs" / "discrimination"
+SHIPPED_STUDY = Path("wetclutch_core") / "study_data" / "discrimination"
+
+
+def ship_study(build_lib: Path) -> None:
+    """Copy the checkout's study into ``build_lib`` (studies.discrimination_study reads it
+    when the package is installed without a checkout)."""
+    if not STUDY.is_dir():
+        return
+    dest = build_lib / SHIPPED_STUDY
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in sorted(STUDY.iterdir()):
+        if f.is_file() and f.suffix in (".json", ".csv"):
+            (dest / f.name).write_bytes(f.read_bytes())
+
+
 class BuildPyWithKernels(build_py):
     """build_py, then numba's cache of every kernel written into build_lib."""
 
@@ -36,6 +54,7 @@ class BuildPyWithKernels(build_py):
         if getattr(self, "editable_mode", False):
             return
         build_lib = str(Path(self.build_lib).resolve())
+        ship_study(Path(build_lib))
         env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_CACHE")}
         try:
             done = subprocess.run([sys.executable, "-c", WARM_UP, build_lib], env=env,

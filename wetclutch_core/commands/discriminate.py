@@ -18,7 +18,9 @@ from wetclutch_core.commands.args import CliError, count_type, raise_problems, s
 def _default_out() -> Path:
     from wetclutch_core.studies.discrimination_study import default_study_dir
 
-    return default_study_dir()
+    study = default_study_dir()
+    # a wheel's shipped study is for reading: new records go to ./docs/discrimination
+    return Path("docs") / "discrimination" if "study_data" in study.parts else study
 
 
 #: the study's folder: the checkout's docs/discrimination wherever the command runs

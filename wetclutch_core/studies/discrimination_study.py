@@ -283,10 +283,15 @@ def write_record(record: dict[str, Any], out_dir: Path) -> Path:
 def default_study_dir() -> Path:
     """Where the model-discrimination study lives: the checkout's ``docs/discrimination``,
     found from this package's own location, so that a command run from any folder reads
-    and writes the same study (``docs/discrimination`` of the current folder when the
-    package is installed outside a checkout)."""
+    and writes the same study; installed from a wheel, the copy of it the wheel ships
+    (``wetclutch_core/study_data/discrimination``, for reading), else ``docs/discrimination``
+    of the current folder."""
     checkout = Path(__file__).resolve().parents[2] / "docs" / "discrimination"
-    return checkout if checkout.is_dir() else Path("docs") / "discrimination"
+    if checkout.is_dir():
+        return checkout
+    # a wheel install: the study as shipped (setup.py: ship_study), read-only
+    shipped = Path(__file__).resolve().parents[1] / "study_data" / "discrimination"
+    return shipped if shipped.is_dir() else Path("docs") / "discrimination"
 
 
 class RecordError(ValueError):
