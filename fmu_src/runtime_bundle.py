@@ -255,11 +255,15 @@ def assemble_runtime(resources: Path, traces: list[dict[str, list[str]]],
                 if p.name.startswith(ALWAYS_EXTENSIONS)]
     modules = [m for m in modules if not Path(m).name.startswith(NEVER_EXTENSIONS)]
     shipped: set[Path] = set()
+    site = roots.get("site-packages")
     for name in sorted(set(modules)):
         source = Path(name).resolve()
-        if not source.is_file() or any(source.is_relative_to(s) for s in skip):
+        # a venv inside the checkout (as CI's .ci-venv) keeps its site-packages: only the
+        # checkout's own files and the staged resources stay out
+        in_site = bool(site) and source.is_relative_to(site)
+        if not source.is_file() or (not in_site and any(source.is_relative_to(s)
+                                                        for s in skip)):
             continue
-        site = roots.get("site-packages")
         if site and source.is_relative_to(site):
             top = source.relative_to(site).parts[0]
             if top.startswith(NOT_SHIPPED):
