@@ -18,7 +18,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="where the table goes (JSON; `wetclutch reproduce --report` "
                              "renders it; default %(default)s)")
     args = parser.parse_args(argv)
-    params = load_parameters(args.params)
+    try:
+        params = load_parameters(args.params)
+    except ValueError as exc:  # ParameterError: every problem of the set, named
+        parser.error(str(exc))
     rows = ablation_table(params, progress=lambda label: print(f"  {label} ...", flush=True))
     save(rows, args.out)
     print("\n".join(ablation_section(rows)))
