@@ -192,12 +192,72 @@ def test_reproduction_set_is_the_default_when_it_meets_the_acceptance_or_is_mark
     assert parameters.default_parameter_set_name() == "paper_reproduction"
 
 
-def test_records_only_rebuilds_the_summary_and_writes_the_best_set(tiny_study, tmp_path):
+def test_records_only_rebuilds_the_summary_and_writes_the_best_set(tiny_study, tmp_path,
+                                                                    capsys):
     target = tmp_path / "paper_reproduction.toml"
+    # `specified` runs on the splines' tanh (MODEL.md 11k off): not eligible as the best set
     assert main(["discriminate", "--records-only", "--out", str(tiny_study),
-                 "--write-set", str(target)]) == 0
+                 "--write-set", str(target)]) == 2
+    assert "converged" in capsys.readouterr().err and not target.exists()
+    # named explicitly, it is written
+    assert main(["discriminate", "--records-only", "--out", str(tiny_study),
+                 "--variant", "specified", "--write-set", str(target)]) == 0
     assert load_parameters(target).friction_law == load_parameters("paper_table1").friction_law
     assert main(["discriminate", "--records-only", "--out", str(tmp_path / "empty")]) == 2
+
+
+def _row(p_mpa, t_e, t_d, u, ok=True, oil=40.0):
+    return {"rpm": 2488.0, "pressure_MPa": p_mpa, "oil_temp_C": oil, "t_e": 1.0, "t_d": 2.7,
+            "U_gd": u + 0.12, "U_gd_pairs": u,
+            "errors": {"t_e": t_e, "t_d": t_d, "U_gd": 0.0, "U_gd_pairs": u - 0.6},
+            "behaviours": {"four_phases": ok, "engagement": True}}
+
+
+def _assessment(t3_te=0.0, u3=(0.58, 0.62, 0.63), temp_u=(0.64, 0.62, 0.61), broken=False):
+    t3 = [_row(p, t3_te, 0.0, u) for p, u in zip((1.3, 1.5, 1.7), u3, strict=True)]
+    tt = [dict(_row(1.6, 0.0, 0.0, u, oil=c), t_d=d) for c, u, d in
+          zip((25.0, 55.0, 85.0), temp_u, (3.0, 2.5, 2.4), strict=True)]
+    t2 = [_row(1.6, 0.0, 0.0, 0.62, ok=not broken) for _ in range(3)]
+    return {"table2": t2, "table3": t3, "temperature": tt}
+
+
+def test_prediction_counts_table3_and_temperature_items_and_ranks_behaviours_first():
+    from wetclutch_core.studies.discrimination_study import prediction, prediction_rank
+
+    good = prediction(_assessment(), "U_gd_pairs")
+    assert good["met"] == good["of"] == 12 and good["behaviour_failures"] == 0
+    # the temperature change against the abstract's -4.44 % of Table 2's ~0.62: -0.0276
+    assert good["paper_temperature_U_gd_change"] == pytest.approx(-0.0444 * 0.6234, rel=1e-3)
+    assert good["temperature_U_gd_change"] == pytest.approx(-0.03)
+    late = prediction(_assessment(t3_te=0.44), "U_gd_pairs")
+    assert late["met"] == 9 and late["error"] > good["error"]
+    assert not late["items"]["T3 1.3 MPa t_e"]
+    flat = prediction(_assessment(u3=(0.60, 0.62, 0.619)), "U_gd_pairs")
+    assert not flat["items"]["T3 U_gd rises with pressure"]
+    rising_temp = prediction(_assessment(temp_u=(0.6, 0.62, 0.63)), "U_gd_pairs")
+    assert not rising_temp["items"]["temperature: U_gd falls"]
+    broken = prediction(_assessment(broken=True), "U_gd_pairs")
+    assert broken["behaviour_failures"] == 3
+    ranks = sorted([("late", late), ("good", good), ("broken", broken)],
+                   key=lambda kv: prediction_rank(kv[1]))
+    assert [k for k, _ in ranks] == ["good", "late", "broken"]
+
+
+def test_best_variant_is_the_converged_one_that_predicts_best():
+    from wetclutch_core.studies.discrimination_report import best_variant, prediction_table
+
+    def rec(name, assessment, stick):
+        return {"variant": name, "fixed": {"stick_friction": stick} if stick is not None else {},
+                "fit": {"u_gd_variant": "pairs"}, "assessment": assessment}
+
+    records = [rec("tanh_best", _assessment(), None),
+               rec("stick_late", _assessment(t3_te=0.44), 1),
+               rec("stick_good", _assessment(u3=(0.58, 0.6, 0.61)), 1)]
+    assert best_variant(records)["variant"] == "stick_good"
+    table = "\n".join(prediction_table(records))
+    assert table.index("stick_good") < table.index("stick_late") < table.index("tanh_best")
+    assert "no (tanh)" in table
+    assert best_variant(records[:1]) is None
 
 
 def test_report_judges_the_u_gd_variant_the_set_was_fitted_to():

@@ -330,7 +330,8 @@ def _write_outputs(args: argparse.Namespace, out_dir: Path, base) -> int:
         # the variant named (the set that predicts best, docs/VALIDATION.md), else the best fit
         best = chosen[0] if chosen else best_variant(records)
         if best is None:
-            raise CliError("no variant keeps all five behaviours of MODEL.md 8: "
+            raise CliError("no variant is converged in its numerical bands (the true stick "
+                           "of MODEL.md 11k, stick_friction = 1): "
                            f"{study.REPRODUCTION_SET_NAME} not written")
         path = study.write_reproduction_set(best, base, args.base, Path(args.write_set))
         print(f"  best variant {best['variant']} -> {path}")

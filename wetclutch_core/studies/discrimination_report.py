@@ -15,6 +15,8 @@ from typing import Any
 from wetclutch_core.studies.discrimination_study import (  # noqa: F401 (load_history)
     HISTORY_FILE,
     load_history,
+    prediction,
+    prediction_rank,
     u_gd_key,
 )
 from wetclutch_core.studies.objective import GROUPS
@@ -38,25 +40,55 @@ def behaviours_kept(rec: dict[str, Any]) -> int:
 
 #: how the variants are chosen between, and what that does to Table 3's role
 SELECTION_NOTE = (
-    "How the best variant is chosen: each variant's free values are fitted to Table 2 alone; "
-    "the variants are then ranked by the acceptance items met, which include Table 3. So Table "
-    "3 selects between fitted variants (model selection on the validation set) but never enters "
-    "a fit. A variant's fixed values (a switch, or a value held at a bound, listed with its "
-    "free parameters) are part of the hypothesis it tests; where Table 2 cannot tell two such "
-    "hypotheses apart, Table 3 is what chose between them, and is no independent check of "
-    "that choice.")
+    "How the default is chosen: each variant's free values are fitted to Table 2 alone; the "
+    "variants are then ranked by what they predict (the prediction table above): the "
+    "behaviours of MODEL.md 8 broken at the Table 2-3 points, then the items of Table 3 and "
+    "of the temperature sweep missed, then the RMS of their normalised errors. A variant whose "
+    "metrics move with a numerical band (the splines' tanh, MODEL.md 11k, `stick_friction` = "
+    "0) is listed but not eligible. So Table 3 and the temperature sweep select between "
+    "fitted variants (model selection on the validation set) but never enter a fit; where "
+    "Table 2 cannot tell two hypotheses apart, Table 3 chose between them and is no "
+    "independent check of that choice.")
+
+
+def converged(rec: dict[str, Any]) -> bool:
+    """Whether a variant's metrics are converged in its numerical bands: the true stick of
+    MODEL.md 11k (``stick_friction`` = 1) among its fixed values."""
+    return float(rec.get("fixed", {}).get("stick_friction", 0) or 0) == 1.0
+
+
+def record_prediction(rec: dict[str, Any]) -> dict[str, Any]:
+    """:func:`discrimination_study.prediction` of a record, in the U_gd form it was fitted to."""
+    return prediction(rec["assessment"], _u_key(rec))
 
 
 def best_variant(records: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """The variant that keeps all five behaviours and meets the most acceptance items (ties:
-    the one that also keeps them at every point, then the lower fit cost); None if no variant
-    keeps all five."""
-    keep = [r for r in records if behaviours_kept(r) == 5]
+    """The eligible variant (converged: :func:`converged`) that predicts best
+    (:func:`discrimination_study.prediction_rank`: fewest behaviours broken at the Table 2-3
+    points, then fewest Table 3 / temperature items missed, then the lowest RMS error);
+    None if no variant is eligible."""
+    keep = [r for r in records if converged(r)]
     if not keep:
         return None
-    return min(keep, key=lambda r: (-r["assessment"]["targets_met"],
-                                    not r["assessment"].get("behaviours_all_points", False),
-                                    r["fit"]["cost"]))
+    return min(keep, key=lambda r: prediction_rank(record_prediction(r)))
+
+
+def prediction_table(records: list[dict[str, Any]]) -> list[str]:
+    """Markdown lines: each variant's prediction of Table 3 and the temperature sweep, ranked
+    as :func:`best_variant` ranks them (eligible variants first)."""
+    lines = ["| rank | variant | converged | behaviours broken (T2-3 points) | prediction items "
+             "met | RMS error (tolerance units) | temperature: U_gd change 25 -> 85 degC | "
+             "missed |", "|---|---|---|---|---|---|---|---|"]
+    ranked = sorted(records, key=lambda r: (not converged(r),
+                                            prediction_rank(record_prediction(r))))
+    for i, rec in enumerate(ranked, 1):
+        pr = record_prediction(rec)
+        missed = ", ".join(k for k, v in pr["items"].items() if not v) or "none"
+        lines.append(f"| {i} | {rec['variant']} | {'yes' if converged(rec) else 'no (tanh)'} | "
+                     f"{pr['behaviour_failures']} | {pr['met']} of {pr['of']} | "
+                     f"{pr['error']:.3g} | {_abs(pr['temperature_U_gd_change'])} (paper "
+                     f"{_abs(pr['paper_temperature_U_gd_change'])}) | {missed} |")
+    return lines
 
 
 def _errors(rows: list[dict[str, Any]], key: str, fmt) -> str:
@@ -191,6 +223,10 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
              "temperature sweep a prediction. Errors: model minus paper, relative for times, "
              "absolute for U_gd (as fitted).", ""]
     lines += discrimination_table(records)
+    lines += ["", "**Prediction** (what no fit saw: Table 3 and the temperature sweep, U_gd in "
+              "the form each variant was fitted to; the paper's temperature change of U_gd is "
+              "the abstract's -4.44 % of Table 2's level). Ranked as the default is chosen:", ""]
+    lines += prediction_table(records)
     lines += ["", "Behaviours: the five of MODEL.md 8 at 2488 rpm, 1.6 MPa (the checks of "
               "tests/test_behaviour.py). Failed behaviours per variant: "
               + "; ".join(f"{r['variant']}: "
@@ -202,11 +238,14 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
         # point U_gd items are absolute errors, every other item a relative one
         unmet = [f"{k} ({_abs(v['value']) if k.endswith(' U_gd') else _pct(v['value'])})"
                  for k, v in acc.items() if not v["met"]]
-        lines += ["", f"Best variant keeping all five behaviours: **{best['variant']}** "
-                  f"({best['assessment']['targets_met']} of {best['assessment']['targets']} "
-                  "acceptance items). Not met: " + ("; ".join(unmet) or "none") + "."]
+        pr = record_prediction(best)
+        lines += ["", f"The variant that predicts best: **{best['variant']}** ({pr['met']} of "
+                  f"{pr['of']} prediction items, {pr['behaviour_failures']} behaviour(s) broken "
+                  f"at the Table 2-3 points; {best['assessment']['targets_met']} of "
+                  f"{best['assessment']['targets']} acceptance items). Not met: "
+                  + ("; ".join(unmet) or "none") + "."]
     else:
-        lines += ["", "No variant keeps all five behaviours."]
+        lines += ["", "No variant is converged in its numerical bands (MODEL.md 11k)."]
     lines += ["", "### Identifiability", "",
               "sigma: the move in the unit search box (0..1 between the bounds) that raises the "
               "cost by 0.5, from the Gauss-Newton matrix J^T J of the residuals; a sigma "

@@ -125,6 +125,64 @@ def acceptance(table2: list[dict], table3: list[dict], trend: dict, u_key: str) 
     return {k: {"met": bool(v[0]), "value": float(v[1])} for k, v in items.items()}
 
 
+#: the paper's U_gd change across the temperature sweep (its abstract: -4.44 % of ~0.62),
+#: in absolute units, against which a variant's prediction is judged (tolerance 0.05)
+def _paper_temperature_u_gd_change() -> float:
+    from wetclutch_core.studies.paper_targets import ABSTRACT_U_GD_CHANGE
+
+    level = float(np.mean([pt.gap_deviation_coefficient for pt in TABLE2]))
+    return ABSTRACT_U_GD_CHANGE["oil_temperature"] * level
+
+
+def prediction(assessment: dict[str, Any], u_key: str) -> dict[str, Any]:
+    """How well a fitted variant predicts what it was not fitted to (issue: "judge the default
+    on Table 3 and the temperature sweep, U_gd included, never on Table 2 alone").
+
+    Items, each met or not: at every Table 3 pressure t_e within 20 %, t_d within 5 %, U_gd
+    within 0.05 (the fitted U_gd form ``u_key``); U_gd rising strictly over 1.3, 1.5, 1.7 MPa
+    (as the paper's Table 3 does); across the
+    temperature sweep (25 -> 85 degC) t_d and U_gd falling.  ``error`` is the RMS of the
+    normalised residuals: Table 3's errors over their tolerances (20 %, 5 %, 0.05) and the
+    temperature change of U_gd against the abstract's (-4.44 % of the published level) over
+    0.05.  ``behaviour_failures`` counts the behaviours of MODEL.md 8 broken at the Table 2-3
+    points (the section-8 rule).  :func:`prediction_rank` orders variants by these."""
+    vtol_e, vtol_d, _ = VALIDATION_TOLERANCE
+    tol_u = CALIBRATION_TOLERANCE[2]
+    items: dict[str, bool] = {}
+    residuals: list[float] = []
+    for row in assessment["table3"]:
+        e, tag = row["errors"], f"T3 {row['pressure_MPa']:g} MPa"
+        for key, tol in (("t_e", vtol_e), ("t_d", vtol_d), (u_key, tol_u)):
+            value = e.get(key, math.nan)
+            items[f"{tag} {'U_gd' if key == u_key else key}"] = bool(abs(value) <= tol)
+            residuals.append(value / tol if math.isfinite(value) else 10.0)
+    u3 = [r[u_key] for r in assessment["table3"]]
+    items["T3 U_gd rises with pressure"] = bool(np.all(np.isfinite(u3))
+                                                and np.all(np.diff(u3) > 0))
+    temp = assessment.get("temperature") or []
+    change_u = (temp[-1][u_key] - temp[0][u_key]) if len(temp) >= 2 else math.nan
+    change_d = (temp[-1]["t_d"] - temp[0]["t_d"]) if len(temp) >= 2 else math.nan
+    items["temperature: t_d falls"] = bool(change_d < 0.0)
+    items["temperature: U_gd falls"] = bool(change_u < 0.0)
+    paper_change = _paper_temperature_u_gd_change()
+    residuals.append((change_u - paper_change) / tol_u if math.isfinite(change_u) else 10.0)
+    failures = 0
+    for row in list(assessment["table2"]) + list(assessment["table3"]):
+        b = row.get("behaviours")
+        failures += len(b) if not b else sum(not ok for ok in b.values())
+    return {"items": items, "met": sum(items.values()), "of": len(items),
+            "error": float(np.sqrt(np.mean(np.square(residuals)))),
+            "temperature_U_gd_change": change_u, "paper_temperature_U_gd_change": paper_change,
+            "behaviour_failures": failures}
+
+
+def prediction_rank(pred: dict[str, Any]) -> tuple[int, int, float]:
+    """Sort key of :func:`prediction` (smaller is better): behaviours broken at the Table 2-3
+    points first (MODEL.md 10: a variant that breaks one is rejected), then prediction items
+    missed, then the RMS error."""
+    return (pred["behaviour_failures"], pred["of"] - pred["met"], pred["error"])
+
+
 def assess(variant: Variant, base: ClutchParameters, values: dict[str, float], map_fn,
            u_gd_variant: str = "printed") -> dict[str, Any]:
     """Every published comparison, trend and behaviour of ``variant`` at ``values`` (JSON-ready:
