@@ -234,10 +234,17 @@ def test_prediction_counts_table3_and_temperature_items_and_ranks_behaviours_fir
     assert not late["items"]["T3 1.3 MPa t_e"]
     flat = prediction(_assessment(u3=(0.60, 0.62, 0.619)), "U_gd_pairs")
     assert not flat["items"]["T3 U_gd rises with pressure"]
+    # a rise below the printed resolution (1e-3) is flat
+    assert not prediction(_assessment(u3=(0.60, 0.62, 0.6205)), "U_gd_pairs")["items"][
+        "T3 U_gd rises with pressure"]
+    # a run that breaks four behaviours counts once
+    many = _assessment()
+    many["table3"][0]["behaviours"] = {"four_phases": False, "engagement": False}
+    assert prediction(many, "U_gd_pairs")["behaviour_failures"] == 1
     rising_temp = prediction(_assessment(temp_u=(0.6, 0.62, 0.63)), "U_gd_pairs")
     assert not rising_temp["items"]["temperature: U_gd falls"]
     broken = prediction(_assessment(broken=True), "U_gd_pairs")
-    assert broken["behaviour_failures"] == 3
+    assert broken["behaviour_failures"] == 3  # three runs, one broken behaviour each
     ranks = sorted([("late", late), ("good", good), ("broken", broken)],
                    key=lambda kv: prediction_rank(kv[1]))
     assert [k for k, _ in ranks] == ["good", "late", "broken"]

@@ -42,13 +42,26 @@ def behaviours_kept(rec: dict[str, Any]) -> int:
 SELECTION_NOTE = (
     "How the default is chosen: each variant's free values are fitted to Table 2 alone; the "
     "variants are then ranked by what they predict (the prediction table above): the "
-    "behaviours of MODEL.md 8 broken at the Table 2-3 points, then the items of Table 3 and "
+    "runs (Table 2, Table 3, temperature points) that break a behaviour of MODEL.md 8, then "
+    "the items of Table 3 and "
     "of the temperature sweep missed, then the RMS of their normalised errors. A variant whose "
     "metrics move with a numerical band (the splines' tanh, MODEL.md 11k, `stick_friction` = "
     "0) is listed but not eligible. So Table 3 and the temperature sweep select between "
     "fitted variants (model selection on the validation set) but never enter a fit; where "
     "Table 2 cannot tell two hypotheses apart, Table 3 chose between them and is no "
     "independent check of that choice.")
+
+
+#: candidates of the separation named by the issue that have no model here yet, and why
+NOT_BUILT_NOTE = (
+    "Candidates with no model here yet (so not in the table): the asperities' plastic "
+    "deformation, the paper's own explanation of U_gd's pressure trend, needs a history state "
+    "per gap (the smallest gap each pair has reached), which MODEL.md 4's Greenwood-Tripp law "
+    "does not carry; an independent implementation of MODEL.md that tried a stiffer unloading "
+    "branch found U_gd,sep 0.007-0.05 higher, with no pressure trend. The paper's right-to-left "
+    "release: every variant here, and every run of that independent implementation (382), "
+    "opens the gaps left to right, the piston side first; no mechanism of MODEL.md 11 reverses "
+    "it, so the order is reported (column disengagement), not fitted.")
 
 
 def converged(rec: dict[str, Any]) -> bool:
@@ -76,7 +89,7 @@ def best_variant(records: list[dict[str, Any]]) -> dict[str, Any] | None:
 def prediction_table(records: list[dict[str, Any]]) -> list[str]:
     """Markdown lines: each variant's prediction of Table 3 and the temperature sweep, ranked
     as :func:`best_variant` ranks them (eligible variants first)."""
-    lines = ["| rank | variant | converged | behaviours broken (T2-3 points) | prediction items "
+    lines = ["| rank | variant | converged | runs breaking a behaviour (of 9) | prediction items "
              "met | RMS error (tolerance units) | temperature: U_gd change 25 -> 85 degC | "
              "missed |", "|---|---|---|---|---|---|---|---|"]
     ranked = sorted(records, key=lambda r: (not converged(r),
@@ -240,8 +253,8 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
                  for k, v in acc.items() if not v["met"]]
         pr = record_prediction(best)
         lines += ["", f"The variant that predicts best: **{best['variant']}** ({pr['met']} of "
-                  f"{pr['of']} prediction items, {pr['behaviour_failures']} behaviour(s) broken "
-                  f"at the Table 2-3 points; {best['assessment']['targets_met']} of "
+                  f"{pr['of']} prediction items, {pr['behaviour_failures']} of 9 runs breaking a "
+                  f"behaviour; {best['assessment']['targets_met']} of "
                   f"{best['assessment']['targets']} acceptance items). Not met: "
                   + ("; ".join(unmet) or "none") + "."]
     else:
@@ -254,7 +267,7 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
     lines += identifiability_table(records)
     lines += ["", "### Conflicting targets: the Pareto front", ""]
     lines += pareto_lines(records)
-    lines += ["", SELECTION_NOTE, ""]
+    lines += ["", SELECTION_NOTE, "", NOT_BUILT_NOTE, ""]
     return lines
 
 

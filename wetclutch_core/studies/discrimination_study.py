@@ -48,6 +48,7 @@ from wetclutch_core.studies.paper_targets import (
     TABLE2,
     TABLE3,
     TEMPERATURE_SWEEP,
+    U_GD_RESOLUTION,
     VALIDATION_TOLERANCE,
 )
 from wetclutch_core.studies.variants import Variant, load_variants
@@ -118,7 +119,8 @@ def acceptance(table2: list[dict], table3: list[dict], trend: dict, u_key: str) 
         items[f"{tag} t_e"] = (abs(e["t_e"]) <= vtol_e, e["t_e"])
         items[f"{tag} t_d"] = (abs(e["t_d"]) <= vtol_d, e["t_d"])
     u3 = [r[u_key] for r in table3]
-    rises = bool(np.all(np.diff(u3) > 0)) if np.all(np.isfinite(u3)) else False
+    rises = (bool(np.all(np.diff(u3) > U_GD_RESOLUTION)) if np.all(np.isfinite(u3))
+             else False)
     items["T3 U_gd rises with pressure"] = (rises, trend["pressure_U_gd_change"])
     u2 = trend["speed_U_gd_change"]
     items["T2 U_gd falls slightly with speed"] = (math.isfinite(u2) and -0.1 <= u2 < 0.0, u2)
@@ -139,13 +141,14 @@ def prediction(assessment: dict[str, Any], u_key: str) -> dict[str, Any]:
     on Table 3 and the temperature sweep, U_gd included, never on Table 2 alone").
 
     Items, each met or not: at every Table 3 pressure t_e within 20 %, t_d within 5 %, U_gd
-    within 0.05 (the fitted U_gd form ``u_key``); U_gd rising strictly over 1.3, 1.5, 1.7 MPa
-    (as the paper's Table 3 does); across the
+    within 0.05 (the fitted U_gd form ``u_key``); U_gd rising over 1.3, 1.5, 1.7 MPa by more
+    than its printed resolution (1e-3) at each step, as the paper's Table 3 does; across the
     temperature sweep (25 -> 85 degC) t_d and U_gd falling.  ``error`` is the RMS of the
     normalised residuals: Table 3's errors over their tolerances (20 %, 5 %, 0.05) and the
     temperature change of U_gd against the abstract's (-4.44 % of the published level) over
-    0.05.  ``behaviour_failures`` counts the behaviours of MODEL.md 8 broken at the Table 2-3
-    points (the section-8 rule).  :func:`prediction_rank` orders variants by these."""
+    0.05.  ``behaviour_failures`` counts the runs (Table 2, Table 3 and temperature points)
+    that break a behaviour of MODEL.md 8 (the section-8 rule, per run).
+    :func:`prediction_rank` orders variants by these."""
     vtol_e, vtol_d, _ = VALIDATION_TOLERANCE
     tol_u = CALIBRATION_TOLERANCE[2]
     items: dict[str, bool] = {}
@@ -157,8 +160,9 @@ def prediction(assessment: dict[str, Any], u_key: str) -> dict[str, Any]:
             items[f"{tag} {'U_gd' if key == u_key else key}"] = bool(abs(value) <= tol)
             residuals.append(value / tol if math.isfinite(value) else 10.0)
     u3 = [r[u_key] for r in assessment["table3"]]
+    # rising by more than U_gd's printed resolution at each step: a change below it is flat
     items["T3 U_gd rises with pressure"] = bool(np.all(np.isfinite(u3))
-                                                and np.all(np.diff(u3) > 0))
+                                                and np.all(np.diff(u3) > U_GD_RESOLUTION))
     temp = assessment.get("temperature") or []
     change_u = (temp[-1][u_key] - temp[0][u_key]) if len(temp) >= 2 else math.nan
     change_d = (temp[-1]["t_d"] - temp[0]["t_d"]) if len(temp) >= 2 else math.nan
@@ -166,10 +170,16 @@ def prediction(assessment: dict[str, Any], u_key: str) -> dict[str, Any]:
     items["temperature: U_gd falls"] = bool(change_u < 0.0)
     paper_change = _paper_temperature_u_gd_change()
     residuals.append((change_u - paper_change) / tol_u if math.isfinite(change_u) else 10.0)
+    # per run: a point that does not lock in the hold breaks three or four checks at once,
+    # one consequence of one miss (which the items count already)
     failures = 0
-    for row in list(assessment["table2"]) + list(assessment["table3"]):
+    for row in (list(assessment["table2"]) + list(assessment["table3"])
+                + list(assessment.get("temperature") or [])):
         b = row.get("behaviours")
-        failures += len(b) if not b else sum(not ok for ok in b.values())
+        if b is not None:
+            failures += not all(b.values())
+        elif row in assessment["table2"] or row in assessment["table3"]:
+            failures += 1  # not checked where it must be: counted as broken
     return {"items": items, "met": sum(items.values()), "of": len(items),
             "error": float(np.sqrt(np.mean(np.square(residuals)))),
             "temperature_U_gd_change": change_u, "paper_temperature_U_gd_change": paper_change,
@@ -189,7 +199,7 @@ def assess(variant: Variant, base: ClutchParameters, values: dict[str, float], m
     each row a :class:`PointRun` with its errors against the paper)."""
     params = variant.parameters(base, values)
     points = list(TABLE2) + list(TABLE3) + list(TEMPERATURE_SWEEP)
-    tasks = [(params, pt, pt.table is not None) for pt in points]
+    tasks = [(params, pt, True) for pt in points]  # behaviours at every point
     rows = []
     for run, pt in zip(map_fn(_assess_task, tasks), points, strict=True):
         rows.append(dataclasses.asdict(run) | {

@@ -84,6 +84,8 @@ ABSTRACT_U_GD_CHANGE = {
 #: (engagement rel., disengagement rel., U_gd absolute)
 CALIBRATION_TOLERANCE = (0.10, 0.05, 0.05)
 VALIDATION_TOLERANCE = (0.20, 0.05, None)
+#: U_gd's printed resolution: a change below it across a sweep is no trend
+U_GD_RESOLUTION = 1.0e-3
 #: "disengagement time nearly unchanged" across a sweep, as a relative spread
 DISENGAGEMENT_SPREAD_TOLERANCE = 0.03
 

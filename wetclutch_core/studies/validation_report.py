@@ -24,6 +24,7 @@ from wetclutch_core.studies.paper_targets import (
     CALIBRATION_TOLERANCE,
     DISENGAGEMENT_SPREAD_TOLERANCE,
     SWEEP_VARIABLE,
+    U_GD_RESOLUTION,
     VALIDATION_TOLERANCE,
 )
 
@@ -217,8 +218,8 @@ def reproduction_items(rows, results, u_gd_variant: str = "printed"
     attr = U_GD_ATTRIBUTES[u_gd_variant][0]
     u3 = [getattr(r, attr) for r in _sweep_rows(rows, "oil_pressure")]
     if len(u3) >= 2:
-        rises = bool(np.all(np.isfinite(u3)) and np.all(np.diff(u3) > 0))
-        out.append(("Table 3: U_gd rises from 1.3 to 1.7 MPa", "strictly rising",
+        rises = bool(np.all(np.isfinite(u3)) and np.all(np.diff(u3) > U_GD_RESOLUTION))
+        out.append(("Table 3: U_gd rises from 1.3 to 1.7 MPa", "rising by > 0.001 a step",
                     " -> ".join(_num(u, 3) for u in u3), rises))
     ch = end_to_end_change(rows, "rotation_speed", attr)
     out.append(("Table 2: U_gd falls slightly with speed", "-10 % .. 0 %", _pct(ch),
