@@ -76,8 +76,13 @@ from wetclutch_core.solver_options import (  # noqa: F401  (re-exported)
     SolverOptions,
 )
 
-D_GAMMA = 1.0 / (2.0 + math.sqrt(2.0))
-E32 = 6.0 + math.sqrt(2.0)
+# Rodas3 (Sandu et al. 1997, Table 4; the coefficients of KPP's Rosenbrock integrator): the
+# Hairer-Wanner form with K_i = h k_i, Y_i = y + sum_j A_ij K_j, gamma_ii = GAMMA
+GAMMA = 0.5
+A31, A41, A43 = 2.0, 2.0, 1.0  # A21 = A32 = A42 = 0: stage 2 reuses F0
+C21, C31, C32, C41, C42, C43 = 4.0, 1.0, -1.0, 1.0, -1.0, -8.0 / 3.0
+GAMMA1, GAMMA2 = 0.5, 1.5  # sum_j gamma_ij of stages 1-2 (the f_t terms; 0 for stages 3-4)
+# y_new = y + 2 K1 + K3 + K4 = Y4 + K4 (stiffly accurate); the embedded solution is Y4
 
 # integrator status codes
 STATUS_DONE = 0
@@ -126,14 +131,13 @@ next_step_factor = njit(cache=True, **NO_REFCOUNT)(step_control.next_step_factor
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def error_norm(h, y, y_new, k1, k2, k3, rtol, atol):
-    """max_i |err_i| / (atol_i + rtol max(|y_i|, |y_new,i|)), err = h (k1 - 2 k2 + k3) / 6;
-    infinity if any term is not finite."""
+def error_norm(y, y_new, err_vec, rtol, atol):
+    """max_i |err_i| / (atol_i + rtol max(|y_i|, |y_new,i|)) of the embedded estimate
+    ``err_vec`` (Rodas3: err = K4 = y_new - Y4); infinity if any term is not finite."""
     err = 0.0
     for i in range(y.shape[0]):
-        e = h / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i])
         scale = atol[i] + rtol * max(abs(y[i]), abs(y_new[i]))
-        r = abs(e) / scale
+        r = abs(err_vec[i]) / scale
         if not (r <= err):  # also catches NaN
             err = r if math.isfinite(r) else math.inf
     return err
@@ -146,45 +150,51 @@ def allocate_workspace(N, ne):
     lu = (np.zeros((ne, ne)), np.empty(ne, dtype=np.int64), np.empty(ne), np.empty(ne),
           np.empty(1), np.empty(ne))
     stages = (np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N),
-              np.empty(N), np.empty(N))
+              np.empty(N), np.empty(N), np.empty(N))
     return jac, lu, stages, np.empty(WORKSPACE_ROWS * ne)
 
 
 @njit(cache=True, **NO_REFCOUNT)
 def rosenbrock_stages(t, h, y, U, P, F0, dfdt, J_ww, jac, lu, stages, ws, counters):
-    """One trial step of ode23s from (t, y) with the Jacobian at y (module docstring).
+    """One trial step of Rodas3 from (t, y) with F0 = f(t, y) and the Jacobian at y (module
+    docstring).
 
-    Leaves the 2nd-order solution in ``stages``' y_new and returns the stages (k1, k2, k3,
-    y_new) for the error estimate; ``ok`` is False when W cannot be factored.
+    Leaves the 3rd-order solution in ``stages``' y_new and the embedded estimate in its K4
+    (err = y_new - Y4); ``ok`` is False when W cannot be factored.
     """
     Jvx, Jvv, Jvw, Jwx = jac
     M, piv, z, border, schur, rhs = lu
-    F1, F2, k1, k2, k3, ys, b, _ = stages
+    K1, K2, K3, K4, ys, b, Fs, _, y_new = stages
     N = y.shape[0]
     ne = Jvx.shape[0]
-    hd = h * D_GAMMA
+    hg = h * GAMMA
     counters[COUNT_LU] += 1
-    if not factor_w(hd, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur):
+    if not factor_w(hg, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur):
         return False
     without_jacobian = ne < 0  # a runtime False: one specialisation of evaluate
+    # W K_i = h gamma (f(Y_i) + sum_j C_ij K_j / h + h gamma_i f_t); f_t: the piston row only
     for i in range(N):
-        b[i] = F0[i]
-    b[ne] += hd * dfdt  # explicit time dependence: the piston row only
-    solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k1, rhs)
+        b[i] = hg * F0[i]
+    b[ne] += hg * h * GAMMA1 * dfdt
+    solve_w(hg, Jvx, Jwx, M, piv, z, border, schur, b, K1, rhs)
+    for i in range(N):  # Y2 = y: F0 again
+        b[i] = hg * F0[i] + GAMMA * C21 * K1[i]
+    b[ne] += hg * h * GAMMA2 * dfdt
+    solve_w(hg, Jvx, Jwx, M, piv, z, border, schur, b, K2, rhs)
     for i in range(N):
-        ys[i] = y[i] + 0.5 * h * k1[i]
-    evaluate(t + 0.5 * h, ys, U, P, F1, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
+        ys[i] = y[i] + A31 * K1[i]
+    evaluate(t + h, ys, U, P, Fs, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
     for i in range(N):
-        b[i] = F1[i] - k1[i]
-    solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k2, rhs)
+        b[i] = hg * Fs[i] + GAMMA * (C31 * K1[i] + C32 * K2[i])
+    solve_w(hg, Jvx, Jwx, M, piv, z, border, schur, b, K3, rhs)
     for i in range(N):
-        k2[i] += k1[i]
-        ys[i] = y[i] + h * k2[i]
-    evaluate(t + h, ys, U, P, F2, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
+        ys[i] = y[i] + A41 * K1[i] + A43 * K3[i]
+    evaluate(t + h, ys, U, P, Fs, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
     for i in range(N):
-        b[i] = F2[i] - E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i])
-    b[ne] += hd * dfdt
-    solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k3, rhs)
+        b[i] = hg * Fs[i] + GAMMA * (C41 * K1[i] + C42 * K2[i] + C43 * K3[i])
+    solve_w(hg, Jvx, Jwx, M, piv, z, border, schur, b, K4, rhs)
+    for i in range(N):
+        y_new[i] = ys[i] + K4[i]
     counters[COUNT_RHS] += 2
     return True
 
@@ -202,7 +212,7 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
     jac, lu, stages, ws = allocate_workspace(N, ne)
     Jvx, Jvv, Jvw, Jwx = jac
     F0 = stages[7]
-    _, _, k1, k2, k3, ys, _, _ = stages
+    K4, y_new = stages[3], stages[8]  # the embedded error estimate and the new solution
     capacity = rec_t.shape[0]
     steps = 0
     if h > h_max:
@@ -237,7 +247,7 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
             need_jac = False
         err = math.inf
         if rosenbrock_stages(t, h_try, y, U, P, F0, dfdt, J_ww, jac, lu, stages, ws, counters):
-            err = error_norm(h_try, y, ys, k1, k2, k3, rtol, atol)
+            err = error_norm(y, y_new, K4, rtol, atol)
         steps += 1
         accepted = err <= 1.0
         factor = next_step_factor(err, accepted, rejected_before, ERROR_EXPONENT)
@@ -245,7 +255,7 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
         if accepted:
             t = t_end if last else t + h_try
             for i in range(N):
-                y[i] = ys[i]
+                y[i] = y_new[i]
             counters[COUNT_ACCEPTED] += 1
             need_jac = True
             if capacity > 0:
