@@ -1,28 +1,41 @@
-"""The stiff solver: a compiled, adaptive, L-stable Rosenbrock method (Shampine's ode23s).
+"""The stiff solver: a compiled, adaptive, L-stable Rosenbrock method (Rodas3).
 
 Why Rosenbrock: the squeeze films make the problem extremely stiff (film damping over plate
 mass reaches 1e9..1e12 1/s at small gaps) and strongly nonlinear; a linearly implicit method
 needs no Newton iteration, so a step costs exactly one Jacobian, one LU factorisation, three
-right-hand sides and three solves, and cannot fail to converge.  The 2nd-order solution is
-L-stable, the embedded 3rd-order estimate drives the step size.
+right-hand sides (one with the Jacobian) and four solves, and cannot fail to converge.
 
-Contract of one step (Shampine & Reichelt 1997, d = 1/(2 + sqrt 2), e32 = 6 + sqrt 2)::
+The method is Rodas3 (Sandu, Verwer, Blom, Spee, Carmichael, Potra 1997, "Benchmarking stiff
+ODE solvers for atmospheric chemistry problems II: Rosenbrock solvers", Atmos. Environ. 31;
+the coefficients as in KPP's Rosenbrock integrator): four stages, order 3, an embedded
+solution of order 2, both stiffly accurate and L-stable.  Contract of one step (K_i = h k_i,
+gamma = 1/2, f_t = df/dt)::
 
-    W  = I - h d J,          T = df/dt
-    k1 = W^-1 (F0 + h d T),  F1 = f(t + h/2, y + h k1 / 2)
-    k2 = W^-1 (F1 - k1) + k1,  y_new = y + h k2,  F2 = f(t + h, y_new)
-    k3 = W^-1 (F2 - e32 (k2 - F1) - 2 (k1 - F0) + h d T)
-    err = h (k1 - 2 k2 + k3) / 6
+    W  = I - h gamma J
+    W K1 = h gamma (F0 + h f_t / 2)
+    W K2 = h gamma (F0 + 4 K1 / h + 3 h f_t / 2)                  (Y2 = y: no new rhs)
+    W K3 = h gamma (f(t + h, y + 2 K1) + (K1 - K2) / h)
+    W K4 = h gamma (f(t + h, Y4) + (K1 - K2 - 8 K3 / 3) / h),     Y4 = y + 2 K1 + K3
+    y_new = Y4 + K4,   err = K4  (= y_new minus the embedded solution Y4)
+
+Why Rodas3 and not Shampine's ode23s (used before): both cost two new right-hand sides and
+one LU per trial step, but ode23s' 3rd-order error estimate is not damped for the stiff
+components, which drive the step size where the films hold the plates quasi-steady (the piston
+velocity during the slip, the plates' in the Karnopp bands); Rodas3's embedded pair is, and it
+is one order higher.  On the paper scenario (default set, n = 8) it takes 3407 + 712
+accepted + rejected steps against ode23s' 5870 + 921, and both converge to the same solution
+under tightened tolerances (tests/test_solver.py, bench/bench_convergence.py).
 
 W is never formed: x' = v holds exactly, so W k = b reduces to an (n+2)-square system in
 (k_v, k_w) (``model`` returns the Jacobian in those blocks): a banded block (half-width 2, the
 wave springs' reach) bordered by the shaft's row and column, solved by a banded LU with partial
 pivoting and a Schur complement, O(n) per step.  The energy quadratures are taken explicitly
-(their Jacobian rows set to zero), which makes them a midpoint rule.
+(their Jacobian rows set to zero).
 
 Error control: a step is accepted when max_i |err_i| / (atol_i + rtol max(|y_i|, |y_new,i|))
-<= 1.  The absolute tolerances are per kind of state (SolverOptions).  Counters of right-hand
-side evaluations, Jacobians, LU factorisations and accepted/rejected steps are kept.
+<= 1 (err of order h^3: the step factor is 0.9 err^(-1/3), step_control.py).  The absolute
+tolerances are per kind of state (SolverOptions).  Counters of right-hand side evaluations,
+Jacobians, LU factorisations and accepted/rejected steps are kept.
 
 Two entry points: :class:`Stepper` (``advance(t_next)`` with inputs held, full state copy and
 restore) and :func:`simulate` (a whole scenario, recorded at every accepted step).
