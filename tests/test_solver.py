@@ -220,3 +220,82 @@ def test_compiled_step_factor_is_the_shared_step_control():
         step_control.REPEATED_REJECTION_FACTOR
     assert step_control.next_step_factor(_math.nan, False, False, -0.5) == \
         step_control.NON_FINITE_FACTOR
+
+
+def _linear_shaft_problem(lam: float):
+    """The plates made immovable (masses 1e30 kg), no pressure, the gaps open: in load-torque
+    mode the shaft obeys w2' = lam (w_inf - w2) exactly (lam = k_v / I_f, k_v the film's
+    constant viscous coefficient).  Returns (setup, state, inputs, w_inf, index of w2)."""
+    from wetclutch_core.model import initial_state, make_inputs
+    from wetclutch_core.solver import KernelSetup
+
+    base = load_parameters("paper_table1").replace(m_p=1e30, m_s=1e30, m_f=1e30)
+    w1 = 250.0
+    st = Stepper(base)
+    st.set_inputs(0.0, w1, 313.15, shaft_mode=ShaftMode.LOAD_TORQUE)
+    k_v = st.outputs()["torque_viscous"] / w1  # N m s, at the frozen gaps
+    params = base.replace(I_f=k_v / lam)
+    T_load = 0.5 * k_v * w1
+    U = make_inputs(0.0, w1, 313.15, T_load=T_load, shaft_mode=int(ShaftMode.LOAD_TORQUE))
+    setup = KernelSetup.build(params)
+    return setup, initial_state(params), U, w1 - T_load / k_v, setup.layout.omega_out
+
+
+def _one_step(setup, y, U, t, h):
+    """One trial step of the compiled method: (y_new, embedded estimate err)."""
+    from wetclutch_core.model import evaluate
+    from wetclutch_core.solver import allocate_workspace, rosenbrock_stages
+
+    ne = setup.params.n_pairs + 1
+    jac, lu, stages, ws = allocate_workspace(y.shape[0], ne)
+    F0 = stages[7]
+    J_ww, dfdt = evaluate(t, y, U, setup.P, F0, True, *jac, ws)
+    assert rosenbrock_stages(t, h, y, U, setup.P, F0, dfdt, J_ww, jac, lu, stages, ws,
+                             np.zeros(5, dtype=np.int64))
+    return stages[8].copy(), stages[3].copy()
+
+
+def test_the_method_is_third_order_and_its_estimate_second_order():
+    """Rodas3 on w2' = lam (w_inf - w2) at fixed steps (lam h <= 0.4, not stiff; a linear
+    problem: this checks the stability functions' order, e^z + O(z^4) and e^z + O(z^3)): the
+    global error of y_new falls as h^3, that of the embedded solution Y4 = y_new - err as h^2
+    (ode23s, the method before, is of order 2)."""
+    lam = 8.0
+    setup, y0, U, w_inf, iw = _linear_shaft_problem(lam)
+    t_end = 1.0
+    errors = {}
+    for n in (20, 40, 80, 160):
+        h = t_end / n
+        y, y_emb = y0.copy(), y0.copy()
+        for k in range(n):
+            y = _one_step(setup, y, U, k * h, h)[0]
+            y_new, err = _one_step(setup, y_emb, U, k * h, h)
+            y_emb = y_new - err
+        exact = w_inf + (y0[iw] - w_inf) * math.exp(-lam * t_end)
+        errors[n] = (abs(y[iw] - exact), abs(y_emb[iw] - exact))
+    for n in (80, 160):
+        order = math.log2(errors[n // 2][0] / errors[n][0])
+        order_emb = math.log2(errors[n // 2][1] / errors[n][1])
+        assert 2.8 < order < 3.2, (n, order, errors)
+        assert 1.7 < order_emb < 2.3, (n, order_emb, errors)
+
+
+def test_the_error_estimate_is_damped_for_a_stiff_component():
+    """One step of lam h = 1e2 .. 1e6 on the stiff linear problem (L-stability and a stiffly
+    accurate embedded pair): both the solution's error and the estimate fall like 1 / (lam h),
+    so a stiff component that has relaxed does not hold the step size down."""
+    lam = 4e6
+    setup, y0, U, w_inf, iw = _linear_shaft_problem(lam)
+    d0 = abs(y0[iw] - w_inf)
+    for z in (1e2, 1e4, 1e6):
+        y_new, err = _one_step(setup, y0.copy(), U, 0.0, z / lam)
+        assert abs(y_new[iw] - w_inf) < 10.0 / z * d0, z
+        assert abs(err[iw]) < 10.0 / z * d0, z
+
+
+def test_the_paper_scenario_takes_fewer_steps_than_ode23s_did(paper_run):
+    """ode23s took 5870 accepted + 921 rejected steps on the paper scenario (default set, n = 8;
+    the true stick's bands tripled them); Rodas3 needs about 40 % fewer at the same cost per
+    step (the bound leaves room for changes of the physics)."""
+    c = paper_run.counters
+    assert c["accepted_steps"] + c["rejected_steps"] < 5500, c

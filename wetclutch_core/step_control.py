@@ -3,7 +3,7 @@
 After a step with error norm ``err`` (accepted when ``err <= 1``) the next step size is
 ``h * factor`` with ``factor = SAFETY * err**exponent`` (Hairer-Wanner II, IV.2; the names of
 scipy's ``rk.py``): ``exponent = -1/(q + 1)`` for an embedded error estimate of order ``q``
-(``-1/3`` for ode23s' O(h^3) estimate in ``solver.py``, ``-1/2`` for ROS2's O(h^2) in
+(``-1/3`` for Rodas3's O(h^3) estimate in ``solver.py``, ``-1/2`` for ROS2's O(h^2) in
 ``fmu_src/drivetrain_inertia_slave.py``).  The factor is bounded by :data:`MIN_FACTOR` and
 :data:`MAX_FACTOR`, does not grow right after a rejection, and is capped harder after a
 repeated rejection or a non-finite error.
