@@ -71,6 +71,46 @@ def test_metrics_do_not_depend_on_the_stick_band(params, paper_run):
     assert math.isfinite(compute_metrics(run).disengagement_time_s)
 
 
+def test_a_lock_up_band_stepped_over_is_retried_so_the_lock_sticks(params):
+    """At 25 degC with the lock-up band / 10, Rodas3's error estimate (its stages at t and t + h
+    only) let one step carry the slip from +5e-3 to -5e-3 rad/s across the +-1e-3 band: the
+    lock reversed its torque (-920 N m) and the overshoot's width collapsed to 5 us.  The
+    integrator rejects a step that passes a body through its band (solver.band_crossing):
+    the lock sticks, and the width agrees with the default band's."""
+    narrow = params.replace(slip_eps=params.slip_eps / 10)
+    runs = [simulate(p, paper_scenario(oil_temp_c=25.0, params=p)) for p in (params, narrow)]
+    wide_m, narrow_m = (compute_metrics(r) for r in runs)
+    run = runs[1]
+    assert run["torque"][run.times > run.scenario.onset_time].min() >= -1e-6
+    assert abs(narrow_m.lockup_overshoot_duration_s - wide_m.lockup_overshoot_duration_s) \
+        <= PRINTED_RESOLUTION["lockup_overshoot_duration_s"]
+
+
+def test_a_step_across_a_stick_band_is_found():
+    """solver.band_crossing: the fraction of the step to the sign change of a plate's velocity
+    or of the slip that has both ends outside its band; 1 when a band end was visited."""
+    from wetclutch_core import load_parameters
+    from wetclutch_core.model import make_inputs
+    from wetclutch_core.solver import KernelSetup, band_crossing
+
+    p = load_parameters()
+    setup = KernelSetup.build(p)
+    layout, band = setup.layout, p.spline_velocity_eps
+    U = make_inputs(1.6e6, 250.0, 313.15)
+    y = np.zeros(layout.size)
+    y[layout.omega_out] = 250.0 - 1.0  # slipping forward
+    y_new = y.copy()
+    assert band_crossing(y, y_new, U, setup.P) == 1.0
+    y[layout.v.start + 2], y_new[layout.v.start + 2] = 3 * band, -band  # through the band
+    assert band_crossing(y, y_new, U, setup.P) == pytest.approx(0.75)
+    y_new[layout.v.start + 2] = -0.5 * band  # landed in it: resolved
+    assert band_crossing(y, y_new, U, setup.P) == 1.0
+    y_new[layout.omega_out] = 250.0 + 3.0  # the slip reverses past its band
+    assert band_crossing(y, y_new, U, setup.P) == pytest.approx(0.25)
+    tanh = KernelSetup.build(p.replace(stick_friction=0.0))
+    assert band_crossing(y, y_new, U, tanh.P) == 1.0
+
+
 def test_tanh_regularisation_is_the_unconverged_alternative(params, paper_run):
     """stick_friction = 0 (tanh) at the same band: engagement off by more than its printed
     resolution -- why the shipped set uses the true stick (docs/VALIDATION.md)."""

@@ -82,14 +82,16 @@ from wetclutch_core.model import (
     pack_parameters,
     piston_pressure_at,
 )
+from wetclutch_core.packing import SHAFT_IMPOSED_SPEED, U_OMEGA_IN
 from wetclutch_core.parameters import ClutchParameters
 from wetclutch_core.solver_options import (  # noqa: F401  (re-exported)
     MAX_RTOL,
     STICK_BAND_RESOLUTION,
     SolverOptions,
 )
+from wetclutch_core.state import omega_out_index, velocity_index
 
-# Rodas3 (Sandu et al. 1997, Table 4; the coefficients of KPP's Rosenbrock integrator): the
+# Rodas3 (Sandu et al. 1997; the coefficients of KPP's Rosenbrock integrator): the
 # Hairer-Wanner form with K_i = h k_i, Y_i = y + sum_j A_ij K_j, gamma_ii = GAMMA
 GAMMA = 0.5
 A31, A41, A43 = 2.0, 2.0, 1.0  # A21 = A32 = A42 = 0: stage 2 reuses F0
@@ -141,6 +143,7 @@ class SolverError(RuntimeError):
 # ---------------------------------------------------------------------------------------
 #: step_control.next_step_factor compiled for the stepping loop (called with ERROR_EXPONENT)
 next_step_factor = njit(cache=True, **NO_REFCOUNT)(step_control.next_step_factor)
+MIN_FACTOR = step_control.MIN_FACTOR
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -154,6 +157,39 @@ def error_norm(y, y_new, err_vec, rtol, atol):
         if not (r <= err):  # also catches NaN
             err = r if math.isfinite(r) else math.inf
     return err
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def band_crossing(y, y_new, U, P):
+    """Where a step carried a body through its Karnopp stick band (MODEL.md 11k) without
+    landing in it: the smallest fraction |s0| / (|s0| + |s1|) of the step to the sign change
+    of a speed s (a plate's axial velocity, band ``spline_velocity_eps``; the slip w1 - w2,
+    band ``slip_eps``) that is outside its band, on opposite sides, at both ends of the step;
+    1 when there is none or without the true stick.
+
+    The error estimate samples f at t and t + h only (Rodas3's stages 3 and 4 both sit at
+    t + h): a stick/slip switch stepped over entirely, its band at both ends behind the step,
+    can go unseen, and the body reverses instead of sticking (measured: the lock-up at slip_eps
+    / 10 then reverses its torque).  The integrator rejects such a step and retries it with
+    this fraction of h, so that every reversal passes through its band.
+    """
+    if P[Slot.stick_friction] == 0.0:
+        return 1.0
+    ne = int(P[Slot.n_pairs]) + 1
+    iv = velocity_index(ne)
+    theta = 1.0
+    band = P[Slot.spline_velocity_eps]
+    for i in range(1, ne):
+        s0, s1 = y[iv + i], y_new[iv + i]
+        if s0 * s1 < 0.0 and abs(s0) >= band and abs(s1) >= band:
+            theta = min(theta, abs(s0) / (abs(s0) + abs(s1)))
+    if int(U[U_SHAFT_MODE]) != SHAFT_IMPOSED_SPEED:
+        iw = omega_out_index(ne)
+        band = P[Slot.slip_eps]
+        s0, s1 = U[U_OMEGA_IN] - y[iw], U[U_OMEGA_IN] - y_new[iw]
+        if s0 * s1 < 0.0 and abs(s0) >= band and abs(s1) >= band:
+            theta = min(theta, abs(s0) / (abs(s0) + abs(s1)))
+    return theta
 
 
 @njit(cache=True, inline="always")
@@ -264,6 +300,11 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
         steps += 1
         accepted = err <= 1.0
         factor = next_step_factor(err, accepted, rejected_before, ERROR_EXPONENT)
+        if accepted:
+            theta = band_crossing(y, y_new, U, P)
+            if theta < 1.0:  # a stick/slip switch stepped over: retry to land in the band
+                accepted = False
+                factor = max(theta, MIN_FACTOR * MIN_FACTOR)
         rejected_before = not accepted
         if accepted:
             t = t_end if last else t + h_try
