@@ -4,7 +4,11 @@ Targets: after warm-up the 4 s scenario at n = 8 runs >= 40x faster than real
 time (<= 0.1 s); a cold process (import, cache load, one run) within 3 s; n = 32 costs at most
 5x n = 8; the default set >= 100x real time, every variant of the model
 discrimination (MODEL.md 11, at its fitted values in docs/discrimination) >= 30x.
-Run: ``python bench/bench_core.py [--repeat 5] [--variants docs/discrimination]
+The solver is Rodas3 (solver.py; ode23s before: 5870 accepted + 921 rejected steps at n = 8,
+65x real time on a quiet machine).  ``--profile`` also prints where the steps and the time go
+at n = 8: the accepted steps per phase of the scenario and the cost of one call of each kernel
+(the right-hand side with and without the Jacobian, the factorisation, a solve).
+Run: ``python bench/bench_core.py [--repeat 5] [--profile] [--variants docs/discrimination]
 [--json docs/measurements.json]`` (``--json``: the figures also into that file's
 ``bench_core`` entry, which docs/DESIGN.md renders: ``python -m
 wetclutch_core.commands.docs_figures``).
@@ -15,6 +19,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -51,6 +56,8 @@ def main() -> None:
                         help="also time every MODEL.md 11 variant of a discrimination study "
                              "(its JSON records) at its fitted values, 2488 rpm")
     parser.add_argument("--json", metavar="FILE", help="also into FILE's bench_core entry")
+    parser.add_argument("--profile", action="store_true",
+                        help="also the steps per phase and the cost of each kernel at n = 8")
     args = parser.parse_args()
     if args.variants:
         variant_speeds(args.variants, args.repeat)
@@ -85,7 +92,10 @@ def main() -> None:
     wall = min(simulate(unscaled, scenario).wall_time_s for _ in range(args.repeat))
     print(f"n=32 with the n=8 return spring (k_r = {base.k_r:.3g} N/m, 24 kN at full stroke, "
           f"the piston rings on release): {wall:.4f} s, ratio {wall / walls[8]:.2f}")
-    print(f"real-time factor n=8: {scenario.t_end / walls[8]:.0f}x (target >= 40x)")
+    print(f"real-time factor n=8: {scenario.t_end / walls[8]:.0f}x (target >= 40x; the default "
+          f"set >= 100x)")
+    if args.profile:
+        profile(base, scenario)
     cold = statistics.median(cold_process_seconds() for _ in range(3))
     print(f"cold process with the compiled cache present: {cold:.2f} s (target <= 3 s)")
     compile_s = None
@@ -109,6 +119,73 @@ def main() -> None:
             "cold_process_s": cold, "compile_process_s": compile_s}
         write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
         print(f"figures -> {path}")
+
+
+def profile(params, scenario) -> None:
+    """The accepted steps per phase of one run (fill: to the first contact torque; slip: to
+    t_e; lock: to the release; release: the pressure's fall; separation: the rest) and the cost
+    of one call of each kernel at a state of the slip phase (best of 5 x 2000 calls)."""
+    import numpy as np
+    from numba import njit
+
+    from wetclutch_core import compute_metrics
+    from wetclutch_core.linalg import factor_w, solve_w
+    from wetclutch_core.model import evaluate, make_inputs
+    from wetclutch_core.solver import KernelSetup, allocate_workspace
+
+    run = simulate(params, scenario)
+    m = compute_metrics(run)
+    t = run.times
+    onset = float(t[np.argmax(run["torque_friction"] > 1.0)])
+    release_end = max(t1 for t0, t1, _, slope in scenario.segments() if slope < 0.0)
+    bounds = [("fill", 0.0, onset), ("slip", onset, m.engagement_time_s),
+              ("lock", m.engagement_time_s, scenario.release_time),
+              ("release", scenario.release_time, release_end),
+              ("separation", release_end, scenario.t_end)]
+    h = np.diff(t)
+    print(f"steps per phase at n = {params.n_pairs} ({run.counters['accepted_steps']} accepted, "
+          f"{run.counters['rejected_steps']} rejected in all):")
+    print(f"{'phase':>11} {'from [s]':>9} {'to [s]':>7} {'steps':>6} {'median h [s]':>13}")
+    for name, a, b in bounds:
+        sel = (t[1:] > a) & (t[1:] <= b)
+        med = float(np.median(h[sel])) if sel.any() else float("nan")
+        print(f"{name:>11} {a:>9.3f} {b:>7.3f} {int(sel.sum()):>6} {med:>13.2e}")
+
+    setup = KernelSetup.build(params)
+    k = int(np.searchsorted(t, 0.5 * (onset + m.engagement_time_s)))
+    y = run.states[k].copy()
+    U = make_inputs(float(scenario.pressure(t[k])), scenario.omega_in, scenario.T_oil)
+    ne = params.n_pairs + 1
+
+    @njit
+    def calls(what, n, y, U, P, ne):
+        jac, lu, stages, ws = allocate_workspace(y.shape[0], ne)
+        Jvx, Jvv, Jvw, Jwx = jac
+        M, piv, z, border, schur, rhs = lu
+        F, out = stages[0], stages[1]
+        J_ww, _ = evaluate(0.5, y, U, P, F, True, Jvx, Jvv, Jvw, Jwx, ws)
+        factor_w(1e-6, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur)
+        for _ in range(n):
+            if what == 0:
+                evaluate(0.5, y, U, P, F, True, Jvx, Jvv, Jvw, Jwx, ws)
+            elif what == 1:
+                evaluate(0.5, y, U, P, F, False, Jvx, Jvv, Jvw, Jwx, ws)
+            elif what == 2:
+                factor_w(1e-6, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur)
+            else:
+                solve_w(1e-6, Jvx, Jwx, M, piv, z, border, schur, F, out, rhs)
+        return F[0]
+
+    print("cost of one call [us] (a step: one rhs with the Jacobian after an accepted step; "
+          "per trial: two rhs, one factorisation, four solves):")
+    for what, name in enumerate(("rhs + Jacobian", "rhs", "factor W", "solve W")):
+        calls(what, 1, y, U, setup.P, ne)
+        best = math.inf
+        for _ in range(5):
+            t0 = time.perf_counter()
+            calls(what, 2000, y, U, setup.P, ne)
+            best = min(best, (time.perf_counter() - t0) / 2000)
+        print(f"{name:>15}: {1e6 * best:6.2f}")
 
 
 def variant_speeds(folder: str, repeat: int) -> None:
