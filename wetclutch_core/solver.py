@@ -21,8 +21,8 @@ gamma = 1/2, f_t = df/dt)::
 Why Rodas3 and not Shampine's ode23s (used before): both cost two new right-hand sides and
 one LU per trial step, but ode23s' 3rd-order error estimate is not damped for the stiff
 components, which drive the step size where the films hold the plates quasi-steady (the piston
-velocity during the slip, the plates' in the Karnopp bands); Rodas3's embedded pair is, and it
-is one order higher.  On the paper scenario (default set, n = 8) it takes 3407 + 712
+velocity during the slip, the plates in their Karnopp bands); Rodas3's embedded pair is, and it
+is one order higher.  On the paper scenario (default set, n = 8) it takes 3399 + 710
 accepted + rejected steps against ode23s' 5870 + 921, and both converge to the same solution
 under tightened tolerances (tests/test_solver.py, bench/bench_convergence.py).
 
@@ -171,7 +171,8 @@ def band_crossing(y, y_new, U, P):
     t + h): a stick/slip switch stepped over entirely, its band at both ends behind the step,
     can go unseen, and the body reverses instead of sticking (measured: the lock-up at slip_eps
     / 10 then reverses its torque).  The integrator rejects such a step and retries it with
-    this fraction of h, so that every reversal passes through its band.
+    this fraction of h (at least MIN_FACTOR^2 = 0.04), so that every reversal passes through
+    its band.
     """
     if P[Slot.stick_friction] == 0.0:
         return 1.0
