@@ -68,8 +68,10 @@ def main() -> None:
           f"{oil_c:.1f} degC, parameter set default; best of {args.repeat} runs after warm-up")
     print("(return spring scaled as k_r * 8 / n: the same force at full stroke, since the piston")
     print(" stroke grows with the pack; see the unscaled n = 32 line below)")
-    print(f"{'n':>4} {'wall [s]':>10} {'x real time':>12} {'steps':>7} {'rejected':>9} "
-          f"{'rhs':>7} {'jac':>6} {'us/step':>8}")
+    print("(cpu: the process's CPU time over the same run, best of the runs: on a shared machine")
+    print(" the wall time also counts the waits for a core, the CPU time does not)")
+    print(f"{'n':>4} {'wall [s]':>10} {'x real time':>12} {'cpu [s]':>8} {'x (cpu)':>8} "
+          f"{'steps':>7} {'rejected':>9} {'rhs':>7} {'jac':>6} {'us/step':>8}")
     walls = {}
     rows = []
     for n in (4, 8, 16, 32):
@@ -77,13 +79,16 @@ def main() -> None:
         simulate(params, scenario)  # warm-up (cache load)
         runs = [simulate(params, scenario) for _ in range(args.repeat)]
         wall = min(r.wall_time_s for r in runs)
+        cpu = min(r.cpu_time_s for r in runs)
         c = runs[0].counters
         steps = c["accepted_steps"] + c["rejected_steps"]
         walls[n] = wall
         rows.append({"n": n, "wall_s": wall, "x_real_time": scenario.t_end / wall,
+                     "cpu_s": cpu, "x_real_time_cpu": scenario.t_end / cpu,
                      "steps": c["accepted_steps"], "rejected": c["rejected_steps"],
                      "us_per_step": 1e6 * wall / steps})
-        print(f"{n:>4} {wall:>10.4f} {scenario.t_end / wall:>12.1f} {c['accepted_steps']:>7} "
+        print(f"{n:>4} {wall:>10.4f} {scenario.t_end / wall:>12.1f} {cpu:>8.4f} "
+              f"{scenario.t_end / cpu:>8.1f} {c['accepted_steps']:>7} "
               f"{c['rejected_steps']:>9} {c['rhs_evaluations']:>7} "
               f"{c['jacobian_evaluations']:>6} {1e6 * wall / steps:>8.1f}")
     print(f"cost ratio n=32 / n=8: {walls[32] / walls[8]:.2f} (target <= 5)")

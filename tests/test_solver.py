@@ -299,3 +299,10 @@ def test_the_paper_scenario_takes_fewer_steps_than_ode23s_did(paper_run):
     step (the bound leaves room for changes of the physics)."""
     c = paper_run.counters
     assert c["accepted_steps"] + c["rejected_steps"] < 5500, c
+
+
+def test_a_run_reports_its_cpu_time_over_the_span_of_its_wall_time(paper_run):
+    """cpu_time_s (time.process_time over the integration) is what bench_core.py reports
+    beside the wall time: positive, and not above the wall time of this single-threaded run
+    (beyond the clocks' resolution)."""
+    assert 0.0 < paper_run.cpu_time_s <= paper_run.wall_time_s + 0.02

@@ -591,6 +591,9 @@ class SimulationResult:
     counters: dict[str, int]
     wall_time_s: float  # solver only (integration), without compilation / cache load
     startup_time_s: float = 0.0  # JIT compilation or cache load in this call (first call only)
+    #: the process's CPU time over the same span as wall_time_s (time.process_time): on a
+    #: machine shared with other jobs it does not count the time the process waited for a core
+    cpu_time_s: float = math.nan
     #: where the scenario's inputs lie outside the range of a law (interface envelope)
     warnings: list[str] = field(default_factory=list)
     #: the metrics' per-step trace of a run recorded at an output interval (None: ``times``
@@ -672,6 +675,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     output_table(rec_t[:0], rec_y[:0], rec_u[:0], setup.P, np.empty((0, len(output_names(1)))))
     startup = time.perf_counter() - startup0
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     p_lag = 0.0  # piston pressure at the start of each segment (actuator lag, MODEL.md 11b)
     step_t = np.empty(TRACE_CHUNK)
     step_y = np.empty((TRACE_CHUNK, layout.size))
@@ -726,6 +730,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
         if progress is not None:
             progress(t)
     wall = time.perf_counter() - wall0
+    cpu = time.process_time() - cpu0
     times = rec_t[:n_rec].copy()
     states = rec_y[:n_rec].copy()
     names = output_names(params.n_pairs)
@@ -734,7 +739,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     trace = MetricTrace.concatenate(trace_parts) if output_interval is not None else None
     return SimulationResult(params, copy.copy(scenario), times, states, out, names,
                             counters_dict(counters), wall, startup,
-                            warnings=scenario.envelope_warnings(), trace=trace)
+                            warnings=scenario.envelope_warnings(), trace=trace, cpu_time_s=cpu)
 
 
 #: steps per chunk of the metrics' trace of a run with an output interval
