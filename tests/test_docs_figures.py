@@ -118,3 +118,22 @@ def test_a_kept_fit_in_the_history_names_the_set_that_holds_it():
         "paper_reproduction_85C", "")
     default_variant = parameter_set_meta("paper_reproduction")["variant"]
     assert "(the fit of paper_reproduction" in texts[default_variant]
+
+
+def test_the_speed_verdict_reads_the_cpu_time_where_the_entry_has_it(tmp_path):
+    """bench_core.py records the CPU time beside the wall time: the 100x target (a quiet
+    machine) is judged on it and the verdict says so; an entry without it is judged on the
+    wall time, as before."""
+    import json
+
+    (tmp_path / "docs").mkdir()
+    row = {"n": 8, "x_real_time": 55.0, "x_real_time_cpu": 109.0, "steps": 1,
+           "us_per_step": 1.0}
+    path = tmp_path / "docs" / "measurements.json"
+    path.write_text(json.dumps({"bench_core": {"rows": [row]}}), encoding="utf-8")
+    verdict = docs_figures.FIGURES["bench_core_target_verdict"](tmp_path)
+    assert verdict.startswith("Meets the 100x target by CPU time (109x")
+    del row["x_real_time_cpu"]
+    path.write_text(json.dumps({"bench_core": {"rows": [row]}}), encoding="utf-8")
+    assert docs_figures.FIGURES["bench_core_target_verdict"](tmp_path) == \
+        "**Below the 100x target.**"

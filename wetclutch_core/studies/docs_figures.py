@@ -243,10 +243,18 @@ def _bench(root: Path) -> dict:
 
 def _bench_table(root: Path) -> str:
     """docs/DESIGN.md's speed table (``bench/bench_core.py --json docs/measurements.json``)."""
+    entries = _bench(root)["rows"]
+    if all("cpu_s" in r for r in entries):  # the CPU time of the same runs (bench_core.py)
+        rows = ["", "| n | wall time for 4 s simulated | x real time | CPU time | x real time "
+                "(CPU) | steps (rejected) | us/step |", "|" + " --- |" * 7]
+        rows += [f"| {r['n']} | {r['wall_s']:.4f} s | {r['x_real_time']:.0f} | "
+                 f"{r['cpu_s']:.4f} s | {r['x_real_time_cpu']:.0f} | {r['steps']} "
+                 f"({r['rejected']}) | {r['us_per_step']:.1f} |" for r in entries]
+        return "\n".join(rows) + "\n"
     rows = ["", "| n | wall time for 4 s simulated | x real time | steps (rejected) | us/step |",
             "| --- | --- | --- | --- | --- |"]
     rows += [f"| {r['n']} | {r['wall_s']:.4f} s | {r['x_real_time']:.0f} | {r['steps']} "
-             f"({r['rejected']}) | {r['us_per_step']:.1f} |" for r in _bench(root)["rows"]]
+             f"({r['rejected']}) | {r['us_per_step']:.1f} |" for r in entries]
     return "\n".join(rows) + "\n"
 
 
