@@ -150,9 +150,12 @@ def untested_platform(member: str) -> bool:
 
 
 def rewrite_zip(archive: Path, members: dict[str, bytes],
-                drop: Callable[[str], bool] = lambda member: False) -> None:
-    """Replace (or add) the given members of a zip file and leave out those ``drop`` selects:
-    write a copy, then rename it."""
+                drop: Callable[[str], bool] = lambda member: False,
+                tree: tuple[Path, str] | None = None) -> None:
+    """Replace (or add) the given members of a zip file, leave out those ``drop`` selects and,
+    with ``tree = (folder, prefix)``, add every file under ``folder`` below ``prefix`` (its
+    mode kept: shared objects stay executable): write a copy, then rename it, so that the
+    archive is never half-written."""
     tmp = archive.with_suffix(archive.suffix + ".tmp")
     with zipfile.ZipFile(archive) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
         for info in src.infolist():
@@ -163,6 +166,11 @@ def rewrite_zip(archive: Path, members: dict[str, bytes],
             entry.compress_type = zipfile.ZIP_DEFLATED
             entry.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
             dst.writestr(entry, data)
+        if tree is not None:
+            folder, prefix = tree
+            for path in sorted(folder.rglob("*")):
+                if path.is_file():
+                    dst.write(path, f"{prefix}/{path.relative_to(folder).as_posix()}")
     tmp.replace(archive)
 
 

@@ -202,7 +202,37 @@ def _loads(library: Path) -> bool:
     return done.returncode == 0 or "not page-aligned" not in done.stderr
 
 
-def _copy_module(source: Path, target: Path, report: RuntimeReport, part: str,
+@dataclass(frozen=True)
+class RuntimeLayout:
+    """Where a file of the build's Python goes in the runtime: ``site`` (the build's
+    site-packages, None without one) maps to ``site_target``, ``stdlib`` to
+    ``stdlib_target``."""
+
+    site: Path | None
+    stdlib: Path
+    site_target: Path
+    stdlib_target: Path
+
+    def place(self, source: Path, outside: tuple[Path, str] | None = None
+              ) -> tuple[Path, str] | None:
+        """(target, the report's part) of the resolved file ``source``: below site-packages
+        (part ``site-packages/TOP``; None for a package of :data:`NOT_SHIPPED`), below the
+        standard library (part ``lib-dynload`` for a shared object, else ``stdlib``), or
+        ``outside`` for any other file (None: not a runtime file)."""
+        if self.site is not None and source.is_relative_to(self.site):
+            relative = source.relative_to(self.site)
+            top = relative.parts[0]
+            if top.startswith(NOT_SHIPPED):
+                return None
+            return self.site_target / relative, f"site-packages/{top}"
+        if source.is_relative_to(self.stdlib):
+            shared = source.suffix == ".so" or ".so." in source.name
+            return (self.stdlib_target / source.relative_to(self.stdlib),
+                    "lib-dynload" if shared else "stdlib")
+        return outside
+
+
+def _copy_module(source: Path, target: Path, part: str, report: RuntimeReport,
                  prefix: Path) -> None:
     """A Python source file and its unchecked-hash pyc (or an extension module, stripped);
     the pyc names its source relative to ``prefix`` (the import system puts the real path)."""
@@ -256,6 +286,7 @@ def assemble_runtime(resources: Path, traces: list[dict[str, list[str]]],
     modules = [m for m in modules if not Path(m).name.startswith(NEVER_EXTENSIONS)]
     shipped: set[Path] = set()
     site = roots.get("site-packages")
+    layout = RuntimeLayout(site, stdlib, site_target, stdlib_target)
     for name in sorted(set(modules)):
         source = Path(name).resolve()
         # a venv inside the checkout (as CI's .ci-venv) keeps its site-packages: only the
@@ -264,17 +295,10 @@ def assemble_runtime(resources: Path, traces: list[dict[str, list[str]]],
         if not source.is_file() or (not in_site and any(source.is_relative_to(s)
                                                         for s in skip)):
             continue
-        if site and source.is_relative_to(site):
-            top = source.relative_to(site).parts[0]
-            if top.startswith(NOT_SHIPPED):
-                continue
-            target, part = site_target / source.relative_to(site), f"site-packages/{top}"
-        elif source.is_relative_to(stdlib):
-            target = stdlib_target / source.relative_to(stdlib)
-            part = "lib-dynload" if source.suffix == ".so" else "stdlib"
-        else:
-            continue  # a module of the checkout or of the FMU's own resources
-        _copy_module(source, target, report, part, prefix)
+        placed = layout.place(source)
+        if placed is None:
+            continue  # a module of the checkout or of the FMU's own resources, or not shipped
+        _copy_module(source, *placed, report, prefix)
         shipped.add(source)
     # every shared object the trace loaded that is not a module: numpy.libs, libllvmlite.so,
     # and their non-C-library dependencies (ldd), into their package or into lib/
@@ -286,18 +310,11 @@ def assemble_runtime(resources: Path, traces: list[dict[str, list[str]]],
     for source in sorted(needed):
         if source in shipped or not source.is_file():
             continue
-        site = roots.get("site-packages")
-        if source == lib_python:
-            target, part = lib / source.name, "libpython"
-        elif site and source.is_relative_to(site):
-            top = source.relative_to(site).parts[0]
-            if top.startswith(NOT_SHIPPED):
-                continue
-            target, part = site_target / source.relative_to(site), f"site-packages/{top}"
-        elif source.is_relative_to(stdlib):
-            target, part = stdlib_target / source.relative_to(stdlib), "lib-dynload"
-        else:
-            target, part = lib / source.name, "shared libraries"
+        placed = ((lib / source.name, "libpython") if source == lib_python else
+                  layout.place(source, outside=(lib / source.name, "shared libraries")))
+        if placed is None:
+            continue
+        target, part = placed
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(source, target)
         _strip(target)
@@ -377,29 +394,6 @@ def describe(report: RuntimeReport) -> str:
     return f"{total / 1e6:.1f} MB in {report.files} files ({parts})"
 
 
-def _add_tree(archive: Path, folder: Path, arc_prefix: str,
-              members: dict[str, bytes]) -> None:
-    """Rewrite ``archive`` with every file under ``folder`` added below ``arc_prefix`` (mode
-    kept: shared objects executable) and ``members`` replaced or added: a copy, then renamed."""
-    import time
-    import zipfile
-
-    tmp = archive.with_suffix(archive.suffix + ".tmp")
-    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
-        for info in src.infolist():
-            if info.filename not in members:
-                dst.writestr(info, src.read(info))
-        for name, data in members.items():
-            entry = zipfile.ZipInfo(name, date_time=time.localtime()[:6])
-            entry.compress_type = zipfile.ZIP_DEFLATED
-            entry.external_attr = (0o755 if name.endswith(".so") else 0o644) << 16
-            dst.writestr(entry, data)
-        for path in sorted(folder.rglob("*")):
-            if path.is_file():
-                dst.write(path, f"{arc_prefix}/{path.relative_to(folder).as_posix()}")
-    tmp.replace(archive)
-
-
 #: Runtimes assembled in this process, by their trace: (folder, report).
 _ASSEMBLED: dict[str, Runtime] = {}
 _ROOT: list[str] = []
@@ -459,9 +453,10 @@ def prepare_runtime(fmu: Path, slave_module: str, slave_class: str, binary_note:
 def add_runtime(fmu: Path, runtime: Runtime, members: dict[str, bytes]) -> None:
     """Put ``runtime`` into ``fmu`` (``resources/python``, the boot module, the environment
     record) and replace ``members`` (the completed modelDescription.xml), in one rewrite."""
-    from fmu_binary import ENVIRONMENT_FILE
+    from fmu_binary import ENVIRONMENT_FILE, rewrite_zip
 
     boot_source = Path(__file__).resolve().parent / f"{BOOT_MODULE}.py"
     members = {**members, f"resources/{ENVIRONMENT_FILE}": runtime.record.encode(),
                f"resources/{boot_source.name}": boot_source.read_bytes()}
-    _add_tree(fmu, runtime.folder / RUNTIME_FOLDER, f"resources/{RUNTIME_FOLDER}", members)
+    rewrite_zip(fmu, members,
+                tree=(runtime.folder / RUNTIME_FOLDER, f"resources/{RUNTIME_FOLDER}"))
