@@ -17,7 +17,11 @@ The table prints the largest change of each metric against its printed resolutio
 run, so that a band's cost is seen as well.  A metric is converged when no change exceeds its
 resolution.
 
-    python bench/bench_convergence.py [--params NAME] [--full]
+    python bench/bench_convergence.py [--params NAME] [--full] [--json docs/measurements.json]
+
+``--json FILE`` also writes the summary (the variations, the points, each metric's resolution
+and largest change, the verdict) into FILE's ``bench_convergence`` entry: README.md's
+convergence bullet is rendered from it (``python -m wetclutch_core.commands.docs_figures``).
 """
 
 from __future__ import annotations
@@ -74,6 +78,8 @@ def main() -> int:
     parser.add_argument("--params", default=None, help="parameter set (default: the default)")
     parser.add_argument("--full", action="store_true",
                         help="also 888 / 1688 rpm and 1.3 MPa (Tables 2-3)")
+    parser.add_argument("--json", metavar="FILE",
+                        help="also the summary into FILE's bench_convergence entry")
     args = parser.parse_args()
     params = load_parameters(args.params)
     base_oil = float(kelvin_to_celsius(params.T_oil_nominal))
@@ -88,8 +94,10 @@ def main() -> int:
     print(header + " |")
     print("|---" * (4 + len(METRICS)) + "|")
     t0 = time.perf_counter()
+    references = []
     for rpm, p, oil in points:
         ref, steps, wall = metrics_at(params, rpm, p, oil)
+        references.append({name: getattr(ref, name) for name, _ in METRICS})
         label = f"{rpm:.0f} rpm {p:g} MPa {oil:g} degC"
         print(f"| {label} | reference | {steps} | {wall:.3f} | " + " | ".join(
             f"{getattr(ref, m):.5g}" for m, _ in METRICS) + " |", flush=True)
@@ -115,8 +123,23 @@ def main() -> int:
         ok = d <= res
         converged &= ok
         print(f"| {lab} | {res:.3g} | {d:.1e} | {where or '-'} | {'yes' if ok else 'NO'} |")
-    print(f"\n{len(points) * (1 + len(variations(params)))} runs in "
-          f"{time.perf_counter() - t0:.0f} s; converged: {'yes' if converged else 'NO'}")
+    runs, seconds = len(points) * (1 + len(variations(params))), time.perf_counter() - t0
+    print(f"\n{runs} runs in {seconds:.0f} s; converged: {'yes' if converged else 'NO'}")
+    if args.json:
+        from wetclutch_core.studies.docs_figures import record_measurement
+
+        path = record_measurement("bench_convergence", {
+            "parameter_set": params_name(args.params), "converged": converged,
+            "variations": [label for label, _ in variations(params)],
+            "points": [{"rpm": rpm, "pressure_mpa": p, "oil_temperature_c": oil,
+                        "reference": reference}
+                       for (rpm, p, oil), reference in zip(points, references, strict=True)],
+            "metrics": [{"metric": name, "label": lab, "resolution": worst[name][3],
+                         "relative_resolution": RELATIVE_RESOLUTION.get(name),
+                         "largest_change": worst[name][1], "where": worst[name][2]}
+                        for name, lab in METRICS],
+            "runs": runs, "wall_s": seconds}, args.json)
+        print(f"figures -> {path}")
     return 0 if converged else 1
 
 

@@ -13,8 +13,6 @@ wetclutch_core.commands.docs_figures``).
 from __future__ import annotations
 
 import argparse
-import datetime
-import json
 import os
 import statistics
 import subprocess
@@ -96,18 +94,14 @@ def main() -> None:
             print(f"cold process compiling from scratch (empty NUMBA_CACHE_DIR): "
                   f"{compile_s:.2f} s (once per install)")
     if args.json:
-        from wetclutch_core.io import write_text_atomic
         from wetclutch_core.parameters import default_parameter_set_name
+        from wetclutch_core.studies.docs_figures import record_measurement
 
-        path = Path(args.json)
-        data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
-        data["bench_core"] = {
-            "date": datetime.date.today().isoformat(), "repeat": args.repeat,
-            "parameter_set": default_parameter_set_name(), "oil_temperature_c": oil_c,
-            "load_average": os.getloadavg()[0], "rows": rows,
+        path = record_measurement("bench_core", {
+            "repeat": args.repeat, "parameter_set": default_parameter_set_name(),
+            "oil_temperature_c": oil_c, "rows": rows,
             "ratio_32_8": walls[32] / walls[8], "ratio_32_unscaled_8": wall / walls[8],
-            "cold_process_s": cold, "compile_process_s": compile_s}
-        write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
+            "cold_process_s": cold, "compile_process_s": compile_s}, Path(args.json))
         print(f"figures -> {path}")
 
 

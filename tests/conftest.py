@@ -89,3 +89,26 @@ def cosim_dist(tmp_path_factory):
                                               report=lambda _: None)
     assert problems == []
     return {a.name: a for a in artefacts}
+
+
+@pytest.fixture(scope="session")
+def reproduced(tmp_path_factory):
+    """``wetclutch reproduce`` on the reduced grid (2 points a sweep, figures, the report), run
+    from a folder outside the checkout (issue 29 item 21: section 9 must still find the shipped
+    study); (out folder, results.csv rows, report path).  Shared by tests/test_reproduce.py
+    and tests/test_issue29.py: one run, not two."""
+    import csv
+
+    from wetclutch_core.cli import main
+
+    cwd = tmp_path_factory.mktemp("elsewhere")
+    out = tmp_path_factory.mktemp("reproduce")
+    report = out / "VALIDATION.md"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(cwd)  # not the checkout: no docs/discrimination here
+        status = main(["reproduce", "--out", str(out), "--points-per-sweep", "2",
+                       "--no-progress", "--report", str(report)])
+    assert status == 0
+    with open(out / "results.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    return out, rows, report

@@ -677,12 +677,10 @@ def test_item_20_the_readmes_library_path_line_makes_ecospy_importable(tmp_path)
 
 # -- 21: reproduce from another folder renders the project's discrimination study -------------
 @pytest.mark.slow
-def test_item_21_reproduce_outside_the_checkout_renders_section_9(tmp_path, monkeypatch,
-                                                                  capsys):
-    monkeypatch.chdir(tmp_path)  # not the checkout: no docs/discrimination here
-    assert main(["reproduce", "--out", "r", "--report", "r/VALIDATION.md",
-                 "--points-per-sweep", "2", "--no-progress", "--no-figures"]) in (0, 1)
-    text = (tmp_path / "r" / "VALIDATION.md").read_text()
+def test_item_21_reproduce_outside_the_checkout_renders_section_9(reproduced):
+    """The session's reduced reproduction (tests/conftest.py) runs from a folder outside the
+    checkout: its report's section 9 still holds the shipped study."""
+    text = reproduced[2].read_text(encoding="utf-8")
     section = text[text.index("## 9. Model discrimination"):]
     assert "No study data found" not in section
     assert "viscous_lines" in section  # a variant of the shipped study

@@ -3,7 +3,9 @@
 Every ``wetclutch ...`` line of the README's bash blocks is one test, run with the README's
 own flags (the default ``--t-end`` where it gives none) in a fresh temporary folder, through
 the installed console script's module.  A command that reads a file another README command
-writes (``plot run.csv``, ``sweep ... --resume``) first runs that command in the same folder;
+writes (``plot run.csv``, ``sweep ... --resume``) first runs that command in the same folder
+(or, where an earlier test of the session ran it as written, starts from a copy of what it
+wrote: the 400-point sweep and the 200-evaluation optimisation run once, not twice);
 ``cosim`` finds the ``dist/`` that ``python build_fmu.py`` builds (the session's build).
 Lines that are templates (``sweep ... --scheduler tcp://HOST:8786``) are named and skipped
 with the reason; ``COMMAND --help`` runs for every command.  They are slow (the paper's
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -88,8 +91,27 @@ def test_a_readme_example_runs_as_written(index, tmp_path, request):
         (tmp_path / "dist").mkdir()
         for name, path in request.getfixturevalue("cosim_dist").items():
             shutil.copy(path, tmp_path / "dist" / name)
-    for argv in _expanded(command, index):
-        done = subprocess.run([sys.executable, "-m", "wetclutch_core.cli", *argv[1:]],
-                              cwd=tmp_path, capture_output=True, text=True, timeout=900)
-        assert done.returncode == 0, (argv, done.stdout[-2000:], done.stderr[-3000:])
-        assert "Traceback" not in done.stderr, (argv, done.stderr[-3000:])
+    *needed, argv = _expanded(command, index)
+    for earlier in needed:
+        if tuple(earlier) in _DONE:  # an earlier test ran it as written: its files, not a rerun
+            shutil.copytree(_DONE[tuple(earlier)], tmp_path, dirs_exist_ok=True, symlinks=True)
+        else:
+            _run(earlier, tmp_path)
+    _run(argv, tmp_path)
+
+
+#: README lines (argv) that ran to exit 0 in this session -> the folder holding what they wrote
+_DONE: dict[tuple[str, ...], Path] = {}
+
+
+def _run(argv: list[str], folder: Path) -> None:
+    """Run one README line in ``folder``; it must exit 0 without a traceback.  A line that
+    writes files (``--out``) is remembered in :data:`_DONE` for the lines that read them."""
+    done = subprocess.run([sys.executable, "-m", "wetclutch_core.cli", *argv[1:]],
+                          cwd=folder, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, (argv, done.stdout[-2000:], done.stderr[-3000:])
+    assert "Traceback" not in done.stderr, (argv, done.stderr[-3000:])
+    if "--out" in argv:
+        kept = folder.parent / f"{folder.name}_as_written"
+        shutil.copytree(folder, kept, symlinks=True, dirs_exist_ok=True)
+        _DONE[tuple(argv)] = kept

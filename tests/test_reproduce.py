@@ -1,6 +1,5 @@
 """`wetclutch reproduce` on a reduced grid: files, columns, and the paper's trends (MODEL.md 10)."""
 
-import csv
 import math
 
 import pytest
@@ -8,18 +7,6 @@ import pytest
 from wetclutch_core.cli import main
 from wetclutch_core.studies.paper_targets import DISENGAGEMENT_SPREAD_TOLERANCE
 from wetclutch_core.studies.reproduce import RESULT_COLUMNS, study_points
-
-
-@pytest.fixture(scope="session")
-def reproduced(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
-    report = out / "VALIDATION.md"
-    status = main(["reproduce", "--out", str(out), "--points-per-sweep", "2", "--no-progress",
-                   "--report", str(report)])
-    assert status == 0
-    with open(out / "results.csv", newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
-    return out, rows, report
 
 
 def _values(rows, sweep, column):

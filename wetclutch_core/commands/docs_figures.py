@@ -1,8 +1,10 @@
-"""``python -m wetclutch_core.commands.docs_figures [--check] [measure-wheel WHEEL]``: re-render
+"""``python -m wetclutch_core.commands.docs_figures [--check] [measure-wheel WHEEL |
+measure-fmus DIST]``: re-render
 the figures of README.md and docs/*.md from their result files
 (:mod:`wetclutch_core.studies.docs_figures`), or, with ``--check``, name those that differ (exit
 1); ``measure-wheel`` first counts the numba cache a built wheel ships into
-docs/measurements.json.  Exit status 2 when a source is missing."""
+docs/measurements.json, ``measure-fmus DIST`` the sizes and parts of the self-contained FMUs
+of DIST.  Exit status 2 when a source is missing."""
 
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from pathlib import Path
 from wetclutch_core.studies.docs_figures import (
     MEASUREMENTS,
     FigureError,
+    measure_fmus,
     measure_wheel,
     render_pages,
 )
@@ -30,11 +33,19 @@ def main(argv: list[str] | None = None) -> int:
     wheel = sub.add_parser("measure-wheel", help="count the numba cache a built wheel ships "
                                                  "(pip wheel --no-deps -w DIR .)")
     wheel.add_argument("wheel", type=Path)
+    fmus = sub.add_parser("measure-fmus", help="the sizes and parts of the self-contained FMUs "
+                                               "of DIST (wetclutch build-fmu --out DIST)")
+    fmus.add_argument("dist", type=Path)
     args = parser.parse_args(argv)
     try:
         if args.command == "measure-wheel":
             entry = measure_wheel(args.wheel)
             print(f"{MEASUREMENTS}: {entry['files']} cache files, {entry['bytes']} bytes")
+            args.check = False
+        elif args.command == "measure-fmus":
+            sizes = measure_fmus(args.dist)
+            print(f"{MEASUREMENTS}: " + ", ".join(
+                f"{name} {e['bytes'] / 1e6:.1f} MB" for name, e in sizes.items()))
             args.check = False
         report = render_pages(check=args.check)
     except (FigureError, OSError, zipfile.BadZipFile) as exc:

@@ -42,7 +42,7 @@ PAGES = ("README.md", "docs/DESIGN.md", "docs/FMU.md", "docs/SWEEPS.md", "docs/M
          "docs/HISTORY.md")
 RESULTS_CSV = Path("docs/figures/results.csv")
 MEASUREMENTS = Path("docs/measurements.json")
-FIGURE = re.compile(r"<!-- fig ([A-Za-z0-9_.-]+) -->(.*?)<!-- /fig -->", re.DOTALL)
+FIGURE = re.compile(r"<!-- fig ([A-Za-z0-9_.:+/ -]+?) -->(.*?)<!-- /fig -->", re.DOTALL)
 
 
 class FigureError(ValueError):
@@ -232,6 +232,35 @@ def _max_rtol(_root: Path) -> str:
     return f"{MAX_RTOL:g}"
 
 
+def _fmu_sizes(root: Path) -> dict:
+    return _measurement(root, "fmu_sizes")["artefacts"]
+
+
+def _fmu_size(name: str) -> Callable[[Path], str]:
+    return lambda root: f"{_fmu_sizes(root)[name]['bytes'] / 1e6:.1f}"
+
+
+def _fmu_files(root: Path) -> str:
+    return str(_fmu_sizes(root)["wetclutch.fmu"]["files"])
+
+
+def _fmu_parts_table(root: Path) -> str:
+    """docs/FMU.md's table of the clutch FMU's parts, largest first."""
+    parts = _fmu_sizes(root)["wetclutch.fmu"]["parts"]
+    names = dict(FMU_PARTS)
+    rows = ["", "| part | unpacked MB | in the FMU (deflated) MB |", "|---|---|---|"]
+    for key, (unpacked, deflated) in sorted(parts.items(), key=lambda kv: -kv[1][0]):
+        rows.append(f"| {names[key]} | {unpacked / 1e6:.1f} | {deflated / 1e6:.1f} |")
+    total = [sum(v[i] for v in parts.values()) for i in (0, 1)]
+    rows.append(f"| total | {total[0] / 1e6:.1f} | {total[1] / 1e6:.1f} |")
+    return "\n".join(rows) + "\n"
+
+
+def _llvm_share(root: Path) -> str:
+    parts = _fmu_sizes(root)["wetclutch.fmu"]["parts"]
+    return f"{100.0 * parts['llvmlite'][0] / sum(v[0] for v in parts.values()):.0f}"
+
+
 def _wheel_cache(root: Path) -> str:
     m = _measurement(root, "wheel_numba_cache")
     return f"{m['files']} files, {m['bytes'] / 1e6:.1f} MB"
@@ -285,6 +314,172 @@ def _cosim_rounds(root: Path) -> str:
     return f"{len(ratios)} rounds, {min(ratios):.1f}-{max(ratios):.1f}"
 
 
+def _convergence(root: Path) -> dict:
+    return _measurement(root, "bench_convergence")
+
+
+def _convergence_verdict(root: Path) -> str:
+    """Whether ``bench/bench_convergence.py`` found every metric within its printed
+    resolution under every variation."""
+    return ("moves no metric by more than its printed resolution" if _convergence(root)
+            ["converged"] else "**moves a metric by more than its printed resolution**")
+
+
+def _convergence_resolutions(root: Path) -> str:
+    """The printed resolutions the bench compared against (absolute ones in display units,
+    relative ones as a share)."""
+    shown: dict[str, str] = {}
+    names = {"engagement_time_s": "t_e", "disengagement_time_s": "t_d",
+             "gap_deviation_coefficient": "U_gd"}
+    relative = []
+    for m in _convergence(root)["metrics"]:
+        if m["relative_resolution"] is not None:
+            relative.append(m["relative_resolution"])
+        elif m["metric"] in names:
+            value = m["resolution"]
+            shown[names[m["metric"]]] = (f"{1e3 * value:g} ms" if m["metric"].endswith("_s")
+                                         else f"{value:g}")
+    text = ", ".join(f"{k} {v}" for k, v in shown.items())
+    if relative and len(set(relative)) == 1:
+        text += f", torques and energy {100.0 * relative[0]:g} %"
+    return text
+
+
+def _convergence_worst(root: Path) -> str:
+    """The largest change of any metric as a share of its resolution, and where."""
+    worst = max(_convergence(root)["metrics"],
+                key=lambda m: m["largest_change"] / m["resolution"])
+    label = worst["label"].split(" [")[0]
+    return (f"{worst['largest_change'] / worst['resolution']:.2f} of its resolution "
+            f"({label}, {worst['where']})")
+
+
+def _convergence_oils(root: Path) -> str:
+    """The oil temperatures the bench ran besides the default point's."""
+    points = _convergence(root)["points"]
+    base = points[0]["oil_temperature_c"]
+    return " / ".join(f"{p['oil_temperature_c']:g}" for p in points[1:]
+                      if p["oil_temperature_c"] != base)
+
+
+def _overshoot(what: str) -> Callable[[Path], str]:
+    """The lock-up overshoot at the default point (the bench's reference run): its height,
+    the held torque it rises from (peak - overshoot), its width."""
+    def figure(root: Path) -> str:
+        ref = _convergence(root)["points"][0]["reference"]
+        value = {"height": ref["lockup_overshoot_Nm"],
+                 "held": ref["peak_torque_Nm"] - ref["lockup_overshoot_Nm"],
+                 "width_ms": 1e3 * ref["lockup_overshoot_duration_s"]}[what]
+        return f"{value:.1f}" if what == "width_ms" else f"{value:.0f}"
+    return figure
+
+
+def _stick_step_cost(root: Path) -> str:
+    """The solver steps of the true stick (bench_core, n = 8) over the tanh's (history)."""
+    tanh = float(_history(root, "true_stick.tanh_speed.steps_8:g"))
+    return f"{_bench_row_8(root)['steps'] / tanh:.0f}"
+
+
+def _acceptance(name: str) -> float:
+    from wetclutch_core.cosim.compare import ACCEPTANCE
+
+    return ACCEPTANCE[name]
+
+
+def _record(root: Path, variant: str) -> dict:
+    """A fit's record, docs/discrimination/<variant>.json."""
+    path = root / "docs" / "discrimination" / f"{variant}.json"
+    if not path.is_file():
+        raise FigureError(f"{path.relative_to(root)} is missing (wetclutch discriminate "
+                          f"--variant {variant})")
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+#: what a ``rec.VARIANT.WHAT`` figure shows of the record's assessment
+RECORD_FIGURES: dict[str, Callable[[dict], str]] = {
+    "t2_te_pct": lambda a: " / ".join(_pct(r["errors"]["t_e"]) for r in
+                                      sorted(a["table2"], key=lambda r: r["rpm"])),
+    "t2_td_within_pct": lambda a: f"{100 * max(abs(r['errors']['t_d']) for r in a['table2']):.1f}",
+    "t2_u_gd_pairs_within": lambda a: format(max(abs(r["errors"]["U_gd_pairs"])
+                                                 for r in a["table2"]), ".3f"),
+    "t2_u_gd_pairs_range": lambda a: "-".join(
+        f"{f(abs(r['errors']['U_gd_pairs']) for r in a['table2']):.3f}" for f in (min, max)),
+    "t3_te_pct": lambda a: " / ".join(_pct(r["errors"]["t_e"]) for r in
+                                      sorted(a["table3"], key=lambda r: r["pressure_MPa"])),
+    "t3_td_within_pct": lambda a: f"{100 * max(abs(r['errors']['t_d']) for r in a['table3']):.1f}",
+    "speed_u_gd_change_pct": lambda a: _pct(a["trends"]["speed_U_gd_change"]),
+    "pressure_u_gd_change_pct": lambda a: _pct(a["trends"]["pressure_U_gd_change"]),
+    "targets": lambda a: f"{a['targets_met']} of {a['targets']}",
+}
+
+def _free(record: dict, name: str) -> float:
+    return next(f["value"] for f in record["free"] if f["name"] == name)
+
+
+def _at_bound(record: dict) -> list[str]:
+    """The free values of a fit that end within 1 % of their range (log range where the
+    search was logarithmic) of a bound."""
+    names = []
+    for f in record["free"]:
+        scale = math.log if f["log"] else (lambda x: x)
+        low, high, value = scale(f["lower"]), scale(f["upper"]), scale(f["value"])
+        if min(value - low, high - value) <= 0.01 * (high - low):
+            names.append(f["name"])
+    return names
+
+
+#: what a ``rec.VARIANT.fit.WHAT`` figure shows of the record's fit (its free values)
+FIT_FIGURES: dict[str, Callable[[dict], str]] = {
+    "free_count": lambda r: str(len(r["free"])),
+    "at_bound_count": lambda r: str(len(_at_bound(r))),
+    "at_bound_names": lambda r: ", ".join(_at_bound(r)),
+    "t_oil_c": lambda r: f"{_free(r, 'T_oil_nominal') - 273.15:.1f}",
+    "r_f_m": lambda r: f"{_free(r, 'R_f'):.3f}",
+    "members": lambda r: f"{r['fit']['maxiter']} x {r['fit']['popsize']}",
+    "seed": lambda r: str(r["fit"]["seed"]),
+}
+
+HISTORY = Path("docs/history.json")
+
+
+def _history(root: Path, spec: str) -> str:
+    """A figure of docs/history.json: ``PATH[:FORMAT[:JOIN]]`` (PATH dotted through the
+    file's objects; a list's items formatted each and joined by JOIN, default " / ")."""
+    path, _, rest = spec.partition(":")
+    form, _, join = rest.partition(":")
+    file = root / HISTORY
+    if not file.is_file():
+        raise FigureError(f"{HISTORY} is missing")
+    value = json.loads(file.read_text(encoding="utf-8"))
+    for part in path.split("."):
+        if not isinstance(value, dict) or part not in value:
+            raise FigureError(f"{HISTORY} has no {path!r}")
+        value = value[part]
+    if isinstance(value, dict):
+        value = value.get("value")
+    items = value if isinstance(value, list) else [value]
+    return (join or " / ").join(format(v, form) for v in items)
+
+
+def figure_text(key: str, root: Path = ROOT) -> str:
+    """The text of figure ``key``: one of :data:`FIGURES`, ``rec.VARIANT.WHAT`` (a fit's
+    record, :data:`RECORD_FIGURES`), ``rec.VARIANT.fit.WHAT`` (:data:`FIT_FIGURES`) or
+    ``history.PATH[:FORMAT[:JOIN]]`` (docs/history.json).
+    Raises :class:`FigureError` for an unknown key or a missing source."""
+    if key in FIGURES:
+        return FIGURES[key](root)
+    kind, _, rest = key.partition(".")
+    if kind == "history" and rest:
+        return _history(root, rest)
+    variant, _, what = rest.rpartition(".")
+    if kind == "rec" and variant.endswith(".fit") and what in FIT_FIGURES:
+        return FIT_FIGURES[what](_record(root, variant.removesuffix(".fit")))
+    if kind == "rec" and variant and what in RECORD_FIGURES:
+        return RECORD_FIGURES[what](_record(root, variant)["assessment"])
+    raise FigureError(f"unknown figure {key!r}: known are {', '.join(FIGURES)}, "
+                      f"rec.VARIANT.({'|'.join(RECORD_FIGURES)}) and history.PATH[:FORMAT]")
+
+
 #: key -> the function that makes the figure's text from its source (the checkout's root)
 FIGURES: dict[str, Callable[[Path], str]] = {
     "u_gd_excess": _u_gd_excess,
@@ -326,6 +521,25 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "bench_core_target_verdict": _bench_verdict,
     "cosim_ratio": lambda root: f"{_cosim_speed(root)['ratio']:.2f}",
     "cosim_rounds": _cosim_rounds,
+    "convergence_verdict": _convergence_verdict,
+    "convergence_resolutions": _convergence_resolutions,
+    "convergence_worst": _convergence_worst,
+    "convergence_oils_c": _convergence_oils,
+    "convergence_date": lambda root: _convergence(root)["date"],
+    "convergence_load": lambda root: f"{_convergence(root)['load_average']:.1f}",
+    "stick_step_cost": _stick_step_cost,
+    "fmu_size_clutch_mb": _fmu_size("wetclutch.fmu"),
+    "fmu_size_drivetrain_mb": _fmu_size("drivetrain_inertia.fmu"),
+    "fmu_size_profile_mb": _fmu_size("pressure_profile.fmu"),
+    "fmu_size_ssp_mb": _fmu_size("WetClutchDrivetrain.ssp"),
+    "fmu_files_clutch": _fmu_files,
+    "fmu_parts_table": _fmu_parts_table,
+    "fmu_llvm_share_pct": _llvm_share,
+    "fmu_sizes_date": lambda root: _measurement(root, "fmu_sizes")["date"],
+    "cosim_energy_tolerance_pct": lambda _root: f"{100.0 * _acceptance('energy_account'):g}",
+    "overshoot_nm": _overshoot("height"),
+    "overshoot_held_nm": _overshoot("held"),
+    "overshoot_width_ms": _overshoot("width_ms"),
 }
 
 
@@ -341,10 +555,8 @@ def render(text: str, root: Path = ROOT, cache: dict[str, str] | None = None
 
     def replace(match: re.Match) -> str:
         key, old = match.group(1), match.group(2)
-        if key not in FIGURES:
-            raise FigureError(f"unknown figure {key!r}: known are {', '.join(FIGURES)}")
         if key not in cache:
-            cache[key] = FIGURES[key](root)
+            cache[key] = figure_text(key, root)
         if cache[key] != old:
             changed.append(f"{key}: {old!r} -> {cache[key]!r}")
         return f"<!-- fig {key} -->{cache[key]}<!-- /fig -->"
@@ -371,17 +583,121 @@ def render_pages(root: Path = ROOT, check: bool = False) -> dict[str, list[str]]
     return report
 
 
+def record_measurement(key: str, entry: dict, path: Path | None = None) -> Path:
+    """Write ``entry`` as the ``key`` entry of docs/measurements.json (or ``path``), keeping
+    the other entries, atomically; the entry gains the date and the load average it was
+    measured at (the machine is shared: the figures are noisy).  Returns the file."""
+    import datetime
+    import os
+
+    from wetclutch_core.io import write_text_atomic
+
+    path = ROOT / MEASUREMENTS if path is None else Path(path)
+    data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    data[key] = {"date": datetime.date.today().isoformat(),
+                 "load_average": os.getloadavg()[0], **entry}
+    write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
+    return path
+
+
+#: the parts of a self-contained FMU (docs/FMU.md's size table): (key, what it is, the test of
+#: a member's path below ``resources/python/``); the first part whose test holds takes a member
+FMU_PARTS: tuple[tuple[str, str], ...] = (
+    ("llvmlite", "llvmlite (`libllvmlite.so`: LLVM, which numba needs to load its compiled "
+                 "code)"),
+    ("numpy.libs", "numpy.libs (OpenBLAS, libgfortran: numpy's core module links them)"),
+    ("numpy", "numpy (the imported modules; most of it its extension modules)"),
+    ("numba", "numba (the imported modules)"),
+    ("stdlib", "standard library (the imported modules, source and byte code)"),
+    ("libpython", "libpython (stripped)"),
+    ("core", "the bundled core with numba's compiled cache"),
+    ("lib", "`lib/`: the shared libraries the C library does not provide"),
+    ("lib-dynload", "lib-dynload (the imported extension modules)"),
+    ("fmu", "the FMU layer (slave modules, pythonfmu, binary, modelDescription)"),
+)
+
+
+def fmu_part(member: str) -> str:
+    """The :data:`FMU_PARTS` key of one member of a self-contained FMU."""
+    parts = member.split("/")
+    if member.startswith("resources/wetclutch_core_bundle/"):
+        return "core"
+    if not member.startswith("resources/python/lib/"):
+        return "fmu"
+    if len(parts) == 4:  # resources/python/lib/NAME: a shared library
+        return "libpython" if parts[3].startswith("libpython") else (
+            "fmu" if parts[3] == "wetclutch.so" else "lib")
+    if len(parts) > 5 and parts[4] == "site-packages":
+        return parts[5] if parts[5] in ("llvmlite", "numpy.libs", "numpy", "numba") else "fmu"
+    return "lib-dynload" if len(parts) > 4 and parts[4] == "lib-dynload" else "stdlib"
+
+
+def measure_fmus(dist: Path, root: Path = ROOT) -> dict:
+    """Sizes and member counts of the FMUs and the .ssp in ``dist`` (a ``wetclutch build-fmu
+    --out DIST``), and the clutch FMU's parts (:data:`FMU_PARTS`, unpacked and deflated bytes),
+    into docs/measurements.json's ``fmu_sizes``."""
+    artefacts = {}
+    for path in sorted(Path(dist).glob("*.fmu")) + sorted(Path(dist).glob("*.ssp")):
+        with zipfile.ZipFile(path) as archive:
+            infos = [i for i in archive.infolist() if not i.is_dir()]
+        entry = {"bytes": path.stat().st_size, "files": len(infos)}
+        if path.name == "wetclutch.fmu":
+            parts = {key: [0, 0] for key, _ in FMU_PARTS}
+            for info in infos:
+                sizes = parts[fmu_part(info.filename)]
+                sizes[0] += info.file_size
+                sizes[1] += info.compress_size
+            entry["parts"] = parts
+        artefacts[path.name] = entry
+    if "wetclutch.fmu" not in artefacts:
+        raise FigureError(f"{dist} holds no wetclutch.fmu (wetclutch build-fmu --out {dist})")
+    record_measurement("fmu_sizes", {"artefacts": artefacts}, root / MEASUREMENTS)
+    return artefacts
+
+
 def measure_wheel(wheel: Path, root: Path = ROOT) -> dict:
     """Count the numba cache files a wheel ships (its ``__pycache__/*.nbi, *.nbc``) into
     docs/measurements.json."""
-    from wetclutch_core.io import write_text_atomic
-
     with zipfile.ZipFile(wheel) as archive:
         cache = [i for i in archive.infolist() if i.filename.endswith((".nbi", ".nbc"))]
     entry = {"files": len(cache), "bytes": sum(i.file_size for i in cache),
              "wheel": Path(wheel).name}
-    path = root / MEASUREMENTS
-    data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
-    data["wheel_numba_cache"] = entry
-    write_text_atomic(path, json.dumps(data, indent=1, sort_keys=True) + "\n")
+    record_measurement("wheel_numba_cache", entry, root / MEASUREMENTS)
     return entry
+
+
+# ---------------------------------------------------------------------------------------------
+# the audit: measured figures written by hand
+# ---------------------------------------------------------------------------------------------
+_NUMBER = r"[-+~]?\d+(?:[.,]\d+)*(?:e[-+]?\d+)?"
+_UNIT = (r"(?:s|ms|us|min|h|MB|kB|GB|KB|MiB|GiB|%|x|files|steps|runs|rounds|N m|kJ|J|W|um/s|K"
+         r"|degC|rpm|MPa)(?![\w/])")
+#: a measured figure: a number (or a list or range of them) with a unit of time, size, share,
+#: ratio, count, energy, torque or state, or a decimal of three or more digits
+MEASURED = re.compile(
+    rf"(?<![\w.\-/]){_NUMBER}(?:\s*(?:-|/|to|\.\.|and|or|vs|,)\s*{_NUMBER})*\s*{_UNIT}"
+    rf"|(?<![\w.\-/])[-+]?\d*\.\d{{3,}}(?![\w.])")
+
+
+def prose(text: str) -> str:
+    """``text`` with what is not prose blanked (line numbers kept): rendered figures, fenced
+    code blocks, inline code, link targets and HTML comments."""
+    text = FIGURE.sub("FIG", text)
+    text = re.sub(r"```.*?```", lambda m: "\n" * m.group(0).count("\n"), text, flags=re.S)
+    text = re.sub(r"<!--.*?-->", lambda m: "\n" * m.group(0).count("\n"), text, flags=re.S)
+    text = re.sub(r"`[^`\n]*`", "CODE", text)
+    return re.sub(r"\]\([^)\s]*\)", "]", text)
+
+
+def unrendered_figures(text: str, allowed: list[str] = ()) -> list[tuple[int, str, str]]:
+    """(line number, figure, line) of every measured figure (:data:`MEASURED`) of ``text``'s
+    prose (:func:`prose`) that is not inside a fig marker and whose line matches none of the
+    ``allowed`` patterns (constants: the paper's tables, the scenario, contracts, inputs)."""
+    found = []
+    for number, line in enumerate(prose(text).splitlines(), 1):
+        for match in MEASURED.finditer(line):
+            start = max(0, match.start() - 60)
+            context = line[start:match.end() + 60]
+            if not any(re.search(pattern, context) for pattern in allowed):
+                found.append((number, match.group(0).strip(), line.strip()))
+    return found
