@@ -9,6 +9,7 @@ ratio can be told apart from a busy machine.
 
     python bench/bench_sweep.py                # local processes, 1 vs 2 workers
     python bench/bench_sweep.py --dask         # also a Dask LocalCluster with 2 workers
+    python bench/bench_sweep.py --json docs/measurements.json  # also into docs (SWEEPS.md)
 """
 
 from __future__ import annotations
@@ -56,10 +57,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--t-end", type=float, default=4.0)
     parser.add_argument("--dask", action="store_true", help="also a Dask LocalCluster")
+    parser.add_argument("--json", metavar="FILE", help="also into FILE's bench_sweep entry")
     args = parser.parse_args()
     points = sixteen_points()
+    load_before = os.getloadavg()[0]
     print(f"bench_sweep: {len(points)} points, t_end {args.t_end:g} s, {os.cpu_count()} cores, "
-          f"load average {os.getloadavg()[0]:.2f} (before)")
+          f"load average {load_before:.2f} (before)")
     configurations = {
         "in this process": {"workers": 0, "t_end": args.t_end},
         "local processes, 1 worker": {"workers": 1, "t_end": args.t_end},
@@ -84,6 +87,14 @@ def main() -> None:
     ratio = one / best["local processes, 2 workers"]["compute_s"]
     print(f"speed-up 2 workers / 1 worker: {ratio:.2f}x (target >= 1.7x)   "
           f"load average {os.getloadavg()[0]:.2f} (after)")
+    if args.json:
+        from wetclutch_core.studies.docs_figures import record_measurement
+
+        path = record_measurement("bench_sweep", {
+            "points": len(points), "t_end_s": args.t_end, "repeats": args.repeats,
+            "cores": os.cpu_count(), "load_average_before": load_before,
+            "speedup_2_over_1": ratio, "configurations": best}, args.json)
+        print(f"figures -> {path}")
 
 
 if __name__ == "__main__":

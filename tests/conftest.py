@@ -29,6 +29,18 @@ SLOW_TESTS = frozenset({
 })
 
 
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_auto_num_workers(config) -> int:
+    """``-n auto`` (pyproject.toml's addopts): two workers at most, fewer on a one-core
+    machine.  Each worker builds the session fixtures its files need (the environment-bound
+    FMUs once per worker), so more workers would repeat those builds on the 2-core machines
+    the suite is sized for."""
+    import os
+
+    return max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                      else os.cpu_count() or 1))
+
+
 def pytest_collection_modifyitems(config, items) -> None:
     """``pytest -m "not slow"`` is the fast path (under 3 minutes on 2 cores; 432 tests took
     6.6 min at load 9 before the SLOW_TESTS were added): a test is slow when it is marked

@@ -118,3 +118,79 @@ def test_a_kept_fit_in_the_history_names_the_set_that_holds_it():
         "paper_reproduction_85C", "")
     default_variant = parameter_set_meta("paper_reproduction")["variant"]
     assert "(the fit of paper_reproduction" in texts[default_variant]
+
+
+# -- the audit: no measured figure written by hand ---------------------------------------------
+#: constants the pages may write (the audit's allow-list): a pattern covers a figure when one of
+#: its matches on the line spans it (``docs_figures.unrendered_figures``)
+CONSTANTS = [
+    r"doi:\S+",  # the paper's reference
+    # the paper's conditions (Tables 2-3), the default point, their ranges
+    r"(?:(?:888|1688|2488|2388)(?:\s*(?:,|and|/|\.\.|to)\s*)?)+\s*rpm",
+    r"(?:1\.[3-7](?:\s*(?:,|and|/|\.\.|to)\s*)?)+\s*MPa",
+    r"(?:(?:25|40|55|85)(?:\.0)?(?:\s*(?:,|and|/|\.\.|-|to)\s*)?)+\s*degC",
+    # the paper's scenario (MODEL.md 8): onset, ramp, hold, release, end
+    r"\b(?:0\.2-0\.35|0\.2|0\.35|2\.0|2\.3|4) s\b",
+    # the contracts: the communication steps accepted, the co-simulation's steps (inputs)
+    r"1e-5(?:\.\.| s to )0\.5 s|1e-5 s|\b0\.5 s\b",
+    r"\b(?:0\.1|1|10)(?: to 10)? ms\b",
+    # targets, test thresholds, timeouts, checkpoints, batch sizes, confidence: fixed numbers
+    r"target (?:<=|>=)?\s*[\d.]+\s*(?:x|s)?|\(target [\d.]+x|>= 30x", r"tested: [^)]*",
+    r"1 nm, 10 um/s, 1e-3 rad/s, 0\.01 J",  # the solver's absolute tolerances
+    r"every 10 s", r"after 30 s|2 x 30 s", r"0\.2 s of work per task", r"95 % bootstrap",
+    r"best of \d+ runs", r"\d+ s each", r"SI \(313\.15 K\)",
+    # the fit's bounds and fixed values (its record's search space, MODEL.md 2)
+    r"\(its upper bound\)", r"\b0\.055 m", r"0\.050-0\.058 m", r"knee at 0\.5 MPa",
+    r"below 1 MPa", r"reach 2x",
+]
+#: the pages the audit reads; the others are rendered whole by their commands
+#: (VALIDATION.md: reproduce --report; COSIMULATION.md: cosim --study), are the model's
+#: specification (MODEL.md: its numbers are the model's constants and the paper's), or are
+#: another change's (OPTIMIZE.md and the README's "Control-profile design": the optimize work)
+AUDITED = ("README.md", "docs/DESIGN.md", "docs/SWEEPS.md", "docs/HISTORY.md", "docs/FMU.md")
+#: docs/FMU.md's measurement logs (per-call costs, compiled steps, start-up, profiling) still
+#: quote figures by hand: this many at most, so none is added (issue 29 item 23: to be rendered
+#: from bench_fmu / bench_cosim runs into docs/measurements.json)
+FMU_MD_HAND_WRITTEN_AT_MOST = 180
+
+
+def _audited_text(page: str) -> str:
+    text = (ROOT / page).read_text(encoding="utf-8")
+    if page == "README.md":  # the optimize section is the optimize change's to render
+        start = text.index("## Control-profile design")
+        end = text.index("\n## ", start + 1)
+        text = text[:start] + "\n" * text[start:end].count("\n") + text[end:]
+    return text
+
+
+def test_no_measured_figure_is_written_by_hand():
+    """Every measured figure of the audited pages is inside a fig marker (rendered from its
+    source) or a constant of :data:`CONSTANTS`; the list names page, line and figure."""
+    found = {page: docs_figures.unrendered_figures(_audited_text(page), CONSTANTS)
+             for page in AUDITED}
+    fmu = found.pop("docs/FMU.md")
+    listed = [f"{page}:{n}: {figure!r} in {line[:90]!r}" for page, rows in found.items()
+              for n, figure, line in rows]
+    assert listed == [], "\n".join(listed)
+    assert len(fmu) <= FMU_MD_HAND_WRITTEN_AT_MOST, len(fmu)
+
+
+def test_the_audit_finds_a_hand_written_figure_and_passes_a_rendered_one():
+    text = ("The clutch engages in 1.213 s; it runs 35x real time on 5 MB.\n"
+            "It engages in <!-- fig x -->1.213<!-- /fig --> s at 2488 rpm (`--t-end 8 s`).\n")
+    found = docs_figures.unrendered_figures(text, CONSTANTS)
+    assert [(n, f) for n, f, _ in found] == [(1, "1.213 s"), (1, "35x"), (1, "5 MB")]
+
+
+def test_a_historical_figure_comes_from_the_history_file(tmp_path):
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "history.json").write_text(
+        '{"era": {"speed": {"value": [200, 230]}, "t": 0.0314}}', encoding="utf-8")
+    assert docs_figures.figure_text("history.era.speed:g:-", tmp_path) == "200-230"
+    assert docs_figures.figure_text("history.era.t:.3f", tmp_path) == "0.031"
+    with pytest.raises(docs_figures.FigureError, match="has no 'era.nope'"):
+        docs_figures.figure_text("history.era.nope:g", tmp_path)
+    rendered, changed = docs_figures.render(
+        "ran <!-- fig history.era.speed:g:- -->150-160<!-- /fig -->x", tmp_path)
+    assert rendered == "ran <!-- fig history.era.speed:g:- -->200-230<!-- /fig -->x"
+    assert changed

@@ -28,7 +28,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "fmu_src"))
 
-import build_fmu  # noqa: E402
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy import extract, read_model_description  # noqa: E402
@@ -50,13 +49,11 @@ CASES = {
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> dict[str, tuple[Path, object]]:
-    out = tmp_path_factory.mktemp("binary_dist")
-    steps = [s for s in build_fmu.BUILD_STEPS if s.name.endswith(".fmu")]
-    artefacts, problems = build_fmu.build_all(out, steps=steps, report=lambda _: None)
-    assert problems == []
+def fmus(cosim_dist, tmp_path_factory) -> dict[str, tuple[Path, object]]:
+    """Every FMU of the session's build (tests/conftest.py), extracted; stem -> (folder, model
+    description)."""
     result = {}
-    for fmu in artefacts:
+    for fmu in (a for name, a in cosim_dist.items() if name.endswith(".fmu")):
         unzipped = Path(extract(str(fmu), str(tmp_path_factory.mktemp(fmu.stem))))
         result[fmu.stem] = (unzipped, read_model_description(str(fmu)))
     return result

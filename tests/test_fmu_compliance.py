@@ -1,7 +1,8 @@
 """Compliance suite of wetclutch.fmu: validate, drive the FMI 2.0 CS state machine by hand,
 compare with the core, replay saved states, run it from a C host.
 
-The FMU is built once per session into a temporary folder (``build_fmu.build_all``).
+The FMU is built once per session into a temporary folder (``build_fmu.build_all``,
+the ``cosim_dist`` fixture of tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -40,11 +41,10 @@ LAST_SUCCESSFUL_TIME, TERMINATED = 2, 3  # fmi2StatusKind fmi2LastSuccessfulTime
 
 
 @pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("dist")
-    artefacts, problems = build_fmu.build_all(out, report=lambda _: None)
-    assert problems == []
-    return artefacts[0]
+def fmu_path(cosim_dist) -> Path:
+    """The clutch FMU of the session's build of every artefact (tests/conftest.py: built and
+    validated once, not once per file)."""
+    return cosim_dist["wetclutch.fmu"]
 
 
 @pytest.fixture(scope="session")

@@ -257,18 +257,22 @@ def test_read_only_everywhere_it_runs_and_writes_nothing(portable_dist, c_host, 
 @pytest.fixture(scope="session")
 def fmpy_only_venvs(tmp_path_factory) -> dict[str, Path]:
     """A venv holding fmpy only, for each pyenv Python 3.11 / 3.12 found."""
-    venvs = {}
+    from concurrent.futures import ThreadPoolExecutor
+
     root = tmp_path_factory.mktemp("fmpy_only")
-    for version in ("3.11", "3.12"):
+
+    def make(version: str) -> tuple[str, Path | None]:
         found = sorted(PYENV.glob(f"{version}.*/bin/python{version}"))
         if not found:
-            continue
+            return version, None
         venv = root / version
         subprocess.run([str(found[-1]), "-m", "venv", str(venv)], check=True)
         done = subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "fmpy"],
                               capture_output=True, text=True, timeout=900)
-        if done.returncode == 0:
-            venvs[version] = venv / "bin" / "python"
+        return version, (venv / "bin" / "python" if done.returncode == 0 else None)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:  # independent: both at once
+        venvs = {v: python for v, python in pool.map(make, ("3.11", "3.12")) if python}
     if "3.12" not in venvs:
         pytest.skip("no Python 3.12 (pyenv) with fmpy installable here")
     return venvs
@@ -341,24 +345,47 @@ np.savez(out, times=run.times, **{k.replace(".", "__"): v for k, v in run.series
 '''
 
 
-@pytest.mark.parametrize("master", ["libcosim", "ecos", "fmpy.ssp"])
-def test_the_masters_run_the_self_contained_system_as_the_environment_bound_one(
-        portable_dist, cosim_dist, tmp_path, master):
+MASTERS = {"libcosim": "libcosimpy", "ecos": "ecospy", "fmpy.ssp": "fmpy"}
+
+
+@pytest.fixture(scope="module")
+def master_runs(portable_dist, cosim_dist, tmp_path_factory) -> dict[tuple[str, str], object]:
+    """(master, "bound" | "portable") -> the finished process of that master running that
+    system, with its series in ``out``; the independent runs go two at a time (the machine's
+    two cores), each in a process of its own as before."""
     import importlib.util
+    from concurrent.futures import ThreadPoolExecutor
 
-    import numpy as np
+    folder = tmp_path_factory.mktemp("masters")
+    jobs = [(master, kind, dist) for master, module in MASTERS.items()
+            if importlib.util.find_spec(module) is not None  # not imported: ecospy needs tbb
+            for kind, dist in (("bound", cosim_dist), ("portable", portable_dist))]
 
-    needed = {"libcosim": "libcosimpy", "ecos": "ecospy", "fmpy.ssp": "fmpy"}[master]
-    if importlib.util.find_spec(needed) is None:  # not imported here: ecospy needs libtbb first
-        pytest.skip(f"{needed} is not installed")
-    series = {}
-    for kind, dist in (("bound", cosim_dist), ("portable", portable_dist)):
-        out = tmp_path / f"{kind}.npz"
+    def run(job):
+        master, kind, dist = job
+        out = folder / f"{master}_{kind}.npz"
         done = subprocess.run([sys.executable, "-c", RUN_MASTER,
                                str(dist["WetClutchDrivetrain.ssp"]), master, str(out)],
                               capture_output=True, text=True, timeout=900)
+        done.out = out
+        return (master, kind), done
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(pool.map(run, jobs))
+
+
+@pytest.mark.parametrize("master", list(MASTERS))
+def test_the_masters_run_the_self_contained_system_as_the_environment_bound_one(
+        master_runs, master):
+    import numpy as np
+
+    if (master, "bound") not in master_runs:
+        pytest.skip(f"{MASTERS[master]} is not installed")
+    series = {}
+    for kind in ("bound", "portable"):
+        done = master_runs[(master, kind)]
         assert done.returncode == 0, done.stderr[-3000:]
-        series[kind] = np.load(out)
+        series[kind] = np.load(done.out)
     bound, portable = series["bound"], series["portable"]
     assert bound.files == portable.files
     for name in bound.files:  # the engagement and everything else: the same doubles

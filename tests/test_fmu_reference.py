@@ -18,8 +18,9 @@ fmpy_util = pytest.importorskip("fmpy.util")
 
 
 @pytest.fixture(scope="module")
-def clutch_fmu(tmp_path_factory) -> Path:
-    return build_fmu.build_clutch_fmu(tmp_path_factory.mktemp("dist"))
+def clutch_fmu(cosim_dist) -> Path:
+    """The session's fresh build of every artefact (tests/conftest.py): its clutch FMU."""
+    return cosim_dist["wetclutch.fmu"]
 
 
 def test_reference_covers_the_paper_scenario_and_every_listed_output():

@@ -314,6 +314,16 @@ def _cosim_rounds(root: Path) -> str:
     return f"{len(ratios)} rounds, {min(ratios):.1f}-{max(ratios):.1f}"
 
 
+def _sweep_bench(root: Path) -> dict:
+    return _measurement(root, "bench_sweep")
+
+
+def _sweep_point_ms(root: Path) -> str:
+    """The mean work of one point in the 1-worker run [ms]."""
+    one = _sweep_bench(root)["configurations"]["local processes, 1 worker"]
+    return f"{1e3 * one['point_work_s'] / _sweep_bench(root)['points']:.0f}"
+
+
 def _convergence(root: Path) -> dict:
     return _measurement(root, "bench_convergence")
 
@@ -412,6 +422,12 @@ RECORD_FIGURES: dict[str, Callable[[dict], str]] = {
     "targets": lambda a: f"{a['targets_met']} of {a['targets']}",
 }
 
+def _celsius(kelvin: float) -> float:
+    from wetclutch_core.units import kelvin_to_celsius
+
+    return float(kelvin_to_celsius(kelvin))
+
+
 def _free(record: dict, name: str) -> float:
     return next(f["value"] for f in record["free"] if f["name"] == name)
 
@@ -433,7 +449,7 @@ FIT_FIGURES: dict[str, Callable[[dict], str]] = {
     "free_count": lambda r: str(len(r["free"])),
     "at_bound_count": lambda r: str(len(_at_bound(r))),
     "at_bound_names": lambda r: ", ".join(_at_bound(r)),
-    "t_oil_c": lambda r: f"{_free(r, 'T_oil_nominal') - 273.15:.1f}",
+    "t_oil_c": lambda r: f"{_celsius(_free(r, 'T_oil_nominal')):.1f}",
     "r_f_m": lambda r: f"{_free(r, 'R_f'):.3f}",
     "members": lambda r: f"{r['fit']['maxiter']} x {r['fit']['popsize']}",
     "seed": lambda r: str(r["fit"]["seed"]),
@@ -537,6 +553,12 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "fmu_llvm_share_pct": _llvm_share,
     "fmu_sizes_date": lambda root: _measurement(root, "fmu_sizes")["date"],
     "cosim_energy_tolerance_pct": lambda _root: f"{100.0 * _acceptance('energy_account'):g}",
+    "bench_sweep_speedup": lambda root: f"{_sweep_bench(root)['speedup_2_over_1']:.2f}",
+    "bench_sweep_point_ms": _sweep_point_ms,
+    "bench_sweep_work_s": lambda root: format(_sweep_bench(root)["configurations"][
+        "local processes, 1 worker"]["point_work_s"], ".2f"),
+    "bench_sweep_load": lambda root: f"{_sweep_bench(root)['load_average_before']:.1f}",
+    "bench_sweep_date": lambda root: _sweep_bench(root)["date"],
     "overshoot_nm": _overshoot("height"),
     "overshoot_held_nm": _overshoot("held"),
     "overshoot_width_ms": _overshoot("width_ms"),
@@ -670,7 +692,7 @@ def measure_wheel(wheel: Path, root: Path = ROOT) -> dict:
 # the audit: measured figures written by hand
 # ---------------------------------------------------------------------------------------------
 _NUMBER = r"[-+~]?\d+(?:[.,]\d+)*(?:e[-+]?\d+)?"
-_UNIT = (r"(?:s|ms|us|min|h|MB|kB|GB|KB|MiB|GiB|%|x|files|steps|runs|rounds|N m|kJ|J|W|um/s|K"
+_UNIT = (r"(?:s|ms|us|min|MB|kB|GB|KB|MiB|GiB|%|x|files|steps|runs|rounds|N m|kJ|J|W|um/s|K"
          r"|degC|rpm|MPa)(?![\w/])")
 #: a measured figure: a number (or a list or range of them) with a unit of time, size, share,
 #: ratio, count, energy, torque or state, or a decimal of three or more digits
@@ -691,13 +713,14 @@ def prose(text: str) -> str:
 
 def unrendered_figures(text: str, allowed: list[str] = ()) -> list[tuple[int, str, str]]:
     """(line number, figure, line) of every measured figure (:data:`MEASURED`) of ``text``'s
-    prose (:func:`prose`) that is not inside a fig marker and whose line matches none of the
-    ``allowed`` patterns (constants: the paper's tables, the scenario, contracts, inputs)."""
+    prose (:func:`prose`) that is not inside a fig marker and that none of the ``allowed``
+    patterns covers (constants: the paper's tables, the scenario, contracts, inputs; a pattern
+    covers a figure when one of its matches on the line spans it)."""
     found = []
     for number, line in enumerate(prose(text).splitlines(), 1):
         for match in MEASURED.finditer(line):
-            start = max(0, match.start() - 60)
-            context = line[start:match.end() + 60]
-            if not any(re.search(pattern, context) for pattern in allowed):
+            covered = any(a.start() <= match.start() and a.end() >= match.end() - 1
+                          for pattern in allowed for a in re.finditer(pattern, line))
+            if not covered:
                 found.append((number, match.group(0).strip(), line.strip()))
     return found
