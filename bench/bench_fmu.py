@@ -28,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -331,8 +332,10 @@ def per_call_figures(fmu: Path, n: int, repeat: int) -> dict[str, dict[str, floa
     return out
 
 
-def print_per_call(fmus: list[Path], n: int, repeat: int) -> None:
-    """The per-call table and the ratio (setReal + getReal) / doStep (target <= 0.5)."""
+def print_per_call(fmus: list[Path], n: int, repeat: int) -> list[dict]:
+    """The per-call table and the ratio (setReal + getReal) / doStep (target <= 0.5); returns
+    its rows (seconds per call)."""
+    rows = []
     print(f"per call at 1 ms, {n} steps, medians of {repeat} (microseconds): setReal(every Real "
           "input), doStep, getReal(every Real output)")
     print(f"  {'FMU':22s} {'host':7s} {'n_in':>4s} {'n_out':>5s} {'setReal':>8s} "
@@ -345,6 +348,10 @@ def print_per_call(fmus: list[Path], n: int, repeat: int) -> None:
             print(f"  {fmu.name:22s} {host:7s} {len(inputs):4d} {len(outputs):5d} "
                   f"{f['set'] * 1e6:8.2f} {f['do_step'] * 1e6:8.1f} {f['get'] * 1e6:8.2f} "
                   f"{(f['set'] + f['get']) / f['do_step']:17.3f}")
+            rows.append({"fmu": fmu.name, "host": host, "inputs": len(inputs),
+                         "outputs": len(outputs), "set_s": f["set"], "do_step_s": f["do_step"],
+                         "get_s": f["get"]})
+    return rows
 
 
 def main() -> int:
@@ -353,13 +360,28 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--calls-only", action="store_true",
                         help="only the per-call figures of the three FMUs in --fmu's folder")
+    parser.add_argument("--json", metavar="FILE",
+                        help="also the figures into FILE's bench_fmu_calls entry (and, "
+                             "without --calls-only, its bench_fmu entry): docs/FMU.md's tables "
+                             "are rendered from docs/measurements.json")
     args = parser.parse_args()
     if not args.fmu.is_file():
         print(f"{args.fmu} not found: run `python build_fmu.py` first", file=sys.stderr)
         return 2
     folder = args.fmu.parent
     fmus = [args.fmu, folder / "drivetrain_inertia.fmu", folder / "pressure_profile.fmu"]
-    print_per_call(fmus, 2000, args.repeat)
+    rows = print_per_call(fmus, 2000, args.repeat)
+    if args.json:
+        sys.path.insert(0, str(ROOT))
+        from wetclutch_core.studies.docs_figures import record_measurement
+
+        with zipfile.ZipFile(args.fmu) as archive:
+            kind = ("self-contained" if "resources/python_environment.txt" in archive.namelist()
+                    and b"runtime=bundled" in archive.read("resources/python_environment.txt")
+                    else "environment-bound")
+        path = record_measurement("bench_fmu_calls", {
+            "steps": 2000, "repeat": args.repeat, "fmu_kind": kind, "rows": rows}, args.json)
+        print(f"figures -> {path}")
     if args.calls_only:
         return 0
     n = int(round(4.0 / STEP))
@@ -418,6 +440,17 @@ def main() -> int:
     print(f"  cold process, installed core (numba cache)     {cold_installed:8.3f} s")
     print(f"  cold process, bundled core, empty cache        {cold_bundled_empty:8.3f} s")
     print(f"  cold process, bundled core, cached copy        {cold_bundled_cached:8.3f} s")
+    if args.json:
+        from wetclutch_core.studies.docs_figures import record_measurement
+
+        path = record_measurement("bench_fmu", {
+            "repeat": args.repeat, "steps": n, "real_outputs": len_outputs(args.fmu),
+            "core_simulate_s": core_simulate, "core_stepper_s": core_stepper,
+            "core_advance_s": core_advance, "fmu": fig, "lean_per_step_s": lean,
+            "stepper_per_step_s": stepper_us * 1e-6,
+            "cold_s": {"installed": cold_installed, "bundled_empty": cold_bundled_empty,
+                       "bundled_cached": cold_bundled_cached}}, args.json)
+        print(f"figures -> {path}")
     return 0
 
 

@@ -151,7 +151,7 @@ AUDITED = ("README.md", "docs/DESIGN.md", "docs/SWEEPS.md", "docs/HISTORY.md", "
 #: docs/FMU.md's measurement logs (per-call costs, compiled steps, start-up, profiling) still
 #: quote figures by hand: this many at most, so none is added (issue 29 item 23: to be rendered
 #: from bench_fmu / bench_cosim runs into docs/measurements.json)
-FMU_MD_HAND_WRITTEN_AT_MOST = 180
+FMU_MD_HAND_WRITTEN_AT_MOST = 72
 
 
 def _audited_text(page: str) -> str:
@@ -194,3 +194,36 @@ def test_a_historical_figure_comes_from_the_history_file(tmp_path):
         "ran <!-- fig history.era.speed:g:- -->150-160<!-- /fig -->x", tmp_path)
     assert rendered == "ran <!-- fig history.era.speed:g:- -->200-230<!-- /fig -->x"
     assert changed
+
+
+def test_the_fmu_sizes_are_measured_from_the_built_files(tmp_path):
+    """``measure-fmus DIST``: every FMU's and the .ssp's size and member count, the clutch's
+    parts by what the member is (FMU.md's size table is rendered from them)."""
+    import json
+    import zipfile
+
+    dist, root = tmp_path / "dist", tmp_path / "root"
+    dist.mkdir()
+    (root / "docs").mkdir(parents=True)
+    members = {"modelDescription.xml": 10, "resources/wetclutch_fmu_slave.py": 20,
+               "resources/wetclutch_core_bundle/wetclutch_core/model.py": 30,
+               "resources/python/lib/libpython3.11.so.1.0": 40,
+               "resources/python/lib/libz.so.1": 50,
+               "resources/python/lib/python3.11/os.py": 60,
+               "resources/python/lib/python3.11/lib-dynload/_json.so": 70,
+               "resources/python/lib/python3.11/site-packages/llvmlite/binding/libllvmlite.so": 80,
+               "resources/python/lib/python3.11/site-packages/numpy/core.py": 90,
+               "resources/python/lib/python3.11/site-packages/pythonfmu/fmi2slave.py": 5}
+    with zipfile.ZipFile(dist / "wetclutch.fmu", "w") as zf:
+        for name, size in members.items():
+            zf.writestr(name, b"x" * size)
+    entry = docs_figures.measure_fmus(dist, root)["wetclutch.fmu"]
+    assert entry["files"] == len(members)
+    unpacked = {part: sizes[0] for part, sizes in entry["parts"].items() if sizes[0]}
+    assert unpacked == {"fmu": 35, "core": 30, "libpython": 40, "lib": 50, "stdlib": 60,
+                        "lib-dynload": 70, "llvmlite": 80, "numpy": 90}
+    saved = json.loads((root / "docs" / "measurements.json").read_text())["fmu_sizes"]
+    assert saved["artefacts"]["wetclutch.fmu"]["bytes"] == (dist / "wetclutch.fmu").stat().st_size
+    assert "| total | 0.0 | 0.0 |" in docs_figures.figure_text("fmu_parts_table", root)
+    with pytest.raises(docs_figures.FigureError, match="holds no wetclutch.fmu"):
+        docs_figures.measure_fmus(tmp_path / "root", root)

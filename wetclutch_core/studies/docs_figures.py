@@ -84,9 +84,20 @@ def _measurement(root: Path, key: str) -> dict:
     path = root / MEASUREMENTS
     data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
     if key not in data:
-        raise FigureError(f"{MEASUREMENTS} has no {key!r} (python -m "
-                          "wetclutch_core.commands.docs_figures measure-wheel WHEEL)")
+        raise FigureError(f"{MEASUREMENTS} has no {key!r} ({MEASURED_BY.get(key, '?')})")
     return data[key]
+
+
+#: the command that writes each entry of docs/measurements.json
+MEASURED_BY = {
+    "wheel_numba_cache": "python -m wetclutch_core.commands.docs_figures measure-wheel WHEEL",
+    "fmu_sizes": "python -m wetclutch_core.commands.docs_figures measure-fmus DIST",
+    "bench_core": "python bench/bench_core.py --json docs/measurements.json",
+    "bench_convergence": "python bench/bench_convergence.py --json docs/measurements.json",
+    "bench_sweep": "python bench/bench_sweep.py --json docs/measurements.json",
+    "bench_fmu_calls": "python bench/bench_fmu.py --calls-only --json docs/measurements.json",
+    "bench_fmu": "python bench/bench_fmu.py --json docs/measurements.json",
+}
 
 
 def _leave_one_out(root: Path) -> list[dict]:
@@ -314,6 +325,89 @@ def _cosim_rounds(root: Path) -> str:
     return f"{len(ratios)} rounds, {min(ratios):.1f}-{max(ratios):.1f}"
 
 
+def _calls(root: Path) -> dict:
+    return _measurement(root, "bench_fmu_calls")
+
+
+def _calls_table(root: Path) -> str:
+    """docs/FMU.md's per-call table (``bench/bench_fmu.py --calls-only --json``) [us]."""
+    rows = ["", "| FMU | host | inputs | outputs | setReal | doStep | getReal | "
+                "(setReal + getReal) / doStep |", "|---|---|---|---|---|---|---|---|"]
+    for r in _calls(root)["rows"]:
+        rows.append(f"| {r['fmu']} | {'C host' if r['host'] == 'c_host' else r['host']} | "
+                    f"{r['inputs']} | {r['outputs']} | {1e6 * r['set_s']:.2f} | "
+                    f"{1e6 * r['do_step_s']:.1f} | {1e6 * r['get_s']:.2f} | "
+                    f"{(r['set_s'] + r['get_s']) / r['do_step_s']:.3f} |")
+    return "\n".join(rows) + "\n"
+
+
+def _calls_row(root: Path, fmu: str, host: str) -> dict:
+    row = next((r for r in _calls(root)["rows"] if r["fmu"] == fmu and r["host"] == host), None)
+    if row is None:
+        raise FigureError(f"{MEASUREMENTS}'s bench_fmu_calls has no {fmu} from {host}")
+    return row
+
+
+def _calls_ratio(fmu: str, host: str) -> Callable[[Path], str]:
+    def figure(root: Path) -> str:
+        r = _calls_row(root, fmu, host)
+        return f"{(r['set_s'] + r['get_s']) / r['do_step_s']:.3f}"
+    return figure
+
+
+#: docs/FMU.md's target for (setReal + getReal) / doStep of the clutch from a C host
+CALLS_TARGET = 0.5
+
+
+def _calls_verdict(root: Path) -> str:
+    r = _calls_row(root, "wetclutch.fmu", "c_host")
+    met = (r["set_s"] + r["get_s"]) / r["do_step_s"] <= CALLS_TARGET
+    return f"target <= {CALLS_TARGET:g}: {'met' if met else '**not met**'}"
+
+
+def _calls_range(host: str) -> Callable[[Path], str]:
+    """The range of setReal + getReal (C host) or of a single setReal or getReal (fmpy) over
+    the FMUs [us]."""
+    def figure(root: Path) -> str:
+        rows = [r for r in _calls(root)["rows"] if r["host"] == host]
+        values = ([r["set_s"] + r["get_s"] for r in rows] if host == "c_host" else
+                  [v for r in rows for v in (r["set_s"], r["get_s"])])
+        form = ".2f" if host == "c_host" else ".0f"
+        return f"{1e6 * min(values):{form}}-{1e6 * max(values):{form}}"
+    return figure
+
+
+def _fmu_bench(root: Path) -> dict:
+    return _measurement(root, "bench_fmu")
+
+
+def _fmu_speed_table(root: Path) -> str:
+    """docs/FMU.md's table of the paper scenario's paths (``bench/bench_fmu.py --json``)."""
+    b = _fmu_bench(root)
+    rows = ["", "| path | time |", "|---|---|",
+            f"| core `simulate` (adaptive steps) | {b['core_simulate_s']:.3f} s |",
+            f"| core `Stepper`, set_inputs + advance in 1 ms steps | {b['core_advance_s']:.3f} s |",
+            f"| FMU, own fmpy loop: setReal + doStep | {b['fmu']['loop_without_outputs']:.3f} s |",
+            f"| FMU, own fmpy loop: setReal + doStep + getReal of all {b['real_outputs']} Real "
+            f"outputs | {b['fmu']['loop_with_outputs']:.3f} s |",
+            f"| FMU through `fmpy.simulate_fmu` | {b['fmu']['fmpy_simulate']:.3f} s |"]
+    return "\n".join(rows) + "\n"
+
+
+def _lean_table(root: Path) -> str:
+    """docs/FMU.md's lean host loop per doStep, against ``Stepper`` (set_inputs + advance)."""
+    b = _fmu_bench(root)
+    stepper = b["stepper_per_step_s"]
+    rows = ["", "| host | per doStep | / `Stepper` (set_inputs + advance) |", "|---|---|---|",
+            f"| core `Stepper` | {1e6 * stepper:.1f} us | 1 |"]
+    for key, label in (("c_host", "FMU in the C host (`tests/c_host`, `-b`)"),
+                       ("python_host", "FMU in a Python host (fmpy `FMU2Slave`, ctypes)")):
+        if key in b["lean_per_step_s"]:
+            value = b["lean_per_step_s"][key]
+            rows.append(f"| {label} | {1e6 * value:.1f} us | {value / stepper:.2f} |")
+    return "\n".join(rows) + "\n"
+
+
 def _sweep_bench(root: Path) -> dict:
     return _measurement(root, "bench_sweep")
 
@@ -477,6 +571,25 @@ def _history(root: Path, spec: str) -> str:
     return (join or " / ").join(format(v, form) for v in items)
 
 
+def _history_table(root: Path, path: str) -> str:
+    """A table of docs/history.json (an object with ``header`` and ``rows``, the cells as they
+    were measured) as a Markdown table."""
+    file = root / HISTORY
+    if not file.is_file():
+        raise FigureError(f"{HISTORY} is missing")
+    table = json.loads(file.read_text(encoding="utf-8"))
+    for part in path.split("."):
+        if not isinstance(table, dict) or part not in table:
+            raise FigureError(f"{HISTORY} has no {path!r}")
+        table = table[part]
+    if not isinstance(table, dict) or "header" not in table or "rows" not in table:
+        raise FigureError(f"{HISTORY}'s {path!r} is not a table (header, rows)")
+    lines = ["", "| " + " | ".join(table["header"]) + " |",
+             "|" + "---|" * len(table["header"])]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in table["rows"]]
+    return "\n".join(lines) + "\n"
+
+
 def figure_text(key: str, root: Path = ROOT) -> str:
     """The text of figure ``key``: one of :data:`FIGURES`, ``rec.VARIANT.WHAT`` (a fit's
     record, :data:`RECORD_FIGURES`), ``rec.VARIANT.fit.WHAT`` (:data:`FIT_FIGURES`) or
@@ -487,13 +600,16 @@ def figure_text(key: str, root: Path = ROOT) -> str:
     kind, _, rest = key.partition(".")
     if kind == "history" and rest:
         return _history(root, rest)
+    if kind == "history_table" and rest:
+        return _history_table(root, rest)
     variant, _, what = rest.rpartition(".")
     if kind == "rec" and variant.endswith(".fit") and what in FIT_FIGURES:
         return FIT_FIGURES[what](_record(root, variant.removesuffix(".fit")))
     if kind == "rec" and variant and what in RECORD_FIGURES:
         return RECORD_FIGURES[what](_record(root, variant)["assessment"])
     raise FigureError(f"unknown figure {key!r}: known are {', '.join(FIGURES)}, "
-                      f"rec.VARIANT.({'|'.join(RECORD_FIGURES)}) and history.PATH[:FORMAT]")
+                      f"rec.VARIANT.({'|'.join(RECORD_FIGURES)}), history.PATH[:FORMAT] and "
+                      "history_table.PATH")
 
 
 #: key -> the function that makes the figure's text from its source (the checkout's root)
@@ -553,6 +669,24 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "fmu_llvm_share_pct": _llvm_share,
     "fmu_sizes_date": lambda root: _measurement(root, "fmu_sizes")["date"],
     "cosim_energy_tolerance_pct": lambda _root: f"{100.0 * _acceptance('energy_account'):g}",
+    "bench_fmu_calls_table": _calls_table,
+    "bench_fmu_speed_table": _fmu_speed_table,
+    "bench_fmu_lean_table": _lean_table,
+    "bench_fmu_date": lambda root: _fmu_bench(root)["date"],
+    "bench_fmu_load": lambda root: f"{_fmu_bench(root)['load_average']:.1f}",
+    "bench_fmu_repeat": lambda root: str(_fmu_bench(root)["repeat"]),
+    "bench_fmu_calls_date": lambda root: _calls(root)["date"],
+    "bench_fmu_calls_load": lambda root: f"{_calls(root)['load_average']:.1f}",
+    "bench_fmu_calls_kind": lambda root: _calls(root)["fmu_kind"],
+    "bench_fmu_calls_repeat": lambda root: f"{_calls(root)['repeat']} runs of "
+                                           f"{_calls(root)['steps']}",
+    "bench_fmu_calls_clutch_c_ratio": _calls_ratio("wetclutch.fmu", "c_host"),
+    "bench_fmu_calls_clutch_fmpy_ratio": _calls_ratio("wetclutch.fmu", "fmpy"),
+    "bench_fmu_calls_verdict": _calls_verdict,
+    "bench_fmu_calls_c_range_us": _calls_range("c_host"),
+    "bench_fmu_calls_fmpy_range_us": _calls_range("fmpy"),
+    "bench_fmu_calls_profile_get_us": lambda root: format(
+        1e6 * _calls_row(root, "pressure_profile.fmu", "fmpy")["get_s"], ".1f"),
     "bench_sweep_speedup": lambda root: f"{_sweep_bench(root)['speedup_2_over_1']:.2f}",
     "bench_sweep_point_ms": _sweep_point_ms,
     "bench_sweep_work_s": lambda root: format(_sweep_bench(root)["configurations"][
