@@ -366,12 +366,13 @@ def _calls_verdict(root: Path) -> str:
 
 
 def _calls_range(host: str) -> Callable[[Path], str]:
-    """The range of setReal + getReal (C host) or of a single setReal or getReal (fmpy) over
-    the FMUs [us]."""
+    """The range of setReal + getReal (C host) or of a single setReal or getReal (fmpy, of an
+    FMU that has such values) over the FMUs [us]."""
     def figure(root: Path) -> str:
         rows = [r for r in _calls(root)["rows"] if r["host"] == host]
         values = ([r["set_s"] + r["get_s"] for r in rows] if host == "c_host" else
-                  [v for r in rows for v in (r["set_s"], r["get_s"])])
+                  [v for r in rows for v, n in ((r["set_s"], r["inputs"]),
+                                                (r["get_s"], r["outputs"])) if n])
         form = ".2f" if host == "c_host" else ".0f"
         return f"{1e6 * min(values):{form}}-{1e6 * max(values):{form}}"
     return figure
