@@ -86,8 +86,6 @@ def test_a_readme_example_runs_as_written(index, tmp_path, request):
     if command.startswith("wetclutch cosim"):
         # the README builds dist/ first (`python build_fmu.py`, its previous block): the
         # session's build of every artefact stands for it, copied to this folder's dist/
-        import shutil
-
         (tmp_path / "dist").mkdir()
         for name, path in request.getfixturevalue("cosim_dist").items():
             shutil.copy(path, tmp_path / "dist" / name)
