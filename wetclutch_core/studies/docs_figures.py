@@ -553,19 +553,25 @@ FIT_FIGURES: dict[str, Callable[[dict], str]] = {
 HISTORY = Path("docs/history.json")
 
 
+def _history_entry(root: Path, path: str):
+    """The entry of docs/history.json at the dotted ``path``."""
+    file = root / HISTORY
+    if not file.is_file():
+        raise FigureError(f"{HISTORY} is missing")
+    entry = json.loads(file.read_text(encoding="utf-8"))
+    for part in path.split("."):
+        if not isinstance(entry, dict) or part not in entry:
+            raise FigureError(f"{HISTORY} has no {path!r}")
+        entry = entry[part]
+    return entry
+
+
 def _history(root: Path, spec: str) -> str:
     """A figure of docs/history.json: ``PATH[:FORMAT[:JOIN]]`` (PATH dotted through the
     file's objects; a list's items formatted each and joined by JOIN, default " / ")."""
     path, _, rest = spec.partition(":")
     form, _, join = rest.partition(":")
-    file = root / HISTORY
-    if not file.is_file():
-        raise FigureError(f"{HISTORY} is missing")
-    value = json.loads(file.read_text(encoding="utf-8"))
-    for part in path.split("."):
-        if not isinstance(value, dict) or part not in value:
-            raise FigureError(f"{HISTORY} has no {path!r}")
-        value = value[part]
+    value = _history_entry(root, path)
     if isinstance(value, dict):
         value = value.get("value")
     items = value if isinstance(value, list) else [value]
@@ -575,14 +581,7 @@ def _history(root: Path, spec: str) -> str:
 def _history_table(root: Path, path: str) -> str:
     """A table of docs/history.json (an object with ``header`` and ``rows``, the cells as they
     were measured) as a Markdown table."""
-    file = root / HISTORY
-    if not file.is_file():
-        raise FigureError(f"{HISTORY} is missing")
-    table = json.loads(file.read_text(encoding="utf-8"))
-    for part in path.split("."):
-        if not isinstance(table, dict) or part not in table:
-            raise FigureError(f"{HISTORY} has no {path!r}")
-        table = table[part]
+    table = _history_entry(root, path)
     if not isinstance(table, dict) or "header" not in table or "rows" not in table:
         raise FigureError(f"{HISTORY}'s {path!r} is not a table (header, rows)")
     lines = ["", "| " + " | ".join(table["header"]) + " |",
