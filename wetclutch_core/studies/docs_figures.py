@@ -532,6 +532,14 @@ RECORD_FIGURES: dict[str, Callable[[dict], str]] = {
     "speed_u_gd_change_pct": lambda a: _pct(a["trends"]["speed_U_gd_change"]),
     "pressure_u_gd_change_pct": lambda a: _pct(a["trends"]["pressure_U_gd_change"]),
     "targets": lambda a: f"{a['targets_met']} of {a['targets']}",
+    "t2_u_gd_pairs_err": lambda a: " / ".join(
+        f"{r['errors']['U_gd_pairs']:+.3f}" for r in sorted(a["table2"], key=lambda r: r["rpm"])),
+    "t3_u_gd_pairs_err": lambda a: " / ".join(
+        f"{r['errors']['U_gd_pairs']:+.3f}"
+        for r in sorted(a["table3"], key=lambda r: r["pressure_MPa"])),
+    "temperature_u_gd_pairs_change_pct": lambda a: _pct(
+        (a["temperature"][-1]["U_gd_pairs"] - a["temperature"][0]["U_gd_pairs"])
+        / a["temperature"][0]["U_gd_pairs"]),
 }
 
 def _celsius(kelvin: float) -> float:
@@ -565,7 +573,18 @@ FIT_FIGURES: dict[str, Callable[[dict], str]] = {
     "r_f_m": lambda r: f"{_free(r, 'R_f'):.3f}",
     "members": lambda r: f"{r['fit']['maxiter']} x {r['fit']['popsize']}",
     "seed": lambda r: str(r["fit"]["seed"]),
+    "friction_static": lambda r: f"{_free(r, 'friction_static'):.3f}",
+    "friction_static_box_pct": lambda r: f"{_box_position(r, 'friction_static'):.0f}",
 }
+
+
+def _box_position(record: dict, name: str) -> float:
+    """Where a free value sits in its search box, in % from the lower bound (log box where
+    the search was logarithmic)."""
+    f = next(f for f in record["free"] if f["name"] == name)
+    scale = math.log if f["log"] else (lambda x: x)
+    low, high = scale(f["lower"]), scale(f["upper"])
+    return 100.0 * (scale(f["value"]) - low) / (high - low)
 
 HISTORY = Path("docs/history.json")
 
