@@ -18,11 +18,15 @@ STICK_BAND_RESOLUTION = 0.01
 class SolverOptions:
     """Tolerances and step limits of the Rosenbrock solver.
 
-    Defaults were chosen by convergence study (README, tests/test_solver.py): the engagement
-    time changes by < 0.1 % when rtol and every atol are made 100x tighter.
+    Defaults were chosen by convergence study (bench/bench_convergence.py, README,
+    tests/test_solver.py): no printed metric moves by more than its resolution when rtol and
+    every atol are made 100x tighter.  rtol = 3e-5, not 1e-4: with Rodas3 and the default set
+    (k_s at paper Eq. 3, a slow approach to the lock) 1e-4 left the engagement time 2.9 ms
+    early against rtol 1e-6 (1.2466 / 1.2493 / 1.2495 s at 1e-4 / 3e-5 / 1e-6), for 20 %
+    fewer steps.
     """
 
-    rtol: float = 1e-4
+    rtol: float = 3e-5
     atol_x: float = 1e-9  # m, displacements (gaps are O(10 um) when engaged)
     atol_v: float = 1e-5  # m/s, axial velocities
     atol_omega: float = 1e-3  # rad/s, output shaft speed

@@ -91,7 +91,7 @@ def prediction_table(records: list[dict[str, Any]]) -> list[str]:
     as :func:`best_variant` ranks them (eligible variants first)."""
     lines = ["| rank | variant | converged | runs breaking a behaviour (of 9) | prediction items "
              "met | RMS error (tolerance units) | temperature: U_gd change 25 -> 85 degC | "
-             "missed |", "|---|---|---|---|---|---|---|---|"]
+             "missed | free values within 5 % of a bound |", "|" + "---|" * 9]
     ranked = sorted(records, key=lambda r: (not converged(r),
                                             prediction_rank(record_prediction(r))))
     for i, rec in enumerate(ranked, 1):
@@ -100,8 +100,22 @@ def prediction_table(records: list[dict[str, Any]]) -> list[str]:
         lines.append(f"| {i} | {rec['variant']} | {'yes' if converged(rec) else 'no (tanh)'} | "
                      f"{pr['behaviour_failures']} | {pr['met']} of {pr['of']} | "
                      f"{pr['error']:.3g} | {_abs(pr['temperature_U_gd_change'])} (paper "
-                     f"{_abs(pr['paper_temperature_U_gd_change'])}) | {missed} |")
+                     f"{_abs(pr['paper_temperature_U_gd_change'])}) | {missed} | "
+                     f"{near_bounds(rec) or 'none'} |")
     return lines
+
+
+def near_bounds(rec: dict[str, Any], share: float = 0.05) -> str:
+    """The fitted values within ``share`` of their search box (log box where the search was
+    logarithmic) of a bound, each with its position in the box in %."""
+    out = []
+    for f in rec.get("free", []):
+        scale = math.log if f.get("log") else (lambda x: x)
+        low, high, value = scale(f["lower"]), scale(f["upper"]), scale(f["value"])
+        position = (value - low) / (high - low)
+        if min(position, 1.0 - position) <= share:
+            out.append(f"`{f['name']}` ({100 * position:.0f} %)")
+    return ", ".join(out)
 
 
 def _errors(rows: list[dict[str, Any]], key: str, fmt) -> str:

@@ -578,6 +578,13 @@ FIT_FIGURES: dict[str, Callable[[dict], str]] = {
 }
 
 
+def _abstract_change(sweep: str) -> str:
+    """The relative change of U_gd,sep across a sweep that the paper's abstract states [%]."""
+    from wetclutch_core.studies.paper_targets import ABSTRACT_U_GD_CHANGE
+
+    return f"{100.0 * ABSTRACT_U_GD_CHANGE[sweep]:+.2f}"
+
+
 def _box_position(record: dict, name: str) -> float:
     """Where a free value sits in its search box, in % from the lower bound (log box where
     the search was logarithmic)."""
@@ -659,6 +666,7 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "oil_temperatures_c": _temperatures,
     "u_gd_pressure_rise_pct": _u_gd_pressure_rise("model"),
     "paper_u_gd_pressure_rise_pct": _u_gd_pressure_rise("paper_gap_deviation_coefficient"),
+    "paper_u_gd_temperature_change_pct": lambda root: _abstract_change("oil_temperature"),
     "loo_t_e_pct": lambda root: _loo(root, "t_e"),
     "loo_t_d_pct": lambda root: _loo(root, "t_d"),
     "default_oil_temperature_c": _default_oil_temperature,

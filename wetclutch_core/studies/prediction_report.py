@@ -25,19 +25,25 @@ def findings_section(params, meta: dict) -> list[str]:
     lines = ["## 0. Findings: what is fitted, what is predicted", ""]
     free = meta.get("free_parameters", [])
     if free:
-        at_bound = []
+        at_bound, near = [], []
         for name, lo, hi in zip(free, meta.get("bounds_lower", []), meta.get("bounds_upper", []),
                                 strict=False):
             v = getattr(params, name)
             if min(v - lo, hi - v) <= 0.01 * (hi - lo):
                 reason = meta.get("bound_reasons", {}).get(name, "no reason recorded")
                 at_bound.append(f"`{name}` = {v:.4g} at [{lo:g}, {hi:g}]: {reason}")
+            elif min(v - lo, hi - v) <= 0.05 * (hi - lo):
+                near.append(f"`{name}` = {v:.4g} at {100 * (v - lo) / (hi - lo):.0f} % of "
+                            f"[{lo:g}, {hi:g}]")
         lines.append(f"The set fits {len(free)} values to Table 2 ({', '.join(free)}); the base "
                      f"oil temperature of Tables 2-3 is held at "
                      f"{kelvin_to_celsius(params.T_oil_nominal):.4g} degC (MODEL.md 6), not "
                      "fitted. " + (f"{len(at_bound)} fitted value(s) at a bound: "
                                    + "; ".join(at_bound) + "." if at_bound else
-                                   "No fitted value sits at a bound."))
+                                   "No fitted value sits at a bound.")
+                     + (" Within 5 % of one (a finding, section 9's identifiability says "
+                        "whether Table 2 determines it): " + "; ".join(near) + "."
+                        if near else ""))
         lines.append("")
     if PREVIOUS_SET in available_parameter_sets():
         old = load_parameters(PREVIOUS_SET)
