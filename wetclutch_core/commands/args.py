@@ -209,6 +209,31 @@ def add_workers_argument(parser: argparse.ArgumentParser) -> None:
                              "process may use; 0 = run in this process)")
 
 
+#: a dask.distributed scheduler address: [protocol://]host:port (host a name, IPv4 or [IPv6])
+SCHEDULER_ADDRESS = re.compile(r"^([a-z]+://)?[\w.\-]+:\d{1,5}$"
+                               r"|^([a-z]+://)?\[[0-9a-fA-F:]+\]:\d{1,5}$")
+
+
+def scheduler_problems(args: argparse.Namespace) -> list[str]:
+    """Problems of ``--scheduler`` / ``--workers`` of a command that runs sweep points (sweep,
+    optimize): both given, an address that is not ``[protocol://]HOST:PORT``, or no
+    dask.distributed to reach it.  Empty when ``--scheduler`` is not given."""
+    problems = []
+    if args.scheduler is not None and args.workers is not None:
+        problems.append("--workers and --scheduler exclude each other (a cluster has its own "
+                        "workers)")
+    if args.scheduler is not None:
+        if not SCHEDULER_ADDRESS.match(args.scheduler):
+            problems.append(f"--scheduler {args.scheduler!r}: not a scheduler address; expected "
+                            "[tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786")
+        import importlib.util
+
+        if importlib.util.find_spec("distributed") is None:
+            problems.append("--scheduler needs dask.distributed, which is not installed: pip "
+                            "install 'wetclutch[cluster]'")
+    return problems
+
+
 def add_out_argument(parser: argparse.ArgumentParser, metavar: str, help: str,
                      flag: str = "--out", required: bool = False) -> None:
     """A result file or folder flag (``--out`` unless ``flag`` says otherwise)."""

@@ -28,6 +28,7 @@ from wetclutch_core.commands.args import (
     parameters_and_problems,
     positive_float,
     raise_problems,
+    scheduler_problems,
 )
 
 #: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
@@ -255,19 +256,7 @@ def validate(args: argparse.Namespace):
         problems += _existing_problems(Path(args.out), args)
     if args.resume and args.force:
         problems.append("--resume and --force exclude each other")
-    if args.scheduler is not None and args.workers is not None:
-        problems.append("--workers and --scheduler exclude each other")
-    if args.scheduler is not None:
-        import importlib.util
-
-        from wetclutch_core.commands.sweep import _ADDRESS
-
-        if not _ADDRESS.match(args.scheduler):
-            problems.append(f"--scheduler {args.scheduler!r}: not a scheduler address; expected "
-                            "[tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786")
-        if importlib.util.find_spec("distributed") is None:
-            problems.append("--scheduler needs dask.distributed, which is not installed: pip "
-                            "install 'wetclutch[cluster]'")
+    problems += scheduler_problems(args)
     if args.ssp_check is not None and (args.params is not None or args.set):
         problems.append("--ssp-check runs the shipped SSP system, which binds the default "
                         "parameter set: drop --params/--set, or the check")

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -157,27 +156,11 @@ def solver_options_from_args(args: argparse.Namespace):
     return SolverOptions(**changes)
 
 
-#: a dask.distributed address: [protocol://]host:port
-_ADDRESS = re.compile(r"^([a-z]+://)?[\w.\-]+:\d{1,5}$|^([a-z]+://)?\[[0-9a-fA-F:]+\]:\d{1,5}$")
-
-
 def check_execution_args(args: argparse.Namespace, params=None, n_points: int = 1) -> list[str]:
     """Problems of --workers, --scheduler, --rtol and of the run budget of one point."""
-    from wetclutch_core.commands.args import InvalidValue, run_budget_problems
+    from wetclutch_core.commands.args import InvalidValue, run_budget_problems, scheduler_problems
 
-    problems = []
-    if args.scheduler is not None and args.workers is not None:
-        problems.append("--workers and --scheduler exclude each other (a cluster has its own "
-                        "workers)")
-    if args.scheduler is not None:
-        if not _ADDRESS.match(args.scheduler):
-            problems.append(f"--scheduler {args.scheduler!r}: not a scheduler address; expected "
-                            "[tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786")
-        import importlib.util
-
-        if importlib.util.find_spec("distributed") is None:
-            problems.append("--scheduler needs dask.distributed, which is not installed: pip "
-                            "install 'wetclutch[cluster]'")
+    problems = scheduler_problems(args)
     if isinstance(args.rtol, InvalidValue) or isinstance(args.max_steps, InvalidValue):
         return problems
     options = solver_options_from_args(args)
