@@ -33,6 +33,9 @@ Files (:func:`load_profile`, :func:`write_profile_toml`, :func:`write_profile_cs
 - TOML: ``kind``, ``onset_time``, ``release_time``, ``[parameters]`` (a parametrised kind) and
   ``[table]`` with ``time`` [s] and ``p_control`` [Pa] lists.  A file with ``[parameters]`` is
   rebuilt from them (its table must agree); one with only ``[table]`` is a table profile.
+- SSV (:func:`write_profile_ssv`, written, not read): the SSP 1.0 parameter set that gives the
+  .ssp's ``pressure`` component (``pressure_profile.fmu``) the table: ``pressure.profile_n``
+  and the knots ``pressure.profile_t_k`` [s], ``pressure.profile_p_k`` [Pa];
 - CSV: ``time [s],p_control [Pa]`` rows (a header without units is read too, as
   ``ssp/inputs/paper_scenario.csv`` has; other columns are ignored); the onset is the start of
   the first rise, the release the start of the final fall to 0.
@@ -58,6 +61,11 @@ PRESSURE_ENVELOPE = (0.0, 20e6)
 DEFAULT_PRESSURE_LIMIT = 5e6
 #: knots at most of a ``knots`` profile
 MAX_KNOTS = 12
+#: knots of the pressure-profile FMU's table (fmu_src/pressure_profile_slave.py,
+#: MAX_TABLE_KNOTS): a profile of at most this many rows runs as the .ssp's pressure input
+FMU_TABLE_KNOTS = 24
+#: the .ssp's component that takes the table (wetclutch_core.cosim.ssp_package.PRESSURE)
+SSV_COMPONENT = "pressure"
 
 
 class ProfileError(ValueError):
@@ -418,6 +426,76 @@ def write_profile_csv(profile: Profile, path: str | Path) -> None:
     from wetclutch_core.io import write_text_atomic
 
     write_text_atomic(path, profile_csv(profile))
+
+
+def ssv_problems(profile: Profile) -> list[str]:
+    """Why the profile's table cannot be the pressure-profile FMU's (empty if it can): more
+    rows than the FMU's :data:`FMU_TABLE_KNOTS` knots."""
+    if len(profile.times) > FMU_TABLE_KNOTS:
+        return [f"the table has {len(profile.times)} rows; the pressure-profile FMU takes at most "
+                f"{FMU_TABLE_KNOTS} knots"]
+    return []
+
+
+def profile_ssv_values(profile: Profile, component: str = SSV_COMPONENT
+                       ) -> list[tuple[str, str, float | int, str, str]]:
+    """(name, SSP type, value, unit, description) of the FMU parameters that make the
+    pressure-profile FMU run the profile's table; names prefixed ``component.`` (a system-level
+    parameter set, as ``resources/<set>.ssv`` of the .ssp; empty ``component``: unprefixed).
+    Raises ProfileError when the table does not fit (:func:`ssv_problems`)."""
+    problems = profile.problems() + ssv_problems(profile)
+    if problems:
+        raise ProfileError(problems)
+    prefix = f"{component}." if component else ""
+    out: list[tuple[str, str, float | int, str, str]] = [
+        (f"{prefix}profile_n", "Integer", len(profile.times), "",
+         "number of table knots (0: the FMU's trapezoid)")]
+    for k, (t, p) in enumerate(zip(profile.times, profile.pressures, strict=True), start=1):
+        out.append((f"{prefix}profile_t_{k}", "Real", float(t), "s", f"time of knot {k}"))
+        out.append((f"{prefix}profile_p_{k}", "Real", float(p), "Pa", f"p_control at knot {k}"))
+    return out
+
+
+def profile_ssv(profile: Profile, name: str = "profile", component: str = SSV_COMPONENT,
+                comment: str = "") -> str:
+    """The SSP 1.0 parameter set (.ssv text) of the profile's table for the .ssp's pressure
+    component (:func:`profile_ssv_values`; floats written exactly, ``repr``)."""
+    from xml.etree import ElementTree as ET
+
+    ssv = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+    ssc = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+    ET.register_namespace("ssv", ssv)
+    ET.register_namespace("ssc", ssc)
+    description = (f"control-pressure profile {profile.kind} (onset {profile.onset_time!r} s, "
+                   f"release {profile.release_time!r} s) as the table of the .ssp's "
+                   f"{component or 'pressure'} component" + (f"; {comment}" if comment else ""))
+    root = ET.Element(f"{{{ssv}}}ParameterSet", {"version": "1.0", "name": name,
+                                                 "description": description,
+                                                 "generationTool": "wetclutch_core.profiles"})
+    parameters = ET.SubElement(root, f"{{{ssv}}}Parameters")
+    for pname, kind, value, unit, text in profile_ssv_values(profile, component):
+        element = ET.SubElement(parameters, f"{{{ssv}}}Parameter",
+                                {"name": pname, "description": text})
+        if kind == "Integer":
+            ET.SubElement(element, f"{{{ssv}}}Integer", {"value": str(int(value))})
+        else:
+            ET.SubElement(element, f"{{{ssv}}}Real", {"value": repr(float(value)), "unit": unit})
+    units = ET.SubElement(root, f"{{{ssv}}}Units")
+    ET.SubElement(ET.SubElement(units, f"{{{ssc}}}Unit", {"name": "Pa"}), f"{{{ssc}}}BaseUnit",
+                  {"kg": "1", "m": "-1", "s": "-2"})
+    ET.SubElement(ET.SubElement(units, f"{{{ssc}}}Unit", {"name": "s"}), f"{{{ssc}}}BaseUnit",
+                  {"s": "1"})
+    ET.indent(root, space="  ")
+    return "<?xml version='1.0' encoding='UTF-8'?>\n" + ET.tostring(root, encoding="unicode") \
+        + "\n"
+
+
+def write_profile_ssv(profile: Profile, path: str | Path, name: str = "profile",
+                      comment: str = "") -> None:
+    """Write :func:`profile_ssv` atomically."""
+    from wetclutch_core.io import write_text_atomic
+
+    write_text_atomic(path, profile_ssv(profile, name, comment=comment))
 
 
 def _onset_release(times: list[float], pressures: list[float]) -> tuple[float, float]:

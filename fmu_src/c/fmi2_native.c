@@ -5,11 +5,14 @@
  * cfunc) or the number of one of the steps below, built into the binary.
  *
  * Built in:
- *   1  the pressure profile (fmu_src/pressure_profile_slave.py, MODEL.md 8): the trapezoid
- *      p(t) = 0 before t_onset, linear to p_max at t_full, held to t_release, linear to 0 at
- *      t_off, evaluated in the order of pressure_at() (the same doubles).  Context: int64
- *      [address of double {t, time rtol}, value references of p_max, t_onset, t_full,
- *      t_release, t_off, p_control].
+ *   1  the pressure profile (fmu_src/pressure_profile_slave.py, MODEL.md 8): with profile_n = 0
+ *      the trapezoid p(t) = 0 before t_onset, linear to p_max at t_full, held to t_release,
+ *      linear to 0 at t_off; with profile_n = n > 0 the piecewise-linear table of the knots
+ *      (profile_t_k, profile_p_k), k = 1..n (p_1 before t_1, the last knot with t_k <= t
+ *      linear to the next, p_n after t_n); evaluated in the order of pressure_at() (the same
+ *      doubles).  Context: int64 [address of double {t, time rtol}, value references of
+ *      p_max, t_onset, t_full, t_release, t_off, p_control, profile_n, then N (the table's
+ *      size), the value references of profile_t_1..N, of profile_p_1..N].
  */
 #include "fmi2_instance.h"
 
@@ -20,8 +23,21 @@
 /* ---------------------------------------------------------------------------------------- */
 /* builtin 1: the pressure profile                                                          */
 /* ---------------------------------------------------------------------------------------- */
+static double table_pressure(double t, const double* v, const int64_t* times,
+                             const int64_t* pressures, long n)
+{
+    long k = n - 1;
+    while (k >= 0 && v[times[k]] > t) --k;
+    if (k < 0) return v[pressures[0]];
+    if (k == n - 1) return v[pressures[n - 1]];
+    double p_k = v[pressures[k]], t_k = v[times[k]];
+    return p_k + (v[pressures[k + 1]] - p_k) * (t - t_k) / (v[times[k + 1]] - t_k);
+}
+
 static double profile_pressure(double t, const double* v, const int64_t* vr)
 {
+    long n = (long)v[vr[6]], size = (long)vr[7];
+    if (n > 0 && n <= size) return table_pressure(t, v, vr + 8, vr + 8 + size, n);
     double p_max = v[vr[0]], t_onset = v[vr[1]], t_full = v[vr[2]], t_release = v[vr[3]],
            t_off = v[vr[4]];
     if (t <= t_onset || t >= t_off) return 0.0;

@@ -306,6 +306,10 @@ def _ssp_check_problems(folder: Path) -> list[str]:
                         "them: python build_fmu.py)")
     if importlib.util.find_spec("libcosimpy") is None:
         problems.append("--ssp-check needs libcosimpy, which is not installed")
+    if not missing:
+        from wetclutch_core.studies.optimize.ssp_check import SSP, package_problems
+
+        problems += [f"--ssp-check {str(folder)!r}: {p}" for p in package_problems(folder / SSP)]
     return problems
 
 
@@ -386,7 +390,20 @@ def print_report(report: dict) -> None:
         f"{k}: {v:.4g}" for k, v in report["constraint_margins"].items()))
     if report.get("pareto"):
         print(f"  Pareto front: {len(report['pareto'])} non-dominated profiles")
-    print(f"  profile -> {report['profile']}")
+    print(f"  profile -> {report['profile']} (.csv; .ssv for the .ssp: {report['profile_ssv']})")
+    check = report.get("ssp_check")
+    if check and "rigid" in check:
+        def diffs(run: dict) -> str:
+            d = run["difference_rel"]
+            return ", ".join(f"{k} {100 * d[k]:+.2f} %" for k in
+                             ("engagement_time_s", "energy_dissipated_J", "peak_torque_Nm"))
+        print(f"  SSP check ({check['ssp']} in libcosim with {check['ssv']}, vs the monolithic "
+              f"run): rigid driveline, h = {check['rigid']['step_s']:g} s: "
+              f"{diffs(check['rigid'])}: within 1 %: "
+              f"{'yes' if check['within_1pct'] else 'NO'}; as shipped (compliant shaft), h = "
+              f"{check['shipped']['step_s']:g} s: {diffs(check['shipped'])}")
+    elif check:
+        print(f"  SSP check: {check.get('error', 'not run')}")
     for key, path in report.get("figures", {}).items():
         print(f"  figure {key:7s} -> {path}")
 

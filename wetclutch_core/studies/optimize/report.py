@@ -5,6 +5,9 @@ Files in the output folder (every one written atomically):
 - ``best_profile.toml``, ``best_profile.csv``: the optimum (runs with ``wetclutch simulate
   --profile FILE``; the CSV is the table an FMU host or the SSP check reads);
   ``baseline_profile.toml``: the paper's scenario as a profile of the same family;
+- ``best_profile.ssv``: the optimum as the SSP parameter set of the .ssp's pressure component
+  (``pressure.profile_n`` and the table's knots; ``wetclutch cosim --ssv``, fmpy.ssp's
+  ``parameter_set``, libcosim as initial values; the SSP check runs it);
 - ``report.json``: :func:`build_report`;
 - ``candidates.csv``: one row per candidate profile (its free parameters, objectives, worst
   constraint margins, feasible); ``pareto.csv`` for a Pareto run;
@@ -26,18 +29,20 @@ from wetclutch_core.profiles import (
     Profile,
     make_profile,
     write_profile_csv,
+    write_profile_ssv,
     write_profile_toml,
 )
 
 BEST_TOML = "best_profile.toml"
 BEST_CSV = "best_profile.csv"
+BEST_SSV = "best_profile.ssv"
 BASELINE_TOML = "baseline_profile.toml"
 REPORT = "report.json"
 CANDIDATES = "candidates.csv"
 PARETO_CSV = "pareto.csv"
 FIGURES = {"profile": "profile.png", "traces": "traces.png", "pareto": "pareto.png"}
 #: the files a run writes (an existing one is refused without --force or --resume)
-OUTPUTS = (BEST_TOML, BEST_CSV, BASELINE_TOML, REPORT, CANDIDATES, PARETO_CSV,
+OUTPUTS = (BEST_TOML, BEST_CSV, BEST_SSV, BASELINE_TOML, REPORT, CANDIDATES, PARETO_CSV,
            *FIGURES.values())
 
 
@@ -108,6 +113,7 @@ def build_report(res, params, out: Path, options=None, named: dict | None = None
     report = {
         "profile": str(out / BEST_TOML) if best is not None else None,
         "profile_csv": str(out / BEST_CSV) if best is not None else None,
+        "profile_ssv": str(out / BEST_SSV) if best is not None else None,
         "baseline_profile": str(out / BASELINE_TOML),
         "feasible": best is not None,
         "report_point": dict(point),
@@ -205,6 +211,8 @@ def write_results(res, params, out: Path, options=None, figures: bool = True,
                    + (", ".join(c.text() for c in problem.constraints) or "no constraint"))
         write_profile_toml(res.best.profile(problem.kind), out / BEST_TOML, comment)
         write_profile_csv(res.best.profile(problem.kind), out / BEST_CSV)
+        write_profile_ssv(res.best.profile(problem.kind), out / BEST_SSV, "best_profile",
+                          comment)
     write_text_atomic(out / CANDIDATES, candidates_csv(res))
     if res.pareto:
         buf = io.StringIO()
