@@ -57,6 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--parameter-set", default=None, metavar="NAME",
                         help="another parameter set of the package instead of the ssd's "
                              "bindings, e.g. paper_table1")
+    parser.add_argument("--ssv", type=Path, default=None, metavar="FILE",
+                        help="a system-level SSP parameter set applied over the bound one "
+                             "(names component.variable), e.g. the best_profile.ssv of "
+                             "`wetclutch optimize`: the pressure component runs its table")
     parser.add_argument("--tolerance", type=positive_float, default=CouplingOptions.tolerance,
                         help="implicit method: interface torque tolerance [N m] "
                              f"(default {CouplingOptions.tolerance:g})")
@@ -80,6 +84,11 @@ def run(args: argparse.Namespace) -> int:
     )
 
     problems = step_problems(args.step)
+    if args.ssv is not None and not args.ssv.is_file():
+        problems.append(f"--ssv {str(args.ssv)!r}: no such file")
+    if args.ssv is not None and args.study is not None:
+        problems.append("--ssv goes with a run, not with --study (the study runs the package's "
+                        "own sets)")
     if args.study is not None:  # before the runs: a study takes minutes
         problems += output_folder_problems(str(args.study), "--study")
     raise_problems(problems, "cosim")
@@ -89,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
                 print(path)
             return 0
         report = cosimulate(args.ssp, args.step, args.method, args.t_end, args.parameter_set,
-                            args.tolerance)
+                            args.tolerance, args.ssv)
     except CosimError as exc:
         raise CliError(str(exc)) from None
     failed = failed_acceptance(report)

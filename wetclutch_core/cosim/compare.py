@@ -84,11 +84,22 @@ def energy_acceptance(times, series) -> tuple[dict, dict[str, bool]]:
 
 
 def scenario_of(system: SystemDescription, params, t_end: float):
-    """The Scenario of the system's pressure source (its bound trapezoid) at the clutch's
-    bound operating point."""
+    """The Scenario of the system's pressure source (its bound trapezoid, or its table when
+    ``profile_n`` > 0) at the clutch's bound operating point."""
     from wetclutch_core.cosim.driveline import paper_profile
     from wetclutch_core.scenarios import Scenario
 
+    n = int(system.real("pressure", "profile_n", 0.0))
+    if n > 0:
+        from wetclutch_core.profiles import Profile, _onset_release
+
+        times = [system.real("pressure", f"profile_t_{k}", 0.0) for k in range(1, n + 1)]
+        pressures = [system.real("pressure", f"profile_p_{k}", 0.0) for k in range(1, n + 1)]
+        onset, release = _onset_release(times, pressures)
+        table = Profile(tuple(times), tuple(pressures), onset, release)
+        return table.scenario(system.real("clutch", "omega_in", params.omega_in_nominal),
+                              system.real("clutch", "T_oil", params.T_oil_nominal), t_end,
+                              f"{system.path.name} pressure source (table of {n} knots)")
     profile = paper_profile()
     v = {name: system.real("pressure", name, profile[name]) for name in profile}
     times = np.array([0.0, v["t_onset"], v["t_full"], v["t_release"], v["t_off"]])

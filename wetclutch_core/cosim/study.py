@@ -473,12 +473,15 @@ def converged_row(rows: list[dict]) -> dict:
 def cosimulate(ssp: str | Path = DEFAULT_SSP, step: float | None = None,
                method: str | None = None, t_end: float | None = None,
                parameter_set: str | None = None,
-               tolerance: float = CouplingOptions.tolerance) -> dict:
+               tolerance: float = CouplingOptions.tolerance,
+               ssv: str | Path | None = None) -> dict:
     """Co-simulate the SSP package ``ssp`` on the paper's scenario and compare with the
     monolithic clutch FMU (its own rigid shaft) at the same step; ``None`` takes the ssd's
-    value (step, method, DefaultExperiment stop time, bound parameter set).  Returns the
-    comparison of :func:`~wetclutch_core.cosim.compare.compare`.  Raises CosimError."""
-    with read_system(ssp, parameter_set) as system:
+    value (step, method, DefaultExperiment stop time, bound parameter set); ``ssv``: a
+    system-level parameter set over it (e.g. ``optimize``'s ``best_profile.ssv``: the pressure
+    component runs its table).  Returns the comparison of
+    :func:`~wetclutch_core.cosim.compare.compare`.  Raises CosimError."""
+    with read_system(ssp, parameter_set, ssv) as system:
         options = CouplingOptions(method=method or system.method, step=step or system.step,
                                   t_end=t_end, tolerance=tolerance)
         options.validate()

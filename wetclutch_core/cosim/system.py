@@ -84,6 +84,26 @@ def _add_values(params: dict, ignored: list[str], parameter_set, component: str 
         params[comp][var] = ParameterValue(p.type, p.value, p.unit)
 
 
+def _add_ssv(params: dict, path: Path) -> None:
+    """The values of a system-level .ssv over ``params``; CosimError naming the file and every
+    name whose component the system does not have."""
+    from fmpy.ssp.ssd import read_ssv
+
+    if not path.is_file():
+        raise CosimError(f"--ssv {str(path)!r}: no such file")
+    try:
+        pset = read_ssv(str(path))
+    except Exception as exc:
+        raise CosimError(f"--ssv {str(path)!r}: not a valid SSP 1.0 parameter set ({exc})") \
+            from None
+    unknown: list[str] = []
+    _add_values(params, unknown, pset, None)
+    if unknown:
+        raise CosimError(f"--ssv {str(path)!r}: {', '.join(unknown)} name no component of the "
+                         f"system (names are component.variable; components: "
+                         f"{', '.join(params)})")
+
+
 def _annotation(root) -> tuple[str, float, tuple[str, str] | None]:
     """(method, step, tear) from this project's master annotation (defaults without it)."""
     from wetclutch_core.cosim.ssp_package import COSIM_ANNOTATION_TYPE, COSIM_NS, NS
@@ -100,11 +120,14 @@ def _annotation(root) -> tuple[str, float, tuple[str, str] | None]:
     return method, step, tear
 
 
-def read_system(ssp: Path, parameter_set: str | None = None) -> SystemDescription:
+def read_system(ssp: Path, parameter_set: str | None = None,
+                ssv: str | Path | None = None) -> SystemDescription:
     """Read an .ssp: fmpy's ``read_ssd`` (schema-validated) + this project's annotation.
 
     ``parameter_set`` replaces each component's binding by
-    ``resources/<parameter_set>/<component>.ssv`` of the package.
+    ``resources/<parameter_set>/<component>.ssv`` of the package; ``ssv``, a system-level
+    parameter set outside it (names ``component.variable``, as ``wetclutch optimize``'s
+    ``best_profile.ssv``), then sets its values over the bound ones.
     """
     from fmpy.ssp.ssd import read_ssd, read_ssv
     from lxml import etree
@@ -149,6 +172,8 @@ def read_system(ssp: Path, parameter_set: str | None = None) -> SystemDescriptio
             for ps in b.parameterValues:
                 _add_values(params, ignored, ps, c.name)
                 set_name = ps.name or set_name
+    if ssv is not None:
+        _add_ssv(params, Path(ssv))
     experiment = root.find("ssd:DefaultExperiment", NS)
     stop = float(experiment.get("stopTime")) if experiment is not None and \
         experiment.get("stopTime") else 1.0
