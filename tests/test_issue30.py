@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
 import pytest
 
 from wetclutch_core.cli import main
@@ -39,3 +40,225 @@ def test_a_good_scheduler_address_is_not_refused_for_its_form():
         assert SCHEDULER_ADDRESS.match(good), good
     for bad in ("10.0.0.5", "tcp://host:port", "host:123456"):
         assert not SCHEDULER_ADDRESS.match(bad), bad
+
+
+# ---------------------------------------------------------------------------------------------
+# the pressure-profile FMU's table (fmu_src/pressure_profile_slave.py, fmi2_native.c builtin 1)
+# ---------------------------------------------------------------------------------------------
+def _fill_profile():
+    from wetclutch_core.profiles import make_profile, paper_values
+
+    return make_profile(dict(paper_values(1.6e6), fill_pressure=3.0e6, fill_duration=0.5,
+                             ramp_start_pressure=1.3e6, ramp_duration=0.3))
+
+
+@pytest.fixture(scope="module")
+def profile_fmu(cosim_dist, tmp_path_factory):
+    pytest.importorskip("fmpy")
+    from pathlib import Path
+
+    from fmpy import extract, read_model_description
+
+    fmu = cosim_dist["pressure_profile.fmu"]
+    return (Path(extract(str(fmu), str(tmp_path_factory.mktemp("profile")))),
+            read_model_description(str(fmu)))
+
+
+def _table_values(profile) -> dict:
+    from wetclutch_core.profiles import profile_ssv_values
+
+    return {name: value for name, _, value, _, _ in profile_ssv_values(profile, "")}
+
+
+def _fmi_call_exception():
+    from fmpy.fmi1 import FMICallException
+
+    return FMICallException
+
+
+def _run_table(profile_fmu, values: dict, instance: str, steps: int, h: float = 1e-3):
+    """(p_control at every communication point, (compiled steps, Python steps), log)."""
+    from test_fmu_native import Run
+
+    run = Run({"pressure_profile": profile_fmu}, "pressure_profile", instance)
+    run.fmu.setupExperiment(startTime=0.0)
+    run.fmu.enterInitializationMode()
+    run.fmu.setInteger([run.vr["profile_n"]], [values["profile_n"]])
+    run.set(**{k: v for k, v in values.items() if k != "profile_n"})
+    run.fmu.exitInitializationMode()
+    rows = [run.get_all()[0]]
+    for _ in range(steps):
+        assert run.step(h) == 0, run.messages[-3:]
+        rows.append(run.get_all()[0])
+    messages = list(run.messages)
+    return np.array(rows), run.close(), messages
+
+
+def test_the_fmu_runs_a_profile_table_as_the_profile_reads_it(profile_fmu, monkeypatch):
+    """An optimize-style table with jumps (a fill pulse) comes out of the FMU as
+    Profile.pressure gives it, at every communication point, from the compiled step and
+    from Python alike (the same doubles)."""
+    profile = _fill_profile()
+    values = _table_values(profile)
+    monkeypatch.delenv("WETCLUTCH_FMU_PYTHON_STEP", raising=False)
+    compiled, counts, _ = _run_table(profile_fmu, values, "table_c", 2500)
+    monkeypatch.setenv("WETCLUTCH_FMU_PYTHON_STEP", "1")
+    python, counts_py, _ = _run_table(profile_fmu, values, "table_py", 2500)
+    assert counts[0] >= 2490 and counts_py[0] == 0  # the compiled step took them
+    assert np.array_equal(compiled, python)
+    t = np.arange(2501) * 1e-3
+    expected = profile.pressure(t)
+    assert np.allclose(compiled, expected, rtol=1e-12, atol=1e-6)
+    assert compiled[np.searchsorted(t, 0.25)] == 3.0e6  # inside the pulse: no trapezoid
+    assert compiled.max() == pytest.approx(3.0e6) and compiled[-1] == 0.0
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("profile_p_3", 25e6, "above the p_control envelope"),
+    ("profile_p_2", -1.0, "must be a finite number >= 0"),
+    ("profile_t_2", float("nan"), "must be a finite number >= 0"),
+])
+def test_a_knot_outside_the_envelope_is_refused_when_set(profile_fmu, name, value, message):
+    from test_fmu_native import Run
+
+    FMICallException = _fmi_call_exception()
+    run = Run({"pressure_profile": profile_fmu}, "pressure_profile", "bad_knot")
+    with pytest.raises(FMICallException):
+        run.set(**{name: value})
+    assert any(message in m for _, m in run.messages), run.messages
+
+
+def test_a_bad_count_and_unsorted_knots_are_refused_with_a_message(profile_fmu):
+    from test_fmu_native import Run
+
+    FMICallException = _fmi_call_exception()
+    run = Run({"pressure_profile": profile_fmu}, "pressure_profile", "unsorted")
+    with pytest.raises(FMICallException):
+        run.fmu.setInteger([run.vr["profile_n"]], [25])
+    assert any("profile_n = 25 rejected: must be a whole number 0..24" in m
+               for _, m in run.messages)
+    run.fmu.setupExperiment(startTime=0.0)
+    run.fmu.enterInitializationMode()
+    run.fmu.setInteger([run.vr["profile_n"]], [3])
+    run.set(profile_t_1=0.0, profile_p_1=0.0, profile_t_2=0.5, profile_p_2=1e6,
+            profile_t_3=0.3, profile_p_3=2e6)
+    with pytest.raises(FMICallException):
+        run.fmu.exitInitializationMode()
+    text = " ".join(m for _, m in run.messages)
+    assert "profile_t_3 = 0.3 s is before profile_t_2 = 0.5 s" in text
+    assert "fmi2ExitInitializationMode: the table of profile_n = 3 knots is not a profile" in text
+    run.set(profile_t_3=0.7)  # corrected: the instance goes on
+    run.fmu.exitInitializationMode()
+    assert run.step() == 0
+    run.fmu.terminate()
+    run.fmu.freeInstance()
+
+
+def test_the_model_description_declares_the_table(profile_fmu):
+    from wetclutch_core.profiles import FMU_TABLE_KNOTS
+
+    _, md = profile_fmu
+    by_name = {v.name: v for v in md.modelVariables}
+    count = by_name["profile_n"]
+    assert (count.type, count.causality, count.variability) == ("Integer", "parameter", "fixed")
+    assert (int(count.start), int(count.min), int(count.max)) == (0, 0, FMU_TABLE_KNOTS)
+    for k in (1, FMU_TABLE_KNOTS):
+        t, p = by_name[f"profile_t_{k}"], by_name[f"profile_p_{k}"]
+        assert (t.unit, p.unit) == ("s", "Pa") and t.description and p.description
+        assert float(p.max) == 20e6 and float(p.min) == 0.0
+    assert f"profile_t_{FMU_TABLE_KNOTS + 1}" not in by_name
+    for name in ("p_max", "t_onset", "t_full", "t_release", "t_off"):  # the trapezoid stays
+        assert name in by_name
+
+
+# ---------------------------------------------------------------------------------------------
+# the .ssv of a profile
+# ---------------------------------------------------------------------------------------------
+def test_a_profile_ssv_is_a_valid_parameter_set_of_the_table(tmp_path):
+    pytest.importorskip("fmpy")
+    from fmpy.ssp.ssd import read_ssv
+
+    from wetclutch_core.profiles import Profile, ProfileError, write_profile_ssv
+
+    profile = _fill_profile()
+    path = tmp_path / "p.ssv"
+    write_profile_ssv(profile, path)
+    values = {p.name: p for p in read_ssv(str(path)).parameters}  # validates the XSD
+    n = int(values["pressure.profile_n"].value)
+    assert n == len(profile.times)
+    assert [float(values[f"pressure.profile_t_{k}"].value) for k in range(1, n + 1)] \
+        == list(profile.times)
+    assert [float(values[f"pressure.profile_p_{k}"].value) for k in range(1, n + 1)] \
+        == list(profile.pressures)
+    long = Profile(tuple(np.linspace(0, 2, 30)), tuple([1e6] * 30), 0.0, float("inf"))
+    with pytest.raises(ProfileError, match="at most 24 knots"):
+        write_profile_ssv(long, tmp_path / "long.ssv")
+    assert not (tmp_path / "long.ssv").exists()
+
+
+def test_the_fmu_and_the_profiles_agree_on_the_table_size():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "fmu_src"))
+    import pressure_profile_slave
+
+    from wetclutch_core import profiles
+
+    assert pressure_profile_slave.MAX_TABLE_KNOTS == profiles.FMU_TABLE_KNOTS
+    assert pressure_profile_slave.PRESSURE_ENVELOPE == profiles.PRESSURE_ENVELOPE
+
+
+# ---------------------------------------------------------------------------------------------
+# the .ssp runs the .ssv: libcosim (--ssp-check) and wetclutch cosim --ssv
+# ---------------------------------------------------------------------------------------------
+def test_the_ssp_check_runs_the_profile_through_the_package_without_an_override(cosim_dist,
+                                                                                tmp_path):
+    pytest.importorskip("libcosimpy")
+    from wetclutch_core import load_parameters
+    from wetclutch_core.profiles import write_profile_ssv
+    from wetclutch_core.studies.optimize.ssp_check import check_profile, run_profile_in_libcosim
+
+    profile = _fill_profile()
+    ssv = tmp_path / "best_profile.ssv"
+    write_profile_ssv(profile, ssv)
+    ssp = cosim_dist["WetClutchDrivetrain.ssp"]
+    series = run_profile_in_libcosim(ssp, ssv, 260.0, 313.15, 0.3, step=1e-3)
+    # the clutch's p_control is what the pressure component sends, the table at the start of
+    # each step (libcosim's observer records at t_k the input the clutch held over the step
+    # before, p(t_k-1): the fill pulse's 3 MPa from the step that starts at the jump, 0.2 s)
+    t = series["time"]
+    assert np.allclose(series["clutch.p_control"][1:], profile.pressure(t[:-1]), rtol=0,
+                       atol=1e-3)
+    assert series["clutch.p_control"][np.searchsorted(t, 0.201)] == 3.0e6
+    check = check_profile(profile, {"rpm": 2488.0, "oil_temp_c": 40.0}, load_parameters(),
+                          ssp.parent, 2.1, ssv)
+    assert check["ssv"] == str(ssv)
+    for key in ("engagement_time_s", "energy_dissipated_J"):
+        assert abs(check["rigid"]["difference_rel"][key]) <= 0.01, check
+    assert check["within_1pct"]
+    # the shipped compliant shaft engages sooner and heats less than the rigid model
+    shipped = check["shipped"]["difference_rel"]
+    assert shipped["engagement_time_s"] < 0 and shipped["energy_dissipated_J"] < 0
+    assert abs(check["rigid"]["difference_rel"]["energy_dissipated_J"]) \
+        < abs(shipped["energy_dissipated_J"])
+
+
+def test_cosim_takes_the_ssv_and_runs_the_table(cosim_dist, tmp_path, capsys):
+    import json
+
+    from wetclutch_core.profiles import write_profile_ssv
+
+    ssv = tmp_path / "best_profile.ssv"
+    write_profile_ssv(_fill_profile(), ssv)
+    ssp = str(cosim_dist["WetClutchDrivetrain.ssp"])
+    args = ["cosim", "--ssp", ssp, "--t-end", "2.5", "--json"]
+    main(args)
+    paper = json.loads(capsys.readouterr().out)
+    main([*args, "--ssv", str(ssv)])
+    table = json.loads(capsys.readouterr().out)
+    for run in ("coupled", "monolithic"):  # the fill pulse engages far sooner in both
+        assert table[run]["engagement_time_s"] < paper[run]["engagement_time_s"] - 0.15
+    assert abs(table["difference"]["engagement_time_rel"]) <= 0.02
+    assert main([*args, "--ssv", str(tmp_path / "missing.ssv")]) == 2
+    assert "missing.ssv': no such file" in capsys.readouterr().err

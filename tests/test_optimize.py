@@ -177,33 +177,6 @@ def test_pareto_run_gives_a_front(tmp_path, capsys, monkeypatch):
     assert all(math.isfinite(x) for x in t + o)
 
 
-def test_the_optimum_in_the_ssp_system_in_libcosim_matches_the_monolithic_run(cosim_dist):
-    """A fill-pulse profile (table with jumps) reaches the clutch in libcosim through the
-    override of its p_control; the engagement time is within 1 % of `simulate --profile`."""
-    pytest.importorskip("libcosimpy")
-    from wetclutch_core.studies.optimize.ssp_check import (
-        check_profile,
-        run_profile_in_libcosim,
-        step_mean_pressure,
-    )
-
-    profile = make_profile(dict(paper_values(1.6e6), fill_pressure=3.0e6, fill_duration=0.5,
-                                ramp_start_pressure=1.3e6, ramp_duration=0.3))
-    ssp_dir = cosim_dist["WetClutchDrivetrain.ssp"].parent
-    series = run_profile_in_libcosim(ssp_dir / "WetClutchDrivetrain.ssp", profile, 260.0,
-                                     313.15, 0.25, step=1e-3)
-    # inside the fill pulse the clutch sees the table's 3 MPa (the package's own trapezoid
-    # would give 0.21 MPa at 0.22 s)
-    k = int(np.searchsorted(series["time"], 0.22))
-    assert series["clutch.p_control"][k] == pytest.approx(3.0e6)
-    assert step_mean_pressure(profile, 0.1995, 1e-3) == pytest.approx(1.5e6)
-    check = check_profile(profile, {"rpm": 2488.0, "oil_temp_c": 40.0}, load_parameters(),
-                          ssp_dir, 1.1)
-    diff = check["difference_rel"]
-    assert abs(diff["engagement_time_s"]) <= 0.01, check
-    assert check["libcosim"]["engagement_time_s"] < 1.1
-
-
 def test_a_knots_profile_is_designed_through_the_same_engine():
     problem, bad = make_problem(points=[{"rpm": 2488.0, "oil_temp_c": 40.0}], kind="knots",
                                 knots=3, budget=5)
