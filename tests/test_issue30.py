@@ -262,3 +262,59 @@ def test_cosim_takes_the_ssv_and_runs_the_table(cosim_dist, tmp_path, capsys):
     assert abs(table["difference"]["engagement_time_rel"]) <= 0.02
     assert main([*args, "--ssv", str(tmp_path / "missing.ssv")]) == 2
     assert "missing.ssv': no such file" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------
+# the optimize numbers of the docs come from the reports (studies/optimize/docs_figures.py)
+# ---------------------------------------------------------------------------------------------
+def test_the_optimize_numbers_are_rendered_from_the_reports(tmp_path):
+    import json
+    import shutil
+    from pathlib import Path
+
+    from wetclutch_core.studies import docs_figures
+    from wetclutch_core.studies.optimize import docs_figures as optimize_figures
+
+    root = Path(__file__).resolve().parents[1]
+    pages = (root / "docs/OPTIMIZE.md").read_text(encoding="utf-8") \
+        + (root / "README.md").read_text(encoding="utf-8")
+    for key in optimize_figures.FIGURES:  # every figure is used, and is the renderer's
+        assert f"<!-- fig {key} -->" in pages, key
+        assert docs_figures.FIGURES[key] is optimize_figures.FIGURES[key]
+    assert "docs/OPTIMIZE.md" in docs_figures.PAGES
+    # a changed report changes the figure: the numbers are read, not written
+    shutil.copytree(root / "docs/optimize", tmp_path / "docs/optimize")
+    example = json.loads((tmp_path / "docs/optimize/example.json").read_text())
+    t_b = example["baseline"]["engagement_time_s"]
+    t_o = example["optimum"]["engagement_time_s"]
+    text = "<!-- fig optimize_example_summary -->old<!-- /fig -->"
+    rendered, _ = docs_figures.render(text, tmp_path)
+    assert f"engages at {t_o:.3f} s instead of {t_b:.3f} s" in rendered
+    assert f"{100 * (1 - t_o / t_b):.1f} % sooner" in rendered
+    example["optimum"]["engagement_time_s"] = 0.5 * t_b
+    (tmp_path / "docs/optimize/example.json").write_text(json.dumps(example))
+    again, _ = docs_figures.render(text, tmp_path, {})
+    assert f"engages at {0.5 * t_b:.3f} s" in again and "50.0 % sooner" in again
+    robust = json.loads((root / "docs/optimize/robust.json").read_text())
+    table, _ = docs_figures.render("<!-- fig optimize_robust_table -->x<!-- /fig -->", root)
+    assert table.count("rpm, ") == len(robust["points"])
+    (tmp_path / "docs/optimize/pareto.json").unlink()
+    with pytest.raises(docs_figures.FigureError, match="pareto.json is missing"):
+        docs_figures.render("<!-- fig optimize_pareto_summary -->x<!-- /fig -->", tmp_path)
+
+
+def test_the_robust_report_meets_the_bounds_at_every_point_and_engages_sooner():
+    """docs/optimize/robust.json (the documented robust run): one profile, every constraint
+    met at each of the six points against that point's own baseline, the worst case sooner."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    robust = json.loads((root / "docs/optimize/robust.json").read_text())
+    assert robust["feasible"] and len(robust["points"]) == 6
+    for point in robust["points"]:
+        assert all(margin >= 0 for margin in point["margins"].values()), point
+        assert point["optimum"]["lockup_overshoot_Nm"] <= point["baseline"]["lockup_overshoot_Nm"]
+        assert point["optimum"]["energy_dissipated_J"] <= point["baseline"]["energy_dissipated_J"]
+    obj = robust["objective"]
+    assert obj["worst_case_optimum"] < obj["worst_case_baseline"]

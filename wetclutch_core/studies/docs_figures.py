@@ -17,6 +17,9 @@ The sources:
 - the default parameter set (``parameters``): its values and its ``[meta]``;
 - ``docs/cosim_study.json``: the co-simulation study (``wetclutch cosim --study docs``);
 - the clutch FMU's variable catalogue (``fmu_src/wetclutch_fmu_slave.py``);
+- ``docs/optimize/*.json``: the reports of the documented ``wetclutch optimize`` runs
+  (``python -m wetclutch_core.studies.optimize.docs_figures DIST`` makes them;
+  :mod:`wetclutch_core.studies.optimize.docs_figures`);
 - ``docs/measurements.json``: what ``python -m wetclutch_core.commands.docs_figures measure-wheel
   WHEEL`` measured in a built wheel (the numba cache it ships) and what ``python
   bench/bench_core.py --json docs/measurements.json`` measured (the solver's speed).
@@ -39,7 +42,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 #: the pages scanned (relative to the checkout); the generated pages are left out
 PAGES = ("README.md", "docs/DESIGN.md", "docs/FMU.md", "docs/SWEEPS.md", "docs/MODEL.md",
-         "docs/HISTORY.md")
+         "docs/HISTORY.md", "docs/OPTIMIZE.md")
 RESULTS_CSV = Path("docs/figures/results.csv")
 MEASUREMENTS = Path("docs/measurements.json")
 FIGURE = re.compile(r"<!-- fig ([A-Za-z0-9_.-]+) -->(.*?)<!-- /fig -->", re.DOTALL)
@@ -327,6 +330,12 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "cosim_ratio": lambda root: f"{_cosim_speed(root)['ratio']:.2f}",
     "cosim_rounds": _cosim_rounds,
 }
+
+
+# the optimize figures (docs/OPTIMIZE.md, README.md): from the reports in docs/optimize/
+from wetclutch_core.studies.optimize.docs_figures import FIGURES as _OPTIMIZE  # noqa: E402
+
+FIGURES.update(_OPTIMIZE)
 
 
 # ---------------------------------------------------------------------------------------------

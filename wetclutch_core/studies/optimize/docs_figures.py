@@ -1,0 +1,345 @@
+"""The figures of docs/OPTIMIZE.md and README.md's optimize section, rendered from the reports
+of the documented runs (``wetclutch_core.studies.docs_figures`` merges :data:`FIGURES`).
+
+The sources, in ``docs/optimize/`` (each the ``report.json`` of one ``wetclutch optimize`` run,
+copied by :func:`record`, or the SSP check of the paper's profile):
+
+- ``example.json``: the worked example, ``wetclutch optimize --rpm 2488 --oil-temp-c 40
+  --budget 200 --ssp-check dist --out DIR``;
+- ``pareto.json``: the Pareto run of the docs;
+- ``robust.json``: the robust run of the docs (six operating points);
+- ``ssp_check_paper.json``: ``--ssp-check``'s comparison for the paper's own profile at the
+  example's point (:func:`record_paper_check`).
+
+After a change of the default parameter set: run ``python -m
+wetclutch_core.studies.optimize.docs_figures DIST`` (the three runs and the check, ~10 min on 2
+cores; it copies their reports and figures into docs/), then ``python -m
+wetclutch_core.commands.docs_figures``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+SOURCES = Path("docs/optimize")
+#: the documented runs: name -> the arguments of `wetclutch optimize` (without --out)
+RUNS: dict[str, list[str]] = {
+    "example": ["--rpm", "2488", "--oil-temp-c", "40", "--budget", "200"],
+    "pareto": ["--rpm", "2488", "--oil-temp-c", "40", "--budget", "200", "--pareto",
+               "lockup_overshoot_Nm", "--constraint", "hold_slip_fraction<=0.01"],
+    "robust": ["--rpm", "888,1688,2488", "--oil-temp-c", "25,85", "--budget", "150",
+               "--bound", "fill_pressure=1.6e6:3.5e6", "--bound", "fill_duration=0:0.15",
+               "--bound", "ramp_start_pressure=1.4e6:3.5e6", "--bound", "ramp_duration=0.1:0.4",
+               "--bound", "hold_pressure=1.45e6:1.65e6"],
+}
+#: the figures of the example run copied into docs/figures
+FIGURE_FILES = {"example": {"profile": "optimize_profile.png", "traces": "optimize_traces.png"},
+                "pareto": {"pareto": "optimize_pareto.png"}}
+
+
+def _figure_error(message: str) -> Exception:
+    from wetclutch_core.studies.docs_figures import FigureError
+
+    return FigureError(message)
+
+
+def _report(root: Path, name: str) -> dict:
+    path = root / SOURCES / f"{name}.json"
+    if not path.is_file():
+        raise _figure_error(f"{SOURCES / (name + '.json')} is missing (python -m "
+                            "wetclutch_core.studies.optimize.docs_figures DIST)")
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:+.1f} %"
+
+
+def _mpa(pa: float) -> str:
+    return f"{pa / 1e6:.2f} MPa"
+
+
+# ---------------------------------------------------------------------------------------------
+# the worked example
+# ---------------------------------------------------------------------------------------------
+def _example_output(root: Path) -> str:
+    """What `wetclutch optimize` printed (commands.optimize.print_report of the report), with
+    the output folder called ``opt`` as in the docs' command."""
+    import contextlib
+    import io
+
+    from wetclutch_core.commands.optimize import print_report
+
+    report = _report(root, "example")
+    out = Path(report["profile"]).parent
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        print_report(report)
+    text = buf.getvalue().replace(str(out) + "/", "opt/")
+    ssp = (report.get("ssp_check") or {}).get("ssp")
+    if ssp:
+        text = text.replace(str(Path(ssp).parent) + "/", "dist/")
+    return "\n```\n" + text + "```\n"
+
+
+def _example(root: Path) -> tuple[dict, dict, dict]:
+    report = _report(root, "example")
+    if not report.get("feasible"):
+        raise _figure_error("docs/optimize/example.json: the worked example found no feasible "
+                            "profile")
+    return report, report["baseline"], report["optimum"]
+
+
+def _example_summary(root: Path) -> str:
+    report, base, opt = _example(root)
+    onset = 0.2
+    t_b, t_o = base["engagement_time_s"], opt["engagement_time_s"]
+    return (f"engages at {t_o:.3f} s instead of {t_b:.3f} s: {100 * (1 - t_o / t_b):.1f} % "
+            f"sooner, counted as the `engagement_time_s` of `simulate` (from t = 0); counted "
+            f"from the onset at {onset:g} s the engagement takes {t_o - onset:.3f} s instead of "
+            f"{t_b - onset:.3f} s, {100 * (1 - (t_o - onset) / (t_b - onset)):.1f} % less. Its "
+            f"overshoot ({opt['lockup_overshoot_Nm']:.0f} N m) and heat "
+            f"({opt['energy_dissipated_J'] / 1e3:.1f} kJ) are no larger than the paper's "
+            f"({base['lockup_overshoot_Nm']:.0f} N m, {base['energy_dissipated_J'] / 1e3:.1f} "
+            f"kJ); its largest slip during the hold is "
+            f"{report['points'][0]['optimum']['hold_slip_fraction']:.4f} of w1 (no re-slip)")
+
+
+def _example_run(root: Path) -> str:
+    report = _report(root, "example")
+    rate = report.get("evaluations_per_s")
+    return (f"{report['evaluations']} distinct candidates of the budget of "
+            f"{report['budget']}, {report['generations']} generations, "
+            f"{report['simulations_computed']} simulations in {report['wall_time_s']:.1f} s "
+            f"with {report['workers']} {report['backend']} worker(s) (start-up "
+            f"{report['startup_time_s']:.1f} s; "
+            + (f"{rate:.2f} simulations per second" if rate else "rate not measured") + ")")
+
+
+def describe_profile(values: dict) -> str:
+    """The parametric profile's shape in words (display units)."""
+    fill_p, fill_d = values.get("fill_pressure", 0.0), values.get("fill_duration", 0.0)
+    start, ramp = values.get("ramp_start_pressure", 0.0), values.get("ramp_duration", 0.0)
+    hold = values.get("hold_pressure", math.nan)
+    parts = []
+    if fill_p > 0 and fill_d > 0:
+        parts.append(f"a fill pulse of {_mpa(fill_p)} for {fill_d:.3f} s")
+    parts.append(f"then {_mpa(start)} ramping to a {_mpa(hold)} hold over {ramp:.3f} s"
+                 if ramp > 0 else f"then a {_mpa(hold)} hold")
+    return ", ".join(parts)
+
+
+def _example_profile(root: Path) -> str:
+    report, _, _ = _example(root)
+    return describe_profile(report["optimum_parameters"])
+
+
+def _readme_summary(root: Path) -> str:
+    _, base, opt = _example(root)
+    return (f"it engages at {opt['engagement_time_s']:.3f} s instead of "
+            f"{base['engagement_time_s']:.3f} s (overshoot {opt['lockup_overshoot_Nm']:.0f} vs "
+            f"{base['lockup_overshoot_Nm']:.0f} N m, heat "
+            f"{opt['energy_dissipated_J'] / 1e3:.1f} vs {base['energy_dissipated_J'] / 1e3:.1f} "
+            "kJ)")
+
+
+def _readme_gain(root: Path) -> str:
+    report, _, _ = _example(root)
+    return (f"{-100 * report['objective']['change_rel']:.1f} % sooner, "
+            f"~{report['wall_time_s'] / 60:.1f} min")
+
+
+# ---------------------------------------------------------------------------------------------
+# the SSP check
+# ---------------------------------------------------------------------------------------------
+def _check_row(label: str, check: dict, run: str) -> str:
+    r = check[run]
+    mono, cos, d = check["monolithic"], r["libcosim"], r["difference_rel"]
+    cells = []
+    for key, form, scale in (("engagement_time_s", ".4f", 1.0),
+                             ("energy_dissipated_J", ".2f", 1e-3),
+                             ("peak_torque_Nm", ".1f", 1.0), ("lockup_overshoot_Nm", ".1f", 1.0)):
+        cells.append(f"{cos[key] * scale:{form}} / {mono[key] * scale:{form}} "
+                     f"({100 * d[key]:+.2f} %)")
+    return f"| {label} | {run}, {1e3 * r['step_s']:g} ms | " + " | ".join(cells) + " |"
+
+
+def _ssp_table(root: Path) -> str:
+    example = _report(root, "example").get("ssp_check")
+    paper = _report(root, "ssp_check_paper")
+    if not example or "rigid" not in example:
+        raise _figure_error("docs/optimize/example.json has no ssp_check (run it with "
+                            "--ssp-check DIST)")
+    rows = ["", "| profile | driveline, step | engagement time [s] | heat to the release [kJ] "
+            "| peak torque [N m] | overshoot [N m] |", "| --- | --- | --- | --- | --- | --- |"]
+    for label, check in (("optimum", example), ("paper's scenario", paper)):
+        for run in ("rigid", "shipped"):
+            rows.append(_check_row(label, check, run))
+    return "\n".join(rows) + "\n"
+
+
+def _ssp_verdict(root: Path) -> str:
+    check = _report(root, "example")["ssp_check"]
+    d = check["rigid"]["difference_rel"]
+    s = check["shipped"]["difference_rel"]
+    return (f"in the rigid limit the optimum's engagement time is within "
+            f"{100 * abs(d['engagement_time_s']):.2f} % and its heat within "
+            f"{100 * abs(d['energy_dissipated_J']):.2f} % of the monolithic run (`within_1pct`: "
+            f"{'yes' if check['within_1pct'] else 'no'}); as shipped the compliant shaft "
+            f"engages {_pct(s['engagement_time_s'])} and heats {_pct(s['energy_dissipated_J'])}")
+
+
+# ---------------------------------------------------------------------------------------------
+# the Pareto and the robust runs
+# ---------------------------------------------------------------------------------------------
+def _pareto_summary(root: Path) -> str:
+    report = _report(root, "pareto")
+    front = sorted(report.get("pareto") or [], key=lambda p: p["engagement_time_s"])
+    if len(front) < 2:
+        raise _figure_error("docs/optimize/pareto.json: no front")
+    base = report["baseline"]
+    t_b, o_b = base["engagement_time_s"], base["lockup_overshoot_Nm"]
+    at_paper = min((p for p in front if p["lockup_overshoot_Nm"] <= o_b),
+                   key=lambda p: p["engagement_time_s"], default=None)
+    first, last = front[0], front[-1]
+    text = (f"{report['evaluations']} distinct candidates, {report['wall_time_s']:.0f} s: "
+            f"**{len(front)} non-dominated profiles** of engagement time against lock-up "
+            f"overshoot, from {first['engagement_time_s']:.3f} s at "
+            f"{first['lockup_overshoot_Nm']:.0f} N m "
+            f"({100 * (1 - first['engagement_time_s'] / t_b):.0f} % sooner than the paper's, "
+            f"with {first['lockup_overshoot_Nm'] / o_b:.1f}x its spike)")
+    if at_paper is not None:
+        text += (f" through {at_paper['engagement_time_s']:.3f} s at "
+                 f"{at_paper['lockup_overshoot_Nm']:.0f} N m (within the paper's spike, "
+                 f"{100 * (1 - at_paper['engagement_time_s'] / t_b):.0f} % sooner)")
+    return text + (f" to {last['engagement_time_s']:.3f} s at "
+                   f"{last['lockup_overshoot_Nm']:.0f} N m")
+
+
+def _robust(root: Path) -> dict:
+    return _report(root, "robust")
+
+
+def _robust_summary(root: Path) -> str:
+    report = _robust(root)
+    obj = report["objective"]
+    n = len(report["points"])
+    if not report["feasible"]:
+        return f"no profile met the bounds at all {n} points"
+    worst = max(report["points"], key=lambda p: p["optimum"]["engagement_time_s"])
+    where = f"{worst['point']['rpm']:g} rpm, {worst['point']['oil_temp_c']:g} degC"
+    return (f"{report['evaluations']} candidates, {report['simulations_computed']} simulations "
+            f"in {report['wall_time_s'] / 60:.1f} min: one profile "
+            f"({describe_profile(report['optimum_parameters'])}) meets the bounds at all {n} "
+            f"points; **worst-case engagement time {obj['worst_case_baseline']:.3f} -> "
+            f"{obj['worst_case_optimum']:.3f} s ({_pct(obj['change_rel'])})**, at {where}")
+
+
+def _robust_table(root: Path) -> str:
+    report = _robust(root)
+    rows = ["", "| point | engagement [s] | overshoot [N m] | heat [kJ] | hold slip |",
+            "| --- | --- | --- | --- | --- |"]
+    for p in report["points"]:
+        b, o = p["baseline"], p.get("optimum") or {}
+        if not o:
+            continue
+        rows.append(f"| {p['point']['rpm']:g} rpm, {p['point']['oil_temp_c']:g} degC | "
+                    f"{b['engagement_time_s']:.3f} -> {o['engagement_time_s']:.3f} | "
+                    f"{b['lockup_overshoot_Nm']:.1f} -> {o['lockup_overshoot_Nm']:.1f} | "
+                    f"{b['energy_dissipated_J'] / 1e3:.2f} -> "
+                    f"{o['energy_dissipated_J'] / 1e3:.2f} | {o['hold_slip_fraction']:.4f} |")
+    return "\n".join(rows) + "\n"
+
+
+#: key -> the function that makes the figure's text from its source (the checkout's root)
+FIGURES: dict[str, Callable[[Path], str]] = {
+    "optimize_example_output": _example_output,
+    "optimize_example_summary": _example_summary,
+    "optimize_example_run": _example_run,
+    "optimize_example_profile": _example_profile,
+    "optimize_readme_summary": _readme_summary,
+    "optimize_readme_gain": _readme_gain,
+    "optimize_ssp_table": _ssp_table,
+    "optimize_ssp_verdict": _ssp_verdict,
+    "optimize_pareto_summary": _pareto_summary,
+    "optimize_robust_summary": _robust_summary,
+    "optimize_robust_table": _robust_table,
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# making the sources
+# ---------------------------------------------------------------------------------------------
+def record(name: str, run_dir: Path, root: Path) -> Path:
+    """Copy the report of a finished run (and its figures of :data:`FIGURE_FILES`) into the
+    docs; returns the report's copy."""
+    from wetclutch_core.io import write_text_atomic
+
+    target = root / SOURCES / f"{name}.json"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(target, (Path(run_dir) / "report.json").read_text(encoding="utf-8"))
+    for key, figure in FIGURE_FILES.get(name, {}).items():
+        source = Path(run_dir) / {"profile": "profile.png", "traces": "traces.png",
+                                  "pareto": "pareto.png"}[key]
+        if source.is_file():
+            shutil.copyfile(source, root / "docs" / "figures" / figure)
+    return target
+
+
+def record_paper_check(fmu_dir: Path, root: Path) -> Path:
+    """--ssp-check's comparison for the paper's profile at the example's point."""
+    from wetclutch_core.io import write_text_atomic
+    from wetclutch_core.jsonsafe import json_safe
+    from wetclutch_core.parameters import load_parameters
+    from wetclutch_core.profiles import paper_profile
+    from wetclutch_core.studies.optimize.ssp_check import check_profile
+
+    example = _report(root, "example")
+    point = example["report_point"]
+    params = load_parameters()
+    check = check_profile(paper_profile(params.p_max_nominal), point, params, Path(fmu_dir),
+                          example["t_end_s"])
+    target = root / SOURCES / "ssp_check_paper.json"
+    write_text_atomic(target, json.dumps(json_safe(check), indent=1) + "\n")
+    return target
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m wetclutch_core.studies.optimize.docs_figures DIST [NAME ...]``: run the
+    documented designs (all, or the NAMEs), the example with ``--ssp-check DIST``, and record
+    their reports in docs/optimize/."""
+    import tempfile
+
+    from wetclutch_core.cli import main as cli
+    from wetclutch_core.studies.docs_figures import ROOT
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args:
+        print(__doc__)
+        return 2
+    fmu_dir, names = Path(args[0]), args[1:] or list(RUNS)
+    unknown = [n for n in names if n not in RUNS]
+    if unknown:
+        print(f"unknown run(s) {', '.join(unknown)}: known are {', '.join(RUNS)}",
+              file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory(prefix="wetclutch_optimize_docs_") as tmp:
+        for name in names:
+            out = Path(tmp) / name
+            extra = ["--ssp-check", str(fmu_dir)] if name == "example" else []
+            status = cli(["optimize", *RUNS[name], *extra, "--out", str(out), "--no-progress"])
+            if status not in (0, 1):
+                return status
+            print(f"{name}: {record(name, out, ROOT)}")
+    if "example" in names:
+        print(f"paper's check: {record_paper_check(fmu_dir, ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
