@@ -318,3 +318,18 @@ def test_the_robust_report_meets_the_bounds_at_every_point_and_engages_sooner():
         assert point["optimum"]["energy_dissipated_J"] <= point["baseline"]["energy_dissipated_J"]
     obj = robust["objective"]
     assert obj["worst_case_optimum"] < obj["worst_case_baseline"]
+
+
+def test_bounds_that_leave_out_the_papers_profile_are_named():
+    """The robust run of an earlier session's box (ramp_start_pressure >= 1.4 MPa) could not
+    start from the paper's profile and found nothing feasible; the problem now says so."""
+    from wetclutch_core.studies.optimize.run import make_problem
+
+    points = [{"rpm": 2488.0, "oil_temp_c": 40.0}]
+    inside, bad = make_problem(points=points, budget=5)
+    assert bad == [] and inside.baseline_outside() == []
+    outside, bad = make_problem(points=points, budget=5,
+                                bounds={"ramp_start_pressure": (1.4e6, 3.5e6)})
+    assert bad == []
+    assert outside.baseline_outside() == ["ramp_start_pressure = 0 outside 1.4e+06..3.5e+06"]
+    assert outside.to_dict()["baseline_outside_bounds"] == outside.baseline_outside()

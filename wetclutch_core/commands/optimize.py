@@ -325,6 +325,12 @@ def run(args: argparse.Namespace) -> int:
     from wetclutch_core.studies.sweep.store import ResultFileError, ResultLock
 
     problem, params, options = validate(args)
+    outside = problem.baseline_outside()
+    if outside:
+        print("wetclutch optimize: note: the paper's profile is not in the bounds ("
+              + "; ".join(outside) + "): the start population has its nearest point of the box "
+              "instead, and the optimum may be worse than the paper's or find nothing feasible; "
+              "widen the bounds to include it", file=sys.stderr)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     from wetclutch_core.studies.optimize.run import JOURNAL

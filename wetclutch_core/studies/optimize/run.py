@@ -117,6 +117,15 @@ class DesignProblem:
     def baseline_values(self) -> dict[str, float]:
         return paper_values(self.pressure_mpa * 1e6, self.kind, self.knots)
 
+    def baseline_outside(self) -> list[str]:
+        """The paper's parameter values outside the bounds (empty: the paper's profile is a
+        candidate of the box, the start population's first member, so the optimum is never
+        worse than it when it is feasible).  Outside, the start population has its nearest
+        point of the box instead, which need not meet the bounds the paper's profile meets."""
+        return [f"{n} = {v:g} outside {self.bounds[n][0]:g}..{self.bounds[n][1]:g}"
+                for n, v in self.baseline_values().items()
+                if n in self.bounds and not self.bounds[n][0] <= v <= self.bounds[n][1]]
+
     def problems(self) -> list[str]:
         """Every problem of the definition (empty: it can run)."""
         out = []
@@ -169,7 +178,8 @@ class DesignProblem:
                 "kind": self.kind, "knots": self.knots, "aggregate": self.aggregate,
                 "weights": list(self.weights) if self.weights else None,
                 "pressure_mpa": self.pressure_mpa, "pressure_limit_Pa": self.pressure_limit,
-                "budget": self.budget, "seed": self.seed}
+                "budget": self.budget, "seed": self.seed,
+                "baseline_outside_bounds": self.baseline_outside()}
 
 
 def make_problem(objectives: Sequence[str] = (DEFAULT_OBJECTIVE,),
