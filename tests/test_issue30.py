@@ -303,19 +303,34 @@ def test_the_optimize_numbers_are_rendered_from_the_reports(tmp_path):
         docs_figures.render("<!-- fig optimize_pareto_summary -->x<!-- /fig -->", tmp_path)
 
 
-def test_the_robust_report_meets_the_bounds_at_every_point_and_engages_sooner():
-    """docs/optimize/robust.json (the documented robust run): one profile, every constraint
-    met at each of the six points against that point's own baseline, the worst case sooner."""
+def test_the_robust_reports_meet_their_bounds_at_every_point():
+    """docs/optimize/robust*.json (the documented robust runs), each against that point's own
+    baseline at each of the six points: with the default bounds only the paper's profile
+    (its near miss below the overshoot's 1 % resolution); with the bounds at that resolution
+    one profile that engages sooner in the worst case."""
     import json
     from pathlib import Path
 
+    from wetclutch_core.metrics import RELATIVE_RESOLUTION
+
     root = Path(__file__).resolve().parents[1]
+    for name in ("robust_strict", "robust"):
+        report = json.loads((root / f"docs/optimize/{name}.json").read_text())
+        assert report["feasible"] and len(report["points"]) == 6
+        assert report["problem"]["points"] == [{"rpm": r, "oil_temp_c": c} for r in
+                                               (888.0, 1688.0, 2488.0) for c in (25.0, 85.0)]
+        for point in report["points"]:
+            assert all(margin >= 0 for margin in point["margins"].values()), point
+            base, opt = point["baseline"], point["optimum"]
+            assert opt["energy_dissipated_J"] <= base["energy_dissipated_J"] * (
+                1 + RELATIVE_RESOLUTION["energy_dissipated_J"])
+            assert opt["lockup_overshoot_Nm"] <= base["lockup_overshoot_Nm"] * (
+                1 + RELATIVE_RESOLUTION["lockup_overshoot_Nm"])
+    strict = json.loads((root / "docs/optimize/robust_strict.json").read_text())
+    assert strict["objective"]["change_rel"] == 0.0
+    assert -strict["near_miss"]["overshoot_margin_rel"] < RELATIVE_RESOLUTION["lockup_overshoot_Nm"]
     robust = json.loads((root / "docs/optimize/robust.json").read_text())
-    assert robust["feasible"] and len(robust["points"]) == 6
-    for point in robust["points"]:
-        assert all(margin >= 0 for margin in point["margins"].values()), point
-        assert point["optimum"]["lockup_overshoot_Nm"] <= point["baseline"]["lockup_overshoot_Nm"]
-        assert point["optimum"]["energy_dissipated_J"] <= point["baseline"]["energy_dissipated_J"]
+    assert "lockup_overshoot_Nm<=baseline*1.01" in robust["problem"]["constraints"]
     obj = robust["objective"]
     assert obj["worst_case_optimum"] < obj["worst_case_baseline"]
 

@@ -7,7 +7,8 @@ copied by :func:`record`, or the SSP check of the paper's profile):
 - ``example.json``: the worked example, ``wetclutch optimize --rpm 2488 --oil-temp-c 40
   --budget 200 --ssp-check dist --out DIR``;
 - ``pareto.json``: the Pareto run of the docs;
-- ``robust.json``: the robust run of the docs (six operating points);
+- ``robust_strict.json``, ``robust.json``: the robust runs of the docs (six operating points;
+  the default constraints, and the same at the metrics' 1 % resolution);
 - ``ssp_check_paper.json``: ``--ssp-check``'s comparison for the paper's own profile at the
   example's point (:func:`record_paper_check`).
 
@@ -27,19 +28,28 @@ from collections.abc import Callable
 from pathlib import Path
 
 SOURCES = Path("docs/optimize")
+#: the robust runs' box: around the paper's profile (which it contains)
+ROBUST_BOX = ["--bound", "fill_pressure=0:3e6", "--bound", "fill_duration=0:0.3",
+              "--bound", "ramp_start_pressure=0:2.5e6", "--bound", "ramp_duration=0.05:0.3",
+              "--bound", "hold_pressure=1.58e6:1.62e6"]
 #: the documented runs: name -> the arguments of `wetclutch optimize` (without --out)
 RUNS: dict[str, list[str]] = {
     "example": ["--rpm", "2488", "--oil-temp-c", "40", "--budget", "200"],
     "pareto": ["--rpm", "2488", "--oil-temp-c", "40", "--budget", "200", "--pareto",
                "lockup_overshoot_Nm", "--constraint", "hold_slip_fraction<=0.01"],
+    # the robust design (docs/OPTIMIZE.md, "Robust design"): a box around the paper's profile,
+    # with the default constraints (strict) and with them at the metrics' 1 % resolution
+    "robust_strict": ["--rpm", "888,1688,2488", "--oil-temp-c", "25,85", "--budget", "150",
+                      *ROBUST_BOX],
     "robust": ["--rpm", "888,1688,2488", "--oil-temp-c", "25,85", "--budget", "150",
-               "--bound", "fill_pressure=1.6e6:3.5e6", "--bound", "fill_duration=0:0.15",
-               "--bound", "ramp_start_pressure=1.4e6:3.5e6", "--bound", "ramp_duration=0.1:0.4",
-               "--bound", "hold_pressure=1.45e6:1.65e6"],
+               *ROBUST_BOX, "--constraint", "lockup_overshoot_Nm<=baseline*1.01",
+               "--constraint", "energy_dissipated_J<=baseline*1.01",
+               "--constraint", "hold_slip_fraction<=0.01"],
 }
-#: the figures of the example run copied into docs/figures
+#: the figures of the runs copied into docs/figures
 FIGURE_FILES = {"example": {"profile": "optimize_profile.png", "traces": "optimize_traces.png"},
-                "pareto": {"pareto": "optimize_pareto.png"}}
+                "pareto": {"pareto": "optimize_pareto.png"},
+                "robust": {"profile": "optimize_robust_profile.png"}}
 
 
 def _figure_error(message: str) -> Exception:
@@ -221,27 +231,57 @@ def _pareto_summary(root: Path) -> str:
                    f"{last['lockup_overshoot_Nm']:.0f} N m")
 
 
-def _robust(root: Path) -> dict:
-    return _report(root, "robust")
+def _is_paper(values: dict) -> bool:
+    from wetclutch_core.profiles import paper_values
+
+    paper = paper_values(values.get("hold_pressure", 1.6e6))
+    return all(math.isclose(values.get(k, math.nan), v, rel_tol=0, abs_tol=1e-9)
+               for k, v in paper.items())
 
 
-def _robust_summary(root: Path) -> str:
-    report = _robust(root)
-    obj = report["objective"]
-    n = len(report["points"])
-    if not report["feasible"]:
-        return f"no profile met the bounds at all {n} points"
-    worst = max(report["points"], key=lambda p: p["optimum"]["engagement_time_s"])
-    where = f"{worst['point']['rpm']:g} rpm, {worst['point']['oil_temp_c']:g} degC"
-    return (f"{report['evaluations']} candidates, {report['simulations_computed']} simulations "
-            f"in {report['wall_time_s'] / 60:.1f} min: one profile "
-            f"({describe_profile(report['optimum_parameters'])}) meets the bounds at all {n} "
-            f"points; **worst-case engagement time {obj['worst_case_baseline']:.3f} -> "
-            f"{obj['worst_case_optimum']:.3f} s ({_pct(obj['change_rel'])})**, at {where}")
+def _robust_summary(name: str) -> Callable[[Path], str]:
+    def figure(root: Path) -> str:
+        report = _report(root, name)
+        obj = report["objective"]
+        n = len(report["points"])
+        run = (f"{report['evaluations']} candidates, {report['simulations_computed']} "
+               f"simulations in {report['wall_time_s'] / 60:.1f} min")
+        if not report["feasible"]:
+            return f"{run}: no profile met the bounds at all {n} points"
+        if _is_paper(report["optimum_parameters"]):
+            near = _nearest_infeasible(report)
+            return (f"{run}: **no profile but the paper's own** meets the bounds at all {n} "
+                    f"points (worst-case engagement time {obj['worst_case_optimum']:.3f} s, "
+                    "change 0 %)" + near)
+        worst = max(report["points"], key=lambda p: p["optimum"]["engagement_time_s"])
+        where = f"{worst['point']['rpm']:g} rpm, {worst['point']['oil_temp_c']:g} degC"
+        rise = max(p["optimum"]["lockup_overshoot_Nm"] / p["baseline"]["lockup_overshoot_Nm"]
+                   - 1 for p in report["points"])
+        heat = max(p["optimum"]["energy_dissipated_J"] / p["baseline"]["energy_dissipated_J"]
+                   - 1 for p in report["points"])
+        return (f"{run}: one profile ({describe_profile(report['optimum_parameters'])}) meets "
+                f"the bounds at all {n} points; **worst-case engagement time "
+                f"{obj['worst_case_baseline']:.3f} -> {obj['worst_case_optimum']:.3f} s "
+                f"({_pct(obj['change_rel'])})**, at {where}; its overshoot is at most "
+                f"{100 * rise:.2f} % above the paper's at the same point and its heat "
+                + (f"below the paper's at every point (by {-100 * heat:.1f} % or more)" if heat <= 0
+                   else f"at most {100 * heat:.2f} % above it"))
+    return figure
+
+
+def _nearest_infeasible(report: dict) -> str:
+    """The fastest candidate that misses the bounds by the least, from the run's
+    candidates.csv summary in the report (``near_misses``), if recorded."""
+    miss = report.get("near_miss")
+    if not miss:
+        return ""
+    return (f"; the fastest near miss, {miss['engagement_time_s']:.3f} s, exceeds the paper's "
+            f"overshoot by {-miss['overshoot_margin_Nm']:.2f} N m "
+            f"({-100 * miss['overshoot_margin_rel']:.3f} %, below the metric's 1 % resolution)")
 
 
 def _robust_table(root: Path) -> str:
-    report = _robust(root)
+    report = _report(root, "robust")
     rows = ["", "| point | engagement [s] | overshoot [N m] | heat [kJ] | hold slip |",
             "| --- | --- | --- | --- | --- |"]
     for p in report["points"]:
@@ -267,7 +307,8 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "optimize_ssp_table": _ssp_table,
     "optimize_ssp_verdict": _ssp_verdict,
     "optimize_pareto_summary": _pareto_summary,
-    "optimize_robust_summary": _robust_summary,
+    "optimize_robust_summary": _robust_summary("robust"),
+    "optimize_robust_strict_summary": _robust_summary("robust_strict"),
     "optimize_robust_table": _robust_table,
 }
 
@@ -282,13 +323,41 @@ def record(name: str, run_dir: Path, root: Path) -> Path:
 
     target = root / SOURCES / f"{name}.json"
     target.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(target, (Path(run_dir) / "report.json").read_text(encoding="utf-8"))
+    report = json.loads((Path(run_dir) / "report.json").read_text(encoding="utf-8"))
+    if report.get("feasible") and _is_paper(report["optimum_parameters"]):
+        report["near_miss"] = near_miss(Path(run_dir) / "candidates.csv", report)
+    write_text_atomic(target, json.dumps(report, indent=1) + "\n")
     for key, figure in FIGURE_FILES.get(name, {}).items():
         source = Path(run_dir) / {"profile": "profile.png", "traces": "traces.png",
                                   "pareto": "pareto.png"}[key]
         if source.is_file():
             shutil.copyfile(source, root / "docs" / "figures" / figure)
     return target
+
+
+def near_miss(candidates: Path, report: dict) -> dict | None:
+    """The candidate of a run (its candidates.csv) that engages sooner than the paper's in
+    the worst case, meets every constraint but the overshoot's and misses that by the least."""
+    import csv
+
+    with open(candidates, newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    over = next((k for k in (rows[0] if rows else {}) if k.startswith("margin lockup_overshoot")),
+                None)
+    if over is None:
+        return None
+    baseline = report["objective"]["worst_case_baseline"]
+    others = [k for k in rows[0] if k.startswith("margin ") and k != over]
+    fits = [r for r in rows if float(r["engagement_time_s"]) < baseline
+            and all(float(r[k]) >= 0 for k in others) and float(r[over]) < 0]
+    if not fits:
+        return None
+    best = max(fits, key=lambda r: float(r[over]))
+    least = min(p["baseline"]["lockup_overshoot_Nm"] for p in report["points"])
+    return {"candidate": int(best["candidate"]),
+            "engagement_time_s": float(best["engagement_time_s"]),
+            "overshoot_margin_Nm": float(best[over]),
+            "overshoot_margin_rel": float(best[over]) / least}
 
 
 def record_paper_check(fmu_dir: Path, root: Path) -> Path:
