@@ -348,3 +348,22 @@ def test_bounds_that_leave_out_the_papers_profile_are_named():
     assert bad == []
     assert outside.baseline_outside() == ["ramp_start_pressure = 0 outside 1.4e+06..3.5e+06"]
     assert outside.to_dict()["baseline_outside_bounds"] == outside.baseline_outside()
+
+
+def test_a_package_without_the_table_is_refused_before_any_work(tmp_path, capsys):
+    """--ssp-check with a package built before the table knots: refused, exit 2, nothing run."""
+    import io
+    import zipfile
+
+    fmu = io.BytesIO()
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.writestr("modelDescription.xml", '<fmiModelDescription><ModelVariables>'
+                    '<ScalarVariable name="p_max"/></ModelVariables></fmiModelDescription>')
+    dist = tmp_path / "dist"
+    dist.mkdir()
+    with zipfile.ZipFile(dist / "WetClutchDrivetrain.ssp", "w") as zf:
+        zf.writestr("resources/pressure_profile.fmu", fmu.getvalue())
+    out = tmp_path / "run"
+    assert main(["optimize", "--rpm", "2488", "--out", str(out), "--ssp-check", str(dist)]) == 2
+    assert "its pressure-profile FMU has no table (profile_n)" in capsys.readouterr().err
+    assert not out.exists()

@@ -376,43 +376,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_report(report: dict) -> None:
-    obj = report["objective"]
-    name = obj["metric"]
-    print(f"wetclutch optimize: {report['evaluations']} candidate profiles, "
-          f"{report['simulations_computed']} simulations in {report['wall_time_s']:.1f} s "
-          f"({report['workers']} {report['backend']} worker(s))")
-    if not report["feasible"]:
-        print("  no candidate met every constraint; see candidates.csv for the margins")
-        return
-    base, opt = report["baseline"], report["optimum"]
-    print(f"  {name} ({obj['aggregate']} over {len(report['points'])} point(s)): "
-          f"{obj['baseline']:.4g} -> {obj['optimum']:.4g} ({100 * obj['change_rel']:+.1f} %)")
-    print(f"  at {report['report_point'] or 'the nominal point'}:")
-    for key in ("engagement_time_s", "lockup_overshoot_Nm", "energy_dissipated_J",
-                "peak_torque_Nm", "disengagement_time_s"):
-        b, o = base.get(key), opt.get(key)
-        print(f"    {key:24s} paper {_fmt(b):>12s}   optimum {_fmt(o):>12s}")
-    print("  worst constraint margins: " + ", ".join(
-        f"{k}: {v:.4g}" for k, v in report["constraint_margins"].items()))
-    if report.get("pareto"):
-        print(f"  Pareto front: {len(report['pareto'])} non-dominated profiles")
-    print(f"  profile -> {report['profile']} (.csv; .ssv for the .ssp: {report['profile_ssv']})")
-    check = report.get("ssp_check")
-    if check and "rigid" in check:
-        def diffs(run: dict) -> str:
-            d = run["difference_rel"]
-            return ", ".join(f"{k} {100 * d[k]:+.2f} %" for k in
-                             ("engagement_time_s", "energy_dissipated_J", "peak_torque_Nm"))
-        print(f"  SSP check ({check['ssp']} in libcosim with {check['ssv']}, vs the monolithic "
-              f"run): rigid driveline, h = {check['rigid']['step_s']:g} s: "
-              f"{diffs(check['rigid'])}: within 1 %: "
-              f"{'yes' if check['within_1pct'] else 'NO'}; as shipped (compliant shaft), h = "
-              f"{check['shipped']['step_s']:g} s: {diffs(check['shipped'])}")
-    elif check:
-        print(f"  SSP check: {check.get('error', 'not run')}")
-    for key, path in report.get("figures", {}).items():
-        print(f"  figure {key:7s} -> {path}")
+    """The report as text on stdout (studies.optimize.report.report_text)."""
+    from wetclutch_core.studies.optimize.report import report_text
 
-
-def _fmt(value) -> str:
-    return "not reached" if value is None or not math.isfinite(value) else f"{value:.4g}"
+    print(report_text(report), end="")

@@ -18,7 +18,7 @@ The sources:
 - ``docs/cosim_study.json``: the co-simulation study (``wetclutch cosim --study docs``);
 - the clutch FMU's variable catalogue (``fmu_src/wetclutch_fmu_slave.py``);
 - ``docs/optimize/*.json``: the reports of the documented ``wetclutch optimize`` runs
-  (``python -m wetclutch_core.studies.optimize.docs_figures DIST`` makes them;
+  (``python -m wetclutch_core.commands.docs_figures optimize-runs DIST`` makes them;
   :mod:`wetclutch_core.studies.optimize.docs_figures`);
 - ``docs/measurements.json``: what ``python -m wetclutch_core.commands.docs_figures measure-wheel
   WHEEL`` measured in a built wheel (the numba cache it ships) and what ``python

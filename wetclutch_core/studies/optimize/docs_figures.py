@@ -12,10 +12,9 @@ copied by :func:`record`, or the SSP check of the paper's profile):
 - ``ssp_check_paper.json``: ``--ssp-check``'s comparison for the paper's own profile at the
   example's point (:func:`record_paper_check`).
 
-After a change of the default parameter set: run ``python -m
-wetclutch_core.studies.optimize.docs_figures DIST`` (the three runs and the check, ~10 min on 2
-cores; it copies their reports and figures into docs/), then ``python -m
-wetclutch_core.commands.docs_figures``.
+After a change of the default parameter set: ``python -m wetclutch_core.commands.docs_figures
+optimize-runs DIST`` (the documented runs of :data:`RUNS` and the paper's check, ~25 min on 2
+shared cores; it copies their reports and figures into docs/ and re-renders the pages).
 """
 
 from __future__ import annotations
@@ -23,7 +22,6 @@ from __future__ import annotations
 import json
 import math
 import shutil
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -62,7 +60,7 @@ def _report(root: Path, name: str) -> dict:
     path = root / SOURCES / f"{name}.json"
     if not path.is_file():
         raise _figure_error(f"{SOURCES / (name + '.json')} is missing (python -m "
-                            "wetclutch_core.studies.optimize.docs_figures DIST)")
+                            "wetclutch_core.commands.docs_figures optimize-runs DIST)")
     return json.loads(path.read_text(encoding="utf-8"))
 
 
@@ -80,17 +78,11 @@ def _mpa(pa: float) -> str:
 def _example_output(root: Path) -> str:
     """What `wetclutch optimize` printed (commands.optimize.print_report of the report), with
     the output folder called ``opt`` as in the docs' command."""
-    import contextlib
-    import io
-
-    from wetclutch_core.commands.optimize import print_report
+    from wetclutch_core.studies.optimize.report import report_text
 
     report = _report(root, "example")
     out = Path(report["profile"]).parent
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        print_report(report)
-    text = buf.getvalue().replace(str(out) + "/", "opt/")
+    text = report_text(report).replace(str(out) + "/", "opt/")
     ssp = (report.get("ssp_check") or {}).get("ssp")
     if ssp:
         text = text.replace(str(Path(ssp).parent) + "/", "dist/")
@@ -376,39 +368,3 @@ def record_paper_check(fmu_dir: Path, root: Path) -> Path:
     target = root / SOURCES / "ssp_check_paper.json"
     write_text_atomic(target, json.dumps(json_safe(check), indent=1) + "\n")
     return target
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m wetclutch_core.studies.optimize.docs_figures DIST [NAME ...]``: run the
-    documented designs (all, or the NAMEs), the example with ``--ssp-check DIST``, and record
-    their reports in docs/optimize/."""
-    import tempfile
-
-    from wetclutch_core.cli import main as cli
-    from wetclutch_core.studies.docs_figures import ROOT
-
-    args = list(sys.argv[1:] if argv is None else argv)
-    if not args:
-        print(__doc__)
-        return 2
-    fmu_dir, names = Path(args[0]), args[1:] or list(RUNS)
-    unknown = [n for n in names if n not in RUNS]
-    if unknown:
-        print(f"unknown run(s) {', '.join(unknown)}: known are {', '.join(RUNS)}",
-              file=sys.stderr)
-        return 2
-    with tempfile.TemporaryDirectory(prefix="wetclutch_optimize_docs_") as tmp:
-        for name in names:
-            out = Path(tmp) / name
-            extra = ["--ssp-check", str(fmu_dir)] if name == "example" else []
-            status = cli(["optimize", *RUNS[name], *extra, "--out", str(out), "--no-progress"])
-            if status not in (0, 1):
-                return status
-            print(f"{name}: {record(name, out, ROOT)}")
-    if "example" in names:
-        print(f"paper's check: {record_paper_check(fmu_dir, ROOT)}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

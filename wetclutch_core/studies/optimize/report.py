@@ -230,6 +230,54 @@ def write_results(res, params, out: Path, options=None, figures: bool = True,
     return report
 
 
+def report_text(report: dict) -> str:
+    """What `wetclutch optimize` prints of a report (without --json), as text."""
+    lines: list[str] = []
+    add = lines.append
+
+    obj = report["objective"]
+    name = obj["metric"]
+    add(f"wetclutch optimize: {report['evaluations']} candidate profiles, "
+          f"{report['simulations_computed']} simulations in {report['wall_time_s']:.1f} s "
+          f"({report['workers']} {report['backend']} worker(s))")
+    if not report["feasible"]:
+        add("  no candidate met every constraint; see candidates.csv for the margins")
+        return "\n".join(lines) + "\n"
+    base, opt = report["baseline"], report["optimum"]
+    add(f"  {name} ({obj['aggregate']} over {len(report['points'])} point(s)): "
+          f"{obj['baseline']:.4g} -> {obj['optimum']:.4g} ({100 * obj['change_rel']:+.1f} %)")
+    add(f"  at {report['report_point'] or 'the nominal point'}:")
+    for key in ("engagement_time_s", "lockup_overshoot_Nm", "energy_dissipated_J",
+                "peak_torque_Nm", "disengagement_time_s"):
+        b, o = base.get(key), opt.get(key)
+        add(f"    {key:24s} paper {_fmt(b):>12s}   optimum {_fmt(o):>12s}")
+    add("  worst constraint margins: " + ", ".join(
+        f"{k}: {v:.4g}" for k, v in report["constraint_margins"].items()))
+    if report.get("pareto"):
+        add(f"  Pareto front: {len(report['pareto'])} non-dominated profiles")
+    add(f"  profile -> {report['profile']} (.csv; .ssv for the .ssp: {report['profile_ssv']})")
+    check = report.get("ssp_check")
+    if check and "rigid" in check:
+        def diffs(run: dict) -> str:
+            d = run["difference_rel"]
+            return ", ".join(f"{k} {100 * d[k]:+.2f} %" for k in
+                             ("engagement_time_s", "energy_dissipated_J", "peak_torque_Nm"))
+        add(f"  SSP check ({check['ssp']} in libcosim with {check['ssv']}, vs the monolithic "
+              f"run): rigid driveline, h = {check['rigid']['step_s']:g} s: "
+              f"{diffs(check['rigid'])}: within 1 %: "
+              f"{'yes' if check['within_1pct'] else 'NO'}; as shipped (compliant shaft), h = "
+              f"{check['shipped']['step_s']:g} s: {diffs(check['shipped'])}")
+    elif check:
+        add(f"  SSP check: {check.get('error', 'not run')}")
+    for key, path in report.get("figures", {}).items():
+        add(f"  figure {key:7s} -> {path}")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(value) -> str:
+    return "not reached" if value is None or not math.isfinite(value) else f"{value:.4g}"
+
+
 def draw_figures(res, series: dict, out: Path) -> dict[str, Path]:
     """profile.png, traces.png and (Pareto) pareto.png."""
     from wetclutch_core.studies.plotting import RAD_S_TO_RPM, pyplot, save_figure_atomic
