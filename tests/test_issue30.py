@@ -367,3 +367,20 @@ def test_a_package_without_the_table_is_refused_before_any_work(tmp_path, capsys
     assert main(["optimize", "--rpm", "2488", "--out", str(out), "--ssp-check", str(dist)]) == 2
     assert "its pressure-profile FMU has no table (profile_n)" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_fmpy_ssp_takes_the_profile_ssv_as_its_parameter_set(cosim_dist, tmp_path):
+    pytest.importorskip("fmpy")
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssv
+
+    from wetclutch_core.profiles import write_profile_ssv
+
+    profile = _fill_profile()
+    ssv = tmp_path / "best_profile.ssv"
+    write_profile_ssv(profile, ssv)
+    result = simulate_ssp(str(cosim_dist["WetClutchDrivetrain.ssp"]), stop_time=0.3,
+                          step_size=1e-3, parameter_set=read_ssv(str(ssv)))
+    t, p = result["time"], result["pressure.p_control"]
+    assert np.allclose(p, profile.pressure(t), rtol=0, atol=1e-3)  # the table, not the trapezoid
+    assert p[np.searchsorted(t, 0.25)] == 3.0e6
