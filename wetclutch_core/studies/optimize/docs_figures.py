@@ -76,7 +76,7 @@ def _mpa(pa: float) -> str:
 # the worked example
 # ---------------------------------------------------------------------------------------------
 def _example_output(root: Path) -> str:
-    """What `wetclutch optimize` printed (commands.optimize.print_report of the report), with
+    """What `wetclutch optimize` printed (report.report_text of the report), with
     the output folder called ``opt`` as in the docs' command."""
     from wetclutch_core.studies.optimize.report import report_text
 
@@ -99,17 +99,21 @@ def _example(root: Path) -> tuple[dict, dict, dict]:
 
 def _example_summary(root: Path) -> str:
     report, base, opt = _example(root)
-    onset = 0.2
+    from wetclutch_core.profiles import ONSET_TIME as onset
+
+    slip = report["points"][0]["optimum"]["hold_slip_fraction"]
     t_b, t_o = base["engagement_time_s"], opt["engagement_time_s"]
     return (f"engages at {t_o:.3f} s instead of {t_b:.3f} s: {100 * (1 - t_o / t_b):.1f} % "
             f"sooner, counted as the `engagement_time_s` of `simulate` (from t = 0); counted "
             f"from the onset at {onset:g} s the engagement takes {t_o - onset:.3f} s instead of "
             f"{t_b - onset:.3f} s, {100 * (1 - (t_o - onset) / (t_b - onset)):.1f} % less. Its "
             f"overshoot ({opt['lockup_overshoot_Nm']:.0f} N m) and heat "
-            f"({opt['energy_dissipated_J'] / 1e3:.1f} kJ) are no larger than the paper's "
-            f"({base['lockup_overshoot_Nm']:.0f} N m, {base['energy_dissipated_J'] / 1e3:.1f} "
-            f"kJ); its largest slip during the hold is "
-            f"{report['points'][0]['optimum']['hold_slip_fraction']:.4f} of w1 (no re-slip)")
+            f"({opt['energy_dissipated_J'] / 1e3:.1f} kJ) are "
+            + ("no larger than" if opt["lockup_overshoot_Nm"] <= base["lockup_overshoot_Nm"]
+               and opt["energy_dissipated_J"] <= base["energy_dissipated_J"] else "against")
+            + f" the paper's ({base['lockup_overshoot_Nm']:.0f} N m, "
+            f"{base['energy_dissipated_J'] / 1e3:.1f} kJ); its largest slip during the hold is "
+            f"{slip:.4f} of w1" + (" (no re-slip)" if slip <= 0.01 else " (it slips again)"))
 
 
 def _example_run(root: Path) -> str:
