@@ -1,28 +1,41 @@
-"""The stiff solver: a compiled, adaptive, L-stable Rosenbrock method (Shampine's ode23s).
+"""The stiff solver: a compiled, adaptive, L-stable Rosenbrock method (Rodas3).
 
 Why Rosenbrock: the squeeze films make the problem extremely stiff (film damping over plate
 mass reaches 1e9..1e12 1/s at small gaps) and strongly nonlinear; a linearly implicit method
 needs no Newton iteration, so a step costs exactly one Jacobian, one LU factorisation, three
-right-hand sides and three solves, and cannot fail to converge.  The 2nd-order solution is
-L-stable, the embedded 3rd-order estimate drives the step size.
+right-hand sides (one with the Jacobian) and four solves, and cannot fail to converge.
 
-Contract of one step (Shampine & Reichelt 1997, d = 1/(2 + sqrt 2), e32 = 6 + sqrt 2)::
+The method is Rodas3 (Sandu, Verwer, Blom, Spee, Carmichael, Potra 1997, "Benchmarking stiff
+ODE solvers for atmospheric chemistry problems II: Rosenbrock solvers", Atmos. Environ. 31;
+the coefficients as in KPP's Rosenbrock integrator): four stages, order 3, an embedded
+solution of order 2, both stiffly accurate and L-stable.  Contract of one step (K_i = h k_i,
+gamma = 1/2, f_t = df/dt)::
 
-    W  = I - h d J,          T = df/dt
-    k1 = W^-1 (F0 + h d T),  F1 = f(t + h/2, y + h k1 / 2)
-    k2 = W^-1 (F1 - k1) + k1,  y_new = y + h k2,  F2 = f(t + h, y_new)
-    k3 = W^-1 (F2 - e32 (k2 - F1) - 2 (k1 - F0) + h d T)
-    err = h (k1 - 2 k2 + k3) / 6
+    W  = I - h gamma J
+    W K1 = h gamma (F0 + h f_t / 2)
+    W K2 = h gamma (F0 + 4 K1 / h + 3 h f_t / 2)                  (Y2 = y: no new rhs)
+    W K3 = h gamma (f(t + h, y + 2 K1) + (K1 - K2) / h)
+    W K4 = h gamma (f(t + h, Y4) + (K1 - K2 - 8 K3 / 3) / h),     Y4 = y + 2 K1 + K3
+    y_new = Y4 + K4,   err = K4  (= y_new minus the embedded solution Y4)
+
+Why Rodas3 and not Shampine's ode23s (used before): both cost two new right-hand sides and
+one LU per trial step, but ode23s' 3rd-order error estimate is not damped for the stiff
+components, which drive the step size where the films hold the plates quasi-steady (the piston
+velocity during the slip, the plates in their Karnopp bands); Rodas3's embedded pair is, and it
+is one order higher.  On the paper scenario (default set, n = 8) it takes 3399 + 710
+accepted + rejected steps against ode23s' 5870 + 921, and both converge to the same solution
+under tightened tolerances (tests/test_solver.py, bench/bench_convergence.py).
 
 W is never formed: x' = v holds exactly, so W k = b reduces to an (n+2)-square system in
 (k_v, k_w) (``model`` returns the Jacobian in those blocks): a banded block (half-width 2, the
 wave springs' reach) bordered by the shaft's row and column, solved by a banded LU with partial
 pivoting and a Schur complement, O(n) per step.  The energy quadratures are taken explicitly
-(their Jacobian rows set to zero), which makes them a midpoint rule.
+(their Jacobian rows set to zero).
 
 Error control: a step is accepted when max_i |err_i| / (atol_i + rtol max(|y_i|, |y_new,i|))
-<= 1.  The absolute tolerances are per kind of state (SolverOptions).  Counters of right-hand
-side evaluations, Jacobians, LU factorisations and accepted/rejected steps are kept.
+<= 1 (err of order h^3: the step factor is 0.9 err^(-1/3), step_control.py).  The absolute
+tolerances are per kind of state (SolverOptions).  Counters of right-hand side evaluations,
+Jacobians, LU factorisations and accepted/rejected steps are kept.
 
 Two entry points: :class:`Stepper` (``advance(t_next)`` with inputs held, full state copy and
 restore) and :func:`simulate` (a whole scenario, recorded at every accepted step).
@@ -69,15 +82,22 @@ from wetclutch_core.model import (
     pack_parameters,
     piston_pressure_at,
 )
+from wetclutch_core.packing import SHAFT_IMPOSED_SPEED, U_OMEGA_IN
 from wetclutch_core.parameters import ClutchParameters
 from wetclutch_core.solver_options import (  # noqa: F401  (re-exported)
     MAX_RTOL,
     STICK_BAND_RESOLUTION,
     SolverOptions,
 )
+from wetclutch_core.state import omega_out_index, velocity_index
 
-D_GAMMA = 1.0 / (2.0 + math.sqrt(2.0))
-E32 = 6.0 + math.sqrt(2.0)
+# Rodas3 (Sandu et al. 1997; the coefficients of KPP's Rosenbrock integrator): the
+# Hairer-Wanner form with K_i = h k_i, Y_i = y + sum_j A_ij K_j, gamma_ii = GAMMA
+GAMMA = 0.5
+A31, A41, A43 = 2.0, 2.0, 1.0  # A21 = A32 = A42 = 0: stage 2 reuses F0
+C21, C31, C32, C41, C42, C43 = 4.0, 1.0, -1.0, 1.0, -1.0, -8.0 / 3.0
+GAMMA1, GAMMA2 = 0.5, 1.5  # sum_j gamma_ij of stages 1-2 (the f_t terms; 0 for stages 3-4)
+# y_new = y + 2 K1 + K3 + K4 = Y4 + K4 (stiffly accurate); the embedded solution is Y4
 
 # integrator status codes
 STATUS_DONE = 0
@@ -123,20 +143,54 @@ class SolverError(RuntimeError):
 # ---------------------------------------------------------------------------------------
 #: step_control.next_step_factor compiled for the stepping loop (called with ERROR_EXPONENT)
 next_step_factor = njit(cache=True, **NO_REFCOUNT)(step_control.next_step_factor)
+MIN_FACTOR = step_control.MIN_FACTOR
 
 
 @njit(cache=True, **NO_REFCOUNT)
-def error_norm(h, y, y_new, k1, k2, k3, rtol, atol):
-    """max_i |err_i| / (atol_i + rtol max(|y_i|, |y_new,i|)), err = h (k1 - 2 k2 + k3) / 6;
-    infinity if any term is not finite."""
+def error_norm(y, y_new, err_vec, rtol, atol):
+    """max_i |err_i| / (atol_i + rtol max(|y_i|, |y_new,i|)) of the embedded estimate
+    ``err_vec`` (Rodas3: err = K4 = y_new - Y4); infinity if any term is not finite."""
     err = 0.0
     for i in range(y.shape[0]):
-        e = h / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i])
         scale = atol[i] + rtol * max(abs(y[i]), abs(y_new[i]))
-        r = abs(e) / scale
+        r = abs(err_vec[i]) / scale
         if not (r <= err):  # also catches NaN
             err = r if math.isfinite(r) else math.inf
     return err
+
+
+@njit(cache=True, **NO_REFCOUNT)
+def band_crossing(y, y_new, U, P):
+    """Where a step carried a body through its Karnopp stick band (MODEL.md 11k) without
+    landing in it: the smallest fraction |s0| / (|s0| + |s1|) of the step to the sign change
+    of a speed s (a plate's axial velocity, band ``spline_velocity_eps``; the slip w1 - w2,
+    band ``slip_eps``) that is outside its band, on opposite sides, at both ends of the step;
+    1 when there is none or without the true stick.
+
+    The error estimate samples f at t and t + h only (Rodas3's stages 3 and 4 both sit at
+    t + h): a stick/slip switch stepped over entirely, its band at both ends behind the step,
+    can go unseen, and the body reverses instead of sticking (measured: the lock-up at slip_eps
+    / 10 then reverses its torque).  The integrator rejects such a step and retries it with
+    this fraction of h (at least MIN_FACTOR^2 = 0.04), so that every reversal passes through
+    its band.
+    """
+    if P[Slot.stick_friction] == 0.0:
+        return 1.0
+    ne = int(P[Slot.n_pairs]) + 1
+    iv = velocity_index(ne)
+    theta = 1.0
+    band = P[Slot.spline_velocity_eps]
+    for i in range(1, ne):
+        s0, s1 = y[iv + i], y_new[iv + i]
+        if s0 * s1 < 0.0 and abs(s0) >= band and abs(s1) >= band:
+            theta = min(theta, abs(s0) / (abs(s0) + abs(s1)))
+    if int(U[U_SHAFT_MODE]) != SHAFT_IMPOSED_SPEED:
+        iw = omega_out_index(ne)
+        band = P[Slot.slip_eps]
+        s0, s1 = U[U_OMEGA_IN] - y[iw], U[U_OMEGA_IN] - y_new[iw]
+        if s0 * s1 < 0.0 and abs(s0) >= band and abs(s1) >= band:
+            theta = min(theta, abs(s0) / (abs(s0) + abs(s1)))
+    return theta
 
 
 @njit(cache=True, inline="always")
@@ -146,45 +200,51 @@ def allocate_workspace(N, ne):
     lu = (np.zeros((ne, ne)), np.empty(ne, dtype=np.int64), np.empty(ne), np.empty(ne),
           np.empty(1), np.empty(ne))
     stages = (np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N), np.empty(N),
-              np.empty(N), np.empty(N))
+              np.empty(N), np.empty(N), np.empty(N))
     return jac, lu, stages, np.empty(WORKSPACE_ROWS * ne)
 
 
 @njit(cache=True, **NO_REFCOUNT)
 def rosenbrock_stages(t, h, y, U, P, F0, dfdt, J_ww, jac, lu, stages, ws, counters):
-    """One trial step of ode23s from (t, y) with the Jacobian at y (module docstring).
+    """One trial step of Rodas3 from (t, y) with F0 = f(t, y) and the Jacobian at y (module
+    docstring).
 
-    Leaves the 2nd-order solution in ``stages``' y_new and returns the stages (k1, k2, k3,
-    y_new) for the error estimate; ``ok`` is False when W cannot be factored.
+    Leaves the 3rd-order solution in ``stages``' y_new and the embedded estimate in its K4
+    (err = y_new - Y4); ``ok`` is False when W cannot be factored.
     """
     Jvx, Jvv, Jvw, Jwx = jac
     M, piv, z, border, schur, rhs = lu
-    F1, F2, k1, k2, k3, ys, b, _ = stages
+    K1, K2, K3, K4, ys, b, Fs, _, y_new = stages
     N = y.shape[0]
     ne = Jvx.shape[0]
-    hd = h * D_GAMMA
+    hg = h * GAMMA
     counters[COUNT_LU] += 1
-    if not factor_w(hd, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur):
+    if not factor_w(hg, Jvx, Jvv, Jvw, Jwx, J_ww, M, piv, z, border, schur):
         return False
     without_jacobian = ne < 0  # a runtime False: one specialisation of evaluate
+    # W K_i = h gamma (f(Y_i) + sum_j C_ij K_j / h + h gamma_i f_t); f_t: the piston row only
     for i in range(N):
-        b[i] = F0[i]
-    b[ne] += hd * dfdt  # explicit time dependence: the piston row only
-    solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k1, rhs)
+        b[i] = hg * F0[i]
+    b[ne] += hg * h * GAMMA1 * dfdt
+    solve_w(hg, Jvx, Jwx, M, piv, z, border, schur, b, K1, rhs)
+    for i in range(N):  # Y2 = y: F0 again
+        b[i] = hg * F0[i] + GAMMA * C21 * K1[i]
+    b[ne] += hg * h * GAMMA2 * dfdt
+    solve_w(hg, Jvx, Jwx, M, piv, z, border, schur, b, K2, rhs)
     for i in range(N):
-        ys[i] = y[i] + 0.5 * h * k1[i]
-    evaluate(t + 0.5 * h, ys, U, P, F1, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
+        ys[i] = y[i] + A31 * K1[i]
+    evaluate(t + h, ys, U, P, Fs, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
     for i in range(N):
-        b[i] = F1[i] - k1[i]
-    solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k2, rhs)
+        b[i] = hg * Fs[i] + GAMMA * (C31 * K1[i] + C32 * K2[i])
+    solve_w(hg, Jvx, Jwx, M, piv, z, border, schur, b, K3, rhs)
     for i in range(N):
-        k2[i] += k1[i]
-        ys[i] = y[i] + h * k2[i]
-    evaluate(t + h, ys, U, P, F2, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
+        ys[i] = y[i] + A41 * K1[i] + A43 * K3[i]
+    evaluate(t + h, ys, U, P, Fs, without_jacobian, Jvx, Jvv, Jvw, Jwx, ws)
     for i in range(N):
-        b[i] = F2[i] - E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i])
-    b[ne] += hd * dfdt
-    solve_w(hd, Jvx, Jwx, M, piv, z, border, schur, b, k3, rhs)
+        b[i] = hg * Fs[i] + GAMMA * (C41 * K1[i] + C42 * K2[i] + C43 * K3[i])
+    solve_w(hg, Jvx, Jwx, M, piv, z, border, schur, b, K4, rhs)
+    for i in range(N):
+        y_new[i] = ys[i] + K4[i]
     counters[COUNT_RHS] += 2
     return True
 
@@ -202,7 +262,7 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
     jac, lu, stages, ws = allocate_workspace(N, ne)
     Jvx, Jvv, Jvw, Jwx = jac
     F0 = stages[7]
-    _, _, k1, k2, k3, ys, _, _ = stages
+    K4, y_new = stages[3], stages[8]  # the embedded error estimate and the new solution
     capacity = rec_t.shape[0]
     steps = 0
     if h > h_max:
@@ -237,15 +297,20 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
             need_jac = False
         err = math.inf
         if rosenbrock_stages(t, h_try, y, U, P, F0, dfdt, J_ww, jac, lu, stages, ws, counters):
-            err = error_norm(h_try, y, ys, k1, k2, k3, rtol, atol)
+            err = error_norm(y, y_new, K4, rtol, atol)
         steps += 1
         accepted = err <= 1.0
         factor = next_step_factor(err, accepted, rejected_before, ERROR_EXPONENT)
+        if accepted:
+            theta = band_crossing(y, y_new, U, P)
+            if theta < 1.0:  # a stick/slip switch stepped over: retry to land in the band
+                accepted = False
+                factor = max(theta, MIN_FACTOR * MIN_FACTOR)
         rejected_before = not accepted
         if accepted:
             t = t_end if last else t + h_try
             for i in range(N):
-                y[i] = ys[i]
+                y[i] = y_new[i]
             counters[COUNT_ACCEPTED] += 1
             need_jac = True
             if capacity > 0:
@@ -526,6 +591,9 @@ class SimulationResult:
     counters: dict[str, int]
     wall_time_s: float  # solver only (integration), without compilation / cache load
     startup_time_s: float = 0.0  # JIT compilation or cache load in this call (first call only)
+    #: the process's CPU time over the same span as wall_time_s (time.process_time): on a
+    #: machine shared with other jobs it does not count the time the process waited for a core
+    cpu_time_s: float = math.nan
     #: where the scenario's inputs lie outside the range of a law (interface envelope)
     warnings: list[str] = field(default_factory=list)
     #: the metrics' per-step trace of a run recorded at an output interval (None: ``times``
@@ -607,6 +675,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     output_table(rec_t[:0], rec_y[:0], rec_u[:0], setup.P, np.empty((0, len(output_names(1)))))
     startup = time.perf_counter() - startup0
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     p_lag = 0.0  # piston pressure at the start of each segment (actuator lag, MODEL.md 11b)
     step_t = np.empty(TRACE_CHUNK)
     step_y = np.empty((TRACE_CHUNK, layout.size))
@@ -661,6 +730,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
         if progress is not None:
             progress(t)
     wall = time.perf_counter() - wall0
+    cpu = time.process_time() - cpu0
     times = rec_t[:n_rec].copy()
     states = rec_y[:n_rec].copy()
     names = output_names(params.n_pairs)
@@ -669,7 +739,7 @@ def simulate(params: ClutchParameters, scenario, options: SolverOptions | None =
     trace = MetricTrace.concatenate(trace_parts) if output_interval is not None else None
     return SimulationResult(params, copy.copy(scenario), times, states, out, names,
                             counters_dict(counters), wall, startup,
-                            warnings=scenario.envelope_warnings(), trace=trace)
+                            warnings=scenario.envelope_warnings(), trace=trace, cpu_time_s=cpu)
 
 
 #: steps per chunk of the metrics' trace of a run with an output interval

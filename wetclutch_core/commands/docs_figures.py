@@ -1,8 +1,9 @@
 """``python -m wetclutch_core.commands.docs_figures [--check] [measure-wheel WHEEL |
-optimize-runs DIST [NAME ...]]``: re-render the figures of README.md and docs/*.md from their
-result files (:mod:`wetclutch_core.studies.docs_figures`), or, with ``--check``, name those that
-differ (exit 1); ``measure-wheel`` first counts the numba cache a built wheel ships into
-docs/measurements.json; ``optimize-runs`` first runs the documented ``wetclutch optimize``
+measure-fmus DIST | optimize-runs DIST [NAME ...]]``: re-render the figures of README.md and
+docs/*.md from their result files (:mod:`wetclutch_core.studies.docs_figures`), or, with
+``--check``, name those that differ (exit 1); ``measure-wheel`` first counts the numba cache a
+built wheel ships into docs/measurements.json, ``measure-fmus DIST`` the sizes and parts of the
+self-contained FMUs of DIST; ``optimize-runs`` first runs the documented ``wetclutch optimize``
 designs (all, or the NAMEs of ``studies.optimize.docs_figures.RUNS``; the worked example with
 ``--ssp-check DIST``) and records their reports in docs/optimize/.  Exit status 2 when a source
 is missing."""
@@ -18,6 +19,7 @@ from wetclutch_core.studies.docs_figures import (
     MEASUREMENTS,
     ROOT,
     FigureError,
+    measure_fmus,
     measure_wheel,
     render_pages,
 )
@@ -58,6 +60,9 @@ def main(argv: list[str] | None = None) -> int:
     wheel = sub.add_parser("measure-wheel", help="count the numba cache a built wheel ships "
                                                  "(pip wheel --no-deps -w DIR .)")
     wheel.add_argument("wheel", type=Path)
+    fmus = sub.add_parser("measure-fmus", help="the sizes and parts of the self-contained FMUs "
+                                               "of DIST (wetclutch build-fmu --out DIST)")
+    fmus.add_argument("dist", type=Path)
     runs = sub.add_parser("optimize-runs", help="run the documented `wetclutch optimize` "
                                                 "designs and record their reports in "
                                                 "docs/optimize/ (minutes)")
@@ -87,6 +92,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "measure-wheel":
             entry = measure_wheel(args.wheel)
             print(f"{MEASUREMENTS}: {entry['files']} cache files, {entry['bytes']} bytes")
+            args.check = False
+        elif args.command == "measure-fmus":
+            sizes = measure_fmus(args.dist)
+            print(f"{MEASUREMENTS}: " + ", ".join(
+                f"{name} {e['bytes'] / 1e6:.1f} MB" for name, e in sizes.items()))
             args.check = False
         report = render_pages(check=args.check)
     except (FigureError, OSError, zipfile.BadZipFile) as exc:
