@@ -28,6 +28,7 @@ from wetclutch_core.commands.args import (
     parameters_and_problems,
     positive_float,
     raise_problems,
+    scheduler_problems,
 )
 
 #: cli.main leaves the checking of every flag to :func:`run` (one message for all problems)
@@ -255,19 +256,7 @@ def validate(args: argparse.Namespace):
         problems += _existing_problems(Path(args.out), args)
     if args.resume and args.force:
         problems.append("--resume and --force exclude each other")
-    if args.scheduler is not None and args.workers is not None:
-        problems.append("--workers and --scheduler exclude each other")
-    if args.scheduler is not None:
-        import importlib.util
-
-        from wetclutch_core.commands.sweep import _ADDRESS
-
-        if not _ADDRESS.match(args.scheduler):
-            problems.append(f"--scheduler {args.scheduler!r}: not a scheduler address; expected "
-                            "[tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786")
-        if importlib.util.find_spec("distributed") is None:
-            problems.append("--scheduler needs dask.distributed, which is not installed: pip "
-                            "install 'wetclutch[cluster]'")
+    problems += scheduler_problems(args)
     if args.ssp_check is not None and (args.params is not None or args.set):
         problems.append("--ssp-check runs the shipped SSP system, which binds the default "
                         "parameter set: drop --params/--set, or the check")
@@ -317,6 +306,10 @@ def _ssp_check_problems(folder: Path) -> list[str]:
                         "them: python build_fmu.py)")
     if importlib.util.find_spec("libcosimpy") is None:
         problems.append("--ssp-check needs libcosimpy, which is not installed")
+    if not missing:
+        from wetclutch_core.studies.optimize.ssp_check import SSP, package_problems
+
+        problems += [f"--ssp-check {str(folder)!r}: {p}" for p in package_problems(folder / SSP)]
     return problems
 
 
@@ -332,6 +325,12 @@ def run(args: argparse.Namespace) -> int:
     from wetclutch_core.studies.sweep.store import ResultFileError, ResultLock
 
     problem, params, options = validate(args)
+    outside = problem.baseline_outside()
+    if outside:
+        print("wetclutch optimize: note: the paper's profile is not in the bounds ("
+              + "; ".join(outside) + "): the start population has its nearest point of the box "
+              "instead, and the optimum may be worse than the paper's or find nothing feasible; "
+              "widen the bounds to include it", file=sys.stderr)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     from wetclutch_core.studies.optimize.run import JOURNAL
@@ -377,30 +376,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_report(report: dict) -> None:
-    obj = report["objective"]
-    name = obj["metric"]
-    print(f"wetclutch optimize: {report['evaluations']} candidate profiles, "
-          f"{report['simulations_computed']} simulations in {report['wall_time_s']:.1f} s "
-          f"({report['workers']} {report['backend']} worker(s))")
-    if not report["feasible"]:
-        print("  no candidate met every constraint; see candidates.csv for the margins")
-        return
-    base, opt = report["baseline"], report["optimum"]
-    print(f"  {name} ({obj['aggregate']} over {len(report['points'])} point(s)): "
-          f"{obj['baseline']:.4g} -> {obj['optimum']:.4g} ({100 * obj['change_rel']:+.1f} %)")
-    print(f"  at {report['report_point'] or 'the nominal point'}:")
-    for key in ("engagement_time_s", "lockup_overshoot_Nm", "energy_dissipated_J",
-                "peak_torque_Nm", "disengagement_time_s"):
-        b, o = base.get(key), opt.get(key)
-        print(f"    {key:24s} paper {_fmt(b):>12s}   optimum {_fmt(o):>12s}")
-    print("  worst constraint margins: " + ", ".join(
-        f"{k}: {v:.4g}" for k, v in report["constraint_margins"].items()))
-    if report.get("pareto"):
-        print(f"  Pareto front: {len(report['pareto'])} non-dominated profiles")
-    print(f"  profile -> {report['profile']}")
-    for key, path in report.get("figures", {}).items():
-        print(f"  figure {key:7s} -> {path}")
+    """The report as text on stdout (studies.optimize.report.report_text)."""
+    from wetclutch_core.studies.optimize.report import report_text
 
-
-def _fmt(value) -> str:
-    return "not reached" if value is None or not math.isfinite(value) else f"{value:.4g}"
+    print(report_text(report), end="")

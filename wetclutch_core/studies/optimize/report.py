@@ -5,6 +5,9 @@ Files in the output folder (every one written atomically):
 - ``best_profile.toml``, ``best_profile.csv``: the optimum (runs with ``wetclutch simulate
   --profile FILE``; the CSV is the table an FMU host or the SSP check reads);
   ``baseline_profile.toml``: the paper's scenario as a profile of the same family;
+- ``best_profile.ssv``: the optimum as the SSP parameter set of the .ssp's pressure component
+  (``pressure.profile_n`` and the table's knots; ``wetclutch cosim --ssv``, fmpy.ssp's
+  ``parameter_set``, libcosim as initial values; the SSP check runs it);
 - ``report.json``: :func:`build_report`;
 - ``candidates.csv``: one row per candidate profile (its free parameters, objectives, worst
   constraint margins, feasible); ``pareto.csv`` for a Pareto run;
@@ -26,18 +29,20 @@ from wetclutch_core.profiles import (
     Profile,
     make_profile,
     write_profile_csv,
+    write_profile_ssv,
     write_profile_toml,
 )
 
 BEST_TOML = "best_profile.toml"
 BEST_CSV = "best_profile.csv"
+BEST_SSV = "best_profile.ssv"
 BASELINE_TOML = "baseline_profile.toml"
 REPORT = "report.json"
 CANDIDATES = "candidates.csv"
 PARETO_CSV = "pareto.csv"
 FIGURES = {"profile": "profile.png", "traces": "traces.png", "pareto": "pareto.png"}
 #: the files a run writes (an existing one is refused without --force or --resume)
-OUTPUTS = (BEST_TOML, BEST_CSV, BASELINE_TOML, REPORT, CANDIDATES, PARETO_CSV,
+OUTPUTS = (BEST_TOML, BEST_CSV, BEST_SSV, BASELINE_TOML, REPORT, CANDIDATES, PARETO_CSV,
            *FIGURES.values())
 
 
@@ -108,6 +113,7 @@ def build_report(res, params, out: Path, options=None, named: dict | None = None
     report = {
         "profile": str(out / BEST_TOML) if best is not None else None,
         "profile_csv": str(out / BEST_CSV) if best is not None else None,
+        "profile_ssv": str(out / BEST_SSV) if best is not None else None,
         "baseline_profile": str(out / BASELINE_TOML),
         "feasible": best is not None,
         "report_point": dict(point),
@@ -205,6 +211,8 @@ def write_results(res, params, out: Path, options=None, figures: bool = True,
                    + (", ".join(c.text() for c in problem.constraints) or "no constraint"))
         write_profile_toml(res.best.profile(problem.kind), out / BEST_TOML, comment)
         write_profile_csv(res.best.profile(problem.kind), out / BEST_CSV)
+        write_profile_ssv(res.best.profile(problem.kind), out / BEST_SSV, "best_profile",
+                          comment)
     write_text_atomic(out / CANDIDATES, candidates_csv(res))
     if res.pareto:
         buf = io.StringIO()
@@ -220,6 +228,54 @@ def write_results(res, params, out: Path, options=None, figures: bool = True,
     report["figures"] = {k: str(v) for k, v in drawn.items()}
     write_text_atomic(out / REPORT, json.dumps(json_safe(report), indent=1) + "\n")
     return report
+
+
+def report_text(report: dict) -> str:
+    """What `wetclutch optimize` prints of a report (without --json), as text."""
+    lines: list[str] = []
+    add = lines.append
+
+    obj = report["objective"]
+    name = obj["metric"]
+    add(f"wetclutch optimize: {report['evaluations']} candidate profiles, "
+          f"{report['simulations_computed']} simulations in {report['wall_time_s']:.1f} s "
+          f"({report['workers']} {report['backend']} worker(s))")
+    if not report["feasible"]:
+        add("  no candidate met every constraint; see candidates.csv for the margins")
+        return "\n".join(lines) + "\n"
+    base, opt = report["baseline"], report["optimum"]
+    add(f"  {name} ({obj['aggregate']} over {len(report['points'])} point(s)): "
+          f"{obj['baseline']:.4g} -> {obj['optimum']:.4g} ({100 * obj['change_rel']:+.1f} %)")
+    add(f"  at {report['report_point'] or 'the nominal point'}:")
+    for key in ("engagement_time_s", "lockup_overshoot_Nm", "energy_dissipated_J",
+                "peak_torque_Nm", "disengagement_time_s"):
+        b, o = base.get(key), opt.get(key)
+        add(f"    {key:24s} paper {_fmt(b):>12s}   optimum {_fmt(o):>12s}")
+    add("  worst constraint margins: " + ", ".join(
+        f"{k}: {v:.4g}" for k, v in report["constraint_margins"].items()))
+    if report.get("pareto"):
+        add(f"  Pareto front: {len(report['pareto'])} non-dominated profiles")
+    add(f"  profile -> {report['profile']} (.csv; .ssv for the .ssp: {report['profile_ssv']})")
+    check = report.get("ssp_check")
+    if check and "rigid" in check:
+        def diffs(run: dict) -> str:
+            d = run["difference_rel"]
+            return ", ".join(f"{k} {100 * d[k]:+.2f} %" for k in
+                             ("engagement_time_s", "energy_dissipated_J", "peak_torque_Nm"))
+        add(f"  SSP check ({check['ssp']} in libcosim with {check['ssv']}, vs the monolithic "
+              f"run): rigid driveline, h = {check['rigid']['step_s']:g} s: "
+              f"{diffs(check['rigid'])}: within 1 %: "
+              f"{'yes' if check['within_1pct'] else 'NO'}; as shipped (compliant shaft), h = "
+              f"{check['shipped']['step_s']:g} s: {diffs(check['shipped'])}")
+    elif check:
+        add(f"  SSP check: {check.get('error', 'not run')}")
+    for key, path in report.get("figures", {}).items():
+        add(f"  figure {key:7s} -> {path}")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(value) -> str:
+    return "not reached" if value is None or not math.isfinite(value) else f"{value:.4g}"
 
 
 def draw_figures(res, series: dict, out: Path) -> dict[str, Path]:
