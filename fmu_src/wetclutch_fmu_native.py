@@ -47,7 +47,7 @@ class ClutchCompiledStep:
                 [by_name[n] for n in INPUT_NAMES],
                 self._out_vrs, self._out_idx, self._vr_power_loss, self._vr_engaged,
                 self._hub_vrs, self._params.n_pairs, len(self._catalogue), TIME_MATCH_RTOL,
-                self._coupled_step)
+                self._coupled_step, self._metric_vrs)
         except Exception as exc:  # the steps stay in Python (correct, slower)
             self._event(f"compiled step not available ({exc!r}): every step in Python")
             return None
@@ -64,13 +64,14 @@ class ClutchCompiledStep:
                 or self._applied_to is not stepper):
             return False
         self._native.arm(stepper, {n: self._values[n] for n in INPUT_NAMES},
-                         float(self._values["engaged_slip_fraction"]))
+                         float(self._values["engaged_slip_fraction"]), self._tracker)
         self._native_stepper = stepper
         return True
 
     def _native_give_back(self) -> None:
         stepper = self._native_stepper
         applied = self._native.pull(stepper, self._buf_control)
+        self._tracker[:] = self._native.track  # the metric trackers (fmu_metrics)
         self._values.update(applied)
         self._stepper = stepper
         self._applied_to = stepper

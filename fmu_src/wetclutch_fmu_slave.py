@@ -21,9 +21,12 @@ Contract (docs/FMU.md has the user-facing version):
   (an input the shaft mode does not use is ignored, whatever its value); a solver failure is a
   discard after rolling the solver back to the step's start, the time reported as
   ``fmi2LastSuccessfulTime``.
+- The metric outputs (``lockup_time``, ``lockup_energy``, ``peak_torque``) are read at the
+  solver's accepted steps inside each doStep (``wetclutch_core.fmu_metrics``), not at the
+  communication points, so they do not move with the master's step.
 - FMU state (get/set/serialize) is the full stepper state (t, y, next step size, counters, the
-  actuator lag's memory) plus every variable value and the mode, so a restored instance
-  replays bit-identically.  The
+  actuator lag's memory), the metric trackers, every variable value and the mode, so a
+  restored instance replays bit-identically.  The
   serialized form is JSON with floats written as ``float.hex`` (exact, and never pickle).
 
 The model-independent FMI layer (variable registration, the mode checks, get/set dispatch, the
@@ -71,6 +74,12 @@ from wetclutch_fmu_values import (  # noqa: E402
     rtol_problem,
 )
 
+from wetclutch_core.fmu_metrics import (  # noqa: E402
+    METRIC_OUTPUTS,
+    advance_stepper,
+    metric_columns,
+    new_tracker,
+)
 from wetclutch_core.interface import (  # noqa: E402
     ShaftMode,
     output_names,
@@ -133,6 +142,11 @@ class WetClutchSlave(ClutchValues, ClutchCompiledStep, ClutchFmuState):
         self._vr_engaged = by_name["engaged"]
         self._buf_view = np.frombuffer(self._buf_values, dtype=np.float64)  # shares memory
         self._hub_vrs = np.array([by_name[n] for n in self._HUB_OUTPUTS], dtype=np.intp)
+        #: the metric outputs' trackers (wetclutch_core.fmu_metrics: model state, folded at
+        #: every accepted solver step; saved with the FMU state) and their slots
+        self._tracker = new_tracker()
+        self._metric_vrs = np.array([by_name[n] for n in METRIC_OUTPUTS], dtype=np.intp)
+        self._metric_columns = metric_columns(names)
         self._hub_work: np.ndarray | None = None  # output_row_damping's scratch row
         self._coupled_step = coupled_step_limit(self.resources)
         self._native = self._compiled_step(by_name)
@@ -147,7 +161,9 @@ class WetClutchSlave(ClutchValues, ClutchCompiledStep, ClutchFmuState):
         try:
             stepper = Stepper(self._params, self._solver_options(), t0=self._start_time)
             stepper.set_inputs(**self._held_inputs())
-            stepper.advance(self._start_time + 1e-6)
+            advance_stepper(stepper, self._start_time + 1e-6, new_tracker(),
+                            float(self._values["engaged_slip_fraction"]),
+                            self._metric_columns)
             out = stepper.output_vector()
             output_row_damping(stepper.state.t, stepper.state.y, stepper.inputs, stepper._P,
                                out.copy(), True)
@@ -257,13 +273,18 @@ class WetClutchSlave(ClutchValues, ClutchCompiledStep, ClutchFmuState):
         except ValueError as exc:
             return self._discard(f"step at t = {t!r} s not taken, invalid input: {exc}")
         before = self._snapshot(stepper)
+        tracker_before = self._tracker.copy()
         try:
             stepper.state.t = current_time  # absorb the master's round-off
             try:
-                stepper.advance(current_time + step_size)
+                # stepper.advance, with the metric outputs folded in at every accepted step
+                advance_stepper(stepper, current_time + step_size, self._tracker,
+                                float(self._values["engaged_slip_fraction"]),
+                                self._metric_columns)
             except SolverError as exc:
                 reached = stepper.t
                 stepper.set_state(before)
+                self._tracker[:] = tracker_before
                 if str(exc).startswith(STATUS_MESSAGES[STATUS_TOO_MANY_STEPS]):
                     rtol = stepper.options.rtol
                     return self._discard(
@@ -282,6 +303,7 @@ class WetClutchSlave(ClutchValues, ClutchCompiledStep, ClutchFmuState):
         except Exception:  # do_step logs it: roll back first
             try:
                 stepper.set_state(before)
+                self._tracker[:] = tracker_before
             except Exception:
                 pass
             raise

@@ -1,5 +1,6 @@
 """The clutch FMU's state: get, set, serialize and validate an FMU state (the full stepper
-state plus every variable value and the mode; JSON with ``float.hex`` numbers).  A part of
+state, the metric outputs' trackers, every variable value and the mode; JSON with
+``float.hex`` numbers).  A part of
 ``wetclutch_fmu_slave``, which imports it after ``wetclutch_core_locator.load_core()``.
 """
 
@@ -16,6 +17,7 @@ from wetclutch_fmu_common import (
 )
 from wetclutch_fmu_values import rtol_problem
 
+from wetclutch_core.fmu_metrics import tracker_problem
 from wetclutch_core.interface import (
     INPUT_NAMES,
     SHAFT_MODES,
@@ -29,7 +31,8 @@ from wetclutch_core.solver import (
 )
 
 STATE_FORMAT = "wetclutch-fmu-state"
-STATE_VERSION = 2
+#: 3: with the metric trackers (``metrics``; wetclutch_core.fmu_metrics)
+STATE_VERSION = 3
 
 
 class ClutchFmuState(ProjectSlave):
@@ -47,6 +50,7 @@ class ClutchFmuState(ProjectSlave):
                     "n_pairs": self._params.n_pairs, "mode": self._mode,
                     "start_time": self._start_time, "master_rtol": self._master_rtol,
                     "values": dict(self._values),
+                    "metrics": [float(v) for v in self._tracker],
                     "stepper": None if stepper is None else stepper.get_state()}
         except Exception as exc:
             self._error(f"fmi2GetFMUstate: {exc!r}")
@@ -71,6 +75,7 @@ class ClutchFmuState(ProjectSlave):
             self._mode = state["mode"]
             self._start_time = state["start_time"]
             self._master_rtol = state["master_rtol"]
+            self._tracker = np.array(state["metrics"], dtype=float)
             saved = state["stepper"]
             if saved is None:
                 self._stepper = None
@@ -95,7 +100,7 @@ class ClutchFmuState(ProjectSlave):
             return "state of another version or number of friction pairs"
         if set(state["values"]) != set(self._values):
             return "state has a different variable set"
-        return ""
+        return tracker_problem(state.get("metrics"))
 
     #: the Integer values of a state (every other value is a Real)
     _STATE_INTEGERS = {"shaft_mode": dict(SHAFT_MODES), "friction_law": dict(FRICTION_LAWS),
@@ -129,6 +134,9 @@ class ClutchFmuState(ProjectSlave):
             values, [n for n in values if n not in ignored and n not in cls._STATE_INTEGERS])
         if problem:
             return problem
+        problem = tracker_problem(state.get("metrics"))
+        if problem:
+            return problem
         stepper = state.get("stepper")
         if stepper is None:
             return "stepMode without a solver state" if state["mode"] == MODE_STEP else ""
@@ -150,6 +158,7 @@ class ClutchFmuState(ProjectSlave):
         doc["master_rtol"] = None if state["master_rtol"] is None \
             else float(state["master_rtol"]).hex()
         doc["values"] = values
+        doc["metrics"] = [float(v).hex() for v in state["metrics"]]
         doc["stepper"] = None if stepper is None else stepper.to_document()
         return doc
 
@@ -159,6 +168,7 @@ class ClutchFmuState(ProjectSlave):
         doc["values"] = {k: (float.fromhex(v["hex"]) if isinstance(v, dict) else v)
                          for k, v in doc["values"].items()}
         doc["start_time"] = float.fromhex(doc["start_time"])
+        doc["metrics"] = [float.fromhex(v) for v in doc["metrics"]]
         if doc["master_rtol"] is not None:
             doc["master_rtol"] = float.fromhex(doc["master_rtol"])
         if doc["stepper"] is not None:

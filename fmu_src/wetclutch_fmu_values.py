@@ -23,6 +23,7 @@ from wetclutch_fmu_common import (
     EnumerationType,
 )
 
+from wetclutch_core.fmu_metrics import METRIC_OUTPUTS, METRIC_SLOTS
 from wetclutch_core.interface import (
     SHAFT_MODES,
     ShaftMode,
@@ -177,6 +178,22 @@ DERIVED_OUTPUTS: dict[str, tuple[str, str, str | None, str]] = {
                            "I_f omega_out^2 / 2: the kinetic energy of the output shaft the "
                            "clutch integrates (the hub in the .ssp; the system's energy "
                            "account, docs/COSIMULATION.md)"),
+    # the metrics read at the FMU's own accepted solver steps, not at the communication
+    # points (wetclutch_core.fmu_metrics; MODEL.md 8): the same at every master step
+    "lockup_time": ("Real", "discrete", "s",
+                    "the time the slip last entered the engaged band |slip| <= "
+                    "engaged_slip_fraction * omega_in from above (the engagement time t_e of "
+                    "MODEL.md 8), read at the FMU's internal solver steps and interpolated "
+                    "between them, not at the communication points; -1 until the clutch has "
+                    "locked"),
+    "lockup_energy": ("Real", "discrete", "J",
+                      "energy_dissipated at lockup_time (interpolated between the internal "
+                      "solver steps): the engagement's heat (MODEL.md 8, E); -1 until the "
+                      "clutch has locked"),
+    "peak_torque": ("Real", "continuous", "N*m",
+                    "the largest |torque| (T_c + T_v) at the FMU's internal solver steps since "
+                    "the start, not only at the communication points (the peak torque of "
+                    "MODEL.md 8's metrics: a sampled torque misses the short lock-up spike)"),
 }
 
 
@@ -281,6 +298,8 @@ class ClutchValues:
             return out[self._i_fpow] + out[self._i_vpow]
         if var.name in self._HUB_OUTPUTS:
             return self._hub_values()[self._HUB_OUTPUTS.index(var.name)]
+        if var.name in METRIC_OUTPUTS:
+            return float(self._tracker[METRIC_SLOTS[METRIC_OUTPUTS.index(var.name)]])
         w1 = out[self._i_omega_in]
         return bool(w1 > 0.0 and abs(out[self._i_slip])
                     <= float(self._values["engaged_slip_fraction"]) * w1)
@@ -456,6 +475,7 @@ class ClutchValues:
                 w1 > 0.0 and abs(out[self._i_slip])
                 <= float(self._values["engaged_slip_fraction"]) * w1)
             view[self._hub_vrs] = self._hub_values()
+            view[self._metric_vrs] = self._tracker[list(METRIC_SLOTS)]
         except Exception:
             return
         control[CONTROL_VALID] = 1

@@ -38,14 +38,15 @@ def test_solver_failure_is_a_discard_at_the_last_successful_time(monkeypatch):
     slave = started_slave()
     assert slave.do_step(0.0, 0.01)
     before = slave.get_real([vr_of(slave, "gap[1]"), vr_of(slave, "x[0]")])
-    stepper = slave._stepper
 
-    def failing_advance(t_next):
+    def failing_advance(stepper, t_next, *tracking):
         stepper.state.t = 0.013  # the core leaves its state at the last accepted step
         stepper.state.y[:] = np.nan
         raise SolverError("step size fell below h_min", 0.013)
 
-    monkeypatch.setattr(stepper, "advance", failing_advance)
+    # the slave advances through fmu_metrics.advance_stepper (stepper.advance with the metric
+    # trackers folded in)
+    monkeypatch.setattr(slave_module, "advance_stepper", failing_advance)
     assert slave.do_step(0.01, 0.01) is False  # pythonfmu answers fmi2Discard
     status, text = messages(slave)[-1]
     assert status == 2 and "last successful time 0.01" in text and "h_min" in text
@@ -55,7 +56,7 @@ def test_solver_failure_is_a_discard_at_the_last_successful_time(monkeypatch):
 
 def test_unexpected_exceptions_never_escape(monkeypatch):
     slave = started_slave()
-    monkeypatch.setattr(slave._stepper, "advance", lambda t: 1 / 0)
+    monkeypatch.setattr(slave_module, "advance_stepper", lambda *args: 1 / 0)
     assert slave.do_step(0.0, 0.01) is False
     assert "ZeroDivisionError" in messages(slave)[-1][1]
     assert math.isnan(slave.get_real([10_000])[0])  # unknown value reference: logged, NaN

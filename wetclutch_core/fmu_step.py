@@ -17,7 +17,8 @@ Anything else (an input to warn about or refuse, a wrong communication point, a 
 failure) returns :data:`FALLBACK` with the model untouched (an exception inside a kernel: see
 :meth:`CompiledStep.pull`), and the binary takes the step
 through the slave's Python ``do_step``, which logs what it has to say.  The arithmetic is the
-Python path's own (the same compiled kernels: ``integrate``, ``output_row_damping``,
+Python path's own (the same compiled kernels: ``fmu_metrics.advance_tracked``, which runs
+``integrate`` and folds every accepted step into the metric trackers, ``output_row_damping``,
 ``piston_pressure``), so both paths give bit-identical results (tests/test_fmu_native.py).
 
 Ownership: while :class:`CompiledStep` is *armed* (control slot ``CONTROL_NATIVE``), its
@@ -35,6 +36,13 @@ import math
 import numpy as np
 from numba import carray, cfunc
 
+from wetclutch_core.fmu_metrics import (
+    METRIC_SLOTS,
+    N_TRACK,
+    advance_tracked,
+    metric_columns,
+    new_tracker,
+)
 from wetclutch_core.interface import INPUT_NAMES, check_spec
 from wetclutch_core.model import (
     N_INPUTS,
@@ -66,17 +74,18 @@ from wetclutch_core.native_abi import (
 )
 from wetclutch_core.native_abi import as_f64_pointer as _f64
 from wetclutch_core.native_abi import as_i64_pointer as _i64
-from wetclutch_core.solver import N_COUNTERS, STATUS_DONE, integrate
+from wetclutch_core.solver import N_COUNTERS, STATUS_DONE
 
 # the context: int64 slots, array addresses first
 (X_Y, X_U, X_P, X_ATOL, X_COUNTERS, X_SCALARS, X_APPLIED, X_SNAP_Y, X_SNAP_COUNTERS,
- X_IN_VR, X_BOUNDS, X_OUT_VR, X_OUT_IDX, X_HUB_VR, X_INTS, N_CONTEXT) = range(16)
+ X_IN_VR, X_BOUNDS, X_OUT_VR, X_OUT_IDX, X_HUB_VR, X_INTS, X_TRACK, X_SNAP_TRACK, X_COLUMNS,
+ X_METRIC_VR, N_CONTEXT) = range(20)
 # float64 scalars
 (S_T, S_H, S_RTOL, S_H_MIN, S_H_MAX, S_SLIP_FRACTION, S_INERTIA, S_TIME_RTOL,
  S_MAX_COUPLED_STEP, N_SCALARS) = range(10)
 # int64 scalars
 (I_N, I_NP, I_NOUT, I_NIDX, I_NBUF, I_MAX_STEPS, I_OMEGA_OUT, I_VR_POWER, I_VR_ENGAGED,
- I_FPOW, I_VPOW, I_OMEGA_IN, I_SLIP, N_INTS) = range(14)
+ I_FPOW, I_VPOW, I_OMEGA_IN, I_SLIP, I_NMETRIC, N_INTS) = range(15)
 N_HUB = 5  # hub_damping, hub_inertia, hub_time, load_torque_held, hub_kinetic_energy
 #: per input: lower, lower inclusive, upper, upper inclusive, warn below, warn above, mode mask
 N_BOUND = 7
@@ -108,6 +117,11 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     out_vr = carray(_i64(ctx[X_OUT_VR]), (n_idx,))
     out_idx = carray(_i64(ctx[X_OUT_IDX]), (n_idx,))
     control = carray(control_ptr, (CONTROL_NATIVE_BUSY + 1,))
+    track = carray(_f64(ctx[X_TRACK]), (N_TRACK,))
+    snap_track = carray(_f64(ctx[X_SNAP_TRACK]), (N_TRACK,))
+    columns = carray(_i64(ctx[X_COLUMNS]), (5,))
+    n_metric = ints[I_NMETRIC]
+    metric_vr = carray(_i64(ctx[X_METRIC_VR]), (len(METRIC_SLOTS),))
     t_now = sc[S_T]
     refresh = h == 0.0
     if not refresh:
@@ -150,6 +164,7 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     # state the slave restores from the snapshot (CompiledStep.pull)
     snap_y[:] = y
     snap_counters[:] = counters
+    snap_track[:] = track
     control[CONTROL_VALID] = 0
     control[CONTROL_NATIVE_BUSY] = 1
     t_end = t_now
@@ -157,12 +172,14 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     if not refresh:
         if int(U2[U_SHAFT_MODE]) == SHAFT_IMPOSED_SPEED:
             y[ints[I_OMEGA_OUT]] = U2[U_OMEGA_OUT_EXT]
-        status, t_end, h_next, _ = integrate(
+        # the metric outputs are folded in at every accepted step (fmu_metrics)
+        status, t_end, h_next = advance_tracked(
             t, t + h, y, sc[S_H], U2, P, sc[S_RTOL], atol, sc[S_H_MIN], sc[S_H_MAX],
-            ints[I_MAX_STEPS], counters, np.empty(0), np.empty((0, N)), 0)
+            ints[I_MAX_STEPS], counters, track, sc[S_SLIP_FRACTION], columns)
         if status != STATUS_DONE:
             y[:] = snap_y
             counters[:] = snap_counters
+            track[:] = snap_track
             control[CONTROL_NATIVE_BUSY] = 0
             return FALLBACK
     # the outputs (the slave's _push_outputs)
@@ -184,6 +201,8 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     values[hub_vr[3]] = held
     w2 = y[ints[I_OMEGA_OUT]]
     values[hub_vr[4]] = 0.5 * sc[S_INERTIA] * w2 * w2
+    for k in range(n_metric):
+        values[metric_vr[k]] = track[METRIC_SLOTS[k]]
     # commit
     U[:] = U2
     applied[:] = given
@@ -207,13 +226,14 @@ class CompiledStep:
     ``vr_power_loss``, ``vr_engaged``: those outputs' slots; ``hub_vrs``: the slots of the
     hub outputs (damping, inertia, time, load torque held, kinetic energy);
     ``max_coupled_step``: the largest step taken in the load-torque shaft mode (a larger one
-    goes to Python, which refuses it).
+    goes to Python, which refuses it); ``metric_vrs``: the slots of the metric outputs
+    (``fmu_metrics.METRIC_OUTPUTS``, in that order; none: not written).
     """
 
     def __init__(self, n_state: int, n_parameters: int, input_vrs, out_vrs, out_idx,
                  vr_power_loss: int, vr_engaged: int, hub_vrs, n_pairs: int,
                  buffer_size: int, time_rtol: float,
-                 max_coupled_step: float = math.inf) -> None:
+                 max_coupled_step: float = math.inf, metric_vrs=None) -> None:
         names = output_names(n_pairs)
         self.y = np.zeros(n_state)
         self.U = np.zeros(N_INPUTS)
@@ -235,6 +255,15 @@ class CompiledStep:
         self.out_idx = np.array(out_idx, dtype=np.int64)
         self.ints = np.zeros(N_INTS, dtype=np.int64)
         self.hub_vr = np.array(hub_vrs, dtype=np.int64)
+        #: the metric trackers (fmu_metrics; the model's state while armed) and a snapshot
+        self.track = np.zeros(N_TRACK)
+        self.snap_track = np.zeros(N_TRACK)
+        self.columns = metric_columns(names)
+        given = [] if metric_vrs is None else [int(v) for v in metric_vrs]
+        if given and len(given) != len(METRIC_SLOTS):
+            raise ValueError(f"{len(METRIC_SLOTS)} metric value references needed, or none")
+        self.metric_vr = np.array(given + [0] * (len(METRIC_SLOTS) - len(given)),
+                                  dtype=np.int64)
         if self.hub_vr.shape != (N_HUB,) or self.in_vr.shape != (N_IN,):
             raise ValueError(f"{N_IN} input and {N_HUB} hub value references needed")
         self.ints[[I_N, I_NP, I_VR_POWER, I_VR_ENGAGED]] = (
@@ -244,7 +273,9 @@ class CompiledStep:
         self.ints[I_VPOW] = names.index("viscous_power")
         self.ints[I_OMEGA_IN] = names.index("omega_in")
         self.ints[I_SLIP] = names.index("slip")
-        if max(list(input_vrs) + list(hub_vrs) + [vr_power_loss, vr_engaged]) >= buffer_size:
+        self.ints[I_NMETRIC] = len(given)
+        if max(list(input_vrs) + list(hub_vrs) + given
+               + [vr_power_loss, vr_engaged]) >= buffer_size:
             raise ValueError("value references outside the value buffer")
         self.ints[I_NBUF] = buffer_size
         self.ints[I_NIDX] = len(self.out_vr)
@@ -256,7 +287,8 @@ class CompiledStep:
         self.scalars[S_MAX_COUPLED_STEP] = max_coupled_step  # load-torque mode (the .ssp's)
         arrays = (self.y, self.U, self.P, self.atol, self.counters, self.scalars, self.applied,
                   self.snap_y, self.snap_counters, self.in_vr, self.bounds, self.out_vr,
-                  self.out_idx, self.hub_vr, self.ints)
+                  self.out_idx, self.hub_vr, self.ints, self.track, self.snap_track,
+                  self.columns, self.metric_vr)
         self.context = np.array([a.ctypes.data for a in arrays], dtype=np.int64)
         self._arrays = arrays  # alive as long as the context
 
@@ -269,9 +301,11 @@ class CompiledStep:
     def context_address(self) -> int:
         return int(self.context.ctypes.data)
 
-    def arm(self, stepper, applied: dict[str, float], slip_fraction: float) -> None:
+    def arm(self, stepper, applied: dict[str, float], slip_fraction: float,
+            track: np.ndarray | None = None) -> None:
         """Take over ``stepper``'s state and held inputs (``applied``: the FMU input values,
-        by core input name, that made them)."""
+        by core input name, that made them) and the metric trackers ``track`` (default: those
+        of an FMU that has taken no step)."""
         if stepper.state.y.shape != self.y.shape or stepper._P.shape != self.P.shape:
             raise ValueError("stepper does not fit the compiled step's arrays")
         self.y[:] = stepper.state.y
@@ -288,6 +322,7 @@ class CompiledStep:
         self.ints[I_MAX_STEPS] = o.max_steps
         self.ints[I_OMEGA_OUT] = stepper.layout.omega_out
         self.applied[:] = [float(applied[name]) for name in INPUT_NAMES]
+        self.track[:] = new_tracker() if track is None else track
 
     def pull(self, stepper, control) -> dict[str, float]:
         """Give ``stepper`` the state and inputs the compiled steps reached; returns the FMU
@@ -298,6 +333,7 @@ class CompiledStep:
         if control[CONTROL_NATIVE_BUSY]:
             self.y[:] = self.snap_y
             self.counters[:] = self.snap_counters
+            self.track[:] = self.snap_track
             control[CONTROL_NATIVE_BUSY] = 0
         st = stepper.state
         st.y[:] = self.y
