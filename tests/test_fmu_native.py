@@ -122,6 +122,32 @@ def test_the_compiled_clutch_step_is_the_python_step_to_the_bit(unzipped, monkey
     assert np.array_equal(compiled, reference)  # every output, after every set and step
 
 
+def test_the_metric_outputs_through_a_lockup_are_the_same_on_both_paths(unzipped, monkeypatch):
+    """lockup_time, lockup_energy and peak_torque (folded in at the solver's accepted steps,
+    wetclutch_core.fmu_metrics) through an engagement at 10 ms steps: the compiled step's
+    values are the Python step's to the last bit, and the clutch locks within the run."""
+    rows = {}
+    for python_only in (False, True):
+        if python_only:
+            monkeypatch.setenv(PYTHON_STEP, "1")
+        else:
+            monkeypatch.delenv(PYTHON_STEP, raising=False)
+        run = Run(unzipped, "wetclutch", f"lockup_{int(python_only)}").initialize()
+        metrics = [run.vr[n] for n in ("lockup_time", "lockup_energy", "peak_torque")]
+        got = []
+        for k in range(140):
+            run.set(p_control=1.6e6 if k >= 20 else 0.0)
+            assert run.step(h=1e-2) == OK, run.messages[-3:]
+            run.t = (k + 1) * 1e-2
+            got.append(run.get_all().tolist() + run.fmu.getReal(metrics))
+        rows[python_only] = np.array(got)
+        native, python = run.close()
+        assert (native, python) == ((0, 140) if python_only else (139, 1))
+    assert np.array_equal(rows[False], rows[True])
+    lockup = rows[False][:, -3]
+    assert lockup[0] == -1.0 and 0.2 < lockup[-1] < 1.4  # locked during the run
+
+
 def test_an_input_to_warn_about_is_stepped_in_python_and_compiled_again(unzipped,
                                                                       monkeypatch):
     """omega_in above its warning threshold (interface envelope): those steps go through the
@@ -292,10 +318,14 @@ def test_a_compiled_call_that_ended_in_an_exception_is_rolled_back(params):
     start = step.y.copy()
     step.snap_y[:] = start
     step.y[:] = np.nan  # as if a kernel had raised halfway through
+    tracked = step.track.copy()  # the metric trackers (fmu_metrics) are rolled back too
+    step.snap_track[:] = tracked
+    step.track[:] = np.nan
     control = np.zeros(8, dtype=np.int64)
     control[CONTROL_NATIVE_BUSY] = 1
     step.pull(stepper, control)
     assert np.array_equal(stepper.state.y, start) and control[CONTROL_NATIVE_BUSY] == 0
+    assert np.array_equal(step.track, tracked)
 
 
 def test_the_study_names_the_fmus_switch():

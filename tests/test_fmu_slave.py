@@ -81,6 +81,37 @@ def test_serialized_state_round_trips_exactly_even_with_nan_inputs():
         {k: v for k, v in state["values"].items() if k != "omega_out_ext"}
 
 
+def test_the_metric_trackers_are_in_the_serialized_state_and_validated():
+    """The metric outputs' trackers (wetclutch_core.fmu_metrics) round-trip exactly; a state
+    whose trackers cannot be (not finite, a lock-up time below -1..0, a wrong count) is
+    refused at deserialization with the reason."""
+    import json
+
+    slave = started_slave()
+    peak = vr_of(slave, "peak_torque")
+    for k in range(20):
+        slave.set_real([vr_of(slave, "p_control")], [1.6e6])
+        assert slave.do_step(k * 1e-3, 1e-3)
+    assert slave.get_real([peak])[0] > 0.0
+    state = slave._get_fmu_state()
+    data = slave_module.WetClutchSlave._fmu_state_to_bytes(state)
+    back = slave_module.WetClutchSlave._fmu_state_from_bytes(data)
+    assert back["metrics"] == state["metrics"] and len(state["metrics"]) == 8
+    for slot, value, says in ((7, float("nan"), "not finite"), (5, -0.5, "lockup_time"),
+                              (None, 0.0, "values, not")):
+        doc = json.loads(data)
+        if slot is None:
+            doc["metrics"].append(float(value).hex())
+        else:
+            doc["metrics"][slot] = float(value).hex()
+        bad = slave_module.WetClutchSlave._fmu_state_from_bytes(json.dumps(doc).encode())
+        assert bad["format"] == "invalid" and says in bad["reason"], bad
+    # restored, the outputs are the saved trackers'
+    other = started_slave()
+    other._set_fmu_state(back)
+    assert other.get_real([peak]) == slave.get_real([peak])
+
+
 def test_parameters_are_validated_by_the_core():
     slave = slave_module.WetClutchSlave(instance_name="unit")
     slave.enter_initialization_mode()  # gets are allowed from here on (FMI 2.0 sec. 4.2.4)
@@ -127,11 +158,11 @@ def test_instantiation_loads_the_python_paths_kernels_and_leaves_no_trace(monkey
     """The kernels a first get or step would load are loaded by the constructor (numba loads
     cached code at a function's first call), without a message of failure, and the instance
     then runs as one that did not load them: the same outputs after the same steps."""
+    from wetclutch_core.fmu_metrics import advance_tracked  # integrate with the trackers
     from wetclutch_core.model import output_row_damping
-    from wetclutch_core.solver import integrate
 
     loaded = started_slave()
-    assert integrate.signatures and output_row_damping.signatures
+    assert advance_tracked.signatures and output_row_damping.signatures
     assert not [m for _, m in messages(loaded) if "kernels not loaded" in m]
     monkeypatch.setattr(slave_module.WetClutchSlave, "_load_kernels", lambda self: None)
     plain = started_slave()

@@ -4,7 +4,11 @@ The monolithic reference is the clutch FMU with its own rigid shaft (I_f, T_r of
 driven by the same pressure source at the same communication step, so the differences measure
 the coupling and the driveline's compliance together.  Metrics come from
 :func:`wetclutch_core.metrics.compute_metrics` on a
-:class:`~wetclutch_core.solver.SimulationResult` built from the recorded series.
+:class:`~wetclutch_core.solver.SimulationResult` built from the recorded series, except the
+engagement time and the peak torque where the clutch FMU provides them: its outputs
+``lockup_time`` and ``peak_torque`` are read at its own solver steps (issue 27, item 2;
+:func:`fmu_metric_outputs`), so they do not move with the master's step; the recorded
+communication points would put t_e on the step grid and miss the short lock-up spike.
 """
 
 from __future__ import annotations
@@ -121,6 +125,28 @@ def as_simulation_result(run: CoupledRun, params, scenario):
                             dict(run.counters), run.wall_time_s)
 
 
+#: metric (compute_metrics' key) -> the clutch FMU output that gives it at the run's end,
+#: read at the FMU's own solver steps (wetclutch_core.fmu_metrics)
+FMU_METRIC_OUTPUTS = {"engagement_time_s": "clutch.lockup_time",
+                      "peak_torque_Nm": "clutch.peak_torque"}
+
+
+def fmu_metric_outputs(run: CoupledRun) -> dict[str, float]:
+    """The metrics the clutch FMU computed itself (:data:`FMU_METRIC_OUTPUTS`), as recorded
+    at the run's last communication point: those the FMU has (an older FMU has none); a
+    lockup_time of -1 (not locked) is NaN, as compute_metrics says "not reached"."""
+    found = {}
+    for key, name in FMU_METRIC_OUTPUTS.items():
+        values = run.series.get(name)
+        if values is None or not len(values):
+            continue
+        value = float(values[-1])
+        if key == "engagement_time_s" and value < 0.0:
+            value = math.nan
+        found[key] = value
+    return found
+
+
 def lock_settle_time(system: SystemDescription) -> float:
     """LOCK_SETTLE_DECAY_TIMES x 2 I_load / c_shaft [s] (LOCK_SETTLE_S without a shaft)."""
     inertia = system.real("drivetrain", "I_load")
@@ -154,8 +180,12 @@ def compare(coupled: CoupledRun, mono: CoupledRun, system: SystemDescription) ->
     scenario = scenario_of(system, params, t_end)
     m_c = compute_metrics(as_simulation_result(coupled, params, scenario)).as_dict()
     m_m = compute_metrics(as_simulation_result(mono, params, scenario)).as_dict()
-    for m in (m_c, m_m):
+    from_fmu = {}
+    for label, m, run in (("coupled", m_c, coupled), ("monolithic", m_m, mono)):
         m.pop("settled")  # needs the plates' velocities, not recorded (see as_simulation_result)
+        read = fmu_metric_outputs(run)
+        m.update(read)  # read at the FMU's own solver steps, not at the master's points
+        from_fmu[label] = sorted(read)
     window = (m_m["engagement_time_s"] + lock_settle_time(system),
               min(scenario.release_time, t_end))
     T_r = float(params.T_r)
@@ -188,6 +218,7 @@ def compare(coupled: CoupledRun, mono: CoupledRun, system: SystemDescription) ->
     return {"ssp": str(system.path), "parameter_set": system.parameter_set,
             "method": coupled.method, "step_s": coupled.step, "t_end_s": t_end,
             "locked_window_s": list(window), "T_r_Nm": T_r, "coupled": m_c, "monolithic": m_m,
+            "metrics_from_fmu_outputs": from_fmu,
             "difference": diff, "acceptance": acceptance, "counters": coupled.counters,
             "wall_time_s": {"coupled": coupled.wall_time_s, "monolithic": mono.wall_time_s}}
 
