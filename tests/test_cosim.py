@@ -16,7 +16,7 @@ import pytest
 
 from wetclutch_core import cli
 from wetclutch_core.cosim import coupling, stability
-from wetclutch_core.cosim.compare import compare
+from wetclutch_core.cosim.compare import compare, scenario_of
 from wetclutch_core.cosim.instance import FmuInstance
 from wetclutch_core.cosim.ssp_package import default_parameter_set, parameter_set_names
 from wetclutch_core.cosim.system import CosimError, ParameterValue, read_system
@@ -62,6 +62,35 @@ def test_plain_masters_at_1ms_engage_and_hold_like_the_monolithic_clutch(system,
     assert np.all(np.abs(run["clutch.slip"][locked]) < 1e-3 * w1)
     torque = run["clutch.torque"][locked]
     assert abs(np.mean(torque) - report["T_r_Nm"]) < 0.01 * report["T_r_Nm"]
+
+
+def test_cosim_reads_t_e_and_the_peak_torque_from_the_clutch_fmus_own_outputs(system):
+    """The report's engagement time and peak torque are the clutch FMU's lockup_time and
+    peak_torque (read at its own solver steps): the peak is simulate's within 1 % at 1 ms and
+    at 10 ms, where the largest recorded torque misses the lock-up spike by more; an FMU
+    without those outputs still gets the metrics of its recorded series."""
+    params = load_parameters(system.parameter_set)
+    t_end = 1.5
+    reference = compute_metrics(simulate(params, scenario_of(system, params, t_end)))
+    runs = {h: coupling.run_monolithic(system, h, t_end) for h in (1e-3, 1e-2)}
+    coupled = coupling.run_coupled(system, coupling.CouplingOptions("gauss-seidel", 1e-2, t_end))
+    report = compare(coupled, runs[1e-2], system)
+    both = ["engagement_time_s", "peak_torque_Nm"]
+    assert report["metrics_from_fmu_outputs"] == {"coupled": both, "monolithic": both}
+    for label, run in (("coupled", coupled), ("monolithic", runs[1e-2])):
+        assert report[label]["engagement_time_s"] == run["clutch.lockup_time"][-1] > 0.35
+        assert report[label]["peak_torque_Nm"] == run["clutch.peak_torque"][-1]
+    for h, run in runs.items():
+        peak = run["clutch.peak_torque"][-1]
+        assert peak == pytest.approx(reference.peak_torque_Nm, rel=0.01), h
+        assert np.max(np.abs(run["clutch.torque"])) <= peak
+    assert np.max(np.abs(runs[1e-2]["clutch.torque"])) < 0.99 * reference.peak_torque_Nm
+    older = dataclasses.replace(coupled, series={
+        k: v for k, v in coupled.series.items()
+        if k not in ("clutch.lockup_time", "clutch.peak_torque")})
+    fallback = compare(older, runs[1e-2], system)
+    assert fallback["metrics_from_fmu_outputs"]["coupled"] == []
+    assert fallback["coupled"]["peak_torque_Nm"] == np.max(np.abs(older["clutch.torque"]))
 
 
 def test_implicit_reference_agrees_with_gauss_seidel_and_the_driveline_conserves_energy(
