@@ -386,3 +386,37 @@ def test_study_does_not_run_a_master_on_a_set_it_would_not_apply(cosim_dist, mon
         assert by_name[name]["error"].startswith("not run: it applies only the set the ssd "
                                                  f"binds ({default}), not {other}")
     assert "not installed" in by_name["fmpy.ssp"]["error"]
+
+
+def test_a_third_party_masters_engagement_and_peak_come_from_the_clutch_fmus_outputs():
+    """master_metrics takes t_e and the peak torque from the recorded lockup_time and
+    peak_torque (the last point), not from the recorded slip's first point in the band; a run
+    that did not record them (an older FMU) keeps the recorded-points rule."""
+    from wetclutch_core.cosim.compare import master_metrics
+    from wetclutch_core.cosim.masters import RECORDED, MasterRun
+
+    assert {"clutch.lockup_time", "clutch.peak_torque"} <= set(RECORDED)
+
+    class System:  # what master_metrics reads of a SystemDescription
+        @staticmethod
+        def real(component, name):
+            return {("pressure", "t_onset"): 0.2, ("clutch", "omega_in"): 100.0}[
+                (component, name)]
+
+    times = np.arange(0.0, 1.01, 0.1)
+    slip = np.where(times < 0.65, 100.0, 0.0)  # in the band from the point at 0.7 s
+    torque = np.where(times < 0.65, 300.0, 250.0)
+    series = {"clutch.slip": slip, "clutch.torque": torque,
+              "clutch.lockup_time": np.where(times < 0.65, -1.0, 0.6312),
+              "clutch.peak_torque": np.full(times.size, 812.5)}
+    report = {"monolithic": {"engagement_time_s": 0.63}, "locked_window_s": [0.8, 1.0],
+              "T_r_Nm": 250.0}
+    run = MasterRun("libcosim", 0.1, times, series, {}, 0.0)
+    m = master_metrics(run, None, report, System())
+    assert m["engagement_time_s"] == 0.6312 and m["peak_torque_Nm"] == 812.5
+    assert m["metrics_from_fmu_outputs"] == ["engagement_time_s", "peak_torque_Nm"]
+    older = MasterRun("libcosim", 0.1, times, {k: series[k] for k in
+                                               ("clutch.slip", "clutch.torque")}, {}, 0.0)
+    m = master_metrics(older, None, report, System())
+    assert m["engagement_time_s"] == pytest.approx(0.7) and m["peak_torque_Nm"] == 300.0
+    assert m["metrics_from_fmu_outputs"] == []

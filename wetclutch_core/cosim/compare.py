@@ -131,14 +131,16 @@ FMU_METRIC_OUTPUTS = {"engagement_time_s": "clutch.lockup_time",
                       "peak_torque_Nm": "clutch.peak_torque"}
 
 
-def fmu_metric_outputs(run: CoupledRun) -> dict[str, float]:
+def fmu_metric_outputs(run) -> dict[str, float]:
     """The metrics the clutch FMU computed itself (:data:`FMU_METRIC_OUTPUTS`), as recorded
-    at the run's last communication point: those the FMU has (an older FMU has none); a
-    lockup_time of -1 (not locked) is NaN, as compute_metrics says "not reached"."""
+    at the last communication point of ``run`` (a :class:`CoupledRun` or a third-party
+    master's run: ``series`` by component.variable): those the FMU has and the master
+    recorded (an older FMU has none); a lockup_time of -1 (not locked) is NaN, as
+    compute_metrics says "not reached"."""
     found = {}
     for key, name in FMU_METRIC_OUTPUTS.items():
         values = run.series.get(name)
-        if values is None or not len(values):
+        if values is None or not len(values) or not math.isfinite(float(values[-1])):
             continue
         value = float(values[-1])
         if key == "engagement_time_s" and value < 0.0:
@@ -227,8 +229,10 @@ def master_metrics(run, mono: CoupledRun, mono_report: dict, system: SystemDescr
     """Engagement time and locked ripple of a third-party master's run (a
     :class:`~wetclutch_core.cosim.masters.MasterRun`) against the monolithic run.
 
-    Engagement: the first recorded time after the pressure onset with |slip| <= 1 % of
-    omega_in (MODEL.md 8, as :func:`wetclutch_core.metrics.compute_metrics`)."""
+    Engagement: the clutch FMU's ``lockup_time`` at the run's end, read at its own solver
+    steps (:func:`fmu_metric_outputs`), where the master recorded it; else the first
+    recorded time after the pressure onset with |slip| <= 1 % of omega_in (MODEL.md 8, as
+    :func:`wetclutch_core.metrics.compute_metrics`), which falls on the step grid."""
     from wetclutch_core.metrics import MetricDefinitions
 
     onset = system.real("pressure", "t_onset")
@@ -237,6 +241,8 @@ def master_metrics(run, mono: CoupledRun, mono_report: dict, system: SystemDescr
     fraction = MetricDefinitions().slip_fraction
     hits = np.nonzero((run.times > onset) & (slip <= fraction * w1))[0]
     t_e = float(run.times[hits[0]]) if hits.size else math.nan
+    from_fmu = fmu_metric_outputs(run)
+    t_e = from_fmu.get("engagement_time_s", t_e)
     t_e_mono = mono_report["monolithic"]["engagement_time_s"]
     window = mono_report["locked_window_s"]
     mask = (run.times >= window[0]) & (run.times <= window[1])
@@ -244,6 +250,9 @@ def master_metrics(run, mono: CoupledRun, mono_report: dict, system: SystemDescr
     T_r = mono_report["T_r_Nm"]
     energy, energy_checks = energy_acceptance(run.times, run.series)
     return {"master": run.master, "step_s": run.step, "engagement_time_s": t_e,
+            "metrics_from_fmu_outputs": sorted(from_fmu),
+            "peak_torque_Nm": from_fmu.get("peak_torque_Nm", float(np.max(np.abs(
+                run["clutch.torque"])))),
             "monolithic_engagement_time_s": t_e_mono,
             "engagement_time_rel": _rel(t_e, t_e_mono),
             "locked_torque_peak_to_peak_Nm": ripple,

@@ -38,7 +38,10 @@ RECORDED = ("pressure.p_control", "clutch.torque", "clutch.omega_out", "clutch.s
             # the energy account (compare.ENERGY_TERMS; connectors of the ssd for fmpy.ssp)
             "clutch.W_in", "clutch.energy_dissipated", "clutch.hub_kinetic_energy",
             "drivetrain.W_res", "drivetrain.W_damp", "drivetrain.kinetic_energy",
-            "drivetrain.spring_energy")
+            "drivetrain.spring_energy",
+            # the metrics the clutch reads at its own solver steps (docs/FMU.md, "Metric
+            # outputs"; connectors of the ssd for fmpy.ssp)
+            "clutch.lockup_time", "clutch.peak_torque")
 #: Parameter values read back after the run (bound by the .ssv, different from the FMUs'
 #: start values only where the coupled system needs it: the hub inertia).
 CHECKED_PARAMETERS = ("clutch.I_f", "drivetrain.k_shaft", "drivetrain.I_load")

@@ -148,6 +148,10 @@ COMPONENT_PORTS = (
     Port(CLUTCH, "W_in", "output", "J"),
     Port(CLUTCH, "energy_dissipated", "output", "J"),
     Port(CLUTCH, "hub_kinetic_energy", "output", "J"),
+    # the metrics the clutch reads at its own solver steps (docs/FMU.md, "Metric outputs"):
+    # not connected, recorded by masters that record connectors only (fmpy.ssp)
+    Port(CLUTCH, "lockup_time", "output", "s"),
+    Port(CLUTCH, "peak_torque", "output", "N*m"),
     Port(DRIVETRAIN, "omega_hub", "input", "rad/s"),
     Port(DRIVETRAIN, "hub_torque", "input", "N*m"),
     Port(DRIVETRAIN, "hub_damping", "input", "N*m*s/rad"),
