@@ -167,6 +167,12 @@ def warm_cache() -> dict[str, float]:
     stepper.advance(1e-3)
     stepper.output_vector()
     stepper.outputs()
+    # the clutch FMU's Python step: Stepper.advance with the metric trackers folded in
+    from wetclutch_core.fmu_metrics import advance_stepper, metric_columns, new_tracker
+    from wetclutch_core.model import output_names
+
+    advance_stepper(stepper, 2e-3, new_tracker(), 0.01,
+                    metric_columns(output_names(params.n_pairs)))
     times["stepper"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     from wetclutch_core import fmu_step  # the clutch FMU's compiled doStep (a numba cfunc)
