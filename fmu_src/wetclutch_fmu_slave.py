@@ -21,7 +21,8 @@ Contract (docs/FMU.md has the user-facing version):
   (an input the shaft mode does not use is ignored, whatever its value); a solver failure is a
   discard after rolling the solver back to the step's start, the time reported as
   ``fmi2LastSuccessfulTime``.
-- The metric outputs (``lockup_time``, ``lockup_energy``, ``peak_torque``) are read at the
+- The metric outputs (``lockup_time``, ``lockup_energy``, ``peak_torque``,
+  ``lockup_overshoot``) are read at the
   solver's accepted steps inside each doStep (``wetclutch_core.fmu_metrics``), not at the
   communication points, so they do not move with the master's step.
 - FMU state (get/set/serialize) is the full stepper state (t, y, next step size, counters, the

@@ -194,6 +194,12 @@ DERIVED_OUTPUTS: dict[str, tuple[str, str, str | None, str]] = {
                     "the largest |torque| (T_c + T_v) at the FMU's internal solver steps since "
                     "the start, not only at the communication points (the peak torque of "
                     "MODEL.md 8's metrics: a sampled torque misses the short lock-up spike)"),
+    "lockup_overshoot": ("Real", "discrete", "N*m",
+                         "the lock-up torque overshoot (MODEL.md 8): the largest torque T_c + "
+                         "T_v at the FMU's internal solver steps up to the release minus the "
+                         "torque at the release (the engaged plateau), set when the release of "
+                         "the first lock-up is seen: the first doStep, while the clutch holds, "
+                         "with a lower p_control than the step before; -1 until then"),
 }
 
 

@@ -75,11 +75,14 @@ def test_cosim_reads_t_e_and_the_peak_torque_from_the_clutch_fmus_own_outputs(sy
     runs = {h: coupling.run_monolithic(system, h, t_end) for h in (1e-3, 1e-2)}
     coupled = coupling.run_coupled(system, coupling.CouplingOptions("gauss-seidel", 1e-2, t_end))
     report = compare(coupled, runs[1e-2], system)
-    both = ["engagement_time_s", "peak_torque_Nm"]
-    assert report["metrics_from_fmu_outputs"] == {"coupled": both, "monolithic": both}
+    read = ["engagement_time_s", "lockup_overshoot_Nm", "peak_torque_Nm"]
+    assert report["metrics_from_fmu_outputs"] == {"coupled": read, "monolithic": read}
     for label, run in (("coupled", coupled), ("monolithic", runs[1e-2])):
         assert report[label]["engagement_time_s"] == run["clutch.lockup_time"][-1] > 0.35
         assert report[label]["peak_torque_Nm"] == run["clutch.peak_torque"][-1]
+        # the release (2 s) is not reached: the FMU's -1 is "not reached"
+        assert run["clutch.lockup_overshoot"][-1] == -1.0
+        assert math.isnan(report[label]["lockup_overshoot_Nm"])
     for h, run in runs.items():
         peak = run["clutch.peak_torque"][-1]
         assert peak == pytest.approx(reference.peak_torque_Nm, rel=0.01), h
@@ -87,7 +90,7 @@ def test_cosim_reads_t_e_and_the_peak_torque_from_the_clutch_fmus_own_outputs(sy
     assert np.max(np.abs(runs[1e-2]["clutch.torque"])) < 0.99 * reference.peak_torque_Nm
     older = dataclasses.replace(coupled, series={
         k: v for k, v in coupled.series.items()
-        if k not in ("clutch.lockup_time", "clutch.peak_torque")})
+        if k not in ("clutch.lockup_time", "clutch.peak_torque", "clutch.lockup_overshoot")})
     fallback = compare(older, runs[1e-2], system)
     assert fallback["metrics_from_fmu_outputs"]["coupled"] == []
     assert fallback["coupled"]["peak_torque_Nm"] == np.max(np.abs(older["clutch.torque"]))

@@ -20,11 +20,13 @@ from wetclutch_core.fmu_metrics import (
     NOT_YET,
     TR_LOCKUP_ENERGY,
     TR_LOCKUP_TIME,
+    TR_OVERSHOOT,
     TR_PEAK_TORQUE,
     advance_stepper,
     fold_sample,
     metric_columns,
     new_tracker,
+    see_release,
     tracker_problem,
 )
 from wetclutch_core.metrics import compute_metrics
@@ -77,7 +79,8 @@ def test_tracked_advance_is_the_steppers_advance_to_the_bit_and_gives_the_metric
                                                                                  reference):
     """At a 0.1 s communication step (up to ~1000 solver steps per call: the recording buffer
     fills and the integration resumes many times) the state, step size and counters are those
-    of Stepper.advance; the trackers give simulate's t_e, peak torque and engagement heat."""
+    of Stepper.advance; the trackers give simulate's t_e, peak torque, engagement heat and
+    lock-up overshoot."""
     track, tracked, plain = tracked_run(params, 0.1)
     assert np.array_equal(tracked.state.y, plain.state.y)
     assert tracked.state.h == plain.state.h and tracked.state.t == plain.state.t
@@ -86,6 +89,7 @@ def test_tracked_advance_is_the_steppers_advance_to_the_bit_and_gives_the_metric
     assert abs(track[TR_LOCKUP_TIME] - reference.engagement_time_s) < 1e-3
     assert track[TR_PEAK_TORQUE] == pytest.approx(reference.peak_torque_Nm, rel=0.01)
     assert track[TR_LOCKUP_ENERGY] == pytest.approx(reference.energy_dissipated_J, rel=0.01)
+    assert track[TR_OVERSHOOT] == pytest.approx(reference.lockup_overshoot_Nm, rel=0.01)
 
 
 def test_tracked_advance_keeps_the_step_budget_of_one_call(params):
@@ -132,6 +136,23 @@ def test_the_lockup_is_the_last_entry_into_the_band_interpolated_between_steps()
     assert idle[TR_LOCKUP_TIME] == NOT_YET
 
 
+def test_the_overshoot_is_set_when_the_pressure_falls_while_the_clutch_holds():
+    track = new_tracker()
+    w1, f = 100.0, 0.01
+    # (control pressure held over the step, then the step's accepted sample: t, torque, slip)
+    for p, t, torque, slip in ((1e6, 0.0, 0.0, 100.0), (1e6, 1.0, 900.0, 50.0),
+                               (0.5e6, 2.0, 300.0, 20.0),  # a fall before the lock-up: no
+                               (1e6, 3.0, 500.0, 0.0), (1e6, 4.0, 460.0, 0.0)):
+        see_release(track, p)
+        fold_sample(track, t, torque, slip, w1, 0.0, f)
+        assert track[TR_OVERSHOOT] == NOT_YET
+    see_release(track, 0.9e6)  # the release: the largest torque 900 over the plateau 460
+    assert track[TR_OVERSHOOT] == 440.0
+    fold_sample(track, 5.0, 1000.0, 0.0, w1, 0.0, f)
+    see_release(track, 0.1e6)  # a later fall does not move it
+    assert track[TR_OVERSHOOT] == 440.0
+
+
 @pytest.mark.parametrize(("slot", "value", "says"), [
     (TR_LOCKUP_TIME, math.nan, "not finite"), (TR_PEAK_TORQUE, -1.0, "peak_torque"),
     (TR_LOCKUP_TIME, -0.5, "lockup_time"), (0, 0.5, "flags")])
@@ -142,11 +163,11 @@ def test_a_tracker_state_that_cannot_be_is_named(slot, value, says):
     assert says in tracker_problem(bad)
     assert "values, not" in tracker_problem(list(new_tracker()) + [0.0])
     assert "not a list" in tracker_problem(None)
-    assert len(METRIC_SLOTS) == 3 and N_TRACK == len(new_tracker())
+    assert len(METRIC_SLOTS) == 4 and N_TRACK == len(new_tracker())
 
 
 # -- the built FMU through fmpy -----------------------------------------------------------------
-METRICS = ("lockup_time", "lockup_energy", "peak_torque")
+METRICS = ("lockup_time", "lockup_energy", "peak_torque", "lockup_overshoot")
 
 
 @pytest.fixture(scope="module")
@@ -181,17 +202,19 @@ def sampled_metrics(result) -> tuple[float, float]:
 def test_the_fmus_metric_outputs_are_simulates_metrics_at_every_master_step(clutch_fmu, params,
                                                                             reference):
     """At 1 ms and 10 ms master steps the FMU's lockup_time is simulate's t_e within 1 ms,
-    its peak_torque simulate's peak within 1 % and its lockup_energy the engagement heat within
-    1 %, while the values read from the communication points move with the step (measured
-    2026-12-22: sampled t_e +0.9 / +4.9 ms, sampled peak -1.1 % / -17 %; the outputs
-    +0.02 / +0.04 ms, +0.04 %)."""
+    its peak_torque simulate's peak, its lockup_energy the engagement heat and its
+    lockup_overshoot simulate's overshoot within 1 %, while the values read from the
+    communication points move with the step (measured 2026-12-22: sampled t_e +0.9 / +4.9
+    ms, sampled peak -1.1 % / -17 %; the outputs +0.02 / +0.04 ms, +0.04 %)."""
     fmu_values, sampled = {}, {}
     for h in (1e-3, 1e-2):
         result = fmpy_simulate(clutch_fmu, params, h)
-        lockup, energy, peak = (float(result[name][-1]) for name in METRICS)
+        lockup, energy, peak, overshoot = (float(result[name][-1]) for name in METRICS)
         assert abs(lockup - reference.engagement_time_s) < 1e-3, h
         assert peak == pytest.approx(reference.peak_torque_Nm, rel=0.01), h
         assert energy == pytest.approx(reference.energy_dissipated_J, rel=0.01), h
+        assert overshoot == pytest.approx(reference.lockup_overshoot_Nm, rel=0.01), h
+        assert np.all(result["lockup_overshoot"][result["time"] < RELEASE] == -1.0)
         # before the lock-up the outputs say "not yet" (-1), after it they hold
         before = result["time"] < lockup - h
         assert np.all(result["lockup_time"][before] == -1.0)
@@ -241,7 +264,7 @@ def test_the_trackers_are_fmu_state_saved_restored_serialized_and_reset(clutch_f
     from fmpy.fmi1 import FMICallException
 
     fmu, _, vr = _started(clutch_fmu, tmp_path, "a")
-    assert fmu.getReal([vr[n] for n in METRICS]) == [-1.0, -1.0, 0.0]
+    assert fmu.getReal([vr[n] for n in METRICS]) == [-1.0, -1.0, 0.0, -1.0]
     _run(fmu, vr, params, 0.0, 1.0)
     state = fmu.getFMUstate()
     data = fmu.serializeFMUstate(state)
@@ -262,7 +285,7 @@ def test_the_trackers_are_fmu_state_saved_restored_serialized_and_reset(clutch_f
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    assert fmu.getReal([vr[n] for n in METRICS]) == [-1.0, -1.0, 0.0]
+    assert fmu.getReal([vr[n] for n in METRICS]) == [-1.0, -1.0, 0.0, -1.0]
     fmu.freeFMUstate(state)
     for f in (fmu, other):
         f.terminate()
@@ -277,8 +300,10 @@ def test_the_model_description_lists_the_metric_outputs(clutch_fmu):
     md = read_model_description(str(clutch_fmu))
     outputs = {o.variable.name: o for o in md.outputs}
     units = {name: outputs[name].variable.unit for name in METRICS}
-    assert units == {"lockup_time": "s", "lockup_energy": "J", "peak_torque": "N*m"}
+    assert units == {"lockup_time": "s", "lockup_energy": "J", "peak_torque": "N*m",
+                     "lockup_overshoot": "N*m"}
     for name in METRICS:
         assert outputs[name].dependencies == [], name
         assert "internal solver steps" in outputs[name].variable.description
     assert "-1 until" in outputs["lockup_time"].variable.description
+    assert "-1 until" in outputs["lockup_overshoot"].variable.description

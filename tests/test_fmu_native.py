@@ -123,9 +123,10 @@ def test_the_compiled_clutch_step_is_the_python_step_to_the_bit(unzipped, monkey
 
 
 def test_the_metric_outputs_through_a_lockup_are_the_same_on_both_paths(unzipped, monkeypatch):
-    """lockup_time, lockup_energy and peak_torque (folded in at the solver's accepted steps,
-    wetclutch_core.fmu_metrics) through an engagement at 10 ms steps: the compiled step's
-    values are the Python step's to the last bit, and the clutch locks within the run."""
+    """lockup_time, lockup_energy, peak_torque and lockup_overshoot (folded in at the
+    solver's accepted steps, wetclutch_core.fmu_metrics) through an engagement and the start
+    of its release at 10 ms steps: the compiled step's values are the Python step's to the
+    last bit, the clutch locks within the run and the overshoot is set at the release."""
     rows = {}
     for python_only in (False, True):
         if python_only:
@@ -133,10 +134,12 @@ def test_the_metric_outputs_through_a_lockup_are_the_same_on_both_paths(unzipped
         else:
             monkeypatch.delenv(PYTHON_STEP, raising=False)
         run = Run(unzipped, "wetclutch", f"lockup_{int(python_only)}").initialize()
-        metrics = [run.vr[n] for n in ("lockup_time", "lockup_energy", "peak_torque")]
+        metrics = [run.vr[n] for n in ("lockup_time", "lockup_energy", "peak_torque",
+                                       "lockup_overshoot")]
         got = []
-        for k in range(140):
-            run.set(p_control=1.6e6 if k >= 20 else 0.0)
+        for k in range(140):  # the pressure steps up at 0.2 s and falls from 1.3 s on
+            run.set(p_control=1.6e6 * (1.0 if k < 130 else (139 - k) / 10.0) if k >= 20
+                    else 0.0)
             assert run.step(h=1e-2) == OK, run.messages[-3:]
             run.t = (k + 1) * 1e-2
             got.append(run.get_all().tolist() + run.fmu.getReal(metrics))
@@ -144,8 +147,9 @@ def test_the_metric_outputs_through_a_lockup_are_the_same_on_both_paths(unzipped
         native, python = run.close()
         assert (native, python) == ((0, 140) if python_only else (139, 1))
     assert np.array_equal(rows[False], rows[True])
-    lockup = rows[False][:, -3]
-    assert lockup[0] == -1.0 and 0.2 < lockup[-1] < 1.4  # locked during the run
+    lockup, overshoot = rows[False][:, -4], rows[False][:, -1]
+    assert lockup[0] == -1.0 and 0.2 < lockup[-1] < 1.3  # locked before the release
+    assert np.all(overshoot[:130] == -1.0) and overshoot[-1] > 0.0  # set at the release
 
 
 def test_an_input_to_warn_about_is_stepped_in_python_and_compiled_again(unzipped,

@@ -96,8 +96,11 @@ def test_the_metric_trackers_are_in_the_serialized_state_and_validated():
     state = slave._get_fmu_state()
     data = slave_module.WetClutchSlave._fmu_state_to_bytes(state)
     back = slave_module.WetClutchSlave._fmu_state_from_bytes(data)
-    assert back["metrics"] == state["metrics"] and len(state["metrics"]) == 8
-    for slot, value, says in ((7, float("nan"), "not finite"), (5, -0.5, "lockup_time"),
+    from wetclutch_core.fmu_metrics import N_TRACK, TR_LOCKUP_TIME, TR_PEAK_TORQUE
+
+    assert back["metrics"] == state["metrics"] and len(state["metrics"]) == N_TRACK
+    for slot, value, says in ((TR_PEAK_TORQUE, float("nan"), "not finite"),
+                              (TR_LOCKUP_TIME, -0.5, "lockup_time"),
                               (None, 0.0, "values, not")):
         doc = json.loads(data)
         if slot is None:

@@ -19,6 +19,14 @@ step its integrator accepts, with the definitions of ``metrics.py`` (MODEL.md 8)
 ``peak_torque`` [N m]
     max |T_c + T_v| over the accepted steps since the start (the start state included):
     ``compute_metrics``' peak torque.
+``lockup_overshoot`` [N m]
+    once the release of the first lock-up is seen: the largest torque T_c + T_v over the
+    accepted steps up to the release minus the torque at the release (the engaged plateau),
+    at least 0: ``compute_metrics``' lock-up overshoot.  The release is the first doStep,
+    while the clutch holds after its first lock-up, whose held control pressure is lower than
+    the previous step's (the FMU knows no schedule: the start of the pressure's fall); the
+    maximum runs from the start, not from the pressure onset, which the FMU does not know
+    either (before the onset the torque is the open pack's drag).  :data:`NOT_YET` until then.
 
 The trackers are model state (:data:`N_TRACK` doubles, saved and restored with the FMU state)
 and both FMU paths update them with the same compiled function, :func:`advance_tracked`: the
@@ -37,7 +45,7 @@ import math
 import numpy as np
 from numba import njit
 
-from wetclutch_core.model import U_OMEGA_OUT_EXT, output_row
+from wetclutch_core.model import U_OMEGA_OUT_EXT, U_P0, output_row
 from wetclutch_core.solver import (
     COUNT_ACCEPTED,
     COUNT_REJECTED,
@@ -52,12 +60,15 @@ from wetclutch_core.solver import (
 #: NaN)
 NOT_YET = -1.0
 #: the tracker slots: a previous sample exists (0/1); its time, its distance into the band
-#: d = |w1 - w2| - f w1, whether it was engaged (0/1), its dissipated energy; the three outputs
-(TR_HAVE_PREV, TR_PREV_T, TR_PREV_D, TR_PREV_ENGAGED, TR_PREV_ENERGY, TR_LOCKUP_TIME,
- TR_LOCKUP_ENERGY, TR_PEAK_TORQUE, N_TRACK) = range(9)
-#: the outputs the trackers give, in the order of their slots TR_LOCKUP_TIME..TR_PEAK_TORQUE
-METRIC_OUTPUTS = ("lockup_time", "lockup_energy", "peak_torque")
-METRIC_SLOTS = (TR_LOCKUP_TIME, TR_LOCKUP_ENERGY, TR_PEAK_TORQUE)
+#: d = |w1 - w2| - f w1, whether it was engaged (0/1), its dissipated energy, its torque; the
+#: largest (signed) torque so far; the control pressure held over the previous doStep (-1:
+#: none yet); the four outputs
+(TR_HAVE_PREV, TR_PREV_T, TR_PREV_D, TR_PREV_ENGAGED, TR_PREV_ENERGY, TR_PREV_TORQUE,
+ TR_MAX_TORQUE, TR_PREV_CONTROL, TR_LOCKUP_TIME, TR_LOCKUP_ENERGY, TR_PEAK_TORQUE,
+ TR_OVERSHOOT, N_TRACK) = range(13)
+#: the outputs the trackers give, and their slots
+METRIC_OUTPUTS = ("lockup_time", "lockup_energy", "peak_torque", "lockup_overshoot")
+METRIC_SLOTS = (TR_LOCKUP_TIME, TR_LOCKUP_ENERGY, TR_PEAK_TORQUE, TR_OVERSHOOT)
 #: accepted steps per chunk of :func:`advance_tracked` (one communication step of a master
 #: takes 1-30 of them)
 CHUNK = 64
@@ -66,15 +77,15 @@ CHUNK = 64
 def new_tracker() -> np.ndarray:
     """The trackers of an FMU that has taken no step: no sample, no lock-up, peak 0."""
     track = np.zeros(N_TRACK)
-    track[TR_LOCKUP_TIME] = NOT_YET
-    track[TR_LOCKUP_ENERGY] = NOT_YET
+    for slot in (TR_PREV_CONTROL, TR_LOCKUP_TIME, TR_LOCKUP_ENERGY, TR_OVERSHOOT):
+        track[slot] = NOT_YET
     return track
 
 
 def tracker_problem(values) -> str:
     """Why ``values`` (a sequence of floats) is not a tracker state ('' = it is): the size,
-    every slot finite, the flags 0 or 1, the lock-up values -1 or >= 0 (time) / -1 or >= 0
-    (energy: the dissipated energy only grows), the peak >= 0."""
+    every slot finite, the flags 0 or 1, the lock-up time, energy and overshoot and the
+    previous control pressure -1 (none yet) or >= 0, the peak >= 0."""
     try:
         v = [float(x) for x in values]
     except (TypeError, ValueError):
@@ -85,12 +96,27 @@ def tracker_problem(values) -> str:
         return "the metric trackers hold a value that is not finite"
     if v[TR_HAVE_PREV] not in (0.0, 1.0) or v[TR_PREV_ENGAGED] not in (0.0, 1.0):
         return "the metric trackers' flags must be 0 or 1"
-    for slot, name in ((TR_LOCKUP_TIME, "lockup_time"), (TR_LOCKUP_ENERGY, "lockup_energy")):
+    for slot, name in ((TR_LOCKUP_TIME, "lockup_time"), (TR_LOCKUP_ENERGY, "lockup_energy"),
+                       (TR_OVERSHOOT, "lockup_overshoot"),
+                       (TR_PREV_CONTROL, "the previous control pressure")):
         if not (v[slot] == NOT_YET or v[slot] >= 0.0):
             return f"{name} = {v[slot]!r}: must be {NOT_YET:g} (not yet) or >= 0"
     if v[TR_PEAK_TORQUE] < 0.0:
         return f"peak_torque = {v[TR_PEAK_TORQUE]!r}: must be >= 0"
     return ""
+
+
+@njit(cache=True)
+def see_release(track, control):
+    """Before a doStep that holds the control pressure ``control``: if the clutch holds after
+    its first lock-up and the pressure falls (below the previous step's), the release begins
+    at this communication point: the lock-up overshoot is the largest torque so far minus the
+    torque now (the last accepted step's), at least 0."""
+    if (track[TR_OVERSHOOT] == NOT_YET and track[TR_LOCKUP_TIME] >= 0.0
+            and track[TR_PREV_ENGAGED] != 0.0 and track[TR_PREV_CONTROL] >= 0.0
+            and control < track[TR_PREV_CONTROL]):
+        track[TR_OVERSHOOT] = max(track[TR_MAX_TORQUE] - track[TR_PREV_TORQUE], 0.0)
+    track[TR_PREV_CONTROL] = control
 
 
 @njit(cache=True)
@@ -111,6 +137,9 @@ def fold_sample(track, t, torque, slip, omega_in, energy, slip_fraction):
     a = abs(torque)
     if a > track[TR_PEAK_TORQUE]:
         track[TR_PEAK_TORQUE] = a
+    if track[TR_HAVE_PREV] == 0.0 or torque > track[TR_MAX_TORQUE]:
+        track[TR_MAX_TORQUE] = torque
+    track[TR_PREV_TORQUE] = torque
     track[TR_HAVE_PREV] = 1.0
     track[TR_PREV_T] = t
     track[TR_PREV_D] = d
@@ -143,6 +172,7 @@ def advance_tracked(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, c
     if track[TR_HAVE_PREV] == 0.0:
         fold_state(track, t, y, U, P, out, i_torque, i_slip, i_omega_in, i_energy,
                    slip_fraction)
+    see_release(track, U[U_P0])
     rec_t = np.empty(CHUNK)
     rec_y = np.empty((CHUNK, N))
     steps0 = counters[COUNT_ACCEPTED] + counters[COUNT_REJECTED]

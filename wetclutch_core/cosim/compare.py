@@ -5,8 +5,9 @@ driven by the same pressure source at the same communication step, so the differ
 the coupling and the driveline's compliance together.  Metrics come from
 :func:`wetclutch_core.metrics.compute_metrics` on a
 :class:`~wetclutch_core.solver.SimulationResult` built from the recorded series, except the
-engagement time and the peak torque where the clutch FMU provides them: its outputs
-``lockup_time`` and ``peak_torque`` are read at its own solver steps (issue 27, item 2;
+engagement time, the peak torque and the lock-up overshoot where the clutch FMU provides
+them: its outputs ``lockup_time``, ``peak_torque`` and ``lockup_overshoot`` are read at its
+own solver steps (issue 27, item 2;
 :func:`fmu_metric_outputs`), so they do not move with the master's step; the recorded
 communication points would put t_e on the step grid and miss the short lock-up spike.
 """
@@ -128,22 +129,25 @@ def as_simulation_result(run: CoupledRun, params, scenario):
 #: metric (compute_metrics' key) -> the clutch FMU output that gives it at the run's end,
 #: read at the FMU's own solver steps (wetclutch_core.fmu_metrics)
 FMU_METRIC_OUTPUTS = {"engagement_time_s": "clutch.lockup_time",
-                      "peak_torque_Nm": "clutch.peak_torque"}
+                      "peak_torque_Nm": "clutch.peak_torque",
+                      "lockup_overshoot_Nm": "clutch.lockup_overshoot"}
+#: the ones whose -1 means "not yet" (FMI outputs cannot be NaN)
+NOT_YET_MEANS_NAN = ("engagement_time_s", "lockup_overshoot_Nm")
 
 
 def fmu_metric_outputs(run) -> dict[str, float]:
     """The metrics the clutch FMU computed itself (:data:`FMU_METRIC_OUTPUTS`), as recorded
     at the last communication point of ``run`` (a :class:`CoupledRun` or a third-party
     master's run: ``series`` by component.variable): those the FMU has and the master
-    recorded (an older FMU has none); a lockup_time of -1 (not locked) is NaN, as
-    compute_metrics says "not reached"."""
+    recorded (an older FMU has none); a lockup_time or lockup_overshoot of -1 (not locked,
+    no release seen) is NaN, as compute_metrics says "not reached"."""
     found = {}
     for key, name in FMU_METRIC_OUTPUTS.items():
         values = run.series.get(name)
         if values is None or not len(values) or not math.isfinite(float(values[-1])):
             continue
         value = float(values[-1])
-        if key == "engagement_time_s" and value < 0.0:
+        if key in NOT_YET_MEANS_NAN and value < 0.0:
             value = math.nan
         found[key] = value
     return found

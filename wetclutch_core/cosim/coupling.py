@@ -36,7 +36,7 @@ RECORDED = {
     "pressure": ("p_control",),
     "clutch": ("p_control", "omega_in", "omega_out", "slip", "torque", "torque_friction",
                "torque_viscous", "U_gd", "U_gd_pairs", "energy_dissipated", "W_in", "T_load",
-               "hub_kinetic_energy", "lockup_time", "peak_torque"),
+               "hub_kinetic_energy", "lockup_time", "peak_torque", "lockup_overshoot"),
     "drivetrain": ("omega_hub", "torque", "torque_mean", "torque_coupling", "omega", "angle",
                    "twist", "W_drive", "W_res", "W_damp", "kinetic_energy", "spring_energy"),
 }

@@ -41,7 +41,7 @@ RECORDED = ("pressure.p_control", "clutch.torque", "clutch.omega_out", "clutch.s
             "drivetrain.spring_energy",
             # the metrics the clutch reads at its own solver steps (docs/FMU.md, "Metric
             # outputs"; connectors of the ssd for fmpy.ssp)
-            "clutch.lockup_time", "clutch.peak_torque")
+            "clutch.lockup_time", "clutch.peak_torque", "clutch.lockup_overshoot")
 #: Parameter values read back after the run (bound by the .ssv, different from the FMUs'
 #: start values only where the coupled system needs it: the hub inertia).
 CHECKED_PARAMETERS = ("clutch.I_f", "drivetrain.k_shaft", "drivetrain.I_load")

@@ -152,6 +152,7 @@ COMPONENT_PORTS = (
     # not connected, recorded by masters that record connectors only (fmpy.ssp)
     Port(CLUTCH, "lockup_time", "output", "s"),
     Port(CLUTCH, "peak_torque", "output", "N*m"),
+    Port(CLUTCH, "lockup_overshoot", "output", "N*m"),
     Port(DRIVETRAIN, "omega_hub", "input", "rad/s"),
     Port(DRIVETRAIN, "hub_torque", "input", "N*m"),
     Port(DRIVETRAIN, "hub_damping", "input", "N*m*s/rad"),
