@@ -307,3 +307,21 @@ def test_the_model_description_lists_the_metric_outputs(clutch_fmu):
         assert "internal solver steps" in outputs[name].variable.description
     assert "-1 until" in outputs["lockup_time"].variable.description
     assert "-1 until" in outputs["lockup_overshoot"].variable.description
+
+
+def test_every_file_with_compiled_kernels_is_in_the_cache_stamp():
+    """numba keys a cached kernel on its own file only; _jit's stamp over KERNEL_SOURCES makes
+    a change anywhere recompile everything.  fmu_step.clutch_step freezes fmu_metrics'
+    METRIC_SLOTS: before fmu_metrics.py was listed, adding an output there left a stale
+    compiled step that raised at every call (every step then fell back to Python)."""
+    import re
+    from pathlib import Path
+
+    from wetclutch_core import _jit
+
+    listed = {p for pattern in _jit.KERNEL_SOURCES for p in _jit.PACKAGE_DIR.glob(pattern)}
+    kernel = re.compile(r"@njit|@cfunc|\bnjit\(")
+    with_kernels = {p for p in Path(_jit.PACKAGE_DIR).rglob("*.py")
+                    if kernel.search(p.read_text(encoding="utf-8"))}
+    assert _jit.PACKAGE_DIR / "fmu_metrics.py" in with_kernels
+    assert with_kernels <= listed, sorted(str(p) for p in with_kernels - listed)
