@@ -24,8 +24,8 @@ from pathlib import Path
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: files whose module globals the compiled kernels read (numba freezes them at compile time)
 KERNEL_SOURCES = ("physics/*.py", "model.py", "packing.py", "state.py", "linalg.py", "solver.py",
-                  "fmu_step.py", "fmu_metrics.py", "native_abi.py", "shaft_kernel.py", "step_control.py",
-                  "parameters.py", "interface.py", "units.py")
+                  "fmu_step.py", "fmu_metrics.py", "native_abi.py", "shaft_kernel.py",
+                  "step_control.py", "parameters.py", "interface.py", "units.py")
 
 
 def kernel_sources_hash() -> str:

@@ -132,8 +132,10 @@ def print_report(report: dict) -> None:
               f"{_value(m[key])} {diff:>12s}")
     read = report.get("metrics_from_fmu_outputs", {}).get("coupled", [])
     if read:
-        print("read at the clutch FMU's own solver steps (its outputs lockup_time, peak_torque; "
-              "the same at every master step): " + ", ".join(read))
+        from wetclutch_core.cosim.compare import FMU_METRIC_OUTPUTS
+
+        print("read at the clutch FMU's own solver steps, not at the communication points: "
+              + ", ".join(f"{key} ({FMU_METRIC_OUTPUTS[key]})" for key in read))
     ripple = d["locked_torque_peak_to_peak_per_T_r"]
     print(f"locked torque p-p / T_r: {100 * ripple:.3f} %; " if math.isfinite(ripple) else
           "locked torque p-p / T_r: n/a (no locked phase before the stop time); ", end="")
