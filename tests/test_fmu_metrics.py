@@ -137,19 +137,25 @@ def test_the_lockup_is_the_last_entry_into_the_band_interpolated_between_steps()
 
 
 def test_the_overshoot_is_set_when_the_pressure_falls_while_the_clutch_holds():
+    """The release is a fall of the control pressure below the highest one held since the
+    lock-up, by more than RELEASE_FALL: a fall before the lock-up and a host's round-off of a
+    constant pressure (fmpy interpolates its input table: 1.6e6 comes back as 1599999.99...)
+    are not one."""
     track = new_tracker()
-    w1, f = 100.0, 0.01
+    w1, f, p = 100.0, 0.01, 1.6e6
+    noisy = np.nextafter(p, 0.0)  # one ulp below
     # (control pressure held over the step, then the step's accepted sample: t, torque, slip)
-    for p, t, torque, slip in ((1e6, 0.0, 0.0, 100.0), (1e6, 1.0, 900.0, 50.0),
-                               (0.5e6, 2.0, 300.0, 20.0),  # a fall before the lock-up: no
-                               (1e6, 3.0, 500.0, 0.0), (1e6, 4.0, 460.0, 0.0)):
-        see_release(track, p)
+    for control, t, torque, slip in ((p, 0.0, 0.0, 100.0), (p, 1.0, 900.0, 50.0),
+                                     (0.5 * p, 2.0, 300.0, 20.0),  # a fall, not locked yet
+                                     (p, 3.0, 500.0, 0.0),  # locks at this step
+                                     (noisy, 4.0, 460.0, 0.0), (p, 5.0, 460.0, 0.0)):
+        see_release(track, control)
         fold_sample(track, t, torque, slip, w1, 0.0, f)
-        assert track[TR_OVERSHOOT] == NOT_YET
-    see_release(track, 0.9e6)  # the release: the largest torque 900 over the plateau 460
+        assert track[TR_OVERSHOOT] == NOT_YET, t
+    see_release(track, 0.99 * p)  # the release: the largest torque 900 over the plateau 460
     assert track[TR_OVERSHOOT] == 440.0
-    fold_sample(track, 5.0, 1000.0, 0.0, w1, 0.0, f)
-    see_release(track, 0.1e6)  # a later fall does not move it
+    fold_sample(track, 6.0, 1000.0, 0.0, w1, 0.0, f)
+    see_release(track, 0.1 * p)  # a later fall does not move it
     assert track[TR_OVERSHOOT] == 440.0
 
 

@@ -23,10 +23,12 @@ step its integrator accepts, with the definitions of ``metrics.py`` (MODEL.md 8)
     once the release of the first lock-up is seen: the largest torque T_c + T_v over the
     accepted steps up to the release minus the torque at the release (the engaged plateau),
     at least 0: ``compute_metrics``' lock-up overshoot.  The release is the first doStep,
-    while the clutch holds after its first lock-up, whose held control pressure is lower than
-    the previous step's (the FMU knows no schedule: the start of the pressure's fall); the
-    maximum runs from the start, not from the pressure onset, which the FMU does not know
-    either (before the onset the torque is the open pack's drag).  :data:`NOT_YET` until then.
+    while the clutch holds after its first lock-up, whose held control pressure is more than
+    :data:`RELEASE_FALL` (relative) below the highest one held since the lock-up (the FMU
+    knows no schedule: the start of the pressure's fall; a host that interpolates its input
+    table gives a constant pressure with round-off, ~1e-16, which is not a fall); the maximum
+    runs from the start, not from the pressure onset, which the FMU does not know either
+    (before the onset the torque is the open pack's drag).  :data:`NOT_YET` until then.
 
 The trackers are model state (:data:`N_TRACK` doubles, saved and restored with the FMU state)
 and both FMU paths update them with the same compiled function, :func:`advance_tracked`: the
@@ -61,11 +63,15 @@ from wetclutch_core.solver import (
 NOT_YET = -1.0
 #: the tracker slots: a previous sample exists (0/1); its time, its distance into the band
 #: d = |w1 - w2| - f w1, whether it was engaged (0/1), its dissipated energy, its torque; the
-#: largest (signed) torque so far; the control pressure held over the previous doStep (-1:
-#: none yet); the four outputs
+#: largest (signed) torque so far; the control pressure held over the current doStep and the
+#: highest one held since the lock-up (-1: none yet); the four outputs
 (TR_HAVE_PREV, TR_PREV_T, TR_PREV_D, TR_PREV_ENGAGED, TR_PREV_ENERGY, TR_PREV_TORQUE,
- TR_MAX_TORQUE, TR_PREV_CONTROL, TR_LOCKUP_TIME, TR_LOCKUP_ENERGY, TR_PEAK_TORQUE,
- TR_OVERSHOOT, N_TRACK) = range(13)
+ TR_MAX_TORQUE, TR_STEP_CONTROL, TR_HOLD_CONTROL, TR_LOCKUP_TIME, TR_LOCKUP_ENERGY,
+ TR_PEAK_TORQUE, TR_OVERSHOOT, N_TRACK) = range(14)
+#: a fall of the control pressure by more than this share of the highest one held since the
+#: lock-up is the release (lockup_overshoot); 1 ppm: far above a host's round-off, far below
+#: the first step of any release ramp (the paper's 0.3 s ramp falls 0.03 % in 0.01 ms)
+RELEASE_FALL = 1e-6
 #: the outputs the trackers give, and their slots
 METRIC_OUTPUTS = ("lockup_time", "lockup_energy", "peak_torque", "lockup_overshoot")
 METRIC_SLOTS = (TR_LOCKUP_TIME, TR_LOCKUP_ENERGY, TR_PEAK_TORQUE, TR_OVERSHOOT)
@@ -77,7 +83,8 @@ CHUNK = 64
 def new_tracker() -> np.ndarray:
     """The trackers of an FMU that has taken no step: no sample, no lock-up, peak 0."""
     track = np.zeros(N_TRACK)
-    for slot in (TR_PREV_CONTROL, TR_LOCKUP_TIME, TR_LOCKUP_ENERGY, TR_OVERSHOOT):
+    for slot in (TR_STEP_CONTROL, TR_HOLD_CONTROL, TR_LOCKUP_TIME, TR_LOCKUP_ENERGY,
+                 TR_OVERSHOOT):
         track[slot] = NOT_YET
     return track
 
@@ -85,7 +92,7 @@ def new_tracker() -> np.ndarray:
 def tracker_problem(values) -> str:
     """Why ``values`` (a sequence of floats) is not a tracker state ('' = it is): the size,
     every slot finite, the flags 0 or 1, the lock-up time, energy and overshoot and the
-    previous control pressure -1 (none yet) or >= 0, the peak >= 0."""
+    control pressures -1 (none yet) or >= 0, the peak >= 0."""
     try:
         v = [float(x) for x in values]
     except (TypeError, ValueError):
@@ -98,7 +105,8 @@ def tracker_problem(values) -> str:
         return "the metric trackers' flags must be 0 or 1"
     for slot, name in ((TR_LOCKUP_TIME, "lockup_time"), (TR_LOCKUP_ENERGY, "lockup_energy"),
                        (TR_OVERSHOOT, "lockup_overshoot"),
-                       (TR_PREV_CONTROL, "the previous control pressure")):
+                       (TR_STEP_CONTROL, "the step's control pressure"),
+                       (TR_HOLD_CONTROL, "the hold's control pressure")):
         if not (v[slot] == NOT_YET or v[slot] >= 0.0):
             return f"{name} = {v[slot]!r}: must be {NOT_YET:g} (not yet) or >= 0"
     if v[TR_PEAK_TORQUE] < 0.0:
@@ -109,14 +117,18 @@ def tracker_problem(values) -> str:
 @njit(cache=True)
 def see_release(track, control):
     """Before a doStep that holds the control pressure ``control``: if the clutch holds after
-    its first lock-up and the pressure falls (below the previous step's), the release begins
-    at this communication point: the lock-up overshoot is the largest torque so far minus the
-    torque now (the last accepted step's), at least 0."""
+    its first lock-up and the pressure falls by more than :data:`RELEASE_FALL` below the
+    highest one held since the lock-up, the release begins at this communication point: the
+    lock-up overshoot is the largest torque so far minus the torque now (the last accepted
+    step's), at least 0."""
+    hold = track[TR_HOLD_CONTROL]
     if (track[TR_OVERSHOOT] == NOT_YET and track[TR_LOCKUP_TIME] >= 0.0
-            and track[TR_PREV_ENGAGED] != 0.0 and track[TR_PREV_CONTROL] >= 0.0
-            and control < track[TR_PREV_CONTROL]):
+            and track[TR_PREV_ENGAGED] != 0.0 and hold >= 0.0
+            and control < hold * (1.0 - RELEASE_FALL)):
         track[TR_OVERSHOOT] = max(track[TR_MAX_TORQUE] - track[TR_PREV_TORQUE], 0.0)
-    track[TR_PREV_CONTROL] = control
+    if hold >= 0.0 and control > hold:
+        track[TR_HOLD_CONTROL] = control
+    track[TR_STEP_CONTROL] = control
 
 
 @njit(cache=True)
@@ -134,6 +146,8 @@ def fold_sample(track, t, torque, slip, omega_in, energy, slip_fraction):
         track[TR_LOCKUP_TIME] = t0 + frac * (t - t0)
         e0 = track[TR_PREV_ENERGY]
         track[TR_LOCKUP_ENERGY] = max(e0 + frac * (energy - e0), 0.0)
+        # the hold begins at the pressure of the step that locked (-1: not known, no step)
+        track[TR_HOLD_CONTROL] = track[TR_STEP_CONTROL]
     a = abs(torque)
     if a > track[TR_PEAK_TORQUE]:
         track[TR_PEAK_TORQUE] = a
