@@ -199,7 +199,8 @@ DERIVED_OUTPUTS: dict[str, tuple[str, str, str | None, str]] = {
                          "T_v at the FMU's internal solver steps up to the release minus the "
                          "torque at the release (the engaged plateau), set when the release of "
                          "the first lock-up is seen: the first doStep, while the clutch holds, "
-                         "with a lower p_control than the step before; -1 until then"),
+                         "whose p_control is more than 1 ppm below the highest one held since "
+                         "the lock-up; -1 until then"),
 }
 
 
