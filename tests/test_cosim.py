@@ -16,7 +16,7 @@ import pytest
 
 from wetclutch_core import cli
 from wetclutch_core.cosim import coupling, stability
-from wetclutch_core.cosim.compare import compare
+from wetclutch_core.cosim.compare import compare, scenario_of
 from wetclutch_core.cosim.instance import FmuInstance
 from wetclutch_core.cosim.ssp_package import default_parameter_set, parameter_set_names
 from wetclutch_core.cosim.system import CosimError, ParameterValue, read_system
@@ -62,6 +62,38 @@ def test_plain_masters_at_1ms_engage_and_hold_like_the_monolithic_clutch(system,
     assert np.all(np.abs(run["clutch.slip"][locked]) < 1e-3 * w1)
     torque = run["clutch.torque"][locked]
     assert abs(np.mean(torque) - report["T_r_Nm"]) < 0.01 * report["T_r_Nm"]
+
+
+def test_cosim_reads_t_e_and_the_peak_torque_from_the_clutch_fmus_own_outputs(system):
+    """The report's engagement time and peak torque are the clutch FMU's lockup_time and
+    peak_torque (read at its own solver steps): the peak is simulate's within 1 % at 1 ms and
+    at 10 ms, where the largest recorded torque misses the lock-up spike by more; an FMU
+    without those outputs still gets the metrics of its recorded series."""
+    params = load_parameters(system.parameter_set)
+    t_end = 1.5
+    reference = compute_metrics(simulate(params, scenario_of(system, params, t_end)))
+    runs = {h: coupling.run_monolithic(system, h, t_end) for h in (1e-3, 1e-2)}
+    coupled = coupling.run_coupled(system, coupling.CouplingOptions("gauss-seidel", 1e-2, t_end))
+    report = compare(coupled, runs[1e-2], system)
+    read = ["engagement_time_s", "lockup_overshoot_Nm", "peak_torque_Nm"]
+    assert report["metrics_from_fmu_outputs"] == {"coupled": read, "monolithic": read}
+    for label, run in (("coupled", coupled), ("monolithic", runs[1e-2])):
+        assert report[label]["engagement_time_s"] == run["clutch.lockup_time"][-1] > 0.35
+        assert report[label]["peak_torque_Nm"] == run["clutch.peak_torque"][-1]
+        # the release (2 s) is not reached: the FMU's -1 is "not reached"
+        assert run["clutch.lockup_overshoot"][-1] == -1.0
+        assert math.isnan(report[label]["lockup_overshoot_Nm"])
+    for h, run in runs.items():
+        peak = run["clutch.peak_torque"][-1]
+        assert peak == pytest.approx(reference.peak_torque_Nm, rel=0.01), h
+        assert np.max(np.abs(run["clutch.torque"])) <= peak
+    assert np.max(np.abs(runs[1e-2]["clutch.torque"])) < 0.99 * reference.peak_torque_Nm
+    older = dataclasses.replace(coupled, series={
+        k: v for k, v in coupled.series.items()
+        if k not in ("clutch.lockup_time", "clutch.peak_torque", "clutch.lockup_overshoot")})
+    fallback = compare(older, runs[1e-2], system)
+    assert fallback["metrics_from_fmu_outputs"]["coupled"] == []
+    assert fallback["coupled"]["peak_torque_Nm"] == np.max(np.abs(older["clutch.torque"]))
 
 
 def test_implicit_reference_agrees_with_gauss_seidel_and_the_driveline_conserves_energy(
@@ -357,3 +389,37 @@ def test_study_does_not_run_a_master_on_a_set_it_would_not_apply(cosim_dist, mon
         assert by_name[name]["error"].startswith("not run: it applies only the set the ssd "
                                                  f"binds ({default}), not {other}")
     assert "not installed" in by_name["fmpy.ssp"]["error"]
+
+
+def test_a_third_party_masters_engagement_and_peak_come_from_the_clutch_fmus_outputs():
+    """master_metrics takes t_e and the peak torque from the recorded lockup_time and
+    peak_torque (the last point), not from the recorded slip's first point in the band; a run
+    that did not record them (an older FMU) keeps the recorded-points rule."""
+    from wetclutch_core.cosim.compare import master_metrics
+    from wetclutch_core.cosim.masters import RECORDED, MasterRun
+
+    assert {"clutch.lockup_time", "clutch.peak_torque"} <= set(RECORDED)
+
+    class System:  # what master_metrics reads of a SystemDescription
+        @staticmethod
+        def real(component, name):
+            return {("pressure", "t_onset"): 0.2, ("clutch", "omega_in"): 100.0}[
+                (component, name)]
+
+    times = np.arange(0.0, 1.01, 0.1)
+    slip = np.where(times < 0.65, 100.0, 0.0)  # in the band from the point at 0.7 s
+    torque = np.where(times < 0.65, 300.0, 250.0)
+    series = {"clutch.slip": slip, "clutch.torque": torque,
+              "clutch.lockup_time": np.where(times < 0.65, -1.0, 0.6312),
+              "clutch.peak_torque": np.full(times.size, 812.5)}
+    report = {"monolithic": {"engagement_time_s": 0.63}, "locked_window_s": [0.8, 1.0],
+              "T_r_Nm": 250.0}
+    run = MasterRun("libcosim", 0.1, times, series, {}, 0.0)
+    m = master_metrics(run, None, report, System())
+    assert m["engagement_time_s"] == 0.6312 and m["peak_torque_Nm"] == 812.5
+    assert m["metrics_from_fmu_outputs"] == ["engagement_time_s", "peak_torque_Nm"]
+    older = MasterRun("libcosim", 0.1, times, {k: series[k] for k in
+                                               ("clutch.slip", "clutch.torque")}, {}, 0.0)
+    m = master_metrics(older, None, report, System())
+    assert m["engagement_time_s"] == pytest.approx(0.7) and m["peak_torque_Nm"] == 300.0
+    assert m["metrics_from_fmu_outputs"] == []

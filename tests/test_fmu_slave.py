@@ -38,14 +38,15 @@ def test_solver_failure_is_a_discard_at_the_last_successful_time(monkeypatch):
     slave = started_slave()
     assert slave.do_step(0.0, 0.01)
     before = slave.get_real([vr_of(slave, "gap[1]"), vr_of(slave, "x[0]")])
-    stepper = slave._stepper
 
-    def failing_advance(t_next):
+    def failing_advance(stepper, t_next, *tracking):
         stepper.state.t = 0.013  # the core leaves its state at the last accepted step
         stepper.state.y[:] = np.nan
         raise SolverError("step size fell below h_min", 0.013)
 
-    monkeypatch.setattr(stepper, "advance", failing_advance)
+    # the slave advances through fmu_metrics.advance_stepper (stepper.advance with the metric
+    # trackers folded in)
+    monkeypatch.setattr(slave_module, "advance_stepper", failing_advance)
     assert slave.do_step(0.01, 0.01) is False  # pythonfmu answers fmi2Discard
     status, text = messages(slave)[-1]
     assert status == 2 and "last successful time 0.01" in text and "h_min" in text
@@ -55,7 +56,7 @@ def test_solver_failure_is_a_discard_at_the_last_successful_time(monkeypatch):
 
 def test_unexpected_exceptions_never_escape(monkeypatch):
     slave = started_slave()
-    monkeypatch.setattr(slave._stepper, "advance", lambda t: 1 / 0)
+    monkeypatch.setattr(slave_module, "advance_stepper", lambda *args: 1 / 0)
     assert slave.do_step(0.0, 0.01) is False
     assert "ZeroDivisionError" in messages(slave)[-1][1]
     assert math.isnan(slave.get_real([10_000])[0])  # unknown value reference: logged, NaN
@@ -78,6 +79,40 @@ def test_serialized_state_round_trips_exactly_even_with_nan_inputs():
     assert math.isnan(back["values"]["omega_out_ext"])
     assert {k: v for k, v in back["values"].items() if k != "omega_out_ext"} == \
         {k: v for k, v in state["values"].items() if k != "omega_out_ext"}
+
+
+def test_the_metric_trackers_are_in_the_serialized_state_and_validated():
+    """The metric outputs' trackers (wetclutch_core.fmu_metrics) round-trip exactly; a state
+    whose trackers cannot be (not finite, a lock-up time below -1..0, a wrong count) is
+    refused at deserialization with the reason."""
+    import json
+
+    slave = started_slave()
+    peak = vr_of(slave, "peak_torque")
+    for k in range(20):
+        slave.set_real([vr_of(slave, "p_control")], [1.6e6])
+        assert slave.do_step(k * 1e-3, 1e-3)
+    assert slave.get_real([peak])[0] > 0.0
+    state = slave._get_fmu_state()
+    data = slave_module.WetClutchSlave._fmu_state_to_bytes(state)
+    back = slave_module.WetClutchSlave._fmu_state_from_bytes(data)
+    from wetclutch_core.fmu_metrics import N_TRACK, TR_LOCKUP_TIME, TR_PEAK_TORQUE
+
+    assert back["metrics"] == state["metrics"] and len(state["metrics"]) == N_TRACK
+    for slot, value, says in ((TR_PEAK_TORQUE, float("nan"), "not finite"),
+                              (TR_LOCKUP_TIME, -0.5, "lockup_time"),
+                              (None, 0.0, "values, not")):
+        doc = json.loads(data)
+        if slot is None:
+            doc["metrics"].append(float(value).hex())
+        else:
+            doc["metrics"][slot] = float(value).hex()
+        bad = slave_module.WetClutchSlave._fmu_state_from_bytes(json.dumps(doc).encode())
+        assert bad["format"] == "invalid" and says in bad["reason"], bad
+    # restored, the outputs are the saved trackers'
+    other = started_slave()
+    other._set_fmu_state(back)
+    assert other.get_real([peak]) == slave.get_real([peak])
 
 
 def test_parameters_are_validated_by_the_core():
@@ -126,11 +161,11 @@ def test_instantiation_loads_the_python_paths_kernels_and_leaves_no_trace(monkey
     """The kernels a first get or step would load are loaded by the constructor (numba loads
     cached code at a function's first call), without a message of failure, and the instance
     then runs as one that did not load them: the same outputs after the same steps."""
+    from wetclutch_core.fmu_metrics import advance_tracked  # integrate with the trackers
     from wetclutch_core.model import output_row_damping
-    from wetclutch_core.solver import integrate
 
     loaded = started_slave()
-    assert integrate.signatures and output_row_damping.signatures
+    assert advance_tracked.signatures and output_row_damping.signatures
     assert not [m for _, m in messages(loaded) if "kernels not loaded" in m]
     monkeypatch.setattr(slave_module.WetClutchSlave, "_load_kernels", lambda self: None)
     plain = started_slave()

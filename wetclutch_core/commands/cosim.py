@@ -139,6 +139,12 @@ def print_report(report: dict) -> None:
             diff = _pct((c[key] - m[key]) / m[key]) if m[key] else "n/a"
         print(f"{label + (f' [{unit}]' if unit else ''):28s} {_value(c[key])} "
               f"{_value(m[key])} {diff:>12s}")
+    read = report.get("metrics_from_fmu_outputs", {}).get("coupled", [])
+    if read:
+        from wetclutch_core.cosim.compare import FMU_METRIC_OUTPUTS
+
+        print("read at the clutch FMU's own solver steps, not at the communication points: "
+              + ", ".join(f"{key} ({FMU_METRIC_OUTPUTS[key]})" for key in read))
     ripple = d["locked_torque_peak_to_peak_per_T_r"]
     print(f"locked torque p-p / T_r: {100 * ripple:.3f} %; " if math.isfinite(ripple) else
           "locked torque p-p / T_r: n/a (no locked phase before the stop time); ", end="")

@@ -4,7 +4,12 @@ The monolithic reference is the clutch FMU with its own rigid shaft (I_f, T_r of
 driven by the same pressure source at the same communication step, so the differences measure
 the coupling and the driveline's compliance together.  Metrics come from
 :func:`wetclutch_core.metrics.compute_metrics` on a
-:class:`~wetclutch_core.solver.SimulationResult` built from the recorded series.
+:class:`~wetclutch_core.solver.SimulationResult` built from the recorded series, except the
+engagement time, the peak torque and the lock-up overshoot where the clutch FMU provides
+them: its outputs ``lockup_time``, ``peak_torque`` and ``lockup_overshoot`` are read at its
+own solver steps (issue 27, item 2;
+:func:`fmu_metric_outputs`), so they do not move with the master's step; the recorded
+communication points would put t_e on the step grid and miss the short lock-up spike.
 """
 
 from __future__ import annotations
@@ -132,6 +137,33 @@ def as_simulation_result(run: CoupledRun, params, scenario):
                             dict(run.counters), run.wall_time_s)
 
 
+#: metric (compute_metrics' key) -> the clutch FMU output that gives it at the run's end,
+#: read at the FMU's own solver steps (wetclutch_core.fmu_metrics)
+FMU_METRIC_OUTPUTS = {"engagement_time_s": "clutch.lockup_time",
+                      "peak_torque_Nm": "clutch.peak_torque",
+                      "lockup_overshoot_Nm": "clutch.lockup_overshoot"}
+#: the ones whose -1 means "not yet" (FMI outputs cannot be NaN)
+NOT_YET_MEANS_NAN = ("engagement_time_s", "lockup_overshoot_Nm")
+
+
+def fmu_metric_outputs(run) -> dict[str, float]:
+    """The metrics the clutch FMU computed itself (:data:`FMU_METRIC_OUTPUTS`), as recorded
+    at the last communication point of ``run`` (a :class:`CoupledRun` or a third-party
+    master's run: ``series`` by component.variable): those the FMU has and the master
+    recorded (an older FMU has none); a lockup_time or lockup_overshoot of -1 (not locked,
+    no release seen) is NaN, as compute_metrics says "not reached"."""
+    found = {}
+    for key, name in FMU_METRIC_OUTPUTS.items():
+        values = run.series.get(name)
+        if values is None or not len(values) or not math.isfinite(float(values[-1])):
+            continue
+        value = float(values[-1])
+        if key in NOT_YET_MEANS_NAN and value < 0.0:
+            value = math.nan
+        found[key] = value
+    return found
+
+
 def lock_settle_time(system: SystemDescription) -> float:
     """LOCK_SETTLE_DECAY_TIMES x 2 I_load / c_shaft [s] (LOCK_SETTLE_S without a shaft)."""
     inertia = system.real("drivetrain", "I_load")
@@ -165,8 +197,12 @@ def compare(coupled: CoupledRun, mono: CoupledRun, system: SystemDescription) ->
     scenario = scenario_of(system, params, t_end)
     m_c = compute_metrics(as_simulation_result(coupled, params, scenario)).as_dict()
     m_m = compute_metrics(as_simulation_result(mono, params, scenario)).as_dict()
-    for m in (m_c, m_m):
+    from_fmu = {}
+    for label, m, run in (("coupled", m_c, coupled), ("monolithic", m_m, mono)):
         m.pop("settled")  # needs the plates' velocities, not recorded (see as_simulation_result)
+        read = fmu_metric_outputs(run)
+        m.update(read)  # read at the FMU's own solver steps, not at the master's points
+        from_fmu[label] = sorted(read)
     window = (m_m["engagement_time_s"] + lock_settle_time(system),
               min(scenario.release_time, t_end))
     T_r = float(params.T_r)
@@ -199,6 +235,7 @@ def compare(coupled: CoupledRun, mono: CoupledRun, system: SystemDescription) ->
     return {"ssp": str(system.path), "parameter_set": system.parameter_set,
             "method": coupled.method, "step_s": coupled.step, "t_end_s": t_end,
             "locked_window_s": list(window), "T_r_Nm": T_r, "coupled": m_c, "monolithic": m_m,
+            "metrics_from_fmu_outputs": from_fmu,
             "difference": diff, "acceptance": acceptance, "counters": coupled.counters,
             "wall_time_s": {"coupled": coupled.wall_time_s, "monolithic": mono.wall_time_s}}
 
@@ -207,8 +244,10 @@ def master_metrics(run, mono: CoupledRun, mono_report: dict, system: SystemDescr
     """Engagement time and locked ripple of a third-party master's run (a
     :class:`~wetclutch_core.cosim.masters.MasterRun`) against the monolithic run.
 
-    Engagement: the first recorded time after the pressure onset with |slip| <= 1 % of
-    omega_in (MODEL.md 8, as :func:`wetclutch_core.metrics.compute_metrics`)."""
+    Engagement: the clutch FMU's ``lockup_time`` at the run's end, read at its own solver
+    steps (:func:`fmu_metric_outputs`), where the master recorded it; else the first
+    recorded time after the pressure onset with |slip| <= 1 % of omega_in (MODEL.md 8, as
+    :func:`wetclutch_core.metrics.compute_metrics`), which falls on the step grid."""
     from wetclutch_core.metrics import MetricDefinitions
 
     onset = system.real("pressure", "t_onset")
@@ -217,6 +256,8 @@ def master_metrics(run, mono: CoupledRun, mono_report: dict, system: SystemDescr
     fraction = MetricDefinitions().slip_fraction
     hits = np.nonzero((run.times > onset) & (slip <= fraction * w1))[0]
     t_e = float(run.times[hits[0]]) if hits.size else math.nan
+    from_fmu = fmu_metric_outputs(run)
+    t_e = from_fmu.get("engagement_time_s", t_e)
     t_e_mono = mono_report["monolithic"]["engagement_time_s"]
     window = mono_report["locked_window_s"]
     mask = (run.times >= window[0]) & (run.times <= window[1])
@@ -224,6 +265,9 @@ def master_metrics(run, mono: CoupledRun, mono_report: dict, system: SystemDescr
     T_r = mono_report["T_r_Nm"]
     energy, energy_checks = energy_acceptance(run.times, run.series)
     return {"master": run.master, "step_s": run.step, "engagement_time_s": t_e,
+            "metrics_from_fmu_outputs": sorted(from_fmu),
+            "peak_torque_Nm": from_fmu.get("peak_torque_Nm", float(np.max(np.abs(
+                run["clutch.torque"])))),
             "monolithic_engagement_time_s": t_e_mono,
             "engagement_time_rel": _rel(t_e, t_e_mono),
             "locked_torque_peak_to_peak_Nm": ripple,
