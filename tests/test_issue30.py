@@ -387,3 +387,20 @@ def test_fmpy_ssp_takes_the_profile_ssv_as_its_parameter_set(cosim_dist, tmp_pat
     off = np.nonzero(np.abs(p - profile.pressure(t)) > 1e-3)[0]
     assert len(off) <= 1 and all(abs(t[k] - 0.2) <= 1e-3 + 1e-9 for k in off), t[off]
     assert p[np.searchsorted(t, 0.25)] == 3.0e6
+
+
+def test_the_profile_description_reads_every_shape():
+    from wetclutch_core.studies.optimize.docs_figures import describe_profile
+
+    pulse = describe_profile({"fill_pressure": 3.0e6, "fill_duration": 0.3,
+                              "ramp_start_pressure": 1.0e6, "ramp_duration": 0.2,
+                              "hold_pressure": 1.5e6})
+    assert pulse.startswith("a fill pulse of 3") and ", then 1" in pulse
+    rise = describe_profile({"fill_pressure": 0.0, "fill_duration": 0.5,
+                             "ramp_start_pressure": 3.9e6, "ramp_duration": 0.15,
+                             "hold_pressure": 1.1e6})
+    assert rise.startswith("a linear rise to 3.9") and "then to a 1.1" in rise
+    paper = describe_profile({"fill_pressure": 0.0, "fill_duration": 0.0,
+                              "ramp_start_pressure": 0.0, "ramp_duration": 0.15,
+                              "hold_pressure": 1.6e6})
+    assert not paper.startswith("then") and "hold over 0.150 s" in paper

@@ -135,8 +135,15 @@ def describe_profile(values: dict) -> str:
     parts = []
     if fill_p > 0 and fill_d > 0:
         parts.append(f"a fill pulse of {_mpa(fill_p)} for {fill_d:.3f} s")
-    parts.append(f"then {_mpa(start)} ramping to a {_mpa(hold)} hold over {ramp:.3f} s"
-                 if ramp > 0 else f"then a {_mpa(hold)} hold")
+        parts.append(f"then {_mpa(start)} ramping to a {_mpa(hold)} hold over {ramp:.3f} s"
+                     if ramp > 0 else f"then a {_mpa(hold)} hold")
+    elif fill_d > 0:  # no pulse: the table rises linearly from 0 at the onset
+        parts.append(f"a linear rise to {_mpa(start)} over {fill_d:.3f} s")
+        parts.append(f"then to a {_mpa(hold)} hold over {ramp:.3f} s"
+                     if ramp > 0 else f"then a {_mpa(hold)} hold")
+    else:
+        parts.append(f"{_mpa(start)} ramping to a {_mpa(hold)} hold over {ramp:.3f} s"
+                     if ramp > 0 else f"a {_mpa(hold)} hold")
     return ", ".join(parts)
 
 
