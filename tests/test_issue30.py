@@ -327,8 +327,14 @@ def test_the_robust_reports_meet_their_bounds_at_every_point():
             assert opt["lockup_overshoot_Nm"] <= base["lockup_overshoot_Nm"] * (
                 1 + RELATIVE_RESOLUTION["lockup_overshoot_Nm"])
     strict = json.loads((root / "docs/optimize/robust_strict.json").read_text())
-    assert strict["objective"]["change_rel"] == 0.0
-    assert -strict["near_miss"]["overshoot_margin_rel"] < RELATIVE_RESOLUTION["lockup_overshoot_Nm"]
+    # never worse than the paper's own profile, which is feasible at every point
+    assert strict["objective"]["change_rel"] <= 0.0
+    if strict["objective"]["change_rel"] == 0.0:  # only the paper's: its near miss is noise
+        assert -strict["near_miss"]["overshoot_margin_rel"] < RELATIVE_RESOLUTION[
+            "lockup_overshoot_Nm"]
+    else:  # a profile meets the strict bounds everywhere and engages sooner in the worst case
+        assert strict["objective"]["worst_case_optimum"] < strict["objective"][
+            "worst_case_baseline"]
     robust = json.loads((root / "docs/optimize/robust.json").read_text())
     assert "lockup_overshoot_Nm<=baseline*1.01" in robust["problem"]["constraints"]
     obj = robust["objective"]
