@@ -14,6 +14,7 @@ from typing import Any
 
 from wetclutch_core.studies.discrimination_study import (  # noqa: F401 (load_history)
     HISTORY_FILE,
+    box_position,
     load_history,
     prediction,
     prediction_rank,
@@ -110,9 +111,7 @@ def near_bounds(rec: dict[str, Any], share: float = 0.05) -> str:
     logarithmic) of a bound, each with its position in the box in %."""
     out = []
     for f in rec.get("free", []):
-        scale = math.log if f.get("log") else (lambda x: x)
-        low, high, value = scale(f["lower"]), scale(f["upper"]), scale(f["value"])
-        position = (value - low) / (high - low)
+        position = box_position(f)
         if min(position, 1.0 - position) <= share:
             out.append(f"`{f['name']}` ({100 * position:.0f} %)")
     return ", ".join(out)

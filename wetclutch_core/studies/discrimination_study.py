@@ -173,17 +173,26 @@ def prediction(assessment: dict[str, Any], u_key: str) -> dict[str, Any]:
     # per run: a point that does not lock in the hold breaks three or four checks at once,
     # one consequence of one miss (which the items count already)
     failures = 0
-    for row in (list(assessment["table2"]) + list(assessment["table3"])
-                + list(assessment.get("temperature") or [])):
-        b = row.get("behaviours")
-        if b is not None:
-            failures += not all(b.values())
-        elif row in assessment["table2"] or row in assessment["table3"]:
-            failures += 1  # not checked where it must be: counted as broken
+    for rows, required in ((assessment["table2"], True), (assessment["table3"], True),
+                           (assessment.get("temperature") or [], False)):
+        for row in rows:
+            b = row.get("behaviours")
+            if b is not None:
+                failures += not all(b.values())
+            else:
+                failures += required  # not checked where it must be: counted as broken
     return {"items": items, "met": sum(items.values()), "of": len(items),
             "error": float(np.sqrt(np.mean(np.square(residuals)))),
             "temperature_U_gd_change": change_u, "paper_temperature_U_gd_change": paper_change,
             "behaviour_failures": failures}
+
+
+def box_position(free: dict[str, Any]) -> float:
+    """Where a fitted value (a record's ``free`` entry) sits in its search box: 0 at the lower
+    bound, 1 at the upper (in the log box where the search was logarithmic)."""
+    scale = math.log if free.get("log") else (lambda x: x)
+    low, high = scale(free["lower"]), scale(free["upper"])
+    return (scale(free["value"]) - low) / (high - low)
 
 
 def prediction_rank(pred: dict[str, Any]) -> tuple[int, int, float]:

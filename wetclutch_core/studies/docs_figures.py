@@ -558,13 +558,10 @@ def _free(record: dict, name: str) -> float:
 def _at_bound(record: dict) -> list[str]:
     """The free values of a fit that end within 1 % of their range (log range where the
     search was logarithmic) of a bound."""
-    names = []
-    for f in record["free"]:
-        scale = math.log if f["log"] else (lambda x: x)
-        low, high, value = scale(f["lower"]), scale(f["upper"]), scale(f["value"])
-        if min(value - low, high - value) <= 0.01 * (high - low):
-            names.append(f["name"])
-    return names
+    from wetclutch_core.studies.discrimination_study import box_position
+
+    return [f["name"] for f in record["free"]
+            if min(box_position(f), 1.0 - box_position(f)) <= 0.01]
 
 
 #: what a ``rec.VARIANT.fit.WHAT`` figure shows of the record's fit (its free values)
@@ -591,10 +588,9 @@ def _abstract_change(sweep: str) -> str:
 def _box_position(record: dict, name: str) -> float:
     """Where a free value sits in its search box, in % from the lower bound (log box where
     the search was logarithmic)."""
-    f = next(f for f in record["free"] if f["name"] == name)
-    scale = math.log if f["log"] else (lambda x: x)
-    low, high = scale(f["lower"]), scale(f["upper"])
-    return 100.0 * (scale(f["value"]) - low) / (high - low)
+    from wetclutch_core.studies.discrimination_study import box_position
+
+    return 100.0 * box_position(next(f for f in record["free"] if f["name"] == name))
 
 HISTORY = Path("docs/history.json")
 
