@@ -92,7 +92,8 @@ def prediction_table(records: list[dict[str, Any]]) -> list[str]:
     as :func:`best_variant` ranks them (eligible variants first)."""
     lines = ["| rank | variant | converged | runs breaking a behaviour (of 9) | prediction items "
              "met | RMS error (tolerance units) | temperature: U_gd change 25 -> 85 degC | "
-             "missed | free values within 5 % of a bound |", "|" + "---|" * 9]
+             "missed | free values within 5 % of a bound | fitted values outside their "
+             "physical range |", "|" + "---|" * 10]
     ranked = sorted(records, key=lambda r: (not converged(r),
                                             prediction_rank(record_prediction(r))))
     for i, rec in enumerate(ranked, 1):
@@ -102,8 +103,25 @@ def prediction_table(records: list[dict[str, Any]]) -> list[str]:
                      f"{pr['behaviour_failures']} | {pr['met']} of {pr['of']} | "
                      f"{pr['error']:.3g} | {_abs(pr['temperature_U_gd_change'])} (paper "
                      f"{_abs(pr['paper_temperature_U_gd_change'])}) | {missed} | "
-                     f"{near_bounds(rec) or 'none'} |")
+                     f"{near_bounds(rec) or 'none'} | {outside_physical(rec) or 'none'} |")
     return lines
+
+
+def outside_physical(rec: dict[str, Any]) -> str:
+    """The fitted values of ``rec`` outside their physical range (variants.toml [physical],
+    MODEL.md 10), each with the range; a fitted value with no written range is named too."""
+    from wetclutch_core.studies.variants import physical_ranges
+
+    ranges = physical_ranges()
+    out = []
+    for f in rec.get("free", []):
+        rng = ranges.get(f["name"])
+        if rng is None:
+            out.append(f"`{f['name']}` (no range written)")
+        elif rng.outside(f["value"]):
+            out.append(f"`{f['name']}` {_g(f['value'])} (range {_g(rng.lower)} .. "
+                       f"{_g(rng.upper)})")
+    return ", ".join(out)
 
 
 def near_bounds(rec: dict[str, Any], share: float = 0.05) -> str:
@@ -269,7 +287,9 @@ def discrimination_section(records: list[dict[str, Any]], heading: str) -> list[
                   f"{pr['of']} prediction items, {pr['behaviour_failures']} of 9 runs breaking a "
                   f"behaviour; {best['assessment']['targets_met']} of "
                   f"{best['assessment']['targets']} acceptance items). Not met: "
-                  + ("; ".join(unmet) or "none") + "."]
+                  + ("; ".join(unmet) or "none") + ". Fitted values outside their physical "
+                  "range (a finding, MODEL.md 10): " + (outside_physical(best) or "none")
+                  + "."]
     else:
         lines += ["", "No variant is converged in its numerical bands (MODEL.md 11k)."]
     lines += ["", "### Identifiability", "",

@@ -485,6 +485,7 @@ def front_validation_lines(record: dict) -> list[str]:
 def diagnostics_section(rows, results, params, records: list) -> list[str]:
     """Section 8: the engaged state and the response order at 2488 rpm, 1.6 MPa (this run),
     the order explained from the model-discrimination ``records`` when it is not the paper's."""
+    from wetclutch_core.studies.torque_balance import implied_friction_line
     from wetclutch_core.units import rpm_to_rad_s
 
     lines: list[str] = []
@@ -508,6 +509,7 @@ def diagnostics_section(rows, results, params, records: list) -> list[str]:
         add(f"- mean accelerating torque I_f w1 / (t_e - {t_on:g} s): model "
             f"{params.I_f * w1 / (pr.engagement_time_s - t_on):.0f} N m, paper "
             f"{params.I_f * w1 / (pr.point.engagement_time_s - t_on):.0f} N m")
+        add(implied_friction_line(rows, params, d["clamp_force_N"], records))
         add(f"- gap 0 at the end of the run: {d['h0_final_mm'] * 1e3:.1f} um (the first steel "
             "plate follows the piston, behaviour 4)")
         gaps = results[key].gaps()[-1] * 1e3
@@ -622,6 +624,10 @@ def sweep_tables_section(rows, params) -> list[str]:
                 f"{_metric(r, 'gap_deviation_coefficient_pairs')} | "
                 f"{'yes' if r.settled else 'no'} |")
         add("")
+        if sweep == "oil_pressure":
+            from wetclutch_core.studies.torque_balance import torque_balance_lines
+
+            lines += torque_balance_lines(rows, params)
 
     # --- temperature sweep -------------------------------------------------------------
     mine = _sweep_rows(rows, "oil_temperature")

@@ -173,8 +173,9 @@ def parse_variants(text: str) -> dict[str, Variant]:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise VariantError([f"not valid TOML: {exc}"]) from None
-    problems = [f"unknown table [{k}] (allowed: [boxes], [variants.NAME])"
-                for k in doc if k not in ("boxes", "variants")]
+    problems = [f"unknown table [{k}] (allowed: [boxes], [physical], [variants.NAME])"
+                for k in doc if k not in ("boxes", "physical", "variants")]
+    _physical(doc.get("physical", {}), problems)
     boxes = doc.get("boxes", {})
     for n, spec in boxes.items():  # each box on its own, even if no variant frees it yet
         _free_parameter(n, spec, "boxes", problems)
@@ -183,6 +184,52 @@ def parse_variants(text: str) -> dict[str, Variant]:
     if problems:
         raise VariantError(problems)
     return variants
+
+
+@dataclass(frozen=True)
+class PhysicalRange:
+    """The range a free value's hardware allows (MODEL.md 10), wider or narrower than the
+    search box: a fitted value outside it is a finding of the fit, not a result."""
+
+    name: str
+    lower: float
+    upper: float
+    reason: str
+
+    def outside(self, value: float) -> bool:
+        """True where ``value`` lies outside [lower, upper] (or is not finite)."""
+        return not self.lower <= value <= self.upper
+
+
+def _physical(table: dict[str, Any], problems: list[str]) -> dict[str, PhysicalRange]:
+    known = {f.name for f in fields_info()}
+    out = {}
+    for name, spec in table.items():
+        where = f"physical.{name}"
+        if name not in known:
+            problems.append(f"{where}: {name!r} is not a parameter (see `wetclutch params`)")
+            continue
+        if not isinstance(spec, dict) or set(spec) != {"lower", "upper", "reason"}:
+            problems.append(f"{where}: give exactly lower, upper and reason")
+            continue
+        lo, hi = spec["lower"], spec["upper"]
+        if not (_number(lo) and _number(hi) and math.isfinite(lo) and math.isfinite(hi)
+                and lo < hi):
+            problems.append(f"{where}: [{lo!r}, {hi!r}] must be finite numbers, lower < upper")
+            continue
+        out[name] = PhysicalRange(name, float(lo), float(hi), str(spec["reason"]))
+    return out
+
+
+@cache
+def physical_ranges(path: Path = VARIANTS_FILE) -> dict[str, PhysicalRange]:
+    """The ``[physical]`` table of ``path``: each free value's physical range, by name."""
+    doc = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    problems: list[str] = []
+    ranges = _physical(doc.get("physical", {}), problems)
+    if problems:
+        raise VariantError(problems)
+    return ranges
 
 
 @cache
