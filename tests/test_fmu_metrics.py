@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from wetclutch_core.fmu_metrics import (
+    METRIC_OUTPUTS,
     METRIC_SLOTS,
     N_TRACK,
     NOT_YET,
@@ -31,25 +32,15 @@ from wetclutch_core.fmu_metrics import (
 )
 from wetclutch_core.metrics import compute_metrics
 from wetclutch_core.model import output_names
-from wetclutch_core.scenarios import Scenario
 from wetclutch_core.solver import SolverOptions, Stepper, simulate
-
-#: the pressure schedule the FMU can be given exactly through held inputs: 0, a step to the
-#: set's p_max at ONSET (the actuator lag, MODEL.md 11b, shapes the piston pressure), a step
-#: back to 0 at RELEASE; every master step used here divides both
-ONSET, RELEASE, T_END = 0.2, 1.5, 1.6
-
-
-def step_pressure(params, t: float) -> float:
-    return float(params.p_max_nominal) if ONSET <= t + 1e-9 < RELEASE else 0.0
-
-
-def step_scenario(params) -> Scenario:
-    p = float(params.p_max_nominal)
-    return Scenario(float(params.omega_in_nominal), float(params.T_oil_nominal), T_END,
-                    np.array([0.0, ONSET, ONSET, RELEASE, RELEASE]),
-                    np.array([0.0, 0.0, p, p, 0.0]), onset_time=ONSET, release_time=RELEASE,
-                    label="pressure steps")
+from wetclutch_core.studies.fmu_metric_outputs import (
+    RELEASE,
+    T_END,
+    fmpy_simulate,
+    sampled_metrics,
+    step_pressure,
+    step_scenario,
+)
 
 
 @pytest.fixture(scope="module")
@@ -173,36 +164,13 @@ def test_a_tracker_state_that_cannot_be_is_named(slot, value, says):
 
 
 # -- the built FMU through fmpy -----------------------------------------------------------------
-METRICS = ("lockup_time", "lockup_energy", "peak_torque", "lockup_overshoot")
+METRICS = METRIC_OUTPUTS
 
 
 @pytest.fixture(scope="module")
 def clutch_fmu(cosim_dist):
     pytest.importorskip("fmpy")
     return cosim_dist["wetclutch.fmu"]
-
-
-def fmpy_simulate(fmu, params, h: float) -> np.ndarray:
-    """``fmpy simulate`` of the step scenario at master step ``h`` (fmpy applies the pressure
-    steps exactly: each is a repeated time of the input table, on the step grid)."""
-    from fmpy import simulate_fmu
-
-    p, w1, T = (float(params.p_max_nominal), float(params.omega_in_nominal),
-                float(params.T_oil_nominal))
-    rows = [(0.0, 0.0), (ONSET, 0.0), (ONSET, p), (RELEASE, p), (RELEASE, 0.0), (T_END, 0.0)]
-    signals = np.array([(t, pc, w1, T) for t, pc in rows],
-                       dtype=[("time", float), ("p_control", float), ("omega_in", float),
-                              ("T_oil", float)])
-    return simulate_fmu(str(fmu), stop_time=T_END, output_interval=h, input=signals,
-                        output=["torque", "slip", "omega_in", *METRICS])
-
-
-def sampled_metrics(result) -> tuple[float, float]:
-    """What a master reads from the communication points: the first one after the onset with
-    |slip| <= 1 % omega_in (cosim.compare.master_metrics' rule) and the largest |torque|."""
-    w1 = result["omega_in"][-1]
-    hits = np.nonzero((result["time"] > ONSET) & (np.abs(result["slip"]) <= 0.01 * w1))[0]
-    return float(result["time"][hits[0]]), float(np.max(np.abs(result["torque"])))
 
 
 def test_the_fmus_metric_outputs_are_simulates_metrics_at_every_master_step(clutch_fmu, params,

@@ -21,8 +21,14 @@ The sources:
   (``python -m wetclutch_core.commands.docs_figures optimize-runs DIST`` makes them;
   :mod:`wetclutch_core.studies.optimize.docs_figures`);
 - ``docs/measurements.json``: what ``python -m wetclutch_core.commands.docs_figures measure-wheel
-  WHEEL`` measured in a built wheel (the numba cache it ships) and what ``python
-  bench/bench_core.py --json docs/measurements.json`` measured (the solver's speed).
+  WHEEL`` measured in a built wheel (the numba cache it ships), what ``python
+  bench/bench_core.py --json docs/measurements.json`` measured (the solver's speed), and the
+  other benches of :data:`MEASURED_BY` (docs/FMU.md's: ``bench_fmu.py``,
+  ``bench_fmu_metrics.py``, ``measure-fmus``);
+- docs/FMU.md's figures from the code and from ``bench_fmu_metrics``:
+  :mod:`wetclutch_core.studies.fmu_figures`;
+- ``docs/history.json``: one-off historical measurements no script repeats (``history.PATH``,
+  ``history_table.PATH``; docs/HISTORY.md holds the FMU's old measurement logs).
 
 After the physics changes: ``wetclutch reproduce --out docs/figures --report
 docs/VALIDATION.md`` then ``python -m wetclutch_core.commands.docs_figures``.
@@ -100,6 +106,7 @@ MEASURED_BY = {
     "bench_sweep": "python bench/bench_sweep.py --json docs/measurements.json",
     "bench_fmu_calls": "python bench/bench_fmu.py --calls-only --json docs/measurements.json",
     "bench_fmu": "python bench/bench_fmu.py --json docs/measurements.json",
+    "bench_fmu_metrics": "python bench/bench_fmu_metrics.py --json docs/measurements.json",
 }
 
 
@@ -746,6 +753,11 @@ FIGURES: dict[str, Callable[[Path], str]] = {
 from wetclutch_core.studies.optimize.docs_figures import FIGURES as _OPTIMIZE  # noqa: E402
 
 FIGURES.update(_OPTIMIZE)
+
+# docs/FMU.md's figures from the code and from bench/bench_fmu_metrics.py
+from wetclutch_core.studies.fmu_figures import FIGURES as _FMU  # noqa: E402
+
+FIGURES.update(_FMU)
 
 
 # ---------------------------------------------------------------------------------------------
