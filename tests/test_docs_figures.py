@@ -56,7 +56,10 @@ def test_the_named_figures_are_rendered_not_written():
              if (ROOT / p).is_file()}
     wanted = {"README.md": ["u_gd_excess", "late_at_1.3_pct", "u_gd_pressure_rise_pct",
                             "t_d_by_oil_temperature"],
-              "docs/FMU.md": ["wheel_numba_cache", "fmu_real_outputs"],
+              "docs/FMU.md": ["wheel_numba_cache", "fmu_real_outputs", "fmu_metrics_table",
+                              "fmu_metrics_reference", "fmu_metrics_accepted_per_step",
+                              "bench_fmu_lean_verdict", "fmu_profile_max_knots",
+                              "fmu_default_stop_s", "fmpy_default_interval_ms"],
               "docs/DESIGN.md": ["default_set", "bench_core_oil_c", "bench_core_table",
                                  "bench_core_ratio"]}
     for page, keys in wanted.items():
@@ -161,21 +164,26 @@ CONSTANTS = [
     # the fit's bounds and fixed values (its record's search space, MODEL.md 2)
     r"\(its upper bound\)", r"\b0\.055 m", r"0\.050-0\.058 m", r"knee at 0\.5 MPa",
     r"below 1 MPa", r"reach 2x",
+    r"runs 16 points|so 16 points",  # bench/bench_sweep.py's grid: 4 speeds x 4 pressures
 ]
 #: the pages the audit reads; the others are rendered whole by their commands
 #: (VALIDATION.md: reproduce --report; COSIMULATION.md: cosim --study), are the model's
 #: specification (MODEL.md: its numbers are the model's constants and the paper's), or are
 #: another change's (OPTIMIZE.md and the README's "Control-profile design": the optimize work)
 AUDITED = ("README.md", "docs/DESIGN.md", "docs/SWEEPS.md", "docs/HISTORY.md", "docs/FMU.md")
-#: docs/FMU.md's measurement logs (per-call costs, compiled steps, start-up, profiling) and the
-#: sections of this round (the pressure profile's table, the metric outputs and their measured
-#: table) still quote figures by hand: this many at most, so none is added (issue 29 item 23,
-#: open: to be rendered from bench_fmu / bench_cosim / test runs into docs/measurements.json)
-FMU_MD_HAND_WRITTEN_AT_MOST = 116
-
-
 def _audited_text(page: str) -> str:
     text = (ROOT / page).read_text(encoding="utf-8")
+    return _without_generated_parts(page, text)
+
+
+def _without_generated_parts(page: str, text: str) -> str:
+    """``text`` with the parts another command writes blanked (line numbers kept): FMU.md's
+    variable table (``python build_fmu.py --update-docs``, from the FMU's catalogue) and the
+    README's optimize section (the optimize change's to render)."""
+    if page == "docs/FMU.md":
+        start = text.index("<!-- BEGIN variable table")
+        end = text.index("<!-- END variable table -->")
+        return text[:start] + "\n" * text[start:end].count("\n") + text[end:]
     if page == "README.md":  # the optimize section is the optimize change's to render
         start = text.index("## Control-profile design")
         end = text.index("\n## ", start + 1)
@@ -188,11 +196,35 @@ def test_no_measured_figure_is_written_by_hand():
     source) or a constant of :data:`CONSTANTS`; the list names page, line and figure."""
     found = {page: docs_figures.unrendered_figures(_audited_text(page), CONSTANTS)
              for page in AUDITED}
-    fmu = found.pop("docs/FMU.md")
     listed = [f"{page}:{n}: {figure!r} in {line[:90]!r}" for page, rows in found.items()
               for n, figure, line in rows]
     assert listed == [], "\n".join(listed)
-    assert len(fmu) <= FMU_MD_HAND_WRITTEN_AT_MOST, len(fmu)
+
+
+def test_a_figure_written_by_hand_into_fmu_md_fails_the_audit():
+    """docs/FMU.md is under the audit like every other page (its cap of 116 hand-written
+    figures is gone): a measured figure added to its prose by hand, anywhere outside the
+    generated variable table, is named with its line."""
+    page = "docs/FMU.md"
+    lines = _audited_text(page).splitlines()
+    assert docs_figures.unrendered_figures("\n".join(lines), CONSTANTS) == []
+    at = next(n for n, line in enumerate(lines) if line.startswith("## Metric outputs"))
+    lines.insert(at + 2, "It locks up in 1.214 s, 2.1x faster, 9 of 10 steps compiled, "
+                         "at 240 rad/s, and the step takes 20.7 us.")
+    found = docs_figures.unrendered_figures("\n".join(lines), CONSTANTS)
+    assert [(n, f) for n, f, _ in found] == [(at + 3, "1.214 s"), (at + 3, "2.1x"),
+                                             (at + 3, "9 of 10"), (at + 3, "240 rad/s"),
+                                             (at + 3, "20.7 us")]
+    # the same figures inside fig markers are rendered, not written: the audit passes them
+    rendered = "It locks up in <!-- fig fmu_metrics_reference -->1.214 s<!-- /fig -->."
+    assert docs_figures.unrendered_figures(rendered, CONSTANTS) == []
+
+
+def test_the_audit_names_the_line_after_a_rendered_table():
+    """A figure rendered over several lines (a table) keeps the page's line numbers: the
+    audit names the line a hand-written figure is on."""
+    text = "<!-- fig t -->\n| a |\n|---|\n| 1 |\n<!-- /fig -->\nIt took 3.5 s.\n"
+    assert [(n, f) for n, f, _ in docs_figures.unrendered_figures(text)] == [(6, "3.5 s")]
 
 
 def test_the_audit_finds_a_hand_written_figure_and_passes_a_rendered_one():
@@ -247,3 +279,107 @@ def test_the_fmu_sizes_are_measured_from_the_built_files(tmp_path):
     assert "| total | 0.0 | 0.0 |" in docs_figures.figure_text("fmu_parts_table", root)
     with pytest.raises(docs_figures.FigureError, match="holds no wetclutch.fmu"):
         docs_figures.measure_fmus(tmp_path / "root", root)
+
+
+# -- docs/FMU.md's figures from the code and from bench/bench_fmu_metrics.py -------------------
+def _write_measurements(root: Path, entries: dict) -> None:
+    import json
+
+    (root / "docs").mkdir(exist_ok=True)
+    (root / "docs" / "measurements.json").write_text(json.dumps(entries), encoding="utf-8")
+
+
+def test_the_metric_outputs_table_is_rendered_from_the_bench_entry(tmp_path):
+    """FMU.md's metric outputs table (it was written by hand): every cell from the
+    ``bench_fmu_metrics`` entry, each output against simulate's metric; without the entry
+    the figure names the command that writes it."""
+    ref = {"lockup_time": 1.2, "peak_torque": 900.0, "lockup_energy": 40000.0,
+           "lockup_overshoot": 450.0}
+    row = {"master_step_s": 0.01, "lockup_time": 1.20004, "peak_torque": 909.0,
+           "lockup_energy": 39600.0, "lockup_overshoot": 450.0, "sampled_lockup_time": 1.205,
+           "sampled_peak_torque": 720.0}
+    entry = {"date": "2026-12-22", "load_average": 2.0, "reference": ref, "rows": [row],
+             "parameter_set": "paper_reproduction", "slip_fraction": 0.01,
+             "cost": {"plain_per_step_s": 1.5e-5, "tracked_per_step_s": 2.0e-5,
+                      "accepted_per_step": 1.25, "steps": 2000, "repeat": 5}}
+    with pytest.raises(docs_figures.FigureError, match="bench_fmu_metrics.py --json"):
+        docs_figures.figure_text("fmu_metrics_table", tmp_path)
+    _write_measurements(tmp_path, {"bench_fmu_metrics": entry})
+    table = docs_figures.figure_text("fmu_metrics_table", tmp_path)
+    assert ("| 10 ms | 1.20004 s (+0.04 ms) | 909.00 N m (+1.00 %) | 39600 J (-1.00 %) | "
+            "450.00 N m (+0.00 %) | 1.205 s (+5.0 ms) | 720.0 N m (-20.00 %) |") in table
+    assert docs_figures.figure_text("fmu_metrics_reference", tmp_path) == (
+        "t_e 1.20000 s, peak 900.00 N m, E 40000 J, overshoot 450.00 N m")
+    assert docs_figures.figure_text("fmu_metrics_accepted_per_step", tmp_path) == "1.25"
+    assert docs_figures.figure_text("fmu_metrics_tracked_us", tmp_path) == "20.0"
+    assert docs_figures.figure_text("fmu_metrics_slip_pct", tmp_path) == "1"
+
+
+def test_the_lean_loop_verdict_reads_the_bench(tmp_path):
+    """FMU.md's "within 1.5x Stepper" was a claim by hand: now a verdict on bench_fmu."""
+    from wetclutch_core.studies.fmu_figures import LEAN_TARGET
+
+    def verdict(c_host: float) -> str:
+        _write_measurements(tmp_path, {"bench_fmu": {
+            "stepper_per_step_s": 1e-4, "lean_per_step_s": {"c_host": c_host}}})
+        return docs_figures.figure_text("bench_fmu_lean_verdict", tmp_path)
+
+    assert verdict(1e-4 * LEAN_TARGET * 0.99).endswith(": met")
+    assert verdict(1e-4 * LEAN_TARGET * 1.01).endswith(": **not met**")
+
+
+def test_the_fmu_constants_are_the_codes():
+    """FMU.md's constants are rendered from where the code defines them."""
+    import importlib
+    import sys
+
+    from wetclutch_core import fmu_metrics, shaft_kernel
+    from wetclutch_core.interface import input_variable
+
+    sys.path.insert(0, str(ROOT / "fmu_src"))
+    profile = importlib.import_module("pressure_profile_slave")
+    common = importlib.import_module("wetclutch_fmu_common")
+    experiment = common.ProjectSlave._open_instance.__defaults__  # catalogue-less defaults
+    text = docs_figures.figure_text
+    assert text("fmu_profile_max_knots") == str(profile.MAX_TABLE_KNOTS)
+    assert text("fmu_metrics_chunk") == str(fmu_metrics.CHUNK)
+    assert float(text("fmu_release_fall_ppm")) == pytest.approx(1e6 * fmu_metrics.RELEASE_FALL)
+    assert text("fmu_exp_substeps") == str(shaft_kernel.MAX_EXP_SUBSTEPS)
+    assert float(text("fmu_t_oil_lower_k")) == input_variable("T_oil").envelope.lower.value
+    assert float(text("fmu_p_control_upper_mpa")) == pytest.approx(
+        1e-6 * input_variable("p_control").envelope.upper.value)
+    assert float(text("fmu_default_stop_s")) in experiment
+    # fmpy's rule: the DefaultExperiment's step doubled until at most 1000 samples
+    stop, interval = float(text("fmu_default_stop_s")), float(text("fmpy_default_interval_ms"))
+    assert stop / (1e-3 * interval) <= 1000 < stop / (0.5e-3 * interval)
+    c_source = (ROOT / "fmu_src" / "c" / "fmi2_cosim.c").read_text(encoding="utf-8")
+    size = int(re.search(r"^#define PATH_SIZE (\d+)$", c_source, re.M).group(1))
+    assert text("fmu_resources_path_max") == str(size - 1)
+
+
+def test_the_metric_outputs_bench_measures_and_refuses_bad_arguments(tmp_path, capsys, params):
+    """bench/bench_fmu_metrics.py: a missing FMU and --repeat 0 are messages (exit 2), not
+    tracebacks; the tracking cost it times is the core's (accepted steps counted)."""
+    import importlib.util
+
+    from wetclutch_core.studies.fmu_metric_outputs import sampled_metrics, tracking_cost
+
+    spec = importlib.util.spec_from_file_location("bench_fmu_metrics",
+                                                  ROOT / "bench" / "bench_fmu_metrics.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert bench.main(["--fmu", str(tmp_path / "none.fmu")]) == 2
+    assert "not found: run `python build_fmu.py` first" in capsys.readouterr().err
+    (tmp_path / "x.fmu").write_bytes(b"")
+    with pytest.raises(SystemExit) as exit_info:
+        bench.main(["--fmu", str(tmp_path / "x.fmu"), "--repeat", "0"])
+    assert exit_info.value.code == 2 and "must be at least 1" in capsys.readouterr().err
+    cost = tracking_cost(params, steps=20, repeat=1)
+    assert cost["accepted_per_step"] > 0 and cost["tracked_per_step_s"] > 0
+    import numpy as np
+
+    never = np.array([(0.0, 10.0, 100.0, 1.0), (1.0, 10.0, 100.0, 2.0)],
+                     dtype=[("time", float), ("slip", float), ("omega_in", float),
+                            ("torque", float)])
+    with pytest.raises(ValueError, match="never enters the engaged band"):
+        sampled_metrics(never)

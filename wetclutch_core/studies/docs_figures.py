@@ -888,18 +888,21 @@ def measure_wheel(wheel: Path, root: Path = ROOT) -> dict:
 # ---------------------------------------------------------------------------------------------
 _NUMBER = r"[-+~]?\d+(?:[.,]\d+)*(?:e[-+]?\d+)?"
 _UNIT = (r"(?:s|ms|us|min|MB|kB|GB|KB|MiB|GiB|%|x|files|steps|runs|rounds|N m|kJ|J|W|um/s|K"
-         r"|degC|rpm|MPa)(?![\w/])")
+         r"|degC|rpm|MPa|rad/s|N\*m|ppm|bytes|samples|points|doSteps|substeps|calls|Reals"
+         r"|cases|instances|threads|members)(?![\w/])")
 #: a measured figure: a number (or a list or range of them) with a unit of time, size, share,
-#: ratio, count, energy, torque or state, or a decimal of three or more digits
+#: ratio, count, energy, torque, speed or state, a count of a total ("3 of 8"), or a decimal of
+#: three or more digits
 MEASURED = re.compile(
     rf"(?<![\w.\-/]){_NUMBER}(?:\s*(?:-|/|to|\.\.|and|or|vs|,)\s*{_NUMBER})*\s*{_UNIT}"
+    rf"|(?<![\w.\-/])\d+ of (?:the )?\d+\b"
     rf"|(?<![\w.\-/])[-+]?\d*\.\d{{3,}}(?![\w.])")
 
 
 def prose(text: str) -> str:
     """``text`` with what is not prose blanked (line numbers kept): rendered figures, fenced
     code blocks, inline code, link targets and HTML comments."""
-    text = FIGURE.sub("FIG", text)
+    text = FIGURE.sub(lambda m: "FIG" + "\n" * m.group(0).count("\n"), text)
     text = re.sub(r"```.*?```", lambda m: "\n" * m.group(0).count("\n"), text, flags=re.S)
     text = re.sub(r"<!--.*?-->", lambda m: "\n" * m.group(0).count("\n"), text, flags=re.S)
     text = re.sub(r"`[^`\n]*`", "CODE", text)

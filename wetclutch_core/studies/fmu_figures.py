@@ -27,6 +27,9 @@ ROOT = Path(__file__).resolve().parents[2]
 #: docs/FMU.md's target for the lean host loop: the FMU's doStep in the C host within this
 #: many times ``Stepper`` (set_inputs + advance) at the same steps
 LEAN_TARGET = 1.5
+#: the most samples ``fmpy simulate`` records without ``--output-interval``: it doubles the
+#: DefaultExperiment's step until the run fits (``fmpy.simulation.simulate_fmu``, fmpy 0.3)
+FMPY_MAX_SAMPLES = 1000
 
 
 def _fmu_src_module(name: str):
@@ -51,7 +54,7 @@ def _fmpy_default_interval(_root: Path) -> str:
     ``fmpy.simulation.simulate_fmu``)."""
     experiment = _default_experiment()
     interval = experiment["step_size"]
-    while experiment["stop_time"] / interval > 1000:
+    while experiment["stop_time"] / interval > FMPY_MAX_SAMPLES:
         interval *= 2
     return f"{1e3 * interval:g}"
 
@@ -65,6 +68,20 @@ def _input_limit(name: str, side: str, scale: float = 1.0) -> Callable[[Path], s
         limit = getattr(input_variable(name).envelope, side)
         return f"{scale * limit.value:g}"
     return figure
+
+
+def _resources_path_max(_root: Path) -> str:
+    """The longest resources path the FMU binary takes [bytes]: its buffer ``PATH_SIZE``
+    (``fmu_src/c/fmi2_cosim.c``) less the terminating NUL."""
+    import re
+
+    source = (ROOT / "fmu_src" / "c" / "fmi2_cosim.c").read_text(encoding="utf-8")
+    match = re.search(r"^#define PATH_SIZE (\d+)$", source, re.M)
+    if match is None:
+        from wetclutch_core.studies.docs_figures import FigureError
+
+        raise FigureError("fmu_src/c/fmi2_cosim.c defines no PATH_SIZE")
+    return str(int(match.group(1)) - 1)
 
 
 def _profile_knots(_root: Path) -> str:
@@ -146,10 +163,14 @@ def _cost(what: str) -> Callable[[Path], str]:
     return figure
 
 
+def _fmu_bench(root: Path) -> dict:
+    from wetclutch_core.studies.docs_figures import _fmu_bench as bench
+
+    return bench(root)
+
+
 def _lean_verdict(root: Path) -> str:
     """Whether the FMU's doStep in the C host is within :data:`LEAN_TARGET` x ``Stepper``."""
-    from wetclutch_core.studies.docs_figures import _fmu_bench
-
     bench = _fmu_bench(root)
     c_host = bench["lean_per_step_s"].get("c_host")
     if c_host is None or not math.isfinite(c_host):
@@ -171,6 +192,8 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "fmu_default_stop_s": lambda _root: f"{_default_experiment()['stop_time']:g}",
     "fmu_default_step_ms": lambda _root: f"{1e3 * _default_experiment()['step_size']:g}",
     "fmpy_default_interval_ms": _fmpy_default_interval,
+    "fmpy_max_samples": lambda _root: str(FMPY_MAX_SAMPLES),
+    "fmu_resources_path_max": _resources_path_max,
     "fmu_t_oil_lower_k": _input_limit("T_oil", "lower"),
     "fmu_speed_upper_rad_s": _input_limit("omega_in", "upper"),
     "fmu_p_control_upper_mpa": _input_limit("p_control", "upper", 1e-6),
@@ -191,5 +214,6 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "fmu_metrics_cost_runs": _cost("runs"),
     "bench_fmu_lean_verdict": _lean_verdict,
     "bench_fmu_lean_target": lambda _root: f"{LEAN_TARGET:g}",
+    "bench_fmu_steps": lambda root: str(_fmu_bench(root)["steps"]),
     "fmu_exp_substeps": lambda _root: str(_shaft_kernel_constant("MAX_EXP_SUBSTEPS")),
 }
