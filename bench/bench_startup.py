@@ -2,6 +2,7 @@
 ``python build_fmu.py`` (prints seconds, asserts nothing).
 
     python bench/bench_startup.py [--wheel FILE.whl] [--dist DIR] [--skip-cli] [--skip-fmu]
+                                  [--json FILE]
 
 CLI: builds the wheel as ``pip install .`` does (``pip wheel . --no-deps``: setup.py compiles
 the kernels into it; ``--wheel`` reuses one), installs it into a fresh folder (``pip install
@@ -13,7 +14,10 @@ clutch FMU's ``fmi2Instantiate`` and its first ``fmi2DoStep`` (fmpy's FMU2Slave,
 core: ``WETCLUTCH_FMU_CORE=bundled``), and the same with the numba cache files removed from a
 copy of the FMU; and the whole run of one step in the C host (tests/c_host), a non-Python host.
 ``--dist`` names the build_fmu.py output (default dist/).  Machine load changes every figure:
-the load average is printed; compare the ratios.
+the load average is printed; compare the ratios.  ``--json docs/measurements.json`` also
+records the figures as its ``bench_startup`` entry (a part skipped keeps the entry's previous
+one), which docs/FMU.md's "First start" renders (``python -m
+wetclutch_core.commands.docs_figures``).
 """
 
 from __future__ import annotations
@@ -59,6 +63,12 @@ def load() -> str:
     return f"load average {one:.1f} (1 min), {five:.1f} (5 min), {os.cpu_count()} cores"
 
 
+def run_figures(wall_s: float) -> dict[str, float]:
+    """One timed run for the record: its wall time, the CPU time of the last :func:`timed`
+    child and the 1-minute load average."""
+    return {"wall_s": wall_s, "cpu_s": LAST_CPU[0], "load_average": os.getloadavg()[0]}
+
+
 #: CPU seconds (user + system) of the last :func:`timed` child: the figure the machine's load
 #: changes least (wall time on 2 cores shared by several jobs grows with the load average).
 LAST_CPU = [0.0]
@@ -84,7 +94,9 @@ def strip_numba_cache(folder: Path) -> int:
     return len(files)
 
 
-def bench_cli(wheel: Path | None, work: Path) -> None:
+def bench_cli(wheel: Path | None, work: Path) -> dict:
+    """Time the first ``wetclutch simulate`` of the wheel's install, with the wheel's numba
+    cache and with it deleted; the record's ``cli`` part."""
     if wheel is None:
         print("building the wheel (pip wheel . --no-deps: compiles the kernels) ...", flush=True)
         seconds, _ = timed([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w",
@@ -110,14 +122,17 @@ def bench_cli(wheel: Path | None, work: Path) -> None:
                                env=env, cwd=work).stdout.strip()
         assert where.startswith(str(target)), where
         seconds, _ = timed([sys.executable, "-c", code], env=env, cwd=work)
-        results[label] = seconds
+        results["compiled" if strip else "cached"] = run_figures(seconds)
         print(f"  first `wetclutch simulate`, {label}: {seconds:.1f} s wall, {LAST_CPU[0]:.1f} s "
               f"CPU ({load()})", flush=True)
-    warm, cold = results.values()
-    print(f"  ratio compiled / shipped cache: {cold / warm:.1f}")
+    print("  ratio compiled / shipped cache: "
+          f"{results['compiled']['wall_s'] / results['cached']['wall_s']:.1f}")
+    return results
 
 
-def bench_fmu(dist: Path, work: Path) -> None:
+def bench_fmu(dist: Path, work: Path) -> dict:
+    """Time the clutch FMU's first start in fmpy (with its cache and with the cache files
+    removed) and in the C host; the record's ``fmu`` part."""
     fmu = dist / "wetclutch.fmu"
     if not fmu.is_file():
         raise SystemExit(f"{fmu} not found: run `python build_fmu.py` first")
@@ -130,11 +145,14 @@ def bench_fmu(dist: Path, work: Path) -> None:
         for info in src.infolist():
             if not info.filename.endswith((".nbi", ".nbc")):
                 dst.writestr(info, src.read(info))
+    results: dict = {"kind": fmu_kind(fmu)}
     for label, path in (("as built (its cache)", fmu), ("cache files removed", stripped)):
         cache_home = Path(tempfile.mkdtemp(prefix="xdg_", dir=work))  # empty per-user cache
         env = dict(os.environ, WETCLUTCH_FMU_CORE="bundled", XDG_CACHE_HOME=str(cache_home))
         _, out = timed([sys.executable, "-c", FMU_PROBE, str(path)], env=env, cwd=work)
         instantiate, first_step, process = (float(x) for x in out.split()[-3:])
+        results["fmpy_compiled" if path == stripped else "fmpy_cached"] = {
+            **run_figures(process), "instantiate_s": instantiate, "first_step_s": first_step}
         print(f"  fmpy host, bundled core, {label}: fmi2Instantiate {instantiate:.1f} s, "
               f"first fmi2DoStep {first_step:.1f} s, process {process:.1f} s wall, "
               f"{LAST_CPU[0]:.1f} s CPU ({load()})", flush=True)
@@ -153,6 +171,17 @@ def bench_fmu(dist: Path, work: Path) -> None:
                         md.guid], env=env, cwd=work)
     print(f"  C host (tests/c_host), bundled core, empty user cache: load + instantiate + one "
           f"step + exit {seconds:.1f} s wall, {LAST_CPU[0]:.1f} s CPU ({load()})")
+    results["c_host"] = run_figures(seconds)
+    return results
+
+
+def fmu_kind(fmu: Path) -> str:
+    """self-contained or environment-bound (the FMU's resources/python_environment.txt)."""
+    with zipfile.ZipFile(fmu) as archive:
+        names = archive.namelist()
+        record = "resources/python_environment.txt"
+        bundled = record in names and b"runtime=bundled" in archive.read(record)
+    return "self-contained" if bundled else "environment-bound"
 
 
 def compile_host(folder: Path) -> Path:
@@ -166,21 +195,45 @@ def compile_host(folder: Path) -> Path:
     return exe
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--wheel", type=Path, default=None, help="reuse this wheel")
     parser.add_argument("--dist", type=Path, default=ROOT / "dist")
     parser.add_argument("--skip-cli", action="store_true")
     parser.add_argument("--skip-fmu", action="store_true")
-    args = parser.parse_args()
+    parser.add_argument("--json", metavar="FILE",
+                        help="also record the figures as FILE's bench_startup entry")
+    args = parser.parse_args(argv)
+    if not args.skip_fmu and not (args.dist / "wetclutch.fmu").is_file():
+        parser.error(f"{args.dist / 'wetclutch.fmu'} not found: run `python build_fmu.py` "
+                     "first, or give --dist DIR (or --skip-fmu)")
+    if args.wheel is not None and not args.wheel.is_file():
+        parser.error(f"--wheel {args.wheel}: no such file")
+    parts = {}
     with tempfile.TemporaryDirectory(prefix="bench_startup_") as tmp:
         work = Path(tmp)
         if not args.skip_cli:
             print("CLI: first `wetclutch simulate` after `pip install .`")
-            bench_cli(args.wheel, work)
+            parts["cli"] = bench_cli(args.wheel, work)
         if not args.skip_fmu:
             print("FMU: first instantiation after `python build_fmu.py`, empty per-user cache")
-            bench_fmu(args.dist, work)
+            parts["fmu"] = bench_fmu(args.dist, work)
+    if args.json and parts:
+        import datetime
+        import json
+
+        for part in parts.values():  # a part kept from an earlier run keeps its own date
+            part["date"] = datetime.date.today().isoformat()
+
+        sys.path.insert(0, str(ROOT))
+        from wetclutch_core.studies.docs_figures import record_measurement
+
+        path = Path(args.json)
+        old = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+        entry = {k: v for k, v in old.get("bench_startup", {}).items()
+                 if k in ("cli", "fmu")}
+        entry.update(parts)
+        print(f"figures -> {record_measurement('bench_startup', entry, path)}")
     return 0
 
 

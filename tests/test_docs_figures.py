@@ -383,3 +383,50 @@ def test_the_metric_outputs_bench_measures_and_refuses_bad_arguments(tmp_path, c
                             ("torque", float)])
     with pytest.raises(ValueError, match="never enters the engaged band"):
         sampled_metrics(never)
+
+
+def test_the_first_start_table_and_verdict_are_rendered_from_the_bench(tmp_path):
+    """FMU.md's first-start table and "both targets are met" were written by hand: now from
+    ``bench/bench_startup.py --json``'s entry, the verdict judged on it; an entry with a part
+    skipped names what is missing."""
+    from wetclutch_core.studies.fmu_figures import CLI_START_TARGET
+
+    def run(wall: float) -> dict:
+        return {"wall_s": wall, "cpu_s": wall / 2, "load_average": 1.0}
+
+    def entry(cli_wall: float) -> dict:
+        fmpy = {**run(1.4), "instantiate_s": 1.1, "first_step_s": 0.001}
+        return {"date": "2026-12-22", "cli": {"cached": run(cli_wall), "compiled": run(60.0)},
+                "fmu": {"kind": "environment-bound", "fmpy_cached": fmpy,
+                        "fmpy_compiled": {**fmpy, "instantiate_s": 30.0},
+                        "c_host": run(1.5)}}
+
+    _write_measurements(tmp_path, {"bench_startup": entry(CLI_START_TARGET - 1)})
+    table = docs_figures.figure_text("bench_startup_table", tmp_path)
+    assert (f"| `wetclutch simulate` after `pip install .` | {CLI_START_TARGET - 1:.1f} s wall, "
+            f"{(CLI_START_TARGET - 1) / 2:.1f} s CPU (load 1.0) | 60.0 s wall") in table
+    assert "| 1.10 s | 30.00 s |" in table
+    assert docs_figures.figure_text("bench_startup_verdict", tmp_path) == (
+        "the first `wetclutch simulate` within 5 s: met; the FMU's first instantiation "
+        "within 3 s: met")
+    assert docs_figures.figure_text("bench_startup_compile_ratio", tmp_path) == "15"
+    _write_measurements(tmp_path, {"bench_startup": entry(CLI_START_TARGET + 1)})
+    assert "simulate` within 5 s: **not met**" in docs_figures.figure_text(
+        "bench_startup_verdict", tmp_path)
+    _write_measurements(tmp_path, {"bench_startup": {"date": "x", "fmu": {}}})
+    with pytest.raises(docs_figures.FigureError, match="has no cli part"):
+        docs_figures.figure_text("bench_startup_table", tmp_path)
+
+
+def test_the_startup_bench_refuses_a_missing_fmu_or_wheel_before_any_work(tmp_path, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_startup",
+                                                  ROOT / "bench" / "bench_startup.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    for argv, says in ((["--dist", str(tmp_path)], "wetclutch.fmu not found"),
+                       (["--skip-fmu", "--wheel", str(tmp_path / "w.whl")], "no such file")):
+        with pytest.raises(SystemExit) as exit_info:
+            bench.main(argv)
+        assert exit_info.value.code == 2 and says in capsys.readouterr().err

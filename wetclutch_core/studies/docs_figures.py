@@ -107,6 +107,7 @@ MEASURED_BY = {
     "bench_fmu_calls": "python bench/bench_fmu.py --calls-only --json docs/measurements.json",
     "bench_fmu": "python bench/bench_fmu.py --json docs/measurements.json",
     "bench_fmu_metrics": "python bench/bench_fmu_metrics.py --json docs/measurements.json",
+    "bench_startup": "python bench/bench_startup.py --json docs/measurements.json",
 }
 
 

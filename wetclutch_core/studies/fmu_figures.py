@@ -12,7 +12,9 @@ the sizes, the per-call and speed tables, are there).
   --json docs/measurements.json``): the metric outputs at 1, 10 and 25 ms master steps against
   ``simulate``, and what tracking costs the core;
 - from its ``bench_fmu`` (``python bench/bench_fmu.py --json docs/measurements.json``): whether
-  the lean host loop meets :data:`LEAN_TARGET`.
+  the lean host loop meets :data:`LEAN_TARGET`;
+- from its ``bench_startup`` (``python bench/bench_startup.py --json docs/measurements.json``):
+  the first start with the shipped numba cache and compiling, against the targets.
 """
 
 from __future__ import annotations
@@ -179,6 +181,61 @@ def _lean_verdict(root: Path) -> str:
     return f"target <= {LEAN_TARGET:g}x in the C host: {'met' if met else '**not met**'}"
 
 
+#: the first-start targets (wall time with the shipped cache, docs/FMU.md "First start"): the
+#: first ``wetclutch simulate`` after ``pip install .``, the FMU's first ``fmi2Instantiate`` [s]
+CLI_START_TARGET = 5.0
+FMU_INSTANTIATE_TARGET = 3.0
+
+
+def _startup(root: Path) -> dict:
+    from wetclutch_core.studies.docs_figures import FigureError, _measurement
+
+    entry = _measurement(root, "bench_startup")
+    missing = [part for part in ("cli", "fmu") if part not in entry]
+    if missing:
+        raise FigureError(f"docs/measurements.json's bench_startup has no {' or '.join(missing)} "
+                          "part (python bench/bench_startup.py --json docs/measurements.json, "
+                          "without --skip-cli / --skip-fmu)")
+    return entry
+
+
+def _run(r: dict) -> str:
+    return f"{r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU (load {r['load_average']:.1f})"
+
+
+def _startup_table(root: Path) -> str:
+    """docs/FMU.md's first-start table (``bench/bench_startup.py --json``): each start with
+    the shipped numba cache and with its cache files deleted (so that it compiles)."""
+    cli, fmu = _startup(root)["cli"], _startup(root)["fmu"]
+    cached, compiled = fmu["fmpy_cached"], fmu["fmpy_compiled"]
+    rows = ["", "| first start (empty per-user cache) | shipped cache | cache files deleted "
+                "(compiles) |", "|---|---|---|",
+            f"| `wetclutch simulate` after `pip install .` | {_run(cli['cached'])} | "
+            f"{_run(cli['compiled'])} |",
+            f"| clutch FMU ({fmu['kind']}) in fmpy, bundled core: `fmi2Instantiate` | "
+            f"{cached['instantiate_s']:.2f} s | {compiled['instantiate_s']:.2f} s |",
+            f"| the same: first `fmi2DoStep` | {cached['first_step_s']:.3f} s | "
+            f"{compiled['first_step_s']:.3f} s |",
+            f"| the same: the whole process (import fmpy, extract, instantiate, one step) | "
+            f"{_run(cached)} | {_run(compiled)} |",
+            f"| clutch FMU in the C host: load, instantiate, one step, exit | "
+            f"{_run(fmu['c_host'])} | |"]
+    return "\n".join(rows) + "\n"
+
+
+def _startup_verdict(root: Path) -> str:
+    """Whether the cached starts meet :data:`CLI_START_TARGET` and
+    :data:`FMU_INSTANTIATE_TARGET` (wall time, which the machine's load lengthens)."""
+    entry = _startup(root)
+    checks = [("the first `wetclutch simulate`", entry["cli"]["cached"]["wall_s"],
+               CLI_START_TARGET),
+              ("the FMU's first instantiation", entry["fmu"]["fmpy_cached"]["instantiate_s"],
+               FMU_INSTANTIATE_TARGET)]
+    return "; ".join(f"{what} within {target:g} s: "
+                     f"{'met' if seconds <= target else '**not met**'}"
+                     for what, seconds, target in checks)
+
+
 def _schedule(index: int) -> Callable[[Path], str]:
     def figure(_root: Path) -> str:
         from wetclutch_core.studies import fmu_metric_outputs as m
@@ -213,6 +270,12 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "fmu_metrics_tracked_us": _cost("tracked_per_step_s"),
     "fmu_metrics_cost_runs": _cost("runs"),
     "bench_fmu_lean_verdict": _lean_verdict,
+    "bench_startup_table": _startup_table,
+    "bench_startup_verdict": _startup_verdict,
+    "bench_startup_date": lambda root: _startup(root)["date"],
+    "bench_startup_compile_ratio": lambda root: format(
+        _startup(root)["cli"]["compiled"]["wall_s"] / _startup(root)["cli"]["cached"]["wall_s"],
+        ".0f"),
     "bench_fmu_lean_target": lambda _root: f"{LEAN_TARGET:g}",
     "bench_fmu_steps": lambda root: str(_fmu_bench(root)["steps"]),
     "fmu_exp_substeps": lambda _root: str(_shaft_kernel_constant("MAX_EXP_SUBSTEPS")),
