@@ -355,6 +355,9 @@ def test_the_fmu_constants_are_the_codes():
     c_source = (ROOT / "fmu_src" / "c" / "fmi2_cosim.c").read_text(encoding="utf-8")
     size = int(re.search(r"^#define PATH_SIZE (\d+)$", c_source, re.M).group(1))
     assert text("fmu_resources_path_max") == str(size - 1)
+    runtime = (ROOT / "fmu_src" / "c" / "python_runtime.c").read_text(encoding="utf-8")
+    keys = re.search(r"^#define RESERVED_KEYS (\d+)$", runtime, re.M).group(1)
+    assert text("fmu_reserved_tls_keys") == keys
 
 
 def test_the_metric_outputs_bench_measures_and_refuses_bad_arguments(tmp_path, capsys, params):

@@ -72,18 +72,23 @@ def _input_limit(name: str, side: str, scale: float = 1.0) -> Callable[[Path], s
     return figure
 
 
-def _resources_path_max(_root: Path) -> str:
-    """The longest resources path the FMU binary takes [bytes]: its buffer ``PATH_SIZE``
-    (``fmu_src/c/fmi2_cosim.c``) less the terminating NUL."""
+def _c_define(file: str, name: str) -> int:
+    """The value of ``#define NAME <integer>`` in ``fmu_src/c/FILE`` (the FMU binary)."""
     import re
 
-    source = (ROOT / "fmu_src" / "c" / "fmi2_cosim.c").read_text(encoding="utf-8")
-    match = re.search(r"^#define PATH_SIZE (\d+)$", source, re.M)
+    source = (ROOT / "fmu_src" / "c" / file).read_text(encoding="utf-8")
+    match = re.search(rf"^#define {name} (\d+)$", source, re.M)
     if match is None:
         from wetclutch_core.studies.docs_figures import FigureError
 
-        raise FigureError("fmu_src/c/fmi2_cosim.c defines no PATH_SIZE")
-    return str(int(match.group(1)) - 1)
+        raise FigureError(f"fmu_src/c/{file} defines no {name}")
+    return int(match.group(1))
+
+
+def _resources_path_max(_root: Path) -> str:
+    """The longest resources path the FMU binary takes [bytes]: its buffer ``PATH_SIZE``
+    (``fmu_src/c/fmi2_cosim.c``) less the terminating NUL."""
+    return str(_c_define("fmi2_cosim.c", "PATH_SIZE") - 1)
 
 
 def _profile_knots(_root: Path) -> str:
@@ -251,6 +256,7 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "fmpy_default_interval_ms": _fmpy_default_interval,
     "fmpy_max_samples": lambda _root: str(FMPY_MAX_SAMPLES),
     "fmu_resources_path_max": _resources_path_max,
+    "fmu_reserved_tls_keys": lambda _root: str(_c_define("python_runtime.c", "RESERVED_KEYS")),
     "fmu_t_oil_lower_k": _input_limit("T_oil", "lower"),
     "fmu_speed_upper_rad_s": _input_limit("omega_in", "upper"),
     "fmu_p_control_upper_mpa": _input_limit("p_control", "upper", 1e-6),
