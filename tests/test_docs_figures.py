@@ -349,6 +349,11 @@ def test_the_fmu_constants_are_the_codes():
     assert float(text("fmu_p_control_upper_mpa")) == pytest.approx(
         1e-6 * input_variable("p_control").envelope.upper.value)
     assert float(text("fmu_default_stop_s")) in experiment
+    for slave in ("wetclutch_fmu_slave", "drivetrain_inertia_slave", "pressure_profile_slave"):
+        source = (ROOT / "fmu_src" / f"{slave}.py").read_text(encoding="utf-8")
+        call = source[source.index("self._open_instance("):]
+        call = call[:call.index(")\n")]
+        assert "stop_time" not in call and "step_size" not in call, slave  # the defaults hold
     # fmpy's rule: the DefaultExperiment's step doubled until at most 1000 samples
     stop, interval = float(text("fmu_default_stop_s")), float(text("fmpy_default_interval_ms"))
     assert stop / (1e-3 * interval) <= 1000 < stop / (0.5e-3 * interval)
