@@ -21,8 +21,14 @@ The sources:
   (``python -m wetclutch_core.commands.docs_figures optimize-runs DIST`` makes them;
   :mod:`wetclutch_core.studies.optimize.docs_figures`);
 - ``docs/measurements.json``: what ``python -m wetclutch_core.commands.docs_figures measure-wheel
-  WHEEL`` measured in a built wheel (the numba cache it ships) and what ``python
-  bench/bench_core.py --json docs/measurements.json`` measured (the solver's speed).
+  WHEEL`` measured in a built wheel (the numba cache it ships), what ``python
+  bench/bench_core.py --json docs/measurements.json`` measured (the solver's speed), and the
+  other benches of :data:`MEASURED_BY` (docs/FMU.md's: ``bench_fmu.py``,
+  ``bench_fmu_metrics.py``, ``measure-fmus``);
+- docs/FMU.md's figures from the code and from ``bench_fmu_metrics``:
+  :mod:`wetclutch_core.studies.fmu_figures`;
+- ``docs/history.json``: one-off historical measurements no script repeats (``history.PATH``,
+  ``history_table.PATH``; docs/HISTORY.md holds the FMU's old measurement logs).
 
 After the physics changes: ``wetclutch reproduce --out docs/figures --report
 docs/VALIDATION.md`` then ``python -m wetclutch_core.commands.docs_figures``.
@@ -100,6 +106,8 @@ MEASURED_BY = {
     "bench_sweep": "python bench/bench_sweep.py --json docs/measurements.json",
     "bench_fmu_calls": "python bench/bench_fmu.py --calls-only --json docs/measurements.json",
     "bench_fmu": "python bench/bench_fmu.py --json docs/measurements.json",
+    "bench_fmu_metrics": "python bench/bench_fmu_metrics.py --json docs/measurements.json",
+    "bench_startup": "python bench/bench_startup.py --json docs/measurements.json",
 }
 
 
@@ -747,6 +755,11 @@ from wetclutch_core.studies.optimize.docs_figures import FIGURES as _OPTIMIZE  #
 
 FIGURES.update(_OPTIMIZE)
 
+# docs/FMU.md's figures from the code and from bench/bench_fmu_metrics.py
+from wetclutch_core.studies.fmu_figures import FIGURES as _FMU  # noqa: E402
+
+FIGURES.update(_FMU)
+
 
 # ---------------------------------------------------------------------------------------------
 # rendering
@@ -876,18 +889,21 @@ def measure_wheel(wheel: Path, root: Path = ROOT) -> dict:
 # ---------------------------------------------------------------------------------------------
 _NUMBER = r"[-+~]?\d+(?:[.,]\d+)*(?:e[-+]?\d+)?"
 _UNIT = (r"(?:s|ms|us|min|MB|kB|GB|KB|MiB|GiB|%|x|files|steps|runs|rounds|N m|kJ|J|W|um/s|K"
-         r"|degC|rpm|MPa)(?![\w/])")
+         r"|degC|rpm|MPa|rad/s|N\*m|ppm|bytes|samples|points|doSteps|substeps|calls|Reals"
+         r"|cases|instances|threads|members)(?![\w/])")
 #: a measured figure: a number (or a list or range of them) with a unit of time, size, share,
-#: ratio, count, energy, torque or state, or a decimal of three or more digits
+#: ratio, count, energy, torque, speed or state, a count of a total ("3 of 8"), or a decimal of
+#: three or more digits
 MEASURED = re.compile(
     rf"(?<![\w.\-/]){_NUMBER}(?:\s*(?:-|/|to|\.\.|and|or|vs|,)\s*{_NUMBER})*\s*{_UNIT}"
+    rf"|(?<![\w.\-/])\d+ of (?:the )?\d+\b"
     rf"|(?<![\w.\-/])[-+]?\d*\.\d{{3,}}(?![\w.])")
 
 
 def prose(text: str) -> str:
     """``text`` with what is not prose blanked (line numbers kept): rendered figures, fenced
     code blocks, inline code, link targets and HTML comments."""
-    text = FIGURE.sub("FIG", text)
+    text = FIGURE.sub(lambda m: "FIG" + "\n" * m.group(0).count("\n"), text)
     text = re.sub(r"```.*?```", lambda m: "\n" * m.group(0).count("\n"), text, flags=re.S)
     text = re.sub(r"<!--.*?-->", lambda m: "\n" * m.group(0).count("\n"), text, flags=re.S)
     text = re.sub(r"`[^`\n]*`", "CODE", text)
