@@ -9,7 +9,7 @@ from wetclutch_core import load_parameters, paper_scenario, simulate
 #: fixtures whose set-up takes tens of seconds (building the FMUs, a C host, a Dask
 #: cluster, a fitted study): every test that uses one is marked ``slow``
 SLOW_FIXTURES = frozenset({
-    "cosim_dist", "fmu_path", "fmus", "host", "clutch_fmu", "dask_cluster", "dask_sweep",
+    "cosim_dist", "fmu_path", "fmus", "clutch_fmu", "dask_cluster", "dask_sweep",
     "local_sweep", "reproduced", "tiny_study", "libcosim_run", "ssp_path", "monolithic",
     "portable_dist", "c_host", "fmpy_only_venvs",  # tests/test_fmu_portable.py
 })
@@ -124,3 +124,43 @@ def reproduced(tmp_path_factory):
     with open(out / "results.csv", newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     return out, rows, report
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory):
+    """The project's plain C master (tests/c_host/fmi2_cs_host.c), compiled once per session
+    with every warning an error; shared by tests/test_fmu_binary.py and
+    tests/test_fmu_portable.py.  Skips without Linux and a C compiler."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    fmpy = pytest.importorskip("fmpy")
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None or sys.platform != "linux":
+        pytest.skip("needs Linux and a C compiler")
+    source = Path(__file__).resolve().parent / "c_host" / "fmi2_cs_host.c"
+    exe = tmp_path_factory.mktemp("c_host") / "fmi2_cs_host"
+    subprocess.run([compiler, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
+                    f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", str(exe), str(source),
+                    "-ldl", "-lm"], check=True)
+    return exe
+
+
+@pytest.fixture
+def local_rows():
+    """``local_rows(tasks, workers)``: every row of ``tasks`` run on a started
+    :class:`~wetclutch_core.studies.sweep.engine.LocalProcessBackend` of ``workers``
+    processes (closed afterwards, also on failure), by ``point``."""
+    from wetclutch_core.studies.sweep.engine import LocalProcessBackend
+
+    def run(tasks, workers: int) -> dict:
+        backend = LocalProcessBackend(workers)
+        backend.start()
+        try:
+            return {row["point"]: row for row in backend.run(tasks)}
+        finally:
+            backend.close()
+
+    return run

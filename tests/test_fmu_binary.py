@@ -59,26 +59,13 @@ def fmus(cosim_dist, tmp_path_factory) -> dict[str, tuple[Path, object]]:
     return result
 
 
-@pytest.fixture(scope="module")
-def host(tmp_path_factory) -> Path:
-    compiler = shutil.which("gcc") or shutil.which("cc")
-    if compiler is None or sys.platform != "linux":
-        pytest.skip("needs Linux and a C compiler")
-    exe = tmp_path_factory.mktemp("host") / "fmi2_cs_host"
-    subprocess.run([compiler, "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
-                    f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", str(exe),
-                    str(ROOT / "tests" / "c_host" / "fmi2_cs_host.c"), "-ldl", "-lm"],
-                   check=True)
-    return exe
-
-
 def scrubbed_environment() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k not in SCRUBBED}
 
 
-def host_command(host: Path, unzipped: Path, md, case: dict) -> list[str]:
+def host_command(c_host: Path, unzipped: Path, md, case: dict) -> list[str]:
     vr = {v.name: v.valueReference for v in md.modelVariables}
-    command = [str(host), "-n", str(case["steps"]), "-r"]
+    command = [str(c_host), "-n", str(case["steps"]), "-r"]
     for name in case["outputs"]:
         command += ["-o", str(vr[name])]
     for name, value in case["start"].items():
@@ -141,10 +128,10 @@ def test_both_fmus_carry_the_project_binary_and_their_environment(fmus):
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_c_host_runs_the_fmu_20_times_with_clean_exits(fmus, host, tmp_path, name):
+def test_c_host_runs_the_fmu_20_times_with_clean_exits(fmus, c_host, tmp_path, name):
     unzipped, md = fmus[name]
     case = CASES[name]
-    command = host_command(host, unzipped, md, case)
+    command = host_command(c_host, unzipped, md, case)
     with ThreadPoolExecutor(max_workers=2) as pool:
         runs = list(pool.map(lambda k: run_to_files(command, tmp_path, k), range(RUNS)))
     codes = [code for code, _, _ in runs]
@@ -225,12 +212,12 @@ def test_without_a_compiler_the_build_keeps_pythonfmus_binary(tmp_path, monkeypa
     assert f"path={ROOT}" not in record.splitlines()  # the checkout is not recorded
 
 
-def test_an_unloadable_python_is_reported_by_instantiate(fmus, host, tmp_path):
+def test_an_unloadable_python_is_reported_by_instantiate(fmus, c_host, tmp_path):
     """fmi2Instantiate returns NULL and logs what it tried: the file, dlerror, the variable."""
     unzipped, md = fmus["drivetrain_inertia"]
     env = dict(scrubbed_environment(), WETCLUTCH_PYTHON_LIBRARY="/nonexistent/libpython3.so")
     binary = unzipped / "binaries" / "linux64" / "drivetrain_inertia.so"
-    done = subprocess.run([str(host), "-n", "1", str(binary), (unzipped / "resources").as_uri(),
+    done = subprocess.run([str(c_host), "-n", "1", str(binary), (unzipped / "resources").as_uri(),
                            md.guid], capture_output=True, text=True, env=env, timeout=60)
     assert done.returncode == 1
     assert "cannot load libpython /nonexistent/libpython3.so" in done.stderr
@@ -238,12 +225,12 @@ def test_an_unloadable_python_is_reported_by_instantiate(fmus, host, tmp_path):
     assert "fmi2Instantiate returned NULL" in done.stderr
 
 
-def instantiate_in_c_host(fmus, host, name: str, env: dict, guid: str | None = None,
+def instantiate_in_c_host(fmus, c_host, name: str, env: dict, guid: str | None = None,
                           resources: str | None = None, steps: int = 1):
     """One short run of FMU ``name`` in the C host with ``env`` added to a scrubbed environment."""
     unzipped, md = fmus[name]
     binary = unzipped / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-    return subprocess.run([str(host), "-n", str(steps), str(binary),
+    return subprocess.run([str(c_host), "-n", str(steps), str(binary),
                            resources or (unzipped / "resources").as_uri(), guid or md.guid],
                           capture_output=True, text=True, env={**scrubbed_environment(), **env},
                           timeout=300)
@@ -258,7 +245,7 @@ def other_python() -> Path | None:
 
 
 @pytest.mark.parametrize("home", ["/nonexistent", "other"])
-def test_a_foreign_pythonhome_neither_ends_the_host_nor_stops_the_fmu(fmus, host, home):
+def test_a_foreign_pythonhome_neither_ends_the_host_nor_stops_the_fmu(fmus, c_host, home):
     """The interpreter starts isolated: the host's PYTHONHOME (a missing folder, another
     Python's prefix) is ignored with a warning; before, CPython ended the host with
     'Fatal Python error: init_fs_encoding'."""
@@ -267,17 +254,17 @@ def test_a_foreign_pythonhome_neither_ends_the_host_nor_stops_the_fmu(fmus, host
         if found is None:
             pytest.skip("no Python of another minor version installed")
         home = str(found)
-    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia", {"PYTHONHOME": home},
+    done = instantiate_in_c_host(fmus, c_host, "drivetrain_inertia", {"PYTHONHOME": home},
                                  steps=3)
     assert done.returncode == 0, done.stderr[-2000:]
     assert f"PYTHONHOME={home} is ignored" in done.stderr
     assert "Fatal Python error" not in done.stderr
 
 
-def test_a_home_that_cannot_start_is_a_message_and_null(fmus, host):
+def test_a_home_that_cannot_start_is_a_message_and_null(fmus, c_host):
     """WETCLUTCH_PYTHON_HOME=/nonexistent: CPython's status comes back as a message naming
     the variable that fixes it; fmi2Instantiate returns NULL, the host exits normally."""
-    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia",
+    done = instantiate_in_c_host(fmus, c_host, "drivetrain_inertia",
                                  {"WETCLUTCH_PYTHON_HOME": "/nonexistent"})
     assert done.returncode == 1  # the host's own verdict, not a signal
     assert "did not start: init_fs_encoding" in done.stderr
@@ -285,12 +272,12 @@ def test_a_home_that_cannot_start_is_a_message_and_null(fmus, host):
     assert "fmi2Instantiate returned NULL" in done.stderr
 
 
-def test_a_library_of_another_python_version_is_refused_before_it_starts(fmus, host):
+def test_a_library_of_another_python_version_is_refused_before_it_starts(fmus, c_host):
     found = other_python()
     if found is None:
         pytest.skip("no Python of another minor version installed")
     library = sorted((found / "lib").glob("libpython3*.so*"))[0]
-    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia",
+    done = instantiate_in_c_host(fmus, c_host, "drivetrain_inertia",
                                  {"WETCLUTCH_PYTHON_LIBRARY": str(library)})
     assert done.returncode == 1
     assert "but the FMU's environment is Python" in done.stderr
@@ -298,7 +285,7 @@ def test_a_library_of_another_python_version_is_refused_before_it_starts(fmus, h
     assert "fmi2Instantiate returned NULL" in done.stderr
 
 
-def test_a_deleted_build_environment_names_the_recorded_path_and_the_fix(fmus, host, tmp_path):
+def test_a_deleted_build_environment_names_the_recorded_path_and_the_fix(fmus, c_host, tmp_path):
     """The venv the FMU was built with is gone: the import failure says so and names
     WETCLUTCH_PYTHON_EXECUTABLE; the traceback's '#' reach the FMI log doubled ('##')."""
     unzipped, md = fmus["wetclutch"]
@@ -310,7 +297,7 @@ def test_a_deleted_build_environment_names_the_recorded_path_and_the_fix(fmus, h
              if not (line.startswith("path=") and sys.prefix in line)]
     record.write_text("\n".join(lines) + "\n")
     env = {"XDG_CACHE_HOME": str(tmp_path / "cache"), "WETCLUTCH_FMU_CORE": "bundled"}
-    done = subprocess.run([str(host), "-n", "1", str(copy / "binaries" / "linux64" /
+    done = subprocess.run([str(c_host), "-n", "1", str(copy / "binaries" / "linux64" /
                                                          "wetclutch.so"),
                            (copy / "resources").as_uri(), md.guid], capture_output=True,
                           text=True, env={**scrubbed_environment(), **env}, timeout=300)
@@ -325,24 +312,24 @@ def test_a_deleted_build_environment_names_the_recorded_path_and_the_fix(fmus, h
     assert "  # noqa" in done.stderr  # the plain stderr copy
 
 
-def test_a_wrong_guid_is_refused_with_a_message(fmus, host):
-    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia", {},
+def test_a_wrong_guid_is_refused_with_a_message(fmus, c_host):
+    done = instantiate_in_c_host(fmus, c_host, "drivetrain_inertia", {},
                                  guid="{00000000-0000-0000-0000-000000000000}")
     assert done.returncode == 1
     assert "fmuGUID '{00000000-0000-0000-0000-000000000000}' is not this FMU's" in done.stderr
     assert "fmi2Instantiate returned NULL" in done.stderr
 
 
-def test_a_resources_path_too_long_for_the_binary_is_reported_not_truncated(fmus, host):
+def test_a_resources_path_too_long_for_the_binary_is_reported_not_truncated(fmus, c_host):
     unzipped, _ = fmus["drivetrain_inertia"]
     uri = (unzipped / "resources").as_uri() + "/" + "x/" * 2100
-    done = instantiate_in_c_host(fmus, host, "drivetrain_inertia", {}, resources=uri)
+    done = instantiate_in_c_host(fmus, c_host, "drivetrain_inertia", {}, resources=uri)
     assert done.returncode == 1
     assert "is longer than 4095 bytes" in done.stderr
     assert "fmi2Instantiate returned NULL" in done.stderr
 
 
-def test_a_non_ascii_resources_path_works_in_a_c_locale_host(fmus, host, tmp_path):
+def test_a_non_ascii_resources_path_works_in_a_c_locale_host(fmus, c_host, tmp_path):
     """The isolated start leaves the host's locale alone; UTF-8 mode keeps the file system
     encoding UTF-8 in a host running with the C locale (ASCII otherwise: the import failed)."""
     unzipped, md = fmus["drivetrain_inertia"]
@@ -350,7 +337,7 @@ def test_a_non_ascii_resources_path_works_in_a_c_locale_host(fmus, host, tmp_pat
     shutil.copytree(unzipped, copy)
     env = {k: v for k, v in scrubbed_environment().items() if not k.startswith("LC_")}
     env.update(LC_ALL="C", LANG="C")
-    done = subprocess.run([str(host), "-n", "3", str(copy / "binaries" / "linux64" /
+    done = subprocess.run([str(c_host), "-n", "3", str(copy / "binaries" / "linux64" /
                                                          "drivetrain_inertia.so"),
                            (copy / "resources").as_uri(), md.guid], capture_output=True,
                           text=True, env=env, timeout=300)
@@ -358,7 +345,7 @@ def test_a_non_ascii_resources_path_works_in_a_c_locale_host(fmus, host, tmp_pat
     assert "RESULT" in done.stdout
 
 
-def test_the_profiling_build_counts_the_calls_and_its_null_step_does_no_work(fmus, host,
+def test_the_profiling_build_counts_the_calls_and_its_null_step_does_no_work(fmus, c_host,
                                                                               tmp_path):
     """bench_cosim.py --profile's binary (the same sources with -DWETCLUTCH_PROFILE): one JSON
     line per instance at fmi2FreeInstance with every doStep, getReal and setReal counted; its
@@ -380,7 +367,7 @@ def test_the_profiling_build_counts_the_calls_and_its_null_step_does_no_work(fmu
     def run(folder: Path, **env: str) -> str:
         binary = folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
         done = subprocess.run(
-            [str(host), "-n", "400", "-o", str(vr["p_control"]), str(binary),
+            [str(c_host), "-n", "400", "-o", str(vr["p_control"]), str(binary),
              (folder / "resources").as_uri(), md.guid], capture_output=True, text=True,
             env={**scrubbed_environment(), "WETCLUTCH_PROFILE_FILE": str(log), **env},
             timeout=300)

@@ -74,18 +74,6 @@ def portable_dist(tmp_path_factory) -> dict[str, Path]:
     return {a.name: a for a in artefacts}
 
 
-@pytest.fixture(scope="session")
-def c_host(tmp_path_factory) -> Path:
-    compiler = shutil.which("gcc") or shutil.which("cc")
-    if compiler is None or sys.platform != "linux":
-        pytest.skip("needs Linux and a C compiler")
-    exe = tmp_path_factory.mktemp("portable_host") / "fmi2_cs_host"
-    subprocess.run([compiler, "-std=c99", "-O2", f"-I{Path(fmpy.__file__).parent / 'c-code'}",
-                    "-o", str(exe), str(ROOT / "tests" / "c_host" / "fmi2_cs_host.c"), "-ldl",
-                    "-lm"], check=True)
-    return exe
-
-
 def _unshare_allowed() -> bool:
     if not shutil.which("unshare"):
         return False

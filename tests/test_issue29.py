@@ -353,17 +353,13 @@ class DiesOnce:
 
 
 @pytest.mark.slow  # processes started and killed (~15-20 s)
-def test_item_6_a_point_whose_worker_was_killed_once_is_computed_again(tmp_path, params):
-    from wetclutch_core.studies.sweep.engine import LocalProcessBackend, PointTask
+def test_item_6_a_point_whose_worker_was_killed_once_is_computed_again(tmp_path, params,
+                                                                        local_rows):
+    from wetclutch_core.studies.sweep.engine import PointTask
 
     base = DiesOnce(tmp_path / "marker", params)
     tasks = [PointTask(i, {"rpm": rpm}, base, 0.3) for i, rpm in enumerate((888.0, 2488.0))]
-    backend = LocalProcessBackend(1)
-    backend.start()
-    try:
-        rows = {row["point"]: row for row in backend.run(tasks)}
-    finally:
-        backend.close()
+    rows = local_rows(tasks, 1)
     assert (tmp_path / "marker").exists()  # the worker was killed once
     assert {p: r["status"] for p, r in rows.items()} == {0: "ok", 1: "ok"}
 

@@ -169,17 +169,10 @@ class KillsItsWorker:
         return (os._exit, (3,))
 
 
-def test_a_point_that_kills_its_worker_is_recorded_and_the_others_complete(params):
-    from wetclutch_core.studies.sweep.engine import LocalProcessBackend
-
+def test_a_point_that_kills_its_worker_is_recorded_and_the_others_complete(params, local_rows):
     tasks = [PointTask(i, {"rpm": rpm}, params, 0.3) for i, rpm in enumerate((888.0, 2488.0))]
     tasks.insert(1, PointTask(9, {"rpm": 1688.0}, KillsItsWorker(), 0.3))
-    backend = LocalProcessBackend(2)
-    backend.start()
-    try:
-        rows = {row["point"]: row for row in backend.run(tasks)}
-    finally:
-        backend.close()
+    rows = local_rows(tasks, 2)
     assert sorted(rows) == [0, 1, 9]
     assert rows[9]["status"] == "worker_lost" and "died" in rows[9]["error"]
     assert rows[0]["status"] == rows[1]["status"] == "ok"
