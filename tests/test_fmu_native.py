@@ -268,7 +268,7 @@ def _compiled(params, stepper):
 
 
 def test_the_compiled_step_alone_advances_like_the_stepper(params):
-    from wetclutch_core.fmu_step import CONTROL_NATIVE_STEPS, CONTROL_PENDING, TAKEN
+    from wetclutch_core.native_abi import CONTROL_NATIVE_STEPS, CONTROL_PENDING, TAKEN
     from wetclutch_core.solver import Stepper
 
     stepper = Stepper(params)
@@ -311,7 +311,7 @@ def test_the_compiled_step_alone_advances_like_the_stepper(params):
 def test_a_compiled_call_that_ended_in_an_exception_is_rolled_back(params):
     """numba returns 0 from a cfunc whose kernel raised, leaving BUSY set: the hand-back
     restores the snapshot of that call's start."""
-    from wetclutch_core.fmu_step import CONTROL_NATIVE_BUSY, TAKEN
+    from wetclutch_core.native_abi import CONTROL_NATIVE_BUSY, TAKEN
     from wetclutch_core.solver import Stepper
 
     stepper = Stepper(params)
@@ -341,3 +341,38 @@ def test_the_study_names_the_fmus_switch():
     import wetclutch_fmu_common
 
     assert study.PYTHON_STEP_VARIABLE == wetclutch_fmu_common.PYTHON_STEP_VARIABLE == PYTHON_STEP
+
+
+def test_both_compiled_steps_share_one_step_check_and_one_commit():
+    """native_abi holds the part of the step protocol the clutch's and the drivetrain's
+    compiled steps share (issue 29 item 26): which doStep may be taken without Python, and
+    the commit that marks the buffer valid, the inputs applied and counts the call."""
+    import inspect
+    import math
+
+    from wetclutch_core import fmu_step, shaft_kernel
+    from wetclutch_core.native_abi import (
+        CONTROL_NATIVE_STEPS,
+        CONTROL_PENDING,
+        CONTROL_REFRESHES,
+        CONTROL_VALID,
+        N_CONTROL,
+        TAKEN,
+        commit_step,
+        steppable,
+    )
+
+    assert steppable(1.0, 1e-3, 1.0, 1e-9) and steppable(1e6 + 1e-4, 1e-3, 1e6, 1e-9)
+    for t, h in ((1.0, 0.0), (1.0, -1e-3), (1.0, math.inf), (1.0, math.nan), (math.nan, 1e-3),
+                 (1.0 + 1e-6, 1e-3)):
+        assert not steppable(t, h, 1.0, 1e-9), (t, h)
+    control = np.zeros(N_CONTROL + 1, dtype=np.int64)
+    control[CONTROL_PENDING] = 1
+    assert commit_step(control, True) == TAKEN and commit_step(control, False) == TAKEN
+    assert commit_step(control, False) == TAKEN
+    assert control[CONTROL_REFRESHES] == 1 and control[CONTROL_NATIVE_STEPS] == 2
+    assert control[CONTROL_VALID] == 1 and control[CONTROL_PENDING] == 0
+    for module in (fmu_step, shaft_kernel):
+        source = inspect.getsource(module)
+        assert "commit_step(control, refresh)" in source and "steppable(t, h" in source
+        assert "control[CONTROL_NATIVE_STEPS]" not in source, module.__name__

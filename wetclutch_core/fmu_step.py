@@ -64,13 +64,13 @@ from wetclutch_core.model import (
 )
 from wetclutch_core.native_abi import (
     CONTROL_NATIVE_BUSY,
-    CONTROL_NATIVE_STEPS,
     CONTROL_PENDING,
-    CONTROL_REFRESHES,
     CONTROL_VALID,
     FALLBACK,
+    N_CONTROL,
     SIGNATURE,
-    TAKEN,
+    commit_step,
+    steppable,
 )
 from wetclutch_core.native_abi import as_f64_pointer as _f64
 from wetclutch_core.native_abi import as_i64_pointer as _i64
@@ -116,7 +116,7 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     n_idx = ints[I_NIDX]
     out_vr = carray(_i64(ctx[X_OUT_VR]), (n_idx,))
     out_idx = carray(_i64(ctx[X_OUT_IDX]), (n_idx,))
-    control = carray(control_ptr, (CONTROL_NATIVE_BUSY + 1,))
+    control = carray(control_ptr, (N_CONTROL,))
     track = carray(_f64(ctx[X_TRACK]), (N_TRACK,))
     snap_track = carray(_f64(ctx[X_SNAP_TRACK]), (N_TRACK,))
     columns = carray(_i64(ctx[X_COLUMNS]), (5,))
@@ -125,9 +125,7 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     t_now = sc[S_T]
     refresh = h == 0.0
     if not refresh:
-        if not (h > 0.0 and h < math.inf):
-            return FALLBACK
-        if not (abs(t - t_now) <= sc[S_TIME_RTOL] * max(1.0, abs(t_now))):
+        if not steppable(t, h, t_now, sc[S_TIME_RTOL]):
             return FALLBACK
         # a step beyond the coupled system's limit: refused in Python (fmi2Error)
         if (int(U[U_SHAFT_MODE]) == SHAFT_LOAD_TORQUE
@@ -208,14 +206,8 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
     applied[:] = given
     sc[S_T] = t_end
     sc[S_H] = h_next
-    control[CONTROL_PENDING] = 0
-    control[CONTROL_VALID] = 1
-    if refresh:
-        control[CONTROL_REFRESHES] += 1
-    else:
-        control[CONTROL_NATIVE_STEPS] += 1
     control[CONTROL_NATIVE_BUSY] = 0
-    return TAKEN
+    return commit_step(control, refresh)
 
 
 class CompiledStep:

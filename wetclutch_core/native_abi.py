@@ -11,7 +11,9 @@ h = 0 asks for a refresh of the outputs after a set instead of a step.
 
 from __future__ import annotations
 
-from numba import types
+import math
+
+from numba import njit, types
 from numba.core.extending import intrinsic
 
 #: taken, or not (the model as before the call).  Never 0: a cfunc whose code raised returns 0.
@@ -22,6 +24,32 @@ TAKEN, FALLBACK = 1, 2
 N_CONTROL = 7
 SIGNATURE = types.int32(types.float64, types.float64, types.CPointer(types.int64),
                         types.CPointer(types.float64), types.CPointer(types.int64))
+
+#: the helpers below run inside the steps: compiled into their callers' cache (numba's cache
+#: of a function holds the code of what it calls), no exceptions (a cfunc cannot raise)
+_INNER = {"cache": False, "error_model": "numpy"}
+
+
+@njit(**_INNER)
+def steppable(t, h, t_now, time_rtol):
+    """Whether a compiled step may take fmi2DoStep(t, h) of an FMU at time ``t_now``: ``h`` is
+    finite and > 0 and ``t`` is the FMU's time within ``time_rtol`` (relative, at least
+    absolute).  False for any NaN: the step goes to Python, which says what is wrong."""
+    return (h > 0.0 and h < math.inf) and abs(t - t_now) <= time_rtol * max(1.0, abs(t_now))
+
+
+@njit(**_INNER)
+def commit_step(control, refresh):
+    """The end of a step taken (or a refresh, ``refresh`` True): the pending inputs are
+    applied, the buffer's outputs are valid, the refresh or step is counted; answers
+    :data:`TAKEN`.  ``control``: the step's control array (at least :data:`N_CONTROL`)."""
+    control[CONTROL_PENDING] = 0
+    control[CONTROL_VALID] = 1
+    if refresh:
+        control[CONTROL_REFRESHES] += 1
+    else:
+        control[CONTROL_NATIVE_STEPS] += 1
+    return TAKEN
 
 
 def _pointer_from_address(dtype):

@@ -32,15 +32,7 @@ try:
         raise ImportError("pure Python asked for")
     from numba import carray, cfunc, njit
 
-    from wetclutch_core.native_abi import (
-        CONTROL_NATIVE_STEPS,
-        CONTROL_PENDING,
-        CONTROL_REFRESHES,
-        CONTROL_VALID,
-        FALLBACK,
-        SIGNATURE,
-        TAKEN,
-    )
+    from wetclutch_core.native_abi import FALLBACK, N_CONTROL, SIGNATURE, commit_step, steppable
     from wetclutch_core.native_abi import as_f64_pointer as _f64
 
     HAVE_NUMBA = True
@@ -643,7 +635,7 @@ if HAVE_NUMBA:
         ctx = carray(ctx_ptr, (N_CONTEXT,))
         f = carray(_f64(ctx[0]), (N_FLOATS,))
         values = carray(values_ptr, (ctx[1],))
-        control = carray(control_ptr, (CONTROL_NATIVE_STEPS + 1,))
+        control = carray(control_ptr, (N_CONTROL,))
         shaft = (f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], f[9], f[10], f[11],
                  f[12], f[13], f[14], f[15], f[16], f[17])
         x = X_INPUTS
@@ -652,11 +644,9 @@ if HAVE_NUMBA:
         x = X_PARAMETERS
         params = (values[ctx[x]], values[ctx[x + 1]], values[ctx[x + 2]], values[ctx[x + 3]],
                   values[ctx[x + 4]], values[ctx[x + 5]], values[ctx[x + 6]])
-        if h != 0.0:
-            t_now = f[0]
-            if not (h > 0.0 and h < math.inf):
-                return FALLBACK
-            if not (abs(t - t_now) <= f[F_TIME_RTOL] * max(1.0, abs(t_now))):
+        refresh = h == 0.0
+        if not refresh:
+            if not steppable(t, h, f[0], f[F_TIME_RTOL]):
                 return FALLBACK
             code, shaft, _ = shaft_step(shaft, inputs, params,
                                         (f[F_LIMIT_HUB], f[F_LIMIT_SPEED], f[F_TIME_RTOL]),
@@ -665,15 +655,10 @@ if HAVE_NUMBA:
                 return FALLBACK
             for i in range(N_STATE):
                 f[i] = shaft[i]
-            control[CONTROL_NATIVE_STEPS] += 1
-        else:
-            control[CONTROL_REFRESHES] += 1
         out = shaft_outputs(shaft, inputs[0], params)
         for i in range(len(OUTPUT_ORDER)):
             values[ctx[X_OUTPUTS + i]] = out[i]
-        control[CONTROL_PENDING] = 0
-        control[CONTROL_VALID] = 1
-        return TAKEN
+        return commit_step(control, refresh)
 
 
 def warm() -> None:
