@@ -230,6 +230,35 @@ static void status_text(PyStatusValue status, char* out, size_t size)
                  status.func ? ": " : "", status.err_msg ? status.err_msg : "unknown error");
 }
 
+/* The start both ways share (the recorded environment's, start_interpreter, and the FMU's
+   own, start_bundled): CPython pre-initialized and initialized with its isolated
+   configurations (the host's PYTHONHOME/PYTHONPATH/user site cannot redirect it, the host's
+   locale and signal handlers stay), the program name argv0 and, if home is set, that home;
+   UTF-8 mode (PEP 540) if utf8_mode, else CPython's isolated default.  CPython's status
+   (type 0: started); *utf8_mode_used: the mode the pre-configuration held.  Caller holds
+   runtime_lock. */
+static PyStatusValue initialize_isolated(const char* home, char* argv0, int utf8_mode,
+                                         int* utf8_mode_used)
+{
+    if (home && *home && api.Py_SetPythonHome) {
+        home_w = api.Py_DecodeLocale(home, NULL);
+        if (home_w) api.Py_SetPythonHome(home_w);
+    }
+    PyPreConfigValue pre;
+    memset(&pre, 0, sizeof(pre));
+    api.PyPreConfig_InitIsolatedConfig(&pre);
+    if (utf8_mode) pre.utf8_mode = 1;
+    *utf8_mode_used = pre.utf8_mode;
+    PyStatusValue status = api.Py_PreInitialize(&pre);
+    void* config = config_buffer;
+    api.PyConfig_InitIsolatedConfig(config);
+    char* argv[] = {argv0, NULL};
+    if (status.type == 0) status = api.PyConfig_SetBytesArgv(config, 1, argv);
+    if (status.type == 0) status = api.Py_InitializeFromConfig(config);
+    api.PyConfig_Clear(config);
+    return status;
+}
+
 /* Start the interpreter like the recorded executable would; caller holds runtime_lock.
    Isolated configuration: the host's PYTHONHOME/PYTHONPATH/user site cannot redirect it, and
    a failure comes back as a status (a message), never as an exit of the host.  On return the
@@ -290,25 +319,13 @@ static int start_interpreter(const RecordedEnvironment* env, const char* source,
     else if (home && *home) /* no executable: CPython finds its prefix from this path */
         snprintf(argv0, sizeof(argv0), "%.4000s/bin/python%s", home, library_mm);
     else copy_text(argv0, sizeof(argv0), "python3");
-    if (home && *home && api.Py_SetPythonHome) {
-        home_w = api.Py_DecodeLocale(home, NULL);
-        if (home_w) api.Py_SetPythonHome(home_w);
-    }
     /* The isolated pre-configuration leaves the host's locale alone (no setlocale, no C
        locale coercion); in a host running with the C locale the file system encoding would
-       then be ASCII and a non-ASCII resources path would not import: UTF-8 mode (PEP 540) */
-    PyPreConfigValue pre;
-    memset(&pre, 0, sizeof(pre));
-    api.PyPreConfig_InitIsolatedConfig(&pre);
-    int minor = 0;
-    if (sscanf(library_mm, "3.%d", &minor) == 1 && minor >= 8 && minor <= 13) pre.utf8_mode = 1;
-    PyStatusValue status = api.Py_PreInitialize(&pre);
-    void* config = config_buffer;
-    api.PyConfig_InitIsolatedConfig(config); /* also: the host's signal handlers stay */
-    char* argv[] = {argv0, NULL};
-    if (status.type == 0) status = api.PyConfig_SetBytesArgv(config, 1, argv);
-    if (status.type == 0) status = api.Py_InitializeFromConfig(config);
-    api.PyConfig_Clear(config);
+       then be ASCII and a non-ASCII resources path would not import: UTF-8 mode (PEP 540),
+       set only where PyPreConfigValue is CPython's layout (3.8 .. 3.13) */
+    int minor = 0, utf8_mode = 0;
+    int layout_known = sscanf(library_mm, "3.%d", &minor) == 1 && minor >= 8 && minor <= 13;
+    PyStatusValue status = initialize_isolated(home, argv0, layout_known, &utf8_mode);
     if (status.type != 0 || !api.Py_IsInitialized()) {
         char why[1024];
         status_text(status, why, sizeof(why));
@@ -325,7 +342,7 @@ static int start_interpreter(const RecordedEnvironment* env, const char* source,
     const char* pythonhome = getenv("PYTHONHOME");
     snprintf(runtime_info, sizeof(runtime_info),
              "started Python %.40s from %.1000s (isolated%s; program name %.1000s%s%.1000s%s%s%s)",
-             api.Py_GetVersion(), source, pre.utf8_mode ? ", UTF-8 mode" : "", argv0,
+             api.Py_GetVersion(), source, utf8_mode ? ", UTF-8 mode" : "", argv0,
              home && *home ? ", home " : "",
              home && *home ? home : "",
              same_version ? "" : "; the recorded sys.path of another Python version skipped",
@@ -482,23 +499,11 @@ static int start_bundled(const char* resources_dir, const RecordedEnvironment* e
     }
     char version_mm[16];
     major_minor(api.Py_GetVersion(), version_mm, sizeof(version_mm));
-    if (api.Py_SetPythonHome) {
-        home_w = api.Py_DecodeLocale(home, NULL);
-        if (home_w) api.Py_SetPythonHome(home_w);
-    }
-    PyPreConfigValue pre;
-    memset(&pre, 0, sizeof(pre));
-    api.PyPreConfig_InitIsolatedConfig(&pre);
-    pre.utf8_mode = 1; /* file names are UTF-8 also in a host running with the C locale */
-    PyStatusValue status = api.Py_PreInitialize(&pre);
-    void* config = config_buffer;
-    api.PyConfig_InitIsolatedConfig(config);
     char argv0[TEXT_SIZE];
     snprintf(argv0, sizeof(argv0), "%.4000s/bin/python%s", home, version_mm);
-    char* argv[] = {argv0, NULL};
-    if (status.type == 0) status = api.PyConfig_SetBytesArgv(config, 1, argv);
-    if (status.type == 0) status = api.Py_InitializeFromConfig(config);
-    api.PyConfig_Clear(config);
+    /* UTF-8 mode: file names are UTF-8 also in a host running with the C locale */
+    int utf8_mode = 0;
+    PyStatusValue status = initialize_isolated(home, argv0, 1, &utf8_mode);
     if (status.type != 0 || !api.Py_IsInitialized()) {
         char why[1024];
         status_text(status, why, sizeof(why));
