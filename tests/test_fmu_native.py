@@ -376,3 +376,25 @@ def test_both_compiled_steps_share_one_step_check_and_one_commit():
         source = inspect.getsource(module)
         assert "commit_step(control, refresh)" in source and "steppable(t, h" in source
         assert "control[CONTROL_NATIVE_STEPS]" not in source, module.__name__
+
+
+def test_the_stepper_and_the_compiled_step_hold_inputs_by_one_rule():
+    """packing.store_inputs is the one rule for the held input array (issue 29 item 26):
+    make_inputs runs it as Python, the clutch's compiled step compiled; an input the shaft
+    mode does not use is stored as 0, whatever was in the array before."""
+    import inspect
+
+    from wetclutch_core import fmu_step
+    from wetclutch_core.interface import ShaftMode
+    from wetclutch_core.packing import N_INPUTS, make_inputs, store_inputs
+
+    for mode in ShaftMode:
+        expected = make_inputs(1.2e6, 250.0, 313.15, 40.0, p_slope=3e6, t_ref=0.5, T_load=80.0,
+                               shaft_mode=mode, p_lag0=2e5, t_lag=0.25)
+        for run in (store_inputs, store_inputs.py_func):
+            U = np.full(N_INPUTS, 7.0)
+            run(U, 1.2e6, 250.0, 313.15, 40.0, 80.0, int(mode), 3e6, 0.5, 2e5, 0.25)
+            assert np.array_equal(U, expected), (mode, run)
+        assert (expected == 40.0).any() == (mode == ShaftMode.IMPOSED_SPEED)
+        assert (expected == 80.0).any() == (mode == ShaftMode.LOAD_TORQUE)
+    assert "store_inputs(U2, given[0]" in inspect.getsource(fmu_step)

@@ -4,9 +4,13 @@ or the FMI layer (issue criteria: 700 lines a module, 120 a function)."""
 from __future__ import annotations
 
 import ast
+import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 CORE = Path(__file__).resolve().parents[1] / "wetclutch_core"
 KERNEL_FILES = sorted(list(CORE.glob("*.py")) + list((CORE / "physics").glob("*.py")))
@@ -74,3 +78,36 @@ def test_the_studies_and_the_cosimulation_import_nothing_from_the_commands():
                     node.module.startswith("wetclutch_core.commands")):
                 offenders.append(f"{path.relative_to(CORE)}: {node.module}")
     assert offenders == []
+
+
+#: pairs the machine's `duplicates` tool may list at the most (issue 29 item 26)
+MAX_DUPLICATE_PAIRS = 6
+
+
+def test_duplicated_code_is_at_most_six_pairs():
+    """Issue 29 item 26: `duplicates` (the development machine's tool, not shipped: skipped
+    where it is not on PATH or could not read the whole tree) lists 6 pairs or fewer.  Those
+    kept are look-alikes, not one logic twice (the report of the change that cut them)."""
+    tool = shutil.which("duplicates")
+    if tool is None:
+        pytest.skip("the `duplicates` tool is not installed here")
+    root = CORE.parent
+    done = subprocess.run([tool, "--most", "40", "--seconds", "120"], cwd=root,
+                          capture_output=True, text=True, timeout=300)
+    if "incomplete:" in done.stdout:
+        pytest.skip(f"`duplicates` did not read the whole tree: {done.stdout[-300:]}")
+    found = re.match(r"(\d+) pairs? of places", done.stdout)
+    count = int(found.group(1)) if found else 0
+    assert found or done.stdout.startswith("no duplicates"), done.stdout[:300]
+    assert count <= MAX_DUPLICATE_PAIRS, done.stdout
+
+
+def test_the_c_runtime_starts_cpython_in_one_place():
+    """Both ways the FMU binary starts Python (the recorded environment's interpreter and a
+    self-contained FMU's own runtime) go through one isolated initialization
+    (fmu_src/c/python_runtime.c, initialize_isolated)."""
+    source = (CORE.parent / "fmu_src" / "c" / "python_runtime.c").read_text(encoding="utf-8")
+    for call in ("api.Py_PreInitialize(", "api.Py_InitializeFromConfig(",
+                 "api.PyConfig_InitIsolatedConfig(", "api.Py_SetPythonHome("):
+        assert source.count(call) == 1, call
+    assert source.count("initialize_isolated(") == 3  # the definition and its two callers

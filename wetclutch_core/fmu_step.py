@@ -48,16 +48,12 @@ from wetclutch_core.model import (
     N_INPUTS,
     SHAFT_IMPOSED_SPEED,
     SHAFT_LOAD_TORQUE,
-    U_OMEGA_IN,
     U_OMEGA_OUT_EXT,
     U_P0,
     U_P_LAG0,
-    U_P_SLOPE,
     U_SHAFT_MODE,
     U_T_LAG,
     U_T_LOAD,
-    U_T_OIL,
-    U_T_REF,
     output_names,
     output_row_damping,
     piston_pressure,
@@ -74,6 +70,7 @@ from wetclutch_core.native_abi import (
 )
 from wetclutch_core.native_abi import as_f64_pointer as _f64
 from wetclutch_core.native_abi import as_i64_pointer as _i64
+from wetclutch_core.packing import store_inputs
 from wetclutch_core.solver import N_COUNTERS, STATUS_DONE
 
 # the context: int64 slots, array addresses first
@@ -90,10 +87,10 @@ N_HUB = 5  # hub_damping, hub_inertia, hub_time, load_torque_held, hub_kinetic_e
 #: per input: lower, lower inclusive, upper, upper inclusive, warn below, warn above, mode mask
 N_BOUND = 7
 N_IN = len(INPUT_NAMES)
-# clutch_step reads the inputs in INPUT_NAMES' order and writes them to these U slots
-if (U_P0, U_OMEGA_IN, U_T_OIL, U_OMEGA_OUT_EXT, U_T_LOAD) != tuple(range(N_IN)):
+# clutch_step reads the inputs in INPUT_NAMES' order and stores them in that order
+if tuple(INPUT_NAMES) != ("p_control", "omega_in", "T_oil", "omega_out_ext", "T_load"):
     raise ImportError("fmu_step expects interface.INPUT_NAMES = (p_control, omega_in, T_oil, "
-                      "omega_out_ext, T_load) in U's first slots")
+                      "omega_out_ext, T_load)")
 
 
 @cfunc(SIGNATURE, cache=True, nopython=True)
@@ -147,16 +144,13 @@ def clutch_step(t, h, ctx_ptr, values_ptr, control_ptr):  # pragma: no cover - c
             hi_ok = value <= b[2] if b[3] != 0.0 else value < b[2]
             if not (lo_ok and hi_ok and b[4] <= value <= b[5]):
                 return FALLBACK
-        if given[0] != U[U_P0]:  # the actuator lag continues from the piston pressure now
-            U2[U_P_LAG0] = piston_pressure(t_now, U, P)[0]
-            U2[U_T_LAG] = t_now
-        U2[U_P0] = given[0]
-        U2[U_OMEGA_IN] = given[1]
-        U2[U_T_OIL] = given[2]
-        U2[U_OMEGA_OUT_EXT] = given[3] if mode == SHAFT_IMPOSED_SPEED else 0.0
-        U2[U_T_LOAD] = given[4] if mode == SHAFT_LOAD_TORQUE else 0.0
-        U2[U_P_SLOPE] = 0.0
-        U2[U_T_REF] = 0.0
+        # held as Stepper.set_inputs holds them: the actuator lag continues from the piston
+        # pressure now (kept under the same control pressure), no pressure ramp
+        p_lag, t_lag = U[U_P_LAG0], U[U_T_LAG]
+        if given[0] != U[U_P0]:
+            p_lag, t_lag = piston_pressure(t_now, U, P)[0], t_now
+        store_inputs(U2, given[0], given[1], given[2], given[3], given[4], mode, 0.0, 0.0,
+                     p_lag, t_lag)
     # from here on the model and the buffer change: BUSY says so until the commit, so that an
     # exception inside a kernel (numba then returns 0 from the cfunc: "not taken") leaves a
     # state the slave restores from the snapshot (CompiledStep.pull)

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from enum import IntEnum
 
 import numpy as np
+from numba import njit
 
 from wetclutch_core.interface import INPUT_NAMES, ShaftMode, shaft_mode_of
 from wetclutch_core.parameters import FRICTION_LAWS, ClutchParameters, fields_info
@@ -108,6 +109,27 @@ def initial_state(params: ClutchParameters) -> np.ndarray:
     return y
 
 
+@njit(cache=False, **NO_REFCOUNT)
+def store_inputs(U, p_control, omega_in, T_oil, omega_out_ext, T_load, shaft_mode, p_slope,
+                 t_ref, p_lag0, t_lag):
+    """Write the held inputs into the input array ``U`` (:data:`N_INPUTS`): the interface's
+    inputs (SI), the pressure ramp ``p_slope`` from ``t_ref``, the shaft mode's integer code and
+    the actuator lag's start ``p_lag0`` at ``t_lag``; an input the mode does not use
+    (``omega_out_ext`` unless the speed is imposed, ``T_load`` unless the load torque is) is
+    stored as 0.  The one rule for :func:`make_inputs` (run as plain Python, its
+    ``py_func``) and the clutch FMU's compiled step (``fmu_step``), compiled into its cache."""
+    U[U_P0] = p_control
+    U[U_OMEGA_IN] = omega_in
+    U[U_T_OIL] = T_oil
+    U[U_OMEGA_OUT_EXT] = omega_out_ext if shaft_mode == SHAFT_IMPOSED_SPEED else 0.0
+    U[U_T_LOAD] = T_load if shaft_mode == SHAFT_LOAD_TORQUE else 0.0
+    U[U_P_SLOPE] = p_slope
+    U[U_T_REF] = t_ref
+    U[U_SHAFT_MODE] = shaft_mode
+    U[U_P_LAG0] = p_lag0
+    U[U_T_LAG] = t_lag
+
+
 def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: float = 0.0, *,
                 p_slope: float = 0.0, t_ref: float = 0.0, T_load: float = 0.0,
                 shaft_mode: ShaftMode | int = ShaftMode.OWN, p_lag0: float = 0.0,
@@ -119,19 +141,8 @@ def make_inputs(p_control: float, omega_in: float, T_oil: float, omega_out_ext: 
     piston pressure at ``t_lag`` (the start of the call) for the actuator lag of MODEL.md 11b;
     unused when off.
     """
-    mode = shaft_mode_of(shaft_mode)
     U = np.zeros(N_INPUTS)
-    U[U_P0] = p_control
-    U[U_P_SLOPE] = p_slope
-    U[U_T_REF] = t_ref
-    U[U_OMEGA_IN] = omega_in
-    U[U_T_OIL] = T_oil
-    if mode == ShaftMode.IMPOSED_SPEED:
-        U[U_OMEGA_OUT_EXT] = omega_out_ext
-    if mode == ShaftMode.LOAD_TORQUE:
-        U[U_T_LOAD] = T_load
-    U[U_SHAFT_MODE] = mode.value
-    U[U_P_LAG0] = p_lag0
-    U[U_T_LAG] = t_lag
+    store_inputs.py_func(U, p_control, omega_in, T_oil, omega_out_ext, T_load,
+                         shaft_mode_of(shaft_mode).value, p_slope, t_ref, p_lag0, t_lag)
     return U
 
