@@ -294,3 +294,35 @@ def test_invalid_hub_inputs_are_held_with_a_warning_and_every_step_is_discarded(
         assert all(math.isfinite(v) for v in fmu.getReal(driver.out_vrs))
     finally:
         inst.close()
+
+
+def test_the_phi_functions_of_real_and_complex_arguments_share_one_formula():
+    """shaft_kernel.phi12_from holds the series and closed forms of phi1, phi2 once (issue 29
+    item 26); phi12 (complex) and phi12_real only choose the exponential, compiled and as
+    plain Python alike.  Checked against the definitions at both sides of |z| = 1e-2."""
+    import cmath
+
+    from wetclutch_core.shaft_kernel import phi12, phi12_from, phi12_real
+
+    for z in (-30.0, -1.0, -0.02, 0.0125, -9e-3, 1e-5, 0.0):
+        for f in (phi12_real, phi12_real.py_func):
+            assert f(z) == phi12_from(z, math.exp(z)), (z, f)
+        if abs(z) >= 1e-2:
+            e = math.exp(z)
+            exact = ((e - 1.0) / z, (e - 1.0 - z) / (z * z))
+        else:  # the closed forms cancel here: compare with more series terms
+            exact = (sum(z**k / math.factorial(k + 1) for k in range(8)),
+                     sum(z**k / math.factorial(k + 2) for k in range(8)))
+        assert np.allclose(phi12_real(z), exact, rtol=1e-12, atol=0.0), z
+    for z in (complex(-3.0, 40.0), complex(-2e-3, 5e-3), complex(0.0, 0.0)):
+        for f in (phi12, phi12.py_func):
+            assert f(z) == phi12_from(z, cmath.exp(z)), (z, f)
+        if abs(z) >= 1e-2:
+            e = cmath.exp(z)
+            assert np.allclose(phi12(z), ((e - 1.0) / z, (e - 1.0 - z) / (z * z)),
+                               rtol=1e-12, atol=0.0)
+        else:
+            assert np.allclose(phi12(z), phi12_real(z.real) if z.imag == 0 else
+                               (sum(z**k / math.factorial(k + 1) for k in range(8)),
+                                sum(z**k / math.factorial(k + 2) for k in range(8))),
+                               rtol=1e-12, atol=0.0)

@@ -355,25 +355,27 @@ def linear_exact(s, t_end, m, rtol):
 # The coupling (docs/COSIMULATION.md, "Coupling"): the hub model and the predicted load torque
 # ---------------------------------------------------------------------------------------------
 @njit(**_INNER)
-def phi12(z):
-    """phi1(z) = (e^z - 1)/z and phi2(z) = (e^z - 1 - z)/z^2 (series near 0), z complex."""
+def phi12_from(z, e):
+    """phi1(z) = (e^z - 1)/z and phi2(z) = (e^z - 1 - z)/z^2 given ``e`` = e^z: their Taylor
+    series to z^4 for |z| < 1e-2, where the closed forms cancel; real or complex z (numba
+    compiles one version for each, the real one without complex arithmetic)."""
     if abs(z) < 1e-2:
         z2 = z * z
         return (1.0 + z / 2 + z2 / 6 + z2 * z / 24 + z2 * z2 / 120,
                 0.5 + z / 6 + z2 / 24 + z2 * z / 120 + z2 * z2 / 720)
-    e = cmath.exp(z)
     return (e - 1.0) / z, (e - 1.0 - z) / (z * z)
 
 
 @njit(**_INNER)
+def phi12(z):
+    """phi1(z) and phi2(z) of a complex z (:func:`phi12_from`)."""
+    return phi12_from(z, cmath.exp(z))
+
+
+@njit(**_INNER)
 def phi12_real(z):
-    """phi1(z) and phi2(z) of a real z (series near 0)."""
-    if abs(z) < 1e-2:
-        z2 = z * z
-        return (1.0 + z / 2 + z2 / 6 + z2 * z / 24 + z2 * z2 / 120,
-                0.5 + z / 6 + z2 / 24 + z2 * z / 120 + z2 * z2 / 720)
-    e = math.exp(z)
-    return (e - 1.0) / z, (e - 1.0 - z) / (z * z)
+    """phi1(z) and phi2(z) of a real z (:func:`phi12_from`)."""
+    return phi12_from(z, math.exp(z))
 
 
 @njit(**_INNER)
