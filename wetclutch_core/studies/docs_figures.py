@@ -142,6 +142,41 @@ def _late_at(root: Path, pressure: float) -> str:
     return f"{100.0 * float(row['rel_error_engagement_time']):.0f}"
 
 
+def _torque_reading(root: Path, source: str):
+    """studies/torque_balance.py's reading of the engagement times of results.csv: the paper's
+    (``source`` = "paper") or the default set's ("model")."""
+    from wetclutch_core import load_parameters
+    from wetclutch_core.studies.torque_balance import read_engagement_times
+
+    column = "paper_engagement_time_s" if source == "paper" else "engagement_time_s"
+    speed = _rows(root, "rotation_speed", "rotation_speed_rpm")
+    press = _rows(root, "oil_pressure", "oil_pressure_MPa")
+    p = load_parameters(_default_set(root))
+    try:
+        return read_engagement_times(
+            sorted(speed), [float(speed[k][column]) for k in sorted(speed)],
+            1e6 * float(next(iter(speed.values()))["oil_pressure_MPa"]),
+            [1e6 * k for k in sorted(press)], [float(press[k][column]) for k in sorted(press)],
+            float(next(iter(press.values()))["rotation_speed_rpm"]), p.I_f, p.T_r)
+    except ValueError as exc:
+        raise FigureError(f"the torque reading of {RESULTS_CSV} ({source}): {exc}") from None
+
+
+def _fitted_range(name: str) -> Callable[[Path], str]:
+    """The range of one free value over every fit of docs/discrimination that frees it."""
+    def figure(root: Path) -> str:
+        from wetclutch_core.studies.discrimination_study import load_records
+
+        folder = root / "docs" / "discrimination"
+        records = load_records(folder) if folder.is_dir() else []
+        values = sorted(f["value"] for rec in records for f in rec.get("free", [])
+                        if f["name"] == name)
+        if not values:
+            raise FigureError(f"no record of docs/discrimination frees {name}")
+        return f"{values[0]:.3f}-{values[-1]:.3f}"
+    return figure
+
+
 def _td_by_temperature(root: Path) -> str:
     rows = _rows(root, "oil_temperature", "oil_temperature_C")
     return " / ".join(f"{float(rows[t]['disengagement_time_s']):.2f}" for t in sorted(rows))
@@ -669,6 +704,11 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "t_e_tolerance_pct": _tolerance(0),
     "t_d_tolerance_pct": _tolerance(1),
     "late_at_1.3_pct": lambda root: _late_at(root, 1.3),
+    "torque_reading_change_pct": lambda root: _pct(_torque_reading(root, "paper").torque_ratio
+                                                   - 1.0),
+    "torque_reading_exponent": lambda root: f"{_torque_reading(root, 'paper').exponent:.2f}",
+    "torque_reading_model_exponent": lambda root: f"{_torque_reading(root, 'model').exponent:.2f}",
+    "fitted_f_d_range": _fitted_range("friction_dynamic"),
     "t_d_by_oil_temperature": _td_by_temperature,
     "oil_temperatures_c": _temperatures,
     "u_gd_pressure_rise_pct": _u_gd_pressure_rise("model"),
