@@ -160,10 +160,7 @@ def build_report(res, params, out: Path, options=None, named: dict | None = None
                               if res.wall_time_s > res.startup_time_s else None),
         "backend": res.backend, "workers": res.workers, "config_id": res.config_id,
         "t_end_s": t_end, "problem": problem.to_dict(),
-        "optimiser": "scipy.optimize.differential_evolution (best1bin, Latin-hypercube start "
-                     "with the paper's profile, constraints by feasibility rules"
-                     + ("; epsilon-constraint levels for the Pareto front" if res.pareto
-                        else "") + ")",
+        "optimiser": optimiser_text(problem, bool(res.pareto)),
     })
     return report, series
 
@@ -346,3 +343,25 @@ def draw_figures(res, series: dict, out: Path) -> dict[str, Path]:
         save_figure_atomic(fig, drawn["pareto"])
         plt.close(fig)
     return drawn
+
+
+def optimiser_text(problem, pareto: bool) -> str:
+    """The method of a run in one line (report.json ``optimiser``)."""
+    from wetclutch_core.studies.optimize import run
+
+    budget = problem.budget // 3 if pareto else problem.budget
+    if budget >= run.MIN_TWO_PHASE_BUDGET:
+        free = [n for n in run.GLOBAL_PARAMETERS if n in problem.free] \
+            if problem.kind == "parametric" else []
+        text = (f"scipy.optimize.differential_evolution ({run.STRATEGY}, Latin-hypercube start "
+                "with the paper's profile, penalty on the violations, over "
+                f"{', '.join(free) if free else 'every free parameter'}; "
+                f"{100 * (1 - run.LOCAL_SHARE):.0f} % of the budget), then COBYLA from its best "
+                "candidate, every parameter free, the constraints as constraints")
+    else:
+        text = ("scipy.optimize.differential_evolution (best1bin, Latin-hypercube start with "
+                "the paper's profile, constraints by feasibility rules)")
+    if pareto:
+        text += ("; epsilon-constraint levels for the Pareto front (differential evolution, "
+                 "constraints by feasibility rules)")
+    return text

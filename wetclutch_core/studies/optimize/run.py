@@ -1,15 +1,21 @@
 """Control-profile design: the pressure profile that minimises a metric within bounds on others,
 over one or several operating points (the command: commands/optimize.py).
 
-The optimiser is scipy's :func:`scipy.optimize.differential_evolution`, chosen because it is
-already a dependency and well kept, needs no gradients (each candidate is a stiff simulation
-whose metrics are piecewise smooth: engagement is a crossing time, the overshoot a maximum),
-is global over a box (the profile's bounds), handles nonlinear constraints by Deb's
-feasibility rules (``NonlinearConstraint``: a feasible candidate beats an infeasible one, so no
-penalty weight needs tuning), and evaluates a whole generation at once (``vectorized``), which
-is what lets the candidates run in parallel through the sweep engine.  With a fixed seed it is
-deterministic, so ``--resume`` replays an interrupted run from its journal: the optimiser asks
-for the same candidates, the ones already computed are read back, the rest are computed.
+The optimiser is scipy's :func:`scipy.optimize.differential_evolution` followed by COBYLA
+(:func:`scipy.optimize.minimize`), both already dependencies and well kept, neither needing
+gradients (each candidate is a stiff simulation whose metrics are piecewise smooth:
+engagement is a crossing time, the overshoot a maximum).  A single-objective run has two
+phases (:func:`_de_runs`): a global differential evolution (``1 - LOCAL_SHARE`` of the
+budget) over the fill pulse of a parametric profile (:data:`GLOBAL_PARAMETERS`, the rest at
+the paper's values) on the objective plus a penalty on the constraint violations, its start
+population a Latin hypercube with the paper's profile as first member, evaluated a whole
+generation at once (``vectorized``), which is what lets the candidates run in parallel through
+the sweep engine; then COBYLA from its best feasible candidate with every parameter free and
+the constraints as constraints, which walks along the boundary where the optimum of a
+"sooner within a bound" problem sits.  docs/OPTIMIZE.md gives the measurements behind each
+choice.  With a fixed seed the run is deterministic, so ``--resume`` replays an interrupted
+run from its journal: the optimiser asks for the same candidates, the ones already computed
+are read back, the rest are computed.
 
 A Pareto front of two metrics is traced by the epsilon-constraint method: a sequence of runs,
 each minimising the first metric with the second bounded by a level between the fastest
@@ -72,6 +78,29 @@ POPULATION_PER_PARAMETER = 2
 CANDIDATE_MAX_STEPS = 100_000
 #: the smallest budget: differential evolution's smallest population
 MIN_BUDGET = 5
+#: the method's version: a journal of another version is refused by --resume (its candidates
+#: were asked for by another sequence); 2: the two-phase method below (1: one DE run)
+METHOD_VERSION = 2
+#: share of a single-objective budget given to the local phase (COBYLA from the best candidate)
+LOCAL_SHARE = 0.3
+#: a budget below this runs the global phase only (a local phase needs a few steps per parameter)
+MIN_TWO_PHASE_BUDGET = 20
+#: the global phase's weight of the summed relative constraint violations added to the
+#: objective (relative to the baseline's); a violation of 1 % of a bound costs 50 % of the
+#: baseline's objective, so a feasible candidate nearly always wins, yet the population can
+#: stand just outside the thin feasible set and move along it
+PENALTY = 50.0
+#: the parameters the global phase searches for the parametric kind (the fill pulse added to the
+#: paper's ramp-hold-release; the others stay at the paper's values); the local phase frees all
+GLOBAL_PARAMETERS = ("fill_pressure", "fill_duration")
+#: the global phase's mutation strategy (two difference vectors: more spread around the best
+#: in a population of 5; best1bin collapsed onto the first feasible point, section "The
+#: optimiser" of docs/OPTIMIZE.md)
+STRATEGY = "best2bin"
+#: COBYLA's first step, as a share of every free parameter's range
+LOCAL_STEP = 0.05
+#: a non-finite objective (no engagement) counts as this multiple of the baseline's
+UNMEASURED_OBJECTIVE = 10.0
 
 
 @dataclass(frozen=True)
@@ -256,7 +285,8 @@ def config_id(problem: DesignProblem, params, t_end: float, options) -> str:
     from wetclutch_core._jit import kernel_sources_hash
 
     fixed = {"problem": problem.to_dict(), "parameters": params.to_dict(), "t_end_s": t_end,
-             "solver": dataclasses.asdict(options), "kernels": kernel_sources_hash()}
+             "solver": dataclasses.asdict(options), "kernels": kernel_sources_hash(),
+             "method": METHOD_VERSION}
     text = json.dumps(fixed, sort_keys=True, default=repr)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
@@ -289,8 +319,10 @@ class Evaluator:
             foreign = [r for r in kept if r.get("config_id") != cid]
             if foreign:
                 raise ValueError(f"--resume: {len(foreign)} evaluation(s) in {str(journal)!r} "
-                                 "are of another run (problem, parameters, t_end, solver or "
-                                 "model version); use another --out, or that run's arguments")
+                                 "are of another run (problem, parameters, t_end, solver, "
+                                 "model version or optimiser version "
+                                 f"{METHOD_VERSION}); use another --out, or that run's "
+                                 "arguments")
             for row in kept:
                 if row.get("status") is not None:
                     self.cache.setdefault(tuple(row["key"]), {})[row["point_index"]] = row
@@ -453,21 +485,6 @@ def _population_size(n_free: int, budget: int) -> int:
     return int(max(MIN_BUDGET, min(POPULATION_PER_PARAMETER * n_free, budget // 5, 64)))
 
 
-def _initial_population(problem: DesignProblem, size: int, rng: np.random.Generator,
-                        seeds: Sequence[np.ndarray] = ()) -> np.ndarray:
-    """A Latin hypercube of the free parameters' box; the first rows are ``seeds`` (the
-    baseline, clipped into the box, and warm starts)."""
-    from scipy.stats import qmc
-
-    lo = np.array([problem.bounds[n][0] for n in problem.free], float)
-    hi = np.array([problem.bounds[n][1] for n in problem.free], float)
-    sample = qmc.LatinHypercube(d=len(lo), seed=rng).random(size)
-    pop = lo + sample * (hi - lo)
-    for k, s in enumerate(list(seeds)[:size]):
-        pop[k] = np.clip(s, lo, hi)
-    return pop
-
-
 def run_optimize(problem: DesignProblem, params, *, out: str | Path | None = None,
                  resume: bool = False, workers: int | None = None, scheduler: Any = None,
                  progress: bool = True, options=None, t_end: float | None = None
@@ -550,46 +567,172 @@ def default_t_end(problem: DesignProblem) -> float:
 
 def _de_runs(evaluator: Evaluator, levels: list[tuple[float | None, int]],
              baseline_x: np.ndarray, rng: np.random.Generator, de, NonlinearConstraint) -> int:
-    """One differential evolution per (epsilon bound on objective2 or None, budget)."""
+    """One search per (epsilon bound on objective2 or None, budget); returns the generations.
+
+    Without an epsilon bound and with a budget of at least MIN_TWO_PHASE_BUDGET, two phases:
+    a global differential evolution on the penalised objective (``1 - LOCAL_SHARE`` of the
+    budget, over GLOBAL_PARAMETERS of a parametric profile), then COBYLA on the constraints
+    themselves from the best candidate, every free parameter free (the rest).  Otherwise (an
+    epsilon level of a Pareto run, a small budget) one differential evolution with the
+    constraints by feasibility rules.  Every candidate of either phase is in the evaluator, so
+    the result, its best feasible candidate, is never worse than the baseline (the first
+    candidate) when that is feasible.
+    """
     problem = evaluator.problem
-    lo = [problem.bounds[n][0] for n in problem.free]
-    hi = [problem.bounds[n][1] for n in problem.free]
+    lo = np.array([problem.bounds[n][0] for n in problem.free], float)
+    hi = np.array([problem.bounds[n][1] for n in problem.free], float)
     generations = 0
     for epsilon, budget in levels:
         if budget < 1:
             continue
-        size = _population_size(len(problem.free), budget)
-        maxiter = max(0, budget // size - 1)
-        seeds = [baseline_x]
-        warm = sorted((c for c in evaluator.candidates if c.feasible
-                       and (epsilon is None or c.objective2 <= epsilon)),
-                      key=lambda c: c.objective)[: size // 3]
-        seeds += [np.array([c.values[n] for n in problem.free]) for c in warm]
-        init = _initial_population(problem, size, rng, seeds)
-
-        def energies(xT, epsilon=epsilon):
-            cands = evaluator.evaluate(np.asarray(xT).T)
-            return np.array([c.objective if math.isfinite(c.objective) else 1e12
-                             for c in cands])
-
-        def violations(xT, epsilon=epsilon):
-            cands = evaluator.evaluate(np.asarray(xT).T)
-            v = np.array([c.violations for c in cands], float)
-            if epsilon is not None:
-                eps = np.array([(c.objective2 - epsilon) / max(abs(epsilon), 1e-12)
-                                if math.isfinite(c.objective2) else UNMEASURED_VIOLATION
-                                for c in cands])
-                v = np.column_stack([v, eps])
-            return v.T
-
-        m = len(problem.constraints) + 1 + (epsilon is not None)
-        constraint = NonlinearConstraint(violations, -np.inf, np.zeros(m))
-        seed = int(rng.integers(0, 2**32 - 1))
-        result = de(energies, list(zip(lo, hi, strict=True)), init=init, maxiter=maxiter,
-                    tol=0.0, atol=0.0, polish=False, vectorized=True, updating="deferred",
-                    constraints=constraint, rng=seed)
-        generations += int(result.nit)
+        if epsilon is None and budget >= MIN_TWO_PHASE_BUDGET:
+            first = int(round(budget * (1 - LOCAL_SHARE)))
+            glo, ghi = global_box(problem, baseline_x)
+            before = len(evaluator.candidates)
+            generations += _de_box(evaluator, glo, ghi, None, first, [baseline_x], rng, de,
+                                   NonlinearConstraint, penalty=PENALTY)
+            used = len(evaluator.candidates) - before
+            _local(evaluator, lo, hi, budget - used)
+            continue
+        generations += _de_box(evaluator, lo, hi, epsilon, budget, [baseline_x], rng, de,
+                               NonlinearConstraint)
     return generations
+
+
+def global_box(problem: DesignProblem, baseline_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) of the global phase over ``problem.free``: for a parametric profile
+    whose GLOBAL_PARAMETERS are free, those keep their bounds and every other free parameter
+    is held at the paper's value (clipped into its bounds); otherwise the whole box.
+
+    Why: the engagement is shortened by a fill pulse on top of the paper's ramp, and the
+    bounds that bind (the lock-up spike, the heat) leave a thin feasible set in the 5-D box
+    (a pulse pressure within a few % of the one whose slipping torque reaches the bound, a
+    duration ending just before lock-up); in the 2-D plane of the pulse it is found in ~140
+    candidates, and the local phase then reshapes the ramp and the hold around it."""
+    lo = np.array([problem.bounds[n][0] for n in problem.free], float)
+    hi = np.array([problem.bounds[n][1] for n in problem.free], float)
+    names = [n for n in GLOBAL_PARAMETERS if n in problem.free]
+    if problem.kind != "parametric" or not names:
+        return lo, hi
+    held = np.clip(baseline_x, lo, hi)
+    keep = np.array([n in names for n in problem.free])
+    return np.where(keep, lo, held), np.where(keep, hi, held)
+
+
+def _relative(evaluator: Evaluator) -> float:
+    """The scale of the objective: the baseline's aggregate (1 if it is 0 or not finite)."""
+    base = evaluator._aggregate([r.get(evaluator.problem.objectives[0], math.nan)
+                                 for r in evaluator.baseline])
+    return abs(base) if math.isfinite(base) and base != 0 else 1.0
+
+
+def penalised(cand: Candidate, scale: float, weight: float) -> float:
+    """The global phase's merit of a candidate: objective / scale + weight x the sum of its
+    relative violations (0 for a feasible candidate: then the merit is the scaled objective)."""
+    obj = cand.objective / scale if math.isfinite(cand.objective) else UNMEASURED_OBJECTIVE
+    return obj + weight * float(np.sum(np.maximum(cand.violations, 0.0)))
+
+
+def _local(evaluator: Evaluator, lo: np.ndarray, hi: np.ndarray, budget: int) -> None:
+    """COBYLA from the best feasible candidate (or, with none, the best penalised one) in the
+    box normalised to 0..1, minimising the scaled objective subject to every violation <= 0,
+    until ``budget`` new candidates were evaluated or it converges.
+
+    COBYLA because the optimum sits on the boundary of the constraints (a stronger pulse
+    engages sooner until the spike or the heat bound binds) and COBYLA walks along that
+    boundary with linear models of the objective and of every constraint, without
+    gradients; one candidate at a time (deterministic, so a resumed run asks for the same)."""
+    from scipy.optimize import minimize
+
+    if budget < 1 or not np.any(hi > lo):
+        return
+    problem = evaluator.problem
+    scale = _relative(evaluator)
+    start = evaluator.best()
+    if start is None:
+        start = min(evaluator.candidates, key=lambda c: (penalised(c, scale, PENALTY), c.index))
+    span = np.where(hi > lo, hi - lo, 1.0)
+    u0 = (np.array([start.values[n] for n in problem.free]) - lo) / span
+    first = len(evaluator.candidates)
+
+    class Spent(Exception):
+        pass
+
+    def candidate(u: np.ndarray) -> Candidate:
+        x = lo + np.clip(u, 0.0, 1.0) * span
+        return evaluator.evaluate(np.minimum(x, hi)[None, :])[0]
+
+    def objective(u: np.ndarray) -> float:
+        if len(evaluator.candidates) - first >= budget:
+            raise Spent
+        c = candidate(u)
+        return c.objective / scale if math.isfinite(c.objective) else UNMEASURED_OBJECTIVE
+
+    constraints = [{"type": "ineq", "fun": lambda u: -candidate(u).violations},
+                   {"type": "ineq", "fun": lambda u: u}, {"type": "ineq", "fun": lambda u: 1 - u}]
+    try:
+        minimize(objective, u0, method="COBYLA", constraints=constraints,
+                 options={"rhobeg": LOCAL_STEP, "maxiter": 10 * budget, "tol": 1e-6})
+    except Spent:
+        pass
+
+
+def _de_box(evaluator: Evaluator, lo: np.ndarray, hi: np.ndarray, epsilon: float | None,
+            budget: int, seeds: list, rng: np.random.Generator, de, NonlinearConstraint,
+            penalty: float = 0.0) -> int:
+    """One differential evolution over the box lo..hi (parameters with lo == hi held) with
+    ``budget`` candidates; its start population is a Latin hypercube whose first members are
+    ``seeds`` (the baseline) and the best feasible candidates so far.  ``penalty`` > 0: on
+    :func:`penalised` (no epsilon); 0: the constraints by feasibility rules."""
+    from scipy.stats import qmc
+
+    problem = evaluator.problem
+    free = hi > lo
+    held = lo.copy()
+    lo, hi = lo[free], hi[free]
+
+    def full(xT) -> np.ndarray:
+        xT = np.asarray(xT).reshape(len(lo), -1)
+        X = np.repeat(held[None, :], xT.shape[1], axis=0)
+        X[:, free] = xT.T
+        return X
+
+    size = _population_size(int(free.sum()), budget)
+    maxiter = max(0, budget // size - 1)
+    warm = sorted((c for c in evaluator.candidates if c.feasible
+                   and (epsilon is None or c.objective2 <= epsilon)),
+                  key=lambda c: c.objective)[: size // 3]
+    seeds = list(seeds) + [np.array([c.values[n] for n in problem.free]) for c in warm]
+    init = lo + qmc.LatinHypercube(d=len(lo), seed=rng).random(size) * (hi - lo)
+    for k, s in enumerate(seeds[:size]):
+        init[k] = np.clip(np.asarray(s)[free], lo, hi)
+    scale = _relative(evaluator)
+
+    def energies(xT):
+        cands = evaluator.evaluate(full(xT))
+        if penalty > 0:
+            return np.array([penalised(c, scale, penalty) for c in cands])
+        return np.array([c.objective if math.isfinite(c.objective) else 1e12
+                         for c in cands])
+
+    def violations(xT):
+        cands = evaluator.evaluate(full(xT))
+        v = np.array([c.violations for c in cands], float)
+        if epsilon is not None:
+            eps = np.array([(c.objective2 - epsilon) / max(abs(epsilon), 1e-12)
+                            if math.isfinite(c.objective2) else UNMEASURED_VIOLATION
+                            for c in cands])
+            v = np.column_stack([v, eps])
+        return v.T
+
+    m = len(problem.constraints) + 1 + (epsilon is not None)
+    constraints = () if penalty > 0 else NonlinearConstraint(violations, -np.inf, np.zeros(m))
+    seed = int(rng.integers(0, 2**32 - 1))
+    result = de(energies, list(zip(lo, hi, strict=True)), init=init, maxiter=maxiter,
+                tol=0.0, atol=0.0, polish=False, vectorized=True, updating="deferred",
+                constraints=constraints, rng=seed,
+                strategy=STRATEGY if penalty > 0 else "best1bin")
+    return int(result.nit)
 
 
 def _pareto(evaluator: Evaluator, baseline_x: np.ndarray, rng: np.random.Generator, de,
