@@ -191,3 +191,95 @@ def test_a_knots_profile_is_designed_through_the_same_engine():
     assert paper.values["knot3_pressure"] == pytest.approx(1.6e6)
     assert float(np.max(paper.violations)) <= 1e-6
     assert paper.profile("knots").kind == "knots"
+
+
+def test_the_two_phase_method_keeps_its_contract():
+    """The baseline is the first candidate; the global phase moves only the fill pulse; the
+    local phase frees every parameter; the result is feasible and never worse than the
+    baseline; the budget is not exceeded."""
+    params = load_parameters()
+    problem, bad = make_problem(points=[{"rpm": 2488.0, "oil_temp_c": 40.0}], budget=24)
+    assert bad == []
+    res = run_optimize(problem, params, workers=0, progress=False)
+    paper = problem.baseline_values()
+    assert res.candidates[0].values == paper
+    assert res.evaluations <= problem.budget
+    held = [n for n in problem.free if n not in optimize_run.GLOBAL_PARAMETERS]
+    assert held  # the parametric box has free parameters outside the global phase's
+    moved = [c for c in res.candidates if any(c.values[n] != paper[n] for n in held)]
+    assert moved, "the local phase never moved a parameter the global phase holds"
+    first_local = moved[0].index
+    assert first_local > 1  # the global phase came first, at the paper's ramp and hold
+    for c in res.candidates[:first_local]:
+        for n in held:
+            assert c.values[n] == paper[n]
+    assert res.best is not None and res.best.feasible
+    assert res.best.objective <= res.candidates[0].objective
+    assert any(c.index >= first_local for c in res.candidates)
+
+
+def test_the_local_phase_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
+    """An interruption inside the local (COBYLA) phase, then --resume: the same candidates,
+    the same optimum."""
+    params = load_parameters()
+    problem, bad = make_problem(points=[{"rpm": 2488.0, "oil_temp_c": 40.0}], budget=20)
+    assert bad == []
+    whole = run_optimize(problem, params, workers=0, progress=False)
+    held = [n for n in problem.free if n not in optimize_run.GLOBAL_PARAMETERS]
+    paper = problem.baseline_values()
+    first_local = next(c.index for c in whole.candidates
+                       if any(c.values[n] != paper[n] for n in held))
+    stop_at = first_local + 2  # inside the local phase
+    assert stop_at < whole.simulations_computed
+
+    class Stop:
+        def __init__(self, *a, **k):
+            self.n = 0
+
+        def update(self, n=1):
+            self.n += n
+            if self.n == stop_at:
+                raise KeyboardInterrupt
+
+        def set_postfix(self, **k):
+            pass
+
+        def close(self):
+            pass
+
+    import wetclutch_core.progress as progress
+
+    monkeypatch.setattr(progress, "progress_bar", Stop)
+    out = tmp_path / "run"
+    out.mkdir()
+    with pytest.raises(OptimizeInterrupted):
+        run_optimize(problem, params, out=out, workers=0, progress=True)
+    monkeypatch.undo()
+    resumed = run_optimize(problem, params, out=out, resume=True, workers=0, progress=False)
+    assert resumed.simulations_computed == whole.simulations_computed - stop_at
+    assert [c.values for c in resumed.candidates] == [c.values for c in whole.candidates]
+    assert resumed.best.values == whole.best.values
+
+
+def test_a_journal_of_the_old_method_is_refused(tmp_path, monkeypatch):
+    params = load_parameters()
+    problem, bad = make_problem(points=[{"rpm": 2488.0, "oil_temp_c": 40.0}], budget=5)
+    assert bad == []
+    out = tmp_path / "run"
+    out.mkdir()
+    monkeypatch.setattr(optimize_run, "METHOD_VERSION", 1)
+    run_optimize(problem, params, out=out, workers=0, progress=False)
+    monkeypatch.undo()
+    with pytest.raises(ValueError, match="optimiser version 2"):
+        run_optimize(problem, params, out=out, resume=True, workers=0, progress=False)
+
+
+def test_the_penalty_ranks_feasible_by_objective_and_infeasible_behind():
+    ok = Candidate(0, {}, [], objective=0.9, violations=np.zeros(2))
+    slow = Candidate(1, {}, [], objective=1.1, violations=np.zeros(2))
+    bad = Candidate(2, {}, [], objective=0.7, violations=np.array([0.0, 0.01]))
+    never = Candidate(3, {}, [], objective=math.nan, violations=np.array([10.0, 0.0]))
+    merit = [optimize_run.penalised(c, 1.0, optimize_run.PENALTY)
+             for c in (ok, slow, bad, never)]
+    assert merit[0] == pytest.approx(0.9) and merit[1] == pytest.approx(1.1)
+    assert merit[0] < merit[1] < merit[2] < merit[3]
