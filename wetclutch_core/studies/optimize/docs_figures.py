@@ -9,6 +9,8 @@ copied by :func:`record`, or the SSP check of the paper's profile):
 - ``pareto.json``: the Pareto run of the docs;
 - ``robust_strict.json``, ``robust.json``: the robust runs of the docs (six operating points;
   the default constraints, and the same at the metrics' 1 % resolution);
+- ``seeds.json``: the method's reliability, ``python bench/bench_optimize.py --seeds 0-23
+  --record docs/optimize/seeds.json`` (the worked example's problem at every seed);
 - ``ssp_check_paper.json``: ``--ssp-check``'s comparison for the paper's own profile at the
   example's point (:func:`record_paper_check`).
 
@@ -299,6 +301,52 @@ def _robust_table(root: Path) -> str:
     return "\n".join(rows) + "\n"
 
 
+def _seed_runs(root: Path) -> tuple[dict, list[dict]]:
+    table = _report(root, "seeds")
+    runs = table.get("runs") or []
+    if not runs:
+        raise _figure_error(f"{SOURCES / 'seeds.json'} has no runs (python "
+                            "bench/bench_optimize.py --seeds 0-23 --record "
+                            "docs/optimize/seeds.json)")
+    return table, runs
+
+
+def _seed_summary(root: Path) -> str:
+    table, runs = _seed_runs(root)
+    met = [r for r in runs if r["meets_acceptance"]]
+    gains = [r["gain"] for r in runs if r["gain"] is not None]
+    missed = [r for r in runs if not r["meets_acceptance"]]
+    text = (f"{len(met)} of {len(runs)} seeds ({runs[0]['seed']}-{runs[-1]['seed']}) meet the "
+            f"acceptance (at least {100 * table['target_gain']:.0f} % sooner, overshoot and "
+            f"heat no larger than the paper's, no re-slip) at budget {runs[0]['budget']}; the "
+            f"gain is {100 * min(gains):.1f} to {100 * max(gains):.1f} %, each run "
+            f"{min(r['wall_time_s'] for r in runs):.0f}-"
+            f"{max(r['wall_time_s'] for r in runs):.0f} s on {runs[0]['workers']} worker(s)")
+    if missed:
+        text += "; missed: " + ", ".join(
+            f"seed {r['seed']} ({100 * r['gain']:.1f} %)" if r["gain"] is not None
+            else f"seed {r['seed']} (none feasible)" for r in missed)
+    return text
+
+
+def _seed_table(root: Path) -> str:
+    _, runs = _seed_runs(root)
+    rows = ["", "| seed | engagement [s] | gain | overshoot [N m] | heat [kJ] | hold slip | "
+            "wall time [s] |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in runs:
+        if r["gain"] is None:
+            rows.append(f"| {r['seed']} | none feasible | | | | | {r['wall_time_s']:.1f} |")
+            continue
+        rows.append(f"| {r['seed']} | {r['baseline_engagement_time_s']:.3f} -> "
+                    f"{r['optimum_engagement_time_s']:.3f} | {-100 * r['gain']:+.1f} % | "
+                    f"{r['baseline_lockup_overshoot_Nm']:.2f} -> "
+                    f"{r['optimum_lockup_overshoot_Nm']:.2f} | "
+                    f"{r['baseline_energy_dissipated_J'] / 1e3:.2f} -> "
+                    f"{r['optimum_energy_dissipated_J'] / 1e3:.2f} | "
+                    f"{r['optimum_hold_slip_fraction']:.5f} | {r['wall_time_s']:.1f} |")
+    return "\n".join(rows) + "\n"
+
+
 #: key -> the function that makes the figure's text from its source (the checkout's root)
 FIGURES: dict[str, Callable[[Path], str]] = {
     "optimize_example_output": _example_output,
@@ -313,6 +361,8 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "optimize_robust_summary": _robust_summary("robust"),
     "optimize_robust_strict_summary": _robust_summary("robust_strict"),
     "optimize_robust_table": _robust_table,
+    "optimize_seed_summary": _seed_summary,
+    "optimize_seed_table": _seed_table,
 }
 
 
