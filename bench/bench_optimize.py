@@ -78,10 +78,15 @@ def run_seed(seed: int, budget: int, workers: int | None) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budget", type=int, default=200)
-    parser.add_argument("--workers", type=int, default=None)
-    parser.add_argument("--seed", type=int, default=0)
+    parser = argparse.ArgumentParser(
+        description="Benchmark of `wetclutch optimize`: evaluations per second of a design run "
+                    "at 2488 rpm, 40 degC, and the method's reliability over seeds (--seeds).")
+    parser.add_argument("--budget", type=int, default=200,
+                        help="candidates of the design run (>= 5; default 200, the acceptance)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local worker processes (default: the usable CPUs; 0 = here)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="random seed of the one run (default 0, optimize's default)")
     parser.add_argument("--seeds", default=None, help="seeds to run, e.g. 0-11 (a table)")
     parser.add_argument("--record", default=None, help="write the seed table to this JSON")
     args = parser.parse_args(argv)
