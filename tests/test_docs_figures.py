@@ -166,28 +166,26 @@ CONSTANTS = [
     r"below 1 MPa", r"reach 2x",
     r"runs 16 points|so 16 points",  # bench/bench_sweep.py's grid: 4 speeds x 4 pressures
 ]
-#: the pages the audit reads; the others are rendered whole by their commands
-#: (VALIDATION.md: reproduce --report; COSIMULATION.md: cosim --study), are the model's
-#: specification (MODEL.md: its numbers are the model's constants and the paper's), or are
-#: another change's (OPTIMIZE.md and the README's "Control-profile design": the optimize work)
-AUDITED = ("README.md", "docs/DESIGN.md", "docs/SWEEPS.md", "docs/HISTORY.md", "docs/FMU.md")
+#: the pages the audit reads (README.md whole, its "Control-profile design" included); the
+#: others are rendered whole by their commands (VALIDATION.md: reproduce --report;
+#: COSIMULATION.md: cosim --study) or are the model's specification (MODEL.md: its numbers are
+#: the model's constants and the paper's)
+AUDITED = ("README.md", "docs/DESIGN.md", "docs/SWEEPS.md", "docs/HISTORY.md", "docs/FMU.md",
+           "docs/OPTIMIZE.md")
+
+
 def _audited_text(page: str) -> str:
     text = (ROOT / page).read_text(encoding="utf-8")
     return _without_generated_parts(page, text)
 
 
 def _without_generated_parts(page: str, text: str) -> str:
-    """``text`` with the parts another command writes blanked (line numbers kept): FMU.md's
-    variable table (``python build_fmu.py --update-docs``, from the FMU's catalogue) and the
-    README's optimize section (the optimize change's to render)."""
+    """``text`` with the part another command writes blanked (line numbers kept): FMU.md's
+    variable table (``python build_fmu.py --update-docs``, from the FMU's catalogue)."""
     if page == "docs/FMU.md":
         start = text.index("<!-- BEGIN variable table")
         end = text.index("<!-- END variable table -->")
         return text[:start] + "\n" * text[start:end].count("\n") + text[end:]
-    if page == "README.md":  # the optimize section is the optimize change's to render
-        start = text.index("## Control-profile design")
-        end = text.index("\n## ", start + 1)
-        text = text[:start] + "\n" * text[start:end].count("\n") + text[end:]
     return text
 
 

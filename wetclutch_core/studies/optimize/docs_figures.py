@@ -347,6 +347,184 @@ def _seed_table(root: Path) -> str:
     return "\n".join(rows) + "\n"
 
 
+# ---------------------------------------------------------------------------------------------
+# the code's constants (so that the prose cannot go stale when one changes)
+# ---------------------------------------------------------------------------------------------
+def _g(x: float) -> str:
+    return f"{x:g}"
+
+
+def _pressure_limit(_root: Path) -> str:
+    """The default upper bound of every pressure parameter (``--pressure-limit-mpa``)."""
+    from wetclutch_core.profiles import DEFAULT_PRESSURE_LIMIT
+
+    return f"{_g(DEFAULT_PRESSURE_LIMIT / 1e6)} MPa"
+
+
+def _pressure_envelope(_root: Path) -> str:
+    """The upper end of the pressure envelope a profile must stay in."""
+    from wetclutch_core.profiles import PRESSURE_ENVELOPE
+
+    return f"{_g(PRESSURE_ENVELOPE[1] / 1e6)} MPa"
+
+
+def _engagement_slip(_root: Path) -> str:
+    """The engagement rule's slip share of w1 (``metrics.MetricDefinitions.slip_fraction``)."""
+    from wetclutch_core.metrics import MetricDefinitions
+
+    return f"{_g(100 * MetricDefinitions().slip_fraction)} %"
+
+
+def _candidate_steps(_root: Path) -> str:
+    from wetclutch_core.studies.optimize.run import CANDIDATE_MAX_STEPS
+
+    return f"{CANDIDATE_MAX_STEPS} steps"
+
+
+def _default_box(_root: Path) -> str:
+    """The default box's fill pulse and hold, the parametric kind (``profiles.default_bounds``)."""
+    from wetclutch_core.profiles import default_bounds
+
+    box = default_bounds()
+    return (f"its fill pulses reach {_g(box['fill_pressure'][1] / 1e6)} MPa for "
+            f"{_g(box['fill_duration'][1])} s and its holds "
+            f"{_g(box['hold_pressure'][0] / 1e6)}..{_g(box['hold_pressure'][1] / 1e6)} MPa")
+
+
+def _robust_box(_root: Path) -> str:
+    """The robust runs' box (:data:`ROBUST_BOX`) in words, display units."""
+    box = {}
+    for flag, value in zip(ROBUST_BOX[::2], ROBUST_BOX[1::2], strict=True):
+        if flag != "--bound":
+            raise _figure_error(f"ROBUST_BOX holds {flag!r}, not only --bound")
+        name, _, span = value.partition("=")
+        box[name] = tuple(float(v) for v in span.split(":"))
+
+    def mpa(name: str) -> str:
+        lo, hi = box[name]
+        return f"{_g(lo / 1e6)}..{_g(hi / 1e6)} MPa"
+
+    def sec(name: str) -> str:
+        lo, hi = box[name]
+        return f"{_g(lo)}..{_g(hi)} s"
+
+    return (f"a fill of {mpa('fill_pressure')} for {sec('fill_duration')}, a ramp from "
+            f"{mpa('ramp_start_pressure')} over {sec('ramp_duration')}, a hold of "
+            f"{mpa('hold_pressure')}")
+
+
+def _resolution(_root: Path) -> str:
+    """The metrics' relative resolution of the overshoot and the heat (one value for both)."""
+    from wetclutch_core.metrics import RELATIVE_RESOLUTION
+
+    shares = {RELATIVE_RESOLUTION[k] for k in ("lockup_overshoot_Nm", "energy_dissipated_J")}
+    if len(shares) != 1:
+        raise _figure_error(f"metrics.RELATIVE_RESOLUTION differs for the overshoot and the "
+                            f"heat ({sorted(shares)}): the docs name one")
+    return f"{_g(100 * shares.pop())} %"
+
+
+def _run_constant(name: str, form: Callable[[float], str]) -> Callable[[Path], str]:
+    def figure(_root: Path) -> str:
+        from wetclutch_core.studies.optimize import run
+
+        return form(getattr(run, name))
+    return figure
+
+
+def _global_members(_root: Path) -> str:
+    """The global phase's members per generation for the parametric kind at the worked
+    example's budget (``run._population_size`` over :data:`run.GLOBAL_PARAMETERS`)."""
+    from wetclutch_core.studies.optimize import run
+
+    budget = int(RUNS["example"][RUNS["example"].index("--budget") + 1])
+    return f"{run._population_size(len(run.GLOBAL_PARAMETERS), budget)} members"
+
+
+def _profiles_constant(name: str) -> Callable[[Path], str]:
+    def figure(_root: Path) -> str:
+        from wetclutch_core import profiles
+
+        return str(getattr(profiles, name))
+    return figure
+
+
+def _ssp_constant(name: str, form: Callable[[float], str]) -> Callable[[Path], str]:
+    def figure(_root: Path) -> str:
+        from wetclutch_core.studies.optimize import ssp_check
+
+        return form(getattr(ssp_check, name))
+    return figure
+
+
+def _rigid_shaft(_root: Path) -> str:
+    """The rigid check's shaft (``ssp_check.rigid_driveline_values``) against the shipped."""
+    from wetclutch_core.studies.optimize.ssp_check import RIGID_FACTOR, rigid_driveline_values
+
+    k = rigid_driveline_values()["drivetrain.k_shaft"][1]
+    c = rigid_driveline_values()["drivetrain.c_shaft"][1] / rigid_driveline_values(1.0)[
+        "drivetrain.c_shaft"][1]
+    return (f"{_g(RIGID_FACTOR)}x stiffer (k = {k:.0e} N m/rad, c x {_g(c)}: the same damping "
+            "ratio)").replace("e+0", "e")
+
+
+def _shipped_shaft(_root: Path) -> str:
+    from wetclutch_core.studies.optimize.ssp_check import rigid_driveline_values
+
+    shipped = rigid_driveline_values(1.0)
+    k, c = shipped["drivetrain.k_shaft"][1], shipped["drivetrain.c_shaft"][1]
+    return f"k = {k:.0e} N m/rad, c = {_g(c)} N m s/rad".replace("e+0", "e")
+
+
+# ---------------------------------------------------------------------------------------------
+# figures of the recorded runs the prose named by hand
+# ---------------------------------------------------------------------------------------------
+def _example_generations(root: Path) -> str:
+    return f"{_report(root, 'example')['generations']} generations"
+
+
+def _robust_lockup_spread(root: Path) -> str:
+    """The optimum's engagement times over the robust run's points (earliest, latest)."""
+    times = [p["optimum"]["engagement_time_s"] for p in _report(root, "robust")["points"]
+             if p.get("optimum")]
+    return f"{min(times):.2f} s to {max(times):.2f} s, {max(times) - min(times):.2f} s apart"
+
+
+def _seed_misses(root: Path) -> str:
+    """The profiles the seeds that miss the acceptance stop at (``seeds.json``)."""
+    _, runs = _seed_runs(root)
+    missed = [r for r in runs if not r["meets_acceptance"] and r.get("parameters")]
+    if not missed:
+        return "no seed misses"
+    return "; ".join(f"seed {r['seed']}: {describe_profile(r['parameters'])}" for r in missed)
+
+
+def _seed_rates(root: Path) -> str:
+    """Simulations per second of bench_optimize's runs (``seeds.json``), and what one
+    simulation costs a worker."""
+    _, runs = _seed_runs(root)
+    rates = [r["simulations"] / r["wall_time_s"] for r in runs]
+    per = [r["wall_time_s"] * r["workers"] / r["simulations"] for r in runs]
+    return (f"{min(rates):.1f}-{max(rates):.1f} simulations per second on "
+            f"{runs[0]['workers']} worker(s), {min(per):.3f}-{max(per):.3f} s of a worker per "
+            "simulation")
+
+
+def _runs_time(root: Path) -> str:
+    """The documented runs' wall time: the sum over their reports (start-up included)."""
+    total = sum(_report(root, n)["wall_time_s"] + _report(root, n).get("startup_time_s", 0.0)
+                for n in RUNS)
+    return f"{total / 60:.1f} min"
+
+
+def _ssp_shipped_heat(name: str) -> Callable[[Path], str]:
+    def figure(root: Path) -> str:
+        report = _report(root, name)
+        check = report.get("ssp_check", report) if name == "example" else report
+        return _pct(check["shipped"]["difference_rel"]["energy_dissipated_J"])
+    return figure
+
+
 #: key -> the function that makes the figure's text from its source (the checkout's root)
 FIGURES: dict[str, Callable[[Path], str]] = {
     "optimize_example_output": _example_output,
@@ -363,6 +541,34 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "optimize_robust_table": _robust_table,
     "optimize_seed_summary": _seed_summary,
     "optimize_seed_table": _seed_table,
+    "optimize_seed_misses": _seed_misses,
+    "optimize_seed_rates": _seed_rates,
+    "optimize_runs_time": _runs_time,
+    "optimize_example_generations": _example_generations,
+    "optimize_robust_lockup_spread": _robust_lockup_spread,
+    "optimize_ssp_shipped_heat": _ssp_shipped_heat("example"),
+    "optimize_ssp_paper_shipped_heat": _ssp_shipped_heat("ssp_check_paper"),
+    # the code's constants
+    "optimize_pressure_limit": _pressure_limit,
+    "optimize_pressure_envelope": _pressure_envelope,
+    "optimize_engagement_slip": _engagement_slip,
+    "optimize_candidate_steps": _candidate_steps,
+    "optimize_default_box": _default_box,
+    "optimize_robust_box": _robust_box,
+    "optimize_resolution": _resolution,
+    "optimize_global_share": _run_constant("LOCAL_SHARE", lambda x: f"{_g(100 * (1 - x))} %"),
+    "optimize_global_members": _global_members,
+    "optimize_penalty": _run_constant("PENALTY", lambda x: f"{_g(x)}x"),
+    "optimize_local_step": _run_constant("LOCAL_STEP", lambda x: f"{_g(100 * x)} %"),
+    "optimize_two_phase_budget": _run_constant("MIN_TWO_PHASE_BUDGET", str),
+    "optimize_pareto_levels": _run_constant("PARETO_LEVELS", str),
+    "optimize_max_knots": _profiles_constant("MAX_KNOTS"),
+    "optimize_fmu_table_knots": _profiles_constant("FMU_TABLE_KNOTS"),
+    "optimize_ssp_tolerance": _ssp_constant("TOLERANCE", lambda x: f"{_g(100 * x)} %"),
+    "optimize_ssp_rigid_step": _ssp_constant("RIGID_STEP_S", lambda x: f"{_g(1e3 * x)} ms"),
+    "optimize_ssp_step": _ssp_constant("STEP_S", lambda x: f"{_g(1e3 * x)} ms"),
+    "optimize_ssp_rigid_shaft": _rigid_shaft,
+    "optimize_ssp_shipped_shaft": _shipped_shaft,
 }
 
 
