@@ -436,3 +436,128 @@ def test_the_startup_bench_refuses_a_missing_fmu_or_wheel_before_any_work(tmp_pa
         with pytest.raises(SystemExit) as exit_info:
             bench.main(argv)
         assert exit_info.value.code == 2 and says in capsys.readouterr().err
+
+
+# -- docs/OPTIMIZE.md and the README's optimize section (issue 29 item 23) --------------------
+def test_a_figure_written_by_hand_into_optimize_md_or_the_readme_section_fails_the_audit():
+    """docs/OPTIMIZE.md and the README's "Control-profile design" are audited like every other
+    page: a measured figure written into their prose by hand is named with its line."""
+    for page, heading in (("docs/OPTIMIZE.md", "## The optimiser"),
+                          ("README.md", "## Control-profile design")):
+        lines = _audited_text(page).splitlines()
+        assert docs_figures.unrendered_figures("\n".join(lines), CONSTANTS) == [], page
+        at = next(n for n, line in enumerate(lines) if line.startswith(heading))
+        lines.insert(at + 2, "The global phase takes 70 % of the budget, 5 members, ~25 min "
+                             "on 2 shared cores, 22 of 24 seeds.")
+        found = docs_figures.unrendered_figures("\n".join(lines), CONSTANTS)
+        assert [(n, f) for n, f, _ in found] == [(at + 3, "70 %"), (at + 3, "5 members"),
+                                                 (at + 3, "~25 min"), (at + 3, "22 of 24")], page
+
+
+def test_the_optimize_constants_are_the_codes(monkeypatch):
+    """The constants OPTIMIZE.md wrote by hand are rendered from the code that defines them: a
+    changed constant changes its figure (and so fails ``docs_figures --check``)."""
+    from wetclutch_core import metrics, profiles
+    from wetclutch_core.studies.optimize import docs_figures as optimize_figures
+    from wetclutch_core.studies.optimize import run, ssp_check
+
+    text = docs_figures.figure_text
+    assert text("optimize_pressure_limit") == f"{profiles.DEFAULT_PRESSURE_LIMIT / 1e6:g} MPa"
+    assert text("optimize_pressure_envelope") == f"{profiles.PRESSURE_ENVELOPE[1] / 1e6:g} MPa"
+    assert text("optimize_engagement_slip") == \
+        f"{100 * metrics.MetricDefinitions().slip_fraction:g} %"
+    assert text("optimize_candidate_steps") == f"{run.CANDIDATE_MAX_STEPS} steps"
+    assert text("optimize_global_share") == f"{100 * (1 - run.LOCAL_SHARE):g} %"
+    assert text("optimize_penalty") == f"{run.PENALTY:g}x"
+    assert text("optimize_local_step") == f"{100 * run.LOCAL_STEP:g} %"
+    assert text("optimize_two_phase_budget") == str(run.MIN_TWO_PHASE_BUDGET)
+    assert text("optimize_pareto_levels") == str(run.PARETO_LEVELS)
+    assert text("optimize_max_knots") == str(profiles.MAX_KNOTS)
+    assert text("optimize_fmu_table_knots") == str(profiles.FMU_TABLE_KNOTS)
+    assert text("optimize_ssp_tolerance") == f"{100 * ssp_check.TOLERANCE:g} %"
+    assert text("optimize_ssp_rigid_step") == f"{1e3 * ssp_check.RIGID_STEP_S:g} ms"
+    members = run._population_size(len(run.GLOBAL_PARAMETERS), 200)
+    assert text("optimize_global_members") == f"{members} members"
+    box = profiles.default_bounds()
+    assert text("optimize_default_box") == (
+        f"its fill pulses reach {box['fill_pressure'][1] / 1e6:g} MPa for "
+        f"{box['fill_duration'][1]:g} s and its holds 0..{box['hold_pressure'][1] / 1e6:g} MPa")
+    rigid = ssp_check.rigid_driveline_values()["drivetrain.k_shaft"][1]
+    assert f"k = {rigid:.0e}".replace("e+0", "e") in text("optimize_ssp_rigid_shaft")
+    # the robust box is the robust runs' own --bound arguments
+    robust = optimize_figures.RUNS["robust"]
+    assert "fill_pressure=0:3e6" in robust and "a fill of 0..3 MPa" in text("optimize_robust_box")
+    # a changed constant changes the figure
+    monkeypatch.setattr(run, "PENALTY", 20.0)
+    monkeypatch.setattr(run, "LOCAL_SHARE", 0.4)
+    monkeypatch.setattr(profiles, "DEFAULT_PRESSURE_LIMIT", 4e6)
+    assert text("optimize_penalty") == "20x"
+    assert text("optimize_global_share") == "60 %"
+    assert text("optimize_pressure_limit") == "4 MPa"
+    assert text("optimize_default_box").startswith("its fill pulses reach 4 MPa")
+    monkeypatch.setattr(optimize_figures, "ROBUST_BOX", ["--constraint", "x<=1"])
+    with pytest.raises(docs_figures.FigureError, match="not only --bound"):
+        text("optimize_robust_box")
+    monkeypatch.setattr(metrics, "RELATIVE_RESOLUTION",
+                        {"lockup_overshoot_Nm": 0.01, "energy_dissipated_J": 0.02})
+    with pytest.raises(docs_figures.FigureError, match="differs for the overshoot and the heat"):
+        text("optimize_resolution")
+
+
+def test_the_optimize_timings_and_misses_are_the_recorded_runs(tmp_path):
+    """"~25 min on 2 shared cores", "~0.17 s of one core", "about 20 s" and seed 8's "5 MPa
+    kick of 35 ms" were written by hand (and stale): now from the reports and seeds.json."""
+    import json
+
+    source = tmp_path / "docs" / "optimize"
+    source.mkdir(parents=True)
+    run_ = {"seed": 3, "budget": 200, "simulations": 200, "workers": 2, "wall_time_s": 8.0,
+            "meets_acceptance": False, "gain": 0.05,
+            "parameters": {"fill_pressure": 5e6, "fill_duration": 0.035,
+                           "ramp_start_pressure": 1e6, "ramp_duration": 0.1,
+                           "hold_pressure": 1.6e6}}
+    fast = {**run_, "seed": 4, "wall_time_s": 5.0, "meets_acceptance": True, "gain": 0.3}
+    (source / "seeds.json").write_text(json.dumps({"target_gain": 0.25, "runs": [run_, fast]}),
+                                       encoding="utf-8")
+    text = docs_figures.figure_text
+    assert text("optimize_seed_rates", tmp_path) == (
+        "25.0-40.0 simulations per second on 2 worker(s), 0.050-0.080 s of a worker per "
+        "simulation")
+    assert text("optimize_seed_misses", tmp_path) == (
+        "seed 3: a fill pulse of 5.00 MPa for 0.035 s, then 1.00 MPa ramping to a 1.60 MPa "
+        "hold over 0.100 s")
+    from wetclutch_core.studies.optimize.docs_figures import RUNS
+
+    with pytest.raises(docs_figures.FigureError, match="example.json is missing"):
+        text("optimize_runs_time", tmp_path)
+    for n, name in enumerate(RUNS):
+        (source / f"{name}.json").write_text(json.dumps(
+            {"wall_time_s": 60.0 * (n + 1), "startup_time_s": 6.0}), encoding="utf-8")
+    assert text("optimize_runs_time", tmp_path) == \
+        f"{sum(60.0 * (n + 1) + 6.0 for n in range(len(RUNS))) / 60:.1f} min"
+    page = (ROOT / "docs/OPTIMIZE.md").read_text(encoding="utf-8")
+    for stale in ("~25 min", "0.17 s of one core", "about 20 s", "35 ms for seed 8",
+                  "16x the paper run's", "0.4 s apart"):
+        assert stale not in page, stale
+    for key in ("optimize_runs_time", "optimize_seed_rates", "optimize_seed_misses",
+                "optimize_robust_lockup_spread"):
+        assert f"<!-- fig {key} -->" in page, key
+
+
+def test_the_optimizer_method_record_is_in_the_history_with_its_date_and_commit():
+    """The measurements of methods no longer in the code ("24.9 / 20.1 / ... %") are a record in
+    docs/history.json (date, commit, how), rendered by HISTORY.md; OPTIMIZE.md renders the
+    shaft-stiffness run from the same record and names none of the old figures by hand."""
+    import json
+
+    log = json.loads((ROOT / "docs/history.json").read_text(encoding="utf-8"))["optimize_log"]
+    for name in ("method_variants", "shaft_stiffness"):
+        entry = log[name]
+        assert entry["date"] and re.fullmatch(r"[0-9a-f]{7,40}", entry["commit"]), name
+        assert entry["how"] and entry["rows"], name
+    history = (ROOT / "docs/HISTORY.md").read_text(encoding="utf-8")
+    optimize = (ROOT / "docs/OPTIMIZE.md").read_text(encoding="utf-8")
+    assert "<!-- fig history_table.optimize_log.method_variants -->" in history
+    assert "<!-- fig history_table.optimize_log.shaft_stiffness -->" in optimize
+    assert "24.9 / 20.1" in docs_figures.figure_text("history_table.optimize_log.method_variants")
+    assert "24.9 / 20.1" not in docs_figures.prose(optimize)

@@ -15,8 +15,14 @@ copied by :func:`record`, or the SSP check of the paper's profile):
   example's point (:func:`record_paper_check`).
 
 After a change of the default parameter set: ``python -m wetclutch_core.commands.docs_figures
-optimize-runs DIST`` (the documented runs of :data:`RUNS` and the paper's check, ~25 min on 2
-shared cores; it copies their reports and figures into docs/ and re-renders the pages).
+optimize-runs DIST`` (the documented runs of :data:`RUNS` and the paper's check; it copies their
+reports and figures into docs/ and re-renders the pages; the figure ``optimize_runs_time`` is
+the runs' wall time from their reports).
+
+Besides the runs' figures, the prose's constants are rendered from the code that defines them
+(the profiles' bounds and envelope, the optimiser's shares, members, penalty and first step, the
+SSP check's tolerance, steps and shafts, the metrics' engagement rule and resolution), so that
+a changed constant fails ``docs_figures --check`` instead of leaving the docs stale.
 """
 
 from __future__ import annotations
