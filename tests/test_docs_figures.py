@@ -535,12 +535,19 @@ def test_the_optimize_timings_and_misses_are_the_recorded_runs(tmp_path):
             {"wall_time_s": 60.0 * (n + 1), "startup_time_s": 6.0}), encoding="utf-8")
     assert text("optimize_runs_time", tmp_path) == \
         f"{sum(60.0 * (n + 1) + 6.0 for n in range(len(RUNS))) / 60:.1f} min"
+    (source / "example.json").write_text(json.dumps(
+        {"wall_time_s": 60.0, "baseline": {"accepted_steps": 4000, "rejected_steps": 1000}}),
+        encoding="utf-8")
+    from wetclutch_core.studies.optimize.run import CANDIDATE_MAX_STEPS
+
+    assert text("optimize_candidate_steps_ratio", tmp_path).startswith(
+        f"{CANDIDATE_MAX_STEPS / 5000:.0f}x the 5000 steps of the paper's scenario")
     page = (ROOT / "docs/OPTIMIZE.md").read_text(encoding="utf-8")
     for stale in ("~25 min", "0.17 s of one core", "about 20 s", "35 ms for seed 8",
                   "16x the paper run's", "0.4 s apart"):
         assert stale not in page, stale
     for key in ("optimize_runs_time", "optimize_seed_rates", "optimize_seed_misses",
-                "optimize_robust_lockup_spread"):
+                "optimize_robust_lockup_spread", "optimize_candidate_steps_ratio"):
         assert f"<!-- fig {key} -->" in page, key
 
 

@@ -387,6 +387,17 @@ def _candidate_steps(_root: Path) -> str:
     return f"{CANDIDATE_MAX_STEPS} steps"
 
 
+def _candidate_steps_ratio(root: Path) -> str:
+    """The candidate step budget against the solver steps (accepted and rejected) of the
+    paper's scenario at the worked example's point (its report's baseline)."""
+    from wetclutch_core.studies.optimize.run import CANDIDATE_MAX_STEPS
+
+    base = _report(root, "example")["baseline"]
+    steps = base["accepted_steps"] + base["rejected_steps"]
+    return (f"{CANDIDATE_MAX_STEPS / steps:.0f}x the {steps} steps of the paper's scenario at "
+            "the worked example's point")
+
+
 def _default_box(_root: Path) -> str:
     """The default box's fill pulse and hold, the parametric kind (``profiles.default_bounds``)."""
     from wetclutch_core.profiles import default_bounds
@@ -559,6 +570,7 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "optimize_pressure_envelope": _pressure_envelope,
     "optimize_engagement_slip": _engagement_slip,
     "optimize_candidate_steps": _candidate_steps,
+    "optimize_candidate_steps_ratio": _candidate_steps_ratio,
     "optimize_default_box": _default_box,
     "optimize_robust_box": _robust_box,
     "optimize_resolution": _resolution,
