@@ -72,8 +72,9 @@ UNMEASURED_VIOLATION = 10.0
 PARETO_LEVELS = 12
 #: members of a generation per free parameter (small: more generations in a small budget)
 POPULATION_PER_PARAMETER = 2
-#: the solver's step budget of one candidate run: 16x the paper scenario's ~6200 steps (a run
-#: that needs more is chattering; it fails, is recorded, and counts as infeasible) -- a
+#: the solver's step budget of one candidate run: about 30x the paper scenario's steps (the
+#: ratio is rendered in OPTIMIZE.md; a run that needs more is chattering; it fails, is
+#: recorded, and counts as infeasible) -- a
 #: handful of such candidates would otherwise take minutes each at the default 5e6 steps
 CANDIDATE_MAX_STEPS = 100_000
 #: the smallest budget: differential evolution's smallest population
