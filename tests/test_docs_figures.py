@@ -566,5 +566,6 @@ def test_the_optimizer_method_record_is_in_the_history_with_its_date_and_commit(
     optimize = (ROOT / "docs/OPTIMIZE.md").read_text(encoding="utf-8")
     assert "<!-- fig history_table.optimize_log.method_variants -->" in history
     assert "<!-- fig history_table.optimize_log.shaft_stiffness -->" in optimize
-    assert "24.9 / 20.1" in docs_figures.figure_text("history_table.optimize_log.method_variants")
+    assert "24.9 / 20.1" in docs_figures.figure_text(
+        "history_table.optimize_log.method_variants", ROOT)
     assert "24.9 / 20.1" not in docs_figures.prose(optimize)
