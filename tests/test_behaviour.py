@@ -148,3 +148,17 @@ def test_plates_of_a_kind_within_the_chain_time_scale_count_as_simultaneous(pape
     p = paper_run.params
     assert chain_time_scale(p) == pytest.approx(math.sqrt(p.m_s / p.k_s))
     assert chain_time_scale(p.replace(k_s=0.0)) == 0.0
+
+
+def test_a_run_that_never_engages_is_reported_as_such_not_as_an_evaluation_error(params):
+    """At 1.0 MPa the clutch does not lock before the release (the default set, and Table 1's
+    own): the engagement behaviour says so instead of failing on an empty window."""
+    from wetclutch_core import paper_scenario, simulate
+    from wetclutch_core.studies.behaviours import behaviour_checks
+
+    result = simulate(params, paper_scenario(rpm=2488.0, pressure_mpa=1.0, oil_temp_c=40.0))
+    assert math.isnan(compute_metrics(result).engagement_time_s)
+    checks = behaviour_checks(result)
+    assert checks["engagement"] == (False, "does not engage")
+    assert checks["four_phases"] == (False, "does not engage before the release")
+    assert not any(why.startswith("cannot be evaluated") for _, why in checks.values())

@@ -20,13 +20,16 @@ class SolverOptions:
 
     Defaults were chosen by convergence study (bench/bench_convergence.py, README,
     tests/test_solver.py): no printed metric moves by more than its resolution when rtol and
-    every atol are made 100x tighter.  rtol = 3e-5, not 1e-4: with Rodas3 and the default set
-    (k_s at paper Eq. 3, a slow approach to the lock) 1e-4 left the engagement time 2.9 ms
-    early against rtol 1e-6 (1.2466 / 1.2493 / 1.2495 s at 1e-4 / 3e-5 / 1e-6), for 20 %
-    fewer steps.
+    every atol are made 100x tighter.  rtol = 5e-6: with the default set (the splines loaded by
+    the friction torque alone, k_s fitted low, a slow approach to the lock) 3e-5 left the
+    engagement time 5.5 ms early against rtol 1e-6 at the default point (1.2483 / 1.2525 /
+    1.2537 / 1.2538 s at 3e-5 / 1e-5 / 5e-6 / 1e-6), for 26 % fewer steps (2216 against
+    3007); and at 1.3 MPa a fit made at 3e-5 locked in the release ramp where the converged
+    run did not lock at all (the default set was refitted at 5e-6).  The earlier default set
+    was converged at 3e-5.
     """
 
-    rtol: float = 3e-5
+    rtol: float = 5e-6
     atol_x: float = 1e-9  # m, displacements (gaps are O(10 um) when engaged)
     atol_v: float = 1e-5  # m/s, axial velocities
     atol_omega: float = 1e-3  # rad/s, output shaft speed

@@ -156,7 +156,8 @@ def prediction(assessment: dict[str, Any], u_key: str) -> dict[str, Any]:
     for row in assessment["table3"]:
         e, tag = row["errors"], f"T3 {row['pressure_MPa']:g} MPa"
         for key, tol in (("t_e", vtol_e), ("t_d", vtol_d), (u_key, tol_u)):
-            value = e.get(key, math.nan)
+            value = e.get(key)  # None where the run has no such metric (never locked)
+            value = math.nan if value is None else float(value)
             items[f"{tag} {'U_gd' if key == u_key else key}"] = bool(abs(value) <= tol)
             residuals.append(value / tol if math.isfinite(value) else 10.0)
     u3 = [r[u_key] for r in assessment["table3"]]

@@ -289,6 +289,14 @@ def _max_rtol(_root: Path) -> str:
     return f"{MAX_RTOL:g}"
 
 
+def _default_rtol(_root: Path) -> str:
+    """The solver's default relative tolerance (SolverOptions), as the docs write it: 5e-6."""
+    from wetclutch_core.solver_options import SolverOptions
+
+    mantissa, _, exponent = f"{SolverOptions().rtol:g}".partition("e")
+    return f"{mantissa}e{int(exponent)}" if exponent else mantissa
+
+
 def _fmu_sizes(root: Path) -> dict:
     return _measurement(root, "fmu_sizes")["artefacts"]
 
@@ -618,7 +626,34 @@ FIT_FIGURES: dict[str, Callable[[dict], str]] = {
     "seed": lambda r: str(r["fit"]["seed"]),
     "friction_static": lambda r: f"{_free(r, 'friction_static'):.3f}",
     "friction_static_box_pct": lambda r: f"{_box_position(r, 'friction_static'):.0f}",
+    "friction_dynamic": lambda r: f"{_free(r, 'friction_dynamic'):.3f}",
+    "k_s": lambda r: _sci(_free(r, "k_s")),
+    "k_s_box_pct": lambda r: f"{_box_position(r, 'k_s'):.0f}",
+    "k_s_low_profile_pct": lambda r: _profile_change_pct(r, "k_s"),
+    "k_s_low_profile_step_pct": lambda r: f"{-100.0 * _profile_low(r, 'k_s')[0]:.0f}",
 }
+
+
+def _sci(value: float) -> str:
+    """3 significant digits in the short scientific form of the docs: 177760 -> '1.78e5'."""
+    mantissa, _, exponent = f"{value:.2e}".partition("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def _profile_low(record: dict, name: str) -> tuple[float, float, float]:
+    """(step, cost there, cost at the fit) of the identifiability profile's largest step down
+    in ``name`` (relative to the fitted value)."""
+    profile = record["identifiability"]["parameters"][name]["profile"]
+    step, cost = min(profile, key=lambda kc: kc[0])
+    at_fit = min(profile, key=lambda kc: abs(kc[0]))[1]
+    return step, cost, at_fit
+
+
+def _profile_change_pct(record: dict, name: str) -> str:
+    """The fit's cost change [%] at the profile's largest step down in ``name`` alone: how
+    strongly Table 2 holds the value from below."""
+    _, cost, at_fit = _profile_low(record, name)
+    return f"{100.0 * (cost - at_fit) / at_fit:+.1f}"
 
 
 def _abstract_change(sweep: str) -> str:
@@ -723,6 +758,7 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "fmu_step_budget": _slave_constant("STEP_BUDGET", ","),
     "fmu_min_rtol": _slave_constant("MIN_RTOL", "g"),
     "max_rtol": _max_rtol,
+    "default_rtol": _default_rtol,
     "nominal_rpm": _nominal("omega_in"),
     "nominal_mpa": _nominal("p_control"),
     "nominal_oil_c": _nominal("T_oil"),
