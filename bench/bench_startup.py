@@ -204,6 +204,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", metavar="FILE",
                         help="also record the figures as FILE's bench_startup entry")
     args = parser.parse_args(argv)
+    args.dist = args.dist.resolve()  # the runs below start in a scratch folder
+    if args.wheel is not None:
+        args.wheel = args.wheel.resolve()
     if not args.skip_fmu and not (args.dist / "wetclutch.fmu").is_file():
         parser.error(f"{args.dist / 'wetclutch.fmu'} not found: run `python build_fmu.py` "
                      "first, or give --dist DIR (or --skip-fmu)")
