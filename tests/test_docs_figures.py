@@ -158,7 +158,6 @@ CONSTANTS = [
     r"\b(?:0\.1|1|10)(?: to 10)? ms\b",
     # targets, test thresholds, timeouts, checkpoints, batch sizes, confidence: fixed numbers
     r"target (?:<=|>=)?\s*[\d.]+\s*(?:x|s)?|\(target [\d.]+x|>= 30x", r"tested: [^)]*",
-    r"1 nm, 10 um/s, 1e-3 rad/s, 0\.01 J",  # the solver's absolute tolerances
     r"every 10 s", r"after 30 s|2 x 30 s", r"0\.2 s of work per task", r"95 % bootstrap",
     r"best of \d+ runs", r"\d+ s each", r"SI \(313\.15 K\)",
     # the fit's bounds and fixed values (its record's search space, MODEL.md 2)

@@ -80,7 +80,7 @@ def test_load_torque_mode_accelerates_the_hub_by_the_load_alone(params):
     drag T_v = -k_v w2 tiny over 1 ms, so I_f w2(t) = 10 N m * t."""
     from wetclutch_core.solver import SolverOptions
 
-    # W_res here is ~1.7e-4 J, far below the default atol_energy (1e-2 J): the bookkeeping is
+    # W_res here is ~1.7e-4 J, far below the default atol_energy (1e-3 J): the bookkeeping is
     # checked with an energy tolerance that resolves it
     st = Stepper(params, SolverOptions(atol_energy=1e-9))
     st.set_inputs(0.0, 0.0, 313.15, T_load=-10.0, shaft_mode=ShaftMode.LOAD_TORQUE)

@@ -20,20 +20,26 @@ class SolverOptions:
 
     Defaults were chosen by convergence study (bench/bench_convergence.py, README,
     tests/test_solver.py): no printed metric moves by more than its resolution when rtol and
-    every atol are made 100x tighter.  rtol = 5e-6: with the default set (the splines loaded by
-    the friction torque alone, k_s fitted low, a slow approach to the lock) 3e-5 left the
-    engagement time 5.5 ms early against rtol 1e-6 at the default point (1.2483 / 1.2525 /
-    1.2537 / 1.2538 s at 3e-5 / 1e-5 / 5e-6 / 1e-6), for 26 % fewer steps (2216 against
-    3007); and at 1.3 MPa a fit made at 3e-5 locked in the release ramp where the converged
-    run did not lock at all (the default set was refitted at 5e-6).  The earlier default set
-    was converged at 3e-5.
+    every atol are made 100x tighter.  rtol = 5e-6 and atol_energy = 1e-3 J: the default set
+    (the splines loaded by the friction torque alone, k_s fitted low) approaches the lock
+    slowly, so its engagement time is sensitive to the solver's error.  At rtol 3e-5 t_e came
+    5.5 ms early at the default point (1.2483 s against 1.2539 s at 1e-6), and a fit made at
+    3e-5 locked at 1.3 MPa only through the solver's error (converged, that set never locked
+    there).  At 5e-6 with atol_energy = 1e-2 J the FMU's step-pressure scenario
+    (studies/fmu_metric_outputs.py) still came 2.3 ms early (1.2112 s against 1.2136 s with
+    every tolerance 300x tighter), and rtol 3e-6 alone left 1.4 ms: the energy quadratures
+    (the pack's heat, which the friction law sees through 11i) start from 0 J, where their
+    absolute tolerance sets the step.  atol_energy = 1e-3 J brings it to 1.2134 s for 22 %
+    more CPU time than 1e-2 on six paper scenarios.  The default set was fitted at rtol 5e-6
+    (atol_energy 1e-2 J) and is assessed with these defaults.  The earlier default set was
+    converged at 3e-5.
     """
 
     rtol: float = 5e-6
     atol_x: float = 1e-9  # m, displacements (gaps are O(10 um) when engaged)
     atol_v: float = 1e-5  # m/s, axial velocities
     atol_omega: float = 1e-3  # rad/s, output shaft speed
-    atol_energy: float = 1e-2  # J, energy quadratures
+    atol_energy: float = 1e-3  # J, energy quadratures (the pack's heat feeds the friction law)
     h_initial: float = 1e-6  # s
     h_min: float = 1e-14  # s
     h_max: float = 0.02  # s

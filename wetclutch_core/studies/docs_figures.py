@@ -289,6 +289,16 @@ def _max_rtol(_root: Path) -> str:
     return f"{MAX_RTOL:g}"
 
 
+def _default_atols(_root: Path) -> str:
+    """The solver's default absolute tolerances (SolverOptions) in display units:
+    '1 nm, 10 um/s, 1e-3 rad/s, 1 mJ'."""
+    from wetclutch_core.solver_options import SolverOptions
+
+    o = SolverOptions()
+    return (f"{o.atol_x * 1e9:g} nm, {o.atol_v * 1e6:g} um/s, {o.atol_omega:g} rad/s, "
+            f"{o.atol_energy * 1e3:g} mJ")
+
+
 def _default_rtol(_root: Path) -> str:
     """The solver's default relative tolerance (SolverOptions), as the docs write it: 5e-6."""
     from wetclutch_core.solver_options import SolverOptions
@@ -759,6 +769,7 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "fmu_min_rtol": _slave_constant("MIN_RTOL", "g"),
     "max_rtol": _max_rtol,
     "default_rtol": _default_rtol,
+    "default_atols": _default_atols,
     "nominal_rpm": _nominal("omega_in"),
     "nominal_mpa": _nominal("p_control"),
     "nominal_oil_c": _nominal("T_oil"),
