@@ -248,6 +248,12 @@ def test_prediction_counts_table3_and_temperature_items_and_ranks_behaviours_fir
     ranks = sorted([("late", late), ("good", good), ("broken", broken)],
                    key=lambda kv: prediction_rank(kv[1]))
     assert [k for k, _ in ranks] == ["good", "late", "broken"]
+    # a point that never locks has no t_e or t_d (None in the record): missed, not a crash
+    never = _assessment()
+    never["table3"][0]["errors"].update(t_e=None, t_d=None)
+    unlocked = prediction(never, "U_gd_pairs")
+    assert not unlocked["items"]["T3 1.3 MPa t_e"] and not unlocked["items"]["T3 1.3 MPa t_d"]
+    assert unlocked["met"] == 10 and math.isfinite(unlocked["error"])
 
 
 def test_best_variant_is_the_converged_one_that_predicts_best():
