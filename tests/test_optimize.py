@@ -28,6 +28,29 @@ from wetclutch_core.studies.optimize.run import (
 POINT = ["--rpm", "2488", "--oil-temp-c", "40"]
 
 
+def _interrupt_after(monkeypatch, count: int) -> None:
+    """Replace the progress bar by one that raises KeyboardInterrupt (a Ctrl-C) once ``count``
+    evaluations have been reported."""
+    import wetclutch_core.progress as progress
+
+    class Stop:
+        def __init__(self, *a, **k):
+            self.n = 0
+
+        def update(self, n=1):
+            self.n += n
+            if self.n == count:
+                raise KeyboardInterrupt
+
+        def set_postfix(self, **k):
+            pass
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(progress, "progress_bar", Stop)
+
+
 @pytest.mark.parametrize("extra, message", [
     (["--bound", ""], "write NAME=LOW:HIGH"),
     (["--objective", "speediness"], "objective 'speediness' is not a metric"),
@@ -37,6 +60,7 @@ POINT = ["--rpm", "2488", "--oil-temp-c", "40"]
     (["--constraint", "peak_torque_Nm<<3"], "write NAME<=BOUND"),
     (["--rpm", "-5"], "rpm = -5"),
 ])
+
 def test_bad_input_is_refused_before_any_work(tmp_path, capsys, extra, message):
     out = tmp_path / "run"
     assert main(["optimize", *POINT, "--out", str(out), *extra]) == 2
@@ -118,24 +142,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, monkeypat
     assert bad == []
     whole = run_optimize(problem, params, workers=0, progress=False)
 
-    class Stop:
-        def __init__(self, *a, **k):
-            self.n = 0
-
-        def update(self, n=1):
-            self.n += n
-            if self.n == 6:
-                raise KeyboardInterrupt
-
-        def set_postfix(self, **k):
-            pass
-
-        def close(self):
-            pass
-
-    import wetclutch_core.progress as progress
-
-    monkeypatch.setattr(progress, "progress_bar", Stop)
+    _interrupt_after(monkeypatch, 6)
     out = tmp_path / "run"
     out.mkdir()
     with pytest.raises(OptimizeInterrupted) as info:
@@ -232,24 +239,7 @@ def test_the_local_phase_resumes_to_the_uninterrupted_result(tmp_path, monkeypat
     stop_at = first_local + 2  # inside the local phase
     assert stop_at < whole.simulations_computed
 
-    class Stop:
-        def __init__(self, *a, **k):
-            self.n = 0
-
-        def update(self, n=1):
-            self.n += n
-            if self.n == stop_at:
-                raise KeyboardInterrupt
-
-        def set_postfix(self, **k):
-            pass
-
-        def close(self):
-            pass
-
-    import wetclutch_core.progress as progress
-
-    monkeypatch.setattr(progress, "progress_bar", Stop)
+    _interrupt_after(monkeypatch, stop_at)
     out = tmp_path / "run"
     out.mkdir()
     with pytest.raises(OptimizeInterrupted):
