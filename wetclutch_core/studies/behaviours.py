@@ -40,7 +40,7 @@ def _four_phases(r, m) -> str:
 
 
 def _engagement(r, m) -> str:
-    if not np.isfinite(m.engagement_time_s if m.engagement_time_s is not None else np.nan):
+    if not np.isfinite(m.engagement_time_s):  # NaN: never locked
         return "does not engage"
     k0, ke = _at(r, r.scenario.onset_time), _at(r, m.engagement_time_s)
     mean_gap = r.gaps()[:, 1:].mean(axis=1)

@@ -291,7 +291,7 @@ def _max_rtol(_root: Path) -> str:
 
 def _default_atols(_root: Path) -> str:
     """The solver's default absolute tolerances (SolverOptions) in display units:
-    '1 nm, 10 um/s, 1e-3 rad/s, 1 mJ'."""
+    '1 nm, 10 um/s, 0.001 rad/s, 1 mJ'."""
     from wetclutch_core.solver_options import SolverOptions
 
     o = SolverOptions()
@@ -303,8 +303,7 @@ def _default_rtol(_root: Path) -> str:
     """The solver's default relative tolerance (SolverOptions), as the docs write it: 5e-6."""
     from wetclutch_core.solver_options import SolverOptions
 
-    mantissa, _, exponent = f"{SolverOptions().rtol:g}".partition("e")
-    return f"{mantissa}e{int(exponent)}" if exponent else mantissa
+    return _short_exponent(f"{SolverOptions().rtol:g}")
 
 
 def _fmu_sizes(root: Path) -> dict:
@@ -644,10 +643,16 @@ FIT_FIGURES: dict[str, Callable[[dict], str]] = {
 }
 
 
+def _short_exponent(text: str) -> str:
+    """A Python number's exponent as the docs write it: '5e-06' -> '5e-6', '1.78e+05' ->
+    '1.78e5' (text without an exponent unchanged)."""
+    mantissa, _, exponent = text.partition("e")
+    return f"{mantissa}e{int(exponent)}" if exponent else mantissa
+
+
 def _sci(value: float) -> str:
     """3 significant digits in the short scientific form of the docs: 177760 -> '1.78e5'."""
-    mantissa, _, exponent = f"{value:.2e}".partition("e")
-    return f"{mantissa}e{int(exponent)}"
+    return _short_exponent(f"{value:.2e}")
 
 
 def _profile_low(record: dict, name: str) -> tuple[float, float, float]:
