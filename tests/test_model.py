@@ -216,6 +216,7 @@ def test_the_state_declaration_gives_the_layout_names_and_kernel_indices(n_pairs
     from wetclutch_core.state import (
         QUADRATURE_NAMES,
         omega_out_index,
+        plastic_index,
         quadrature_index,
         velocity_index,
     )
@@ -223,7 +224,7 @@ def test_the_state_declaration_gives_the_layout_names_and_kernel_indices(n_pairs
     layout = StateLayout(n_pairs)
     ne = layout.n_elements
     names = layout.names()
-    assert len(names) == layout.size == 2 * ne + 1 + len(QUADRATURE_NAMES)
+    assert len(names) == layout.size == 3 * ne + 1 + len(QUADRATURE_NAMES)
     assert names[layout.x] == [f"x_{i}" for i in range(ne)]
     assert names[layout.v] == [f"v_{i}" for i in range(ne)]
     assert names[layout.omega_out] == "omega_out"
@@ -231,3 +232,5 @@ def test_the_state_declaration_gives_the_layout_names_and_kernel_indices(n_pairs
     assert velocity_index(ne) == layout.v.start
     assert omega_out_index(ne) == layout.omega_out
     assert quadrature_index(ne) == layout.quadratures.start
+    assert names[layout.plastic] == [f"D_{i}" for i in range(ne)]
+    assert plastic_index(ne) == layout.plastic.start == layout.quadratures.stop

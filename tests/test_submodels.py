@@ -17,6 +17,7 @@ from wetclutch_core.physics.friction_shape import P_N, pressure_factor
 from wetclutch_core.physics.lift import K_MAX, lift_force, taper_load_factor
 from wetclutch_core.physics.separation import waviness_spring_force
 from wetclutch_core.physics.thermal import heating_rate, temperature_factor
+from wetclutch_core.state import StateLayout
 
 
 def _fd(fun, x, dx):
@@ -232,10 +233,11 @@ def test_pack_heats_during_slip_and_lowers_the_drag():
     base = load_parameters("paper_table1")
     hot = simulate(base.replace(thermal_capacity=400.0, cooling_time=5.0),
                    paper_scenario(rpm=2488, t_end=1.0))
-    theta = hot.states[:, -1]
+    heat = StateLayout(base.n_pairs).quadratures.stop - 1  # theta: the last quadrature
+    theta = hot.states[:, heat]
     assert theta.max() > 5.0  # kelvin: tens of kJ into 400 J/K
     cold = simulate(base, paper_scenario(rpm=2488, t_end=1.0))
-    assert np.all(cold.states[:, -1] == 0.0)
+    assert np.all(cold.states[:, heat] == 0.0)
 
 
 # --- exact Greenwood-Tripp (MODEL.md 11e) -------------------------------------------------

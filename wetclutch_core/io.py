@@ -1,4 +1,5 @@
-"""Result files written atomically: a half-written file never replaces a good one."""
+"""Result files written atomically (a half-written file never replaces a good one), and the
+TOML values the project writes."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import os
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -55,3 +57,21 @@ def write_csv_atomic(path: str | os.PathLike, header: Sequence[str], data: np.nd
                 fh.write(",".join(repr(float(v)) for v in row) + "\n")
 
     write_atomic(path, write)
+
+
+def toml_value(v: Any) -> str:
+    """A TOML value: strings escaped, bools, ints, floats exactly (repr), lists, and dicts as
+    inline tables with bare keys."""
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):  # an inline table, keys bare (parameter names)
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {v!r} to TOML")

@@ -36,6 +36,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from wetclutch_core.history import contact_gap, zero_plastic_rates
 from wetclutch_core.interface import (
     BLOCK_OUTPUTS,
     SCALAR_OUTPUT_NAMES,
@@ -214,17 +215,21 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     v_next = y[iv + g + 1] if g < n else 0.0
     h = P[Slot.h_o] + x_next - y[g]
     hdot = v_next - y[iv + g]
+    h_c, dhc_dh = contact_gap(g, h, y, ne, P)  # MODEL.md 11l: the asperities' plastic set
     if P[Slot.contact_exact_weight] == 0.0:
-        P_asp, dP_asp, s, ds = asperity_pressure(h, P[Slot.sigma],
+        P_asp, dP_asp, s, ds = asperity_pressure(h_c, P[Slot.sigma],
                                                  P[Slot.contact_pressure_coefficient],
                                                  P[Slot.contact_ratio_coefficient],
                                                  P[Slot.A_red])
     else:  # MODEL.md 11e: exact Greenwood-Tripp F_5/2
-        P_asp, dP_asp, s, ds = asperity_pressure_blend(h, P[Slot.sigma],
+        P_asp, dP_asp, s, ds = asperity_pressure_blend(h_c, P[Slot.sigma],
                                                        P[Slot.contact_pressure_coefficient],
                                                        P[Slot.contact_ratio_coefficient],
                                                        P[Slot.A_red],
                                                        P[Slot.contact_exact_weight])
+    if dhc_dh != 1.0:
+        dP_asp *= dhc_dh
+        ds *= dhc_dh
     # gap 0: steel on steel, no lining (MODEL.md 3)
     permeability = P[Slot.permeability_term] if g >= 1 else 0.0
     c, dc = squeeze_damping(h, s, ds, eta, P[Slot.sigma], permeability, P[Slot.annulus_factor],
@@ -560,7 +565,9 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
     dydt[q + Q_VISC] = T_v_total * dw
     dydt[q + Q_HEAT] = heating_rate((T_c_total + T_v_total) * dw, y[q + Q_HEAT],
                                     P[Slot.thermal_capacity], P[Slot.cooling_time])
+    zero_plastic_rates(dydt, ne)  # MODEL.md 11l: a memory, raised between steps
     return J_ww, dF0_dt / P[Slot.m_p]
+
 
 
 # ---------------------------------------------------------------------------------------

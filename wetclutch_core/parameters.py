@@ -35,6 +35,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from wetclutch_core.io import toml_value
+
 PARAMETER_SET_DIR = Path(__file__).with_name("parameter_sets")
 #: MODEL.md 1-8 fitted to the paper's Table 2 (``wetclutch calibrate``): the default set
 #: while paper_reproduction does not meet the acceptance (:func:`default_parameter_set_name`)
@@ -339,6 +341,18 @@ class ClutchParameters:
         "1", "weight w of the exact Greenwood-Tripp F_5/2 in p_c (0 = the paper's fit)",
         "MODEL.md 11e [assumed]: Greenwood & Tripp 1970, physics/contact_exact.py", 0.0, 1.0,
         strict=False, off=0.0)
+    asperity_plastic_fraction: float = _p(
+        "1", "share chi of the lining asperities' interference below the yield separation "
+        "that stays as a permanent set (0 = elastic asperities, sections 1-8)",
+        "MODEL.md 11l [assumed]: elastic-plastic asperity unloading (Etsion, Kligerman and "
+        "Kadin 2005), physics/plasticity.py; bounds 0..0.9: the first loading's stiffness "
+        "(1 - chi of the elastic one) stays a tenth of it or more", 0.0, 0.9,
+        strict=False, off=0.0)
+    asperity_yield_separation: float = _p(
+        "1", "film parameter H_y = h / sigma below which the lining's asperities yield "
+        "(acts only with asperity_plastic_fraction > 0)",
+        "MODEL.md 11l [assumed]; bounds 0..4: Eq. 10's contact begins at H = 4, "
+        "physics/plasticity.py", 0.0, 4.0, strict=False, off=2.0)
     fill_resistance: float = _p(
         "Pa*s/m3", "feed resistance R_f of the piston chamber while it fills: p_pist = p - "
         "R_f A_p v_p for an advancing piston (0 = off)",
@@ -672,27 +686,12 @@ def to_toml(params: ClutchParameters, meta: dict[str, Any], header: str = "") ->
     lines = [f"# {line}" if line else "#" for line in header.splitlines()]
     lines.append("[meta]")
     for k, v in meta.items():
-        lines.append(f"{k} = {_toml_value(v)}")
+        lines.append(f"{k} = {toml_value(v)}")
     lines.append("")
     lines.append("[parameters]")
     for f in fields_info():
         v = getattr(params, f.name)
-        lines.append(f"{f.name} = {_toml_value(v)}  # [{f.metadata['unit']}] "
+        lines.append(f"{f.name} = {toml_value(v)}  # [{f.metadata['unit']}] "
                      f"{f.metadata['description']}; {f.metadata['source']}")
     return "\n".join(lines) + "\n"
 
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):  # an inline table, keys bare (parameter names)
-        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    raise TypeError(f"cannot write {v!r} to TOML")

@@ -52,6 +52,8 @@ from pathlib import Path
 
 import numpy as np
 
+from wetclutch_core.io import toml_value
+
 #: the paper's pressure onset [s] (MODEL.md 8): every profile starts its rise here
 ONSET_TIME = 0.2
 #: the hard envelope of p_control [Pa] (interface.INPUTS: 0 .. 20 MPa)
@@ -379,11 +381,10 @@ def default_bounds(kind: str = "parametric", knots: int = 4,
 # files
 # ---------------------------------------------------------------------------------------
 def _toml_value(value) -> str:
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """A profile's value in TOML (io.toml_value), its numbers always as floats."""
     if isinstance(value, list | tuple):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return repr(float(value))
+    return toml_value(value if isinstance(value, str) else float(value))
 
 
 def profile_toml(profile: Profile, comment: str = "") -> str:

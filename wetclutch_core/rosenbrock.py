@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from wetclutch_core import step_control
+from wetclutch_core.history import update_plastic_set
 from wetclutch_core.linalg import factor_w, solve_w
 from wetclutch_core.model import (
     NO_REFCOUNT,
@@ -233,6 +234,7 @@ def integrate(t, t_end, y, h, U, P, rtol, atol, h_min, h_max, max_steps, counter
             t = t_end if last else t + h_try
             for i in range(N):
                 y[i] = y_new[i]
+            update_plastic_set(y, P)  # MODEL.md 11l: the asperities' memory
             counters[COUNT_ACCEPTED] += 1
             need_jac = True
             if capacity > 0:

@@ -78,4 +78,5 @@ class SolverOptions:
         atol[layout.v] = min(self.atol_v, STICK_BAND_RESOLUTION * stick_band)
         atol[layout.omega_out] = min(self.atol_omega, STICK_BAND_RESOLUTION * slip_band)
         atol[layout.quadratures] = self.atol_energy
+        atol[layout.plastic] = 1.0  # a memory in units of sigma, never integrated (11l)
         return atol

@@ -2,7 +2,11 @@
 
 For n friction pairs and elements i = 0..n (n_e = n + 1)::
 
-    y = [ x_0 .. x_n | v_0 .. v_n | w2 | W_in  W_res  E_fric  E_visc  theta ]
+    y = [ x_0 .. x_n | v_0 .. v_n | w2 | W_in  W_res  E_fric  E_visc  theta | D_0 .. D_n ]
+
+D_g is the plastic set of gap g's asperities in units of sigma (MODEL.md 11l): a history
+state, constant within a step (its rate is 0) and raised after each accepted one
+(``history.update_plastic_set``); 0 while that sub-model is off.
 
 :data:`STATE_BLOCKS` lists the blocks in order with their size (a multiple of n_e plus a fixed
 count), :data:`QUADRATURES` the quadratures with their meaning.  Everything else is generated
@@ -42,6 +46,7 @@ STATE_BLOCKS = (
     ("v", 1, 0, "v_{k}"),  # its velocity
     ("omega_out", 0, 1, "omega_out"),  # output shaft speed w2
     ("quadratures", 0, N_QUADRATURES, None),  # QUADRATURE_NAMES
+    ("plastic", 1, 0, "D_{k}"),  # plastic set of gap k [sigma] (MODEL.md 11l), a memory
 )
 
 
@@ -60,6 +65,7 @@ def block_offset(block: str) -> tuple[int, int]:
 _V = block_offset("v")
 _W = block_offset("omega_out")
 _Q = block_offset("quadratures")
+_D = block_offset("plastic")
 #: (output index in interface's scalar outputs, quadrature index) of every quadrature that is
 #: also an output of the same name
 QUADRATURE_OUTPUTS = np.array([(SCALAR_OUTPUT_NAMES.index(name), q)
@@ -100,6 +106,10 @@ class StateLayout:
         return self._slice("quadratures")
 
     @property
+    def plastic(self) -> slice:
+        return self._slice("plastic")
+
+    @property
     def size(self) -> int:
         return sum(per_element * self.n_elements + fixed
                    for _, per_element, fixed, _ in STATE_BLOCKS)
@@ -134,3 +144,9 @@ def omega_out_index(n_elements):
 def quadrature_index(n_elements):
     """Index of the first quadrature in the state vector."""
     return _Q[0] * n_elements + _Q[1]
+
+
+@njit(cache=True, _nrt=False)
+def plastic_index(n_elements):
+    """Index of D_0, the plastic set of gap 0, in the state vector (MODEL.md 11l)."""
+    return _D[0] * n_elements + _D[1]
