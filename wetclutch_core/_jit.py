@@ -24,7 +24,7 @@ from pathlib import Path
 PACKAGE_DIR = Path(__file__).resolve().parent
 #: files whose module globals the compiled kernels read (numba freezes them at compile time)
 KERNEL_SOURCES = ("physics/*.py", "model.py", "packing.py", "state.py", "linalg.py", "solver.py",
-                  "rosenbrock.py", "fmu_step.py", "fmu_metrics.py", "native_abi.py",
+                  "rosenbrock.py", "history.py", "fmu_step.py", "fmu_metrics.py", "native_abi.py",
                   "shaft_kernel.py", "step_control.py", "parameters.py", "interface.py",
                   "units.py")
 
