@@ -593,6 +593,7 @@ RECORD_FIGURES: dict[str, Callable[[dict], str]] = {
                                       sorted(a["table3"], key=lambda r: r["pressure_MPa"])),
     "t3_td_within_pct": lambda a: f"{100 * max(abs(r['errors']['t_d']) for r in a['table3']):.1f}",
     "speed_u_gd_change_pct": lambda a: _pct(a["trends"]["speed_U_gd_change"]),
+    "speed_te_change_pct": lambda a: _pct(a["trends"]["speed_engagement_change"]),
     "pressure_u_gd_change_pct": lambda a: _pct(a["trends"]["pressure_U_gd_change"]),
     "targets": lambda a: f"{a['targets_met']} of {a['targets']}",
     "t2_u_gd_pairs_err": lambda a: " / ".join(
@@ -640,6 +641,9 @@ FIT_FIGURES: dict[str, Callable[[dict], str]] = {
     "k_s_box_pct": lambda r: f"{_box_position(r, 'k_s'):.0f}",
     "k_s_low_profile_pct": lambda r: _profile_change_pct(r, "k_s"),
     "k_s_low_profile_step_pct": lambda r: f"{-100.0 * _profile_low(r, 'k_s')[0]:.0f}",
+    "chi": lambda r: f"{_free(r, 'asperity_plastic_fraction'):.2f}",
+    "chi_high_profile_x": lambda r: _profile_high_ratio(r, "asperity_plastic_fraction"),
+    "p_ref_mpa": lambda r: f"{_free(r, 'friction_pressure_reference') / 1e6:.2f}",
 }
 
 
@@ -662,6 +666,15 @@ def _profile_low(record: dict, name: str) -> tuple[float, float, float]:
     step, cost = min(profile, key=lambda kc: kc[0])
     at_fit = min(profile, key=lambda kc: abs(kc[0]))[1]
     return step, cost, at_fit
+
+
+def _profile_high_ratio(record: dict, name: str) -> str:
+    """The fit's cost at the identifiability profile's largest step up in ``name`` over the
+    cost at the fit (how steep the cost's wall above the fitted value is): '37x'."""
+    profile = record["identifiability"]["parameters"][name]["profile"]
+    cost_up = max(profile, key=lambda kc: kc[0])[1]
+    at_fit = min(profile, key=lambda kc: abs(kc[0]))[1]
+    return f"{cost_up / at_fit:.0f}x"
 
 
 def _profile_change_pct(record: dict, name: str) -> str:
