@@ -198,6 +198,30 @@ def _u_gd_pressure_rise(column: str) -> Callable[[Path], str]:
     return figure
 
 
+def _paper_speed_change(attribute: str) -> Callable[[Path], str]:
+    """The paper's relative change of a Table 2 metric from 888 to 2488 rpm [%]."""
+    def figure(root: Path) -> str:
+        from wetclutch_core.studies.paper_targets import TABLE2
+
+        ends = sorted(TABLE2, key=lambda pt: pt.rotation_speed_rpm)
+        return _pct(getattr(ends[-1], attribute) / getattr(ends[0], attribute) - 1.0)
+    return figure
+
+
+def _ablation(label: str, sweep: str, metric: str) -> Callable[[Path], str]:
+    """A trend [%] of the ablation table (docs/discrimination/ablation.json, VALIDATION.md
+    section 12): the set with one mechanism removed, by the row's label."""
+    def figure(root: Path) -> str:
+        path = root / "docs" / "discrimination" / "ablation.json"
+        rows = json.loads(path.read_text(encoding="utf-8"))
+        row = next((r for r in rows if r["label"] == label), None)
+        if row is None:
+            raise FigureError(f"{path.relative_to(root)} has no row {label!r}")
+        return _pct(next(t["change"] for t in row["trends"]
+                         if t["sweep"] == sweep and t["metric"] == metric))
+    return figure
+
+
 def _loo(root: Path, metric: str) -> str:
     return " / ".join(_pct(f["errors"][metric]) for f in _leave_one_out(root))
 
@@ -643,6 +667,7 @@ FIT_FIGURES: dict[str, Callable[[dict], str]] = {
     "k_s_low_profile_step_pct": lambda r: f"{-100.0 * _profile_low(r, 'k_s')[0]:.0f}",
     "chi": lambda r: f"{_free(r, 'asperity_plastic_fraction'):.2f}",
     "chi_high_profile_x": lambda r: _profile_high_ratio(r, "asperity_plastic_fraction"),
+    "chi_high_profile_step_pct": lambda r: _profile_high_step_pct(r, "asperity_plastic_fraction"),
     "p_ref_mpa": lambda r: f"{_free(r, 'friction_pressure_reference') / 1e6:.2f}",
 }
 
@@ -666,6 +691,12 @@ def _profile_low(record: dict, name: str) -> tuple[float, float, float]:
     step, cost = min(profile, key=lambda kc: kc[0])
     at_fit = min(profile, key=lambda kc: abs(kc[0]))[1]
     return step, cost, at_fit
+
+
+def _profile_high_step_pct(record: dict, name: str) -> str:
+    """The identifiability profile's largest step up in ``name`` [% of the fitted value]."""
+    profile = record["identifiability"]["parameters"][name]["profile"]
+    return f"{100.0 * max(step for step, _ in profile):.0f}"
 
 
 def _profile_high_ratio(record: dict, name: str) -> str:
@@ -777,6 +808,9 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "u_gd_pressure_rise_pct": _u_gd_pressure_rise("model"),
     "paper_u_gd_pressure_rise_pct": _u_gd_pressure_rise("paper_gap_deviation_coefficient"),
     "paper_u_gd_temperature_change_pct": lambda root: _abstract_change("oil_temperature"),
+    "paper_t_e_speed_change_pct": _paper_speed_change("engagement_time_s"),
+    "paper_u_gd_speed_change_pct": _paper_speed_change("gap_deviation_coefficient"),
+    "ablation_no_heating_speed_t_e_pct": _ablation("no pack heating", "speed", "t_e"),
     "loo_t_e_pct": lambda root: _loo(root, "t_e"),
     "loo_t_d_pct": lambda root: _loo(root, "t_d"),
     "default_oil_temperature_c": _default_oil_temperature,
