@@ -149,3 +149,39 @@ def test_the_set_shifts_the_contact_law_of_the_lined_gaps_only(plastic_params):
     assert all(s < e for s, e in zip(shifted[1:], elastic[1:], strict=True))
     update_plastic_set(y, P)  # at H = 3 > H_y nothing yields: the memory stays
     assert np.all(y[layout.plastic] == 0.5)
+
+
+def test_a_restored_state_carries_the_memory_and_replays_bit_identically(plastic_params):
+    """get_state / set_state and the serialised state (what an FMU stores) hold the plastic
+    set: the release from a restored state is the same, bit for bit."""
+    import json
+
+    from wetclutch_core import Stepper, StepperState
+
+    p = plastic_params
+    layout = StateLayout(p.n_pairs)
+    sc = paper_scenario(rpm=2488)
+    st = Stepper(p)
+    st.set_inputs(1.6e6, sc.omega_in, sc.T_oil)
+    st.advance(1.5)  # engaged: the lined gaps have yielded
+    saved = st.get_state()
+    assert np.all(saved.y[layout.plastic][1:] > 0.0)
+    st.set_inputs(0.0, sc.omega_in, sc.T_oil)
+    st.advance(2.5)
+    first = st.y.copy()
+    doc = json.loads(json.dumps(saved.to_document()))
+    again = Stepper(p, t0=saved.t)
+    again.set_inputs(1.6e6, sc.omega_in, sc.T_oil)
+    again.set_state(StepperState.from_document(doc))
+    again.set_inputs(0.0, sc.omega_in, sc.T_oil)
+    again.advance(2.5)
+    assert np.array_equal(again.y, first)
+    # a fresh stepper that forgot the memory releases differently: the memory matters
+    forgot = StepperState.from_document(doc)
+    forgot.y[layout.plastic] = 0.0
+    other = Stepper(p, t0=saved.t)
+    other.set_inputs(1.6e6, sc.omega_in, sc.T_oil)
+    other.set_state(forgot)
+    other.set_inputs(0.0, sc.omega_in, sc.T_oil)
+    other.advance(2.5)
+    assert not np.array_equal(other.y[layout.x], first[layout.x])
