@@ -670,6 +670,7 @@ FIT_FIGURES: dict[str, Callable[[dict], str]] = {
     "chi_high_profile_step_pct": lambda r: _profile_high_step_pct(r, "asperity_plastic_fraction"),
     "p_ref_mpa": lambda r: f"{_free(r, 'friction_pressure_reference') / 1e6:.2f}",
     "h_y": lambda r: f"{_free(r, 'asperity_yield_separation'):.2f}",
+    "friction_dynamic_held": lambda r: f"{float(r['fixed']['friction_dynamic']):.3f}",
 }
 
 
