@@ -8,7 +8,12 @@ import pytest
 
 from wetclutch_core import load_parameters
 from wetclutch_core.physics.springs import (
+    TABLE1_WAVE_SPRING,
+    eq3_thickness,
     piston_stop_force,
+    single_turn_rate,
+    single_turn_stress,
+    single_turn_thickness,
     wave_spring_force,
     wave_spring_stiffness,
 )
@@ -19,6 +24,35 @@ P1 = load_parameters("paper_table1")
 def test_wave_spring_default_is_eq3_with_the_documented_spring():
     """paper_table1 documents k=1, E=206 GPa, b=8 mm, delta=1.5 mm, N=6, D_M=0.19 m."""
     assert P1.k_s == pytest.approx(wave_spring_stiffness(1.0, 206e9, 8e-3, 1.5e-3, 6, 0.19))
+    assert P1.k_s == pytest.approx(wave_spring_stiffness(**TABLE1_WAVE_SPRING))
+
+
+def test_a_stiffness_reads_back_as_the_spring_that_gives_it():
+    """Eq. 3 and the spring makers' single-turn rate, each solved for the thickness, give back
+    the thickness they were evaluated at; the makers' rate of paper_table1's spring is 0.73 of
+    Eq. 3 at k = 1 (their wave factor K = 2.90 for 4.5-6.5 waves and the OD / ID ratio)."""
+    w = TABLE1_WAVE_SPRING
+    geometry = (w["E"], w["b"], w["N"], w["D_M"])
+    k_s = wave_spring_stiffness(**w)
+    assert eq3_thickness(k_s, w["k"], *geometry) == pytest.approx(w["delta"], rel=1e-12)
+    rate = single_turn_rate(w["E"], w["b"], w["delta"], w["N"], w["D_M"])
+    assert rate / k_s == pytest.approx(math.pi**3 * (0.19 + 8e-3) / (16 * 2.90 * (0.19 - 8e-3)),
+                                       rel=1e-12)
+    assert single_turn_thickness(rate, *geometry) == pytest.approx(w["delta"], rel=1e-12)
+    # the wave factor follows the number of waves (3.88 up to 4, 2.30 for 7-9.5)
+    assert (single_turn_rate(w["E"], w["b"], w["delta"], 4, w["D_M"])
+            / single_turn_rate(w["E"], w["b"], w["delta"], 8, w["D_M"])
+            == pytest.approx((4 / 8) ** 4 * 2.30 / 3.88, rel=1e-12))
+
+
+def test_the_operating_stress_is_the_makers_beam_formula():
+    # S = 3 pi P D_M / (4 b delta^2 N^2): 100 N on paper_table1's spring
+    w = TABLE1_WAVE_SPRING
+    expected = 3 * math.pi * 100.0 * 0.19 / (4 * 8e-3 * (1.5e-3) ** 2 * 36)
+    assert single_turn_stress(100.0, w["b"], w["delta"], w["N"], w["D_M"]) == pytest.approx(
+        expected, rel=1e-12)
+    assert single_turn_stress(200.0, w["b"], w["delta"], w["N"], w["D_M"]) == pytest.approx(
+        2 * expected, rel=1e-12)  # linear in the load
 
 
 def test_wave_spring_cannot_pull_and_stop_cannot_pull():

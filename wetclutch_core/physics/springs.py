@@ -15,6 +15,42 @@ def wave_spring_stiffness(k: float, E: float, b: float, delta: float, N: float,
     return 16.0 * k * E * b * delta**3 * N**4 / (math.pi**3 * D_M**3)
 
 
+#: the single-turn wave spring paper_table1 assumes for Eq. 3 (MODEL.md 2 [assumed]): k, E [Pa],
+#: width b [m], thickness delta [m], waves N, mean diameter D_M [m]; k_s = 5.42e5 N/m
+TABLE1_WAVE_SPRING = {"k": 1.0, "E": 206e9, "b": 8e-3, "delta": 1.5e-3, "N": 6, "D_M": 0.19}
+#: the lowest tensile strength of hardened and tempered carbon spring steel (SAE 1070-1095
+#: flat wire) [Pa]: a single-turn wave spring's operating stress must stay below it
+SPRING_STEEL_TENSILE_MIN = 1.4e9
+#: the manufacturers' multiple-wave factor K of single-turn wave springs by waves per turn:
+#: (upper end of the range of N, K)
+WAVE_FACTORS = ((4.0, 3.88), (6.5, 2.90), (9.5, 2.30), (math.inf, 2.13))
+
+
+def eq3_thickness(k_s: float, k: float, E: float, b: float, N: float, D_M: float) -> float:
+    """Eq. 3 solved for the thickness: delta = (k_s pi^3 D_M^3 / (16 k E b N^4))^(1/3) [m]."""
+    return (k_s * math.pi**3 * D_M**3 / (16.0 * k * E * b * N**4)) ** (1.0 / 3.0)
+
+
+def single_turn_rate(E: float, b: float, delta: float, N: float, D_M: float) -> float:
+    """The spring manufacturers' rate of a single-turn wave spring [N/m] (the Smalley and Rotor
+    Clip design formula, the deflection f = P K D_M^3 ID / (E b delta^3 N^4 OD) inverted):
+    k = E b delta^3 N^4 OD / (K D_M^3 ID), OD = D_M + b, ID = D_M - b, K of :data:`WAVE_FACTORS`.
+    For paper_table1's spring it is 0.73 of Eq. 3 at k = 1."""
+    K = next(factor for top, factor in WAVE_FACTORS if N <= top)
+    return E * b * delta**3 * N**4 * (D_M + b) / (K * D_M**3 * (D_M - b))
+
+
+def single_turn_thickness(k_s: float, E: float, b: float, N: float, D_M: float) -> float:
+    """:func:`single_turn_rate` solved for the thickness delta [m] that gives the rate k_s."""
+    return (k_s / single_turn_rate(E, b, 1.0, N, D_M)) ** (1.0 / 3.0)
+
+
+def single_turn_stress(force: float, b: float, delta: float, N: float, D_M: float) -> float:
+    """Operating (bending) stress of a single-turn wave spring under ``force`` [Pa]:
+    S = 3 pi P D_M / (4 b delta^2 N^2) (the manufacturers' design formula)."""
+    return 3.0 * math.pi * force * D_M / (4.0 * b * delta**2 * N**2)
+
+
 @njit(cache=True)
 def softplus(z: float) -> tuple:
     """ln(1 + e^z) and its derivative, the logistic function (overflow-safe)."""

@@ -222,6 +222,35 @@ def _ablation(label: str, sweep: str, metric: str) -> Callable[[Path], str]:
     return figure
 
 
+def _default_spring(what: str) -> Callable[[Path], str]:
+    """The default set's fitted k_s read as a single-turn wave spring of paper_table1's kind
+    (its width, waves, diameter, steel: physics/springs.py TABLE1_WAVE_SPRING): the thickness
+    by Eq. 3 and by the manufacturers' formula, the force at the pack's full stroke 2 h_o (both
+    gaps between its steel plates closed), the operating stress there at the manufacturers'
+    thickness, its radial wall in thicknesses, and the steel's lowest tensile strength."""
+    def figure(root: Path) -> str:
+        from wetclutch_core.parameters import load_parameters
+        from wetclutch_core.physics import springs
+
+        p = load_parameters()
+        w = springs.TABLE1_WAVE_SPRING
+        real = springs.single_turn_thickness(p.k_s, w["E"], w["b"], w["N"], w["D_M"])
+        force = p.k_s * 2.0 * p.h_o
+        values = {
+            "thickness_eq3_mm": (1e3 * springs.eq3_thickness(p.k_s, w["k"], w["E"], w["b"],
+                                                              w["N"], w["D_M"]), ".2f"),
+            "thickness_mm": (1e3 * real, ".2f"),
+            "force_n": (force, ".0f"),
+            "stress_mpa": (1e-6 * springs.single_turn_stress(force, w["b"], real, w["N"],
+                                                             w["D_M"]), ".0f"),
+            "wall_ratio": (w["b"] / real, ".1f"),
+            "steel_mpa": (1e-6 * springs.SPRING_STEEL_TENSILE_MIN, ".0f"),
+        }
+        value, fmt = values[what]
+        return format(value, fmt)
+    return figure
+
+
 def _loo(root: Path, metric: str) -> str:
     return " / ".join(_pct(f["errors"][metric]) for f in _leave_one_out(root))
 
@@ -813,6 +842,8 @@ FIGURES: dict[str, Callable[[Path], str]] = {
     "paper_t_e_speed_change_pct": _paper_speed_change("engagement_time_s"),
     "paper_u_gd_speed_change_pct": _paper_speed_change("gap_deviation_coefficient"),
     "ablation_no_heating_speed_t_e_pct": _ablation("no pack heating", "speed", "t_e"),
+    **{f"k_s_spring_{what}": _default_spring(what) for what in (
+        "thickness_eq3_mm", "thickness_mm", "force_n", "stress_mpa", "wall_ratio", "steel_mpa")},
     "loo_t_e_pct": lambda root: _loo(root, "t_e"),
     "loo_t_d_pct": lambda root: _loo(root, "t_d"),
     "default_oil_temperature_c": _default_oil_temperature,
