@@ -12,7 +12,7 @@ from numba import njit
 
 from wetclutch_core.packing import NO_REFCOUNT, Slot
 from wetclutch_core.physics.plasticity import plastic_shift, virgin_set
-from wetclutch_core.state import plastic_index
+from wetclutch_core.state import gap_width, plastic_index
 
 
 @njit(cache=True, **NO_REFCOUNT)
@@ -49,8 +49,7 @@ def update_plastic_set(y, P):
     d = plastic_index(n + 1)
     sigma = P[Slot.sigma]
     for g in range(1, n + 1):
-        x_next = y[g + 1] if g < n else 0.0
-        h = P[Slot.h_o] + x_next - y[g]
-        virgin = virgin_set(h / sigma, chi, P[Slot.asperity_yield_separation])
+        H = gap_width(g, y, n, P[Slot.h_o]) / sigma
+        virgin = virgin_set(H, chi, P[Slot.asperity_yield_separation])
         if virgin > y[d + g]:
             y[d + g] = virgin

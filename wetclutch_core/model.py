@@ -114,6 +114,7 @@ from wetclutch_core.state import (  # noqa: F401  (StateLayout: re-exported)
     Q_VISC,
     QUADRATURE_OUTPUTS,
     StateLayout,
+    gap_width,
     omega_out_index,
     quadrature_index,
     velocity_index,
@@ -211,9 +212,8 @@ def gap_terms(g, y, n, eta, T_oil, dw, sgn_dw, dsgn_dw, P, want_slopes):
     ``want_slopes``.  ``sgn_dw``, ``dsgn_dw`` smooth |dw| = dw sgn(dw) in the lift (11a)."""
     ne = n + 1
     iv = velocity_index(ne)
-    x_next = y[g + 1] if g < n else 0.0
     v_next = y[iv + g + 1] if g < n else 0.0
-    h = P[Slot.h_o] + x_next - y[g]
+    h = gap_width(g, y, n, P[Slot.h_o])
     hdot = v_next - y[iv + g]
     h_c, dhc_dh = contact_gap(g, h, y, ne, P)  # MODEL.md 11l: the asperities' plastic set
     if P[Slot.contact_exact_weight] == 0.0:
@@ -567,7 +567,6 @@ def evaluate(t, y, U, P, dydt, want_jacobian, Jvx, Jvv, Jvw, Jwx, ws):
                                     P[Slot.thermal_capacity], P[Slot.cooling_time])
     zero_plastic_rates(dydt, ne)  # MODEL.md 11l: a memory, raised between steps
     return J_ww, dF0_dt / P[Slot.m_p]
-
 
 
 # ---------------------------------------------------------------------------------------

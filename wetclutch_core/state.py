@@ -150,3 +150,10 @@ def quadrature_index(n_elements):
 def plastic_index(n_elements):
     """Index of D_0, the plastic set of gap 0, in the state vector (MODEL.md 11l)."""
     return _D[0] * n_elements + _D[1]
+
+
+@njit(cache=True, _nrt=False)
+def gap_width(g, y, n, h_o):
+    """h_g = h_o + x_{g+1} - x_g, x_{n+1} = 0 (MODEL.md 1): gap g of the state y, n pairs."""
+    x_next = y[g + 1] if g < n else 0.0
+    return h_o + x_next - y[g]
